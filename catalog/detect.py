@@ -1,0 +1,466 @@
+"""Space–time detection and measurement of slip events on a fault.
+
+An event is a connected region of the (time, x) plane where the slip rate exceeds a
+threshold, grown with hysteresis: it starts where ``slip_rate > threshold`` and grows through
+samples with ``slip_rate > threshold_off`` (definitions: ``shared/PHYSICS.md``, "Events").
+Connected regions are labelled with :func:`scipy.ndimage.label` (8-connectivity by default);
+an optional merge tolerance bridges gaps of up to ``merge_samples`` samples and
+``merge_stations`` stations between regions.
+
+Measurements (one row per event, contract v1 columns):
+
+.. math::
+
+    M_0 = G\\,W \\int \\delta(x)\\,dx, \\qquad M_w = \\tfrac{2}{3}(\\log_{10} M_0 - 9.1)
+
+    \\Delta\\sigma_A = \\langle \\tau_0 - \\tau_1 \\rangle_x, \\qquad
+    \\Delta\\sigma_E = \\frac{\\int (\\tau_0 - \\tau_1)\\,\\delta\\,dx}{\\int \\delta\\,dx}
+
+    E_D = W\\iint \\tau V\\,dt\\,dx, \\quad
+    E_R = W\\iint \\left[\\tfrac{\\tau_0+\\tau_1}{2} - \\tau\\right] V\\,dt\\,dx, \\quad
+    E_G = W\\iint (\\tau - \\tau_{min}) V\\,dt\\,dx, \\quad
+    E_H = W\\int \\tau_{min}\\,\\delta\\,dx
+
+where the event slip at a station is :math:`\\delta = \\int V\\,dt` over the event's span at
+that station, :math:`\\tau_0`, :math:`\\tau_1` are the shear stresses on the samples just
+before and just after that span, and :math:`\\tau_{min}` the minimum during it.  Integrals use
+tributary weights (half-way to each neighbour, clipped at the ends) in time and along the
+fault, so non-uniform sampling and station spacing are exact for piecewise-constant fields.
+
+Missing samples (NaN): runs of at most ``max_gap`` samples at a station are filled by
+linear interpolation in time (the event is flagged ``gap``); longer runs are treated as
+"no data": they never seed or grow an event, and an event that touches one is flagged
+``gap`` and ``truncated``.
+
+Chunked mode (``block_rows``) reads the run file in time blocks, stitches regions across
+block edges (union–find on the boundary rows) and measures each event from a window of the
+file that holds it; the catalogue is identical to the in-memory one, and peak memory is a few
+blocks (or the longest event, if longer).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import xarray as xr
+from scipy import ndimage
+
+from labquake.data_schema import SchemaError, column_units, open_run, time_weights, validate_run
+from labquake.data_schema.run import DEFAULT_TIME_ORIGIN
+
+from . import _detect_kernels as K
+
+
+@dataclass(frozen=True)
+class DetectOptions:
+    """Resolved detection options (see :func:`detect_events`)."""
+
+    threshold: float
+    threshold_off: float
+    merge_samples: int = 0
+    merge_stations: int = 0
+    min_duration: float = 0.0
+    min_extent: float = 0.0
+    min_samples: int = 1
+    min_stations: int = 1
+    max_gap: int = 1
+    connectivity: int = 2
+
+    @property
+    def margin(self) -> int:
+        """Rows of context a block needs on each side for filling and merging."""
+        return max(self.merge_samples, self.max_gap + 1) + 1
+
+
+def _resolve_options(threshold, threshold_off, options) -> DetectOptions:
+    known = set(DetectOptions.__dataclass_fields__) - {"threshold", "threshold_off"}
+    unknown = set(options) - known - {"block_rows"}
+    if unknown:
+        import difflib
+
+        name = sorted(unknown)[0]
+        near = difflib.get_close_matches(name, sorted(known | {"block_rows"}), n=1)
+        hint = f"; did you mean {near[0]!r}?" if near else ""
+        raise TypeError(f"detect_events got an unknown option {name!r}{hint}")
+    try:
+        threshold = float(threshold)
+    except (TypeError, ValueError):
+        raise ValueError(f"threshold must be a number [m/s]; got {threshold!r}") from None
+    if not np.isfinite(threshold) or threshold <= 0:
+        raise ValueError(f"threshold must be a positive finite slip rate [m/s]; got {threshold!r}")
+    off = threshold if threshold_off is None else float(threshold_off)
+    if not np.isfinite(off) or off < 0 or off > threshold:
+        raise ValueError(
+            f"threshold_off must satisfy 0 <= threshold_off <= threshold={threshold!r} [m/s]; "
+            f"got {threshold_off!r}"
+        )
+    opts = DetectOptions(threshold=threshold, threshold_off=off, **{
+        k: v for k, v in options.items() if k != "block_rows"
+    })
+    for name in ("merge_samples", "merge_stations", "max_gap"):
+        value = getattr(opts, name)
+        if int(value) != value or value < 0:
+            raise ValueError(f"{name} must be a non-negative integer; got {value!r}")
+    for name in ("min_samples", "min_stations"):
+        value = getattr(opts, name)
+        if int(value) != value or value < 1:
+            raise ValueError(f"{name} must be a positive integer; got {value!r}")
+    for name in ("min_duration", "min_extent"):
+        value = getattr(opts, name)
+        if not np.isfinite(value) or value < 0:
+            raise ValueError(f"{name} must be a non-negative number (SI); got {value!r}")
+    if opts.connectivity not in (1, 2):
+        raise ValueError(
+            f"connectivity must be 1 (edge neighbours) or 2 (edge and corner); got {opts.connectivity!r}"
+        )
+    return opts
+
+
+# ----------------------------------------------------------------------------- preprocessing
+def _prepare(v_raw: np.ndarray, opts: DetectOptions):
+    """Fill short NaN gaps; return (filled slip rate, original-NaN mask)."""
+    v = np.array(v_raw, copy=True)
+    nan_orig = np.isnan(v)
+    if nan_orig.any():
+        K.fill_short_gaps(v, opts.max_gap)
+    return v, nan_orig
+
+
+def _masks(v: np.ndarray, opts: DetectOptions):
+    """Seed mask, grow mask and the grown (merge-dilated) mask used for labelling."""
+    with np.errstate(invalid="ignore"):
+        on = v > opts.threshold
+        off = v > opts.threshold_off
+    grown = off
+    if opts.merge_samples > 0 or opts.merge_stations > 0:
+        # one-sided box dilation by (merge_samples, merge_stations): two regions are bridged
+        # exactly when their gap is at most the tolerance, in either direction
+        g = off.view(np.uint8)
+        if opts.merge_samples > 0:
+            g = ndimage.maximum_filter1d(
+                g, size=opts.merge_samples + 1, axis=0, origin=_forward_origin(opts.merge_samples)
+            )
+        if opts.merge_stations > 0:
+            g = ndimage.maximum_filter1d(
+                g, size=opts.merge_stations + 1, axis=1, origin=_forward_origin(opts.merge_stations)
+            )
+        grown = g.astype(bool)
+    return on, off, grown
+
+
+def _forward_origin(m: int) -> int:
+    """``origin`` for which ``maximum_filter1d(size=m + 1)`` outputs max(input[i - m : i + 1]).
+
+    Each input sample then spreads forward over the next m samples (checked in the tests).
+    """
+    return m // 2
+
+
+def _structure(opts: DetectOptions) -> np.ndarray:
+    return ndimage.generate_binary_structure(2, opts.connectivity)
+
+
+# ------------------------------------------------------------------------------ measurement
+def _measure_window(v, tau, nan_orig, lab, seeds, t, wt, x, wx, opts, at_start, at_end):
+    """Measure the events whose seed pixels are ``seeds`` (rows, cols) in a labelled window."""
+    seed_rows, seed_cols = seeds
+    labels = lab[seed_rows, seed_cols].astype(np.int64)
+    n = labels.size
+    out = np.empty((n, K.N_FIELDS))
+    if n == 0:
+        return out
+    objects = ndimage.find_objects(lab)
+    r0 = np.empty(n, np.int64)
+    r1 = np.empty(n, np.int64)
+    c0 = np.empty(n, np.int64)
+    c1 = np.empty(n, np.int64)
+    for k, lbl in enumerate(labels):
+        sl = objects[lbl - 1]
+        r0[k], r1[k] = sl[0].start, sl[0].stop
+        c0[k], c1[k] = sl[1].start, sl[1].stop
+    has_tau = tau is not None
+    tau_arr = tau if has_tau else np.zeros((1, 1))
+    K.measure_events(
+        v, tau_arr, has_tau, lab, nan_orig, t, wt, x, wx,
+        opts.threshold, opts.threshold_off,
+        labels, r0, r1, c0, c1, at_start, at_end, out,
+    )  # fmt: skip
+    return out
+
+
+def _first_seed_pixels(lab: np.ndarray, on: np.ndarray):
+    """For each seeded label, its first seed pixel in raster (time-major) order."""
+    flat = np.flatnonzero(on)
+    if flat.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64)
+    labels = lab.ravel()[flat]
+    uniq, idx = np.unique(labels, return_index=True)
+    pix = flat[idx]
+    rows, cols = np.divmod(pix, lab.shape[1])
+    return uniq, rows, cols
+
+
+def _detect_array(v_raw, tau_raw, t, x, opts):
+    """In-memory detection: returns the measurement matrix (one row per event)."""
+    v, nan_orig = _prepare(v_raw, opts)
+    on, off, grown = _masks(v, opts)
+    lab, _ = ndimage.label(grown, structure=_structure(opts))
+    lab *= off  # only samples above threshold_off belong to events
+    _, rows, cols = _first_seed_pixels(lab, on)
+    tau = None if tau_raw is None else np.asarray(tau_raw)
+    return _measure_window(
+        v, tau, nan_orig, lab, (rows, cols), t, time_weights(t), x, time_weights(x), opts,
+        True, True,
+    )  # fmt: skip
+
+
+# ------------------------------------------------------------------------------ chunked mode
+class _UnionFind:
+    def __init__(self):
+        self.parent: list[int] = []
+
+    def add(self, n: int) -> int:
+        start = len(self.parent)
+        self.parent.extend(range(start, start + n))
+        return start
+
+    def find(self, a: int) -> int:
+        p = self.parent
+        root = a
+        while p[root] != root:
+            root = p[root]
+        while p[a] != root:
+            p[a], a = root, p[a]
+        return root
+
+    def union(self, a: int, b: int) -> None:
+        ra, rb = self.find(a), self.find(b)
+        if ra != rb:
+            if ra < rb:
+                self.parent[rb] = ra
+            else:
+                self.parent[ra] = rb
+
+
+def _read_rows(var: xr.DataArray, a: int, b: int) -> np.ndarray:
+    return np.asarray(var[a:b].values)
+
+
+def _detect_chunked(ds, opts, block_rows, progress=False):
+    """Chunked detection over time blocks of ``ds`` (data read lazily)."""
+    v_var = ds["slip_rate"]
+    tau_var = ds["shear_stress"] if "shear_stress" in ds.variables else None
+    t = np.asarray(ds["time"].values, np.float64)
+    x = np.asarray(ds["x"].values, np.float64)
+    nt = t.size
+    M = opts.margin
+    struct = _structure(opts)
+    uf = _UnionFind()
+    comp_r0: list[int] = []
+    comp_r1: list[int] = []
+    seed_of: dict[int, tuple[int, int]] = {}  # global id -> first seed pixel (row, col)
+    prev_last = None  # global labels of the previous block's last row (grown mask)
+
+    # Pass 1: label blocks, stitch across edges, record row range and first seed.
+    for a in range(0, nt, block_rows):
+        b = min(a + block_rows, nt)
+        ra, rb = max(a - M, 0), min(b + M, nt)
+        v, _ = _prepare(_read_rows(v_var, ra, rb), opts)
+        on, off, grown = _masks(v, opts)
+        on, off, grown = on[a - ra : b - ra], off[a - ra : b - ra], grown[a - ra : b - ra]
+        lab, n = ndimage.label(grown, structure=struct)
+        base = uf.add(n)
+        objects = ndimage.find_objects(lab)
+        for k, sl in enumerate(objects):
+            comp_r0.append(a + sl[0].start)
+            comp_r1.append(a + sl[0].stop)
+        uniq, rows, cols = _first_seed_pixels(lab * off, on)
+        for lbl, r, c in zip(uniq, rows, cols, strict=True):
+            gid = base + int(lbl) - 1
+            seed_of.setdefault(gid, (a + int(r), int(c)))
+        first = np.where(lab[0] > 0, lab[0] + base - 1, -1)
+        if prev_last is not None:
+            shifts = (-1, 0, 1) if opts.connectivity == 2 else (0,)
+            for s in shifts:
+                p = prev_last[max(0, -s) : len(prev_last) - max(0, s)]
+                q = first[max(0, s) : len(first) - max(0, -s)]
+                both = (p >= 0) & (q >= 0)
+                if both.any():
+                    pairs = np.unique(np.stack([p[both], q[both]], axis=1), axis=0)
+                    for pa, qa in pairs:
+                        uf.union(int(pa), int(qa))
+        prev_last = np.where(lab[-1] > 0, lab[-1] + base - 1, -1)
+
+    # Resolve components: row range and the earliest seed of each root.
+    roots_r0: dict[int, int] = {}
+    roots_r1: dict[int, int] = {}
+    for gid in range(len(uf.parent)):
+        root = uf.find(gid)
+        roots_r0[root] = min(roots_r0.get(root, nt), comp_r0[gid])
+        roots_r1[root] = max(roots_r1.get(root, 0), comp_r1[gid])
+    root_seed: dict[int, tuple[int, int]] = {}
+    for gid, pix in seed_of.items():
+        root = uf.find(gid)
+        if root not in root_seed or pix < root_seed[root]:
+            root_seed[root] = pix
+    events = sorted((roots_r0[r], roots_r1[r], root_seed[r]) for r in root_seed)
+
+    # Pass 2: measure events window by window (windows of about block_rows rows).
+    results = []
+    i = 0
+    while i < len(events):
+        w0, w1 = events[i][0], events[i][1]
+        j = i + 1
+        while j < len(events) and max(w1, events[j][1]) - w0 <= block_rows:
+            w1 = max(w1, events[j][1])
+            j += 1
+        batch = events[i:j]
+        i = j
+        lo, hi = max(w0 - 1, 0), min(w1 + 1, nt)  # one row of context for tau before/after
+        ra, rb = max(lo - M, 0), min(hi + M, nt)
+        v, nan_orig = _prepare(_read_rows(v_var, ra, rb), opts)
+        on, off, grown = _masks(v, opts)
+        sl = slice(lo - ra, hi - ra)
+        v, nan_orig, off, grown = v[sl], nan_orig[sl], off[sl], grown[sl]
+        lab, _ = ndimage.label(grown, structure=struct)
+        lab *= off
+        tau = None if tau_var is None else np.asarray(tau_var[lo:hi].values)
+        rows = np.array([e[2][0] - lo for e in batch], np.int64)
+        cols = np.array([e[2][1] for e in batch], np.int64)
+        results.append(
+            _measure_window(
+                v, tau, nan_orig, lab, (rows, cols), t[lo:hi],
+                time_weights(t)[lo:hi], x, time_weights(x), opts, lo == 0, hi == nt,
+            )
+        )  # fmt: skip
+    if not results:
+        return np.empty((0, K.N_FIELDS))
+    return np.concatenate(results, axis=0)
+
+
+# ---------------------------------------------------------------------------------- public
+def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
+    """Detect slip events in a run (space–time hysteresis labelling) and measure them.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset or path
+        Root group of a run file (from :func:`labquake.data_schema.open_run` or built in
+        memory) with ``slip_rate(time, x)`` and optionally ``shear_stress(time, x)``; a path
+        is opened with ``open_run``.
+    threshold : float
+        Slip rate that starts an event [m/s].
+    threshold_off : float, optional
+        Slip rate above which an event keeps growing [m/s]; default ``threshold``.
+    merge_samples, merge_stations : int, default 0
+        Regions separated by at most this many samples in time / stations along the fault
+        are one event.
+    min_duration, min_extent : float, default 0
+        Drop events shorter than this [s] / narrower than this [m].
+    min_samples, min_stations : int, default 1
+        Drop events with fewer (time, x) samples / stations.
+    max_gap : int, default 1
+        NaN runs of at most this many samples at a station are filled by linear
+        interpolation in time; longer runs are missing data (see the module notes).
+    connectivity : {1, 2}, default 2
+        2: samples touching by an edge or a corner are connected; 1: edges only.
+    block_rows : int, optional
+        Chunked mode: process the file in time blocks of this many rows (for runs larger
+        than memory; the result equals the in-memory one).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per event ordered by ``t_start`` (ties by ``x_min``), with the contract
+        columns plus ``energy_heat``, ``n_stations``, ``n_samples``, ``gap``;
+        ``attrs["units"]`` maps columns to units and ``attrs`` also records the thresholds,
+        ``shear_modulus``, ``out_of_plane_width`` and ``time_origin`` of the run.
+        Stress and energy columns are NaN when the run has no ``shear_stress``.
+    """
+    block_rows = options.get("block_rows")
+    opts = _resolve_options(threshold, threshold_off, options)
+    if isinstance(ds, str | Path):
+        ds = open_run(ds)
+    else:
+        validate_run(ds)
+    if "slip_rate" not in ds.variables:
+        raise SchemaError(
+            "the run has no fault: variable 'slip_rate' (time, x) is required for event detection"
+        )
+    G = float(ds.attrs["shear_modulus"])
+    W = float(ds.attrs["out_of_plane_width"])
+    t = np.asarray(ds["time"].values, np.float64)
+    x = np.asarray(ds["x"].values, np.float64)
+    if block_rows is not None:
+        if int(block_rows) != block_rows or block_rows < 1:
+            raise ValueError(f"block_rows must be a positive integer; got {block_rows!r}")
+        m = _detect_chunked(ds, opts, int(block_rows))
+    else:
+        v = np.asarray(ds["slip_rate"].values)
+        tau = np.asarray(ds["shear_stress"].values) if "shear_stress" in ds.variables else None
+        m = _detect_array(v, tau, t, x, opts) if t.size and x.size else np.empty((0, K.N_FIELDS))
+    events = _to_frame(m, G, W, opts)
+    events.attrs.update(
+        {
+            "units": column_units(events.columns),
+            "threshold": opts.threshold,
+            "threshold_off": opts.threshold_off,
+            "shear_modulus": G,
+            "out_of_plane_width": W,
+            "time_origin": str(ds.attrs.get("time_origin", DEFAULT_TIME_ORIGIN)),
+            "source": str(ds.attrs.get("source", "")),
+            "schema_version": "1",
+        }
+    )
+    return events
+
+
+def moment_magnitude(moment):
+    """Mw = 2/3 (log10 M0 - 9.1), M0 in N·m (Hanks & Kanamori 1979; IASPEI)."""
+    with np.errstate(divide="ignore"):
+        return (2.0 / 3.0) * (np.log10(np.asarray(moment, dtype=np.float64)) - 9.1)
+
+
+def _to_frame(m: np.ndarray, G: float, W: float, opts: DetectOptions) -> pd.DataFrame:
+    potency = m[:, K.F_POTENCY]
+    moment = G * W * potency
+    df = pd.DataFrame(
+        {
+            "t_start": m[:, K.F_T_START],
+            "t_end": m[:, K.F_T_END],
+            "duration": m[:, K.F_T_END] - m[:, K.F_T_START],
+            "t_hypo": m[:, K.F_T_HYPO],
+            "x_hypo": m[:, K.F_X_HYPO],
+            "x_min": m[:, K.F_X_MIN],
+            "x_max": m[:, K.F_X_MAX],
+            "extent": m[:, K.F_X_MAX] - m[:, K.F_X_MIN],
+            "slip_mean": m[:, K.F_SLIP_MEAN],
+            "slip_max": m[:, K.F_SLIP_MAX],
+            "peak_slip_rate": m[:, K.F_PEAK],
+            "moment": moment,
+            "magnitude": moment_magnitude(np.where(moment > 0, moment, np.nan)),
+            "stress_drop": m[:, K.F_DSA],
+            "stress_drop_energy": m[:, K.F_DSE],
+            "energy_radiated": W * m[:, K.F_ER],
+            "energy_fracture": W * m[:, K.F_EG],
+            "energy_dissipated": W * m[:, K.F_ED],
+            "rupture_velocity": m[:, K.F_VR],
+            "truncated": m[:, K.F_TRUNC] > 0.5,
+            "energy_heat": W * m[:, K.F_EH],
+            "n_stations": m[:, K.F_NSTA].astype(np.int64),
+            "n_samples": m[:, K.F_NSAMP].astype(np.int64),
+            "gap": m[:, K.F_GAP] > 0.5,
+        }
+    )
+    keep = (
+        (df["duration"] >= opts.min_duration)
+        & (df["extent"] >= opts.min_extent)
+        & (df["n_samples"] >= opts.min_samples)
+        & (df["n_stations"] >= opts.min_stations)
+    )
+    df = df[keep].sort_values(["t_start", "x_min", "t_hypo"], kind="stable").reset_index(drop=True)
+    df.insert(0, "event_id", np.arange(len(df), dtype=np.int64))
+    return df

@@ -1,0 +1,58 @@
+"""What a labquake run file and a catalogue are, with validators (contract v1).
+
+Run files: :func:`open_run`, :func:`validate_run`, :func:`write_run`.
+Catalogues: :data:`EVENT_COLUMNS` (and extensions), :func:`validate_catalog`,
+:func:`read_catalog`, :func:`write_catalog`.  Every failure raises :class:`SchemaError`
+naming the variable, attribute or column, the value found and what was expected.
+"""
+
+from .catalog import (
+    EVENT_COLUMNS,
+    EXTRA_EVENT_COLUMNS,
+    FAMILY_COLUMNS,
+    ROLES,
+    Column,
+    column_units,
+    empty_catalog,
+    validate_catalog,
+)
+from .catalog_io import read_catalog, write_catalog
+from .errors import SchemaError
+from .run import (
+    DEFAULT_TIME_ORIGIN,
+    GROUP_VARIABLES,
+    GROUPS,
+    ROOT_VARIABLES,
+    SCHEMA_VERSION,
+    Var,
+    open_run,
+    parse_time_origin,
+    time_weights,
+    validate_run,
+    write_run,
+)
+
+__all__ = [
+    "DEFAULT_TIME_ORIGIN",
+    "EVENT_COLUMNS",
+    "EXTRA_EVENT_COLUMNS",
+    "FAMILY_COLUMNS",
+    "GROUPS",
+    "GROUP_VARIABLES",
+    "ROLES",
+    "ROOT_VARIABLES",
+    "SCHEMA_VERSION",
+    "Column",
+    "SchemaError",
+    "Var",
+    "column_units",
+    "empty_catalog",
+    "open_run",
+    "parse_time_origin",
+    "read_catalog",
+    "time_weights",
+    "validate_catalog",
+    "validate_run",
+    "write_catalog",
+    "write_run",
+]

@@ -1,0 +1,155 @@
+"""The catalogue table: one row per slip event, SI units, units in ``attrs["units"]``.
+
+The columns are those of the public contract (``shared/CONTRACT.md``); labquake adds a few
+(``n_stations``, ``n_samples``, ``energy_heat``, ``gap``) and clustering adds the family
+columns.  :func:`validate_catalog` checks a table against this schema and raises
+:class:`~labquake.data_schema.SchemaError` naming the column, the value found and what was
+expected.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from .errors import SchemaError
+
+
+@dataclass(frozen=True)
+class Column:
+    """One catalogue column: name, numpy dtype kind, unit and meaning."""
+
+    name: str
+    kind: str  # "i" integer, "f" float, "b" bool, "O" string
+    units: str
+    long_name: str
+
+
+EVENT_COLUMNS: tuple[Column, ...] = (
+    Column("event_id", "i", "1", "event index, 0..N-1 in order of t_start"),
+    Column("t_start", "f", "s", "time of the first sample of the event"),
+    Column("t_end", "f", "s", "time of the last sample of the event"),
+    Column("duration", "f", "s", "t_end - t_start"),
+    Column("t_hypo", "f", "s", "hypocentral time (first exceedance of the threshold)"),
+    Column("x_hypo", "f", "m", "hypocentral along-fault position"),
+    Column("x_min", "f", "m", "first station of the event"),
+    Column("x_max", "f", "m", "last station of the event"),
+    Column("extent", "f", "m", "x_max - x_min"),
+    Column("slip_mean", "f", "m", "mean event slip over the stations that slipped"),
+    Column("slip_max", "f", "m", "largest event slip at a station"),
+    Column("peak_slip_rate", "f", "m/s", "largest slip rate in the event"),
+    Column("moment", "f", "N m", "seismic moment G W integral of slip dx"),
+    Column("magnitude", "f", "1", "moment magnitude Mw = 2/3 (log10 M0 - 9.1)"),
+    Column("stress_drop", "f", "Pa", "mean stress drop over the rupture (delta sigma_A)"),
+    Column("stress_drop_energy", "f", "Pa", "slip-weighted stress drop (delta sigma_E)"),
+    Column("energy_radiated", "f", "J", "radiated energy E_R"),
+    Column("energy_fracture", "f", "J", "breakdown (fracture) energy E_G"),
+    Column("energy_dissipated", "f", "J", "dissipated energy E_D = integral of tau V dt dx, times W"),
+    Column("rupture_velocity", "f", "m/s", "fit of front arrival time against hypocentral distance"),
+    Column("truncated", "b", "1", "touches the start or end of the record or of the fault"),
+)
+"""Columns every catalogue has (contract v1), in order."""
+
+EXTRA_EVENT_COLUMNS: tuple[Column, ...] = (
+    Column("energy_heat", "f", "J", "frictional heat E_H = integral of tau_min delta dx, times W"),
+    Column("n_stations", "i", "1", "number of stations in the event"),
+    Column("n_samples", "i", "1", "number of (time, station) samples in the event"),
+    Column("gap", "b", "1", "the event touches missing (NaN) samples"),
+)
+"""labquake extensions written by :func:`labquake.catalog.detect_events`."""
+
+FAMILY_COLUMNS: tuple[Column, ...] = (
+    Column("family_id", "i", "1", "family (cluster) index"),
+    Column("role", "O", "", "mainshock, foreshock, aftershock or isolated"),
+    Column("parent_id", "i", "1", "event_id of the nearest-neighbour parent, -1 for none"),
+)
+"""Columns added by :func:`labquake.catalog.cluster_events`."""
+
+ROLES = ("mainshock", "foreshock", "aftershock", "isolated")
+
+_ALL = {c.name: c for c in EVENT_COLUMNS + EXTRA_EVENT_COLUMNS + FAMILY_COLUMNS}
+
+
+def column_units(columns=None) -> dict[str, str]:
+    """Return ``{column: unit}`` for the known columns among ``columns`` (all if None)."""
+    names = list(_ALL) if columns is None else [c for c in columns if c in _ALL]
+    return {name: _ALL[name].units for name in names}
+
+
+def empty_catalog(extra: bool = True) -> pd.DataFrame:
+    """An empty catalogue with the right columns, dtypes and ``attrs["units"]``."""
+    cols = EVENT_COLUMNS + (EXTRA_EVENT_COLUMNS if extra else ())
+    data = {c.name: pd.Series([], dtype=_dtype(c.kind)) for c in cols}
+    df = pd.DataFrame(data)
+    df.attrs["units"] = column_units(df.columns)
+    return df
+
+
+def _dtype(kind: str):
+    return {"i": np.int64, "f": np.float64, "b": np.bool_, "O": object}[kind]
+
+
+def validate_catalog(events: pd.DataFrame, families: bool | None = None) -> None:
+    """Check a catalogue table against the schema.
+
+    Parameters
+    ----------
+    events : pandas.DataFrame
+        The table (from :func:`labquake.catalog.detect_events` or a reader).
+    families : bool, optional
+        Require the family columns (True), forbid nothing (None, the default: checked when
+        present), or ignore them (False).
+
+    Raises
+    ------
+    SchemaError
+        Naming the column and what was wrong.
+    """
+    if not isinstance(events, pd.DataFrame):
+        raise SchemaError(f"catalogue must be a pandas.DataFrame; got {type(events).__name__}")
+    required = list(EVENT_COLUMNS)
+    if families:
+        required += list(FAMILY_COLUMNS)
+    missing = [c.name for c in required if c.name not in events.columns]
+    if missing:
+        raise SchemaError(f"catalogue is missing column(s) {missing}")
+    units = events.attrs.get("units")
+    if not isinstance(units, dict):
+        raise SchemaError("catalogue has no attrs['units'] mapping column -> unit")
+    check = list(EVENT_COLUMNS) + list(EXTRA_EVENT_COLUMNS)
+    if families is not False:
+        check += list(FAMILY_COLUMNS)
+    for col in check:
+        if col.name not in events.columns:
+            continue
+        values = events[col.name]
+        kind = values.dtype.kind
+        if col.kind == "f" and kind not in "fiu":
+            raise SchemaError(f"column {col.name!r} has dtype {values.dtype}; expected float")
+        if col.kind == "i" and kind not in "iu":
+            raise SchemaError(f"column {col.name!r} has dtype {values.dtype}; expected integer")
+        if col.kind == "b" and kind != "b":
+            raise SchemaError(f"column {col.name!r} has dtype {values.dtype}; expected bool")
+        if units.get(col.name) != col.units:
+            raise SchemaError(
+                f"column {col.name!r} has units {units.get(col.name)!r} in attrs['units']; "
+                f"expected {col.units!r}"
+            )
+    n = len(events)
+    ids = events["event_id"].to_numpy()
+    if not np.array_equal(ids, np.arange(n)):
+        raise SchemaError("column 'event_id' must be 0..N-1 in row order")
+    t_start = events["t_start"].to_numpy(float)
+    if n > 1 and np.any(np.diff(t_start) < 0):
+        i = int(np.flatnonzero(np.diff(t_start) < 0)[0]) + 1
+        raise SchemaError(f"rows must be ordered by 't_start'; row {i} has t_start={t_start[i]!r}")
+    bad = events["t_end"].to_numpy(float) < t_start
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise SchemaError(f"row {i}: 't_end' < 't_start'")
+    if "role" in events.columns and families is not False:
+        roles = set(events["role"].unique()) - set(ROLES)
+        if roles:
+            raise SchemaError(f"column 'role' has value(s) {sorted(roles)}; expected one of {ROLES}")

@@ -1,0 +1,144 @@
+"""Catalogue files: CSV and Parquet with units and attributes kept.
+
+CSV layout: comment lines first, then an ordinary CSV table that any tool reads::
+
+    # labquake catalogue, schema_version 1
+    # attrs: {"units": {"t_start": "s", ...}, "threshold": 0.1, ...}
+    event_id,t_start,...
+
+Floats are written with the shortest repr that round-trips, so a read gives back the exact
+values.  Parquet keeps the same JSON under the file's key-value metadata ``labquake``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .catalog import EVENT_COLUMNS, EXTRA_EVENT_COLUMNS, FAMILY_COLUMNS, column_units
+from .errors import SchemaError
+
+_MAGIC = "# labquake catalogue, schema_version "
+_KINDS = {c.name: c.kind for c in EVENT_COLUMNS + EXTRA_EVENT_COLUMNS + FAMILY_COLUMNS}
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, str | int | float | bool) or value is None:
+        return value
+    return str(value)
+
+
+def _attrs_for(events: pd.DataFrame) -> dict:
+    attrs = _jsonable(dict(events.attrs))
+    units = dict(column_units(events.columns))
+    units.update(attrs.get("units", {}) or {})
+    attrs["units"] = {k: v for k, v in units.items() if k in events.columns}
+    return attrs
+
+
+def _format(path: Path, fmt: str | None) -> str:
+    fmt = (fmt or path.suffix.lstrip(".")).lower()
+    if fmt in ("pq", "parq"):
+        fmt = "parquet"
+    if fmt not in ("csv", "parquet"):
+        raise ValueError(
+            f"catalogue format {fmt!r} (from {str(path)!r}) is not supported; "
+            "expected 'csv' or 'parquet' (use labquake.catalog.write_quakeml for QuakeML)"
+        )
+    return fmt
+
+
+def write_catalog(events: pd.DataFrame, path, format: str | None = None) -> Path:
+    """Write a catalogue table to CSV or Parquet, keeping units and attributes.
+
+    Parameters
+    ----------
+    events : pandas.DataFrame
+        Catalogue (from :func:`labquake.catalog.detect_events` or later stages).
+    path : str or os.PathLike
+        Destination; the format follows the suffix (``.csv``, ``.parquet``) unless given.
+    format : {"csv", "parquet"}, optional
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    path = Path(path)
+    fmt = _format(path, format)
+    attrs = _attrs_for(events)
+    partial = path.with_name(path.name + ".partial")
+    if fmt == "csv":
+        with open(partial, "w", newline="", encoding="utf-8") as fh:
+            fh.write(f"{_MAGIC}{attrs.get('schema_version', '1')}\n")
+            fh.write("# attrs: " + json.dumps(attrs, sort_keys=True) + "\n")
+            events.to_csv(fh, index=False, lineterminator="\n")
+    else:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.Table.from_pandas(events, preserve_index=False)
+        meta = dict(table.schema.metadata or {})
+        meta[b"labquake"] = json.dumps(attrs, sort_keys=True).encode()
+        pq.write_table(table.replace_schema_metadata(meta), partial)
+    os.replace(partial, path)
+    return path
+
+
+def read_catalog(path, format: str | None = None) -> pd.DataFrame:
+    """Read a catalogue written by :func:`write_catalog` (CSV or Parquet).
+
+    Known columns get their schema dtypes back (int64, float64, bool, str); units and the
+    other attributes are restored in ``events.attrs``.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"catalogue file {str(path)!r} does not exist")
+    fmt = _format(path, format)
+    if fmt == "csv":
+        attrs, skip = {}, 0
+        with open(path, encoding="utf-8") as fh:
+            for line in fh:
+                if not line.startswith("#"):
+                    break
+                skip += 1
+                if line.startswith("# attrs: "):
+                    try:
+                        attrs = json.loads(line[len("# attrs: ") :])
+                    except json.JSONDecodeError as exc:
+                        raise SchemaError(
+                            f"{path.name}: the '# attrs:' header line is not valid JSON ({exc})"
+                        ) from None
+        events = pd.read_csv(path, skiprows=skip, float_precision="round_trip")
+    else:
+        import pyarrow.parquet as pq
+
+        table = pq.read_table(path)
+        raw = (table.schema.metadata or {}).get(b"labquake")
+        attrs = json.loads(raw) if raw else {}
+        events = table.to_pandas()
+    for name in events.columns:
+        kind = _KINDS.get(name)
+        if kind == "i" and events[name].dtype.kind != "i":
+            if events[name].isna().any():
+                raise SchemaError(f"{path.name}: integer column {name!r} has missing values")
+            events[name] = events[name].astype(np.int64)
+        elif kind == "b" and events[name].dtype.kind != "b":
+            values = events[name].astype(str).str.lower()
+            if not values.isin(["true", "false"]).all():
+                raise SchemaError(f"{path.name}: column {name!r} is not boolean")
+            events[name] = values == "true"
+        elif kind == "f":
+            events[name] = events[name].astype(np.float64)
+    events.attrs.update(attrs)
+    events.attrs["units"] = {**column_units(events.columns), **attrs.get("units", {})}
+    return events

@@ -1,0 +1,370 @@
+"""The labquake run file (contract v1): a netCDF-4/HDF5 file read and written with h5netcdf.
+
+Root group: fault kinematics on ``(time, x)``; groups ``history``, ``interface`` and
+``grains``.  :func:`validate_run` checks a Dataset against the schema, :func:`write_run`
+writes one (chunked, compressed, ``.partial`` then rename), :func:`open_run` opens one lazily
+and validates it.  Written files open with ``xarray.open_dataset(path, engine="h5netcdf")``
+without labquake installed.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import xarray as xr
+
+from .errors import SchemaError
+
+SCHEMA_VERSION = "1"
+DEFAULT_TIME_ORIGIN = "1970-01-01T00:00:00Z"
+GROUPS = ("history", "interface", "grains")
+
+
+@dataclass(frozen=True)
+class Var:
+    """Schema of one variable: dims, canonical unit, meaning, and whether it must exist."""
+
+    dims: tuple[str, ...]
+    units: str
+    long_name: str
+    required: bool = False
+
+
+# Unit spellings accepted on input; the writer always writes the canonical (first) form.
+_UNIT_ALIASES = {
+    "m/s": {"m/s", "m s-1", "m.s-1", "m s^-1"},
+    "1/s": {"1/s", "s-1", "s^-1"},
+    "N m": {"N m", "N.m", "N·m", "N*m"},
+    "J/m": {"J/m", "J m-1", "J.m-1"},
+    "kg/m3": {"kg/m3", "kg m-3", "kg/m^3"},
+    "1": {"1", ""},
+}
+
+
+def _same_unit(found: str, expected: str) -> bool:
+    return found == expected or found in _UNIT_ALIASES.get(expected, ())
+
+
+ROOT_VARIABLES: dict[str, Var] = {
+    "time": Var(("time",), "s", "time since the start of the run", True),
+    "x": Var(("x",), "m", "along-fault position of the station", True),
+    "slip_rate": Var(("time", "x"), "m/s", "fault-parallel slip rate (upper minus lower side)", True),
+    "slip": Var(("time", "x"), "m", "cumulative fault slip"),
+    "shear_stress": Var(("time", "x"), "Pa", "shear stress sigma_nt on the fault"),
+    "normal_stress": Var(("time", "x"), "Pa", "normal stress sigma_nn on the fault (compression > 0)"),
+}
+
+_ENERGY = {
+    "kinetic_energy": "kinetic energy per width",
+    "strain_energy": "elastic strain energy per width",
+    "damping_work": "work of damping forces per width",
+    "damage_work": "work dissipated by damage (fracture) per width",
+    "external_work": "work of the boundaries per width",
+}
+
+GROUP_VARIABLES: dict[str, dict[str, Var]] = {
+    "history": {
+        "time": Var(("time",), "s", "time since the start of the run", True),
+        "sigma1": Var(("time",), "Pa", "axial stress"),
+        "sigma3": Var(("time",), "Pa", "confining stress"),
+        "axial_strain": Var(("time",), "1", "axial strain"),
+        "friction_apparent": Var(("time",), "1", "apparent friction from sigma1, sigma3 (Eqs. 1-3)"),
+        "friction_fault": Var(("time",), "1", "fault friction from fault stresses (Eq. 6)"),
+        **{name: Var(("time",), "J/m", long) for name, long in _ENERGY.items()},
+    },
+    "interface": {
+        "snapshot_time": Var(("snapshot",), "s", "time of the snapshot", True),
+        "z": Var(("z",), "m", "fault-normal position, 0 at the fault plane", True),
+        "damage_profile": Var(("snapshot", "z"), "1", "along-fault averaged relative damage"),
+        "shear_rate_profile": Var(("snapshot", "z"), "1/s", "time-averaged shear rate"),
+        "axial_strain": Var(("snapshot",), "1", "axial strain at the snapshot"),
+        "mean_slip": Var(("snapshot",), "m", "mean fault slip at the snapshot"),
+    },
+    "grains": {
+        "snapshot_time": Var(("snapshot",), "s", "time of the snapshot", True),
+        "x": Var(("snapshot", "grain"), "m", "grain centroid x"),
+        "y": Var(("snapshot", "grain"), "m", "grain centroid y"),
+        "damage": Var(("snapshot", "grain"), "1", "grain relative damage"),
+    },
+}
+
+ROOT_ATTRS_REQUIRED = ("schema_version", "source", "shear_modulus", "out_of_plane_width")
+_POSITIVE_ATTRS = ("shear_modulus", "out_of_plane_width", "density")
+
+
+def _fail(msg: str):
+    raise SchemaError(msg)
+
+
+def _check_var(ds: xr.Dataset, name: str, spec: Var, where: str) -> None:
+    v = ds[name]
+    if tuple(v.dims) != spec.dims:
+        _fail(f"{where}variable {name!r} has dims {tuple(v.dims)}; expected {spec.dims}")
+    if v.dtype.kind != "f":
+        _fail(f"{where}variable {name!r} has dtype {v.dtype}; expected float32 or float64")
+    units = v.attrs.get("units")
+    if units is None:
+        _fail(f"{where}variable {name!r} has no 'units' attribute; expected {spec.units!r}")
+    if not _same_unit(str(units), spec.units):
+        _fail(f"{where}variable {name!r} has units {units!r}; expected {spec.units!r}")
+
+
+def _check_coordinate(ds: xr.Dataset, name: str, where: str, strictly_increasing: bool) -> None:
+    values = np.asarray(ds[name].values, dtype=np.float64)
+    if not np.all(np.isfinite(values)):
+        i = int(np.flatnonzero(~np.isfinite(values))[0])
+        _fail(f"{where}coordinate {name!r} has non-finite value {values[i]!r} at index {i}")
+    if strictly_increasing and values.size > 1:
+        step = np.diff(values)
+        if np.any(step <= 0):
+            i = int(np.flatnonzero(step <= 0)[0])
+            _fail(
+                f"{where}coordinate {name!r} is not strictly increasing: "
+                f"{name}[{i}]={values[i]!r} then {name}[{i + 1}]={values[i + 1]!r}"
+            )
+
+
+def _check_common(ds: xr.Dataset, where: str) -> None:
+    for name, v in ds.variables.items():
+        for key in ("units", "long_name"):
+            if key not in v.attrs:
+                _fail(f"{where}variable {name!r} has no {key!r} attribute (CF convention)")
+
+
+def validate_run(ds: xr.Dataset, group: str | None = None) -> None:
+    """Check that a Dataset follows the run-file schema.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        The root group (``group=None``) or one of the groups ``history``, ``interface``,
+        ``grains``.
+    group : str, optional
+        Which schema to apply.
+
+    Raises
+    ------
+    SchemaError
+        The message names the variable or attribute, the value found and what was expected.
+
+    Notes
+    -----
+    The root group of a run without a fault (the triaxial calibration) has neither ``x``
+    nor ``slip_rate``; it is valid, and :func:`labquake.catalog.detect_events` refuses it.
+    Variables beyond the schema are allowed but must carry ``units`` and ``long_name``.
+    """
+    if not isinstance(ds, xr.Dataset):
+        _fail(f"expected an xarray.Dataset; got {type(ds).__name__}")
+    if group is None:
+        _validate_root(ds)
+        return
+    if group not in GROUP_VARIABLES:
+        _fail(f"unknown group {group!r}; expected one of {GROUPS}")
+    where = f"group {group!r}: "
+    _check_common(ds, where)
+    for name, spec in GROUP_VARIABLES[group].items():
+        if name not in ds.variables:
+            if spec.required:
+                _fail(f"{where}required variable {name!r} is missing")
+            continue
+        _check_var(ds, name, spec, where)
+    first = "time" if group == "history" else "snapshot_time"
+    _check_coordinate(ds, first, where, strictly_increasing=True)
+    if group == "interface":
+        _check_coordinate(ds, "z", where, strictly_increasing=True)
+
+
+def _validate_root(ds: xr.Dataset) -> None:
+    where = ""
+    for key in ROOT_ATTRS_REQUIRED:
+        if key not in ds.attrs:
+            _fail(f"required attribute {key!r} is missing")
+    if str(ds.attrs["schema_version"]) != SCHEMA_VERSION:
+        _fail(
+            f"attribute 'schema_version' is {ds.attrs['schema_version']!r}; "
+            f"expected {SCHEMA_VERSION!r}"
+        )
+    for key in _POSITIVE_ATTRS:
+        if key in ds.attrs:
+            value = ds.attrs[key]
+            try:
+                ok = float(value) > 0 and np.isfinite(float(value))
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                _fail(f"attribute {key!r} is {value!r}; expected a positive finite number [SI]")
+    if "time_origin" in ds.attrs:
+        parse_time_origin(ds.attrs["time_origin"])
+    _check_common(ds, where)
+    has_fault = "x" in ds.dims or "slip_rate" in ds.variables
+    if not has_fault:
+        for name in ("slip", "shear_stress", "normal_stress"):
+            if name in ds.variables:
+                _fail(f"variable {name!r} is present but the fault ('x', 'slip_rate') is not")
+        return
+    for name, spec in ROOT_VARIABLES.items():
+        if name not in ds.variables:
+            if spec.required:
+                _fail(f"required variable {name!r} is missing")
+            continue
+        _check_var(ds, name, spec, where)
+    _check_coordinate(ds, "time", where, strictly_increasing=True)
+    _check_coordinate(ds, "x", where, strictly_increasing=True)
+
+
+def parse_time_origin(value) -> pd.Timestamp:
+    """Parse the ``time_origin`` attribute (ISO-8601 UTC) to a tz-aware Timestamp."""
+    try:
+        ts = pd.Timestamp(str(value))
+    except (ValueError, TypeError) as exc:
+        raise SchemaError(
+            f"attribute 'time_origin' is {value!r}; expected an ISO-8601 UTC instant "
+            f"such as {DEFAULT_TIME_ORIGIN!r}"
+        ) from exc
+    if ts.tzinfo is None:
+        ts = ts.tz_localize("UTC")
+    return ts.tz_convert("UTC")
+
+
+def _encoding(ds: xr.Dataset, compression_level: int, chunk_bytes: int) -> dict:
+    enc = {}
+    for name, v in ds.variables.items():
+        if v.dtype.kind not in "fiub" or v.ndim == 0:
+            continue
+        shape = v.shape
+        if 0 in shape:
+            continue
+        # Chunk whole rows of the trailing dimensions and enough leading rows to reach
+        # ~chunk_bytes: the catalogue reads time blocks of every station.
+        row = int(np.prod(shape[1:])) * v.dtype.itemsize if v.ndim > 1 else v.dtype.itemsize
+        lead = max(1, min(shape[0], chunk_bytes // max(row, 1)))
+        chunks = (lead, *shape[1:])
+        enc[name] = {
+            "compression": "gzip",
+            "compression_opts": compression_level,
+            "shuffle": True,
+            "chunksizes": chunks,
+        }
+    return enc
+
+
+def write_run(
+    ds: xr.Dataset,
+    path,
+    groups: dict[str, xr.Dataset] | None = None,
+    *,
+    compression_level: int = 4,
+    chunk_bytes: int = 1 << 20,
+    validate: bool = True,
+) -> None:
+    """Write a run file (root Dataset plus optional groups).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Root group (fault kinematics and run attributes).
+    path : str or os.PathLike
+        Destination; the file is written as ``path + ".partial"`` and renamed when complete,
+        so a crash never leaves a half-written file under the final name.
+    groups : dict of str to xarray.Dataset, optional
+        ``{"history": ..., "interface": ..., "grains": ...}``.
+    compression_level : int
+        gzip level (0-9); chunks are about ``chunk_bytes`` and span whole rows.
+    validate : bool
+        Validate every group before writing (default True).
+    """
+    path = Path(path)
+    groups = dict(groups or {})
+    unknown = set(groups) - set(GROUPS)
+    if unknown:
+        _fail(f"unknown group(s) {sorted(unknown)}; expected some of {GROUPS}")
+    ds = ds.copy()
+    ds.attrs.setdefault("schema_version", SCHEMA_VERSION)
+    if validate:
+        validate_run(ds)
+        for name, g in groups.items():
+            validate_run(g, group=name)
+    partial = path.with_name(path.name + ".partial")
+    if partial.exists():
+        partial.unlink()
+    ds.to_netcdf(
+        partial,
+        engine="h5netcdf",
+        mode="w",
+        encoding=_encoding(ds, compression_level, chunk_bytes),
+    )
+    for name, g in groups.items():
+        g.to_netcdf(
+            partial,
+            engine="h5netcdf",
+            mode="a",
+            group=name,
+            encoding=_encoding(g, compression_level, chunk_bytes),
+        )
+    os.replace(partial, path)
+
+
+def open_run(path, group: str | None = None, *, chunks=None, validate: bool = True) -> xr.Dataset:
+    """Open a run file (lazily) and validate it.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A labquake run file.
+    group : str, optional
+        ``None`` for the root group (fault kinematics), or ``"history"``, ``"interface"``,
+        ``"grains"``.
+    chunks : optional
+        Passed to :func:`xarray.open_dataset` (Dask chunks); by default data stay on disk
+        until accessed.
+
+    Returns
+    -------
+    xarray.Dataset
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"run file {str(path)!r} does not exist")
+    if group is not None and group not in GROUPS:
+        _fail(f"unknown group {group!r}; expected one of {GROUPS}")
+    try:
+        ds = xr.open_dataset(path, engine="h5netcdf", group=group, chunks=chunks)
+    except OSError as exc:
+        if group is not None and "not found" in str(exc).lower():
+            raise SchemaError(f"run file {str(path)!r} has no group {group!r}") from exc
+        raise SchemaError(f"{str(path)!r} is not a readable netCDF-4/HDF5 run file: {exc}") from exc
+    if validate:
+        try:
+            validate_run(ds, group=group)
+        except SchemaError as exc:
+            ds.close()
+            raise SchemaError(f"{path.name}: {exc}") from None
+    return ds
+
+
+def time_weights(t: np.ndarray) -> np.ndarray:
+    """Tributary durations (or lengths) of samples: half-way to each neighbour, clipped at the ends.
+
+    Parameters
+    ----------
+    t : ndarray of shape (n,)
+        Strictly increasing sample times (or station positions).
+
+    Returns
+    -------
+    ndarray of shape (n,)
+        ``w[i] = (t[i+1] - t[i-1]) / 2`` inside, ``(t[1] - t[0]) / 2`` and
+        ``(t[-1] - t[-2]) / 2`` at the ends; a single sample has weight 0.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    w = np.zeros_like(t)
+    if t.size < 2:
+        return w
+    d = np.diff(t)
+    w[:-1] += 0.5 * d
+    w[1:] += 0.5 * d
+    return w

@@ -1,0 +1,23 @@
+"""labquake — laboratory-earthquake simulation and cataloguing.
+
+Subpackages
+-----------
+labquake.solver       discrete–continuum reference solver (writes run files)
+labquake.data_schema  what a run file and a catalogue are, with validators
+labquake.catalog      slip-event detection, measurement, families, ObsPy export, synthetic ruptures
+labquake.stats        Gutenberg–Richter, completeness, Omori, scaling, friction, damage and wear
+
+Physics reference: Mollon, Aubry & Schubnel, "Laboratory earthquakes simulations –
+typical events, fault damage, and gouge production" (the seed paper of this project).
+"""
+
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("labquake")
+except PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = "0+unknown"
+
+SCHEMA_VERSION = "1"
+
+__all__ = ["SCHEMA_VERSION", "__version__"]
