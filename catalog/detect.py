@@ -141,11 +141,13 @@ def _masks(v: np.ndarray, opts: DetectOptions):
         g = off.view(np.uint8)
         if opts.merge_samples > 0:
             g = ndimage.maximum_filter1d(
-                g, size=opts.merge_samples + 1, axis=0, origin=_forward_origin(opts.merge_samples)
+                g, size=opts.merge_samples + 1, axis=0, origin=_forward_origin(opts.merge_samples),
+                mode="constant",
             )
         if opts.merge_stations > 0:
             g = ndimage.maximum_filter1d(
-                g, size=opts.merge_stations + 1, axis=1, origin=_forward_origin(opts.merge_stations)
+                g, size=opts.merge_stations + 1, axis=1, origin=_forward_origin(opts.merge_stations),
+                mode="constant",
             )
         grown = g.astype(bool)
     return on, off, grown

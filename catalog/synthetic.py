@@ -296,3 +296,237 @@ def _truth_frame(rows) -> pd.DataFrame:
     df = df[order + [c for c in df.columns if c not in order]]
     df.attrs["units"] = column_units(df.columns)
     return df
+
+
+# ------------------------------------------------------------------------ canned scenarios
+def _grid_or_default(grid):
+    return fault_grid() if grid is None else grid
+
+
+def crack(*, bilateral=True, grid=None, **kwargs):
+    """One crack-like rupture in the middle of the fault (unilateral if ``bilateral=False``)."""
+    x, t = _grid_or_default(grid)
+    L = x[-1] - x[0]
+    left, right = x[0] + 0.2 * L, x[0] + 0.8 * L
+    x0 = 0.5 * (left + right) if bilateral else left
+    rup = Rupture(t0=t[0] + 0.2 * (t[-1] - t[0]), x0=x0, x_left=left, x_right=right, **kwargs)
+    return render([rup], x, t)
+
+
+def slip_pulse(*, grid=None, **kwargs):
+    """One self-healing slip pulse running from the left third of the fault to the right."""
+    kwargs.setdefault("rise_time", 1e-6)
+    x, t = _grid_or_default(grid)
+    L = x[-1] - x[0]
+    rup = Rupture(
+        t0=t[0] + 0.1 * (t[-1] - t[0]), x0=x[0] + 0.15 * L, x_left=x[0] + 0.15 * L,
+        x_right=x[0] + 0.85 * L, kind="pulse", **kwargs,
+    )  # fmt: skip
+    return render([rup], x, t)
+
+
+def simultaneous_pair(*, grid=None, **kwargs):
+    """Two ruptures at the same time in separate places of the fault: two events."""
+    x, t = _grid_or_default(grid)
+    L = x[-1] - x[0]
+    t0 = t[0] + 0.3 * (t[-1] - t[0])
+    a = Rupture(t0=t0, x0=x[0] + 0.2 * L, x_left=x[0] + 0.1 * L, x_right=x[0] + 0.35 * L, **kwargs)
+    b = Rupture(t0=t0, x0=x[0] + 0.7 * L, x_left=x[0] + 0.55 * L, x_right=x[0] + 0.9 * L, **kwargs)
+    return render([a, b], x, t)
+
+
+def edge_events(*, grid=None, **kwargs):
+    """Ruptures touching the fault ends and the record start/end (all ``truncated``)."""
+    x, t = _grid_or_default(grid)
+    L, T = x[-1] - x[0], t[-1] - t[0]
+    rups = [
+        Rupture(t0=t[0] + 0.2 * T, x0=x[0], x_left=x[0], x_right=x[0] + 0.2 * L, **kwargs),
+        Rupture(t0=t[0] + 0.4 * T, x0=x[-1], x_left=x[0] + 0.8 * L, x_right=x[-1], **kwargs),
+        # starts before the record: hypocentre time before t[0]
+        Rupture(t0=t[0] - 2e-6, x0=x[0] + 0.5 * L, x_left=x[0] + 0.4 * L,
+                x_right=x[0] + 0.6 * L, **kwargs),  # fmt: skip
+        Rupture(t0=t[-1] - 1e-6, x0=x[0] + 0.5 * L, x_left=x[0] + 0.45 * L,
+                x_right=x[0] + 0.55 * L, **kwargs),  # fmt: skip
+    ]
+    return render(rups, x, t)
+
+
+def gr_sequence(
+    n_mainshocks=20,
+    *,
+    b=1.0,
+    m_min=None,
+    m_max=None,
+    n_stations=200,
+    length=6e-3,
+    dt=1e-7,
+    mainshock_interval=100e-6,
+    productivity=2.0,
+    alpha=0.8,
+    omori_c=2e-6,
+    omori_p=1.1,
+    aftershock_window=80e-6,
+    stress_drop=5e6,
+    v_r=3000.0,
+    out_of_plane_width=4e-3,
+    shear_modulus=SHEAR_MODULUS,
+    seed=None,
+    **render_options,
+):
+    """A sequence whose sizes follow Gutenberg–Richter and whose aftershocks follow Omori.
+
+    Mainshocks arrive as a Poisson process (mean interval ``mainshock_interval``) with
+    magnitudes drawn from a Gutenberg–Richter law of slope ``b`` on ``[m_min, m_max]``.
+    Each has a Poisson number ``productivity·10^(alpha (m - m_min))`` of aftershocks whose
+    delays after the mainshock's end follow the Omori–Utsu density
+    :math:`\\propto (t + c)^{-p}` on ``[0, aftershock_window]``, with smaller GR magnitudes
+    and hypocentres within one rupture length of the mainshock.  A rupture of magnitude m has
+    moment :math:`M_0 = 10^{1.5 m + 9.1}` and extent L from the 2-D crack scaling
+    :math:`M_0 = G W \\bar D L` with :math:`\\bar D = \\Delta\\tau L / G`; its slip rate is
+    set so that the rendered moment equals :math:`M_0` exactly.  Candidates that would touch
+    an earlier rupture in space–time (within 3 samples and 2 stations) are redrawn, so every
+    rupture is one detectable event.
+
+    Returns
+    -------
+    ds, truth
+        As :func:`render`; ``truth`` has the extra columns ``family`` (index of the
+        mainshock's family) and ``role`` ("mainshock" or "aftershock").
+    """
+    rng = np.random.default_rng(seed)
+    W, G = out_of_plane_width, shear_modulus
+    dx = length / (n_stations - 1)
+    mw_of_length = lambda L: moment_magnitude(stress_drop * L * L * W)  # noqa: E731
+    if m_min is None:
+        m_min = float(mw_of_length(6 * dx))
+    if m_max is None:
+        m_max = float(mw_of_length(0.8 * length))
+    beta = b * np.log(10.0)
+
+    def draw_magnitude(upper):
+        u = rng.random()
+        span = 1.0 - np.exp(-beta * (upper - m_min))
+        return m_min - np.log(1.0 - u * span) / beta
+
+    def draw_omori_delay():
+        # inverse CDF of (t + c)^-p on [0, T]
+        c, p, T = omori_c, omori_p, aftershock_window
+        u = rng.random()
+        if abs(p - 1.0) < 1e-12:
+            return c * ((T + c) / c) ** u - c
+        a, z = c ** (1 - p), (T + c) ** (1 - p)
+        return (a + u * (z - a)) ** (1.0 / (1 - p)) - c
+
+    placed: list[tuple[float, float, float, float]] = []
+    specs: list[tuple[Rupture, int, str]] = []
+
+    def try_place(t0, m, centre, family, role):
+        m0 = 10 ** (1.5 * m + 9.1)
+        L = min(np.sqrt(m0 / (stress_drop * W)), 0.95 * length)
+        left = np.clip(centre - L / 2, 0.0, length - L)
+        right = left + L
+        x0 = left + rng.random() * L
+        r_max = max(x0 - left, right - x0)
+        duration = r_max / v_r + 2.0 * L / v_r  # generous: the rise time is fitted later
+        box = (t0 - 3 * dt, t0 + duration + 3 * dt, left - 2 * dx, right + 2 * dx)
+        for q in placed:
+            if box[0] < q[1] and q[0] < box[1] and box[2] < q[3] and q[2] < box[3]:
+                return None
+        placed.append(box)
+        rup = Rupture(t0=t0, x0=x0, x_left=left, x_right=right, v_r=v_r, slip_rate=1.0,
+                      rise_time=2.0 * L / v_r, stress_drop=stress_drop)  # fmt: skip
+        specs.append((rup, family, role, m0))
+        return rup
+
+    t_now = 10 * dt
+    for fam in range(n_mainshocks):
+        t_now += rng.exponential(mainshock_interval)
+        m = draw_magnitude(m_max)
+        ms = None
+        for _ in range(50):
+            ms = try_place(t_now, m, rng.random() * length, fam, "mainshock")
+            if ms is not None:
+                break
+            t_now += 10 * dt
+        if ms is None:
+            continue
+        t_end = ms.t0 + float(np.max(ms.rise(np.array([ms.x_left, ms.x0, ms.x_right]))))
+        n_aft = rng.poisson(productivity * 10 ** (alpha * (m - m_min)))
+        for _ in range(n_aft):
+            for _attempt in range(20):
+                ma = draw_magnitude(m)
+                centre = rng.uniform(ms.x_left - (ms.x_right - ms.x_left), ms.x_right + (ms.x_right - ms.x_left))
+                ta = t_end + 3 * dt + draw_omori_delay()
+                if try_place(ta, ma, float(np.clip(centre, 0, length)), fam, "aftershock"):
+                    break
+        t_now = max(t_now, t_end + aftershock_window)
+
+    x, t = fault_grid(n_stations, length, int((t_now + aftershock_window) / dt) + 20, dt)
+    wx = time_weights(x)
+    ruptures = []
+    for rup, _fam, _role, m0 in specs:
+        cols = (x >= rup.x_left) & (x <= rup.x_right)
+        if not cols.any():  # thinner than a station spacing: widen to the nearest station
+            j = int(np.argmin(np.abs(x - rup.x0)))
+            rup = replace(rup, x_left=x[j], x_right=x[j], x0=x[j])
+            cols = x == x[j]
+        # slip rate of a 2-D crack ~ 2 Δτ v_r / G whatever its size: fit the rise time to
+        # the target potency, and the rate too when the rise time would be under 2 samples
+        potency = m0 / (G * W)
+        rate = 2.0 * stress_drop * v_r / G
+        front = rup.rise(x[cols]) - rup.rise_time  # time from arrival to crack healing
+        t_rise = (potency / rate - np.sum(front * wx[cols])) / np.sum(wx[cols])
+        rup = replace(rup, rise_time=max(t_rise, 2 * dt))
+        rate = potency / np.sum(rup.rise(x[cols]) * wx[cols])
+        ruptures.append(replace(rup, slip_rate=rate))
+    ds, truth = render(ruptures, x, t, shear_modulus=G, out_of_plane_width=W, seed=rng,
+                       **render_options)  # fmt: skip
+    order = np.argsort([r.t0 for r in ruptures], kind="stable")
+    # render sorts by t0 then by x_min: recover the spec of each truth row
+    keyed = {(round(r.t0 / dt, 6), round(r.x_left / dx, 6)): s for r, s in zip(ruptures, specs, strict=True)}
+    fam, role = [], []
+    for r in truth.itertuples():
+        rup_ = next(
+            rr for rr in (ruptures[i] for i in order)
+            if abs(rr.t0 - r.t_hypo) < 1e-15 + 1e-9 * dt and abs(rr.x0 - r.x_hypo) < 1e-12
+        )
+        s = keyed[(round(rup_.t0 / dt, 6), round(rup_.x_left / dx, 6))]
+        fam.append(s[1])
+        role.append(s[2])
+    truth["family"] = np.asarray(fam, np.int64)
+    truth["role"] = role
+    truth.attrs["units"] = column_units(truth.columns)
+    ds.attrs["scene"] = "synthetic-gr-sequence"
+    return ds, truth
+
+
+def match_events(detected: pd.DataFrame, truth: pd.DataFrame, *, time_tolerance, distance_tolerance):
+    """Pair detected events with true ones by hypocentre proximity (greedy nearest first).
+
+    Two events can pair when ``|Δt_hypo| <= time_tolerance`` and
+    ``|Δx_hypo| <= distance_tolerance``; pairs are taken in order of the scaled distance
+    ``max(|Δt|/time_tolerance, |Δx|/distance_tolerance)``, each event used once.
+
+    Returns
+    -------
+    pairs : ndarray of shape (n_pairs, 2)
+        ``(truth row, detected row)``.
+    recall, precision : float
+    """
+    from scipy.spatial import cKDTree
+
+    a = np.column_stack([truth["t_hypo"] / time_tolerance, truth["x_hypo"] / distance_tolerance])
+    b = np.column_stack([detected["t_hypo"] / time_tolerance, detected["x_hypo"] / distance_tolerance])
+    pairs = []
+    if len(a) and len(b):
+        sdm = cKDTree(a).sparse_distance_matrix(cKDTree(b), 1.0, p=np.inf, output_type="ndarray")
+        used_a, used_b = set(), set()
+        for i, j, _ in sorted(sdm.tolist(), key=lambda r: r[2]):
+            if i not in used_a and j not in used_b:
+                used_a.add(i)
+                used_b.add(j)
+                pairs.append((i, j))
+    pairs = np.array(sorted(pairs), dtype=np.int64).reshape(-1, 2)
+    recall = len(pairs) / len(truth) if len(truth) else 1.0
+    precision = len(pairs) / len(detected) if len(detected) else 1.0
+    return pairs, recall, precision

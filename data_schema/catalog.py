@@ -144,7 +144,7 @@ def validate_catalog(events: pd.DataFrame, families: bool | None = None) -> None
     t_start = events["t_start"].to_numpy(float)
     if n > 1 and np.any(np.diff(t_start) < 0):
         i = int(np.flatnonzero(np.diff(t_start) < 0)[0]) + 1
-        raise SchemaError(f"rows must be ordered by 't_start'; row {i} has t_start={t_start[i]!r}")
+        raise SchemaError(f"rows must be ordered by 't_start'; row {i} has t_start={float(t_start[i])!r}")
     bad = events["t_end"].to_numpy(float) < t_start
     if bad.any():
         i = int(np.flatnonzero(bad)[0])

@@ -118,7 +118,9 @@ def read_catalog(path, format: str | None = None) -> pd.DataFrame:
                         raise SchemaError(
                             f"{path.name}: the '# attrs:' header line is not valid JSON ({exc})"
                         ) from None
-        events = pd.read_csv(path, skiprows=skip, float_precision="round_trip")
+        # pandas >= 3 parses floats round-trip by default (and deprecates the option)
+        exact = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
+        events = pd.read_csv(path, skiprows=skip, **exact)
     else:
         import pyarrow.parquet as pq
 

@@ -117,14 +117,14 @@ def _check_coordinate(ds: xr.Dataset, name: str, where: str, strictly_increasing
     values = np.asarray(ds[name].values, dtype=np.float64)
     if not np.all(np.isfinite(values)):
         i = int(np.flatnonzero(~np.isfinite(values))[0])
-        _fail(f"{where}coordinate {name!r} has non-finite value {values[i]!r} at index {i}")
+        _fail(f"{where}coordinate {name!r} has non-finite value {float(values[i])!r} at index {i}")
     if strictly_increasing and values.size > 1:
         step = np.diff(values)
         if np.any(step <= 0):
             i = int(np.flatnonzero(step <= 0)[0])
             _fail(
                 f"{where}coordinate {name!r} is not strictly increasing: "
-                f"{name}[{i}]={values[i]!r} then {name}[{i + 1}]={values[i + 1]!r}"
+                f"{name}[{i}]={float(values[i])!r} then {name}[{i + 1}]={float(values[i + 1])!r}"
             )
 
 

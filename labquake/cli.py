@@ -1,0 +1,115 @@
+"""The ``labquake`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _cmd_run(args) -> int:
+    from labquake.pipeline import format_summary, run_default
+
+    summary = run_default(args.out, threshold=args.threshold, seed=args.seed)
+    print(format_summary(summary))
+    return 0
+
+
+def _cmd_detect(args) -> int:
+    from labquake.catalog import detect_events
+    from labquake.data_schema import write_catalog
+
+    options = {
+        "merge_samples": args.merge_samples,
+        "merge_stations": args.merge_stations,
+        "min_duration": args.min_duration,
+        "min_extent": args.min_extent,
+        "max_gap": args.max_gap,
+    }
+    if args.block_rows:
+        options["block_rows"] = args.block_rows
+    events = detect_events(Path(args.run), args.threshold, args.threshold_off, **options)
+    out = Path(args.output) if args.output else Path(args.run).with_suffix(".events.csv")
+    write_catalog(events, out)
+    print(f"{len(events)} events -> {out}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="labquake",
+        description="Laboratory-earthquake simulation and cataloguing of simulated faults.",
+    )
+    from labquake import __version__
+
+    parser.add_argument("--version", action="version", version=f"labquake {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    p = sub.add_parser(
+        "run",
+        help="run the whole pipeline on the embedded default scene",
+        description="Render the embedded default scene (a synthetic Gutenberg-Richter/Omori "
+        "rupture sequence until the solver's demo scene lands), write the run file, detect "
+        "and measure the events, write the catalogue and print a summary.",
+    )
+    p.add_argument("-o", "--out", default="labquake-run", help="output folder [labquake-run]")
+    p.add_argument("--threshold", type=float, default=0.05, help="slip-rate threshold [m/s]")
+    p.add_argument("--seed", type=int, default=None, help="override the scene seed")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser(
+        "detect",
+        help="detect slip events in a run file",
+        description="Space-time detection of slip events (hysteresis on slip rate) in a run "
+        "file; writes the catalogue as CSV (or Parquet by suffix) with units.",
+    )
+    p.add_argument("run", help="run file (netCDF-4)")
+    p.add_argument("--threshold", type=float, required=True, help="start threshold [m/s]")
+    p.add_argument("--threshold-off", type=float, default=None, help="grow threshold [m/s]")
+    p.add_argument("--merge-samples", type=int, default=0, help="merge gaps up to N samples")
+    p.add_argument("--merge-stations", type=int, default=0, help="merge gaps up to N stations")
+    p.add_argument("--min-duration", type=float, default=0.0, help="minimum duration [s]")
+    p.add_argument("--min-extent", type=float, default=0.0, help="minimum extent [m]")
+    p.add_argument("--max-gap", type=int, default=1, help="fill NaN runs up to N samples")
+    p.add_argument("--block-rows", type=int, default=None, help="chunked mode: rows per block")
+    p.add_argument("-o", "--output", default=None, help="catalogue path [RUN.events.csv]")
+    p.set_defaults(func=_cmd_detect)
+
+    _add_optional_commands(sub)
+    return parser
+
+
+def _add_optional_commands(sub) -> None:
+    """Subcommands registered by the subpackages (each module exposes add_*_parser)."""
+    import importlib
+
+    for module, names in _REGISTRY:
+        try:
+            mod = importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            if exc.name != module:
+                raise
+            continue
+        for name in names:
+            getattr(mod, name)(sub)
+
+
+# (module, registration functions): filled in as the subpackages gain commands
+_REGISTRY: list[tuple[str, tuple[str, ...]]] = []
+
+
+def main(argv=None) -> int:
+    from labquake.data_schema import SchemaError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (SchemaError, ValueError, FileNotFoundError) as exc:
+        print(f"labquake {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

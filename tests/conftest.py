@@ -1,0 +1,36 @@
+"""Shared fixtures: small synthetic runs (seeded) and helpers."""
+
+import numpy as np
+import pytest
+import xarray as xr
+
+
+def fault_dataset(v, t=None, x=None, tau=None, **attrs):
+    """A minimal valid root-group Dataset around a slip-rate array (nt, nx)."""
+    v = np.asarray(v)
+    nt, nx = v.shape
+    t = np.arange(nt) * 1e-7 if t is None else np.asarray(t, float)
+    x = np.arange(nx) * 1e-5 if x is None else np.asarray(x, float)
+    data = {"slip_rate": (("time", "x"), v, {"units": "m/s", "long_name": "slip rate"})}
+    if tau is not None:
+        data["shear_stress"] = (("time", "x"), tau, {"units": "Pa", "long_name": "shear stress"})
+    base = {
+        "schema_version": "1",
+        "source": "tests",
+        "shear_modulus": 30e9,
+        "out_of_plane_width": 1e-2,
+    }
+    base.update(attrs)
+    return xr.Dataset(
+        data,
+        coords={
+            "time": ("time", t, {"units": "s", "long_name": "time"}),
+            "x": ("x", x, {"units": "m", "long_name": "along-fault position"}),
+        },
+        attrs=base,
+    )
+
+
+@pytest.fixture
+def make_fault():
+    return fault_dataset

@@ -1,0 +1,200 @@
+"""Run-file and catalogue schema: round trips, validation errors that name what is wrong."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+import xarray as xr
+
+from labquake.data_schema import (
+    SchemaError,
+    empty_catalog,
+    open_run,
+    read_catalog,
+    time_weights,
+    validate_catalog,
+    validate_run,
+    write_catalog,
+    write_run,
+)
+
+from .conftest import fault_dataset
+
+
+def _history(n=5):
+    t = np.linspace(0, 1e-3, n)
+    return xr.Dataset(
+        {"sigma1": ("time", np.linspace(1e8, 2e8, n), {"units": "Pa", "long_name": "axial stress"})},
+        coords={"time": ("time", t, {"units": "s", "long_name": "time"})},
+    )
+
+
+def test_round_trip_float32_and_groups(tmp_path):
+    rng = np.random.default_rng(0)
+    v = rng.random((64, 9)).astype(np.float32)
+    ds = fault_dataset(v, time_origin="2024-05-01T12:00:00Z")
+    path = tmp_path / "run.nc"
+    write_run(ds, path, groups={"history": _history()})
+    back = open_run(path)
+    assert back["slip_rate"].dtype == np.float32
+    np.testing.assert_array_equal(back["slip_rate"].values, v)
+    assert back.attrs["time_origin"] == "2024-05-01T12:00:00Z"
+    hist = open_run(path, group="history")
+    np.testing.assert_array_equal(hist["sigma1"].values, np.linspace(1e8, 2e8, 5))
+    assert not (tmp_path / "run.nc.partial").exists()
+
+
+def test_file_is_chunked_and_compressed(tmp_path):
+    import h5py
+
+    path = tmp_path / "run.nc"
+    write_run(fault_dataset(np.zeros((5000, 100))), path, chunk_bytes=1 << 16)
+    with h5py.File(path) as f:
+        assert f["slip_rate"].compression == "gzip"
+        # chunks span whole rows of stations, and about chunk_bytes
+        assert f["slip_rate"].chunks == (81, 100)
+
+
+def test_opens_with_plain_xarray_without_labquake(tmp_path):
+    path = tmp_path / "run.nc"
+    write_run(fault_dataset(np.ones((10, 4))), path, groups={"history": _history()})
+    code = (
+        "import sys; sys.modules['labquake'] = None\n"
+        "import xarray as xr\n"
+        f"ds = xr.open_dataset({str(path)!r}, engine='h5netcdf')\n"
+        f"h = xr.open_dataset({str(path)!r}, engine='h5netcdf', group='history')\n"
+        "print(ds['slip_rate'].attrs['units'], float(ds['slip_rate'].sum()), h.sizes['time'])\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["m/s", "40.0", "5"]
+
+
+@pytest.mark.parametrize(
+    ("mutate", "match"),
+    [
+        (lambda ds: ds["slip_rate"].attrs.update(units="mm/s"), r"'slip_rate' has units 'mm/s'; expected 'm/s'"),
+        (lambda ds: ds.attrs.pop("shear_modulus"), r"attribute 'shear_modulus' is missing"),
+        (lambda ds: ds.attrs.update(shear_modulus=-1.0), r"'shear_modulus' is -1.0"),
+        (lambda ds: ds.attrs.update(schema_version="2"), r"'schema_version' is '2'; expected '1'"),
+        (lambda ds: ds.attrs.update(time_origin="yesterday"), r"'time_origin' is 'yesterday'"),
+        (lambda ds: ds["slip_rate"].attrs.pop("long_name"), r"'slip_rate' has no 'long_name'"),
+    ],
+)
+def test_validation_names_the_problem(mutate, match):
+    ds = fault_dataset(np.zeros((4, 3)))
+    mutate(ds)
+    with pytest.raises(SchemaError, match=match):
+        validate_run(ds)
+
+
+def test_non_monotonic_and_nan_coordinates():
+    with pytest.raises(SchemaError, match=r"'time' is not strictly increasing: time\[1\]=0.2 then time\[2\]=0.2"):
+        validate_run(fault_dataset(np.zeros((3, 2)), t=[0.1, 0.2, 0.2]))
+    with pytest.raises(SchemaError, match=r"'x' is not strictly increasing"):
+        validate_run(fault_dataset(np.zeros((3, 2)), x=[1.0, 0.0]))
+    with pytest.raises(SchemaError, match=r"'x' has non-finite value nan at index 1"):
+        validate_run(fault_dataset(np.zeros((3, 2)), x=[0.0, np.nan]))
+
+
+def test_wrong_dims_and_dtype():
+    ds = fault_dataset(np.zeros((3, 2)))
+    bad = ds.assign(slip_rate=ds["slip_rate"].T)
+    with pytest.raises(SchemaError, match=r"'slip_rate' has dims \('x', 'time'\); expected \('time', 'x'\)"):
+        validate_run(bad)
+    bad = ds.assign(slip_rate=ds["slip_rate"].astype(np.int32))
+    with pytest.raises(SchemaError, match=r"dtype int32; expected float32 or float64"):
+        validate_run(bad)
+
+
+def test_missing_slip_rate_when_fault_present():
+    ds = fault_dataset(np.zeros((3, 2))).drop_vars("slip_rate")
+    with pytest.raises(SchemaError, match=r"required variable 'slip_rate' is missing"):
+        validate_run(ds)
+
+
+def test_run_without_fault_is_valid_but_not_detectable(tmp_path):
+    from labquake.catalog import detect_events
+
+    ds = xr.Dataset(attrs={"schema_version": "1", "source": "t", "shear_modulus": 1e9,
+                           "out_of_plane_width": 1.0})  # fmt: skip
+    validate_run(ds)
+    with pytest.raises(SchemaError, match=r"no fault: variable 'slip_rate'"):
+        detect_events(ds, 1.0)
+
+
+def test_group_validation():
+    h = _history()
+    h["sigma1"].attrs["units"] = "MPa"
+    with pytest.raises(SchemaError, match=r"group 'history': variable 'sigma1' has units 'MPa'; expected 'Pa'"):
+        validate_run(h, group="history")
+    with pytest.raises(SchemaError, match=r"unknown group 'histories'"):
+        validate_run(h, group="histories")
+
+
+def test_open_run_errors(tmp_path):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        open_run(tmp_path / "nope.nc")
+    junk = tmp_path / "junk.nc"
+    junk.write_text("not a netcdf file")
+    with pytest.raises(SchemaError, match="not a readable netCDF-4/HDF5 run file"):
+        open_run(junk)
+    path = tmp_path / "run.nc"
+    write_run(fault_dataset(np.zeros((3, 2))), path)
+    with pytest.raises(SchemaError, match="no group 'grains'"):
+        open_run(path, group="grains")
+
+
+def test_time_weights_are_tributary():
+    t = np.array([0.0, 1.0, 3.0, 6.0])
+    np.testing.assert_allclose(time_weights(t), [0.5, 1.5, 2.5, 1.5])
+    assert time_weights(t).sum() == pytest.approx(t[-1] - t[0])
+
+
+def _catalogue(n=4):
+    ev = empty_catalog()
+    ev = pd.concat([ev, pd.DataFrame({c: np.zeros(n) for c in ev.columns})], ignore_index=True)
+    ev = ev.astype(empty_catalog().dtypes.to_dict())
+    ev["event_id"] = np.arange(n)
+    ev["t_start"] = np.sort(np.random.default_rng(1).random(n)) * 1e-3
+    ev["t_end"] = ev["t_start"] + 1e-6 / 3
+    ev["moment"] = np.pi * 10.0 ** np.arange(n)
+    ev["truncated"] = [True, False] * (n // 2)
+    ev.attrs["units"] = empty_catalog().attrs["units"]
+    ev.attrs["threshold"] = 0.1
+    return ev
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_catalogue_round_trip_exact(tmp_path, suffix):
+    ev = _catalogue()
+    validate_catalog(ev)
+    path = write_catalog(ev, tmp_path / f"events{suffix}")
+    back = read_catalog(path)
+    pd.testing.assert_frame_equal(back, ev, check_exact=True)
+    assert back.attrs["units"]["moment"] == "N m"
+    assert back.attrs["threshold"] == 0.1
+    validate_catalog(back)
+
+
+def test_catalogue_validation_errors():
+    ev = _catalogue()
+    bad = ev.drop(columns="moment")
+    bad.attrs = ev.attrs
+    with pytest.raises(SchemaError, match=r"missing column\(s\) \['moment'\]"):
+        validate_catalog(bad)
+    bad = ev.copy()
+    bad.attrs = {"units": {**ev.attrs["units"], "moment": "dyn cm"}}
+    with pytest.raises(SchemaError, match=r"'moment' has units 'dyn cm'.*expected 'N m'"):
+        validate_catalog(bad)
+    bad = ev.iloc[::-1].reset_index(drop=True)
+    bad["event_id"] = np.arange(len(bad))
+    bad.attrs = ev.attrs
+    with pytest.raises(SchemaError, match=r"ordered by 't_start'"):
+        validate_catalog(bad)
+
+
+def test_unknown_catalogue_format(tmp_path):
+    with pytest.raises(ValueError, match=r"format 'xml'.*expected 'csv' or 'parquet'"):
+        write_catalog(_catalogue(), tmp_path / "events.xml")
