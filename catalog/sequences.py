@@ -1,0 +1,290 @@
+"""Synthetic catalogues with known families, for testing and calibrating clustering.
+
+Background mainshocks are a Poisson process in time, uniform along a fault of length L,
+with Gutenberg–Richter magnitudes truncated to ``[m_min, m_max]``.  Each mainshock of
+magnitude m has a Poisson number of aftershocks of mean :math:`K 10^{\\alpha (m - m_{min})}`
+at Omori–Utsu times,
+
+.. math::
+
+    p(\\tau) \\propto (\\tau + c)^{-p}, \\qquad 0 \\le \\tau \\le \\tau_{max},
+
+and, with probability ``foreshock_probability``, ``1 + Poisson(foreshock_mean - 1)``
+foreshocks at the same law mirrored before it (inverse Omori).  Members are smaller than
+their mainshock (GR truncated below m) and sit around the mainshock's rupture centre with
+a Gaussian spread of ``spread`` rupture lengths, reflected into the fault.  Events outside
+``[0, duration]`` are dropped, as a finite record would.
+
+Rupture sizes follow a 2-D crack: :math:`M_0 = W \\Delta\\sigma \\ell^2`, slip
+:math:`\\bar D = M_0 / (G W \\ell)`; magnitude :math:`M_w = \\tfrac23(\\log_{10} M_0 - 9.1)`
+(PHYSICS.md "Events").  The other catalogue columns are filled consistently with this
+scaling so that :func:`labquake.data_schema.validate_catalog` passes; they are order-of-
+magnitude values, not a rupture simulation (use :mod:`labquake.catalog.synthetic` for run
+files).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from labquake.data_schema import (
+    EVENT_COLUMNS,
+    EXTRA_EVENT_COLUMNS,
+    column_units,
+)
+
+__all__ = ["assignment_accuracy", "family_sequence"]
+
+
+def _gr(rng, n, b, lo, hi):
+    """Gutenberg–Richter magnitudes truncated to [lo, hi) (hi may vary per draw)."""
+    beta = b * np.log(10.0)
+    u = rng.random(n)
+    span = 1.0 - np.exp(-beta * (np.asarray(hi) - lo))
+    return lo - np.log1p(-u * span) / beta
+
+
+def _omori(rng, n, c, p, tau_max):
+    u = rng.random(n)
+    if abs(p - 1.0) < 1e-12:
+        return c * np.expm1(u * np.log1p(tau_max / c))
+    a = c ** (1.0 - p)
+    z = (c + tau_max) ** (1.0 - p)
+    return (a - u * (a - z)) ** (1.0 / (1.0 - p)) - c
+
+
+def _reflect(x, length):
+    period = 2.0 * length
+    x = np.mod(x, period)
+    return np.where(x > length, period - x, x)
+
+
+def family_sequence(
+    n_background: int = 150,
+    *,
+    duration: float = 1.0,
+    fault_length: float = 0.016,
+    m_min: float = -8.5,
+    m_max: float = -7.0,
+    b: float = 1.0,
+    productivity: float = 1.0,
+    alpha: float = 1.0,
+    omori_c: float = 1e-6,
+    omori_p: float = 1.2,
+    tau_max: float = 2e-3,
+    foreshock_probability: float = 0.2,
+    foreshock_mean: float = 1.5,
+    spread: float = 0.5,
+    stress_drop: float = 1e6,
+    shear_modulus: float = 27.1e9,
+    width: float = 0.01,
+    rupture_velocity: float = 2000.0,
+    station_spacing: float | None = None,
+    seed=0,
+) -> pd.DataFrame:
+    """A catalogue of mainshock–aftershock–foreshock families on Poisson background.
+
+    Parameters
+    ----------
+    n_background : int
+        Expected number of background (mainshock or isolated) events.
+    duration : float
+        Record length [s].
+    fault_length : float
+        Fault length L [m].
+    m_min, m_max, b : float
+        Magnitude range and b-value of the Gutenberg–Richter law.
+    productivity, alpha : float
+        K and α of the aftershock productivity :math:`K 10^{\\alpha (m - m_{min})}`.
+    omori_c, omori_p, tau_max : float
+        Omori–Utsu c [s], p and the longest delay [s] of aftershocks and foreshocks.
+    foreshock_probability, foreshock_mean : float
+        Chance that a mainshock has foreshocks, and their mean number when it does (≥ 1).
+    spread : float
+        Standard deviation of member positions around the rupture centre, in rupture
+        lengths of the mainshock.
+    stress_drop, shear_modulus, width, rupture_velocity : float
+        Δσ [Pa], G [Pa], out-of-plane width W [m] and rupture speed [m/s] of the size
+        scaling.
+    station_spacing : float, optional
+        Snap hypocentres and rupture ends to stations this far apart [m] (as a detected
+        catalogue would); default: continuous positions.
+    seed : int or numpy.random.Generator
+
+    Returns
+    -------
+    pandas.DataFrame
+        Catalogue columns (``EVENT_COLUMNS`` and ``EXTRA_EVENT_COLUMNS``) ordered by
+        ``t_start`` with ``attrs["units"]``, plus the truth: ``family_id`` (one per
+        background event, numbered in time), ``role`` and ``parent_id`` (the family's
+        mainshock for foreshocks and aftershocks, -1 otherwise).
+    """
+    rng = np.random.default_rng(seed)
+    if foreshock_mean < 1.0:
+        raise ValueError(f"family_sequence: foreshock_mean={foreshock_mean!r}; expected >= 1")
+    for name, v in (
+        ("duration", duration),
+        ("fault_length", fault_length),
+        ("omori_c", omori_c),
+        ("tau_max", tau_max),
+        ("stress_drop", stress_drop),
+        ("width", width),
+    ):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"family_sequence: {name}={v!r}; expected a finite value > 0")
+    if not m_max > m_min:
+        raise ValueError(f"family_sequence: m_max={m_max!r} must exceed m_min={m_min!r}")
+    n_bg = int(rng.poisson(n_background))
+    t_bg = np.sort(rng.uniform(0.0, duration, n_bg))
+    x_bg = rng.uniform(0.0, fault_length, n_bg)
+    m_bg = _gr(rng, n_bg, b, m_min, m_max)
+    u_bg = rng.random(n_bg)  # hypocentre position along each rupture
+
+    n_after = rng.poisson(productivity * 10.0 ** (alpha * (m_bg - m_min)))
+    has_fore = rng.random(n_bg) < foreshock_probability
+    n_fore = np.where(has_fore, 1 + rng.poisson(foreshock_mean - 1.0, n_bg), 0)
+
+    def rupture_length(m):
+        moment = 10.0 ** (1.5 * m + 9.1)
+        return np.sqrt(moment / (width * stress_drop))
+
+    ell_bg = rupture_length(m_bg)
+    lo_bg = x_bg - u_bg * ell_bg
+    centre_bg = lo_bg + 0.5 * ell_bg
+
+    fam = [np.arange(n_bg)]
+    kind = [np.zeros(n_bg, np.int8)]  # 0 background, 1 aftershock, 2 foreshock
+    t_all, x_all, m_all = [t_bg], [x_bg], [m_bg]
+    for count, sign, code in ((n_after, 1.0, 1), (n_fore, -1.0, 2)):
+        owner = np.repeat(np.arange(n_bg), count)
+        k = owner.size
+        tau = _omori(rng, k, omori_c, omori_p, tau_max)
+        t_all.append(t_bg[owner] + sign * tau)
+        x_all.append(
+            _reflect(
+                centre_bg[owner] + spread * ell_bg[owner] * rng.standard_normal(k), fault_length
+            )
+        )
+        m_all.append(_gr(rng, k, b, m_min, m_bg[owner]))
+        fam.append(owner)
+        kind.append(np.full(k, code, np.int8))
+    t = np.concatenate(t_all)
+    x = np.concatenate(x_all)
+    m = np.concatenate(m_all)
+    fam = np.concatenate(fam)
+    kind = np.concatenate(kind)
+    keep = (t >= 0.0) & (t <= duration)
+    t, x, m, fam, kind = t[keep], x[keep], m[keep], fam[keep], kind[keep]
+
+    ell = rupture_length(m)
+    u = rng.random(t.size)
+    u[kind == 0] = u_bg[fam[kind == 0]]
+    x_min = x - u * ell
+    x_max = x_min + ell
+    truncated = (x_min < 0.0) | (x_max > fault_length)
+    x_min = np.clip(x_min, 0.0, fault_length)
+    x_max = np.clip(x_max, 0.0, fault_length)
+    if station_spacing is not None:
+        if not station_spacing > 0:
+            raise ValueError(f"family_sequence: station_spacing={station_spacing!r}; expected > 0")
+        snap = float(station_spacing)
+        x = np.round(x / snap) * snap
+        x_min = np.minimum(np.floor(x_min / snap) * snap, x)
+        x_max = np.maximum(np.ceil(x_max / snap) * snap, x)
+    x_min = np.minimum(x_min, x)
+    x_max = np.maximum(x_max, x)
+
+    order = np.lexsort((np.arange(t.size), t))
+    t, x, m, fam, kind = t[order], x[order], m[order], fam[order], kind[order]
+    x_min, x_max, truncated, ell = x_min[order], x_max[order], truncated[order], ell[order]
+    n = t.size
+
+    moment = 10.0 ** (1.5 * m + 9.1)
+    magnitude = (2.0 / 3.0) * (np.log10(moment) - 9.1)
+    dur = ell / rupture_velocity
+    t_end = t + dur
+    slip_mean = moment / (shear_modulus * width * ell)
+    spacing = station_spacing if station_spacing is not None else ell / 10.0
+    n_stations = np.maximum(1, np.round((x_max - x_min) / spacing).astype(np.int64) + 1)
+    radiated = 0.5 * stress_drop / shear_modulus * moment * 0.5
+    fracture = 0.25 * stress_drop * slip_mean * ell * width
+    cols = {
+        "event_id": np.arange(n, dtype=np.int64),
+        "t_start": t,
+        "t_end": t_end,
+        "duration": t_end - t,
+        "t_hypo": t.copy(),
+        "x_hypo": x,
+        "x_min": x_min,
+        "x_max": x_max,
+        "extent": x_max - x_min,
+        "slip_mean": slip_mean,
+        "slip_max": 1.5 * slip_mean,
+        "peak_slip_rate": 3.0 * slip_mean / dur,
+        "moment": moment,
+        "magnitude": magnitude,
+        "stress_drop": np.full(n, float(stress_drop)),
+        "stress_drop_energy": np.full(n, 1.1 * float(stress_drop)),
+        "energy_radiated": radiated,
+        "energy_fracture": fracture,
+        "energy_dissipated": radiated + fracture + 2.0 * fracture,
+        "rupture_velocity": np.full(n, float(rupture_velocity)),
+        "truncated": truncated,
+        "energy_heat": 2.0 * fracture,
+        "n_stations": n_stations,
+        "n_samples": n_stations * 8,
+        "gap": np.zeros(n, bool),
+    }
+    events = pd.DataFrame(cols)
+    assert list(events.columns) == [c.name for c in EVENT_COLUMNS + EXTRA_EVENT_COLUMNS]
+
+    # truth: one family per background event (background events are never dropped),
+    # numbered in order of each family's first event
+    first = np.full(n_bg, np.inf)
+    np.minimum.at(first, fam, t)
+    number = np.empty(n_bg, np.int64)
+    number[np.argsort(first, kind="stable")] = np.arange(n_bg)
+    family_id = number[fam]
+    main_row = np.full(n_bg, -1, np.int64)
+    bg_rows = np.flatnonzero(kind == 0)
+    main_row[fam[bg_rows]] = bg_rows
+    size = np.bincount(family_id, minlength=n_bg)
+    role = np.where(kind == 1, "aftershock", np.where(kind == 2, "foreshock", "mainshock"))
+    role = np.where((kind == 0) & (size[family_id] == 1), "isolated", role)
+    parent = np.where(kind == 0, -1, main_row[fam])
+    events["family_id"] = family_id
+    events["role"] = pd.array(role, dtype="str")
+    events["parent_id"] = parent.astype(np.int64)
+    events.attrs["units"] = column_units(events.columns)
+    events.attrs["source"] = "labquake.catalog.sequences"
+    events.attrs["seed"] = seed if isinstance(seed, int) else None
+    return events
+
+
+def assignment_accuracy(found: pd.DataFrame, truth: pd.DataFrame) -> float:
+    """Fraction of events whose role and family mainshock both match the truth.
+
+    An event counts as correctly assigned when its role is the true role and the
+    mainshock of its family (itself when isolated) is the true one.  Both tables must
+    have the same rows and ``family_id`` / ``role`` columns.
+    """
+    if len(found) != len(truth):
+        raise ValueError(
+            f"assignment_accuracy: found has {len(found)} rows, truth has {len(truth)}"
+        )
+    if len(found) == 0:
+        return 1.0
+
+    def mainshock_of(df):
+        fam = df["family_id"].to_numpy()
+        role = df["role"].to_numpy().astype(str)
+        is_main = (role == "mainshock") | (role == "isolated")
+        main = np.full(fam.max() + 1, -1, np.int64)
+        rows = np.flatnonzero(is_main)
+        main[fam[rows]] = rows
+        return main[fam]
+
+    same_role = found["role"].to_numpy().astype(str) == truth["role"].to_numpy().astype(str)
+    same_main = mainshock_of(found) == mainshock_of(truth)
+    return float(np.mean(same_role & same_main))
