@@ -1,0 +1,121 @@
+"""Statistics of labquake catalogues and run files.
+
+Seismology: Gutenberg–Richter b-values (:func:`b_value`), completeness magnitude
+(:func:`mc_maxc`, :func:`mc_ks`, :func:`mc_b_stability`, :func:`mc_gft`), Omori–Utsu decay
+(:func:`omori_fit`, :func:`inverse_omori_fit`), inter-event times and scaling relations.
+Lab fault: apparent and fault friction, the correlation length of the stress ratio, damage
+and shear thickness of the interface, their growth rates and the wear rate.  Figures are in
+:mod:`labquake.stats.plots` (imported on use, so that the estimators do not load
+matplotlib).  Each module states its formulas and references; ``docs/stats.md`` gathers them
+with what the tests check and the bias/spread benchmark.
+"""
+
+from .completeness import (
+    McScan,
+    ks_test_gr,
+    mc_b_stability,
+    mc_b_stability_scan,
+    mc_gft,
+    mc_gft_scan,
+    mc_ks,
+    mc_ks_scan,
+    mc_maxc,
+)
+from .friction import (
+    correlation_length,
+    fault_stresses,
+    friction_apparent,
+    friction_fault,
+    stress_ratio_autocorrelation,
+)
+from .gutenberg_richter import (
+    FMD,
+    BValue,
+    b_value,
+    bin_magnitudes,
+    check_binned,
+    fmd,
+    shi_bolt_std,
+    simulate_magnitudes,
+)
+from .omori import (
+    OmoriFit,
+    inverse_omori_fit,
+    omori_fit,
+    omori_loglik,
+    omori_rate,
+    sequence_times,
+    simulate_omori,
+)
+from .profiles import (
+    GrowthFit,
+    band_width,
+    damage_rate,
+    damage_thickness,
+    linear_growth,
+    mature_stage,
+    shear_thickness,
+    shear_thickness_rate,
+    thickness_series,
+    wear_rate,
+)
+from .scaling import (
+    SCALING_RELATIONS,
+    GammaFit,
+    PowerLawFit,
+    fit_interevent_gamma,
+    fit_power_law,
+    interevent_density,
+    interevent_times,
+    scaling_relations,
+)
+
+__all__ = [
+    "FMD",
+    "SCALING_RELATIONS",
+    "BValue",
+    "GammaFit",
+    "GrowthFit",
+    "McScan",
+    "OmoriFit",
+    "PowerLawFit",
+    "b_value",
+    "band_width",
+    "bin_magnitudes",
+    "check_binned",
+    "correlation_length",
+    "damage_rate",
+    "damage_thickness",
+    "fault_stresses",
+    "fit_interevent_gamma",
+    "fit_power_law",
+    "fmd",
+    "friction_apparent",
+    "friction_fault",
+    "interevent_density",
+    "interevent_times",
+    "inverse_omori_fit",
+    "ks_test_gr",
+    "linear_growth",
+    "mature_stage",
+    "mc_b_stability",
+    "mc_b_stability_scan",
+    "mc_gft",
+    "mc_gft_scan",
+    "mc_ks",
+    "mc_ks_scan",
+    "mc_maxc",
+    "omori_fit",
+    "omori_loglik",
+    "omori_rate",
+    "scaling_relations",
+    "sequence_times",
+    "shear_thickness",
+    "shear_thickness_rate",
+    "shi_bolt_std",
+    "simulate_magnitudes",
+    "simulate_omori",
+    "stress_ratio_autocorrelation",
+    "thickness_series",
+    "wear_rate",
+]

@@ -1,0 +1,313 @@
+r"""Omori–Utsu decay of aftershock (and, inverted, foreshock) rates by maximum likelihood.
+
+The rate of events at time :math:`t` after a mainshock is :math:`\lambda(t) = K/(t + c)^p`.
+For the event times :math:`t_i` observed in the window :math:`[S, T]` the log-likelihood of
+the non-homogeneous Poisson process is (Ogata 1983)
+
+.. math::
+
+    \ell(K, c, p) = n \ln K - p \sum_{i=1}^n \ln(t_i + c) - K A(c, p), \qquad
+    A(c, p) = \int_S^T \frac{dt}{(t + c)^p} = \int_{\ln(S+c)}^{\ln(T+c)} e^{(1-p) y}\, dy .
+
+It is maximised over :math:`(\ln K, \ln c, p)` with the analytic gradient and Hessian
+(trust-region Newton, started from the best point of a grid of the likelihood profiled in
+:math:`K`, :math:`\hat K = n / A`).  Standard errors are the square roots of the diagonal of
+the inverse observed information :math:`-\nabla^2 \ell` at the optimum, in
+:math:`(K, c, p)`.  The integrals :math:`\int y^k e^{(1-p)y} dy` (:math:`k = 0, 1, 2`) that
+the derivatives need are evaluated by 96-point Gauss–Legendre quadrature in
+:math:`y = \ln(t + c)`, which stays accurate at :math:`p = 1` where the closed forms cancel.
+
+Foreshocks (inverse Omori law): the rate at time :math:`\tau = -t` *before* the mainshock is
+:math:`K/(\tau + c)^p`; :func:`inverse_omori_fit` fits it to negative times.
+
+Reference
+---------
+Ogata, Y. (1983), Estimation of the parameters in the modified Omori formula for aftershock
+frequencies by the maximum likelihood procedure, J. Phys. Earth 31, 115–124.
+Utsu, T., Ogata, Y. & Matsu'ura, R. S. (1995), J. Phys. Earth 43, 1–33.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize
+
+from ._validate import as_float_array, as_scalar, rng_from
+
+_NODES, _WEIGHTS = np.polynomial.legendre.leggauss(96)
+
+
+@dataclass(frozen=True)
+class OmoriFit:
+    """Maximum-likelihood Omori–Utsu parameters.
+
+    Attributes
+    ----------
+    K : float
+        Productivity [events s^(p-1)].
+    c : float
+        Time offset [s].
+    p : float
+        Decay exponent [1].
+    K_err, c_err, p_err : float
+        Standard errors from the inverse observed information.
+    n : int
+        Number of events in the window.
+    loglik : float
+        Log-likelihood at the optimum.
+    cov : ndarray of shape (3, 3)
+        Covariance of ``(K, c, p)``.
+    converged : bool
+        Whether the optimiser reported convergence.
+    t_start, t_end : float
+        The fitted window [s] (in time before the mainshock for inverse Omori).
+    """
+
+    K: float
+    c: float
+    p: float
+    K_err: float
+    c_err: float
+    p_err: float
+    n: int
+    loglik: float
+    cov: np.ndarray
+    converged: bool
+    t_start: float
+    t_end: float
+
+    def rate(self, t):
+        """Fitted rate [1/s] at times ``t`` [s]."""
+        return omori_rate(t, self.K, self.c, self.p)
+
+
+def omori_rate(t, K: float, c: float, p: float):
+    """Omori–Utsu rate ``K / (t + c)**p`` [1/s] at times ``t`` [s] after the mainshock."""
+    return K / (np.asarray(t, dtype=np.float64) + c) ** p
+
+
+def _integrals(c: float, p: float, t_start: float, t_end: float) -> np.ndarray:
+    """``[J0, J1, J2]``, ``Jk = integral of y**k exp((1-p) y) dy`` over ``[ln(S+c), ln(T+c)]``."""
+    lo, hi = math.log(t_start + c), math.log(t_end + c)
+    y = 0.5 * (hi - lo) * _NODES + 0.5 * (hi + lo)
+    # Factoring out the largest exponential keeps the quadrature free of overflow.
+    q = 1.0 - p
+    top = q * (hi if q > 0 else lo)
+    e = np.exp(q * y - top) * (0.5 * (hi - lo)) * _WEIGHTS
+    return math.exp(top) * np.array([e.sum(), (y * e).sum(), (y * y * e).sum()])
+
+
+def _derivatives(times, t_start, t_end, K, c, p):
+    """Log-likelihood, gradient and Hessian in ``(K, c, p)``."""
+    n = times.size
+    J0, J1, J2 = _integrals(c, p, t_start, t_end)
+    us, ut = t_start + c, t_end + c
+    A = J0
+    A_c = ut**-p - us**-p
+    A_p = -J1
+    A_cc = -p * (ut ** (-p - 1.0) - us ** (-p - 1.0))
+    A_cp = -math.log(ut) * ut**-p + math.log(us) * us**-p
+    A_pp = J2
+    shifted = times + c
+    s_log = float(np.log(shifted).sum())
+    s_inv = float((1.0 / shifted).sum())
+    s_inv2 = float((1.0 / shifted**2).sum())
+    ll = n * math.log(K) - p * s_log - K * A
+    grad = np.array([n / K - A, -p * s_inv - K * A_c, -s_log - K * A_p])
+    hess = np.array(
+        [
+            [-n / K**2, -A_c, -A_p],
+            [-A_c, p * s_inv2 - K * A_cc, -s_inv - K * A_cp],
+            [-A_p, -s_inv - K * A_cp, -K * A_pp],
+        ]
+    )
+    return ll, grad, hess
+
+
+def omori_loglik(times, t_start: float, t_end: float, K: float, c: float, p: float) -> float:
+    """Log-likelihood of the Omori–Utsu process for the ``times`` in ``[t_start, t_end]``."""
+    t, t_start, t_end = _window(times, t_start, t_end)
+    return _derivatives(t, t_start, t_end, K, c, p)[0]
+
+
+def _window(times, t_start, t_end):
+    t = as_float_array("times", times)
+    t_start = as_scalar("t_start", t_start, minimum=0.0)
+    t_end = as_scalar("t_end", t_end)
+    if not t_end > t_start:
+        raise ValueError(f"t_end={t_end!r} must be > t_start={t_start!r}")
+    return t[(t >= t_start) & (t <= t_end)], t_start, t_end
+
+
+def omori_fit(times, t_start: float, t_end: float, *, min_events: int = 10) -> OmoriFit:
+    """Fit the Omori–Utsu law ``K / (t + c)**p`` by maximum likelihood (Ogata 1983).
+
+    Parameters
+    ----------
+    times : array_like of shape (n,)
+        Event times [s] measured from the mainshock; those outside the window are ignored.
+    t_start, t_end : float
+        The fitted window [s], ``0 <= t_start < t_end``.
+    min_events : int, optional
+        Fewest events in the window accepted (three parameters need a few more than three).
+
+    Returns
+    -------
+    OmoriFit
+        ``K``, ``c``, ``p``, their standard errors, the covariance and the log-likelihood.
+
+    Raises
+    ------
+    ValueError
+        Too few events in the window, or a window that is not ``0 <= t_start < t_end``.
+    """
+    t, t_start, t_end = _window(times, t_start, t_end)
+    n = t.size
+    if n < max(4, int(min_events)):
+        raise ValueError(
+            f"omori_fit needs at least {max(4, int(min_events))} events in "
+            f"[{t_start:g}, {t_end:g}] s; got {n}"
+        )
+    scale = t_end
+    lk0, lc0, p0 = _grid_start(t, t_start, t_end, scale)
+
+    def negative(theta):
+        K, c, p = math.exp(theta[0]), math.exp(theta[1]), theta[2]
+        ll, g, h = _derivatives(t, t_start, t_end, K, c, p)
+        jac = np.array([K, c, 1.0])
+        grad = g * jac
+        hess = h * np.outer(jac, jac)
+        hess[0, 0] += g[0] * K
+        hess[1, 1] += g[1] * c
+        return -ll, -grad, -hess
+
+    cache = {}
+
+    def evaluate(theta):
+        key = tuple(theta)
+        if key not in cache:
+            cache.clear()
+            cache[key] = negative(theta)
+        return cache[key]
+
+    res = optimize.minimize(
+        lambda th: evaluate(th)[0],
+        np.array([lk0, lc0, p0]),
+        jac=lambda th: evaluate(th)[1],
+        hess=lambda th: evaluate(th)[2],
+        method="trust-exact",
+        options={"gtol": 1e-10, "maxiter": 500},
+    )
+    K, c, p = math.exp(res.x[0]), math.exp(res.x[1]), float(res.x[2])
+    ll, _, hess = _derivatives(t, t_start, t_end, K, c, p)
+    # trust-exact stops with "bad approximation" once rounding dominates; the gradient in
+    # (ln K, ln c, p), of order n * eps there, says whether that is the optimum.
+    converged = bool(res.success) or float(np.max(np.abs(res.jac))) <= 1e-6 * n
+    try:
+        cov = np.linalg.inv(-hess)
+    except np.linalg.LinAlgError:
+        cov = np.full((3, 3), np.nan)
+    err = np.sqrt(np.where(np.diag(cov) > 0, np.diag(cov), np.nan))
+    return OmoriFit(
+        K, c, p, float(err[0]), float(err[1]), float(err[2]), n, ll, cov,
+        converged, t_start, t_end,
+    )  # fmt: skip
+
+
+def _grid_start(t, t_start, t_end, scale):
+    """Best ``(ln K, ln c, p)`` on a grid of the likelihood profiled in K."""
+    n = t.size
+    log_c = np.linspace(math.log(1e-5 * scale), math.log(0.5 * scale), 24)
+    ps = np.linspace(0.2, 2.5, 24)
+    best = (-math.inf, 0.0, 0.0)
+    for lc in log_c:
+        c = math.exp(lc)
+        s_log = float(np.log(t + c).sum())
+        for p in ps:
+            A = _integrals(c, p, t_start, t_end)[0]
+            ll = n * math.log(n / A) - n - p * s_log
+            if ll > best[0]:
+                best = (ll, lc, p)
+    _, lc, p = best
+    A = _integrals(math.exp(lc), p, t_start, t_end)[0]
+    return math.log(n / A), lc, p
+
+
+def inverse_omori_fit(times, t_start: float, t_end: float, **options) -> OmoriFit:
+    """Fit the inverse Omori law ``K / (-t + c)**p`` to foreshock times before a mainshock.
+
+    Parameters
+    ----------
+    times : array_like of shape (n,)
+        Event times [s] relative to the mainshock, negative before it.
+    t_start, t_end : float
+        The window [s], ``t_start < t_end <= 0`` (e.g. ``-1e-3, -1e-6``).
+    **options
+        Passed to :func:`omori_fit`.
+
+    Returns
+    -------
+    OmoriFit
+        Parameters of the rate against the time before the mainshock; ``t_start`` and
+        ``t_end`` of the result are the window in that time, ``-t_end`` and ``-t_start``.
+    """
+    t = as_float_array("times", times)
+    t_start = as_scalar("t_start", t_start)
+    t_end = as_scalar("t_end", t_end)
+    if not t_start < t_end <= 0:
+        raise ValueError(
+            f"inverse_omori_fit needs t_start < t_end <= 0 (times before the mainshock); "
+            f"got t_start={t_start!r}, t_end={t_end!r}"
+        )
+    return omori_fit(-t, -t_end, -t_start, **options)
+
+
+def simulate_omori(K: float, c: float, p: float, t_start: float, t_end: float, seed=None):
+    """Event times [s] of an Omori–Utsu Poisson process in ``[t_start, t_end]``, sorted.
+
+    The count is Poisson with mean ``K A(c, p)``; given the count, ``y = ln(t + c)`` has the
+    truncated exponential density proportional to ``exp((1 - p) y)``, sampled by inversion.
+    """
+    rng = rng_from(seed)
+    A = _integrals(c, p, t_start, t_end)[0]
+    n = rng.poisson(K * A)
+    lo, hi = math.log(t_start + c), math.log(t_end + c)
+    u = rng.random(n)
+    q, span = 1.0 - p, hi - lo
+    if abs(q * span) < 1e-12:
+        y = lo + u * span
+    elif q > 0:
+        y = hi + np.log(u + (1.0 - u) * math.exp(-q * span)) / q
+    else:
+        y = lo + np.log1p(u * math.expm1(q * span)) / q
+    return np.sort(np.exp(y) - c)
+
+
+def sequence_times(events, role: str = "aftershock") -> np.ndarray:
+    """Times [s] of the family members with ``role`` relative to their family's mainshock.
+
+    Parameters
+    ----------
+    events : pandas.DataFrame
+        A clustered catalogue (columns ``family_id``, ``role``, ``t_hypo``).
+    role : {"aftershock", "foreshock"}
+        Which members to return; aftershock times are positive, foreshock times negative.
+
+    Returns
+    -------
+    ndarray of shape (k,)
+        Stacked relative times of all families, sorted.
+    """
+    missing = [c for c in ("family_id", "role", "t_hypo") if c not in events.columns]
+    if missing:
+        raise ValueError(f"events lacks column(s) {missing}; cluster the catalogue first")
+    if role not in ("aftershock", "foreshock"):
+        raise ValueError(f"role must be 'aftershock' or 'foreshock'; got {role!r}")
+    mains = events[events["role"] == "mainshock"].set_index("family_id")["t_hypo"]
+    members = events[events["role"] == role]
+    members = members[members["family_id"].isin(mains.index)]
+    rel = members["t_hypo"].to_numpy(float) - mains.loc[members["family_id"]].to_numpy(float)
+    return np.sort(rel)
