@@ -213,7 +213,9 @@ def measure_events(
             i1 = last[jj]
             # front arrival: crossing of threshold_off before the first event sample
             if i0 > 0:
-                arrival[jj] = _crossing_time(v[i0 - 1, j], v[i0, j], t[i0 - 1], t[i0], threshold_off)
+                arrival[jj] = _crossing_time(
+                    v[i0 - 1, j], v[i0, j], t[i0 - 1], t[i0], threshold_off
+                )
             else:
                 arrival[jj] = t[i0]
             slip = 0.0

@@ -97,9 +97,11 @@ def _resolve_options(threshold, threshold_off, options) -> DetectOptions:
             f"threshold_off must satisfy 0 <= threshold_off <= threshold={threshold!r} [m/s]; "
             f"got {threshold_off!r}"
         )
-    opts = DetectOptions(threshold=threshold, threshold_off=off, **{
-        k: v for k, v in options.items() if k != "block_rows"
-    })
+    opts = DetectOptions(
+        threshold=threshold,
+        threshold_off=off,
+        **{k: v for k, v in options.items() if k != "block_rows"},
+    )
     for name in ("merge_samples", "merge_stations", "max_gap"):
         value = getattr(opts, name)
         if int(value) != value or value < 0:
@@ -114,7 +116,8 @@ def _resolve_options(threshold, threshold_off, options) -> DetectOptions:
             raise ValueError(f"{name} must be a non-negative number (SI); got {value!r}")
     if opts.connectivity not in (1, 2):
         raise ValueError(
-            f"connectivity must be 1 (edge neighbours) or 2 (edge and corner); got {opts.connectivity!r}"
+            "connectivity must be 1 (edge neighbours) or 2 (edge and corner); "
+            f"got {opts.connectivity!r}"
         )
     return opts
 
@@ -122,9 +125,12 @@ def _resolve_options(threshold, threshold_off, options) -> DetectOptions:
 # ----------------------------------------------------------------------------- preprocessing
 def _prepare(v_raw: np.ndarray, opts: DetectOptions):
     """Fill short NaN gaps; return (filled slip rate, original-NaN mask)."""
-    v = np.array(v_raw, copy=True)
+    v = np.asarray(v_raw)
+    if v.dtype.kind != "f":
+        v = v.astype(np.float64)
     nan_orig = np.isnan(v)
     if nan_orig.any():
+        v = v.copy()  # the caller's array is never modified
         K.fill_short_gaps(v, opts.max_gap)
     return v, nan_orig
 
@@ -141,12 +147,18 @@ def _masks(v: np.ndarray, opts: DetectOptions):
         g = off.view(np.uint8)
         if opts.merge_samples > 0:
             g = ndimage.maximum_filter1d(
-                g, size=opts.merge_samples + 1, axis=0, origin=_forward_origin(opts.merge_samples),
+                g,
+                size=opts.merge_samples + 1,
+                axis=0,
+                origin=_forward_origin(opts.merge_samples),
                 mode="constant",
             )
         if opts.merge_stations > 0:
             g = ndimage.maximum_filter1d(
-                g, size=opts.merge_stations + 1, axis=1, origin=_forward_origin(opts.merge_stations),
+                g,
+                size=opts.merge_stations + 1,
+                axis=1,
+                origin=_forward_origin(opts.merge_stations),
                 mode="constant",
             )
         grown = g.astype(bool)
@@ -276,7 +288,7 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
         lab, n = ndimage.label(grown, structure=struct)
         base = uf.add(n)
         objects = ndimage.find_objects(lab)
-        for k, sl in enumerate(objects):
+        for sl in objects:
             comp_r0.append(a + sl[0].start)
             comp_r1.append(a + sl[0].stop)
         uniq, rows, cols = _first_seed_pixels(lab * off, on)

@@ -98,8 +98,9 @@ class Rupture:
         return self.t0 + r_max / self.v_r + self.rise_time - self.arrival(x)
 
 
-def fault_grid(n_stations=200, length=6e-3, n_samples=2000, dt=1e-7, *, jitter_x=0.0,
-               jitter_t=0.0, seed=None):
+def fault_grid(
+    n_stations=200, length=6e-3, n_samples=2000, dt=1e-7, *, jitter_x=0.0, jitter_t=0.0, seed=None
+):
     """Station positions and sample times, optionally non-uniform.
 
     ``jitter_x`` / ``jitter_t`` in [0, 1) perturb each spacing by a uniform factor in
@@ -204,11 +205,7 @@ def render(
         w = wx[cols]
         dtau = rup.stress_drop
         potency = np.sum(D * w)
-        truncated = (
-            bool(ta.min() < t[0] or tb.max() > t[-1])
-            or cols[0] == 0
-            or cols[-1] == nx - 1
-        )
+        truncated = bool(ta.min() < t[0] or tb.max() > t[-1]) or cols[0] == 0 or cols[-1] == nx - 1
         rows.append(
             {
                 "t_start": max(rup.t0, t[0]),
@@ -241,7 +238,7 @@ def render(
         v += rng.normal(0.0, noise, v.shape)
     slip = np.cumsum(v * time_weights(t)[:, None], axis=0)
     if nan_fraction > 0:
-        n_runs = int(round(nan_fraction * nt * nx / max(nan_run, 1)))
+        n_runs = round(nan_fraction * nt * nx / max(nan_run, 1))
         ri = rng.integers(1, max(nt - nan_run - 1, 2), n_runs)
         rj = rng.integers(0, nx, n_runs)
         for s in range(nan_run):
@@ -261,7 +258,9 @@ def _dataset(v, slip, tau, sigma_n, x, t, G, W, dtype):
             "slip": var(slip, "m", "cumulative fault slip"),
             "shear_stress": var(tau, "Pa", "shear stress sigma_nt on the fault"),
             "normal_stress": var(
-                np.full(v.shape, sigma_n), "Pa", "normal stress sigma_nn on the fault (compression > 0)"
+                np.full(v.shape, sigma_n),
+                "Pa",
+                "normal stress sigma_nn on the fault (compression > 0)",
             ),
         },
         coords={
@@ -343,10 +342,20 @@ def edge_events(*, grid=None, **kwargs):
         Rupture(t0=t[0] + 0.2 * T, x0=x[0], x_left=x[0], x_right=x[0] + 0.2 * L, **kwargs),
         Rupture(t0=t[0] + 0.4 * T, x0=x[-1], x_left=x[0] + 0.8 * L, x_right=x[-1], **kwargs),
         # starts before the record: hypocentre time before t[0]
-        Rupture(t0=t[0] - 2e-6, x0=x[0] + 0.5 * L, x_left=x[0] + 0.4 * L,
-                x_right=x[0] + 0.6 * L, **kwargs),  # fmt: skip
-        Rupture(t0=t[-1] - 1e-6, x0=x[0] + 0.5 * L, x_left=x[0] + 0.45 * L,
-                x_right=x[0] + 0.55 * L, **kwargs),  # fmt: skip
+        Rupture(
+            t0=t[0] - 2e-6,
+            x0=x[0] + 0.5 * L,
+            x_left=x[0] + 0.4 * L,
+            x_right=x[0] + 0.6 * L,
+            **kwargs,
+        ),
+        Rupture(
+            t0=t[-1] - 1e-6,
+            x0=x[0] + 0.5 * L,
+            x_left=x[0] + 0.45 * L,
+            x_right=x[0] + 0.55 * L,
+            **kwargs,
+        ),
     ]
     return render(rups, x, t)
 
@@ -455,7 +464,9 @@ def gr_sequence(
         for _ in range(n_aft):
             for _attempt in range(20):
                 ma = draw_magnitude(m)
-                centre = rng.uniform(ms.x_left - (ms.x_right - ms.x_left), ms.x_right + (ms.x_right - ms.x_left))
+                centre = rng.uniform(
+                    ms.x_left - (ms.x_right - ms.x_left), ms.x_right + (ms.x_right - ms.x_left)
+                )
                 ta = t_end + 3 * dt + draw_omori_delay()
                 if try_place(ta, ma, float(np.clip(centre, 0, length)), fam, "aftershock"):
                     break
@@ -483,11 +494,15 @@ def gr_sequence(
                        **render_options)  # fmt: skip
     order = np.argsort([r.t0 for r in ruptures], kind="stable")
     # render sorts by t0 then by x_min: recover the spec of each truth row
-    keyed = {(round(r.t0 / dt, 6), round(r.x_left / dx, 6)): s for r, s in zip(ruptures, specs, strict=True)}
+    keyed = {
+        (round(r.t0 / dt, 6), round(r.x_left / dx, 6)): s
+        for r, s in zip(ruptures, specs, strict=True)
+    }
     fam, role = [], []
     for r in truth.itertuples():
         rup_ = next(
-            rr for rr in (ruptures[i] for i in order)
+            rr
+            for rr in (ruptures[i] for i in order)
             if abs(rr.t0 - r.t_hypo) < 1e-15 + 1e-9 * dt and abs(rr.x0 - r.x_hypo) < 1e-12
         )
         s = keyed[(round(rup_.t0 / dt, 6), round(rup_.x_left / dx, 6))]
@@ -500,7 +515,9 @@ def gr_sequence(
     return ds, truth
 
 
-def match_events(detected: pd.DataFrame, truth: pd.DataFrame, *, time_tolerance, distance_tolerance):
+def match_events(
+    detected: pd.DataFrame, truth: pd.DataFrame, *, time_tolerance, distance_tolerance
+):
     """Pair detected events with true ones by hypocentre proximity (greedy nearest first).
 
     Two events can pair when ``|Δt_hypo| <= time_tolerance`` and
@@ -516,7 +533,9 @@ def match_events(detected: pd.DataFrame, truth: pd.DataFrame, *, time_tolerance,
     from scipy.spatial import cKDTree
 
     a = np.column_stack([truth["t_hypo"] / time_tolerance, truth["x_hypo"] / distance_tolerance])
-    b = np.column_stack([detected["t_hypo"] / time_tolerance, detected["x_hypo"] / distance_tolerance])
+    b = np.column_stack(
+        [detected["t_hypo"] / time_tolerance, detected["x_hypo"] / distance_tolerance]
+    )
     pairs = []
     if len(a) and len(b):
         sdm = cKDTree(a).sparse_distance_matrix(cKDTree(b), 1.0, p=np.inf, output_type="ndarray")

@@ -46,8 +46,12 @@ EVENT_COLUMNS: tuple[Column, ...] = (
     Column("stress_drop_energy", "f", "Pa", "slip-weighted stress drop (delta sigma_E)"),
     Column("energy_radiated", "f", "J", "radiated energy E_R"),
     Column("energy_fracture", "f", "J", "breakdown (fracture) energy E_G"),
-    Column("energy_dissipated", "f", "J", "dissipated energy E_D = integral of tau V dt dx, times W"),
-    Column("rupture_velocity", "f", "m/s", "fit of front arrival time against hypocentral distance"),
+    Column(
+        "energy_dissipated", "f", "J", "dissipated energy E_D = integral of tau V dt dx, times W"
+    ),
+    Column(
+        "rupture_velocity", "f", "m/s", "fit of front arrival time against hypocentral distance"
+    ),
     Column("truncated", "b", "1", "touches the start or end of the record or of the fault"),
 )
 """Columns every catalogue has (contract v1), in order."""
@@ -144,7 +148,9 @@ def validate_catalog(events: pd.DataFrame, families: bool | None = None) -> None
     t_start = events["t_start"].to_numpy(float)
     if n > 1 and np.any(np.diff(t_start) < 0):
         i = int(np.flatnonzero(np.diff(t_start) < 0)[0]) + 1
-        raise SchemaError(f"rows must be ordered by 't_start'; row {i} has t_start={float(t_start[i])!r}")
+        raise SchemaError(
+            f"rows must be ordered by 't_start'; row {i} has t_start={float(t_start[i])!r}"
+        )
     bad = events["t_end"].to_numpy(float) < t_start
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
@@ -152,4 +158,6 @@ def validate_catalog(events: pd.DataFrame, families: bool | None = None) -> None
     if "role" in events.columns and families is not False:
         roles = set(events["role"].unique()) - set(ROLES)
         if roles:
-            raise SchemaError(f"column 'role' has value(s) {sorted(roles)}; expected one of {ROLES}")
+            raise SchemaError(
+                f"column 'role' has value(s) {sorted(roles)}; expected one of {ROLES}"
+            )

@@ -52,10 +52,14 @@ def _same_unit(found: str, expected: str) -> bool:
 ROOT_VARIABLES: dict[str, Var] = {
     "time": Var(("time",), "s", "time since the start of the run", True),
     "x": Var(("x",), "m", "along-fault position of the station", True),
-    "slip_rate": Var(("time", "x"), "m/s", "fault-parallel slip rate (upper minus lower side)", True),
+    "slip_rate": Var(
+        ("time", "x"), "m/s", "fault-parallel slip rate (upper minus lower side)", True
+    ),
     "slip": Var(("time", "x"), "m", "cumulative fault slip"),
     "shear_stress": Var(("time", "x"), "Pa", "shear stress sigma_nt on the fault"),
-    "normal_stress": Var(("time", "x"), "Pa", "normal stress sigma_nn on the fault (compression > 0)"),
+    "normal_stress": Var(
+        ("time", "x"), "Pa", "normal stress sigma_nn on the fault (compression > 0)"
+    ),
 }
 
 _ENERGY = {
@@ -72,7 +76,9 @@ GROUP_VARIABLES: dict[str, dict[str, Var]] = {
         "sigma1": Var(("time",), "Pa", "axial stress"),
         "sigma3": Var(("time",), "Pa", "confining stress"),
         "axial_strain": Var(("time",), "1", "axial strain"),
-        "friction_apparent": Var(("time",), "1", "apparent friction from sigma1, sigma3 (Eqs. 1-3)"),
+        "friction_apparent": Var(
+            ("time",), "1", "apparent friction from sigma1, sigma3 (Eqs. 1-3)"
+        ),
         "friction_fault": Var(("time",), "1", "fault friction from fault stresses (Eq. 6)"),
         **{name: Var(("time",), "J/m", long) for name, long in _ENERGY.items()},
     },
@@ -230,7 +236,7 @@ def parse_time_origin(value) -> pd.Timestamp:
     return ts.tz_convert("UTC")
 
 
-def _encoding(ds: xr.Dataset, compression_level: int, chunk_bytes: int) -> dict:
+def _encoding(ds: xr.Dataset, compression, compression_level: int, chunk_bytes: int) -> dict:
     enc = {}
     for name, v in ds.variables.items():
         if v.dtype.kind not in "fiub" or v.ndim == 0:
@@ -243,12 +249,11 @@ def _encoding(ds: xr.Dataset, compression_level: int, chunk_bytes: int) -> dict:
         row = int(np.prod(shape[1:])) * v.dtype.itemsize if v.ndim > 1 else v.dtype.itemsize
         lead = max(1, min(shape[0], chunk_bytes // max(row, 1)))
         chunks = (lead, *shape[1:])
-        enc[name] = {
-            "compression": "gzip",
-            "compression_opts": compression_level,
-            "shuffle": True,
-            "chunksizes": chunks,
-        }
+        enc[name] = {"chunksizes": chunks}
+        if compression == "gzip":
+            enc[name].update(compression="gzip", compression_opts=compression_level, shuffle=True)
+        elif compression == "lzf":
+            enc[name].update(compression="lzf", shuffle=True)
     return enc
 
 
@@ -257,6 +262,7 @@ def write_run(
     path,
     groups: dict[str, xr.Dataset] | None = None,
     *,
+    compression: str | None = "gzip",
     compression_level: int = 4,
     chunk_bytes: int = 1 << 20,
     validate: bool = True,
@@ -272,6 +278,10 @@ def write_run(
         so a crash never leaves a half-written file under the final name.
     groups : dict of str to xarray.Dataset, optional
         ``{"history": ..., "interface": ..., "grains": ...}``.
+    compression : {"gzip", "lzf", None}
+        HDF5 filter.  gzip (default) is read by every netCDF-4 tool; lzf (h5py's built-in
+        filter) decompresses about twice as fast but only h5py-based readers (xarray with
+        h5netcdf, h5py) can read it; None stores raw chunks.
     compression_level : int
         gzip level (0-9); chunks are about ``chunk_bytes`` and span whole rows.
     validate : bool
@@ -279,6 +289,8 @@ def write_run(
     """
     path = Path(path)
     groups = dict(groups or {})
+    if compression not in ("gzip", "lzf", None):
+        _fail(f"compression is {compression!r}; expected 'gzip', 'lzf' or None")
     unknown = set(groups) - set(GROUPS)
     if unknown:
         _fail(f"unknown group(s) {sorted(unknown)}; expected some of {GROUPS}")
@@ -295,7 +307,7 @@ def write_run(
         partial,
         engine="h5netcdf",
         mode="w",
-        encoding=_encoding(ds, compression_level, chunk_bytes),
+        encoding=_encoding(ds, compression, compression_level, chunk_bytes),
     )
     for name, g in groups.items():
         g.to_netcdf(
@@ -303,7 +315,7 @@ def write_run(
             engine="h5netcdf",
             mode="a",
             group=name,
-            encoding=_encoding(g, compression_level, chunk_bytes),
+            encoding=_encoding(g, compression, compression_level, chunk_bytes),
         )
     os.replace(partial, path)
 

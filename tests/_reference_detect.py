@@ -143,11 +143,14 @@ def measure(comp, v, tau, nan_orig, t, x, thr, thr_off, G, W):
         "slip_max": max(0.0, *slips.values()) if slips else 0.0,
         "peak_slip_rate": max(v[i, j] for i, j in comp),
         "moment": G * W * potency,
-        "stress_drop": sum((tau0s[j] - tau1s[j]) * wx[j] for j in stations) / L if tau is not None else nan,
+        "stress_drop": sum((tau0s[j] - tau1s[j]) * wx[j] for j in stations) / L
+        if tau is not None
+        else nan,
         "stress_drop_energy": (
             sum((tau0s[j] - tau1s[j]) * slips[j] * wx[j] for j in stations) / potency
-            if tau is not None else nan
-        ),  # fmt: skip
+            if tau is not None
+            else nan
+        ),
         "energy_dissipated": W * ed if tau is not None else nan,
         "energy_radiated": W * er if tau is not None else nan,
         "energy_fracture": W * eg if tau is not None else nan,
@@ -156,7 +159,11 @@ def measure(comp, v, tau, nan_orig, t, x, thr, thr_off, G, W):
         "n_stations": len(stations),
         "n_samples": len(comp),
         "gap": touches_nan,
-        "truncated": rows[0] == 0 or rows[-1] == nt - 1 or stations[0] == 0 or stations[-1] == nx - 1 or long_gap,
+        "truncated": rows[0] == 0
+        or rows[-1] == nt - 1
+        or stations[0] == 0
+        or stations[-1] == nx - 1
+        or long_gap,
     }
 
 

@@ -5,8 +5,8 @@ import pandas as pd
 import pytest
 from scipy import ndimage
 
-from labquake.catalog import detect_events
 from labquake.catalog import _detect_kernels as K
+from labquake.catalog import detect_events
 from labquake.catalog.detect import _forward_origin
 
 from . import _reference_detect as ref

@@ -26,7 +26,13 @@ from .conftest import fault_dataset
 def _history(n=5):
     t = np.linspace(0, 1e-3, n)
     return xr.Dataset(
-        {"sigma1": ("time", np.linspace(1e8, 2e8, n), {"units": "Pa", "long_name": "axial stress"})},
+        {
+            "sigma1": (
+                "time",
+                np.linspace(1e8, 2e8, n),
+                {"units": "Pa", "long_name": "axial stress"},
+            )
+        },
         coords={"time": ("time", t, {"units": "s", "long_name": "time"})},
     )
 
@@ -74,7 +80,10 @@ def test_opens_with_plain_xarray_without_labquake(tmp_path):
 @pytest.mark.parametrize(
     ("mutate", "match"),
     [
-        (lambda ds: ds["slip_rate"].attrs.update(units="mm/s"), r"'slip_rate' has units 'mm/s'; expected 'm/s'"),
+        (
+            lambda ds: ds["slip_rate"].attrs.update(units="mm/s"),
+            r"'slip_rate' has units 'mm/s'; expected 'm/s'",
+        ),
         (lambda ds: ds.attrs.pop("shear_modulus"), r"attribute 'shear_modulus' is missing"),
         (lambda ds: ds.attrs.update(shear_modulus=-1.0), r"'shear_modulus' is -1.0"),
         (lambda ds: ds.attrs.update(schema_version="2"), r"'schema_version' is '2'; expected '1'"),
@@ -90,7 +99,9 @@ def test_validation_names_the_problem(mutate, match):
 
 
 def test_non_monotonic_and_nan_coordinates():
-    with pytest.raises(SchemaError, match=r"'time' is not strictly increasing: time\[1\]=0.2 then time\[2\]=0.2"):
+    with pytest.raises(
+        SchemaError, match=r"'time' is not strictly increasing: time\[1\]=0.2 then time\[2\]=0.2"
+    ):
         validate_run(fault_dataset(np.zeros((3, 2)), t=[0.1, 0.2, 0.2]))
     with pytest.raises(SchemaError, match=r"'x' is not strictly increasing"):
         validate_run(fault_dataset(np.zeros((3, 2)), x=[1.0, 0.0]))
@@ -101,7 +112,9 @@ def test_non_monotonic_and_nan_coordinates():
 def test_wrong_dims_and_dtype():
     ds = fault_dataset(np.zeros((3, 2)))
     bad = ds.assign(slip_rate=ds["slip_rate"].T)
-    with pytest.raises(SchemaError, match=r"'slip_rate' has dims \('x', 'time'\); expected \('time', 'x'\)"):
+    with pytest.raises(
+        SchemaError, match=r"'slip_rate' has dims \('x', 'time'\); expected \('time', 'x'\)"
+    ):
         validate_run(bad)
     bad = ds.assign(slip_rate=ds["slip_rate"].astype(np.int32))
     with pytest.raises(SchemaError, match=r"dtype int32; expected float32 or float64"):
@@ -127,7 +140,9 @@ def test_run_without_fault_is_valid_but_not_detectable(tmp_path):
 def test_group_validation():
     h = _history()
     h["sigma1"].attrs["units"] = "MPa"
-    with pytest.raises(SchemaError, match=r"group 'history': variable 'sigma1' has units 'MPa'; expected 'Pa'"):
+    with pytest.raises(
+        SchemaError, match=r"group 'history': variable 'sigma1' has units 'MPa'; expected 'Pa'"
+    ):
         validate_run(h, group="history")
     with pytest.raises(SchemaError, match=r"unknown group 'histories'"):
         validate_run(h, group="histories")

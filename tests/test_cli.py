@@ -1,0 +1,55 @@
+"""The labquake command line: run (default pipeline), detect, help."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from labquake.cli import main
+from labquake.data_schema import open_run, read_catalog, validate_catalog, write_run
+
+from .conftest import fault_dataset
+
+
+def test_run_default_pipeline(tmp_path, capsys):
+    assert main(["run", "-o", str(tmp_path / "out")]) == 0
+    text = capsys.readouterr().out
+    assert "recall / precision      1.000 / 1.000" in text
+    ev = read_catalog(tmp_path / "out" / "events.csv")
+    validate_catalog(ev)
+    truth = read_catalog(tmp_path / "out" / "truth.csv")
+    assert len(ev) == len(truth) > 50
+    ds = open_run(tmp_path / "out" / "run.nc")
+    assert ds.attrs["scene"] == "synthetic-gr-sequence"
+    assert "seed = 20201" in ds.attrs["config"]
+
+
+def test_detect_command(tmp_path, capsys):
+    v = np.zeros((30, 10))
+    v[5:9, 2:6] = 1.0
+    v[20:22, 7:9] = 1.0
+    run = tmp_path / "r.nc"
+    write_run(fault_dataset(v), run)
+    out = tmp_path / "ev.parquet"
+    assert main(["detect", str(run), "--threshold", "0.5", "-o", str(out)]) == 0
+    assert "2 events" in capsys.readouterr().out
+    ev = read_catalog(out)
+    assert ev.n_samples.tolist() == [16, 4]
+
+
+def test_detect_bad_input_is_a_clear_error(tmp_path, capsys):
+    assert main(["detect", str(tmp_path / "missing.nc"), "--threshold", "1"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    run = tmp_path / "r.nc"
+    write_run(fault_dataset(np.zeros((3, 3))), run)
+    assert main(["detect", str(run), "--threshold", "-1"]) == 2
+    assert "threshold must be a positive" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("cmd", [[], ["run"], ["detect"]])
+def test_help_everywhere(cmd):
+    out = subprocess.run(
+        [sys.executable, "-m", "labquake.cli", *cmd, "--help"], capture_output=True, text=True
+    )
+    assert out.returncode == 0 and "usage: labquake" in out.stdout
