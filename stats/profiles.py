@@ -50,9 +50,12 @@ def _positions(z, n):
 def _width_total(f, z, level):
     f0, f1, dz = f[:-1], f[1:], np.diff(z)
     above0, above1 = f0 > level, f1 > level
-    with np.errstate(invalid="ignore", divide="ignore"):
-        part = np.where(above0, f0 - level, f1 - level) / np.abs(f1 - f0)
-    frac = np.where(above0 & above1, 1.0, np.where(above0 ^ above1, part, 0.0))
+    crossing = above0 ^ above1
+    part = np.divide(
+        np.where(above0, f0 - level, f1 - level), np.abs(f1 - f0), out=np.zeros_like(f0),
+        where=crossing,
+    )  # fmt: skip
+    frac = np.where(above0 & above1, 1.0, part)
     return float((frac * dz).sum())
 
 

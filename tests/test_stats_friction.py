@@ -1,0 +1,124 @@
+"""Apparent and fault friction, and the stress-ratio correlation length."""
+
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from labquake.stats import (
+    correlation_length,
+    fault_stresses,
+    friction_apparent,
+    friction_fault,
+    stress_ratio_autocorrelation,
+)
+
+
+def test_apparent_friction_against_the_stress_tensor():
+    rng = np.random.default_rng(1)
+    s3 = rng.uniform(40e6, 200e6, 50)
+    s1 = s3 + rng.uniform(0, 300e6, 50)
+    for theta in (45.0, 60.0, 30.0):
+        t = math.radians(theta)
+        normal = np.array([-math.sin(t), math.cos(t)])  # plane at theta to the horizontal
+        mu = []
+        for a, b in zip(s1, s3, strict=True):
+            traction = np.diag([b, a]) @ normal  # sigma3 horizontal, sigma1 vertical
+            sn = traction @ normal
+            mu.append(np.linalg.norm(traction - sn * normal) / sn)
+        assert np.allclose(friction_apparent(s1, s3, theta), mu, rtol=1e-12)
+    sn, tau = fault_stresses(100e6, 40e6)
+    assert (sn, tau) == pytest.approx((55e6, 30e6 * math.sin(math.radians(120))), rel=1e-14)
+    assert np.isnan(friction_apparent([np.nan, 1e8], [4e7, 4e7])[0])
+
+
+def test_fault_friction_tributary_weights():
+    x = np.array([0.0, 1e-3, 3e-3, 3.5e-3, 6e-3])
+    rng = np.random.default_rng(2)
+    tau = rng.uniform(10e6, 30e6, (4, x.size))
+    sig = rng.uniform(80e6, 120e6, (4, x.size))
+    w = [(x[1] - x[0]) / 2] + [(x[i + 1] - x[i - 1]) / 2 for i in range(1, 4)] + [(x[4] - x[3]) / 2]
+    slow = [sum(tau[k] * w) / sum(sig[k] * w) for k in range(4)]
+    assert np.allclose(friction_fault(tau, sig, x), slow, rtol=1e-13)
+    assert friction_fault(tau[0], sig[0]) == pytest.approx(tau[0].sum() / sig[0].sum(), 1e-14)
+    # A DataArray with an x coordinate supplies the positions.
+    da_tau = xr.DataArray(tau, dims=("time", "x"), coords={"x": x})
+    da_sig = xr.DataArray(sig, dims=("time", "x"), coords={"x": x})
+    assert np.allclose(friction_fault(da_tau, da_sig), slow, rtol=1e-13)
+    # Uniform stresses give tau/sigma exactly; a NaN station drops out of both integrals.
+    assert friction_fault(np.full(5, 2e7), np.full(5, 1e8), x) == pytest.approx(0.2, 1e-15)
+    tau[0, 2] = np.nan
+    w2 = np.array(w)
+    w2[2] = 0
+    assert friction_fault(tau, sig, x)[0] == pytest.approx(
+        np.nansum(tau[0] * w2) / np.sum(sig[0] * w2), 1e-13
+    )
+
+
+def _ar1(n, length, rng):
+    phi = math.exp(-1.0 / length)
+    e = rng.normal(size=n)
+    a = np.empty(n)
+    a[0] = e[0]
+    for i in range(1, n):
+        a[i] = phi * a[i - 1] + math.sqrt(1 - phi * phi) * e[i]
+    return a
+
+
+def test_autocorrelation_against_direct_sums():
+    rng = np.random.default_rng(3)
+    x = np.arange(300) * 2e-6
+    sig = rng.uniform(9e7, 1.1e8, (3, 300))
+    tau = sig * (0.25 + 0.05 * rng.normal(size=(3, 300)))
+    lags, acf = stress_ratio_autocorrelation(tau, sig, x, max_lag=40)
+    for k in range(3):
+        r = tau[k] / sig[k]
+        a = r - r.mean()
+        den = sum(v * v for v in a)
+        slow = [sum(a[i] * a[i + h] for i in range(300 - h)) / den for h in range(41)]
+        assert np.allclose(acf[k], slow, rtol=1e-12, atol=1e-14)
+    assert np.allclose(lags, 2e-6 * np.arange(41))
+
+
+@pytest.mark.parametrize("length", [5.0, 20.0])
+def test_correlation_length_of_an_exponential_field(length):
+    """AR(1) anomalies have C(h) = exp(-h/L): the 1/e lag is L stations."""
+    rng = np.random.default_rng(4)
+    n, rows, dx = 20000, 12, 5e-6
+    a = np.array([_ar1(n, length, rng) for _ in range(rows)])
+    sig = np.full((rows, n), 1e8)
+    tau = sig * (0.3 + 0.02 * a)
+    x = dx * np.arange(n)
+    ell = correlation_length(tau, sig, x)
+    # Each row errs by about 0.09 L; the mean of 12 by 0.03 L.
+    assert abs(ell.mean() / (length * dx) - 1) < 0.08
+    integral = correlation_length(tau, sig, x, method="integral")
+    # Discrete integral scale of phi^h: 1/(1 - phi) - 1/2 = L + O(1/L) stations.
+    expected = 1 / (1 - math.exp(-1 / length)) - 0.5
+    assert abs(integral.mean() / (expected * dx) - 1) < 0.12
+
+
+def test_linear_detrend_removes_a_trend_exactly():
+    rng = np.random.default_rng(5)
+    n = 2000
+    x = 1e-5 * np.arange(n)
+    sig = np.full(n, 1e8)
+    a = _ar1(n, 10.0, rng)
+    plain = correlation_length(sig * (0.3 + 0.02 * a), sig, x, detrend="linear")
+    trended = correlation_length(sig * (0.3 + 0.02 * a + 50.0 * x), sig, x, detrend="linear")
+    assert trended == pytest.approx(plain, rel=1e-10)
+    assert correlation_length(sig * (0.3 + 0.02 * a + 50.0 * x), sig, x) > 5 * plain
+
+
+def test_friction_errors():
+    with pytest.raises(ValueError, match="must be compressive"):
+        friction_apparent(-1e8, -2e8)
+    with pytest.raises(ValueError, match="expected equal"):
+        friction_fault(np.ones(3), np.ones(4))
+    with pytest.raises(ValueError, match="x has 2 stations"):
+        friction_fault(np.ones(3), np.ones(3), x=[0.0, 1.0])
+    with pytest.raises(ValueError, match="uniformly spaced"):
+        correlation_length(np.ones(4), np.ones(4), [0.0, 1.0, 3.0, 4.0])
+    with pytest.raises(ValueError, match=r"x \(station positions"):
+        correlation_length(np.ones(4), np.ones(4), None)

@@ -1,0 +1,167 @@
+"""Omori–Utsu MLE: likelihood and derivatives against quadrature, coverage, simulation, errors."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import integrate
+from scipy import stats as sps
+
+from labquake.stats import (
+    inverse_omori_fit,
+    omori_fit,
+    omori_loglik,
+    omori_rate,
+    sequence_times,
+    simulate_omori,
+)
+from labquake.stats.omori import _derivatives
+
+
+def _quad(f, a, b, c):
+    """Integral of f over [a, b], taken in y = ln(s + c) where the integrands are smooth."""
+    return integrate.quad(
+        lambda y: f(math.exp(y) - c) * math.exp(y),
+        math.log(a + c), math.log(b + c), epsabs=0, epsrel=1e-12, limit=500,
+    )[0]  # fmt: skip
+
+
+def _slow(t, S, T, K, c, p):
+    """Log-likelihood, score and Hessian written out term by term with quadrature."""
+    n = len(t)
+    A = _quad(lambda s: (s + c) ** -p, S, T, c)
+    A_p = _quad(lambda s: -math.log(s + c) * (s + c) ** -p, S, T, c)
+    A_pp = _quad(lambda s: math.log(s + c) ** 2 * (s + c) ** -p, S, T, c)
+    A_c = _quad(lambda s: -p * (s + c) ** (-p - 1), S, T, c)
+    A_cc = _quad(lambda s: p * (p + 1) * (s + c) ** (-p - 2), S, T, c)
+    A_cp = _quad(lambda s: (-1 + p * math.log(s + c)) * (s + c) ** (-p - 1), S, T, c)
+    ll = n * math.log(K) - p * math.fsum(math.log(x + c) for x in t) - K * A
+    g = [
+        n / K - A,
+        -p * math.fsum(1 / (x + c) for x in t) - K * A_c,
+        -math.fsum(math.log(x + c) for x in t) - K * A_p,
+    ]
+    h_cc = p * math.fsum(1 / (x + c) ** 2 for x in t) - K * A_cc
+    h_cp = -math.fsum(1 / (x + c) for x in t) - K * A_cp
+    h = [[-n / K**2, -A_c, -A_p], [-A_c, h_cc, h_cp], [-A_p, h_cp, -K * A_pp]]
+    return ll, np.array(g), np.array(h)
+
+
+@pytest.mark.parametrize(
+    "K, c, p, S, T",
+    [(50.0, 0.01, 1.1, 0.0, 100.0), (5.0, 1e-3, 0.9, 1.0, 1000.0), (20.0, 0.5, 1.0, 0.0, 50.0)],
+)
+def test_likelihood_and_derivatives_against_quadrature(K, c, p, S, T):
+    t = simulate_omori(K, c, p, S, T, seed=1)
+    ll, g, h = _derivatives(t, S, T, K, c, p)
+    ll_s, g_s, h_s = _slow(t, S, T, K, c, p)
+    assert ll == pytest.approx(ll_s, rel=1e-12)
+    assert omori_loglik(t, S, T, K, c, p) == ll
+    scale = np.abs(h_s).max()
+    assert np.allclose(g, g_s, rtol=1e-10, atol=1e-12 * scale)
+    assert np.allclose(h, h_s, rtol=1e-10, atol=1e-12 * scale)
+
+
+def test_fit_is_a_stationary_point_and_matches_count():
+    t = simulate_omori(50.0, 0.01, 1.1, 0.0, 100.0, seed=2)
+    fit = omori_fit(t, 0.0, 100.0)
+    assert fit.converged
+    _, g, h = _slow(t, 0.0, 100.0, fit.K, fit.c, fit.p)
+    # Newton step from the fit is negligible against the standard errors.
+    step = np.linalg.solve(-h, g)
+    assert np.all(np.abs(step) < 1e-6 * np.array([fit.K_err, fit.c_err, fit.p_err]))
+    expected = fit.K * _quad(lambda s: (s + fit.c) ** -fit.p, 0.0, 100.0, fit.c)
+    assert expected == pytest.approx(fit.n, rel=1e-9)  # the MLE reproduces the count
+    assert np.allclose(np.sqrt(np.diag(fit.cov)), [fit.K_err, fit.c_err, fit.p_err])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "K, c, p, S, T", [(50.0, 0.01, 1.1, 0.0, 100.0), (10.0, 0.05, 0.8, 0.01, 200.0)]
+)
+def test_two_sigma_coverage(K, c, p, S, T):
+    rng = np.random.default_rng(123)
+    reps, hits = 300, np.zeros(3)
+    for _ in range(reps):
+        fit = omori_fit(simulate_omori(K, c, p, S, T, seed=rng), S, T)
+        assert fit.converged
+        hits += np.abs([fit.K - K, fit.c - c, fit.p - p]) < 2 * np.array(
+            [fit.K_err, fit.c_err, fit.p_err]
+        )
+    # 95 % nominal; ~2.5 binomial sd around it (the likelihood is not exactly quadratic in
+    # c for a few hundred events, so c is allowed a little lower).
+    assert np.all(hits[[0, 2]] / reps >= 0.915), hits / reps
+    assert hits[1] / reps >= 0.90, hits / reps
+    assert np.all(hits / reps <= 0.99), hits / reps
+
+
+def test_large_sequence_recovers_truth():
+    K, c, p = 200.0, 0.002, 1.2
+    fit = omori_fit(simulate_omori(K, c, p, 0.0, 1000.0, seed=5), 0.0, 1000.0)
+    assert abs(fit.p - p) < 2 * fit.p_err
+    assert abs(fit.c - c) < 2 * fit.c_err
+    assert abs(fit.K - K) < 2 * fit.K_err
+    assert fit.p_err < 0.03
+    assert fit.rate(10.0) == pytest.approx(omori_rate(10.0, fit.K, fit.c, fit.p))
+
+
+def test_inverse_omori_mirrors_omori():
+    tau = simulate_omori(30.0, 1e-4, 0.9, 1e-5, 0.1, seed=3)
+    direct = omori_fit(tau, 1e-5, 0.1)
+    inverse = inverse_omori_fit(-tau, -0.1, -1e-5)
+    assert (inverse.K, inverse.c, inverse.p) == (direct.K, direct.c, direct.p)
+    assert (inverse.t_start, inverse.t_end) == (1e-5, 0.1)
+    rng = np.random.default_rng(9)
+    hits = 0
+    for _ in range(100):
+        fit = inverse_omori_fit(-simulate_omori(30.0, 1e-4, 0.9, 1e-5, 0.1, seed=rng), -0.1, -1e-5)
+        hits += abs(fit.p - 0.9) < 2 * fit.p_err
+    assert hits >= 88
+
+
+def test_simulation_follows_the_law():
+    K, c, p, S, T = 40.0, 0.05, 1.3, 0.1, 20.0
+    A = (((T + c) ** (1 - p)) - (S + c) ** (1 - p)) / (1 - p)
+    counts = [simulate_omori(K, c, p, S, T, seed=s).size for s in range(400)]
+    assert abs(np.mean(counts) - K * A) < 3 * math.sqrt(K * A / 400)
+    t = np.concatenate([simulate_omori(K, c, p, S, T, seed=s) for s in range(20)])
+    assert t.min() >= S and t.max() <= T
+
+    def cdf(x):
+        return (((x + c) ** (1 - p)) - (S + c) ** (1 - p)) / (1 - p) / A
+
+    assert sps.kstest(t, cdf).pvalue > 0.01
+    # p = 1 exactly takes the logarithmic branch.
+    t1 = simulate_omori(K, c, 1.0, S, T, seed=1)
+    assert (
+        sps.kstest(t1, lambda x: np.log((x + c) / (S + c)) / math.log((T + c) / (S + c))).pvalue
+        > 0.01
+    )
+
+
+def test_sequence_times_stack_families():
+    events = pd.DataFrame(
+        {
+            "t_hypo": [0.0, 1.0, 1.5, 3.0, 10.0, 10.2, 12.0],
+            "family_id": [0, 0, 0, 0, 1, 1, 1],
+            "role": ["foreshock", "mainshock", "aftershock", "aftershock",
+                     "mainshock", "aftershock", "aftershock"],
+        }
+    )  # fmt: skip
+    assert np.allclose(sequence_times(events), [0.2, 0.5, 2.0, 2.0])
+    assert np.allclose(sequence_times(events, "foreshock"), [-1.0])
+    with pytest.raises(ValueError, match="cluster the catalogue first"):
+        sequence_times(events.drop(columns="role"))
+
+
+def test_omori_errors():
+    t = simulate_omori(50.0, 0.01, 1.1, 0.0, 100.0, seed=2)
+    with pytest.raises(ValueError, match="at least 10 events"):
+        omori_fit(t[:5], 0.0, 100.0)
+    with pytest.raises(ValueError, match=r"t_end=1\.0 must be > t_start=2\.0"):
+        omori_fit(t, 2.0, 1.0)
+    with pytest.raises(ValueError, match="t_start must be >= 0"):
+        omori_fit(t, -1.0, 1.0)
+    with pytest.raises(ValueError, match="t_start < t_end <= 0"):
+        inverse_omori_fit(-t, -1.0, 1.0)
