@@ -262,12 +262,16 @@ def measure_events(
             mt = st / n_fit
             srr = 0.0
             srt = 0.0
+            stt = 0.0
             for jj in range(ncol):
                 if first[jj] >= 0:
                     dr = abs(x[c0 + jj] - x_hypo) - mr
+                    dta = arrival[jj] - mt
                     srr += dr * dr
-                    srt += dr * (arrival[jj] - mt)
-            if srr > 0.0 and srt > 0.0:
+                    srt += dr * dta
+                    stt += dta * dta
+            # a slope lost in rounding (all arrivals equal) is no slope: NaN, not 1e33 m/s
+            if srr > 0.0 and srt > 1e-9 * np.sqrt(srr * stt):
                 vr = srr / srt
         # Event rows actually used (bbox rows may include rows outside the event)
         i_first = nt

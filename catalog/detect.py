@@ -232,124 +232,75 @@ def _detect_array(v_raw, tau_raw, t, x, opts):
 
 
 # ------------------------------------------------------------------------------ chunked mode
-class _UnionFind:
-    def __init__(self):
-        self.parent: list[int] = []
-
-    def add(self, n: int) -> int:
-        start = len(self.parent)
-        self.parent.extend(range(start, start + n))
-        return start
-
-    def find(self, a: int) -> int:
-        p = self.parent
-        root = a
-        while p[root] != root:
-            root = p[root]
-        while p[a] != root:
-            p[a], a = root, p[a]
-        return root
-
-    def union(self, a: int, b: int) -> None:
-        ra, rb = self.find(a), self.find(b)
-        if ra != rb:
-            if ra < rb:
-                self.parent[rb] = ra
-            else:
-                self.parent[ra] = rb
-
-
 def _read_rows(var: xr.DataArray, a: int, b: int) -> np.ndarray:
     return np.asarray(var[a:b].values)
 
 
-def _detect_chunked(ds, opts, block_rows, progress=False):
-    """Chunked detection over time blocks of ``ds`` (data read lazily)."""
+def _detect_chunked(ds, opts, block_rows):
+    """Streaming detection over time blocks of ``ds``, each row read once.
+
+    A buffer holds the prepared rows from just before the earliest still-open region to the
+    end of the current block.  After each block the buffer is labelled; regions that do not
+    touch its last row are complete (they cannot grow into later rows) and are measured
+    there, exactly as in memory; the buffer is then trimmed to one row before the earliest
+    region that is still open.  Regions already measured, or cut by the buffer's first row,
+    are skipped on later passes (keyed by their first seed pixel).
+    """
     v_var = ds["slip_rate"]
     tau_var = ds["shear_stress"] if "shear_stress" in ds.variables else None
     t = np.asarray(ds["time"].values, np.float64)
     x = np.asarray(ds["x"].values, np.float64)
+    wt_all, wx = time_weights(t), time_weights(x)
     nt = t.size
     M = opts.margin
     struct = _structure(opts)
-    uf = _UnionFind()
-    comp_r0: list[int] = []
-    comp_r1: list[int] = []
-    seed_of: dict[int, tuple[int, int]] = {}  # global id -> first seed pixel (row, col)
-    prev_last = None  # global labels of the previous block's last row (grown mask)
-
-    # Pass 1: label blocks, stitch across edges, record row range and first seed.
+    buf = None  # dict of arrays for rows [buf0, b)
+    buf0 = 0
+    done: set[tuple[int, int]] = set()
+    results = []
     for a in range(0, nt, block_rows):
         b = min(a + block_rows, nt)
         ra, rb = max(a - M, 0), min(b + M, nt)
-        v, _ = _prepare(_read_rows(v_var, ra, rb), opts)
-        on, off, grown = _masks(v, opts)
-        on, off, grown = on[a - ra : b - ra], off[a - ra : b - ra], grown[a - ra : b - ra]
-        lab, n = ndimage.label(grown, structure=struct)
-        base = uf.add(n)
-        objects = ndimage.find_objects(lab)
-        for sl in objects:
-            comp_r0.append(a + sl[0].start)
-            comp_r1.append(a + sl[0].stop)
-        uniq, rows, cols = _first_seed_pixels(lab * off, on)
-        for lbl, r, c in zip(uniq, rows, cols, strict=True):
-            gid = base + int(lbl) - 1
-            seed_of.setdefault(gid, (a + int(r), int(c)))
-        first = np.where(lab[0] > 0, lab[0] + base - 1, -1)
-        if prev_last is not None:
-            shifts = (-1, 0, 1) if opts.connectivity == 2 else (0,)
-            for s in shifts:
-                p = prev_last[max(0, -s) : len(prev_last) - max(0, s)]
-                q = first[max(0, s) : len(first) - max(0, -s)]
-                both = (p >= 0) & (q >= 0)
-                if both.any():
-                    pairs = np.unique(np.stack([p[both], q[both]], axis=1), axis=0)
-                    for pa, qa in pairs:
-                        uf.union(int(pa), int(qa))
-        prev_last = np.where(lab[-1] > 0, lab[-1] + base - 1, -1)
-
-    # Resolve components: row range and the earliest seed of each root.
-    roots_r0: dict[int, int] = {}
-    roots_r1: dict[int, int] = {}
-    for gid in range(len(uf.parent)):
-        root = uf.find(gid)
-        roots_r0[root] = min(roots_r0.get(root, nt), comp_r0[gid])
-        roots_r1[root] = max(roots_r1.get(root, 0), comp_r1[gid])
-    root_seed: dict[int, tuple[int, int]] = {}
-    for gid, pix in seed_of.items():
-        root = uf.find(gid)
-        if root not in root_seed or pix < root_seed[root]:
-            root_seed[root] = pix
-    events = sorted((roots_r0[r], roots_r1[r], root_seed[r]) for r in root_seed)
-
-    # Pass 2: measure events window by window (windows of about block_rows rows).
-    results = []
-    i = 0
-    while i < len(events):
-        w0, w1 = events[i][0], events[i][1]
-        j = i + 1
-        while j < len(events) and max(w1, events[j][1]) - w0 <= block_rows:
-            w1 = max(w1, events[j][1])
-            j += 1
-        batch = events[i:j]
-        i = j
-        lo, hi = max(w0 - 1, 0), min(w1 + 1, nt)  # one row of context for tau before/after
-        ra, rb = max(lo - M, 0), min(hi + M, nt)
         v, nan_orig = _prepare(_read_rows(v_var, ra, rb), opts)
         on, off, grown = _masks(v, opts)
-        sl = slice(lo - ra, hi - ra)
-        v, nan_orig, off, grown = v[sl], nan_orig[sl], off[sl], grown[sl]
-        lab, _ = ndimage.label(grown, structure=struct)
-        lab *= off
-        tau = None if tau_var is None else np.asarray(tau_var[lo:hi].values)
-        rows = np.array([e[2][0] - lo for e in batch], np.int64)
-        cols = np.array([e[2][1] for e in batch], np.int64)
-        results.append(
-            _measure_window(
-                v, tau, nan_orig, lab, (rows, cols), t[lo:hi],
-                time_weights(t)[lo:hi], x, time_weights(x), opts, lo == 0, hi == nt,
-            )
-        )  # fmt: skip
+        crop = slice(a - ra, b - ra)
+        block = {"v": v[crop], "nan": nan_orig[crop], "on": on[crop], "off": off[crop],
+                 "grown": grown[crop]}  # fmt: skip
+        if tau_var is not None:
+            block["tau"] = _read_rows(tau_var, a, b)
+        buf = block if buf is None else {k: np.concatenate([buf[k], block[k]]) for k in block}
+        lab, _ = ndimage.label(buf["grown"], structure=struct)
+        objects = ndimage.find_objects(lab)
+        last = b == nt
+        n_buf = b - buf0
+        # regions touching the buffer's last row may grow into the next block: keep them,
+        # and the row before the earliest of them (tau before the event)
+        open_labels = set() if last else set(np.unique(lab[-1]).tolist()) - {0}
+        keep_from = n_buf - 1
+        for lbl in open_labels:
+            keep_from = min(keep_from, max(objects[lbl - 1][0].start - 1, 0))
+        lab *= buf["off"]
+        labels, rows, cols = _first_seed_pixels(lab, buf["on"])
+        measure = []
+        for lbl, r, c in zip(labels.tolist(), rows.tolist(), cols.tolist(), strict=True):
+            key = (buf0 + r, c)
+            if lbl in open_labels or key in done:
+                continue
+            if objects[lbl - 1][0].start == 0 and buf0 > 0:
+                continue  # the tail of a region measured before the buffer was trimmed
+            done.add(key)
+            measure.append((r, c))
+        if measure:
+            mr = np.array([m[0] for m in measure], np.int64)
+            mc = np.array([m[1] for m in measure], np.int64)
+            out = _measure_window(
+                buf["v"], buf.get("tau"), buf["nan"], lab, (mr, mc), t[buf0:b], wt_all[buf0:b],
+                x, wx, opts, buf0 == 0, last,
+            )  # fmt: skip
+            results.append(out)
+        if not last:
+            buf = {k: arr[keep_from:] for k, arr in buf.items()}
+            buf0 += keep_from
     if not results:
         return np.empty((0, K.N_FIELDS))
     return np.concatenate(results, axis=0)

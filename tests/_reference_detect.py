@@ -117,7 +117,8 @@ def measure(comp, v, tau, nan_orig, t, x, thr, thr_off, G, W):
     if len(stations) >= 3:
         slope_num = np.sum((r - r.mean()) * (ta - ta.mean()))
         slope_den = np.sum((r - r.mean()) ** 2)
-        if slope_den > 0 and slope_num > 0:
+        spread = np.sum((ta - ta.mean()) ** 2)
+        if slope_den > 0 and slope_num > 1e-9 * np.sqrt(slope_den * spread):
             vr = slope_den / slope_num
     nan = np.nan
     touches_nan = any(

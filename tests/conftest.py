@@ -1,8 +1,16 @@
 """Shared fixtures: small synthetic runs (seeded) and helpers."""
 
+import os
+
 import numpy as np
 import pytest
 import xarray as xr
+from hypothesis import settings
+
+# CI runs the same examples every time (derandomized); LABQUAKE_HYPOTHESIS=explore searches anew.
+settings.register_profile("ci", derandomize=True, print_blob=True)
+settings.register_profile("explore", derandomize=False, print_blob=True)
+settings.load_profile(os.environ.get("LABQUAKE_HYPOTHESIS", "ci"))
 
 
 def fault_dataset(v, t=None, x=None, tau=None, **attrs):

@@ -279,8 +279,9 @@ def test_x_reversal_invariance(rng):
     a = detect_events(fault_dataset(v, t=t, x=x, tau=tau), 1.0, 0.5)
     b = detect_events(fault_dataset(v[:, ::-1], t=t, x=L - x[::-1], tau=tau[:, ::-1]), 1.0, 0.5)
     assert len(a) == len(b)
-    key = lambda d: np.lexsort((d.n_samples.to_numpy(), d.t_start.to_numpy()))  # noqa: E731
-    a, b = a.iloc[key(a)].reset_index(drop=True), b.iloc[key(b)].reset_index(drop=True)
+    # the same events, ordered by start time then position along the (un)reversed fault
+    a = a.iloc[np.lexsort((a.x_min.to_numpy(), a.t_start.to_numpy()))].reset_index(drop=True)
+    b = b.iloc[np.lexsort((L - b.x_max.to_numpy(), b.t_start.to_numpy()))].reset_index(drop=True)
     np.testing.assert_allclose(L - b.x_hypo, a.x_hypo, rtol=0, atol=1e-12 * L)
     np.testing.assert_allclose(L - b.x_max, a.x_min, rtol=0, atol=1e-12 * L)
     for c in ("t_hypo", "duration", "moment", "slip_max", "stress_drop", "stress_drop_energy",
