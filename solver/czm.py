@@ -177,47 +177,56 @@ def czm_work(delta_n, delta_t, params):
     return work, energy, work - energy
 
 
-def czm_response_reference(delta_n, delta_t, params):
-    """Slow, line-by-line transcription of the PHYSICS.md pseudo-code (for tests)."""
+def czm_step_reference(dn, dt, state, params):
+    """Slow, line-by-line transcription of the PHYSICS.md pseudo-code: one evaluation.
+
+    ``state`` is a dict with keys ``D``, ``d_max``, ``s``, ``lost``; it is updated in place.
+    Returns ``(P_n, P_t)``.
+    """
     p = as_czm_params(params)
-    dn_a, dt_a = _gap_arrays(delta_n, delta_t)
     k, p_lim, p_res = p.k, p.p_lim, p.p_res
     d_lim, d_res, d_loss = p.delta_lim, p.delta_res, p.delta_loss
-    D, d_max, s, lost = 0.0, d_lim, 0.0, False
-    out_n, out_t, out_d = [], [], []
 
     def clip(x, lo, hi):
         return min(max(x, lo), hi)
 
+    if state["lost"]:
+        if dn > 0:
+            return 0.0, 0.0
+        state.update(lost=False, D=1.0, s=dt)
+    if state["D"] < 1:
+        d_eq = max(max(dn, 0.0), abs(dt))
+        if d_eq > state["d_max"]:
+            state["d_max"] = d_eq
+            state["D"] = clip((d_eq - d_lim) / (d_res - d_lim), 0.0, 1.0)
+        D = state["D"]
+        if D < 1:
+            k_D = ((1 - D) * p_lim + D * p_res) / state["d_max"]
+            P_n = -k * dn if dn < 0 else -k_D * dn
+            P_t = -k_D * dt
+            return P_n, P_t
+        state["s"] = dt - clip(dt, -p_res / k, p_res / k)
+    if dn > d_loss:
+        state["lost"] = True
+        return 0.0, 0.0
+    P_n = -k * dn if dn <= 0 else -min(k * dn, p_res)
+    trial = k * (dt - state["s"])
+    if abs(trial) > p_res:
+        state["s"] = dt - math.copysign(1.0, trial) * p_res / k
+    return P_n, -k * (dt - state["s"])
+
+
+def czm_response_reference(delta_n, delta_t, params):
+    """:func:`czm_response` by :func:`czm_step_reference` (slow; for tests)."""
+    p = as_czm_params(params)
+    dn_a, dt_a = _gap_arrays(delta_n, delta_t)
+    state = {"D": 0.0, "d_max": p.delta_lim, "s": 0.0, "lost": False}
+    out = []
     for dn, dt in zip(dn_a.tolist(), dt_a.tolist(), strict=True):
-        P_n = P_t = None
-        if lost:
-            if dn > 0:
-                P_n = P_t = 0.0
-            else:
-                lost, D, s = False, 1.0, dt
-        if P_n is None and D < 1:
-            d_eq = max(max(dn, 0.0), abs(dt))
-            if d_eq > d_max:
-                d_max = d_eq
-                D = clip((d_max - d_lim) / (d_res - d_lim), 0.0, 1.0)
-            if D < 1:
-                k_D = ((1 - D) * p_lim + D * p_res) / d_max
-                P_n = -k * dn if dn < 0 else -k_D * dn
-                P_t = -k_D * dt
-            else:
-                s = dt - clip(dt, -p_res / k, p_res / k)
-        if P_n is None:
-            if dn > d_loss:
-                lost = True
-                P_n = P_t = 0.0
-            else:
-                P_n = -k * dn if dn <= 0 else -min(k * dn, p_res)
-                trial = k * (dt - s)
-                if abs(trial) > p_res:
-                    s = dt - math.copysign(1.0, trial) * p_res / k
-                P_t = -k * (dt - s)
-        out_n.append(P_n)
-        out_t.append(P_t)
-        out_d.append(D)
-    return np.array(out_n), np.array(out_t), np.array(out_d)
+        P_n, P_t = czm_step_reference(dn, dt, state, p)
+        out.append((P_n, P_t, state["D"]))
+    return (
+        tuple(np.array(col) for col in zip(*out, strict=True))
+        if out
+        else (np.zeros(0), np.zeros(0), np.zeros(0))
+    )

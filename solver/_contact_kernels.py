@@ -1,0 +1,404 @@
+"""Numba kernels of the node-to-segment contacts: broad phase, narrow phase and forces.
+
+Only ``@njit(cache=True)`` functions live here; :mod:`labquake.solver.contacts` drives them.
+
+Geometry is global and struct-of-arrays: contact *nodes* (points of a body contour that
+probe other bodies) and *segments* between two *vertices*.  A vertex or node reads its
+position and velocity from arrays filled by whoever owns it (a rigid body here, a finite
+element node in part 2); forces are scattered back to vertices and nodes through index
+arrays, so a deformable boundary segment can take the segment side of a contact.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ._czm_kernels import czm_elastic_energy, czm_law
+
+LAW_CZM = 0
+LAW_WALL = 1
+
+# indices into the per-step energy accumulator (see contact_forces)
+ACC_BOND_CZM = 0
+ACC_BOND_WALL = 1
+ACC_ELASTIC_CZM = 2
+ACC_ELASTIC_WALL = 3
+ACC_N = 4
+
+
+@njit(cache=True)
+def _project(px, py, ax, ay, bx, by):
+    """Parameter t of the projection of p on the line a-b, the segment length, tangent."""
+    ex = bx - ax
+    ey = by - ay
+    length = math.sqrt(ex * ex + ey * ey)
+    tx = ex / length
+    ty = ey / length
+    t = ((px - ax) * tx + (py - ay) * ty) / length
+    return t, length, tx, ty
+
+
+@njit(cache=True)
+def segment_distance(px, py, ax, ay, bx, by):
+    """Distance from p to the segment a-b and the clamped projection parameter."""
+    t, length, tx, ty = _project(px, py, ax, ay, bx, by)
+    tc = min(max(t, 0.0), 1.0)
+    qx = ax + tc * length * tx
+    qy = ay + tc * length * ty
+    return math.sqrt((px - qx) ** 2 + (py - qy) ** 2), t
+
+
+@njit(cache=True)
+def broad_phase(
+    node_pos,
+    node_body,
+    vert_pos,
+    seg_a,
+    seg_b,
+    seg_body,
+    margin,
+    cell_size,
+    out_node,
+    out_body,
+    out_seg,
+    out_t,
+):
+    """Every (node, foreign body) pair closer than ``margin``, with the nearest segment.
+
+    Segments are binned (cell lists) over the cells their bounding box, grown by
+    ``margin``, overlaps; each node then scans its own cell.  Pairs are written up to the
+    capacity of the ``out_*`` arrays; the return value is the number found, which exceeds
+    the capacity on overflow (the caller reallocates and calls again: nothing is dropped).
+    """
+    n_nodes = node_pos.shape[0]
+    n_seg = seg_a.shape[0]
+    capacity = out_node.shape[0]
+    xmin = np.inf
+    ymin = np.inf
+    xmax = -np.inf
+    ymax = -np.inf
+    for v in range(vert_pos.shape[0]):
+        xmin = min(xmin, vert_pos[v, 0])
+        xmax = max(xmax, vert_pos[v, 0])
+        ymin = min(ymin, vert_pos[v, 1])
+        ymax = max(ymax, vert_pos[v, 1])
+    xmin -= margin
+    ymin -= margin
+    nx = int((xmax + margin - xmin) / cell_size) + 1
+    ny = int((ymax + margin - ymin) / cell_size) + 1
+    count = np.zeros(nx * ny + 1, dtype=np.int64)
+    for pass_ in range(2):
+        if pass_ == 1:
+            for c in range(nx * ny):
+                count[c + 1] += count[c]
+            fill = count[:-1].copy()
+            cell_seg = np.empty(count[nx * ny], dtype=np.int64)
+        for s in range(n_seg):
+            a = seg_a[s]
+            b = seg_b[s]
+            i0 = int((min(vert_pos[a, 0], vert_pos[b, 0]) - margin - xmin) / cell_size)
+            i1 = int((max(vert_pos[a, 0], vert_pos[b, 0]) + margin - xmin) / cell_size)
+            j0 = int((min(vert_pos[a, 1], vert_pos[b, 1]) - margin - ymin) / cell_size)
+            j1 = int((max(vert_pos[a, 1], vert_pos[b, 1]) + margin - ymin) / cell_size)
+            for j in range(max(j0, 0), min(j1, ny - 1) + 1):
+                for i in range(max(i0, 0), min(i1, nx - 1) + 1):
+                    c = j * nx + i
+                    if pass_ == 0:
+                        count[c + 1] += 1
+                    else:
+                        cell_seg[fill[c]] = s
+                        fill[c] += 1
+    # per node: nearest segment of each foreign body among those in its cell
+    max_local = 64
+    loc_body = np.empty(max_local, dtype=np.int64)
+    loc_seg = np.empty(max_local, dtype=np.int64)
+    loc_dist = np.empty(max_local)
+    loc_t = np.empty(max_local)
+    found = 0
+    for n in range(n_nodes):
+        px = node_pos[n, 0]
+        py = node_pos[n, 1]
+        i = int((px - xmin) / cell_size)
+        j = int((py - ymin) / cell_size)
+        if i < 0 or j < 0 or i >= nx or j >= ny:
+            continue
+        c = j * nx + i
+        n_loc = 0
+        for k in range(count[c], count[c + 1]):
+            s = cell_seg[k]
+            body = seg_body[s]
+            if body == node_body[n]:
+                continue
+            a = seg_a[s]
+            b = seg_b[s]
+            dist, t = segment_distance(
+                px, py, vert_pos[a, 0], vert_pos[a, 1], vert_pos[b, 0], vert_pos[b, 1]
+            )
+            if dist >= margin:
+                continue
+            slot = -1
+            for m in range(n_loc):
+                if loc_body[m] == body:
+                    slot = m
+                    break
+            if slot < 0:
+                if n_loc == max_local:
+                    continue  # more than 64 bodies within the margin of one node: impossible
+                slot = n_loc
+                n_loc += 1
+                loc_body[slot] = body
+                loc_dist[slot] = np.inf
+            # ties (a node at a shared vertex) go to the lower segment id: deterministic
+            if dist < loc_dist[slot] or (dist == loc_dist[slot] and s < loc_seg[slot]):
+                loc_dist[slot] = dist
+                loc_seg[slot] = s
+                loc_t[slot] = t
+        for m in range(n_loc):
+            if found < capacity:
+                out_node[found] = n
+                out_body[found] = loc_body[m]
+                out_seg[found] = loc_seg[m]
+                out_t[found] = loc_t[m]
+            found += 1
+    return found
+
+
+@njit(cache=True)
+def _wall_law(dn, dt, k, mu, slip):
+    """Frictional contact without cohesion (plates): penalty k, Coulomb friction mu."""
+    if dn >= 0.0:
+        return 0.0, 0.0, dt, 0.0, 0.0
+    p_n = -k * dn
+    trial = k * (dt - slip)
+    cap = mu * p_n
+    k_t = k
+    if abs(trial) > cap:
+        if trial > 0.0:
+            slip = dt - cap / k
+        else:
+            slip = dt + cap / k
+        k_t = 0.0
+    return p_n, -k * (dt - slip), slip, k, k_t
+
+
+@njit(cache=True)
+def contact_forces(
+    node_pos,
+    node_vel,
+    vert_pos,
+    vert_vel,
+    seg_a,
+    seg_b,
+    seg_body,
+    seg_next,
+    seg_prev,
+    node_body,
+    body_v,
+    body_invm,
+    c_node,
+    c_body,
+    c_seg,
+    c_t,
+    c_dn,
+    c_dt,
+    c_pn,
+    c_pt,
+    c_damage,
+    c_dmax,
+    c_slip,
+    c_lost,
+    c_law,
+    c_w,
+    n_contacts,
+    law,
+    node_f,
+    vert_f,
+    body_tcorr,
+    acc,
+):
+    """Update every contact (gaps, law, state) and scatter its forces.
+
+    Parameters
+    ----------
+    law : ndarray of shape (2, 8)
+        Row 0 (CZM): k, p_lim, p_res, d_lim, d_res, d_loss, gamma, unused.
+        Row 1 (wall): k, mu, gamma, unused...
+    node_f, vert_f : ndarray of shape (n, 4)
+        Output, zeroed here: elastic (columns 0-1) and damping (2-3) forces [N/m].
+    body_tcorr : ndarray of shape (n_bodies, 2)
+        Output, zeroed here: the moment that moves a segment-side force from the projection
+        point q to the node p (elastic, damping), so that the pair acts at one point and
+        conserves angular momentum and energy exactly for rigid segment owners [N].
+    acc : ndarray of shape (ACC_N,)
+        Output: bond work this step (trapezoid in gap space) and stored elastic energy,
+        by law [J/m].
+
+    Returns
+    -------
+    int
+        Number of contacts whose segment walk hit its limit (0 in sane runs).
+    """
+    node_f[:, :] = 0.0
+    vert_f[:, :] = 0.0
+    body_tcorr[:, :] = 0.0
+    acc[:] = 0.0
+    stuck = 0
+    for i in range(n_contacts):
+        n = c_node[i]
+        j = c_seg[i]
+        px = node_pos[n, 0]
+        py = node_pos[n, 1]
+        t_old = c_t[i]
+        path = 0.0
+        walked = 0
+        while True:
+            a = seg_a[j]
+            b = seg_b[j]
+            t, length, tx, ty = _project(
+                px, py, vert_pos[a, 0], vert_pos[a, 1], vert_pos[b, 0], vert_pos[b, 1]
+            )
+            if walked >= 64:
+                stuck += 1
+                break
+            if t > 1.0:
+                jn = seg_next[j]
+                an = seg_a[jn]
+                bn = seg_b[jn]
+                tn, _, _, _ = _project(
+                    px, py, vert_pos[an, 0], vert_pos[an, 1], vert_pos[bn, 0], vert_pos[bn, 1]
+                )
+                if tn < 0.0:
+                    break  # beyond a convex corner: stay on the extended segment
+                path += (1.0 - t_old) * length
+                t_old = 0.0
+                j = jn
+                walked += 1
+            elif t < 0.0:
+                jp = seg_prev[j]
+                ap = seg_a[jp]
+                bp = seg_b[jp]
+                tp, _, _, _ = _project(
+                    px, py, vert_pos[ap, 0], vert_pos[ap, 1], vert_pos[bp, 0], vert_pos[bp, 1]
+                )
+                if tp > 1.0:
+                    break
+                path += (0.0 - t_old) * length
+                t_old = 1.0
+                j = jp
+                walked += 1
+            else:
+                break
+        a = seg_a[j]
+        b = seg_b[j]
+        nx_ = ty
+        ny_ = -tx
+        if t > 1.0 or t < 0.0:
+            # beyond a convex corner the node is outside: the gap is its distance to the
+            # corner vertex, along the line from that vertex (continuous at t = 0 or 1)
+            v = b if t > 1.0 else a
+            t = 1.0 if t > 1.0 else 0.0
+            rx = px - vert_pos[v, 0]
+            ry = py - vert_pos[v, 1]
+            dn = math.sqrt(rx * rx + ry * ry)
+            if dn > 0.0:
+                nx_ = rx / dn
+                ny_ = ry / dn
+                tx = -ny_
+                ty = nx_
+        else:
+            dn = (px - vert_pos[a, 0]) * nx_ + (py - vert_pos[a, 1]) * ny_
+        path += (t - t_old) * length
+        dt = c_dt[i] + path
+        w = c_w[i]
+        if c_law[i] == LAW_CZM:
+            pn, pt, dmg, dmax, slip, lost, kn, kt = czm_law(
+                dn,
+                dt,
+                law[0, 0],
+                law[0, 1],
+                law[0, 2],
+                law[0, 3],
+                law[0, 4],
+                law[0, 5],
+                c_damage[i],
+                c_dmax[i],
+                c_slip[i],
+                c_lost[i] != 0,
+            )
+            c_damage[i] = dmg
+            c_dmax[i] = dmax
+            c_slip[i] = slip
+            c_lost[i] = 1 if lost else 0
+            gamma = law[0, 6]
+            e_el = czm_elastic_energy(
+                dn, dt, law[0, 0], law[0, 1], law[0, 2], dmg, dmax, slip, lost
+            )
+            acc[ACC_BOND_CZM] -= w * (
+                0.5 * (pn + c_pn[i]) * (dn - c_dn[i]) + 0.5 * (pt + c_pt[i]) * (dt - c_dt[i])
+            )
+            acc[ACC_ELASTIC_CZM] += w * e_el
+        else:
+            k_w = law[1, 0]
+            pn, pt, slip, kn, kt = _wall_law(dn, dt, k_w, law[1, 1], c_slip[i])
+            c_slip[i] = slip
+            gamma = law[1, 2]
+            e_el = 0.5 * k_w * (dt - slip) ** 2
+            if dn < 0.0:
+                e_el += 0.5 * k_w * dn * dn
+            else:
+                e_el = 0.0
+            acc[ACC_BOND_WALL] -= w * (
+                0.5 * (pn + c_pn[i]) * (dn - c_dn[i]) + 0.5 * (pt + c_pt[i]) * (dt - c_dt[i])
+            )
+            acc[ACC_ELASTIC_WALL] += w * e_el
+        c_seg[i] = j
+        c_t[i] = t
+        c_dn[i] = dn
+        c_dt[i] = dt
+        c_pn[i] = pn
+        c_pt[i] = pt
+        if pn == 0.0 and pt == 0.0 and kn == 0.0 and kt == 0.0:
+            continue
+        fx = w * (pn * nx_ + pt * tx)
+        fy = w * (pn * ny_ + pt * ty)
+        # damping on the relative velocity of the node and the segment's material point at p
+        tc = min(max(t, 0.0), 1.0)
+        qx = vert_pos[a, 0] + tc * (vert_pos[b, 0] - vert_pos[a, 0])
+        qy = vert_pos[a, 1] + tc * (vert_pos[b, 1] - vert_pos[a, 1])
+        sb = seg_body[j]
+        om = body_v[sb, 2]
+        vsx = (1.0 - tc) * vert_vel[a, 0] + tc * vert_vel[b, 0] - om * (py - qy)
+        vsy = (1.0 - tc) * vert_vel[a, 1] + tc * vert_vel[b, 1] + om * (px - qx)
+        vrx = node_vel[n, 0] - vsx
+        vry = node_vel[n, 1] - vsy
+        fdx = 0.0
+        fdy = 0.0
+        if gamma > 0.0:
+            inv_m = body_invm[node_body[n], 0] + body_invm[sb, 0]
+            if inv_m > 0.0:
+                m_eff = 1.0 / inv_m
+                cn = 2.0 * gamma * math.sqrt(m_eff * kn * w)
+                ct = 2.0 * gamma * math.sqrt(m_eff * kt * w)
+                vn = vrx * nx_ + vry * ny_
+                vt = vrx * tx + vry * ty
+                fdx = -(cn * vn * nx_ + ct * vt * tx)
+                fdy = -(cn * vn * ny_ + ct * vt * ty)
+        node_f[n, 0] += fx
+        node_f[n, 1] += fy
+        node_f[n, 2] += fdx
+        node_f[n, 3] += fdy
+        vert_f[a, 0] -= (1.0 - tc) * fx
+        vert_f[a, 1] -= (1.0 - tc) * fy
+        vert_f[b, 0] -= tc * fx
+        vert_f[b, 1] -= tc * fy
+        vert_f[a, 2] -= (1.0 - tc) * fdx
+        vert_f[a, 3] -= (1.0 - tc) * fdy
+        vert_f[b, 2] -= tc * fdx
+        vert_f[b, 3] -= tc * fdy
+        # moment of the segment-side force about q, moved to p: (p - q) x (-f)
+        rx = px - qx
+        ry = py - qy
+        body_tcorr[sb, 0] -= rx * fy - ry * fx
+        body_tcorr[sb, 1] -= rx * fdy - ry * fdx
+    return stuck

@@ -1,0 +1,211 @@
+"""Contact history in fixed-capacity arrays, rebuilt from the broad phase (Verlet list).
+
+A contact is keyed by (node, partner body); its segment changes as the node walks along the
+partner's contour, and its state (gaps, damage, slip offset, lost flag) survives rebuilds.
+Arrays have a capacity; the broad-phase kernel reports overflow by returning more pairs
+than fit, and :func:`rebuild_contacts` reallocates and repeats: nothing is dropped silently.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from ._contact_kernels import LAW_CZM, LAW_WALL, broad_phase
+
+__all__ = ["ContactHistory", "rebuild_contacts"]
+
+
+@dataclass
+class ContactHistory:
+    """Struct of arrays of capacity ``capacity``; entries ``[:n]`` are live, sorted by key."""
+
+    node: np.ndarray
+    body: np.ndarray
+    seg: np.ndarray
+    t: np.ndarray
+    dn: np.ndarray
+    dt: np.ndarray
+    pn: np.ndarray
+    pt: np.ndarray
+    damage: np.ndarray
+    dmax: np.ndarray
+    slip: np.ndarray
+    lost: np.ndarray
+    law: np.ndarray
+    w: np.ndarray
+    bonded: np.ndarray
+    n: int = 0
+
+    @classmethod
+    def empty(cls, capacity: int) -> ContactHistory:
+        capacity = max(int(capacity), 1)
+        ints = ("node", "body", "seg")
+        small = ("lost", "law", "bonded")
+        arrays = {}
+        for f in fields(cls):
+            if f.name == "n":
+                continue
+            dtype = np.int64 if f.name in ints else np.uint8 if f.name in small else np.float64
+            arrays[f.name] = np.zeros(capacity, dtype=dtype)
+        return cls(**arrays, n=0)
+
+    @property
+    def capacity(self) -> int:
+        return self.node.shape[0]
+
+    def kernel_arrays(self):
+        """Arrays in the order the force kernels take them."""
+        return (
+            self.node, self.body, self.seg, self.t, self.dn, self.dt, self.pn, self.pt,
+            self.damage, self.dmax, self.slip, self.lost, self.law, self.w,
+        )  # fmt: skip
+
+    def keys(self, n_bodies: int) -> np.ndarray:
+        return self.node[: self.n] * n_bodies + self.body[: self.n]
+
+
+@dataclass
+class RebuildReport:
+    """What a rebuild did: pairs found, new contacts, contacts dropped while still live."""
+
+    found: int
+    new: int
+    dropped_live: int
+    reallocations: int
+
+
+def _gaps(node_pos, vert_pos, seg_a, seg_b, seg):
+    a = vert_pos[seg_a[seg]]
+    b = vert_pos[seg_b[seg]]
+    e = b - a
+    length = np.hypot(e[:, 0], e[:, 1])
+    tx, ty = e[:, 0] / length, e[:, 1] / length
+    rel = node_pos - a
+    t = (rel[:, 0] * tx + rel[:, 1] * ty) / length
+    dn = rel[:, 0] * ty - rel[:, 1] * tx
+    # beyond a corner: distance to the end vertex (as in the force kernel)
+    dist_a = np.hypot(rel[:, 0], rel[:, 1])
+    dist_b = np.hypot(*(node_pos - b).T)
+    dn = np.where(t < 0, dist_a, np.where(t > 1, dist_b, dn))
+    return dn, t
+
+
+def rebuild_contacts(
+    hist: ContactHistory,
+    model,
+    node_pos,
+    vert_pos,
+    margin: float,
+    d_lim: float,
+    *,
+    bond_tolerance: float | None = None,
+    initial: bool = False,
+    candidate_capacity: int | None = None,
+):
+    """New contact list from the broad phase, keeping the state of surviving contacts.
+
+    Parameters
+    ----------
+    hist : ContactHistory
+        Current contacts (may be empty).
+    model : Model
+        Geometry and ownership arrays.
+    node_pos, vert_pos : ndarray of shape (n, 2)
+        Current positions [m].
+    margin : float
+        Verlet margin [m]: every (node, body) pair closer than this becomes a contact.
+    d_lim : float
+        P_lim / k [m], the initial largest gap of an intact bond.
+    bond_tolerance : float, optional
+        ``initial=True`` only: pairs with ``|dn|`` below it whose node projects inside the
+        segment are intact bonds (default 1e-9 d); other new grain pairs start lost, i.e.
+        they become contacts born broken when they touch.
+    initial : bool
+        Create intact bonds (the start of a run).
+    candidate_capacity : int, optional
+        Initial capacity of the broad-phase output (for tests of the overflow path).
+
+    Returns
+    -------
+    ContactHistory, RebuildReport
+    """
+    nb = model.n_bodies
+    cap = candidate_capacity or max(hist.capacity, 4 * model.node_body.size)
+    reallocations = 0
+    while True:
+        out_node = np.empty(cap, np.int64)
+        out_body = np.empty(cap, np.int64)
+        out_seg = np.empty(cap, np.int64)
+        out_t = np.empty(cap)
+        found = broad_phase(
+            node_pos, model.node_body, vert_pos, model.seg_a, model.seg_b, model.seg_body,
+            margin, max(margin, 1.2 * model.grain_size), out_node, out_body, out_seg, out_t,
+        )  # fmt: skip
+        if found <= cap:
+            break
+        cap = int(1.5 * found) + 16
+        reallocations += 1
+    out_node, out_body, out_seg = out_node[:found], out_body[:found], out_seg[:found]
+    keys = out_node * nb + out_body
+    order = np.argsort(keys, kind="stable")
+    keys, out_node, out_body, out_seg = (
+        keys[order],
+        out_node[order],
+        out_body[order],
+        out_seg[order],
+    )
+    new = ContactHistory.empty(max(int(1.25 * found) + 16, hist.capacity))
+    if new.capacity < found:
+        raise AssertionError("contact capacity below the number of pairs")
+    old_keys = hist.keys(nb)
+    pos = np.searchsorted(old_keys, keys)
+    pos_c = np.minimum(pos, max(old_keys.size - 1, 0))
+    kept = (
+        (old_keys.size > 0) & (old_keys[pos_c] == keys) if old_keys.size else np.zeros(found, bool)
+    )
+    src = pos_c[kept]
+    new.n = found
+    for f in fields(ContactHistory):
+        if f.name == "n":
+            continue
+        getattr(new, f.name)[:found][kept] = getattr(hist, f.name)[: hist.n][src]
+    fresh = ~kept
+    nf = np.flatnonzero(fresh)
+    new.node[nf] = out_node[fresh]
+    new.body[nf] = out_body[fresh]
+    new.seg[nf] = out_seg[fresh]
+    dn, t = _gaps(node_pos[out_node[fresh]], vert_pos, model.seg_a, model.seg_b, out_seg[fresh])
+    new.t[nf] = t
+    new.dn[nf] = dn
+    new.dt[nf] = 0.0
+    new.pn[nf] = 0.0
+    new.pt[nf] = 0.0
+    new.slip[nf] = 0.0
+    new.dmax[nf] = d_lim
+    node_w = model.node_weight[out_node[fresh]]
+    wall = out_body[fresh] >= model.n_grains
+    new.law[nf] = np.where(wall, LAW_WALL, LAW_CZM)
+    # grain pairs are seen from both sides (each node against the other's segments)
+    new.w[nf] = np.where(wall, node_w, 0.5 * node_w)
+    if initial:
+        tol = 1e-9 * model.grain_size if bond_tolerance is None else bond_tolerance
+        bond = ~wall & (np.abs(dn) <= tol) & (t >= 0.0) & (t <= 1.0)
+    else:
+        bond = np.zeros(nf.size, bool)
+    new.damage[nf] = np.where(bond, 0.0, 1.0)
+    new.lost[nf] = np.where(bond | wall, 0, 1)
+    new.bonded[nf] = bond
+    # contacts that disappear must be lost already (margin > delta_loss guarantees it)
+    gone = np.ones(hist.n, bool)
+    gone[src] = False
+    live = (hist.law[: hist.n] == LAW_CZM) & (hist.lost[: hist.n] == 0)
+    live |= (hist.law[: hist.n] == LAW_WALL) & (hist.dn[: hist.n] < 0)
+    report = RebuildReport(
+        found=found,
+        new=int(fresh.sum()),
+        dropped_live=int((gone & live).sum()),
+        reallocations=reallocations,
+    )
+    return new, report

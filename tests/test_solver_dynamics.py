@@ -1,0 +1,208 @@
+"""Contacts and rigid-body dynamics: kernels vs reference, energy, stability, hard cases."""
+
+import numpy as np
+import pytest
+
+from labquake.solver import CZMParams
+from labquake.solver.contacts import rebuild_contacts
+from labquake.solver.dynamics import Simulation, TimeStepError
+from labquake.solver.model import build_model
+from labquake.solver.reference import contact_forces_reference
+from labquake.solver.tessellation import generate_tessellation
+
+D = 180e-6
+CZM = CZMParams(k=2.2e14, p_lim=50e6, p_res=10e6, delta_res=4e-6, delta_loss=8e-6)
+ELASTIC = CZMParams(k=2.2e14, p_lim=50e6, p_res=10e6, delta_res=4e-6, delta_loss=8e-6, gamma=0.0)
+
+
+def assembly(nx=5, ny=5, seed=1, plates=False):
+    t = generate_tessellation(nx * D, ny * D, D, seed=seed)
+    return build_model(t, 2700.0, plates=plates)
+
+
+def perturb(model, speed, seed=0):
+    rng = np.random.default_rng(seed)
+    g = model.n_grains
+    model.body_v[:g, :2] = rng.normal(0, speed, (g, 2))
+    model.body_v[:g, 2] = rng.normal(0, speed / D, g)
+
+
+def test_conformal_assembly_starts_bonded_and_force_free():
+    m = assembly(6, 6)
+    sim = Simulation(m, CZM, dt=1e-10)
+    c = sim.contacts
+    bonded = c.bonded[: c.n] == 1
+    # every node on an inner edge faces exactly one segment of one neighbour
+    inner_nodes = np.unique(c.node[: c.n][bonded])
+    assert inner_nodes.size == bonded.sum()
+    x = m.node_positions()
+    on_boundary = (
+        (np.abs(x[:, 0]) < 1e-12)
+        | (np.abs(x[:, 0] - 6 * D) < 1e-12)
+        | (np.abs(x[:, 1]) < 1e-12)
+        | (np.abs(x[:, 1] - 6 * D) < 1e-12)
+    )
+    assert inner_nodes.size == (~on_boundary).sum()
+    assert np.max(np.abs(sim.body_fcat)) < 1e-9 * CZM.p_lim * D
+    # the bonded weight of an inner edge is counted once per side: total = edge length
+    assert c.w[: c.n][bonded].sum() == pytest.approx(0.5 * m.node_weight[~on_boundary].sum())
+
+
+def test_force_kernel_matches_the_reference():
+    m = assembly(5, 5, plates=True)
+    sim = Simulation(m, CZM, dt=1e-10)
+    rng = np.random.default_rng(3)
+    g = m.n_grains
+    # a state with compression, tension, damage and sliding on the plates
+    m.body_q[:g, :2] += rng.normal(0, 0.3e-6, (g, 2))
+    m.body_q[:g, 2] += rng.normal(0, 0.3e-6 / D, g)
+    m.body_q[g + 1, 1] -= 0.5e-6
+    m.body_v[:g] = rng.normal(0, 0.05, (g, 3)) * [1, 1, 1 / D]
+    c = sim.contacts
+    c.dt[: c.n] += rng.normal(0, 0.5e-6, c.n)
+    snapshot = {
+        f: getattr(c, f)[: c.n].copy() for f in ("dt", "t", "damage", "dmax", "slip", "lost")
+    }
+    from types import SimpleNamespace
+
+    hist = SimpleNamespace(n=c.n, node=c.node, seg=c.seg, w=c.w, law=c.law, **snapshot)
+    expected = contact_forces_reference(m, hist, CZM, sim.law[1, 0], sim.law[1, 1])
+    sim._forces()
+    got = sim.body_fcat[:, 0] + sim.body_fcat[:, 1]
+    scale = np.abs(expected).max()
+    assert scale > 1e3  # the state carries real forces
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12 * scale)
+    assert (c.damage[: c.n][c.bonded[: c.n] == 1] > 0).any()
+
+
+def test_momentum_is_conserved_by_the_contact_forces():
+    m = assembly(5, 5)
+    sim = Simulation(m, CZM, dt=1e-9)
+    perturb(m, 0.5)
+    inv = m.body_invm[:, 0]
+    p0 = (m.body_v[:, :2] / inv[:, None]).sum(axis=0)
+    sim.run(2000)
+    p1 = (m.body_v[:, :2] / inv[:, None]).sum(axis=0)
+    mass = (1 / inv).sum()
+    np.testing.assert_allclose(p1, p0, atol=1e-12 * 0.5 * mass)
+
+
+def _energy_run(dt_fraction, n_steps, speed=2e-3, record=True):
+    m = assembly(4, 4, seed=2)
+    sim = Simulation(m, ELASTIC, dt=1e-12)
+    perturb(m, speed, seed=5)
+    sim.dt = dt_fraction * sim.critical_time_step()
+    sim.initial_energy = sim.kinetic_energy()
+    e = sim.run(n_steps, record_energy=record)
+    return sim, e.sum(axis=1)
+
+
+@pytest.mark.slow
+def test_undamped_intact_assembly_has_no_secular_energy_drift():
+    sim, total = _energy_run(0.5, 100_000)
+    c = sim.contacts
+    assert (c.damage[: c.n][c.bonded[: c.n] == 1] == 0).all()  # stayed intact
+    first, last = total[:10_000].mean(), total[-10_000:].mean()
+    assert abs(last - first) / first < 1e-5
+    assert sim.dropped_live == 0 and sim.stuck_walks == 0
+
+
+def test_energy_fluctuation_shrinks_at_second_order():
+    # same physical duration, dt halved twice: fluctuation / 4 each time
+    stds = []
+    for frac, n in ((0.4, 4000), (0.2, 8000), (0.1, 16000)):
+        _, total = _energy_run(frac, n)
+        stds.append(total.std() / total.mean())
+    ratios = np.array(stds[:-1]) / np.array(stds[1:])
+    assert np.all((ratios > 3.3) & (ratios < 4.7)), (stds, ratios)
+
+
+def test_step_above_the_critical_step_is_refused_with_the_limit():
+    m = assembly(4, 4)
+    sim = Simulation(m, ELASTIC, dt=1e-12)
+    limit = sim.critical_time_step()
+    with pytest.raises(TimeStepError, match=f"{limit:.6g}"):
+        Simulation(assembly(4, 4), ELASTIC, dt=1.01 * limit)
+    # at the limit the (conservative) bound is stable: energy stays bounded
+    perturb(m, 2e-3)
+    sim.dt = limit
+    sim.initial_energy = sim.kinetic_energy()
+    total = sim.run(20_000, record_energy=True).sum(axis=1)
+    assert np.isfinite(total).all()
+    assert total.max() < 1.5 * sim.initial_energy
+
+
+def test_overflowing_capacity_is_reallocated_not_dropped():
+    m = assembly(5, 5)
+    sim = Simulation(m, CZM, dt=1e-10)
+    small, report = rebuild_contacts(
+        sim.contacts.__class__.empty(4), m, sim.node_pos, sim.vert_pos, sim.margin,
+        CZM.delta_lim, initial=True, candidate_capacity=8,
+    )  # fmt: skip
+    assert report.reallocations >= 1
+    assert small.n == sim.contacts.n
+    np.testing.assert_array_equal(small.node[: small.n], sim.contacts.node[: sim.contacts.n])
+    np.testing.assert_array_equal(small.seg[: small.n], sim.contacts.seg[: sim.contacts.n])
+    np.testing.assert_array_equal(small.bonded[: small.n], sim.contacts.bonded[: sim.contacts.n])
+
+
+def _slider(n_segments=30):
+    """A square grain on a kinematic floor whose top is cut into many short segments."""
+    from labquake.solver.model import Model, _polygon_bodies
+
+    h = D / 3
+    top = np.stack([np.linspace(n_segments * h, 0, n_segments + 1), np.zeros(n_segments + 1)], 1)
+    floor = np.vstack([[[0.0, -D], [n_segments * h, -D]], top])
+    square = np.array([[0, 0], [D, 0], [D, D], [0, D]], float) + np.array([h, 0.0])
+    polys = [square - square.mean(0), floor - floor.mean(0)]
+    body, local, a, b, nxt, prv = _polygon_bodies(polys)
+    seg_grain = np.flatnonzero(body == 0)
+    la = local[a[seg_grain]]
+    lb = local[b[seg_grain]]
+    from labquake.solver.model import GAUSS
+
+    q = np.array([[*square.mean(0), 0.0], [*floor.mean(0), 0.0]])
+    return Model(
+        body_q=q,
+        body_v=np.zeros((2, 3)),
+        body_invm=np.zeros((2, 3)),  # both kinematic: the test prescribes the motion
+        body_mass=np.array([np.inf, np.inf]),
+        body_radius=np.hypot(*local.T).max() * np.ones(2),
+        n_grains=1,
+        vert_body=body,
+        vert_local=local,
+        seg_a=a,
+        seg_b=b,
+        seg_body=body.copy(),
+        seg_next=nxt,
+        seg_prev=prv,
+        node_body=np.zeros(2 * seg_grain.size, np.int64),
+        node_local=np.concatenate([la + g * (lb - la) for g in GAUSS]),
+        node_weight=np.tile(0.5 * np.hypot(*(lb - la).T), 2),
+        node_seg=np.tile(seg_grain, 2),
+        grain_size=D,
+    ), h
+
+
+def test_node_sliding_across_many_segments_keeps_its_contact_and_gap():
+    m, h = _slider()
+    sim = Simulation(m, CZM, dt=1e-9)
+    c = sim.contacts
+    bottom = np.flatnonzero(np.abs(m.node_positions()[:, 1]) < 1e-15)
+    assert bottom.size == 2
+    keys0 = set(zip(c.node[: c.n].tolist(), c.body[: c.n].tolist(), strict=True))
+    seg0 = {int(c.node[i]): int(c.seg[i]) for i in range(c.n) if c.body[i] == 1}
+    m.body_v[0, 0] = 10.0  # m/s along the floor
+    sim.run(round(20 * h / (10.0 * 1e-9)))  # slide 20 segments
+    c = sim.contacts
+    keys1 = set(zip(c.node[: c.n].tolist(), c.body[: c.n].tolist(), strict=True))
+    assert sim.rebuilds > 2 and sim.dropped_live == 0 and sim.stuck_walks == 0
+    for node in bottom:
+        i = np.flatnonzero((c.node[: c.n] == node) & (c.body[: c.n] == 1))
+        assert i.size == 1  # the same contact survived every rebuild and handover
+        i = i[0]
+        # the floor's top runs from x = L to 0: moving +x is -tangent, 20 segments
+        assert c.dt[i] == pytest.approx(-20 * h, rel=1e-9)
+        assert c.seg[i] == seg0[node] - 20  # handed over 20 times, one segment each
+        assert c.dn[i] == pytest.approx(0.0, abs=1e-15)
+    assert {(n, 1) for n in bottom} <= keys0 & keys1
