@@ -1,0 +1,173 @@
+"""``labquake cluster`` and ``labquake export`` (registered by :mod:`labquake.cli`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+_QUAKEML_SUFFIXES = (".xml", ".qml", ".quakeml")
+_FORMATS = ("quakeml", "csv", "parquet")
+
+
+def _format_of(path: Path, given: str | None = None) -> str:
+    if given:
+        return given
+    suffix = path.suffix.lower()
+    if suffix in _QUAKEML_SUFFIXES:
+        return "quakeml"
+    if suffix in (".csv",):
+        return "csv"
+    if suffix in (".parquet", ".pq", ".parq"):
+        return "parquet"
+    raise ValueError(
+        f"cannot tell the catalogue format of {str(path)!r} from its suffix; expected .csv, "
+        f".parquet or one of {_QUAKEML_SUFFIXES} (or give --format)"
+    )
+
+
+def read_events_file(path):
+    """Read a catalogue from CSV, Parquet or QuakeML (by suffix)."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"catalogue file {str(path)!r} does not exist")
+    if _format_of(path) == "quakeml":
+        from .quakeml import read_quakeml
+
+        return read_quakeml(path)
+    from labquake.data_schema import read_catalog
+
+    return read_catalog(path)
+
+
+def write_events_file(events, path, format: str | None = None, attrs=None) -> Path:
+    """Write a catalogue as CSV, Parquet (units kept) or validated QuakeML."""
+    path = Path(path)
+    fmt = _format_of(path, format)
+    if fmt == "quakeml":
+        from .quakeml import write_quakeml
+
+        return write_quakeml(events, path, attrs=attrs)
+    from labquake.data_schema import write_catalog
+
+    return write_catalog(events, path, format=fmt)
+
+
+def _cmd_cluster(args) -> int:
+    from .cluster import cluster_events
+
+    events = read_events_file(args.events)
+    options = {
+        "method": args.method,
+        "b": args.b,
+        "d_f": args.d_f,
+        "q": args.q,
+        "distance": args.distance,
+        "r_min": args.r_min,
+        "eta0": args.eta0,
+        "threshold_rule": args.threshold_rule,
+        "fallback_nsigma": args.fallback_nsigma,
+    }
+    if args.method == "window":
+        for key in ("eta0", "r_min"):
+            if options.pop(key) is not None:
+                raise ValueError(
+                    f"--{key.replace('_', '-')} applies to the nearest-neighbour method"
+                )
+        for key in ("b", "d_f", "q", "threshold_rule", "fallback_nsigma"):
+            options.pop(key)
+        for key in (
+            "window_time",
+            "window_space",
+            "window_magnitude",
+            "time_exponent",
+            "space_exponent",
+            "foreshock_fraction",
+        ):
+            value = getattr(args, key)
+            if value is not None:
+                options[key] = value
+    else:
+        given = [k for k in ("window_time", "window_space", "window_magnitude") if getattr(args, k)]
+        if given:
+            raise ValueError(f"--{given[0].replace('_', '-')} needs --method window")
+    out = cluster_events(events, **options)
+    path = Path(args.output) if args.output else Path(args.events).with_suffix(".families.csv")
+    write_events_file(out, path)
+    roles = out["role"].value_counts().to_dict()
+    n_fam = int((out["role"] == "mainshock").sum())
+    info = out.attrs["clustering"]
+    line = f"{len(out)} events, {n_fam} families"
+    line += (
+        " ("
+        + ", ".join(
+            f"{roles.get(r, 0)} {r}" for r in ("mainshock", "foreshock", "aftershock", "isolated")
+        )
+        + ")"
+    )
+    if "threshold" in info:
+        th = info["threshold"]
+        line += f"; eta0 = {info['eta0']:.4g} ({th['method']}"
+        line += f": {th['reason']})" if th.get("reason") else ")"
+    print(f"{line} -> {path}")
+    return 0
+
+
+def _cmd_export(args) -> int:
+    events = read_events_file(args.events)
+    attrs = None
+    if args.time_origin is not None:
+        attrs = {**events.attrs, "time_origin": args.time_origin}
+        attrs.pop("units", None)
+    if args.format != "quakeml" and attrs is not None:
+        events.attrs["time_origin"] = args.time_origin
+    path = write_events_file(events, args.output, format=args.format, attrs=attrs)
+    print(f"{len(events)} events -> {path} ({args.format})")
+    return 0
+
+
+def add_cluster_parser(subparsers) -> None:
+    """Register ``labquake cluster EVENTS -o FAMILIES``."""
+    p = subparsers.add_parser(
+        "cluster",
+        help="group events into foreshock-mainshock-aftershock families",
+        description="Zaliapin-Ben-Zion nearest-neighbour families (threshold from a "
+        "two-component Gaussian mixture on log10 eta unless --eta0 is given) or "
+        "magnitude-dependent space-time windows. Reads and writes CSV, Parquet or QuakeML "
+        "(by suffix). See docs/families.md.",
+    )
+    p.add_argument("events", help="catalogue (.csv, .parquet or QuakeML .xml)")
+    p.add_argument("-o", "--output", default=None, help="output [EVENTS.families.csv]")
+    p.add_argument("--method", choices=("nearest-neighbour", "window"), default="nearest-neighbour")
+    p.add_argument("--eta0", type=float, default=None, help="threshold eta0 [s m^d_f]")
+    p.add_argument("--b", type=float, default=1.0, help="b-value in eta [1.0]")
+    p.add_argument("--d-f", dest="d_f", type=float, default=1.0, help="fractal dimension [1.0]")
+    p.add_argument("--q", type=float, default=0.5, help="T/R split of the magnitude term [0.5]")
+    p.add_argument("--distance", choices=("hypocentre", "rupture"), default="hypocentre")
+    p.add_argument("--r-min", dest="r_min", type=float, default=None, help="distance floor [m]")
+    p.add_argument("--threshold-rule", choices=("antimode", "bayes"), default="antimode")
+    p.add_argument("--fallback-nsigma", type=float, default=2.0, help="unimodal fallback k [2]")
+    p.add_argument("--window-time", type=float, default=None, help="T0 [s] (window method)")
+    p.add_argument("--window-space", type=float, default=None, help="L0 [m] (window method)")
+    p.add_argument("--window-magnitude", type=float, default=None, help="m0 of T0 and L0")
+    p.add_argument("--time-exponent", type=float, default=None, help="a_T [0.5]")
+    p.add_argument("--space-exponent", type=float, default=None, help="a_L [0.5]")
+    p.add_argument("--foreshock-fraction", type=float, default=None, help="f [1.0]")
+    p.set_defaults(func=_cmd_cluster)
+
+
+def add_export_parser(subparsers) -> None:
+    """Register ``labquake export EVENTS --format quakeml|csv|parquet -o OUT``."""
+    p = subparsers.add_parser(
+        "export",
+        help="export a catalogue as QuakeML, CSV or Parquet",
+        description="Write a catalogue as validated QuakeML 1.2 (every column kept in the "
+        "labquake namespace), or as CSV/Parquet with units.",
+    )
+    p.add_argument("events", help="catalogue (.csv, .parquet or QuakeML .xml)")
+    p.add_argument("--format", choices=_FORMATS, required=True)
+    p.add_argument("-o", "--output", required=True, help="output file")
+    p.add_argument(
+        "--time-origin",
+        default=None,
+        help="ISO-8601 UTC instant of time 0 [from the catalogue, else 1970-01-01T00:00:00Z]",
+    )
+    p.set_defaults(func=_cmd_export)
