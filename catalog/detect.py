@@ -47,6 +47,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 from scipy import ndimage
+from tqdm.auto import tqdm
 
 from labquake.data_schema import SchemaError, column_units, open_run, time_weights, validate_run
 from labquake.data_schema.run import DEFAULT_TIME_ORIGIN
@@ -77,12 +78,12 @@ class DetectOptions:
 
 def _resolve_options(threshold, threshold_off, options) -> DetectOptions:
     known = set(DetectOptions.__dataclass_fields__) - {"threshold", "threshold_off"}
-    unknown = set(options) - known - {"block_rows"}
+    unknown = set(options) - known - {"block_rows", "progress"}
     if unknown:
         import difflib
 
         name = sorted(unknown)[0]
-        near = difflib.get_close_matches(name, sorted(known | {"block_rows"}), n=1)
+        near = difflib.get_close_matches(name, sorted(known | {"block_rows", "progress"}), n=1)
         hint = f"; did you mean {near[0]!r}?" if near else ""
         raise TypeError(f"detect_events got an unknown option {name!r}{hint}")
     try:
@@ -100,7 +101,7 @@ def _resolve_options(threshold, threshold_off, options) -> DetectOptions:
     opts = DetectOptions(
         threshold=threshold,
         threshold_off=off,
-        **{k: v for k, v in options.items() if k != "block_rows"},
+        **{k: v for k, v in options.items() if k not in ("block_rows", "progress")},
     )
     for name in ("merge_samples", "merge_stations", "max_gap"):
         value = getattr(opts, name)
@@ -236,7 +237,7 @@ def _read_rows(var: xr.DataArray, a: int, b: int) -> np.ndarray:
     return np.asarray(var[a:b].values)
 
 
-def _detect_chunked(ds, opts, block_rows):
+def _detect_chunked(ds, opts, block_rows, progress=False):
     """Streaming detection over time blocks of ``ds``, each row read once.
 
     A buffer holds the prepared rows from just before the earliest still-open region to the
@@ -258,7 +259,9 @@ def _detect_chunked(ds, opts, block_rows):
     buf0 = 0
     done: set[tuple[int, int]] = set()
     results = []
-    for a in range(0, nt, block_rows):
+    starts = range(0, nt, block_rows)
+    bar = tqdm(starts, desc="detect", unit="block", disable=not progress, leave=False)
+    for a in bar:
         b = min(a + block_rows, nt)
         ra, rb = max(a - M, 0), min(b + M, nt)
         v, nan_orig = _prepare(_read_rows(v_var, ra, rb), opts)
@@ -335,6 +338,8 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
     block_rows : int, optional
         Chunked mode: process the file in time blocks of this many rows (for runs larger
         than memory; the result equals the in-memory one).
+    progress : bool, default False
+        Show a progress bar over blocks in chunked mode (tqdm; silent when not a terminal).
 
     Returns
     -------
@@ -362,7 +367,7 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
     if block_rows is not None:
         if int(block_rows) != block_rows or block_rows < 1:
             raise ValueError(f"block_rows must be a positive integer; got {block_rows!r}")
-        m = _detect_chunked(ds, opts, int(block_rows))
+        m = _detect_chunked(ds, opts, int(block_rows), bool(options.get("progress", False)))
     else:
         v = np.asarray(ds["slip_rate"].values)
         tau = np.asarray(ds["shear_stress"].values) if "shear_stress" in ds.variables else None

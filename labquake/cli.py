@@ -28,6 +28,7 @@ def _cmd_detect(args) -> int:
     }
     if args.block_rows:
         options["block_rows"] = args.block_rows
+        options["progress"] = sys.stderr.isatty()
     events = detect_events(Path(args.run), args.threshold, args.threshold_off, **options)
     out = Path(args.output) if args.output else Path(args.run).with_suffix(".events.csv")
     write_catalog(events, out)
