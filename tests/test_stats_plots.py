@@ -1,0 +1,166 @@
+"""Figures carry the data and fits they claim; ``labquake plot`` writes them to PNG."""
+
+import argparse
+
+import numpy as np
+import pandas as pd
+import pytest
+import xarray as xr
+from matplotlib.image import imread
+from matplotlib.patches import Rectangle
+
+from labquake.data_schema import column_units, write_catalog, write_run
+from labquake.stats import b_value, omori_fit, plots, simulate_magnitudes, simulate_omori
+from labquake.stats._cli import add_plot_parser
+
+
+def _events(n=60, seed=0):
+    rng = np.random.default_rng(seed)
+    extent = 10 ** rng.uniform(-4, -2.5, n)
+    t_start = np.sort(rng.uniform(0, 4e-3, n))
+    duration = extent / 2000
+    moment = 1e12 * extent**2
+    x_min = rng.uniform(0, 3e-3, n)
+    frame = pd.DataFrame(
+        {
+            "event_id": np.arange(n),
+            "t_start": t_start,
+            "t_end": t_start + duration,
+            "duration": duration,
+            "t_hypo": t_start,
+            "x_hypo": x_min,
+            "x_min": x_min,
+            "x_max": x_min + extent,
+            "extent": extent,
+            "moment": moment,
+            "magnitude": 2 / 3 * (np.log10(moment) - 9.1),
+            "stress_drop": 1e6 * 10 ** rng.normal(0, 0.1, n),
+            "truncated": np.zeros(n, bool),
+        }
+    )
+    frame.attrs["units"] = column_units(frame.columns)
+    return frame
+
+
+def _run(tmp_path):
+    t = np.linspace(0, 5e-3, 200)
+    x = np.linspace(0, 6e-3, 40)
+    v = np.full((t.size, x.size), 1e-6)
+    v[50:60, 5:20] = 1.0
+    root = xr.Dataset(
+        {"slip_rate": (("time", "x"), v, {"units": "m/s", "long_name": "slip rate"}),
+         "shear_stress": (("time", "x"), np.full(v.shape, 3e7),
+                          {"units": "Pa", "long_name": "shear stress"})},
+        coords={"time": ("time", t, {"units": "s", "long_name": "time"}),
+                "x": ("x", x, {"units": "m", "long_name": "position"})},
+        attrs={"schema_version": "1", "source": "tests", "shear_modulus": 2.71e10,
+               "out_of_plane_width": 1e-3},
+    )  # fmt: skip
+    strain = np.linspace(0, 0.01, t.size)
+    history = xr.Dataset(
+        {
+            "sigma1": ("time", 180e6 + 1e10 * strain, {"units": "Pa", "long_name": "s1"}),
+            "sigma3": ("time", np.full(t.size, 90e6), {"units": "Pa", "long_name": "s3"}),
+            "axial_strain": ("time", strain, {"units": "1", "long_name": "strain"}),
+            "friction_fault": (
+                "time",
+                0.25 + 0.01 * np.sin(t * 1e4),
+                {"units": "1", "long_name": "mu"},
+            ),
+        },
+        coords={"time": ("time", t, {"units": "s", "long_name": "time"})},
+    )
+    z = np.linspace(-200e-6, 200e-6, 81)
+    prof = np.exp(-(z[None, :] ** 2) / (2 * (20e-6 + 1e-5 * np.arange(10)[:, None]) ** 2))
+    interface = xr.Dataset(
+        {"damage_profile": (("snapshot", "z"), prof, {"units": "1", "long_name": "damage"})},
+        coords={
+            "snapshot_time": (
+                "snapshot",
+                np.linspace(0, 5e-3, 10),
+                {"units": "s", "long_name": "t"},
+            ),
+            "z": ("z", z, {"units": "m", "long_name": "z"}),
+        },
+    )
+    path = tmp_path / "run.nc"
+    write_run(root, path, groups={"history": history, "interface": interface})
+    return path
+
+
+def test_frequency_magnitude_figure_draws_the_fit():
+    m = simulate_magnitudes(2000, 1.0, 1.0, 0.1, seed=1)
+    fig = plots.plot_frequency_magnitude(m, 0.1, mc=1.0)
+    est = b_value(m, 1.0, 0.1)
+    fit_line = next(ln for ln in fig.axes[0].lines if ln.get_label().startswith("b = "))
+    xs, ys = fit_line.get_data()
+    assert np.allclose(ys, est.n * 10 ** (-est.b * (xs - 1.0)))
+    assert f"{est.b:.2f}" in fit_line.get_label()
+
+
+def test_omori_and_spacetime_figures():
+    t = simulate_omori(50.0, 0.01, 1.1, 0.01, 100.0, seed=2)
+    fit = omori_fit(t, 0.01, 100.0)
+    fig = plots.plot_omori(t, 0.01, 100.0, fit=fit)
+    curve = fig.axes[0].lines[-1]
+    assert np.allclose(curve.get_data()[1], fit.rate(curve.get_data()[0]))
+    ds = xr.Dataset(
+        {"slip_rate": (("time", "x"), np.full((30, 10), 1e-3))},
+        coords={"time": np.linspace(0, 1e-3, 30), "x": np.linspace(0, 1e-2, 10)},
+    )
+    events = _events(7)
+    fig = plots.plot_slip_rate_spacetime(ds, events)
+    boxes = [p for p in fig.axes[0].patches if isinstance(p, Rectangle)]
+    assert len(boxes) == 7
+    assert boxes[3].get_width() == pytest.approx(1e3 * events["duration"][3])
+    stars = fig.axes[0].lines[0].get_data()
+    assert np.allclose(stars[0], 1e3 * events["t_hypo"]) and np.allclose(
+        stars[1], 1e3 * events["x_hypo"]
+    )
+
+
+def test_scaling_figure_reports_exponents():
+    fig = plots.plot_scaling(_events(80))
+    labels = [
+        ln.get_label() for ax in fig.axes for ln in ax.lines if ln.get_label().startswith("exp")
+    ]
+    assert labels[1].startswith("exponent 2.00")  # moment = 1e12 extent^2 exactly
+
+
+def _args(argv):
+    parser = argparse.ArgumentParser()
+    add_plot_parser(parser.add_subparsers(dest="command"))
+    return parser.parse_args(["plot", *argv])
+
+
+def test_cli_writes_run_figures(tmp_path, capsys):
+    path = _run(tmp_path)
+    events_path = tmp_path / "run.events.csv"
+    write_catalog(_events(5), events_path)
+    args = _args([str(path), "-o", str(tmp_path / "fig"), "--events", str(events_path)])
+    assert args.func(args) == 0
+    written = sorted(p.name for p in (tmp_path / "fig").glob("*.png"))
+    assert written == ["run_damage.png", "run_friction.png", "run_slip_rate.png"]
+    image = imread(tmp_path / "fig" / "run_slip_rate.png")
+    assert image.shape[0] > 100 and image.std() > 0.05  # a picture, not a blank canvas
+
+
+def test_cli_writes_catalogue_figures(tmp_path):
+    events = _events(200)
+    path = tmp_path / "cat.events.csv"
+    write_catalog(events, path)
+    args = _args([str(path), "-o", str(tmp_path)])
+    assert args.func(args) == 0
+    written = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert written == ["cat_fmd.png", "cat_interevent.png", "cat_scaling.png"]
+
+
+def test_cli_rejects_unknown_files(tmp_path):
+    target = tmp_path / "notes.txt"
+    target.write_text("x")
+    args = _args([str(target)])
+    with pytest.raises(ValueError, match=r"cannot tell what 'notes\.txt' is"):
+        args.func(args)
+    args = _args([str(tmp_path / "missing.nc")])
+    with pytest.raises(FileNotFoundError):
+        args.func(args)
