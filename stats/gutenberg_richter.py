@@ -97,7 +97,7 @@ def check_binned(magnitudes: np.ndarray, delta_m: float, tolerance: float = 1e-8
     m = magnitudes[np.isfinite(magnitudes)]
     if delta_m <= 0 or m.size == 0:
         return
-    origin = m.min()
+    origin = float(m.min())
     offset = (m - origin) / delta_m
     bad = np.abs(offset - np.round(offset)) * delta_m > tolerance
     if bad.any():
