@@ -96,8 +96,12 @@ def _add_optional_commands(sub) -> None:
             getattr(mod, name)(sub)
 
 
-# (module, registration functions): filled in as the subpackages gain commands
-_REGISTRY: list[tuple[str, tuple[str, ...]]] = []
+# (module, registration functions) of the subpackages' subcommands
+_REGISTRY: list[tuple[str, tuple[str, ...]]] = [
+    ("labquake.catalog._cli_families", ("add_cluster_parser", "add_export_parser")),
+    ("labquake.stats._cli", ("add_plot_parser",)),
+    ("labquake.solver._cli", ("add_simulate_parser",)),
+]
 
 
 def main(argv=None) -> int:
