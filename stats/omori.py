@@ -212,7 +212,7 @@ def omori_fit(times, t_start: float, t_end: float, *, min_events: int = 10) -> O
         cov = np.full((3, 3), np.nan)
     err = np.sqrt(np.where(np.diag(cov) > 0, np.diag(cov), np.nan))
     return OmoriFit(
-        K, c, p, float(err[0]), float(err[1]), float(err[2]), n, ll, cov,
+        K, c, p, float(err[0]), float(err[1]), float(err[2]), n, float(ll), cov,
         converged, t_start, t_end,
     )  # fmt: skip
 

@@ -184,7 +184,9 @@ def plot_friction_strain(history, *, theta_deg: float = 60.0) -> Figure:
     return fig
 
 
-def plot_slip_rate_spacetime(ds, events=None, *, floor: float | None = None) -> Figure:
+def plot_slip_rate_spacetime(
+    ds, events=None, *, floor: float | None = None, max_columns: int = 1500
+) -> Figure:
     """Slip rate in the (time, x) plane on a log colour scale, with events and hypocentres.
 
     Parameters
@@ -196,9 +198,18 @@ def plot_slip_rate_spacetime(ds, events=None, *, floor: float | None = None) -> 
         box and its hypocentre ``(t_hypo, x_hypo)`` is starred.
     floor : float, optional
         Smallest slip rate shown [m/s]; default 1e-4 of the largest.
+    max_columns : int, optional
+        Longer records are reduced to this many time columns by block maxima.
     """
     v = np.abs(np.asarray(ds["slip_rate"].transpose("time", "x").values, float))
     t, x = np.asarray(ds["time"].values, float), np.asarray(ds["x"].values, float)
+    if t.size > max_columns:
+        # Events last a few samples of a long record: keep each block's maximum so that
+        # they survive the reduction to screen pixels instead of being resampled away.
+        step = -(-t.size // max_columns)
+        cut = t.size // step * step
+        v = np.nanmax(v[:cut].reshape(-1, step, x.size), axis=1)
+        t = t[:cut].reshape(-1, step).mean(axis=1)
     top = np.nanmax(v) if np.isfinite(v).any() else 1.0
     floor = 1e-4 * top if floor is None else floor
     fig = Figure(figsize=(9, 4.5), layout="constrained")

@@ -164,3 +164,17 @@ def test_cli_rejects_unknown_files(tmp_path):
     args = _args([str(tmp_path / "missing.nc")])
     with pytest.raises(FileNotFoundError):
         args.func(args)
+
+
+def test_spacetime_keeps_short_events_of_long_records():
+    v = np.full((6000, 8), 1e-6)
+    v[4321, 3] = 2.0  # one sample of one station
+    ds = xr.Dataset(
+        {"slip_rate": (("time", "x"), v)},
+        coords={"time": np.arange(6000) * 1e-7, "x": np.arange(8) * 1e-3},
+    )
+    fig = plots.plot_slip_rate_spacetime(ds, max_columns=1000)
+    image = np.asarray(fig.axes[0].collections[0].get_array()).reshape(8, -1)
+    assert image.shape[1] <= 1000
+    assert image.max() == pytest.approx(np.log10(2.0))
+    assert np.argmax(image.max(axis=1)) == 3
