@@ -1,9 +1,11 @@
 """Reference discrete solver: rigid polygonal grains bonded by a cohesive-zone law.
 
 Public API (contract v1): :class:`CZMParams`, :func:`czm_response`, :func:`load_scene`,
-:func:`simulate`.
+:func:`simulate`.  See ``docs/solver.md``.
 """
 
 from .czm import CZMParams, czm_response
+from .scenes import Scene, load_scene
+from .simulate import simulate
 
-__all__ = ["CZMParams", "czm_response"]
+__all__ = ["CZMParams", "Scene", "czm_response", "load_scene", "simulate"]

@@ -50,6 +50,29 @@ def segment_distance(px, py, ax, ay, bx, by):
 
 
 @njit(cache=True)
+def _signed_gap(px, py, ax, ay, bx, by):
+    ex = bx - ax
+    ey = by - ay
+    length = math.sqrt(ex * ex + ey * ey)
+    return ((px - ax) * ey - (py - ay) * ex) / length
+
+
+@njit(cache=True)
+def _nearer(px, py, vert_pos, a, b, a2, b2):
+    """Whether a node may hand over from segment a-b to its neighbour a2-b2.
+
+    Outside the partner (either gap >= 0) it may at once; when it penetrates both lines it
+    waits until the neighbour's line is at least as near, so that the normal gap, hence
+    the stored energy, is continuous through the handover.
+    """
+    g1 = _signed_gap(px, py, vert_pos[a, 0], vert_pos[a, 1], vert_pos[b, 0], vert_pos[b, 1])
+    g2 = _signed_gap(px, py, vert_pos[a2, 0], vert_pos[a2, 1], vert_pos[b2, 0], vert_pos[b2, 1])
+    if g1 >= 0.0 or g2 >= 0.0:
+        return True
+    return g2 >= g1
+
+
+@njit(cache=True)
 def broad_phase(
     node_pos,
     node_body,
@@ -270,6 +293,8 @@ def contact_forces(
                 )
                 if tn < 0.0:
                     break  # beyond a convex corner: stay on the extended segment
+                if not _nearer(px, py, vert_pos, a, b, an, bn):
+                    break  # penetrated: wait for the bisector, where the gap is continuous
                 path += (1.0 - t_old) * length
                 t_old = 0.0
                 j = jn
@@ -283,19 +308,65 @@ def contact_forces(
                 )
                 if tp > 1.0:
                     break
+                if not _nearer(px, py, vert_pos, a, b, ap, bp):
+                    break
                 path += (0.0 - t_old) * length
                 t_old = 1.0
                 j = jp
                 walked += 1
             else:
                 break
+        # a penetrating node follows the nearest face of the partner: near a convex corner
+        # that face changes on the bisector, before the projection leaves the segment,
+        # and switching there keeps the normal gap (and the stored energy) continuous
+        for _ in range(4):
+            a = seg_a[j]
+            b = seg_b[j]
+            g = _signed_gap(px, py, vert_pos[a, 0], vert_pos[a, 1], vert_pos[b, 0], vert_pos[b, 1])
+            if g >= 0.0:
+                break
+            jn = seg_next[j]
+            jp = seg_prev[j]
+            an, bn, ap, bp = seg_a[jn], seg_b[jn], seg_a[jp], seg_b[jp]
+            gn = _signed_gap(
+                px, py, vert_pos[an, 0], vert_pos[an, 1], vert_pos[bn, 0], vert_pos[bn, 1]
+            )
+            gp = _signed_gap(
+                px, py, vert_pos[ap, 0], vert_pos[ap, 1], vert_pos[bp, 0], vert_pos[bp, 1]
+            )
+            if gn > g and gn < 0.0 and gn >= gp:
+                tn, ln, _, _ = _project(
+                    px, py, vert_pos[an, 0], vert_pos[an, 1], vert_pos[bn, 0], vert_pos[bn, 1]
+                )
+                # along j to its end, then along jn (tn < 0: the node is short of jn)
+                path += (1.0 - t_old) * length + tn * ln
+                j = jn
+                t = tn
+                t_old = tn
+                length = ln
+            elif gp > g and gp < 0.0:
+                tp, lp, _, _ = _project(
+                    px, py, vert_pos[ap, 0], vert_pos[ap, 1], vert_pos[bp, 0], vert_pos[bp, 1]
+                )
+                path += (0.0 - t_old) * length - (1.0 - tp) * lp
+                j = jp
+                t = tp
+                t_old = tp
+                length = lp
+            else:
+                break
         a = seg_a[j]
         b = seg_b[j]
+        _, _, tx, ty = _project(
+            px, py, vert_pos[a, 0], vert_pos[a, 1], vert_pos[b, 0], vert_pos[b, 1]
+        )
         nx_ = ty
         ny_ = -tx
-        if t > 1.0 or t < 0.0:
-            # beyond a convex corner the node is outside: the gap is its distance to the
-            # corner vertex, along the line from that vertex (continuous at t = 0 or 1)
+        if (t > 1.0 or t < 0.0) and c_law[i] == LAW_CZM and c_lost[i] != 0:
+            # a lost contact beyond a convex corner is outside the partner: its gap is the
+            # distance to the corner vertex, so that it cannot touch the extended line.
+            # Live contacts keep the frame of their segment, extended: a smooth potential,
+            # hence no spurious work while they slide around the corner.
             v = b if t > 1.0 else a
             t = 1.0 if t > 1.0 else 0.0
             rx = px - vert_pos[v, 0]

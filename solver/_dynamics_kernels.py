@@ -258,8 +258,8 @@ def run_steps(
         )  # fmt: skip
         # work of each force category over the step (trapezoid on forces, exact drift)
         for b in range(nb):
-            kin = body_invm[b, 0] == 0.0
             for d in range(3):
+                kin = body_invm[b, d] == 0.0  # prescribed motion in this direction
                 dq = dt * body_v[b, d]
                 fc = 0.5 * (body_fcat[b, 0, d] + body_fcat_old[b, 0, d]) * dq
                 fd = 0.5 * (body_fcat[b, 1, d] + body_fcat_old[b, 1, d]) * dq

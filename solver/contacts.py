@@ -68,11 +68,12 @@ class ContactHistory:
 
 @dataclass
 class RebuildReport:
-    """What a rebuild did: pairs found, new contacts, contacts dropped while still live."""
+    """What a rebuild did: pairs found, new contacts, live contacts kept although the broad
+    phase no longer saw them, reallocations of the candidate arrays."""
 
     found: int
     new: int
-    dropped_live: int
+    retained: int
     reallocations: int
 
 
@@ -197,15 +198,29 @@ def rebuild_contacts(
     new.damage[nf] = np.where(bond, 0.0, 1.0)
     new.lost[nf] = np.where(bond | wall, 0, 1)
     new.bonded[nf] = bond
-    # contacts that disappear must be lost already (margin > delta_loss guarantees it)
+    # a live contact the broad phase no longer sees (a cohesive node beyond a corner, a
+    # deep impact) is kept, never dropped; it leaves the list once lost
     gone = np.ones(hist.n, bool)
     gone[src] = False
     live = (hist.law[: hist.n] == LAW_CZM) & (hist.lost[: hist.n] == 0)
     live |= (hist.law[: hist.n] == LAW_WALL) & (hist.dn[: hist.n] < 0)
+    keep = np.flatnonzero(gone & live)
+    if keep.size:
+        total = found + keep.size
+        merged = ContactHistory.empty(max(int(1.25 * total) + 16, new.capacity))
+        all_keys = np.concatenate([keys, old_keys[keep]])
+        order = np.argsort(all_keys, kind="stable")
+        for f in fields(ContactHistory):
+            if f.name == "n":
+                continue
+            both = np.concatenate([getattr(new, f.name)[:found], getattr(hist, f.name)[keep]])
+            getattr(merged, f.name)[:total] = both[order]
+        merged.n = total
+        new = merged
     report = RebuildReport(
         found=found,
         new=int(fresh.sum()),
-        dropped_live=int((gone & live).sum()),
+        retained=int(keep.size),
         reallocations=reallocations,
     )
     return new, report

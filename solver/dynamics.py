@@ -104,6 +104,7 @@ class Simulation:
         self.time = 0.0
         self.steps = 0
         self.rebuilds = 0
+        self.retained_live = 0
         self.dropped_live = 0
         self.stuck_walks = 0
         self.contacts = ContactHistory.empty(capacity or 6 * self.node_pos.shape[0])
@@ -118,11 +119,16 @@ class Simulation:
         m = self.model
         K.update_points(m.body_q, m.body_v, m.vert_local, m.vert_body, self.vert_pos, self.vert_vel)
         K.update_points(m.body_q, m.body_v, m.node_local, m.node_body, self.node_pos, self.node_vel)
+        old = self.contacts
+        live = (old.lost[: old.n] == 0) & ((old.law[: old.n] == 0) | (old.dn[: old.n] < 0))
+        live_keys = old.keys(m.n_bodies)[live]
         self.contacts, report = rebuild_contacts(
             self.contacts, m, self.node_pos, self.vert_pos, self.margin, self.czm.delta_lim,
             initial=initial,
         )  # fmt: skip
-        self.dropped_live += report.dropped_live
+        self.retained_live += report.retained
+        # invariant: a live contact is never dropped (checked, not assumed)
+        self.dropped_live += int((~np.isin(live_keys, self.contacts.keys(m.n_bodies))).sum())
         self.rebuilds += 1
         self.body_q_ref = m.body_q.copy()
         self.last_report = report

@@ -1,0 +1,86 @@
+"""Run-file datasets of a triaxial run (CONTRACT.md groups ``history`` and ``grains``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+
+from labquake import __version__
+
+from .scenes import Scene, scene_to_toml
+
+SHEAR_MODULUS_MARBLE = 27.1e9  # Pa (PHYSICS.md, bulk marble)
+
+HISTORY_VARIABLES = {
+    "sigma1": ("Pa", "axial stress from the plate forces (compression > 0)"),
+    "sigma3": ("Pa", "confining stress"),
+    "axial_strain": ("1", "axial strain from the start of axial loading (shortening > 0)"),
+    "volumetric_strain": ("1", "area strain from the start of axial loading (dilatancy > 0)"),
+    "differential_stress": ("Pa", "sigma1 - sigma3"),
+    "kinetic_energy": ("J/m", "kinetic energy per width"),
+    "strain_energy": ("J/m", "elastic energy stored in the contacts per width"),
+    "damping_work": ("J/m", "work of the contact and global damping forces per width"),
+    "damage_work": ("J/m", "work dissipated by damage (fracture) per width"),
+    "friction_work": ("J/m", "work dissipated by plate friction per width"),
+    "external_work": ("J/m", "work of the plates and of the confining pressure per width"),
+    "energy_residual": ("J/m", "energy balance residual (should be ~0)"),
+    "stage": ("1", "loading stage (0 isotropic, 1 axial)"),
+    "broken_fraction": ("1", "fraction of the initial bonds that are broken"),
+}
+
+
+def history_dataset(records: dict[str, list]) -> xr.Dataset:
+    """``history`` group from per-sample lists (keys: ``time`` and HISTORY_VARIABLES)."""
+    time = np.asarray(records["time"], float)
+    data = {}
+    for name, (units, long_name) in HISTORY_VARIABLES.items():
+        attrs = {"units": units, "long_name": long_name}
+        data[name] = ("time", np.asarray(records[name], float), attrs)
+    ds = xr.Dataset(data, coords={"time": ("time", time)})
+    ds["time"].attrs.update(units="s", long_name="time since the start of the run")
+    return ds
+
+
+def grains_dataset(times, x, y, damage, area) -> xr.Dataset:
+    """``grains`` group: snapshots of centroids and relative damage."""
+    dims = ("snapshot", "grain")
+    ds = xr.Dataset(
+        {
+            "x": (dims, np.asarray(x), {"units": "m", "long_name": "grain centroid x"}),
+            "y": (dims, np.asarray(y), {"units": "m", "long_name": "grain centroid y"}),
+            "damage": (
+                dims,
+                np.asarray(damage),
+                {"units": "1", "long_name": "grain relative damage"},
+            ),
+            "area": ("grain", np.asarray(area), {"units": "m2", "long_name": "grain area"}),
+        },
+        coords={"snapshot_time": ("snapshot", np.asarray(times, float))},
+    )
+    ds["snapshot_time"].attrs.update(units="s", long_name="time of the snapshot")
+    return ds
+
+
+def root_dataset(scene: Scene, n_grains: int) -> xr.Dataset:
+    """Root group of a run without a fault: the required attributes only."""
+    return xr.Dataset(
+        attrs={
+            "schema_version": "1",
+            "source": "labquake.solver",
+            "shear_modulus": SHEAR_MODULUS_MARBLE,
+            "out_of_plane_width": 1.0,
+            "density": scene.density,
+            "scene": scene.name,
+            "config": scene_to_toml(scene),
+            "seed": int(scene.seed),
+            "sigma3": scene.sigma3,
+            "n_grains": int(n_grains),
+            "labquake_version": __version__,
+        }
+    )
+
+
+def write_triaxial_run(path, scene, n_grains, history, grains) -> None:
+    from labquake.data_schema.run import write_run
+
+    write_run(root_dataset(scene, n_grains), path, groups={"history": history, "grains": grains})

@@ -1,0 +1,187 @@
+"""The triaxial calibration test (Section II, Figures 1-3 of the seed paper).
+
+A rectangle of bonded polygonal grains between a fixed bottom plate and a top plate.
+Stage 1 (isotropic): the confining stress σ3 acts on the lateral skin of the sample as a
+follower pressure on the grain edges that form it (each grain keeps its kinematic
+freedom) and on the top plate, which is free in y; global damping brings the sample to
+rest.  Stage 2 (axial): the top plate moves down at constant velocity, the lateral
+pressure stays.  Measured: σ1 from the plate forces, ε1 from the plate gap, ε_V from the
+area enclosed by the plates and the lateral skin, grain relative damage.
+
+The paper transmits σ3 through soft membranes (E = 1 MPa, friction 0.3); this module
+applies the pressure directly to the exposed lateral grain edges (see docs/solver.md for
+what is and is not shown about the equivalence).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .dynamics import Simulation
+from .model import build_model
+from .scenes import Scene
+from .tessellation import generate_tessellation
+
+__all__ = ["TriaxialRun", "grain_damage"]
+
+
+def grain_damage(model, contacts) -> np.ndarray:
+    """Relative damage of every grain (PHYSICS.md): the mean bond damage of its contour
+    nodes weighted by their tributary lengths, over the nodes that started bonded.
+
+    Returns
+    -------
+    ndarray of shape (n_grains,)
+        In [0, 1]; 0 for a grain without bonded nodes.
+    """
+    c = contacts
+    n = c.n
+    bonded = c.bonded[:n] == 1
+    node_d = np.zeros(model.node_body.size)
+    has_bond = np.zeros(model.node_body.size, bool)
+    np.maximum.at(node_d, c.node[:n][bonded], c.damage[:n][bonded])
+    has_bond[c.node[:n][bonded]] = True
+    w = model.node_weight * has_bond
+    g = model.n_grains
+    num = np.bincount(model.node_body, w * node_d, minlength=model.n_bodies)[:g]
+    den = np.bincount(model.node_body, w, minlength=model.n_bodies)[:g]
+    return np.divide(num, den, out=np.zeros(g), where=den > 0)
+
+
+def _skin(model, width, height, tol):
+    """Grain segments on the left/right sides and the vertex chains that follow them."""
+    v = model.vertex_positions()
+    a, b = model.seg_a, model.seg_b
+    grain = model.seg_body < model.n_grains
+    left = grain & (np.abs(v[a, 0]) < tol) & (np.abs(v[b, 0]) < tol)
+    right = grain & (np.abs(v[a, 0] - width) < tol) & (np.abs(v[b, 0] - width) < tol)
+    segs = np.flatnonzero(left | right)
+    # the enclosed area: left chain bottom -> top is reversed, right chain bottom -> top
+    chains = []
+    for side in (left, right):
+        s = np.flatnonzero(side)
+        ends = np.concatenate([a[s], b[s]])
+        y0 = v[ends, 1]
+        chains.append(ends[np.argsort(y0, kind="stable")])
+    return segs, chains[0], chains[1]
+
+
+class TriaxialRun:
+    """Builds and advances the triaxial test of a :class:`Scene`.
+
+    Attributes
+    ----------
+    sim : Simulation
+    stage : str
+        ``"isotropic"`` or ``"axial"``.
+    """
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        tess = generate_tessellation(
+            scene.width, scene.height, scene.grain_size, scene.seed,
+            lloyd_iterations=scene.lloyd_iterations,
+        )  # fmt: skip
+        model = build_model(tess, scene.density)
+        self.model = model
+        g = model.n_grains
+        self.bottom, self.top = g, g + 1
+        # the top plate is free in y during the isotropic stage; its mass is that of two
+        # rows of grains, so that it does not set the time step
+        self.plate_mass = scene.density * scene.width * 2 * scene.grain_size
+        model.body_invm[self.top, 1] = 1.0 / self.plate_mass
+        self.sim = Simulation(
+            model, scene.czm, scene.time_step, wall_friction=scene.plate_friction,
+            global_damping=scene.isotropic_damping,
+        )  # fmt: skip
+        tol = 1e-9 * scene.grain_size
+        self.skin_segments, self.left_chain, self.right_chain = _skin(
+            model, scene.width, scene.height, tol
+        )
+        # the outer face of the top plate (its top segment) carries the axial confinement
+        vtop = model.vertex_positions()
+        top_segs = np.flatnonzero(model.seg_body == self.top)
+        ya = vtop[model.seg_a[top_segs], 1]
+        yb = vtop[model.seg_b[top_segs], 1]
+        self.top_face = int(top_segs[np.argmax(np.minimum(ya, yb))])
+        self.face_length = float(
+            np.hypot(*(vtop[model.seg_a[self.top_face]] - vtop[model.seg_b[self.top_face]]))
+        )
+        plate_y = vtop[model.vert_body == self.top, 1]
+        self.plate_half = float(model.body_q[self.top, 1] - plate_y.min())
+        self.stage = "isotropic"
+        self.reference = None  # (height, area) at the start of axial loading
+        self._apply_pressure()
+
+    # -- measurements ---------------------------------------------------------------------
+    def plate_gap(self) -> float:
+        q = self.model.body_q
+        return float(q[self.top, 1] - q[self.bottom, 1] - 2 * self.plate_half)
+
+    def enclosed_area(self) -> float:
+        """Area bounded by the lateral skins and the plates' inner faces [m^2]."""
+        v = self.sim.vert_pos
+        q = self.model.body_q
+        y_bot = q[self.bottom, 1] + self.plate_half
+        y_top = q[self.top, 1] - self.plate_half
+        left = v[self.left_chain]
+        right = v[self.right_chain]
+        poly = np.vstack([
+            [[right[0, 0], y_bot]], right, [[right[-1, 0], y_top]],
+            [[left[-1, 0], y_top]], left[::-1], [[left[0, 0], y_bot]],
+        ])  # fmt: skip
+        x, y = poly[:, 0], poly[:, 1]
+        return float(0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+    def sample_width(self) -> float:
+        return self.enclosed_area() / self.plate_gap()
+
+    def sigma1(self) -> float:
+        """Axial stress from the grain forces on the two plates (compression > 0) [Pa]."""
+        f = self.sim.body_fcat
+        f_top = f[self.top, 0, 1] + f[self.top, 1, 1]
+        f_bot = f[self.bottom, 0, 1] + f[self.bottom, 1, 1]
+        return float(0.5 * (f_top - f_bot) / self.sample_width())
+
+    def strains(self):
+        """Axial strain (shortening > 0) and volumetric strain (dilatancy > 0) from the
+        start of axial loading (zero during the isotropic stage)."""
+        if self.reference is None:
+            return 0.0, 0.0
+        h0, a0 = self.reference
+        return (h0 - self.plate_gap()) / h0, (self.enclosed_area() - a0) / a0
+
+    # -- loading ---------------------------------------------------------------------------
+    def _apply_pressure(self):
+        s = self.scene
+        segs = self.skin_segments
+        p = np.full(segs.size, s.sigma3)
+        if self.stage == "isotropic":
+            segs = np.append(segs, self.top_face)
+            p = np.append(p, s.sigma3 * self.sample_width() / self.face_length)
+        self.sim.set_pressure(segs, p)
+
+    def start_axial(self):
+        """Switch the top plate to constant velocity and take the strain reference."""
+        m = self.model
+        m.body_invm[self.top, 1] = 0.0
+        m.body_v[self.top] = [0.0, -self.scene.plate_velocity, 0.0]
+        self.sim.global_damping = self.scene.axial_damping
+        self.stage = "axial"
+        self.reference = (self.plate_gap(), self.enclosed_area())
+        self._apply_pressure()
+        self.sim.check_time_step(self.sim.dt)
+
+    def advance(self, n_steps: int):
+        if self.stage == "isotropic":
+            self._apply_pressure()  # the top face load follows the current sample width
+        self.sim.run(n_steps)
+
+    def isotropic_converged(self) -> bool:
+        s = self.scene
+        if s.sigma3 == 0:
+            return True
+        err = abs(self.sigma1() - s.sigma3) / s.sigma3
+        return err < s.isotropic_tolerance and abs(self.model.body_v[self.top, 1]) < 1e-3 * max(
+            s.plate_velocity, 1e-9
+        )

@@ -1,0 +1,135 @@
+"""The triaxial scene on tiny samples: stages, measurements, energy, hard cases, run file."""
+
+import numpy as np
+import pytest
+
+from labquake.solver import load_scene, simulate
+from labquake.solver.contacts import LAW_CZM
+from labquake.solver.simulate import run_triaxial
+from labquake.solver.triaxial import TriaxialRun, grain_damage
+
+D = 720e-6
+
+
+def tiny(**kw):
+    base = dict(width=6 * D, height=12 * D, isotropic_duration=40e-6, history_interval=1e-6)
+    base.update(kw)
+    return load_scene("triaxial-small", **base)
+
+
+def max_penetration(sim):
+    c = sim.contacts
+    n = c.n
+    active = (c.lost[:n] == 0) | (c.law[:n] != LAW_CZM)
+    return float(np.max(-c.dn[:n][active], initial=0.0))
+
+
+def test_lateral_pressure_resultant_is_sigma3_times_height():
+    run = TriaxialRun(tiny(sigma3=40e6))
+    sim = run.sim
+    sim._forces()
+    m = run.model
+    # external-force category on the grains only (plates carry the axial confinement)
+    fx = sim.body_fcat[: m.n_grains, 2, 0]
+    x = m.body_q[: m.n_grains, 0]
+    left = fx[x < 0.5 * run.scene.width].sum()
+    right = fx[x >= 0.5 * run.scene.width].sum()
+    assert left == pytest.approx(40e6 * run.scene.height, rel=1e-12)
+    assert right == pytest.approx(-40e6 * run.scene.height, rel=1e-12)
+    assert run.enclosed_area() == pytest.approx(run.scene.width * run.scene.height, rel=1e-12)
+
+
+@pytest.fixture(scope="module")
+def damaging_run():
+    return run_triaxial(tiny(sigma3=40e6, axial_strain_max=0.02), progress=False)
+
+
+def test_isotropic_stage_reaches_sigma3_then_axial_loading(damaging_run):
+    run, rec, snaps = damaging_run
+    stage = np.array(rec["stage"])
+    s1 = np.array(rec["sigma1"])
+    iso_end = np.flatnonzero(stage == 0)[-1]
+    assert s1[iso_end] == pytest.approx(40e6, rel=0.02)
+    assert np.array(rec["axial_strain"])[-1] == pytest.approx(0.02, rel=1e-3)
+    assert s1.max() > 3 * 40e6  # the sample carries a large deviatoric stress
+    # peak then drop: a damaging run
+    assert rec["broken_fraction"][-1] > 0.02
+    assert len(snaps["time"]) == run.scene.n_snapshots
+
+
+def test_energy_balance_closes_within_one_percent_in_a_damaging_run(damaging_run):
+    run, rec, _ = damaging_run
+    ext = np.array(rec["external_work"])
+    res = np.abs(np.array(rec["energy_residual"]))
+    assert rec["damage_work"][-1] > 0.05 * ext[-1]  # damage is a real part of the budget
+    assert res[-1] <= 0.01 * ext[-1]
+    assert res.max() <= 0.01 * ext.max()
+    assert run.sim.dropped_live == 0 and run.sim.stuck_walks == 0
+
+
+def test_grain_damage_is_the_weighted_mean_of_bond_damage(damaging_run):
+    run, _, snaps = damaging_run
+    dmg = grain_damage(run.model, run.sim.contacts)
+    assert np.all((dmg >= 0) & (dmg <= 1))
+    assert dmg.max() > 0.5 and dmg.min() < 0.5
+    np.testing.assert_allclose(snaps["damage"][-1], dmg)
+    # by hand for one damaged grain
+    g = int(np.argmax(dmg))
+    m, c = run.model, run.sim.contacts
+    num = den = 0.0
+    for node in np.flatnonzero(m.node_body == g):
+        sel = (c.node[: c.n] == node) & (c.bonded[: c.n] == 1)
+        if sel.any():
+            num += m.node_weight[node] * c.damage[: c.n][sel].max()
+            den += m.node_weight[node]
+    assert dmg[g] == pytest.approx(num / den, rel=1e-12)
+
+
+@pytest.mark.slow
+def test_hard_case_190_mpa_confinement():
+    run, rec, _ = run_triaxial(tiny(sigma3=190e6, axial_strain_max=0.02), progress=False)
+    assert np.isfinite(rec["sigma1"]).all()
+    assert max_penetration(run.sim) < 0.05 * D
+    assert run.sim.dropped_live == 0 and run.sim.stuck_walks == 0
+    assert max(rec["sigma1"]) > max(rec["sigma3"])
+
+
+@pytest.mark.slow
+def test_hard_case_fast_fragmentation():
+    # a plate 20x faster than Table 1 shatters the sample: fragments fly, nothing breaks down
+    run, rec, _ = run_triaxial(
+        tiny(sigma3=5e6, plate_velocity=20.0, axial_strain_max=0.05), progress=False
+    )
+    assert rec["broken_fraction"][-1] > 0.1
+    assert np.isfinite(np.array(rec["kinetic_energy"])).all()
+    speed = np.hypot(*run.model.body_v[: run.model.n_grains, :2].T)
+    assert speed.max() > 5.0  # fast-moving fragments
+    assert max_penetration(run.sim) < 0.05 * D
+    assert run.sim.dropped_live == 0 and run.sim.stuck_walks == 0
+    res = abs(rec["energy_residual"][-1])
+    assert res <= 0.01 * rec["external_work"][-1]
+
+
+def test_simulate_writes_a_valid_run_file(tmp_path):
+    import xarray as xr
+
+    from labquake.data_schema import run as run_schema
+
+    scene = tiny(sigma3=5e6, axial_strain_max=0.004, n_snapshots=3)
+    path = simulate(scene, tmp_path / "tri.nc", progress=False)
+    assert path == tmp_path / "tri.nc"
+    root = run_schema.open_run(path)
+    assert root.attrs["source"] == "labquake.solver"
+    assert float(root.attrs["sigma3"]) == 5e6
+    assert "sigma3 = 5000000.0" in root.attrs["config"]
+    h = run_schema.open_run(path, group="history")
+    g = run_schema.open_run(path, group="grains")
+    for name in ("sigma1", "sigma3", "axial_strain", "volumetric_strain", "differential_stress",
+                 "kinetic_energy", "strain_energy", "damping_work", "damage_work",
+                 "external_work"):  # fmt: skip
+        assert "units" in h[name].attrs and "long_name" in h[name].attrs
+    assert h.sizes["time"] > 10
+    assert g.sizes["snapshot"] == 3 and g.sizes["grain"] > 50
+    np.testing.assert_allclose(h.differential_stress, h.sigma1 - h.sigma3)
+    plain = xr.open_dataset(path, engine="h5netcdf", group="grains")
+    assert plain.damage.attrs["units"] == "1"
