@@ -188,10 +188,12 @@ def _roles(head, magnitude, t):
         return family_id, role, mainshock
     # families numbered in the order of their first event in time
     order = np.lexsort((np.arange(n), t))
-    _, first = np.unique(head[order], return_index=True)
-    heads_in_time = head[order][np.sort(first)]
-    number = {int(h): k for k, h in enumerate(heads_in_time)}
-    family_id[:] = [number[int(h)] for h in head]
+    _, inverse = np.unique(head, return_inverse=True)
+    first = np.full(inverse.max() + 1, n, np.int64)
+    np.minimum.at(first, inverse[order], np.arange(n))
+    number = np.empty_like(first)
+    number[np.argsort(first, kind="stable")] = np.arange(first.size)
+    family_id[:] = number[inverse]
     size = np.bincount(family_id)
     # largest magnitude, then earliest time, then lowest row: sort and take the first
     by = np.lexsort((np.arange(n), t, -magnitude, family_id))
@@ -388,9 +390,11 @@ def cluster_events(
         )
         nearest = par
         has = par >= 0
+        with np.errstate(divide="ignore"):  # eta = 0 when r = 0 and r_min = 0
+            log_eta = np.log10(np.where(has, eta, 1.0))
         if eta0 is None:
             fit = estimate_eta0(
-                np.log10(eta[has]),
+                log_eta[has],
                 rule=threshold_rule,
                 fallback_nsigma=fallback_nsigma,
                 min_weight=min_weight,
@@ -399,7 +403,7 @@ def cluster_events(
             eta0 = _positive("eta0", eta0)
             fit = {"method": "given", "log10_eta0": float(np.log10(eta0))}
         log_eta0 = fit["log10_eta0"]
-        linked = has & (np.log10(np.where(has, eta, 1.0)) < log_eta0)
+        linked = has & (log_eta < log_eta0)
         order = np.argsort(t, kind="stable")
         rank = np.empty(n, np.int64)
         rank[order] = np.arange(n)

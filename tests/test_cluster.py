@@ -396,3 +396,18 @@ def test_same_parents_as_bruces():
     # the value pins down the parent: recompute bruces' choice by brute force
     p_brute, _ = K.nearest_neighbour_brute(t, x, x, x, m, 1.0, 1.0, 0.0)
     np.testing.assert_array_equal(parent, p_brute)
+
+
+def test_coincident_events_without_floor_link_first():
+    """r = 0 with r_min = 0 gives eta = 0: such events are linked whatever eta0 is."""
+    ev = pd.DataFrame(
+        {
+            "t_hypo": [0.0, 0.1, 0.2, 0.5],
+            "x_hypo": [1e-3, 1e-3, 2e-3, 1e-3],
+            "magnitude": [-7.0, -8.0, -8.0, -7.5],
+        }
+    )
+    out = cluster_events(ev, r_min=0.0, eta0=1e-30)
+    assert list(out["eta"]) == [pytest.approx(np.nan, nan_ok=True), 0.0, out["eta"][2], 0.0]
+    assert list(out["parent_id"]) == [-1, 0, -1, 0]
+    assert list(out["role"]) == ["mainshock", "aftershock", "isolated", "aftershock"]
