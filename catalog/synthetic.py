@@ -151,8 +151,8 @@ def render(
         Station positions [m] and sample times [s], strictly increasing.
     tau_initial : float or ndarray of shape (n_x,)
         Shear stress before any event [Pa].
-    normal_stress : float
-        Uniform normal stress written as ``normal_stress`` [Pa].
+    normal_stress : float or None
+        Uniform normal stress written as ``normal_stress`` [Pa]; None leaves it out.
     creep_rate : float
         Background slip rate added everywhere [m/s] (keep it below the detection threshold).
     noise : float
@@ -169,10 +169,11 @@ def render(
     lo, hi = _cells(t)
     width = hi - lo
     wx = time_weights(x)
-    v = np.full((nt, nx), float(creep_rate))
+    dtype = np.dtype(dtype)
+    v = np.full((nt, nx), float(creep_rate), dtype=dtype)
     tau = np.broadcast_to(np.asarray(tau_initial, np.float64), (nx,)).copy()
-    ramp = np.zeros((nt, nx))  # weakening inside each rupture's time window
-    step = np.zeros((nt, nx))  # full stress drop from the first row after the window on
+    # stress increments between samples; integrated once at the end (in float64)
+    weakening = np.zeros((nt, nx), dtype=dtype)
     rows = []
     W, G = float(out_of_plane_width), float(shear_modulus)
     for k, rup in enumerate(sorted(ruptures, key=lambda r: r.t0)):
@@ -192,11 +193,14 @@ def render(
         with np.errstate(invalid="ignore", divide="ignore"):
             frac = np.where(width[i0:i1, None] > 0, overlap / width[i0:i1, None], 0.0)
         v[i0:i1, cols] += rup.slip_rate * frac
-        # stress: linear weakening with slip, i.e. with time for a constant slip rate
-        prog = np.clip((t[i0:i1, None] - ta) / T, 0.0, 1.0)
-        ramp[i0:i1, cols] += rup.stress_drop * prog
-        if i1 < nt:
-            step[i1, cols] += rup.stress_drop
+        # stress: linear weakening with slip, i.e. with time for a constant slip rate; the
+        # drop f(t) = Δτ clip((t - t_a)/T, 0, 1) enters as increments f(t_i) - f(t_{i-1}),
+        # non-zero only from row i0 to the first row where it is complete
+        r0, r1 = max(i0 - 1, 0), min(i1 + 1, nt)
+        f = rup.stress_drop * np.clip((t[r0:r1, None] - ta) / T, 0.0, 1.0)
+        weakening[r0 + 1 : r1, cols] += np.diff(f, axis=0)
+        if r0 == 0:
+            weakening[0, cols] += f[0]
         # truth (continuous model, visible part of the record)
         ta_v = np.maximum(ta, t[0])
         tb_v = np.minimum(tb, t[-1])
@@ -232,11 +236,17 @@ def render(
             }
         )
         tau[cols] -= dtau
-    tau_field = np.broadcast_to(np.asarray(tau_initial, np.float64), (nx,)) - ramp
-    tau_field -= np.cumsum(step, axis=0)
-    if noise > 0:
-        v += rng.normal(0.0, noise, v.shape)
-    slip = np.cumsum(v * time_weights(t)[:, None], axis=0)
+    tau0_all = np.broadcast_to(np.asarray(tau_initial, np.float64), (nx,))
+    wt = time_weights(t)[:, None]
+    slip = np.empty((nt, nx), dtype=dtype)
+    # column blocks keep the float64 temporaries small
+    for j in range(0, nx, 16):
+        c = slice(j, min(j + 16, nx))
+        weakening[:, c] = tau0_all[c] - np.cumsum(weakening[:, c], axis=0, dtype=np.float64)
+        if noise > 0:
+            v[:, c] += rng.normal(0.0, noise, (nt, c.stop - c.start))
+        slip[:, c] = np.cumsum(v[:, c] * wt, axis=0, dtype=np.float64)
+    tau_field = weakening
     if nan_fraction > 0:
         n_runs = round(nan_fraction * nt * nx / max(nan_run, 1))
         ri = rng.integers(1, max(nt - nan_run - 1, 2), n_runs)
@@ -252,17 +262,19 @@ def _dataset(v, slip, tau, sigma_n, x, t, G, W, dtype):
     def var(a, units, long_name):
         return (("time", "x"), np.asarray(a, dtype), {"units": units, "long_name": long_name})
 
+    fields = {
+        "slip_rate": var(v, "m/s", "fault-parallel slip rate (upper minus lower side)"),
+        "slip": var(slip, "m", "cumulative fault slip"),
+        "shear_stress": var(tau, "Pa", "shear stress sigma_nt on the fault"),
+    }
+    if sigma_n is not None:
+        # uniform: a broadcast view costs no memory
+        uniform = np.broadcast_to(np.asarray(sigma_n, dtype), v.shape)
+        fields["normal_stress"] = var(
+            uniform, "Pa", "normal stress sigma_nn on the fault (compression > 0)"
+        )
     return xr.Dataset(
-        {
-            "slip_rate": var(v, "m/s", "fault-parallel slip rate (upper minus lower side)"),
-            "slip": var(slip, "m", "cumulative fault slip"),
-            "shear_stress": var(tau, "Pa", "shear stress sigma_nt on the fault"),
-            "normal_stress": var(
-                np.full(v.shape, sigma_n),
-                "Pa",
-                "normal stress sigma_nn on the fault (compression > 0)",
-            ),
-        },
+        fields,
         coords={
             "time": ("time", t, {"units": "s", "long_name": "time since the start of the run"}),
             "x": ("x", x, {"units": "m", "long_name": "along-fault position of the station"}),
@@ -384,23 +396,27 @@ def gr_sequence(
 ):
     """A sequence whose sizes follow Gutenberg–Richter and whose aftershocks follow Omori.
 
-    Mainshocks arrive as a Poisson process (mean interval ``mainshock_interval``) with
-    magnitudes drawn from a Gutenberg–Richter law of slope ``b`` on ``[m_min, m_max]``.
-    Each has a Poisson number ``productivity·10^(alpha (m - m_min))`` of aftershocks whose
-    delays after the mainshock's end follow the Omori–Utsu density
-    :math:`\\propto (t + c)^{-p}` on ``[0, aftershock_window]``, with smaller GR magnitudes
-    and hypocentres within one rupture length of the mainshock.  A rupture of magnitude m has
-    moment :math:`M_0 = 10^{1.5 m + 9.1}` and extent L from the 2-D crack scaling
-    :math:`M_0 = G W \\bar D L` with :math:`\\bar D = \\Delta\\tau L / G`; its slip rate is
-    set so that the rendered moment equals :math:`M_0` exactly.  Candidates that would touch
-    an earlier rupture in space–time (within 3 samples and 2 stations) are redrawn, so every
+    Background events arrive as a Poisson process (mean interval ``mainshock_interval``),
+    and every magnitude is drawn from one Gutenberg–Richter law of slope ``b`` on
+    ``[m_min, m_max]``.  Each background event triggers a Poisson number
+    ``productivity·10^(alpha (m - m_min))`` of events whose delays after its end follow the
+    Omori–Utsu density :math:`\\propto (t + c)^{-p}` on ``[0, aftershock_window]``, with
+    hypocentres within one rupture length of it.  Roles follow PHYSICS.md: in each family
+    the largest event is the mainshock, earlier members foreshocks, later ones aftershocks
+    (so a triggered event larger than its trigger makes the trigger a foreshock).
+    A rupture of magnitude m has moment :math:`M_0 = 10^{1.5 m + 9.1}` and extent L from
+    the 2-D crack scaling :math:`M_0 = G W \\bar D L` with
+    :math:`\\bar D = \\Delta\\tau L / G`; its slip rate is set so that the rendered moment
+    equals :math:`M_0` exactly.  Candidates that would touch an earlier rupture in
+    space–time (within 3 samples and 2 stations) are redrawn, so every
     rupture is one detectable event.
 
     Returns
     -------
     ds, truth
         As :func:`render`; ``truth`` has the extra columns ``family`` (index of the
-        mainshock's family) and ``role`` ("mainshock" or "aftershock").
+        family) and ``role`` ("mainshock", "foreshock", "aftershock", or "isolated" for a
+        background event that triggered nothing).
     """
     rng = np.random.default_rng(seed)
     W, G = out_of_plane_width, shear_modulus
@@ -462,8 +478,10 @@ def gr_sequence(
         t_end = ms.t0 + float(np.max(ms.rise(np.array([ms.x_left, ms.x0, ms.x_right]))))
         n_aft = rng.poisson(productivity * 10 ** (alpha * (m - m_min)))
         for _ in range(n_aft):
+            # the same GR law as every event (drawn once: redrawing on rejection would favour
+            # small ones); an aftershock larger than its trigger makes that one a foreshock
+            ma = draw_magnitude(m_max)
             for _attempt in range(20):
-                ma = draw_magnitude(m)
                 centre = rng.uniform(
                     ms.x_left - (ms.x_right - ms.x_left), ms.x_right + (ms.x_right - ms.x_left)
                 )
@@ -498,7 +516,7 @@ def gr_sequence(
         (round(r.t0 / dt, 6), round(r.x_left / dx, 6)): s
         for r, s in zip(ruptures, specs, strict=True)
     }
-    fam, role = [], []
+    fam = []
     for r in truth.itertuples():
         rup_ = next(
             rr
@@ -507,12 +525,26 @@ def gr_sequence(
         )
         s = keyed[(round(rup_.t0 / dt, 6), round(rup_.x_left / dx, 6))]
         fam.append(s[1])
-        role.append(s[2])
     truth["family"] = np.asarray(fam, np.int64)
-    truth["role"] = role
+    truth["role"] = _roles_by_size(truth["family"].to_numpy(), truth["moment"].to_numpy())
     truth.attrs["units"] = column_units(truth.columns)
     ds.attrs["scene"] = "synthetic-gr-sequence"
     return ds, truth
+
+
+def _roles_by_size(family, moment):
+    """PHYSICS.md roles: the largest event of a family is the mainshock, earlier members are
+    foreshocks, later ones aftershocks; a family of one is "isolated" (rows in time order)."""
+    roles = np.empty(family.size, dtype=object)
+    for f in np.unique(family):
+        rows = np.flatnonzero(family == f)
+        if rows.size == 1:
+            roles[rows] = "isolated"
+            continue
+        main = rows[np.argmax(moment[rows])]
+        roles[rows] = np.where(rows < main, "foreshock", "aftershock")
+        roles[main] = "mainshock"
+    return roles.tolist()
 
 
 def match_events(

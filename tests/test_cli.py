@@ -23,6 +23,18 @@ def test_run_default_pipeline(tmp_path, capsys):
     ds = open_run(tmp_path / "out" / "run.nc")
     assert ds.attrs["scene"] == "synthetic-gr-sequence"
     assert "seed = 20201" in ds.attrs["config"]
+    # families and QuakeML: the catalogue opens in ObsPy with one event per row
+    from obspy import read_events
+
+    assert set(ev["role"]) <= {"mainshock", "foreshock", "aftershock", "isolated"}
+    assert (ev["role"] == "mainshock").sum() > 5
+    cat = read_events(str(tmp_path / "out" / "events.xml"))
+    assert len(cat) == len(ev)
+    # the Gutenberg-Richter slope of the sequence (b = 1) is recovered within 2 sigma
+    b, b_std = (float(v) for v in text.split("b-value")[1].split("(")[0].split("±"))
+    assert abs(b - 1.0) <= 2 * b_std
+    for name in ("frequency_magnitude.png", "slip_rate_spacetime.png"):
+        assert (tmp_path / "out" / name).stat().st_size > 10_000
 
 
 def test_detect_command(tmp_path, capsys):
