@@ -179,29 +179,26 @@ def _structure(opts: DetectOptions) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------ measurement
-def _measure_window(v, tau, nan_orig, lab, seeds, t, wt, x, wx, opts, at_start, at_end):
-    """Measure the events whose seed pixels are ``seeds`` (rows, cols) in a labelled window."""
-    seed_rows, seed_cols = seeds
-    labels = lab[seed_rows, seed_cols].astype(np.int64)
-    n = labels.size
-    out = np.empty((n, K.N_FIELDS))
-    if n == 0:
-        return out
-    objects = ndimage.find_objects(lab)
-    r0 = np.empty(n, np.int64)
-    r1 = np.empty(n, np.int64)
-    c0 = np.empty(n, np.int64)
-    c1 = np.empty(n, np.int64)
+def _boxes(objects, labels):
+    """Bounding boxes (rows [r0, r1), columns [c0, c1)) of ``labels`` from find_objects."""
+    n = len(labels)
+    r0, r1, c0, c1 = (np.empty(n, np.int64) for _ in range(4))
     for k, lbl in enumerate(labels):
-        sl = objects[lbl - 1]
-        r0[k], r1[k] = sl[0].start, sl[0].stop
-        c0[k], c1[k] = sl[1].start, sl[1].stop
+        rows, cols = objects[lbl - 1]
+        r0[k], r1[k], c0[k], c1[k] = rows.start, rows.stop, cols.start, cols.stop
+    return r0, r1, c0, c1
+
+
+def _measure(v, tau, nan_orig, lab, labels, boxes, t, wt, x, wx, opts, at_start, at_end):
+    """Measure the events ``labels`` (with their bounding boxes) of a labelled window."""
+    out = np.empty((len(labels), K.N_FIELDS))
+    if len(labels) == 0:
+        return out
     has_tau = tau is not None
-    tau_arr = tau if has_tau else np.zeros((1, 1))
     K.measure_events(
-        v, tau_arr, has_tau, lab, nan_orig, t, wt, x, wx,
+        v, tau if has_tau else np.zeros((1, 1)), has_tau, lab, nan_orig, t, wt, x, wx,
         opts.threshold, opts.threshold_off,
-        labels, r0, r1, c0, c1, at_start, at_end, out,
+        np.asarray(labels, np.int64), *boxes, at_start, at_end, out,
     )  # fmt: skip
     return out
 
@@ -224,11 +221,12 @@ def _detect_array(v_raw, tau_raw, t, x, opts):
     on, off, grown = _masks(v, opts)
     lab, _ = ndimage.label(grown, structure=_structure(opts))
     lab *= off  # only samples above threshold_off belong to events
-    _, rows, cols = _first_seed_pixels(lab, on)
+    objects = ndimage.find_objects(lab)
+    labels, _, _ = _first_seed_pixels(lab, on)
     tau = None if tau_raw is None else np.asarray(tau_raw)
-    return _measure_window(
-        v, tau, nan_orig, lab, (rows, cols), t, time_weights(t), x, time_weights(x), opts,
-        True, True,
+    return _measure(
+        v, tau, nan_orig, lab, labels, _boxes(objects, labels), t, time_weights(t), x,
+        time_weights(x), opts, True, True,
     )  # fmt: skip
 
 
@@ -269,8 +267,6 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
         crop = slice(a - ra, b - ra)
         block = {"v": v[crop], "nan": nan_orig[crop], "on": on[crop], "off": off[crop],
                  "grown": grown[crop]}  # fmt: skip
-        if tau_var is not None:
-            block["tau"] = _read_rows(tau_var, a, b)
         buf = block if buf is None else {k: np.concatenate([buf[k], block[k]]) for k in block}
         lab, _ = ndimage.label(buf["grown"], structure=struct)
         objects = ndimage.find_objects(lab)
@@ -292,13 +288,18 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
             if objects[lbl - 1][0].start == 0 and buf0 > 0:
                 continue  # the tail of a region measured before the buffer was trimmed
             done.add(key)
-            measure.append((r, c))
+            measure.append(lbl)
         if measure:
-            mr = np.array([m[0] for m in measure], np.int64)
-            mc = np.array([m[1] for m in measure], np.int64)
-            out = _measure_window(
-                buf["v"], buf.get("tau"), buf["nan"], lab, (mr, mc), t[buf0:b], wt_all[buf0:b],
-                x, wx, opts, buf0 == 0, last,
+            r0, r1, c0, c1 = _boxes(objects, measure)
+            # only the rows of these events (and one on each side) are needed, and only
+            # they are read of the stress: quiet stretches of a run cost one field, not two
+            s0, s1 = max(int(r0.min()) - 1, 0), min(int(r1.max()) + 1, n_buf)
+            rows_ = slice(s0, s1)
+            tau = None if tau_var is None else _read_rows(tau_var, buf0 + s0, buf0 + s1)
+            out = _measure(
+                buf["v"][rows_], tau, buf["nan"][rows_], lab[rows_], measure,
+                (r0 - s0, r1 - s0, c0, c1), t[buf0 + s0 : buf0 + s1],
+                wt_all[buf0 + s0 : buf0 + s1], x, wx, opts, buf0 + s0 == 0, buf0 + s1 == nt,
             )  # fmt: skip
             results.append(out)
         if not last:

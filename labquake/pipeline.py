@@ -8,6 +8,7 @@ catalogue is compared with the ground truth.
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -90,7 +91,8 @@ def run_default(
     del ds  # from here on everything is read back from the file, as a user would
     lap("write")
     run = open_run(run_file)
-    events = detect_events(run, threshold, block_rows=1 << 15, progress=progress)
+    show = progress and sys.stderr.isatty()
+    events = detect_events(run, threshold, block_rows=1 << 15, progress=show)
     lap("detect")
     events = cluster_events(events)
     lap("cluster")
