@@ -56,3 +56,22 @@ def test_toml_file_round_trip_and_errors(tmp_path):
     with pytest.raises(ValueError, match=r"'grain_sise'.*'grain_size'"):
         load_scene(bad)
     assert Scene().name == "triaxial"
+
+
+def test_cli_parser_reads_overrides(tmp_path):
+    import argparse
+
+    from labquake.solver._cli import _parse_set, add_simulate_parser
+
+    parser = argparse.ArgumentParser()
+    add_simulate_parser(parser.add_subparsers())
+    args = parser.parse_args(
+        ["simulate", "triaxial-small", "-o", str(tmp_path / "r.nc"), "--set", "sigma3=120e6",
+         "--set", "seed=4"]
+    )  # fmt: skip
+    assert _parse_set(args.set) == {"sigma3": 120e6, "seed": 4}
+    assert callable(args.func)
+    with pytest.raises(ValueError, match="key=value"):
+        _parse_set(["sigma3"])
+    with pytest.raises(ValueError, match="'sigma_3'"):
+        load_scene(args.scene, **_parse_set(["sigma_3=1e6"]))

@@ -1,0 +1,172 @@
+"""Solver speed: contact updates per second and cost per step against grain count, beside a
+bare numba spring kernel timed in the same run; tessellation time against grain count.
+
+    python benchmarks/bench_solver.py [--max-grains 100000] [--repeats 3]
+    python benchmarks/bench_solver.py --calibration RUN_5.nc RUN_40.nc ... --figure out.png
+
+Prints tables (medians of repeats).  Speed is measured here, never asserted in tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from numba import njit
+
+from labquake.solver import CZMParams
+from labquake.solver.dynamics import Simulation
+from labquake.solver.model import build_model
+from labquake.solver.tessellation import generate_tessellation
+
+D = 180e-6
+LAW = CZMParams(k=2.2e14, p_lim=50e6, p_res=10e6, delta_res=4e-6, delta_loss=8e-6, gamma=0.3)
+
+
+@njit(cache=True)
+def bare_springs(n_steps, dt, k, pos, vel, inv_m, pair_i, pair_j, rest, force):
+    """Ceiling: linear central springs between point masses, symplectic Euler."""
+    for _ in range(n_steps):
+        force[:, :] = 0.0
+        for c in range(pair_i.shape[0]):
+            i = pair_i[c]
+            j = pair_j[c]
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            r = np.sqrt(dx * dx + dy * dy)
+            f = k * (r - rest[c]) / r
+            force[i, 0] += f * dx
+            force[i, 1] += f * dy
+            force[j, 0] -= f * dx
+            force[j, 1] -= f * dy
+        for i in range(pos.shape[0]):
+            vel[i, 0] += dt * force[i, 0] * inv_m[i]
+            vel[i, 1] += dt * force[i, 1] * inv_m[i]
+            pos[i, 0] += dt * vel[i, 0]
+            pos[i, 1] += dt * vel[i, 1]
+
+
+def median_time(fn, repeats):
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def bench(n_grains, repeats, steps):
+    side = D * np.sqrt(n_grains)
+    t_tess = median_time(
+        lambda: generate_tessellation(side, side, D, seed=1), repeats if n_grains <= 1e4 else 1
+    )
+    tess = generate_tessellation(side, side, D, seed=1)
+    model = build_model(tess, 2700.0, plates=False)
+    sim = Simulation(model, LAW, dt=1e-12)
+    sim.dt = 0.5 * sim.critical_time_step()
+    rng = np.random.default_rng(0)
+    model.body_v[: model.n_grains, :2] = rng.normal(0, 1e-3, (model.n_grains, 2))
+    sim.run(2)  # compile
+    t_step = median_time(lambda: sim.run(steps), repeats) / steps
+    n_contacts = sim.contacts.n
+    active = int((sim.contacts.lost[:n_contacts] == 0).sum())
+    # bare kernel with the same number of pairs between neighbouring points
+    n_pts = model.node_body.size
+    pos = model.node_positions().copy()
+    order = np.argsort(sim.contacts.node[:n_contacts])
+    pair_i = sim.contacts.node[:n_contacts][order].astype(np.int64)
+    pair_j = (pair_i + 1) % n_pts
+    rest = np.hypot(*(pos[pair_j] - pos[pair_i]).T)
+    vel = np.zeros_like(pos)
+    force = np.zeros_like(pos)
+    inv_m = np.full(n_pts, 1e3)
+    bare_springs(2, 1e-12, 1.0, pos, vel, inv_m, pair_i, pair_j, rest, force)
+    t_bare = (
+        median_time(
+            lambda: bare_springs(steps, 1e-12, 1.0, pos, vel, inv_m, pair_i, pair_j, rest, force),
+            repeats,
+        )
+        / steps
+    )
+    return {
+        "grains": model.n_grains,
+        "contacts": n_contacts,
+        "active": active,
+        "tess_s": t_tess,
+        "step_s": t_step,
+        "updates_per_s": n_contacts / t_step,
+        "bare_updates_per_s": n_contacts / t_bare,
+        "rebuilds": sim.rebuilds,
+    }
+
+
+def calibration(paths, figure):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import xarray as xr
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    print(f"{'sigma3 MPa':>10} {'peak s1-s3 MPa':>15} {'eps1 at peak %':>15} {'min eps_V %':>12} "
+          f"{'final eps_V %':>13} {'broken %':>9} {'|res|/ext %':>11}")  # fmt: skip
+    for p in paths:
+        h = xr.open_dataset(p, engine="h5netcdf", group="history")
+        ax = h.where(h.stage == 1, drop=True)
+        s3 = float(h.sigma3[0]) / 1e6
+        q = ax.differential_stress.values / 1e6
+        e1 = ax.axial_strain.values * 100
+        ev = ax.volumetric_strain.values * 100
+        ax1.plot(e1, q, label=f"{s3:g} MPa")
+        ax2.plot(e1, ev, label=f"{s3:g} MPa")
+        i = int(np.argmax(q))
+        res = abs(float(h.energy_residual[-1])) / float(h.external_work[-1]) * 100
+        print(f"{s3:10g} {q[i]:15.1f} {e1[i]:15.3f} {ev.min():12.3f} {ev[-1]:13.3f} "
+              f"{100 * float(h.broken_fraction[-1]):9.1f} {res:11.2f}")  # fmt: skip
+    ax1.set(xlabel="axial strain ε1 [%]", ylabel="σ1 − σ3 [MPa]")
+    ax2.set(xlabel="axial strain ε1 [%]", ylabel="volumetric strain ε_V [%] (dilatancy > 0)")
+    ax1.legend()
+    fig.tight_layout()
+    fig.savefig(figure, dpi=120)
+    print(f"figure: {figure}")
+    # damage maps at the last snapshot (grain centroids coloured by relative damage)
+    fig, axes = plt.subplots(1, len(paths), figsize=(2.6 * len(paths), 5.2))
+    for ax, p in zip(np.atleast_1d(axes), paths, strict=True):
+        g = xr.open_dataset(p, engine="h5netcdf", group="grains")
+        h = xr.open_dataset(p, engine="h5netcdf", group="history")
+        size = 4e5 * float(g.area.mean()) / float(g.area.sum())
+        sc = ax.scatter(g.x[-1] * 1e3, g.y[-1] * 1e3, c=g.damage[-1], s=size, vmin=0, vmax=1,
+                        cmap="inferno_r", marker="h", linewidths=0)  # fmt: skip
+        ax.set(title=f"σ3 = {float(h.sigma3[0]) / 1e6:g} MPa", xlabel="x [mm]", aspect="equal")
+    np.atleast_1d(axes)[0].set_ylabel("y [mm]")
+    fig.colorbar(sc, ax=axes, label="relative damage", shrink=0.8)
+    damage_figure = str(figure).replace(".png", "_damage.png")
+    fig.savefig(damage_figure, dpi=120)
+    print(f"figure: {damage_figure}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--max-grains", type=int, default=100_000)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=50)
+    ap.add_argument("--calibration", nargs="+", help="run files of the calibration runs")
+    ap.add_argument("--figure", default="docs/solver_calibration.png")
+    args = ap.parse_args()
+    if args.calibration:
+        calibration(args.calibration, args.figure)
+        return
+    sizes = [n for n in (1_000, 3_000, 10_000, 30_000, 100_000) if n <= args.max_grains]
+    print(f"{'grains':>7} {'contacts':>9} {'active':>8} {'tessellation s':>15} {'step ms':>9} "
+          f"{'updates/s':>10} {'bare/s':>10} {'ratio':>6}")  # fmt: skip
+    for n in sizes:
+        r = bench(n, args.repeats, args.steps)
+        ratio = r["bare_updates_per_s"] / r["updates_per_s"]
+        print(f"{r['grains']:7d} {r['contacts']:9d} {r['active']:8d} {r['tess_s']:15.3f} "
+              f"{1e3 * r['step_s']:9.3f} {r['updates_per_s']:10.3g} "
+              f"{r['bare_updates_per_s']:10.3g} {ratio:6.1f}", flush=True)  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
