@@ -97,7 +97,7 @@ def test_pipeline_through_the_contract(tmp_path):
     cat = catalog.to_obspy(fam)
     assert len(cat) == len(fam)
     back = catalog.from_obspy(cat)
-    for c in CATALOG_COLUMNS + ["family_id", "role", "parent_id"]:
+    for c in [*CATALOG_COLUMNS, "family_id", "role", "parent_id"]:
         assert back[c].tolist() == fam[c].tolist(), c
     xml = tmp_path / "events.xml"
     catalog.write_quakeml(fam, xml)
