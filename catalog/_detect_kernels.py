@@ -314,3 +314,22 @@ def measure_events(
         out[e, F_NSAMP] = n_samp
         out[e, F_GAP] = 1.0 if gap else 0.0
         out[e, F_TRUNC] = 1.0 if trunc else 0.0
+
+
+@njit(cache=True)
+def first_seed_pixels(lab, v, threshold, n_labels):
+    """First sample above ``threshold`` of each label, in raster (time-major) order.
+
+    Returns ``(rows, cols)`` of shape (n_labels + 1,), -1 for labels without a seed (and
+    for the background label 0).  Memory is O(n_labels), whatever the number of seeds.
+    """
+    nt, nx = lab.shape
+    rows = np.full(n_labels + 1, -1, np.int64)
+    cols = np.full(n_labels + 1, -1, np.int64)
+    for i in range(nt):
+        for j in range(nx):
+            lbl = lab[i, j]
+            if lbl > 0 and rows[lbl] < 0 and v[i, j] > threshold:
+                rows[lbl] = i
+                cols[lbl] = j
+    return rows, cols

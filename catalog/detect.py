@@ -137,9 +137,11 @@ def _prepare(v_raw: np.ndarray, opts: DetectOptions):
 
 
 def _masks(v: np.ndarray, opts: DetectOptions):
-    """Seed mask, grow mask and the grown (merge-dilated) mask used for labelling."""
+    """Grow mask and the grown (merge-dilated) mask used for labelling.
+
+    Seeds (``v > threshold``) are not stored: the kernels test them on the slip rate.
+    """
     with np.errstate(invalid="ignore"):
-        on = v > opts.threshold
         off = v > opts.threshold_off
     grown = off
     if opts.merge_samples > 0 or opts.merge_stations > 0:
@@ -163,7 +165,7 @@ def _masks(v: np.ndarray, opts: DetectOptions):
                 mode="constant",
             )
         grown = g.astype(bool)
-    return on, off, grown
+    return off, grown
 
 
 def _forward_origin(m: int) -> int:
@@ -203,26 +205,21 @@ def _measure(v, tau, nan_orig, lab, labels, boxes, t, wt, x, wx, opts, at_start,
     return out
 
 
-def _first_seed_pixels(lab: np.ndarray, on: np.ndarray):
-    """For each seeded label, its first seed pixel in raster (time-major) order."""
-    flat = np.flatnonzero(on)
-    if flat.size == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64)
-    labels = lab.ravel()[flat]
-    uniq, idx = np.unique(labels, return_index=True)
-    pix = flat[idx]
-    rows, cols = np.divmod(pix, lab.shape[1])
-    return uniq, rows, cols
+def _first_seed_pixels(lab: np.ndarray, v: np.ndarray, threshold: float):
+    """Seeded labels, in label order, and the first seed pixel of each (raster order)."""
+    rows, cols = K.first_seed_pixels(lab, v, threshold, int(lab.max(initial=0)))
+    labels = np.flatnonzero(rows >= 0)
+    return labels, rows[labels], cols[labels]
 
 
 def _detect_array(v_raw, tau_raw, t, x, opts):
     """In-memory detection: returns the measurement matrix (one row per event)."""
     v, nan_orig = _prepare(v_raw, opts)
-    on, off, grown = _masks(v, opts)
+    off, grown = _masks(v, opts)
     lab, _ = ndimage.label(grown, structure=_structure(opts))
     lab *= off  # only samples above threshold_off belong to events
     objects = ndimage.find_objects(lab)
-    labels, _, _ = _first_seed_pixels(lab, on)
+    labels, _, _ = _first_seed_pixels(lab, v, opts.threshold)
     tau = None if tau_raw is None else np.asarray(tau_raw)
     return _measure(
         v, tau, nan_orig, lab, labels, _boxes(objects, labels), t, time_weights(t), x,
@@ -263,12 +260,13 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
         b = min(a + block_rows, nt)
         ra, rb = max(a - M, 0), min(b + M, nt)
         v, nan_orig = _prepare(_read_rows(v_var, ra, rb), opts)
-        on, off, grown = _masks(v, opts)
+        off, grown = _masks(v, opts)
         crop = slice(a - ra, b - ra)
-        block = {"v": v[crop], "nan": nan_orig[crop], "on": on[crop], "off": off[crop],
-                 "grown": grown[crop]}  # fmt: skip
+        block = {"v": v[crop], "nan": nan_orig[crop], "off": off[crop]}
+        if grown is not off:  # without merging the grown mask is the grow mask itself
+            block["grown"] = grown[crop]
         buf = block if buf is None else {k: np.concatenate([buf[k], block[k]]) for k in block}
-        lab, _ = ndimage.label(buf["grown"], structure=struct)
+        lab, _ = ndimage.label(buf.get("grown", buf["off"]), structure=struct)
         objects = ndimage.find_objects(lab)
         last = b == nt
         n_buf = b - buf0
@@ -279,7 +277,7 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
         for lbl in open_labels:
             keep_from = min(keep_from, max(objects[lbl - 1][0].start - 1, 0))
         lab *= buf["off"]
-        labels, rows, cols = _first_seed_pixels(lab, buf["on"])
+        labels, rows, cols = _first_seed_pixels(lab, buf["v"], opts.threshold)
         measure = []
         for lbl, r, c in zip(labels.tolist(), rows.tolist(), cols.tolist(), strict=True):
             key = (buf0 + r, c)

@@ -102,3 +102,17 @@ def test_chunked_equals_in_memory_on_reference_fields(tmp_path):
         b = detect_events(path, 1.2, 0.6, merge_samples=2, block_rows=block)
         assert len(b) == len(a) > 10
         pd.testing.assert_frame_equal(a, b, check_exact=True)
+
+
+def test_first_seed_pixels_matches_raster_scan():
+    rng = np.random.default_rng(8)
+    v = rng.random((30, 12))
+    lab, n = ndimage.label(v > 0.4, structure=np.ones((3, 3)))
+    rows, cols = K.first_seed_pixels(lab, v, 0.8, n)
+    for lbl in range(1, n + 1):
+        seeds = np.argwhere((lab == lbl) & (v > 0.8))  # row-major order
+        if len(seeds):
+            assert (rows[lbl], cols[lbl]) == tuple(seeds[0])
+        else:
+            assert rows[lbl] == cols[lbl] == -1
+    assert rows[0] == -1
