@@ -25,6 +25,13 @@ between them.  Otherwise (and for fewer than ``min_links`` values) the fallback 
 the catalogue is read as background and only links markedly closer than its bulk are kept.
 The fit is shift-equivariant, so rescaling time or length changes η0 by the same factor
 as η and leaves the families unchanged.
+
+Above :data:`EXACT_MAX` values the EM runs on a fine histogram (bins 1/256 of the
+narrower component's standard deviation) whose bins keep the count, mean and squared
+deviations of their samples: the M-step moments stay exact and only the E-step is
+evaluated at bin means, so one iteration costs O(bins) instead of O(n).  On 1e4–1e6
+nearest-neighbour values log10 η0 moves by < 1e-6 decades, against a sampling error of
+0.03–0.004 decades (``docs/families.md``); 1e6 values take 0.1 s instead of 12 s.
 """
 
 from __future__ import annotations
@@ -33,15 +40,44 @@ import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 from scipy.stats import norm
 
+EXACT_MAX = 20_000
+"""Largest sample fitted exactly by default (about 0.2 s); larger ones are binned."""
+BINS_PER_SIGMA = 256
+"""Histogram bins per standard deviation of the narrower component in the binned fit."""
+MAX_BINS = 2**20
+"""Most bins of the binned fit's histogram (empty ones cost nothing)."""
+
+
+def _start(y):
+    """Deterministic start: weights 1/2, moments of the lower and upper half of the sample."""
+    n = y.size
+    half = n // 2
+    ys = np.partition(y, half)  # the half smallest first, as in the sorted sample
+    floor = 1e-6 * max(float(np.var(y)), 1e-300)
+    mu = np.array([ys[:half].mean(), ys[half:].mean()])
+    var = np.array([max(ys[:half].var(), floor), max(ys[half:].var(), floor)])
+    return np.array([0.5, 0.5]), mu, var, floor
+
+
+def _log_components(v, w, mu, var):
+    """log(w_k N(v; mu_k, var_k)), shape (len(v), 2)."""
+    d = v[:, None] - mu
+    return np.log(w) - 0.5 * (d * d / var + np.log(2.0 * np.pi * var))
+
+
+def _loglik(y, w, mu, var, chunk=1 << 18):
+    """Exact log-likelihood of the mixture on every sample (bounded memory)."""
+    total = 0.0
+    for a in range(0, y.size, chunk):
+        logp = _log_components(y[a : a + chunk], w, mu, var)
+        total += float(np.logaddexp(logp[:, 0], logp[:, 1]).sum())
+    return total
+
 
 def _em_two_gaussians(y, max_iter=1000, tol=1e-10):
+    """EM on the samples themselves (O(n) per iteration)."""
     n = y.size
-    ys = np.sort(y)
-    half = n // 2
-    mu = np.array([ys[:half].mean(), ys[half:].mean()])
-    floor = 1e-6 * max(float(np.var(y)), 1e-300)
-    var = np.array([max(ys[:half].var(), floor), max(ys[half:].var(), floor)])
-    w = np.array([0.5, 0.5])
+    w, mu, var, floor = _start(y)
     loglik = -np.inf
     for _ in range(max_iter):
         logp = np.log(w) + norm.logpdf(y[:, None], mu, np.sqrt(var))
@@ -66,6 +102,66 @@ def _em_two_gaussians(y, max_iter=1000, tol=1e-10):
     return w[k], mu[k], np.sqrt(var[k]), loglik
 
 
+def _histogram(y, bin_width):
+    """Count, sample mean and summed squared deviation from it of every non-empty bin."""
+    lo = float(y.min())
+    nbins = int(min(np.floor((float(y.max()) - lo) / bin_width), MAX_BINS - 1)) + 1
+    idx = np.minimum(((y - lo) / bin_width).astype(np.int64), nbins - 1)
+    count = np.bincount(idx, minlength=nbins).astype(np.float64)
+    keep = count > 0
+    mean = np.zeros(nbins)
+    mean[keep] = np.bincount(idx, weights=y, minlength=nbins)[keep] / count[keep]
+    dev = np.bincount(idx, weights=(y - mean[idx]) ** 2, minlength=nbins)
+    return count[keep], mean[keep], dev[keep]
+
+
+def _em_binned_once(y, bin_width, max_iter, tol):
+    n = y.size
+    w, mu, var, floor = _start(y)
+    c, ybar, dev = _histogram(y, bin_width)
+    loglik = -np.inf
+    for _ in range(max_iter):
+        logp = _log_components(ybar, w, mu, var)
+        lse = np.logaddexp(logp[:, 0], logp[:, 1])
+        r = np.exp(logp - lse[:, None])  # responsibility of a bin's samples
+        nr = r * c[:, None]
+        nk = nr.sum(axis=0)
+        if np.any(nk < 1e-12 * n):
+            break
+        w = nk / n
+        mu = (nr * ybar[:, None]).sum(axis=0) / nk
+        d = ybar[:, None] - mu
+        # sum over a bin's samples of (y - mu)^2 = count (ybar - mu)^2 + dev
+        var = np.maximum(((nr * d * d).sum(axis=0) + (r * dev[:, None]).sum(axis=0)) / nk, floor)
+        new = float((c * lse).sum())
+        if abs(new - loglik) <= tol * max(1.0, abs(new)):
+            break
+        loglik = new
+    k = np.argsort(mu)
+    return w[k], mu[k], var[k]
+
+
+def _em_two_gaussians_binned(y, bins_per_sigma=256, max_iter=1000, tol=1e-10):
+    """EM on a fine histogram: O(bins) per iteration instead of O(n).
+
+    Each bin keeps its count, the mean of its samples and their squared deviations from
+    that mean, so the M-step moments are those of the samples exactly; only the E-step
+    gives every sample of a bin the responsibility of the bin mean, which is within a bin
+    width of it.  The bins are 1/``bins_per_sigma`` of the sample's standard deviation,
+    made finer (and the fit repeated from the same start) until they are that fine for
+    the narrower component too.  The start and the returned log-likelihood are those of
+    the samples.
+    """
+    bin_width = float(np.std(y)) / bins_per_sigma
+    for _ in range(4):
+        w, mu, var = _em_binned_once(y, bin_width, max_iter, tol)
+        narrow = float(np.sqrt(var.min())) / bins_per_sigma
+        if bin_width <= 1.5 * narrow or narrow * MAX_BINS < float(np.ptp(y)):
+            break
+        bin_width = narrow
+    return w, mu, np.sqrt(var), _loglik(y, w, mu, var)
+
+
 def estimate_eta0(
     log_eta,
     *,
@@ -73,6 +169,7 @@ def estimate_eta0(
     fallback_nsigma: float = 2.0,
     min_weight: float = 0.02,
     min_links: int = 20,
+    binned: bool | None = None,
 ) -> dict:
     """Estimate log10 η0 from nearest-neighbour values.
 
@@ -88,6 +185,11 @@ def estimate_eta0(
         Smallest weight of a mixture component for the distribution to count as bimodal.
     min_links : int, default 20
         Fewer finite values than this always use the fallback.
+    binned : bool, optional
+        Fit the mixture on a histogram with bins 1/256 of the narrower component's
+        standard deviation instead of on the samples (:func:`_em_two_gaussians_binned`);
+        default: for more than :data:`EXACT_MAX` values.  The threshold moves by less than 1e-3
+        decades, far below its sampling error (``docs/families.md``).
 
     Returns
     -------
@@ -115,7 +217,13 @@ def estimate_eta0(
             reason=f"only {n} links" if n < min_links else "all log10(eta) equal",
         )
         return out
-    w, mu, sig, loglik2 = _em_two_gaussians(y)
+    if binned is None:
+        binned = n > EXACT_MAX
+    if binned:
+        w, mu, sig, loglik2 = _em_two_gaussians_binned(y, BINS_PER_SIGMA)
+    else:
+        w, mu, sig, loglik2 = _em_two_gaussians(y)
+    out["binned"] = bool(binned)
     loglik1 = float(norm.logpdf(y, mu1, s1).sum())
     bic2 = 5 * np.log(n) - 2 * loglik2
     bic1 = 2 * np.log(n) - 2 * loglik1
