@@ -3,10 +3,15 @@
 Only ``@njit(cache=True)`` functions live here; :mod:`labquake.solver.contacts` drives them.
 
 Geometry is global and struct-of-arrays: contact *nodes* (points of a body contour that
-probe other bodies) and *segments* between two *vertices*.  A vertex or node reads its
-position and velocity from arrays filled by whoever owns it (a rigid body here, a finite
-element node in part 2); forces are scattered back to vertices and nodes through index
-arrays, so a deformable boundary segment can take the segment side of a contact.
+probe other bodies) and *segments* between two *vertices*.  The kernels see vertices only:
+positions, velocities and translational inverse masses, filled by whoever owns each vertex
+(a rigid body, a deformable membrane point, a finite-element node in part 2), and they
+scatter forces back to vertices, which the owners gather.  A node lies on its own segment at
+parameter ξ and sends its force to that segment's vertices.  Nothing here knows whether a
+segment is rigid or deformable: the moment that moves a segment-side force from the
+projection point q to the node p (so that each pair acts at one point) is applied as a
+couple of vertex forces normal to the segment, which gives a rigid owner exactly that
+moment and a deformable one the matching work on its rotation.
 """
 
 import math
@@ -17,14 +22,16 @@ from numba import njit
 from ._czm_kernels import czm_elastic_energy, czm_law
 
 LAW_CZM = 0
-LAW_WALL = 1
+LAW_WALL = 1  # frictional plate contact (row 1 of the law table)
+LAW_MEMBRANE = 2  # frictional membrane contact (row 2)
+N_LAWS = 3
 
-# indices into the per-step energy accumulator (see contact_forces)
-ACC_BOND_CZM = 0
-ACC_BOND_WALL = 1
-ACC_ELASTIC_CZM = 2
-ACC_ELASTIC_WALL = 3
-ACC_N = 4
+# per-step energy accumulator: bond work of law L at ACC_BOND + L, stored elastic energy of
+# law L at ACC_ELASTIC + L, then the strain energy of the membrane strips
+ACC_BOND = 0
+ACC_ELASTIC = N_LAWS
+ACC_STRIP = 2 * N_LAWS
+ACC_N = 2 * N_LAWS + 1
 
 
 @njit(cache=True)
@@ -206,19 +213,128 @@ def _wall_law(dn, dt, k, mu, slip):
 
 
 @njit(cache=True)
+def _walk(px, py, j, t_old, vert_pos, seg_a, seg_b, seg_next, seg_prev):
+    """Segment of the partner contour the node projects on, after walking from ``j``.
+
+    Returns the segment, the projection parameter t on it, its length and the path
+    travelled along the contour [m] since the parameter ``t_old`` on ``j`` (for δ_t), and
+    whether the walk hit its limit.
+    """
+    path = 0.0
+    walked = 0
+    stuck = False
+    while True:
+        a = seg_a[j]
+        b = seg_b[j]
+        t, length, _, _ = _project(
+            px, py, vert_pos[a, 0], vert_pos[a, 1], vert_pos[b, 0], vert_pos[b, 1]
+        )
+        if walked >= 64:
+            stuck = True
+            break
+        if t > 1.0:
+            jn = seg_next[j]
+            if jn < 0:
+                break  # end of an open contour
+            an = seg_a[jn]
+            bn = seg_b[jn]
+            tn, _, _, _ = _project(
+                px, py, vert_pos[an, 0], vert_pos[an, 1], vert_pos[bn, 0], vert_pos[bn, 1]
+            )
+            if tn < 0.0:
+                break  # beyond a convex corner: stay on the extended segment
+            if not _nearer(px, py, vert_pos, a, b, an, bn):
+                break  # penetrated: wait for the bisector, where the gap is continuous
+            path += (1.0 - t_old) * length
+            t_old = 0.0
+            j = jn
+            walked += 1
+        elif t < 0.0:
+            jp = seg_prev[j]
+            if jp < 0:
+                break
+            ap = seg_a[jp]
+            bp = seg_b[jp]
+            tp, _, _, _ = _project(
+                px, py, vert_pos[ap, 0], vert_pos[ap, 1], vert_pos[bp, 0], vert_pos[bp, 1]
+            )
+            if tp > 1.0:
+                break
+            if not _nearer(px, py, vert_pos, a, b, ap, bp):
+                break
+            path += (0.0 - t_old) * length
+            t_old = 1.0
+            j = jp
+            walked += 1
+        else:
+            break
+    # a penetrating node follows the nearest face of the partner: near a convex corner
+    # that face changes on the bisector, before the projection leaves the segment,
+    # and switching there keeps the normal gap (and the stored energy) continuous
+    for _ in range(4):
+        a = seg_a[j]
+        b = seg_b[j]
+        g = _signed_gap(px, py, vert_pos[a, 0], vert_pos[a, 1], vert_pos[b, 0], vert_pos[b, 1])
+        if g >= 0.0:
+            break
+        jn = seg_next[j]
+        jp = seg_prev[j]
+        gn = 1.0
+        gp = 1.0
+        if jn >= 0:
+            an, bn = seg_a[jn], seg_b[jn]
+            gn = _signed_gap(
+                px, py, vert_pos[an, 0], vert_pos[an, 1], vert_pos[bn, 0], vert_pos[bn, 1]
+            )
+        if jp >= 0:
+            ap, bp = seg_a[jp], seg_b[jp]
+            gp = _signed_gap(
+                px, py, vert_pos[ap, 0], vert_pos[ap, 1], vert_pos[bp, 0], vert_pos[bp, 1]
+            )
+        # switch only onto a face the node projects on: at a real corner the bisector
+        # lies over both faces, while along a nearly straight chain (a membrane) the
+        # neighbour's line passes close to the node far from that neighbour
+        if gn > g and gn < 0.0 and gn >= gp:
+            tn, ln, _, _ = _project(
+                px, py, vert_pos[an, 0], vert_pos[an, 1], vert_pos[bn, 0], vert_pos[bn, 1]
+            )
+            if tn < 0.0 and t <= 1.0:
+                break
+            # along j to its end, then along jn (tn < 0: the node is short of jn)
+            path += (1.0 - t_old) * length + tn * ln
+            j = jn
+            t = tn
+            t_old = tn
+            length = ln
+        elif gp > g and gp < 0.0:
+            tp, lp, _, _ = _project(
+                px, py, vert_pos[ap, 0], vert_pos[ap, 1], vert_pos[bp, 0], vert_pos[bp, 1]
+            )
+            if tp > 1.0 and t >= 0.0:
+                break
+            path += (0.0 - t_old) * length - (1.0 - tp) * lp
+            j = jp
+            t = tp
+            t_old = tp
+            length = lp
+        else:
+            break
+    return j, t, length, path + (t - t_old) * length, stuck
+
+
+@njit(cache=True)
 def contact_forces(
     node_pos,
     node_vel,
+    node_seg,
+    node_xi,
     vert_pos,
     vert_vel,
+    vert_invm,
     seg_a,
     seg_b,
-    seg_body,
     seg_next,
     seg_prev,
-    node_body,
-    body_v,
-    body_invm,
     c_node,
     c_body,
     c_seg,
@@ -235,126 +351,48 @@ def contact_forces(
     c_w,
     n_contacts,
     law,
-    node_f,
     vert_f,
-    body_tcorr,
     acc,
 ):
-    """Update every contact (gaps, law, state) and scatter its forces.
+    """Update every contact (gaps, law, state) and scatter its forces to vertices.
 
     Parameters
     ----------
-    law : ndarray of shape (2, 8)
+    node_pos, node_vel : ndarray of shape (n_nodes, 2)
+        Current node positions [m] and velocities [m/s].
+    node_seg, node_xi : ndarray of shape (n_nodes,)
+        Own segment of each node and its parameter on it.
+    vert_pos, vert_vel : ndarray of shape (n_vertices, 2)
+        Current vertex positions and velocities.
+    vert_invm : ndarray of shape (n_vertices,)
+        Translational inverse mass of each vertex's owner [m/kg] (for the damping).
+    law : ndarray of shape (N_LAWS, 8)
         Row 0 (CZM): k, p_lim, p_res, d_lim, d_res, d_loss, gamma, unused.
-        Row 1 (wall): k, mu, gamma, unused...
-    node_f, vert_f : ndarray of shape (n, 4)
+        Rows 1, 2 (frictional: plates, membranes): k, mu, gamma, unused...
+    vert_f : ndarray of shape (n_vertices, 4)
         Output, zeroed here: elastic (columns 0-1) and damping (2-3) forces [N/m].
-    body_tcorr : ndarray of shape (n_bodies, 2)
-        Output, zeroed here: the moment that moves a segment-side force from the projection
-        point q to the node p (elastic, damping), so that the pair acts at one point and
-        conserves angular momentum and energy exactly for rigid segment owners [N].
     acc : ndarray of shape (ACC_N,)
         Output: bond work this step (trapezoid in gap space) and stored elastic energy,
-        by law [J/m].
+        by law [J/m] (the strip entry is left alone).
 
     Returns
     -------
     int
         Number of contacts whose segment walk hit its limit (0 in sane runs).
     """
-    node_f[:, :] = 0.0
     vert_f[:, :] = 0.0
-    body_tcorr[:, :] = 0.0
-    acc[:] = 0.0
+    for k in range(2 * N_LAWS):
+        acc[k] = 0.0
     stuck = 0
     for i in range(n_contacts):
         n = c_node[i]
-        j = c_seg[i]
         px = node_pos[n, 0]
         py = node_pos[n, 1]
-        t_old = c_t[i]
-        path = 0.0
-        walked = 0
-        while True:
-            a = seg_a[j]
-            b = seg_b[j]
-            t, length, tx, ty = _project(
-                px, py, vert_pos[a, 0], vert_pos[a, 1], vert_pos[b, 0], vert_pos[b, 1]
-            )
-            if walked >= 64:
-                stuck += 1
-                break
-            if t > 1.0:
-                jn = seg_next[j]
-                an = seg_a[jn]
-                bn = seg_b[jn]
-                tn, _, _, _ = _project(
-                    px, py, vert_pos[an, 0], vert_pos[an, 1], vert_pos[bn, 0], vert_pos[bn, 1]
-                )
-                if tn < 0.0:
-                    break  # beyond a convex corner: stay on the extended segment
-                if not _nearer(px, py, vert_pos, a, b, an, bn):
-                    break  # penetrated: wait for the bisector, where the gap is continuous
-                path += (1.0 - t_old) * length
-                t_old = 0.0
-                j = jn
-                walked += 1
-            elif t < 0.0:
-                jp = seg_prev[j]
-                ap = seg_a[jp]
-                bp = seg_b[jp]
-                tp, _, _, _ = _project(
-                    px, py, vert_pos[ap, 0], vert_pos[ap, 1], vert_pos[bp, 0], vert_pos[bp, 1]
-                )
-                if tp > 1.0:
-                    break
-                if not _nearer(px, py, vert_pos, a, b, ap, bp):
-                    break
-                path += (0.0 - t_old) * length
-                t_old = 1.0
-                j = jp
-                walked += 1
-            else:
-                break
-        # a penetrating node follows the nearest face of the partner: near a convex corner
-        # that face changes on the bisector, before the projection leaves the segment,
-        # and switching there keeps the normal gap (and the stored energy) continuous
-        for _ in range(4):
-            a = seg_a[j]
-            b = seg_b[j]
-            g = _signed_gap(px, py, vert_pos[a, 0], vert_pos[a, 1], vert_pos[b, 0], vert_pos[b, 1])
-            if g >= 0.0:
-                break
-            jn = seg_next[j]
-            jp = seg_prev[j]
-            an, bn, ap, bp = seg_a[jn], seg_b[jn], seg_a[jp], seg_b[jp]
-            gn = _signed_gap(
-                px, py, vert_pos[an, 0], vert_pos[an, 1], vert_pos[bn, 0], vert_pos[bn, 1]
-            )
-            gp = _signed_gap(
-                px, py, vert_pos[ap, 0], vert_pos[ap, 1], vert_pos[bp, 0], vert_pos[bp, 1]
-            )
-            if gn > g and gn < 0.0 and gn >= gp:
-                tn, ln, _, _ = _project(
-                    px, py, vert_pos[an, 0], vert_pos[an, 1], vert_pos[bn, 0], vert_pos[bn, 1]
-                )
-                # along j to its end, then along jn (tn < 0: the node is short of jn)
-                path += (1.0 - t_old) * length + tn * ln
-                j = jn
-                t = tn
-                t_old = tn
-                length = ln
-            elif gp > g and gp < 0.0:
-                tp, lp, _, _ = _project(
-                    px, py, vert_pos[ap, 0], vert_pos[ap, 1], vert_pos[bp, 0], vert_pos[bp, 1]
-                )
-                path += (0.0 - t_old) * length - (1.0 - tp) * lp
-                j = jp
-                t = tp
-                t_old = tp
-                length = lp
-            else:
-                break
+        j, t, length, path, hit = _walk(
+            px, py, c_seg[i], c_t[i], vert_pos, seg_a, seg_b, seg_next, seg_prev
+        )
+        if hit:
+            stuck += 1
         a = seg_a[j]
         b = seg_b[j]
         _, _, tx, ty = _project(
@@ -362,12 +400,36 @@ def contact_forces(
         )
         nx_ = ty
         ny_ = -tx
-        if (t > 1.0 or t < 0.0) and c_law[i] == LAW_CZM and c_lost[i] != 0:
-            # a lost contact beyond a convex corner is outside the partner: its gap is the
-            # distance to the corner vertex, so that it cannot touch the extended line.
-            # Live contacts keep the frame of their segment, extended: a smooth potential,
-            # hence no spurious work while they slide around the corner.
+        cz = c_law[i] == LAW_CZM
+        corner = False
+        if t > 1.0 or t < 0.0:
+            if cz:
+                corner = c_lost[i] != 0
+            else:
+                jx = seg_next[j] if t > 1.0 else seg_prev[j]
+                corner = jx < 0
+                if not corner:
+                    ax, bx = seg_a[jx], seg_b[jx]
+                    corner = (
+                        _signed_gap(
+                            px,
+                            py,
+                            vert_pos[ax, 0],
+                            vert_pos[ax, 1],
+                            vert_pos[bx, 0],
+                            vert_pos[bx, 1],
+                        )
+                        >= 0.0
+                    )
+        if corner:
+            # beyond a convex corner a lost cohesive contact, or a frictional one outside
+            # the neighbouring face, is outside the partner: its gap is the distance to the
+            # corner vertex, so that it cannot touch the extended line (a frictional node
+            # there is carried by the neighbouring face or body instead).  Live cohesive
+            # contacts keep the frame of their segment, extended: a smooth potential, hence
+            # no spurious work while they slide around the corner.
             v = b if t > 1.0 else a
+            path += ((1.0 if t > 1.0 else 0.0) - t) * length
             t = 1.0 if t > 1.0 else 0.0
             rx = px - vert_pos[v, 0]
             ry = py - vert_pos[v, 1]
@@ -379,10 +441,10 @@ def contact_forces(
                 ty = nx_
         else:
             dn = (px - vert_pos[a, 0]) * nx_ + (py - vert_pos[a, 1]) * ny_
-        path += (t - t_old) * length
         dt = c_dt[i] + path
         w = c_w[i]
-        if c_law[i] == LAW_CZM:
+        row = c_law[i]
+        if cz:
             pn, pt, dmg, dmax, slip, lost, kn, kt = czm_law(
                 dn,
                 dt,
@@ -405,24 +467,18 @@ def contact_forces(
             e_el = czm_elastic_energy(
                 dn, dt, law[0, 0], law[0, 1], law[0, 2], dmg, dmax, slip, lost
             )
-            acc[ACC_BOND_CZM] -= w * (
-                0.5 * (pn + c_pn[i]) * (dn - c_dn[i]) + 0.5 * (pt + c_pt[i]) * (dt - c_dt[i])
-            )
-            acc[ACC_ELASTIC_CZM] += w * e_el
         else:
-            k_w = law[1, 0]
-            pn, pt, slip, kn, kt = _wall_law(dn, dt, k_w, law[1, 1], c_slip[i])
+            k_w = law[row, 0]
+            pn, pt, slip, kn, kt = _wall_law(dn, dt, k_w, law[row, 1], c_slip[i])
             c_slip[i] = slip
-            gamma = law[1, 2]
-            e_el = 0.5 * k_w * (dt - slip) ** 2
+            gamma = law[row, 2]
+            e_el = 0.0
             if dn < 0.0:
-                e_el += 0.5 * k_w * dn * dn
-            else:
-                e_el = 0.0
-            acc[ACC_BOND_WALL] -= w * (
-                0.5 * (pn + c_pn[i]) * (dn - c_dn[i]) + 0.5 * (pt + c_pt[i]) * (dt - c_dt[i])
-            )
-            acc[ACC_ELASTIC_WALL] += w * e_el
+                e_el = 0.5 * k_w * (dt - slip) ** 2 + 0.5 * k_w * dn * dn
+        acc[ACC_BOND + row] -= w * (
+            0.5 * (pn + c_pn[i]) * (dn - c_dn[i]) + 0.5 * (pt + c_pt[i]) * (dt - c_dt[i])
+        )
+        acc[ACC_ELASTIC + row] += w * e_el
         c_seg[i] = j
         c_t[i] = t
         c_dn[i] = dn
@@ -433,20 +489,35 @@ def contact_forces(
             continue
         fx = w * (pn * nx_ + pt * tx)
         fy = w * (pn * ny_ + pt * ty)
-        # damping on the relative velocity of the node and the segment's material point at p
+        # the segment's material point under the node, q, and the segment's rotation rate
+        # (exactly the body's for a rigid owner)
         tc = min(max(t, 0.0), 1.0)
-        qx = vert_pos[a, 0] + tc * (vert_pos[b, 0] - vert_pos[a, 0])
-        qy = vert_pos[a, 1] + tc * (vert_pos[b, 1] - vert_pos[a, 1])
-        sb = seg_body[j]
-        om = body_v[sb, 2]
-        vsx = (1.0 - tc) * vert_vel[a, 0] + tc * vert_vel[b, 0] - om * (py - qy)
-        vsy = (1.0 - tc) * vert_vel[a, 1] + tc * vert_vel[b, 1] + om * (px - qx)
+        ex = vert_pos[b, 0] - vert_pos[a, 0]
+        ey = vert_pos[b, 1] - vert_pos[a, 1]
+        l2 = ex * ex + ey * ey
+        qx = vert_pos[a, 0] + tc * ex
+        qy = vert_pos[a, 1] + tc * ey
+        om = (ex * (vert_vel[b, 1] - vert_vel[a, 1]) - ey * (vert_vel[b, 0] - vert_vel[a, 0])) / l2
+        rx = px - qx
+        ry = py - qy
+        # damping on the relative velocity of the node and the segment's material point at p
+        vsx = (1.0 - tc) * vert_vel[a, 0] + tc * vert_vel[b, 0] - om * ry
+        vsy = (1.0 - tc) * vert_vel[a, 1] + tc * vert_vel[b, 1] + om * rx
         vrx = node_vel[n, 0] - vsx
         vry = node_vel[n, 1] - vsy
+        sn = node_seg[n]
+        na = seg_a[sn]
+        nb = seg_b[sn]
+        xi = node_xi[n]
         fdx = 0.0
         fdy = 0.0
         if gamma > 0.0:
-            inv_m = body_invm[node_body[n], 0] + body_invm[sb, 0]
+            inv_m = (
+                (1.0 - xi) * vert_invm[na]
+                + xi * vert_invm[nb]
+                + (1.0 - tc) * vert_invm[a]
+                + tc * vert_invm[b]
+            )
             if inv_m > 0.0:
                 m_eff = 1.0 / inv_m
                 cn = 2.0 * gamma * math.sqrt(m_eff * kn * w)
@@ -455,21 +526,25 @@ def contact_forces(
                 vt = vrx * tx + vry * ty
                 fdx = -(cn * vn * nx_ + ct * vt * tx)
                 fdy = -(cn * vn * ny_ + ct * vt * ty)
-        node_f[n, 0] += fx
-        node_f[n, 1] += fy
-        node_f[n, 2] += fdx
-        node_f[n, 3] += fdy
-        vert_f[a, 0] -= (1.0 - tc) * fx
-        vert_f[a, 1] -= (1.0 - tc) * fy
-        vert_f[b, 0] -= tc * fx
-        vert_f[b, 1] -= tc * fy
-        vert_f[a, 2] -= (1.0 - tc) * fdx
-        vert_f[a, 3] -= (1.0 - tc) * fdy
-        vert_f[b, 2] -= tc * fdx
-        vert_f[b, 3] -= tc * fdy
-        # moment of the segment-side force about q, moved to p: (p - q) x (-f)
-        rx = px - qx
-        ry = py - qy
-        body_tcorr[sb, 0] -= rx * fy - ry * fx
-        body_tcorr[sb, 1] -= rx * fdy - ry * fdx
+        # node side: the force at p, shared by the vertices of the node's own segment
+        vert_f[na, 0] += (1.0 - xi) * fx
+        vert_f[na, 1] += (1.0 - xi) * fy
+        vert_f[na, 2] += (1.0 - xi) * fdx
+        vert_f[na, 3] += (1.0 - xi) * fdy
+        vert_f[nb, 0] += xi * fx
+        vert_f[nb, 1] += xi * fy
+        vert_f[nb, 2] += xi * fdx
+        vert_f[nb, 3] += xi * fdy
+        # segment side: -f at q, plus the moment (p - q) x (-f) as the vertex couple
+        # (-c, +c) along the segment's left normal (-e_y, e_x) / L, c = moment / L
+        ce = -(rx * fy - ry * fx) / l2
+        cd = -(rx * fdy - ry * fdx) / l2
+        vert_f[a, 0] += -(1.0 - tc) * fx + ce * ey
+        vert_f[a, 1] += -(1.0 - tc) * fy - ce * ex
+        vert_f[b, 0] += -tc * fx - ce * ey
+        vert_f[b, 1] += -tc * fy + ce * ex
+        vert_f[a, 2] += -(1.0 - tc) * fdx + cd * ey
+        vert_f[a, 3] += -(1.0 - tc) * fdy - cd * ex
+        vert_f[b, 2] += -tc * fdx - cd * ey
+        vert_f[b, 3] += -tc * fdy + cd * ex
     return stuck

@@ -1,9 +1,10 @@
-"""Numba kernels of the explicit rigid-body dynamics (velocity Verlet) and its bookkeeping.
+"""Numba kernels of the explicit dynamics (velocity Verlet) and its bookkeeping.
 
 Only ``@njit(cache=True)`` functions live here; :mod:`labquake.solver.dynamics` drives them.
-Generalised coordinates per body are ``(x, y, theta)``; forces ``(f_x, f_y, torque)``.
-Force categories (axis 1 of ``body_fcat``): 0 contact elastic, 1 contact damping,
-2 external (pressure), 3 global damping.
+Degrees of freedom: ``(x, y, theta)`` per rigid body (forces ``(f_x, f_y, torque)``) and
+``(x, y)`` per deformable point (membrane strips).  Force categories (axis 1 of
+``body_fcat`` / ``point_fcat``): 0 contact elastic, 1 contact damping, 2 external
+(pressure), 3 global damping, 4 strip (membrane) elasticity.
 """
 
 import math
@@ -11,217 +12,269 @@ import math
 import numpy as np
 from numba import njit
 
-from ._contact_kernels import contact_forces
+from ._contact_kernels import ACC_BOND, ACC_ELASTIC, ACC_STRIP, N_LAWS, contact_forces
 
-N_CAT = 4
-# indices into the run accumulator ``work`` (cumulative, J/m)
-W_BOND_CZM = 0
-W_BOND_WALL = 1
-W_DAMPING = 2
-W_GLOBAL_DAMPING = 3
-W_BOUNDARY = 4
-W_PRESSURE = 5
-W_CONTACT_BODY = 6
-W_N = 7
+N_CAT = 5
+CAT_CONTACT = 0
+CAT_DAMPING = 1
+CAT_EXTERNAL = 2
+CAT_GLOBAL = 3
+CAT_STRIP = 4
+# indices into the run accumulator ``work`` (cumulative, J/m); bond work of law L at L
+W_BOND = 0
+W_DAMPING = N_LAWS
+W_GLOBAL_DAMPING = N_LAWS + 1
+W_BOUNDARY = N_LAWS + 2
+W_PRESSURE = N_LAWS + 3
+W_CONTACT_BODY = N_LAWS + 4
+W_STRIP_BODY = N_LAWS + 5
+W_N = N_LAWS + 6
 
 
 @njit(cache=True)
-def update_points(body_q, body_v, local, owner, pos, vel):
-    """World position and velocity of points fixed in rigid bodies (vertices or nodes)."""
-    for i in range(owner.shape[0]):
-        b = owner[i]
+def update_vertices(
+    body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q, point_v, point_invm,
+    vert_pos, vert_vel, vert_invm,
+):  # fmt: skip
+    """World position, velocity and owner's translational inverse mass of every vertex."""
+    for i in range(vert_body.shape[0]):
+        p = vert_point[i]
+        if p >= 0:
+            vert_pos[i, 0] = point_q[p, 0]
+            vert_pos[i, 1] = point_q[p, 1]
+            vert_vel[i, 0] = point_v[p, 0]
+            vert_vel[i, 1] = point_v[p, 1]
+            vert_invm[i] = point_invm[p]
+            continue
+        b = vert_body[i]
         c = math.cos(body_q[b, 2])
         s = math.sin(body_q[b, 2])
-        rx = c * local[i, 0] - s * local[i, 1]
-        ry = s * local[i, 0] + c * local[i, 1]
-        pos[i, 0] = body_q[b, 0] + rx
-        pos[i, 1] = body_q[b, 1] + ry
-        vel[i, 0] = body_v[b, 0] - body_v[b, 2] * ry
-        vel[i, 1] = body_v[b, 1] + body_v[b, 2] * rx
+        rx = c * vert_local[i, 0] - s * vert_local[i, 1]
+        ry = s * vert_local[i, 0] + c * vert_local[i, 1]
+        vert_pos[i, 0] = body_q[b, 0] + rx
+        vert_pos[i, 1] = body_q[b, 1] + ry
+        vert_vel[i, 0] = body_v[b, 0] - body_v[b, 2] * ry
+        vert_vel[i, 1] = body_v[b, 1] + body_v[b, 2] * rx
+        vert_invm[i] = body_invm[b, 0]
 
 
 @njit(cache=True)
-def gather_point_forces(body_q, owner, pos, force, col, body_f):
-    """Add point forces ``force[:, col:col+2]`` and their moments to their owner bodies."""
-    for i in range(owner.shape[0]):
-        b = owner[i]
-        fx = force[i, col]
-        fy = force[i, col + 1]
-        body_f[b, 0] += fx
-        body_f[b, 1] += fy
-        body_f[b, 2] += (pos[i, 0] - body_q[b, 0]) * fy - (pos[i, 1] - body_q[b, 1]) * fx
+def update_nodes(node_seg, node_xi, seg_a, seg_b, vert_pos, vert_vel, node_pos, node_vel):
+    """Nodes interpolate the vertices of their own segment (exact for rigid owners)."""
+    for n in range(node_seg.shape[0]):
+        s = node_seg[n]
+        a = seg_a[s]
+        b = seg_b[s]
+        xi = node_xi[n]
+        for d in range(2):
+            node_pos[n, d] = (1.0 - xi) * vert_pos[a, d] + xi * vert_pos[b, d]
+            node_vel[n, d] = (1.0 - xi) * vert_vel[a, d] + xi * vert_vel[b, d]
 
 
 @njit(cache=True)
-def pressure_forces(press_seg, press_p, seg_a, seg_b, vert_pos, vert_f):
-    """Follower pressure p on segments: force -p L n at mid-segment, half to each vertex."""
+def _add_vertex_force(v, fx, fy, body_q, vert_body, vert_point, vert_pos, body_f, point_f):
+    p = vert_point[v]
+    if p >= 0:
+        point_f[p, 0] += fx
+        point_f[p, 1] += fy
+        return
+    b = vert_body[v]
+    body_f[b, 0] += fx
+    body_f[b, 1] += fy
+    body_f[b, 2] += (vert_pos[v, 0] - body_q[b, 0]) * fy - (vert_pos[v, 1] - body_q[b, 1]) * fx
+
+
+@njit(cache=True)
+def gather_vertex_forces(body_q, vert_body, vert_point, vert_pos, force, col, body_f, point_f):
+    """Add vertex forces ``force[:, col:col+2]`` to their owners (rigid bodies with the
+    moment about the body's reference point, or deformable points)."""
+    for v in range(vert_body.shape[0]):
+        _add_vertex_force(
+            v, force[v, col], force[v, col + 1], body_q, vert_body, vert_point, vert_pos,
+            body_f, point_f,
+        )  # fmt: skip
+
+
+@njit(cache=True)
+def pressure_forces(
+    press_seg, press_p, seg_a, seg_b, body_q, vert_body, vert_point, vert_pos, body_f, point_f
+):
+    """Follower pressure p on segments: force -p L n at mid-segment, half to each vertex.
+
+    ``n`` is the right-hand (outward, contact-side) normal, so p > 0 pushes on the outward
+    face of a grain skin; a membrane loaded on its outer (left) face carries p = -σ3.
+    """
     for k in range(press_seg.shape[0]):
         s = press_seg[k]
         a = seg_a[s]
         b = seg_b[s]
         ex = vert_pos[b, 0] - vert_pos[a, 0]
         ey = vert_pos[b, 1] - vert_pos[a, 1]
-        # outward normal times length is (ey, -ex) for counter-clockwise contours
-        fx = -press_p[k] * ey
-        fy = press_p[k] * ex
-        vert_f[a, 0] += 0.5 * fx
-        vert_f[a, 1] += 0.5 * fy
-        vert_f[b, 0] += 0.5 * fx
-        vert_f[b, 1] += 0.5 * fy
+        # right-hand normal times length is (ey, -ex)
+        fx = -0.5 * press_p[k] * ey
+        fy = 0.5 * press_p[k] * ex
+        _add_vertex_force(a, fx, fy, body_q, vert_body, vert_point, vert_pos, body_f, point_f)
+        _add_vertex_force(b, fx, fy, body_q, vert_body, vert_point, vert_pos, body_f, point_f)
+
+
+@njit(cache=True)
+def strip_forces(
+    spring_a, spring_b, spring_l0, spring_ea, body_q, vert_body, vert_point, vert_pos, body_f,
+    point_f,
+):  # fmt: skip
+    r"""Axial springs of the membrane strips; returns their strain energy [J/m].
+
+    .. math:: T = E h (\ell - \ell_0) / \ell_0, \qquad E = E h (\ell - \ell_0)^2 / (2 \ell_0)
+    """
+    energy = 0.0
+    for k in range(spring_a.shape[0]):
+        a = spring_a[k]
+        b = spring_b[k]
+        ex = vert_pos[b, 0] - vert_pos[a, 0]
+        ey = vert_pos[b, 1] - vert_pos[a, 1]
+        length = math.sqrt(ex * ex + ey * ey)
+        stretch = length - spring_l0[k]
+        tension = spring_ea[k] * stretch / spring_l0[k]
+        energy += 0.5 * tension * stretch
+        fx = tension * ex / length
+        fy = tension * ey / length
+        _add_vertex_force(a, fx, fy, body_q, vert_body, vert_point, vert_pos, body_f, point_f)
+        _add_vertex_force(b, -fx, -fy, body_q, vert_body, vert_point, vert_pos, body_f, point_f)
+    return energy
 
 
 @njit(cache=True)
 def compute_forces(
-    body_q,
-    body_v,
-    body_invm,
-    body_mass,
-    body_fcat,
-    vert_body,
-    vert_local,
-    vert_pos,
-    vert_vel,
-    node_body,
-    node_local,
-    node_pos,
-    node_vel,
-    seg_a,
-    seg_b,
-    seg_body,
-    seg_next,
-    seg_prev,
-    c_node,
-    c_body,
-    c_seg,
-    c_t,
-    c_dn,
-    c_dt,
-    c_pn,
-    c_pt,
-    c_damage,
-    c_dmax,
-    c_slip,
-    c_lost,
-    c_law,
-    c_w,
-    n_contacts,
-    law,
-    press_seg,
-    press_p,
-    global_damping,
-    node_f,
-    vert_f,
-    body_tcorr,
-    acc,
-):
-    """Positions of points from the bodies, then all forces by category into ``body_fcat``."""
-    update_points(body_q, body_v, vert_local, vert_body, vert_pos, vert_vel)
-    update_points(body_q, body_v, node_local, node_body, node_pos, node_vel)
+    body_q, body_v, body_invm, body_fcat, point_q, point_v, point_invm, point_fcat,
+    vert_body, vert_local, vert_point, vert_pos, vert_vel, vert_invm, node_seg, node_xi,
+    node_pos, node_vel, seg_a, seg_b, seg_next, seg_prev, spring_a, spring_b, spring_l0,
+    spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax, c_slip,
+    c_lost, c_law, c_w, n_contacts, law, press_seg, press_p, global_damping, vert_f, acc,
+):  # fmt: skip
+    """Positions of vertices and nodes from their owners, then all forces by category."""
+    update_vertices(
+        body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q, point_v,
+        point_invm, vert_pos, vert_vel, vert_invm,
+    )  # fmt: skip
+    update_nodes(node_seg, node_xi, seg_a, seg_b, vert_pos, vert_vel, node_pos, node_vel)
     stuck = contact_forces(
-        node_pos, node_vel, vert_pos, vert_vel, seg_a, seg_b, seg_body, seg_next, seg_prev,
-        node_body, body_v, body_invm, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
-        c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, node_f, vert_f,
-        body_tcorr, acc,
+        node_pos, node_vel, node_seg, node_xi, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
+        seg_next, seg_prev, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage,
+        c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, vert_f, acc,
     )  # fmt: skip
     body_fcat[:, :, :] = 0.0
+    point_fcat[:, :, :] = 0.0
     for cat in range(2):
-        fc = body_fcat[:, cat, :]
-        gather_point_forces(body_q, node_body, node_pos, node_f, 2 * cat, fc)
-        gather_point_forces(body_q, vert_body, vert_pos, vert_f, 2 * cat, fc)
-        for b in range(body_q.shape[0]):
-            fc[b, 2] += body_tcorr[b, cat]
-    # the external category reuses the vertex scratch columns 0-1
-    vert_f[:, 0:2] = 0.0
-    pressure_forces(press_seg, press_p, seg_a, seg_b, vert_pos, vert_f)
-    gather_point_forces(body_q, vert_body, vert_pos, vert_f, 0, body_fcat[:, 2, :])
+        gather_vertex_forces(
+            body_q, vert_body, vert_point, vert_pos, vert_f, 2 * cat, body_fcat[:, cat, :],
+            point_fcat[:, cat, :],
+        )  # fmt: skip
+    pressure_forces(
+        press_seg, press_p, seg_a, seg_b, body_q, vert_body, vert_point, vert_pos,
+        body_fcat[:, CAT_EXTERNAL, :], point_fcat[:, CAT_EXTERNAL, :],
+    )  # fmt: skip
+    acc[ACC_STRIP] = strip_forces(
+        spring_a, spring_b, spring_l0, spring_ea, body_q, vert_body, vert_point, vert_pos,
+        body_fcat[:, CAT_STRIP, :], point_fcat[:, CAT_STRIP, :],
+    )  # fmt: skip
     if global_damping > 0.0:
         for b in range(body_q.shape[0]):
             for d in range(3):
                 if body_invm[b, d] > 0.0:
-                    body_fcat[b, 3, d] = -global_damping * body_v[b, d] / body_invm[b, d]
+                    body_fcat[b, CAT_GLOBAL, d] = -global_damping * body_v[b, d] / body_invm[b, d]
+        for p in range(point_q.shape[0]):
+            if point_invm[p] > 0.0:
+                for d in range(2):
+                    point_fcat[p, CAT_GLOBAL, d] = -global_damping * point_v[p, d] / point_invm[p]
     return stuck
 
 
 @njit(cache=True)
-def kinetic_energy(body_v, body_invm):
+def kinetic_energy(body_v, body_invm, point_v, point_invm):
     e = 0.0
     for b in range(body_v.shape[0]):
         for d in range(3):
             if body_invm[b, d] > 0.0:
                 e += 0.5 * body_v[b, d] ** 2 / body_invm[b, d]
+    for p in range(point_v.shape[0]):
+        if point_invm[p] > 0.0:
+            e += 0.5 * (point_v[p, 0] ** 2 + point_v[p, 1] ** 2) / point_invm[p]
     return e
 
 
 @njit(cache=True)
-def max_displacement(body_q, body_q_ref, body_radius):
-    """Largest displacement of any body point since the reference configuration [m]."""
+def max_displacement(body_q, body_q_ref, body_radius, point_q, point_q_ref):
+    """Largest displacement of any body point or deformable point since the reference [m]."""
     m = 0.0
     for b in range(body_q.shape[0]):
         d = math.hypot(body_q[b, 0] - body_q_ref[b, 0], body_q[b, 1] - body_q_ref[b, 1])
         d += abs(body_q[b, 2] - body_q_ref[b, 2]) * body_radius[b]
         m = max(m, d)
+    for p in range(point_q.shape[0]):
+        m = max(m, math.hypot(point_q[p, 0] - point_q_ref[p, 0], point_q[p, 1] - point_q_ref[p, 1]))
     return m
 
 
 @njit(cache=True)
+def _kick(fcat, invm_dof, vel, half):
+    for i in range(vel.shape[0]):
+        for d in range(vel.shape[1]):
+            if invm_dof[i, d] > 0.0:
+                f = 0.0
+                for cat in range(N_CAT):
+                    f += fcat[i, cat, d]
+                vel[i, d] += half * f * invm_dof[i, d]
+
+
+@njit(cache=True)
+def _drift(q, v, dt):
+    for i in range(q.shape[0]):
+        for d in range(q.shape[1]):
+            q[i, d] += dt * v[i, d]
+
+
+@njit(cache=True)
+def _step_work(fcat, fcat_old, invm_dof, vel, dt, work):
+    """Work of each force category over the step (trapezoid on forces, exact drift)."""
+    for i in range(vel.shape[0]):
+        for d in range(vel.shape[1]):
+            dq = 0.5 * dt * vel[i, d]
+            wc = (fcat[i, CAT_CONTACT, d] + fcat_old[i, CAT_CONTACT, d]) * dq
+            wd = (fcat[i, CAT_DAMPING, d] + fcat_old[i, CAT_DAMPING, d]) * dq
+            we = (fcat[i, CAT_EXTERNAL, d] + fcat_old[i, CAT_EXTERNAL, d]) * dq
+            wg = (fcat[i, CAT_GLOBAL, d] + fcat_old[i, CAT_GLOBAL, d]) * dq
+            ws = (fcat[i, CAT_STRIP, d] + fcat_old[i, CAT_STRIP, d]) * dq
+            work[W_CONTACT_BODY] -= wc
+            work[W_DAMPING] -= wd
+            work[W_GLOBAL_DAMPING] -= wg
+            work[W_STRIP_BODY] -= ws
+            if invm_dof[i, d] == 0.0:
+                # prescribed motion: the driver does the work against the sample's forces;
+                # a pressure on it does no work on the system
+                work[W_BOUNDARY] -= wc + wd + ws
+            else:
+                work[W_PRESSURE] += we
+
+
+@njit(cache=True)
 def run_steps(
-    n_steps,
-    dt,
-    rebuild_distance,
-    body_q,
-    body_v,
-    body_invm,
-    body_mass,
-    body_fcat,
-    body_fcat_old,
-    body_q_ref,
-    body_radius,
-    vert_body,
-    vert_local,
-    vert_pos,
-    vert_vel,
-    node_body,
-    node_local,
-    node_pos,
-    node_vel,
-    seg_a,
-    seg_b,
-    seg_body,
-    seg_next,
-    seg_prev,
-    c_node,
-    c_body,
-    c_seg,
-    c_t,
-    c_dn,
-    c_dt,
-    c_pn,
-    c_pt,
-    c_damage,
-    c_dmax,
-    c_slip,
-    c_lost,
-    c_law,
-    c_w,
-    n_contacts,
-    law,
-    press_seg,
-    press_p,
-    global_damping,
-    node_f,
-    vert_f,
-    body_tcorr,
-    acc,
-    work,
-    energy_out,
-):
+    n_steps, dt, rebuild_distance, body_q, body_v, body_invm, body_fcat, body_fcat_old,
+    body_q_ref, body_radius, point_q, point_v, point_invm2, point_invm, point_fcat,
+    point_fcat_old, point_q_ref, vert_body, vert_local, vert_point, vert_pos, vert_vel,
+    vert_invm, node_seg, node_xi, node_pos, node_vel, seg_a, seg_b, seg_next, seg_prev,
+    spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn,
+    c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, press_seg, press_p,
+    global_damping, vert_f, acc, work, energy_out,
+):  # fmt: skip
     """Advance up to ``n_steps`` velocity-Verlet steps.
 
-    Kinematic bodies (``body_invm`` = 0 in a direction) move at their prescribed velocity.
-    ``body_fcat`` must hold the forces of the current state on entry (and holds those of the
-    final state on return).  Stops early, after a completed step, when a body has moved
-    more than ``rebuild_distance`` since ``body_q_ref`` (the caller rebuilds the contact
-    list).  ``energy_out[k]`` receives (kinetic, elastic CZM, elastic wall) after step k.
+    Kinematic directions (inverse mass 0) move at their prescribed velocity.  ``point_invm2``
+    is ``point_invm`` repeated over (x, y), shape (n_points, 2).  ``body_fcat`` and
+    ``point_fcat`` must hold the forces of the current state on entry (and hold those of
+    the final state on return).  Stops early, after a completed step, when a body or point
+    has moved more than ``rebuild_distance`` since the reference configuration (the caller
+    rebuilds the contact list).  ``energy_out[k]`` receives (kinetic, elastic CZM, elastic
+    frictional contacts, strip strain energy) after step k.
 
     Returns
     -------
@@ -230,120 +283,190 @@ def run_steps(
     stuck : int
         Segment walks that hit their limit (0 in sane runs).
     """
-    nb = body_q.shape[0]
     stuck = 0
     half = 0.5 * dt
     for step in range(n_steps):
-        # kick, drift
-        for b in range(nb):
-            for d in range(3):
-                if body_invm[b, d] > 0.0:
-                    f = (
-                        body_fcat[b, 0, d]
-                        + body_fcat[b, 1, d]
-                        + body_fcat[b, 2, d]
-                        + body_fcat[b, 3, d]
-                    )
-                    body_v[b, d] += half * f * body_invm[b, d]
+        _kick(body_fcat, body_invm, body_v, half)
+        _kick(point_fcat, point_invm2, point_v, half)
         body_fcat_old[:, :, :] = body_fcat
-        for b in range(nb):
-            for d in range(3):
-                body_q[b, d] += dt * body_v[b, d]
+        point_fcat_old[:, :, :] = point_fcat
+        _drift(body_q, body_v, dt)
+        _drift(point_q, point_v, dt)
         stuck += compute_forces(
-            body_q, body_v, body_invm, body_mass, body_fcat, vert_body, vert_local, vert_pos,
-            vert_vel, node_body, node_local, node_pos, node_vel, seg_a, seg_b, seg_body,
-            seg_next, seg_prev, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage,
+            body_q, body_v, body_invm, body_fcat, point_q, point_v, point_invm, point_fcat,
+            vert_body, vert_local, vert_point, vert_pos, vert_vel, vert_invm, node_seg,
+            node_xi, node_pos, node_vel, seg_a, seg_b, seg_next, seg_prev, spring_a, spring_b,
+            spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage,
             c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, press_seg, press_p,
-            global_damping, node_f, vert_f, body_tcorr, acc,
+            global_damping, vert_f, acc,
         )  # fmt: skip
-        # work of each force category over the step (trapezoid on forces, exact drift)
-        for b in range(nb):
-            for d in range(3):
-                kin = body_invm[b, d] == 0.0  # prescribed motion in this direction
-                dq = dt * body_v[b, d]
-                fc = 0.5 * (body_fcat[b, 0, d] + body_fcat_old[b, 0, d]) * dq
-                fd = 0.5 * (body_fcat[b, 1, d] + body_fcat_old[b, 1, d]) * dq
-                fe = 0.5 * (body_fcat[b, 2, d] + body_fcat_old[b, 2, d]) * dq
-                fg = 0.5 * (body_fcat[b, 3, d] + body_fcat_old[b, 3, d]) * dq
-                work[W_CONTACT_BODY] -= fc
-                work[W_DAMPING] -= fd
-                work[W_GLOBAL_DAMPING] -= fg
-                work[W_PRESSURE] += fe
-                if kin:
-                    work[W_BOUNDARY] -= fc + fd
-        work[W_BOND_CZM] += acc[0]
-        work[W_BOND_WALL] += acc[1]
-        # second kick
-        for b in range(nb):
-            for d in range(3):
-                if body_invm[b, d] > 0.0:
-                    f = (
-                        body_fcat[b, 0, d]
-                        + body_fcat[b, 1, d]
-                        + body_fcat[b, 2, d]
-                        + body_fcat[b, 3, d]
-                    )
-                    body_v[b, d] += half * f * body_invm[b, d]
+        _step_work(body_fcat, body_fcat_old, body_invm, body_v, dt, work)
+        _step_work(point_fcat, point_fcat_old, point_invm2, point_v, dt, work)
+        for law_row in range(N_LAWS):
+            work[W_BOND + law_row] += acc[ACC_BOND + law_row]
+        _kick(body_fcat, body_invm, body_v, half)
+        _kick(point_fcat, point_invm2, point_v, half)
         if step < energy_out.shape[0]:
-            energy_out[step, 0] = kinetic_energy(body_v, body_invm)
-            energy_out[step, 1] = acc[2]
-            energy_out[step, 2] = acc[3]
-        if max_displacement(body_q, body_q_ref, body_radius) > rebuild_distance:
+            energy_out[step, 0] = kinetic_energy(body_v, body_invm, point_v, point_invm)
+            energy_out[step, 1] = acc[ACC_ELASTIC]
+            frictional = 0.0
+            for law_row in range(1, N_LAWS):
+                frictional += acc[ACC_ELASTIC + law_row]
+            energy_out[step, 2] = frictional
+            energy_out[step, 3] = acc[ACC_STRIP]
+        if max_displacement(body_q, body_q_ref, body_radius, point_q, point_q_ref) > (
+            rebuild_distance
+        ):
             return step + 1, stuck
     return n_steps, stuck
 
 
 @njit(cache=True)
-def critical_time_step(
-    body_q, body_invm, node_pos, node_body, seg_body, c_node, c_seg, c_lost, c_law, c_w,
-    n_contacts, k_czm, k_wall, gamma,
+def _side_entries(
+    va, vb, wa, wb, lever_x, lever_y, body_q, vert_body, vert_point, vert_pos, sign, n_ent,
+    ent_kind, ent_idx, ent_w, ent_rx, ent_ry,
 ):  # fmt: skip
-    r"""Guaranteed-stable explicit step from the current contacts (Gershgorin bound).
+    """Append the degrees of freedom of one side of a spring (two weighted vertices).
+
+    Two vertices of one rigid body merge into one body entry whose lever arm is the point
+    where the force acts (``lever``); otherwise each vertex is its own entry (a point, or
+    a rigid body with the vertex as lever arm).
+    """
+    same_rigid = vert_point[va] < 0 and vert_point[vb] < 0 and vert_body[va] == vert_body[vb]
+    if same_rigid:
+        b = vert_body[va]
+        ent_kind[n_ent] = 0
+        ent_idx[n_ent] = b
+        ent_w[n_ent] = sign * (wa + wb)
+        ent_rx[n_ent] = lever_x - body_q[b, 0]
+        ent_ry[n_ent] = lever_y - body_q[b, 1]
+        return n_ent + 1
+    for v, wv in ((va, wa), (vb, wb)):
+        if vert_point[v] >= 0:
+            ent_kind[n_ent] = 1
+            ent_idx[n_ent] = vert_point[v]
+            ent_rx[n_ent] = 0.0
+            ent_ry[n_ent] = 0.0
+        else:
+            b = vert_body[v]
+            ent_kind[n_ent] = 0
+            ent_idx[n_ent] = b
+            ent_rx[n_ent] = vert_pos[v, 0] - body_q[b, 0]
+            ent_ry[n_ent] = vert_pos[v, 1] - body_q[b, 1]
+        ent_w[n_ent] = sign * wv
+        n_ent += 1
+    return n_ent
+
+
+@njit(cache=True)
+def _gershgorin_add(
+    n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, kw, sq_body, sq_point, row_body,
+    row_point, g,
+):  # fmt: skip
+    """Row sums of one spring k g g^T (mass-scaled) for two orthogonal directions."""
+    for direction in range(2):
+        ux = 1.0 if direction == 0 else 0.0
+        uy = 1.0 - ux
+        norm1 = 0.0
+        for e in range(n_ent):
+            i = ent_idx[e]
+            if ent_kind[e] == 0:
+                g[e, 0] = ent_w[e] * ux * sq_body[i, 0]
+                g[e, 1] = ent_w[e] * uy * sq_body[i, 1]
+                g[e, 2] = ent_w[e] * (ent_rx[e] * uy - ent_ry[e] * ux) * sq_body[i, 2]
+            else:
+                g[e, 0] = ent_w[e] * ux * sq_point[i]
+                g[e, 1] = ent_w[e] * uy * sq_point[i]
+                g[e, 2] = 0.0
+            norm1 += abs(g[e, 0]) + abs(g[e, 1]) + abs(g[e, 2])
+        for e in range(n_ent):
+            i = ent_idx[e]
+            if ent_kind[e] == 0:
+                for d in range(3):
+                    row_body[i, d] += kw * abs(g[e, d]) * norm1
+            else:
+                for d in range(2):
+                    row_point[i, d] += kw * abs(g[e, d]) * norm1
+
+
+@njit(cache=True)
+def critical_time_step(
+    body_q, body_invm, point_invm, vert_body, vert_point, vert_pos, node_pos, node_seg,
+    node_xi, seg_a, seg_b, c_node, c_seg, c_t, c_lost, c_law, c_w, n_contacts, law, gamma,
+    spring_a, spring_b, spring_l0, spring_ea,
+):  # fmt: skip
+    r"""Guaranteed-stable explicit step from the current contacts and strips (Gershgorin).
 
     Every active contact adds a normal and a tangential spring of stiffness
-    :math:`k w`.  In mass-scaled coordinates each spring is :math:`k w\, g g^T` with
-    :math:`g` its kinematic vector over the 6 degrees of freedom of the two bodies;
-    the largest eigenvalue of :math:`M^{-1}K` is bounded by the largest absolute row sum,
-    :math:`\lambda \le \max_a \sum_{springs} k w |g_a| \|g\|_1`, and the undamped limit
-    :math:`2/\sqrt{\lambda}` is reduced by :math:`\sqrt{1+\xi^2} - \xi` for damping ratio
-    :math:`\xi`.  Returns ``inf`` without active contacts.
+    :math:`k w` (k of its law); every strip segment an axial spring of tangent stiffness
+    :math:`E h / \ell_0` plus its geometric stiffness :math:`|T| / \ell`.  In mass-scaled
+    coordinates each spring is :math:`k\, g g^T` with :math:`g` its kinematic vector over
+    the degrees of freedom it moves (rigid bodies: x, y, θ; deformable points: x, y; a
+    contact's node and segment sides interpolate their vertices, the segment side up to
+    the O(δ_n / L) moment couple); the largest eigenvalue of :math:`M^{-1}K` is bounded by
+    the largest absolute row sum, :math:`\lambda \le \max_a \sum_{springs} k |g_a| \|g\|_1`,
+    and the undamped limit :math:`2/\sqrt{\lambda}` is reduced by
+    :math:`\sqrt{1+\xi^2} - \xi` for damping ratio :math:`\xi`.  Returns ``inf`` without
+    springs.
     """
     nb = body_q.shape[0]
-    row = np.zeros((nb, 3))
-    sq = np.sqrt(body_invm)
+    row_body = np.zeros((nb, 3))
+    row_point = np.zeros((point_invm.shape[0], 2))
+    sq_body = np.sqrt(body_invm)
+    sq_point = np.sqrt(point_invm)
+    ent_kind = np.zeros(4, np.int64)
+    ent_idx = np.zeros(4, np.int64)
+    ent_w = np.zeros(4)
+    ent_rx = np.zeros(4)
+    ent_ry = np.zeros(4)
+    g = np.zeros((4, 3))
     for i in range(n_contacts):
         if c_law[i] == 0 and c_lost[i] != 0:
             continue
         n = c_node[i]
-        b1 = node_body[n]
-        b2 = seg_body[c_seg[i]]
-        k = k_czm if c_law[i] == 0 else k_wall
-        kw = k * c_w[i]
-        r1x = node_pos[n, 0] - body_q[b1, 0]
-        r1y = node_pos[n, 1] - body_q[b1, 1]
-        r2x = node_pos[n, 0] - body_q[b2, 0]
-        r2y = node_pos[n, 1] - body_q[b2, 1]
-        for direction in range(2):
-            # any two orthogonal directions bound the normal/tangential pair
-            ux = 1.0 if direction == 0 else 0.0
-            uy = 1.0 - ux
-            g0 = ux * sq[b1, 0]
-            g1 = uy * sq[b1, 1]
-            g2 = (r1x * uy - r1y * ux) * sq[b1, 2]
-            h0 = ux * sq[b2, 0]
-            h1 = uy * sq[b2, 1]
-            h2 = (r2x * uy - r2y * ux) * sq[b2, 2]
-            norm1 = abs(g0) + abs(g1) + abs(g2) + abs(h0) + abs(h1) + abs(h2)
-            row[b1, 0] += kw * abs(g0) * norm1
-            row[b1, 1] += kw * abs(g1) * norm1
-            row[b1, 2] += kw * abs(g2) * norm1
-            row[b2, 0] += kw * abs(h0) * norm1
-            row[b2, 1] += kw * abs(h1) * norm1
-            row[b2, 2] += kw * abs(h2) * norm1
+        px = node_pos[n, 0]
+        py = node_pos[n, 1]
+        sn = node_seg[n]
+        xi = node_xi[n]
+        s = c_seg[i]
+        tc = min(max(c_t[i], 0.0), 1.0)
+        n_ent = _side_entries(
+            seg_a[sn], seg_b[sn], 1.0 - xi, xi, px, py, body_q, vert_body, vert_point,
+            vert_pos, 1.0, 0, ent_kind, ent_idx, ent_w, ent_rx, ent_ry,
+        )  # fmt: skip
+        n_ent = _side_entries(
+            seg_a[s], seg_b[s], 1.0 - tc, tc, px, py, body_q, vert_body, vert_point, vert_pos,
+            -1.0, n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry,
+        )  # fmt: skip
+        _gershgorin_add(
+            n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, law[c_law[i], 0] * c_w[i],
+            sq_body, sq_point, row_body, row_point, g,
+        )  # fmt: skip
+    for k in range(spring_a.shape[0]):
+        a = spring_a[k]
+        b = spring_b[k]
+        length = math.hypot(vert_pos[b, 0] - vert_pos[a, 0], vert_pos[b, 1] - vert_pos[a, 1])
+        tension = spring_ea[k] * (length - spring_l0[k]) / spring_l0[k]
+        stiffness = spring_ea[k] / spring_l0[k] + abs(tension) / length
+        n_ent = _side_entries(
+            a, a, 1.0, 0.0, vert_pos[a, 0], vert_pos[a, 1], body_q, vert_body, vert_point,
+            vert_pos, 1.0, 0, ent_kind, ent_idx, ent_w, ent_rx, ent_ry,
+        )  # fmt: skip
+        n_ent = _side_entries(
+            b, b, 1.0, 0.0, vert_pos[b, 0], vert_pos[b, 1], body_q, vert_body, vert_point,
+            vert_pos, -1.0, n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry,
+        )  # fmt: skip
+        _gershgorin_add(
+            n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, stiffness, sq_body, sq_point,
+            row_body, row_point, g,
+        )  # fmt: skip
     lam = 0.0
     for b in range(nb):
         for d in range(3):
-            lam = max(lam, row[b, d])
+            lam = max(lam, row_body[b, d])
+    for p in range(row_point.shape[0]):
+        for d in range(2):
+            lam = max(lam, row_point[p, d])
     if lam == 0.0:
         return np.inf
     return 2.0 / math.sqrt(lam) * (math.sqrt(1.0 + gamma * gamma) - gamma)

@@ -12,7 +12,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ._contact_kernels import LAW_CZM, LAW_WALL, broad_phase
+from ._contact_kernels import LAW_CZM, LAW_MEMBRANE, LAW_WALL, broad_phase
+from .model import KIND_MEMBRANE, KIND_PLATE
 
 __all__ = ["ContactHistory", "rebuild_contacts"]
 
@@ -186,10 +187,15 @@ def rebuild_contacts(
     new.slip[nf] = 0.0
     new.dmax[nf] = d_lim
     node_w = model.node_weight[out_node[fresh]]
-    wall = out_body[fresh] >= model.n_grains
-    new.law[nf] = np.where(wall, LAW_WALL, LAW_CZM)
-    # grain pairs are seen from both sides (each node against the other's segments)
-    new.w[nf] = np.where(wall, node_w, 0.5 * node_w)
+    kind_node = model.body_kind[model.node_body[out_node[fresh]]]
+    kind_partner = model.body_kind[out_body[fresh]]
+    membrane = (kind_node == KIND_MEMBRANE) | (kind_partner == KIND_MEMBRANE)
+    plate = kind_partner == KIND_PLATE
+    wall = membrane | plate  # frictional, no cohesion
+    new.law[nf] = np.where(membrane, LAW_MEMBRANE, np.where(plate, LAW_WALL, LAW_CZM))
+    # interfaces between bodies that both carry nodes (grains, membranes) are seen from
+    # both sides (each node against the other's segments); plates carry no nodes
+    new.w[nf] = np.where(plate, node_w, 0.5 * node_w)
     if initial:
         tol = 1e-9 * model.grain_size if bond_tolerance is None else bond_tolerance
         bond = ~wall & (np.abs(dn) <= tol) & (t >= 0.0) & (t <= 1.0)
@@ -203,7 +209,7 @@ def rebuild_contacts(
     gone = np.ones(hist.n, bool)
     gone[src] = False
     live = (hist.law[: hist.n] == LAW_CZM) & (hist.lost[: hist.n] == 0)
-    live |= (hist.law[: hist.n] == LAW_WALL) & (hist.dn[: hist.n] < 0)
+    live |= (hist.law[: hist.n] != LAW_CZM) & (hist.dn[: hist.n] < 0)
     keep = np.flatnonzero(gone & live)
     if keep.size:
         total = found + keep.size

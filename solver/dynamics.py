@@ -1,4 +1,4 @@
-"""Explicit dynamics of the rigid grains: the time loop, stability check, energy accounting.
+"""Explicit dynamics of grains, plates and membranes: time loop, stability, energy accounting.
 
 Physics reference: Section II of the seed paper (explicit solver of MELODY) and the
 "Stability and time step" section of PHYSICS.md.  Velocity Verlet (second order,
@@ -11,9 +11,11 @@ Energy balance, all per unit width [J/m]:
 
     K + E_{el} + W_{damp} + W_{damage} + W_{friction} = K_0 + E_{el,0} + W_{ext},
 
-with :math:`W_{damage}` the work done on the cohesive bonds (integrated in gap space) minus
-their stored energy, :math:`W_{friction}` the same for the frictional plate contacts, and
-:math:`W_{ext}` the work of the plates and of the confining pressure.  Body-side and
+with :math:`E_{el}` the energy stored in the contacts and in the membrane strips,
+:math:`W_{damage}` the work done on the cohesive bonds (integrated in gap space) minus
+their stored energy, :math:`W_{friction}` the same for the frictional plate and membrane
+contacts, and :math:`W_{ext}` the work of the plates and of the confining pressure (on the
+grain skin or on the membranes' outer faces).  Body-side and
 gap-side work are computed independently, so the closing of the balance checks the
 kinematics of the contacts, not only the integrator.
 """
@@ -23,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _dynamics_kernels as K
-from ._contact_kernels import ACC_N
+from ._contact_kernels import ACC_ELASTIC, ACC_N, ACC_STRIP, LAW_CZM, LAW_MEMBRANE, LAW_WALL
 from .contacts import ContactHistory, rebuild_contacts
 from .czm import CZMParams
 
@@ -40,7 +42,7 @@ class Simulation:
     Parameters
     ----------
     model : Model
-        Bodies and geometry (modified in place as the run advances).
+        Bodies, deformable points and geometry (modified in place as the run advances).
     czm : CZMParams
         Grain–grain contact law.
     dt : float
@@ -50,9 +52,12 @@ class Simulation:
         contact leaves the list only once lost.
     wall_stiffness, wall_friction, wall_gamma : float
         Plate contacts: penalty stiffness [Pa/m] (default the CZM k), Coulomb friction and
-        damping ratio.
+        damping ratio (default the CZM γ).
+    membrane_stiffness, membrane_friction, membrane_gamma : float
+        Membrane–grain contacts (two-sided, like grain pairs): penalty stiffness of the
+        interface [Pa/m] (default the CZM k), Coulomb friction, damping ratio.
     global_damping : float
-        Mass-proportional damping rate [1/s] (0: none).
+        Mass-proportional damping rate [1/s] (0: none), on bodies and points.
     capacity : int, optional
         Initial contact capacity (grows as needed).
     """
@@ -67,6 +72,9 @@ class Simulation:
         wall_stiffness: float | None = None,
         wall_friction: float = 0.3,
         wall_gamma: float | None = None,
+        membrane_stiffness: float | None = None,
+        membrane_friction: float = 0.3,
+        membrane_gamma: float | None = None,
         global_damping: float = 0.0,
         capacity: int | None = None,
         bond: bool = True,
@@ -80,23 +88,28 @@ class Simulation:
                 f"margin is {self.margin!r} m; expected > delta_loss = {czm.delta_loss!r} m "
                 "(a live contact must never leave the Verlet list)"
             )
-        k_w = czm.k if wall_stiffness is None else float(wall_stiffness)
-        g_w = czm.gamma if wall_gamma is None else float(wall_gamma)
-        self.law = np.zeros((2, 8))
-        self.law[0, :7] = [czm.k, czm.p_lim, czm.p_res, czm.delta_lim, czm.delta_res,
-                           czm.delta_loss, czm.gamma]  # fmt: skip
-        self.law[1, :3] = [k_w, wall_friction, g_w]
+        self.law = np.zeros((3, 8))
+        self.law[LAW_CZM, :7] = [czm.k, czm.p_lim, czm.p_res, czm.delta_lim, czm.delta_res,
+                                 czm.delta_loss, czm.gamma]  # fmt: skip
+        for row, k, mu, g in (
+            (LAW_WALL, wall_stiffness, wall_friction, wall_gamma),
+            (LAW_MEMBRANE, membrane_stiffness, membrane_friction, membrane_gamma),
+        ):
+            self.law[row, :3] = [czm.k if k is None else float(k), mu,
+                                 czm.gamma if g is None else float(g)]  # fmt: skip
         self.global_damping = float(global_damping)
         nb = model.n_bodies
+        npt = model.n_points
         self.vert_pos = model.vertex_positions()
         self.vert_vel = np.zeros_like(self.vert_pos)
+        self.vert_invm = np.zeros(self.vert_pos.shape[0])
         self.node_pos = model.node_positions()
         self.node_vel = np.zeros_like(self.node_pos)
-        self.node_f = np.zeros((self.node_pos.shape[0], 4))
         self.vert_f = np.zeros((self.vert_pos.shape[0], 4))
-        self.body_tcorr = np.zeros((nb, 2))
         self.body_fcat = np.zeros((nb, K.N_CAT, 3))
         self.body_fcat_old = np.zeros_like(self.body_fcat)
+        self.point_fcat = np.zeros((npt, K.N_CAT, 2))
+        self.point_fcat_old = np.zeros_like(self.point_fcat)
         self.acc = np.zeros(ACC_N)
         self.work = np.zeros(K.W_N)
         self.press_seg = np.zeros(0, np.int64)
@@ -115,12 +128,22 @@ class Simulation:
         self.initial_energy = self.kinetic_energy() + self.elastic_energy()
 
     # -- contacts -------------------------------------------------------------------------
+    def _update_points(self):
+        m = self.model
+        K.update_vertices(
+            m.body_q, m.body_v, m.body_invm, m.vert_body, m.vert_local, m.vert_point,
+            m.point_q, m.point_v, m.point_invm, self.vert_pos, self.vert_vel, self.vert_invm,
+        )  # fmt: skip
+        K.update_nodes(
+            m.node_seg, m.node_xi, m.seg_a, m.seg_b, self.vert_pos, self.vert_vel,
+            self.node_pos, self.node_vel,
+        )  # fmt: skip
+
     def _rebuild(self, initial: bool = False):
         m = self.model
-        K.update_points(m.body_q, m.body_v, m.vert_local, m.vert_body, self.vert_pos, self.vert_vel)
-        K.update_points(m.body_q, m.body_v, m.node_local, m.node_body, self.node_pos, self.node_vel)
+        self._update_points()
         old = self.contacts
-        live = (old.lost[: old.n] == 0) & ((old.law[: old.n] == 0) | (old.dn[: old.n] < 0))
+        live = (old.lost[: old.n] == 0) & ((old.law[: old.n] == LAW_CZM) | (old.dn[: old.n] < 0))
         live_keys = old.keys(m.n_bodies)[live]
         self.contacts, report = rebuild_contacts(
             self.contacts, m, self.node_pos, self.vert_pos, self.margin, self.czm.delta_lim,
@@ -131,17 +154,23 @@ class Simulation:
         self.dropped_live += int((~np.isin(live_keys, self.contacts.keys(m.n_bodies))).sum())
         self.rebuilds += 1
         self.body_q_ref = m.body_q.copy()
+        self.point_q_ref = m.point_q.copy()
         self.last_report = report
 
     def critical_time_step(self) -> float:
-        """Largest stable step for the current contacts and masses [s] (a safe bound)."""
+        """Largest stable step for the current contacts, strips and masses [s] (a safe
+        bound)."""
         m = self.model
         c = self.contacts
         return K.critical_time_step(
-            m.body_q, m.body_invm, self.node_pos, m.node_body, m.seg_body, c.node, c.seg,
-            c.lost, c.law, c.w, c.n, self.law[0, 0], self.law[1, 0],
-            max(self.law[0, 6], self.law[1, 2]),
+            m.body_q, m.body_invm, m.point_invm, m.vert_body, m.vert_point, self.vert_pos,
+            self.node_pos, m.node_seg, m.node_xi, m.seg_a, m.seg_b, c.node, c.seg, c.t,
+            c.lost, c.law, c.w, c.n, self.law, self._max_gamma(), m.spring_a,
+            m.spring_b, m.spring_l0, m.spring_ea,
         )  # fmt: skip
+
+    def _max_gamma(self) -> float:
+        return float(max(self.law[LAW_CZM, 6], self.law[LAW_WALL, 2], self.law[LAW_MEMBRANE, 2]))
 
     def check_time_step(self, dt: float) -> None:
         """Raise :class:`TimeStepError` when ``dt`` exceeds the critical step."""
@@ -155,56 +184,60 @@ class Simulation:
             )
 
     def set_pressure(self, segments, pressure) -> None:
-        """Follower pressure [Pa] on the given segments (e.g. the lateral skin)."""
+        """Follower pressure [Pa] on the right-hand (outward) face of the given segments
+        (e.g. the lateral skin); a negative value loads the left face (a membrane's outer
+        face)."""
         self.press_seg = np.ascontiguousarray(segments, dtype=np.int64)
         self.press_p = np.broadcast_to(np.asarray(pressure, float), self.press_seg.shape).copy()
 
     # -- time loop ------------------------------------------------------------------------
-    def _args(self):
+    def _geometry(self):
         m = self.model
         return (
-            m.body_q, m.body_v, m.body_invm, m.body_mass, self.body_fcat, m.vert_body,
-            m.vert_local, self.vert_pos, self.vert_vel, m.node_body, m.node_local,
-            self.node_pos, self.node_vel, m.seg_a, m.seg_b, m.seg_body, m.seg_next, m.seg_prev,
+            m.vert_body, m.vert_local, m.vert_point, self.vert_pos, self.vert_vel,
+            self.vert_invm, m.node_seg, m.node_xi, self.node_pos, self.node_vel, m.seg_a,
+            m.seg_b, m.seg_next, m.seg_prev, m.spring_a, m.spring_b, m.spring_l0, m.spring_ea,
             *self.contacts.kernel_arrays(), self.contacts.n, self.law, self.press_seg,
-            self.press_p, self.global_damping, self.node_f, self.vert_f, self.body_tcorr,
-            self.acc,
+            self.press_p, self.global_damping, self.vert_f, self.acc,
         )  # fmt: skip
 
     def _forces(self):
-        self.stuck_walks += K.compute_forces(*self._args())
+        m = self.model
+        self.stuck_walks += K.compute_forces(
+            m.body_q, m.body_v, m.body_invm, self.body_fcat, m.point_q, m.point_v,
+            m.point_invm, self.point_fcat, *self._geometry(),
+        )  # fmt: skip
 
     def run(self, n_steps: int, record_energy: bool = False):
         """Advance ``n_steps`` steps, rebuilding the contact list when motion requires.
 
         Returns
         -------
-        ndarray of shape (n_steps, 3) or None
-            With ``record_energy``: kinetic, elastic CZM and elastic plate energy after each
-            step [J/m].
+        ndarray of shape (n_steps, 4) or None
+            With ``record_energy``: kinetic, elastic CZM, elastic frictional-contact and
+            strip strain energy after each step [J/m].
         """
         m = self.model
-        out = np.zeros((n_steps if record_energy else 0, 3))
+        out = np.zeros((n_steps if record_energy else 0, 4))
+        invm2 = np.repeat(m.point_invm[:, None], 2, axis=1)
+        rebuild_distance = 0.5 * (self.margin - self.czm.delta_loss)
         done = 0
         while done < n_steps:
             rec = out[done:] if record_energy else out
             steps, stuck = K.run_steps(
-                n_steps - done, self.dt, 0.5 * (self.margin - self.czm.delta_loss),
-                m.body_q, m.body_v, m.body_invm, m.body_mass, self.body_fcat,
-                self.body_fcat_old, self.body_q_ref, m.body_radius, m.vert_body, m.vert_local,
-                self.vert_pos, self.vert_vel, m.node_body, m.node_local, self.node_pos,
-                self.node_vel, m.seg_a, m.seg_b, m.seg_body, m.seg_next, m.seg_prev,
-                *self.contacts.kernel_arrays(), self.contacts.n, self.law, self.press_seg,
-                self.press_p, self.global_damping, self.node_f, self.vert_f, self.body_tcorr,
-                self.acc, self.work, rec,
+                n_steps - done, self.dt, rebuild_distance, m.body_q, m.body_v, m.body_invm,
+                self.body_fcat, self.body_fcat_old, self.body_q_ref, m.body_radius, m.point_q,
+                m.point_v, invm2, m.point_invm, self.point_fcat, self.point_fcat_old,
+                self.point_q_ref, *self._geometry(), self.work, rec,
             )  # fmt: skip
             done += steps
             self.steps += steps
             self.time += steps * self.dt
             self.stuck_walks += stuck
-            if done < n_steps or K.max_displacement(
-                m.body_q, self.body_q_ref, m.body_radius
-            ) > 0.5 * (self.margin - self.czm.delta_loss):
+            moved = K.max_displacement(
+                m.body_q, self.body_q_ref, m.body_radius, m.point_q, self.point_q_ref
+            )
+            if done < n_steps or moved > rebuild_distance:
                 # the forces of the current state stay valid: the new list holds the same
                 # live contacts, plus lost ones that carry nothing
                 self._rebuild()
@@ -213,37 +246,40 @@ class Simulation:
 
     # -- energies -------------------------------------------------------------------------
     def kinetic_energy(self) -> float:
-        return K.kinetic_energy(self.model.body_v, self.model.body_invm)
+        m = self.model
+        return K.kinetic_energy(m.body_v, m.body_invm, m.point_v, m.point_invm)
 
     def elastic_energy(self) -> float:
-        return float(self.acc[2] + self.acc[3])
+        """Energy stored in the contacts and the membrane strips [J/m]."""
+        return float(self.acc[ACC_ELASTIC : ACC_ELASTIC + 3].sum() + self.acc[ACC_STRIP])
 
     def energies(self) -> dict:
         """Energy terms of the balance so far [J/m] and its residual."""
         kin = self.kinetic_energy()
-        e_czm, e_wall = float(self.acc[2]), float(self.acc[3])
+        e_czm, e_wall, e_memc = (float(x) for x in self.acc[ACC_ELASTIC : ACC_ELASTIC + 3])
+        e_strip = float(self.acc[ACC_STRIP])
         w = self.work
-        damage = w[K.W_BOND_CZM] - e_czm
-        friction = w[K.W_BOND_WALL] - e_wall
+        damage = w[K.W_BOND + LAW_CZM] - e_czm
+        plate_friction = w[K.W_BOND + LAW_WALL] - e_wall
+        membrane_friction = w[K.W_BOND + LAW_MEMBRANE] - e_memc
+        friction = plate_friction + membrane_friction
         damping = w[K.W_DAMPING] + w[K.W_GLOBAL_DAMPING]
         external = w[K.W_BOUNDARY] + w[K.W_PRESSURE]
-        total = kin + e_czm + e_wall + damping + damage + friction
+        stored = e_czm + e_wall + e_memc + e_strip
+        total = kin + stored + damping + damage + friction
         return {
             "kinetic_energy": kin,
-            "strain_energy": e_czm + e_wall,
+            "strain_energy": stored,
+            "membrane_strain_energy": e_strip,
             "damping_work": damping,
             "damage_work": damage,
             "friction_work": friction,
+            "membrane_friction_work": membrane_friction,
+            "pressure_work": float(w[K.W_PRESSURE]),
             "external_work": external,
             "residual": total - self.initial_energy - external,
             "scale": max(
-                abs(kin)
-                + e_czm
-                + e_wall
-                + abs(damping)
-                + abs(damage)
-                + abs(friction)
-                + abs(external),
+                abs(kin) + stored + abs(damping) + abs(damage) + abs(friction) + abs(external),
                 abs(self.initial_energy),
             ),
         }

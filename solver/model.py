@@ -1,12 +1,18 @@
 """The discrete model as global struct-of-arrays: bodies, vertices, segments, contact nodes.
 
-Bodies are rigid (grains, plates).  Each body owns copies of its contour vertices (the
-grains are conformal at the start, so neighbours' copies coincide), its contour segments
-(counter-clockwise, so the outward normal is on the right of the tangent) and two contact
-nodes per segment at the Gauss points :math:`\\xi = 1/2 \\mp 1/(2\\sqrt3)`, each with the
-tributary length L/2.  The Gauss points integrate a linear gap distribution along an edge
-exactly, moments included, and sit strictly inside the edge, so that a node of a conformal
-assembly faces exactly one segment of one neighbour.
+Bodies are rigid (grains, plates) or deformable (membranes).  A *vertex* is owned either by
+a rigid body (a fixed body-frame position) or by a deformable *point* (its own position,
+velocity and lumped mass), so that a segment can have rigid, deformable or mixed ends (a
+membrane segment attached to a plate).  Each body owns its contour segments (oriented so
+that the outward normal, the side a contact gap is measured from, is on the right of the
+tangent: counter-clockwise for grains) and two contact nodes per segment at the Gauss points
+:math:`\\xi = 1/2 \\mp 1/(2\\sqrt3)`, each with the tributary length L/2.  A node is defined
+by its segment and ξ, so its position and velocity interpolate the segment's vertices
+(exact for rigid owners) and its forces go back to those vertices.  The Gauss points
+integrate a linear gap distribution along an edge exactly, moments included, and sit
+strictly inside the edge, so that a node of a conformal assembly faces exactly one segment
+of one neighbour.  Open contours (membranes) mark their ends with ``seg_next`` /
+``seg_prev`` = -1.
 """
 
 from __future__ import annotations
@@ -20,6 +26,10 @@ from .tessellation import Tessellation
 __all__ = ["Model", "build_model"]
 
 GAUSS = (0.5 - 0.5 / np.sqrt(3.0), 0.5 + 0.5 / np.sqrt(3.0))
+
+KIND_GRAIN = 0
+KIND_PLATE = 1
+KIND_MEMBRANE = 2
 
 
 @dataclass
@@ -38,15 +48,28 @@ class Model:
     body_radius : ndarray of shape (n_bodies,)
         Largest distance of a vertex from the body's reference point [m].
     n_grains : int
-        Bodies ``0 .. n_grains-1`` are grains, the others plates.
+        Bodies ``0 .. n_grains-1`` are grains, then the plates, then any membranes.
     vert_body, vert_local : ndarray of shape (n_vertices,), (n_vertices, 2)
-        Owner and body-frame position of each vertex.
+        Owner body and, for rigid vertices, body-frame position of each vertex.
     seg_a, seg_b, seg_body, seg_next, seg_prev : ndarray of shape (n_segments,)
-        Segment end vertices, owner, and the neighbouring segments along the contour.
-    node_body, node_local, node_weight, node_seg : ndarray
-        Contact nodes: owner, body-frame position, tributary length [m], own segment.
+        Segment end vertices, owner, and the neighbouring segments along the contour
+        (-1 at the ends of an open contour).
+    node_body, node_xi, node_weight, node_seg : ndarray
+        Contact nodes: owner, parameter along the own segment, tributary length [m], own
+        segment.
     grain_size : float
         Mean grain size d [m].
+    body_kind : ndarray of shape (n_bodies,)
+        ``KIND_GRAIN``, ``KIND_PLATE`` or ``KIND_MEMBRANE``.
+    vert_point : ndarray of shape (n_vertices,)
+        Deformable point owning the vertex, -1 for a vertex of a rigid body.
+    point_q, point_v : ndarray of shape (n_points, 2)
+        Position [m] and velocity [m/s] of the deformable points.
+    point_invm : ndarray of shape (n_points,)
+        Inverse lumped mass [m/kg] (0: prescribed motion).
+    spring_a, spring_b, spring_l0, spring_ea : ndarray of shape (n_springs,)
+        Axial springs between vertices (membrane strips): ends, rest length [m] and axial
+        stiffness E h per width [N/m].
     """
 
     body_q: np.ndarray
@@ -63,22 +86,59 @@ class Model:
     seg_next: np.ndarray
     seg_prev: np.ndarray
     node_body: np.ndarray
-    node_local: np.ndarray
+    node_xi: np.ndarray
     node_weight: np.ndarray
     node_seg: np.ndarray
     grain_size: float
+    body_kind: np.ndarray = None
+    vert_point: np.ndarray = None
+    point_q: np.ndarray = None
+    point_v: np.ndarray = None
+    point_invm: np.ndarray = None
+    spring_a: np.ndarray = None
+    spring_b: np.ndarray = None
+    spring_l0: np.ndarray = None
+    spring_ea: np.ndarray = None
+
+    def __post_init__(self):
+        # rigid-only models (tests, benchmarks) need not spell out the deformable parts
+        if self.body_kind is None:
+            kind = np.full(self.body_q.shape[0], KIND_PLATE, np.uint8)
+            kind[: self.n_grains] = KIND_GRAIN
+            self.body_kind = kind
+        if self.vert_point is None:
+            self.vert_point = np.full(self.vert_body.shape[0], -1, np.int64)
+        if self.point_q is None:
+            self.point_q = np.zeros((0, 2))
+            self.point_v = np.zeros((0, 2))
+            self.point_invm = np.zeros(0)
+        if self.spring_a is None:
+            self.spring_a = np.zeros(0, np.int64)
+            self.spring_b = np.zeros(0, np.int64)
+            self.spring_l0 = np.zeros(0)
+            self.spring_ea = np.zeros(0)
 
     @property
     def n_bodies(self) -> int:
         return self.body_q.shape[0]
 
+    @property
+    def n_points(self) -> int:
+        return self.point_q.shape[0]
+
     def vertex_positions(self) -> np.ndarray:
         """Current world positions of the vertices, shape (n_vertices, 2) [m]."""
-        return _world(self.body_q, self.vert_body, self.vert_local)
+        pos = _world(self.body_q, self.vert_body, self.vert_local)
+        deformable = self.vert_point >= 0
+        pos[deformable] = self.point_q[self.vert_point[deformable]]
+        return pos
 
     def node_positions(self) -> np.ndarray:
         """Current world positions of the contact nodes, shape (n_nodes, 2) [m]."""
-        return _world(self.body_q, self.node_body, self.node_local)
+        v = self.vertex_positions()
+        a = v[self.seg_a[self.node_seg]]
+        b = v[self.seg_b[self.node_seg]]
+        return a + self.node_xi[:, None] * (b - a)
 
 
 def _world(q, owner, local):
@@ -152,7 +212,7 @@ def build_model(
     a = local[seg_a[grain_seg]]
     b = local[seg_b[grain_seg]]
     length = np.hypot(*(b - a).T)
-    node_local = np.concatenate([a + g * (b - a) for g in GAUSS])
+    node_xi = np.repeat(GAUSS, grain_seg.size)
     node_seg = np.concatenate([grain_seg, grain_seg])
     order = np.argsort(node_seg, kind="stable")  # nodes follow their segments (and bodies)
     return Model(
@@ -170,7 +230,7 @@ def build_model(
         seg_next=seg_next.astype(np.int64),
         seg_prev=seg_prev.astype(np.int64),
         node_body=seg_body[node_seg][order].astype(np.int64),
-        node_local=node_local[order],
+        node_xi=node_xi[order],
         node_weight=np.concatenate([0.5 * length, 0.5 * length])[order],
         node_seg=node_seg[order].astype(np.int64),
         grain_size=d,

@@ -43,6 +43,15 @@ class Scene:
     delta_loss: float = 8e-6
     gamma: float = 0.3
     plate_friction: float = 0.3
+    # confinement: "membrane" (the paper's elastic membranes, Figure 1B) or "pressure"
+    # (σ3 applied directly to the grain edges of the lateral skin)
+    confinement: str = "membrane"
+    membrane_modulus: float = 1e6
+    membrane_thickness: float = 0.2e-3
+    membrane_density: float = 2200.0  # rubber x2: mass scaling, see docs/solver.md
+    membrane_friction: float = 0.3
+    membrane_penalty: float = 0.5  # membrane-grain contact stiffness / k
+    membrane_resolution: float = 3.0  # membrane segments per grain size
     # loading
     sigma3: float = 40e6
     plate_velocity: float = 1.0
@@ -74,13 +83,21 @@ class Scene:
                     raise ValueError(f"scene key {f.name!r} is {value!r}; expected an integer")
                 object.__setattr__(self, f.name, int(value))
         positive = ("width", "height", "grain_size", "density", "time_step", "history_interval",
-                    "axial_strain_max", "plate_velocity")  # fmt: skip
+                    "axial_strain_max", "plate_velocity", "membrane_modulus",
+                    "membrane_thickness", "membrane_density", "membrane_penalty",
+                    "membrane_resolution")  # fmt: skip
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"scene key {name!r} is {getattr(self, name)!r}; expected > 0")
-        for name in ("sigma3", "isotropic_duration", "isotropic_damping", "axial_damping"):
+        for name in ("sigma3", "isotropic_duration", "isotropic_damping", "axial_damping",
+                     "membrane_friction", "plate_friction"):  # fmt: skip
             if getattr(self, name) < 0:
                 raise ValueError(f"scene key {name!r} is {getattr(self, name)!r}; expected >= 0")
+        if self.confinement not in ("membrane", "pressure"):
+            raise ValueError(
+                f"scene key 'confinement' is {self.confinement!r}; expected 'membrane' or "
+                "'pressure'"
+            )
         if self.kind != "triaxial":
             raise ValueError(f"scene key 'kind' is {self.kind!r}; expected 'triaxial'")
         _ = self.czm  # validates the law

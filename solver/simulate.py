@@ -32,8 +32,9 @@ def _record(run: TriaxialRun, records):
         "stage": 0.0 if run.stage == "isotropic" else 1.0,
         "broken_fraction": float(np.mean(c.damage[: c.n][bonded] >= 1.0)) if bonded.any() else 0.0,
     }
-    for key in ("kinetic_energy", "strain_energy", "damping_work", "damage_work",
-                "friction_work", "external_work"):  # fmt: skip
+    for key in ("kinetic_energy", "strain_energy", "membrane_strain_energy", "damping_work",
+                "damage_work", "friction_work", "membrane_friction_work", "pressure_work",
+                "external_work"):  # fmt: skip
         values[key] = e[key]
     if not all(np.isfinite(v) for v in values.values()):
         raise RuntimeError(f"non-finite state at t = {sim.time:.6g} s: {values}")

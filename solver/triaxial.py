@@ -1,16 +1,22 @@
 """The triaxial calibration test (Section II, Figures 1-3 of the seed paper).
 
 A rectangle of bonded polygonal grains between a fixed bottom plate and a top plate.
-Stage 1 (isotropic): the confining stress σ3 acts on the lateral skin of the sample as a
-follower pressure on the grain edges that form it (each grain keeps its kinematic
-freedom) and on the top plate, which is free in y; global damping brings the sample to
-rest.  Stage 2 (axial): the top plate moves down at constant velocity, the lateral
-pressure stays.  Measured: σ1 from the plate forces, ε1 from the plate gap, ε_V from the
-area enclosed by the plates and the lateral skin, grain relative damage.
+Stage 1 (isotropic): the confining stress σ3 acts on the lateral sides and on the top
+plate, which is free in y; global damping brings the sample to rest.  Stage 2 (axial): the
+top plate moves down at constant velocity, the lateral confinement stays.  Measured: σ1
+from the plate forces, ε1 from the plate gap, ε_V from the area enclosed by the plates and
+the lateral boundary, grain relative damage.
 
-The paper transmits σ3 through soft membranes (E = 1 MPa, friction 0.3); this module
-applies the pressure directly to the exposed lateral grain edges (see docs/solver.md for
-what is and is not shown about the equivalence).
+Two confinements (scene key ``confinement``):
+
+* ``"membrane"`` (the paper's): σ3 is a follower pressure on the outer face of an elastic
+  membrane on each side (:mod:`labquake.solver.membrane`), attached to the plates and in
+  frictional contact with the grains; ε_V uses the area inside the membranes.
+* ``"pressure"``: σ3 is a follower pressure on the grain edges that formed the lateral
+  sides at the start (each grain keeps its kinematic freedom); ε_V uses the area inside
+  the chains of their vertices.
+
+docs/solver.md compares the two.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from .dynamics import Simulation
+from .membrane import add_membranes
 from .model import build_model
 from .scenes import Scene
 from .tessellation import generate_tessellation
@@ -83,21 +90,34 @@ class TriaxialRun:
             lloyd_iterations=scene.lloyd_iterations,
         )  # fmt: skip
         model = build_model(tess, scene.density)
-        self.model = model
         g = model.n_grains
         self.bottom, self.top = g, g + 1
+        tol = 1e-9 * scene.grain_size
+        self.skin_segments, self.left_chain, self.right_chain = _skin(
+            model, scene.width, scene.height, tol
+        )
+        # the grain skin's vertex chains, whatever the confinement (for comparisons)
+        self.skin_chains = (self.left_chain, self.right_chain)
+        self.membranes = None
+        if scene.confinement == "membrane":
+            model, self.membranes = add_membranes(
+                model, scene.width, scene.height, bottom=self.bottom, top=self.top,
+                segment_length=scene.grain_size / scene.membrane_resolution,
+                thickness=scene.membrane_thickness, modulus=scene.membrane_modulus,
+                density=scene.membrane_density,
+            )  # fmt: skip
+            self.left_chain = self.membranes.left_chain
+            self.right_chain = self.membranes.right_chain
+        self.model = model
         # the top plate is free in y during the isotropic stage; its mass is that of two
         # rows of grains, so that it does not set the time step
         self.plate_mass = scene.density * scene.width * 2 * scene.grain_size
         model.body_invm[self.top, 1] = 1.0 / self.plate_mass
         self.sim = Simulation(
             model, scene.czm, scene.time_step, wall_friction=scene.plate_friction,
-            global_damping=scene.isotropic_damping,
+            membrane_stiffness=scene.membrane_penalty * scene.k,
+            membrane_friction=scene.membrane_friction, global_damping=scene.isotropic_damping,
         )  # fmt: skip
-        tol = 1e-9 * scene.grain_size
-        self.skin_segments, self.left_chain, self.right_chain = _skin(
-            model, scene.width, scene.height, tol
-        )
         # the outer face of the top plate (its top segment) carries the axial confinement
         vtop = model.vertex_positions()
         top_segs = np.flatnonzero(model.seg_body == self.top)
@@ -118,14 +138,19 @@ class TriaxialRun:
         q = self.model.body_q
         return float(q[self.top, 1] - q[self.bottom, 1] - 2 * self.plate_half)
 
-    def enclosed_area(self) -> float:
-        """Area bounded by the lateral skins and the plates' inner faces [m^2]."""
+    def enclosed_area(self, chains=None) -> float:
+        """Area bounded by the lateral boundary and the plates' inner faces [m^2].
+
+        ``chains`` = (left, right) vertex chains from bottom to top; default the boundary
+        of the confinement (membranes or grain skin), ``self.skin_chains`` the grain skin.
+        """
         v = self.sim.vert_pos
         q = self.model.body_q
         y_bot = q[self.bottom, 1] + self.plate_half
         y_top = q[self.top, 1] - self.plate_half
-        left = v[self.left_chain]
-        right = v[self.right_chain]
+        left_chain, right_chain = (self.left_chain, self.right_chain) if chains is None else chains
+        left = v[left_chain]
+        right = v[right_chain]
         poly = np.vstack([
             [[right[0, 0], y_bot]], right, [[right[-1, 0], y_top]],
             [[left[-1, 0], y_top]], left[::-1], [[left[0, 0], y_bot]],
@@ -154,8 +179,13 @@ class TriaxialRun:
     # -- loading ---------------------------------------------------------------------------
     def _apply_pressure(self):
         s = self.scene
-        segs = self.skin_segments
-        p = np.full(segs.size, s.sigma3)
+        if self.membranes is None:
+            segs = self.skin_segments
+            p = np.full(segs.size, s.sigma3)
+        else:
+            # the membranes' outer face is on the left of their segments
+            segs = self.membranes.segments
+            p = np.full(segs.size, -s.sigma3)
         if self.stage == "isotropic":
             segs = np.append(segs, self.top_face)
             p = np.append(p, s.sigma3 * self.sample_width() / self.face_length)

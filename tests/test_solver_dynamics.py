@@ -66,7 +66,7 @@ def test_force_kernel_matches_the_reference():
     from types import SimpleNamespace
 
     hist = SimpleNamespace(n=c.n, node=c.node, seg=c.seg, w=c.w, law=c.law, **snapshot)
-    expected = contact_forces_reference(m, hist, CZM, sim.law[1, 0], sim.law[1, 1])
+    expected, _ = contact_forces_reference(m, hist, CZM, sim.law[1, 0], sim.law[1, 1])
     sim._forces()
     got = sim.body_fcat[:, 0] + sim.body_fcat[:, 1]
     scale = np.abs(expected).max()
@@ -177,7 +177,7 @@ def _slider(n_segments=30):
         seg_next=nxt,
         seg_prev=prv,
         node_body=np.zeros(2 * seg_grain.size, np.int64),
-        node_local=np.concatenate([la + g * (lb - la) for g in GAUSS]),
+        node_xi=np.repeat(GAUSS, seg_grain.size),
         node_weight=np.tile(0.5 * np.hypot(*(lb - la).T), 2),
         node_seg=np.tile(seg_grain, 2),
         grain_size=D,

@@ -75,3 +75,19 @@ def test_cli_parser_reads_overrides(tmp_path):
         _parse_set(["sigma3"])
     with pytest.raises(ValueError, match="'sigma_3'"):
         load_scene(args.scene, **_parse_set(["sigma_3=1e6"]))
+
+
+def test_confinement_option_and_membrane_keys():
+    s = load_scene("triaxial-small")
+    assert s.confinement == "membrane"  # the paper's (Figure 1B)
+    assert (s.membrane_modulus, s.membrane_friction) == (1e6, 0.3)  # Section II
+    p = load_scene("triaxial-small", confinement="pressure", membrane_thickness=1e-3)
+    assert p.confinement == "pressure" and p.membrane_thickness == 1e-3
+    with pytest.raises(ValueError, match=r"'confinement' is 'membranes'.*'membrane'"):
+        load_scene("triaxial", confinement="membranes")
+    with pytest.raises(ValueError, match="membrane_modulus"):
+        load_scene("triaxial", membrane_modulus=0.0)
+    with pytest.raises(ValueError, match="membrane_friction"):
+        load_scene("triaxial", membrane_friction=-0.1)
+    with pytest.raises(ValueError, match=r"unknown scene key 'membrane_frction'"):
+        load_scene("triaxial", membrane_frction=0.3)

@@ -25,7 +25,7 @@ def max_penetration(sim):
 
 
 def test_lateral_pressure_resultant_is_sigma3_times_height():
-    run = TriaxialRun(tiny(sigma3=40e6))
+    run = TriaxialRun(tiny(sigma3=40e6, confinement="pressure"))
     sim = run.sim
     sim._forces()
     m = run.model
@@ -39,9 +39,11 @@ def test_lateral_pressure_resultant_is_sigma3_times_height():
     assert run.enclosed_area() == pytest.approx(run.scene.width * run.scene.height, rel=1e-12)
 
 
-@pytest.fixture(scope="module")
-def damaging_run():
-    return run_triaxial(tiny(sigma3=40e6, axial_strain_max=0.02), progress=False)
+@pytest.fixture(scope="module", params=["membrane", "pressure"])
+def damaging_run(request):
+    return run_triaxial(
+        tiny(sigma3=40e6, axial_strain_max=0.02, confinement=request.param), progress=False
+    )
 
 
 def test_isotropic_stage_reaches_sigma3_then_axial_loading(damaging_run):
@@ -87,7 +89,9 @@ def test_grain_damage_is_the_weighted_mean_of_bond_damage(damaging_run):
 
 @pytest.mark.slow
 def test_hard_case_190_mpa_confinement():
-    run, rec, _ = run_triaxial(tiny(sigma3=190e6, axial_strain_max=0.02), progress=False)
+    run, rec, _ = run_triaxial(
+        tiny(sigma3=190e6, axial_strain_max=0.02, confinement="pressure"), progress=False
+    )
     assert np.isfinite(rec["sigma1"]).all()
     assert max_penetration(run.sim) < 0.05 * D
     assert run.sim.dropped_live == 0 and run.sim.stuck_walks == 0
@@ -98,7 +102,8 @@ def test_hard_case_190_mpa_confinement():
 def test_hard_case_fast_fragmentation():
     # a plate 20x faster than Table 1 shatters the sample: fragments fly, nothing breaks down
     run, rec, _ = run_triaxial(
-        tiny(sigma3=5e6, plate_velocity=20.0, axial_strain_max=0.05), progress=False
+        tiny(sigma3=5e6, plate_velocity=20.0, axial_strain_max=0.05, confinement="pressure"),
+        progress=False,
     )
     assert rec["broken_fraction"][-1] > 0.1
     assert np.isfinite(np.array(rec["kinetic_energy"])).all()
