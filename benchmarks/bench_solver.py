@@ -3,6 +3,8 @@ bare numba spring kernel timed in the same run; tessellation time against grain 
 
     python benchmarks/bench_solver.py [--max-grains 100000] [--repeats 3]
     python benchmarks/bench_solver.py --calibration RUN_5.nc RUN_40.nc ... --figure out.png
+    python benchmarks/bench_solver.py --confinement P_5.nc M_5.nc P_120.nc M_120.nc \
+        --figure docs/solver_confinement.png
 
 Prints tables (medians of repeats).  Speed is measured here, never asserted in tests.
 """
@@ -146,16 +148,70 @@ def calibration(paths, figure):
     print(f"figure: {damage_figure}")
 
 
+def _curves(path):
+    import xarray as xr
+
+    h = xr.open_dataset(path, engine="h5netcdf", group="history")
+    root = xr.open_dataset(path, engine="h5netcdf")
+    conf = "membrane" if 'confinement = "membrane"' in root.attrs["config"] else "pressure"
+    ax = h.where(h.stage == 1, drop=True)
+    return h, ax, conf
+
+
+def confinement_comparison(paths, figure):
+    """Pressure vs membrane runs: table of strength, modulus, dilatancy, energy; figure."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    print(f"{'sigma3':>6} {'confinement':>11} {'E0 GPa':>7} {'peak MPa':>9} {'eps1@pk %':>9} "
+          f"{'min eV %':>8} {'eV@end %':>8} {'broken %':>8} {'|res|/ext %':>11} "
+          f"{'mem fric/ext %':>14}")  # fmt: skip
+    colours = {}
+    for p in paths:
+        h, ax, conf = _curves(p)
+        s3 = float(h.sigma3[0]) / 1e6
+        q = ax.differential_stress.values / 1e6
+        e1 = ax.axial_strain.values
+        ev = ax.volumetric_strain.values * 100
+        sel = (e1 > 2e-4) & (e1 < 1e-3)
+        modulus = np.polyfit(e1[sel], q[sel], 1)[0] / 1e3
+        i = int(np.argmax(q))
+        ext = np.abs(h.external_work.values)
+        res = np.abs(h.energy_residual.values).max() / ext.max() * 100
+        fric = float(h.membrane_friction_work[-1]) / ext[-1] * 100
+        print(f"{s3:6g} {conf:>11} {modulus:7.1f} {q[i]:9.1f} {100 * e1[i]:9.3f} "
+              f"{ev.min():8.3f} {ev[-1]:8.3f} {100 * float(h.broken_fraction[-1]):8.1f} "
+              f"{res:11.3f} {fric:14.3f}")  # fmt: skip
+        c = colours.setdefault(s3, f"C{len(colours)}")
+        style = "-" if conf == "pressure" else "--"
+        label = f"{s3:g} MPa, {conf}"
+        ax1.plot(100 * e1, q, style, color=c, label=label)
+        ax2.plot(100 * e1, ev, style, color=c, label=label)
+    ax1.set(xlabel="axial strain ε1 [%]", ylabel="σ1 − σ3 [MPa]")
+    ax2.set(xlabel="axial strain ε1 [%]", ylabel="volumetric strain ε_V [%] (dilatancy > 0)")
+    ax1.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(figure, dpi=120)
+    print(f"figure: {figure}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--max-grains", type=int, default=100_000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--calibration", nargs="+", help="run files of the calibration runs")
+    ap.add_argument("--confinement", nargs="+", help="run files: pressure vs membrane")
     ap.add_argument("--figure", default="docs/solver_calibration.png")
     args = ap.parse_args()
     if args.calibration:
         calibration(args.calibration, args.figure)
+        return
+    if args.confinement:
+        confinement_comparison(args.confinement, args.figure)
         return
     sizes = [n for n in (1_000, 3_000, 10_000, 30_000, 100_000) if n <= args.max_grains]
     print(f"{'grains':>7} {'contacts':>9} {'active':>8} {'tessellation s':>15} {'step ms':>9} "

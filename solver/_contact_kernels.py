@@ -212,7 +212,7 @@ def _wall_law(dn, dt, k, mu, slip):
     return p_n, -k * (dt - slip), slip, k, k_t
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _walk(px, py, j, t_old, vert_pos, seg_a, seg_b, seg_next, seg_prev):
     """Segment of the partner contour the node projects on, after walking from ``j``.
 
@@ -326,8 +326,7 @@ def _walk(px, py, j, t_old, vert_pos, seg_a, seg_b, seg_next, seg_prev):
 def contact_forces(
     node_pos,
     node_vel,
-    node_seg,
-    node_xi,
+    node_invm,
     vert_pos,
     vert_vel,
     vert_invm,
@@ -351,17 +350,18 @@ def contact_forces(
     c_w,
     n_contacts,
     law,
+    node_f,
     vert_f,
     acc,
 ):
-    """Update every contact (gaps, law, state) and scatter its forces to vertices.
+    """Update every contact (gaps, law, state) and scatter its forces to nodes and vertices.
 
     Parameters
     ----------
     node_pos, node_vel : ndarray of shape (n_nodes, 2)
         Current node positions [m] and velocities [m/s].
-    node_seg, node_xi : ndarray of shape (n_nodes,)
-        Own segment of each node and its parameter on it.
+    node_invm : ndarray of shape (n_nodes,)
+        Translational inverse mass at each node (interpolated from its own vertices).
     vert_pos, vert_vel : ndarray of shape (n_vertices, 2)
         Current vertex positions and velocities.
     vert_invm : ndarray of shape (n_vertices,)
@@ -369,8 +369,11 @@ def contact_forces(
     law : ndarray of shape (N_LAWS, 8)
         Row 0 (CZM): k, p_lim, p_res, d_lim, d_res, d_loss, gamma, unused.
         Rows 1, 2 (frictional: plates, membranes): k, mu, gamma, unused...
-    vert_f : ndarray of shape (n_vertices, 4)
-        Output, zeroed here: elastic (columns 0-1) and damping (2-3) forces [N/m].
+    node_f, vert_f : ndarray of shape (n_nodes, 4), (n_vertices, 4)
+        Output, zeroed here: elastic (columns 0-1) and damping (2-3) forces [N/m] on the
+        nodes (node side; :func:`scatter_node_forces` hands them to the node's vertices) and
+        on the vertices (segment side).  Contacts are sorted by node, so the node-side
+        writes are sequential.
     acc : ndarray of shape (ACC_N,)
         Output: bond work this step (trapezoid in gap space) and stored elastic energy,
         by law [J/m] (the strip entry is left alone).
@@ -380,9 +383,14 @@ def contact_forces(
     int
         Number of contacts whose segment walk hit its limit (0 in sane runs).
     """
+    node_f[:, :] = 0.0
     vert_f[:, :] = 0.0
-    for k in range(2 * N_LAWS):
-        acc[k] = 0.0
+    bond_czm = 0.0
+    bond_wall = 0.0
+    bond_mem = 0.0
+    el_czm = 0.0
+    el_wall = 0.0
+    el_mem = 0.0
     stuck = 0
     for i in range(n_contacts):
         n = c_node[i]
@@ -475,10 +483,17 @@ def contact_forces(
             e_el = 0.0
             if dn < 0.0:
                 e_el = 0.5 * k_w * (dt - slip) ** 2 + 0.5 * k_w * dn * dn
-        acc[ACC_BOND + row] -= w * (
-            0.5 * (pn + c_pn[i]) * (dn - c_dn[i]) + 0.5 * (pt + c_pt[i]) * (dt - c_dt[i])
-        )
-        acc[ACC_ELASTIC + row] += w * e_el
+        dw = w * (0.5 * (pn + c_pn[i]) * (dn - c_dn[i]) + 0.5 * (pt + c_pt[i]) * (dt - c_dt[i]))
+        # constant indices per law keep the accumulators out of the loop's memory traffic
+        if cz:
+            bond_czm -= dw
+            el_czm += w * e_el
+        elif row == LAW_WALL:
+            bond_wall -= dw
+            el_wall += w * e_el
+        else:
+            bond_mem -= dw
+            el_mem += w * e_el
         c_seg[i] = j
         c_t[i] = t
         c_dn[i] = dn
@@ -505,19 +520,10 @@ def contact_forces(
         vsy = (1.0 - tc) * vert_vel[a, 1] + tc * vert_vel[b, 1] + om * rx
         vrx = node_vel[n, 0] - vsx
         vry = node_vel[n, 1] - vsy
-        sn = node_seg[n]
-        na = seg_a[sn]
-        nb = seg_b[sn]
-        xi = node_xi[n]
         fdx = 0.0
         fdy = 0.0
         if gamma > 0.0:
-            inv_m = (
-                (1.0 - xi) * vert_invm[na]
-                + xi * vert_invm[nb]
-                + (1.0 - tc) * vert_invm[a]
-                + tc * vert_invm[b]
-            )
+            inv_m = node_invm[n] + (1.0 - tc) * vert_invm[a] + tc * vert_invm[b]
             if inv_m > 0.0:
                 m_eff = 1.0 / inv_m
                 cn = 2.0 * gamma * math.sqrt(m_eff * kn * w)
@@ -526,15 +532,10 @@ def contact_forces(
                 vt = vrx * tx + vry * ty
                 fdx = -(cn * vn * nx_ + ct * vt * tx)
                 fdy = -(cn * vn * ny_ + ct * vt * ty)
-        # node side: the force at p, shared by the vertices of the node's own segment
-        vert_f[na, 0] += (1.0 - xi) * fx
-        vert_f[na, 1] += (1.0 - xi) * fy
-        vert_f[na, 2] += (1.0 - xi) * fdx
-        vert_f[na, 3] += (1.0 - xi) * fdy
-        vert_f[nb, 0] += xi * fx
-        vert_f[nb, 1] += xi * fy
-        vert_f[nb, 2] += xi * fdx
-        vert_f[nb, 3] += xi * fdy
+        node_f[n, 0] += fx
+        node_f[n, 1] += fy
+        node_f[n, 2] += fdx
+        node_f[n, 3] += fdy
         # segment side: -f at q, plus the moment (p - q) x (-f) as the vertex couple
         # (-c, +c) along the segment's left normal (-e_y, e_x) / L, c = moment / L
         ce = -(rx * fy - ry * fx) / l2
@@ -547,4 +548,22 @@ def contact_forces(
         vert_f[a, 3] += -(1.0 - tc) * fdy - cd * ex
         vert_f[b, 2] += -tc * fdx - cd * ey
         vert_f[b, 3] += -tc * fdy + cd * ex
+    acc[ACC_BOND + LAW_CZM] = bond_czm
+    acc[ACC_BOND + LAW_WALL] = bond_wall
+    acc[ACC_BOND + LAW_MEMBRANE] = bond_mem
+    acc[ACC_ELASTIC + LAW_CZM] = el_czm
+    acc[ACC_ELASTIC + LAW_WALL] = el_wall
+    acc[ACC_ELASTIC + LAW_MEMBRANE] = el_mem
     return stuck
+
+
+@njit(cache=True)
+def scatter_node_forces(node_va, node_vb, node_xi, node_f, vert_f):
+    """Node forces to the two vertices of each node's own segment (1 - ξ, ξ)."""
+    for n in range(node_va.shape[0]):
+        a = node_va[n]
+        b = node_vb[n]
+        xi = node_xi[n]
+        for d in range(4):
+            vert_f[a, d] += (1.0 - xi) * node_f[n, d]
+            vert_f[b, d] += xi * node_f[n, d]

@@ -12,7 +12,14 @@ import math
 import numpy as np
 from numba import njit
 
-from ._contact_kernels import ACC_BOND, ACC_ELASTIC, ACC_STRIP, N_LAWS, contact_forces
+from ._contact_kernels import (
+    ACC_BOND,
+    ACC_ELASTIC,
+    ACC_STRIP,
+    N_LAWS,
+    contact_forces,
+    scatter_node_forces,
+)
 
 N_CAT = 5
 CAT_CONTACT = 0
@@ -59,16 +66,18 @@ def update_vertices(
 
 
 @njit(cache=True)
-def update_nodes(node_seg, node_xi, seg_a, seg_b, vert_pos, vert_vel, node_pos, node_vel):
+def update_nodes(
+    node_va, node_vb, node_xi, vert_pos, vert_vel, vert_invm, node_pos, node_vel, node_invm
+):
     """Nodes interpolate the vertices of their own segment (exact for rigid owners)."""
-    for n in range(node_seg.shape[0]):
-        s = node_seg[n]
-        a = seg_a[s]
-        b = seg_b[s]
+    for n in range(node_va.shape[0]):
+        a = node_va[n]
+        b = node_vb[n]
         xi = node_xi[n]
         for d in range(2):
             node_pos[n, d] = (1.0 - xi) * vert_pos[a, d] + xi * vert_pos[b, d]
             node_vel[n, d] = (1.0 - xi) * vert_vel[a, d] + xi * vert_vel[b, d]
+        node_invm[n] = (1.0 - xi) * vert_invm[a] + xi * vert_invm[b]
 
 
 @njit(cache=True)
@@ -93,6 +102,28 @@ def gather_vertex_forces(body_q, vert_body, vert_point, vert_pos, force, col, bo
             v, force[v, col], force[v, col + 1], body_q, vert_body, vert_point, vert_pos,
             body_f, point_f,
         )  # fmt: skip
+
+
+@njit(cache=True)
+def gather_contact_forces(body_q, vert_body, vert_point, vert_pos, vert_f, body_fcat, point_fcat):
+    """Vertex forces (elastic columns 0-1, damping 2-3) to the contact categories of their
+    owners, in one pass."""
+    for v in range(vert_body.shape[0]):
+        p = vert_point[v]
+        if p >= 0:
+            for cat in range(2):
+                point_fcat[p, CAT_CONTACT + cat, 0] += vert_f[v, 2 * cat]
+                point_fcat[p, CAT_CONTACT + cat, 1] += vert_f[v, 2 * cat + 1]
+            continue
+        b = vert_body[v]
+        rx = vert_pos[v, 0] - body_q[b, 0]
+        ry = vert_pos[v, 1] - body_q[b, 1]
+        for cat in range(2):
+            fx = vert_f[v, 2 * cat]
+            fy = vert_f[v, 2 * cat + 1]
+            body_fcat[b, CAT_CONTACT + cat, 0] += fx
+            body_fcat[b, CAT_CONTACT + cat, 1] += fy
+            body_fcat[b, CAT_CONTACT + cat, 2] += rx * fy - ry * fx
 
 
 @njit(cache=True)
@@ -146,29 +177,29 @@ def strip_forces(
 @njit(cache=True)
 def compute_forces(
     body_q, body_v, body_invm, body_fcat, point_q, point_v, point_invm, point_fcat,
-    vert_body, vert_local, vert_point, vert_pos, vert_vel, vert_invm, node_seg, node_xi,
-    node_pos, node_vel, seg_a, seg_b, seg_next, seg_prev, spring_a, spring_b, spring_l0,
-    spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax, c_slip,
-    c_lost, c_law, c_w, n_contacts, law, press_seg, press_p, global_damping, vert_f, acc,
+    vert_body, vert_local, vert_point, vert_pos, vert_vel, vert_invm, node_va, node_vb,
+    node_xi, node_pos, node_vel, node_invm, seg_a, seg_b, seg_next, seg_prev, spring_a,
+    spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
+    c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, press_seg, press_p,
+    global_damping, node_f, vert_f, acc,
 ):  # fmt: skip
     """Positions of vertices and nodes from their owners, then all forces by category."""
     update_vertices(
         body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q, point_v,
         point_invm, vert_pos, vert_vel, vert_invm,
     )  # fmt: skip
-    update_nodes(node_seg, node_xi, seg_a, seg_b, vert_pos, vert_vel, node_pos, node_vel)
+    update_nodes(
+        node_va, node_vb, node_xi, vert_pos, vert_vel, vert_invm, node_pos, node_vel, node_invm
+    )
     stuck = contact_forces(
-        node_pos, node_vel, node_seg, node_xi, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
-        seg_next, seg_prev, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage,
-        c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, vert_f, acc,
+        node_pos, node_vel, node_invm, vert_pos, vert_vel, vert_invm, seg_a, seg_b, seg_next,
+        seg_prev, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax,
+        c_slip, c_lost, c_law, c_w, n_contacts, law, node_f, vert_f, acc,
     )  # fmt: skip
+    scatter_node_forces(node_va, node_vb, node_xi, node_f, vert_f)
     body_fcat[:, :, :] = 0.0
     point_fcat[:, :, :] = 0.0
-    for cat in range(2):
-        gather_vertex_forces(
-            body_q, vert_body, vert_point, vert_pos, vert_f, 2 * cat, body_fcat[:, cat, :],
-            point_fcat[:, cat, :],
-        )  # fmt: skip
+    gather_contact_forces(body_q, vert_body, vert_point, vert_pos, vert_f, body_fcat, point_fcat)
     pressure_forces(
         press_seg, press_p, seg_a, seg_b, body_q, vert_body, vert_point, vert_pos,
         body_fcat[:, CAT_EXTERNAL, :], point_fcat[:, CAT_EXTERNAL, :],
@@ -261,10 +292,10 @@ def run_steps(
     n_steps, dt, rebuild_distance, body_q, body_v, body_invm, body_fcat, body_fcat_old,
     body_q_ref, body_radius, point_q, point_v, point_invm2, point_invm, point_fcat,
     point_fcat_old, point_q_ref, vert_body, vert_local, vert_point, vert_pos, vert_vel,
-    vert_invm, node_seg, node_xi, node_pos, node_vel, seg_a, seg_b, seg_next, seg_prev,
-    spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn,
-    c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, press_seg, press_p,
-    global_damping, vert_f, acc, work, energy_out,
+    vert_invm, node_va, node_vb, node_xi, node_pos, node_vel, node_invm, seg_a, seg_b,
+    seg_next, seg_prev, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t,
+    c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law,
+    press_seg, press_p, global_damping, node_f, vert_f, acc, work, energy_out,
 ):  # fmt: skip
     """Advance up to ``n_steps`` velocity-Verlet steps.
 
@@ -294,11 +325,11 @@ def run_steps(
         _drift(point_q, point_v, dt)
         stuck += compute_forces(
             body_q, body_v, body_invm, body_fcat, point_q, point_v, point_invm, point_fcat,
-            vert_body, vert_local, vert_point, vert_pos, vert_vel, vert_invm, node_seg,
-            node_xi, node_pos, node_vel, seg_a, seg_b, seg_next, seg_prev, spring_a, spring_b,
-            spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage,
-            c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, press_seg, press_p,
-            global_damping, vert_f, acc,
+            vert_body, vert_local, vert_point, vert_pos, vert_vel, vert_invm, node_va, node_vb,
+            node_xi, node_pos, node_vel, node_invm, seg_a, seg_b, seg_next, seg_prev, spring_a,
+            spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
+            c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, press_seg, press_p,
+            global_damping, node_f, vert_f, acc,
         )  # fmt: skip
         _step_work(body_fcat, body_fcat_old, body_invm, body_v, dt, work)
         _step_work(point_fcat, point_fcat_old, point_invm2, point_v, dt, work)

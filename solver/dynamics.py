@@ -105,6 +105,11 @@ class Simulation:
         self.vert_invm = np.zeros(self.vert_pos.shape[0])
         self.node_pos = model.node_positions()
         self.node_vel = np.zeros_like(self.node_pos)
+        self.node_invm = np.zeros(self.node_pos.shape[0])
+        # the own segment's vertices of every node, resolved once (no per-step indirection)
+        self.node_va = np.ascontiguousarray(model.seg_a[model.node_seg])
+        self.node_vb = np.ascontiguousarray(model.seg_b[model.node_seg])
+        self.node_f = np.zeros((self.node_pos.shape[0], 4))
         self.vert_f = np.zeros((self.vert_pos.shape[0], 4))
         self.body_fcat = np.zeros((nb, K.N_CAT, 3))
         self.body_fcat_old = np.zeros_like(self.body_fcat)
@@ -135,8 +140,8 @@ class Simulation:
             m.point_q, m.point_v, m.point_invm, self.vert_pos, self.vert_vel, self.vert_invm,
         )  # fmt: skip
         K.update_nodes(
-            m.node_seg, m.node_xi, m.seg_a, m.seg_b, self.vert_pos, self.vert_vel,
-            self.node_pos, self.node_vel,
+            self.node_va, self.node_vb, m.node_xi, self.vert_pos, self.vert_vel,
+            self.vert_invm, self.node_pos, self.node_vel, self.node_invm,
         )  # fmt: skip
 
     def _rebuild(self, initial: bool = False):
@@ -195,10 +200,11 @@ class Simulation:
         m = self.model
         return (
             m.vert_body, m.vert_local, m.vert_point, self.vert_pos, self.vert_vel,
-            self.vert_invm, m.node_seg, m.node_xi, self.node_pos, self.node_vel, m.seg_a,
-            m.seg_b, m.seg_next, m.seg_prev, m.spring_a, m.spring_b, m.spring_l0, m.spring_ea,
-            *self.contacts.kernel_arrays(), self.contacts.n, self.law, self.press_seg,
-            self.press_p, self.global_damping, self.vert_f, self.acc,
+            self.vert_invm, self.node_va, self.node_vb, m.node_xi, self.node_pos,
+            self.node_vel, self.node_invm, m.seg_a, m.seg_b, m.seg_next, m.seg_prev,
+            m.spring_a, m.spring_b, m.spring_l0, m.spring_ea, *self.contacts.kernel_arrays(),
+            self.contacts.n, self.law, self.press_seg, self.press_p, self.global_damping,
+            self.node_f, self.vert_f, self.acc,
         )  # fmt: skip
 
     def _forces(self):
