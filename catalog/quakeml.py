@@ -29,7 +29,7 @@ other tools) give a minimal table (``t_hypo`` from the origin time, ``magnitude`
 :func:`write_quakeml` formats that document directly (byte for byte what ObsPy's
 serializer makes of :func:`to_obspy`'s catalogue, tested) and validates it against
 ObsPy's QuakeML 1.2 schemas; :func:`read_quakeml` reads files in labquake's layout
-straight from the XML and hands any other QuakeML to ObsPy.  Both are ~30x faster than
+straight from the XML and hands any other QuakeML to ObsPy.  They are 20-30x faster than
 the ObsPy object model at 1e4 events (``docs/families.md``).
 
 :func:`read_quakeml` parses with a locked-down parser and refuses any document type

@@ -3,7 +3,7 @@
 Tolerance: the binned threshold must agree with the exact fit to 1e-4 decades (0.023 %
 in η0).  The sampling error of log10 η0 on these catalogues (bootstrap standard
 deviation, docs/families.md) is 0.03 decades at 1e4 links, 0.01 at 1e5 and 0.004 at
-1e6, so a binning effect that passes is at most 1-3 % of the statistical uncertainty.
+1e6, so a binning effect that passes is at most 3 % of the statistical uncertainty.
 """
 
 import numpy as np
