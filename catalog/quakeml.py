@@ -650,7 +650,7 @@ class _Writer:
         times = _iso_times(_ns_of(prep.t0_ns, prep.t_hypo[a:b]))
         mags = _floats(prep.data, "magnitude", a, b)
         moments = _floats(prep.data, "moment", a, b)
-        durations = _floats(prep.data, "duration", a, b) if "moment" in prep.data else None
+        durations = prep.data.get("duration")
         lq = []
         for c, (start, end, null) in zip(prep.columns, self.elements, strict=True):
             texts = _column_texts(prep.data[c["name"]][a:b], c["kind"], c["name"], a)
@@ -662,7 +662,8 @@ class _Writer:
             key = self.keys[a + k].replace("&", "&amp;")
             has_mag = np.isfinite(mags[k])
             has_fm = np.isfinite(moments[k])
-            dur = durations[k] if has_fm else float("nan")
+            # as to_obspy: the duration is read only where there is a moment
+            dur = float(durations[a + k]) if has_fm and durations is not None else float("nan")
             has_stf = bool(np.isfinite(dur) and dur >= 0)
             parts = [
                 f'    <event publicID="{p}/event/{key}">\n'

@@ -50,13 +50,16 @@ def xsd_valid(path) -> bool:
     return q._schema("xsd").validate(etree.parse(str(path)))
 
 
-@pytest.mark.parametrize("case", ["families", "odd", "empty"])
+@pytest.mark.parametrize("case", ["families", "odd", "empty", "minimal"])
 @pytest.mark.parametrize("validate", [True, "relaxng", False])
 def test_direct_writer_is_obspys_document_byte_for_byte(families, tmp_path, case, validate):
+    # minimal: no event_id (keys are row numbers), magnitude, moment nor duration
+    minimal = pd.DataFrame({"t_hypo": [0.5, 1e-3], "duration": [np.nan, "not a number"]})
     df, attrs = {
         "families": (families, None),
         "odd": (odd_table(), RUN),
         "empty": (families.iloc[:0], None),
+        "minimal": (minimal, {"source": "a run/with spaces"}),
     }[case]
     path = write_quakeml(df, tmp_path / "events.xml", attrs=attrs, validate=validate)
     assert path.read_bytes() == obspy_document(df, attrs)
