@@ -279,6 +279,7 @@ def test_schema_columns_all_exported(families):
 def test_parser_layer_refuses_doctype_on_its_own(tmp_path, monkeypatch):
     """Defence in depth: with the byte-level prolog check disabled, the locked-down parser
     still resolves no entity and the DOCTYPE is refused after parsing."""
+    import labquake.catalog._quakeml_read as qr
     import labquake.catalog.quakeml as q
 
     secret = tmp_path / "secret.txt"
@@ -287,7 +288,7 @@ def test_parser_layer_refuses_doctype_on_its_own(tmp_path, monkeypatch):
     path.write_text(
         quakeml_with(f'<!DOCTYPE q:quakeml [<!ENTITY xxe SYSTEM "file://{secret}">]>', "&xxe;")
     )
-    monkeypatch.setattr(q, "_declares_doctype", lambda path: False)
+    monkeypatch.setattr(qr, "_declares_doctype", lambda path: False)
     with pytest.raises(ValueError, match="document type declaration") as info:
         q.read_quakeml(path)
     assert SECRET not in str(info.value)

@@ -13,6 +13,9 @@ from lxml import etree
 from obspy import UTCDateTime, read_events
 from obspy.io.quakeml.core import _validate
 
+import labquake.catalog._quakeml_read as qr
+import labquake.catalog._quakeml_schema as qs
+import labquake.catalog._quakeml_write as qw
 import labquake.catalog.quakeml as q
 from labquake.catalog.cluster import cluster_events
 from labquake.catalog.quakeml import (
@@ -47,7 +50,7 @@ def obspy_document(events, attrs=None) -> bytes:
 
 
 def xsd_valid(path) -> bool:
-    return q._schema("xsd").validate(etree.parse(str(path)))
+    return qw._schema("xsd").validate(etree.parse(str(path)))
 
 
 @pytest.mark.parametrize("case", ["families", "odd", "empty", "minimal"])
@@ -68,7 +71,7 @@ def test_direct_writer_is_obspys_document_byte_for_byte(families, tmp_path, case
 
 
 def test_chunk_boundaries_do_not_show(families, tmp_path, monkeypatch):
-    monkeypatch.setattr(q, "_CHUNK_EVENTS", 7)
+    monkeypatch.setattr(qw, "_CHUNK_EVENTS", 7)
     path = write_quakeml(families, tmp_path / "events.xml")
     assert path.read_bytes() == obspy_document(families)
 
@@ -110,16 +113,16 @@ def test_direct_reader_equals_obspy_reading_and_skips_obspy(families, tmp_path, 
     def refuse(path):
         raise AssertionError("the ObsPy path was taken")
 
-    monkeypatch.setattr(q, "read_quakeml_catalog", refuse)
+    monkeypatch.setattr(qr, "read_quakeml_catalog", refuse)
     direct = read_quakeml(path)
     pd.testing.assert_frame_equal(direct, via_obspy, check_exact=True)
     pd.testing.assert_frame_equal(direct, families, check_exact=True)
     assert direct.attrs == via_obspy.attrs == families.attrs
     # origin times: ns-exact in the file (the table's t_hypo is its exact lq: value)
     cat = read_events(str(path))
-    for k, value in enumerate(etree.parse(str(path)).iter(f"{{{q._BED_NS}}}time")):
-        ns = q._iso_to_ns(value[0].text, "time")
-        exact = q._iso_to_ns(ORIGIN, "o") + Fraction(float(families["t_hypo"].iloc[k])) * 10**9
+    for k, value in enumerate(etree.parse(str(path)).iter(f"{{{qs._BED_NS}}}time")):
+        ns = qs._iso_to_ns(value[0].text, "time")
+        exact = qs._iso_to_ns(ORIGIN, "o") + Fraction(float(families["t_hypo"].iloc[k])) * 10**9
         assert abs(ns - exact) <= Fraction(1, 2)
         assert abs(cat[k].origins[0].time._ns - ns) <= 500
 
@@ -129,8 +132,8 @@ def test_direct_reader_equals_obspy_reading_and_skips_obspy(families, tmp_path, 
 @pytest.mark.filterwarnings("ignore:Comparing UTCDateTime objects of different precision")
 def test_foreign_and_irregular_files_fall_back_to_obspy(families, tmp_path, monkeypatch):
     calls = []
-    real = q.read_quakeml_catalog
-    monkeypatch.setattr(q, "read_quakeml_catalog", lambda p: calls.append(p) or real(p))
+    real = qr.read_quakeml_catalog
+    monkeypatch.setattr(qr, "read_quakeml_catalog", lambda p: calls.append(p) or real(p))
     # ObsPy's own example catalogue: no lq: elements
     foreign = tmp_path / "foreign.xml"
     read_events().write(str(foreign), format="QUAKEML")
@@ -153,7 +156,7 @@ def test_foreign_and_irregular_files_fall_back_to_obspy(families, tmp_path, monk
 
 
 def test_validation_failure_names_the_row_and_leaves_no_file(families, tmp_path, monkeypatch):
-    monkeypatch.setattr(q, "_EVENT_TYPE", "laboratory quake")  # not a QuakeML event type
+    monkeypatch.setattr(qw, "_EVENT_TYPE", "laboratory quake")  # not a QuakeML event type
     dest = tmp_path / "bad.xml"
     with pytest.raises(ValueError, match=r"row 0 \(event_id 0\) fails the QuakeML 1.2 XML Schema"):
         write_quakeml(families, dest)
@@ -166,9 +169,9 @@ def test_validation_failure_names_the_row_and_leaves_no_file(families, tmp_path,
 
 def test_relaxng_checks_one_event_of_each_layout(tmp_path, monkeypatch):
     seen = []
-    real = q._check
+    real = qw._check
     monkeypatch.setattr(
-        q, "_check", lambda w, ev, row, kind: seen.append((kind, row)) or real(w, ev, row, kind)
+        qw, "_check", lambda w, ev, row, kind: seen.append((kind, row)) or real(w, ev, row, kind)
     )
     write_quakeml(odd_table(), tmp_path / "odd.xml")
     # rows: no magnitude nor moment; magnitude + moment without duration (twice); no moment
@@ -203,7 +206,7 @@ def test_parser_layer_refuses_billion_laughs_on_its_own(tmp_path, monkeypatch):
         ents.append(f'<!ENTITY lol{i} "{f"&lol{i - 1};" * 10}">')
     path = tmp_path / "lol.xml"
     path.write_text(quakeml_with("<!DOCTYPE q:quakeml [" + "".join(ents) + "]>", "&lol9;"))
-    monkeypatch.setattr(q, "_declares_doctype", lambda path: False)
+    monkeypatch.setattr(qr, "_declares_doctype", lambda path: False)
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     # refused by the DOCTYPE check after parsing, or already by libxml2's amplification
     # limit on the declarations: either way nothing is expanded
@@ -219,19 +222,19 @@ def test_parser_layer_refuses_billion_laughs_on_its_own(tmp_path, monkeypatch):
     t0=st.integers(-(2**62), 2**62),
 )
 def test_exact_nanoseconds_and_time_text(t, t0):
-    ns = q._ns_of(t0, np.array([t]))
-    assert ns == [t0 + q._seconds_to_ns(t)]
-    assert q._iso_times(ns) == [str(UTCDateTime(ns=ns[0], precision=9))]
+    ns = qw._ns_of(t0, np.array([t]))
+    assert ns == [t0 + qs._seconds_to_ns(t)]
+    assert qw._iso_times(ns) == [str(UTCDateTime(ns=ns[0], precision=9))]
 
 
 def test_time_text_outside_numpy_range():
     ns = [UTCDateTime("0001-01-01T00:00:00.5Z")._ns, UTCDateTime("9999-12-31T23:59:59Z")._ns]
-    assert q._iso_times(ns) == ["0001-01-01T00:00:00.500000000Z", "9999-12-31T23:59:59.000000000Z"]
+    assert qw._iso_times(ns) == ["0001-01-01T00:00:00.500000000Z", "9999-12-31T23:59:59.000000000Z"]
 
 
 # characters XML can carry, with the ones that need escaping made likely
 xml_text = st.text(
-    st.characters(codec="utf-8").filter(lambda c: not q._NOT_XML.match(c))
+    st.characters(codec="utf-8").filter(lambda c: not qw._NOT_XML.match(c))
     | st.sampled_from(list("&<>\"'\r\n\t ]")),
     max_size=12,
 )

@@ -1,0 +1,363 @@
+"""Direct QuakeML writer and its validation against ObsPy's QuakeML 1.2 schemas.
+
+The writer emits, byte for byte, the document that ObsPy's QuakeML serializer makes of
+``to_obspy(events, attrs)`` with ``nsmap={"lq": NAMESPACE}`` (tested), without building
+one Python object per event and field: the layout is fixed, so it is a template, and
+only the values are formatted.  Text is escaped as libxml2 escapes it.  Events are
+formatted, validated and written a chunk at a time, so memory stays bounded.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ._quakeml_schema import (
+    _BED_NS,
+    _CATALOG_DESCRIPTION,
+    _COORDINATES_NOTE,
+    _EVENT_TYPE,
+    _METHOD_ID,
+    _Q_NS,
+    NAMESPACE,
+    REFERENCE_SYSTEM_ID,
+    _encode,
+    _floats,
+    _prepare,
+    _stf_duration,
+)
+
+_HEAD = (
+    "<?xml version='1.0' encoding='utf-8'?>\n"
+    f'<q:quakeml xmlns:lq="{NAMESPACE}" xmlns="{_BED_NS}" xmlns:q="{_Q_NS}">\n'
+)
+_TAIL = "  </eventParameters>\n</q:quakeml>\n"
+_CHUNK_EVENTS = 2000  # events formatted, validated and written at a time (bounded memory)
+# characters XML 1.0 cannot carry (lxml refuses them too)
+_NOT_XML = re.compile("[^\t\n\r\x20-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
+# ObsPy's test of a QuakeML resource identifier, and the part a key may hold
+_QUAKEML_ID = re.compile(
+    r"(smi|quakeml):[\w\d][\w\d\-\.\*\(\)_~']{2,}/[\w\d\-\.\*\(\)_~'][\w\d\-\.\*\(\)\+\?_~'=,;#/&]*"
+)
+_ID_KEY = re.compile(r"[\w\d\-\.\*\(\)\+\?_~'=,;#/&]*")
+
+
+def _xml_checked(value: str, where: str) -> str:
+    bad = _NOT_XML.search(value)
+    if bad is not None:
+        raise ValueError(
+            f"write_quakeml: {where} holds the character {bad.group()!r}, which XML 1.0 "
+            "cannot carry"
+        )
+    return value
+
+
+def _xml_text(value: str, where: str) -> str:
+    """Element text escaped as libxml2 does (``&``, ``<``, ``>``, carriage return)."""
+    value = _xml_checked(value, where)
+    if "&" in value:
+        value = value.replace("&", "&amp;")
+    if "<" in value:
+        value = value.replace("<", "&lt;")
+    if ">" in value:
+        value = value.replace(">", "&gt;")
+    if "\r" in value:
+        value = value.replace("\r", "&#13;")
+    return value
+
+
+def _xml_attr(value: str, where: str) -> str:
+    """Attribute value escaped as libxml2 does (also ``"``, tab and line ends)."""
+    value = _xml_text(value, where).replace('"', "&quot;")
+    return value.replace("\n", "&#10;").replace("\t", "&#9;")
+
+
+def _ns_of(t0_ns: int, t_hypo: np.ndarray) -> list:
+    """``t0_ns + _seconds_to_ns(t)`` for every ``t``, exactly (round half to even)."""
+    out = []
+    for t in t_hypo.tolist():
+        num, den = t.as_integer_ratio()  # den is a power of two
+        q, r = divmod(num * 10**9, den)
+        if 2 * r > den or (2 * r == den and q & 1):
+            q += 1
+        out.append(t0_ns + q)
+    return out
+
+
+def _iso_times(ns: list) -> list:
+    """``str(UTCDateTime(ns=v, precision=9))`` for every ``v``."""
+    lo, hi = -(2**63) + 1, 2**63 - 1
+    if ns and lo <= min(ns) and max(ns) <= hi:
+        text = np.datetime_as_string(np.array(ns, dtype="datetime64[ns]"), unit="ns")
+        return [s + "Z" for s in text.tolist()]
+    from obspy import UTCDateTime
+
+    return [str(UTCDateTime(ns=v, precision=9)) for v in ns]
+
+
+def _column_texts(values: np.ndarray, kind: str, name: str, first_row: int) -> list:
+    """Escaped text of every value of a column (None for a null), as :func:`_encode`."""
+    if kind == "f" and values.dtype.kind == "f":
+        return list(map(repr, values.astype(np.float64).tolist()))
+    if kind in "iu" and values.dtype.kind in "iu":
+        return list(map(str, values.tolist()))
+    if kind == "b" and values.dtype.kind == "b":
+        return ["true" if v else "false" for v in values.tolist()]
+    texts = [_encode(v, kind) for v in values]
+    if kind == "s":
+        texts = [
+            None if v is None else _xml_text(v, f"column {name!r} at row {first_row + k}")
+            for k, v in enumerate(texts)
+        ]
+    return texts
+
+
+class _Writer:
+    """Formats the document of :func:`to_obspy` + ObsPy's serializer, a chunk at a time."""
+
+    def __init__(self, events: pd.DataFrame, attrs):
+        from lxml import etree
+
+        import labquake
+
+        prep = _prepare(events, attrs, "write_quakeml")
+        self.prep, self.n = prep, len(events)
+        p = prep.prefix
+        if _QUAKEML_ID.fullmatch(f"{p}/event/0") is None:
+            raise ValueError(f"write_quakeml: {p!r} is not a valid QuakeML identifier prefix")
+        author = _xml_text(f"labquake {labquake.__version__}", "the labquake version")
+        self.creation = {
+            i: f"<creationInfo>\n{i}  <agencyID>labquake</agencyID>\n"
+            f"{i}  <author>{author}</author>\n{i}</creationInfo>\n"
+            for i in ("    ", "      ")
+        }
+        self.head = (
+            _HEAD
+            + f'  <eventParameters publicID="{p}/catalog">\n'
+            + f"    <description>{_CATALOG_DESCRIPTION}</description>\n"
+            + f'    <comment id="{p}/comment/coordinates">\n'
+            + f"      <text>{_xml_text(_COORDINATES_NOTE, 'the catalogue comment')}</text>\n"
+            + "    </comment>\n"
+            + "    "
+            + self.creation["    "]
+        )
+        self.tail = (
+            "".join(
+                f"    <lq:{name}>{_xml_text(text, f'lq:{name}')}</lq:{name}>\n"
+                for name, text in prep.catalog_extra
+            )
+            + _TAIL
+        )
+        self.elements = []  # per column: (start tag without ">", end tag, empty null element)
+        for c in prep.columns:
+            name = c["name"]
+            try:
+                etree.QName(NAMESPACE, name)
+            except ValueError:
+                raise ValueError(
+                    f"write_quakeml: column name {name!r} is not a valid XML element name"
+                ) from None
+            start = f'      <lq:{name} dtype="{_xml_attr(c["dtype"], f"the dtype of {name!r}")}"'
+            if c["units"] is not None:
+                start += f' units="{_xml_attr(str(c["units"]), f"the units of {name!r}")}"'
+            self.elements.append((start + ">", f"</lq:{name}>\n", start + ' null="true"/>\n'))
+        self.keys = [str(v) for v in prep.ids]
+        for row, key in enumerate(self.keys):
+            if _ID_KEY.fullmatch(key) is None:
+                raise ValueError(
+                    f"write_quakeml: event_id {key!r} at row {row} cannot be part of a QuakeML "
+                    "resource identifier (letters, digits and -.*()+?_~'=,;#/& only)"
+                )
+
+    def events(self, a: int, b: int) -> tuple[list, list]:
+        """The ``<event>`` elements of rows ``a:b`` and the layout of each."""
+        prep, p = self.prep, self.prep.prefix
+        times = _iso_times(_ns_of(prep.t0_ns, prep.t_hypo[a:b]))
+        mags = _floats(prep.data, "magnitude", a, b)
+        moments = _floats(prep.data, "moment", a, b)
+        lq = []
+        for c, (start, end, null) in zip(prep.columns, self.elements, strict=True):
+            texts = _column_texts(prep.data[c["name"]][a:b], c["kind"], c["name"], a)
+            lq.append([null if t is None else start + t + end for t in texts])
+        blocks = ["".join(parts) for parts in zip(*lq, strict=True)] if lq else [""] * (b - a)
+        creation = self.creation["      "]
+        out, layouts = [], []
+        for k in range(b - a):
+            key = self.keys[a + k].replace("&", "&amp;")
+            has_mag = np.isfinite(mags[k])
+            has_fm = np.isfinite(moments[k])
+            dur = _stf_duration(prep.data, a + k) if has_fm else None
+            has_stf = dur is not None
+            parts = [
+                f'    <event publicID="{p}/event/{key}">\n'
+                f"      <preferredOriginID>{p}/origin/{key}</preferredOriginID>\n"
+            ]
+            if has_mag:
+                parts.append(
+                    f"      <preferredMagnitudeID>{p}/magnitude/{key}</preferredMagnitudeID>\n"
+                )
+            if has_fm:
+                parts.append(
+                    f"      <preferredFocalMechanismID>{p}/focalmechanism/{key}"
+                    "</preferredFocalMechanismID>\n"
+                )
+            parts.append(
+                f"      <type>{_EVENT_TYPE}</type>\n"
+                "      <description>\n"
+                f"        <text>labquake laboratory event {key}</text>\n"
+                "        <type>earthquake name</type>\n"
+                "      </description>\n"
+                f"      {creation}"
+                f'      <origin publicID="{p}/origin/{key}">\n'
+                f"        <time>\n          <value>{times[k]}</value>\n        </time>\n"
+                "        <latitude>\n          <value>0.0</value>\n        </latitude>\n"
+                "        <longitude>\n          <value>0.0</value>\n        </longitude>\n"
+                f"        <referenceSystemID>{REFERENCE_SYSTEM_ID}</referenceSystemID>\n"
+                f"        <methodID>{_METHOD_ID}</methodID>\n"
+                "        <type>hypocenter</type>\n"
+                "        <evaluationMode>automatic</evaluationMode>\n"
+                "      </origin>\n"
+            )
+            if has_mag:
+                parts.append(
+                    f'      <magnitude publicID="{p}/magnitude/{key}">\n'
+                    f"        <mag>\n          <value>{mags[k]!r}</value>\n        </mag>\n"
+                    "        <type>Mw</type>\n"
+                    f"        <originID>{p}/origin/{key}</originID>\n"
+                    "        <evaluationMode>automatic</evaluationMode>\n"
+                    "      </magnitude>\n"
+                )
+            if has_fm:
+                stf = (
+                    "          <sourceTimeFunction>\n"
+                    "            <type>unknown</type>\n"
+                    f"            <duration>{dur!r}</duration>\n"
+                    "          </sourceTimeFunction>\n"
+                    if has_stf
+                    else ""
+                )
+                parts.append(
+                    f'      <focalMechanism publicID="{p}/focalmechanism/{key}">\n'
+                    f'        <momentTensor publicID="{p}/momenttensor/{key}">\n'
+                    f"          <derivedOriginID>{p}/origin/{key}</derivedOriginID>\n"
+                    "          <scalarMoment>\n"
+                    f"            <value>{moments[k]!r}</value>\n"
+                    f"          </scalarMoment>\n{stf}"
+                    "        </momentTensor>\n"
+                    "      </focalMechanism>\n"
+                )
+            parts.append(blocks[k])
+            parts.append("    </event>\n")
+            out.append("".join(parts))
+            layouts.append((bool(has_mag), bool(has_fm), has_stf))
+        return out, layouts
+
+
+def _schema(kind: str):
+    """ObsPy's QuakeML 1.2 schema (``kind`` "rng": RelaxNG, what ObsPy's validate=True
+    checks; "xsd": the W3C XML Schema shipped beside it), parsed once."""
+    return _schemas()[kind]
+
+
+_SCHEMAS: dict = {}
+
+
+def _schemas() -> dict:
+    if not _SCHEMAS:
+        import obspy.io.quakeml.core
+        from lxml import etree
+
+        data = Path(obspy.io.quakeml.core.__file__).parent / "data"
+        _SCHEMAS["rng"] = etree.RelaxNG(etree.parse(str(data / "QuakeML-1.2.rng")))
+        _SCHEMAS["xsd"] = etree.XMLSchema(etree.parse(str(data / "QuakeML-1.2.xsd")))
+    return _SCHEMAS
+
+
+def _check(writer: _Writer, events: list, first_row: int, kind: str) -> None:
+    """Validate the head, ``events`` and the tail as one document; name the first bad row."""
+    from lxml import etree
+
+    schema = _schema(kind)
+    doc = etree.fromstring((writer.head + "".join(events) + writer.tail).encode("utf-8"))
+    if schema.validate(doc):
+        return
+    where = "the catalogue head or tail"
+    error = schema.error_log.last_error
+    for k, event in enumerate(events):  # find the first event that fails on its own
+        one = etree.fromstring((writer.head + event + writer.tail).encode("utf-8"))
+        if not schema.validate(one):
+            row = first_row + k if first_row >= 0 else -1
+            where = f"the event of row {row} (event_id {writer.keys[row]})" if row >= 0 else ""
+            error = schema.error_log.last_error
+            break
+    name = "RelaxNG" if kind == "rng" else "XML Schema"
+    raise ValueError(f"write_quakeml: {where} fails the QuakeML 1.2 {name}: {error}")
+
+
+def write_quakeml(events: pd.DataFrame, path, attrs=None, validate=True) -> Path:
+    """Write a catalogue as QuakeML 1.2, validated against ObsPy's QuakeML schema.
+
+    The file is the document ObsPy would write for ``to_obspy(events, attrs)`` (byte for
+    byte), formatted directly and a chunk of events at a time, so memory stays bounded
+    and 1e5 events take seconds instead of minutes.
+
+    Parameters
+    ----------
+    events : pandas.DataFrame
+    path : str or os.PathLike
+        Destination; written as ``path.partial`` and renamed when complete.
+    attrs : mapping, optional
+        Run-file attributes (see :func:`to_obspy`).
+    validate : {True, False, "relaxng"}, default True
+        Check before the file is renamed into place.  True: every event against the
+        QuakeML 1.2 XML Schema that ObsPy ships, and the catalogue with one event of each
+        layout (with or without magnitude, moment, source time function) against ObsPy's
+        RelaxNG schema, the one ``Catalog.write(validate=True)`` uses.  The two schemas
+        give the same types and patterns to every value the writer varies (times,
+        numbers, resource identifiers).  "relaxng": every event against the RelaxNG
+        schema (ObsPy's full check, about 0.3 ms per event).  False: no check.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    ValueError
+        Bad table (as :func:`to_obspy`), an ``event_id`` that cannot be part of a
+        resource identifier, a string XML cannot carry, or a failed validation (naming
+        the row); no file is left behind.
+    """
+    if validate not in (True, False, "relaxng"):
+        raise ValueError(f"write_quakeml: validate={validate!r}; expected True, False or 'relaxng'")
+    path = Path(path)
+    writer = _Writer(events, attrs)
+    partial = path.with_name(path.name + ".partial")
+    samples: dict = {}  # layout -> first event with it
+    try:
+        with open(partial, "wb") as fh:
+            fh.write(writer.head.encode("utf-8"))
+            for a in range(0, writer.n, _CHUNK_EVENTS):
+                b = min(a + _CHUNK_EVENTS, writer.n)
+                chunk, layouts = writer.events(a, b)
+                if validate:
+                    _check(writer, chunk, a, "rng" if validate == "relaxng" else "xsd")
+                    for k, layout in enumerate(layouts):
+                        samples.setdefault(layout, (a + k, chunk[k]))
+                fh.write("".join(chunk).encode("utf-8"))
+            fh.write(writer.tail.encode("utf-8"))
+        if validate is True:
+            rows = sorted(samples.values())
+            for row, event in rows:
+                _check(writer, [event], row, "rng")
+            if not rows:
+                _check(writer, [], -1, "rng")
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
+    os.replace(partial, path)
+    return path
