@@ -83,7 +83,18 @@ def root_dataset(scene: Scene, n_grains: int) -> xr.Dataset:
     )
 
 
-def write_triaxial_run(path, scene, n_grains, history, grains) -> None:
+def write_triaxial_run(path, scene, n_grains, history, grains, status="complete") -> None:
+    """Write the run file (atomically: ``.partial`` then rename).
+
+    ``status`` is recorded as a root attribute: ``"complete"``, ``"running"`` for a
+    checkpoint written during the run, or ``"failed: <reason>"``; ``grains`` may be None
+    (no snapshot yet).
+    """
     from labquake.data_schema.run import write_run
 
-    write_run(root_dataset(scene, n_grains), path, groups={"history": history, "grains": grains})
+    root = root_dataset(scene, n_grains)
+    root.attrs["status"] = status
+    groups = {"history": history}
+    if grains is not None:
+        groups["grains"] = grains
+    write_run(root, path, groups=groups)

@@ -42,13 +42,28 @@ def _record(run: TriaxialRun, records):
         records[key].append(v)
 
 
-def run_triaxial(scene: Scene, progress: bool = True):
-    """Run the two stages; returns ``(run, history_records, snapshots)``."""
+def run_triaxial(scene: Scene, progress: bool = True, checkpoint=None):
+    """Run the two stages; returns ``(run, history_records, snapshots)``.
+
+    ``checkpoint(run, records, snapshots, status)``, if given, is called after every grain
+    snapshot with ``status="running"`` and, if the run raises (or is interrupted), once
+    with ``status="failed: ..."`` before the exception propagates.
+    """
     run = TriaxialRun(scene)
+    try:
+        return _run_stages(run, scene, progress, checkpoint)
+    except BaseException as exc:
+        if checkpoint is not None and getattr(run, "_records", None) is not None:
+            checkpoint(run, run._records, run._snaps, f"failed: {type(exc).__name__}: {exc}")
+        raise
+
+
+def _run_stages(run, scene, progress, checkpoint):
     sim = run.sim
     n_chunk = max(1, round(scene.history_interval / scene.time_step))
     records = {k: [] for k in ("time", *HISTORY_VARIABLES)}
     snaps = {"time": [], "x": [], "y": [], "damage": []}
+    run._records, run._snaps = records, snaps  # what a failure checkpoint writes
     g = run.model.n_grains
 
     def snapshot():
@@ -89,6 +104,8 @@ def run_triaxial(scene: Scene, progress: bool = True):
         _record(run, records)
         if done in snap_at:
             snapshot()
+            if checkpoint is not None and done < n_axial:
+                checkpoint(run, records, snaps, "running")
         if bar is not None:
             bar.update(n)
     if bar is not None:
@@ -112,13 +129,32 @@ def simulate(scene, out_path, progress: bool = True) -> Path:
     -------
     pathlib.Path
         ``out_path``.
+
+    Notes
+    -----
+    The file is rewritten (atomically) at every grain snapshot with the root attribute
+    ``status = "running"``, and with ``"failed: <reason>"`` if the run raises or is
+    interrupted, so a crashed or killed run leaves a readable file; ``"complete"`` at the end.
     """
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
     out_path = Path(out_path)
-    run, records, snaps = run_triaxial(scene, progress=progress)
-    grain_area = run.model.body_mass[: run.model.n_grains] / scene.density
-    history = history_dataset(records)
-    grains = grains_dataset(snaps["time"], snaps["x"], snaps["y"], snaps["damage"], grain_area)
-    write_triaxial_run(out_path, scene, run.model.n_grains, history, grains)
+
+    def write(run, records, snaps, status):
+        # a complete, readable file at every checkpoint: a killed run loses at most the
+        # time since the last snapshot, a failed one writes what it had
+        g = run.model.n_grains
+        n = min(len(v) for v in records.values())
+        history = history_dataset({k: v[:n] for k, v in records.items()})
+        grains = None
+        k = min(len(v) for v in snaps.values())  # an interrupted snapshot is left out
+        if k:
+            grains = grains_dataset(
+                snaps["time"][:k], snaps["x"][:k], snaps["y"][:k], snaps["damage"][:k],
+                run.model.body_mass[:g] / scene.density,
+            )  # fmt: skip
+        write_triaxial_run(out_path, scene, g, history, grains, status=status)
+
+    run, records, snaps = run_triaxial(scene, progress=progress, checkpoint=write)
+    write(run, records, snaps, "complete")
     return out_path

@@ -138,3 +138,31 @@ def test_simulate_writes_a_valid_run_file(tmp_path):
     np.testing.assert_allclose(h.differential_stress, h.sigma1 - h.sigma3)
     plain = xr.open_dataset(path, engine="h5netcdf", group="grains")
     assert plain.damage.attrs["units"] == "1"
+
+
+def test_a_crashed_run_leaves_a_readable_file(tmp_path, monkeypatch):
+    from labquake.data_schema import run as run_schema
+    from labquake.solver.triaxial import TriaxialRun
+
+    scene = tiny(sigma3=5e6, axial_strain_max=0.004, n_snapshots=4)
+    calls = {"n": 0}
+    advance = TriaxialRun.advance
+
+    def failing_advance(self, n):
+        calls["n"] += 1
+        if self.stage != "isotropic" and calls["n"] > 40:
+            raise KeyboardInterrupt  # a user's Ctrl-C halfway through the axial stage
+        return advance(self, n)
+
+    monkeypatch.setattr(TriaxialRun, "advance", failing_advance)
+    with pytest.raises(KeyboardInterrupt):
+        simulate(scene, tmp_path / "tri.nc", progress=False)
+    root = run_schema.open_run(tmp_path / "tri.nc")
+    assert root.attrs["status"] == "failed: KeyboardInterrupt: "
+    h = run_schema.open_run(tmp_path / "tri.nc", group="history")
+    g = run_schema.open_run(tmp_path / "tri.nc", group="grains")
+    assert h.sizes["time"] > 10 and 1 <= g.sizes["snapshot"] < 4
+    assert np.isfinite(h.sigma1).all()
+    monkeypatch.setattr(TriaxialRun, "advance", advance)
+    simulate(scene, tmp_path / "tri.nc", progress=False)
+    assert run_schema.open_run(tmp_path / "tri.nc").attrs["status"] == "complete"
