@@ -19,6 +19,7 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 
+from labquake.data_schema.catalog_io import jsonable as _jsonable
 from labquake.data_schema.run import DEFAULT_TIME_ORIGIN
 
 NAMESPACE = "urn:labquake:catalog:1"
@@ -62,20 +63,6 @@ def _iso_to_ns(text: str, what: str) -> int:
 def _seconds_to_ns(t: float) -> int:
     """Exact float seconds → nearest integer nanoseconds (no binary rounding on the way)."""
     return round(Fraction(float(t)) * 10**9)
-
-
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return [_jsonable(v) for v in value.tolist()]
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, str | int | float | bool) or value is None:
-        return value
-    return str(value)
 
 
 def _kind(series: pd.Series, name: str, who: str = "to_obspy") -> str:

@@ -26,11 +26,14 @@ _MAGIC = "# labquake catalogue, schema_version "
 _KINDS = {c.name: c.kind for c in EVENT_COLUMNS + EXTRA_EVENT_COLUMNS + FAMILY_COLUMNS}
 
 
-def _jsonable(value):
+def jsonable(value):
+    """``value`` (attrs: dicts, lists, numpy scalars and arrays) as plain JSON-able Python."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [jsonable(v) for v in value.tolist()]
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, str | int | float | bool) or value is None:
@@ -39,7 +42,7 @@ def _jsonable(value):
 
 
 def _attrs_for(events: pd.DataFrame) -> dict:
-    attrs = _jsonable(dict(events.attrs))
+    attrs = jsonable(dict(events.attrs))
     units = dict(column_units(events.columns))
     units.update(attrs.get("units", {}) or {})
     attrs["units"] = {k: v for k, v in units.items() if k in events.columns}
