@@ -52,7 +52,7 @@ def write_events_file(events, path, format: str | None = None, attrs=None) -> Pa
 
 
 def _cmd_cluster(args) -> int:
-    from .cluster import cluster_events
+    from .cluster import WINDOW_OPTIONS, cluster_events
 
     events = read_events_file(args.events)
     options = {
@@ -74,14 +74,7 @@ def _cmd_cluster(args) -> int:
                 )
         for key in ("b", "d_f", "q", "threshold_rule", "fallback_nsigma"):
             options.pop(key)
-        for key in (
-            "window_time",
-            "window_space",
-            "window_magnitude",
-            "time_exponent",
-            "space_exponent",
-            "foreshock_fraction",
-        ):
+        for key in WINDOW_OPTIONS:
             value = getattr(args, key)
             if value is not None:
                 options[key] = value

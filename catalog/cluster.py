@@ -33,6 +33,15 @@ __all__ = ["cluster_events", "nearest_neighbours", "window_clusters"]
 
 _DISTANCES = ("hypocentre", "rupture")
 _METHODS = ("nearest-neighbour", "window")
+# keyword options of the window method (see window_clusters)
+WINDOW_OPTIONS = (
+    "window_time",
+    "window_space",
+    "window_magnitude",
+    "time_exponent",
+    "space_exponent",
+    "foreshock_fraction",
+)
 OUTPUT_COLUMNS = ("family_id", "role", "parent_id", "nearest_id", "eta", "T", "R")
 
 
@@ -347,15 +356,7 @@ def cluster_events(
         )
     if method not in _METHODS:
         raise ValueError(f"cluster_events: method={method!r}; expected one of {_METHODS}")
-    window_keys = {
-        "window_time",
-        "window_space",
-        "window_magnitude",
-        "time_exponent",
-        "space_exponent",
-        "foreshock_fraction",
-    }
-    unknown = set(window_options) - window_keys
+    unknown = set(window_options) - set(WINDOW_OPTIONS)
     if unknown:
         raise TypeError(f"cluster_events: unknown option(s) {sorted(unknown)}")
     n = len(events)

@@ -148,22 +148,11 @@ def _masks(v: np.ndarray, opts: DetectOptions):
         # one-sided box dilation by (merge_samples, merge_stations): two regions are bridged
         # exactly when their gap is at most the tolerance, in either direction
         g = off.view(np.uint8)
-        if opts.merge_samples > 0:
-            g = ndimage.maximum_filter1d(
-                g,
-                size=opts.merge_samples + 1,
-                axis=0,
-                origin=_forward_origin(opts.merge_samples),
-                mode="constant",
-            )
-        if opts.merge_stations > 0:
-            g = ndimage.maximum_filter1d(
-                g,
-                size=opts.merge_stations + 1,
-                axis=1,
-                origin=_forward_origin(opts.merge_stations),
-                mode="constant",
-            )
+        for axis, m in enumerate((opts.merge_samples, opts.merge_stations)):
+            if m > 0:
+                g = ndimage.maximum_filter1d(
+                    g, size=m + 1, axis=axis, origin=_forward_origin(m), mode="constant"
+                )
         grown = g.astype(bool)
     return off, grown
 
