@@ -190,6 +190,8 @@ def measure_events(
         # Pass 2: per-station integrals over the span [first, last].
         slip_sum_w = 0.0
         w_sum = 0.0
+        w_tau = 0.0
+        slip_tau = 0.0
         slip_max = 0.0
         dsa_num = 0.0
         dse_num = 0.0
@@ -218,9 +220,12 @@ def measure_events(
                 )
             else:
                 arrival[jj] = t[i0]
+            # missing samples (a NaN run longer than max_gap inside the span) add nothing:
+            # the event is then flagged truncated, its integrals are lower bounds
             slip = 0.0
             for i in range(i0, i1 + 1):
-                slip += v[i, j] * wt[i]
+                if np.isfinite(v[i, j]):
+                    slip += v[i, j] * wt[i]
             if slip > slip_max:
                 slip_max = slip
             slip_sum_w += slip * wx[j]
@@ -230,23 +235,29 @@ def measure_events(
                 tau1 = tau[i1 + 1, j] if i1 + 1 < nt else tau[i1, j]
                 tau_min = np.inf
                 for i in range(i0, i1 + 1):
-                    if tau[i, j] < tau_min:
+                    if tau[i, j] < tau_min:  # NaN compares False: skipped
                         tau_min = tau[i, j]
                 e_d = 0.0
                 e_r = 0.0
                 e_g = 0.0
                 tmean = 0.5 * (tau0 + tau1)
                 for i in range(i0, i1 + 1):
-                    p = v[i, j] * wt[i]
-                    e_d += tau[i, j] * p
-                    e_r += (tmean - tau[i, j]) * p
-                    e_g += (tau[i, j] - tau_min) * p
-                ed += e_d * wx[j]
-                er += e_r * wx[j]
-                eg += e_g * wx[j]
-                eh += tau_min * slip * wx[j]
-                dsa_num += (tau0 - tau1) * wx[j]
-                dse_num += (tau0 - tau1) * slip * wx[j]
+                    if np.isfinite(v[i, j]) and np.isfinite(tau[i, j]):
+                        p = v[i, j] * wt[i]
+                        e_d += tau[i, j] * p
+                        e_r += (tmean - tau[i, j]) * p
+                        e_g += (tau[i, j] - tau_min) * p
+                if np.isfinite(tau_min):
+                    ed += e_d * wx[j]
+                    eg += e_g * wx[j]
+                    eh += tau_min * slip * wx[j]
+                # stress drops and E_R need the stress before and after the span
+                if np.isfinite(tau0) and np.isfinite(tau1):
+                    er += e_r * wx[j]
+                    dsa_num += (tau0 - tau1) * wx[j]
+                    dse_num += (tau0 - tau1) * slip * wx[j]
+                    w_tau += wx[j]
+                    slip_tau += slip * wx[j]
         # Rupture velocity: least squares of arrival time on hypocentral distance.
         sr = 0.0
         st = 0.0
@@ -300,8 +311,8 @@ def measure_events(
         out[e, F_PEAK] = peak
         out[e, F_POTENCY] = slip_sum_w
         if has_tau:
-            out[e, F_DSA] = dsa_num / w_sum if w_sum > 0 else np.nan
-            out[e, F_DSE] = dse_num / slip_sum_w if slip_sum_w != 0 else np.nan
+            out[e, F_DSA] = dsa_num / w_tau if w_tau > 0 else np.nan
+            out[e, F_DSE] = dse_num / slip_tau if slip_tau != 0 else np.nan
             out[e, F_ER] = er
             out[e, F_EG] = eg
             out[e, F_ED] = ed

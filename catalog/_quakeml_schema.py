@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from labquake.data_schema.catalog_io import jsonable as _jsonable
-from labquake.data_schema.run import DEFAULT_TIME_ORIGIN
+from labquake.data_schema.run import DEFAULT_TIME_ORIGIN, ISO_INSTANT
 
 NAMESPACE = "urn:labquake:catalog:1"
 """XML namespace of the labquake custom elements (prefix ``lq``)."""
@@ -41,7 +41,7 @@ _COORDINATES_NOTE = (
     "is lq time_origin + t_hypo. Every catalogue column is an lq: element of the event "
     f"(namespace {NAMESPACE}) with its dtype and units."
 )
-_ISO = re.compile(r"^(\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d)(?:\.(\d+))?(Z|[+-]\d\d:?\d\d)?$")
+_ISO = ISO_INSTANT  # the run schema's definition of a time_origin
 
 
 def _iso_to_ns(text: str, what: str) -> int:

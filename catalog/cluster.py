@@ -404,7 +404,8 @@ def cluster_events(
             eta0 = _positive("eta0", eta0)
             fit = {"method": "given", "log10_eta0": float(np.log10(eta0))}
         log_eta0 = fit["log10_eta0"]
-        linked = has & (log_eta < log_eta0)
+        # eta = 0 (coincident hypocentres with r_min = 0) is the closest link there is
+        linked = has & ((log_eta < log_eta0) | np.isneginf(log_eta))
         order = np.argsort(t, kind="stable")
         rank = np.empty(n, np.int64)
         rank[order] = np.arange(n)

@@ -10,6 +10,7 @@ without labquake installed.
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -222,10 +223,18 @@ def _validate_root(ds: xr.Dataset) -> None:
     _check_coordinate(ds, "x", where, strictly_increasing=True)
 
 
+# An ISO-8601 instant: date, 'T', time, optional fraction (any number of digits), optional
+# zone (Z or ±hh[:]mm; none means UTC).  Relative words ("now") and dates alone are refused.
+ISO_INSTANT = re.compile(r"^(\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d)(?:\.(\d+))?(Z|[+-]\d\d:?\d\d)?$")
+
+
 def parse_time_origin(value) -> pd.Timestamp:
-    """Parse the ``time_origin`` attribute (ISO-8601 UTC) to a tz-aware Timestamp."""
+    """Parse the ``time_origin`` attribute (ISO-8601 instant, UTC by default) to a Timestamp."""
+    text = str(value).strip()
     try:
-        ts = pd.Timestamp(str(value))
+        if not ISO_INSTANT.match(text):
+            raise ValueError(text)
+        ts = pd.Timestamp(text)
     except (ValueError, TypeError) as exc:
         raise SchemaError(
             f"attribute 'time_origin' is {value!r}; expected an ISO-8601 UTC instant "

@@ -25,6 +25,9 @@ def _cmd_detect(args) -> int:
         "min_duration": args.min_duration,
         "min_extent": args.min_extent,
         "max_gap": args.max_gap,
+        "min_samples": args.min_samples,
+        "min_stations": args.min_stations,
+        "connectivity": args.connectivity,
     }
     if args.block_rows:
         options["block_rows"] = args.block_rows
@@ -73,6 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--min-duration", type=float, default=0.0, help="minimum duration [s]")
     p.add_argument("--min-extent", type=float, default=0.0, help="minimum extent [m]")
     p.add_argument("--max-gap", type=int, default=1, help="fill NaN runs up to N samples")
+    p.add_argument("--min-samples", type=int, default=1, help="minimum samples per event")
+    p.add_argument("--min-stations", type=int, default=1, help="minimum stations per event")
+    p.add_argument(
+        "--connectivity", type=int, choices=(1, 2), default=2,
+        help="2: samples touching by an edge or a corner are connected; 1: edges only [2]",
+    )  # fmt: skip
     p.add_argument("--block-rows", type=int, default=None, help="chunked mode: rows per block")
     p.add_argument("-o", "--output", default=None, help="catalogue path [RUN.events.csv]")
     p.set_defaults(func=_cmd_detect)

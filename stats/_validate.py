@@ -7,8 +7,14 @@ import math
 import numpy as np
 
 
-def as_float_array(name: str, values, ndim: int | None = 1, allow_nan: bool = False) -> np.ndarray:
+def as_float_array(
+    name: str, values, ndim: int | None = 1, allow_nan: bool = False, decimal: bool = False
+) -> np.ndarray:
     """Return ``values`` as a contiguous float64 array, checking dimension and finiteness.
+
+    With ``decimal``, float32/float16 input is widened through its shortest decimal text
+    (``np.float32(1.1)`` becomes 1.1, not 1.100000023841858): magnitudes binned to a decimal
+    grid and stored in single precision stay on their grid.
 
     Raises
     ------
@@ -17,7 +23,10 @@ def as_float_array(name: str, values, ndim: int | None = 1, allow_nan: bool = Fa
         entries (NaN allowed with ``allow_nan``; infinities never are).
     """
     try:
-        a = np.asarray(values, dtype=np.float64, order="C")
+        raw = np.asarray(values)
+        if decimal and raw.dtype.kind == "f" and raw.dtype.itemsize < 8:
+            raw = raw.astype(str)
+        a = np.asarray(raw, dtype=np.float64, order="C")
     except (TypeError, ValueError) as exc:
         raise ValueError(
             f"{name} must be an array of numbers; got {type(values).__name__}"

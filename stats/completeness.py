@@ -117,7 +117,7 @@ def _candidates(m: np.ndarray, delta_m: float, mcs_test, name: str) -> np.ndarra
 
 
 def _finite_magnitudes(magnitudes, delta_m):
-    m = as_float_array("magnitudes", magnitudes, allow_nan=True)
+    m = as_float_array("magnitudes", magnitudes, allow_nan=True, decimal=True)
     m = m[np.isfinite(m)]
     if m.size < 2:
         raise ValueError(f"need at least 2 finite magnitudes; got {m.size}")
@@ -159,7 +159,7 @@ def ks_test_gr(
         Fraction of synthetic distances at or above the observed one, and the observed
         distance.
     """
-    m = as_float_array("magnitudes", magnitudes, allow_nan=True)
+    m = as_float_array("magnitudes", magnitudes, allow_nan=True, decimal=True)
     m = m[np.isfinite(m) & (m >= mc - delta_m / 2 - _TOL)]
     b = as_scalar("b", b, minimum=0.0, strict=True)
     n = m.size

@@ -120,7 +120,8 @@ def friction_fault(shear_stress, normal_stress, x=None):
         DataArrays with an ``x`` coordinate provide ``x`` themselves.
     x : array_like of shape (n_x,), optional
         Station positions [m]; stations are weighted by their tributary length. Without
-        positions the stations weigh equally.
+        positions the stations are taken as uniformly spaced (weights ½, 1, …, 1, ½, the
+        tributary lengths of a uniform grid, PHYSICS.md "Events").
 
     Returns
     -------
@@ -134,7 +135,9 @@ def friction_fault(shear_stress, normal_stress, x=None):
             f"shear_stress has shape {tau.shape} and normal_stress {sig.shape}; expected equal"
         )
     pos = _positions(x, shear_stress, tau.shape[-1])
-    w = np.ones(tau.shape[-1]) if pos is None else time_weights(pos)
+    w = time_weights(np.arange(tau.shape[-1], dtype=float) if pos is None else pos)
+    if tau.shape[-1] == 1:
+        w = np.ones(1)  # one station: its local friction
     valid = np.isfinite(tau) & np.isfinite(sig)
     num = np.where(valid, tau, 0.0) @ w
     den = np.where(valid, sig, 0.0) @ w

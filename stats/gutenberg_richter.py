@@ -121,7 +121,7 @@ def bin_magnitudes(magnitudes, delta_m: float, origin: float = 0.0):
 
     Returns an array of the shape of ``magnitudes`` (a float for a scalar).
     """
-    m = as_float_array("magnitudes", magnitudes, ndim=None, allow_nan=True)
+    m = as_float_array("magnitudes", magnitudes, ndim=None, allow_nan=True, decimal=True)
     delta_m = as_scalar("delta_m", delta_m, minimum=0.0, strict=True)
     k = np.floor((m - origin) / delta_m + 0.5 + 1e-9)
     # Rounding to a decimal count removes the float noise of k*delta_m (0.30000000000000004).
@@ -159,7 +159,7 @@ def shi_bolt_std(magnitudes, b: float, weights=None) -> float:
     weights : array_like of shape (n,), optional
         Frequency weights; the effective number of events is their sum.
     """
-    m = as_float_array("magnitudes", magnitudes)
+    m = as_float_array("magnitudes", magnitudes, decimal=True)
     w = None if weights is None else as_float_array("weights", weights)
     _, spread, total = _mean_and_spread(m, w)
     if total <= 1:
@@ -224,7 +224,7 @@ def b_value(
         ``min_events`` usable events, or all events in the lowest bin (b unbounded).
     """
     method = check_choice("method", method, METHODS)
-    m = as_float_array("magnitudes", magnitudes, allow_nan=True)
+    m = as_float_array("magnitudes", magnitudes, allow_nan=True, decimal=True)
     mc = as_scalar("mc", mc)
     delta_m = as_scalar("delta_m", delta_m, minimum=0.0)
     min_events = max(2, int(min_events))
@@ -338,7 +338,7 @@ def fmd(magnitudes, delta_m: float, weights=None) -> FMD:
     so bins need not coincide with the catalogue's own binning (``delta_m`` may be
     coarser). NaN magnitudes are ignored.
     """
-    m = as_float_array("magnitudes", magnitudes, allow_nan=True)
+    m = as_float_array("magnitudes", magnitudes, allow_nan=True, decimal=True)
     delta_m = as_scalar("delta_m", delta_m, minimum=0.0, strict=True)
     m = m[np.isfinite(m)]
     if m.size == 0:

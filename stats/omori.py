@@ -61,9 +61,13 @@ class OmoriFit:
     cov : ndarray of shape (3, 3)
         Covariance of ``(K, c, p)``.
     converged : bool
-        Whether the optimiser reported convergence.
+        Whether the optimiser reached a stationary point.
     t_start, t_end : float
         The fitted window [s] (in time before the mainshock for inverse Omori).
+    c_at_boundary : bool
+        The maximum lies on the boundary c → 0 (c below 1e-9 of the window end): the
+        sequence shows no resolvable onset time, ``c_err`` is undefined (NaN) and ``p``
+        should be read as that of a pure power law.
     """
 
     K: float
@@ -78,6 +82,7 @@ class OmoriFit:
     converged: bool
     t_start: float
     t_end: float
+    c_at_boundary: bool = False
 
     def rate(self, t):
         """Fitted rate [1/s] at times ``t`` [s]."""
@@ -211,9 +216,13 @@ def omori_fit(times, t_start: float, t_end: float, *, min_events: int = 10) -> O
     except np.linalg.LinAlgError:
         cov = np.full((3, 3), np.nan)
     err = np.sqrt(np.where(np.diag(cov) > 0, np.diag(cov), np.nan))
+    # c ran to zero: the likelihood is flat in ln c there and the information not invertible
+    at_boundary = c < 1e-9 * abs(t_end)
+    if at_boundary:
+        err[1] = np.nan
     return OmoriFit(
         K, c, p, float(err[0]), float(err[1]), float(err[2]), n, float(ll), cov,
-        converged, t_start, t_end,
+        converged, t_start, t_end, bool(at_boundary),
     )  # fmt: skip
 
 

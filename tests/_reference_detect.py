@@ -98,17 +98,22 @@ def measure(comp, v, tau, nan_orig, t, x, thr, thr_off, G, W):
         mine = [i for i in range(nt) if (i, j) in pix]
         i0, i1 = min(mine), max(mine)
         span = range(i0, i1 + 1)
-        slips[j] = sum(v[i, j] * wt[i] for i in span)
+        ok = [i for i in span if np.isfinite(v[i, j])]  # missing samples add nothing
+        slips[j] = sum(v[i, j] * wt[i] for i in ok)
         arrivals[j] = _cross(v[i0 - 1, j], v[i0, j], t[i0 - 1], t[i0], thr_off) if i0 > 0 else t[i0]
         if tau is not None:
             t0 = tau[i0 - 1, j] if i0 > 0 else tau[i0, j]
             t1 = tau[i1 + 1, j] if i1 + 1 < nt else tau[i1, j]
-            tmin = min(tau[i, j] for i in span)
-            tau0s[j], tau1s[j] = t0, t1
-            ed += wx[j] * sum(tau[i, j] * v[i, j] * wt[i] for i in span)
-            er += wx[j] * sum(((t0 + t1) / 2 - tau[i, j]) * v[i, j] * wt[i] for i in span)
-            eg += wx[j] * sum((tau[i, j] - tmin) * v[i, j] * wt[i] for i in span)
-            eh += wx[j] * tmin * slips[j]
+            okt = [i for i in ok if np.isfinite(tau[i, j])]
+            finite_tau = [tau[i, j] for i in span if np.isfinite(tau[i, j])]
+            if finite_tau:
+                tmin = min(finite_tau)
+                ed += wx[j] * sum(tau[i, j] * v[i, j] * wt[i] for i in okt)
+                eg += wx[j] * sum((tau[i, j] - tmin) * v[i, j] * wt[i] for i in okt)
+                eh += wx[j] * tmin * slips[j]
+            if np.isfinite(t0) and np.isfinite(t1):
+                tau0s[j], tau1s[j] = t0, t1
+                er += wx[j] * sum(((t0 + t1) / 2 - tau[i, j]) * v[i, j] * wt[i] for i in okt)
     L = sum(wx[j] for j in stations)
     potency = sum(slips[j] * wx[j] for j in stations)
     r = np.array([abs(x[j] - x_hypo) for j in stations])
@@ -144,12 +149,15 @@ def measure(comp, v, tau, nan_orig, t, x, thr, thr_off, G, W):
         "slip_max": max(0.0, *slips.values()) if slips else 0.0,
         "peak_slip_rate": max(v[i, j] for i, j in comp),
         "moment": G * W * potency,
-        "stress_drop": sum((tau0s[j] - tau1s[j]) * wx[j] for j in stations) / L
-        if tau is not None
-        else nan,
+        "stress_drop": (
+            sum((tau0s[j] - tau1s[j]) * wx[j] for j in tau0s) / sum(wx[j] for j in tau0s)
+            if tau is not None and tau0s
+            else nan
+        ),
         "stress_drop_energy": (
-            sum((tau0s[j] - tau1s[j]) * slips[j] * wx[j] for j in stations) / potency
-            if tau is not None
+            sum((tau0s[j] - tau1s[j]) * slips[j] * wx[j] for j in tau0s)
+            / sum(slips[j] * wx[j] for j in tau0s)
+            if tau is not None and tau0s
             else nan
         ),
         "energy_dissipated": W * ed if tau is not None else nan,

@@ -411,3 +411,21 @@ def test_coincident_events_without_floor_link_first():
     assert list(out["eta"]) == [pytest.approx(np.nan, nan_ok=True), 0.0, out["eta"][2], 0.0]
     assert list(out["parent_id"]) == [-1, 0, -1, 0]
     assert list(out["role"]) == ["mainshock", "aftershock", "isolated", "aftershock"]
+
+
+def test_coincident_hypocentres_without_a_distance_floor_are_linked():
+    # r_min = 0: eta = 0 for events at the same place, the closest possible link
+    ev = pd.DataFrame(
+        {
+            "t_hypo": [0.0, 1e-6, 2e-6, 3e-6, 1.0],
+            "x_hypo": [0.0, 0.0, 0.0, 0.0, 5e-3],
+            "magnitude": [-6.0, -7.0, -7.0, -7.0, -7.0],
+        }
+    )
+    for eta0 in (1e-3, None):  # a given threshold, and one estimated from the data
+        out = cluster_events(ev, r_min=0.0, eta0=eta0)
+        assert out["parent_id"].tolist()[:4] == [-1, 0, 0, 0]
+        assert out["role"].tolist()[:4] == ["mainshock", "aftershock", "aftershock", "aftershock"]
+    # all links at eta = 0: no finite eta to fit a threshold on, still one family
+    out = cluster_events(ev.iloc[:4], r_min=0.0)
+    assert out["family_id"].nunique() == 1 and (out["role"] == "mainshock").sum() == 1

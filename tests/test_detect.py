@@ -156,6 +156,17 @@ def test_nan_gaps_never_create_or_split_events():
     cut = clean.assign(slip_rate=(("time", "x"), v, clean.slip_rate.attrs))
     ev = detect_events(cut, THRESHOLD, max_gap=2)
     assert len(ev) == 2 and ev.gap.all() and ev.truncated.all()
+    # a long NaN run inside one station's span: the event stays one event, its moment is the
+    # finite lower bound (the missing samples add nothing), flagged gap + truncated
+    v = clean.slip_rate.values.copy()
+    j = int(np.searchsorted(x, 3e-3))
+    v[i : i + 5, j] = np.nan
+    holed = clean.assign(slip_rate=(("time", "x"), v, clean.slip_rate.attrs))
+    ev = detect_events(holed, THRESHOLD, max_gap=2)
+    assert len(ev) == 1 and bool(ev.gap[0]) and bool(ev.truncated[0])
+    assert np.isfinite(ev[["moment", "magnitude", "slip_mean", "energy_dissipated"]]).all(axis=None)
+    assert ev.moment[0] < ev_clean.moment[0]
+    assert ev.moment[0] == pytest.approx(ev_clean.moment[0], rel=0.01)  # one station in ~60
     # NaN alone never seeds an event
     empty = clean.assign(slip_rate=(("time", "x"), np.full(v.shape, np.nan), clean.slip_rate.attrs))
     assert len(detect_events(empty, THRESHOLD)) == 0
@@ -294,14 +305,31 @@ def test_x_reversal_invariance(rng):
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
 )
-@given(rng=fields, block=st.integers(1, 60), merge=st.integers(0, 3))
-def test_chunked_equals_in_memory(tmp_path_factory, rng, block, merge):
+@given(
+    rng=fields,
+    block=st.integers(1, 60),
+    options=st.fixed_dictionaries(
+        {
+            "merge_samples": st.integers(0, 3),
+            "merge_stations": st.integers(0, 2),
+            "max_gap": st.integers(0, 4),
+            "connectivity": st.sampled_from([1, 2]),
+        }
+    ),
+    nan_run=st.integers(1, 5),
+    float32=st.booleans(),
+)
+def test_chunked_equals_in_memory(tmp_path_factory, rng, block, options, nan_run, float32):
     from labquake.data_schema import write_run
 
     v, tau, t, x = _random_field(rng, nt=80)
-    v[rng.random(v.shape) < 0.02] = np.nan
+    for i, j in zip(rng.integers(0, 80 - nan_run, 4), rng.integers(0, v.shape[1], 4), strict=True):
+        v[i : i + nan_run, j] = np.nan
+    v[rng.random(v.shape) < 0.01] = np.nan
+    if float32:
+        v, tau = v.astype(np.float32), tau.astype(np.float32)
     path = tmp_path_factory.mktemp("chunk") / "run.nc"
     write_run(fault_dataset(v, t=t, x=x, tau=tau), path, chunk_bytes=1024)
-    a = detect_events(path, 1.0, 0.5, merge_samples=merge)
-    b = detect_events(path, 1.0, 0.5, merge_samples=merge, block_rows=block)
+    a = detect_events(path, 1.0, 0.5, **options)
+    b = detect_events(path, 1.0, 0.5, block_rows=block, **options)
     pd.testing.assert_frame_equal(a, b, check_exact=True)

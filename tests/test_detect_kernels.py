@@ -68,6 +68,8 @@ COLUMNS = [
         (5, {"connectivity": 1}, 0.0),
         (6, {"connectivity": 1, "merge_samples": 1}, 0.0),
         (7, {}, 0.03),
+        (9, {"max_gap": 0}, 0.03),  # every NaN is missing data, also inside event spans
+        (10, {"max_gap": 2, "merge_stations": 1}, 0.05),
     ],
 )
 def test_detect_events_matches_reference(seed, merge, nan_fraction):

@@ -88,6 +88,8 @@ def test_opens_with_plain_xarray_without_labquake(tmp_path):
         (lambda ds: ds.attrs.update(shear_modulus=-1.0), r"'shear_modulus' is -1.0"),
         (lambda ds: ds.attrs.update(schema_version="2"), r"'schema_version' is '2'; expected '1'"),
         (lambda ds: ds.attrs.update(time_origin="yesterday"), r"'time_origin' is 'yesterday'"),
+        (lambda ds: ds.attrs.update(time_origin="now"), r"'time_origin' is 'now'"),
+        (lambda ds: ds.attrs.update(time_origin="2024-01-01"), r"'time_origin' is '2024-01-01'"),
         (lambda ds: ds["slip_rate"].attrs.pop("long_name"), r"'slip_rate' has no 'long_name'"),
     ],
 )

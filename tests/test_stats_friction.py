@@ -41,7 +41,14 @@ def test_fault_friction_tributary_weights():
     w = [(x[1] - x[0]) / 2] + [(x[i + 1] - x[i - 1]) / 2 for i in range(1, 4)] + [(x[4] - x[3]) / 2]
     slow = [sum(tau[k] * w) / sum(sig[k] * w) for k in range(4)]
     assert np.allclose(friction_fault(tau, sig, x), slow, rtol=1e-13)
-    assert friction_fault(tau[0], sig[0]) == pytest.approx(tau[0].sum() / sig[0].sum(), 1e-14)
+    # without positions: a uniform grid, whatever its spacing (tributary weights ½, 1, …, ½)
+    n = tau.shape[-1]
+    assert friction_fault(tau[0], sig[0]) == pytest.approx(
+        friction_fault(tau[0], sig[0], 3.7 * np.arange(n)), rel=1e-14
+    )
+    wu = np.r_[0.5, np.ones(n - 2), 0.5]
+    assert friction_fault(tau[0], sig[0]) == pytest.approx((tau[0] @ wu) / (sig[0] @ wu), 1e-14)
+    assert friction_fault([2.0], [4.0]) == 0.5
     # A DataArray with an x coordinate supplies the positions.
     da_tau = xr.DataArray(tau, dims=("time", "x"), coords={"x": x})
     da_sig = xr.DataArray(sig, dims=("time", "x"), coords={"x": x})

@@ -10,6 +10,7 @@ from labquake.stats import (
     b_value,
     bin_magnitudes,
     fmd,
+    mc_maxc,
     shi_bolt_std,
     simulate_magnitudes,
 )
@@ -183,3 +184,11 @@ def test_errors_are_clear():
         b_value(m, 1.0, -0.1)
     with pytest.raises(ValueError, match="magnitudes must be finite"):
         b_value([1.0, np.inf], 1.0, 0.1)
+
+
+def test_float32_binned_magnitudes_stay_on_their_grid():
+    m = simulate_magnitudes(500, 1.0, 1.0, 0.1, seed=4)
+    m64 = b_value(m, 1.0, 0.1)
+    m32 = b_value(m.astype(np.float32), 1.0, 0.1)
+    assert m32.b == pytest.approx(m64.b, rel=1e-12) and m32.n == m64.n
+    assert mc_maxc(m.astype(np.float32), 0.1) == pytest.approx(mc_maxc(m, 0.1), abs=1e-12)

@@ -165,3 +165,13 @@ def test_omori_errors():
         omori_fit(t, -1.0, 1.0)
     with pytest.raises(ValueError, match="t_start < t_end <= 0"):
         inverse_omori_fit(-t, -1.0, 1.0)
+
+
+def test_degenerate_sample_is_flagged_at_the_boundary():
+    # every event at one instant: no Omori decay to fit; the likelihood has no interior
+    # maximum (c runs to zero), which the fit must say
+    fit = omori_fit(np.full(20, 0.5), 0.0, 1.0)
+    assert fit.c_at_boundary and np.isnan(fit.c_err)
+    # a genuine Omori sequence is not on the boundary
+    good = omori_fit(simulate_omori(50.0, 0.01, 1.1, 0.0, 100.0, seed=3), 0.0, 100.0)
+    assert not good.c_at_boundary and np.isfinite(good.c_err)
