@@ -212,6 +212,13 @@ def _wall_law(dn, dt, k, mu, slip):
     return p_n, -k * (dt - slip), slip, k, k_t
 
 
+@njit(cache=True)
+def damping_coefficient(gamma, m_eff, k, w):
+    """Viscous coefficient [N s/m per m] of one contact of stiffness ``k`` [Pa/m] and
+    weight ``w`` [m]: γ times the critical damping of the spring k w on the mass m_eff."""
+    return 2.0 * gamma * math.sqrt(m_eff * k * w)
+
+
 @njit(cache=True, inline="always")
 def _walk(px, py, j, t_old, vert_pos, seg_a, seg_b, seg_next, seg_prev):
     """Segment of the partner contour the node projects on, after walking from ``j``.
@@ -526,8 +533,8 @@ def contact_forces(
             inv_m = node_invm[n] + (1.0 - tc) * vert_invm[a] + tc * vert_invm[b]
             if inv_m > 0.0:
                 m_eff = 1.0 / inv_m
-                cn = 2.0 * gamma * math.sqrt(m_eff * kn * w)
-                ct = 2.0 * gamma * math.sqrt(m_eff * kt * w)
+                cn = damping_coefficient(gamma, m_eff, kn, w)
+                ct = damping_coefficient(gamma, m_eff, kt, w)
                 vn = vrx * nx_ + vry * ny_
                 vt = vrx * tx + vry * ty
                 fdx = -(cn * vn * nx_ + ct * vt * tx)

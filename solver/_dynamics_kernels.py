@@ -18,6 +18,7 @@ from ._contact_kernels import (
     ACC_STRIP,
     N_LAWS,
     contact_forces,
+    damping_coefficient,
     scatter_node_forces,
 )
 
@@ -422,27 +423,38 @@ def _gershgorin_add(
 
 @njit(cache=True)
 def critical_time_step(
-    body_q, body_invm, point_invm, vert_body, vert_point, vert_pos, node_pos, node_seg,
-    node_xi, seg_a, seg_b, c_node, c_seg, c_t, c_lost, c_law, c_w, n_contacts, law, gamma,
-    spring_a, spring_b, spring_l0, spring_ea,
+    body_q, body_invm, point_invm, vert_body, vert_point, vert_pos, vert_invm, node_pos,
+    node_invm, node_seg, node_xi, seg_a, seg_b, c_node, c_seg, c_t, c_lost, c_law, c_w,
+    n_contacts, law, spring_a, spring_b, spring_l0, spring_ea,
 ):  # fmt: skip
-    r"""Guaranteed-stable explicit step from the current contacts and strips (Gershgorin).
+    r"""Stable explicit step from the current contacts and strips (Gershgorin bounds).
 
     Every active contact adds a normal and a tangential spring of stiffness
-    :math:`k w` (k of its law); every strip segment an axial spring of tangent stiffness
-    :math:`E h / \ell_0` plus its geometric stiffness :math:`|T| / \ell`.  In mass-scaled
-    coordinates each spring is :math:`k\, g g^T` with :math:`g` its kinematic vector over
-    the degrees of freedom it moves (rigid bodies: x, y, θ; deformable points: x, y; a
-    contact's node and segment sides interpolate their vertices, the segment side up to
-    the O(δ_n / L) moment couple); the largest eigenvalue of :math:`M^{-1}K` is bounded by
-    the largest absolute row sum, :math:`\lambda \le \max_a \sum_{springs} k |g_a| \|g\|_1`,
-    and the undamped limit :math:`2/\sqrt{\lambda}` is reduced by
-    :math:`\sqrt{1+\xi^2} - \xi` for damping ratio :math:`\xi`.  Returns ``inf`` without
-    springs.
+    :math:`k w` (k of its law) and dashpot :math:`c` (the contact damping at that
+    stiffness, :func:`damping_coefficient`); every strip segment an axial spring of tangent
+    stiffness :math:`E h / \ell_0` plus its geometric stiffness :math:`|T| / \ell`.  In
+    mass-scaled coordinates each spring is :math:`k\, g g^T` and each dashpot
+    :math:`c\, g g^T`, with :math:`g` the kinematic vector over the degrees of freedom
+    they move (rigid bodies: x, y, θ; deformable points: x, y; a contact's node and
+    segment sides interpolate their vertices, the segment side up to the O(δ_n / L)
+    moment couple).  The largest eigenvalues of :math:`M^{-1}K` and :math:`M^{-1}C` are
+    bounded by the largest absolute row sums,
+    :math:`\lambda_K \le \max_a \sum_{springs} k |g_a| \|g\|_1` and likewise
+    :math:`\lambda_C`, and the step is the stability limit of kick-drift-kick with the
+    damping evaluated at the half-step velocity,
+
+    .. math:: \Delta t \le \frac{\sqrt{4 \lambda_K + \lambda_C^2} - \lambda_C}{\lambda_K}
+
+    (:math:`2/\sqrt{\lambda_K}` undamped).  The contact damping is stiffness-proportional
+    in effect (:math:`c \propto \sqrt{m_{eff} k}` per contact), so the highest mode is far
+    more damped than γ: bounding :math:`\lambda_C` itself, not a damping ratio, is what
+    keeps the step stable.  Returns ``inf`` without springs.
     """
     nb = body_q.shape[0]
     row_body = np.zeros((nb, 3))
     row_point = np.zeros((point_invm.shape[0], 2))
+    rowc_body = np.zeros((nb, 3))
+    rowc_point = np.zeros((point_invm.shape[0], 2))
     sq_body = np.sqrt(body_invm)
     sq_point = np.sqrt(point_invm)
     ent_kind = np.zeros(4, np.int64)
@@ -469,10 +481,20 @@ def critical_time_step(
             seg_a[s], seg_b[s], 1.0 - tc, tc, px, py, body_q, vert_body, vert_point, vert_pos,
             -1.0, n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry,
         )  # fmt: skip
+        row = c_law[i]
+        k = law[row, 0]
         _gershgorin_add(
-            n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, law[c_law[i], 0] * c_w[i],
-            sq_body, sq_point, row_body, row_point, g,
+            n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, k * c_w[i], sq_body, sq_point,
+            row_body, row_point, g,
         )  # fmt: skip
+        gamma = law[row, 6] if row == 0 else law[row, 2]
+        inv_m = node_invm[n] + (1.0 - tc) * vert_invm[seg_a[s]] + tc * vert_invm[seg_b[s]]
+        if gamma > 0.0 and inv_m > 0.0:
+            c = damping_coefficient(gamma, 1.0 / inv_m, k, c_w[i])
+            _gershgorin_add(
+                n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, c, sq_body, sq_point,
+                rowc_body, rowc_point, g,
+            )  # fmt: skip
     for k in range(spring_a.shape[0]):
         a = spring_a[k]
         b = spring_b[k]
@@ -492,12 +514,15 @@ def critical_time_step(
             row_body, row_point, g,
         )  # fmt: skip
     lam = 0.0
+    lam_c = 0.0
     for b in range(nb):
         for d in range(3):
             lam = max(lam, row_body[b, d])
+            lam_c = max(lam_c, rowc_body[b, d])
     for p in range(row_point.shape[0]):
         for d in range(2):
             lam = max(lam, row_point[p, d])
+            lam_c = max(lam_c, rowc_point[p, d])
     if lam == 0.0:
         return np.inf
-    return 2.0 / math.sqrt(lam) * (math.sqrt(1.0 + gamma * gamma) - gamma)
+    return (math.sqrt(4.0 * lam + lam_c * lam_c) - lam_c) / lam

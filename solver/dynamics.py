@@ -163,19 +163,18 @@ class Simulation:
         self.last_report = report
 
     def critical_time_step(self) -> float:
-        """Largest stable step for the current contacts, strips and masses [s] (a safe
-        bound)."""
+        """Largest stable step for the current contacts, strips, damping and masses [s]
+        (Gershgorin bounds on stiffness and damping, see
+        :func:`~labquake.solver._dynamics_kernels.critical_time_step`)."""
         m = self.model
         c = self.contacts
+        self._update_points()
         return K.critical_time_step(
             m.body_q, m.body_invm, m.point_invm, m.vert_body, m.vert_point, self.vert_pos,
-            self.node_pos, m.node_seg, m.node_xi, m.seg_a, m.seg_b, c.node, c.seg, c.t,
-            c.lost, c.law, c.w, c.n, self.law, self._max_gamma(), m.spring_a,
+            self.vert_invm, self.node_pos, self.node_invm, m.node_seg, m.node_xi, m.seg_a,
+            m.seg_b, c.node, c.seg, c.t, c.lost, c.law, c.w, c.n, self.law, m.spring_a,
             m.spring_b, m.spring_l0, m.spring_ea,
         )  # fmt: skip
-
-    def _max_gamma(self) -> float:
-        return float(max(self.law[LAW_CZM, 6], self.law[LAW_WALL, 2], self.law[LAW_MEMBRANE, 2]))
 
     def check_time_step(self, dt: float) -> None:
         """Raise :class:`TimeStepError` when ``dt`` exceeds the critical step."""

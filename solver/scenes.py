@@ -61,7 +61,7 @@ class Scene:
     isotropic_tolerance: float = 0.02
     axial_damping: float = 0.0
     # numerics and output
-    time_step: float = 5e-9
+    time_step: float = 2e-9  # Table 1: 5 ns, above the damped bound (docs/solver.md)
     history_interval: float = 1e-6
     n_snapshots: int = 9
 

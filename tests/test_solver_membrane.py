@@ -210,8 +210,9 @@ def test_critical_step_includes_the_membrane():
     heavy = TriaxialRun(tiny(sigma3=40e6, confinement="pressure")).sim.critical_time_step()
     light_scene = tiny(sigma3=40e6, membrane_density=11.0, time_step=1e-9)
     dt_light = TriaxialRun(light_scene).sim.critical_time_step()
-    # membrane points 200x lighter than the default set the step
-    assert dt_light < 0.3 * heavy
+    # membrane points 200x lighter than the default set the step (their stiffness term;
+    # the grains' bound is set by their damping, which scales as 1/sqrt(mass) only)
+    assert dt_light < 0.7 * heavy
     with pytest.raises(TimeStepError, match="critical step"):
         TriaxialRun(tiny(sigma3=40e6, membrane_density=11.0))
     # undamped, at the bound and at half of it: bounded error, no exponential growth

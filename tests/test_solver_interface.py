@@ -1,0 +1,106 @@
+"""Two bonded squares and small assemblies: damped stability, damping, the interface law."""
+
+import numpy as np
+import pytest
+
+from labquake.solver import CZMParams
+from labquake.solver.dynamics import Simulation
+from labquake.solver.model import GAUSS, Model, _polygon_bodies, build_model
+from labquake.solver.tessellation import generate_tessellation
+
+D = 180e-6
+RHO = 2700.0
+DAMPED = CZMParams(k=2.2e14, p_lim=50e6, p_res=10e6, delta_res=4e-6, delta_loss=8e-6, gamma=0.3)
+ELASTIC = CZMParams(k=2.2e14, p_lim=50e6, p_res=10e6, delta_res=4e-6, delta_loss=8e-6, gamma=0.0)
+
+
+def two_squares(mass_bottom=np.inf, mass_top=RHO * D * D):
+    """Square A on [0, D]^2 below square B on [0, D] x [D, 2D]: one bonded edge.
+
+    Infinite mass = kinematic body (its velocity is prescribed by the test).
+    """
+    a = np.array([[0, 0], [D, 0], [D, D], [0, D]], float)
+    b = a + np.array([0.0, D])
+    body, local, sa, sb, nxt, prv = _polygon_bodies([a - a.mean(0), b - b.mean(0)])
+    length = np.hypot(*(local[sb] - local[sa]).T)
+    invm = np.zeros((2, 3))
+    mass = np.array([mass_bottom, mass_top], float)
+    for i, m in enumerate(mass):
+        if np.isfinite(m):
+            invm[i] = [1 / m, 1 / m, 1 / (m * D * D / 6)]
+    nseg = sa.size
+    order = np.argsort(np.concatenate([np.arange(nseg)] * 2), kind="stable")
+    return Model(
+        body_q=np.array([[*a.mean(0), 0.0], [*b.mean(0), 0.0]]),
+        body_v=np.zeros((2, 3)),
+        body_invm=invm,
+        body_mass=mass,
+        body_radius=np.full(2, D / np.sqrt(2)),
+        n_grains=2,
+        vert_body=body,
+        vert_local=local,
+        seg_a=sa,
+        seg_b=sb,
+        seg_body=body.copy(),
+        seg_next=nxt,
+        seg_prev=prv,
+        node_body=np.concatenate([body[sa]] * 2)[order],
+        node_xi=np.repeat(GAUSS, nseg)[order],
+        node_weight=np.concatenate([0.5 * length] * 2)[order],
+        node_seg=np.concatenate([np.arange(nseg)] * 2)[order],
+        grain_size=D,
+    )
+
+
+def _energy_ratio(sim, n_steps):
+    e0 = sim.kinetic_energy() + sim.elastic_energy()
+    e = sim.run(n_steps, record_energy=True).sum(axis=1)
+    return e / e0
+
+
+def test_damped_two_squares_are_stable_at_the_critical_step():
+    # γ = 0.3: the bound with the damping ratio γ alone (√(1+γ²) − γ) was 2.0x this step
+    # and blew up at 0.7x of itself; at the damped bound the energy can only decay
+    sim = Simulation(two_squares(), DAMPED, dt=1e-12)
+    sim.dt = sim.critical_time_step()
+    sim.model.body_v[1] = [1e-3, 1e-3, 1e-3 / D]
+    ratio = _energy_ratio(sim, 3000)
+    assert np.isfinite(ratio).all()
+    assert ratio.max() < 1.0  # no external work: the damped energy decays
+    assert ratio[-1] < 1e-6
+
+
+def test_damped_assembly_is_stable_at_the_critical_step():
+    t = generate_tessellation(4 * D, 4 * D, D, seed=2)
+    m = build_model(t, RHO, plates=False)
+    sim = Simulation(m, DAMPED, dt=1e-12)
+    undamped = Simulation(build_model(t, RHO, plates=False), ELASTIC, dt=1e-12)
+    sim.dt = sim.critical_time_step()
+    # the damping, not the stiffness, sets this bound
+    assert sim.dt < 0.5 * undamped.critical_time_step()
+    rng = np.random.default_rng(5)
+    g = m.n_grains
+    m.body_v[:g, :2] = rng.normal(0, 2e-3, (g, 2))
+    m.body_v[:g, 2] = rng.normal(0, 2e-3 / D, g)
+    ratio = _energy_ratio(sim, 2000)
+    assert np.isfinite(ratio).all()
+    assert ratio.max() < 1.0
+    c = sim.contacts
+    assert (c.damage[: c.n][c.bonded[: c.n] == 1] == 0).all()  # stayed elastic
+
+
+def test_damping_bound_matches_a_hand_computed_single_contact_pair():
+    # one free square on a kinematic one, translation only (rotation locked): M^-1 K and
+    # M^-1 C are scalar per direction, so the bound is the exact kick-drift-kick limit
+    m = two_squares()
+    m.body_invm[1, 2] = 0.0
+    sim = Simulation(m, DAMPED, dt=1e-12)
+    c = sim.contacts
+    live = c.lost[: c.n] == 0
+    mass = RHO * D * D
+    w = c.w[: c.n][live]
+    lam_k = DAMPED.k * w.sum() / mass
+    # m_eff = mass of the free square (the other is kinematic)
+    lam_c = (2 * DAMPED.gamma * np.sqrt(mass * DAMPED.k * w)).sum() / mass
+    expected = (np.sqrt(4 * lam_k + lam_c**2) - lam_c) / lam_k
+    assert sim.critical_time_step() == pytest.approx(expected, rel=1e-12)
