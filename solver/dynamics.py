@@ -126,7 +126,16 @@ class Simulation:
         self.dropped_live = 0
         self.stuck_walks = 0
         self.contacts = ContactHistory.empty(capacity or 6 * self.node_pos.shape[0])
+        # bond state per contact node, kept here because a contact leaves the list once
+        # lost (and comes back fresh if it touches again): which nodes started bonded, and
+        # the largest damage their bond reached
+        n_nodes = self.node_pos.shape[0]
+        self.node_damage = np.zeros(n_nodes)
         self._rebuild(initial=bond)
+        c = self.contacts
+        self.node_bonded = np.zeros(n_nodes, bool)
+        self.node_bonded[c.node[: c.n][c.bonded[: c.n] == 1]] = True
+        self.initial_bonds = int(self.node_bonded.sum())
         self.dt = float(dt)
         self.check_time_step(self.dt)
         self._forces()
@@ -147,6 +156,7 @@ class Simulation:
     def _rebuild(self, initial: bool = False):
         m = self.model
         self._update_points()
+        self.bond_damage()  # before lost contacts leave the list
         old = self.contacts
         live = (old.lost[: old.n] == 0) & ((old.law[: old.n] == LAW_CZM) | (old.dn[: old.n] < 0))
         live_keys = old.keys(m.n_bodies)[live]
@@ -161,6 +171,20 @@ class Simulation:
         self.body_q_ref = m.body_q.copy()
         self.point_q_ref = m.point_q.copy()
         self.last_report = report
+
+    def bond_damage(self) -> np.ndarray:
+        """Largest damage reached by the bond of every contact node, shape (n_nodes,) [1]
+        (0 for nodes that did not start bonded; see ``node_bonded``)."""
+        c = self.contacts
+        bonded = c.bonded[: c.n] == 1
+        np.maximum.at(self.node_damage, c.node[: c.n][bonded], c.damage[: c.n][bonded])
+        return self.node_damage
+
+    def broken_fraction(self) -> float:
+        """Fraction of the initial bonds that have broken (D = 1) [1]."""
+        if self.initial_bonds == 0:
+            return 0.0
+        return float((self.bond_damage()[self.node_bonded] >= 1.0).sum() / self.initial_bonds)
 
     def critical_time_step(self) -> float:
         """Largest stable step for the current contacts, strips, damping and masses [s]

@@ -19,8 +19,6 @@ def _record(run: TriaxialRun, records):
     e = sim.energies()
     eps1, eps_v = run.strains()
     s1 = run.sigma1()
-    c = sim.contacts
-    bonded = c.bonded[: c.n] == 1
     values = {
         "time": sim.time,
         "sigma1": s1,
@@ -30,7 +28,7 @@ def _record(run: TriaxialRun, records):
         "differential_stress": s1 - run.scene.sigma3,
         "energy_residual": e["residual"],
         "stage": 0.0 if run.stage == "isotropic" else 1.0,
-        "broken_fraction": float(np.mean(c.damage[: c.n][bonded] >= 1.0)) if bonded.any() else 0.0,
+        "broken_fraction": sim.broken_fraction(),
     }
     for key in ("kinetic_energy", "strain_energy", "membrane_strain_energy", "damping_work",
                 "damage_work", "friction_work", "membrane_friction_work", "pressure_work",
@@ -70,7 +68,7 @@ def _run_stages(run, scene, progress, checkpoint):
         snaps["time"].append(sim.time)
         snaps["x"].append(run.model.body_q[:g, 0].copy())
         snaps["y"].append(run.model.body_q[:g, 1].copy())
-        snaps["damage"].append(grain_damage(run.model, sim.contacts))
+        snaps["damage"].append(grain_damage(run.model, sim.bond_damage(), sim.node_bonded))
 
     _record(run, records)
     n_iso = round(scene.isotropic_duration / scene.time_step)

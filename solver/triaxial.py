@@ -32,25 +32,27 @@ from .tessellation import generate_tessellation
 __all__ = ["TriaxialRun", "grain_damage"]
 
 
-def grain_damage(model, contacts) -> np.ndarray:
+def grain_damage(model, node_damage, node_bonded) -> np.ndarray:
     """Relative damage of every grain (PHYSICS.md): the mean bond damage of its contour
     nodes weighted by their tributary lengths, over the nodes that started bonded.
+
+    Parameters
+    ----------
+    model : Model
+    node_damage : ndarray of shape (n_nodes,)
+        Largest damage reached by each node's bond (:meth:`Simulation.bond_damage`): a bond
+        whose contact was lost and left the contact list stays broken.
+    node_bonded : ndarray of bool, shape (n_nodes,)
+        Nodes bonded at the start (``Simulation.node_bonded``).
 
     Returns
     -------
     ndarray of shape (n_grains,)
         In [0, 1]; 0 for a grain without bonded nodes.
     """
-    c = contacts
-    n = c.n
-    bonded = c.bonded[:n] == 1
-    node_d = np.zeros(model.node_body.size)
-    has_bond = np.zeros(model.node_body.size, bool)
-    np.maximum.at(node_d, c.node[:n][bonded], c.damage[:n][bonded])
-    has_bond[c.node[:n][bonded]] = True
-    w = model.node_weight * has_bond
+    w = model.node_weight * np.asarray(node_bonded, bool)
     g = model.n_grains
-    num = np.bincount(model.node_body, w * node_d, minlength=model.n_bodies)[:g]
+    num = np.bincount(model.node_body, w * node_damage, minlength=model.n_bodies)[:g]
     den = np.bincount(model.node_body, w, minlength=model.n_bodies)[:g]
     return np.divide(num, den, out=np.zeros(g), where=den > 0)
 

@@ -104,3 +104,31 @@ def test_damping_bound_matches_a_hand_computed_single_contact_pair():
     lam_c = (2 * DAMPED.gamma * np.sqrt(mass * DAMPED.k * w)).sum() / mass
     expected = (np.sqrt(4 * lam_k + lam_c**2) - lam_c) / lam_k
     assert sim.critical_time_step() == pytest.approx(expected, rel=1e-12)
+
+
+def test_damage_of_a_separated_bond_is_remembered():
+    # two squares pulled apart: the bond breaks, is lost beyond δ_loss, its contact leaves
+    # the list beyond the Verlet margin, then the squares touch again (a fresh contact,
+    # born broken): the bond stays broken throughout
+    from labquake.solver.triaxial import grain_damage
+
+    m = two_squares(np.inf, np.inf)
+    sim = Simulation(m, ELASTIC, dt=1e-9)
+    assert sim.initial_bonds == 4  # two Gauss nodes per side of the shared edge
+    m.body_v[1] = [0, 1.0, 0]  # open at 1 m/s
+    sim.run(3000)  # 3 µm: softening
+    d_soft = (3e-6 - ELASTIC.delta_lim) / (ELASTIC.delta_res - ELASTIC.delta_lim)
+    dmg = grain_damage(m, sim.bond_damage(), sim.node_bonded)
+    np.testing.assert_allclose(dmg, d_soft, rtol=1e-9)
+    assert sim.broken_fraction() == 0.0
+    sim.run(round(2 * sim.margin / 1e-9))  # beyond the margin: the contacts leave
+    c = sim.contacts
+    assert (c.bonded[: c.n] == 0).all()
+    np.testing.assert_array_equal(grain_damage(m, sim.bond_damage(), sim.node_bonded), 1.0)
+    assert sim.broken_fraction() == 1.0
+    m.body_v[1] = [0, -1.0, 0]  # back into contact, 0.5 µm of compression
+    sim.run(sim.steps + round(0.5e-6 / 1e-9))
+    assert m.body_q[1, 1] - 1.5 * D == pytest.approx(-0.5e-6, abs=1e-12)
+    assert np.abs(sim.body_fcat[1, 0, 1]) > 0  # touching again
+    np.testing.assert_array_equal(grain_damage(m, sim.bond_damage(), sim.node_bonded), 1.0)
+    assert sim.broken_fraction() == 1.0

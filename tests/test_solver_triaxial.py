@@ -70,21 +70,30 @@ def test_energy_balance_closes_within_one_percent_in_a_damaging_run(damaging_run
 
 
 def test_grain_damage_is_the_weighted_mean_of_bond_damage(damaging_run):
-    run, _, snaps = damaging_run
-    dmg = grain_damage(run.model, run.sim.contacts)
+    run, rec, snaps = damaging_run
+    sim = run.sim
+    dmg = grain_damage(run.model, sim.bond_damage(), sim.node_bonded)
     assert np.all((dmg >= 0) & (dmg <= 1))
     assert dmg.max() > 0.5 and dmg.min() < 0.5
     np.testing.assert_allclose(snaps["damage"][-1], dmg)
-    # by hand for one damaged grain
+    m, c = run.model, sim.contacts
+    # by hand for one damaged grain, from the bonds still in the contact list: the node
+    # record can only be larger (bonds whose contact was lost and dropped stay broken)
     g = int(np.argmax(dmg))
-    m, c = run.model, run.sim.contacts
     num = den = 0.0
-    for node in np.flatnonzero(m.node_body == g):
+    for node in np.flatnonzero((m.node_body == g) & sim.node_bonded):
         sel = (c.node[: c.n] == node) & (c.bonded[: c.n] == 1)
-        if sel.any():
-            num += m.node_weight[node] * c.damage[: c.n][sel].max()
-            den += m.node_weight[node]
+        d = c.damage[: c.n][sel].max() if sel.any() else 1.0  # dropped: it was lost, D = 1
+        assert sim.node_damage[node] == (d if sel.any() else sim.node_damage[node])
+        num += m.node_weight[node] * d
+        den += m.node_weight[node]
     assert dmg[g] == pytest.approx(num / den, rel=1e-12)
+    # the broken fraction counts every initial bond, dropped ones included
+    in_list = (c.bonded[: c.n] == 1).sum()
+    assert sim.initial_bonds >= in_list
+    assert rec["broken_fraction"][-1] == pytest.approx(
+        (sim.node_damage[sim.node_bonded] >= 1).sum() / sim.initial_bonds, rel=1e-12
+    )
 
 
 @pytest.mark.slow
