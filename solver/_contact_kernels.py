@@ -417,32 +417,35 @@ def contact_forces(
         ny_ = -tx
         cz = c_law[i] == LAW_CZM
         corner = False
+        lose = False
         if t > 1.0 or t < 0.0:
+            jx = seg_next[j] if t > 1.0 else seg_prev[j]
+            outside = jx < 0
+            if not outside:
+                ax, bx = seg_a[jx], seg_b[jx]
+                outside = (
+                    _signed_gap(
+                        px, py, vert_pos[ax, 0], vert_pos[ax, 1], vert_pos[bx, 0], vert_pos[bx, 1]
+                    )
+                    >= 0.0
+                )
             if cz:
                 corner = c_lost[i] != 0
+                # a live cohesive node that has left the partner beyond its convex corner
+                # by more than δ_loss has no material in front of it: it is lost (evaluated
+                # in this step's segment frame, so the work of the force drop is the
+                # trapezoid of the last step), and then measures its gap to the corner
+                overshoot = ((t - 1.0) if t > 1.0 else -t) * length
+                lose = not corner and outside and overshoot > law[0, 5]
             else:
-                jx = seg_next[j] if t > 1.0 else seg_prev[j]
-                corner = jx < 0
-                if not corner:
-                    ax, bx = seg_a[jx], seg_b[jx]
-                    corner = (
-                        _signed_gap(
-                            px,
-                            py,
-                            vert_pos[ax, 0],
-                            vert_pos[ax, 1],
-                            vert_pos[bx, 0],
-                            vert_pos[bx, 1],
-                        )
-                        >= 0.0
-                    )
+                corner = outside
         if corner:
             # beyond a convex corner a lost cohesive contact, or a frictional one outside
             # the neighbouring face, is outside the partner: its gap is the distance to the
             # corner vertex, so that it cannot touch the extended line (a frictional node
             # there is carried by the neighbouring face or body instead).  Live cohesive
-            # contacts keep the frame of their segment, extended: a smooth potential, hence
-            # no spurious work while they slide around the corner.
+            # contacts keep the frame of their segment, extended (a smooth potential, hence
+            # no spurious work while they slide around the corner), up to δ_loss beyond it.
             v = b if t > 1.0 else a
             path += ((1.0 if t > 1.0 else 0.0) - t) * length
             t = 1.0 if t > 1.0 else 0.0
@@ -459,7 +462,13 @@ def contact_forces(
         dt = c_dt[i] + path
         w = c_w[i]
         row = c_law[i]
-        if cz:
+        if lose:
+            c_damage[i] = 1.0
+            c_lost[i] = 1
+            pn = pt = kn = kt = 0.0
+            gamma = 0.0
+            e_el = 0.0
+        elif cz:
             pn, pt, dmg, dmax, slip, lost, kn, kt = czm_law(
                 dn,
                 dt,

@@ -132,3 +132,50 @@ def test_damage_of_a_separated_bond_is_remembered():
     assert np.abs(sim.body_fcat[1, 0, 1]) > 0  # touching again
     np.testing.assert_array_equal(grain_damage(m, sim.bond_damage(), sim.node_bonded), 1.0)
     assert sim.broken_fraction() == 1.0
+
+
+def test_broken_bond_beyond_a_partner_corner_is_lost():
+    # a square on a grain "floor" (both kinematic), opened by 0.5 µm (the broken bond then
+    # carries P_res in tension) and slid off the floor's convex corner: a node that has
+    # left the floor by more than δ_loss has nothing in front of it and must carry nothing
+    from dataclasses import replace
+
+    from labquake.solver.model import KIND_GRAIN
+
+    from .test_solver_dynamics import CZM, _slider
+
+    m, h = _slider(6)
+    m = replace(m, n_grains=2, body_kind=np.array([KIND_GRAIN, KIND_GRAIN], np.uint8))
+    corner = 6 * h
+    sim = Simulation(m, CZM, dt=1e-8)
+    m.body_q[0, 1] += 0.5e-6
+    m.body_v[0, 0] = 10.0
+    step = 10.0 * sim.dt
+
+    def slide_to(left_edge):
+        sim.run(round((left_edge - (m.body_q[0, 0] - 0.5 * D)) / step))
+
+    def on_floor():
+        c = sim.contacts
+        i = np.flatnonzero(c.body[: c.n] == 1)
+        return i, c
+
+    slide_to(corner - 0.9 * D)  # broken (|δ_t| > δ_res), still fully on the floor
+    i, c = on_floor()
+    assert (c.damage[i] == 1).all() and (c.lost[i] == 0).all()
+    w = c.w[i].sum()
+    np.testing.assert_allclose(sim.body_fcat[0, 0, 1], -CZM.p_res * w, rtol=1e-12)
+    slide_to(corner - 0.5 * D)  # half of the bottom edge beyond the corner
+    i, c = on_floor()
+    bottom = np.flatnonzero(np.abs(sim.node_pos[:, 1] - 0.5e-6) < 1e-9)
+    assert bottom.size == 2 and (sim.node_pos[bottom, 0] > corner + CZM.delta_loss).sum() == 1
+    beyond = sim.node_pos[c.node[i], 0] > corner + CZM.delta_loss
+    assert (~beyond).sum() == 1  # the node still on the floor (the other one may have left)
+    assert (c.lost[i][beyond] == 1).all() and (c.lost[i][~beyond] == 0).all()
+    np.testing.assert_allclose(
+        sim.body_fcat[0, 0, 1], -CZM.p_res * c.w[i][~beyond].sum(), rtol=1e-12
+    )
+    slide_to(corner + 0.5 * D)  # the whole square beyond the corner
+    i, c = on_floor()
+    assert (c.lost[i] == 1).all()
+    assert np.all(sim.body_fcat[0, :2] == 0.0)
