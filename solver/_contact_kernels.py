@@ -213,10 +213,17 @@ def _wall_law(dn, dt, k, mu, slip):
 
 
 @njit(cache=True)
-def damping_coefficient(gamma, m_eff, k, w):
-    """Viscous coefficient [N s/m per m] of one contact of stiffness ``k`` [Pa/m] and
-    weight ``w`` [m]: γ times the critical damping of the spring k w on the mass m_eff."""
-    return 2.0 * gamma * math.sqrt(m_eff * k * w)
+def damping_coefficient(gamma, m_eff, k, w, node_w):
+    """Viscous coefficient [N s/m] of one contact of stiffness ``k`` [Pa/m] and weight ``w``
+    [m] at a node of tributary length ``node_w`` [m].
+
+    PHYSICS.md: γ times the critical damping of the node's spring k node_w on the mass
+    m_eff, for the interface as a whole.  A two-sided interface (w = node_w / 2 on each
+    side) shares it in proportion to the weight, w / node_w, as it shares the stiffness:
+    taking the square root of the halved stiffness instead gave each side 1/√2 of it and
+    the interface √2 γ.
+    """
+    return (w / node_w) * 2.0 * gamma * math.sqrt(m_eff * k * node_w)
 
 
 @njit(cache=True, inline="always")
@@ -334,6 +341,7 @@ def contact_forces(
     node_pos,
     node_vel,
     node_invm,
+    node_w,
     vert_pos,
     vert_vel,
     vert_invm,
@@ -369,6 +377,8 @@ def contact_forces(
         Current node positions [m] and velocities [m/s].
     node_invm : ndarray of shape (n_nodes,)
         Translational inverse mass at each node (interpolated from its own vertices).
+    node_w : ndarray of shape (n_nodes,)
+        Tributary length of each node [m] (for the damping of two-sided interfaces).
     vert_pos, vert_vel : ndarray of shape (n_vertices, 2)
         Current vertex positions and velocities.
     vert_invm : ndarray of shape (n_vertices,)
@@ -542,8 +552,8 @@ def contact_forces(
             inv_m = node_invm[n] + (1.0 - tc) * vert_invm[a] + tc * vert_invm[b]
             if inv_m > 0.0:
                 m_eff = 1.0 / inv_m
-                cn = damping_coefficient(gamma, m_eff, kn, w)
-                ct = damping_coefficient(gamma, m_eff, kt, w)
+                cn = damping_coefficient(gamma, m_eff, kn, w, node_w[n])
+                ct = damping_coefficient(gamma, m_eff, kt, w, node_w[n])
                 vn = vrx * nx_ + vry * ny_
                 vt = vrx * tx + vry * ty
                 fdx = -(cn * vn * nx_ + ct * vt * tx)

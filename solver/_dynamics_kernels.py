@@ -179,9 +179,9 @@ def strip_forces(
 def compute_forces(
     body_q, body_v, body_invm, body_fcat, point_q, point_v, point_invm, point_fcat,
     vert_body, vert_local, vert_point, vert_pos, vert_vel, vert_invm, node_va, node_vb,
-    node_xi, node_pos, node_vel, node_invm, seg_a, seg_b, seg_next, seg_prev, spring_a,
-    spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
-    c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, press_seg, press_p,
+    node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b, seg_next, seg_prev,
+    spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn,
+    c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, press_seg, press_p,
     global_damping, node_f, vert_f, acc,
 ):  # fmt: skip
     """Positions of vertices and nodes from their owners, then all forces by category."""
@@ -193,9 +193,9 @@ def compute_forces(
         node_va, node_vb, node_xi, vert_pos, vert_vel, vert_invm, node_pos, node_vel, node_invm
     )
     stuck = contact_forces(
-        node_pos, node_vel, node_invm, vert_pos, vert_vel, vert_invm, seg_a, seg_b, seg_next,
-        seg_prev, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax,
-        c_slip, c_lost, c_law, c_w, n_contacts, law, node_f, vert_f, acc,
+        node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
+        seg_next, seg_prev, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage,
+        c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, node_f, vert_f, acc,
     )  # fmt: skip
     scatter_node_forces(node_va, node_vb, node_xi, node_f, vert_f)
     body_fcat[:, :, :] = 0.0
@@ -293,7 +293,7 @@ def run_steps(
     n_steps, dt, rebuild_distance, body_q, body_v, body_invm, body_fcat, body_fcat_old,
     body_q_ref, body_radius, point_q, point_v, point_invm2, point_invm, point_fcat,
     point_fcat_old, point_q_ref, vert_body, vert_local, vert_point, vert_pos, vert_vel,
-    vert_invm, node_va, node_vb, node_xi, node_pos, node_vel, node_invm, seg_a, seg_b,
+    vert_invm, node_va, node_vb, node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b,
     seg_next, seg_prev, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t,
     c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law,
     press_seg, press_p, global_damping, node_f, vert_f, acc, work, energy_out,
@@ -327,9 +327,10 @@ def run_steps(
         stuck += compute_forces(
             body_q, body_v, body_invm, body_fcat, point_q, point_v, point_invm, point_fcat,
             vert_body, vert_local, vert_point, vert_pos, vert_vel, vert_invm, node_va, node_vb,
-            node_xi, node_pos, node_vel, node_invm, seg_a, seg_b, seg_next, seg_prev, spring_a,
-            spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
-            c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, press_seg, press_p,
+            node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b, seg_next, seg_prev,
+            spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt,
+            c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law,
+            press_seg, press_p,
             global_damping, node_f, vert_f, acc,
         )  # fmt: skip
         _step_work(body_fcat, body_fcat_old, body_invm, body_v, dt, work)
@@ -424,7 +425,7 @@ def _gershgorin_add(
 @njit(cache=True)
 def critical_time_step(
     body_q, body_invm, point_invm, vert_body, vert_point, vert_pos, vert_invm, node_pos,
-    node_invm, node_seg, node_xi, seg_a, seg_b, c_node, c_seg, c_t, c_lost, c_law, c_w,
+    node_invm, node_w, node_seg, node_xi, seg_a, seg_b, c_node, c_seg, c_t, c_lost, c_law, c_w,
     n_contacts, law, spring_a, spring_b, spring_l0, spring_ea,
 ):  # fmt: skip
     r"""Stable explicit step from the current contacts and strips (Gershgorin bounds).
@@ -490,7 +491,7 @@ def critical_time_step(
         gamma = law[row, 6] if row == 0 else law[row, 2]
         inv_m = node_invm[n] + (1.0 - tc) * vert_invm[seg_a[s]] + tc * vert_invm[seg_b[s]]
         if gamma > 0.0 and inv_m > 0.0:
-            c = damping_coefficient(gamma, 1.0 / inv_m, k, c_w[i])
+            c = damping_coefficient(gamma, 1.0 / inv_m, k, c_w[i], node_w[n])
             _gershgorin_add(
                 n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, c, sq_body, sq_point,
                 rowc_body, rowc_point, g,

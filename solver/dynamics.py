@@ -195,7 +195,8 @@ class Simulation:
         self._update_points()
         return K.critical_time_step(
             m.body_q, m.body_invm, m.point_invm, m.vert_body, m.vert_point, self.vert_pos,
-            self.vert_invm, self.node_pos, self.node_invm, m.node_seg, m.node_xi, m.seg_a,
+            self.vert_invm, self.node_pos, self.node_invm, m.node_weight, m.node_seg, m.node_xi,
+            m.seg_a,
             m.seg_b, c.node, c.seg, c.t, c.lost, c.law, c.w, c.n, self.law, m.spring_a,
             m.spring_b, m.spring_l0, m.spring_ea,
         )  # fmt: skip
@@ -224,7 +225,7 @@ class Simulation:
         return (
             m.vert_body, m.vert_local, m.vert_point, self.vert_pos, self.vert_vel,
             self.vert_invm, self.node_va, self.node_vb, m.node_xi, self.node_pos,
-            self.node_vel, self.node_invm, m.seg_a, m.seg_b, m.seg_next, m.seg_prev,
+            self.node_vel, self.node_invm, m.node_weight, m.seg_a, m.seg_b, m.seg_next, m.seg_prev,
             m.spring_a, m.spring_b, m.spring_l0, m.spring_ea, *self.contacts.kernel_arrays(),
             self.contacts.n, self.law, self.press_seg, self.press_p, self.global_damping,
             self.node_f, self.vert_f, self.acc,

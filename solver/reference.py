@@ -149,8 +149,10 @@ def contact_forces_reference(
         inv_m = (1 - xi) * invm[na] + xi * invm[nb] + (1 - t) * invm[va] + t * invm[vb]
         if gamma > 0 and inv_m > 0 and (kn > 0 or kt > 0):
             m_eff = 1.0 / inv_m
-            cn = 2 * gamma * math.sqrt(m_eff * kn * w)
-            ct = 2 * gamma * math.sqrt(m_eff * kt * w)
+            # γ of the node's whole spring, shared by the sides as the weight w / node_w
+            node_w = float(model.node_weight[node])
+            cn = w / node_w * 2 * gamma * math.sqrt(m_eff * kn * node_w)
+            ct = w / node_w * 2 * gamma * math.sqrt(m_eff * kt * node_w)
             f = f - cn * (v_rel @ normal) * normal - ct * (v_rel @ tau) * tau
         # node side: force f at p
         node_body = _rigid_owner(model, na, nb)

@@ -100,8 +100,10 @@ def test_damping_bound_matches_a_hand_computed_single_contact_pair():
     mass = RHO * D * D
     w = c.w[: c.n][live]
     lam_k = DAMPED.k * w.sum() / mass
-    # m_eff = mass of the free square (the other is kinematic)
-    lam_c = (2 * DAMPED.gamma * np.sqrt(mass * DAMPED.k * w)).sum() / mass
+    # m_eff = mass of the free square (the other is kinematic); each side's dashpot is its
+    # share w / node_w of γ times the critical damping of the node's spring k node_w
+    node_w = sim.model.node_weight[c.node[: c.n][live]]
+    lam_c = (w / node_w * 2 * DAMPED.gamma * np.sqrt(mass * DAMPED.k * node_w)).sum() / mass
     expected = (np.sqrt(4 * lam_k + lam_c**2) - lam_c) / lam_k
     assert sim.critical_time_step() == pytest.approx(expected, rel=1e-12)
 
@@ -179,3 +181,65 @@ def test_broken_bond_beyond_a_partner_corner_is_lost():
     i, c = on_floor()
     assert (c.lost[i] == 1).all()
     assert np.all(sim.body_fcat[0, :2] == 0.0)
+
+
+def test_damping_ratio_of_a_bonded_interface():
+    # a free square on a kinematic one, vertical free vibration on the intact bond.  The
+    # interface has two Gauss nodes of tributary D/2, each damped at γ times the critical
+    # damping of its spring k D/2 on m (PHYSICS.md, one side), so the mode's ratio is
+    # 2 * 2γ sqrt(m k D/2) / (2 sqrt(m k D)) = sqrt(2) γ, whichever side(s) carry the
+    # contacts (seen from both sides it was 2γ)
+    from scipy.optimize import curve_fit
+
+    m = two_squares()
+    sim = Simulation(m, DAMPED, dt=1e-10)
+    v0 = 0.1
+    m.body_v[1] = [0, v0, 0]
+    t, y = [], []
+    for _ in range(3000):
+        sim.run(1)
+        t.append(sim.time)
+        y.append(m.body_q[1, 1] - 1.5 * D)
+    t, y = np.array(t), np.array(y)
+    omega0 = np.sqrt(DAMPED.k * D / (RHO * D * D))
+    assert np.abs(y).max() < 0.5 * DAMPED.delta_lim  # stays on the linear branch
+
+    def response(time, zeta, omega):
+        wd = omega * np.sqrt(1 - zeta**2)
+        return v0 / wd * np.exp(-zeta * omega * time) * np.sin(wd * time)
+
+    (zeta, omega), _ = curve_fit(response, t, y, p0=[0.4, omega0])
+    assert zeta == pytest.approx(np.sqrt(2) * DAMPED.gamma, rel=2e-3)
+    assert omega == pytest.approx(omega0, rel=2e-3)
+
+
+@pytest.mark.parametrize("path", ["opening", "shear", "mixed"])
+def test_single_bond_interface_follows_czm_response(path):
+    # PHYSICS.md's single-bond test: the interface as a whole (seen from both sides, each
+    # with half the strengths' share) has stiffness k and strengths P_lim, P_res.  Two
+    # bonded squares driven kinematically; force per edge length on the top one vs the law
+    from labquake.solver import czm_response
+
+    m = two_squares(np.inf, np.inf)
+    sim = Simulation(m, ELASTIC, dt=1e-9)
+    v = {"opening": (0.0, 1.0), "shear": (1.0, 0.0), "mixed": (1.0, 0.4)}[path]
+    m.body_v[1] = [v[0], v[1], 0.0]
+    force, gap_n, gap_t = [], [], []
+    for _ in range(1000):  # 10 µm of travel at 1 m/s
+        sim.run(10)
+        force.append(sim.body_fcat[1, 0].copy())
+        gap_n.append(m.body_q[1, 1] - 1.5 * D)
+        gap_t.append(m.body_q[1, 0] - 0.5 * D)
+    force = np.array(force)
+    pn, pt, damage = czm_response(np.array(gap_n), np.array(gap_t), ELASTIC)
+    # the path crosses the whole law: peak near P_lim, softening, broken
+    assert damage[-1] == 1.0 and np.hypot(pn, pt).max() > 0.95 * ELASTIC.p_lim
+    # B is above A: the law's compression-positive P_n pushes B up, P_t opposes δ_t
+    np.testing.assert_allclose(force[:, 1] / D, pn, rtol=0, atol=1e-12 * ELASTIC.p_lim)
+    np.testing.assert_allclose(force[:, 0] / D, pt, rtol=0, atol=1e-12 * ELASTIC.p_lim)
+    if path != "mixed":  # mixed: the normal force's lever changes as the squares slide
+        # uniform stresses on the bottom edge, D/2 below B's centre: the shear's moment
+        np.testing.assert_allclose(
+            force[:, 2], 0.5 * D * force[:, 0], rtol=0, atol=1e-12 * ELASTIC.p_lim * D * D
+        )
+    assert sim.dropped_live == 0

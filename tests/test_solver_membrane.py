@@ -214,7 +214,7 @@ def test_critical_step_includes_the_membrane():
     # the grains' bound is set by their damping, which scales as 1/sqrt(mass) only)
     assert dt_light < 0.7 * heavy
     with pytest.raises(TimeStepError, match="critical step"):
-        TriaxialRun(tiny(sigma3=40e6, membrane_density=11.0))
+        TriaxialRun(tiny(sigma3=40e6, membrane_density=11.0, time_step=1.05 * dt_light))
     # undamped, at the bound and at half of it: bounded error, no exponential growth
     residual = []
     for fraction in (1.0, 0.5):

@@ -14,7 +14,7 @@ def test_bundled_triaxial_is_table_1():
     assert (s.k, s.p_lim, s.p_res, s.delta_res, s.delta_loss, s.gamma) == (
         2.2e14, 50e6, 10e6, 4e-6, 8e-6, 0.3,
     )  # fmt: skip
-    # Table 1's 5 ns step is above the damped stability bound (~2.6 ns) of this assembly
+    # Table 1's 5 ns step is above the damped stability bound (~3.6 ns) of this assembly
     assert (s.density, s.grain_size, s.plate_velocity, s.time_step) == (2700.0, 180e-6, 1.0, 2e-9)
     assert s.width * s.height / s.grain_size**2 == pytest.approx(17_000, rel=0.15)
     assert s.plate_velocity / s.height == pytest.approx(26.2, rel=0.01)  # 1/s, Table 1
