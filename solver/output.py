@@ -1,4 +1,14 @@
-"""Run-file datasets of a triaxial run (CONTRACT.md groups ``history`` and ``grains``)."""
+r"""Run-file datasets of a triaxial run (CONTRACT.md groups ``history`` and ``grains``).
+
+The apparent friction of the history is the one of the press (Eqs. 1-3 of the seed
+paper) on a plane at θ = 60° from the horizontal, the sawcut angle of the lab-earthquake
+samples (PHYSICS.md), so that calibration runs can be compared with them:
+
+.. math::
+
+    \sigma_n = \frac{\sigma_1 + \sigma_3}{2} + \frac{\sigma_1 - \sigma_3}{2} \cos 2\theta,
+    \qquad \tau = \frac{\sigma_1 - \sigma_3}{2} \sin 2\theta, \qquad \mu = \tau / \sigma_n.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +20,7 @@ from labquake import __version__
 from .scenes import Scene, scene_to_toml
 
 SHEAR_MODULUS_MARBLE = 27.1e9  # Pa (PHYSICS.md, bulk marble)
+FAULT_ANGLE_DEG = 60.0  # plane of the apparent friction (PHYSICS.md, sawcut samples)
 
 HISTORY_VARIABLES = {
     "sigma1": ("Pa", "axial stress from the plate forces (compression > 0)"),
@@ -30,6 +41,25 @@ HISTORY_VARIABLES = {
     "stage": ("1", "loading stage (0 isotropic, 1 axial)"),
     "broken_fraction": ("1", "fraction of the initial bonds that are broken"),
 }
+# computed from the variables above when the dataset is built
+DERIVED_VARIABLES = {
+    "friction_apparent": (
+        "1",
+        "apparent friction tau / sigma_n from sigma1 and sigma3 on a plane at fault_angle_deg "
+        "(Eqs. 1-3)",
+    ),
+    "friction_fault": (
+        "1",
+        "fault friction (Eq. 6): NaN, the triaxial test has no fault",
+    ),
+}
+
+
+def friction_apparent(sigma1, sigma3, theta_deg=FAULT_ANGLE_DEG):
+    """Apparent friction of the press on a plane at ``theta_deg`` (Eqs. 1-3) [1]."""
+    s1, s3 = np.asarray(sigma1, float), np.asarray(sigma3, float)
+    c, s = np.cos(2 * np.radians(theta_deg)), np.sin(2 * np.radians(theta_deg))
+    return 0.5 * (s1 - s3) * s / (0.5 * (s1 + s3) + 0.5 * (s1 - s3) * c)
 
 
 def history_dataset(records: dict[str, list]) -> xr.Dataset:
@@ -39,6 +69,12 @@ def history_dataset(records: dict[str, list]) -> xr.Dataset:
     for name, (units, long_name) in HISTORY_VARIABLES.items():
         attrs = {"units": units, "long_name": long_name}
         data[name] = ("time", np.asarray(records[name], float), attrs)
+    derived = {
+        "friction_apparent": friction_apparent(records["sigma1"], records["sigma3"]),
+        "friction_fault": np.full(time.size, np.nan),
+    }
+    for name, (units, long_name) in DERIVED_VARIABLES.items():
+        data[name] = ("time", derived[name], {"units": units, "long_name": long_name})
     ds = xr.Dataset(data, coords={"time": ("time", time)})
     ds["time"].attrs.update(units="s", long_name="time since the start of the run")
     return ds
@@ -77,6 +113,7 @@ def root_dataset(scene: Scene, n_grains: int) -> xr.Dataset:
             "config": scene_to_toml(scene),
             "seed": int(scene.seed),
             "sigma3": scene.sigma3,
+            "fault_angle_deg": FAULT_ANGLE_DEG,  # of the history's friction_apparent
             "n_grains": int(n_grains),
             "labquake_version": __version__,
         }

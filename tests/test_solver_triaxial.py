@@ -138,10 +138,19 @@ def test_simulate_writes_a_valid_run_file(tmp_path):
     assert "sigma3 = 5000000.0" in root.attrs["config"]
     h = run_schema.open_run(path, group="history")
     g = run_schema.open_run(path, group="grains")
-    for name in ("sigma1", "sigma3", "axial_strain", "volumetric_strain", "differential_stress",
+    # CONTRACT.md's history list, then labquake's extras
+    for name in ("sigma1", "sigma3", "axial_strain", "friction_apparent", "friction_fault",
                  "kinetic_energy", "strain_energy", "damping_work", "damage_work",
-                 "external_work"):  # fmt: skip
+                 "external_work", "volumetric_strain", "differential_stress"):  # fmt: skip
         assert "units" in h[name].attrs and "long_name" in h[name].attrs
+    assert h.friction_fault.isnull().all() and "no fault" in h.friction_fault.attrs["long_name"]
+    # Eqs. 1-3 at the root's fault angle, by hand
+    theta = np.radians(float(root.attrs["fault_angle_deg"]))
+    assert np.degrees(theta) == pytest.approx(60.0)
+    s1, s3 = h.sigma1.values, h.sigma3.values
+    mu = (s1 - s3) / 2 * np.sin(2 * theta) / ((s1 + s3) / 2 + (s1 - s3) / 2 * np.cos(2 * theta))
+    np.testing.assert_allclose(h.friction_apparent, mu, rtol=1e-12)
+    assert h.friction_apparent.max() > 0.3  # the sample carried a deviatoric stress
     assert h.sizes["time"] > 10
     assert g.sizes["snapshot"] == 3 and g.sizes["grain"] > 50
     np.testing.assert_allclose(h.differential_stress, h.sigma1 - h.sigma3)
