@@ -32,7 +32,11 @@ HISTORY_VARIABLES = {
     "strain_energy": ("J/m", "elastic energy stored in the contacts and membranes per width"),
     "membrane_strain_energy": ("J/m", "elastic energy stored in the membrane strips per width"),
     "damping_work": ("J/m", "work of the contact and global damping forces per width"),
-    "damage_work": ("J/m", "work dissipated by damage (fracture) per width"),
+    "damage_work": (
+        "J/m",
+        "work dissipated in the cohesive contacts per width: bond softening and fracture, plus "
+        "sliding of broken contacts at P_res and energy released when contacts are lost",
+    ),
     "friction_work": ("J/m", "work dissipated by plate and membrane friction per width"),
     "membrane_friction_work": ("J/m", "work dissipated by membrane-grain friction per width"),
     "pressure_work": ("J/m", "work of the confining pressure per width"),

@@ -243,3 +243,20 @@ def test_single_bond_interface_follows_czm_response(path):
             force[:, 2], 0.5 * D * force[:, 0], rtol=0, atol=1e-12 * ELASTIC.p_lim * D * D
         )
     assert sim.dropped_live == 0
+
+
+def test_damage_work_includes_the_cohesive_sliding_of_broken_bonds():
+    # two squares sheared kinematically through breakage, then on at P_res: damage_work
+    # (gap-space work minus stored energy) grows by exactly P_res per edge length per metre
+    # of sliding, so it holds the cohesive sliding, not only fracture (as its label says)
+    from labquake.solver.output import HISTORY_VARIABLES
+
+    m = two_squares(np.inf, np.inf)
+    sim = Simulation(m, ELASTIC, dt=1e-9)
+    m.body_v[1] = [1.0, 0.0, 0.0]
+    sim.run(6000)  # 6 µm: broken at 4 µm, sliding since
+    w1 = sim.energies()["damage_work"]
+    sim.run(4000)  # 4 µm more at P_res
+    w2 = sim.energies()["damage_work"]
+    assert w2 - w1 == pytest.approx(ELASTIC.p_res * D * 4e-6, rel=1e-9)
+    assert "sliding" in HISTORY_VARIABLES["damage_work"][1]
