@@ -45,7 +45,8 @@ class CZMParams:
     delta_res : float
         Gap at full damage δ_res [m]; must exceed δ_lim = p_lim / k.
     delta_loss : float
-        Normal gap beyond which a broken contact is lost δ_loss [m].
+        Normal gap beyond which a broken contact is lost δ_loss [m]; must be at least
+        δ_res.
     gamma : float
         Contact damping ratio (fraction of the critical damping of the contact spring).
     """
@@ -78,6 +79,12 @@ class CZMParams:
             raise ValueError(
                 f"CZMParams.delta_res is {self.delta_res!r}; expected > delta_lim = p_lim/k "
                 f"= {self.delta_lim!r}"
+            )
+        if self.delta_loss < self.delta_res:
+            # a broken contact is lost beyond δ_loss, so a bond must be able to break first
+            raise ValueError(
+                f"CZMParams.delta_loss is {self.delta_loss!r}; expected >= delta_res = "
+                f"{self.delta_res!r} (a contact is lost only once broken)"
             )
         if self.gamma < 0:
             raise ValueError(f"CZMParams.gamma is {self.gamma!r}; expected >= 0")

@@ -168,6 +168,13 @@ def test_params_accepts_a_mapping_and_rejects_bad_input():
         CZMParams(k=1e14, p_lim=50e6, p_res=10e6, delta_res=1e-7, delta_loss=1e-5)
     with pytest.raises(ValueError, match="p_res"):
         CZMParams(k=1e14, p_lim=50e6, p_res=60e6, delta_res=1e-5, delta_loss=2e-5)
+    with pytest.raises(ValueError, match=r"delta_loss is 2e-06; expected >= delta_res = 4e-06"):
+        CZMParams(k=P.k, p_lim=50e6, p_res=10e6, delta_res=4e-6, delta_loss=2e-6)
+    for name, bad in (("k", 0.0), ("p_lim", -1.0), ("delta_loss", 0.0), ("gamma", -0.1)):
+        with pytest.raises(ValueError, match=rf"CZMParams\.{name} is"):
+            CZMParams(**{**m, name: bad})
+    with pytest.raises(ValueError, match=r"CZMParams\.p_res is"):
+        CZMParams(**{**m, "p_res": -1.0})
     with pytest.raises(ValueError, match="unknown CZM parameter"):
         czm_response(dn, dn, {**m, "kk": 1.0})
     with pytest.raises(ValueError, match="equal lengths"):

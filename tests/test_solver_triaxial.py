@@ -54,7 +54,7 @@ def test_isotropic_stage_reaches_sigma3_then_axial_loading(damaging_run):
     assert s1[iso_end] == pytest.approx(40e6, rel=0.02)
     assert np.array(rec["axial_strain"])[-1] == pytest.approx(0.02, rel=1e-3)
     assert s1.max() > 3 * 40e6  # the sample carries a large deviatoric stress
-    # peak then drop: a damaging run
+    # a damaging run: bonds break
     assert rec["broken_fraction"][-1] > 0.02
     assert len(snaps["time"]) == run.scene.n_snapshots
 
@@ -104,7 +104,17 @@ def test_hard_case_190_mpa_confinement():
     assert np.isfinite(rec["sigma1"]).all()
     assert max_penetration(run.sim) < 0.05 * D
     assert run.sim.dropped_live == 0 and run.sim.stuck_walks == 0
-    assert max(rec["sigma1"]) > max(rec["sigma3"])
+    # strength rises with confinement (Figure 2): the same sample at 120 MPa is weaker
+    # (measured: peak sigma1 - sigma3 394 vs 316 MPa), and at 190 MPa it still hardens at
+    # the end of the record (measured: the peak is the last sample)
+    _, rec120, _ = run_triaxial(
+        tiny(sigma3=120e6, axial_strain_max=0.02, confinement="pressure"), progress=False
+    )
+    q190 = np.array(rec["sigma1"]) - 190e6
+    q120 = np.array(rec120["sigma1"]) - 120e6
+    assert q190.max() > 1.1 * q120.max()
+    assert np.array(rec["axial_strain"])[np.argmax(q190)] > 0.019
+    assert abs(rec["energy_residual"][-1]) <= 0.01 * rec["external_work"][-1]
 
 
 @pytest.mark.slow
