@@ -12,6 +12,7 @@ import math
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
+from matplotlib.ticker import NullFormatter
 
 from .completeness import mc_maxc
 from .friction import friction_apparent
@@ -131,6 +132,14 @@ def plot_scaling(events, *, exclude_truncated: bool = True) -> Figure:
             xx, fit.predict(xx), "k-", label=f"exponent {fit.exponent:.2f} ± {fit.exponent_err:.2f}"
         )
         ax.legend(fontsize=8)
+        for axis, values in ((ax.xaxis, x[ok]), (ax.yaxis, y[ok])):
+            # minor-tick labels collide on short log ranges; a near-constant quantity (a
+            # uniform stress drop) gets at least a decade so rounding is not drawn as scatter
+            axis.set_minor_formatter(NullFormatter())
+            lo, hi = values.min(), values.max()
+            if hi < 3 * lo:
+                mid = np.sqrt(lo * hi)
+                (ax.set_xlim if axis is ax.xaxis else ax.set_ylim)(mid / 3.2, mid * 3.2)
     return fig
 
 
