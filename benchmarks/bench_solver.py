@@ -103,6 +103,35 @@ def bench(n_grains, repeats, steps):
     }
 
 
+def _load(path):
+    """History, its axial stage, confinement and status of a run file.
+
+    A run that did not complete (root ``status`` "failed: ...") is cut at its last grain
+    snapshot: the records after it lead into the failure; its statistics and curves are
+    reported up to there and flagged.
+    """
+    import xarray as xr
+
+    h = xr.open_dataset(path, engine="h5netcdf", group="history")
+    root = xr.open_dataset(path, engine="h5netcdf")
+    conf = "membrane" if 'confinement = "membrane"' in root.attrs["config"] else "pressure"
+    status = str(root.attrs.get("status", "complete"))
+    if status != "complete":
+        g = xr.open_dataset(path, engine="h5netcdf", group="grains")
+        failed_at = 100 * float(h.axial_strain[-1])
+        h = h.where(h.time <= float(g.snapshot_time[-1]) * (1 + 1e-12), drop=True)
+        cut = 100 * float(h.axial_strain[-1])
+        status = f"failed at eps1 = {failed_at:.2f} %, cut at {cut:.2f} %"
+    ax = h.where(h.stage == 1, drop=True)
+    return h, ax, conf, status
+
+
+def _modulus(e1, q):
+    """Least-squares slope of q [MPa] over eps1 = 0.02-0.1 % (e1 as a fraction) [GPa]."""
+    sel = (e1 > 2e-4) & (e1 < 1e-3)
+    return np.polyfit(e1[sel], q[sel], 1)[0] / 1e3
+
+
 def calibration(paths, figure):
     import matplotlib
 
@@ -111,11 +140,11 @@ def calibration(paths, figure):
     import xarray as xr
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
-    print(f"{'sigma3 MPa':>10} {'peak s1-s3 MPa':>15} {'eps1 at peak %':>15} {'min eps_V %':>12} "
-          f"{'final eps_V %':>13} {'broken %':>9} {'|res|/ext %':>11}")  # fmt: skip
+    print(f"{'sigma3 MPa':>10} {'conf':>8} {'E0 GPa':>7} {'peak s1-s3 MPa':>15} "
+          f"{'eps1 at peak %':>15} {'min eps_V %':>12} {'final eps1 %':>12} "
+          f"{'final eps_V %':>13} {'broken %':>9} {'|res|/ext %':>11}  status")  # fmt: skip
     for p in paths:
-        h = xr.open_dataset(p, engine="h5netcdf", group="history")
-        ax = h.where(h.stage == 1, drop=True)
+        h, ax, conf, status = _load(p)
         s3 = float(h.sigma3[0]) / 1e6
         q = ax.differential_stress.values / 1e6
         e1 = ax.axial_strain.values * 100
@@ -123,9 +152,10 @@ def calibration(paths, figure):
         ax1.plot(e1, q, label=f"{s3:g} MPa")
         ax2.plot(e1, ev, label=f"{s3:g} MPa")
         i = int(np.argmax(q))
-        res = abs(float(h.energy_residual[-1])) / float(h.external_work[-1]) * 100
-        print(f"{s3:10g} {q[i]:15.1f} {e1[i]:15.3f} {ev.min():12.3f} {ev[-1]:13.3f} "
-              f"{100 * float(h.broken_fraction[-1]):9.1f} {res:11.2f}")  # fmt: skip
+        res = np.abs(h.energy_residual.values).max() / np.abs(h.external_work.values).max() * 100
+        print(f"{s3:10g} {conf:>8} {_modulus(e1 / 100, q):7.1f} {q[i]:15.1f} {e1[i]:15.3f} "
+              f"{ev.min():12.3f} {e1[-1]:12.3f} {ev[-1]:13.3f} "
+              f"{100 * float(h.broken_fraction[-1]):9.1f} {res:11.2f}  {status}")  # fmt: skip
     ax1.set(xlabel="axial strain ε1 [%]", ylabel="σ1 − σ3 [MPa]")
     ax2.set(xlabel="axial strain ε1 [%]", ylabel="volumetric strain ε_V [%] (dilatancy > 0)")
     ax1.legend()
@@ -148,18 +178,11 @@ def calibration(paths, figure):
     print(f"figure: {damage_figure}")
 
 
-def _curves(path):
-    import xarray as xr
-
-    h = xr.open_dataset(path, engine="h5netcdf", group="history")
-    root = xr.open_dataset(path, engine="h5netcdf")
-    conf = "membrane" if 'confinement = "membrane"' in root.attrs["config"] else "pressure"
-    ax = h.where(h.stage == 1, drop=True)
-    return h, ax, conf
-
-
 def confinement_comparison(paths, figure):
-    """Pressure vs membrane runs: table of strength, modulus, dilatancy, energy; figure."""
+    """Pressure vs membrane runs: table of strength, modulus, dilatancy, energy; figure.
+
+    A failed run is cut at its last snapshot (see :func:`_load`); its curve ends in a cross.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -167,29 +190,31 @@ def confinement_comparison(paths, figure):
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
     print(f"{'sigma3':>6} {'confinement':>11} {'E0 GPa':>7} {'peak MPa':>9} {'eps1@pk %':>9} "
-          f"{'min eV %':>8} {'eV@end %':>8} {'broken %':>8} {'|res|/ext %':>11} "
-          f"{'mem fric/ext %':>14}")  # fmt: skip
+          f"{'min eV %':>8} {'eps1 end %':>10} {'eV@end %':>8} {'broken %':>8} "
+          f"{'|res|/ext %':>11} {'mem fric/ext %':>14}  status")  # fmt: skip
     colours = {}
     for p in paths:
-        h, ax, conf = _curves(p)
+        h, ax, conf, status = _load(p)
         s3 = float(h.sigma3[0]) / 1e6
         q = ax.differential_stress.values / 1e6
         e1 = ax.axial_strain.values
         ev = ax.volumetric_strain.values * 100
-        sel = (e1 > 2e-4) & (e1 < 1e-3)
-        modulus = np.polyfit(e1[sel], q[sel], 1)[0] / 1e3
         i = int(np.argmax(q))
         ext = np.abs(h.external_work.values)
         res = np.abs(h.energy_residual.values).max() / ext.max() * 100
         fric = float(h.membrane_friction_work[-1]) / ext[-1] * 100
-        print(f"{s3:6g} {conf:>11} {modulus:7.1f} {q[i]:9.1f} {100 * e1[i]:9.3f} "
-              f"{ev.min():8.3f} {ev[-1]:8.3f} {100 * float(h.broken_fraction[-1]):8.1f} "
-              f"{res:11.3f} {fric:14.3f}")  # fmt: skip
+        print(f"{s3:6g} {conf:>11} {_modulus(e1, q):7.1f} {q[i]:9.1f} {100 * e1[i]:9.3f} "
+              f"{ev.min():8.3f} {100 * e1[-1]:10.3f} {ev[-1]:8.3f} "
+              f"{100 * float(h.broken_fraction[-1]):8.1f} {res:11.3f} {fric:14.3f}  "
+              f"{status}")  # fmt: skip
         c = colours.setdefault(s3, f"C{len(colours)}")
         style = "-" if conf == "pressure" else "--"
-        label = f"{s3:g} MPa, {conf}"
+        label = f"{s3:g} MPa, {conf}" + ("" if status == "complete" else " (failed)")
         ax1.plot(100 * e1, q, style, color=c, label=label)
         ax2.plot(100 * e1, ev, style, color=c, label=label)
+        if status != "complete":
+            ax1.plot(100 * e1[-1], q[-1], "x", color=c, ms=8)
+            ax2.plot(100 * e1[-1], ev[-1], "x", color=c, ms=8)
     ax1.set(xlabel="axial strain ε1 [%]", ylabel="σ1 − σ3 [MPa]")
     ax2.set(xlabel="axial strain ε1 [%]", ylabel="volumetric strain ε_V [%] (dilatancy > 0)")
     ax1.legend(fontsize=8)
