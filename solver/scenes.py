@@ -43,9 +43,11 @@ class Scene:
     delta_loss: float = 8e-6
     gamma: float = 0.3
     plate_friction: float = 0.3
-    # confinement: "membrane" (the paper's elastic membranes, Figure 1B) or "pressure"
-    # (σ3 applied directly to the grain edges of the lateral skin)
-    confinement: str = "membrane"
+    # confinement: "pressure" (σ3 applied directly to the grain edges of the lateral skin;
+    # the default: shown equivalent to the membranes in docs/solver.md) or "membrane" (the
+    # paper's elastic membranes, Figure 1B; a folding instability stops the 40 MPa
+    # triaxial-small run at ε1 ≈ 1 %, see docs/solver.md "Not done")
+    confinement: str = "pressure"
     membrane_modulus: float = 1e6
     membrane_thickness: float = 0.2e-3
     membrane_density: float = 2200.0  # rubber x2: mass scaling, see docs/solver.md

@@ -19,7 +19,10 @@ D = 720e-6
 
 
 def tiny(**kw):
-    base = dict(width=6 * D, height=12 * D, isotropic_duration=40e-6, history_interval=1e-6)
+    base = dict(
+        width=6 * D, height=12 * D, isotropic_duration=40e-6, history_interval=1e-6,
+        confinement="membrane",
+    )  # fmt: skip
     base.update(kw)
     return load_scene("triaxial-small", **base)
 

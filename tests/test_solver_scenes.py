@@ -80,7 +80,7 @@ def test_cli_parser_reads_overrides(tmp_path):
 
 def test_confinement_option_and_membrane_keys():
     s = load_scene("triaxial-small")
-    assert s.confinement == "membrane"  # the paper's (Figure 1B)
+    assert s.confinement == "pressure"  # shown equivalent; the membrane is opt-in
     assert (s.membrane_modulus, s.membrane_friction) == (1e6, 0.3)  # Section II
     p = load_scene("triaxial-small", confinement="pressure", membrane_thickness=1e-3)
     assert p.confinement == "pressure" and p.membrane_thickness == 1e-3
