@@ -28,6 +28,9 @@ CAT_DAMPING = 1
 CAT_EXTERNAL = 2
 CAT_GLOBAL = 3
 CAT_STRIP = 4
+# cos of the turn beyond 90 degrees over which a folded-back membrane segment loses its
+# pressure (pressure_forces)
+PRESSURE_RAMP = 0.1
 # indices into the run accumulator ``work`` (cumulative, J/m); bond work of law L at L
 W_BOND = 0
 W_DAMPING = N_LAWS
@@ -129,12 +132,28 @@ def gather_contact_forces(body_q, vert_body, vert_point, vert_pos, vert_f, body_
 
 @njit(cache=True)
 def pressure_forces(
-    press_seg, press_p, seg_a, seg_b, body_q, vert_body, vert_point, vert_pos, body_f, point_f
-):
-    """Follower pressure p on segments: force -p L n at mid-segment, half to each vertex.
+    press_seg, press_p, seg_a, seg_b, seg_next, seg_prev, body_q, vert_body, vert_point,
+    vert_pos, body_f, point_f,
+):  # fmt: skip
+    r"""Follower pressure p on segments: force -p L n w at mid-segment, half to each vertex.
 
     ``n`` is the right-hand (outward, contact-side) normal, so p > 0 pushes on the outward
     face of a grain skin; a membrane loaded on its outer (left) face carries p = -σ3.
+    ``w = 1`` on rigid skins.  On a membrane segment (one end a deformable point)
+
+    .. math:: w = \mathrm{clip}\left(1 + \frac{\hat e \cdot \hat c}{c_0}, 0, 1\right),
+        \qquad c_0 = 0.1,
+
+    with ``e`` the segment and ``c`` the chord of the three segments centred on it (from
+    the start of the previous to the end of the next).  A segment turned back against its
+    neighbours (the middle of a Z-fold, ``e . c < 0``) would be pushed outwards through the
+    layer that covers it (the strips have no self-contact), with nothing to hold it; it
+    gets no load, so that the fold is pressed onto the grains by its forward segments only
+    (σ3 over their length: the fold's load is overestimated by σ3 times the turned-back
+    length, as if the confining fluid did not enter the fold).  The weight ramps over
+    cos = 0 .. -c0 (90 to 96 degrees) so that the force stays continuous; a segment not
+    turned back keeps the full pressure.  The pressure work is integrated from these
+    forces, so the energy balance holds whatever w is.
     """
     for k in range(press_seg.shape[0]):
         s = press_seg[k]
@@ -142,9 +161,18 @@ def pressure_forces(
         b = seg_b[s]
         ex = vert_pos[b, 0] - vert_pos[a, 0]
         ey = vert_pos[b, 1] - vert_pos[a, 1]
+        w = 1.0
+        if vert_point[a] >= 0 or vert_point[b] >= 0:
+            ca = seg_a[seg_prev[s]] if seg_prev[s] >= 0 else a
+            cb = seg_b[seg_next[s]] if seg_next[s] >= 0 else b
+            cx = vert_pos[cb, 0] - vert_pos[ca, 0]
+            cy = vert_pos[cb, 1] - vert_pos[ca, 1]
+            norm = math.sqrt((ex * ex + ey * ey) * (cx * cx + cy * cy))
+            if norm > 0.0:
+                w = min(1.0, max(0.0, 1.0 + (ex * cx + ey * cy) / (norm * PRESSURE_RAMP)))
         # right-hand normal times length is (ey, -ex)
-        fx = -0.5 * press_p[k] * ey
-        fy = 0.5 * press_p[k] * ex
+        fx = -0.5 * w * press_p[k] * ey
+        fy = 0.5 * w * press_p[k] * ex
         _add_vertex_force(a, fx, fy, body_q, vert_body, vert_point, vert_pos, body_f, point_f)
         _add_vertex_force(b, fx, fy, body_q, vert_body, vert_point, vert_pos, body_f, point_f)
 
@@ -202,7 +230,8 @@ def compute_forces(
     point_fcat[:, :, :] = 0.0
     gather_contact_forces(body_q, vert_body, vert_point, vert_pos, vert_f, body_fcat, point_fcat)
     pressure_forces(
-        press_seg, press_p, seg_a, seg_b, body_q, vert_body, vert_point, vert_pos,
+        press_seg, press_p, seg_a, seg_b, seg_next, seg_prev, body_q, vert_body, vert_point,
+        vert_pos,
         body_fcat[:, CAT_EXTERNAL, :], point_fcat[:, CAT_EXTERNAL, :],
     )  # fmt: skip
     acc[ACC_STRIP] = strip_forces(

@@ -27,7 +27,12 @@ sample's.
 
 Segments are oriented so that the grains are on the right of the tangent (the contact side):
 the left membrane runs bottom to top, the right one top to bottom.  The confining pressure
-acts on the other (outer) face.
+acts on the other (outer) face, except on a segment turned back against its neighbours (a
+Z-fold), which would be pushed outwards through the layer covering it (the strips have no
+self-contact): it is unloaded (``pressure_forces`` in ``_dynamics_kernels``).  Without that,
+the fold grows under σ3 (the 40 MPa ``triaxial-small`` run blew up at ε1 = 1.04 %).  A
+bending stiffness would not hold it: E_m h^3 / (12 l) = 2.8e-3 N m/m per radian against a
+pressure torque σ3 l^2 = 2.3 N m/m on a 240 µm segment at 40 MPa.
 """
 
 from __future__ import annotations

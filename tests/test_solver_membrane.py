@@ -278,3 +278,82 @@ def test_membrane_and_pressure_give_the_same_isotropic_state_and_initial_modulus
     # the 1 % of the fit's scatter (dynamic loading noise at 0.02-0.1 % strain)
     assert m[5] == pytest.approx(p[5], rel=0.01)
     assert 30e9 < p[5] < 60e9  # a marble-like modulus, not a degenerate one
+
+
+def _pressure_forces_reference(model, press_seg, press_p):
+    """Slow follower pressure with the folded-segment weight (see ``pressure_forces``)."""
+    v = model.vertex_positions()
+    body_f = np.zeros((model.n_bodies, 3))
+    point_f = np.zeros((model.n_points, 2))
+    for s, p in zip(press_seg, press_p, strict=True):
+        a, b = model.seg_a[s], model.seg_b[s]
+        e = v[b] - v[a]
+        w = 1.0
+        if model.vert_point[a] >= 0 or model.vert_point[b] >= 0:
+            prev, nxt = model.seg_prev[s], model.seg_next[s]
+            c = v[model.seg_b[nxt] if nxt >= 0 else b] - v[model.seg_a[prev] if prev >= 0 else a]
+            cos = e @ c / (np.linalg.norm(e) * np.linalg.norm(c))
+            w = np.clip(1.0 + cos / K.PRESSURE_RAMP, 0.0, 1.0)
+        f = 0.5 * w * p * np.array([-e[1], e[0]])
+        for vert in (a, b):
+            if model.vert_point[vert] >= 0:
+                point_f[model.vert_point[vert]] += f
+            else:
+                body = model.vert_body[vert]
+                r = v[vert] - model.body_q[body, :2]
+                body_f[body] += [f[0], f[1], r[0] * f[1] - r[1] * f[0]]
+    return body_f, point_f
+
+
+def _z_fold(model, chain, k, depth, ramp=False):
+    """Fold the membrane chain at vertex ``k``: vertices k, k+1 pushed out by ``depth`` and
+    k+1 moved back past k, so that segment (k, k+1) runs against its neighbours."""
+    q = model.point_q
+    pk, pk1 = model.vert_point[chain[k]], model.vert_point[chain[k + 1]]
+    step = q[pk1, 1] - q[pk, 1]
+    q[pk, 0] += depth
+    q[pk1, 0] += 2 * depth
+    # ramp: the segment turned 93 degrees from its chord (half way down the weight ramp)
+    q[pk1, 1] = q[pk, 1] - (0.05 * depth if ramp else 0.6 * step)
+
+
+@pytest.mark.parametrize("ramp", [False, True])
+def test_pressure_kernel_matches_the_reference_and_unloads_a_folded_back_segment(ramp):
+    run = _perturbed_membrane_state(seed=3)
+    m, sim = run.model, run.sim
+    chain = run.membranes.right_chain
+    _z_fold(m, chain, 20, 60e-6, ramp=ramp)
+    exp_b, exp_p = _pressure_forces_reference(m, sim.press_seg, sim.press_p)
+    sim._forces()
+    got_b, got_p = sim.body_fcat[:, K.CAT_EXTERNAL], sim.point_fcat[:, K.CAT_EXTERNAL]
+    scale = np.abs(exp_p).max()
+    np.testing.assert_allclose(got_p, exp_p, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(got_b, exp_b, rtol=0, atol=1e-12 * scale)
+    # the folded segment's own load: its two vertices get only their other segment's
+    v = m.vertex_positions()
+    pk, pk1 = m.vert_point[chain[20]], m.vert_point[chain[21]]
+    sigma3 = run.scene.sigma3
+
+    def half_load(a, b):  # σ3 on the outer face of segment (a, b) of the chain, per vertex
+        e = v[chain[b]] - v[chain[a]]  # chain runs bottom to top, segments top to bottom
+        return 0.5 * sigma3 * np.array([-e[1], e[0]])
+
+    full = half_load(19, 20) + half_load(20, 21)
+    if ramp:  # partly unloaded: strictly between none and all of its own load
+        frac = (
+            (got_p[pk] - half_load(19, 20))
+            @ half_load(20, 21)
+            / (half_load(20, 21) @ half_load(20, 21))
+        )
+        assert 0.05 < frac < 0.95
+    else:
+        np.testing.assert_allclose(got_p[pk], half_load(19, 20), rtol=1e-12, atol=1e-9 * scale)
+        np.testing.assert_allclose(got_p[pk1], half_load(21, 22), rtol=1e-12, atol=1e-9 * scale)
+        assert np.abs(got_p[pk] - full).max() > 0.1 * scale
+    # every other membrane point keeps the full pressure of its two segments
+    others = [i for i in range(1, chain.size - 1) if i not in (20, 21)]
+    for i in others:
+        p = m.vert_point[chain[i]]
+        np.testing.assert_allclose(
+            got_p[p], half_load(i - 1, i) + half_load(i, i + 1), rtol=0, atol=1e-12 * scale
+        )
