@@ -45,8 +45,8 @@ class Scene:
     plate_friction: float = 0.3
     # confinement: "pressure" (σ3 applied directly to the grain edges of the lateral skin;
     # the default: shown equivalent to the membranes in docs/solver.md) or "membrane" (the
-    # paper's elastic membranes, Figure 1B; a folding instability stops the 40 MPa
-    # triaxial-small run at ε1 ≈ 1 %, see docs/solver.md "Not done")
+    # paper's elastic membranes, Figure 1B; folded-back segments are unloaded, a remedy
+    # that is not energy-conserving in general, and the strip has no self-contact)
     confinement: str = "pressure"
     membrane_modulus: float = 1e6
     membrane_thickness: float = 0.2e-3
