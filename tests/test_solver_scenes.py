@@ -28,7 +28,9 @@ def test_small_variant_scales_k_and_gaps_with_the_grain_size():
     assert small.delta_res == pytest.approx(big.delta_res * f, rel=1e-12)
     assert small.delta_loss == pytest.approx(big.delta_loss * f, rel=1e-12)
     assert (small.p_lim, small.p_res) == (big.p_lim, big.p_res)
-    assert small.time_step == pytest.approx(big.time_step * f, rel=1e-12)
+    # the critical step scales as sqrt(m/k) ~ d^1.5 (m ~ d^2, k ~ 1/d): the small scene's
+    # step is no bolder against its bound than the paper-scale one
+    assert small.time_step <= big.time_step * f**1.5
 
 
 def test_overrides_and_unknown_keys():
