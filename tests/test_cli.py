@@ -12,8 +12,11 @@ from labquake.data_schema import open_run, read_catalog, validate_catalog, write
 from .conftest import fault_dataset
 
 
-def test_run_default_pipeline(tmp_path, capsys):
-    assert main(["run", "-o", str(tmp_path / "out")]) == 0
+def test_run_default_pipeline(tmp_path, capsys, monkeypatch):
+    # literally `labquake run`: no arguments, outputs in ./labquake-run
+    monkeypatch.chdir(tmp_path)
+    assert main(["run"]) == 0
+    (tmp_path / "labquake-run").rename(tmp_path / "out")
     text = capsys.readouterr().out
     assert "recall / precision      1.000 / 1.000" in text
     ev = read_catalog(tmp_path / "out" / "events.csv")
