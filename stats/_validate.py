@@ -69,3 +69,12 @@ def rng_from(seed) -> np.random.Generator:
     if isinstance(seed, np.random.Generator):
         return seed
     return np.random.default_rng(seed)
+
+
+def as_paired_arrays(x, y) -> tuple[np.ndarray, np.ndarray]:
+    """``x`` and ``y`` as float64 arrays of one shape (NaN allowed), for paired fits."""
+    x = as_float_array("x", x, allow_nan=True)
+    y = as_float_array("y", y, allow_nan=True)
+    if x.shape != y.shape:
+        raise ValueError(f"x has shape {x.shape} and y {y.shape}; expected equal shapes")
+    return x, y

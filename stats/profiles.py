@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from ._validate import as_float_array, as_scalar, check_choice
+from ._validate import as_float_array, as_paired_arrays, as_scalar, check_choice
 
 
 def _positions(z, n):
@@ -331,10 +331,7 @@ def linear_growth(x, y, *, window=None, min_points: int = 5) -> GrowthFit:
     -------
     GrowthFit
     """
-    x = as_float_array("x", x, allow_nan=True)
-    y = as_float_array("y", y, allow_nan=True)
-    if x.shape != y.shape:
-        raise ValueError(f"x has shape {x.shape} and y {y.shape}; expected equal shapes")
+    x, y = as_paired_arrays(x, y)
     ok = np.isfinite(x) & np.isfinite(y)
     x, y = x[ok], y[ok]
     if window is None:

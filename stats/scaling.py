@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import special
 
-from ._validate import as_float_array
+from ._validate import as_float_array, as_paired_arrays
 
 SCALING_RELATIONS: dict[str, tuple[str, str]] = {
     "moment_duration": ("duration", "moment"),
@@ -94,10 +94,7 @@ def fit_power_law(x, y, *, exponent: float | None = None, min_points: int = 3) -
     -------
     PowerLawFit
     """
-    x = as_float_array("x", x, allow_nan=True)
-    y = as_float_array("y", y, allow_nan=True)
-    if x.shape != y.shape:
-        raise ValueError(f"x has shape {x.shape} and y {y.shape}; expected equal shapes")
+    x, y = as_paired_arrays(x, y)
     ok = np.isfinite(x) & np.isfinite(y) & (x > 0) & (y > 0)
     n = int(ok.sum())
     need = max(min_points, 3 if exponent is None else 2)
