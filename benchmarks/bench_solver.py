@@ -19,8 +19,8 @@ from numba import njit
 
 from labquake.solver import CZMParams
 from labquake.solver.dynamics import Simulation
+from labquake.solver.grains.tessellation import generate_tessellation
 from labquake.solver.model import build_model
-from labquake.solver.tessellation import generate_tessellation
 
 D = 180e-6
 LAW = CZMParams(k=2.2e14, p_lim=50e6, p_res=10e6, delta_res=4e-6, delta_loss=8e-6, gamma=0.3)

@@ -4,7 +4,7 @@ Public API (contract v1): :class:`CZMParams`, :func:`czm_response`, :func:`load_
 :func:`simulate`.  See ``docs/solver.md``.
 """
 
-from .czm import CZMParams, czm_response
+from .contact.czm import CZMParams, czm_response
 from .scenes import Scene, load_scene
 from .simulate import simulate
 

@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ._contact_kernels import (
+from .contact._kernels import (
     ACC_BOND,
     ACC_ELASTIC,
     ACC_STRIP,

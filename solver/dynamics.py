@@ -25,9 +25,9 @@ from __future__ import annotations
 import numpy as np
 
 from . import _dynamics_kernels as K
-from ._contact_kernels import ACC_ELASTIC, ACC_N, ACC_STRIP, LAW_CZM, LAW_MEMBRANE, LAW_WALL
-from .contacts import ContactHistory, rebuild_contacts
-from .czm import CZMParams
+from .contact._kernels import ACC_ELASTIC, ACC_N, ACC_STRIP, LAW_CZM, LAW_MEMBRANE, LAW_WALL
+from .contact.czm import CZMParams
+from .contact.history import ContactHistory, rebuild_contacts
 
 __all__ = ["Simulation", "TimeStepError"]
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .tessellation import Tessellation
+from .grains.tessellation import Tessellation
 
 __all__ = ["Model", "build_model"]
 

@@ -10,7 +10,7 @@ the lateral boundary, grain relative damage.
 Two confinements (scene key ``confinement``):
 
 * ``"membrane"`` (the paper's): σ3 is a follower pressure on the outer face of an elastic
-  membrane on each side (:mod:`labquake.solver.membrane`), attached to the plates and in
+  membrane on each side (:mod:`labquake.solver.loading.membrane`), attached to the plates and in
   frictional contact with the grains; ε_V uses the area inside the membranes.
 * ``"pressure"``: σ3 is a follower pressure on the grain edges that formed the lateral
   sides at the start (each grain keeps its kinematic freedom); ε_V uses the area inside
@@ -24,10 +24,10 @@ from __future__ import annotations
 import numpy as np
 
 from .dynamics import Simulation
-from .membrane import add_membranes
+from .grains.tessellation import generate_tessellation
+from .loading.membrane import add_membranes
 from .model import build_model
 from .scenes import Scene
-from .tessellation import generate_tessellation
 
 __all__ = ["TriaxialRun", "grain_damage"]
 

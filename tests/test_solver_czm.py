@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from labquake.solver import CZMParams, czm_response
-from labquake.solver.czm import czm_response_reference, czm_work
+from labquake.solver.contact.czm import czm_response_reference, czm_work
 
 P = CZMParams(k=2.2e14, p_lim=50e6, p_res=10e6, delta_res=4e-6, delta_loss=8e-6)
 D_LIM = P.p_lim / P.k

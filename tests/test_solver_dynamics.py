@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 
 from labquake.solver import CZMParams
-from labquake.solver.contacts import rebuild_contacts
+from labquake.solver.contact.history import rebuild_contacts
+from labquake.solver.contact.reference import contact_forces_reference
 from labquake.solver.dynamics import Simulation, TimeStepError
+from labquake.solver.grains.tessellation import generate_tessellation
 from labquake.solver.model import build_model
-from labquake.solver.reference import contact_forces_reference
-from labquake.solver.tessellation import generate_tessellation
 
 D = 180e-6
 CZM = CZMParams(k=2.2e14, p_lim=50e6, p_res=10e6, delta_res=4e-6, delta_loss=8e-6)

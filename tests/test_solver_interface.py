@@ -5,8 +5,8 @@ import pytest
 
 from labquake.solver import CZMParams
 from labquake.solver.dynamics import Simulation
+from labquake.solver.grains.tessellation import generate_tessellation
 from labquake.solver.model import GAUSS, Model, _polygon_bodies, build_model
-from labquake.solver.tessellation import generate_tessellation
 
 D = 180e-6
 RHO = 2700.0

@@ -8,10 +8,10 @@ import pytest
 
 from labquake.solver import _dynamics_kernels as K
 from labquake.solver import load_scene
-from labquake.solver.contacts import LAW_MEMBRANE
+from labquake.solver.contact.history import LAW_MEMBRANE
+from labquake.solver.contact.reference import contact_forces_reference, strip_forces_reference
 from labquake.solver.dynamics import TimeStepError
 from labquake.solver.model import KIND_MEMBRANE, KIND_PLATE
-from labquake.solver.reference import contact_forces_reference, strip_forces_reference
 from labquake.solver.simulate import run_triaxial
 from labquake.solver.triaxial import TriaxialRun
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from labquake.solver.polygons import polygon_edges, polygon_properties
-from labquake.solver.tessellation import check_conformal, generate_tessellation
+from labquake.solver.grains.polygons import polygon_edges, polygon_properties
+from labquake.solver.grains.tessellation import check_conformal, generate_tessellation
 
 D = 0.3e-3
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from labquake.solver import load_scene, simulate
-from labquake.solver.contacts import LAW_CZM
+from labquake.solver.contact.history import LAW_CZM
 from labquake.solver.simulate import run_triaxial
 from labquake.solver.triaxial import TriaxialRun, grain_damage
 

@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass, fields, replace
 from importlib import resources
 from pathlib import Path
 
-from .czm import CZMParams
+from ..contact.czm import CZMParams
 
 __all__ = ["Scene", "bundled_scenes", "load_scene", "scene_to_toml"]
 
@@ -113,7 +113,7 @@ class Scene:
 
 def bundled_scenes() -> list[str]:
     """Names of the scenes shipped with labquake."""
-    folder = resources.files("labquake.solver") / "scenes"
+    folder = resources.files("labquake.solver.scenes")
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
@@ -144,7 +144,7 @@ def load_scene(name_or_path, **overrides) -> Scene:
     text = None
     name = str(name_or_path)
     if name in bundled_scenes():
-        text = (resources.files("labquake.solver") / "scenes" / f"{name}.toml").read_text()
+        text = (resources.files("labquake.solver.scenes") / f"{name}.toml").read_text()
         where = f"bundled scene {name!r}"
     else:
         path = Path(name_or_path)

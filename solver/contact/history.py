@@ -12,8 +12,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ._contact_kernels import LAW_CZM, LAW_MEMBRANE, LAW_WALL, broad_phase
-from .model import KIND_MEMBRANE, KIND_PLATE
+from ..model import KIND_MEMBRANE, KIND_PLATE
+from ._kernels import LAW_CZM, LAW_MEMBRANE, LAW_WALL, broad_phase
 
 __all__ = ["ContactHistory", "rebuild_contacts"]
 

@@ -1,6 +1,6 @@
 """Numba kernels of the node-to-segment contacts: broad phase, narrow phase and forces.
 
-Only ``@njit(cache=True)`` functions live here; :mod:`labquake.solver.contacts` drives them.
+Only ``@njit(cache=True)`` functions live here; :mod:`labquake.solver.contact.history` drives them.
 
 Geometry is global and struct-of-arrays: contact *nodes* (points of a body contour that
 probe other bodies) and *segments* between two *vertices*.  The kernels see vertices only:

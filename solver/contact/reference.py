@@ -54,7 +54,7 @@ def contact_forces_reference(
     """Body forces ``(n_bodies, 3)`` and point forces ``(n_points, 2)`` of all contacts.
 
     No segment walks: every node that is not lost must project inside its current
-    segment.  The contact law is :func:`~labquake.solver.czm.czm_step_reference` for
+    segment.  The contact law is :func:`~labquake.solver.contact.czm.czm_step_reference` for
     cohesive contacts and Coulomb friction with penalty ``wall_k``, ``wall_mu`` (plates)
     or ``membrane = (k, mu)`` (membrane contacts, law 2).  Damping as in PHYSICS.md with
     the current stiffness, on the velocity of the node relative to the segment's material

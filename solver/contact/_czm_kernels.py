@@ -1,6 +1,6 @@
 """Numba kernels of the cohesive-zone contact law (PHYSICS.md, "Cohesive zone law").
 
-Only ``@njit(cache=True)`` functions live here; :mod:`labquake.solver.czm` wraps them.
+Only ``@njit(cache=True)`` functions live here; :mod:`labquake.solver.contact.czm` wraps them.
 ``fastmath`` stays off so that the kernel agrees bit-for-bit with the pure-Python reference.
 """
 

@@ -42,7 +42,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from .model import GAUSS, KIND_MEMBRANE, Model
+from ..model import GAUSS, KIND_MEMBRANE, Model
 
 __all__ = ["Membranes", "add_membranes"]
 

@@ -1,0 +1,1 @@
+"""Elastic continuum: graded triangle meshes and explicit plane-strain finite elements."""

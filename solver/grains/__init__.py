@@ -1,0 +1,1 @@
+"""Grain geometry: seeded conformal polygonal tessellations and polygon mass properties."""

@@ -1,0 +1,2 @@
+"""Loading system: confinement (lateral membranes, follower pressure), loading blocks with
+absorbing layers, plates."""
