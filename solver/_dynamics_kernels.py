@@ -2,9 +2,10 @@
 
 Only ``@njit(cache=True)`` functions live here; :mod:`labquake.solver.dynamics` drives them.
 Degrees of freedom: ``(x, y, theta)`` per rigid body (forces ``(f_x, f_y, torque)``) and
-``(x, y)`` per deformable point (membrane strips).  Force categories (axis 1 of
-``body_fcat`` / ``point_fcat``): 0 contact elastic, 1 contact damping, 2 external
-(pressure), 3 global damping, 4 strip (membrane) elasticity.
+``(x, y)`` per deformable point (membrane strips, finite-element nodes).  Force categories
+(axis 1 of ``body_fcat`` / ``point_fcat``): 0 contact elastic, 1 contact damping, 2
+external (pressure), 3 global damping, 4 strip (membrane) elasticity, 5 finite-element
+elasticity, 6 finite-element (Rayleigh) damping, 7 absorbing layers.
 """
 
 import math
@@ -15,19 +16,24 @@ from numba import njit
 from .contact._kernels import (
     ACC_BOND,
     ACC_ELASTIC,
+    ACC_FEM,
     ACC_STRIP,
     N_LAWS,
     contact_forces,
     damping_coefficient,
     scatter_node_forces,
 )
+from .continuum._kernels import absorbing_forces, fem_forces
 
-N_CAT = 5
+N_CAT = 8
 CAT_CONTACT = 0
 CAT_DAMPING = 1
 CAT_EXTERNAL = 2
 CAT_GLOBAL = 3
 CAT_STRIP = 4
+CAT_FEM = 5
+CAT_VISCOUS = 6
+CAT_ABSORB = 7
 # cos of the turn beyond 90 degrees over which a folded-back membrane segment loses its
 # pressure (pressure_forces)
 PRESSURE_RAMP = 0.1
@@ -39,7 +45,10 @@ W_BOUNDARY = N_LAWS + 2
 W_PRESSURE = N_LAWS + 3
 W_CONTACT_BODY = N_LAWS + 4
 W_STRIP_BODY = N_LAWS + 5
-W_N = N_LAWS + 6
+W_FEM_BODY = N_LAWS + 6  # work of the element forces on the points (= -change of strain energy)
+W_VISCOUS = N_LAWS + 7  # dissipated by Rayleigh damping
+W_ABSORB = N_LAWS + 8  # dissipated (radiated out) in the absorbing layers
+W_N = N_LAWS + 9
 
 
 @njit(cache=True)
@@ -210,7 +219,8 @@ def compute_forces(
     node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b, seg_next, seg_prev,
     spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn,
     c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, press_seg, press_p,
-    global_damping, node_f, vert_f, acc,
+    global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam, tri_mu, tri_beta,
+    corotational, point_alpha, point_vref,
 ):  # fmt: skip
     """Positions of vertices and nodes from their owners, then all forces by category."""
     update_vertices(
@@ -238,6 +248,12 @@ def compute_forces(
         spring_a, spring_b, spring_l0, spring_ea, body_q, vert_body, vert_point, vert_pos,
         body_fcat[:, CAT_STRIP, :], point_fcat[:, CAT_STRIP, :],
     )  # fmt: skip
+    if tri.shape[0] > 0:
+        acc[ACC_FEM] = fem_forces(
+            tri, tri_dndx, tri_area, tri_lam, tri_mu, tri_beta, corotational, point_q, point_v,
+            point_fcat[:, CAT_FEM, :], point_fcat[:, CAT_VISCOUS, :],
+        )  # fmt: skip
+        absorbing_forces(point_alpha, point_v, point_vref, point_invm, point_fcat[:, CAT_ABSORB, :])
     if global_damping > 0.0:
         for b in range(body_q.shape[0]):
             for d in range(3):
@@ -309,10 +325,16 @@ def _step_work(fcat, fcat_old, invm_dof, vel, dt, work):
             work[W_DAMPING] -= wd
             work[W_GLOBAL_DAMPING] -= wg
             work[W_STRIP_BODY] -= ws
+            wf = (fcat[i, CAT_FEM, d] + fcat_old[i, CAT_FEM, d]) * dq
+            wv = (fcat[i, CAT_VISCOUS, d] + fcat_old[i, CAT_VISCOUS, d]) * dq
+            wa = (fcat[i, CAT_ABSORB, d] + fcat_old[i, CAT_ABSORB, d]) * dq
+            work[W_FEM_BODY] -= wf
+            work[W_VISCOUS] -= wv
+            work[W_ABSORB] -= wa
             if invm_dof[i, d] == 0.0:
                 # prescribed motion: the driver does the work against the sample's forces;
                 # a pressure on it does no work on the system
-                work[W_BOUNDARY] -= wc + wd + ws
+                work[W_BOUNDARY] -= wc + wd + ws + wf + wv
             else:
                 work[W_PRESSURE] += we
 
@@ -325,7 +347,8 @@ def run_steps(
     vert_invm, node_va, node_vb, node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b,
     seg_next, seg_prev, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t,
     c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law,
-    press_seg, press_p, global_damping, node_f, vert_f, acc, work, energy_out,
+    press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam,
+    tri_mu, tri_beta, corotational, point_alpha, point_vref, work, energy_out,
 ):  # fmt: skip
     """Advance up to ``n_steps`` velocity-Verlet steps.
 
@@ -359,8 +382,8 @@ def run_steps(
             node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b, seg_next, seg_prev,
             spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt,
             c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law,
-            press_seg, press_p,
-            global_damping, node_f, vert_f, acc,
+            press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area,
+            tri_lam, tri_mu, tri_beta, corotational, point_alpha, point_vref,
         )  # fmt: skip
         _step_work(body_fcat, body_fcat_old, body_invm, body_v, dt, work)
         _step_work(point_fcat, point_fcat_old, point_invm2, point_v, dt, work)
@@ -375,7 +398,7 @@ def run_steps(
             for law_row in range(1, N_LAWS):
                 frictional += acc[ACC_ELASTIC + law_row]
             energy_out[step, 2] = frictional
-            energy_out[step, 3] = acc[ACC_STRIP]
+            energy_out[step, 3] = acc[ACC_STRIP] + acc[ACC_FEM]
         if max_displacement(body_q, body_q_ref, body_radius, point_q, point_q_ref) > (
             rebuild_distance
         ):
@@ -455,7 +478,7 @@ def _gershgorin_add(
 def critical_time_step(
     body_q, body_invm, point_invm, vert_body, vert_point, vert_pos, vert_invm, node_pos,
     node_invm, node_w, node_seg, node_xi, seg_a, seg_b, c_node, c_seg, c_t, c_lost, c_law, c_w,
-    n_contacts, law, spring_a, spring_b, spring_l0, spring_ea,
+    n_contacts, law, spring_a, spring_b, spring_l0, spring_ea, row_point0, rowc_point0,
 ):  # fmt: skip
     r"""Stable explicit step from the current contacts and strips (Gershgorin bounds).
 
@@ -478,13 +501,17 @@ def critical_time_step(
     (:math:`2/\sqrt{\lambda_K}` undamped).  The contact damping is stiffness-proportional
     in effect (:math:`c \propto \sqrt{m_{eff} k}` per contact), so the highest mode is far
     more damped than γ: bounding :math:`\lambda_C` itself, not a damping ratio, is what
-    keeps the step stable.  Returns ``inf`` without springs.
+    keeps the step stable.  ``row_point0`` and ``rowc_point0`` (n_points, 2) hold the rows
+    of the finite elements and of the absorbing layers
+    (:func:`~labquake.solver.continuum._kernels.fem_row_sums`), to which the contacts and
+    strips add theirs: Gershgorin row sums of a sum of matrices add, so one bound covers
+    the whole model.  Returns ``inf`` without springs.
     """
     nb = body_q.shape[0]
     row_body = np.zeros((nb, 3))
-    row_point = np.zeros((point_invm.shape[0], 2))
+    row_point = row_point0.copy()
     rowc_body = np.zeros((nb, 3))
-    rowc_point = np.zeros((point_invm.shape[0], 2))
+    rowc_point = rowc_point0.copy()
     sq_body = np.sqrt(body_invm)
     sq_point = np.sqrt(point_invm)
     ent_kind = np.zeros(4, np.int64)

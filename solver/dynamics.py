@@ -25,9 +25,21 @@ from __future__ import annotations
 import numpy as np
 
 from . import _dynamics_kernels as K
-from .contact._kernels import ACC_ELASTIC, ACC_N, ACC_STRIP, LAW_CZM, LAW_MEMBRANE, LAW_WALL
+from .contact._kernels import (
+    ACC_ELASTIC,
+    ACC_FEM,
+    ACC_N,
+    ACC_STRIP,
+    LAW_BLOCK,
+    LAW_CZM,
+    LAW_MEMBRANE,
+    LAW_TIE,
+    LAW_WALL,
+    N_LAWS,
+)
 from .contact.czm import CZMParams
-from .contact.history import ContactHistory, rebuild_contacts
+from .contact.history import ContactHistory, live_contacts, rebuild_contacts
+from .continuum._kernels import fem_row_sums
 
 __all__ = ["Simulation", "TimeStepError"]
 
@@ -56,6 +68,13 @@ class Simulation:
     membrane_stiffness, membrane_friction, membrane_gamma : float
         Membrane–grain contacts (two-sided, like grain pairs): penalty stiffness of the
         interface [Pa/m] (default the CZM k), Coulomb friction, damping ratio.
+    tie_stiffness, tie_gamma : float
+        Tie between the grain layer and its continuum (unbreakable, linear): penalty
+        stiffness of the interface [Pa/m] (default the CZM k) and damping ratio (default
+        the CZM γ).
+    block_stiffness, block_friction, block_gamma : float
+        Frictional contact between two continua (sample and loading block): penalty
+        stiffness [Pa/m] (default the CZM k), Coulomb friction, damping ratio (default γ).
     global_damping : float
         Mass-proportional damping rate [1/s] (0: none), on bodies and points.
     capacity : int, optional
@@ -75,6 +94,11 @@ class Simulation:
         membrane_stiffness: float | None = None,
         membrane_friction: float = 0.3,
         membrane_gamma: float | None = None,
+        tie_stiffness: float | None = None,
+        tie_gamma: float | None = None,
+        block_stiffness: float | None = None,
+        block_friction: float = 0.3,
+        block_gamma: float | None = None,
         global_damping: float = 0.0,
         capacity: int | None = None,
         bond: bool = True,
@@ -88,12 +112,14 @@ class Simulation:
                 f"margin is {self.margin!r} m; expected > delta_loss = {czm.delta_loss!r} m "
                 "(a live contact must never leave the Verlet list)"
             )
-        self.law = np.zeros((3, 8))
+        self.law = np.zeros((N_LAWS, 8))
         self.law[LAW_CZM, :7] = [czm.k, czm.p_lim, czm.p_res, czm.delta_lim, czm.delta_res,
                                  czm.delta_loss, czm.gamma]  # fmt: skip
         for row, k, mu, g in (
             (LAW_WALL, wall_stiffness, wall_friction, wall_gamma),
             (LAW_MEMBRANE, membrane_stiffness, membrane_friction, membrane_gamma),
+            (LAW_TIE, tie_stiffness, 0.0, tie_gamma),
+            (LAW_BLOCK, block_stiffness, block_friction, block_gamma),
         ):
             self.law[row, :3] = [czm.k if k is None else float(k), mu,
                                  czm.gamma if g is None else float(g)]  # fmt: skip
@@ -119,6 +145,9 @@ class Simulation:
         self.work = np.zeros(K.W_N)
         self.press_seg = np.zeros(0, np.int64)
         self.press_p = np.zeros(0)
+        # directions of points whose velocity is prescribed (rollers, plates): they keep
+        # their current velocity whatever the forces
+        self.point_hold = np.zeros((npt, 2), bool)
         self.time = 0.0
         self.steps = 0
         self.rebuilds = 0
@@ -158,8 +187,7 @@ class Simulation:
         self._update_points()
         self.bond_damage()  # before lost contacts leave the list
         old = self.contacts
-        live = (old.lost[: old.n] == 0) & ((old.law[: old.n] == LAW_CZM) | (old.dn[: old.n] < 0))
-        live_keys = old.keys(m.n_bodies)[live]
+        live_keys = old.keys(m.n_bodies)[live_contacts(old)]
         self.contacts, report = rebuild_contacts(
             self.contacts, m, self.node_pos, self.vert_pos, self.margin, self.czm.delta_lim,
             initial=initial,
@@ -193,12 +221,19 @@ class Simulation:
         m = self.model
         c = self.contacts
         self._update_points()
+        row = np.zeros((m.n_points, 2))
+        row_c = np.zeros((m.n_points, 2))
+        fem_row_sums(
+            m.tri, m.tri_dndx, m.tri_area, m.tri_lam, m.tri_mu, m.tri_beta, m.corotational,
+            m.point_q, m.point_invm, row, row_c,
+        )  # fmt: skip
+        row_c += np.where(m.point_invm > 0, m.point_alpha, 0.0)[:, None]  # absorbing: diagonal
         return K.critical_time_step(
             m.body_q, m.body_invm, m.point_invm, m.vert_body, m.vert_point, self.vert_pos,
             self.vert_invm, self.node_pos, self.node_invm, m.node_weight, m.node_seg, m.node_xi,
             m.seg_a,
             m.seg_b, c.node, c.seg, c.t, c.lost, c.law, c.w, c.n, self.law, m.spring_a,
-            m.spring_b, m.spring_l0, m.spring_ea,
+            m.spring_b, m.spring_l0, m.spring_ea, row, row_c,
         )  # fmt: skip
 
     def check_time_step(self, dt: float) -> None:
@@ -211,6 +246,20 @@ class Simulation:
                 f"time step {dt:.6g} s exceeds the critical step {limit:.6g} s of the current "
                 f"contacts and masses; use dt <= {limit:.6g} s"
             )
+
+    def hold_points(self, points, directions=(0, 1), velocity: float | None = None) -> None:
+        """Prescribe the velocity of some points in some directions (0: x, 1: y).
+
+        The held directions keep ``velocity`` [m/s] (default: their current velocity)
+        whatever the forces; the work the forces do on them counts as external work.
+        """
+        points = np.atleast_1d(np.asarray(points, np.int64))
+        for d in np.atleast_1d(directions):
+            if d not in (0, 1):
+                raise ValueError(f"direction is {d!r}; expected 0 (x) or 1 (y)")
+            self.point_hold[points, d] = True
+            if velocity is not None:
+                self.model.point_v[points, d] = float(velocity)
 
     def set_pressure(self, segments, pressure) -> None:
         """Follower pressure [Pa] on the right-hand (outward) face of the given segments
@@ -228,7 +277,8 @@ class Simulation:
             self.node_vel, self.node_invm, m.node_weight, m.seg_a, m.seg_b, m.seg_next, m.seg_prev,
             m.spring_a, m.spring_b, m.spring_l0, m.spring_ea, *self.contacts.kernel_arrays(),
             self.contacts.n, self.law, self.press_seg, self.press_p, self.global_damping,
-            self.node_f, self.vert_f, self.acc,
+            self.node_f, self.vert_f, self.acc, m.tri, m.tri_dndx, m.tri_area, m.tri_lam,
+            m.tri_mu, m.tri_beta, m.corotational, m.point_alpha, m.point_vref,
         )  # fmt: skip
 
     def _forces(self):
@@ -250,6 +300,7 @@ class Simulation:
         m = self.model
         out = np.zeros((n_steps if record_energy else 0, 4))
         invm2 = np.repeat(m.point_invm[:, None], 2, axis=1)
+        invm2[self.point_hold] = 0.0
         rebuild_distance = 0.5 * (self.margin - self.czm.delta_loss)
         done = 0
         while done < n_steps:
@@ -280,36 +331,58 @@ class Simulation:
         return K.kinetic_energy(m.body_v, m.body_invm, m.point_v, m.point_invm)
 
     def elastic_energy(self) -> float:
-        """Energy stored in the contacts and the membrane strips [J/m]."""
-        return float(self.acc[ACC_ELASTIC : ACC_ELASTIC + 3].sum() + self.acc[ACC_STRIP])
+        """Energy stored in the contacts, the membrane strips and the elements [J/m]."""
+        return float(
+            self.acc[ACC_ELASTIC : ACC_ELASTIC + N_LAWS].sum()
+            + self.acc[ACC_STRIP]
+            + self.acc[ACC_FEM]
+        )
 
     def energies(self) -> dict:
         """Energy terms of the balance so far [J/m] and its residual."""
         kin = self.kinetic_energy()
-        e_czm, e_wall, e_memc = (float(x) for x in self.acc[ACC_ELASTIC : ACC_ELASTIC + 3])
+        el = [float(x) for x in self.acc[ACC_ELASTIC : ACC_ELASTIC + N_LAWS]]
         e_strip = float(self.acc[ACC_STRIP])
+        e_fem = float(self.acc[ACC_FEM])
         w = self.work
-        damage = w[K.W_BOND + LAW_CZM] - e_czm
-        plate_friction = w[K.W_BOND + LAW_WALL] - e_wall
-        membrane_friction = w[K.W_BOND + LAW_MEMBRANE] - e_memc
-        friction = plate_friction + membrane_friction
-        damping = w[K.W_DAMPING] + w[K.W_GLOBAL_DAMPING]
+        damage = w[K.W_BOND + LAW_CZM] - el[LAW_CZM]
+        plate_friction = w[K.W_BOND + LAW_WALL] - el[LAW_WALL]
+        membrane_friction = w[K.W_BOND + LAW_MEMBRANE] - el[LAW_MEMBRANE]
+        block_friction = w[K.W_BOND + LAW_BLOCK] - el[LAW_BLOCK]
+        # the tie is elastic: its gap-space work minus its stored energy is the error of
+        # the trapezoid rule on it (expected ~0), kept in the balance
+        tie = w[K.W_BOND + LAW_TIE] - el[LAW_TIE]
+        friction = plate_friction + membrane_friction + block_friction
+        damping = w[K.W_DAMPING] + w[K.W_GLOBAL_DAMPING] + w[K.W_VISCOUS]
+        absorbed = float(w[K.W_ABSORB])
         external = w[K.W_BOUNDARY] + w[K.W_PRESSURE]
-        stored = e_czm + e_wall + e_memc + e_strip
-        total = kin + stored + damping + damage + friction
+        stored = sum(el) + e_strip + e_fem
+        total = kin + stored + damping + damage + friction + tie + absorbed
         return {
             "kinetic_energy": kin,
             "strain_energy": stored,
             "membrane_strain_energy": e_strip,
+            "continuum_strain_energy": e_fem,
             "damping_work": damping,
+            "rayleigh_damping_work": float(w[K.W_VISCOUS]),
+            "absorbed_work": absorbed,
             "damage_work": damage,
             "friction_work": friction,
             "membrane_friction_work": membrane_friction,
+            "block_friction_work": block_friction,
+            "tie_work": tie,
             "pressure_work": float(w[K.W_PRESSURE]),
             "external_work": external,
             "residual": total - self.initial_energy - external,
             "scale": max(
-                abs(kin) + stored + abs(damping) + abs(damage) + abs(friction) + abs(external),
+                abs(kin)
+                + stored
+                + abs(damping)
+                + abs(damage)
+                + abs(friction)
+                + abs(tie)
+                + abs(absorbed)
+                + abs(external),
                 abs(self.initial_energy),
             ),
         }

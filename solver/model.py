@@ -23,13 +23,14 @@ import numpy as np
 
 from .grains.tessellation import Tessellation
 
-__all__ = ["Model", "build_model"]
+__all__ = ["Model", "build_model", "empty_model"]
 
 GAUSS = (0.5 - 0.5 / np.sqrt(3.0), 0.5 + 0.5 / np.sqrt(3.0))
 
 KIND_GRAIN = 0
 KIND_PLATE = 1
 KIND_MEMBRANE = 2
+KIND_CONTINUUM = 3
 
 
 @dataclass
@@ -70,6 +71,21 @@ class Model:
     spring_a, spring_b, spring_l0, spring_ea : ndarray of shape (n_springs,)
         Axial springs between vertices (membrane strips): ends, rest length [m] and axial
         stiffness E h per width [N/m].
+    tri : ndarray of int64, shape (n_tri, 3)
+        Finite elements (linear triangles, counter-clockwise) on deformable points
+        (:mod:`labquake.solver.continuum`).
+    tri_dndx : ndarray of shape (n_tri, 3, 2)
+        Reference shape-function gradients [1/m].
+    tri_area, tri_lam, tri_mu, tri_beta : ndarray of shape (n_tri,)
+        Reference area [m^2], plane-strain Lamé constants [Pa], Rayleigh stiffness-damping
+        coefficient [s].
+    corotational : bool
+        Co-rotational (finite-rotation) elements instead of small strain.
+    point_alpha : ndarray of shape (n_points,)
+        Absorbing-layer damping rate [1/s] (mass-proportional, 0 outside the layers).
+    point_vref : ndarray of shape (n_points, 2)
+        Velocity the absorbing damping acts relative to [m/s] (the imposed motion of the
+        boundary the layer sits on).
     """
 
     body_q: np.ndarray
@@ -99,6 +115,15 @@ class Model:
     spring_b: np.ndarray = None
     spring_l0: np.ndarray = None
     spring_ea: np.ndarray = None
+    tri: np.ndarray = None
+    tri_dndx: np.ndarray = None
+    tri_area: np.ndarray = None
+    tri_lam: np.ndarray = None
+    tri_mu: np.ndarray = None
+    tri_beta: np.ndarray = None
+    corotational: bool = False
+    point_alpha: np.ndarray = None
+    point_vref: np.ndarray = None
 
     def __post_init__(self):
         # rigid-only models (tests, benchmarks) need not spell out the deformable parts
@@ -117,6 +142,27 @@ class Model:
             self.spring_b = np.zeros(0, np.int64)
             self.spring_l0 = np.zeros(0)
             self.spring_ea = np.zeros(0)
+        if self.tri is None:
+            self.tri = np.zeros((0, 3), np.int64)
+            self.tri_dndx = np.zeros((0, 3, 2))
+            self.tri_area = np.zeros(0)
+            self.tri_lam = np.zeros(0)
+            self.tri_mu = np.zeros(0)
+            self.tri_beta = np.zeros(0)
+        # points added after these were set (dataclasses.replace) get no absorbing damping
+        npt = self.point_q.shape[0]
+        if self.point_alpha is None:
+            self.point_alpha = np.zeros(0)
+        if self.point_vref is None:
+            self.point_vref = np.zeros((0, 2))
+        if self.point_alpha.shape[0] < npt:
+            self.point_alpha = np.concatenate(
+                [self.point_alpha, np.zeros(npt - self.point_alpha.shape[0])]
+            )
+        if self.point_vref.shape[0] < npt:
+            self.point_vref = np.vstack(
+                [self.point_vref, np.zeros((npt - self.point_vref.shape[0], 2))]
+            )
 
     @property
     def n_bodies(self) -> int:
@@ -139,6 +185,34 @@ class Model:
         a = v[self.seg_a[self.node_seg]]
         b = v[self.seg_b[self.node_seg]]
         return a + self.node_xi[:, None] * (b - a)
+
+
+def empty_model(grain_size: float) -> Model:
+    """A model without bodies, to which continua (and other parts) are added.
+
+    ``grain_size`` [m] sets the length scale of the contact search (Verlet margin, cells).
+    """
+    i0 = np.zeros(0, np.int64)
+    return Model(
+        body_q=np.zeros((0, 3)),
+        body_v=np.zeros((0, 3)),
+        body_invm=np.zeros((0, 3)),
+        body_mass=np.zeros(0),
+        body_radius=np.zeros(0),
+        n_grains=0,
+        vert_body=i0,
+        vert_local=np.zeros((0, 2)),
+        seg_a=i0,
+        seg_b=i0,
+        seg_body=i0,
+        seg_next=i0,
+        seg_prev=i0,
+        node_body=i0,
+        node_xi=np.zeros(0),
+        node_weight=np.zeros(0),
+        node_seg=i0,
+        grain_size=float(grain_size),
+    )
 
 
 def _world(q, owner, local):

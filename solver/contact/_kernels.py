@@ -24,14 +24,20 @@ from ._czm_kernels import czm_elastic_energy, czm_law
 LAW_CZM = 0
 LAW_WALL = 1  # frictional plate contact (row 1 of the law table)
 LAW_MEMBRANE = 2  # frictional membrane contact (row 2)
-N_LAWS = 3
+LAW_TIE = 3  # unbreakable cohesive tie between the grain layer and its continuum (row 3)
+LAW_BLOCK = 4  # frictional contact between continua, e.g. sample and loading block (row 4)
+N_LAWS = 5
+# laws whose contacts are frictional (no cohesion; penalty k, Coulomb mu, damping gamma)
+FRICTIONAL_LAWS = (LAW_WALL, LAW_MEMBRANE, LAW_BLOCK)
 
 # per-step energy accumulator: bond work of law L at ACC_BOND + L, stored elastic energy of
-# law L at ACC_ELASTIC + L, then the strain energy of the membrane strips
+# law L at ACC_ELASTIC + L, then the strain energy of the membrane strips and of the
+# finite elements
 ACC_BOND = 0
 ACC_ELASTIC = N_LAWS
 ACC_STRIP = 2 * N_LAWS
-ACC_N = 2 * N_LAWS + 1
+ACC_FEM = 2 * N_LAWS + 1
+ACC_N = 2 * N_LAWS + 2
 
 
 @njit(cache=True)
@@ -385,7 +391,8 @@ def contact_forces(
         Translational inverse mass of each vertex's owner [m/kg] (for the damping).
     law : ndarray of shape (N_LAWS, 8)
         Row 0 (CZM): k, p_lim, p_res, d_lim, d_res, d_loss, gamma, unused.
-        Rows 1, 2 (frictional: plates, membranes): k, mu, gamma, unused...
+        Rows 1, 2, 4 (frictional: plates, membranes, continuum pairs): k, mu, gamma, unused...
+        Row 3 (tie: linear and unbreakable in both directions): k, unused, gamma, unused...
     node_f, vert_f : ndarray of shape (n_nodes, 4), (n_vertices, 4)
         Output, zeroed here: elastic (columns 0-1) and damping (2-3) forces [N/m] on the
         nodes (node side; :func:`scatter_node_forces` hands them to the node's vertices) and
@@ -405,9 +412,13 @@ def contact_forces(
     bond_czm = 0.0
     bond_wall = 0.0
     bond_mem = 0.0
+    bond_tie = 0.0
+    bond_blk = 0.0
     el_czm = 0.0
     el_wall = 0.0
     el_mem = 0.0
+    el_tie = 0.0
+    el_blk = 0.0
     stuck = 0
     for i in range(n_contacts):
         n = c_node[i]
@@ -448,7 +459,8 @@ def contact_forces(
                 overshoot = ((t - 1.0) if t > 1.0 else -t) * length
                 lose = not corner and outside and overshoot > law[0, 5]
             else:
-                corner = outside
+                # a tie keeps its segment's extended frame, like a live cohesive bond
+                corner = outside and c_law[i] != LAW_TIE
         if corner:
             # beyond a convex corner a lost cohesive contact, or a frictional one outside
             # the neighbouring face, is outside the partner: its gap is the distance to the
@@ -501,6 +513,13 @@ def contact_forces(
             e_el = czm_elastic_energy(
                 dn, dt, law[0, 0], law[0, 1], law[0, 2], dmg, dmax, slip, lost
             )
+        elif row == LAW_TIE:
+            # the paper's "very highly cohesive law": the intact CZM branch without a limit
+            kn = kt = law[row, 0]
+            pn = -kn * dn
+            pt = -kt * dt
+            gamma = law[row, 2]
+            e_el = 0.5 * kn * (dn * dn + dt * dt)
         else:
             k_w = law[row, 0]
             pn, pt, slip, kn, kt = _wall_law(dn, dt, k_w, law[row, 1], c_slip[i])
@@ -517,9 +536,15 @@ def contact_forces(
         elif row == LAW_WALL:
             bond_wall -= dw
             el_wall += w * e_el
-        else:
+        elif row == LAW_MEMBRANE:
             bond_mem -= dw
             el_mem += w * e_el
+        elif row == LAW_TIE:
+            bond_tie -= dw
+            el_tie += w * e_el
+        else:
+            bond_blk -= dw
+            el_blk += w * e_el
         c_seg[i] = j
         c_t[i] = t
         c_dn[i] = dn
@@ -577,9 +602,13 @@ def contact_forces(
     acc[ACC_BOND + LAW_CZM] = bond_czm
     acc[ACC_BOND + LAW_WALL] = bond_wall
     acc[ACC_BOND + LAW_MEMBRANE] = bond_mem
+    acc[ACC_BOND + LAW_TIE] = bond_tie
+    acc[ACC_BOND + LAW_BLOCK] = bond_blk
     acc[ACC_ELASTIC + LAW_CZM] = el_czm
     acc[ACC_ELASTIC + LAW_WALL] = el_wall
     acc[ACC_ELASTIC + LAW_MEMBRANE] = el_mem
+    acc[ACC_ELASTIC + LAW_TIE] = el_tie
+    acc[ACC_ELASTIC + LAW_BLOCK] = el_blk
     return stuck
 
 

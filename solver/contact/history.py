@@ -12,10 +12,10 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ..model import KIND_MEMBRANE, KIND_PLATE
-from ._kernels import LAW_CZM, LAW_MEMBRANE, LAW_WALL, broad_phase
+from ..model import KIND_CONTINUUM, KIND_GRAIN, KIND_MEMBRANE, KIND_PLATE
+from ._kernels import LAW_BLOCK, LAW_CZM, LAW_MEMBRANE, LAW_TIE, LAW_WALL, broad_phase
 
-__all__ = ["ContactHistory", "rebuild_contacts"]
+__all__ = ["ContactHistory", "live_contacts", "rebuild_contacts"]
 
 
 @dataclass
@@ -65,6 +65,16 @@ class ContactHistory:
 
     def keys(self, n_bodies: int) -> np.ndarray:
         return self.node[: self.n] * n_bodies + self.body[: self.n]
+
+
+def live_contacts(hist: ContactHistory) -> np.ndarray:
+    """Mask of the contacts ``[:n]`` that carry or may carry a force, which a rebuild must
+    never drop: cohesive bonds not lost, ties, frictional contacts in compression."""
+    law = hist.law[: hist.n]
+    live = (law == LAW_CZM) & (hist.lost[: hist.n] == 0)
+    live |= law == LAW_TIE
+    live |= (law != LAW_CZM) & (law != LAW_TIE) & (hist.dn[: hist.n] < 0)
+    return live
 
 
 @dataclass
@@ -191,8 +201,17 @@ def rebuild_contacts(
     kind_partner = model.body_kind[out_body[fresh]]
     membrane = (kind_node == KIND_MEMBRANE) | (kind_partner == KIND_MEMBRANE)
     plate = kind_partner == KIND_PLATE
-    wall = membrane | plate  # frictional, no cohesion
-    new.law[nf] = np.where(membrane, LAW_MEMBRANE, np.where(plate, LAW_WALL, LAW_CZM))
+    # continuum against continuum (sample and block, the two half-samples): frictional;
+    # a grain against a continuum: cohesive like a grain pair (a tie where bonded at t = 0,
+    # else born broken when it touches: gouge on a crack face or on the frontier)
+    block = (kind_node == KIND_CONTINUUM) & (kind_partner == KIND_CONTINUUM)
+    grain_continuum = ((kind_node == KIND_GRAIN) & (kind_partner == KIND_CONTINUUM)) | (
+        (kind_node == KIND_CONTINUUM) & (kind_partner == KIND_GRAIN)
+    )
+    wall = membrane | plate | block  # frictional, no cohesion
+    new.law[nf] = np.where(
+        membrane, LAW_MEMBRANE, np.where(plate, LAW_WALL, np.where(block, LAW_BLOCK, LAW_CZM))
+    )
     # interfaces between bodies that both carry nodes (grains, membranes) are seen from
     # both sides (each node against the other's segments); plates carry no nodes
     new.w[nf] = np.where(plate, node_w, 0.5 * node_w)
@@ -201,16 +220,16 @@ def rebuild_contacts(
         bond = ~wall & (np.abs(dn) <= tol) & (t >= 0.0) & (t <= 1.0)
     else:
         bond = np.zeros(nf.size, bool)
+    tie = bond & grain_continuum
+    new.law[nf[tie]] = LAW_TIE
     new.damage[nf] = np.where(bond, 0.0, 1.0)
     new.lost[nf] = np.where(bond | wall, 0, 1)
-    new.bonded[nf] = bond
+    new.bonded[nf] = bond & ~tie  # bond damage and grain damage count grain-grain bonds
     # a live contact the broad phase no longer sees (a cohesive node beyond a corner, a
     # deep impact) is kept, never dropped; it leaves the list once lost
     gone = np.ones(hist.n, bool)
     gone[src] = False
-    live = (hist.law[: hist.n] == LAW_CZM) & (hist.lost[: hist.n] == 0)
-    live |= (hist.law[: hist.n] != LAW_CZM) & (hist.dn[: hist.n] < 0)
-    keep = np.flatnonzero(gone & live)
+    keep = np.flatnonzero(gone & live_contacts(hist))
     if keep.size:
         total = found + keep.size
         merged = ContactHistory.empty(max(int(1.25 * total) + 16, new.capacity))

@@ -1,0 +1,309 @@
+"""Graded triangle meshes of convex polygons (the half-samples and loading blocks).
+
+Physics reference: Section III and Figure 7 of the seed paper: "the discretization of the
+continuum zone is refined in the neighbourhood of the discrete one".  A mesh here is fine
+(element size ``h_min``, about the grain size) along one *frontier* edge of a convex
+polygon, the side the grain layer is tied to, and coarsens away from it, the size growing
+by the ratio ``growth`` from one layer of elements to the next, up to ``h_max``:
+
+.. math:: h(d) = \\min(h_{min} + (g - 1)\\, d,\\; h_{max}),
+
+with d the distance to the frontier line (a geometric sequence of layers: the layer at
+distance :math:`d_j` has size :math:`h_j = h_{min} g^j` and :math:`d_{j+1} = d_j + h_j`).
+Points are laid in rows parallel to the frontier, staggered by half a spacing (nearly
+equilateral triangles), with a seeded jitter of ``jitter`` h on the interior points so that
+no four points are cocircular (Delaunay would otherwise pick diagonals by round-off), plus
+points along every edge of the polygon at the local size; the frontier edge gets exactly
+``round(L / h_min)`` equal segments.  The triangles are ``scipy.spatial.Delaunay`` of these
+points, which for a convex polygon with points on its edges tile it exactly.  The same
+polygon, sizes and seed give the same mesh, bit for bit.
+
+Why linear triangles (CST): the patch test holds exactly on any mesh, graded and distorted
+ones included; one integration point and a constant strain per element make the explicit
+force kernel a few dozen flops; they mesh the parallelograms and trapezoids of an inclined
+sawcut without mapping; and the lumped mass ρA/3 per corner is the standard, positive one.
+Their stiffness in bending is not an issue here: ν = 0.29 is far from incompressible, and
+the fine elements along the fault, where the stress gradients are, are about one grain.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import Delaunay
+
+__all__ = ["Mesh", "graded_mesh", "mesh_quality"]
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """A triangle mesh.
+
+    Attributes
+    ----------
+    nodes : ndarray of shape (n_nodes, 2)
+        Node positions [m].
+    triangles : ndarray of shape (n_triangles, 3)
+        Node ids of every triangle, counter-clockwise.
+    boundary : ndarray of shape (n_boundary,)
+        Node ids of the boundary loop, counter-clockwise (edge k joins ``boundary[k]`` and
+        ``boundary[k + 1]``, the last one back to ``boundary[0]``); it starts at the first
+        node of the frontier edge when the mesh has one.
+    frontier : ndarray of shape (n_frontier,)
+        Node ids along the frontier edge, in the polygon's (counter-clockwise) order;
+        empty when no frontier was given.
+    """
+
+    nodes: np.ndarray
+    triangles: np.ndarray
+    boundary: np.ndarray
+    frontier: np.ndarray
+
+    @property
+    def n_nodes(self) -> int:
+        return self.nodes.shape[0]
+
+    @property
+    def n_triangles(self) -> int:
+        return self.triangles.shape[0]
+
+    def areas(self) -> np.ndarray:
+        """Signed area of every triangle [m^2] (positive: counter-clockwise)."""
+        p = self.nodes[self.triangles]
+        e1 = p[:, 1] - p[:, 0]
+        e2 = p[:, 2] - p[:, 0]
+        return 0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+
+    def edge_lengths(self) -> np.ndarray:
+        """Lengths of the three edges of every triangle, shape (n_triangles, 3) [m]."""
+        p = self.nodes[self.triangles]
+        return np.linalg.norm(p[:, [1, 2, 0]] - p, axis=2)
+
+    def boundary_edges(self) -> np.ndarray:
+        """Boundary edges as node pairs, shape (n_boundary, 2), counter-clockwise."""
+        return np.stack([self.boundary, np.roll(self.boundary, -1)], axis=1)
+
+    def transformed(self, rotation_deg: float = 0.0, shift=(0.0, 0.0)) -> Mesh:
+        """The mesh rotated by ``rotation_deg`` about the origin, then shifted [m]."""
+        c, s = np.cos(np.radians(rotation_deg)), np.sin(np.radians(rotation_deg))
+        x, y = self.nodes[:, 0], self.nodes[:, 1]
+        nodes = np.stack([c * x - s * y + shift[0], s * x + c * y + shift[1]], axis=1)
+        return Mesh(nodes, self.triangles, self.boundary, self.frontier)
+
+
+def mesh_quality(mesh: Mesh) -> dict:
+    """Smallest angle [deg], largest aspect ratio (longest edge / height on it), smallest and
+    largest edge [m]."""
+    p = mesh.nodes[mesh.triangles]
+    lengths = mesh.edge_lengths()
+    angles = []
+    for k in range(3):
+        u = p[:, (k + 1) % 3] - p[:, k]
+        v = p[:, (k + 2) % 3] - p[:, k]
+        cos = np.einsum("ij,ij->i", u, v) / (np.linalg.norm(u, axis=1) * np.linalg.norm(v, axis=1))
+        angles.append(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    area = mesh.areas()
+    longest = lengths.max(axis=1)
+    return {
+        "min_angle_deg": float(np.min(angles)),
+        "max_aspect": float(np.max(longest**2 / (2 * area))),
+        "h_min": float(lengths.min()),
+        "h_max": float(lengths.max()),
+    }
+
+
+def _check_polygon(polygon):
+    poly = np.asarray(polygon, dtype=np.float64)
+    if poly.ndim != 2 or poly.shape[1] != 2 or poly.shape[0] < 3:
+        raise ValueError(f"polygon has shape {poly.shape}; expected (n >= 3, 2) vertices [m]")
+    if not np.all(np.isfinite(poly)):
+        raise ValueError("polygon has non-finite vertices; expected finite coordinates [m]")
+    e = np.roll(poly, -1, axis=0) - poly
+    cross = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
+    scale = np.max(np.linalg.norm(e, axis=1)) ** 2
+    if np.any(cross <= 1e-12 * scale):
+        raise ValueError(
+            "polygon is not strictly convex and counter-clockwise (a turn at vertex "
+            f"{int(np.argmin(cross)) + 1} is {float(cross.min()):.3g} m^2); expected convex "
+            "vertices in counter-clockwise order"
+        )
+    return poly
+
+
+def _edge_points(a, b, size, exact_n=None):
+    """Points strictly inside the edge a-b, spaced by ``size(point)`` (or ``exact_n``
+    equal segments)."""
+    length = float(np.linalg.norm(b - a))
+    if exact_n is not None:
+        s = np.arange(1, exact_n) / exact_n
+        return a + s[:, None] * (b - a)
+    # march along the edge with the local size, then stretch the steps to end exactly at b
+    s = [0.0]
+    while s[-1] < length:
+        p = a + (s[-1] / length) * (b - a)
+        s.append(s[-1] + float(size(p[None])[0]))
+    if len(s) > 2 and (s[-1] - length) > 0.5 * (s[-1] - s[-2]):
+        s.pop()  # the last step overshoots by more than half: drop it, stretch the rest
+    s = np.asarray(s) * (length / s[-1])
+    return a + (s[1:-1, None] / length) * (b - a)
+
+
+def graded_mesh(
+    polygon,
+    h_min: float,
+    *,
+    frontier: int | None = 0,
+    growth: float = 1.25,
+    h_max: float | None = None,
+    jitter: float = 0.1,
+    seed: int = 0,
+) -> Mesh:
+    """Graded triangle mesh of a convex polygon, fine along its frontier edge.
+
+    Parameters
+    ----------
+    polygon : array_like of shape (n, 2)
+        Vertices [m], convex, counter-clockwise.
+    h_min : float
+        Element size on the frontier edge [m] (about the grain size).
+    frontier : int or None
+        Index k of the frontier edge (from vertex k to vertex k + 1); None for a uniform mesh
+        of size ``h_min``.
+    growth : float
+        Size ratio between successive element layers away from the frontier (>= 1).
+    h_max : float, optional
+        Largest element size [m] (default: no cap below the polygon's size).
+    jitter : float
+        Random displacement of the interior points, as a fraction of the local size
+        (0 <= jitter <= 0.25), from ``numpy.random.default_rng(seed)``.
+    seed : int
+        Seed of the jitter.
+
+    Returns
+    -------
+    Mesh
+    """
+    poly = _check_polygon(polygon)
+    for name, value, lo in (("h_min", h_min, 0.0), ("growth", growth, 1.0)):
+        if not (np.isfinite(value) and value >= lo) or (name == "h_min" and value <= 0):
+            raise ValueError(f"mesh {name} is {value!r}; expected a finite number >= {lo}")
+    if not 0.0 <= jitter <= 0.25:
+        raise ValueError(f"mesh jitter is {jitter!r}; expected 0 <= jitter <= 0.25")
+    n_v = poly.shape[0]
+    extent = float(np.max(np.ptp(poly, axis=0)))
+    h_cap = extent if h_max is None else float(h_max)
+    if not (np.isfinite(h_cap) and h_cap >= h_min):
+        raise ValueError(f"mesh h_max is {h_max!r}; expected >= h_min = {h_min!r} m")
+    if frontier is None:
+        origin, tangent = poly[0], (poly[1] - poly[0]) / np.linalg.norm(poly[1] - poly[0])
+        graded = False
+    else:
+        if not 0 <= int(frontier) < n_v:
+            raise ValueError(f"mesh frontier is {frontier!r}; expected an edge index 0..{n_v - 1}")
+        frontier = int(frontier)
+        a, b = poly[frontier], poly[(frontier + 1) % n_v]
+        origin, tangent = a, (b - a) / np.linalg.norm(b - a)
+        graded = True
+    normal = np.array([-tangent[1], tangent[0]])  # into the polygon (CCW: interior on the left)
+
+    def size(points):
+        if not graded:
+            return np.full(points.shape[0], float(h_min))
+        d = np.maximum((points - origin) @ normal, 0.0)
+        return np.minimum(h_min + (growth - 1.0) * d, h_cap)
+
+    # boundary points: polygon vertices, then each edge at the local size
+    boundary = []
+    frontier_ids = None
+    for k in range(n_v):
+        a, b = poly[k], poly[(k + 1) % n_v]
+        if graded and k == frontier:
+            n_seg = max(1, round(float(np.linalg.norm(b - a)) / h_min))
+            inner = _edge_points(a, b, size, exact_n=n_seg)
+        else:
+            inner = _edge_points(a, b, size)
+        start = sum(len(x) for x in boundary)
+        boundary.append(np.vstack([a[None], inner]))
+        if graded and k == frontier:
+            frontier_ids = start + np.arange(len(inner) + 2)  # a, inner..., b
+    bpts = np.vstack(boundary)
+    n_b = bpts.shape[0]
+    if frontier_ids is not None:
+        frontier_ids = frontier_ids % n_b
+    # interior rows parallel to the frontier line, staggered, clipped to the polygon
+    rng = np.random.default_rng(seed)
+    rel = poly - origin
+    s_lo, s_hi = float((rel @ tangent).min()), float((rel @ tangent).max())
+    d_hi = float((rel @ normal).max())
+    rows = []
+    d = float(h_min)
+    parity = 0
+    while d < d_hi:
+        h = float(min(h_min + (growth - 1.0) * d, h_cap)) if graded else float(h_min)
+        offset = 0.5 * h * parity
+        s = np.arange(s_lo + offset, s_hi + h, h)
+        pts = origin + s[:, None] * tangent + d * normal
+        rows.append((pts, h))
+        parity ^= 1
+        d += h
+    inner = []
+    edge_a = poly
+    edge_e = np.roll(poly, -1, axis=0) - poly
+    edge_n = np.stack([-edge_e[:, 1], edge_e[:, 0]], axis=1)
+    edge_n /= np.linalg.norm(edge_e, axis=1)[:, None]  # inward normals
+    for pts, h in rows:
+        if pts.size == 0:
+            continue
+        pts = pts + jitter * h * rng.uniform(-1.0, 1.0, size=pts.shape)
+        # keep points at least h/2 inside every edge (no slivers against boundary points)
+        dist = np.einsum("pkj,kj->pk", pts[:, None, :] - edge_a[None], edge_n)
+        keep = np.all(dist > 0.5 * h, axis=1)
+        inner.append(pts[keep])
+    ipts = np.vstack(inner) if inner else np.zeros((0, 2))
+    points = np.vstack([bpts, ipts])
+    tri = Delaunay(points, qhull_options="Qbb Qc Qz Q12")
+    if len(tri.coplanar):
+        raise RuntimeError(
+            f"mesh generation dropped {len(tri.coplanar)} coincident points (sizes too small "
+            "for the polygon?)"
+        )
+    simplices = tri.simplices.astype(np.int64)
+    p = points[simplices]
+    area = 0.5 * ((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
+                  - (p[:, 1, 1] - p[:, 0, 1]) * (p[:, 2, 0] - p[:, 0, 0]))  # fmt: skip
+    flip = area < 0
+    simplices[flip] = simplices[flip][:, [0, 2, 1]]
+    area = np.abs(area)
+    h_local = size(p.mean(axis=1))
+    if np.any(area < 1e-6 * h_local**2):
+        raise RuntimeError(
+            f"mesh has {int(np.sum(area < 1e-6 * h_local**2))} degenerate triangles; "
+            "expected none (is the polygon convex?)"
+        )
+    mesh_boundary = np.arange(n_b, dtype=np.int64)
+    if frontier_ids is not None:
+        mesh_boundary = np.roll(mesh_boundary, -int(frontier_ids[0]))
+    out = Mesh(
+        nodes=points,
+        triangles=simplices,
+        boundary=mesh_boundary,
+        frontier=np.zeros(0, np.int64) if frontier_ids is None else frontier_ids.astype(np.int64),
+    )
+    _check_boundary(out)
+    return out
+
+
+def _check_boundary(mesh: Mesh) -> None:
+    """The boundary loop is exactly the set of edges used by one triangle, each in the
+    counter-clockwise direction of that triangle."""
+    t = mesh.triangles
+    edges = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
+    n = mesh.n_nodes
+    key = edges[:, 0] * n + edges[:, 1]
+    rev = edges[:, 1] * n + edges[:, 0]
+    single = ~np.isin(key, rev)
+    loop = mesh.boundary_edges()
+    loop_key = np.sort(loop[:, 0] * n + loop[:, 1])
+    if not np.array_equal(np.sort(key[single]), loop_key):
+        raise RuntimeError("mesh boundary loop does not match the triangles' free edges")
