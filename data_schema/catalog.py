@@ -1,8 +1,11 @@
 """The catalogue table: one row per slip event, SI units, units in ``attrs["units"]``.
 
 The columns are those of the public contract (``shared/CONTRACT.md``); labquake adds a few
-(``n_stations``, ``n_samples``, ``energy_heat``, ``gap``) and clustering adds the family
-columns.  :func:`validate_catalog` checks a table against this schema and raises
+(``n_stations``, ``n_samples``, ``energy_heat``, ``gap``), clustering adds the family
+columns, and a catalogue read from other tools' QuakeML has the standard QuakeML fields
+(:data:`QUAKEML_COLUMNS`: geographic position, exact origin time, magnitude type, event
+type, resource identifiers), which are optional and checked when present.
+:func:`validate_catalog` checks a table against this schema and raises
 :class:`~labquake.data_schema.SchemaError` naming the column, the value found and what was
 expected.
 """
@@ -71,9 +74,28 @@ FAMILY_COLUMNS: tuple[Column, ...] = (
 )
 """Columns added by :func:`labquake.catalog.cluster_events`."""
 
+QUAKEML_COLUMNS: tuple[Column, ...] = (
+    Column("origin_time_ns", "i", "ns", "origin time, nanoseconds since 1970-01-01T00:00:00Z"),
+    Column("latitude", "f", "degrees_north", "origin latitude (WGS84)"),
+    Column("longitude", "f", "degrees_east", "origin longitude (WGS84)"),
+    Column("depth", "f", "m", "origin depth below sea level (NaN: none given)"),
+    Column("magnitude_type", "O", "", "type of 'magnitude' as the source gives it (ML, mb, ...)"),
+    Column("event_type", "O", "", "QuakeML event type (earthquake, quarry blast, ...)"),
+    Column("resource_id", "O", "", "QuakeML resource identifier of the event"),
+    Column("origin_id", "O", "", "resource identifier of the origin"),
+    Column("magnitude_id", "O", "", "resource identifier of the magnitude"),
+    Column("focal_mechanism_id", "O", "", "resource identifier of the focal mechanism"),
+    Column("moment_tensor_id", "O", "", "resource identifier of the moment tensor"),
+)
+"""Standard QuakeML fields, from :func:`labquake.catalog.read_quakeml` of other tools' files.
+
+With a ``magnitude_type`` column, ``magnitude`` is of the type its row gives (none given
+where that is missing); without one it is Mw.  Missing text is NaN.
+"""
+
 ROLES = ("mainshock", "foreshock", "aftershock", "isolated")
 
-_ALL = {c.name: c for c in EVENT_COLUMNS + EXTRA_EVENT_COLUMNS + FAMILY_COLUMNS}
+_ALL = {c.name: c for c in EVENT_COLUMNS + EXTRA_EVENT_COLUMNS + FAMILY_COLUMNS + QUAKEML_COLUMNS}
 
 
 def column_units(columns=None) -> dict[str, str]:
@@ -89,6 +111,12 @@ def empty_catalog(extra: bool = True) -> pd.DataFrame:
     df = pd.DataFrame(data)
     df.attrs["units"] = column_units(df.columns)
     return df
+
+
+def _is_text(values: pd.Series) -> bool:
+    if values.dtype.kind in "OSU" or isinstance(values.dtype, pd.StringDtype):
+        return True
+    return values.dtype.kind == "f" and bool(values.isna().all())  # all missing
 
 
 def _dtype(kind: str):
@@ -122,7 +150,7 @@ def validate_catalog(events: pd.DataFrame, families: bool | None = None) -> None
     units = events.attrs.get("units")
     if not isinstance(units, dict):
         raise SchemaError("catalogue has no attrs['units'] mapping column -> unit")
-    check = list(EVENT_COLUMNS) + list(EXTRA_EVENT_COLUMNS)
+    check = list(EVENT_COLUMNS) + list(EXTRA_EVENT_COLUMNS) + list(QUAKEML_COLUMNS)
     if families is not False:
         check += list(FAMILY_COLUMNS)
     for col in check:
@@ -136,6 +164,10 @@ def validate_catalog(events: pd.DataFrame, families: bool | None = None) -> None
             raise SchemaError(f"column {col.name!r} has dtype {values.dtype}; expected integer")
         if col.kind == "b" and kind != "b":
             raise SchemaError(f"column {col.name!r} has dtype {values.dtype}; expected bool")
+        if col.kind == "O" and col in QUAKEML_COLUMNS and not _is_text(values):
+            raise SchemaError(
+                f"column {col.name!r} has dtype {values.dtype}; expected strings (missing: NaN)"
+            )
         if units.get(col.name) != col.units:
             raise SchemaError(
                 f"column {col.name!r} has units {units.get(col.name)!r} in attrs['units']; "

@@ -19,11 +19,21 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .catalog import EVENT_COLUMNS, EXTRA_EVENT_COLUMNS, FAMILY_COLUMNS, column_units
+from .catalog import (
+    EVENT_COLUMNS,
+    EXTRA_EVENT_COLUMNS,
+    FAMILY_COLUMNS,
+    QUAKEML_COLUMNS,
+    column_units,
+)
 from .errors import SchemaError
 
 _MAGIC = "# labquake catalogue, schema_version "
-_KINDS = {c.name: c.kind for c in EVENT_COLUMNS + EXTRA_EVENT_COLUMNS + FAMILY_COLUMNS}
+_KINDS = {
+    c.name: c.kind for c in EVENT_COLUMNS + EXTRA_EVENT_COLUMNS + FAMILY_COLUMNS + QUAKEML_COLUMNS
+}
+# text columns of the QuakeML fields are read as text even when they look like numbers
+_TEXTS = {c.name: "str" for c in QUAKEML_COLUMNS if c.kind == "O"}
 
 
 def jsonable(value):
@@ -123,7 +133,7 @@ def read_catalog(path, format: str | None = None) -> pd.DataFrame:
                         ) from None
         # pandas >= 3 parses floats round-trip by default (and deprecates the option)
         exact = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
-        events = pd.read_csv(path, skiprows=skip, **exact)
+        events = pd.read_csv(path, skiprows=skip, dtype=_TEXTS, **exact)
     else:
         import pyarrow.parquet as pq
 
