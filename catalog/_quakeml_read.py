@@ -14,8 +14,16 @@ from pathlib import Path
 
 import pandas as pd
 
-from ._quakeml_obspy import from_obspy
-from ._quakeml_schema import _BED_NS, _QUAKEML_ROOT, NAMESPACE, _assemble, _iso_to_ns, _metadata
+from ._quakeml_obspy import _table
+from ._quakeml_schema import (
+    _BED_NS,
+    _ISO,
+    _QUAKEML_ROOT,
+    NAMESPACE,
+    _assemble,
+    _iso_to_ns,
+    _metadata,
+)
 
 _DOCTYPE_REFUSED = (
     "has a document type declaration (<!DOCTYPE ...>); QuakeML needs none and it is "
@@ -30,6 +38,8 @@ _PARSER_OPTIONS = {
     "huge_tree": False,
 }
 _NULL = object()  # an lq: element with null="true"
+# the root of any QuakeML version: 1.2 is read directly or by ObsPy, others (1.0) by ObsPy
+_ANY_QUAKEML_ROOT = re.compile(r"\{http://quakeml\.org/xmlns/quakeml/([^}]+)\}quakeml")
 
 
 def _doctype_refused(path: Path) -> ValueError:
@@ -84,10 +94,10 @@ def _refuse_doctype_or_foreign_root(tree, path: Path) -> None:
     if tree.docinfo.doctype or tree.docinfo.internalDTD is not None:
         raise _doctype_refused(path)
     root = tree.getroot()
-    if root.tag != _QUAKEML_ROOT:
+    if not isinstance(root.tag, str) or _ANY_QUAKEML_ROOT.fullmatch(root.tag) is None:
         raise ValueError(
             f"read_quakeml: {str(path)!r} has root element {root.tag!r}; expected "
-            f"{_QUAKEML_ROOT!r} (a QuakeML 1.2 document)"
+            f"{_QUAKEML_ROOT!r} (a QuakeML 1.2 document; QuakeML 1.0 is read through ObsPy)"
         )
 
 
@@ -150,6 +160,8 @@ def _read_direct(path: Path) -> pd.DataFrame | None:
     except etree.XMLSyntaxError as exc:
         raise _not_well_formed(path, exc) from None
     _refuse_doctype_or_foreign_root(root.getroottree(), path)
+    if root.tag != _QUAKEML_ROOT:
+        return None  # another QuakeML version: ObsPy's
     params = [el for el in root if el.tag == params_tag]
     if len(params) != 1 or params[0].getparent() is not root:
         return None
@@ -178,13 +190,24 @@ def _read_direct(path: Path) -> pd.DataFrame | None:
     return _assemble(meta, values_of)
 
 
+def _event_namespace(root) -> str:
+    """Namespace of the event elements (ObsPy's rule: that of the root's first child):
+    QuakeML 1.2's BED namespace, the root's own in QuakeML 1.0."""
+    from lxml import etree
+
+    for child in root:
+        if isinstance(child.tag, str):
+            return etree.QName(child).namespace or ""
+    return _BED_NS
+
+
 def read_quakeml_catalog(path):
     """Read a QuakeML file safely into an ObsPy ``Catalog`` with nanosecond origin times.
 
     The file is first parsed with a parser that resolves no entities, loads no DTD and
     uses no network, and refused if it declares a document type; only then is it handed
     to ObsPy.  Origin times keep every fractional digit of the file (ObsPy alone rounds to
-    the microsecond).
+    the microsecond).  QuakeML 1.2 and whatever other version ObsPy reads (1.0).
 
     Raises
     ------
@@ -197,16 +220,20 @@ def read_quakeml_catalog(path):
 
     path = _existing_file(path)
     tree = _safe_tree(path)
+    root = tree.getroot()
+    version = _ANY_QUAKEML_ROOT.fullmatch(root.tag).group(1)
     times = {}
-    bed = f"{{{_BED_NS}}}"
+    bed = f"{{{_event_namespace(root)}}}"
     for origin in tree.iter(f"{bed}origin"):
         value = origin.find(f"{bed}time/{bed}value")
-        if value is not None and value.text:
-            times[origin.get("publicID")] = value.text.strip()
+        if value is not None and value.text and _ISO.match(value.text.strip()):
+            times[origin.get("publicID")] = value.text.strip()  # else ObsPy's reading
     try:
         catalog = Unpickler().loads(etree.tostring(tree))
     except Exception as exc:  # ObsPy raises many kinds on bad content
-        raise ValueError(f"read_quakeml: ObsPy could not read {str(path)!r}: {exc}") from None
+        raise ValueError(
+            f"read_quakeml: ObsPy could not read {str(path)!r} (QuakeML {version}): {exc}"
+        ) from None
     for event in catalog:
         for origin in event.origins:
             text = times.get(str(origin.resource_id))
@@ -215,21 +242,37 @@ def read_quakeml_catalog(path):
     return catalog
 
 
-def read_quakeml(path) -> pd.DataFrame:
+def read_quakeml(path, on_missing_origin: str = "skip") -> pd.DataFrame:
     """Read a QuakeML file back into a catalogue table.
 
     Files in labquake's layout (from :func:`write_quakeml`) are read straight from the
-    XML; any other QuakeML goes through ObsPy, ``from_obspy(read_quakeml_catalog(path))``.
-    Both give the table of ``from_obspy(obspy.read_events(path))``, and both refuse
+    XML; any other QuakeML (1.2, or 1.0 where ObsPy reads it) goes through ObsPy,
+    ``from_obspy(read_quakeml_catalog(path), on_missing_origin)``: one row per event with
+    its standard fields (see :func:`~labquake.catalog.quakeml.from_obspy`) and origin
+    times exact to the nanosecond in ``origin_time_ns``.  Both paths give the table of
+    ``from_obspy(obspy.read_events(path))`` (but for the nanoseconds), and both refuse
     document type declarations before parsing and parse with entities, DTDs and network
     off (see :func:`read_quakeml_catalog`).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    on_missing_origin : {"skip", "raise"}, default "skip"
+        An event without origin time: left out with a warning that counts such events
+        (their resource ids in ``attrs["skipped_without_origin"]``), or refused.
 
     Raises
     ------
     FileNotFoundError, ValueError
         Missing file; malformed XML, DOCTYPE/entities, not QuakeML, corrupt ``lq:``
-        metadata, or ObsPy cannot read it.
+        metadata, ObsPy cannot read it, a bad ``on_missing_origin``, or an event without
+        origin time under "raise".
     """
+    from ._quakeml_obspy import _check_missing_origin
+
+    _check_missing_origin(on_missing_origin, "read_quakeml")
     path = _existing_file(path)
     table = _read_direct(path)
-    return from_obspy(read_quakeml_catalog(path)) if table is None else table
+    if table is not None:
+        return table
+    return _table(read_quakeml_catalog(path), on_missing_origin, "read_quakeml", stacklevel=3)

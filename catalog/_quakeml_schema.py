@@ -4,14 +4,16 @@ What the ObsPy path (:mod:`._quakeml_obspy`), the direct writer (:mod:`._quakeml
 and the direct reader (:mod:`._quakeml_read`) share, so that every direction encodes and
 decodes a table identically: the namespace and fixed texts of the layout, exact
 nanosecond times, one value's text by column kind (and back), the checks and derived
-values of a table to be written (:func:`_prepare`), and the table rebuilt from the
-catalogue's ``lq:`` metadata (:func:`_metadata`, :func:`_assemble`).  The layout itself is
-described in :mod:`labquake.catalog.quakeml`.
+values of a table to be written (:func:`_prepare`, with the standard QuakeML fields that
+columns such as ``latitude``, ``magnitude_type`` or ``resource_id`` carry), and the table
+rebuilt from the catalogue's ``lq:`` metadata (:func:`_metadata`, :func:`_assemble`).  The
+layout itself is described in :mod:`labquake.catalog.quakeml`.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import re
 from fractions import Fraction
 from typing import NamedTuple
@@ -41,7 +43,27 @@ _COORDINATES_NOTE = (
     "is lq time_origin + t_hypo. Every catalogue column is an lq: element of the event "
     f"(namespace {NAMESPACE}) with its dtype and units."
 )
+_GEO_CATALOG_DESCRIPTION = "catalogue written by labquake"
+_GEO_COORDINATES_NOTE = (
+    "labquake catalogue with geographic origins. Positions are WGS84 latitude and longitude "
+    "in degrees and depth in metres below sea level (lq:latitude, lq:longitude, lq:depth). "
+    "Origin time is lq:origin_time_ns, nanoseconds since 1970-01-01T00:00:00Z, and equals "
+    "lq time_origin + t_hypo. Every catalogue column is an lq: element of the event "
+    f"(namespace {NAMESPACE}) with its dtype and units."
+)
 _ISO = ISO_INSTANT  # the run schema's definition of a time_origin
+
+# Resource identifiers that a column gives, by object, when the table has it (tables read
+# from other tools' QuakeML do); the other standard fields are latitude, longitude, depth,
+# origin_time_ns, magnitude_type and event_type
+ID_COLUMNS = {
+    "event": "resource_id",
+    "origin": "origin_id",
+    "magnitude": "magnitude_id",
+    "focalmechanism": "focal_mechanism_id",
+    "momenttensor": "moment_tensor_id",
+}
+_INT64_NS = (-(2**63) + 1, 2**63 - 1)  # the instants an int64 nanosecond count can hold
 
 
 def _iso_to_ns(text: str, what: str) -> int:
@@ -129,6 +151,10 @@ class _Prepared(NamedTuple):
     ids: np.ndarray  # event keys of the resource identifiers
     data: dict  # column name -> ndarray (events[name].to_numpy())
     catalog_extra: list  # [(name, text)] of the catalogue's lq: elements, in order
+    geographic: bool  # latitude/longitude columns: geographic origins, no lab conventions
+    origin_ns: list | None  # origin time of each row [ns since 1970] from origin_time_ns
+    strings: dict  # text column of the standard fields -> [str or None] per row
+    catalog_id: str  # publicID of the catalogue (eventParameters)
 
 
 def _prepare(events: pd.DataFrame, attrs, who: str) -> _Prepared:
@@ -166,7 +192,151 @@ def _prepare(events: pd.DataFrame, attrs, who: str) -> _Prepared:
     if attrs is not None:
         extra.append(("run_attrs", json.dumps(_jsonable(dict(attrs)))))
     prefix = f"smi:labquake/{_tag(events, attrs)}"
-    return _Prepared(time_origin, t0_ns, columns, prefix, t_hypo, ids, data, extra)
+    geographic = _check_positions(events, who)
+    origin_ns = _origin_times(events, t0_ns, t_hypo, time_origin, who)
+    strings = {
+        name: _texts(events[name])
+        for name in ("magnitude_type", "event_type", *ID_COLUMNS.values())
+        if name in events.columns
+    }
+    if "event_type" in strings:
+        _check_event_types(strings["event_type"], who)
+    merged = {**events.attrs, **(attrs or {})}
+    catalog_id = merged.get("catalog_resource_id")
+    catalog_id = f"{prefix}/catalog" if catalog_id is None else str(catalog_id)
+    return _Prepared(
+        time_origin,
+        t0_ns,
+        columns,
+        prefix,
+        t_hypo,
+        ids,
+        data,
+        extra,
+        geographic,
+        origin_ns,
+        strings,
+        catalog_id,
+    )
+
+
+def _texts(series: pd.Series) -> list:
+    """The values of a text column as ``str``, None where missing."""
+    return [None if _missing(v) else str(v) for v in series.to_numpy()]
+
+
+def _missing(value) -> bool:
+    try:
+        return bool(pd.isna(value))
+    except (TypeError, ValueError):
+        return False
+
+
+def _floats_of(events: pd.DataFrame, name: str, who: str) -> np.ndarray:
+    values = events[name]
+    if values.dtype.kind not in "fiu":
+        raise ValueError(f"{who}: column {name!r} has dtype {values.dtype}; expected float")
+    return values.to_numpy(dtype=np.float64)
+
+
+def _check_positions(events: pd.DataFrame, who: str) -> bool:
+    """Whether the origins are geographic (``latitude`` and ``longitude`` columns).
+
+    Checks what QuakeML needs of them: both columns or neither, a latitude in [-90, 90]
+    and a finite longitude, or NaN for a position not given (written as an empty
+    element, as ObsPy writes it), and a depth that is finite or NaN (no depth).
+    """
+    have = [name for name in ("latitude", "longitude") if name in events.columns]
+    if len(have) == 1:
+        other = "longitude" if have == ["latitude"] else "latitude"
+        raise ValueError(
+            f"{who}: the catalogue has column {have[0]!r} but no {other!r}; expected both "
+            "(geographic origins) or neither (lab along-fault positions)"
+        )
+    limits = {
+        "latitude": (-90.0, 90.0, "in [-90, 90] degrees_north"),
+        "longitude": (-math.inf, math.inf, "finite (degrees_east)"),
+        "depth": (-math.inf, math.inf, "finite (m)"),
+    }
+    for name, (low, high, where) in limits.items():
+        if name not in events.columns:
+            continue
+        values = _floats_of(events, name, who)
+        bad = ~(np.isnan(values) | ((values >= low) & (values <= high) & np.isfinite(values)))
+        if bad.any():
+            row = int(np.flatnonzero(bad)[0])
+            raise ValueError(
+                f"{who}: {name!r} is {float(values[row])!r} at row {row}; expected {where} "
+                "or NaN (not given)"
+            )
+    return bool(have)
+
+
+def _origin_times(events, t0_ns: int, t_hypo: np.ndarray, time_origin: str, who: str):
+    """Exact origin times [ns] from an ``origin_time_ns`` column, checked against t_hypo.
+
+    None when the table has no such column (origin time = time_origin + t_hypo).  Both
+    must agree to within the float resolution of ``t_hypo`` (half its ulp) and 1 ns.
+    """
+    if "origin_time_ns" not in events.columns:
+        return None
+    column = events["origin_time_ns"]
+    if column.dtype.kind not in "iu" or column.isna().any():
+        raise ValueError(
+            f"{who}: column 'origin_time_ns' has dtype {column.dtype}"
+            + (" with missing values" if column.dtype.kind in "iu" else "")
+            + "; expected int64 nanoseconds since 1970-01-01T00:00:00Z in every row"
+        )
+    ns = [int(v) for v in column.to_numpy()]
+    derived = _ns_of(t0_ns, t_hypo)
+    for row, (exact, approx, t) in enumerate(zip(ns, derived, t_hypo.tolist(), strict=True)):
+        if abs(exact - approx) > math.ulp(t) * 5e8 + 1:
+            raise ValueError(
+                f"{who}: 'origin_time_ns' is {exact} at row {row} but time_origin + t_hypo "
+                f"= {time_origin} + {t!r} s = {approx} ns; expected them to agree (within the "
+                "float resolution of t_hypo): change both, or drop one of the columns"
+            )
+    return ns
+
+
+def _check_event_types(values: list, who: str) -> None:
+    from obspy.core.event.header import EventType
+
+    allowed = set(EventType)
+    for row, value in enumerate(values):
+        if value is not None and value not in allowed:
+            raise ValueError(
+                f"{who}: 'event_type' is {value!r} at row {row}; expected a QuakeML event "
+                "type (earthquake, explosion, quarry blast, other event, ...) or a missing "
+                "value"
+            )
+
+
+def _ns_of(t0_ns: int, t_hypo: np.ndarray) -> list:
+    """``t0_ns + _seconds_to_ns(t)`` for every ``t``, exactly (round half to even)."""
+    out = []
+    for t in t_hypo.tolist():
+        num, den = t.as_integer_ratio()  # den is a power of two
+        q, r = divmod(num * 10**9, den)
+        if 2 * r > den or (2 * r == den and q & 1):
+            q += 1
+        out.append(t0_ns + q)
+    return out
+
+
+def _row_id(prep: _Prepared, kind: str, row: int, key: str) -> str:
+    """Resource identifier of object ``kind`` of row ``row``: its column's, else labquake's."""
+    values = prep.strings.get(ID_COLUMNS[kind])
+    value = None if values is None else values[row]
+    return f"{prep.prefix}/{kind}/{key}" if value is None else value
+
+
+def _row_float(prep: _Prepared, name: str, row: int) -> float | None:
+    """A finite value of float column ``name`` at ``row``; None when absent or NaN."""
+    if name not in prep.data:
+        return None
+    value = float(prep.data[name][row])
+    return value if np.isfinite(value) else None
 
 
 def _metadata(text_of, who: str):

@@ -1,10 +1,12 @@
 """Direct QuakeML writer and its validation against ObsPy's QuakeML 1.2 schemas.
 
 The writer emits, byte for byte, the document that ObsPy's QuakeML serializer makes of
-``to_obspy(events, attrs)`` with ``nsmap={"lq": NAMESPACE}`` (tested), without building
-one Python object per event and field: the layout is fixed, so it is a template, and
-only the values are formatted.  Text is escaped as libxml2 escapes it.  Events are
-formatted, validated and written a chunk at a time, so memory stays bounded.
+``to_obspy(events, attrs)`` with ``nsmap={"lq": NAMESPACE}`` (tested; for a table with
+standard QuakeML columns too, where its resource identifiers are valid QuakeML ones, which
+ObsPy would otherwise prefix or warn about), without building one Python object per event
+and field: the layout is fixed, so it is a template, and only the values are formatted.
+Text is escaped as libxml2 escapes it.  Events are formatted, validated and written a
+chunk at a time, so memory stays bounded.
 """
 
 from __future__ import annotations
@@ -21,12 +23,16 @@ from ._quakeml_schema import (
     _CATALOG_DESCRIPTION,
     _COORDINATES_NOTE,
     _EVENT_TYPE,
+    _GEO_CATALOG_DESCRIPTION,
+    _GEO_COORDINATES_NOTE,
     _METHOD_ID,
     _Q_NS,
+    ID_COLUMNS,
     NAMESPACE,
     REFERENCE_SYSTEM_ID,
     _encode,
     _floats,
+    _ns_of,
     _prepare,
     _stf_duration,
 )
@@ -76,18 +82,6 @@ def _xml_attr(value: str, where: str) -> str:
     return value.replace("\n", "&#10;").replace("\t", "&#9;")
 
 
-def _ns_of(t0_ns: int, t_hypo: np.ndarray) -> list:
-    """``t0_ns + _seconds_to_ns(t)`` for every ``t``, exactly (round half to even)."""
-    out = []
-    for t in t_hypo.tolist():
-        num, den = t.as_integer_ratio()  # den is a power of two
-        q, r = divmod(num * 10**9, den)
-        if 2 * r > den or (2 * r == den and q & 1):
-            q += 1
-        out.append(t0_ns + q)
-    return out
-
-
 def _iso_times(ns: list) -> list:
     """``str(UTCDateTime(ns=v, precision=9))`` for every ``v``."""
     lo, hi = -(2**63) + 1, 2**63 - 1
@@ -119,7 +113,7 @@ def _column_texts(values: np.ndarray, kind: str, name: str, first_row: int) -> l
 class _Writer:
     """Formats the document of :func:`to_obspy` + ObsPy's serializer, a chunk at a time."""
 
-    def __init__(self, events: pd.DataFrame, attrs):
+    def __init__(self, events: pd.DataFrame, attrs, strict: bool = True):
         from lxml import etree
 
         import labquake
@@ -129,18 +123,63 @@ class _Writer:
         p = prep.prefix
         if _QUAKEML_ID.fullmatch(f"{p}/event/0") is None:
             raise ValueError(f"write_quakeml: {p!r} is not a valid QuakeML identifier prefix")
+        self.geo = prep.geographic
+        if strict and self.geo:
+            for name in ("latitude", "longitude"):
+                values = np.asarray(prep.data[name], dtype=np.float64)
+                if np.isnan(values).any():
+                    row = int(np.flatnonzero(np.isnan(values))[0])
+                    raise ValueError(
+                        f"write_quakeml: {name!r} is nan (not given) at row {row}; QuakeML "
+                        "requires an origin position: validate=False writes it as an empty "
+                        f"<{name}/>, as ObsPy does, into a file ObsPy's schema refuses"
+                    )
+        # resource identifiers from columns, escaped for an attribute and for a text
+        self.ids = {}
+        for kind, name in ID_COLUMNS.items():
+            values = prep.strings.get(name)
+            if values is None:
+                continue
+            attr, text = [], []
+            for row, value in enumerate(values):
+                if value is None:
+                    attr.append(None)
+                    text.append(None)
+                    continue
+                where = f"{name!r} at row {row}"
+                if strict:
+                    _check_id(value, where)
+                attr.append(_xml_attr(value, where))
+                text.append(_xml_text(value, where))
+            self.ids[kind] = (attr, text)
+        if strict:
+            _check_id(prep.catalog_id, "the catalogue's resource identifier (catalog_resource_id)")
+        catalog_id = _xml_attr(prep.catalog_id, "the catalogue's resource identifier")
+        self.types = {}  # event_type, magnitude_type: escaped text per row; None: no column
+        for name in ("event_type", "magnitude_type"):
+            values = prep.strings.get(name)
+            self.types[name] = (
+                None
+                if values is None
+                else [
+                    None if v is None else _xml_text(v, f"{name!r} at row {row}")
+                    for row, v in enumerate(values)
+                ]
+            )
         author = _xml_text(f"labquake {labquake.__version__}", "the labquake version")
         self.creation = {
             i: f"<creationInfo>\n{i}  <agencyID>labquake</agencyID>\n"
             f"{i}  <author>{author}</author>\n{i}</creationInfo>\n"
             for i in ("    ", "      ")
         }
+        description = _GEO_CATALOG_DESCRIPTION if self.geo else _CATALOG_DESCRIPTION
+        note = _GEO_COORDINATES_NOTE if self.geo else _COORDINATES_NOTE
         self.head = (
             _HEAD
-            + f'  <eventParameters publicID="{p}/catalog">\n'
-            + f"    <description>{_CATALOG_DESCRIPTION}</description>\n"
+            + f'  <eventParameters publicID="{catalog_id}">\n'
+            + f"    <description>{description}</description>\n"
             + f'    <comment id="{p}/comment/coordinates">\n'
-            + f"      <text>{_xml_text(_COORDINATES_NOTE, 'the catalogue comment')}</text>\n"
+            + f"      <text>{_xml_text(note, 'the catalogue comment')}</text>\n"
             + "    </comment>\n"
             + "    "
             + self.creation["    "]
@@ -173,12 +212,26 @@ class _Writer:
                     "resource identifier (letters, digits and -.*()+?_~'=,;#/& only)"
                 )
 
+    def _id(self, kind: str, row: int, key: str) -> tuple[str, str]:
+        """Resource identifier of object ``kind`` at ``row``, escaped (attribute, text)."""
+        column = self.ids.get(kind)
+        if column is not None and column[0][row] is not None:
+            return column[0][row], column[1][row]
+        generated = f"{self.prep.prefix}/{kind}/{key}"
+        return generated, generated
+
     def events(self, a: int, b: int) -> tuple[list, list]:
         """The ``<event>`` elements of rows ``a:b`` and the layout of each."""
-        prep, p = self.prep, self.prep.prefix
-        times = _iso_times(_ns_of(prep.t0_ns, prep.t_hypo[a:b]))
+        prep, geo = self.prep, self.geo
+        ns = _ns_of(prep.t0_ns, prep.t_hypo[a:b]) if prep.origin_ns is None else prep.origin_ns[a:b]
+        times = _iso_times(ns)
         mags = _floats(prep.data, "magnitude", a, b)
         moments = _floats(prep.data, "moment", a, b)
+        if geo:
+            lats = _coordinates("latitude", _floats(prep.data, "latitude", a, b))
+            lons = _coordinates("longitude", _floats(prep.data, "longitude", a, b))
+        depths = _floats(prep.data, "depth", a, b)
+        event_types, mag_types = self.types["event_type"], self.types["magnitude_type"]
         lq = []
         for c, (start, end, null) in zip(prep.columns, self.elements, strict=True):
             texts = _column_texts(prep.data[c["name"]][a:b], c["kind"], c["name"], a)
@@ -187,51 +240,79 @@ class _Writer:
         creation = self.creation["      "]
         out, layouts = [], []
         for k in range(b - a):
-            key = self.keys[a + k].replace("&", "&amp;")
+            row = a + k
+            key = self.keys[row].replace("&", "&amp;")
+            event_id, _ = self._id("event", row, key)
+            origin_attr, origin_text = self._id("origin", row, key)
             has_mag = np.isfinite(mags[k])
             has_fm = np.isfinite(moments[k])
-            dur = _stf_duration(prep.data, a + k) if has_fm else None
+            has_depth = np.isfinite(depths[k])
+            dur = _stf_duration(prep.data, row) if has_fm else None
             has_stf = dur is not None
+            event_type = _EVENT_TYPE if event_types is None and not geo else None
+            if event_types is not None:
+                event_type = event_types[row]
+            mag_type = "Mw" if mag_types is None else mag_types[row]
             parts = [
-                f'    <event publicID="{p}/event/{key}">\n'
-                f"      <preferredOriginID>{p}/origin/{key}</preferredOriginID>\n"
+                f'    <event publicID="{event_id}">\n'
+                f"      <preferredOriginID>{origin_text}</preferredOriginID>\n"
             ]
             if has_mag:
-                parts.append(
-                    f"      <preferredMagnitudeID>{p}/magnitude/{key}</preferredMagnitudeID>\n"
-                )
+                mag_attr, mag_text = self._id("magnitude", row, key)
+                parts.append(f"      <preferredMagnitudeID>{mag_text}</preferredMagnitudeID>\n")
             if has_fm:
+                fm_attr, fm_text = self._id("focalmechanism", row, key)
                 parts.append(
-                    f"      <preferredFocalMechanismID>{p}/focalmechanism/{key}"
-                    "</preferredFocalMechanismID>\n"
+                    f"      <preferredFocalMechanismID>{fm_text}</preferredFocalMechanismID>\n"
+                )
+            if event_type is not None:
+                parts.append(f"      <type>{event_type}</type>\n")
+            if not geo:
+                parts.append(
+                    "      <description>\n"
+                    f"        <text>labquake laboratory event {key}</text>\n"
+                    "        <type>earthquake name</type>\n"
+                    "      </description>\n"
+                    f"      {creation}"
                 )
             parts.append(
-                f"      <type>{_EVENT_TYPE}</type>\n"
-                "      <description>\n"
-                f"        <text>labquake laboratory event {key}</text>\n"
-                "        <type>earthquake name</type>\n"
-                "      </description>\n"
-                f"      {creation}"
-                f'      <origin publicID="{p}/origin/{key}">\n'
+                f'      <origin publicID="{origin_attr}">\n'
                 f"        <time>\n          <value>{times[k]}</value>\n        </time>\n"
-                "        <latitude>\n          <value>0.0</value>\n        </latitude>\n"
-                "        <longitude>\n          <value>0.0</value>\n        </longitude>\n"
-                f"        <referenceSystemID>{REFERENCE_SYSTEM_ID}</referenceSystemID>\n"
-                f"        <methodID>{_METHOD_ID}</methodID>\n"
-                "        <type>hypocenter</type>\n"
-                "        <evaluationMode>automatic</evaluationMode>\n"
-                "      </origin>\n"
             )
+            if geo:
+                parts.append(lats[k] + lons[k])
+            else:
+                parts.append(
+                    "        <latitude>\n          <value>0.0</value>\n        </latitude>\n"
+                    "        <longitude>\n          <value>0.0</value>\n        </longitude>\n"
+                )
+            if has_depth:
+                parts.append(
+                    f"        <depth>\n          <value>{depths[k]!r}</value>\n        </depth>\n"
+                )
+            if not geo:
+                parts.append(
+                    f"        <referenceSystemID>{REFERENCE_SYSTEM_ID}</referenceSystemID>\n"
+                    f"        <methodID>{_METHOD_ID}</methodID>\n"
+                    "        <type>hypocenter</type>\n"
+                    "        <evaluationMode>automatic</evaluationMode>\n"
+                )
+            parts.append("      </origin>\n")
             if has_mag:
                 parts.append(
-                    f'      <magnitude publicID="{p}/magnitude/{key}">\n'
+                    f'      <magnitude publicID="{mag_attr}">\n'
                     f"        <mag>\n          <value>{mags[k]!r}</value>\n        </mag>\n"
-                    "        <type>Mw</type>\n"
-                    f"        <originID>{p}/origin/{key}</originID>\n"
-                    "        <evaluationMode>automatic</evaluationMode>\n"
-                    "      </magnitude>\n"
                 )
+                if mag_type is not None:
+                    parts.append(f"        <type>{mag_type}</type>\n")
+                if not geo:
+                    parts.append(
+                        f"        <originID>{origin_text}</originID>\n"
+                        "        <evaluationMode>automatic</evaluationMode>\n"
+                    )
+                parts.append("      </magnitude>\n")
             if has_fm:
+                mt_attr, _ = self._id("momenttensor", row, key)
                 stf = (
                     "          <sourceTimeFunction>\n"
                     "            <type>unknown</type>\n"
@@ -241,9 +322,9 @@ class _Writer:
                     else ""
                 )
                 parts.append(
-                    f'      <focalMechanism publicID="{p}/focalmechanism/{key}">\n'
-                    f'        <momentTensor publicID="{p}/momenttensor/{key}">\n'
-                    f"          <derivedOriginID>{p}/origin/{key}</derivedOriginID>\n"
+                    f'      <focalMechanism publicID="{fm_attr}">\n'
+                    f'        <momentTensor publicID="{mt_attr}">\n'
+                    f"          <derivedOriginID>{origin_text}</derivedOriginID>\n"
                     "          <scalarMoment>\n"
                     f"            <value>{moments[k]!r}</value>\n"
                     f"          </scalarMoment>\n{stf}"
@@ -253,8 +334,38 @@ class _Writer:
             parts.append(blocks[k])
             parts.append("    </event>\n")
             out.append("".join(parts))
-            layouts.append((bool(has_mag), bool(has_fm), has_stf))
+            layouts.append(
+                (
+                    bool(has_mag),
+                    bool(has_fm),
+                    has_stf,
+                    bool(has_depth),
+                    event_type is not None,
+                    has_mag and mag_type is not None,
+                )
+            )
         return out, layouts
+
+
+def _coordinates(tag: str, values: list) -> list:
+    """The origin's ``<latitude>`` or ``<longitude>`` of each value; a position not given
+    (NaN) is an empty element, as ObsPy writes None."""
+    return [
+        f"        <{tag}>\n          <value>{v!r}</value>\n        </{tag}>\n"
+        if np.isfinite(v)
+        else f"        <{tag}/>\n"
+        for v in values
+    ]
+
+
+def _check_id(value: str, where: str) -> None:
+    """Refuse a resource identifier that the QuakeML schema would refuse."""
+    if _QUAKEML_ID.fullmatch(value) is None:
+        raise ValueError(
+            f"write_quakeml: {where} is {value!r}, not a QuakeML resource identifier "
+            "(smi:<authority>/<path>, or quakeml:...); validate=False writes it unchanged "
+            "into a file that is not valid QuakeML"
+        )
 
 
 def _schema(kind: str):
@@ -319,7 +430,12 @@ def write_quakeml(events: pd.DataFrame, path, attrs=None, validate=True) -> Path
         RelaxNG schema, the one ``Catalog.write(validate=True)`` uses.  The two schemas
         give the same types and patterns to every value the writer varies (times,
         numbers, resource identifiers).  "relaxng": every event against the RelaxNG
-        schema (ObsPy's full check, about 0.3 ms per event).  False: no check.
+        schema (ObsPy's full check, about 0.3 ms per event).  Either also refuses, with
+        an error naming column, row and value, a resource identifier (``resource_id``
+        ... columns, ``attrs["catalog_resource_id"]``) that is not a QuakeML one, and a
+        geographic origin without latitude or longitude (NaN).  False: no check, and
+        those are written unchanged (a NaN position as an empty element, as ObsPy
+        writes it).
 
     Returns
     -------
@@ -329,13 +445,14 @@ def write_quakeml(events: pd.DataFrame, path, attrs=None, validate=True) -> Path
     ------
     ValueError
         Bad table (as :func:`to_obspy`), an ``event_id`` that cannot be part of a
-        resource identifier, a string XML cannot carry, or a failed validation (naming
-        the row); no file is left behind.
+        resource identifier, a string XML cannot carry, an invalid identifier or a
+        missing position under validation, or a failed validation (naming the row); no
+        file is left behind.
     """
     if validate not in (True, False, "relaxng"):
         raise ValueError(f"write_quakeml: validate={validate!r}; expected True, False or 'relaxng'")
     path = Path(path)
-    writer = _Writer(events, attrs)
+    writer = _Writer(events, attrs, strict=bool(validate))
     partial = path.with_name(path.name + ".partial")
     samples: dict = {}  # layout -> first event with it
     try:

@@ -7,7 +7,8 @@ One :class:`obspy.core.event.Event` per row:
   them) with ``referenceSystemID = smi:labquake/reference-system/fault-line`` saying that
   the position is the lab along-fault coordinate ``x_hypo`` [m] kept in the event's
   extra attributes; ``originType = hypocenter``, ``evaluationMode = automatic``.
-- ``Magnitude``: ``magnitude`` as ``Mw``; ``FocalMechanism/MomentTensor``:
+- ``Magnitude``: ``magnitude`` as ``Mw`` (or as ``magnitude_type``, see below);
+  ``FocalMechanism/MomentTensor``:
   ``scalarMoment = moment`` [N m] and ``sourceTimeFunction.duration = duration`` [s].
 - Every column of the table, these included, as a custom element in the namespace
   :data:`NAMESPACE` (prefix ``lq``) of the event, its text the exact value (shortest
@@ -22,9 +23,20 @@ One :class:`obspy.core.event.Event` per row:
 :func:`from_obspy` decodes these back to the original dtypes, so
 ``from_obspy(to_obspy(events))`` equals ``events``; ``t_hypo`` is taken from its exact
 extra value (ObsPy's QuakeML reader rounds origin times to the microsecond; this module's
-:func:`read_quakeml` keeps the nanoseconds).  Catalogues without labquake extras (from
-other tools) give a minimal table (``t_hypo`` from the origin time, ``magnitude``,
-``moment``).
+:func:`read_quakeml` keeps the nanoseconds).
+
+QuakeML from other tools (no labquake extras; 1.2, or 1.0 through ObsPy) gives one row per
+event with the standard fields of its preferred origin, magnitude and focal mechanism:
+``origin_time_ns`` (exact, int64 ns since 1970) beside ``t_hypo``, ``latitude``,
+``longitude`` [degrees], ``depth`` [m], ``magnitude`` and ``magnitude_type`` (ML, mb, ...),
+``moment``, ``event_type`` and the resource identifiers (``resource_id``, ``origin_id``,
+``magnitude_id``, ``focal_mechanism_id``, ``moment_tensor_id``).  An event without origin
+time is skipped with a warning that counts such events (``on_missing_origin="skip"``, the
+default) or refused (``"raise"``).  These columns, where a table has them, replace
+labquake's values on the way out: a table with ``latitude``/``longitude`` is written with
+geographic origins and none of the lab conventions above, ``magnitude_type`` replaces Mw,
+and the identifiers are written unchanged, so such a file round-trips through ObsPy.  A
+labquake catalogue has none of them and is written as before.
 
 :func:`write_quakeml` formats that document directly (byte for byte what ObsPy's
 serializer makes of :func:`to_obspy`'s catalogue, tested) and validates it against

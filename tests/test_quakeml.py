@@ -162,15 +162,48 @@ def test_round_trip_property(t, v):
     pd.testing.assert_frame_equal(back, df, check_exact=True)
 
 
-def test_foreign_quakeml_gives_minimal_table():
+def test_foreign_quakeml_keeps_the_standard_fields():
     cat = read_events()  # ObsPy's bundled example catalogue, no labquake extras
     df = from_obspy(cat)
-    assert list(df.columns) == ["event_id", "t_hypo", "magnitude", "moment"]
+    assert list(df.columns) == [
+        "event_id",
+        "t_hypo",
+        "origin_time_ns",
+        "latitude",
+        "longitude",
+        "depth",
+        "magnitude",
+        "magnitude_type",
+        "moment",
+        "event_type",
+        "resource_id",
+        "origin_id",
+        "magnitude_id",
+        "focal_mechanism_id",
+        "moment_tensor_id",
+    ]
     t0 = min(e.origins[0].time for e in cat)
     for k, e in enumerate(cat):
-        assert df["t_hypo"].iloc[k] == pytest.approx(e.origins[0].time - t0, abs=1e-9)
-        assert df["magnitude"].iloc[k] == e.magnitudes[0].mag
+        origin, mag = e.origins[0], e.magnitudes[0]
+        assert df["t_hypo"].iloc[k] == pytest.approx(origin.time - t0, abs=1e-9)
+        assert df["origin_time_ns"].iloc[k] == origin.time._ns
+        assert (df["latitude"].iloc[k], df["longitude"].iloc[k]) == (
+            origin.latitude,
+            origin.longitude,
+        )
+        assert df["depth"].iloc[k] == origin.depth
+        assert df["magnitude"].iloc[k] == mag.mag
+        assert df["magnitude_type"].iloc[k] == mag.magnitude_type  # mb, ML: not rewritten
+        assert df["event_type"].iloc[k] == e.event_type
+        assert df["resource_id"].iloc[k] == str(e.resource_id)
+        assert df["origin_id"].iloc[k] == str(origin.resource_id)
+        assert df["magnitude_id"].iloc[k] == str(mag.resource_id)
+        assert pd.isna(df["focal_mechanism_id"].iloc[k]) and np.isnan(df["moment"].iloc[k])
+    assert set(df["magnitude_type"]) == {"mb", "ML"}
     assert UTCDateTime(df.attrs["time_origin"]) == t0
+    assert df.attrs["catalog_resource_id"] == str(cat.resource_id)
+    assert df.attrs["units"]["latitude"] == "degrees_north"
+    assert df.attrs["units"]["depth"] == "m" and df.attrs["units"]["origin_time_ns"] == "ns"
 
 
 def test_bad_input_is_named(families):

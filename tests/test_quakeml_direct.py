@@ -127,9 +127,10 @@ def test_direct_reader_equals_obspy_reading_and_skips_obspy(families, tmp_path, 
         assert abs(cat[k].origins[0].time._ns - ns) <= 500
 
 
-# ObsPy's example has ids it warns about, and ObsPy warns when it compares its own times
+# ObsPy's example has ids it warns about when it writes them; labquake compares no times
+# of different precision (ObsPy's deprecation warning, an error here)
 @pytest.mark.filterwarnings("ignore:.*is not a valid QuakeML URI:UserWarning")
-@pytest.mark.filterwarnings("ignore:Comparing UTCDateTime objects of different precision")
+@pytest.mark.filterwarnings("error:Comparing UTCDateTime objects of different precision")
 def test_foreign_and_irregular_files_fall_back_to_obspy(families, tmp_path, monkeypatch):
     calls = []
     real = qr.read_quakeml_catalog
