@@ -220,7 +220,7 @@ def compute_forces(
     spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn,
     c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, press_seg, press_p,
     global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam, tri_mu, tri_beta,
-    corotational, point_alpha, point_vref,
+    corotational, point_alpha, point_dashpot, point_vref,
 ):  # fmt: skip
     """Positions of vertices and nodes from their owners, then all forces by category."""
     update_vertices(
@@ -253,7 +253,10 @@ def compute_forces(
             tri, tri_dndx, tri_area, tri_lam, tri_mu, tri_beta, corotational, point_q, point_v,
             point_fcat[:, CAT_FEM, :], point_fcat[:, CAT_VISCOUS, :],
         )  # fmt: skip
-        absorbing_forces(point_alpha, point_v, point_vref, point_invm, point_fcat[:, CAT_ABSORB, :])
+        absorbing_forces(
+            point_alpha, point_dashpot, point_v, point_vref, point_invm,
+            point_fcat[:, CAT_ABSORB, :],
+        )  # fmt: skip
     if global_damping > 0.0:
         for b in range(body_q.shape[0]):
             for d in range(3):
@@ -348,7 +351,7 @@ def run_steps(
     seg_next, seg_prev, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t,
     c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law,
     press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam,
-    tri_mu, tri_beta, corotational, point_alpha, point_vref, work, energy_out,
+    tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref, work, energy_out,
 ):  # fmt: skip
     """Advance up to ``n_steps`` velocity-Verlet steps.
 
@@ -383,7 +386,7 @@ def run_steps(
             spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt,
             c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law,
             press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area,
-            tri_lam, tri_mu, tri_beta, corotational, point_alpha, point_vref,
+            tri_lam, tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref,
         )  # fmt: skip
         _step_work(body_fcat, body_fcat_old, body_invm, body_v, dt, work)
         _step_work(point_fcat, point_fcat_old, point_invm2, point_v, dt, work)

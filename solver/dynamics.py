@@ -227,7 +227,13 @@ class Simulation:
             m.tri, m.tri_dndx, m.tri_area, m.tri_lam, m.tri_mu, m.tri_beta, m.corotational,
             m.point_q, m.point_invm, row, row_c,
         )  # fmt: skip
-        row_c += np.where(m.point_invm > 0, m.point_alpha, 0.0)[:, None]  # absorbing: diagonal
+        # absorbing layers and dashpots: the rows of M^-1 (alpha M + C)
+        dash = (
+            np.abs(m.point_dashpot[:, [0, 1]]).sum(axis=1),
+            np.abs(m.point_dashpot[:, [1, 2]]).sum(axis=1),
+        )
+        row_c += np.where(m.point_invm > 0, m.point_alpha, 0.0)[:, None]
+        row_c += np.stack(dash, axis=1) * m.point_invm[:, None]
         return K.critical_time_step(
             m.body_q, m.body_invm, m.point_invm, m.vert_body, m.vert_point, self.vert_pos,
             self.vert_invm, self.node_pos, self.node_invm, m.node_weight, m.node_seg, m.node_xi,
@@ -278,7 +284,7 @@ class Simulation:
             m.spring_a, m.spring_b, m.spring_l0, m.spring_ea, *self.contacts.kernel_arrays(),
             self.contacts.n, self.law, self.press_seg, self.press_p, self.global_damping,
             self.node_f, self.vert_f, self.acc, m.tri, m.tri_dndx, m.tri_area, m.tri_lam,
-            m.tri_mu, m.tri_beta, m.corotational, m.point_alpha, m.point_vref,
+            m.tri_mu, m.tri_beta, m.corotational, m.point_alpha, m.point_dashpot, m.point_vref,
         )  # fmt: skip
 
     def _forces(self):

@@ -83,6 +83,8 @@ class Model:
         Co-rotational (finite-rotation) elements instead of small strain.
     point_alpha : ndarray of shape (n_points,)
         Absorbing-layer damping rate [1/s] (mass-proportional, 0 outside the layers).
+    point_dashpot : ndarray of shape (n_points, 3)
+        Boundary dashpot of each point, (Cxx, Cxy, Cyy) [N s/m per width] (0: none).
     point_vref : ndarray of shape (n_points, 2)
         Velocity the absorbing damping acts relative to [m/s] (the imposed motion of the
         boundary the layer sits on).
@@ -123,6 +125,7 @@ class Model:
     tri_beta: np.ndarray = None
     corotational: bool = False
     point_alpha: np.ndarray = None
+    point_dashpot: np.ndarray = None
     point_vref: np.ndarray = None
 
     def __post_init__(self):
@@ -155,6 +158,11 @@ class Model:
             self.point_alpha = np.zeros(0)
         if self.point_vref is None:
             self.point_vref = np.zeros((0, 2))
+        if self.point_dashpot is None:
+            self.point_dashpot = np.zeros((0, 3))
+        if self.point_dashpot.shape[0] < npt:
+            pad = np.zeros((npt - self.point_dashpot.shape[0], 3))
+            self.point_dashpot = np.vstack([self.point_dashpot, pad])
         if self.point_alpha.shape[0] < npt:
             self.point_alpha = np.concatenate(
                 [self.point_alpha, np.zeros(npt - self.point_alpha.shape[0])]

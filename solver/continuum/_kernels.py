@@ -217,11 +217,23 @@ def fem_row_sums(tri, dndx, area, lam, mu, beta, corot, point_q, point_invm, row
 
 
 @njit(cache=True)
-def absorbing_forces(point_alpha, point_v, point_vref, point_invm, force):
-    r"""Absorbing-layer forces :math:`f = -\alpha\, m\, (v - v_{ref})` on every point with
-    α > 0 and a finite mass, into ``force`` (n_points, 2) (overwritten where α > 0)."""
+def absorbing_forces(point_alpha, point_dashpot, point_v, point_vref, point_invm, force):
+    r"""Absorbing forces on the velocity relative to the imposed motion,
+    :math:`f = -(\alpha\, m + C)(v - v_{ref})`: the absorbing layer's mass-proportional
+    damping α [1/s] and the boundary dashpots :math:`C` = (Cxx, Cxy, Cyy) [N s/m per
+    width], into ``force`` (n_points, 2) (overwritten where either is set; points of
+    infinite mass are skipped)."""
     for p in range(point_alpha.shape[0]):
-        if point_alpha[p] > 0.0 and point_invm[p] > 0.0:
-            c = point_alpha[p] / point_invm[p]
-            force[p, 0] = -c * (point_v[p, 0] - point_vref[p, 0])
-            force[p, 1] = -c * (point_v[p, 1] - point_vref[p, 1])
+        if point_invm[p] == 0.0:
+            continue
+        cxx = point_dashpot[p, 0]
+        cxy = point_dashpot[p, 1]
+        cyy = point_dashpot[p, 2]
+        a = point_alpha[p]
+        if a == 0.0 and cxx == 0.0 and cyy == 0.0:
+            continue
+        m = a / point_invm[p]
+        vx = point_v[p, 0] - point_vref[p, 0]
+        vy = point_v[p, 1] - point_vref[p, 1]
+        force[p, 0] = -(m + cxx) * vx - cxy * vy
+        force[p, 1] = -cxy * vx - (m + cyy) * vy

@@ -236,6 +236,7 @@ def add_continuum(
         point_v=np.vstack([m.point_v, np.zeros((n_nodes, 2))]),
         point_invm=np.concatenate([m.point_invm, 1.0 / lumped]),
         point_alpha=np.concatenate([m.point_alpha, np.zeros(n_nodes)]),
+        point_dashpot=np.vstack([m.point_dashpot, np.zeros((n_nodes, 3))]),
         point_vref=np.vstack([m.point_vref, np.zeros((n_nodes, 2))]),
         tri=np.vstack([m.tri, points[mesh.triangles]]).astype(np.int64),
         tri_dndx=np.concatenate([m.tri_dndx, dndx]),
