@@ -23,7 +23,7 @@ import numpy as np
 
 from .grains.tessellation import Tessellation
 
-__all__ = ["Model", "build_model", "empty_model"]
+__all__ = ["Model", "build_model", "empty_model", "transform_model"]
 
 GAUSS = (0.5 - 0.5 / np.sqrt(3.0), 0.5 + 0.5 / np.sqrt(3.0))
 
@@ -221,6 +221,30 @@ def empty_model(grain_size: float) -> Model:
         node_seg=i0,
         grain_size=float(grain_size),
     )
+
+
+def transform_model(model: Model, rotation_deg: float = 0.0, shift=(0.0, 0.0)) -> Model:
+    """The model rotated by ``rotation_deg`` about the origin, then shifted by ``shift`` [m]
+    (in place): body positions and angles, deformable points, their velocities and
+    absorbing reference velocities.  Body-frame vertices, masses and element reference
+    gradients are unchanged, so the rotated model is the same model in another frame
+    (element gradients are defined in the frame the mesh was built in: transform before
+    adding continua, or add them already transformed)."""
+    if model.tri.shape[0]:
+        raise ValueError(
+            "transform_model on a model with finite elements: their reference gradients "
+            "would stay in the old frame; transform the mesh (Mesh.transformed) instead"
+        )
+    c, s = np.cos(np.radians(rotation_deg)), np.sin(np.radians(rotation_deg))
+    rot = np.array([[c, -s], [s, c]])
+    shift = np.asarray(shift, float)
+    model.body_q[:, :2] = model.body_q[:, :2] @ rot.T + shift
+    model.body_q[:, 2] += np.radians(rotation_deg)
+    model.body_v[:, :2] = model.body_v[:, :2] @ rot.T
+    model.point_q[:] = model.point_q @ rot.T + shift
+    model.point_v[:] = model.point_v @ rot.T
+    model.point_vref[:] = model.point_vref @ rot.T
+    return model
 
 
 def _world(q, owner, local):

@@ -49,14 +49,17 @@ def _apply(model, out_body, out_point, vertex, force, pos):
 
 
 def contact_forces_reference(
-    model, hist, czm: CZMParams, wall_k: float, wall_mu: float, membrane=None, gamma=None
-):
+    model, hist, czm: CZMParams, wall_k: float, wall_mu: float, membrane=None, gamma=None,
+    tie=None, block=None,
+):  # fmt: skip
     """Body forces ``(n_bodies, 3)`` and point forces ``(n_points, 2)`` of all contacts.
 
     No segment walks: every node that is not lost must project inside its current
     segment.  The contact law is :func:`~labquake.solver.contact.czm.czm_step_reference` for
     cohesive contacts and Coulomb friction with penalty ``wall_k``, ``wall_mu`` (plates)
-    or ``membrane = (k, mu)`` (membrane contacts, law 2).  Damping as in PHYSICS.md with
+    or ``membrane = (k, mu)`` (membrane contacts, law 2) or ``block = (k, mu)`` (continuum
+    pairs, law 4); a linear unbreakable spring of stiffness ``tie`` for ties (law 3).
+    Damping as in PHYSICS.md with
     the current stiffness, on the velocity of the node relative to the segment's material
     point at the node (a rigid segment: its body's velocity there; a deformable one: the
     interpolated velocity at the projection plus the segment's rotation).  A rigid side
@@ -90,7 +93,7 @@ def contact_forces_reference(
         if not 0.0 <= t <= 1.0:
             if hist.law[i] == 0 and hist.lost[i]:
                 continue  # outside the segment the gap is a positive corner distance
-            if hist.law[i] == 0:
+            if hist.law[i] in (0, 3):
                 raise ValueError(f"contact {i}: node projects outside its segment (t={t})")
             # frictional: outside the partner unless behind the neighbouring face too
             nxt = int(model.seg_next[seg] if t > 1 else model.seg_prev[seg])
@@ -120,8 +123,10 @@ def contact_forces_reference(
             else:
                 kn = czm.k if (dn <= 0 or czm.k * dn < czm.p_res) else 0.0
                 kt = 0.0 if abs(czm.k * (dt - hist.slip[i])) > czm.p_res else czm.k
+        elif hist.law[i] == 3:
+            pn, pt, kn, kt = -tie * dn, -tie * dt, tie, tie
         else:
-            k_f, mu = (wall_k, wall_mu) if hist.law[i] == 1 else membrane
+            k_f, mu = {1: (wall_k, wall_mu), 2: membrane, 4: block}[int(hist.law[i])]
             if dn >= 0:
                 pn = pt = kn = kt = 0.0
             else:
