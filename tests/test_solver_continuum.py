@@ -68,9 +68,22 @@ def test_graded_mesh_tiles_the_polygon_and_is_reproducible():
     assert near < 1.3 * 20e-6 and far > 5 * near
 
 
+def test_non_convex_polygon_is_meshed_exactly():
+    # an L-shaped notch: the frontier on the top, a reflex corner
+    poly = np.array([[0, 0], [2e-3, 0], [2e-3, 1e-3], [1e-3, 1e-3], [1e-3, 0.6e-3],
+                     [0, 0.6e-3]])  # fmt: skip
+    m = graded_mesh(poly, 25e-6, frontier=2, growth=1.2, seed=1)
+    assert m.areas().min() > 0
+    assert m.areas().sum() == pytest.approx(2e-6 - 0.4e-6, rel=1e-12)
+    assert mesh_quality(m)["min_angle_deg"] > 15.0
+
+
 def test_mesh_refuses_bad_input():
-    with pytest.raises(ValueError, match="convex and counter-clockwise"):
+    with pytest.raises(ValueError, match="counter-clockwise"):
         graded_mesh(TRAPEZOID[::-1], 20e-6)
+    bowtie = 1e-3 * np.array([[0, 0], [2, 0], [2, 2], [1, -1], [0, 2]])
+    with pytest.raises(ValueError, match="cross"):
+        graded_mesh(bowtie, 20e-6)
     with pytest.raises(ValueError, match="h_min"):
         graded_mesh(TRAPEZOID, -1.0)
     with pytest.raises(ValueError, match="frontier"):

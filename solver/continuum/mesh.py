@@ -1,8 +1,8 @@
-"""Graded triangle meshes of convex polygons (the half-samples and loading blocks).
+"""Graded triangle meshes of polygons (the half-samples and loading blocks).
 
 Physics reference: Section III and Figure 7 of the seed paper: "the discretization of the
 continuum zone is refined in the neighbourhood of the discrete one".  A mesh here is fine
-(element size ``h_min``, about the grain size) along one *frontier* edge of a convex
+(element size ``h_min``, about the grain size) along one *frontier* edge of a simple
 polygon, the side the grain layer is tied to, and coarsens away from it, the size growing
 by the ratio ``growth`` from one layer of elements to the next, up to ``h_max``:
 
@@ -15,7 +15,9 @@ equilateral triangles), with a seeded jitter of ``jitter`` h on the interior poi
 no four points are cocircular (Delaunay would otherwise pick diagonals by round-off), plus
 points along every edge of the polygon at the local size; the frontier edge gets exactly
 ``round(L / h_min)`` equal segments.  The triangles are ``scipy.spatial.Delaunay`` of these
-points, which for a convex polygon with points on its edges tile it exactly.  The same
+points, which for a convex polygon with points on its edges tile it exactly; for a
+non-convex one the triangles outside are dropped and the boundary is checked edge by
+edge.  The same
 polygon, sizes and seed give the same mesh, bit for bit.
 
 Why linear triangles (CST): the patch test holds exactly on any mesh, graded and distorted
@@ -31,6 +33,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from matplotlib.path import Path
 from scipy.spatial import Delaunay
 
 __all__ = ["Mesh", "graded_mesh", "mesh_quality"]
@@ -113,22 +116,51 @@ def mesh_quality(mesh: Mesh) -> dict:
     }
 
 
+def _segments_cross(p1, p2, q1, q2):
+    def orient(a, b, c):
+        return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+
+    d1, d2 = orient(q1, q2, p1), orient(q1, q2, p2)
+    d3, d4 = orient(p1, p2, q1), orient(p1, p2, q2)
+    return d1 * d2 < 0 and d3 * d4 < 0
+
+
 def _check_polygon(polygon):
     poly = np.asarray(polygon, dtype=np.float64)
     if poly.ndim != 2 or poly.shape[1] != 2 or poly.shape[0] < 3:
         raise ValueError(f"polygon has shape {poly.shape}; expected (n >= 3, 2) vertices [m]")
     if not np.all(np.isfinite(poly)):
         raise ValueError("polygon has non-finite vertices; expected finite coordinates [m]")
+    x, y = poly[:, 0], poly[:, 1]
+    area = 0.5 * (np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
     e = np.roll(poly, -1, axis=0) - poly
-    cross = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
-    scale = np.max(np.linalg.norm(e, axis=1)) ** 2
-    if np.any(cross <= 1e-12 * scale):
+    length = np.linalg.norm(e, axis=1)
+    if area <= 0 or np.any(length <= 1e-9 * length.max()):
         raise ValueError(
-            "polygon is not strictly convex and counter-clockwise (a turn at vertex "
-            f"{int(np.argmin(cross)) + 1} is {float(cross.min()):.3g} m^2); expected convex "
-            "vertices in counter-clockwise order"
+            f"polygon has signed area {area:.3g} m^2 (or a zero-length edge); expected a "
+            "simple polygon in counter-clockwise order"
         )
+    n = poly.shape[0]
+    for i in range(n):
+        for j in range(i + 2, n):
+            if i == 0 and j == n - 1:
+                continue
+            if _segments_cross(poly[i], poly[(i + 1) % n], poly[j], poly[(j + 1) % n]):
+                raise ValueError(
+                    f"polygon edges {i} and {j} cross; expected a simple polygon in "
+                    "counter-clockwise order"
+                )
     return poly
+
+
+def _distance_to_edges(points, poly):
+    """Distance of every point to the nearest polygon edge (segments), shape (n,)."""
+    a = poly
+    e = np.roll(poly, -1, axis=0) - poly
+    rel = points[:, None, :] - a[None]
+    t = np.clip(np.einsum("pkj,kj->pk", rel, e) / np.einsum("kj,kj->k", e, e), 0.0, 1.0)
+    diff = rel - t[..., None] * e[None]
+    return np.sqrt((diff**2).sum(axis=2)).min(axis=1)
 
 
 def _edge_points(a, b, size, exact_n=None):
@@ -159,12 +191,13 @@ def graded_mesh(
     jitter: float = 0.1,
     seed: int = 0,
 ) -> Mesh:
-    """Graded triangle mesh of a convex polygon, fine along its frontier edge.
+    """Graded triangle mesh of a simple polygon, fine along its frontier edge.
 
     Parameters
     ----------
     polygon : array_like of shape (n, 2)
-        Vertices [m], convex, counter-clockwise.
+        Vertices [m] of a simple polygon, counter-clockwise (non-convex ones are meshed by
+        dropping the Delaunay triangles outside; a missed boundary edge is an error).
     h_min : float
         Element size on the frontier edge [m] (about the grain size).
     frontier : int or None
@@ -235,30 +268,25 @@ def graded_mesh(
     rng = np.random.default_rng(seed)
     rel = poly - origin
     s_lo, s_hi = float((rel @ tangent).min()), float((rel @ tangent).max())
-    d_hi = float((rel @ normal).max())
-    rows = []
-    d = float(h_min)
-    parity = 0
+    d_lo, d_hi = float((rel @ normal).min()), float((rel @ normal).max())
+    # rows behind the frontier line (parts of a non-convex polygon beyond the frontier
+    # edge's ends) at the finest size, then graded rows in front of it
+    levels = [(-k * float(h_min), float(h_min)) for k in range(int(-d_lo / h_min), 0, -1)]
+    d = 0.0
     while d < d_hi:
         h = float(min(h_min + (growth - 1.0) * d, h_cap)) if graded else float(h_min)
-        offset = 0.5 * h * parity
+        levels.append((d, h))
+        d += h
+    inside = Path(np.vstack([poly, poly[:1]]), closed=True)
+    inner = []
+    for parity, (d, h) in enumerate(levels):
+        offset = 0.5 * h * (parity % 2)
         s = np.arange(s_lo + offset, s_hi + h, h)
         pts = origin + s[:, None] * tangent + d * normal
-        rows.append((pts, h))
-        parity ^= 1
-        d += h
-    inner = []
-    edge_a = poly
-    edge_e = np.roll(poly, -1, axis=0) - poly
-    edge_n = np.stack([-edge_e[:, 1], edge_e[:, 0]], axis=1)
-    edge_n /= np.linalg.norm(edge_e, axis=1)[:, None]  # inward normals
-    for pts, h in rows:
-        if pts.size == 0:
-            continue
         pts = pts + jitter * h * rng.uniform(-1.0, 1.0, size=pts.shape)
-        # keep points at least h/2 inside every edge (no slivers against boundary points)
-        dist = np.einsum("pkj,kj->pk", pts[:, None, :] - edge_a[None], edge_n)
-        keep = np.all(dist > 0.5 * h, axis=1)
+        # keep points inside, at least h/2 from every edge (no slivers against the
+        # boundary points)
+        keep = inside.contains_points(pts) & (_distance_to_edges(pts, poly) > 0.5 * h)
         inner.append(pts[keep])
     ipts = np.vstack(inner) if inner else np.zeros((0, 2))
     points = np.vstack([bpts, ipts])
@@ -275,11 +303,14 @@ def graded_mesh(
     flip = area < 0
     simplices[flip] = simplices[flip][:, [0, 2, 1]]
     area = np.abs(area)
+    # a non-convex polygon: drop the triangles of the convex hull outside it
+    inner_tri = inside.contains_points(p.mean(axis=1))
+    simplices, area, p = simplices[inner_tri], area[inner_tri], p[inner_tri]
     h_local = size(p.mean(axis=1))
     if np.any(area < 1e-6 * h_local**2):
         raise RuntimeError(
             f"mesh has {int(np.sum(area < 1e-6 * h_local**2))} degenerate triangles; "
-            "expected none (is the polygon convex?)"
+            "expected none"
         )
     mesh_boundary = np.arange(n_b, dtype=np.int64)
     if frontier_ids is not None:
@@ -296,7 +327,8 @@ def graded_mesh(
 
 def _check_boundary(mesh: Mesh) -> None:
     """The boundary loop is exactly the set of edges used by one triangle, each in the
-    counter-clockwise direction of that triangle."""
+    counter-clockwise direction of that triangle (a non-convex polygon whose boundary
+    Delaunay did not respect fails here)."""
     t = mesh.triangles
     edges = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
     n = mesh.n_nodes
@@ -306,4 +338,7 @@ def _check_boundary(mesh: Mesh) -> None:
     loop = mesh.boundary_edges()
     loop_key = np.sort(loop[:, 0] * n + loop[:, 1])
     if not np.array_equal(np.sort(key[single]), loop_key):
-        raise RuntimeError("mesh boundary loop does not match the triangles' free edges")
+        raise RuntimeError(
+            "mesh boundary loop does not match the triangles' free edges (a boundary edge "
+            "of a non-convex polygon was not a Delaunay edge: refine h_min near it)"
+        )
