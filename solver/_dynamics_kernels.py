@@ -307,6 +307,33 @@ def _kick(fcat, invm_dof, vel, half):
 
 
 @njit(cache=True)
+def rigid_groups(group_ptr, group_points, group_free, point_v, point_invm):
+    """Points of a group move as one rigid translation in its free directions (a rigid
+    plate made of a block's outer-face nodes): after a kick, their velocities are replaced
+    by the mass-weighted mean (the velocity projection of the constraint, which conserves
+    momentum; the constraint forces sum to zero and do no work on the common motion).
+
+    ``group_ptr`` (n_groups + 1) and ``group_points`` are the groups in CSR form,
+    ``group_free`` (n_groups, 2) the directions they are free in (a held direction moves
+    at its prescribed velocity already).
+    """
+    for g in range(group_ptr.shape[0] - 1):
+        for d in range(2):
+            if not group_free[g, d]:
+                continue
+            mass = 0.0
+            momentum = 0.0
+            for k in range(group_ptr[g], group_ptr[g + 1]):
+                p = group_points[k]
+                m = 1.0 / point_invm[p]
+                mass += m
+                momentum += m * point_v[p, d]
+            v = momentum / mass
+            for k in range(group_ptr[g], group_ptr[g + 1]):
+                point_v[group_points[k], d] = v
+
+
+@njit(cache=True)
 def _drift(q, v, dt):
     for i in range(q.shape[0]):
         for d in range(q.shape[1]):
@@ -351,7 +378,8 @@ def run_steps(
     seg_next, seg_prev, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t,
     c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law,
     press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam,
-    tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref, work, energy_out,
+    tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref, group_ptr,
+    group_points, group_free, work, energy_out,
 ):  # fmt: skip
     """Advance up to ``n_steps`` velocity-Verlet steps.
 
@@ -375,6 +403,7 @@ def run_steps(
     for step in range(n_steps):
         _kick(body_fcat, body_invm, body_v, half)
         _kick(point_fcat, point_invm2, point_v, half)
+        rigid_groups(group_ptr, group_points, group_free, point_v, point_invm)
         body_fcat_old[:, :, :] = body_fcat
         point_fcat_old[:, :, :] = point_fcat
         _drift(body_q, body_v, dt)
@@ -394,6 +423,7 @@ def run_steps(
             work[W_BOND + law_row] += acc[ACC_BOND + law_row]
         _kick(body_fcat, body_invm, body_v, half)
         _kick(point_fcat, point_invm2, point_v, half)
+        rigid_groups(group_ptr, group_points, group_free, point_v, point_invm)
         if step < energy_out.shape[0]:
             energy_out[step, 0] = kinetic_energy(body_v, body_invm, point_v, point_invm)
             energy_out[step, 1] = acc[ACC_ELASTIC]

@@ -148,6 +148,9 @@ class Simulation:
         # directions of points whose velocity is prescribed (rollers, plates): they keep
         # their current velocity whatever the forces
         self.point_hold = np.zeros((npt, 2), bool)
+        # rigid groups of points (plates): CSR lists and the directions they move as one
+        self.groups = []
+        self._group_arrays()
         self.time = 0.0
         self.steps = 0
         self.rebuilds = 0
@@ -265,7 +268,71 @@ class Simulation:
                 raise ValueError(f"direction is {d!r}; expected 0 (x) or 1 (y)")
             self.point_hold[points, d] = True
             if velocity is not None:
-                self.model.point_v[points, d] = float(velocity)
+                self.set_point_velocity(points, d, velocity)
+        self._group_arrays()
+
+    def add_rigid_group(self, points) -> int:
+        """Make some points move as one rigid translation (a plate); returns the group id.
+
+        In a direction held by :meth:`hold_points` the group follows its prescribed
+        velocity; in a free one its points share the mass-weighted mean velocity, so the
+        group feels the sum of the forces on its points.  The points must start with a
+        common velocity.
+        """
+        points = np.unique(np.asarray(points, np.int64))
+        v = self.model.point_v[points]
+        if points.size == 0 or np.ptp(v, axis=0).max() > 0:
+            raise ValueError("a rigid group needs points that share one velocity")
+        self.groups.append(points)
+        self._group_arrays()
+        return len(self.groups) - 1
+
+    def _group_arrays(self):
+        sizes = [g.size for g in self.groups]
+        self.group_ptr = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        self.group_points = (np.concatenate(self.groups) if self.groups
+                             else np.zeros(0, np.int64))  # fmt: skip
+        self.group_free = np.array(
+            [~self.point_hold[g].any(axis=0) for g in self.groups], bool
+        ).reshape(-1, 2)
+
+    def set_point_velocity(self, points, direction: int, velocity: float) -> None:
+        """Set the velocity of held points (a plate switched to velocity control); the
+        kinetic energy this adds or removes counts as external work."""
+        points = np.atleast_1d(np.asarray(points, np.int64))
+        m = self.model
+        mass = 1.0 / m.point_invm[points]
+        before = 0.5 * np.sum(mass * m.point_v[points, direction] ** 2)
+        m.point_v[points, direction] = float(velocity)
+        after = 0.5 * np.sum(mass * m.point_v[points, direction] ** 2)
+        self.work[K.W_BOUNDARY] += after - before
+
+    def contact_forces_of_law(self, law: int):
+        """Forces of the contacts of one law alone at the current state (the state of the
+        contacts is not changed): point forces (n_points, 2) and body forces
+        (n_bodies, 3) [N/m], elastic plus damping."""
+        from .contact._kernels import contact_forces, scatter_node_forces
+
+        m = self.model
+        c = self.contacts
+        sel = np.flatnonzero(c.law[: c.n] == law)
+        arrays = [a[: c.n][sel].copy() for a in c.kernel_arrays()]
+        node_f = np.zeros_like(self.node_f)
+        vert_f = np.zeros_like(self.vert_f)
+        acc = np.zeros_like(self.acc)
+        self._update_points()
+        contact_forces(
+            self.node_pos, self.node_vel, self.node_invm, m.node_weight, self.vert_pos,
+            self.vert_vel, self.vert_invm, m.seg_a, m.seg_b, m.seg_next, m.seg_prev, *arrays,
+            sel.size, self.law, node_f, vert_f, acc,
+        )  # fmt: skip
+        scatter_node_forces(self.node_va, self.node_vb, m.node_xi, node_f, vert_f)
+        body_fcat = np.zeros((m.n_bodies, K.N_CAT, 3))
+        point_fcat = np.zeros((m.n_points, K.N_CAT, 2))
+        K.gather_contact_forces(m.body_q, m.vert_body, m.vert_point, self.vert_pos, vert_f,
+                                body_fcat, point_fcat)  # fmt: skip
+        return (point_fcat[:, K.CAT_CONTACT] + point_fcat[:, K.CAT_DAMPING],
+                body_fcat[:, K.CAT_CONTACT] + body_fcat[:, K.CAT_DAMPING])  # fmt: skip
 
     def set_pressure(self, segments, pressure) -> None:
         """Follower pressure [Pa] on the right-hand (outward) face of the given segments
@@ -315,7 +382,8 @@ class Simulation:
                 n_steps - done, self.dt, rebuild_distance, m.body_q, m.body_v, m.body_invm,
                 self.body_fcat, self.body_fcat_old, self.body_q_ref, m.body_radius, m.point_q,
                 m.point_v, invm2, m.point_invm, self.point_fcat, self.point_fcat_old,
-                self.point_q_ref, *self._geometry(), self.work, rec,
+                self.point_q_ref, *self._geometry(), self.group_ptr, self.group_points,
+                self.group_free, self.work, rec,
             )  # fmt: skip
             done += steps
             self.steps += steps

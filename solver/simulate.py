@@ -9,6 +9,7 @@ import numpy as np
 
 from .output import HISTORY_VARIABLES, grains_dataset, history_dataset, write_triaxial_run
 from .scenes import Scene, load_scene
+from .stages import Loading, run_stages
 from .triaxial import TriaxialRun, grain_damage
 
 __all__ = ["run_triaxial", "simulate"]
@@ -58,11 +59,12 @@ def run_triaxial(scene: Scene, progress: bool = True, checkpoint=None):
 
 def _run_stages(run, scene, progress, checkpoint):
     sim = run.sim
-    n_chunk = max(1, round(scene.history_interval / scene.time_step))
+    interval = max(1, round(scene.history_interval / scene.time_step))
     records = {k: [] for k in ("time", *HISTORY_VARIABLES)}
     snaps = {"time": [], "x": [], "y": [], "damage": []}
     run._records, run._snaps = records, snaps  # what a failure checkpoint writes
     g = run.model.n_grains
+    bar = None
 
     def snapshot():
         snaps["time"].append(sim.time)
@@ -70,42 +72,43 @@ def _run_stages(run, scene, progress, checkpoint):
         snaps["y"].append(run.model.body_q[:g, 1].copy())
         snaps["damage"].append(grain_damage(run.model, sim.bond_damage(), sim.node_bonded))
 
-    _record(run, records)
-    n_iso = round(scene.isotropic_duration / scene.time_step)
-    done = 0
-    while done < n_iso:
-        run.advance(min(n_chunk, n_iso - done))
-        done += n_chunk
-        _record(run, records)
-        if run.isotropic_converged() and done >= n_iso // 4:
-            break
-    run.start_axial()
-    snapshot()
-    n_axial = round(
-        scene.axial_strain_max * run.reference[0] / (scene.plate_velocity * scene.time_step)
-    )
-    snap_at = set(np.linspace(0, n_axial, max(scene.n_snapshots, 2)).round().astype(int)[1:])
-    bar = None
-    if progress and sys.stderr.isatty():
-        from tqdm import tqdm
+    def snapshot_steps(run, stage, total):
+        if not isinstance(stage, Loading):
+            return []
+        return np.linspace(0, total, max(scene.n_snapshots, 2)).round().astype(int)[1:]
 
-        bar = tqdm(
-            total=n_axial, desc=f"{scene.name} sigma3={scene.sigma3 / 1e6:g} MPa", unit="step"
-        )
-    done = 0
-    while done < n_axial:
-        n = min(n_chunk, n_axial - done)
-        nxt = min((s for s in snap_at if s > done), default=n_axial)
-        n = min(n, nxt - done)
-        run.advance(n)
-        done += n
+    def on_sample(run, stage, done, total):
+        nonlocal bar
+        loading = isinstance(stage, Loading)
+        if done == 0:
+            if not loading:
+                _record(run, records)
+                return
+            snapshot()  # the reference state of the axial stage
+            if progress and sys.stderr.isatty():
+                from tqdm import tqdm
+
+                bar = tqdm(total=total, desc=f"{scene.name} sigma3={scene.sigma3 / 1e6:g} MPa",
+                           unit="step")  # fmt: skip
+            return
         _record(run, records)
-        if done in snap_at:
-            snapshot()
-            if checkpoint is not None and done < n_axial:
-                checkpoint(run, records, snaps, "running")
-        if bar is not None:
-            bar.update(n)
+        if loading:
+            if done in marks(stage, total):
+                snapshot()
+                if checkpoint is not None and done < total:
+                    checkpoint(run, records, snaps, "running")
+            if bar is not None:
+                bar.n = done
+                bar.refresh()
+
+    cache = {}
+
+    def marks(stage, total):
+        if stage not in cache:
+            cache[stage] = set(snapshot_steps(run, stage, total))
+        return cache[stage]
+
+    run_stages(run, run.stages(), interval, on_sample=on_sample, stops=snapshot_steps)
     if bar is not None:
         bar.close()
     return run, records, snaps

@@ -28,6 +28,7 @@ from .grains.tessellation import generate_tessellation
 from .loading.membrane import add_membranes
 from .model import build_model
 from .scenes import Scene
+from .stages import Confinement, Loading
 
 __all__ = ["TriaxialRun", "grain_damage"]
 
@@ -204,16 +205,53 @@ class TriaxialRun:
         self._apply_pressure()
         self.sim.check_time_step(self.sim.dt)
 
+    # -- the stage driver's interface (labquake.solver.stages) -----------------------------
+    def stages(self):
+        """Stage 1 (isotropic, at most ``isotropic_duration``, at least a quarter of it),
+        then axial loading to ``axial_strain_max``."""
+        s = self.scene
+        n_iso = round(s.isotropic_duration / s.time_step)
+        return [
+            Confinement(
+                max_duration=s.isotropic_duration,
+                min_duration=(n_iso // 4) * s.time_step,
+                tolerance=s.isotropic_tolerance,
+                rest_speed=1e-3 * max(s.plate_velocity, 1e-9),
+                damping=s.isotropic_damping,
+            ),
+            Loading(
+                axial_strain=s.axial_strain_max,
+                velocity=s.plate_velocity,
+                damping=s.axial_damping,
+            ),
+        ]
+
+    def begin(self, stage):
+        if isinstance(stage, Loading):
+            self.start_axial()
+        else:
+            self.sim.global_damping = stage.damping
+
+    def confinement_error(self) -> float:
+        s3 = self.scene.sigma3
+        return 0.0 if s3 == 0 else abs(self.sigma1() - s3) / s3
+
+    def plate_speed(self) -> float:
+        # without confinement there is nothing to wait for
+        return 0.0 if self.scene.sigma3 == 0 else abs(float(self.model.body_v[self.top, 1]))
+
+    def axial_strain(self) -> float:
+        return self.strains()[0]
+
+    def reference_height(self) -> float:
+        return self.reference[0]
+
     def advance(self, n_steps: int):
         if self.stage == "isotropic":
             self._apply_pressure()  # the top face load follows the current sample width
         self.sim.run(n_steps)
 
     def isotropic_converged(self) -> bool:
-        s = self.scene
-        if s.sigma3 == 0:
-            return True
-        err = abs(self.sigma1() - s.sigma3) / s.sigma3
-        return err < s.isotropic_tolerance and abs(self.model.body_v[self.top, 1]) < 1e-3 * max(
-            s.plate_velocity, 1e-9
-        )
+        stage = self.stages()[0]
+        return (self.confinement_error() < stage.tolerance
+                and self.plate_speed() < stage.rest_speed)  # fmt: skip

@@ -42,7 +42,7 @@ class ElasticMaterial:
     youngs_modulus : float
         E [Pa].
     poisson_ratio : float
-        ν [1], 0 <= ν < 0.5.
+        ν [1], -1 < ν < 0.5.
     density : float
         ρ [kg/m^3].
     """
@@ -57,8 +57,8 @@ class ElasticMaterial:
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"material {name} is {v!r}; expected a positive number")
         nu = self.poisson_ratio
-        if not (np.isfinite(nu) and 0.0 <= nu < 0.5):
-            raise ValueError(f"material poisson_ratio is {nu!r}; expected 0 <= nu < 0.5")
+        if not (np.isfinite(nu) and -1.0 < nu < 0.5):
+            raise ValueError(f"material poisson_ratio is {nu!r}; expected -1 < nu < 0.5")
 
     @property
     def shear_modulus(self) -> float:

@@ -309,8 +309,7 @@ def graded_mesh(
     h_local = size(p.mean(axis=1))
     if np.any(area < 1e-6 * h_local**2):
         raise RuntimeError(
-            f"mesh has {int(np.sum(area < 1e-6 * h_local**2))} degenerate triangles; "
-            "expected none"
+            f"mesh has {int(np.sum(area < 1e-6 * h_local**2))} degenerate triangles; expected none"
         )
     mesh_boundary = np.arange(n_b, dtype=np.int64)
     if frontier_ids is not None:

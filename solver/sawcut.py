@@ -1,0 +1,420 @@
+r"""The sawcut sample in the press (Section III, Figures 5 and 7, Table 2 of the seed paper).
+
+A rectangle W x H of marble cut through its centre by a fault at θ from the horizontal.
+Each half-sample is an elastic continuum (linear triangles, graded: about one grain along
+the grain layer) whose first T (``layer_thickness``) below the fault surface is a band of
+bonded polygonal grains, tessellated in the fault's own frame and tied to the continuum.
+The halves sit between two elastic loading blocks (modulus from the apparatus stiffness,
+absorbing layers next to the plates, frictional contact with the sample) driven by rigid
+plates made of the blocks' outer-face nodes.
+
+Geometry, in the fault frame (origin at the fault's left end on the sample's side x = 0,
+tangent t at θ, normal n = t turned +90°, towards the upper half):
+
+* fault length :math:`L = W / \cos\theta`;
+* the lower band is ``[0, s_1] x [-T, 0]`` with :math:`s_1 = L - T\tan\theta - d`: its ends
+  are perpendicular to the fault (exact straight sides of the tessellation), and both of
+  its far corners lie inside the sample; the continuum fills the two wedges between the
+  band's ends and the sample's sides, tied to the band's end faces as to its frontier (so
+  the lower continuum is a non-convex heptagon) and, at the right end, exposes a short
+  piece ``[s_1, L]`` of the fault surface;
+* the upper half is the lower one turned by 180° about the sample's centre (its own
+  tessellation seed), shifted by ``initial_gap`` along n: the halves start apart and the
+  isotropic stage presses them together.
+
+The loading blocks are W wide (``block_width``) and :math:`H_b` high; two in series have
+the stiffness :math:`k_{app} = E_b' W_b / (2 H_b)` per width, with
+:math:`E_b' = E_b / (1 - \nu_b^2)` the plane-strain modulus in uniaxial stress.  The blocks
+stand for the press's compliance, not for a material, so by default their Poisson ratio
+gives them the sample's plane-strain bulk modulus :math:`K = \lambda + \mu`: under the
+isotropic σ3 blocks and sample then contract alike and their frictional interfaces are
+not sheared (with ν_b = 0.29 and E_b = 37 GPa the mismatch made the sample's mean σxx
+2.5 % above σ3).  With :math:`E'` and K given, :math:`\mu = E' K / (4K - E')`,
+:math:`\lambda = K - \mu`.
+
+Isotropic stage (stage 1): σ3 acts as a follower pressure on the lateral sides of the
+half-samples and (``confine_blocks``) of the blocks, and on the plates with the factor
+that makes the sample's stress isotropic.  The vertical balance of a plate and its block,
+with the block's lateral pressure horizontal, is :math:`p\, W_b = \sigma_{yy} W`; the
+halves are in equilibrium under the uniform state σ = -σ3 I whatever θ (the fault carries
+σ3 n, whose horizontal part balances the unequal lateral sides of each half, its
+vertical part the plate), so
+
+.. math:: p_{plate} = \sigma_3\, W / W_b .
+
+The plates are pressure-controlled in y and guided (held) in x.  The halves close their
+initial gap along n, which moves them sideways against the blocks' friction: a gap of a
+quarter grain left a mean shear stress of 11 % of σ3 in the sample, the default 2 % of a
+grain 0.7 % (plates left free in x instead let the blocks creep sideways on the sample,
+overdamped, for tens of µs).  Loading stage (stage 2): the lower plate is fixed, the upper
+one moves down at ``plate_velocity``, both still guided in x.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .contact._kernels import LAW_BLOCK
+from .contact.czm import CZMParams
+from .continuum.fem import ElasticMaterial, add_continuum
+from .continuum.mesh import graded_mesh
+from .dynamics import Simulation
+from .grains.layer import fault_frame, grain_layer
+from .loading.absorbing import add_absorbing_layer, segments_on_line
+from .stages import Confinement, Loading
+
+__all__ = ["SawcutRun", "SawcutSpec", "sawcut_geometry"]
+
+
+@dataclass(frozen=True)
+class SawcutSpec:
+    """Parameters of a sawcut assembly (SI units; defaults: a reduced S sample).
+
+    Lengths [m], stresses and moduli [Pa], densities [kg/m^3], velocities [m/s].
+    """
+
+    width: float = 2e-3
+    height: float = 4e-3
+    fault_angle_deg: float = 60.0
+    layer_thickness: float = 200e-6
+    grain_size: float = 50e-6
+    density: float = 2700.0
+    youngs_modulus: float = 70e9
+    poisson_ratio: float = 0.29
+    czm: CZMParams = field(default_factory=lambda: CZMParams(7.84e14, 50e6, 10e6, 1e-6, 2e-6))
+    sigma3: float = 45e6
+    plate_velocity: float = 0.1
+    block_height: float = 1e-3
+    block_width: float | None = None
+    apparatus_stiffness: float = 2e10  # N/m per metre of width
+    block_poisson_ratio: float | None = None  # default: the sample's bulk modulus
+    block_density: float = 2700.0
+    block_friction: float = 0.3
+    confine_blocks: bool = True
+    absorbing_thickness: float | None = None  # default: half the block height
+    initial_gap: float | None = None  # default: 2 % of a grain
+    mesh_growth: float = 1.2
+    mesh_h_max: float | None = None  # default: W / 10
+    corotational: bool = False
+    seed: int = 0
+    lloyd_iterations: int = 10
+
+    def __post_init__(self):
+        for name in ("width", "height", "layer_thickness", "grain_size", "density",
+                     "youngs_modulus", "block_height", "apparatus_stiffness",
+                     "block_density"):  # fmt: skip
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"sawcut {name} is {v!r}; expected a positive number")
+        if not 0.0 < self.fault_angle_deg < 90.0:
+            raise ValueError(
+                f"sawcut fault_angle_deg is {self.fault_angle_deg!r}; expected 0 < θ < 90"
+            )
+        g = sawcut_geometry(self)
+        corner = g["y_left"] - self.layer_thickness * np.cos(np.radians(self.fault_angle_deg))
+        if corner <= self.grain_size:
+            raise ValueError(
+                f"the fault at {self.fault_angle_deg} deg and its {self.layer_thickness} m "
+                f"layers do not fit in the {self.width} x {self.height} m sample (the lower "
+                f"band's corner is {corner:.3g} m above its base; expected > one grain): "
+                "expected height > width tan θ plus the layers"
+            )
+
+
+def block_material(plane_modulus, sample, poisson_ratio=None, density=2700.0):
+    """Loading-block material of plane-strain modulus E' = ``plane_modulus`` [Pa]; its
+    Poisson ratio given, or (None) the one that gives it the sample's bulk modulus."""
+    if poisson_ratio is None:
+        k = sample.lame_lambda + sample.shear_modulus
+        if not plane_modulus < 4 * k:
+            raise ValueError(
+                f"block plane-strain modulus {plane_modulus:.3g} Pa is not below 4 K = "
+                f"{4 * k:.3g} Pa of the sample: no Poisson ratio matches its bulk modulus; "
+                "give block_poisson_ratio"
+            )
+        mu = plane_modulus * k / (4 * k - plane_modulus)
+        poisson_ratio = (k - mu) / (2 * k)
+    e = plane_modulus * (1 - poisson_ratio**2)
+    return ElasticMaterial(e, poisson_ratio, density)
+
+
+def sawcut_geometry(spec: SawcutSpec) -> dict:
+    """Corner points of the lower half (the upper one is its point reflection)."""
+    w, h, tk, d = spec.width, spec.height, spec.layer_thickness, spec.grain_size
+    th = np.radians(spec.fault_angle_deg)
+    t, n, _ = fault_frame(spec.fault_angle_deg)
+    y_left = 0.5 * h - 0.5 * w * np.tan(th)
+    y_right = 0.5 * h + 0.5 * w * np.tan(th)
+    length = w / np.cos(th)
+    o = np.array([0.0, y_left])
+    s1 = length - tk * np.tan(th) - d
+    p0, p1 = o, o + s1 * t
+    b0, b1 = o - tk * n, o + s1 * t - tk * n
+    polygon = np.array([[0.0, 0.0], [w, 0.0], [w, y_right], p1, b1, b0, p0])
+    return {
+        "tangent": t,
+        "normal": n,
+        "origin": o,
+        "y_left": y_left,
+        "y_right": y_right,
+        "fault_length": length,
+        "band_length": s1,
+        "lower_polygon": polygon,
+        "frontier_edge": 4,  # b1 -> b0
+        "centre": np.array([0.5 * w, 0.5 * h]),
+    }
+
+
+class SawcutRun:
+    """The assembled sawcut sample in the press, with its measurements and stages.
+
+    Attributes
+    ----------
+    sim : Simulation
+    lower, upper : ContinuumPart
+        The half-samples' continua.
+    lower_block, upper_block : ContinuumPart
+    plates : dict
+        ``{"lower": points, "upper": points}``: the blocks' outer-face points.
+    stage : str
+        ``"isotropic"`` or ``"loading"``.
+    """
+
+    def __init__(self, spec: SawcutSpec, time_step: float | None = None, **sim_options):
+        self.spec = s = spec
+        g = self.geometry = sawcut_geometry(s)
+        n, c = g["normal"], g["centre"]
+        mat = ElasticMaterial(s.youngs_modulus, s.poisson_ratio, s.density)
+        wb = s.width if s.block_width is None else s.block_width
+        self.block_material = block_material(
+            2.0 * s.block_height * s.apparatus_stiffness / wb, mat, s.block_poisson_ratio,
+            s.block_density,
+        )  # fmt: skip
+        # apart, but by less than the contact margin (the fault's contacts exist from the
+        # start, born broken) and more than the bond tolerance (the halves are not welded)
+        gap = 0.02 * s.grain_size if s.initial_gap is None else s.initial_gap
+        shift = gap * n  # the upper half and its block start apart from the lower half
+        h_max = s.width / 10 if s.mesh_h_max is None else s.mesh_h_max
+        # grains: the lower band in the fault frame, the upper one turned by 180 degrees
+        lower_band = grain_layer(g["band_length"], s.layer_thickness, s.grain_size, s.density,
+                                 angle_deg=s.fault_angle_deg, origin=g["origin"],
+                                 side="below", seed=s.seed,
+                                 lloyd_iterations=s.lloyd_iterations)  # fmt: skip
+        upper_band = grain_layer(g["band_length"], s.layer_thickness, s.grain_size, s.density,
+                                 angle_deg=s.fault_angle_deg + 180.0,
+                                 origin=2 * c - g["origin"] + shift, side="below",
+                                 seed=s.seed + 1,
+                                 lloyd_iterations=s.lloyd_iterations)  # fmt: skip
+        model = _merge_grains(lower_band, upper_band)
+        poly_lo = g["lower_polygon"]
+        poly_up = 2 * c - poly_lo + shift
+        mesh_lo = graded_mesh(poly_lo, s.grain_size, frontier=g["frontier_edge"],
+                              growth=s.mesh_growth, h_max=h_max, seed=s.seed)  # fmt: skip
+        mesh_up = graded_mesh(poly_up, s.grain_size, frontier=g["frontier_edge"],
+                              growth=s.mesh_growth, h_max=h_max, seed=s.seed + 1)  # fmt: skip
+        model, self.lower = add_continuum(model, mesh_lo, mat, corotational=s.corotational)
+        model, self.upper = add_continuum(model, mesh_up, mat, corotational=s.corotational)
+        # loading blocks, fine (h_max) along the sample, on a uniform mesh
+        x0 = 0.5 * (s.width - wb)
+        hb = s.block_height
+        blo = np.array([[x0, -hb], [x0 + wb, -hb], [x0 + wb, 0.0], [x0, 0.0]])
+        bup = np.array([[x0, s.height], [x0 + wb, s.height], [x0 + wb, s.height + hb],
+                        [x0, s.height + hb]]) + shift  # fmt: skip
+        h_block = min(h_max, hb / 4)
+        model, self.lower_block = add_continuum(
+            model, graded_mesh(blo, h_block, frontier=2, growth=1.0, seed=s.seed + 2),
+            self.block_material, corotational=s.corotational,
+        )  # fmt: skip
+        model, self.upper_block = add_continuum(
+            model, graded_mesh(bup, h_block, frontier=0, growth=1.0, seed=s.seed + 3),
+            self.block_material, corotational=s.corotational,
+        )  # fmt: skip
+        self.model = model
+        tol = 1e-9 * s.grain_size
+        # absorbing layers in the blocks, next to the plates
+        la = 0.5 * hb if s.absorbing_thickness is None else s.absorbing_thickness
+        cp = self.block_material.p_wave_speed
+        add_absorbing_layer(model, self.lower_block.points, origin=(0.0, -hb),
+                            inward_normal=(0.0, 1.0), thickness=la, wave_speed=cp)  # fmt: skip
+        add_absorbing_layer(model, self.upper_block.points, origin=(0.0, s.height + hb + shift[1]),
+                            inward_normal=(0.0, -1.0), thickness=la, wave_speed=cp)  # fmt: skip
+        # boundaries: plate faces, lateral sides
+        face_lo = segments_on_line(model, self.lower_block.segments, (0.0, -hb), (0, 1), tol)
+        face_up = segments_on_line(model, self.upper_block.segments,
+                                   (0.0, s.height + hb + shift[1]), (0, 1), tol)  # fmt: skip
+        self.plate_segments = {"lower": face_lo, "upper": face_up}
+        self.plates = {k: _segment_points(model, v) for k, v in self.plate_segments.items()}
+        lateral = []
+        for part, dx in ((self.lower, 0.0), (self.upper, shift[0])):
+            for x in (dx, s.width + dx):
+                lateral.append(segments_on_line(model, part.segments, (x, 0.0), (1, 0), tol))
+        if s.confine_blocks:
+            for part, dx in ((self.lower_block, 0.0), (self.upper_block, shift[0])):
+                for x in (x0 + dx, x0 + wb + dx):
+                    lateral.append(segments_on_line(model, part.segments, (x, 0.0), (1, 0), tol))
+        self.lateral_segments = np.concatenate(lateral)
+        self.plate_pressure = s.sigma3 * s.width / wb
+        bottom = segments_on_line(model, self.lower.segments, (0.0, 0.0), (0, 1), tol)
+        top = segments_on_line(model, self.upper.segments, (0.0, s.height + shift[1]), (0, 1), tol)
+        self.sample_faces = {"bottom": _segment_points(model, bottom),
+                             "top": _segment_points(model, top)}  # fmt: skip
+        self.reference = None
+        dt = 1e-12 if time_step is None else time_step
+        sim_options.setdefault("block_friction", s.block_friction)
+        self.sim = Simulation(model, s.czm, dt, **sim_options)
+        if time_step is None:
+            # the bound moves as contacts form and break (the fault closing): keep a margin
+            self.sim.dt = 0.8 * self.sim.critical_time_step()
+        for pts in self.plates.values():  # guided pistons: no lateral motion
+            self.sim.hold_points(pts, directions=(0,), velocity=0.0)
+        self.plate_groups = {k: self.sim.add_rigid_group(v) for k, v in self.plates.items()}
+        self.stage = "isotropic"
+        self._apply_loads()
+
+    # -- loads and stages -------------------------------------------------------------------
+    def _apply_loads(self):
+        segs = [self.lateral_segments]
+        p = [np.full(self.lateral_segments.size, self.spec.sigma3)]
+        if self.stage == "isotropic":
+            for face in self.plate_segments.values():
+                segs.append(face)
+                p.append(np.full(face.size, self.plate_pressure))
+        self.sim.set_pressure(np.concatenate(segs), np.concatenate(p))
+
+    def start_loading(self):
+        """Stage 2: lower plate fixed, upper plate at ``-plate_velocity`` in y."""
+        v = self.spec.plate_velocity
+        self.sim.hold_points(self.plates["lower"], directions=(1,), velocity=0.0)
+        self.sim.hold_points(self.plates["upper"], directions=(1,), velocity=-v)
+        self.model.point_vref[self.upper_block.points[self.model.point_alpha[
+            self.upper_block.points] > 0]] = (0.0, -v)  # fmt: skip
+        self.stage = "loading"
+        self._apply_loads()
+
+    def advance(self, n_steps: int):
+        self.sim.run(n_steps)
+
+    # -- the stage driver's interface (labquake.solver.stages) -----------------------------
+    def stages(self, isotropic_duration: float, loading_duration: float,
+               isotropic_damping: float | None = None, tolerance: float = 0.02):  # fmt: skip
+        """Stage 1 (isotropic, at most ``isotropic_duration``, damped by default at twice the
+        angular frequency of the sample's lowest axial mode, ≈ π c_P / (2 H)), then loading
+        for ``loading_duration``."""
+        s = self.spec
+        if isotropic_damping is None:
+            c = ElasticMaterial(s.youngs_modulus, s.poisson_ratio, s.density).p_wave_speed
+            isotropic_damping = np.pi * c / (s.height + 2 * s.block_height)
+        return [
+            Confinement(
+                max_duration=isotropic_duration,
+                tolerance=tolerance,
+                rest_speed=1e-3 * s.plate_velocity,
+                damping=isotropic_damping,
+            ),
+            Loading(duration=loading_duration, velocity=s.plate_velocity),
+        ]
+
+    def begin(self, stage):
+        if isinstance(stage, Loading):
+            self.start_loading()
+            self.reference = self.sample_height()
+        self.sim.global_damping = stage.damping
+
+    def confinement_error(self) -> float:
+        """Largest departure of the sample's mean stress from -σ3 I, over σ3."""
+        s3 = self.spec.sigma3
+        sxx, syy, sxy = self.mean_sample_stress()
+        return float(max(abs(sxx + s3), abs(syy + s3), abs(sxy)) / s3)
+
+    def plate_speed(self) -> float:
+        v = self.model.point_v
+        return float(max(np.abs(v[pts]).max() for pts in self.plates.values()))
+
+    def sample_height(self) -> float:
+        """Mean distance between the sample's top and bottom faces [m]."""
+        q = self.model.point_q
+        return float(
+            q[self.sample_faces["top"], 1].mean() - q[self.sample_faces["bottom"], 1].mean()
+        )
+
+    def reference_height(self) -> float:
+        return self.reference
+
+    def axial_strain(self) -> float:
+        """Shortening of the sample since the start of loading (> 0 in compression) [1]."""
+        if self.reference is None:
+            return 0.0
+        return (self.reference - self.sample_height()) / self.reference
+
+    # -- measurements -----------------------------------------------------------------------
+    def sample_points(self) -> np.ndarray:
+        return np.concatenate([self.lower.points, self.upper.points])
+
+    def sample_bodies(self) -> np.ndarray:
+        return np.arange(self.model.n_grains)
+
+    def mean_sample_stress(self) -> np.ndarray:
+        """Mean Cauchy stress of the sample (σxx, σyy, σxy) [Pa], tension positive, from the
+        external forces on it (pressure and block contacts),
+        :math:`\\bar\\sigma = \\frac{1}{A} \\sum_i \\mathrm{sym}(x_i \\otimes f_i)`, exact in
+        static equilibrium; A is the sample's current area."""
+        sim, m = self.sim, self.model
+        fp, _ = sim.contact_forces_of_law(LAW_BLOCK)
+        pts = self.sample_points()
+        f = fp[pts] + sim.point_fcat[pts, 2]  # block contacts + pressure
+        x = m.point_q[pts]
+        s = np.array([np.sum(x[:, 0] * f[:, 0]), np.sum(x[:, 1] * f[:, 1]),
+                      0.5 * np.sum(x[:, 0] * f[:, 1] + x[:, 1] * f[:, 0])])  # fmt: skip
+        return s / self.sample_area()
+
+    def sample_area(self) -> float:
+        m = self.model
+        area = 0.0
+        for part in (self.lower, self.upper):
+            tri = m.tri[part.triangles]
+            p = m.point_q[tri]
+            e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+            area += 0.5 * np.sum(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+        return float(area + np.sum(m.body_mass[: m.n_grains]) / self.spec.density)
+
+    def plate_gap(self) -> float:
+        q = self.model.point_q
+        return float(q[self.plates["upper"], 1].mean() - q[self.plates["lower"], 1].mean())
+
+
+def _merge_grains(a, b):
+    """One grain model from two (bodies, vertices, segments and nodes renumbered)."""
+    from dataclasses import replace
+
+    nb, nv, ns = a.n_bodies, a.vert_body.size, a.seg_a.size
+    cat = np.concatenate
+    return replace(
+        a,
+        body_q=np.vstack([a.body_q, b.body_q]),
+        body_v=np.vstack([a.body_v, b.body_v]),
+        body_invm=np.vstack([a.body_invm, b.body_invm]),
+        body_mass=cat([a.body_mass, b.body_mass]),
+        body_radius=cat([a.body_radius, b.body_radius]),
+        body_kind=cat([a.body_kind, b.body_kind]),
+        n_grains=a.n_grains + b.n_grains,
+        vert_body=cat([a.vert_body, b.vert_body + nb]),
+        vert_local=np.vstack([a.vert_local, b.vert_local]),
+        vert_point=cat([a.vert_point, b.vert_point]),
+        seg_a=cat([a.seg_a, b.seg_a + nv]),
+        seg_b=cat([a.seg_b, b.seg_b + nv]),
+        seg_body=cat([a.seg_body, b.seg_body + nb]),
+        seg_next=cat([a.seg_next, np.where(b.seg_next >= 0, b.seg_next + ns, -1)]),
+        seg_prev=cat([a.seg_prev, np.where(b.seg_prev >= 0, b.seg_prev + ns, -1)]),
+        node_body=cat([a.node_body, b.node_body + nb]),
+        node_xi=cat([a.node_xi, b.node_xi]),
+        node_weight=cat([a.node_weight, b.node_weight]),
+        node_seg=cat([a.node_seg, b.node_seg + ns]),
+        grain_size=0.5 * (a.grain_size + b.grain_size),
+    )
+
+
+def _segment_points(model, segments):
+    v = np.concatenate([model.seg_a[segments], model.seg_b[segments]])
+    return np.unique(model.vert_point[v])

@@ -1,0 +1,93 @@
+"""The sawcut assembly in the press: geometry, blocks, isotropic stage, loading switch."""
+
+import numpy as np
+import pytest
+
+from labquake.solver.continuum.fem import ElasticMaterial
+from labquake.solver.sawcut import SawcutRun, SawcutSpec, block_material, sawcut_geometry
+from labquake.solver.stages import Confinement, Loading, run_stages
+
+MARBLE = ElasticMaterial(70e9, 0.29, 2700.0)
+
+
+def _area(poly):
+    x, y = np.asarray(poly).T
+    return 0.5 * (np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def test_geometry_halves_and_bands_fill_the_sample():
+    spec = SawcutSpec()
+    g = sawcut_geometry(spec)
+    th = np.radians(spec.fault_angle_deg)
+    assert g["fault_length"] == pytest.approx(spec.width / np.cos(th), rel=1e-14)
+    band = g["band_length"] * spec.layer_thickness
+    # lower continuum + lower band = the part of the rectangle below the fault
+    below = _area([[0, 0], [spec.width, 0], [spec.width, g["y_right"]], [0, g["y_left"]]])
+    assert _area(g["lower_polygon"]) + band == pytest.approx(below, rel=1e-12)
+    assert below == pytest.approx(0.5 * spec.width * spec.height, rel=1e-12)
+    # every corner inside the sample, the frontier at T below the fault
+    poly = g["lower_polygon"]
+    assert poly[:, 0].min() >= 0 and poly[:, 0].max() <= spec.width and poly[:, 1].min() >= 0
+    b1, b0 = poly[4], poly[5]
+    n, o = g["normal"], g["origin"]
+    assert (b0 - o) @ n == pytest.approx(-spec.layer_thickness, rel=1e-12)
+    assert (b1 - o) @ n == pytest.approx(-spec.layer_thickness, rel=1e-12)
+    with pytest.raises(ValueError, match="do not fit"):
+        SawcutSpec(height=2.2e-3)
+    with pytest.raises(ValueError, match="fault_angle_deg"):
+        SawcutSpec(fault_angle_deg=90.0)
+
+
+def test_block_material_has_the_apparatus_stiffness_and_the_sample_bulk_modulus():
+    for e_plane in (10e9, 40e9, 120e9):
+        b = block_material(e_plane, MARBLE)
+        assert b.youngs_modulus / (1 - b.poisson_ratio**2) == pytest.approx(e_plane, rel=1e-12)
+        k_block = b.lame_lambda + b.shear_modulus
+        assert k_block == pytest.approx(MARBLE.lame_lambda + MARBLE.shear_modulus, rel=1e-12)
+    with pytest.raises(ValueError, match="block_poisson_ratio"):
+        block_material(300e9, MARBLE)
+    fixed = block_material(40e9, MARBLE, poisson_ratio=0.25)
+    assert fixed.poisson_ratio == 0.25
+
+
+@pytest.fixture(scope="module")
+def confined():
+    """The default reduced sawcut (576 grains, 1514 triangles) through stage 1."""
+    run = SawcutRun(SawcutSpec())
+    stage = run.stages(isotropic_duration=12e-6, loading_duration=1e-6)[0]
+    seen = []
+    run_stages(run, [stage], 500, on_sample=lambda r, s, done, total: seen.append((done, total)))
+    return run, seen
+
+
+@pytest.mark.slow
+def test_isotropic_stage_leaves_the_sample_stress_isotropic(confined):
+    run, seen = confined
+    s3 = run.spec.sigma3
+    sxx, syy, sxy = run.mean_sample_stress()
+    # tension positive: the mean stress of the sample is -sigma3 I within 2 %
+    assert sxx == pytest.approx(-s3, rel=0.02)
+    assert syy == pytest.approx(-s3, rel=0.02)
+    assert abs(sxy) < 0.02 * s3
+    # the stage ended on its criterion, before its maximum duration
+    assert seen[-1][0] < seen[-1][1]
+    assert run.plate_speed() < 1e-3 * run.spec.plate_velocity
+    # the halves are in contact through their grain layers, nothing broke
+    assert run.sim.broken_fraction() == 0.0 and run.sim.dropped_live == 0
+    en = run.sim.energies()
+    assert abs(en["residual"]) < 1e-3 * en["scale"]
+
+
+@pytest.mark.slow
+def test_loading_stage_drives_the_upper_plate_and_loads_the_sample(confined):
+    run, _ = confined
+    before = run.mean_sample_stress()
+    v = run.spec.plate_velocity
+    run_stages(run, [Loading(duration=4e-6, velocity=v)], 500)
+    q = run.model.point_v
+    assert np.allclose(q[run.plates["upper"], 1], -v) and np.allclose(q[run.plates["upper"], 0], 0)
+    assert np.allclose(q[run.plates["lower"]], 0.0)
+    after = run.mean_sample_stress()
+    assert after[1] < before[1] - 0.05 * run.spec.sigma3  # axial stress builds up
+    assert run.axial_strain() > 0
+    assert isinstance(run.stages(1e-6, 1e-6)[0], Confinement)
