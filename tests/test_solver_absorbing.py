@@ -73,7 +73,7 @@ def test_absorbing_forces_act_on_the_velocity_relative_to_the_imposed_motion():
 
 
 def test_absorbed_energy_closes_the_balance():
-    model, part, _ = _block()
+    model, _part, _ = _block()
     model.point_vref[:] = 0.0
     # a smooth wave field (random nodal velocities would put the energy into the highest
     # modes, where Verlet's bounded energy error is largest, and test that instead)

@@ -48,7 +48,7 @@ def _tied_layer(angle=60.0, tie=2.0, **sim_kw):
 
 
 def test_layer_and_mesh_share_the_frontier_and_every_frontier_node_is_tied():
-    sim, model, lo, up, t, n, world = _tied_layer()
+    sim, model, lo, up, _t, n, _world = _tied_layer()
     verts = model.vertex_positions()
     grain_vert = model.vert_body < model.n_grains
     height = (verts - 0.0) @ n
@@ -74,7 +74,7 @@ def test_layer_and_mesh_share_the_frontier_and_every_frontier_node_is_tied():
 
 
 def test_tie_and_block_laws_match_the_reference():
-    sim, model, lo, up, t, n, world = _tied_layer(angle=30.0)
+    sim, model, lo, _up, _t, _n, _world = _tied_layer(angle=30.0)
     rng = np.random.default_rng(4)
     g = model.n_grains
     model.body_q[:g, :2] += rng.normal(0, 2e-9, (g, 2))
@@ -105,8 +105,8 @@ def test_tie_and_block_laws_match_the_reference():
     a = graded_mesh([[0, -0.5e-3], [1e-3, -0.5e-3], [1e-3, 0], [0, 0]], D, frontier=2, seed=1)
     b = graded_mesh([[0.1e-3, -0.2e-6], [1.1e-3, -0.2e-6], [1.1e-3, 0.5e-3],
                      [0.1e-3, 0.5e-3]], D, frontier=0, seed=2)  # fmt: skip
-    mb, pa = add_continuum(mb, a, MARBLE)
-    mb, pb = add_continuum(mb, b, MARBLE)
+    mb, _pa = add_continuum(mb, a, MARBLE)
+    mb, _pb = add_continuum(mb, b, MARBLE)
     sb = Simulation(mb, CZM, 1e-12, block_friction=0.4)
     cb = sb.contacts
     assert (cb.law[: cb.n] == LAW_BLOCK).sum() > 10
@@ -140,7 +140,7 @@ def _compress(sim, model, lo, up, n, world, sigma=10e6, steps=6000):
 
 @pytest.mark.slow
 def test_tied_layer_has_the_calibrated_homogenised_modulus_and_the_tie_stays_closed():
-    sim, model, lo, up, t, n, world = _tied_layer(angle=60.0, global_damping=3e6)
+    sim, model, lo, up, _t, n, world = _tied_layer(angle=60.0, global_damping=3e6)
     modulus = _compress(sim, model, lo, up, n, world)
     assert modulus == pytest.approx(E_CALIBRATION, rel=0.10)
     assert sim.kinetic_energy() < 1e-6 * sim.elastic_energy()  # at rest: a static modulus
@@ -164,7 +164,7 @@ def test_gouge_grain_touching_a_continuum_is_a_broken_cohesive_contact():
     grains = build_model(tess, 2700.0, plates=False)
     grains.body_q[:, 0] += 0.4e-3
     grains.body_q[:, 1] += 2e-9  # hovering 2 nm above the surface: not bonded at t = 0
-    model, part = add_continuum(grains, mesh, MARBLE)
+    model, _part = add_continuum(grains, mesh, MARBLE)
     sim = Simulation(model, CZM, 1e-12)
     c = sim.contacts
     partner_kind = model.body_kind[c.body[: c.n]]
