@@ -220,7 +220,7 @@ def compute_forces(
     spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn,
     c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, press_seg, press_p,
     global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam, tri_mu, tri_beta,
-    corotational, point_alpha, point_dashpot, point_vref,
+    corotational, point_alpha, point_dashpot, point_vref, point_vref_src,
 ):  # fmt: skip
     """Positions of vertices and nodes from their owners, then all forces by category."""
     update_vertices(
@@ -254,7 +254,7 @@ def compute_forces(
             point_fcat[:, CAT_FEM, :], point_fcat[:, CAT_VISCOUS, :],
         )  # fmt: skip
         absorbing_forces(
-            point_alpha, point_dashpot, point_v, point_vref, point_invm,
+            point_alpha, point_dashpot, point_v, point_vref, point_vref_src, point_invm,
             point_fcat[:, CAT_ABSORB, :],
         )  # fmt: skip
     if global_damping > 0.0:
@@ -378,7 +378,8 @@ def run_steps(
     seg_next, seg_prev, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t,
     c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law,
     press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam,
-    tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref, group_ptr,
+    tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref, point_vref_src,
+    group_ptr,
     group_points, group_free, work, energy_out,
 ):  # fmt: skip
     """Advance up to ``n_steps`` velocity-Verlet steps.
@@ -416,6 +417,7 @@ def run_steps(
             c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law,
             press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area,
             tri_lam, tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref,
+            point_vref_src,
         )  # fmt: skip
         _step_work(body_fcat, body_fcat_old, body_invm, body_v, dt, work)
         _step_work(point_fcat, point_fcat_old, point_invm2, point_v, dt, work)

@@ -352,6 +352,7 @@ class Simulation:
             self.contacts.n, self.law, self.press_seg, self.press_p, self.global_damping,
             self.node_f, self.vert_f, self.acc, m.tri, m.tri_dndx, m.tri_area, m.tri_lam,
             m.tri_mu, m.tri_beta, m.corotational, m.point_alpha, m.point_dashpot, m.point_vref,
+            m.point_vref_src,
         )  # fmt: skip
 
     def _forces(self):

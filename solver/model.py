@@ -88,6 +88,8 @@ class Model:
     point_vref : ndarray of shape (n_points, 2)
         Velocity the absorbing damping acts relative to [m/s] (the imposed motion of the
         boundary the layer sits on).
+    point_vref_src : ndarray of int64, shape (n_points,)
+        A point whose velocity is that reference instead (a plate's), -1 for none.
     """
 
     body_q: np.ndarray
@@ -127,6 +129,7 @@ class Model:
     point_alpha: np.ndarray = None
     point_dashpot: np.ndarray = None
     point_vref: np.ndarray = None
+    point_vref_src: np.ndarray = None
 
     def __post_init__(self):
         # rigid-only models (tests, benchmarks) need not spell out the deformable parts
@@ -158,6 +161,11 @@ class Model:
             self.point_alpha = np.zeros(0)
         if self.point_vref is None:
             self.point_vref = np.zeros((0, 2))
+        if self.point_vref_src is None:
+            self.point_vref_src = np.zeros(0, np.int64)
+        if self.point_vref_src.shape[0] < npt:
+            pad = np.full(npt - self.point_vref_src.shape[0], -1, np.int64)
+            self.point_vref_src = np.concatenate([self.point_vref_src, pad])
         if self.point_dashpot is None:
             self.point_dashpot = np.zeros((0, 3))
         if self.point_dashpot.shape[0] < npt:

@@ -65,7 +65,10 @@ from .grains.layer import fault_frame, grain_layer
 from .loading.absorbing import add_absorbing_layer, segments_on_line
 from .stages import Confinement, Loading
 
-__all__ = ["SawcutRun", "SawcutSpec", "sawcut_geometry"]
+__all__ = ["SawcutRun", "SawcutSpec", "block_material", "sawcut_geometry"]
+
+# round-trip attenuation of the absorbing layers next to the plates (rigid ends)
+PLATE_LAYER_R0 = 0.03
 
 
 @dataclass(frozen=True)
@@ -236,16 +239,21 @@ class SawcutRun:
         # absorbing layers in the blocks, next to the plates
         la = 0.5 * hb if s.absorbing_thickness is None else s.absorbing_thickness
         cp = self.block_material.p_wave_speed
-        add_absorbing_layer(model, self.lower_block.points, origin=(0.0, -hb),
-                            inward_normal=(0.0, 1.0), thickness=la, wave_speed=cp)  # fmt: skip
-        add_absorbing_layer(model, self.upper_block.points, origin=(0.0, s.height + hb + shift[1]),
-                            inward_normal=(0.0, -1.0), thickness=la, wave_speed=cp)  # fmt: skip
         # boundaries: plate faces, lateral sides
         face_lo = segments_on_line(model, self.lower_block.segments, (0.0, -hb), (0, 1), tol)
         face_up = segments_on_line(model, self.upper_block.segments,
                                    (0.0, s.height + hb + shift[1]), (0, 1), tol)  # fmt: skip
         self.plate_segments = {"lower": face_lo, "upper": face_up}
         self.plates = {k: _segment_points(model, v) for k, v in self.plate_segments.items()}
+        # against a rigid plate no dashpot helps: a stronger layer (R0 = 0.03, p = 2: 4.5 %
+        # reflected at two wavelengths of thickness, 9-12 % at one; docs/continuum.md)
+        for part, y, nrm, plate in ((self.lower_block, -hb, 1.0, "lower"),
+                                    (self.upper_block, s.height + hb + shift[1], -1.0,
+                                     "upper")):  # fmt: skip
+            add_absorbing_layer(model, part.points, origin=(0.0, y), inward_normal=(0.0, nrm),
+                                thickness=la, wave_speed=cp, reflection=PLATE_LAYER_R0,
+                                power=2.0, reference_point=int(self.plates[plate][0]))  # fmt: skip
+
         lateral = []
         for part, dx in ((self.lower, 0.0), (self.upper, shift[0])):
             for x in (dx, s.width + dx):
@@ -288,8 +296,6 @@ class SawcutRun:
         v = self.spec.plate_velocity
         self.sim.hold_points(self.plates["lower"], directions=(1,), velocity=0.0)
         self.sim.hold_points(self.plates["upper"], directions=(1,), velocity=-v)
-        self.model.point_vref[self.upper_block.points[self.model.point_alpha[
-            self.upper_block.points] > 0]] = (0.0, -v)  # fmt: skip
         self.stage = "loading"
         self._apply_loads()
 

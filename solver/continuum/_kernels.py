@@ -217,12 +217,16 @@ def fem_row_sums(tri, dndx, area, lam, mu, beta, corot, point_q, point_invm, row
 
 
 @njit(cache=True)
-def absorbing_forces(point_alpha, point_dashpot, point_v, point_vref, point_invm, force):
+def absorbing_forces(
+    point_alpha, point_dashpot, point_v, point_vref, point_vref_src, point_invm, force
+):  # fmt: skip
     r"""Absorbing forces on the velocity relative to the imposed motion,
     :math:`f = -(\alpha\, m + C)(v - v_{ref})`: the absorbing layer's mass-proportional
     damping α [1/s] and the boundary dashpots :math:`C` = (Cxx, Cxy, Cyy) [N s/m per
     width], into ``force`` (n_points, 2) (overwritten where either is set; points of
-    infinite mass are skipped)."""
+    infinite mass are skipped).  :math:`v_{ref}` is the velocity of the point
+    ``point_vref_src`` (a plate's point: the layer follows the plate whether it is driven
+    or pressure-controlled) or, where that is -1, ``point_vref``."""
     for p in range(point_alpha.shape[0]):
         if point_invm[p] == 0.0:
             continue
@@ -233,7 +237,12 @@ def absorbing_forces(point_alpha, point_dashpot, point_v, point_vref, point_invm
         if a == 0.0 and cxx == 0.0 and cyy == 0.0:
             continue
         m = a / point_invm[p]
-        vx = point_v[p, 0] - point_vref[p, 0]
-        vy = point_v[p, 1] - point_vref[p, 1]
+        src = point_vref_src[p]
+        if src >= 0:
+            vx = point_v[p, 0] - point_v[src, 0]
+            vy = point_v[p, 1] - point_v[src, 1]
+        else:
+            vx = point_v[p, 0] - point_vref[p, 0]
+            vy = point_v[p, 1] - point_vref[p, 1]
         force[p, 0] = -(m + cxx) * vx - cxy * vy
         force[p, 1] = -cxy * vx - (m + cyy) * vy

@@ -238,6 +238,7 @@ def add_continuum(
         point_alpha=np.concatenate([m.point_alpha, np.zeros(n_nodes)]),
         point_dashpot=np.vstack([m.point_dashpot, np.zeros((n_nodes, 3))]),
         point_vref=np.vstack([m.point_vref, np.zeros((n_nodes, 2))]),
+        point_vref_src=np.concatenate([m.point_vref_src, np.full(n_nodes, -1, np.int64)]),
         tri=np.vstack([m.tri, points[mesh.triangles]]).astype(np.int64),
         tri_dndx=np.concatenate([m.tri_dndx, dndx]),
         tri_area=np.concatenate([m.tri_area, area]),

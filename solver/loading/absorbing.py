@@ -77,6 +77,7 @@ def add_absorbing_layer(
     power: float = 2.0,
     alpha_max: float | None = None,
     reference_velocity=(0.0, 0.0),
+    reference_point: int | None = None,
 ) -> np.ndarray:
     """Give the points of a continuum within ``thickness`` of a straight outer boundary an
     absorbing damping (in place, on ``model.point_alpha`` and ``model.point_vref``).
@@ -101,6 +102,9 @@ def add_absorbing_layer(
         Rate at the outer boundary [1/s]; overrides ``reflection``.
     reference_velocity : array_like of shape (2,)
         Velocity of the imposed boundary motion [m/s].
+    reference_point : int, optional
+        A point whose velocity is the reference instead (a point of the plate the layer
+        sits on, so that it follows the plate in any stage).
 
     Returns
     -------
@@ -123,6 +127,8 @@ def add_absorbing_layer(
     # overlapping layers (a corner) keep the larger damping
     model.point_alpha[points[inside]] = np.maximum(model.point_alpha[points[inside]], alpha[inside])
     model.point_vref[points[inside]] = np.asarray(reference_velocity, float)
+    if reference_point is not None:
+        model.point_vref_src[points[inside]] = int(reference_point)
     return points[inside]
 
 
@@ -178,6 +184,7 @@ def reflection_experiment(
     alpha_max: float | None = None,
     elements_per_width: int = 8,
     dashpots: bool = True,
+    end: str = "free",
     material=None,
 ) -> dict:
     """Amplitude reflection coefficient of an absorbing layer, measured.
@@ -185,10 +192,11 @@ def reflection_experiment(
     A plane pulse (Gaussian displacement of half-width w, one-way: v = -c u') travels
     along a strip with rollers on its long sides (P: the sides slide, S: they do not
     move along the strip) into an absorbing layer ending in a free boundary; the layer is
-    tuned for the P-wave speed; with ``dashpots`` the end has boundary dashpots instead
-    (thickness 0: dashpots alone; no layer and no dashpots: a free end, R = 1).  After
-    everything it sends back has left it, the energy
-    in front of the layer, over the incident energy, is R².  Thickness is given in
+    tuned for the P-wave speed.  The end is free (``end="free"``), with boundary dashpots
+    when ``dashpots`` (thickness 0: dashpots alone; no layer and no dashpots: R = 1), or
+    fixed (``end="fixed"``: a rigid plate, where dashpots do nothing).  After everything
+    it sends back has left it, the energy in front of the layer, over the incident
+    energy, is R².  Thickness is given in
     dominant wavelengths of the pulse's strain energy, λ = 2π w / √2 (the peak of
     k² exp(-k² w² / 2)).
 
@@ -206,6 +214,8 @@ def reflection_experiment(
 
     if wave not in ("P", "S"):
         raise ValueError(f"wave is {wave!r}; expected 'P' or 'S'")
+    if end not in ("free", "fixed"):
+        raise ValueError(f"end is {end!r}; expected 'free' or 'fixed'")
     mat = material or ElasticMaterial(70e9, 0.29, 2700.0)
     c_tuned = mat.p_wave_speed
     c = mat.p_wave_speed if wave == "P" else mat.s_wave_speed
@@ -232,14 +242,18 @@ def reflection_experiment(
             thickness=layer, wave_speed=c_tuned, reflection=reflection, power=power,
             alpha_max=alpha_max,
         )  # fmt: skip
-    if dashpots:
-        end = segments_on_line(model, part.segments, (length, 0.0), (1.0, 0.0), 1e-3 * h)
-        add_boundary_dashpots(model, end, mat)
+    end_segments = segments_on_line(model, part.segments, (length, 0.0), (1.0, 0.0), 1e-3 * h)
+    if dashpots and end == "free":
+        add_boundary_dashpots(model, end_segments, mat)
     sim = Simulation(model, CZMParams(1e14, 50e6, 10e6, 2e-6, 4e-6), 1e-12)
     sim.dt = 0.5 * sim.critical_time_step()
     y = mesh.nodes[:, 1]
     sides = part.points[(np.abs(y) < 1e-15) | (np.abs(y - height) < 1e-15)]
     sim.hold_points(sides, directions=(1 - comp,), velocity=0.0)
+    if end == "fixed":
+        ends = np.unique(model.vert_point[np.concatenate([model.seg_a[end_segments],
+                                                          model.seg_b[end_segments]])])  # fmt: skip
+        sim.hold_points(ends, velocity=0.0)
     incident = sim.kinetic_energy() + sim.elastic_energy()
     steps = round(((x_l - x0) + 2 * layer + 6 * w) / c / sim.dt)
     sim.run(steps)
