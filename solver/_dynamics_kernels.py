@@ -47,8 +47,9 @@ W_CONTACT_BODY = N_LAWS + 4
 W_STRIP_BODY = N_LAWS + 5
 W_FEM_BODY = N_LAWS + 6  # work of the element forces on the points (= -change of strain energy)
 W_VISCOUS = N_LAWS + 7  # dissipated by Rayleigh damping
-W_ABSORB = N_LAWS + 8  # dissipated (radiated out) in the absorbing layers
-W_N = N_LAWS + 9
+W_ABSORB = N_LAWS + 8  # work of the absorbing forces on the points (-f . v)
+W_ABSORB_REF = N_LAWS + 9  # f . v_ref of the absorbing forces: what the plates do through them
+W_N = N_LAWS + 10
 
 
 @njit(cache=True)
@@ -370,6 +371,25 @@ def _step_work(fcat, fcat_old, invm_dof, vel, dt, work):
 
 
 @njit(cache=True)
+def _absorb_reference_work(fcat, fcat_old, point_vref, point_vref_src, point_v, dt):
+    """Work of the absorbing forces along the reference motion over the step,
+    sum of f . v_ref dt (trapezoid on the forces): the part of their work that the
+    driving plate does, not dissipation (the dissipation is -f . (v - v_ref) >= 0)."""
+    w = 0.0
+    for p in range(point_v.shape[0]):
+        fx = 0.5 * (fcat[p, CAT_ABSORB, 0] + fcat_old[p, CAT_ABSORB, 0])
+        fy = 0.5 * (fcat[p, CAT_ABSORB, 1] + fcat_old[p, CAT_ABSORB, 1])
+        if fx == 0.0 and fy == 0.0:
+            continue
+        src = point_vref_src[p]
+        if src >= 0:
+            w += (fx * point_v[src, 0] + fy * point_v[src, 1]) * dt
+        else:
+            w += (fx * point_vref[p, 0] + fy * point_vref[p, 1]) * dt
+    return w
+
+
+@njit(cache=True)
 def run_steps(
     n_steps, dt, rebuild_distance, body_q, body_v, body_invm, body_fcat, body_fcat_old,
     body_q_ref, body_radius, point_q, point_v, point_invm2, point_invm, point_fcat,
@@ -421,6 +441,9 @@ def run_steps(
         )  # fmt: skip
         _step_work(body_fcat, body_fcat_old, body_invm, body_v, dt, work)
         _step_work(point_fcat, point_fcat_old, point_invm2, point_v, dt, work)
+        work[W_ABSORB_REF] += _absorb_reference_work(
+            point_fcat, point_fcat_old, point_vref, point_vref_src, point_v, dt
+        )
         for law_row in range(N_LAWS):
             work[W_BOND + law_row] += acc[ACC_BOND + law_row]
         _kick(body_fcat, body_invm, body_v, half)

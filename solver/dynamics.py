@@ -429,8 +429,10 @@ class Simulation:
         tie = w[K.W_BOND + LAW_TIE] - el[LAW_TIE]
         friction = plate_friction + membrane_friction + block_friction
         damping = w[K.W_DAMPING] + w[K.W_GLOBAL_DAMPING] + w[K.W_VISCOUS]
-        absorbed = float(w[K.W_ABSORB])
-        external = w[K.W_BOUNDARY] + w[K.W_PRESSURE]
+        # the absorbing forces' work splits into dissipation, -f . (v - v_ref) >= 0, and
+        # the work the driving plates do through them, f . v_ref, which is external
+        absorbed = float(w[K.W_ABSORB] + w[K.W_ABSORB_REF])
+        external = w[K.W_BOUNDARY] + w[K.W_PRESSURE] + w[K.W_ABSORB_REF]
         stored = sum(el) + e_strip + e_fem
         total = kin + stored + damping + damage + friction + tie + absorbed
         return {

@@ -90,4 +90,8 @@ def test_loading_stage_drives_the_upper_plate_and_loads_the_sample(confined):
     after = run.mean_sample_stress()
     assert after[1] < before[1] - 0.05 * run.spec.sigma3  # axial stress builds up
     assert run.axial_strain() > 0
+    en = run.sim.energies()
+    # the layers dissipate (the driving plate's work through them is external work)
+    assert en["absorbed_work"] >= 0.0
+    assert abs(en["residual"]) < 1e-3 * en["scale"]
     assert isinstance(run.stages(1e-6, 1e-6)[0], Confinement)
