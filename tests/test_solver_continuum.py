@@ -11,7 +11,9 @@ from labquake.solver.continuum import _kernels as FK
 from labquake.solver.continuum.fem import (
     ElasticMaterial,
     add_continuum,
+    element_strain,
     element_stress,
+    nodal_strain,
     nodal_stress,
 )
 from labquake.solver.continuum.mesh import graded_mesh, mesh_quality
@@ -145,6 +147,7 @@ def test_patch_test_uniform_strain_is_reproduced_to_round_off():
     stress = element_stress(model, x0 + u)
     assert np.abs(stress - exact).max() <= 1e-9 * np.abs(exact).max()
     assert np.abs(nodal_stress(model, point_q=x0 + u) - exact).max() <= 1e-9 * np.abs(exact).max()
+    assert np.abs(nodal_strain(model, point_q=x0 + u) - eps).max() <= 1e-9 * np.abs(eps).max()
     # form B: only the boundary is displaced; the interior is solved with the stiffness
     # assembled column by column from the kernel, and must land on the affine field
     n = model.n_points
@@ -173,6 +176,13 @@ def test_corotational_is_stress_free_under_rigid_rotation_and_small_strain_is_no
             rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
             stress = element_stress(model, x0 @ rot.T + [1e-4, 2e-4])
             out[corot, angle] = np.abs(stress).max()
+    # a stretched then rotated block: the co-rotational strain is the stretch, turned
+    model, _ = _continuum(mesh, corot=True)
+    rot = np.array([[np.cos(0.8), -np.sin(0.8)], [np.sin(0.8), np.cos(0.8)]])
+    stretch = np.diag([1.002, 0.999])
+    eps = element_strain(model, model.point_q @ (rot @ stretch).T)
+    expected = rot @ np.diag([0.002, -0.001]) @ rot.T
+    assert np.allclose(eps, [expected[0, 0], expected[1, 1], expected[0, 1]], rtol=0, atol=1e-12)
     for angle in (1e-3, 0.5, 3.0):
         assert out[True, angle] <= 1e-9 * MARBLE.youngs_modulus
         # small strain sees -(1 - cos a) of normal strain: spurious stress ~ E a^2 / 2

@@ -95,3 +95,20 @@ def test_loading_stage_drives_the_upper_plate_and_loads_the_sample(confined):
     assert en["absorbed_work"] >= 0.0
     assert abs(en["residual"]) < 1e-3 * en["scale"]
     assert isinstance(run.stages(1e-6, 1e-6)[0], Confinement)
+
+
+@pytest.mark.slow
+def test_plate_pressure_factor_keeps_a_wide_block_assembly_isotropic():
+    """Blocks 1.5 W wide: the plates carry p = sigma3 W / W_b and the sample's sigma_yy is
+    still -sigma3 (without the factor it would be 1.5 sigma3).  The overhanging blocks
+    deform unevenly under the sample, and their friction on it puts sigma_xx 3.3 % above
+    sigma3 (docs/continuum.md): blocks as wide as the sample are the default."""
+    run = SawcutRun(SawcutSpec(block_width=3e-3))
+    assert run.plate_pressure == pytest.approx(run.spec.sigma3 * 2 / 3, rel=1e-12)
+    stage = run.stages(isotropic_duration=15e-6, loading_duration=1e-6)[0]
+    run_stages(run, [stage], 500)
+    s3 = run.spec.sigma3
+    sxx, syy, sxy = run.mean_sample_stress()
+    assert syy == pytest.approx(-s3, rel=0.02)
+    assert abs(sxy) < 0.02 * s3
+    assert sxx == pytest.approx(-s3, rel=0.05)

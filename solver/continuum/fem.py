@@ -27,7 +27,9 @@ __all__ = [
     "ContinuumPart",
     "ElasticMaterial",
     "add_continuum",
+    "element_strain",
     "element_stress",
+    "nodal_strain",
     "nodal_stress",
     "shape_gradients",
 ]
@@ -268,6 +270,42 @@ def element_stress(model: Model, point_q=None) -> np.ndarray:
     return out
 
 
+def element_strain(model: Model, point_q=None) -> np.ndarray:
+    """Strain (εxx, εyy, εxy) [1] of every triangle, shape (n_tri, 3): sym(F) − I (small
+    strain) or the Biot strain U − I turned to the current frame, R (U − I) Rᵀ
+    (co-rotational), so that it is the strain the element's stress is computed from."""
+    q = model.point_q if point_q is None else point_q
+    f = np.einsum("eki,ekj->eij", q[model.tri], model.tri_dndx)
+    if model.corotational:
+        theta = np.arctan2(f[:, 1, 0] - f[:, 0, 1], f[:, 0, 0] + f[:, 1, 1])
+        c, s = np.cos(theta), np.sin(theta)
+        rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+        u = np.einsum("eji,ejk->eik", rot, f)  # R^T F
+        eps = 0.5 * (u + u.transpose(0, 2, 1)) - np.eye(2)
+        eps = np.einsum("eij,ejk,elk->eil", rot, eps, rot)
+    else:
+        eps = 0.5 * (f + f.transpose(0, 2, 1)) - np.eye(2)
+    return np.stack([eps[:, 0, 0], eps[:, 1, 1], eps[:, 0, 1]], axis=1)
+
+
+def _recover(model: Model, values: np.ndarray, points=None) -> np.ndarray:
+    """Area-weighted mean of per-triangle values over the triangles around each point."""
+    n = model.n_points
+    w = np.zeros(n)
+    acc = np.zeros((n, values.shape[1]))
+    corners = model.tri.ravel()
+    a3 = np.repeat(model.tri_area, 3)
+    np.add.at(w, corners, a3)
+    np.add.at(acc, corners, a3[:, None] * np.repeat(values, 3, axis=0))
+    out = np.divide(acc, w[:, None], out=np.zeros_like(acc), where=w[:, None] > 0)
+    return out if points is None else out[np.asarray(points)]
+
+
+def nodal_strain(model: Model, points=None, point_q=None) -> np.ndarray:
+    """Strain recovered at points like :func:`nodal_stress`, shape (n, 3) [1]."""
+    return _recover(model, element_strain(model, point_q), points)
+
+
 def nodal_stress(model: Model, points=None, point_q=None) -> np.ndarray:
     """Stress recovered at points: the area-weighted mean of the constant stress of the
     triangles around each point, shape (n, 3) (σxx, σyy, σxy) [Pa].
@@ -275,13 +313,4 @@ def nodal_stress(model: Model, points=None, point_q=None) -> np.ndarray:
     Exact for a uniform stress; at a frontier point it averages the elements on the
     continuum side only (Eqs. 4-5 of the paper use it on the fault frontier).
     """
-    stress = element_stress(model, point_q)
-    n = model.n_points
-    w = np.zeros(n)
-    acc = np.zeros((n, 3))
-    corners = model.tri.ravel()
-    a3 = np.repeat(model.tri_area, 3)
-    np.add.at(w, corners, a3)
-    np.add.at(acc, corners, a3[:, None] * np.repeat(stress, 3, axis=0))
-    out = np.divide(acc, w[:, None], out=np.zeros_like(acc), where=w[:, None] > 0)
-    return out if points is None else out[np.asarray(points)]
+    return _recover(model, element_stress(model, point_q), points)
