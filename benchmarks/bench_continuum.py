@@ -11,10 +11,10 @@ asserted in tests.
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 import scipy.sparse.linalg as spla
+from bench_solver import median_time as _median
 from scipy import sparse
 
 from labquake.solver import CZMParams
@@ -27,15 +27,6 @@ from labquake.solver.model import empty_model
 
 MARBLE = ElasticMaterial(70e9, 0.29, 2700.0)
 CZM = CZMParams(3.92e15, 50e6, 10e6, 0.2e-6, 0.4e-6)
-
-
-def _median(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
 
 
 def _block(n_target, corot=False, contact_nodes=True):
@@ -59,7 +50,7 @@ def table_speed(sizes, repeats, steps):
         fe = np.zeros_like(model.point_q)
         fd = np.zeros_like(fe)
 
-        def kernel(m=model, corot=False):
+        def kernel(m=model, corot=False, fe=fe, fd=fd):
             for _ in range(steps):
                 FK.fem_forces(m.tri, m.tri_dndx, m.tri_area, m.tri_lam, m.tri_mu, m.tri_beta,
                               corot, m.point_q, m.point_v, fe, fd)  # fmt: skip
@@ -72,8 +63,10 @@ def table_speed(sizes, repeats, steps):
         sim.run(10)
         t_step = _median(lambda s=sim: s.run(steps), repeats) / steps
         ntri = model.tri.shape[0]
-        print(f"| {ntri} | {ntri * steps / t_small / 1e6:.1f} | {t_step * 1e6:.1f} | "
-              f"{t_step / ntri * 1e9:.1f} | {t_corot / t_small:.2f} |")
+        print(
+            f"| {ntri} | {ntri * steps / t_small / 1e6:.1f} | {t_step * 1e6:.1f} | "
+            f"{t_step / ntri * 1e9:.1f} | {t_corot / t_small:.2f} |"
+        )
 
 
 def table_time_step(sizes):
@@ -103,8 +96,10 @@ def table_time_step(sizes):
         exact = 2.0 / np.sqrt(lam)
         bound = Simulation(model, CZM, 1e-12).critical_time_step()
         h_min = mesh.edge_lengths().min()
-        print(f"| {model.tri.shape[0]} | {h_min / MARBLE.p_wave_speed * 1e9:.2f} | "
-              f"{exact * 1e9:.2f} | {bound * 1e9:.2f} | {bound / exact:.2f} |")
+        print(
+            f"| {model.tri.shape[0]} | {h_min / MARBLE.p_wave_speed * 1e9:.2f} | "
+            f"{exact * 1e9:.2f} | {bound * 1e9:.2f} | {bound / exact:.2f} |"
+        )
 
 
 def table_reflection(thicknesses):

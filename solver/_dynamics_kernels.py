@@ -341,33 +341,32 @@ def _drift(q, v, dt):
             q[i, d] += dt * v[i, d]
 
 
+# work accumulator of each force category (-1: the external one, booked apart)
+_CAT_WORK = (W_CONTACT_BODY, W_DAMPING, -1, W_GLOBAL_DAMPING, W_STRIP_BODY, W_FEM_BODY,
+             W_VISCOUS, W_ABSORB)  # fmt: skip
+
+
 @njit(cache=True)
 def _step_work(fcat, fcat_old, invm_dof, vel, dt, work):
     """Work of each force category over the step (trapezoid on forces, exact drift)."""
     for i in range(vel.shape[0]):
         for d in range(vel.shape[1]):
             dq = 0.5 * dt * vel[i, d]
-            wc = (fcat[i, CAT_CONTACT, d] + fcat_old[i, CAT_CONTACT, d]) * dq
-            wd = (fcat[i, CAT_DAMPING, d] + fcat_old[i, CAT_DAMPING, d]) * dq
-            we = (fcat[i, CAT_EXTERNAL, d] + fcat_old[i, CAT_EXTERNAL, d]) * dq
-            wg = (fcat[i, CAT_GLOBAL, d] + fcat_old[i, CAT_GLOBAL, d]) * dq
-            ws = (fcat[i, CAT_STRIP, d] + fcat_old[i, CAT_STRIP, d]) * dq
-            work[W_CONTACT_BODY] -= wc
-            work[W_DAMPING] -= wd
-            work[W_GLOBAL_DAMPING] -= wg
-            work[W_STRIP_BODY] -= ws
-            wf = (fcat[i, CAT_FEM, d] + fcat_old[i, CAT_FEM, d]) * dq
-            wv = (fcat[i, CAT_VISCOUS, d] + fcat_old[i, CAT_VISCOUS, d]) * dq
-            wa = (fcat[i, CAT_ABSORB, d] + fcat_old[i, CAT_ABSORB, d]) * dq
-            work[W_FEM_BODY] -= wf
-            work[W_VISCOUS] -= wv
-            work[W_ABSORB] -= wa
-            if invm_dof[i, d] == 0.0:
-                # prescribed motion: the driver does the work against the sample's forces;
-                # a pressure on it does no work on the system
-                work[W_BOUNDARY] -= wc + wd + ws + wf + wv
-            else:
-                work[W_PRESSURE] += we
+            prescribed = invm_dof[i, d] == 0.0
+            driver = 0.0
+            for cat in range(N_CAT):
+                w = (fcat[i, cat, d] + fcat_old[i, cat, d]) * dq
+                if cat == CAT_EXTERNAL:
+                    # a pressure on a prescribed direction does no work on the system
+                    if not prescribed:
+                        work[W_PRESSURE] += w
+                    continue
+                work[_CAT_WORK[cat]] -= w
+                if cat != CAT_GLOBAL and cat != CAT_ABSORB:
+                    driver += w
+            if prescribed:
+                # prescribed motion: the driver does the work against the sample's forces
+                work[W_BOUNDARY] -= driver
 
 
 @njit(cache=True)

@@ -42,6 +42,19 @@ def _rotation(f00, f01, f10, f11, corot):
     return math.cos(theta), math.sin(theta)
 
 
+@njit(cache=True, inline="always")
+def _gradient(tri, dndx, e, field):
+    """Sum over the corners of field_i (x) grad N_i: F of positions, dF/dt of velocities."""
+    f00 = f01 = f10 = f11 = 0.0
+    for k in range(3):
+        p = tri[e, k]
+        f00 += field[p, 0] * dndx[e, k, 0]
+        f01 += field[p, 0] * dndx[e, k, 1]
+        f10 += field[p, 1] * dndx[e, k, 0]
+        f11 += field[p, 1] * dndx[e, k, 1]
+    return f00, f01, f10, f11
+
+
 @njit(cache=True)
 def fem_forces(
     tri, dndx, area, lam, mu, beta, corot, point_q, point_v, force_el, force_damp
@@ -73,20 +86,7 @@ def fem_forces(
         i0 = tri[e, 0]
         i1 = tri[e, 1]
         i2 = tri[e, 2]
-        f00 = f01 = f10 = f11 = 0.0
-        g00 = g01 = g10 = g11 = 0.0
-        for k in range(3):
-            p = tri[e, k]
-            gx = dndx[e, k, 0]
-            gy = dndx[e, k, 1]
-            f00 += point_q[p, 0] * gx
-            f01 += point_q[p, 0] * gy
-            f10 += point_q[p, 1] * gx
-            f11 += point_q[p, 1] * gy
-            g00 += point_v[p, 0] * gx
-            g01 += point_v[p, 0] * gy
-            g10 += point_v[p, 1] * gx
-            g11 += point_v[p, 1] * gy
+        f00, f01, f10, f11 = _gradient(tri, dndx, e, point_q)
         c, s = _rotation(f00, f01, f10, f11, corot)
         # U = R^T F (symmetric for the polar rotation; sym() keeps small strain exact)
         u00 = c * f00 + s * f10
@@ -108,6 +108,7 @@ def fem_forces(
         b = beta[e]
         dxx = dyy = dxy = 0.0
         if b > 0.0:
+            g00, g01, g10, g11 = _gradient(tri, dndx, e, point_v)
             r00 = c * g00 + s * g10
             r01 = c * g01 + s * g11
             r10 = -s * g00 + c * g10
@@ -142,13 +143,7 @@ def fem_forces(
 def element_stress(tri, dndx, lam, mu, corot, point_q, out):
     """Cauchy stress (σxx, σyy, σxy) [Pa] of every triangle into ``out`` (n_tri, 3)."""
     for e in range(tri.shape[0]):
-        f00 = f01 = f10 = f11 = 0.0
-        for k in range(3):
-            p = tri[e, k]
-            f00 += point_q[p, 0] * dndx[e, k, 0]
-            f01 += point_q[p, 0] * dndx[e, k, 1]
-            f10 += point_q[p, 1] * dndx[e, k, 0]
-            f11 += point_q[p, 1] * dndx[e, k, 1]
+        f00, f01, f10, f11 = _gradient(tri, dndx, e, point_q)
         c, s = _rotation(f00, f01, f10, f11, corot)
         exx = c * f00 + s * f10 - 1.0
         eyy = -s * f01 + c * f11 - 1.0
@@ -176,13 +171,7 @@ def fem_row_sums(tri, dndx, area, lam, mu, beta, corot, point_q, point_invm, row
     0) has no row and contributes nothing.
     """
     for e in range(tri.shape[0]):
-        f00 = f01 = f10 = f11 = 0.0
-        for k in range(3):
-            p = tri[e, k]
-            f00 += point_q[p, 0] * dndx[e, k, 0]
-            f01 += point_q[p, 0] * dndx[e, k, 1]
-            f10 += point_q[p, 1] * dndx[e, k, 0]
-            f11 += point_q[p, 1] * dndx[e, k, 1]
+        f00, f01, f10, f11 = _gradient(tri, dndx, e, point_q)
         c, s = _rotation(f00, f01, f10, f11, corot)
         a = area[e]
         la = lam[e]
