@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import numpy as np
 import pytest
 
 from labquake.solver import load_scene
@@ -94,3 +95,57 @@ def test_confinement_option_and_membrane_keys():
         load_scene("triaxial", membrane_friction=-0.1)
     with pytest.raises(ValueError, match=r"unknown scene key 'membrane_frction'"):
         load_scene("triaxial", membrane_frction=0.3)
+
+
+# -- sawcut scenes ------------------------------------------------------------------------
+from labquake.solver.scenes import SawcutScene  # noqa: E402
+
+TABLE_2 = {"k": 3.92e15, "p_lim": 50e6, "p_res": 10e6, "delta_res": 0.2e-6,
+           "delta_loss": 0.4e-6, "gamma": 0.3, "density": 2700.0, "youngs_modulus": 70e9,
+           "poisson_ratio": 0.29, "grain_size": 10e-6, "layer_thickness": 200e-6,
+           "fault_angle_deg": 60.0, "t_end": 5e-3, "time_step": 0.2e-9}  # fmt: skip
+
+
+@pytest.mark.parametrize("size", ["S", "M"])
+@pytest.mark.parametrize("sigma3", [45, 90, 180])
+def test_bundled_sawcut_scenes_are_table_2(size, sigma3):
+    s = load_scene(f"sawcut-{size}{sigma3}")
+    assert isinstance(s, SawcutScene) and s.kind == "sawcut" and s.name == f"sawcut-{size}{sigma3}"
+    assert {k: getattr(s, k) for k in TABLE_2} == TABLE_2
+    assert s.sigma3 == sigma3 * 1e6
+    w, h, v = (4e-3, 8e-3, 0.04) if size == "S" else (10e-3, 20e-3, 0.1)
+    assert (s.width, s.height, s.plate_velocity) == (w, h, v)
+    # Table 2's grain counts: two 200 um layers along the fault
+    n = 2 * s.layer_thickness * (s.width / np.cos(np.radians(60))) / s.grain_size**2
+    assert n == pytest.approx(31_000 if size == "S" else 83_000, rel=0.35)
+
+
+def test_sawcut_grain_size_override_rescales_the_law_unless_given():
+    s = load_scene("sawcut-S45", grain_size=40e-6)
+    assert s.k == pytest.approx(3.92e15 / 4, rel=1e-12)
+    assert (s.delta_res, s.delta_loss) == pytest.approx((0.8e-6, 1.6e-6), rel=1e-12)
+    assert (s.p_lim, s.p_res) == (50e6, 10e6)
+    given = load_scene("sawcut-S45", grain_size=40e-6, k=1e15)
+    assert given.k == 1e15 and given.delta_res == pytest.approx(0.8e-6, rel=1e-12)
+
+
+def test_scene_values_are_type_checked():
+    for key, value, expected in (("sigma3", True, "number"), ("corotational", "yes", "true"),
+                                 ("name", 123, "string"), ("seed", 2.5, "integer"),
+                                 ("block_width", -1.0, "> 0")):  # fmt: skip
+        with pytest.raises(ValueError, match=rf"'{key}'.*{expected}"):
+            load_scene("demo", **{key: value})
+    with pytest.raises(ValueError, match="kind"):
+        load_scene("demo", kind="sawcat")
+    with pytest.raises(ValueError, match=r"unknown scene key 'membrane_modulus'"):
+        load_scene("demo", membrane_modulus=1e6)  # a triaxial key on a sawcut scene
+    with pytest.raises(ValueError, match="sigma3"):
+        load_scene("triaxial", sigma3=True)
+
+
+def test_sawcut_toml_round_trip(tmp_path):
+    s = load_scene("demo", seed=4, corotational=True)
+    path = tmp_path / "demo.toml"
+    path.write_text(scene_to_toml(s))
+    assert load_scene(path) == s
+    assert s.block_width is None and "block_width" not in path.read_text()

@@ -1,0 +1,86 @@
+"""What every scene kind shares: typed keys, checked names, TOML in and out.
+
+A scene file is flat TOML whose keys are the fields of its kind's frozen dataclass (``kind``
+picks the dataclass, ``"triaxial"`` when absent).  Unknown keys are an error that names the
+key and the nearest valid one; values are type-checked (a bool is not a number).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import types
+import typing
+from dataclasses import asdict, fields
+
+__all__ = ["check_keys", "coerce_fields", "scene_to_toml"]
+
+
+def _allowed(f):
+    """The base type of a field (float, int, bool, str) and whether it may be None."""
+    tp = f.type
+    if isinstance(tp, str):
+        optional = "None" in tp
+        base = tp.replace("| None", "").replace("None |", "").strip()
+        return {"float": float, "int": int, "bool": bool, "str": str}.get(base, object), optional
+    args = typing.get_args(tp) if isinstance(tp, types.UnionType) else ()
+    if args:
+        base = next(a for a in args if a is not type(None))
+        return base, type(None) in args
+    return tp, False
+
+
+def coerce_fields(obj) -> None:
+    """Check and convert every field of a frozen scene dataclass in place."""
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        base, optional = _allowed(f)
+        if value is None:
+            if optional:
+                continue
+            raise ValueError(f"scene key {f.name!r} is None; expected a {base.__name__}")
+        if base is float:
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ValueError(f"scene key {f.name!r} is {value!r}; expected a number")
+            value = float(value)
+            if not math.isfinite(value):
+                raise ValueError(f"scene key {f.name!r} is {value!r}; expected a finite number")
+        elif base is int:
+            if (isinstance(value, bool) or not isinstance(value, int | float)
+                    or not float(value).is_integer()):  # fmt: skip
+                raise ValueError(f"scene key {f.name!r} is {value!r}; expected an integer")
+            value = int(value)
+        elif base is bool:
+            if not isinstance(value, bool):
+                raise ValueError(f"scene key {f.name!r} is {value!r}; expected true or false")
+        elif base is str:
+            if not isinstance(value, str):
+                raise ValueError(f"scene key {f.name!r} is {value!r}; expected a string")
+        object.__setattr__(obj, f.name, value)
+
+
+def check_keys(cls, keys, where) -> None:
+    valid = [f.name for f in fields(cls)]
+    for key in keys:
+        if key not in valid:
+            near = difflib.get_close_matches(key, valid, n=1, cutoff=0.0)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise ValueError(f"unknown scene key {key!r} in {where}{hint}")
+
+
+def scene_to_toml(scene) -> str:
+    """The resolved scene as flat TOML (what the run file stores in ``config``); keys left
+    at None (their default is derived from others) are omitted."""
+    lines = []
+    for key, value in asdict(scene).items():
+        if value is None:
+            continue
+        if isinstance(value, bool):
+            lines.append(f"{key} = {'true' if value else 'false'}")
+        elif isinstance(value, str):
+            lines.append(f'{key} = "{value}"')
+        elif isinstance(value, float):
+            lines.append(f"{key} = {value!r}")
+        else:
+            lines.append(f"{key} = {value}")
+    return "\n".join(lines) + "\n"

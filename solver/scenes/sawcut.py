@@ -1,0 +1,109 @@
+"""The sawcut lab-earthquake scenes (Section III of the seed paper, Table 2).
+
+Keys (SI units): ``width``, ``height`` [m] of the sample; ``fault_angle_deg`` [deg];
+``layer_thickness`` [m] of each grain layer; ``grain_size`` [m]; the contact law ``k``
+[Pa/m], ``p_lim``, ``p_res`` [Pa], ``delta_res``, ``delta_loss`` [m], ``gamma`` [1];
+``density`` [kg/m^3], ``youngs_modulus`` [Pa], ``poisson_ratio`` [1] of the marble;
+``sigma3`` [Pa]; ``plate_velocity`` [m/s] of the upper plate; ``time_step`` [s] (the run
+uses the stable bound instead when that is smaller, and says so); ``t_end`` [s]; ``seed``.
+Loading system: ``block_height`` [m], ``block_width`` [m] (default: the sample's width),
+``apparatus_stiffness`` [N/m per metre of width], ``block_friction`` [1] (sample–block
+Coulomb friction), ``absorbing_thickness`` [m] (default: half the block height).
+Numerics: ``mesh_growth`` [1] (element size ratio between layers away from the fault),
+``mesh_h_max`` [m] (default W/10), ``corotational`` (finite-rotation elements),
+``lloyd_iterations``.  Stage 1: ``isotropic_duration`` [s] (at most), ``isotropic_tolerance``
+[1], ``isotropic_damping`` [1/s] (default π c_P / (H + 2 H_b)).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..contact.czm import CZMParams
+from ._base import coerce_fields
+
+__all__ = ["SawcutScene"]
+
+
+@dataclass(frozen=True)
+class SawcutScene:
+    """A sawcut sample in the triaxial press (defaults: Table 2's S45 at full scale)."""
+
+    name: str = "sawcut-S45"
+    kind: str = "sawcut"
+    width: float = 4e-3
+    height: float = 8e-3
+    fault_angle_deg: float = 60.0
+    layer_thickness: float = 200e-6
+    grain_size: float = 10e-6
+    k: float = 3.92e15
+    p_lim: float = 50e6
+    p_res: float = 10e6
+    delta_res: float = 0.2e-6
+    delta_loss: float = 0.4e-6
+    gamma: float = 0.3
+    density: float = 2700.0
+    youngs_modulus: float = 70e9
+    poisson_ratio: float = 0.29
+    sigma3: float = 45e6
+    plate_velocity: float = 0.04
+    time_step: float = 0.2e-9
+    t_end: float = 5e-3
+    seed: int = 0
+    block_height: float = 2e-3
+    block_width: float | None = None
+    apparatus_stiffness: float = 2e10
+    block_friction: float = 0.3
+    absorbing_thickness: float | None = None
+    mesh_growth: float = 1.2
+    mesh_h_max: float | None = None
+    corotational: bool = False
+    lloyd_iterations: int = 10
+    isotropic_duration: float = 100e-6
+    isotropic_tolerance: float = 0.02
+    isotropic_damping: float | None = None
+
+    def __post_init__(self):
+        coerce_fields(self)
+        if self.kind != "sawcut":
+            raise ValueError(f"scene key 'kind' is {self.kind!r}; expected 'sawcut'")
+        positive = ("width", "height", "layer_thickness", "grain_size", "density",
+                    "youngs_modulus", "plate_velocity", "time_step", "t_end", "block_height",
+                    "apparatus_stiffness", "mesh_growth", "isotropic_duration")  # fmt: skip
+        for name in positive:
+            if getattr(self, name) <= 0:
+                raise ValueError(f"scene key {name!r} is {getattr(self, name)!r}; expected > 0")
+        for name in ("sigma3", "block_friction", "isotropic_tolerance"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"scene key {name!r} is {getattr(self, name)!r}; expected >= 0")
+        for name in ("block_width", "absorbing_thickness", "mesh_h_max", "isotropic_damping"):
+            v = getattr(self, name)
+            if v is not None and v <= 0:
+                raise ValueError(f"scene key {name!r} is {v!r}; expected > 0 (or leave it out)")
+        if self.mesh_growth < 1.0:
+            raise ValueError(f"scene key 'mesh_growth' is {self.mesh_growth!r}; expected >= 1")
+        _ = self.czm  # validates the law
+        _ = self.spec()  # validates the geometry
+
+    @property
+    def czm(self) -> CZMParams:
+        return CZMParams(
+            self.k, self.p_lim, self.p_res, self.delta_res, self.delta_loss, self.gamma
+        )
+
+    def spec(self):
+        """The :class:`~labquake.solver.sawcut.SawcutSpec` of this scene."""
+        from ..sawcut import SawcutSpec
+
+        return SawcutSpec(
+            width=self.width, height=self.height, fault_angle_deg=self.fault_angle_deg,
+            layer_thickness=self.layer_thickness, grain_size=self.grain_size,
+            density=self.density, youngs_modulus=self.youngs_modulus,
+            poisson_ratio=self.poisson_ratio, czm=self.czm, sigma3=self.sigma3,
+            plate_velocity=self.plate_velocity, block_height=self.block_height,
+            block_width=self.block_width, apparatus_stiffness=self.apparatus_stiffness,
+            block_friction=self.block_friction, absorbing_thickness=self.absorbing_thickness,
+            mesh_growth=self.mesh_growth, mesh_h_max=self.mesh_h_max,
+            corotational=self.corotational, seed=self.seed,
+            lloyd_iterations=self.lloyd_iterations,
+        )  # fmt: skip
