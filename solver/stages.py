@@ -69,21 +69,24 @@ class Confinement:
 
 @dataclass(frozen=True)
 class Loading:
-    """Stage 2: the driving plate at constant velocity until a duration or an axial strain.
+    """Stage 2: the driving plate at constant velocity until a time, a duration or an axial
+    strain (the first reached).
 
     Attributes
     ----------
     duration : float or None
         Length of the stage [s].
     axial_strain : float or None
-        Axial strain at which it ends [1] (shortening of ``reference_height()``); the
-        shorter of the two when both are given.
+        Axial strain at which it ends [1] (shortening of ``reference_height()``).
+    t_end : float or None
+        Time of the run at which it ends [s] (from the start of the run, stage 1 included).
     damping : float
         Global damping rate during the stage [1/s] (0: dynamics untouched).
     """
 
     duration: float | None = None
     axial_strain: float | None = None
+    t_end: float | None = None
     velocity: float = 0.0
     damping: float = 0.0
     name: str = "loading"
@@ -96,8 +99,10 @@ class Loading:
             limits.append(
                 round(self.axial_strain * run.reference_height() / (self.velocity * run.sim.dt))
             )
+        if self.t_end is not None:
+            limits.append(max(0, round((self.t_end - run.sim.time) / run.sim.dt)))
         if not limits:
-            raise ValueError("a loading stage needs a duration or an axial_strain")
+            raise ValueError("a loading stage needs a duration, an axial_strain or a t_end")
         return min(limits)
 
     def finished(self, run, done: int) -> bool:

@@ -221,6 +221,7 @@ class TriaxialRun:
             ),
             Loading(
                 axial_strain=s.axial_strain_max,
+                t_end=s.t_end,
                 velocity=s.plate_velocity,
                 damping=s.axial_damping,
             ),

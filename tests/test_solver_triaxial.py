@@ -194,3 +194,10 @@ def test_a_crashed_run_leaves_a_readable_file(tmp_path, monkeypatch):
     monkeypatch.setattr(TriaxialRun, "advance", advance)
     simulate(scene, tmp_path / "tri.nc", progress=False)
     assert run_schema.open_run(tmp_path / "tri.nc").attrs["status"] == "complete"
+
+
+def test_t_end_stops_the_run_before_the_strain_limit():
+    scene = tiny(isotropic_duration=20e-6, axial_strain_max=0.01, t_end=30e-6)
+    _, records, _ = run_triaxial(scene, progress=False)
+    assert records["time"][-1] == pytest.approx(30e-6, abs=scene.time_step)
+    assert records["axial_strain"][-1] < 0.01
