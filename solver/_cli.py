@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import tomllib
 
 
@@ -26,7 +27,11 @@ def _run(args) -> int:
     from .simulate import simulate
 
     scene = load_scene(args.scene, **_parse_set(args.set))
-    path = simulate(scene, args.output, progress=not args.quiet)
+    try:
+        path = simulate(scene, args.output, progress=not args.quiet, overwrite=args.overwrite)
+    except FileExistsError as exc:
+        print(f"labquake simulate: {exc}", file=sys.stderr)
+        return 2
     print(path)
     return 0
 
@@ -36,7 +41,8 @@ def add_simulate_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "simulate",
         help="run a solver scene and write its run file",
-        description="Run a bundled scene (triaxial, triaxial-small) or a scene TOML file.",
+        description="Run a bundled scene (triaxial, triaxial-small, sawcut-S45 ... sawcut-M180, "
+        "demo) or a scene TOML file.",
     )
     p.add_argument("scene", help="bundled scene name or path to a scene TOML file")
     p.add_argument("-o", "--output", required=True, help="run file to write (.nc)")
@@ -47,5 +53,7 @@ def add_simulate_parser(subparsers) -> argparse.ArgumentParser:
         help="override a scene key (repeatable), e.g. --set sigma3=120e6",
     )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace a complete run file at the output path")  # fmt: skip
     p.set_defaults(func=_run)
     return p

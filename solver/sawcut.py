@@ -310,8 +310,7 @@ class SawcutRun:
         for ``loading_duration``."""
         s = self.spec
         if isotropic_damping is None:
-            c = ElasticMaterial(s.youngs_modulus, s.poisson_ratio, s.density).p_wave_speed
-            isotropic_damping = np.pi * c / (s.height + 2 * s.block_height)
+            isotropic_damping = self.default_isotropic_damping()
         return [
             Confinement(
                 max_duration=isotropic_duration,
@@ -321,6 +320,13 @@ class SawcutRun:
             ),
             Loading(duration=loading_duration, velocity=s.plate_velocity),
         ]
+
+    def default_isotropic_damping(self) -> float:
+        """Twice the angular frequency of the stack's lowest axial mode, π c_P / (H + 2 H_b)
+        [1/s]: stage 1's global damping rate unless given."""
+        s = self.spec
+        c = ElasticMaterial(s.youngs_modulus, s.poisson_ratio, s.density).p_wave_speed
+        return float(np.pi * c / (s.height + 2 * s.block_height))
 
     def begin(self, stage):
         if isinstance(stage, Loading):

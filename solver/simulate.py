@@ -114,17 +114,39 @@ def _run_stages(run, scene, progress, checkpoint):
     return run, records, snaps
 
 
-def simulate(scene, out_path, progress: bool = True) -> Path:
+def _refuse_complete(path: Path, overwrite: bool) -> None:
+    """A complete run file is not replaced without ``overwrite``."""
+    if overwrite or not path.exists():
+        return
+    try:
+        import h5py
+
+        with h5py.File(path, "r") as f:
+            status = f.attrs.get("status", "")
+            status = status.decode() if isinstance(status, bytes) else str(status)
+    except OSError:
+        return  # not a readable run file: nothing worth keeping
+    if status == "complete":
+        raise FileExistsError(
+            f"{str(path)!r} holds a complete run; pass overwrite=True (CLI --overwrite) to "
+            "replace it"
+        )
+
+
+def simulate(scene, out_path, progress: bool = True, overwrite: bool = False) -> Path:
     """Run a scene and write its run file.
 
     Parameters
     ----------
-    scene : Scene or str
-        A :class:`Scene` or a name/path for :func:`load_scene`.
+    scene : Scene, SawcutScene or str
+        A scene or a name/path for :func:`load_scene`.  Sawcut scenes run the fault
+        (:func:`labquake.solver.fault.run_fault`), streaming their run file.
     out_path : str or os.PathLike
         Run file to write (netCDF-4, groups ``history`` and ``grains``).
     progress : bool
         Progress bar on a terminal.
+    overwrite : bool
+        Replace a complete run file at ``out_path`` (otherwise an error; fault runs).
 
     Returns
     -------
@@ -137,9 +159,14 @@ def simulate(scene, out_path, progress: bool = True) -> Path:
     ``status = "running"``, and with ``"failed: <reason>"`` if the run raises or is
     interrupted, so a crashed or killed run leaves a readable file; ``"complete"`` at the end.
     """
-    if not isinstance(scene, Scene):
+    if isinstance(scene, str | Path):
         scene = load_scene(scene)
     out_path = Path(out_path)
+    if getattr(scene, "kind", "triaxial") == "sawcut":
+        from .fault import run_fault
+
+        _refuse_complete(out_path, overwrite)
+        return run_fault(scene, out_path, progress=progress)
 
     def write(run, records, snaps, status):
         # a complete, readable file at every checkpoint: a killed run loses at most the

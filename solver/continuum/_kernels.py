@@ -139,23 +139,31 @@ def fem_forces(
     return energy
 
 
+@njit(cache=True, inline="always")
+def triangle_stress(tri, dndx, lam, mu, corot, point_q, e):
+    """Cauchy stress (σxx, σyy, σxy) [Pa] of triangle ``e``, tension positive."""
+    f00, f01, f10, f11 = _gradient(tri, dndx, e, point_q)
+    c, s = _rotation(f00, f01, f10, f11, corot)
+    exx = c * f00 + s * f10 - 1.0
+    eyy = -s * f01 + c * f11 - 1.0
+    exy = 0.5 * (c * f01 + s * f11 - s * f00 + c * f10)
+    tr = exx + eyy
+    sxx = lam[e] * tr + 2.0 * mu[e] * exx
+    syy = lam[e] * tr + 2.0 * mu[e] * eyy
+    sxy = 2.0 * mu[e] * exy
+    # R sigma R^T
+    return (
+        c * c * sxx - 2.0 * c * s * sxy + s * s * syy,
+        s * s * sxx + 2.0 * c * s * sxy + c * c * syy,
+        c * s * (sxx - syy) + (c * c - s * s) * sxy,
+    )
+
+
 @njit(cache=True)
 def element_stress(tri, dndx, lam, mu, corot, point_q, out):
     """Cauchy stress (σxx, σyy, σxy) [Pa] of every triangle into ``out`` (n_tri, 3)."""
     for e in range(tri.shape[0]):
-        f00, f01, f10, f11 = _gradient(tri, dndx, e, point_q)
-        c, s = _rotation(f00, f01, f10, f11, corot)
-        exx = c * f00 + s * f10 - 1.0
-        eyy = -s * f01 + c * f11 - 1.0
-        exy = 0.5 * (c * f01 + s * f11 - s * f00 + c * f10)
-        tr = exx + eyy
-        sxx = lam[e] * tr + 2.0 * mu[e] * exx
-        syy = lam[e] * tr + 2.0 * mu[e] * eyy
-        sxy = 2.0 * mu[e] * exy
-        # R sigma R^T
-        out[e, 0] = c * c * sxx - 2.0 * c * s * sxy + s * s * syy
-        out[e, 1] = s * s * sxx + 2.0 * c * s * sxy + c * c * syy
-        out[e, 2] = c * s * (sxx - syy) + (c * c - s * s) * sxy
+        out[e, 0], out[e, 1], out[e, 2] = triangle_stress(tri, dndx, lam, mu, corot, point_q, e)
 
 
 @njit(cache=True)

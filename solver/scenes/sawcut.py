@@ -12,7 +12,10 @@ Coulomb friction), ``absorbing_thickness`` [m] (default: half the block height).
 Numerics: ``mesh_growth`` [1] (element size ratio between layers away from the fault),
 ``mesh_h_max`` [m] (default W/10), ``corotational`` (finite-rotation elements),
 ``lloyd_iterations``.  Stage 1: ``isotropic_duration`` [s] (at most), ``isotropic_tolerance``
-[1], ``isotropic_damping`` [1/s] (default π c_P / (H + 2 H_b)).
+[1], ``isotropic_damping`` [1/s] (default π c_P / (H + 2 H_b)).  Output: ``station_spacing``
+[m] (default: the grain size), ``output_interval`` [s] of the fault stations (default: 100
+steps), ``history_interval`` [s] (default: 10 output intervals), ``snapshot_interval`` [s]
+of the grain snapshots (default: t_end / 20).
 """
 
 from __future__ import annotations
@@ -62,6 +65,10 @@ class SawcutScene:
     isotropic_duration: float = 100e-6
     isotropic_tolerance: float = 0.02
     isotropic_damping: float | None = None
+    station_spacing: float | None = None
+    output_interval: float | None = None
+    history_interval: float | None = None
+    snapshot_interval: float | None = None
 
     def __post_init__(self):
         coerce_fields(self)
@@ -76,7 +83,9 @@ class SawcutScene:
         for name in ("sigma3", "block_friction", "isotropic_tolerance"):
             if getattr(self, name) < 0:
                 raise ValueError(f"scene key {name!r} is {getattr(self, name)!r}; expected >= 0")
-        for name in ("block_width", "absorbing_thickness", "mesh_h_max", "isotropic_damping"):
+        for name in ("block_width", "absorbing_thickness", "mesh_h_max", "isotropic_damping",
+                     "station_spacing", "output_interval", "history_interval",
+                     "snapshot_interval"):  # fmt: skip
             v = getattr(self, name)
             if v is not None and v <= 0:
                 raise ValueError(f"scene key {name!r} is {v!r}; expected > 0 (or leave it out)")

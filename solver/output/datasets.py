@@ -17,7 +17,7 @@ import xarray as xr
 
 from labquake import __version__
 
-from .scenes import Scene, scene_to_toml
+from ..scenes import Scene, scene_to_toml
 
 SHEAR_MODULUS_MARBLE = 27.1e9  # Pa (PHYSICS.md, bulk marble)
 FAULT_ANGLE_DEG = 60.0  # plane of the apparent friction (PHYSICS.md, sawcut samples)

@@ -1,0 +1,150 @@
+"""Streaming run-file writer: the file grows in place, block by block, and stays readable.
+
+The run file (CONTRACT.md) is opened once with h5netcdf; the root ``time`` dimension, the
+``history`` group's ``time`` and the ``grains`` group's ``snapshot`` are unlimited.  Each
+``append_*`` resizes and writes a block of rows; :meth:`RunWriter.flush` flushes **the
+underlying h5py file** (h5netcdf's own ``flush`` does not reach HDF5: a process killed
+after it left an unreadable file) and updates the ``status`` attribute.  Memory does not
+grow with the length of a run: the caller buffers a block, this writes it and forgets it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5netcdf
+import numpy as np
+
+__all__ = ["RunWriter"]
+
+FAULT_VARIABLES = {
+    "slip_rate": ("m/s", "fault-parallel slip rate (upper minus lower side)"),
+    "slip": ("m", "cumulative fault slip (displacement jump across the fault)"),
+    "shear_stress": ("Pa", "shear stress sigma_nt on the fault (Eq. 5, lower frontier)"),
+    "normal_stress": ("Pa", "normal stress sigma_nn on the fault, compression positive (Eq. 4)"),
+}
+
+
+class RunWriter:
+    """Append-only writer of a labquake run file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The run file; created (an existing file is replaced: the caller decides).
+    x : ndarray of shape (n_stations,)
+        Station positions along the fault [m].
+    attrs : dict
+        Root attributes (CONTRACT.md), written at once.
+    history : dict
+        ``name -> (units, long_name)`` of the history group's variables.
+    n_grains : int
+        Grains of the ``grains`` snapshots (0: no such group).
+    grain_area : ndarray of shape (n_grains,), optional
+    chunk_rows : int
+        Rows per HDF5 chunk along the unlimited dimensions.
+    compression : str or None
+        ``"gzip"`` (level 1), ``"lzf"`` or None.
+    """
+
+    def __init__(self, path, x, attrs, history, n_grains=0, grain_area=None, chunk_rows=256,
+                 compression="gzip"):  # fmt: skip
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        opts = {}
+        if compression == "gzip":
+            opts = {"compression": "gzip", "compression_opts": 1, "shuffle": True}
+        elif compression == "lzf":
+            opts = {"compression": "lzf", "shuffle": True}
+        elif compression is not None:
+            raise ValueError(f"compression is {compression!r}; expected 'gzip', 'lzf' or None")
+        self._file = h5netcdf.File(self.path, "w")
+        f = self._file
+        n = int(np.asarray(x).size)
+        f.dimensions = {"time": None, "x": n}
+        self._coord(f, "time", ("time",), "s", "time since the start of the run", chunk_rows)
+        xv = f.create_variable("x", ("x",), float)
+        xv[:] = np.asarray(x, float)
+        xv.attrs.update(units="m", long_name="along-fault position of the station")
+        for name, (units, long_name) in FAULT_VARIABLES.items():
+            v = f.create_variable(name, ("time", "x"), float,
+                                  chunks=(chunk_rows, max(n, 1)), **opts)  # fmt: skip
+            v.attrs.update(units=units, long_name=long_name)
+        for key, value in attrs.items():
+            f.attrs[key] = value
+        h = f.create_group("history")
+        h.dimensions = {"time": None}
+        self._coord(h, "time", ("time",), "s", "time since the start of the run", chunk_rows)
+        self._history = dict(history)
+        for name, (units, long_name) in self._history.items():
+            v = h.create_variable(name, ("time",), float, chunks=(chunk_rows,), **opts)
+            v.attrs.update(units=units, long_name=long_name)
+        self.n_grains = int(n_grains)
+        if self.n_grains:
+            g = f.create_group("grains")
+            g.dimensions = {"snapshot": None, "grain": self.n_grains}
+            self._coord(g, "snapshot_time", ("snapshot",), "s", "time of the snapshot", 16)
+            for name, units, long_name in (("x", "m", "grain centroid x"),
+                                           ("y", "m", "grain centroid y"),
+                                           ("damage", "1", "grain relative damage")):  # fmt: skip
+                v = g.create_variable(name, ("snapshot", "grain"), float,
+                                      chunks=(1, self.n_grains), **opts)  # fmt: skip
+                # CF: snapshot_time is the snapshots' coordinate
+                v.attrs.update(units=units, long_name=long_name, coordinates="snapshot_time")
+            if grain_area is not None:
+                a = g.create_variable("area", ("grain",), float)
+                a[:] = np.asarray(grain_area, float)
+                a.attrs.update(units="m2", long_name="grain area")
+        self.rows = {"fault": 0, "history": 0, "grains": 0}
+        self.flush("running")
+
+    @staticmethod
+    def _coord(group, name, dims, units, long_name, chunk_rows):
+        v = group.create_variable(name, dims, float, chunks=(chunk_rows,))
+        v.attrs.update(units=units, long_name=long_name)
+
+    def _grow(self, group, dim, var_names, values, count_key):
+        i0 = self.rows[count_key]
+        i1 = i0 + len(values[var_names[0]])
+        if i1 == i0:
+            return
+        group.resize_dimension(dim, i1)
+        for name in var_names:
+            group.variables[name][i0:i1, ...] = values[name]
+        self.rows[count_key] = i1
+
+    def append_fault(self, time, blocks) -> None:
+        """Rows of the root group: ``time`` (k,) and each fault variable (k, n)."""
+        values = {"time": np.asarray(time, float), **{k: np.asarray(blocks[k], float)
+                                                      for k in FAULT_VARIABLES}}  # fmt: skip
+        self._grow(self._file, "time", ["time", *FAULT_VARIABLES], values, "fault")
+
+    def append_history(self, time, values) -> None:
+        """Rows of the ``history`` group: ``time`` (k,) and each history variable (k,)."""
+        vals = {"time": np.asarray(time, float)}
+        vals.update({k: np.asarray(values[k], float) for k in self._history})
+        self._grow(self._file["history"], "time", ["time", *self._history], vals, "history")
+
+    def append_grains(self, time, x, y, damage) -> None:
+        """One ``grains`` snapshot."""
+        vals = {
+            "snapshot_time": np.asarray([time], float),
+            "x": np.asarray(x, float)[None],
+            "y": np.asarray(y, float)[None],
+            "damage": np.asarray(damage, float)[None],
+        }
+        self._grow(self._file["grains"], "snapshot", ["snapshot_time", "x", "y", "damage"],
+                   vals, "grains")  # fmt: skip
+
+    def flush(self, status: str | None = None) -> None:
+        """Write ``status`` (if given) and flush HDF5 to disk: everything appended so far is
+        readable by another process, even if this one is killed right after."""
+        if status is not None:
+            self._file.attrs["status"] = status
+        self._file._h5file.flush()  # h5netcdf's File.flush() does not flush HDF5
+
+    def close(self, status: str) -> None:
+        if self._file is not None:
+            self.flush(status)
+            self._file.close()
+            self._file = None

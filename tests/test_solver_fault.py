@@ -1,0 +1,172 @@
+"""Fault runs: stations, the streaming writer (killed mid-run), a short sawcut run file."""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from labquake.data_schema import open_run
+from labquake.solver import load_scene, simulate
+from labquake.solver.continuum.fem import element_stress
+from labquake.solver.output.stations import build_stations, sample_stations
+from labquake.solver.sawcut import SawcutRun, SawcutSpec
+
+
+def _sample(model, st):
+    out = [np.zeros(st.n) for _ in range(4)]
+    theta, mu = sample_stations(
+        model.point_q, model.point_v, st.ref_q, st.origin, st.lower_a, st.lower_b,
+        st.lower_xi, st.lower_chain, st.upper_chain, st.upper_j, st.adj_ptr, st.adj_tri,
+        st.adj_w, st.weights, model.tri, model.tri_dndx, model.tri_lam, model.tri_mu,
+        model.corotational, *out,
+    )  # fmt: skip
+    return np.degrees(theta), mu, out
+
+
+def test_stations_measure_slip_rate_slip_and_the_stresses_of_eqs_4_5():
+    run = SawcutRun(SawcutSpec())
+    m, g = run.model, run.geometry
+    st = build_stations(m, run.lower, run.upper, g["origin"], 60.0, run.spec.grain_size)
+    assert st.n > 50 and np.all(np.diff(st.x) > 0)
+    assert st.x[0] > 0 and st.x[-1] < g["fault_length"]
+    theta, _, (rate, slip, _, _) = _sample(m, st)
+    assert theta == pytest.approx(60.0, abs=1e-9)
+    assert np.abs(rate).max() == 0 and np.abs(slip).max() < 1e-15
+    # the upper half slides down the fault by 3 um at 0.5 m/s: slip and rate, sense of loading
+    t = g["tangent"]
+    m.point_q[run.upper.points] -= 3e-6 * t
+    m.point_v[run.upper.points] = -0.5 * t
+    _, _, (rate, slip, _, _) = _sample(m, st)
+    np.testing.assert_allclose(rate, 0.5, rtol=1e-12)
+    np.testing.assert_allclose(slip, 3e-6, rtol=1e-9)
+    # far more slip than the station spacing: each station finds the point now facing it
+    m.point_q[run.upper.points] -= 300e-6 * t
+    _, _, (_, slip, _, _) = _sample(m, st)
+    np.testing.assert_allclose(slip, 303e-6, rtol=1e-9)
+    # a uniform strain of the lower continuum: its stress projected with Eqs. 4-5
+    lo = run.lower.points
+    x0 = st.ref_q[lo]
+    grad = np.array([[-1e-3, 2e-4], [2e-4, -2e-3]])
+    m.point_q[lo] = x0 + (x0 - x0.mean(0)) @ grad.T
+    sxx, syy, sxy = element_stress(m)[run.lower.triangles][0]
+    theta, mu, (_, _, normal, shear) = _sample(m, st)
+    c, s = np.cos(np.radians(theta)), np.sin(np.radians(theta))
+    # Eqs. 4-5 are written for compression-positive stresses s' = -s; the shear is signed
+    # positive in the sense of loading (the paper's Eq. 5 with the opposite sign)
+    eq4 = -(sxx * s**2 + syy * c**2 - 2 * sxy * s * c)
+    eq5 = -((sxx - syy) * c * s + sxy * (s**2 - c**2))
+    np.testing.assert_allclose(normal, eq4, rtol=1e-9)
+    np.testing.assert_allclose(shear, -eq5, rtol=1e-9)
+    assert mu == pytest.approx(shear[0] / normal[0], rel=1e-9)
+
+
+WRITER_SCRIPT = textwrap.dedent(
+    """
+    import sys, numpy as np
+    from labquake.solver.output.writer import RunWriter
+    from labquake.solver.fault import FAULT_HISTORY
+    w = RunWriter(sys.argv[1], np.linspace(0, 1e-3, 8), {"schema_version": "1",
+                  "source": "test", "shear_modulus": 2.7e10, "out_of_plane_width": 1.0},
+                  FAULT_HISTORY, n_grains=3)
+    t = 0.0
+    for k in range(100000):
+        times = t + 1e-7 * np.arange(1, 33)
+        t = times[-1]
+        w.append_fault(times, {v: np.full((32, 8), float(k)) for v in
+                               ("slip_rate", "slip", "shear_stress", "normal_stress")})
+        w.append_history(times[:1], {h: [float(k)] for h in FAULT_HISTORY})
+        w.flush("running")
+        print(k, flush=True)
+    """
+)
+
+
+@pytest.mark.slow
+def test_a_killed_writer_leaves_a_file_readable_up_to_its_last_flush(tmp_path):
+    path = tmp_path / "killed.nc"
+    proc = subprocess.Popen([sys.executable, "-c", WRITER_SCRIPT, str(path)],
+                            stdout=subprocess.PIPE, text=True)  # fmt: skip
+    flushed = -1
+    for line in proc.stdout:
+        flushed = int(line)
+        if flushed >= 20:
+            os.kill(proc.pid, signal.SIGKILL)
+            break
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    ds = xr.open_dataset(path, engine="h5netcdf")
+    rows = ds.sizes["time"]
+    assert rows >= 32 * (flushed + 1)  # every flushed block is there
+    assert ds.attrs["status"] == "running"
+    np.testing.assert_array_equal(ds.slip_rate.values[: 32 * (flushed + 1), 0],
+                                  np.repeat(np.arange(flushed + 1.0), 32))  # fmt: skip
+    h = xr.open_dataset(path, group="history", engine="h5netcdf")
+    assert h.sizes["time"] >= flushed + 1
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    """A reduced demo (d = 100 um, 142 grains) through stage 1 and 4 us of loading, the
+    stations sampled every 20 steps."""
+    scene = load_scene("demo", grain_size=100e-6, t_end=10e-6, isotropic_duration=6e-6,
+                       output_interval=20e-9)  # fmt: skip
+    path = simulate(scene, tmp_path_factory.mktemp("fault") / "run.nc", progress=False)
+    return scene, path
+
+
+@pytest.mark.slow
+def test_fault_run_file_follows_the_contract(short_run):
+    scene, path = short_run
+    ds = open_run(path)  # validates the schema
+    assert ds.attrs["status"] == "complete" and ds.attrs["scene"] == "demo"
+    for key in ("loading_velocity", "fault_length", "fault_angle_deg", "sigma3", "config",
+                "seed"):  # fmt: skip
+        assert key in ds.attrs
+    assert ds.attrs["loading_velocity"] == scene.plate_velocity
+    for name in ("slip_rate", "slip", "shear_stress", "normal_stress"):
+        assert ds[name].dims == ("time", "x") and np.isfinite(ds[name].values).all()
+    h = open_run(path, group="history")
+    for name in ("sigma1", "sigma3", "axial_strain", "friction_apparent", "friction_fault",
+                 "kinetic_energy", "strain_energy", "damping_work", "damage_work",
+                 "external_work", "radiated_work", "energy_residual"):  # fmt: skip
+        assert "units" in h[name].attrs and "long_name" in h[name].attrs
+    # stage 1 ends isotropic: fault normal stress ~ sigma3, no shear
+    iso = ds.sel(time=h.time[h.stage == 0][-1].item(), method="nearest")
+    assert float(iso.normal_stress.mean()) == pytest.approx(scene.sigma3, rel=0.05)
+    assert abs(float(iso.shear_stress.mean())) < 0.05 * scene.sigma3
+    # loading: axial stress and shear stress rise
+    assert h.sigma1.values[-1] > 1.2 * scene.sigma3
+    assert float(ds.shear_stress.isel(time=-1).mean()) > 0.1 * scene.sigma3
+    e = h.energy_residual.values
+    scale = h.external_work.values[-1]
+    assert np.abs(e).max() < 1e-2 * scale
+
+
+@pytest.mark.slow
+def test_slip_is_the_time_integral_of_the_slip_rate(short_run):
+    _, path = short_run
+    ds = open_run(path)
+    t = ds.time.values
+    rate = ds.slip_rate.values
+    slip = ds.slip.values
+    integral = np.concatenate([np.zeros((1, rate.shape[1])),
+                               np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t)[:, None],
+                                         axis=0)])  # fmt: skip
+    # slip is a displacement jump, measured independently of the rate: they agree to the
+    # trapezoid error of the output interval (measured: 290, 18, 3.3 nm of 1.8-2.8 um for
+    # intervals of 158, 32, 8 ns: the rate rings with the grain layer's vibrations),
+    # down to the facing point's elastic strain (0.1 %)
+    err = np.abs((slip - slip[0]) - integral).max()
+    assert err < 0.02 * np.abs(slip - slip[0]).max() + 1e-9
+
+
+@pytest.mark.slow
+def test_a_complete_run_file_is_not_overwritten(short_run):
+    scene, path = short_run
+    with pytest.raises(FileExistsError, match="complete run"):
+        simulate(scene, path, progress=False)
