@@ -1,11 +1,11 @@
 """Reference discrete solver: rigid polygonal grains bonded by a cohesive-zone law.
 
 Public API (contract v1): :class:`CZMParams`, :func:`czm_response`, :func:`load_scene`,
-:func:`simulate`.  See ``docs/solver.md``.
+:func:`simulate`, :func:`resume`.  See ``docs/solver.md``.
 """
 
 from .contact.czm import CZMParams, czm_response
 from .scenes import Scene, load_scene
-from .simulate import simulate
+from .simulate import resume, simulate
 
-__all__ = ["CZMParams", "Scene", "czm_response", "load_scene", "simulate"]
+__all__ = ["CZMParams", "Scene", "czm_response", "load_scene", "resume", "simulate"]

@@ -24,12 +24,21 @@ def _parse_set(items):
 
 def _run(args) -> int:
     from .scenes import load_scene
-    from .simulate import simulate
+    from .simulate import resume, simulate
 
-    scene = load_scene(args.scene, **_parse_set(args.set))
     try:
-        path = simulate(scene, args.output, progress=not args.quiet, overwrite=args.overwrite)
-    except FileExistsError as exc:
+        if args.resume is not None:
+            if args.scene is not None or args.set:
+                raise ValueError("--resume continues a run file's own scene: give no SCENE "
+                                 "and no --set")  # fmt: skip
+            path = resume(args.resume, stop_at=args.stop_at, progress=not args.quiet)
+        else:
+            if args.scene is None or args.output is None:
+                raise ValueError("expected SCENE and -o RUN.nc (or --resume RUN.nc)")
+            scene = load_scene(args.scene, **_parse_set(args.set))
+            path = simulate(scene, args.output, progress=not args.quiet,
+                            stop_at=args.stop_at, overwrite=args.overwrite)  # fmt: skip
+    except (FileExistsError, FileNotFoundError, ValueError) as exc:
         print(f"labquake simulate: {exc}", file=sys.stderr)
         return 2
     print(path)
@@ -44,8 +53,15 @@ def add_simulate_parser(subparsers) -> argparse.ArgumentParser:
         description="Run a bundled scene (triaxial, triaxial-small, sawcut-S45 ... sawcut-M180, "
         "demo) or a scene TOML file.",
     )
-    p.add_argument("scene", help="bundled scene name or path to a scene TOML file")
-    p.add_argument("-o", "--output", required=True, help="run file to write (.nc)")
+    p.add_argument("scene", nargs="?", help="bundled scene name or path to a scene TOML file")
+    p.add_argument("-o", "--output", help="run file to write (.nc)")
+    p.add_argument(
+        "--resume",
+        metavar="RUN.nc",
+        help="continue a stopped or killed fault run from its checkpoint",
+    )
+    p.add_argument("--stop-at", type=float, metavar="T",
+                   help="checkpoint and stop at simulated time T [s] (fault runs)")  # fmt: skip
     p.add_argument(
         "--set",
         action="append",

@@ -1,14 +1,20 @@
 """A fault run: a sawcut scene through its stages, streamed to a run file.
 
-``run_fault(scene, out_path)`` builds the :class:`~labquake.solver.sawcut.SawcutRun`, puts
-fault stations on the lower frontier (:mod:`labquake.solver.output.stations`), runs the
-isotropic and loading stages with the stage driver and streams the fault kinematics (every
-``output_interval``), the history (every ``history_interval``) and grain snapshots to the
-run file through :class:`~labquake.solver.output.writer.RunWriter`, buffering one block of
-rows at a time, so memory does not grow with the run.  The history holds σ1 (the upper
-plate's force over the sample width), σ3, the axial strain of the sample, the apparent
-friction (Eqs. 1-3 at θ = 60°), the fault friction (Eq. 6 from the stations), the
-monitored fault angle and the energy budget.
+``run_fault(scene, out_path)`` (and ``resume_fault(out_path)``) builds the
+:class:`~labquake.solver.sawcut.SawcutRun`, puts fault stations on the lower frontier
+(:mod:`labquake.solver.output.stations`), runs the isotropic and loading stages with the
+stage driver and streams the fault kinematics (every ``output_interval``), the history
+(every ``history_interval``) and grain snapshots to the run file through
+:class:`~labquake.solver.output.writer.RunWriter`, buffering one block of rows at a time, so
+memory does not grow with the run. The history holds σ1 (the upper plate's force over the
+sample width), σ3, the axial strain of the sample, the apparent friction (Eqs. 1-3 at θ =
+60°), the fault friction (Eq. 6 from the stations), the monitored fault angle and the energy
+budget.
+
+Checkpoints (:mod:`labquake.solver.output.checkpoint`) are written to ``RUN.checkpoint.h5``
+right after every grain snapshot's flush and at ``stop_at``; a resumed run (stopped, failed
+or killed at any moment) continues from the last one, after cutting the run file back to its
+row counts, and produces the same bits as an uninterrupted run.
 """
 
 from __future__ import annotations
@@ -16,21 +22,29 @@ from __future__ import annotations
 import logging
 import sys
 import time as wallclock
+from pathlib import Path
 
 import numpy as np
 
 from labquake import __version__
 
 from . import _dynamics_kernels as K
+from .output.checkpoint import (
+    model_hash,
+    read_checkpoint,
+    restore_simulation,
+    simulation_state,
+    write_checkpoint,
+)
 from .output.datasets import SHEAR_MODULUS_MARBLE, friction_apparent
 from .output.stations import build_stations, sample_stations
 from .output.writer import RunWriter
 from .sawcut import SawcutRun
-from .scenes import scene_to_toml
+from .scenes import scene_from_toml, scene_to_toml
 from .stages import Confinement, Loading, run_stages
 from .triaxial import grain_damage
 
-__all__ = ["FAULT_HISTORY", "run_fault"]
+__all__ = ["FAULT_HISTORY", "checkpoint_path", "resume_fault", "run_fault"]
 
 log = logging.getLogger("labquake.solver")
 
@@ -61,89 +75,118 @@ def _plate_force(run) -> float:
     return float(f.sum())
 
 
-def run_fault(scene, out_path, progress: bool = True):
-    """Run a sawcut scene and stream its run file; returns the path."""
-    t_wall = wallclock.perf_counter()
-    spec = scene.spec()
-    run = SawcutRun(spec, time_step=None)
-    sim = run.sim
-    bound = sim.dt / 0.8
-    if scene.time_step <= 0.8 * bound:
-        sim.dt = scene.time_step
-    else:
-        log.warning("time_step %.3g s is above 0.8 x the stable bound %.3g s; using %.3g s",
-                    scene.time_step, bound, sim.dt)  # fmt: skip
-    dt = sim.dt
-    every = max(1, round((scene.output_interval or 100 * dt) / dt))
-    hist_every = max(1, round((scene.history_interval or 10 * every * dt) / (every * dt)))
-    snap_every = scene.snapshot_interval or scene.t_end / 20
-    g = run.geometry
-    stations = build_stations(
-        run.model,
-        run.lower,
-        run.upper,
-        g["origin"],
-        spec.fault_angle_deg,
-        scene.station_spacing or spec.grain_size,
-    )
-    n = stations.n
-    m = run.model
-    attrs = {
-        "schema_version": "1",
-        "source": "labquake.solver",
-        "shear_modulus": SHEAR_MODULUS_MARBLE,
-        "out_of_plane_width": 1.0,
-        "density": scene.density,
-        "scene": scene.name,
-        "config": scene_to_toml(scene),
-        "seed": int(scene.seed),
-        "sigma3": scene.sigma3,
-        "fault_angle_deg": scene.fault_angle_deg,
-        "fault_length": float(g["fault_length"]),
-        "loading_velocity": scene.plate_velocity,
-        "time_step": dt,
-        "time_step_requested": scene.time_step,
-        "n_grains": int(m.n_grains),
-        "labquake_version": __version__,
-    }
-    writer = RunWriter(out_path, stations.x, attrs, FAULT_HISTORY, n_grains=m.n_grains,
-                       grain_area=m.body_mass[: m.n_grains] / scene.density)  # fmt: skip
-    block = 256
-    buf = {k: np.zeros((block, n)) for k in ("slip_rate", "slip", "shear_stress",
-                                            "normal_stress")}  # fmt: skip
-    buf_t = np.zeros(block)
-    hist_rows = {k: [] for k in ("time", *FAULT_HISTORY)}
-    state = {"rows": 0, "samples": 0, "next_snapshot": 0.0, "friction": np.nan, "angle": 60.0,
-             "bar": None}  # fmt: skip
+def checkpoint_path(out_path) -> Path:
+    """Where the checkpoint of a run file lives: ``RUN.nc`` -> ``RUN.checkpoint.h5``."""
+    out_path = Path(out_path)
+    return out_path.with_name(out_path.stem + ".checkpoint.h5")
 
-    def sample():
-        k = state["rows"]
-        out = [buf[v][k] for v in ("slip_rate", "slip", "normal_stress", "shear_stress")]
+
+class FaultRunner:
+    """A sawcut scene built, its stations placed, its run file open; :meth:`run` advances
+    it (to the end or to ``stop_at``)."""
+
+    BLOCK = 256  # fault rows buffered between appends
+
+    def __init__(self, scene, out_path, resume: bool = False):
+        self.scene = scene
+        self.out_path = Path(out_path)
+        self.spec = spec = scene.spec()
+        self.run = run = SawcutRun(spec, time_step=None)
+        sim = self.sim = run.sim
+        bound = sim.dt / 0.8
+        if scene.time_step <= 0.8 * bound:
+            sim.dt = scene.time_step
+        elif not resume:
+            log.warning("time_step %.3g s is above 0.8 x the stable bound %.3g s; using %.3g s",
+                        scene.time_step, bound, sim.dt)  # fmt: skip
+        dt = sim.dt
+        self.every = max(1, round((scene.output_interval or 100 * dt) / dt))
+        self.hist_every = max(
+            1, round((scene.history_interval or 10 * self.every * dt) / (self.every * dt))
+        )
+        self.snap_every = scene.snapshot_interval or scene.t_end / 20
+        g = run.geometry
+        m = self.model = run.model
+        self.stations = build_stations(m, run.lower, run.upper, g["origin"],
+                                       spec.fault_angle_deg,
+                                       scene.station_spacing or spec.grain_size)  # fmt: skip
+        self.hash = model_hash(m)
+        n = self.stations.n
+        self.buf = {k: np.zeros((self.BLOCK, n)) for k in ("slip_rate", "slip", "shear_stress",
+                                                           "normal_stress")}  # fmt: skip
+        self.buf_t = np.zeros(self.BLOCK)
+        self.hist_rows = {k: [] for k in ("time", *FAULT_HISTORY)}
+        self.state = {"rows": 0, "samples": 0, "next_snapshot": 0.0, "friction": np.nan,
+                      "angle": float(spec.fault_angle_deg)}  # fmt: skip
+        self.stages = [
+            Confinement(
+                max_duration=scene.isotropic_duration,
+                tolerance=scene.isotropic_tolerance,
+                rest_speed=1e-3 * spec.plate_velocity,
+                damping=scene.isotropic_damping or run.default_isotropic_damping(),
+            ),
+            Loading(t_end=scene.t_end, velocity=spec.plate_velocity),
+        ]
+        self.position = None  # (stage, done, total) to resume from
+        self.bar = None
+        if resume:
+            self._restore()
+        else:
+            self.writer = RunWriter(
+                self.out_path, self.stations.x, self._attrs(), FAULT_HISTORY,
+                n_grains=m.n_grains, grain_area=m.body_mass[: m.n_grains] / scene.density,
+            )  # fmt: skip
+
+    def _attrs(self):
+        s, g, m = self.scene, self.run.geometry, self.model
+        return {
+            "schema_version": "1",
+            "source": "labquake.solver",
+            "shear_modulus": SHEAR_MODULUS_MARBLE,
+            "out_of_plane_width": 1.0,
+            "density": s.density,
+            "scene": s.name,
+            "config": scene_to_toml(s),
+            "seed": int(s.seed),
+            "sigma3": s.sigma3,
+            "fault_angle_deg": s.fault_angle_deg,
+            "fault_length": float(g["fault_length"]),
+            "loading_velocity": s.plate_velocity,
+            "time_step": self.sim.dt,
+            "time_step_requested": s.time_step,
+            "n_grains": int(m.n_grains),
+            "labquake_version": __version__,
+        }
+
+    # -- sampling ---------------------------------------------------------------------------
+    def _sample(self):
+        st, m, k = self.stations, self.model, self.state["rows"]
+        out = [self.buf[v][k] for v in ("slip_rate", "slip", "normal_stress", "shear_stress")]
         theta, mu = sample_stations(
-            m.point_q, m.point_v, stations.ref_q, stations.origin, stations.lower_a,
-            stations.lower_b, stations.lower_xi, stations.lower_chain, stations.upper_chain,
-            stations.upper_j, stations.adj_ptr, stations.adj_tri, stations.adj_w,
-            stations.weights, m.tri, m.tri_dndx, m.tri_lam, m.tri_mu, m.corotational, *out,
+            m.point_q, m.point_v, st.ref_q, st.origin, st.lower_a, st.lower_b, st.lower_xi,
+            st.lower_chain, st.upper_chain, st.upper_j, st.adj_ptr, st.adj_tri, st.adj_w,
+            st.weights, m.tri, m.tri_dndx, m.tri_lam, m.tri_mu, m.corotational, *out,
         )  # fmt: skip
-        buf_t[k] = sim.time
-        state["rows"] = k + 1
-        state["friction"], state["angle"] = mu, np.degrees(theta)
-        if state["rows"] == block:
-            flush_fault()
+        self.buf_t[k] = self.sim.time
+        self.state["rows"] = k + 1
+        self.state["friction"], self.state["angle"] = float(mu), float(np.degrees(theta))
+        if self.state["rows"] == self.BLOCK:
+            self._flush_fault()
 
-    def flush_fault():
-        k = state["rows"]
-        writer.append_fault(buf_t[:k], {v: buf[v][:k] for v in buf})
-        state["rows"] = 0
+    def _flush_fault(self):
+        k = self.state["rows"]
+        self.writer.append_fault(self.buf_t[:k], {v: self.buf[v][:k] for v in self.buf})
+        self.state["rows"] = 0
 
-    def record(stage):
+    def _record(self, stage):
+        sim, spec, run = self.sim, self.spec, self.run
         e = sim.energies()
         s1 = _plate_force(run) / spec.width
         values = {
             "time": sim.time, "sigma1": s1, "sigma3": spec.sigma3,
             "axial_strain": run.axial_strain(),
             "friction_apparent": float(friction_apparent(s1, spec.sigma3)),
-            "friction_fault": state["friction"], "fault_angle": state["angle"],
+            "friction_fault": self.state["friction"], "fault_angle": self.state["angle"],
             "kinetic_energy": e["kinetic_energy"], "strain_energy": e["strain_energy"],
             "damping_work": e["damping_work"], "damage_work": e["damage_work"],
             "friction_work": e["friction_work"], "radiated_work": e["absorbed_work"],
@@ -151,65 +194,149 @@ def run_fault(scene, out_path, progress: bool = True):
             "broken_fraction": sim.broken_fraction(),
             "stage": 0.0 if isinstance(stage, Confinement) else 1.0,
         }  # fmt: skip
-        if not all(np.isfinite(v) for k, v in values.items() if k != "friction_fault"):
-            bad = [k for k, v in values.items() if not np.isfinite(v)]
+        bad = [k for k, v in values.items() if k != "friction_fault" and not np.isfinite(v)]
+        if bad:
             raise RuntimeError(
                 f"non-finite {bad} at t = {sim.time:.6g} s (step {sim.steps}): the run "
                 "blew up (time step too large for the contacts, or a lost body)"
             )
         for key, v in values.items():
-            hist_rows[key].append(v)
+            self.hist_rows[key].append(v)
 
-    def flush_all(status):
-        flush_fault()
-        if hist_rows["time"]:
-            writer.append_history(hist_rows["time"], hist_rows)
-            for v in hist_rows.values():
+    def _flush_all(self, status):
+        self._flush_fault()
+        if self.hist_rows["time"]:
+            self.writer.append_history(self.hist_rows["time"], self.hist_rows)
+            for v in self.hist_rows.values():
                 v.clear()
-        writer.flush(status)
+        self.writer.flush(status)
 
-    def snapshot():
-        writer.append_grains(sim.time, m.body_q[: m.n_grains, 0], m.body_q[: m.n_grains, 1],
-                             grain_damage(m, sim.bond_damage(), sim.node_bonded))  # fmt: skip
+    def _snapshot(self):
+        m, sim = self.model, self.sim
+        self.writer.append_grains(sim.time, m.body_q[: m.n_grains, 0], m.body_q[: m.n_grains, 1],
+                                  grain_damage(m, sim.bond_damage(), sim.node_bonded))  # fmt: skip
 
-    def on_sample(run_, stage, done, total):
+    # -- checkpoints --------------------------------------------------------------------------
+    def _checkpoint(self, position, status):
+        """Flush the run file, then write the state that goes with it."""
+        self._flush_all(status)
+        state = simulation_state(self.sim)
+        state["runner/upper_j"] = self.stations.upper_j
+        state["runner/position"] = np.asarray(position, np.int64)
+        for k in ("samples", "next_snapshot"):
+            state[f"runner/{k}"] = self.state[k]
+        state["runner/friction"] = self.state["friction"]
+        state["runner/angle"] = self.state["angle"]
+        for k, v in self.writer.rows.items():
+            state[f"writer/{k}"] = v
+        ref = self.run.reference
+        state["runner/reference"] = np.nan if ref is None else ref
+        attrs = {"model_hash": self.hash, "stage": self.run.stage, "status": status,
+                 "labquake_version": __version__}  # fmt: skip
+        write_checkpoint(checkpoint_path(self.out_path), state, attrs)
+
+    def _restore(self):
+        path = checkpoint_path(self.out_path)
+        if not path.exists():
+            raise FileNotFoundError(
+                f"no checkpoint {str(path)!r} beside {str(self.out_path)!r}: the run stopped "
+                "before its first checkpoint (the first grain snapshot); run it again"
+            )
+        state, attrs = read_checkpoint(path)
+        if attrs["model_hash"] != self.hash:
+            raise ValueError(
+                f"checkpoint {str(path)!r} belongs to another model (hash "
+                f"{attrs['model_hash'][:12]}, rebuilt {self.hash[:12]}): the scene, seed or "
+                "labquake version differ from the stopped run's"
+            )
+        restore_simulation(self.sim, state)
+        self.run.stage = attrs["stage"]
+        ref = float(state["runner/reference"])
+        self.run.reference = None if np.isnan(ref) else ref
+        self.stations.upper_j[:] = state["runner/upper_j"]
+        self.state["samples"] = int(state["runner/samples"])
+        self.state["next_snapshot"] = float(state["runner/next_snapshot"])
+        self.state["friction"] = float(state["runner/friction"])
+        self.state["angle"] = float(state["runner/angle"])
+        self.position = tuple(int(v) for v in state["runner/position"])
+        rows = {k: int(state[f"writer/{k}"]) for k in ("fault", "history", "grains")}
+        self.writer = RunWriter.reopen(self.out_path, FAULT_HISTORY, rows)
+
+    # -- the loop ---------------------------------------------------------------------------
+    def _on_sample(self, run_, stage, done, total, stop_at):
+        sim = self.sim
         if done == 0 and sim.steps > 0:
-            return  # a stage starts where the last one's sample was taken
-        sample()
-        state["samples"] += 1
-        if state["samples"] % hist_every == 1 or hist_every == 1:
-            record(stage)
-        if sim.time >= state["next_snapshot"] - 0.5 * dt:
-            snapshot()
-            state["next_snapshot"] += snap_every
-            flush_all("running")
-        if state["bar"] is not None and isinstance(stage, Loading):
-            state["bar"].n = done
-            state["bar"].refresh()
+            return False  # a stage starts where the last one's sample was taken
+        self._sample()
+        self.state["samples"] += 1
+        if self.state["samples"] % self.hist_every == 1 or self.hist_every == 1:
+            self._record(stage)
+        position = (self.stages.index(stage), done, total)
+        if sim.time >= self.state["next_snapshot"] - 0.5 * sim.dt:
+            self._snapshot()
+            self.state["next_snapshot"] += self.snap_every
+            self._checkpoint(position, "running")
+        if self.bar is not None:
+            self.bar.update(self.every)
+        if stop_at is not None and sim.time >= stop_at - 0.5 * sim.dt:
+            self._checkpoint(position, "stopped")
+            return True
+        return False
 
-    stages = [
-        Confinement(
-            max_duration=scene.isotropic_duration,
-            tolerance=scene.isotropic_tolerance,
-            rest_speed=1e-3 * spec.plate_velocity,
-            damping=scene.isotropic_damping or run.default_isotropic_damping(),
-        ),
-        Loading(t_end=scene.t_end, velocity=spec.plate_velocity),
-    ]
-    if progress and sys.stderr.isatty():
-        from tqdm import tqdm
+    def run_to(self, stop_at=None, progress=True) -> str:
+        """Advance to the end (status ``complete``) or to ``stop_at`` [s] (``stopped``)."""
+        t_wall = wallclock.perf_counter()
+        if progress and sys.stderr.isatty():
+            from tqdm import tqdm
 
-        state["bar"] = tqdm(desc=f"{scene.name}", unit="step")
-    try:
-        run_stages(run, stages, every, on_sample=on_sample)
-    except BaseException as exc:
-        flush_all(f"failed: {type(exc).__name__}: {exc}")
-        writer.close(f"failed: {type(exc).__name__}: {exc}")
-        raise
-    finally:
-        if state["bar"] is not None:
-            state["bar"].close()
-    flush_all("complete")
-    writer.close("complete")
-    log.info("%s: %d steps in %.1f s", scene.name, sim.steps, wallclock.perf_counter() - t_wall)
-    return writer.path
+            self.bar = tqdm(desc=self.scene.name, unit="step", initial=self.sim.steps)
+        try:
+            stopped = run_stages(
+                self.run, self.stages, self.every,
+                on_sample=lambda *a: self._on_sample(*a, stop_at), start=self.position,
+            )  # fmt: skip
+        except BaseException as exc:
+            status = f"failed: {type(exc).__name__}: {exc}"
+            self._flush_all(status)
+            self.writer.close(status)
+            raise
+        finally:
+            if self.bar is not None:
+                self.bar.close()
+        if stopped is not None:
+            self.writer.close("stopped")
+            return "stopped"
+        self._flush_all("complete")
+        self.writer.close("complete")
+        log.info("%s: %d steps in %.1f s", self.scene.name, self.sim.steps,
+                 wallclock.perf_counter() - t_wall)  # fmt: skip
+        return "complete"
+
+
+def run_fault(scene, out_path, progress: bool = True, stop_at=None) -> Path:
+    """Run a sawcut scene and stream its run file; returns the path."""
+    runner = FaultRunner(scene, out_path)
+    runner.run_to(stop_at=stop_at, progress=progress)
+    return runner.out_path
+
+
+def resume_fault(out_path, stop_at=None, progress: bool = True) -> Path:
+    """Continue a stopped, failed or killed fault run from its last checkpoint."""
+    import h5py
+
+    out_path = Path(out_path)
+    if not out_path.is_file():
+        raise FileNotFoundError(f"run file {str(out_path)!r} does not exist: nothing to resume")
+    with h5py.File(out_path, "r") as f:
+        config = f.attrs.get("config")
+        status = f.attrs.get("status", "")
+    if config is None:
+        raise ValueError(f"{str(out_path)!r} has no 'config' attribute: not a fault run file")
+    config = config.decode() if isinstance(config, bytes) else str(config)
+    status = status.decode() if isinstance(status, bytes) else str(status)
+    if status == "complete":
+        raise ValueError(f"{str(out_path)!r} is a complete run: nothing to resume")
+    scene = scene_from_toml(config, where=f"config of {str(out_path)!r}")
+    runner = FaultRunner(scene, out_path, resume=True)
+    runner.run_to(stop_at=stop_at, progress=progress)
+    return out_path

@@ -12,7 +12,7 @@ from .scenes import Scene, load_scene
 from .stages import Loading, run_stages
 from .triaxial import TriaxialRun, grain_damage
 
-__all__ = ["run_triaxial", "simulate"]
+__all__ = ["resume", "run_triaxial", "simulate"]
 
 
 def _record(run: TriaxialRun, records):
@@ -133,7 +133,7 @@ def _refuse_complete(path: Path, overwrite: bool) -> None:
         )
 
 
-def simulate(scene, out_path, progress: bool = True, overwrite: bool = False) -> Path:
+def simulate(scene, out_path, progress: bool = True, stop_at=None, overwrite: bool = False) -> Path:
     """Run a scene and write its run file.
 
     Parameters
@@ -145,6 +145,9 @@ def simulate(scene, out_path, progress: bool = True, overwrite: bool = False) ->
         Run file to write (netCDF-4, groups ``history`` and ``grains``).
     progress : bool
         Progress bar on a terminal.
+    stop_at : float, optional
+        Simulated time [s] at which a fault run checkpoints and stops (status
+        ``"stopped"``; :func:`resume` continues it).
     overwrite : bool
         Replace a complete run file at ``out_path`` (otherwise an error; fault runs).
 
@@ -166,7 +169,9 @@ def simulate(scene, out_path, progress: bool = True, overwrite: bool = False) ->
         from .fault import run_fault
 
         _refuse_complete(out_path, overwrite)
-        return run_fault(scene, out_path, progress=progress)
+        return run_fault(scene, out_path, progress=progress, stop_at=stop_at)
+    if stop_at is not None:
+        raise ValueError("stop_at: the triaxial scenes do not checkpoint yet (fault runs do)")
 
     def write(run, records, snaps, status):
         # a complete, readable file at every checkpoint: a killed run loses at most the
@@ -186,3 +191,14 @@ def simulate(scene, out_path, progress: bool = True, overwrite: bool = False) ->
     run, records, snaps = run_triaxial(scene, progress=progress, checkpoint=write)
     write(run, records, snaps, "complete")
     return out_path
+
+
+def resume(out_path, stop_at=None, progress: bool = True) -> Path:
+    """Continue a stopped, failed or killed fault run from its last checkpoint.
+
+    The finished file's data equal an uninterrupted run's bit for bit (same machine and
+    thread count).  ``stop_at`` [s] stops it again there.
+    """
+    from .fault import resume_fault
+
+    return resume_fault(out_path, stop_at=stop_at, progress=progress)

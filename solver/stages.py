@@ -115,7 +115,8 @@ def run_stages(
     interval: int,
     on_sample: Callable | None = None,
     stops: Callable | None = None,
-) -> None:
+    start: tuple | None = None,
+):
     """Advance ``run`` through ``stages``.
 
     Parameters
@@ -127,26 +128,42 @@ def run_stages(
         Steps between callbacks (and between checks of a stage's end).
     on_sample : callable, optional
         ``on_sample(run, stage, done, total)`` after every chunk (``done`` steps of the
-        stage's ``total``), and once with ``done = 0`` at the start of each stage.
+        stage's ``total``), and once with ``done = 0`` at the start of each stage.  A
+        truthy return value stops the driver there.
     stops : callable, optional
         ``stops(run, stage, total)`` returns the steps of the stage at which a chunk must
         end (e.g. snapshots); chunks are cut there.
+    start : tuple (stage_index, done, total), optional
+        Resume inside a stage (a restart): its ``begin`` is not called again (the restored
+        state has its boundary conditions) and its length is the saved ``total``.
+
+    Returns
+    -------
+    None or tuple
+        None when every stage is done; ``(stage_index, done, total)`` where ``on_sample``
+        stopped it.
     """
     if interval < 1:
         raise ValueError(f"interval is {interval!r} steps; expected >= 1")
-    for stage in stages:
-        run.begin(stage)
-        total = stage.steps(run)
+    for index, stage in enumerate(stages):
+        if start is not None and index < start[0]:
+            continue
+        if start is not None and index == start[0]:
+            done, total = int(start[1]), int(start[2])
+        else:
+            run.begin(stage)
+            total = stage.steps(run)
+            done = 0
+            if on_sample is not None and on_sample(run, stage, 0, total):
+                return index, 0, total
         marks = sorted(set(stops(run, stage, total))) if stops is not None else []
-        if on_sample is not None:
-            on_sample(run, stage, 0, total)
-        done = 0
         while done < total:
             nxt = next((m for m in marks if m > done), math.inf)
             n = int(min(interval, total - done, nxt - done))
             run.advance(n)
             done += n
-            if on_sample is not None:
-                on_sample(run, stage, done, total)
+            if on_sample is not None and on_sample(run, stage, done, total):
+                return index, done, total
             if stage.finished(run, done):
                 break
+    return None

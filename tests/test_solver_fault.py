@@ -170,3 +170,74 @@ def test_a_complete_run_file_is_not_overwritten(short_run):
     scene, path = short_run
     with pytest.raises(FileExistsError, match="complete run"):
         simulate(scene, path, progress=False)
+
+
+def _same_files(a, b):
+    for group in (None, "history", "grains"):
+        da = xr.open_dataset(a, engine="h5netcdf", group=group)
+        db = xr.open_dataset(b, engine="h5netcdf", group=group)
+        assert da.sizes == db.sizes
+        for name in da.variables:
+            np.testing.assert_array_equal(da[name].values, db[name].values, err_msg=name)
+
+
+RESTART_SCENE = dict(grain_size=100e-6, t_end=10e-6, isotropic_duration=6e-6,
+                     snapshot_interval=1e-6)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    scene = load_scene("demo", **RESTART_SCENE)
+    return simulate(scene, tmp_path_factory.mktemp("restart") / "whole.nc", progress=False)
+
+
+@pytest.mark.slow
+def test_stopped_and_resumed_run_is_bitwise_the_uninterrupted_one(uninterrupted, tmp_path):
+    from labquake.solver import resume
+
+    scene = load_scene("demo", **RESTART_SCENE)
+    path = simulate(scene, tmp_path / "stopped.nc", progress=False, stop_at=7.3e-6)
+    assert xr.open_dataset(path, engine="h5netcdf").attrs["status"] == "stopped"
+    resume(path, progress=False)
+    assert xr.open_dataset(path, engine="h5netcdf").attrs["status"] == "complete"
+    _same_files(uninterrupted, path)
+
+
+KILL_SCRIPT = textwrap.dedent(
+    """
+    import sys
+    from labquake.solver import load_scene, simulate
+    scene = load_scene("demo", **eval(sys.argv[2]))
+    simulate(scene, sys.argv[1], progress=False)
+    """
+)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("delay", [0.0, 0.7])
+def test_killed_run_resumes_to_the_same_bits(uninterrupted, tmp_path, delay):
+    """SIGKILL at an arbitrary moment after the first checkpoint (the run file has rows
+    past the checkpoint then, or is in the middle of a write); resume cuts it back and
+    finishes the same file."""
+    import time
+
+    from labquake.solver import resume
+    from labquake.solver.fault import checkpoint_path
+
+    path = tmp_path / "killed.nc"
+    proc = subprocess.Popen([sys.executable, "-c", KILL_SCRIPT, str(path), repr(RESTART_SCENE)])
+    ckpt = checkpoint_path(path)
+    deadline = time.monotonic() + 120
+    while not ckpt.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    time.sleep(delay)
+    proc.kill()
+    proc.wait()
+    if proc.returncode == 0:
+        pytest.skip("the run finished before it could be killed")
+    assert ckpt.exists()
+    ds = xr.open_dataset(path, engine="h5netcdf")  # readable up to its last flush
+    assert ds.attrs["status"] == "running" and ds.sizes["time"] > 0
+    ds.close()
+    resume(path, progress=False)
+    _same_files(uninterrupted, path)

@@ -47,6 +47,24 @@ class RunWriter:
         ``"gzip"`` (level 1), ``"lzf"`` or None.
     """
 
+    @classmethod
+    def reopen(cls, path, history, rows: dict) -> RunWriter:
+        """Reopen a run file to append, cut back to ``rows`` (the row counts of a
+        checkpoint: whatever a killed run flushed after it is dropped)."""
+        self = cls.__new__(cls)
+        self.path = Path(path)
+        self._file = h5netcdf.File(self.path, "a")
+        self._history = dict(history)
+        self.n_grains = (self._file["grains"].dimensions["grain"].size
+                         if "grains" in self._file.groups else 0)  # fmt: skip
+        self.rows = {k: int(v) for k, v in rows.items()}
+        self._file.resize_dimension("time", self.rows["fault"])
+        self._file["history"].resize_dimension("time", self.rows["history"])
+        if self.n_grains:
+            self._file["grains"].resize_dimension("snapshot", self.rows["grains"])
+        self.flush("running")
+        return self
+
     def __init__(self, path, x, attrs, history, n_grains=0, grain_area=None, chunk_rows=256,
                  compression="gzip"):  # fmt: skip
         self.path = Path(path)

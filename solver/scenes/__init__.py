@@ -24,6 +24,7 @@ __all__ = [
     "Scene",
     "bundled_scenes",
     "load_scene",
+    "scene_from_toml",
     "scene_to_toml",
 ]
 
@@ -99,6 +100,17 @@ def load_scene(name_or_path, **overrides):
                 default = next(f.default for f in fields(SawcutScene) if f.name == key)
                 data[key] = float(data.get(key, default)) * factor**power
     data.update(overrides)
+    return cls(**data)
+
+
+def scene_from_toml(text: str, where: str = "scene text"):
+    """A scene from TOML text (e.g. a run file's ``config``), checked like a file."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{where} is not valid TOML: {exc}") from None
+    cls = _kind_class(data.get("kind", "triaxial"), where)
+    check_keys(cls, data, where)
     return cls(**data)
 
 

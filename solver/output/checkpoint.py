@@ -1,0 +1,113 @@
+"""Checkpoints: the mutable state of a run, written right after a run-file flush.
+
+A checkpoint holds exactly what a rebuilt model cannot derive from its scene and seed:
+positions, velocities and inverse masses of bodies and points, the force carry-overs of the
+integrator, the contact history, bond damage, the energy accumulators, the Verlet
+references, held directions, the pressure set-up and global damping of the current stage,
+time and counters, plus whatever the runner adds (stage position, station walking state,
+writer row counts).  It is written to ``NAME.partial`` and renamed, so a run killed while
+writing one keeps the previous.  A hash of the static model (geometry, masses, laws) is
+stored with it: a resume on a model built differently (another scene, seed or version of
+the builder) is refused instead of continuing from a state that does not belong to it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import fields
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ..contact.history import ContactHistory
+
+__all__ = ["model_hash", "read_checkpoint", "restore_simulation", "simulation_state",
+           "write_checkpoint"]  # fmt: skip
+
+_MODEL_MUTABLE = ("body_q", "body_v", "body_invm", "point_q", "point_v", "point_invm")
+_MODEL_STATIC = ("vert_body", "vert_local", "vert_point", "seg_a", "seg_b", "node_seg",
+                 "node_xi", "node_weight", "body_mass", "tri", "tri_dndx", "tri_area",
+                 "tri_lam", "tri_mu", "point_alpha", "point_dashpot")  # fmt: skip
+_SIM_ARRAYS = ("body_fcat", "body_fcat_old", "point_fcat", "point_fcat_old", "acc", "work",
+               "press_seg", "press_p", "point_hold", "node_damage", "node_bonded",
+               "body_q_ref", "point_q_ref", "law")  # fmt: skip
+_SIM_SCALARS = ("time", "steps", "rebuilds", "retained_live", "dropped_live", "stuck_walks",
+                "dt", "global_damping", "initial_energy", "initial_bonds")  # fmt: skip
+
+
+def model_hash(model) -> str:
+    """SHA-256 of the static arrays of a model (what a rebuild must reproduce)."""
+    h = hashlib.sha256()
+    for name in _MODEL_STATIC:
+        a = np.ascontiguousarray(getattr(model, name))
+        h.update(name.encode())
+        h.update(str(a.dtype).encode() + str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def simulation_state(sim) -> dict:
+    """The mutable state of a :class:`~labquake.solver.dynamics.Simulation` (and its
+    model) as a flat mapping of arrays and scalars."""
+    m = sim.model
+    out = {f"model/{k}": getattr(m, k) for k in _MODEL_MUTABLE}
+    out.update({f"sim/{k}": getattr(sim, k) for k in _SIM_ARRAYS})
+    out.update({f"sim/{k}": getattr(sim, k) for k in _SIM_SCALARS})
+    c = sim.contacts
+    for f in fields(ContactHistory):
+        if f.name != "n":
+            out[f"contacts/{f.name}"] = getattr(c, f.name)[: c.n]
+    out["contacts/n"] = c.n
+    out["contacts/capacity"] = c.capacity
+    return out
+
+
+def restore_simulation(sim, state: dict) -> None:
+    """Overwrite a freshly built simulation's mutable state with ``state``."""
+    m = sim.model
+    for k in _MODEL_MUTABLE:
+        getattr(m, k)[...] = state[f"model/{k}"]
+    for k in _SIM_ARRAYS:
+        setattr(sim, k, np.array(state[f"sim/{k}"]))
+    for k in _SIM_SCALARS:
+        v = state[f"sim/{k}"]
+        setattr(sim, k, type(getattr(sim, k))(v))
+    n = int(state["contacts/n"])
+    hist = ContactHistory.empty(int(state["contacts/capacity"]))
+    for f in fields(ContactHistory):
+        if f.name != "n":
+            getattr(hist, f.name)[:n] = state[f"contacts/{f.name}"]
+    hist.n = n
+    sim.contacts = hist
+    sim._group_arrays()  # the free directions of the plates follow the held ones
+    sim._update_points()
+
+
+def write_checkpoint(path, state: dict, attrs: dict) -> Path:
+    """Write ``state`` (arrays and scalars) and ``attrs`` to ``path`` atomically."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".partial")
+    with h5py.File(tmp, "w") as f:
+        for key, value in state.items():
+            f.create_dataset(key, data=np.asarray(value))
+        for key, value in attrs.items():
+            f.attrs[key] = value
+        f.flush()
+    os.replace(tmp, path)
+    return path
+
+
+def read_checkpoint(path):
+    """``(state, attrs)`` of a checkpoint file."""
+    state = {}
+    with h5py.File(path, "r") as f:
+
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset):
+                state[name] = obj[()]
+
+        f.visititems(visit)
+        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+    return state, attrs
