@@ -37,6 +37,7 @@ from .output.checkpoint import (
     write_checkpoint,
 )
 from .output.datasets import SHEAR_MODULUS_MARBLE, friction_apparent
+from .output.profiles import FaultProfiles
 from .output.stations import build_stations, sample_stations
 from .output.writer import RunWriter
 from .sawcut import SawcutRun
@@ -111,13 +112,19 @@ class FaultRunner:
                                        spec.fault_angle_deg,
                                        scene.station_spacing or spec.grain_size)  # fmt: skip
         self.hash = model_hash(m)
+        d, tk = spec.grain_size, spec.layer_thickness
+        self.profiles = FaultProfiles(tk, 0.5 * d)
+        gv = m.vert_body[m.vert_body < m.n_grains]
+        self.vertex_ptr = np.concatenate([[0], np.cumsum(np.bincount(gv, minlength=m.n_grains))])
+        self.grain_area = m.body_mass[: m.n_grains] / scene.density
+        self.prev = {"q": m.body_q[: m.n_grains, :2].copy(), "time": 0.0}
         n = self.stations.n
         self.buf = {k: np.zeros((self.BLOCK, n)) for k in ("slip_rate", "slip", "shear_stress",
                                                            "normal_stress")}  # fmt: skip
         self.buf_t = np.zeros(self.BLOCK)
         self.hist_rows = {k: [] for k in ("time", *FAULT_HISTORY)}
         self.state = {"rows": 0, "samples": 0, "next_snapshot": 0.0, "friction": np.nan,
-                      "angle": float(spec.fault_angle_deg)}  # fmt: skip
+                      "angle": float(spec.fault_angle_deg), "mean_slip": 0.0}  # fmt: skip
         self.stages = [
             Confinement(
                 max_duration=scene.isotropic_duration,
@@ -134,7 +141,8 @@ class FaultRunner:
         else:
             self.writer = RunWriter(
                 self.out_path, self.stations.x, self._attrs(), FAULT_HISTORY,
-                n_grains=m.n_grains, grain_area=m.body_mass[: m.n_grains] / scene.density,
+                n_grains=m.n_grains, grain_area=self.grain_area, z=self.profiles.z,
+                grain_vertex_ptr=self.vertex_ptr,
             )  # fmt: skip
 
     def _attrs(self):
@@ -170,6 +178,8 @@ class FaultRunner:
         self.buf_t[k] = self.sim.time
         self.state["rows"] = k + 1
         self.state["friction"], self.state["angle"] = float(mu), float(np.degrees(theta))
+        slip = out[1]
+        self.state["mean_slip"] = float(np.nanmean(slip)) if np.isfinite(slip).any() else np.nan
         if self.state["rows"] == self.BLOCK:
             self._flush_fault()
 
@@ -212,9 +222,25 @@ class FaultRunner:
         self.writer.flush(status)
 
     def _snapshot(self):
-        m, sim = self.model, self.sim
-        self.writer.append_grains(sim.time, m.body_q[: m.n_grains, 0], m.body_q[: m.n_grains, 1],
-                                  grain_damage(m, sim.bond_damage(), sim.node_bonded))  # fmt: skip
+        m, sim, st = self.model, self.sim, self.stations
+        g = m.n_grains
+        damage = grain_damage(m, sim.bond_damage(), sim.node_bonded)
+        verts = m.vertex_positions()[: self.vertex_ptr[-1]]
+        self.writer.append_grains(sim.time, m.body_q[:g, 0], m.body_q[:g, 1], damage, verts)
+        # profiles across the fault plane, midway between the frontiers, at the monitored angle
+        th = np.radians(self.state["angle"])
+        t_hat, n_hat = np.array([np.cos(th), np.sin(th)]), np.array([-np.sin(th), np.cos(th)])
+        lo = m.point_q[st.lower_chain].mean(axis=0)
+        up = m.point_q[st.upper_chain].mean(axis=0)
+        plane = lo + 0.5 * ((up - lo) @ n_hat) * n_hat
+        c = m.body_q[:g, :2]
+        z = (c - plane) @ n_hat
+        moved = (c - self.prev["q"]) @ t_hat
+        interval = sim.time - self.prev["time"]
+        dmg, rate = self.profiles.measure(z, self.grain_area, damage, moved, interval)
+        self.writer.append_interface(sim.time, dmg, rate, self.run.axial_strain(),
+                                     self.state["mean_slip"])  # fmt: skip
+        self.prev = {"q": c.copy(), "time": sim.time}
 
     # -- checkpoints --------------------------------------------------------------------------
     def _checkpoint(self, position, status):
@@ -227,6 +253,9 @@ class FaultRunner:
             state[f"runner/{k}"] = self.state[k]
         state["runner/friction"] = self.state["friction"]
         state["runner/angle"] = self.state["angle"]
+        state["runner/mean_slip"] = self.state["mean_slip"]
+        state["runner/prev_q"] = self.prev["q"]
+        state["runner/prev_time"] = self.prev["time"]
         for k, v in self.writer.rows.items():
             state[f"writer/{k}"] = v
         ref = self.run.reference
@@ -258,8 +287,12 @@ class FaultRunner:
         self.state["next_snapshot"] = float(state["runner/next_snapshot"])
         self.state["friction"] = float(state["runner/friction"])
         self.state["angle"] = float(state["runner/angle"])
+        self.state["mean_slip"] = float(state["runner/mean_slip"])
+        self.prev = {"q": np.array(state["runner/prev_q"]),
+                     "time": float(state["runner/prev_time"])}  # fmt: skip
         self.position = tuple(int(v) for v in state["runner/position"])
-        rows = {k: int(state[f"writer/{k}"]) for k in ("fault", "history", "grains")}
+        rows = {k: int(state[f"writer/{k}"]) for k in ("fault", "history", "grains",
+                                                      "interface")}  # fmt: skip
         self.writer = RunWriter.reopen(self.out_path, FAULT_HISTORY, rows)
 
     # -- the loop ---------------------------------------------------------------------------

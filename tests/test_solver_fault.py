@@ -1,5 +1,6 @@
 """Fault runs: stations, the streaming writer (killed mid-run), a short sawcut run file."""
 
+import itertools
 import os
 import signal
 import subprocess
@@ -241,3 +242,43 @@ def test_killed_run_resumes_to_the_same_bits(uninterrupted, tmp_path, delay):
     ds.close()
     resume(path, progress=False)
     _same_files(uninterrupted, path)
+
+
+def test_profiles_bin_damage_and_the_time_averaged_shear_rate():
+    from labquake.solver.output.profiles import FaultProfiles
+
+    prof = FaultProfiles(1e-3, 1e-4)
+    # grains spread symmetrically in each bin (so that bin means sit at the bin centres)
+    z = np.repeat(prof.z, 50) + np.tile(np.linspace(-4e-5, 4e-5, 50), prof.z.size)
+    area = np.ones(z.size)
+    damage = np.where(np.abs(z) < 3e-4, 1.0, 0.0)
+    # simple shear: the upper side moves along -t, 2 um per mm of z over 1 us: 2000 /s
+    moved = -2e-3 * z
+    dmg, rate = prof.measure(z, area, damage, moved, 1e-6)
+    np.testing.assert_allclose(rate, 2000.0, rtol=1e-9)
+    inside = np.abs(prof.z) < 2.5e-4
+    assert np.all(dmg[inside] == 1.0) and np.all(dmg[np.abs(prof.z) > 3.5e-4] == 0.0)
+    _, none = prof.measure(z, area, damage, moved, 0.0)  # first snapshot: no interval yet
+    assert np.all(none == 0.0)
+
+
+@pytest.mark.slow
+def test_interface_and_grain_snapshots(short_run):
+    from labquake.stats import damage_thickness, shear_thickness
+
+    scene, path = short_run
+    i = open_run(path, group="interface")
+    assert i.sizes["snapshot"] >= 3 and np.all(np.diff(i.z.values) > 0)
+    assert np.all((i.damage_profile.values >= 0) & (i.damage_profile.values <= 1))
+    rate = i.shear_rate_profile.values[-1]
+    # sliding localises in the middle of the layers, where the two surfaces meet
+    assert np.abs(i.z.values[np.argmax(rate)]) < 2 * scene.grain_size
+    assert 0 < shear_thickness(rate, i.z.values) <= 2 * scene.layer_thickness
+    assert damage_thickness(i.damage_profile.values, i.z.values).shape == (i.sizes["snapshot"],)
+    g = xr.open_dataset(path, group="grains", engine="h5netcdf")
+    ptr = g.vertex_offset.values
+    vx, vy = g.vertex_x.values[0], g.vertex_y.values[0]
+    area = np.array([0.5 * abs(np.dot(vx[a:b], np.roll(vy[a:b], -1))
+                               - np.dot(vy[a:b], np.roll(vx[a:b], -1)))
+                     for a, b in itertools.pairwise(ptr)])  # fmt: skip
+    np.testing.assert_allclose(area, g.area.values, rtol=1e-9)

@@ -62,11 +62,13 @@ class RunWriter:
         self._file["history"].resize_dimension("time", self.rows["history"])
         if self.n_grains:
             self._file["grains"].resize_dimension("snapshot", self.rows["grains"])
+        if "interface" in self._file.groups:
+            self._file["interface"].resize_dimension("snapshot", self.rows["interface"])
         self.flush("running")
         return self
 
     def __init__(self, path, x, attrs, history, n_grains=0, grain_area=None, chunk_rows=256,
-                 compression="gzip"):  # fmt: skip
+                 compression="gzip", z=None, grain_vertex_ptr=None):  # fmt: skip
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         opts = {}
@@ -113,7 +115,41 @@ class RunWriter:
                 a = g.create_variable("area", ("grain",), float)
                 a[:] = np.asarray(grain_area, float)
                 a.attrs.update(units="m2", long_name="grain area")
-        self.rows = {"fault": 0, "history": 0, "grains": 0}
+            if grain_vertex_ptr is not None:
+                # polygons: the vertices of grain i are vertex_x/y[:, ptr[i]:ptr[i + 1]]
+                ptr = np.asarray(grain_vertex_ptr, np.int64)
+                g.dimensions["vertex"] = int(ptr[-1])
+                g.dimensions["grain_plus_one"] = ptr.size
+                pv = g.create_variable("vertex_offset", ("grain_plus_one",), np.int64)
+                pv[:] = ptr
+                pv.attrs.update(units="1", long_name="first polygon vertex of each grain "
+                                "(CSR offsets into the vertex dimension)")  # fmt: skip
+                for name in ("vertex_x", "vertex_y"):
+                    v = g.create_variable(name, ("snapshot", "vertex"), float,
+                                          chunks=(1, int(ptr[-1])), **opts)  # fmt: skip
+                    v.attrs.update(units="m", long_name=f"grain polygon vertex {name[-1]}",
+                                   coordinates="snapshot_time")  # fmt: skip
+        self.z = None
+        if z is not None:
+            self.z = np.asarray(z, float)
+            i = f.create_group("interface")
+            i.dimensions = {"snapshot": None, "z": self.z.size}
+            self._coord(i, "snapshot_time", ("snapshot",), "s", "time of the snapshot", 16)
+            zv = i.create_variable("z", ("z",), float)
+            zv[:] = self.z
+            zv.attrs.update(units="m", long_name="fault-normal position, 0 at the fault plane")
+            for name, dims, units, long_name in (
+                ("damage_profile", ("snapshot", "z"), "1", "along-fault averaged relative damage"),
+                ("shear_rate_profile", ("snapshot", "z"), "1/s",
+                 "shear rate of the grains' fault-parallel velocity averaged since the "
+                 "previous snapshot"),
+                ("axial_strain", ("snapshot",), "1", "axial strain at the snapshot"),
+                ("mean_slip", ("snapshot",), "m", "mean fault slip at the snapshot"),
+            ):  # fmt: skip
+                chunks = (16, self.z.size) if len(dims) == 2 else (16,)
+                v = i.create_variable(name, dims, float, chunks=chunks, **opts)
+                v.attrs.update(units=units, long_name=long_name, coordinates="snapshot_time")
+        self.rows = {"fault": 0, "history": 0, "grains": 0, "interface": 0}
         self.flush("running")
 
     @staticmethod
@@ -143,16 +179,30 @@ class RunWriter:
         vals.update({k: np.asarray(values[k], float) for k in self._history})
         self._grow(self._file["history"], "time", ["time", *self._history], vals, "history")
 
-    def append_grains(self, time, x, y, damage) -> None:
-        """One ``grains`` snapshot."""
+    def append_grains(self, time, x, y, damage, vertices=None) -> None:
+        """One ``grains`` snapshot (``vertices``: (n_vertices, 2) polygon vertices)."""
         vals = {
             "snapshot_time": np.asarray([time], float),
             "x": np.asarray(x, float)[None],
             "y": np.asarray(y, float)[None],
             "damage": np.asarray(damage, float)[None],
         }
-        self._grow(self._file["grains"], "snapshot", ["snapshot_time", "x", "y", "damage"],
-                   vals, "grains")  # fmt: skip
+        if vertices is not None:
+            vals["vertex_x"] = np.asarray(vertices, float)[None, :, 0]
+            vals["vertex_y"] = np.asarray(vertices, float)[None, :, 1]
+        self._grow(self._file["grains"], "snapshot", list(vals), vals, "grains")
+
+    def append_interface(self, time, damage_profile, shear_rate_profile, axial_strain,
+                         mean_slip) -> None:  # fmt: skip
+        """One ``interface`` snapshot."""
+        vals = {
+            "snapshot_time": np.asarray([time], float),
+            "damage_profile": np.asarray(damage_profile, float)[None],
+            "shear_rate_profile": np.asarray(shear_rate_profile, float)[None],
+            "axial_strain": np.asarray([axial_strain], float),
+            "mean_slip": np.asarray([mean_slip], float),
+        }
+        self._grow(self._file["interface"], "snapshot", list(vals), vals, "interface")
 
     def flush(self, status: str | None = None) -> None:
         """Write ``status`` (if given) and flush HDF5 to disk: everything appended so far is
