@@ -22,6 +22,8 @@ BENCHMARKS = {
     "bench_stats.py": ([], ["--quick"]),
     "bench_solver.py": ([], ["--max-grains", "10000", "--repeats", "1"]),
     "bench_continuum.py": ([], ["--quick"]),
+    "bench_output.py": ([], ["--quick"]),
+    "bench_fault.py": ([], ["--quick"]),
 }
 
 
