@@ -87,6 +87,7 @@ class FaultRunner:
     it (to the end or to ``stop_at``)."""
 
     BLOCK = 256  # fault rows buffered between appends
+    LOG_INTERVAL = 30.0  # [s] of wall time between progress lines off a terminal
 
     def __init__(self, scene, out_path, resume: bool = False):
         self.scene = scene
@@ -124,7 +125,11 @@ class FaultRunner:
         self.buf_t = np.zeros(self.BLOCK)
         self.hist_rows = {k: [] for k in ("time", *FAULT_HISTORY)}
         self.state = {"rows": 0, "samples": 0, "next_snapshot": 0.0, "friction": np.nan,
-                      "angle": float(spec.fault_angle_deg), "mean_slip": 0.0}  # fmt: skip
+                      "angle": float(spec.fault_angle_deg), "mean_slip": 0.0, "events": 0,
+                      "slipping": 0}  # fmt: skip
+        # progress: an "event so far" is a sample where the fault's peak slip rate rises above
+        # 5 x the loading velocity (the catalogue's default threshold)
+        self.event_rate = 5.0 * spec.plate_velocity
         self.stages = [
             Confinement(
                 max_duration=scene.isotropic_duration,
@@ -180,6 +185,10 @@ class FaultRunner:
         self.state["friction"], self.state["angle"] = float(mu), float(np.degrees(theta))
         slip = out[1]
         self.state["mean_slip"] = float(np.nanmean(slip)) if np.isfinite(slip).any() else np.nan
+        rate = out[0]
+        slipping = int(np.isfinite(rate).any() and np.nanmax(rate) > self.event_rate)
+        self.state["events"] += int(slipping and not self.state["slipping"])
+        self.state["slipping"] = slipping
         if self.state["rows"] == self.BLOCK:
             self._flush_fault()
 
@@ -249,7 +258,7 @@ class FaultRunner:
         state = simulation_state(self.sim)
         state["runner/upper_j"] = self.stations.upper_j
         state["runner/position"] = np.asarray(position, np.int64)
-        for k in ("samples", "next_snapshot"):
+        for k in ("samples", "next_snapshot", "events", "slipping"):
             state[f"runner/{k}"] = self.state[k]
         state["runner/friction"] = self.state["friction"]
         state["runner/angle"] = self.state["angle"]
@@ -284,6 +293,8 @@ class FaultRunner:
         self.run.reference = None if np.isnan(ref) else ref
         self.stations.upper_j[:] = state["runner/upper_j"]
         self.state["samples"] = int(state["runner/samples"])
+        self.state["events"] = int(state["runner/events"])
+        self.state["slipping"] = int(state["runner/slipping"])
         self.state["next_snapshot"] = float(state["runner/next_snapshot"])
         self.state["friction"] = float(state["runner/friction"])
         self.state["angle"] = float(state["runner/angle"])
@@ -309,20 +320,46 @@ class FaultRunner:
             self._snapshot()
             self.state["next_snapshot"] += self.snap_every
             self._checkpoint(position, "running")
-        if self.bar is not None:
-            self.bar.update(self.every)
+        self._progress()
         if stop_at is not None and sim.time >= stop_at - 0.5 * sim.dt:
             self._checkpoint(position, "stopped")
             return True
         return False
 
+    def _progress(self):
+        """A tqdm bar on a terminal; elsewhere (a batch job, a notebook log) a line through
+        ``logging`` every 30 s: simulated time, steps/s, events so far, projected end."""
+        if not self.show_progress:
+            return
+        sim, now = self.sim, wallclock.perf_counter()
+        end = self.scene.t_end
+        if self.bar is not None:
+            self.bar.n = round(sim.time / end * 1e6) / 1e6 * self.bar.total
+            self.bar.set_postfix_str(f"t={sim.time * 1e6:.2f} us, events={self.state['events']}",
+                                     refresh=False)  # fmt: skip
+            self.bar.refresh()
+            return
+        if now - self._last_log < self.LOG_INTERVAL:
+            return
+        rate = (sim.time - self._t0_sim) / max(now - self._t0_wall, 1e-9)
+        left = (end - sim.time) / rate if rate > 0 else float("inf")
+        log.info("%s: t = %.4g of %.4g s, %d steps (%.0f steps/s), %d events, about %.0f s "
+                 "left", self.scene.name, sim.time, end, sim.steps,
+                 (sim.steps - self._steps0) / max(now - self._t0_wall, 1e-9),
+                 self.state["events"], left)  # fmt: skip
+        self._last_log = now
+
     def run_to(self, stop_at=None, progress=True) -> str:
         """Advance to the end (status ``complete``) or to ``stop_at`` [s] (``stopped``)."""
         t_wall = wallclock.perf_counter()
+        self.show_progress = bool(progress)
+        self._t0_wall = self._last_log = t_wall
+        self._t0_sim, self._steps0 = self.sim.time, self.sim.steps
         if progress and sys.stderr.isatty():
             from tqdm import tqdm
 
-            self.bar = tqdm(desc=self.scene.name, unit="step", initial=self.sim.steps)
+            self.bar = tqdm(desc=self.scene.name, total=1.0,
+                            bar_format="{l_bar}{bar}| {elapsed}<{remaining} {postfix}")  # fmt: skip
         try:
             stopped = run_stages(
                 self.run, self.stages, self.every,
@@ -341,8 +378,9 @@ class FaultRunner:
             return "stopped"
         self._flush_all("complete")
         self.writer.close("complete")
-        log.info("%s: %d steps in %.1f s", self.scene.name, self.sim.steps,
-                 wallclock.perf_counter() - t_wall)  # fmt: skip
+        if self.show_progress:
+            log.info("%s: %d steps in %.1f s", self.scene.name, self.sim.steps,
+                     wallclock.perf_counter() - t_wall)  # fmt: skip
         return "complete"
 
 

@@ -282,3 +282,22 @@ def test_interface_and_grain_snapshots(short_run):
                                - np.dot(vy[a:b], np.roll(vx[a:b], -1)))
                      for a, b in itertools.pairwise(ptr)])  # fmt: skip
     np.testing.assert_allclose(area, g.area.values, rtol=1e-9)
+
+
+def test_progress_lines_off_a_terminal(tmp_path, caplog, monkeypatch):
+    import logging
+
+    from labquake.solver.fault import FaultRunner
+
+    scene = load_scene("demo", grain_size=100e-6, t_end=6.5e-6, isotropic_duration=6e-6)
+    runner = FaultRunner(scene, tmp_path / "p.nc")
+    monkeypatch.setattr(FaultRunner, "LOG_INTERVAL", 0.0)
+    with caplog.at_level(logging.INFO, logger="labquake.solver"):
+        runner.run_to(progress=True)
+    lines = [r.getMessage() for r in caplog.records if "steps/s" in r.getMessage()]
+    assert len(lines) > 10 and "events" in lines[-1] and "left" in lines[-1]
+    caplog.clear()
+    quiet = FaultRunner(scene, tmp_path / "q.nc")
+    with caplog.at_level(logging.INFO, logger="labquake.solver"):
+        quiet.run_to(progress=False)
+    assert not [r for r in caplog.records if "steps/s" in r.getMessage()]
