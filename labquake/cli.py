@@ -60,6 +60,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--out", default="labquake-run", help="output folder [labquake-run]")
     p.add_argument("--threshold", type=float, default=0.05, help="slip-rate threshold [m/s]")
     p.add_argument("--seed", type=int, default=None, help="override the scene seed")
+    p.add_argument(
+        "--synthetic",
+        action="store_true",
+        help="the synthetic ground-truth sequence (today's default too, until the simulated "
+        "demo stick-slips; see docs/fault.md)",
+    )
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser(

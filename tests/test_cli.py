@@ -68,3 +68,10 @@ def test_help_everywhere(cmd):
         [sys.executable, "-m", "labquake.cli", *cmd, "--help"], capture_output=True, text=True
     )
     assert out.returncode == 0 and "usage: labquake" in out.stdout
+
+
+def test_run_accepts_synthetic_the_contract_flag_for_the_ground_truth_sequence():
+    from labquake.cli import build_parser
+
+    assert build_parser().parse_args(["run", "--synthetic"]).synthetic is True
+    assert build_parser().parse_args(["run"]).synthetic is False
