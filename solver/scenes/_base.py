@@ -13,7 +13,7 @@ import types
 import typing
 from dataclasses import asdict, fields
 
-__all__ = ["check_keys", "coerce_fields", "scene_to_toml"]
+__all__ = ["check_keys", "check_ranges", "coerce_fields", "scene_to_toml"]
 
 
 def _allowed(f):
@@ -57,6 +57,18 @@ def coerce_fields(obj) -> None:
             if not isinstance(value, str):
                 raise ValueError(f"scene key {f.name!r} is {value!r}; expected a string")
         object.__setattr__(obj, f.name, value)
+
+
+def check_ranges(obj, positive=(), nonnegative=(), optional_positive=()) -> None:
+    """Refuse keys out of range, naming the key, its value and what was expected."""
+    for names, ok, expected in ((positive, lambda v: v > 0, "> 0"),
+                                (nonnegative, lambda v: v >= 0, ">= 0"),
+                                (optional_positive, lambda v: v is None or v > 0,
+                                 "> 0 (or leave it out)")):  # fmt: skip
+        for name in names:
+            value = getattr(obj, name)
+            if not ok(value):
+                raise ValueError(f"scene key {name!r} is {value!r}; expected {expected}")
 
 
 def check_keys(cls, keys, where) -> None:

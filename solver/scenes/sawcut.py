@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..contact.czm import CZMParams
-from ._base import coerce_fields
+from ._base import check_ranges, coerce_fields
 
 __all__ = ["SawcutScene"]
 
@@ -74,21 +74,16 @@ class SawcutScene:
         coerce_fields(self)
         if self.kind != "sawcut":
             raise ValueError(f"scene key 'kind' is {self.kind!r}; expected 'sawcut'")
-        positive = ("width", "height", "layer_thickness", "grain_size", "density",
-                    "youngs_modulus", "plate_velocity", "time_step", "t_end", "block_height",
-                    "apparatus_stiffness", "mesh_growth", "isotropic_duration")  # fmt: skip
-        for name in positive:
-            if getattr(self, name) <= 0:
-                raise ValueError(f"scene key {name!r} is {getattr(self, name)!r}; expected > 0")
-        for name in ("sigma3", "block_friction", "isotropic_tolerance"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"scene key {name!r} is {getattr(self, name)!r}; expected >= 0")
-        for name in ("block_width", "absorbing_thickness", "mesh_h_max", "isotropic_damping",
-                     "station_spacing", "output_interval", "history_interval",
-                     "snapshot_interval"):  # fmt: skip
-            v = getattr(self, name)
-            if v is not None and v <= 0:
-                raise ValueError(f"scene key {name!r} is {v!r}; expected > 0 (or leave it out)")
+        check_ranges(
+            self,
+            positive=("width", "height", "layer_thickness", "grain_size", "density",
+                      "youngs_modulus", "plate_velocity", "time_step", "t_end", "block_height",
+                      "apparatus_stiffness", "mesh_growth", "isotropic_duration"),
+            nonnegative=("sigma3", "block_friction", "isotropic_tolerance"),
+            optional_positive=("block_width", "absorbing_thickness", "mesh_h_max",
+                               "isotropic_damping", "station_spacing", "output_interval",
+                               "history_interval", "snapshot_interval"),
+        )  # fmt: skip
         if self.mesh_growth < 1.0:
             raise ValueError(f"scene key 'mesh_growth' is {self.mesh_growth!r}; expected >= 1")
         _ = self.czm  # validates the law

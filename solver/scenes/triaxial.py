@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..contact.czm import CZMParams
-from ._base import coerce_fields
+from ._base import check_ranges, coerce_fields
 
 __all__ = ["Scene"]
 
@@ -61,17 +61,16 @@ class Scene:
 
     def __post_init__(self):
         coerce_fields(self)
-        positive = ("width", "height", "grain_size", "density", "time_step", "history_interval",
-                    "axial_strain_max", "plate_velocity", "membrane_modulus",
-                    "membrane_thickness", "membrane_density", "membrane_penalty",
-                    "membrane_resolution")  # fmt: skip
-        for name in positive:
-            if getattr(self, name) <= 0:
-                raise ValueError(f"scene key {name!r} is {getattr(self, name)!r}; expected > 0")
-        for name in ("sigma3", "isotropic_duration", "isotropic_damping", "axial_damping",
-                     "membrane_friction", "plate_friction"):  # fmt: skip
-            if getattr(self, name) < 0:
-                raise ValueError(f"scene key {name!r} is {getattr(self, name)!r}; expected >= 0")
+        check_ranges(
+            self,
+            positive=("width", "height", "grain_size", "density", "time_step",
+                      "history_interval", "axial_strain_max", "plate_velocity",
+                      "membrane_modulus", "membrane_thickness", "membrane_density",
+                      "membrane_penalty", "membrane_resolution"),
+            nonnegative=("sigma3", "isotropic_duration", "isotropic_damping", "axial_damping",
+                         "membrane_friction", "plate_friction"),
+            optional_positive=("t_end",),
+        )  # fmt: skip
         if self.confinement not in ("membrane", "pressure"):
             raise ValueError(
                 f"scene key 'confinement' is {self.confinement!r}; expected 'membrane' or "
@@ -79,8 +78,6 @@ class Scene:
             )
         if self.kind != "triaxial":
             raise ValueError(f"scene key 'kind' is {self.kind!r}; expected 'triaxial'")
-        if self.t_end is not None and self.t_end <= 0:
-            raise ValueError(f"scene key 't_end' is {self.t_end!r}; expected > 0 [s]")
         _ = self.czm  # validates the law
 
     @property
