@@ -218,7 +218,8 @@ def compute_forces(
     body_q, body_v, body_invm, body_fcat, point_q, point_v, point_invm, point_fcat,
     vert_body, vert_local, vert_point, vert_pos, vert_vel, vert_invm, node_va, node_vb,
     node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b, seg_next, seg_prev,
-    spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn,
+    seg_corner, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn,
+    c_dt, c_pn,
     c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, press_seg, press_p,
     global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam, tri_mu, tri_beta,
     corotational, point_alpha, point_dashpot, point_vref, point_vref_src,
@@ -233,7 +234,8 @@ def compute_forces(
     )
     stuck = contact_forces(
         node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
-        seg_next, seg_prev, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage,
+        seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
+        c_damage,
         c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, node_f, vert_f, acc,
     )  # fmt: skip
     scatter_node_forces(node_va, node_vb, node_xi, node_f, vert_f)
@@ -394,7 +396,8 @@ def run_steps(
     body_q_ref, body_radius, point_q, point_v, point_invm2, point_invm, point_fcat,
     point_fcat_old, point_q_ref, vert_body, vert_local, vert_point, vert_pos, vert_vel,
     vert_invm, node_va, node_vb, node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b,
-    seg_next, seg_prev, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t,
+    seg_next, seg_prev, seg_corner, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body,
+    c_seg, c_t,
     c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law,
     press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam,
     tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref, point_vref_src,
@@ -432,7 +435,8 @@ def run_steps(
             body_q, body_v, body_invm, body_fcat, point_q, point_v, point_invm, point_fcat,
             vert_body, vert_local, vert_point, vert_pos, vert_vel, vert_invm, node_va, node_vb,
             node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b, seg_next, seg_prev,
-            spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn, c_dt,
+            seg_corner, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t,
+            c_dn, c_dt,
             c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law,
             press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area,
             tri_lam, tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref,

@@ -185,9 +185,33 @@ class Simulation:
             self.vert_invm, self.node_pos, self.node_vel, self.node_invm,
         )  # fmt: skip
 
+    def _corner_bounds(self):
+        """tan(φ/2) of the turn at each segment's start and end corner, (n_segments, 2), for
+        the narrow phase's guard (see ``_walk``): a convex corner's value with a margin
+        (round-off for rigid owners; 0.05 rad for deformable segments, whose corners turn
+        as they strain between rebuilds), inf at a reflex corner, 0 at an open end."""
+        m = self.model
+        v = self.vert_pos
+        e = v[m.seg_b] - v[m.seg_a]
+        t = e / np.linalg.norm(e, axis=1)[:, None]
+        deformable = (m.vert_point[m.seg_a] >= 0) | (m.vert_point[m.seg_b] >= 0)
+        out = np.zeros((m.seg_a.size, 2))
+        for col, nb in ((1, m.seg_next), (0, m.seg_prev)):
+            has = nb >= 0
+            mine, other = t[has], t[nb[has]]
+            first, second = (mine, other) if col == 1 else (other, mine)
+            phi = np.arctan2(first[:, 0] * second[:, 1] - first[:, 1] * second[:, 0],
+                             np.einsum("ij,ij->i", first, second))  # fmt: skip
+            soft = deformable[has] | deformable[nb[has]]
+            phi_eff = np.where(soft, phi + 0.05, phi * (1 + 1e-9) + 1e-12)
+            bound = np.where((phi > 0) & (phi_eff < np.pi - 1e-6), np.tan(0.5 * phi_eff), np.inf)
+            out[has, col] = bound
+        return out
+
     def _rebuild(self, initial: bool = False):
         m = self.model
         self._update_points()
+        self.seg_corner = self._corner_bounds()
         self.bond_damage()  # before lost contacts leave the list
         old = self.contacts
         live_keys = old.keys(m.n_bodies)[live_contacts(old)]
@@ -323,7 +347,8 @@ class Simulation:
         self._update_points()
         contact_forces(
             self.node_pos, self.node_vel, self.node_invm, m.node_weight, self.vert_pos,
-            self.vert_vel, self.vert_invm, m.seg_a, m.seg_b, m.seg_next, m.seg_prev, *arrays,
+            self.vert_vel, self.vert_invm, m.seg_a, m.seg_b, m.seg_next, m.seg_prev,
+            self.seg_corner, *arrays,
             sel.size, self.law, node_f, vert_f, acc,
         )  # fmt: skip
         scatter_node_forces(self.node_va, self.node_vb, m.node_xi, node_f, vert_f)
@@ -348,6 +373,7 @@ class Simulation:
             m.vert_body, m.vert_local, m.vert_point, self.vert_pos, self.vert_vel,
             self.vert_invm, self.node_va, self.node_vb, m.node_xi, self.node_pos,
             self.node_vel, self.node_invm, m.node_weight, m.seg_a, m.seg_b, m.seg_next, m.seg_prev,
+            self.seg_corner,
             m.spring_a, m.spring_b, m.spring_l0, m.spring_ea, *self.contacts.kernel_arrays(),
             self.contacts.n, self.law, self.press_seg, self.press_p, self.global_damping,
             self.node_f, self.vert_f, self.acc, m.tri, m.tri_dndx, m.tri_area, m.tri_lam,

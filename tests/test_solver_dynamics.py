@@ -206,3 +206,59 @@ def test_node_sliding_across_many_segments_keeps_its_contact_and_gap():
         assert c.seg[i] == seg0[node] - 20  # handed over 20 times, one segment each
         assert c.dn[i] == pytest.approx(0.0, abs=1e-15)
     assert {(n, 1) for n in bottom} <= keys0 & keys1
+
+
+def test_corner_bounds_of_a_square_and_a_membrane_end():
+    from labquake.solver.model import Model, _polygon_bodies
+
+    square = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float) * 0.5 * D
+    body, local, seg_a, seg_b, seg_next, seg_prev = _polygon_bodies([square, square + 2 * D])
+    m = Model(
+        body_q=np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]), body_v=np.zeros((2, 3)),
+        body_invm=np.ones((2, 3)), body_mass=np.ones(2), body_radius=np.ones(2), n_grains=2,
+        vert_body=body, vert_local=local, seg_a=seg_a, seg_b=seg_b, seg_body=body,
+        seg_next=seg_next, seg_prev=seg_prev, node_body=np.zeros(0, np.int64),
+        node_xi=np.zeros(0), node_weight=np.zeros(0), node_seg=np.zeros(0, np.int64),
+        grain_size=D,
+    )  # fmt: skip
+    sim = Simulation(m, CZM, dt=1e-12, bond=False)
+    # a right angle: tan(45 deg) = 1, within round-off, at both ends of every segment
+    np.testing.assert_allclose(sim.seg_corner, 1.0, rtol=1e-8)
+    assert np.all(sim.seg_corner >= 1.0)
+
+
+def test_narrow_phase_guard_changes_no_bit(monkeypatch):
+    """The guard that skips the neighbour faces' gaps of a node far from its segment's
+    corners: a compressed, damaging assembly gives the same bits with it and without it."""
+
+    def run(guard):
+        m = assembly(8, 8, seed=3, plates=True)
+        sim = Simulation(m, CZM, dt=1e-9, global_damping=0.0)
+        if not guard:
+            no_bounds = lambda self: np.full((self.model.seg_a.size, 2), np.inf)  # noqa: E731
+            monkeypatch.setattr(Simulation, "_corner_bounds", no_bounds)
+            sim.seg_corner = sim._corner_bounds()
+        g = m.n_grains
+        m.body_v[g + 1, 1] = -2.0  # the top plate crushes the assembly
+        perturb(m, 0.05, seed=4)
+        sim.run(3000)
+        monkeypatch.undo()
+        c = sim.contacts
+        if guard:
+            # most compressed contacts are far from their segment's corners: the guard acts
+            v = sim.vert_pos
+            seg = c.seg[: c.n]
+            length = np.linalg.norm(v[m.seg_b[seg]] - v[m.seg_a[seg]], axis=1)
+            t, depth = c.t[: c.n], -c.dn[: c.n]
+            far = (
+                (depth > 0)
+                & ((1 - t) * length > depth * sim.seg_corner[seg, 1])
+                & (t * length > depth * sim.seg_corner[seg, 0])
+            )
+            assert far.sum() > 0.5 * (depth > 0).sum() > 100
+        return m.body_q.copy(), m.body_v.copy(), c.dt[: c.n].copy(), c.damage[: c.n].copy()
+
+    with_guard, without = run(True), run(False)
+    for a, b in zip(with_guard, without, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert with_guard[3].max() > 0  # bonds damaged: the hard part of the law was exercised

@@ -233,12 +233,18 @@ def damping_coefficient(gamma, m_eff, k, w, node_w):
 
 
 @njit(cache=True, inline="always")
-def _walk(px, py, j, t_old, vert_pos, seg_a, seg_b, seg_next, seg_prev):
+def _walk(px, py, j, t_old, vert_pos, seg_a, seg_b, seg_next, seg_prev, seg_corner):
     """Segment of the partner contour the node projects on, after walking from ``j``.
 
     Returns the segment, the projection parameter t on it, its length and the path
     travelled along the contour [m] since the parameter ``t_old`` on ``j`` (for δ_t), and
     whether the walk hit its limit.
+
+    ``seg_corner[j]`` bounds tan(φ/2) of the turns φ at the start and end corners of ``j``
+    (inf where a switch cannot be excluded): a node at depth d below ``j`` at a distance s
+    from a convex corner is nearer the neighbouring face only beyond the bisector,
+    s < d tan(φ/2), so a node farther from both corners keeps ``j`` and the neighbour
+    faces' gaps need not be computed (the same result, cheaper).
     """
     path = 0.0
     walked = 0
@@ -291,12 +297,18 @@ def _walk(px, py, j, t_old, vert_pos, seg_a, seg_b, seg_next, seg_prev):
     # a penetrating node follows the nearest face of the partner: near a convex corner
     # that face changes on the bisector, before the projection leaves the segment,
     # and switching there keeps the normal gap (and the stored energy) continuous
-    for _ in range(4):
+    for k in range(4):
         a = seg_a[j]
         b = seg_b[j]
         g = _signed_gap(px, py, vert_pos[a, 0], vert_pos[a, 1], vert_pos[b, 0], vert_pos[b, 1])
         if g >= 0.0:
             break
+        if k == 0 and t >= 0.0 and t <= 1.0:
+            depth = -g
+            if (1.0 - t) * length > depth * seg_corner[j, 1] and t * length > depth * seg_corner[
+                j, 0
+            ]:
+                break
         jn = seg_next[j]
         jp = seg_prev[j]
         gn = 1.0
@@ -355,6 +367,7 @@ def contact_forces(
     seg_b,
     seg_next,
     seg_prev,
+    seg_corner,
     c_node,
     c_body,
     c_seg,
@@ -425,7 +438,7 @@ def contact_forces(
         px = node_pos[n, 0]
         py = node_pos[n, 1]
         j, t, length, path, hit = _walk(
-            px, py, c_seg[i], c_t[i], vert_pos, seg_a, seg_b, seg_next, seg_prev
+            px, py, c_seg[i], c_t[i], vert_pos, seg_a, seg_b, seg_next, seg_prev, seg_corner
         )
         if hit:
             stuck += 1

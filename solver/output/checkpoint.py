@@ -83,6 +83,7 @@ def restore_simulation(sim, state: dict) -> None:
     sim.contacts = hist
     sim._group_arrays()  # the free directions of the plates follow the held ones
     sim._update_points()
+    sim.seg_corner = sim._corner_bounds()
 
 
 def write_checkpoint(path, state: dict, attrs: dict) -> Path:
