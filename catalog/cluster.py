@@ -16,7 +16,7 @@ and :math:`r_{ij}` [m] the distance along the fault (hypocentre to hypocentre, o
 child's hypocentre to the parent's rupture), floored at ``r_min``.  The links with
 :math:`\\eta < \\eta_0` form trees (families); :math:`\\eta_0` comes from a two-component
 Gaussian mixture on :math:`\\log_{10}\\eta` (:mod:`labquake.catalog._eta_threshold`) or is
-given.  PHYSICS.md ("Events") fixes the definitions; ``docs/families.md`` the defaults.
+given.  docs/physics.md ("Events") fixes the definitions; ``docs/families.md`` the defaults.
 """
 
 from __future__ import annotations

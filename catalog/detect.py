@@ -2,7 +2,7 @@
 
 An event is a connected region of the (time, x) plane where the slip rate exceeds a
 threshold, grown with hysteresis: it starts where ``slip_rate > threshold`` and grows through
-samples with ``slip_rate > threshold_off`` (definitions: ``shared/PHYSICS.md``, "Events").
+samples with ``slip_rate > threshold_off`` (definitions: ``docs/physics.md``, "Events").
 Connected regions are labelled with :func:`scipy.ndimage.label` (8-connectivity by default);
 an optional merge tolerance bridges gaps of up to ``merge_samples`` samples and
 ``merge_stations`` stations between regions.

@@ -17,7 +17,7 @@ a Gaussian spread of ``spread`` rupture lengths, reflected into the fault.  Even
 
 Rupture sizes follow a 2-D crack: :math:`M_0 = W \\Delta\\sigma \\ell^2`, slip
 :math:`\\bar D = M_0 / (G W \\ell)`; magnitude :math:`M_w = \\tfrac23(\\log_{10} M_0 - 9.1)`
-(PHYSICS.md "Events").  The other catalogue columns are filled consistently with this
+(docs/physics.md "Events").  The other catalogue columns are filled consistently with this
 scaling so that :func:`labquake.data_schema.validate_catalog` passes; they are order-of-
 magnitude values, not a rupture simulation (use :mod:`labquake.catalog.synthetic` for run
 files).

@@ -25,7 +25,7 @@ radiates nothing in this energy budget).
 Samples hold the *cell average* of the slip rate over the sample's tributary interval, so the
 tributary-weighted sums of :func:`~labquake.catalog.detect_events` recover slip exactly except
 for the partial cells at the onset and arrest of slip.  The fault integrals of the truth use
-the same station tributary lengths as the detector (``shared/PHYSICS.md``, "Events").
+the same station tributary lengths as the detector (``docs/physics.md``, "Events").
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ from labquake.data_schema import EVENT_COLUMNS, EXTRA_EVENT_COLUMNS, column_unit
 
 from .detect import moment_magnitude
 
-SHEAR_MODULUS = 27.1e9  # marble (PHYSICS.md) [Pa]
+SHEAR_MODULUS = 27.1e9  # marble (docs/physics.md) [Pa]
 
 
 @dataclass(frozen=True)
@@ -401,7 +401,7 @@ def gr_sequence(
     ``[m_min, m_max]``.  Each background event triggers a Poisson number
     ``productivity·10^(alpha (m - m_min))`` of events whose delays after its end follow the
     Omori–Utsu density :math:`\\propto (t + c)^{-p}` on ``[0, aftershock_window]``, with
-    hypocentres within one rupture length of it.  Roles follow PHYSICS.md: in each family
+    hypocentres within one rupture length of it.  Roles follow docs/physics.md: in each family
     the largest event is the mainshock, earlier members foreshocks, later ones aftershocks
     (so a triggered event larger than its trigger makes the trigger a foreshock).
     A rupture of magnitude m has moment :math:`M_0 = 10^{1.5 m + 9.1}` and extent L from
@@ -533,7 +533,7 @@ def gr_sequence(
 
 
 def _roles_by_size(family, moment):
-    """PHYSICS.md roles: the largest event of a family is the mainshock, earlier members are
+    """docs/physics.md roles: the largest event of a family is the mainshock, earlier members are
     foreshocks, later ones aftershocks; a family of one is "isolated" (rows in time order)."""
     roles = np.empty(family.size, dtype=object)
     for f in np.unique(family):

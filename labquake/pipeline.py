@@ -1,6 +1,6 @@
 """The default pipeline behind ``labquake run``.
 
-Until the lab-earthquake solver scene exists (ROADMAP part 1), the embedded default scene is
+Until the simulated demo stick-slips (docs/fault.md), the embedded default scene is
 a bundled synthetic rupture sequence (:func:`labquake.catalog.synthetic.gr_sequence` with
 fixed parameters and seed): it is rendered to a run file, read back, catalogued, and the
 catalogue is compared with the ground truth.

@@ -1,7 +1,7 @@
 """Explicit dynamics of grains, plates and membranes: time loop, stability, energy accounting.
 
 Physics reference: Section II of the seed paper (explicit solver of MELODY) and the
-"Stability and time step" section of PHYSICS.md.  Velocity Verlet (second order,
+"Stability" section of docs/physics.md.  Velocity Verlet (second order,
 symplectic without damping) on (x, y, θ) of every body; contact damping γ; optional global
 (mass-proportional) damping for quasi-static stages.
 

@@ -34,7 +34,7 @@ __all__ = ["TriaxialRun", "grain_damage"]
 
 
 def grain_damage(model, node_damage, node_bonded) -> np.ndarray:
-    """Relative damage of every grain (PHYSICS.md): the mean bond damage of its contour
+    """Relative damage of every grain (docs/physics.md): the mean bond damage of its contour
     nodes weighted by their tributary lengths, over the nodes that started bonded.
 
     Parameters

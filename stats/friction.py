@@ -8,7 +8,7 @@ horizontal, compression positive):
     \sigma_n = \frac{\sigma_1 + \sigma_3}{2} + \frac{\sigma_1 - \sigma_3}{2}\cos 2\theta,
     \qquad \tau = \frac{\sigma_1 - \sigma_3}{2}\sin 2\theta, \qquad \mu_{app} = \tau/\sigma_n .
 
-Fault friction (Eq. 6 as corrected in PHYSICS.md) from the stresses on the fault,
+Fault friction (Eq. 6 as corrected in docs/physics.md) from the stresses on the fault,
 :math:`\mu = \int \sigma_{nt}\,dl \,/ \int \sigma_{nn}\,dl`, the integrals weighting each
 station by its tributary length (half-way to each neighbour, clipped at the ends).
 
@@ -24,7 +24,7 @@ interpolation between lags) or, with ``method="integral"``, the integral scale
 :math:`\int_0^{h_0} C\,dh` up to the first zero crossing :math:`h_0` (trapezoidal).
 
 Reference: Mollon, Aubry & Schubnel, laboratory earthquake simulations (the seed paper),
-Sections IV–V; ``shared/PHYSICS.md`` (fault measurements).
+Sections IV–V; ``docs/physics.md`` (fault measurements).
 """
 
 from __future__ import annotations
@@ -121,7 +121,7 @@ def friction_fault(shear_stress, normal_stress, x=None):
     x : array_like of shape (n_x,), optional
         Station positions [m]; stations are weighted by their tributary length. Without
         positions the stations are taken as uniformly spaced (weights ½, 1, …, 1, ½, the
-        tributary lengths of a uniform grid, PHYSICS.md "Events").
+        tributary lengths of a uniform grid, docs/physics.md "Events").
 
     Returns
     -------

@@ -24,7 +24,7 @@ stages, paper Fig. 15), the number of segments chosen by the Bayesian informatio
 criterion; a user window replaces it.
 
 Reference: Mollon, Aubry & Schubnel (seed paper), Section VI and Figs. 15–17;
-``shared/PHYSICS.md`` (fault measurements).
+``docs/physics.md`` (fault measurements).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Slow, obvious reference of event detection and measurement (pure Python + numpy).
 
-Written from the definitions in shared/PHYSICS.md ("Events") and the detect_events docstring,
+Written from the definitions in docs/physics.md ("Events") and the detect_events docstring,
 independently of the kernels: breadth-first search on the sample graph instead of
 scipy.ndimage, per-event loops instead of bounding-box kernels.
 """

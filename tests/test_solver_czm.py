@@ -1,4 +1,4 @@
-"""Single-bond tests of the cohesive-zone law against analytic curves (PHYSICS.md)."""
+"""Single-bond tests of the cohesive-zone law against analytic curves (docs/physics.md)."""
 
 import numpy as np
 import pytest

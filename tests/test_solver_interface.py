@@ -186,7 +186,7 @@ def test_broken_bond_beyond_a_partner_corner_is_lost():
 def test_damping_ratio_of_a_bonded_interface():
     # a free square on a kinematic one, vertical free vibration on the intact bond.  The
     # interface has two Gauss nodes of tributary D/2, each damped at γ times the critical
-    # damping of its spring k D/2 on m (PHYSICS.md, one side), so the mode's ratio is
+    # damping of its spring k D/2 on m (docs/physics.md, one side), so the mode's ratio is
     # 2 * 2γ sqrt(m k D/2) / (2 sqrt(m k D)) = sqrt(2) γ, whichever side(s) carry the
     # contacts (seen from both sides it was 2γ)
     from scipy.optimize import curve_fit
@@ -215,7 +215,7 @@ def test_damping_ratio_of_a_bonded_interface():
 
 @pytest.mark.parametrize("path", ["opening", "shear", "mixed"])
 def test_single_bond_interface_follows_czm_response(path):
-    # PHYSICS.md's single-bond test: the interface as a whole (seen from both sides, each
+    # docs/physics.md's single-bond test: the interface as a whole (seen from both sides, each
     # with half the strengths' share) has stiffness k and strengths P_lim, P_res.  Two
     # bonded squares driven kinematically; force per edge length on the top one vs the law
     from labquake.solver import czm_response

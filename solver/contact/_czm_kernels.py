@@ -1,4 +1,4 @@
-"""Numba kernels of the cohesive-zone contact law (PHYSICS.md, "Cohesive zone law").
+"""Numba kernels of the cohesive-zone contact law (docs/physics.md, "The cohesive-zone law").
 
 Only ``@njit(cache=True)`` functions live here; :mod:`labquake.solver.contact.czm` wraps them.
 ``fastmath`` stays off so that the kernel agrees bit-for-bit with the pure-Python reference.

@@ -223,7 +223,7 @@ def damping_coefficient(gamma, m_eff, k, w, node_w):
     """Viscous coefficient [N s/m] of one contact of stiffness ``k`` [Pa/m] and weight ``w``
     [m] at a node of tributary length ``node_w`` [m].
 
-    PHYSICS.md: γ times the critical damping of the node's spring k node_w on the mass
+    docs/physics.md: γ times the critical damping of the node's spring k node_w on the mass
     m_eff, for the interface as a whole.  A two-sided interface (w = node_w / 2 on each
     side) shares it in proportion to the weight, w / node_w, as it shares the stiffness:
     taking the square root of the halved stiffness instead gave each side 1/√2 of it and

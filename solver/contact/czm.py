@@ -1,7 +1,7 @@
-r"""The cohesive-zone contact law between grains (PHYSICS.md, "Cohesive zone law").
+r"""The cohesive-zone contact law between grains (docs/physics.md, "The cohesive-zone law").
 
 Physics reference: Mollon, Aubry & Schubnel, Section II and Figure 1D of the seed paper;
-the normative pseudo-code is the one of ``shared/PHYSICS.md``.
+the normative pseudo-code is the one of ``docs/physics.md``.
 
 An intact bond is linear up to :math:`P_{lim}` at :math:`\delta_{lim} = P_{lim}/k`, softens on
 the secant
@@ -185,7 +185,7 @@ def czm_work(delta_n, delta_t, params):
 
 
 def czm_step_reference(dn, dt, state, params):
-    """Slow, line-by-line transcription of the PHYSICS.md pseudo-code: one evaluation.
+    """Slow, line-by-line transcription of the docs/physics.md pseudo-code: one evaluation.
 
     ``state`` is a dict with keys ``D``, ``d_max``, ``s``, ``lost``; it is updated in place.
     Returns ``(P_n, P_t)``.

@@ -59,7 +59,7 @@ def contact_forces_reference(
     cohesive contacts and Coulomb friction with penalty ``wall_k``, ``wall_mu`` (plates)
     or ``membrane = (k, mu)`` (membrane contacts, law 2) or ``block = (k, mu)`` (continuum
     pairs, law 4); a linear unbreakable spring of stiffness ``tie`` for ties (law 3).
-    Damping as in PHYSICS.md with
+    Damping as in docs/physics.md with
     the current stiffness, on the velocity of the node relative to the segment's material
     point at the node (a rigid segment: its body's velocity there; a deformable one: the
     interpolated velocity at the projection plus the segment's rotation).  A rigid side

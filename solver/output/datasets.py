@@ -2,7 +2,7 @@ r"""Run-file datasets of a triaxial run (CONTRACT.md groups ``history`` and ``gr
 
 The apparent friction of the history is the one of the press (Eqs. 1-3 of the seed
 paper) on a plane at θ = 60° from the horizontal, the sawcut angle of the lab-earthquake
-samples (PHYSICS.md), so that calibration runs can be compared with them:
+samples (docs/physics.md), so that calibration runs can be compared with them:
 
 .. math::
 
@@ -19,8 +19,8 @@ from labquake import __version__
 
 from ..scenes import Scene, scene_to_toml
 
-SHEAR_MODULUS_MARBLE = 27.1e9  # Pa (PHYSICS.md, bulk marble)
-FAULT_ANGLE_DEG = 60.0  # plane of the apparent friction (PHYSICS.md, sawcut samples)
+SHEAR_MODULUS_MARBLE = 27.1e9  # Pa (docs/physics.md, bulk marble)
+FAULT_ANGLE_DEG = 60.0  # plane of the apparent friction (docs/physics.md, sawcut samples)
 
 HISTORY_VARIABLES = {
     "sigma1": ("Pa", "axial stress from the plate forces (compression > 0)"),

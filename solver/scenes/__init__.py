@@ -29,7 +29,7 @@ __all__ = [
 ]
 
 SCENE_KINDS = {"triaxial": Scene, "sawcut": SawcutScene}
-# keys that scale with the grain size d (PHYSICS.md: k ~ 1/d, gaps ~ d), unless given
+# keys that scale with the grain size d (docs/physics.md: k ~ 1/d, gaps ~ d), unless given
 _SCALED_WITH_GRAIN = {"k": -1, "delta_res": 1, "delta_loss": 1}
 
 
