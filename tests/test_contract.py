@@ -1,4 +1,5 @@
-"""The public contract (README, "File formats" and the API) end to end: names, required arguments, columns, units.
+"""The public contract (README "File formats" and the API) end to end: names, required
+arguments, columns, units.
 
 These are the checks a user or an outside tool relies on; a failure here is a breaking change.
 """
