@@ -20,4 +20,16 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 
 SCHEMA_VERSION = "1"
 
-__all__ = ["SCHEMA_VERSION", "__version__"]
+__all__ = ["SCHEMA_VERSION", "__version__", "catalog", "data_schema", "solver", "stats"]
+
+_SUBPACKAGES = ("catalog", "data_schema", "solver", "stats")
+
+
+def __getattr__(name):
+    """``labquake.catalog`` etc. without importing them all up front (numba, ObsPy and
+    xarray take seconds): each is imported on first use."""
+    if name in _SUBPACKAGES:
+        import importlib
+
+        return importlib.import_module(f"labquake.{name}")
+    raise AttributeError(f"module 'labquake' has no attribute {name!r}")

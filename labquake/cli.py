@@ -120,6 +120,13 @@ _REGISTRY: list[tuple[str, tuple[str, ...]]] = [
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv == ["--version"]:
+        # answered before the subcommands import numba, ObsPy and xarray (4 s cold)
+        from labquake import __version__
+
+        print(f"labquake {__version__}")
+        return 0
     from labquake.data_schema import SchemaError
 
     parser = build_parser()

@@ -75,3 +75,14 @@ def test_run_accepts_synthetic_the_contract_flag_for_the_ground_truth_sequence()
 
     assert build_parser().parse_args(["run", "--synthetic"]).synthetic is True
     assert build_parser().parse_args(["run"]).synthetic is False
+
+
+def test_version_and_lazy_subpackages(capsys):
+    import labquake
+    from labquake.cli import main
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"labquake {labquake.__version__}"
+    assert labquake.catalog.detect_events is not None and labquake.stats.b_value is not None
+    with pytest.raises(AttributeError, match="no attribute 'catalogue'"):
+        _ = labquake.catalogue

@@ -149,3 +149,20 @@ def test_sawcut_toml_round_trip(tmp_path):
     path.write_text(scene_to_toml(s))
     assert load_scene(path) == s
     assert s.block_width is None and "block_width" not in path.read_text()
+
+
+@pytest.mark.parametrize("scene", ["triaxial", "demo"])
+@pytest.mark.parametrize(("key", "value", "expected"), [
+    ("gamma", 5.0, "0 <= gamma <= 1"),
+    ("isotropic_tolerance", -1.0, "0 <= isotropic_tolerance <= 1"),
+    ("sigma3", True, "a number"),
+    ("lloyd_iterations", -2, ">= 0"),
+])  # fmt: skip
+def test_physical_keys_are_range_checked(scene, key, value, expected):
+    with pytest.raises(ValueError, match=rf"'{key}' is .*; expected {expected}"):
+        load_scene(scene, **{key: value})
+
+
+def test_n_snapshots_must_be_positive():
+    with pytest.raises(ValueError, match=r"'n_snapshots' is -3; expected >= 1"):
+        load_scene("triaxial", n_snapshots=-3)

@@ -59,8 +59,13 @@ def coerce_fields(obj) -> None:
         object.__setattr__(obj, f.name, value)
 
 
-def check_ranges(obj, positive=(), nonnegative=(), optional_positive=()) -> None:
-    """Refuse keys out of range, naming the key, its value and what was expected."""
+def check_ranges(obj, positive=(), nonnegative=(), optional_positive=(), unit_interval=()):
+    """Refuse keys out of range, naming the key, its value and what was expected
+    (``unit_interval``: ratios in [0, 1], e.g. a damping ratio or a tolerance)."""
+    for name in unit_interval:
+        value = getattr(obj, name)
+        if not 0.0 <= value <= 1.0:
+            raise ValueError(f"scene key {name!r} is {value!r}; expected 0 <= {name} <= 1")
     for names, ok, expected in ((positive, lambda v: v > 0, "> 0"),
                                 (nonnegative, lambda v: v >= 0, ">= 0"),
                                 (optional_positive, lambda v: v is None or v > 0,

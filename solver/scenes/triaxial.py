@@ -68,9 +68,12 @@ class Scene:
                       "membrane_modulus", "membrane_thickness", "membrane_density",
                       "membrane_penalty", "membrane_resolution"),
             nonnegative=("sigma3", "isotropic_duration", "isotropic_damping", "axial_damping",
-                         "membrane_friction", "plate_friction"),
+                         "membrane_friction", "plate_friction", "lloyd_iterations"),
             optional_positive=("t_end",),
+            unit_interval=("gamma", "isotropic_tolerance"),
         )  # fmt: skip
+        if self.n_snapshots < 1:
+            raise ValueError(f"scene key 'n_snapshots' is {self.n_snapshots!r}; expected >= 1")
         if self.confinement not in ("membrane", "pressure"):
             raise ValueError(
                 f"scene key 'confinement' is {self.confinement!r}; expected 'membrane' or "
