@@ -70,6 +70,10 @@ def run_default(
     from labquake.stats import b_value, bin_magnitudes, mc_maxc
 
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output folder {str(out)!r} is a file; expected a folder (or a new name)")
+    if not (np.isfinite(threshold) and threshold > 0):
+        raise ValueError(f"threshold is {threshold!r} m/s; expected a positive slip rate")
     out.mkdir(parents=True, exist_ok=True)
     scene = dict(DEFAULT_SCENE)
     if seed is not None:

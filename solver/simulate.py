@@ -165,6 +165,13 @@ def simulate(scene, out_path, progress: bool = True, stop_at=None, overwrite: bo
     if isinstance(scene, str | Path):
         scene = load_scene(scene)
     out_path = Path(out_path)
+    # the output's folder is made (or refused) before any computing, not after it
+    try:
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"cannot create the folder of {str(out_path)!r}: {exc}") from None
+    if out_path.is_dir():
+        raise ValueError(f"output {str(out_path)!r} is a folder; expected a run file path")
     if getattr(scene, "kind", "triaxial") == "sawcut":
         from .fault import run_fault
 

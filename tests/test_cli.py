@@ -86,3 +86,18 @@ def test_version_and_lazy_subpackages(capsys):
     assert labquake.catalog.detect_events is not None and labquake.stats.b_value is not None
     with pytest.raises(AttributeError, match="no attribute 'catalogue'"):
         _ = labquake.catalogue
+
+
+def test_bad_inputs_fail_early_and_clearly(tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    assert main(["run", "-o", str(afile)]) == 2
+    assert "is a file; expected a folder" in capsys.readouterr().err
+    assert main(["run", "--threshold", "-1", "-o", str(tmp_path / "r")]) == 2
+    assert "expected a positive slip rate" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()  # refused before anything was written
+    assert main(["simulate", "triaxial", "-o", str(tmp_path / "x.nc"),
+                 "--set", "grain_size=1e-7"]) == 2  # fmt: skip
+    assert "6.05e+10 grains" in capsys.readouterr().err
+    assert main(["simulate", "triaxial", "-o", str(tmp_path)]) == 2
+    assert "is a folder" in capsys.readouterr().err

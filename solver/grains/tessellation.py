@@ -16,7 +16,11 @@ from scipy.spatial import Voronoi
 
 from .polygons import polygon_edges, polygon_properties
 
-__all__ = ["Tessellation", "generate_tessellation"]
+__all__ = ["MAX_CELLS", "Tessellation", "generate_tessellation"]
+
+# refuse tessellations beyond this many cells before allocating them (1e7 grains is ~60 GB
+# of model and years of computing on one machine)
+MAX_CELLS = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -284,6 +288,12 @@ def generate_tessellation(
         if not (np.isfinite(value) and value > 0):
             raise ValueError(f"{name} is {value!r}; expected a positive length [m]")
     n = round(width * height / grain_size**2)
+    if n > MAX_CELLS:
+        raise ValueError(
+            f"grain_size {grain_size!r} m gives {n:.3g} grains in {width} x {height} m "
+            f"(about {n * 6e3 / 2**30:.0f} GiB of model); expected at most {MAX_CELLS:.0e}: "
+            "is the grain size in metres?"
+        )
     if n < 2:
         raise ValueError(
             f"grain_size {grain_size!r} gives {n} cell(s) in {width} x {height}; expected >= 2"
