@@ -183,6 +183,14 @@ def _prepare(events: pd.DataFrame, attrs, who: str) -> _Prepared:
             {"name": name, "kind": kind, "dtype": str(events[name].dtype), "units": units.get(name)}
         )
     ids = events["event_id"].to_numpy() if "event_id" in events.columns else np.arange(len(events))
+    _, first, counts = np.unique(ids, return_index=True, return_counts=True)
+    if np.any(counts > 1):
+        dup = ids[first[np.argmax(counts > 1)]].item()
+        rows = np.flatnonzero(ids == dup).tolist()
+        raise ValueError(
+            f"{who}: event_id {dup!r} appears {len(rows)} times (rows {rows}); expected unique "
+            "ids, which become the events' QuakeML publicIDs"
+        )
     data = {c["name"]: events[c["name"]].to_numpy() for c in columns}
     extra = [
         ("time_origin", time_origin),

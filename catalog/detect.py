@@ -40,6 +40,7 @@ blocks (or the longest event, if longer).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -124,11 +125,20 @@ def _resolve_options(threshold, threshold_off, options) -> DetectOptions:
 
 
 # ----------------------------------------------------------------------------- preprocessing
-def _prepare(v_raw: np.ndarray, opts: DetectOptions):
-    """Fill short NaN gaps; return (filled slip rate, original-NaN mask)."""
+def _prepare(v_raw: np.ndarray, opts: DetectOptions, row0: int = 0):
+    """Fill short NaN gaps; return (filled slip rate, original-NaN mask).  An infinite slip
+    rate is refused (it would become an event of infinite peak rate and no moment)."""
     v = np.asarray(v_raw)
     if v.dtype.kind != "f":
         v = v.astype(np.float64)
+    inf = np.isinf(v)
+    if inf.any():
+        r, k = np.argwhere(inf)[0]
+        raise ValueError(
+            f"variable 'slip_rate' is {float(v[r, k])!r} at time index {row0 + int(r)}, station "
+            f"{int(k)} ({int(inf.sum())} infinite values); expected finite slip rates or NaN "
+            "for missing samples"
+        )
     nan_orig = np.isnan(v)
     if nan_orig.any():
         v = v.copy()  # the caller's array is never modified
@@ -248,7 +258,7 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
     for a in bar:
         b = min(a + block_rows, nt)
         ra, rb = max(a - M, 0), min(b + M, nt)
-        v, nan_orig = _prepare(_read_rows(v_var, ra, rb), opts)
+        v, nan_orig = _prepare(_read_rows(v_var, ra, rb), opts, row0=ra)
         off, grown = _masks(v, opts)
         crop = slice(a - ra, b - ra)
         block = {"v": v[crop], "nan": nan_orig[crop], "off": off[crop]}
@@ -358,6 +368,11 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
         m = _detect_chunked(ds, opts, int(block_rows), bool(options.get("progress", False)))
     else:
         v = np.asarray(ds["slip_rate"].values)
+        if v.size and np.isnan(v).all():
+            warnings.warn(
+                "variable 'slip_rate' is NaN everywhere: no sample to detect events in",
+                UserWarning, stacklevel=2,
+            )  # fmt: skip
         tau = np.asarray(ds["shear_stress"].values) if "shear_stress" in ds.variables else None
         m = _detect_array(v, tau, t, x, opts) if t.size and x.size else np.empty((0, K.N_FIELDS))
     events = _to_frame(m, G, W, opts)

@@ -169,7 +169,8 @@ def test_nan_gaps_never_create_or_split_events():
     assert ev.moment[0] == pytest.approx(ev_clean.moment[0], rel=0.01)  # one station in ~60
     # NaN alone never seeds an event
     empty = clean.assign(slip_rate=(("time", "x"), np.full(v.shape, np.nan), clean.slip_rate.attrs))
-    assert len(detect_events(empty, THRESHOLD)) == 0
+    with pytest.warns(UserWarning, match="NaN everywhere"):
+        assert len(detect_events(empty, THRESHOLD)) == 0
 
 
 def test_one_sample_spike_and_minimum_filters():
@@ -333,3 +334,23 @@ def test_chunked_equals_in_memory(tmp_path_factory, rng, block, options, nan_run
     a = detect_events(path, 1.0, 0.5, **options)
     b = detect_events(path, 1.0, 0.5, block_rows=block, **options)
     pd.testing.assert_frame_equal(a, b, check_exact=True)
+
+
+def test_infinite_slip_rate_is_refused_and_all_nan_warns():
+    import warnings
+
+    from labquake.catalog import detect_events
+
+    v = np.zeros((20, 6))
+    v[7, 3] = np.inf
+    ds = fault_dataset(v)
+    with pytest.raises(ValueError, match=r"'slip_rate' is inf at time index 7, station 3"):
+        detect_events(ds, 0.1)
+    with pytest.raises(ValueError, match=r"'slip_rate' is inf at time index 7, station 3"):
+        detect_events(ds, 0.1, block_rows=4)  # chunked: the index is the run's, not the block's
+    with pytest.warns(UserWarning, match="NaN everywhere"):
+        events = detect_events(fault_dataset(np.full((20, 6), np.nan)), 0.1)
+    assert len(events) == 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        detect_events(fault_dataset(np.zeros((20, 6))), 0.1)  # no warning without cause

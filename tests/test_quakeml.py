@@ -325,3 +325,15 @@ def test_parser_layer_refuses_doctype_on_its_own(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="document type declaration") as info:
         q.read_quakeml(path)
     assert SECRET not in str(info.value)
+
+
+def test_duplicated_event_ids_are_refused_before_writing(tmp_path):
+    import pandas as pd
+
+    from labquake.catalog import write_quakeml
+
+    events = pd.DataFrame({"event_id": [0, 1, 1], "t_hypo": [0.1, 0.2, 0.3]})
+    path = tmp_path / "dup.xml"
+    with pytest.raises(ValueError, match=r"event_id 1 appears 2 times \(rows \[1, 2\]\)"):
+        write_quakeml(events, path)
+    assert not path.exists()
