@@ -362,6 +362,14 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
     W = float(ds.attrs["out_of_plane_width"])
     t = np.asarray(ds["time"].values, np.float64)
     x = np.asarray(ds["x"].values, np.float64)
+    for key, limit, what in (("merge_samples", t.size, "samples"), ("merge_stations", x.size,
+                                                                     "stations")):  # fmt: skip
+        value = getattr(opts, key)
+        if value > max(limit, 1):
+            raise ValueError(
+                f"{key} is {value!r}; expected at most the run's {limit} {what} (a merge "
+                "tolerance wider than the run merges everything and costs its size squared)"
+            )
     if block_rows is not None:
         if int(block_rows) != block_rows or block_rows < 1:
             raise ValueError(f"block_rows must be a positive integer; got {block_rows!r}")

@@ -96,9 +96,7 @@ def write_catalog(events: pd.DataFrame, path, format: str | None = None) -> Path
             fh.write("# attrs: " + json.dumps(attrs, sort_keys=True) + "\n")
             events.to_csv(fh, index=False, lineterminator="\n")
     else:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
+        pa, pq = _pyarrow()
         table = pa.Table.from_pandas(events, preserve_index=False)
         meta = dict(table.schema.metadata or {})
         meta[b"labquake"] = json.dumps(attrs, sort_keys=True).encode()
@@ -135,8 +133,7 @@ def read_catalog(path, format: str | None = None) -> pd.DataFrame:
         exact = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
         events = pd.read_csv(path, skiprows=skip, dtype=_TEXTS, **exact)
     else:
-        import pyarrow.parquet as pq
-
+        _, pq = _pyarrow()
         table = pq.read_table(path)
         raw = (table.schema.metadata or {}).get(b"labquake")
         attrs = json.loads(raw) if raw else {}
@@ -157,3 +154,16 @@ def read_catalog(path, format: str | None = None) -> pd.DataFrame:
     events.attrs.update(attrs)
     events.attrs["units"] = {**column_units(events.columns), **attrs.get("units", {})}
     return events
+
+
+def _pyarrow():
+    """pyarrow and pyarrow.parquet, or an error that says how to get them."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ModuleNotFoundError:
+        raise ModuleNotFoundError(
+            "Parquet catalogues need pyarrow: pip install 'labquake[parquet]' (or pyarrow); "
+            "CSV needs nothing more"
+        ) from None
+    return pa, pq

@@ -29,8 +29,8 @@ def _cmd_detect(args) -> int:
         "min_stations": args.min_stations,
         "connectivity": args.connectivity,
     }
-    if args.block_rows:
-        options["block_rows"] = args.block_rows
+    if args.block_rows is not None:
+        options["block_rows"] = args.block_rows  # 0 or less is refused, not ignored
         options["progress"] = sys.stderr.isatty()
     events = detect_events(Path(args.run), args.threshold, args.threshold_off, **options)
     out = Path(args.output) if args.output else Path(args.run).with_suffix(".events.csv")
@@ -133,7 +133,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (SchemaError, ValueError, FileNotFoundError) as exc:
+    except (SchemaError, ValueError, FileNotFoundError, ModuleNotFoundError) as exc:
         print(f"labquake {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

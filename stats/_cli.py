@@ -34,6 +34,13 @@ def run_plot(args) -> int:
     path = Path(args.path)
     if not path.exists():
         raise FileNotFoundError(f"{str(path)!r} does not exist")
+    # checked before any figure is drawn (a huge dpi asks for gigabytes of pixels)
+    if not 10 <= args.dpi <= 1200:
+        raise ValueError(f"--dpi is {args.dpi!r}; expected 10 to 1200 dots per inch")
+    if args.mc is not None and not (np.isfinite(args.mc) and -10.0 <= args.mc <= 12.0):
+        raise ValueError(f"--mc is {args.mc!r}; expected a magnitude between -10 and 12")
+    if not (np.isfinite(args.delta_m) and 0 < args.delta_m <= 1.0):
+        raise ValueError(f"--delta-m is {args.delta_m!r}; expected a bin width in (0, 1]")
     outdir = Path(args.outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     suffix = path.suffix.lower()

@@ -101,3 +101,17 @@ def test_bad_inputs_fail_early_and_clearly(tmp_path, capsys):
     assert "6.05e+10 grains" in capsys.readouterr().err
     assert main(["simulate", "triaxial", "-o", str(tmp_path)]) == 2
     assert "is a folder" in capsys.readouterr().err
+
+
+def test_plot_and_detect_arguments_are_checked_before_work(tmp_path, capsys):
+    run = tmp_path / "run.nc"
+    write_run(fault_dataset(np.zeros((30, 10))), run)
+    for argv, message in (
+        (["plot", str(run), "--dpi", "100000", "-o", str(tmp_path)], "--dpi is 100000"),
+        (["plot", str(run), "--mc", "1e308", "-o", str(tmp_path)], "--mc is 1e+308"),
+        (["detect", str(run), "--threshold", "0.1", "--merge-samples", "1000000000000"],
+         "merge_samples is 1000000000000; expected at most the run's 30 samples"),
+        (["detect", str(run), "--threshold", "0.1", "--block-rows", "0"], "block_rows"),
+    ):  # fmt: skip
+        assert main(argv) == 2, argv
+        assert message in capsys.readouterr().err

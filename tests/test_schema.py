@@ -215,3 +215,23 @@ def test_catalogue_validation_errors():
 def test_unknown_catalogue_format(tmp_path):
     with pytest.raises(ValueError, match=r"format 'xml'.*expected 'csv' or 'parquet'"):
         write_catalog(_catalogue(), tmp_path / "events.xml")
+
+
+def test_parquet_without_pyarrow_names_the_extra(tmp_path, monkeypatch):
+    import builtins
+
+    import pandas as pd
+
+    from labquake.data_schema import write_catalog
+
+    real_import = builtins.__import__
+
+    def no_pyarrow(name, *args, **kwargs):
+        if name.startswith("pyarrow"):
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_pyarrow)
+    events = pd.DataFrame({"event_id": [0], "t_hypo": [0.1]})
+    with pytest.raises(ModuleNotFoundError, match=r"labquake\[parquet\]"):
+        write_catalog(events, tmp_path / "c.parquet")
