@@ -220,7 +220,8 @@ def compute_forces(
     node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b, seg_next, seg_prev,
     seg_corner, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn,
     c_dt, c_pn,
-    c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, press_seg, press_p,
+    c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, press_seg,
+    press_p,
     global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam, tri_mu, tri_beta,
     corotational, point_alpha, point_dashpot, point_vref, point_vref_src, energy=True,
 ):  # fmt: skip
@@ -237,7 +238,8 @@ def compute_forces(
         node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
         seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
         c_damage,
-        c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law, node_f, vert_f, acc, energy,
+        c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, node_f, vert_f, acc,
+        energy,
     )  # fmt: skip
     scatter_node_forces(node_va, node_vb, node_xi, node_f, vert_f)
     body_fcat[:, :, :] = 0.0
@@ -399,7 +401,8 @@ def run_steps(
     vert_invm, node_va, node_vb, node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b,
     seg_next, seg_prev, seg_corner, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body,
     c_seg, c_t,
-    c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law,
+    c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
+    law,
     press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam,
     tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref, point_vref_src,
     group_ptr,
@@ -440,7 +443,8 @@ def run_steps(
             node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b, seg_next, seg_prev,
             seg_corner, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t,
             c_dn, c_dt,
-            c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, n_contacts, law,
+            c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
+            law,
             press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area,
             tri_lam, tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref,
             point_vref_src, want_energy,
@@ -541,8 +545,8 @@ def _gershgorin_add(
 @njit(cache=True)
 def _contact_entries(
     i, body_q, vert_body, vert_point, vert_pos, vert_invm, node_pos, node_invm, node_w,
-    node_seg, node_xi, seg_a, seg_b, c_node, c_seg, c_t, c_law, c_w, law, ent_kind, ent_idx,
-    ent_w, ent_rx, ent_ry,
+    node_seg, node_xi, seg_a, seg_b, c_node, c_seg, c_t, c_law, c_w, c_shift, law, ent_kind,
+    ent_idx, ent_w, ent_rx, ent_ry,
 ):  # fmt: skip
     """Degrees of freedom of contact ``i`` (node side, then segment side), the stiffness
     k w of its spring and the coefficient of its dashpot (0 when undamped)."""
@@ -557,9 +561,10 @@ def _contact_entries(
         seg_a[sn], seg_b[sn], 1.0 - xi, xi, px, py, body_q, vert_body, vert_point,
         vert_pos, 1.0, 0, ent_kind, ent_idx, ent_w, ent_rx, ent_ry,
     )  # fmt: skip
+    # the segment side acts at the node's periodic image facing it
     n_ent = _side_entries(
-        seg_a[s], seg_b[s], 1.0 - tc, tc, px, py, body_q, vert_body, vert_point, vert_pos,
-        -1.0, n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry,
+        seg_a[s], seg_b[s], 1.0 - tc, tc, px + c_shift[i], py, body_q, vert_body, vert_point,
+        vert_pos, -1.0, n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry,
     )  # fmt: skip
     row = c_law[i]
     k = law[row, 0]
@@ -598,7 +603,8 @@ def _strip_entries(
 def critical_time_step(
     body_q, body_invm, point_invm, vert_body, vert_point, vert_pos, vert_invm, node_pos,
     node_invm, node_w, node_seg, node_xi, seg_a, seg_b, c_node, c_seg, c_t, c_lost, c_law, c_w,
-    n_contacts, law, spring_a, spring_b, spring_l0, spring_ea, row_point0, rowc_point0,
+    c_shift, n_contacts, law, spring_a, spring_b, spring_l0, spring_ea, row_point0,
+    rowc_point0,
 ):  # fmt: skip
     r"""Stable explicit step from the current contacts and strips (Gershgorin bounds).
 
@@ -645,8 +651,8 @@ def critical_time_step(
             continue
         n_ent, kw, c = _contact_entries(
             i, body_q, vert_body, vert_point, vert_pos, vert_invm, node_pos, node_invm, node_w,
-            node_seg, node_xi, seg_a, seg_b, c_node, c_seg, c_t, c_law, c_w, law, ent_kind,
-            ent_idx, ent_w, ent_rx, ent_ry,
+            node_seg, node_xi, seg_a, seg_b, c_node, c_seg, c_t, c_law, c_w, c_shift, law,
+            ent_kind, ent_idx, ent_w, ent_rx, ent_ry,
         )  # fmt: skip
         _gershgorin_add(n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, kw, sq_body, sq_point,
                         row_body, row_point, g)  # fmt: skip
@@ -714,7 +720,7 @@ def _spring_apply(n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, kw, sq_body, 
 def operator_apply(
     damping, x_body, x_point, y_body, y_point, body_q, body_invm, point_invm, vert_body,
     vert_point, vert_pos, vert_invm, node_pos, node_invm, node_w, node_seg, node_xi, seg_a,
-    seg_b, c_node, c_seg, c_t, c_lost, c_law, c_w, n_contacts, law, spring_a, spring_b,
+    seg_b, c_node, c_seg, c_t, c_lost, c_law, c_w, c_shift, n_contacts, law, spring_a, spring_b,
     spring_l0, spring_ea, tri, dndx, area, lam, mu, beta, point_alpha, point_dashpot,
 ):  # fmt: skip
     """y = M^-1/2 K M^-1/2 x (``damping`` False) or M^-1/2 C M^-1/2 x (True).
@@ -740,8 +746,8 @@ def operator_apply(
             continue
         n_ent, kw, c = _contact_entries(
             i, body_q, vert_body, vert_point, vert_pos, vert_invm, node_pos, node_invm, node_w,
-            node_seg, node_xi, seg_a, seg_b, c_node, c_seg, c_t, c_law, c_w, law, ent_kind,
-            ent_idx, ent_w, ent_rx, ent_ry,
+            node_seg, node_xi, seg_a, seg_b, c_node, c_seg, c_t, c_law, c_w, c_shift, law,
+            ent_kind, ent_idx, ent_w, ent_rx, ent_ry,
         )  # fmt: skip
         coef = c if damping else kw
         if coef > 0.0:

@@ -266,7 +266,7 @@ class Simulation:
             m.body_q, m.body_invm, m.point_invm, m.vert_body, m.vert_point, self.vert_pos,
             self.vert_invm, self.node_pos, self.node_invm, m.node_weight, m.node_seg, m.node_xi,
             m.seg_a,
-            m.seg_b, c.node, c.seg, c.t, c.lost, c.law, c.w, c.n, self.law, m.spring_a,
+            m.seg_b, c.node, c.seg, c.t, c.lost, c.law, c.w, c.shift, c.n, self.law, m.spring_a,
             m.spring_b, m.spring_l0, m.spring_ea, row, row_c,
         )  # fmt: skip
 
@@ -291,7 +291,7 @@ class Simulation:
         args = (
             m.body_q, m.body_invm, m.point_invm, m.vert_body, m.vert_point, self.vert_pos,
             self.vert_invm, self.node_pos, self.node_invm, m.node_weight, m.node_seg,
-            m.node_xi, m.seg_a, m.seg_b, c.node, c.seg, c.t, c.lost, c.law, c.w, c.n,
+            m.node_xi, m.seg_a, m.seg_b, c.node, c.seg, c.t, c.lost, c.law, c.w, c.shift, c.n,
             self.law, m.spring_a, m.spring_b, m.spring_l0, m.spring_ea, m.tri, m.tri_dndx,
             m.tri_area, m.tri_lam, m.tri_mu, m.tri_beta, m.point_alpha, m.point_dashpot,
         )  # fmt: skip

@@ -28,7 +28,6 @@ import numpy as np
 
 from labquake import __version__
 
-from . import _dynamics_kernels as K
 from .output.checkpoint import (
     model_hash,
     read_checkpoint,
@@ -36,7 +35,7 @@ from .output.checkpoint import (
     simulation_state,
     write_checkpoint,
 )
-from .output.datasets import SHEAR_MODULUS_MARBLE, friction_apparent
+from .output.datasets import SHEAR_MODULUS_MARBLE
 from .output.profiles import FaultProfiles
 from .output.stations import build_stations, sample_stations
 from .output.writer import RunWriter
@@ -69,13 +68,6 @@ FAULT_HISTORY = {
 }
 
 
-def _plate_force(run) -> float:
-    """Vertical force of the upper block on the upper plate [N/m] (> 0 in compression)."""
-    pts = run.plates["upper"]
-    f = run.sim.point_fcat[pts][:, [K.CAT_FEM, K.CAT_VISCOUS, K.CAT_ABSORB, K.CAT_CONTACT], 1]
-    return float(f.sum())
-
-
 def checkpoint_path(out_path) -> Path:
     """Where the checkpoint of a run file lives: ``RUN.nc`` -> ``RUN.checkpoint.h5``."""
     out_path = Path(out_path)
@@ -93,7 +85,13 @@ class FaultRunner:
         self.scene = scene
         self.out_path = Path(out_path)
         self.spec = spec = scene.spec()
-        self.run = run = SawcutRun(spec, time_step=None)
+        if scene.kind == "shear":
+            from .shear import ShearRun
+
+            self.run = run = ShearRun(spec, time_step=None)
+        else:
+            self.run = run = SawcutRun(spec, time_step=None)
+        self.history_vars = {**FAULT_HISTORY, **getattr(run, "HISTORY", {})}
         sim = self.sim = run.sim
         bound = run.step_bound
         if scene.time_step <= 0.8 * bound:
@@ -110,8 +108,9 @@ class FaultRunner:
         g = run.geometry
         m = self.model = run.model
         self.stations = build_stations(m, run.lower, run.upper, g["origin"],
-                                       spec.fault_angle_deg,
+                                       scene.fault_angle_deg,
                                        scene.station_spacing or spec.grain_size)  # fmt: skip
+        self.period = float(m.period)
         self.hash = model_hash(m)
         d, tk = spec.grain_size, spec.layer_thickness
         self.profiles = FaultProfiles(tk, 0.5 * d)
@@ -123,9 +122,9 @@ class FaultRunner:
         self.buf = {k: np.zeros((self.BLOCK, n)) for k in ("slip_rate", "slip", "shear_stress",
                                                            "normal_stress")}  # fmt: skip
         self.buf_t = np.zeros(self.BLOCK)
-        self.hist_rows = {k: [] for k in ("time", *FAULT_HISTORY)}
+        self.hist_rows = {k: [] for k in ("time", *self.history_vars)}
         self.state = {"rows": 0, "samples": 0, "next_snapshot": 0.0, "friction": np.nan,
-                      "angle": float(spec.fault_angle_deg), "mean_slip": 0.0, "events": 0,
+                      "angle": float(scene.fault_angle_deg), "mean_slip": 0.0, "events": 0,
                       "slipping": 0}  # fmt: skip
         # progress: an "event so far" is a sample where the fault's peak slip rate rises above
         # 5 x the loading velocity (the catalogue's default threshold)
@@ -150,7 +149,7 @@ class FaultRunner:
             # kill tests); an uncompressed chunk is rewritten in place with the same bytes
             # for those rows, so a kill cannot damage what the checkpoint relies on
             self.writer = RunWriter(
-                self.out_path, self.stations.x, self._attrs(), FAULT_HISTORY,
+                self.out_path, self.stations.x, self._attrs(), self.history_vars,
                 n_grains=m.n_grains, grain_area=self.grain_area, z=self.profiles.z,
                 grain_vertex_ptr=self.vertex_ptr, compression=None,
             )  # fmt: skip
@@ -166,7 +165,11 @@ class FaultRunner:
             "scene": s.name,
             "config": scene_to_toml(s),
             "seed": int(s.seed),
-            "sigma3": s.sigma3,
+            **(
+                {"normal_stress_applied": s.normal_stress}
+                if s.kind == "shear"
+                else {"sigma3": s.sigma3}
+            ),
             "fault_angle_deg": s.fault_angle_deg,
             "fault_length": float(g["fault_length"]),
             "loading_velocity": s.plate_velocity,
@@ -184,6 +187,7 @@ class FaultRunner:
             m.point_q, m.point_v, st.ref_q, st.origin, st.lower_a, st.lower_b, st.lower_xi,
             st.lower_chain, st.upper_chain, st.upper_j, st.adj_ptr, st.adj_tri, st.adj_w,
             st.weights, m.tri, m.tri_dndx, m.tri_lam, m.tri_mu, m.corotational, *out,
+            self.period,
         )  # fmt: skip
         self.buf_t[k] = self.sim.time
         self.state["rows"] = k + 1
@@ -203,13 +207,10 @@ class FaultRunner:
         self.state["rows"] = 0
 
     def _record(self, stage):
-        sim, spec, run = self.sim, self.spec, self.run
+        sim, run = self.sim, self.run
         e = sim.energies()
-        s1 = _plate_force(run) / spec.width
         values = {
-            "time": sim.time, "sigma1": s1, "sigma3": spec.sigma3,
-            "axial_strain": run.axial_strain(),
-            "friction_apparent": float(friction_apparent(s1, spec.sigma3)),
+            "time": sim.time, **run.loading_history(),
             "friction_fault": self.state["friction"], "fault_angle": self.state["angle"],
             "kinetic_energy": e["kinetic_energy"], "strain_energy": e["strain_energy"],
             "damping_work": e["damping_work"], "damage_work": e["damage_work"],
@@ -218,7 +219,9 @@ class FaultRunner:
             "broken_fraction": sim.broken_fraction(),
             "stage": 0.0 if isinstance(stage, Confinement) else 1.0,
         }  # fmt: skip
-        bad = [k for k, v in values.items() if k != "friction_fault" and not np.isfinite(v)]
+        bad = [k for k, v in values.items()
+               if k not in ("friction_fault", "friction_apparent")
+               and not np.isfinite(v)]  # fmt: skip
         if bad:
             raise RuntimeError(
                 f"non-finite {bad} at t = {sim.time:.6g} s (step {sim.steps}): the run "
@@ -274,6 +277,8 @@ class FaultRunner:
             state[f"writer/{k}"] = v
         ref = self.run.reference
         state["runner/reference"] = np.nan if ref is None else ref
+        start = getattr(self.run, "plate_start", None)
+        state["runner/plate_start"] = np.nan if start is None else start
         attrs = {"model_hash": self.hash, "stage": self.run.stage, "status": status,
                  "labquake_version": __version__}  # fmt: skip
         write_checkpoint(checkpoint_path(self.out_path), state, attrs)
@@ -294,6 +299,9 @@ class FaultRunner:
             )
         restore_simulation(self.sim, state)
         self.run.stage = attrs["stage"]
+        if "runner/plate_start" in state and hasattr(self.run, "plate_start"):
+            start = float(state["runner/plate_start"])
+            self.run.plate_start = None if np.isnan(start) else start
         ref = float(state["runner/reference"])
         self.run.reference = None if np.isnan(ref) else ref
         self.stations.upper_j[:] = state["runner/upper_j"]
@@ -309,7 +317,7 @@ class FaultRunner:
         self.position = tuple(int(v) for v in state["runner/position"])
         rows = {k: int(state[f"writer/{k}"]) for k in ("fault", "history", "grains",
                                                       "interface")}  # fmt: skip
-        self.writer = RunWriter.reopen(self.out_path, FAULT_HISTORY, rows)
+        self.writer = RunWriter.reopen(self.out_path, self.history_vars, rows)
 
     # -- the loop ---------------------------------------------------------------------------
     def _on_sample(self, run_, stage, done, total, stop_at):

@@ -90,6 +90,11 @@ class Model:
         boundary the layer sits on).
     point_vref_src : ndarray of int64, shape (n_points,)
         A point whose velocity is that reference instead (a plate's), -1 for none.
+    period : float
+        Length of the domain's period along x [m] (0: not periodic).  Positions are never
+        wrapped; contacts pair a node with the nearest image of its partner
+        (:func:`~labquake.solver.contact._kernels.broad_phase`) and continua close on
+        themselves through periodic point pairs (:mod:`labquake.solver.continuum.periodic`).
     """
 
     body_q: np.ndarray
@@ -130,6 +135,7 @@ class Model:
     point_dashpot: np.ndarray = None
     point_vref: np.ndarray = None
     point_vref_src: np.ndarray = None
+    period: float = 0.0
 
     def __post_init__(self):
         # rigid-only models (tests, benchmarks) need not spell out the deformable parts

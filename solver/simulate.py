@@ -257,7 +257,7 @@ def simulate(scene, out_path, progress: bool = True, stop_at=None, overwrite: bo
         raise ValueError(f"cannot create the folder of {str(out_path)!r}: {exc}") from None
     if out_path.is_dir():
         raise ValueError(f"output {str(out_path)!r} is a folder; expected a run file path")
-    if getattr(scene, "kind", "triaxial") == "sawcut":
+    if getattr(scene, "kind", "triaxial") in ("sawcut", "shear"):
         from .fault import run_fault
 
         _refuse_complete(out_path, overwrite)

@@ -99,6 +99,8 @@ def broad_phase(
     out_body,
     out_seg,
     out_t,
+    out_shift,
+    period,
 ):
     """Every (node, foreign body) pair closer than ``margin``, with the nearest segment.
 
@@ -106,6 +108,11 @@ def broad_phase(
     ``margin``, overlaps; each node then scans its own cell.  Pairs are written up to the
     capacity of the ``out_*`` arrays; the return value is the number found, which exceeds
     the capacity on overflow (the caller reallocates and calls again: nothing is dropped).
+
+    ``period`` > 0 makes the domain periodic along x with that length [m]: positions are
+    not wrapped (bodies keep contiguous coordinates), the cells are, and each pair gets the
+    shift ``k * period`` (written to ``out_shift``) that puts the node nearest to the
+    segment's image; a node sees one image of each body, the nearest.
     """
     n_nodes = node_pos.shape[0]
     n_seg = seg_a.shape[0]
@@ -121,7 +128,15 @@ def broad_phase(
         ymax = max(ymax, vert_pos[v, 1])
     xmin -= margin
     ymin -= margin
-    nx = int((xmax + margin - xmin) / cell_size) + 1
+    periodic = period > 0.0
+    if periodic:
+        # cells tile one period exactly (at least cell_size wide), indices wrap
+        xmin = 0.0
+        nx = max(int(period / cell_size), 1)
+        cell_x = period / nx
+    else:
+        nx = int((xmax + margin - xmin) / cell_size) + 1
+        cell_x = cell_size
     ny = int((ymax + margin - ymin) / cell_size) + 1
     count = np.zeros(nx * ny + 1, dtype=np.int64)
     for pass_ in range(2):
@@ -133,12 +148,18 @@ def broad_phase(
         for s in range(n_seg):
             a = seg_a[s]
             b = seg_b[s]
-            i0 = int((min(vert_pos[a, 0], vert_pos[b, 0]) - margin - xmin) / cell_size)
-            i1 = int((max(vert_pos[a, 0], vert_pos[b, 0]) + margin - xmin) / cell_size)
+            i0 = math.floor((min(vert_pos[a, 0], vert_pos[b, 0]) - margin - xmin) / cell_x)
+            i1 = math.floor((max(vert_pos[a, 0], vert_pos[b, 0]) + margin - xmin) / cell_x)
             j0 = int((min(vert_pos[a, 1], vert_pos[b, 1]) - margin - ymin) / cell_size)
             j1 = int((max(vert_pos[a, 1], vert_pos[b, 1]) + margin - ymin) / cell_size)
+            if periodic:
+                i1 = min(i1, i0 + nx - 1)  # a segment longer than the period: every cell
+            else:
+                i0 = max(i0, 0)
+                i1 = min(i1, nx - 1)
             for j in range(max(j0, 0), min(j1, ny - 1) + 1):
-                for i in range(max(i0, 0), min(i1, nx - 1) + 1):
+                for ii in range(i0, i1 + 1):
+                    i = ii % nx if periodic else ii
                     c = j * nx + i
                     if pass_ == 0:
                         count[c + 1] += 1
@@ -151,11 +172,15 @@ def broad_phase(
     loc_seg = np.empty(max_local, dtype=np.int64)
     loc_dist = np.empty(max_local)
     loc_t = np.empty(max_local)
+    loc_shift = np.zeros(max_local)
     found = 0
     for n in range(n_nodes):
         px = node_pos[n, 0]
         py = node_pos[n, 1]
-        i = int((px - xmin) / cell_size)
+        if periodic:
+            i = math.floor(px / cell_x) % nx
+        else:
+            i = int((px - xmin) / cell_size)
         j = int((py - ymin) / cell_size)
         if i < 0 or j < 0 or i >= nx or j >= ny:
             continue
@@ -168,8 +193,12 @@ def broad_phase(
                 continue
             a = seg_a[s]
             b = seg_b[s]
+            shift = 0.0
+            if periodic:
+                mid = 0.5 * (vert_pos[a, 0] + vert_pos[b, 0])
+                shift = period * math.floor((mid - px) / period + 0.5)
             dist, t = segment_distance(
-                px, py, vert_pos[a, 0], vert_pos[a, 1], vert_pos[b, 0], vert_pos[b, 1]
+                px + shift, py, vert_pos[a, 0], vert_pos[a, 1], vert_pos[b, 0], vert_pos[b, 1]
             )
             if dist >= margin:
                 continue
@@ -190,12 +219,14 @@ def broad_phase(
                 loc_dist[slot] = dist
                 loc_seg[slot] = s
                 loc_t[slot] = t
+                loc_shift[slot] = shift
         for m in range(n_loc):
             if found < capacity:
                 out_node[found] = n
                 out_body[found] = loc_body[m]
                 out_seg[found] = loc_seg[m]
                 out_t[found] = loc_t[m]
+                out_shift[found] = loc_shift[m]
             found += 1
     return found
 
@@ -387,6 +418,7 @@ def contact_forces(
     c_lost,
     c_law,
     c_w,
+    c_shift,
     n_contacts,
     law,
     node_f,
@@ -404,6 +436,9 @@ def contact_forces(
         Translational inverse mass at each node (interpolated from its own vertices).
     node_w : ndarray of shape (n_nodes,)
         Tributary length of each node [m] (for the damping of two-sided interfaces).
+    c_shift : ndarray of shape (capacity,)
+        x offset [m] added to each contact's node position: the periodic image of the node
+        that faces the partner (0 without periodicity, see :func:`broad_phase`).
     vert_pos, vert_vel : ndarray of shape (n_vertices, 2)
         Current vertex positions and velocities.
     vert_invm : ndarray of shape (n_vertices,)
@@ -445,7 +480,7 @@ def contact_forces(
     stuck = 0
     for i in range(n_contacts):
         n = c_node[i]
-        px = node_pos[n, 0]
+        px = node_pos[n, 0] + c_shift[i]
         py = node_pos[n, 1]
         j, t, length, path, hit, tx, ty = _walk(
             px, py, c_seg[i], c_t[i], vert_pos, seg_a, seg_b, seg_next, seg_prev, seg_corner

@@ -37,7 +37,12 @@ class ContactHistory:
     law: np.ndarray
     w: np.ndarray
     bonded: np.ndarray
+    shift: np.ndarray = None  # x offset of the node's periodic image [m] (0: none)
     n: int = 0
+
+    def __post_init__(self):
+        if self.shift is None:  # histories written before periodic scenes existed
+            self.shift = np.zeros(self.node.shape[0])
 
     @classmethod
     def empty(cls, capacity: int) -> ContactHistory:
@@ -60,7 +65,7 @@ class ContactHistory:
         """Arrays in the order the force kernels take them."""
         return (
             self.node, self.body, self.seg, self.t, self.dn, self.dt, self.pn, self.pt,
-            self.damage, self.dmax, self.slip, self.lost, self.law, self.w,
+            self.damage, self.dmax, self.slip, self.lost, self.law, self.w, self.shift,
         )  # fmt: skip
 
     def keys(self, n_bodies: int) -> np.ndarray:
@@ -88,7 +93,9 @@ class RebuildReport:
     reallocations: int
 
 
-def _gaps(node_pos, vert_pos, seg_a, seg_b, seg):
+def _gaps(node_pos, vert_pos, seg_a, seg_b, seg, shift=0.0):
+    node_pos = node_pos + np.column_stack([shift, np.zeros_like(shift)]) if np.ndim(
+        shift) else node_pos + np.array([shift, 0.0])  # fmt: skip
     a = vert_pos[seg_a[seg]]
     b = vert_pos[seg_b[seg]]
     e = b - a
@@ -151,22 +158,26 @@ def rebuild_contacts(
         out_body = np.empty(cap, np.int64)
         out_seg = np.empty(cap, np.int64)
         out_t = np.empty(cap)
+        out_shift = np.zeros(cap)
         found = broad_phase(
             node_pos, model.node_body, vert_pos, model.seg_a, model.seg_b, model.seg_body,
             margin, max(margin, 1.2 * model.grain_size), out_node, out_body, out_seg, out_t,
+            out_shift, float(model.period),
         )  # fmt: skip
         if found <= cap:
             break
         cap = int(1.5 * found) + 16
         reallocations += 1
     out_node, out_body, out_seg = out_node[:found], out_body[:found], out_seg[:found]
+    out_shift = out_shift[:found]
     keys = out_node * nb + out_body
     order = np.argsort(keys, kind="stable")
-    keys, out_node, out_body, out_seg = (
+    keys, out_node, out_body, out_seg, out_shift = (
         keys[order],
         out_node[order],
         out_body[order],
         out_seg[order],
+        out_shift[order],
     )
     new = ContactHistory.empty(max(int(1.25 * found) + 16, hist.capacity))
     if new.capacity < found:
@@ -188,7 +199,9 @@ def rebuild_contacts(
     new.node[nf] = out_node[fresh]
     new.body[nf] = out_body[fresh]
     new.seg[nf] = out_seg[fresh]
-    dn, t = _gaps(node_pos[out_node[fresh]], vert_pos, model.seg_a, model.seg_b, out_seg[fresh])
+    new.shift[nf] = out_shift[fresh]
+    dn, t = _gaps(node_pos[out_node[fresh]], vert_pos, model.seg_a, model.seg_b, out_seg[fresh],
+                  out_shift[fresh])  # fmt: skip
     new.t[nf] = t
     new.dn[nf] = dn
     new.dt[nf] = 0.0

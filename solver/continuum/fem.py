@@ -103,6 +103,9 @@ class ContinuumPart:
     frontier_points : ndarray of int64
         Point ids along the frontier, in order (``len(frontier_segments) + 1``).
     material : ElasticMaterial
+        Its material (the first one where ``element_material`` gave several).
+    periodic_pairs : ndarray of int64, shape (n_pairs, 2)
+        A periodic mesh's side nodes as point ids (left, right image); empty otherwise.
     """
 
     body: int
@@ -112,6 +115,7 @@ class ContinuumPart:
     frontier_segments: np.ndarray
     frontier_points: np.ndarray
     material: ElasticMaterial
+    periodic_pairs: np.ndarray = None  # (n, 2) point ids (left, right image), periodic mesh
 
 
 def shape_gradients(nodes, triangles):
@@ -149,6 +153,7 @@ def add_continuum(
     rayleigh_beta: float = 0.0,
     corotational: bool = False,
     contact_nodes: bool = True,
+    element_material: np.ndarray | None = None,
 ) -> tuple[Model, ContinuumPart]:
     """A copy of ``model`` with an elastic continuum on ``mesh``.
 
@@ -157,7 +162,9 @@ def add_continuum(
     model : Model
     mesh : Mesh
         Triangles counter-clockwise, boundary loop counter-clockwise.
-    material : ElasticMaterial
+    material : ElasticMaterial or sequence of ElasticMaterial
+        One material, or several with ``element_material`` (e.g. a sample and its loading
+        block in one mesh).
     rayleigh_beta : float
         Stiffness-proportional damping coefficient β [s] (C = β K; 0: none).  A mode of
         angular frequency ω is damped at the ratio β ω / 2.
@@ -166,6 +173,11 @@ def add_continuum(
     contact_nodes : bool
         Put contact nodes on the contour (needed for its contacts with grains or other
         continua to be two-sided); the contour's segments exist either way.
+    element_material : ndarray of int, shape (n_triangles,), optional
+        Index into ``material`` (a sequence) of each triangle's material.
+
+    A periodic mesh (``mesh.periodic_pairs``) gets no contour on its two paired sides:
+    they are inside the periodic body, so its contour is open chains (the others).
 
     Returns
     -------
@@ -181,8 +193,23 @@ def add_continuum(
         )
     dndx, area = shape_gradients(mesh.nodes, mesh.triangles)
     n_nodes = mesh.n_nodes
+    if element_material is None:
+        materials, which = [material], np.zeros(mesh.n_triangles, np.int64)
+    else:
+        materials, which = list(material), np.asarray(element_material, np.int64)
+        if which.shape != (mesh.n_triangles,) or which.min() < 0 or which.max() >= len(
+                materials):  # fmt: skip
+            raise ValueError(
+                f"element_material has shape {which.shape} and values {which.min()}.."
+                f"{which.max()}; expected one index per triangle ({mesh.n_triangles}) "
+                f"into the {len(materials)} materials"
+            )
+    material = materials[0]
+    rho = np.array([mm.density for mm in materials])[which]
+    tri_lam = np.array([mm.lame_lambda for mm in materials])[which]
+    tri_mu = np.array([mm.shear_modulus for mm in materials])[which]
     lumped = np.zeros(n_nodes)
-    np.add.at(lumped, mesh.triangles.ravel(), np.repeat(material.density * area / 3.0, 3))
+    np.add.at(lumped, mesh.triangles.ravel(), np.repeat(rho * area / 3.0, 3))
     if np.any(lumped <= 0):
         raise ValueError(f"{int(np.sum(lumped <= 0))} mesh nodes belong to no triangle")
     nb, nv, ns, npt, ntri = m.n_bodies, m.vert_body.size, m.seg_a.size, m.n_points, m.tri.shape[0]
@@ -191,16 +218,27 @@ def add_continuum(
     loop = mesh.boundary
     n_loop = loop.size
     verts = nv + np.arange(n_loop, dtype=np.int64)
-    segs = ns + np.arange(n_loop, dtype=np.int64)
-    seg_a = verts
-    seg_b = np.roll(verts, -1)
-    seg_next = np.roll(segs, -1)
-    seg_prev = np.roll(segs, 1)
+    # contour edges k (loop[k] -> loop[k + 1]); a periodic mesh drops its paired sides
+    pairs = mesh.periodic_pairs
+    edge_keep = np.ones(n_loop, bool)
+    if pairs.size:
+        nxt = np.roll(loop, -1)
+        for side in (pairs[:, 0], pairs[:, 1]):
+            edge_keep &= ~(np.isin(loop, side) & np.isin(nxt, side))
+    kept = np.flatnonzero(edge_keep)
+    edge_seg = np.full(n_loop, -1, np.int64)
+    edge_seg[kept] = ns + np.arange(kept.size, dtype=np.int64)
+    segs = edge_seg[kept]
+    seg_a = verts[kept]
+    seg_b = verts[(kept + 1) % n_loop]
+    seg_next = edge_seg[(kept + 1) % n_loop]
+    seg_prev = edge_seg[(kept - 1) % n_loop]
     bpos = mesh.nodes[loop]
-    length = np.linalg.norm(np.roll(bpos, -1, axis=0) - bpos, axis=1)
+    length = np.linalg.norm(np.roll(bpos, -1, axis=0) - bpos, axis=1)[kept]
+    n_loop_seg = kept.size
     if contact_nodes:
         node_seg = np.repeat(segs, 2)
-        node_xi = np.tile(GAUSS, n_loop)
+        node_xi = np.tile(GAUSS, n_loop_seg)
         node_w = np.repeat(0.5 * length, 2)
     else:
         node_seg = np.zeros(0, np.int64)
@@ -211,7 +249,9 @@ def add_continuum(
     if nf:
         if not np.array_equal(loop[:nf], mesh.frontier):
             raise ValueError("mesh boundary loop must start with the frontier nodes")
-        frontier_segments = segs[: nf - 1]
+        frontier_segments = edge_seg[: nf - 1]
+        if np.any(frontier_segments < 0):
+            raise ValueError("the frontier of a periodic mesh runs along a paired side")
     else:
         frontier_segments = np.zeros(0, np.int64)
     new = replace(
@@ -227,7 +267,7 @@ def add_continuum(
         vert_point=np.concatenate([m.vert_point, points[loop]]),
         seg_a=np.concatenate([m.seg_a, seg_a]),
         seg_b=np.concatenate([m.seg_b, seg_b]),
-        seg_body=np.concatenate([m.seg_body, np.full(n_loop, body, np.int64)]),
+        seg_body=np.concatenate([m.seg_body, np.full(n_loop_seg, body, np.int64)]),
         seg_next=np.concatenate([m.seg_next, seg_next]),
         seg_prev=np.concatenate([m.seg_prev, seg_prev]),
         node_body=np.concatenate([m.node_body, np.full(node_seg.size, body, np.int64)]),
@@ -244,8 +284,8 @@ def add_continuum(
         tri=np.vstack([m.tri, points[mesh.triangles]]).astype(np.int64),
         tri_dndx=np.concatenate([m.tri_dndx, dndx]),
         tri_area=np.concatenate([m.tri_area, area]),
-        tri_lam=np.concatenate([m.tri_lam, np.full(area.size, material.lame_lambda)]),
-        tri_mu=np.concatenate([m.tri_mu, np.full(area.size, material.shear_modulus)]),
+        tri_lam=np.concatenate([m.tri_lam, tri_lam]),
+        tri_mu=np.concatenate([m.tri_mu, tri_mu]),
         tri_beta=np.concatenate([m.tri_beta, np.full(area.size, float(rayleigh_beta))]),
         corotational=bool(corotational),
     )
@@ -257,6 +297,7 @@ def add_continuum(
         frontier_segments=frontier_segments,
         frontier_points=points[mesh.frontier] if nf else np.zeros(0, np.int64),
         material=material,
+        periodic_pairs=points[pairs] if pairs.size else np.zeros((0, 2), np.int64),
     )
     return new, part
 

@@ -56,12 +56,21 @@ class Mesh:
     frontier : ndarray of shape (n_frontier,)
         Node ids along the frontier edge, in the polygon's (counter-clockwise) order;
         empty when no frontier was given.
+    periodic_pairs : ndarray of shape (n_pairs, 2)
+        A mesh periodic along x: node ids (left, right) of the nodes on the sides x = x0
+        and x = x0 + period, at the same heights, bottom to top (corners included); the
+        right node is the left one's image.  Empty for other meshes.
     """
 
     nodes: np.ndarray
     triangles: np.ndarray
     boundary: np.ndarray
     frontier: np.ndarray
+    periodic_pairs: np.ndarray = None
+
+    def __post_init__(self):
+        if self.periodic_pairs is None:
+            object.__setattr__(self, "periodic_pairs", np.zeros((0, 2), np.int64))
 
     @property
     def n_nodes(self) -> int:
@@ -190,6 +199,7 @@ def graded_mesh(
     h_max: float | None = None,
     jitter: float = 0.1,
     seed: int = 0,
+    periodic: bool = False,
 ) -> Mesh:
     """Graded triangle mesh of a simple polygon, fine along its frontier edge.
 
@@ -212,12 +222,25 @@ def graded_mesh(
         (0 <= jitter <= 0.25), from ``numpy.random.default_rng(seed)``.
     seed : int
         Seed of the jitter.
+    periodic : bool
+        The polygon is an axis-aligned rectangle, counter-clockwise from its lower-left
+        corner, to be periodic along x: its left side gets exactly the points of its right
+        side (so that the two sides pair node for node, ``Mesh.periodic_pairs``).
 
     Returns
     -------
     Mesh
     """
     poly = _check_polygon(polygon)
+    if periodic:
+        x0, y0 = poly[0]
+        x1, y1 = poly[2]
+        rect = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+        if poly.shape[0] != 4 or not np.array_equal(poly, rect):
+            raise ValueError(
+                "a periodic mesh needs an axis-aligned rectangle given counter-clockwise "
+                f"from its lower-left corner; got {poly.tolist()}"
+            )
     for name, value, lo in (("h_min", h_min, 0.0), ("growth", growth, 1.0)):
         if not (np.isfinite(value) and value >= lo) or (name == "h_min" and value <= 0):
             raise ValueError(f"mesh {name} is {value!r}; expected a finite number >= {lo}")
@@ -254,6 +277,15 @@ def graded_mesh(
         if graded and k == frontier:
             n_seg = max(1, round(float(np.linalg.norm(b - a)) / h_min))
             inner = _edge_points(a, b, size, exact_n=n_seg)
+        elif periodic and k == 1:
+            # marched from the end nearer the frontier, so that the seam is as fine as
+            # the rows it crosses
+            d_a, d_b = (float((p - origin) @ normal) for p in (a, b))
+            inner = _edge_points(b, a, size)[::-1] if d_b < d_a else _edge_points(a, b, size)
+        elif periodic and k == 3:
+            # the left side repeats the right side's points (k = 1), top to bottom
+            right = boundary[1][1:]
+            inner = np.column_stack([np.full(len(right), poly[0, 0]), right[::-1, 1]])
         else:
             inner = _edge_points(a, b, size)
         start = sum(len(x) for x in boundary)
@@ -314,11 +346,25 @@ def graded_mesh(
     mesh_boundary = np.arange(n_b, dtype=np.int64)
     if frontier_ids is not None:
         mesh_boundary = np.roll(mesh_boundary, -int(frontier_ids[0]))
+    pairs = None
+    if periodic:
+        # boundary points: corner 0, bottom..., corner 1, right..., corner 2, top..., corner 3,
+        # left... (the right side's heights, top to bottom)
+        start = np.cumsum([0] + [len(b) for b in boundary])
+        right = np.concatenate([[start[1]], start[1] + 1 + np.arange(len(boundary[1]) - 1),
+                                [start[2]]])  # fmt: skip
+        left = np.concatenate([[start[0]], start[3] + np.arange(len(boundary[3]))[::-1]])
+        left = np.concatenate([left[:1], left[1:][np.argsort(points[left[1:], 1])]])
+        pairs = np.column_stack([left, right]).astype(np.int64)
+        if not np.allclose(points[pairs[:, 1]] - points[pairs[:, 0]], [x1 - x0, 0.0],
+                           rtol=0, atol=1e-12 * (x1 - x0)):  # fmt: skip
+            raise AssertionError("periodic mesh sides do not pair")
     out = Mesh(
         nodes=points,
         triangles=simplices,
         boundary=mesh_boundary,
         frontier=np.zeros(0, np.int64) if frontier_ids is None else frontier_ids.astype(np.int64),
+        periodic_pairs=pairs,
     )
     _check_boundary(out)
     return out

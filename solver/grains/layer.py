@@ -25,6 +25,8 @@ broken contacts then slide at P_res whatever the normal stress).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from ..model import Model, build_model, transform_model
@@ -50,6 +52,7 @@ def layer_tessellation(
     *,
     surface: str = "grains",
     lloyd_iterations: int = 10,
+    periodic: bool = False,
 ) -> Tessellation:
     """Conformal cells of a band ``[0, L] x [0, T]`` whose side ``y = T`` is the fault
     surface: straight (``"flat"``) or made of whole grain edges (``"grains"``).
@@ -57,16 +60,34 @@ def layer_tessellation(
     The returned tessellation has ``width = L`` and ``height = T`` (so its mean cell size
     is still d); with ``"grains"`` its cells reach above and below ``y = T`` by about half
     a grain, except at ``x = 0`` and ``x = L`` where the end faces stop exactly at ``T``.
+    ``periodic``: the band is periodic along x with period L (a band without ends, see
+    :func:`~labquake.solver.grains.tessellation.generate_tessellation`); nothing is cut.
     """
     if surface not in SURFACES:
         raise ValueError(f"surface is {surface!r}; expected one of {SURFACES}")
     if surface == "flat":
         return generate_tessellation(length, thickness, grain_size, seed,
-                                     lloyd_iterations=lloyd_iterations)  # fmt: skip
+                                     lloyd_iterations=lloyd_iterations,
+                                     periodic=periodic)  # fmt: skip
     d = grain_size
     full = generate_tessellation(length, thickness + 2.0 * d, d, seed,
-                                 lloyd_iterations=lloyd_iterations)  # fmt: skip
+                                 lloyd_iterations=lloyd_iterations,
+                                 periodic=periodic)  # fmt: skip
     _, centroid, _ = full.properties()
+    if periodic:
+        keep = np.flatnonzero(centroid[:, 1] < thickness)
+        cells = [full.indices[full.offsets[c] : full.offsets[c + 1]] for c in keep]
+        used = np.unique(np.concatenate(cells))
+        remap = np.full(full.vertices.shape[0], -1, dtype=np.int64)
+        remap[used] = np.arange(used.size)
+        return Tessellation(
+            vertices=full.vertices[used],
+            offsets=np.cumsum([0] + [len(c) for c in cells]).astype(np.int64),
+            indices=remap[np.concatenate(cells)].astype(np.int64),
+            width=float(length),
+            height=float(thickness),
+            periodic=True,
+        )
     verts = [tuple(v) for v in full.vertices]
     cells = [list(map(int, full.indices[a:b]))
              for a, b in zip(full.offsets[:-1], full.offsets[1:], strict=True)]  # fmt: skip
@@ -129,9 +150,15 @@ def surface_envelope(tess: Tessellation, x) -> np.ndarray:
     """Height of a layer's fault surface (its highest point) above each abscissa ``x``.
 
     The surface is the upper envelope of the cells' edges (an overhang counts by its top);
-    ``x`` outside ``[0, L]`` gives NaN.
+    ``x`` outside ``[0, L]`` gives NaN (periodic: ``x`` is taken modulo L, and the cells
+    at the seam count at both ends).
     """
     x = np.asarray(x, float)
+    if tess.periodic:
+        xs = np.mod(x, tess.width)
+        flat = replace(tess, periodic=False)
+        images = [surface_envelope(flat, xs + k * tess.width) for k in (-1, 0, 1)]
+        return np.fmax(np.fmax(images[0], images[1]), images[2])
     v = tess.vertices
     nxt = np.concatenate([tess.indices[1:], tess.indices[:1]])
     last = tess.offsets[1:] - 1

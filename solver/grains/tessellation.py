@@ -25,7 +25,8 @@ MAX_CELLS = 10_000_000
 
 @dataclass(frozen=True)
 class Tessellation:
-    """A conformal polygon assembly filling the rectangle ``[0, width] x [0, height]``.
+    """A conformal polygon assembly filling the rectangle ``[0, width] x [0, height]`` (or,
+    ``periodic``, one period of the strip ``0 <= y <= height``).
 
     Attributes
     ----------
@@ -44,6 +45,7 @@ class Tessellation:
     indices: np.ndarray
     width: float
     height: float
+    periodic: bool = False  # periodic along x with period ``width``
 
     @property
     def n_cells(self) -> int:
@@ -58,20 +60,32 @@ class Tessellation:
         return polygon_properties(self.vertices, self.offsets, self.indices)
 
 
-def _mirrored_voronoi(seeds, width, height, band=None):
+def _mirrored_voronoi(seeds, width, height, band=None, periodic=False):
     """Voronoi diagram of the seeds and of their mirror images across the four sides.
 
     The mirrors make every original cell end exactly on the sides.  Only seeds within
     ``band`` of a side are mirrored (all of them when ``band`` is None); the caller checks
     that the cells stay inside the region and retries with all mirrors otherwise.
+    ``periodic``: along x the seeds are repeated at ±width instead of mirrored (the cells
+    then tile the periodic strip; those at the seam reach past x = 0 or x = width), and the
+    repeated seeds are mirrored across y = 0 and y = height with the others.
     """
-    x, y = seeds[:, 0], seeds[:, 1]
     if band is None:
         band = np.inf
+    x, y = seeds[:, 0], seeds[:, 1]
+    if periodic:
+        band_x = min(band, width)
+        step = np.array([width, 0.0])
+        row = [seeds, (seeds + step)[x < band_x], (seeds - step)[width - x < band_x]]
+        seeds = np.concatenate(row)
+        x, y = seeds[:, 0], seeds[:, 1]
+        sides = ()
+    else:
+        sides = ((x < band, np.stack([-x, y], 1)),
+                 (width - x < band, np.stack([2 * width - x, y], 1)))  # fmt: skip
     mirrors = [seeds]
     for near, image in (
-        (x < band, np.stack([-x, y], 1)),
-        (width - x < band, np.stack([2 * width - x, y], 1)),
+        *sides,
         (y < band, np.stack([x, -y], 1)),
         (height - y < band, np.stack([x, 2 * height - y], 1)),
     ):
@@ -79,20 +93,21 @@ def _mirrored_voronoi(seeds, width, height, band=None):
     return Voronoi(np.concatenate(mirrors))
 
 
-def _voronoi_cells(seeds, width, height):
+def _voronoi_cells(seeds, width, height, periodic=False):
     """Vertices and cells (lists of vertex ids) of the clipped Voronoi tessellation."""
     band = 4.0 * np.sqrt(width * height / seeds.shape[0])
     for b in (band, None):
-        vor = _mirrored_voronoi(seeds, width, height, b)
+        vor = _mirrored_voronoi(seeds, width, height, b, periodic)
         try:
             cells = _cells(vor, seeds.shape[0])
         except RuntimeError:
             continue
         v = vor.vertices[np.unique(np.concatenate(cells))]
         tol = 1e-9 * band
+        reach = 0.5 * width if periodic else tol  # seam cells reach past the x sides
         inside = (
-            (v[:, 0] >= -tol).all()
-            and (v[:, 0] <= width + tol).all()
+            (v[:, 0] >= -reach).all()
+            and (v[:, 0] <= width + reach).all()
             and (v[:, 1] >= -tol).all()
             and (v[:, 1] <= height + tol).all()
         )
@@ -111,13 +126,15 @@ def _cells(vor, n):
     return cells
 
 
-def _lloyd(seeds, width, height, iterations):
+def _lloyd(seeds, width, height, iterations, periodic=False):
     for _ in range(iterations):
-        vertices, cells = _voronoi_cells(seeds, width, height)
+        vertices, cells = _voronoi_cells(seeds, width, height, periodic)
         offsets = np.cumsum([0] + [len(c) for c in cells])
         indices = _ccw(vertices, offsets, np.concatenate(cells))
         _, centroid, _ = polygon_properties(vertices, offsets, indices)
         seeds = centroid
+        if periodic:
+            seeds[:, 0] %= width
     return seeds
 
 
@@ -138,17 +155,29 @@ def _snap_to_boundary(vertices, width, height, tol):
     return v
 
 
+def periodic_twins(vertices, width, tol):
+    """Pairs ``(i, j)`` of vertices that are one point of a periodic strip: vertex j at
+    vertex i + (width, 0), to ``tol`` [m]."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(vertices)
+    pairs = tree.query_ball_point(vertices + np.array([width, 0.0]), r=tol)
+    return np.array([(i, j) for i, js in enumerate(pairs) for j in js], np.int64).reshape(-1, 2)
+
+
 def _boundary_code(p, width, height):
     """Bit mask of the sides a point lies on (1 left, 2 right, 4 bottom, 8 top)."""
     return (p[0] == 0.0) | (p[0] == width) << 1 | (p[1] == 0.0) << 2 | (p[1] == height) << 3
 
 
-def _collapse_short_edges(vertices, cells, min_length, width, height):
+def _collapse_short_edges(vertices, cells, min_length, width, height, frozen=()):
     """Merge the two ends of every edge shorter than ``min_length`` (shared ids: conformal).
 
     Works in passes: each pass finds the short edges with numpy and collapses a set of them
-    that share no vertex, shortest first.
+    that share no vertex, shortest first.  Vertices in ``frozen`` (a periodic seam's, whose
+    twins the other side of the strip must match) are never moved or merged.
     """
+    frozen = {int(v) for v in frozen}
     vertices = vertices.copy()
     while True:
         offsets = np.cumsum([0] + [len(c) for c in cells])
@@ -166,7 +195,7 @@ def _collapse_short_edges(vertices, cells, min_length, width, height):
         replace: dict[int, int] = {}
         for k in short[np.argsort(length[short])]:
             a, b, c = map(int, e[k])
-            if a in touched or b in touched:
+            if a in touched or b in touched or a in frozen or b in frozen:
                 continue
             ca = _boundary_code(vertices[a], width, height)
             cb = _boundary_code(vertices[b], width, height)
@@ -260,6 +289,7 @@ def generate_tessellation(
     lloyd_iterations: int = 10,
     min_edge_fraction: float = 0.1,
     min_area_fraction: float = 0.1,
+    periodic: bool = False,
 ) -> Tessellation:
     """Seeded conformal Voronoi tessellation of ``[0, width] x [0, height]``.
 
@@ -278,6 +308,13 @@ def generate_tessellation(
         Edges shorter than this fraction of d are collapsed.
     min_area_fraction : float
         Cells smaller than this fraction of d² are merged into a neighbour.
+    periodic : bool
+        Periodic along x with period ``width``: the cells are those of the seeds repeated
+        at ±width, so they tile the infinite strip by translation; a cell at the seam
+        keeps contiguous coordinates and reaches past x = 0 or x = width, and its edges
+        there have their twins in the cell across the seam, shifted by the period (the
+        vertices of the seam are left out of the short-edge clean-up so that the twins
+        stay exact).
 
     Returns
     -------
@@ -302,17 +339,24 @@ def generate_tessellation(
         raise ValueError(f"lloyd_iterations is {lloyd_iterations!r}; expected >= 0")
     rng = np.random.default_rng(seed)
     seeds = rng.uniform([0.0, 0.0], [width, height], size=(n, 2))
-    seeds = _lloyd(seeds, width, height, lloyd_iterations)
-    all_vertices, cells = _voronoi_cells(seeds, width, height)
+    seeds = _lloyd(seeds, width, height, lloyd_iterations, periodic)
+    all_vertices, cells = _voronoi_cells(seeds, width, height, periodic)
     used = np.unique(np.concatenate(cells))
     remap = np.full(all_vertices.shape[0], -1, dtype=np.int64)
     remap[used] = np.arange(used.size)
-    vertices = _snap_to_boundary(all_vertices[used], width, height, 1e-9 * grain_size)
+    # (periodic: the x sides are no boundary, nothing snaps or sticks to them)
+    side_x = np.nan if periodic else width
+    vertices = _snap_to_boundary(all_vertices[used], side_x, height, 1e-9 * grain_size)
+    if periodic:
+        vertices[:, 0] = all_vertices[used, 0]
     offsets = np.cumsum([0] + [len(c) for c in cells])
     indices = _ccw(vertices, offsets, remap[np.concatenate(cells)])
     cells = [list(map(int, indices[offsets[i] : offsets[i + 1]])) for i in range(n)]
+    frozen = ()
+    if periodic:
+        frozen = np.unique(periodic_twins(vertices, width, 1e-9 * grain_size))
     vertices, cells = _collapse_short_edges(
-        vertices, cells, min_edge_fraction * grain_size, width, height
+        vertices, cells, min_edge_fraction * grain_size, side_x, height, frozen
     )
     cells = _merge_slivers(vertices, cells, min_area_fraction * grain_size**2)
     # drop vertices no cell uses any more and order cells in space
@@ -332,19 +376,30 @@ def generate_tessellation(
         indices=np.concatenate(new_cells).astype(np.int64),
         width=float(width),
         height=float(height),
+        periodic=bool(periodic),
     )
 
 
 def check_conformal(tess: Tessellation, tol: float = 0.0) -> None:
     """Raise ``ValueError`` unless every inner edge is shared by exactly two cells in
-    opposite directions and every other edge lies on the region boundary."""
+    opposite directions and every other edge lies on the region boundary (or, periodic,
+    has its twin across the seam: the reverse edge shifted by the period, to ``tol`` or
+    1e-9 of the mean cell size)."""
     e = polygon_edges(tess.offsets, tess.indices)
     fwd = {(int(a), int(b)) for a, b, _ in e}
     if len(fwd) != e.shape[0]:
         raise ValueError("an edge appears twice in the same direction (overlapping cells)")
     v = tess.vertices
+    twin = {}
+    if tess.periodic:
+        d = np.sqrt(tess.width * tess.height / tess.n_cells)
+        for i, j in periodic_twins(v, tess.width, max(tol, 1e-9 * d)):
+            twin[int(i)] = int(j)
+            twin[int(j)] = int(i)
     for a, b in fwd:
         if (b, a) in fwd:
+            continue
+        if (twin.get(b, -1), twin.get(a, -1)) in fwd:
             continue
         p, q = v[a], v[b]
         on_side = (

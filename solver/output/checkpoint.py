@@ -46,6 +46,8 @@ def model_hash(model) -> str:
         h.update(name.encode())
         h.update(str(a.dtype).encode() + str(a.shape).encode())
         h.update(a.tobytes())
+    if getattr(model, "period", 0.0):  # (non-periodic models keep their earlier hashes)
+        h.update(b"period" + np.float64(model.period).tobytes())
     return h.hexdigest()
 
 
@@ -78,7 +80,7 @@ def restore_simulation(sim, state: dict) -> None:
     n = int(state["contacts/n"])
     hist = ContactHistory.empty(int(state["contacts/capacity"]))
     for f in fields(ContactHistory):
-        if f.name != "n":
+        if f.name != "n" and f"contacts/{f.name}" in state:  # (no shift: not periodic)
             getattr(hist, f.name)[:n] = state[f"contacts/{f.name}"]
     hist.n = n
     sim.contacts = hist

@@ -154,11 +154,13 @@ def build_stations(model, lower, upper, origin, angle_deg: float, spacing: float
 def sample_stations(
     point_q, point_v, ref_q, origin, lower_a, lower_b, lower_xi, lower_chain, upper_chain,
     upper_j, adj_ptr, adj_tri, adj_w, weights, tri, dndx, lam, mu, corot, out_rate,
-    out_slip, out_normal, out_shear,
+    out_slip, out_normal, out_shear, period=0.0,
 ):  # fmt: skip
     """One sample of every station into the ``out_*`` rows (n,); returns the monitored
     fault angle [rad] and the fault friction (Eq. 6).  Stations facing no upper frontier
-    (slipped past its end) get NaN."""
+    (slipped past its end) get NaN.  ``period`` > 0 (a fault periodic along it, at angle
+    0): a station beyond either end of the upper chain faces the chain's image one period
+    away."""
     # monitored fault angle: principal axis of the lower frontier's points
     m = lower_chain.shape[0]
     cx = 0.0
@@ -194,6 +196,10 @@ def sample_stations(
         ulx = px - (1.0 - f) * ref_q[a, 0] - f * ref_q[b, 0]
         uly = py - (1.0 - f) * ref_q[a, 1] - f * ref_q[b, 1]
         s = (px - origin[0]) * tx + (py - origin[1]) * ty
+        if period > 0.0:
+            first = (point_q[upper_chain[0], 0] - origin[0]) * tx + (
+                point_q[upper_chain[0], 1] - origin[1]) * ty  # fmt: skip
+            s = first + (s - first) % period
         # walk the upper chain to the segment facing s
         j = upper_j[k]
         for _ in range(n_up):

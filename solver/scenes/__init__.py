@@ -16,19 +16,21 @@ from pathlib import Path
 
 from ._base import check_keys, scene_to_toml
 from .sawcut import SawcutScene
+from .shear import ShearScene
 from .triaxial import Scene
 
 __all__ = [
     "SCENE_KINDS",
     "SawcutScene",
     "Scene",
+    "ShearScene",
     "bundled_scenes",
     "load_scene",
     "scene_from_toml",
     "scene_to_toml",
 ]
 
-SCENE_KINDS = {"triaxial": Scene, "sawcut": SawcutScene}
+SCENE_KINDS = {"triaxial": Scene, "sawcut": SawcutScene, "shear": ShearScene}
 # keys that scale with the grain size d (docs/physics.md: k ~ 1/d, gaps ~ d), unless given
 _SCALED_WITH_GRAIN = {"k": -1, "delta_res": 1, "delta_loss": 1, "contact_margin": 1}
 
@@ -58,13 +60,13 @@ def load_scene(name_or_path, **overrides):
         A bundled scene (:func:`bundled_scenes`: ``"triaxial"``, ``"triaxial-small"``,
         ``"sawcut-S45"`` ... ``"sawcut-M180"``, ``"demo"``) or a TOML path.
     **overrides
-        Scene keys, e.g. ``sigma3=120e6``.  For a sawcut scene, overriding ``grain_size``
+        Scene keys, e.g. ``sigma3=120e6``.  For a sawcut or shear scene, overriding ``grain_size``
         rescales ``k`` (∝ 1/d), ``delta_res``, ``delta_loss`` and a set ``contact_margin``
         (∝ d) from the scene's values, as the paper does, unless they are overridden too.
 
     Returns
     -------
-    Scene or SawcutScene
+    Scene, SawcutScene or ShearScene
 
     Raises
     ------
@@ -92,12 +94,12 @@ def load_scene(name_or_path, **overrides):
     cls = _kind_class(overrides.get("kind", data.get("kind", "triaxial")), where)
     check_keys(cls, data, where)
     check_keys(cls, overrides, "overrides")
-    if cls is SawcutScene and "grain_size" in overrides:
-        d0 = float(data.get("grain_size", SawcutScene.grain_size))
+    if cls in (SawcutScene, ShearScene) and "grain_size" in overrides:
+        d0 = float(data.get("grain_size", cls.grain_size))
         factor = float(overrides["grain_size"]) / d0
         for key, power in _SCALED_WITH_GRAIN.items():
             if key not in overrides:
-                default = next(f.default for f in fields(SawcutScene) if f.name == key)
+                default = next(f.default for f in fields(cls) if f.name == key)
                 value = data.get(key, default)
                 if value is not None:  # (a margin left to its default scales by itself)
                     data[key] = float(value) * factor**power
