@@ -51,7 +51,7 @@ def add_simulate_parser(subparsers) -> argparse.ArgumentParser:
         "simulate",
         help="run a solver scene and write its run file",
         description="Run a bundled scene (triaxial, triaxial-small, sawcut-S45 ... sawcut-M180, "
-        "demo) or a scene TOML file.",
+        "demo, shear) or a scene TOML file.",
         epilog="Progress: a bar on a terminal; otherwise (a batch job, output piped) a line on "
         "stderr every 30 s of wall time (simulated time, steps/s, time left; events so far in "
         "a fault run) and a closing line; the environment variable LABQUAKE_LOG_INTERVAL=SECONDS "
