@@ -13,6 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ._station_kernels import sample_stations
 from .contact._kernels import (
     ACC_BOND,
     ACC_ELASTIC,
@@ -393,6 +394,35 @@ def _absorb_reference_work(fcat, fcat_old, point_vref, point_vref_src, point_v, 
     return w
 
 
+# servo parameters (``servo_params``): update interval [steps], target force [N/m],
+# stiffness x response time [N s/m^2 per m] (the force error over it is the velocity), cap
+SERVO_EVERY = 0
+SERVO_TARGET = 1
+SERVO_STIFFNESS_TIME = 2
+SERVO_CAP = 3
+
+
+@njit(cache=True)
+def servo_update(point_fcat, point_v, point_invm, servo_points, servo_params, work):
+    """Set the y velocity of the (held) ``servo_points`` from the error of the y force
+    they receive from the body (elastic, viscous, absorbing and contact forces) against
+    the target: :math:`v = -(F^* - F) / (k \tau)`, capped (a servo-controlled press).  The
+    kinetic energy the change adds counts as boundary work, as for any set velocity."""
+    f = 0.0
+    for k in range(servo_points.shape[0]):
+        p = servo_points[k]
+        f += point_fcat[p, CAT_FEM, 1] + point_fcat[p, CAT_VISCOUS, 1]
+        f += point_fcat[p, CAT_ABSORB, 1] + point_fcat[p, CAT_CONTACT, 1]
+    v = -(servo_params[SERVO_TARGET] - f) / servo_params[SERVO_STIFFNESS_TIME]
+    cap = servo_params[SERVO_CAP]
+    v = min(max(v, -cap), cap)
+    for k in range(servo_points.shape[0]):
+        p = servo_points[k]
+        m = 1.0 / point_invm[p]
+        work[W_BOUNDARY] += 0.5 * m * (v * v - point_v[p, 1] * point_v[p, 1])
+        point_v[p, 1] = v
+
+
 @njit(cache=True)
 def run_steps(
     n_steps, dt, rebuild_distance, body_q, body_v, body_invm, body_fcat, body_fcat_old,
@@ -406,9 +436,24 @@ def run_steps(
     press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam,
     tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref, point_vref_src,
     group_ptr,
-    group_points, group_free, work, energy_out,
+    group_points, group_free, work, energy_out, step0, time0, servo_points, servo_params,
+    sample_every, st_ref_q, st_origin, st_lower_a, st_lower_b, st_lower_xi, st_lower_chain,
+    st_upper_chain, st_upper_j, st_adj_ptr, st_adj_tri, st_adj_w, st_weights, st_period,
+    buf_rate, buf_slip, buf_normal, buf_shear, buf_time, buf_theta, buf_mu, buf_count,
 ):  # fmt: skip
     """Advance up to ``n_steps`` velocity-Verlet steps.
+
+    Inside the loop, on the run's global step count (``step0`` steps done before this
+    call, at time ``time0``), so that a run cut into other calls does the same:
+
+    * a servo (``servo_points`` non-empty) updates the held y velocity of those points
+      every ``servo_params[SERVO_EVERY]`` steps (:func:`servo_update`);
+    * fault stations (``sample_every`` > 0; the ``st_*`` arrays of
+      :class:`~labquake.solver.output.stations.FaultStations`) are sampled every
+      ``sample_every`` steps into row ``buf_count[0]`` of the ``buf_*`` buffers (their
+      time, the monitored angle and Eq. 6's friction in ``buf_time``, ``buf_theta``,
+      ``buf_mu``); the loop returns after the sample that fills them, for the caller to
+      empty them.
 
     Kinematic directions (inverse mass 0) move at their prescribed velocity.  ``point_invm2``
     is ``point_invm`` repeated over (x, y), shape (n_points, 2).  ``body_fcat`` and
@@ -428,6 +473,8 @@ def run_steps(
     """
     stuck = 0
     half = 0.5 * dt
+    servo_every = int(servo_params[SERVO_EVERY]) if servo_points.shape[0] > 0 else 0
+    capacity = buf_time.shape[0]
     for step in range(n_steps):
         _kick(body_fcat, body_invm, body_v, half)
         _kick(point_fcat, point_invm2, point_v, half)
@@ -467,6 +514,23 @@ def run_steps(
                 frictional += acc[ACC_ELASTIC + law_row]
             energy_out[step, 2] = frictional
             energy_out[step, 3] = acc[ACC_STRIP] + acc[ACC_FEM]
+        done = step0 + step + 1
+        if servo_every > 0 and done % servo_every == 0:
+            servo_update(point_fcat, point_v, point_invm, servo_points, servo_params, work)
+        if sample_every > 0 and done % sample_every == 0:
+            k = buf_count[0]
+            theta, mu = sample_stations(
+                point_q, point_v, st_ref_q, st_origin, st_lower_a, st_lower_b, st_lower_xi,
+                st_lower_chain, st_upper_chain, st_upper_j, st_adj_ptr, st_adj_tri, st_adj_w,
+                st_weights, tri, tri_dndx, tri_lam, tri_mu, corotational, buf_rate[k],
+                buf_slip[k], buf_normal[k], buf_shear[k], st_period,
+            )  # fmt: skip
+            buf_time[k] = time0 + (step + 1) * dt
+            buf_theta[k] = theta
+            buf_mu[k] = mu
+            buf_count[0] = k + 1
+            if k + 1 == capacity:
+                return step + 1, stuck
         if max_displacement(body_q, body_q_ref, body_radius, point_q, point_q_ref) > (
             rebuild_distance
         ):

@@ -152,6 +152,11 @@ class Simulation:
         # rigid groups of points (plates): CSR lists and the directions they move as one
         self.groups = []
         self._group_arrays()
+        # inside the time loop: a servo on some held points' y velocity (set_servo) and a
+        # station sampler (labquake.solver.output.stations.StationSampler); none by default
+        self.servo_points = np.zeros(0, np.int64)
+        self.servo_params = np.zeros(4)
+        self.sampler = None
         self.time = 0.0
         self.steps = 0
         self.rebuilds = 0
@@ -383,6 +388,27 @@ class Simulation:
             [~self.point_hold[g].any(axis=0) for g in self.groups], bool
         ).reshape(-1, 2)
 
+    def set_servo(self, points, target_force: float, stiffness: float, response_time: float,
+                  max_speed: float, every: int) -> None:  # fmt: skip
+        """Servo-control the y velocity of held ``points`` (a plate) inside the time loop:
+        every ``every`` steps :math:`v = -(F^* - F) / (k \tau)`, capped at ``max_speed``,
+        with F the y force the body exerts on them, F* = ``target_force`` [N/m], k the
+        ``stiffness`` [N/m per m] behind them and τ the ``response_time`` [s]
+        (:func:`~labquake.solver._dynamics_kernels.servo_update`)."""
+        for name, v in (("stiffness", stiffness), ("response_time", response_time),
+                        ("max_speed", max_speed)):  # fmt: skip
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"servo {name} is {v!r}; expected a positive number")
+        if int(every) < 1:
+            raise ValueError(f"servo every is {every!r} steps; expected >= 1")
+        points = np.unique(np.asarray(points, np.int64))
+        if not self.point_hold[points, 1].all():
+            raise ValueError("servo points must be held in y (hold_points) first")
+        self.servo_points = points
+        self.servo_params = np.array([int(every), float(target_force),
+                                      float(stiffness) * float(response_time),
+                                      float(max_speed)])  # fmt: skip
+
     def set_point_velocity(self, points, direction: int, velocity: float) -> None:
         """Set the velocity of held points (a plate switched to velocity control); the
         kinetic energy this adds or removes counts as external work."""
@@ -466,6 +492,7 @@ class Simulation:
         invm2[self.point_hold] = 0.0
         rebuild_distance = 0.5 * (self.margin - self.czm.delta_loss)
         done = 0
+        sampler = self.sampler if self.sampler is not None else _NO_SAMPLER
         while done < n_steps:
             rec = out[done:] if record_energy else out
             steps, stuck = K.run_steps(
@@ -473,18 +500,22 @@ class Simulation:
                 self.body_fcat, self.body_fcat_old, self.body_q_ref, m.body_radius, m.point_q,
                 m.point_v, invm2, m.point_invm, self.point_fcat, self.point_fcat_old,
                 self.point_q_ref, *self._geometry(), self.group_ptr, self.group_points,
-                self.group_free, self.work, rec,
+                self.group_free, self.work, rec, self.steps, self.time, self.servo_points,
+                self.servo_params, *sampler.kernel_arrays(),
             )  # fmt: skip
             done += steps
             self.steps += steps
             self.time += steps * self.dt
             self.stuck_walks += stuck
+            if sampler.full():
+                sampler.on_full()  # the caller empties the buffers; no rebuild for it
             moved = K.max_displacement(
                 m.body_q, self.body_q_ref, m.body_radius, m.point_q, self.point_q_ref
             )
-            if done < n_steps or moved > rebuild_distance:
-                # the forces of the current state stay valid: the new list holds the same
-                # live contacts, plus lost ones that carry nothing
+            if moved > rebuild_distance:
+                # (run_steps stops early for this, or for full station buffers) the forces
+                # of the current state stay valid: the new list holds the same live
+                # contacts, plus lost ones that carry nothing
                 self._rebuild()
                 self.check_time_step(self.dt)
         return out if record_energy else None
@@ -552,3 +583,24 @@ class Simulation:
                 abs(self.initial_energy),
             ),
         }
+
+
+class _NoSampler:
+    """The station arguments of the time loop when nothing is sampled (the same types as
+    a real sampler's, so that the loop compiles once)."""
+
+    def __init__(self):
+        i, f = np.zeros(0, np.int64), np.zeros(0)
+        self._arrays = (0, np.zeros((0, 2)), np.zeros(2), i, i, f, i, i, i, np.zeros(1, np.int64),
+                        i, f, f, 0.0, np.zeros((1, 0)), np.zeros((1, 0)), np.zeros((1, 0)),
+                        np.zeros((1, 0)), np.zeros(1), np.zeros(1), np.zeros(1),
+                        np.zeros(1, np.int64))  # fmt: skip
+
+    def kernel_arrays(self):
+        return self._arrays
+
+    def full(self):
+        return False
+
+
+_NO_SAMPLER = _NoSampler()

@@ -37,7 +37,7 @@ from .output.checkpoint import (
 )
 from .output.datasets import SHEAR_MODULUS_MARBLE
 from .output.profiles import FaultProfiles
-from .output.stations import build_stations, sample_stations
+from .output.stations import StationSampler, build_stations
 from .output.writer import RunWriter
 from .sawcut import SawcutRun
 from .scenes import scene_from_toml, scene_to_toml
@@ -118,12 +118,14 @@ class FaultRunner:
         self.vertex_ptr = np.concatenate([[0], np.cumsum(np.bincount(gv, minlength=m.n_grains))])
         self.grain_area = m.body_mass[: m.n_grains] / scene.density
         self.prev = {"q": m.body_q[: m.n_grains, :2].copy(), "time": 0.0}
-        n = self.stations.n
-        self.buf = {k: np.zeros((self.BLOCK, n)) for k in ("slip_rate", "slip", "shear_stress",
-                                                           "normal_stress")}  # fmt: skip
-        self.buf_t = np.zeros(self.BLOCK)
+        # the time loop samples the stations into these buffers (every `every` steps of the
+        # global step count) and hands them over when full
+        self.sampler = StationSampler(self.stations, self.every, self.period, self.BLOCK,
+                                      on_full=self._flush_fault)  # fmt: skip
+        sim.sampler = self.sampler
+        self.digested = 0  # buffer rows already counted in the state below
         self.hist_rows = {k: [] for k in ("time", *self.history_vars)}
-        self.state = {"rows": 0, "samples": 0, "next_snapshot": 0.0, "friction": np.nan,
+        self.state = {"samples": 0, "next_snapshot": 0.0, "friction": np.nan,
                       "angle": float(scene.fault_angle_deg), "mean_slip": 0.0, "events": 0,
                       "slipping": 0}  # fmt: skip
         # progress: an "event so far" is a sample where the fault's peak slip rate rises above
@@ -180,31 +182,36 @@ class FaultRunner:
         }
 
     # -- sampling ---------------------------------------------------------------------------
-    def _sample(self):
-        st, m, k = self.stations, self.model, self.state["rows"]
-        out = [self.buf[v][k] for v in ("slip_rate", "slip", "normal_stress", "shear_stress")]
-        theta, mu = sample_stations(
-            m.point_q, m.point_v, st.ref_q, st.origin, st.lower_a, st.lower_b, st.lower_xi,
-            st.lower_chain, st.upper_chain, st.upper_j, st.adj_ptr, st.adj_tri, st.adj_w,
-            st.weights, m.tri, m.tri_dndx, m.tri_lam, m.tri_mu, m.corotational, *out,
-            self.period,
-        )  # fmt: skip
-        self.buf_t[k] = self.sim.time
-        self.state["rows"] = k + 1
-        self.state["friction"], self.state["angle"] = float(mu), float(np.degrees(theta))
-        slip = out[1]
-        self.state["mean_slip"] = float(np.nanmean(slip)) if np.isfinite(slip).any() else np.nan
-        rate = out[0]
-        slipping = int(np.isfinite(rate).any() and np.nanmax(rate) > self.event_rate)
-        self.state["events"] += int(slipping and not self.state["slipping"])
-        self.state["slipping"] = slipping
-        if self.state["rows"] == self.BLOCK:
-            self._flush_fault()
+    def _digest(self):
+        """Count the buffer's new rows: the fault state (friction, angle, mean slip of the
+        last sample) and the events so far (rows where the peak slip rate rises above
+        5 V)."""
+        sp = self.sampler
+        k = int(sp.count[0])
+        for r in range(self.digested, k):
+            rate = sp.rate[r]
+            slipping = int(np.isfinite(rate).any() and np.nanmax(rate) > self.event_rate)
+            self.state["events"] += int(slipping and not self.state["slipping"])
+            self.state["slipping"] = slipping
+        if k > self.digested:
+            slip = sp.slip[k - 1]
+            self.state["friction"] = float(sp.mu[k - 1])
+            self.state["angle"] = float(np.degrees(sp.theta[k - 1]))
+            self.state["mean_slip"] = (float(np.nanmean(slip)) if np.isfinite(slip).any()
+                                       else np.nan)  # fmt: skip
+            self.state["samples"] += k - self.digested
+        self.digested = k
 
     def _flush_fault(self):
-        k = self.state["rows"]
-        self.writer.append_fault(self.buf_t[:k], {v: self.buf[v][:k] for v in self.buf})
-        self.state["rows"] = 0
+        self._digest()
+        sp = self.sampler
+        k = int(sp.count[0])
+        if k:
+            self.writer.append_fault(sp.time[:k], {"slip_rate": sp.rate[:k], "slip": sp.slip[:k],
+                                                   "shear_stress": sp.shear[:k],
+                                                   "normal_stress": sp.normal[:k]})  # fmt: skip
+        sp.count[0] = 0
+        self.digested = 0
 
     def _record(self, stage):
         sim, run = self.sim, self.run
@@ -320,14 +327,19 @@ class FaultRunner:
         self.writer = RunWriter.reopen(self.out_path, self.history_vars, rows)
 
     # -- the loop ---------------------------------------------------------------------------
-    def _on_sample(self, run_, stage, done, total, stop_at):
-        sim = self.sim
+    def _on_chunk(self, run_, stage, done, total, stop_at):
+        """After every chunk of the stage driver (``every`` x ``hist_every`` steps, the
+        stations sampled inside it): a history row, snapshots and checkpoints when due,
+        progress, the stop."""
+        sim, sp = self.sim, self.sampler
         if done == 0 and sim.steps > 0:
-            return False  # a stage starts where the last one's sample was taken
-        self._sample()
-        self.state["samples"] += 1
-        if self.state["samples"] % self.hist_every == 1 or self.hist_every == 1:
-            self._record(stage)
+            return False  # a stage starts where the last one ended
+        if sim.steps == 0 or (
+            sim.steps % self.every != 0 and (done == total or stage.finished(self.run, done))
+        ):
+            sp.sample_now(self.model, sim.time)  # the first state; a stage's last, off-grid
+        self._digest()
+        self._record(stage)
         position = (self.stages.index(stage), done, total)
         if sim.time >= self.state["next_snapshot"] - 0.5 * sim.dt:
             self._snapshot()
@@ -380,8 +392,8 @@ class FaultRunner:
                             bar_format="{l_bar}{bar}| {elapsed}<{remaining} {postfix}")  # fmt: skip
         try:
             stopped = run_stages(
-                self.run, self.stages, self.every,
-                on_sample=lambda *a: self._on_sample(*a, stop_at), start=self.position,
+                self.run, self.stages, self.every * self.hist_every,
+                on_sample=lambda *a: self._on_chunk(*a, stop_at), start=self.position,
             )  # fmt: skip
         except BaseException as exc:
             status = f"failed: {type(exc).__name__}: {exc}"

@@ -29,9 +29,10 @@ continua like the sawcut's; the continua close on themselves through periodic po
 node with the nearest image of its partner (``Model.period``).
 
 The normal stress is servo-controlled (as in a biaxial press): the upper plate's normal
-velocity is set before every output sample from the error between σn and the plate's
-normal reaction (``servo_time``, ``servo_speed``).  Stage 1 (normal loading): the plate
-held in x closes the halves under global damping until it rests and carries σn.  Stage 2
+velocity is set, inside the time loop every twentieth of ``servo_time``, from the error
+between σn and the plate's normal reaction (capped at ``servo_speed``).  Stage 1 (normal
+loading): the plate held in x closes the halves under global damping until it rests and
+carries σn.  Stage 2
 (loading): the upper plate moves at ``-plate_velocity`` along x, still under σn; the lower
 plate is fixed.
 The upper half is driven towards -x so that slip, ``-(u_up - u_lo) . x``, is positive,
@@ -253,6 +254,15 @@ class ShearRun:
         m_b = self.block_material.lame_lambda + 2 * self.block_material.shear_modulus
         self.normal_stiffness = 1.0 / (2 * (s.sample_thickness + tk) / m_s
                                        + 2 * s.block_height / m_b)  # fmt: skip
+        # the servo (inside the time loop, on the global step count, so that a resumed run
+        # is bitwise the uninterrupted one): v_y = -(σn - σ) / (k_n τ_s), capped, updated
+        # 20 times per response time.  (A plate left free under a pressure, as in the
+        # sawcut's stage 1, coupled to the absorbing layer that references it, fed energy
+        # into the stack once sheared: the layer's drag on its points has no reaction on
+        # the plate; the work of the plates reached 1600 J/m in 30 µs.)
+        self.servo_every = max(1, round(s.servo_time / (20.0 * sim.dt)))
+        sim.set_servo(self.plates["upper"], s.normal_stress * L, self.normal_stiffness * L,
+                      s.servo_time, s.servo_speed, self.servo_every)  # fmt: skip
         # the continua close on themselves: each side node moves with its image
         in_plate = np.concatenate(list(self.plates.values()))
         self.periodic_groups = []
@@ -271,23 +281,7 @@ class ShearRun:
         self.stage = "loading"
 
     def advance(self, n_steps: int):
-        self._servo()
         self.sim.run(n_steps)
-
-    def _servo(self):
-        r"""Set the upper plate's normal velocity from the normal-stress error (a servo-
-        controlled press): :math:`v_y = -(\sigma_n - \sigma) / (k_n \tau_s)`, capped at
-        ``servo_speed``, with k_n the stack's normal stiffness per area and τ_s
-        ``servo_time``.  Updated before every stretch the stage driver advances (every
-        output sample), so the same state gives the same velocity: a resumed run stays
-        bitwise identical.  (A plate left free under a pressure, as in the sawcut's stage
-        1, coupled to the absorbing layer that references it, fed energy into the stack
-        while sheared: the layer's drag on its points has no reaction on the plate.)"""
-        s = self.spec
-        err = s.normal_stress - self.plate_stress()[1]
-        v = -err / (self.normal_stiffness * s.servo_time)
-        v = float(np.clip(v, -s.servo_speed, s.servo_speed))
-        self.sim.set_point_velocity(self.plates["upper"], 1, v)
 
     def stages(self, isotropic_duration: float, loading_duration: float,
                isotropic_damping: float | None = None, tolerance: float = 0.02):  # fmt: skip

@@ -297,7 +297,9 @@ def test_progress_lines_off_a_terminal(tmp_path, caplog, monkeypatch):
     with caplog.at_level(logging.INFO, logger="labquake.solver"):
         runner.run_to(progress=True)
     lines = [r.getMessage() for r in caplog.records if "steps/s" in r.getMessage()]
-    assert len(lines) > 10 and "events" in lines[-1] and "left" in lines[-1]
+    # with no interval, a line after every chunk of the loop (a history row)
+    chunks = runner.sim.steps // (runner.every * runner.hist_every)
+    assert len(lines) >= chunks >= 4 and "events" in lines[-1] and "left" in lines[-1]
     caplog.clear()
     quiet = FaultRunner(scene, tmp_path / "q.nc")
     with caplog.at_level(logging.INFO, logger="labquake.solver"):

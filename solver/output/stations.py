@@ -31,11 +31,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
-from ..continuum._kernels import triangle_stress
+from .._station_kernels import sample_stations
 
-__all__ = ["FaultStations", "build_stations", "sample_stations"]
+__all__ = ["FaultStations", "StationSampler", "build_stations", "sample_stations"]
 
 
 @dataclass
@@ -150,101 +149,59 @@ def build_stations(model, lower, upper, origin, angle_deg: float, spacing: float
     )
 
 
-@njit(cache=True)
-def sample_stations(
-    point_q, point_v, ref_q, origin, lower_a, lower_b, lower_xi, lower_chain, upper_chain,
-    upper_j, adj_ptr, adj_tri, adj_w, weights, tri, dndx, lam, mu, corot, out_rate,
-    out_slip, out_normal, out_shear, period=0.0,
-):  # fmt: skip
-    """One sample of every station into the ``out_*`` rows (n,); returns the monitored
-    fault angle [rad] and the fault friction (Eq. 6).  Stations facing no upper frontier
-    (slipped past its end) get NaN.  ``period`` > 0 (a fault periodic along it, at angle
-    0): a station beyond either end of the upper chain faces the chain's image one period
-    away."""
-    # monitored fault angle: principal axis of the lower frontier's points
-    m = lower_chain.shape[0]
-    cx = 0.0
-    cy = 0.0
-    for i in range(m):
-        cx += point_q[lower_chain[i], 0]
-        cy += point_q[lower_chain[i], 1]
-    cx /= m
-    cy /= m
-    sxx = syy = sxy = 0.0
-    for i in range(m):
-        dx = point_q[lower_chain[i], 0] - cx
-        dy = point_q[lower_chain[i], 1] - cy
-        sxx += dx * dx
-        syy += dy * dy
-        sxy += dx * dy
-    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-    tx = np.cos(theta)
-    ty = np.sin(theta)
-    nx = -ty
-    ny = tx
-    n_up = upper_chain.shape[0]
-    num = 0.0
-    den = 0.0
-    for k in range(lower_a.shape[0]):
-        a = lower_a[k]
-        b = lower_b[k]
-        f = lower_xi[k]
-        px = (1.0 - f) * point_q[a, 0] + f * point_q[b, 0]
-        py = (1.0 - f) * point_q[a, 1] + f * point_q[b, 1]
-        vlx = (1.0 - f) * point_v[a, 0] + f * point_v[b, 0]
-        vly = (1.0 - f) * point_v[a, 1] + f * point_v[b, 1]
-        ulx = px - (1.0 - f) * ref_q[a, 0] - f * ref_q[b, 0]
-        uly = py - (1.0 - f) * ref_q[a, 1] - f * ref_q[b, 1]
-        s = (px - origin[0]) * tx + (py - origin[1]) * ty
-        if period > 0.0:
-            first = (point_q[upper_chain[0], 0] - origin[0]) * tx + (
-                point_q[upper_chain[0], 1] - origin[1]) * ty  # fmt: skip
-            s = first + (s - first) % period
-        # walk the upper chain to the segment facing s
-        j = upper_j[k]
-        for _ in range(n_up):
-            p0 = upper_chain[j]
-            s0 = (point_q[p0, 0] - origin[0]) * tx + (point_q[p0, 1] - origin[1]) * ty
-            if s < s0 and j > 0:
-                j -= 1
-                continue
-            p1 = upper_chain[j + 1]
-            s1 = (point_q[p1, 0] - origin[0]) * tx + (point_q[p1, 1] - origin[1]) * ty
-            if s > s1 and j < n_up - 2:
-                j += 1
-                continue
-            break
-        upper_j[k] = j
-        p0 = upper_chain[j]
-        p1 = upper_chain[j + 1]
-        s0 = (point_q[p0, 0] - origin[0]) * tx + (point_q[p0, 1] - origin[1]) * ty
-        s1 = (point_q[p1, 0] - origin[0]) * tx + (point_q[p1, 1] - origin[1]) * ty
-        g = (s - s0) / (s1 - s0)
-        if g < -1e-9 or g > 1.0 + 1e-9:
-            out_rate[k] = np.nan
-            out_slip[k] = np.nan
-        else:
-            vux = (1.0 - g) * point_v[p0, 0] + g * point_v[p1, 0]
-            vuy = (1.0 - g) * point_v[p0, 1] + g * point_v[p1, 1]
-            uux = (1.0 - g) * (point_q[p0, 0] - ref_q[p0, 0]) + g * (point_q[p1, 0] - ref_q[p1, 0])
-            uuy = (1.0 - g) * (point_q[p0, 1] - ref_q[p0, 1]) + g * (point_q[p1, 1] - ref_q[p1, 1])
-            out_rate[k] = -((vux - vlx) * tx + (vuy - vly) * ty)
-            out_slip[k] = -((uux - ulx) * tx + (uuy - uly) * ty)
-        # continuum stress at the station's point (lower side)
-        qxx = qyy = qxy = 0.0
-        for i in range(adj_ptr[k], adj_ptr[k + 1]):
-            e = adj_tri[i]
-            exx, eyy, exy = triangle_stress(tri, dndx, lam, mu, corot, point_q, e)
-            qxx += adj_w[i] * exx
-            qyy += adj_w[i] * eyy
-            qxy += adj_w[i] * exy
-        # sigma n, then its components (tension-positive sigma)
-        tnx = qxx * nx + qxy * ny
-        tny = qxy * nx + qyy * ny
-        sn = -(nx * tnx + ny * tny)
-        st = -(tx * tnx + ty * tny)
-        out_normal[k] = sn
-        out_shear[k] = st
-        num += weights[k] * st
-        den += weights[k] * sn
-    return theta, num / den if den != 0.0 else np.nan
+class StationSampler:
+    """Buffers that the time loop samples the stations into (every ``every`` steps of the
+    run's global step count, :func:`~labquake.solver._dynamics_kernels.run_steps`), set
+    as ``Simulation.sampler``; ``on_full()`` is called when they are full (the fault
+    runner appends them to the run file), and :meth:`sample_now` takes a sample from
+    Python (a run's first state, a stage's last one off the sampling grid).
+
+    Attributes
+    ----------
+    rate, slip, normal, shear : ndarray of shape (capacity, n_stations)
+    time, theta, mu : ndarray of shape (capacity,)
+        Sample time [s], monitored fault angle [rad], fault friction (Eq. 6).
+    count : ndarray of int64, shape (1,)
+        Rows filled.
+    """
+
+    def __init__(self, stations: FaultStations, every: int, period: float, capacity: int,
+                 on_full=None):  # fmt: skip
+        if int(every) < 1:
+            raise ValueError(f"sampling interval is {every!r} steps; expected >= 1")
+        self.stations, self.every, self.period = stations, int(every), float(period)
+        n = stations.n
+        self.rate, self.slip, self.normal, self.shear = (np.zeros((capacity, n)) for _ in range(4))
+        self.time, self.theta, self.mu = (np.zeros(capacity) for _ in range(3))
+        self.count = np.zeros(1, np.int64)
+        self.on_full = on_full or (lambda: None)
+
+    @property
+    def capacity(self) -> int:
+        return self.time.shape[0]
+
+    def full(self) -> bool:
+        return int(self.count[0]) == self.capacity
+
+    def kernel_arrays(self):
+        st = self.stations
+        return (self.every, st.ref_q, np.asarray(st.origin, float), st.lower_a, st.lower_b,
+                st.lower_xi, st.lower_chain, st.upper_chain, st.upper_j, st.adj_ptr,
+                st.adj_tri, st.adj_w, np.asarray(st.weights, float), self.period, self.rate,
+                self.slip, self.normal, self.shear, self.time, self.theta, self.mu,
+                self.count)  # fmt: skip
+
+    def sample_now(self, model, time: float) -> None:
+        """One sample of the current state into the next row (the loop's kernel, from
+        Python); calls ``on_full`` when that fills the buffers."""
+        st, m, k = self.stations, model, int(self.count[0])
+        theta, mu = sample_stations(
+            m.point_q, m.point_v, st.ref_q, st.origin, st.lower_a, st.lower_b, st.lower_xi,
+            st.lower_chain, st.upper_chain, st.upper_j, st.adj_ptr, st.adj_tri, st.adj_w,
+            st.weights, m.tri, m.tri_dndx, m.tri_lam, m.tri_mu, m.corotational, self.rate[k],
+            self.slip[k], self.normal[k], self.shear[k], self.period,
+        )  # fmt: skip
+        self.time[k], self.theta[k], self.mu[k] = time, theta, mu
+        self.count[0] = k + 1
+        if self.full():
+            self.on_full()
