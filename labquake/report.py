@@ -277,10 +277,10 @@ def _loading(history):
 
 def _first_peak_time(history, peak, strain):
     stage = np.asarray(history["stage"].values) >= 1
-    mu = np.asarray(history["friction_fault"].values, float)[stage]
     eps = np.asarray(history["axial_strain"].values, float)[stage]
     t = np.asarray(history["time"].values, float)[stage]
-    hit = np.flatnonzero((mu == peak) & (eps == strain))
+    # (the peak is found on smoothed friction, so the strain is what locates it)
+    hit = np.flatnonzero(eps == strain)
     return float(t[hit[0]]) if hit.size else math.nan
 
 

@@ -117,6 +117,11 @@ def run_bench(quick: bool = False, progress=None) -> dict:
         say("sawcut-S45 at full scale (building takes a minute)")
         out.update(_s45(steps=20, repeats=3))
     out["goals"] = dict(GOALS)
+    out["time_step_study"] = [
+        dict(zip(("step_fraction", "seconds_per_simulated_us", "first_peak", "events",
+                  "broken_percent"), row, strict=True))
+        for row in TIME_STEP_STUDY
+    ]  # fmt: skip
     return out
 
 
@@ -176,6 +181,18 @@ def _machine():
     return f"{cpu}, {os.cpu_count()} logical CPUs, {platform.system()}"
 
 
+# benchmarks/bench_time_step.py, docs/time_step.md: the full demo (145 us) at fractions of the
+# eigenvalue step bound, medians of three realisations at 0.4, 0.8 and 1.0 (35 minutes of
+# computing, so recorded here rather than measured by `labquake bench`)
+TIME_STEP_STUDY = [  # (dt / bound, wall s per simulated us, first peak, events, broken %)
+    (0.4, 1.391, 0.4289, 28, 30.6),
+    (0.6, 1.120, 0.4275, 21, 29.5),
+    (0.8, 0.832, 0.4173, 19, 28.7),
+    (0.9, 0.765, 0.4407, 20, 29.4),
+    (1.0, 0.670, 0.4186, 25, 29.7),
+]
+
+
 def format_bench(r: dict) -> str:
     """The figures as a table, each beside its goal."""
 
@@ -200,4 +217,9 @@ def format_bench(r: dict) -> str:
     width = max(len(a) for a, _, _ in rows)
     lines = [f"labquake bench on {r['machine']}" + (" (quick)" if r["quick"] else ""), ""]
     lines += [f"{a:<{width}}  {b:>32}  {c}" for a, b, c in rows]
+    lines += ["", "time step of the demo (recorded, benchmarks/bench_time_step.py; reference 0.4):",
+              "  dt/bound   s/us  speed  first peak  events  broken %"]  # fmt: skip
+    w0 = TIME_STEP_STUDY[0][1]
+    lines += [f"  {f:8.1f}  {w:5.3f}  {w0 / w:5.2f}  {p:10.4f}  {n:6d}  {b:8.1f}"
+              for f, w, p, n, b in TIME_STEP_STUDY]  # fmt: skip
     return "\n".join(lines)

@@ -73,8 +73,16 @@ def test_friction_summary_finds_the_first_peak_before_the_first_drop():
     h = xr.Dataset({"friction_fault": ("time", mu), "axial_strain": ("time", eps),
                     "stage": ("time", stage)})  # fmt: skip
     peak, at, (lo, hi) = friction_summary(h)
-    assert peak == pytest.approx(0.42) and at == pytest.approx(0.007)
+    # (on a three-row running mean: the sharp top loses 0.006)
+    assert peak == pytest.approx(0.42, abs=0.01) and at == pytest.approx(0.007, abs=2e-4)
     assert 0.30 <= lo < hi <= 0.42
+    # the ringing of the sample during the first rise (the full demo's history had 0.158,
+    # then 0.129) is not the first drop
+    ring = mu.copy()
+    ring[40:48] += 0.03 * np.array([1, -1, 1, -1, 1, -1, 1, -1])
+    peak, at, _ = friction_summary(h.assign(friction_fault=("time", ring)))
+    assert peak == pytest.approx(0.42, abs=0.01) and at == pytest.approx(0.007, abs=2e-4)
+    assert friction_summary(h.assign(friction_fault=("time", ring)), smooth=1)[0] < 0.35
 
 
 @pytest.mark.skipif(

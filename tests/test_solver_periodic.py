@@ -5,8 +5,8 @@ import pytest
 import xarray as xr
 
 from labquake.data_schema import open_run
-from labquake.solver import load_scene, simulate
 from labquake.solver import _dynamics_kernels as K
+from labquake.solver import load_scene, simulate
 from labquake.solver.contact.czm import CZMParams
 from labquake.solver.continuum._kernels import fem_forces
 from labquake.solver.continuum.fem import ElasticMaterial, add_continuum
@@ -93,6 +93,7 @@ def _periodic_assembly(move_seam):
 def test_contacts_across_the_seam_act_as_on_the_images():
     a, moved = _periodic_assembly(False)
     b, _ = _periodic_assembly(True)
+    assert 0.3 < moved.mean() < 0.7  # about half the grains sit one period away in b
     ca, cb = a.contacts, b.contacts
     assert ca.n == cb.n and ca.bonded[: ca.n].sum() == cb.bonded[: cb.n].sum()
     # the moved grains now meet the others through images: other shifts, same bonds
