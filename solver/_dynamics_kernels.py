@@ -24,6 +24,7 @@ from .contact._kernels import (
     damping_coefficient,
     scatter_node_forces,
 )
+from .contact._kernels_parallel import contact_forces_parallel
 from .continuum._kernels import absorbing_forces, fem_forces
 
 N_CAT = 8
@@ -224,10 +225,13 @@ def compute_forces(
     c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, press_seg,
     press_p,
     global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam, tri_mu, tri_beta,
-    corotational, point_alpha, point_dashpot, point_vref, point_vref_src, energy=True,
+    corotational, point_alpha, point_dashpot, point_vref, point_vref_src, c_rec, parallel,
+    energy=True,
 ):  # fmt: skip
     """Positions of vertices and nodes from their owners, then all forces by category
-    (``energy``: also the contacts' stored energies, see :func:`contact_forces`)."""
+    (``energy``: also the contacts' stored energies, see :func:`contact_forces`;
+    ``parallel``: the contacts on numba's threads, :func:`contact_forces_parallel` with its
+    scratch ``c_rec``, the same bits)."""
     update_vertices(
         body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q, point_v,
         point_invm, vert_pos, vert_vel, vert_invm,
@@ -235,13 +239,20 @@ def compute_forces(
     update_nodes(
         node_va, node_vb, node_xi, vert_pos, vert_vel, vert_invm, node_pos, node_vel, node_invm
     )
-    stuck = contact_forces(
-        node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
-        seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
-        c_damage,
-        c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, node_f, vert_f, acc,
-        energy,
-    )  # fmt: skip
+    if parallel:
+        stuck = contact_forces_parallel(
+            node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a,
+            seg_b, seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt,
+            c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
+            law, node_f, vert_f, acc, c_rec, energy,
+        )  # fmt: skip
+    else:
+        stuck = contact_forces(
+            node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a,
+            seg_b, seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt,
+            c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
+            law, node_f, vert_f, acc, energy,
+        )  # fmt: skip
     scatter_node_forces(node_va, node_vb, node_xi, node_f, vert_f)
     body_fcat[:, :, :] = 0.0
     point_fcat[:, :, :] = 0.0
@@ -435,7 +446,7 @@ def run_steps(
     law,
     press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam,
     tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref, point_vref_src,
-    group_ptr,
+    c_rec, parallel, group_ptr,
     group_points, group_free, work, energy_out, step0, time0, servo_points, servo_params,
     sample_every, st_ref_q, st_origin, st_lower_a, st_lower_b, st_lower_xi, st_lower_chain,
     st_upper_chain, st_upper_j, st_adj_ptr, st_adj_tri, st_adj_w, st_weights, st_period,
@@ -494,7 +505,7 @@ def run_steps(
             law,
             press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area,
             tri_lam, tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref,
-            point_vref_src, want_energy,
+            point_vref_src, c_rec, parallel, want_energy,
         )  # fmt: skip
         _step_work(body_fcat, body_fcat_old, body_invm, body_v, dt, work)
         _step_work(point_fcat, point_fcat_old, point_invm2, point_v, dt, work)

@@ -12,11 +12,13 @@ noisy, so only ratios measured in the same run are compared):
 * ``fem_element_updates_per_s`` (the demo's continua) and ``bytes_per_grain`` (the model
   and simulation arrays of the 1e4-grain assembly over its grain count);
 * ``s45_projected_hours``: the full-scale ``sawcut-S45`` built (not timed), stepped for a
-  stretch and projected to its ``t_end`` (goal <= 24 h); not measured with ``quick``.
+  stretch on numba's default threads (``s45_threads``; both cores here) and projected to
+  its ``t_end`` (goal <= 24 h); not measured with ``quick``.
 
-``contact_updates_per_s_2_threads`` and ``speedup_2_threads`` are ``None``: the kernels
-are serial today (no ``prange``; bitwise thread-invariant parallel assembly is open work),
-and the bench says so rather than timing one thread twice.
+``contact_updates_per_s_2_threads`` and ``speedup_2_threads``: the same step on two of
+numba's threads (the contact kernel in parallel, its forces added up serially in the
+contacts' order, so the bits do not depend on the thread count; the rest of the step is
+serial); ``None`` on a machine with one CPU.  Every other figure is one thread.
 """
 
 from __future__ import annotations
@@ -93,23 +95,39 @@ def run_bench(quick: bool = False, progress=None) -> dict:
     steps, repeats = (20, 3) if quick else (50, 5)
     out = {"machine": _machine(), "quick": bool(quick)}
     step_seconds = {}
-    for n in (1000, 10_000) + (() if quick else (100_000,)):
-        say(f"assembly of {n} grains")
-        model, sim = _assembly(n)
-        t = _median_time(lambda sim=sim: sim.run(steps), repeats) / steps
-        step_seconds[n] = t
-        if n == 10_000:
+    import numba
+
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    two = None
+    try:
+        for n in (1000, 10_000) + (() if quick else (100_000,)):
+            say(f"assembly of {n} grains")
+            model, sim = _assembly(n)
+            t = _median_time(lambda sim=sim: sim.run(steps), repeats) / steps
+            step_seconds[n] = t
+            if n != 10_000:
+                continue
             out["contact_updates_per_s"] = sim.contacts.n / t
             out["bare_updates_per_s"] = _bare_ceiling(model, sim, steps, repeats)
             out["ratio_to_bare"] = out["contact_updates_per_s"] / out["bare_updates_per_s"]
             out["bytes_per_grain"] = (_nbytes(model) + _nbytes(sim) + _nbytes(sim.contacts)) / (
                 model.n_grains)  # fmt: skip
             out["contacts_per_grain"] = sim.contacts.n / model.n_grains
+            if numba.config.NUMBA_NUM_THREADS >= 2:
+                numba.set_num_threads(2)
+                sim.run(2)  # the parallel kernel compiled
+                two = _median_time(lambda sim=sim: sim.run(steps), repeats) / steps
+                numba.set_num_threads(1)
+                out["contact_updates_per_s_2_threads"] = sim.contacts.n / two
+                out["speedup_2_threads"] = t / two
+    finally:
+        numba.set_num_threads(threads)
+    out.setdefault("contact_updates_per_s_2_threads", None)
+    out.setdefault("speedup_2_threads", None)
     out["step_seconds"] = step_seconds
     per_grain = np.array([t / n for n, t in step_seconds.items()])
     out["step_per_grain_spread"] = float(per_grain.max() / per_grain.min() - 1.0)
-    out["contact_updates_per_s_2_threads"] = None
-    out["speedup_2_threads"] = None
     say("finite elements of the demo")
     out["fem_element_updates_per_s"] = _fem_rate(repeats)
     out["s45_projected_hours"] = None
@@ -142,6 +160,8 @@ def _fem_rate(repeats):
 
 
 def _s45(steps, repeats):
+    import numba
+
     from .sawcut import SawcutRun
     from .scenes import load_scene
 
@@ -162,6 +182,7 @@ def _s45(steps, repeats):
         "s45_grains": run.model.n_grains,
         "s45_contacts": sim.contacts.n,
         "s45_build_seconds": build,
+        "s45_threads": numba.get_num_threads(),
     }
 
 
@@ -204,8 +225,9 @@ def format_bench(r: dict) -> str:
         ("contact updates/s (1 thread)", fmt(r["contact_updates_per_s"], ".3g"), ""),
         ("bare spring ceiling updates/s", fmt(r["bare_updates_per_s"], ".3g"), ""),
         ("ratio to the ceiling", fmt(r["ratio_to_bare"], ".3f"), f">= {g['ratio_to_bare']}"),
-        ("contact updates/s (2 threads)", "serial kernels (no prange yet)", ""),
-        ("speedup with 2 threads", "-", f">= {g['speedup_2_threads']}"),
+        ("contact updates/s (2 threads)", fmt(r["contact_updates_per_s_2_threads"], ".3g"), ""),
+        ("speedup with 2 threads", fmt(r["speedup_2_threads"], ".2f"),
+         f">= {g['speedup_2_threads']}"),
         *((f"step [s] at {n} grains", fmt(t, ".4g"), "") for n, t in r["step_seconds"].items()),
         ("cost per grain: spread", fmt(r["step_per_grain_spread"], ".1%"),
          f"<= {g['step_per_grain_spread']:.0%}"),

@@ -48,6 +48,11 @@ class TimeStepError(ValueError):
     """A time step above the critical step of the current contacts was requested."""
 
 
+# contacts from which the contact kernel runs on numba's threads by default (about 3000
+# grains; see Simulation._contact_threads)
+PARALLEL_MIN_CONTACTS = 50_000
+
+
 class Simulation:
     """Time integration of a :class:`~labquake.solver.model.Model`.
 
@@ -154,6 +159,7 @@ class Simulation:
         self._group_arrays()
         # inside the time loop: a servo on some held points' y velocity (set_servo) and a
         # station sampler (labquake.solver.output.stations.StationSampler); none by default
+        self.parallel_contacts = None  # None: by size and thread count (_contact_threads)
         self.servo_points = np.zeros(0, np.int64)
         self.servo_params = np.zeros(4)
         self.sampler = None
@@ -467,8 +473,28 @@ class Simulation:
             self.contacts.n, self.law, self.press_seg, self.press_p, self.global_damping,
             self.node_f, self.vert_f, self.acc, m.tri, m.tri_dndx, m.tri_area, m.tri_lam,
             m.tri_mu, m.tri_beta, m.corotational, m.point_alpha, m.point_dashpot, m.point_vref,
-            m.point_vref_src,
+            m.point_vref_src, *self._contact_threads(),
         )  # fmt: skip
+
+    def _contact_threads(self):
+        """The contact kernel's scratch and whether to run it on numba's threads
+        (:func:`~labquake.solver.contact._kernels_parallel.contact_forces_parallel`, the
+        same bits as the serial kernel): ``parallel_contacts`` True or False, or None (the
+        default) for "when numba has more than one thread (``numba.set_num_threads``,
+        ``NUMBA_NUM_THREADS``) and there are at least ``PARALLEL_MIN_CONTACTS`` contacts".
+        Below that a step's threads spend more time meeting than working, and on a busy
+        machine a step waits for a descheduled thread: small scenes stay serial."""
+        import numba
+
+        parallel = self.parallel_contacts
+        if parallel is None:
+            parallel = (numba.get_num_threads() > 1
+                        and self.contacts.n >= PARALLEL_MIN_CONTACTS)  # fmt: skip
+        parallel = bool(parallel) and numba.get_num_threads() > 1
+        cap = self.contacts.capacity if parallel else 1
+        if getattr(self, "_contact_rec", None) is None or self._contact_rec.shape[0] < cap:
+            self._contact_rec = np.zeros((cap, 20))
+        return self._contact_rec, parallel
 
     def _forces(self):
         m = self.model

@@ -253,6 +253,15 @@ def test_bench_json_has_the_issue_keys_and_consistent_figures(capsys):
                                                / r["bare_updates_per_s"], rel=1e-12)  # fmt: skip
     per_grain = [t / int(n) for n, t in r["step_seconds"].items()]
     assert r["step_per_grain_spread"] == pytest.approx(max(per_grain) / min(per_grain) - 1)
-    # serial kernels: said, not faked by timing one thread twice; quick skips the S45
-    assert r["speedup_2_threads"] is None and r["s45_projected_hours"] is None
+    # two threads timed where numba has two (the ratio of the two timings, not a goal:
+    # no speed is asserted), said as None where it has one; quick skips the S45
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS >= 2:
+        assert r["speedup_2_threads"] == pytest.approx(
+            r["contact_updates_per_s_2_threads"] / r["contact_updates_per_s"], rel=1e-12
+        )
+    else:
+        assert r["speedup_2_threads"] is None
+    assert r["s45_projected_hours"] is None
     assert 4 < r["contacts_per_grain"] < 30 and r["bytes_per_grain"] > 1000

@@ -1,0 +1,97 @@
+"""Thread-count invariance: the parallel contact kernel gives the serial kernel's bits."""
+
+import numba
+import numpy as np
+import pytest
+import xarray as xr
+
+from labquake.solver import load_scene, simulate
+from labquake.solver.contact import _generate_parallel
+from labquake.solver.contact._kernels import contact_forces
+from labquake.solver.contact._kernels_parallel import contact_forces_parallel
+from labquake.solver.contact.czm import CZMParams
+from labquake.solver.dynamics import Simulation
+from labquake.solver.grains.tessellation import generate_tessellation
+from labquake.solver.model import build_model
+
+TWO_THREADS = numba.config.NUMBA_NUM_THREADS >= 2
+
+
+def test_the_parallel_kernel_is_generated_from_todays_serial_kernel():
+    """``_kernels_parallel.py`` is derived from the serial kernel's source: regenerate it
+    (``python -m labquake.solver.contact._generate_parallel``) after changing that."""
+    from pathlib import Path
+
+    here = Path(_generate_parallel.__file__).parent
+    expected = _generate_parallel.parallel_source((here / "_kernels.py").read_text())
+    assert (here / "_kernels_parallel.py").read_text() == expected
+
+
+def _compressed_assembly():
+    """Bonded grains, perturbed so that bonds are loaded, damaged and some broken."""
+    d = 100e-6
+    model = build_model(generate_tessellation(14 * d, 10 * d, d, seed=5), 2700.0, plates=False)
+    czm = CZMParams(3.92e15 * 10e-6 / d, 50e6, 10e6, 0.2e-6 * d / 10e-6, 0.4e-6 * d / 10e-6)
+    sim = Simulation(model, czm, 1e-12)
+    rng = np.random.default_rng(11)
+    model.body_q[:, :2] += rng.normal(scale=2 * czm.delta_res, size=(model.n_bodies, 2))
+    model.body_v[:, :2] = rng.normal(scale=1.0, size=(model.n_bodies, 2))
+    sim._update_points()
+    return model, sim
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_parallel_contact_kernel_gives_the_serial_bits(threads):
+    if threads > numba.config.NUMBA_NUM_THREADS:
+        pytest.skip("one CPU: numba has one thread")
+    model, sim = _compressed_assembly()
+    c = sim.contacts
+
+    def call(kernel, *extra):
+        state = [a.copy() for a in c.kernel_arrays()]
+        out = (np.zeros_like(sim.node_f), np.zeros_like(sim.vert_f), np.zeros_like(sim.acc))
+        stuck = kernel(
+            sim.node_pos, sim.node_vel, sim.node_invm, model.node_weight, sim.vert_pos,
+            sim.vert_vel, sim.vert_invm, model.seg_a, model.seg_b, model.seg_next,
+            model.seg_prev, sim.seg_corner, *state, c.n, sim.law, *out, *extra, True,
+        )  # fmt: skip
+        return stuck, state, out
+
+    serial = call(contact_forces)
+    before = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        parallel = call(contact_forces_parallel, np.zeros((c.capacity, 20)))
+    finally:
+        numba.set_num_threads(before)
+    assert serial[0] == parallel[0]
+    for a, b in zip(serial[1] + list(serial[2]), parallel[1] + list(parallel[2]), strict=True):
+        np.testing.assert_array_equal(a, b)
+    # the perturbation loaded the bonds: the check compares real forces and damage
+    assert np.abs(serial[2][0]).max() > 0 and (serial[1][8][: c.n] > 0).any()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not TWO_THREADS, reason="one CPU: numba has one thread")
+def test_a_fault_run_has_the_same_bits_on_one_and_two_threads(tmp_path):
+    scene = load_scene("demo", grain_size=100e-6, t_end=8e-6, isotropic_duration=5e-6,
+                       fault_surface="flat", snapshot_interval=2e-6)  # fmt: skip
+    from labquake.solver import dynamics
+
+    before = numba.get_num_threads()
+    paths = {}
+    try:
+        # the small scene would stay serial by default (PARALLEL_MIN_CONTACTS): forced on
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(dynamics, "PARALLEL_MIN_CONTACTS", 0)
+            for threads in (1, 2):
+                numba.set_num_threads(threads)
+                paths[threads] = simulate(scene, tmp_path / f"t{threads}.nc", progress=False)
+    finally:
+        numba.set_num_threads(before)
+    for group in (None, "history", "interface", "grains"):
+        a = xr.open_dataset(paths[1], engine="h5netcdf", group=group)
+        b = xr.open_dataset(paths[2], engine="h5netcdf", group=group)
+        assert a.sizes == b.sizes
+        for name in a.variables:
+            np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
