@@ -933,7 +933,8 @@ def report(runs, out_dir, *, events=None, threshold=None, labels=None, dpi: int 
                 except NotAvailableError as exc:
                     figures[name][fig_name] = NotAvailable(str(exc))
                     continue
-                except (ValueError, KeyError) as exc:
+                except (ValueError, KeyError, ArithmeticError) as exc:
+                    # (one figure that cannot be drawn does not cost the report the others)
                     figures[name][fig_name] = NotAvailable(f"{type(exc).__name__}: {exc}")
                     continue
                 target = folder / f"{fig_name}.png"

@@ -347,6 +347,11 @@ def linear_growth(x, y, *, window=None, min_points: int = 5) -> GrowthFit:
     xs, ys = x[start:stop], y[start:stop]
     if np.ptp(xs) == 0:
         raise ValueError("x does not vary over the fitted stage; no growth rate exists")
+    if np.ptp(ys) == 0:
+        # a saturated band (T_D the whole layer): exactly no growth, not rounding residue
+        # (the least-squares slope of a constant came out as 1e-33)
+        return GrowthFit(0.0, 0.0, float(ys[0]), start, stop, float(xs[0]), float(xs[-1]),
+                         xs.size)  # fmt: skip
     rate, err, intercept = _line(xs, ys)
     return GrowthFit(rate, err, intercept, start, stop, float(xs[0]), float(xs[-1]), xs.size)
 

@@ -71,11 +71,18 @@ class PowerLawFit:
 
     @property
     def prefactor(self) -> float:
-        return 10.0**self.log10_prefactor
+        """A (inf when the fit's intercept is beyond float range: see :meth:`predict`)."""
+        with np.errstate(over="ignore"):
+            return float(np.power(10.0, self.log10_prefactor))
 
     def predict(self, x):
-        """The fitted ``y`` at ``x``."""
-        return self.prefactor * np.asarray(x, dtype=np.float64) ** self.exponent
+        """The fitted ``y`` at ``x``, evaluated in log space: a steep fit on a short range
+        of x (event durations a few output samples long) has an intercept far beyond float
+        range while its values over the data stay moderate, and ``A x**alpha`` overflowed
+        (an OverflowError that stopped a report)."""
+        x = np.asarray(x, dtype=np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.power(10.0, self.log10_prefactor + self.exponent * np.log10(x))
 
 
 def fit_power_law(x, y, *, exponent: float | None = None, min_points: int = 3) -> PowerLawFit:

@@ -162,3 +162,12 @@ def test_profile_errors():
         linear_growth(np.arange(10.0), np.arange(10.0), window=(2.5, 3.5))
     with pytest.raises(ValueError, match="neither 'damage_profile' nor"):
         thickness_series(xr.Dataset(coords={"z": z}))
+
+
+def test_a_saturated_thickness_grows_by_exactly_nothing():
+    from labquake.stats.profiles import linear_growth
+
+    x = np.linspace(0.001, 0.012, 12)
+    y = np.full(12, 367e-6)  # the damage band fills the layer from the start
+    fit = linear_growth(x, y, window=(0.0, 1.0))
+    assert fit.rate == 0.0 and fit.rate_err == 0.0 and fit.intercept == 367e-6

@@ -115,3 +115,19 @@ def test_scaling_errors():
         fit_interevent_gamma([1.0, 0.0, 2.0])
     with pytest.raises(ValueError, match="x has shape"):
         fit_power_law([1.0, 2.0, 3.0], [1.0, 2.0])
+
+
+def test_a_steep_fit_on_a_short_range_predicts_without_overflow():
+    # durations one or two output samples long (the S180 sawcut's catalogue): the fitted
+    # intercept is far beyond float range, the fit's values over the data are not
+    x = np.array([1.5e-7, 1.5e-7, 1.5e-7, 3e-7, 3e-7])
+    y = np.array([1e8, 2e8, 1.5e8, 1e40, 3e40])
+    fit = fit_power_law(x, y)
+    assert fit.log10_prefactor > 400  # 10**that is not a float
+    with pytest.raises(OverflowError):
+        _ = 10.0**fit.log10_prefactor * x**fit.exponent  # what predict did
+    pred = fit.predict(np.array([1.5e-7, 3e-7]))
+    assert np.all(np.isfinite(pred))
+    np.testing.assert_allclose(np.log10(pred), [np.log10(y[:3]).mean(), np.log10(y[3:]).mean()],
+                               rtol=1e-9)  # fmt: skip
+    assert fit.prefactor == np.inf
