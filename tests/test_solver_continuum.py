@@ -80,6 +80,26 @@ def test_non_convex_polygon_is_meshed_exactly():
     assert mesh_quality(m)["min_angle_deg"] > 15.0
 
 
+@pytest.mark.parametrize("grain_size", [48e-6, 50e-6, 60e-6])
+def test_the_m_sawcut_half_meshes_although_its_hull_has_collinear_points(grain_size):
+    """The M sample's lower half at 48-60 um grains: its exposed fault piece lies on the
+    convex hull in line with the cut, and Delaunay gave flat triangles there (the scene was
+    refused: 'mesh has 3 degenerate triangles'); ghost points outside the hull fix it."""
+    from labquake.solver import load_scene
+    from labquake.solver.sawcut import sawcut_geometry
+
+    spec = load_scene("sawcut-M45", grain_size=grain_size).spec()
+    g = sawcut_geometry(spec)
+    poly = g["lower_polygon"]
+    mesh = graded_mesh(poly, spec.grain_size, frontier=g["frontier_edge"],
+                       growth=spec.mesh_growth, h_max=spec.width / 10, seed=0)  # fmt: skip
+    x, y = poly[:, 0], poly[:, 1]
+    area = 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+    assert mesh.areas().min() > 0
+    assert mesh.areas().sum() == pytest.approx(area, rel=1e-12)
+    assert mesh_quality(mesh)["min_angle_deg"] > 20
+
+
 def test_mesh_refuses_bad_input():
     with pytest.raises(ValueError, match="counter-clockwise"):
         graded_mesh(TRAPEZOID[::-1], 20e-6)

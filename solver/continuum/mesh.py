@@ -322,23 +322,15 @@ def graded_mesh(
         inner.append(pts[keep])
     ipts = np.vstack(inner) if inner else np.zeros((0, 2))
     points = np.vstack([bpts, ipts])
-    tri = Delaunay(points, qhull_options="Qbb Qc Qz Q12")
-    if len(tri.coplanar):
-        raise RuntimeError(
-            f"mesh generation dropped {len(tri.coplanar)} coincident points (sizes too small "
-            "for the polygon?)"
-        )
-    simplices = tri.simplices.astype(np.int64)
-    p = points[simplices]
-    area = 0.5 * ((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
-                  - (p[:, 1, 1] - p[:, 0, 1]) * (p[:, 2, 0] - p[:, 0, 0]))  # fmt: skip
-    flip = area < 0
-    simplices[flip] = simplices[flip][:, [0, 2, 1]]
-    area = np.abs(area)
-    # a non-convex polygon: drop the triangles of the convex hull outside it
-    inner_tri = inside.contains_points(p.mean(axis=1))
-    simplices, area, p = simplices[inner_tri], area[inner_tri], p[inner_tri]
-    h_local = size(p.mean(axis=1))
+    simplices, area = _triangles(points, inside, size, ghosts=False)
+    h_local = size(points[simplices].mean(axis=1))
+    if np.any(area < 1e-6 * h_local**2):
+        # collinear points on the convex hull (a straight stretch of the polygon's boundary
+        # that the hull follows, e.g. a sawcut's exposed fault piece in line with the cut)
+        # can give flat Delaunay triangles; with ghost points outside the polygon those
+        # points are no longer on the hull, and the triangles inside it are proper
+        simplices, area = _triangles(points, inside, size, ghosts=True)
+        h_local = size(points[simplices].mean(axis=1))
     if np.any(area < 1e-6 * h_local**2):
         raise RuntimeError(
             f"mesh has {int(np.sum(area < 1e-6 * h_local**2))} degenerate triangles; expected none"
@@ -368,6 +360,34 @@ def graded_mesh(
     )
     _check_boundary(out)
     return out
+
+
+def _triangles(points, inside, size, ghosts):
+    """Delaunay triangles of ``points`` inside the polygon (``inside``, a matplotlib Path),
+    counter-clockwise, and their areas; ``ghosts``: with four extra points far outside the
+    polygon's bounding box (then dropped with the triangles that use them)."""
+    pts = points
+    if ghosts:
+        lo, hi = points.min(axis=0), points.max(axis=0)
+        c, r = 0.5 * (lo + hi), float(np.max(hi - lo))
+        pts = np.vstack([points, c + 3.0 * r * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]])])
+    tri = Delaunay(pts, qhull_options="Qbb Qc Qz Q12")
+    if len(tri.coplanar):
+        raise RuntimeError(
+            f"mesh generation dropped {len(tri.coplanar)} coincident points (sizes too small "
+            "for the polygon?)"
+        )
+    simplices = tri.simplices.astype(np.int64)
+    simplices = simplices[(simplices < points.shape[0]).all(axis=1)]
+    p = points[simplices]
+    area = 0.5 * ((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
+                  - (p[:, 1, 1] - p[:, 0, 1]) * (p[:, 2, 0] - p[:, 0, 0]))  # fmt: skip
+    flip = area < 0
+    simplices[flip] = simplices[flip][:, [0, 2, 1]]
+    area = np.abs(area)
+    # a non-convex polygon: drop the triangles of the convex hull outside it
+    inner_tri = inside.contains_points(p.mean(axis=1))
+    return simplices[inner_tri], area[inner_tri]
 
 
 def _check_boundary(mesh: Mesh) -> None:
