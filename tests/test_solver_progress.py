@@ -69,8 +69,11 @@ def test_configured_logging_gets_the_lines_once(tmp_path, capsys, caplog, monkey
 
 
 # a sawcut (fault) run of a few microseconds: the demo scene, coarse grains, a flat fault
+# a history row (and a chance of a progress line) every 40 steps: the lines come between
+# the time loop's calls, once per history interval
 TINY_SAWCUT = ["demo", "--set", "grain_size=100e-6", "--set", "t_end=3e-6",
-               "--set", "isotropic_duration=2e-6", "--set", "fault_surface=flat"]  # fmt: skip
+               "--set", "isotropic_duration=2e-6", "--set", "fault_surface=flat",
+               "--set", "output_interval=2e-8", "--set", "history_interval=8e-8"]  # fmt: skip
 
 
 def _console(args, env_extra, cwd):
