@@ -89,7 +89,7 @@ class ShearSpec:
     poisson_ratio: float = 0.29
     czm: CZMParams = field(default_factory=lambda: CZMParams(7.84e14, 50e6, 10e6, 1e-6, 2e-6))
     normal_stress: float = 50e6
-    plate_velocity: float = 0.5
+    plate_velocity: float = 0.3
     shear_stiffness: float = 5e12
     block_density: float = 2700.0
     absorbing_thickness: float | None = None  # default: half the block height

@@ -50,10 +50,10 @@ class ShearScene:
     youngs_modulus: float = 70e9
     poisson_ratio: float = 0.29
     normal_stress: float = 50e6
-    plate_velocity: float = 0.5
+    plate_velocity: float = 0.3
     shear_stiffness: float = 5e12
     time_step: float = 1.5e-9
-    t_end: float = 200e-6
+    t_end: float = 250e-6
     seed: int = 0
     absorbing_thickness: float | None = None
     mesh_growth: float = 1.2
