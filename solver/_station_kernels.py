@@ -43,6 +43,9 @@ def sample_stations(
     nx = -ty
     ny = tx
     n_up = upper_chain.shape[0]
+    # (periodic) where the upper chain starts along the fault
+    first = (point_q[upper_chain[0], 0] - origin[0]) * tx + (
+        point_q[upper_chain[0], 1] - origin[1]) * ty  # fmt: skip
     num = 0.0
     den = 0.0
     for k in range(lower_a.shape[0]):
@@ -57,8 +60,6 @@ def sample_stations(
         uly = py - (1.0 - f) * ref_q[a, 1] - f * ref_q[b, 1]
         s = (px - origin[0]) * tx + (py - origin[1]) * ty
         if period > 0.0:
-            first = (point_q[upper_chain[0], 0] - origin[0]) * tx + (
-                point_q[upper_chain[0], 1] - origin[1]) * ty  # fmt: skip
             s = first + (s - first) % period
         # walk the upper chain to the segment facing s
         j = upper_j[k]

@@ -394,6 +394,12 @@ class Simulation:
             [~self.point_hold[g].any(axis=0) for g in self.groups], bool
         ).reshape(-1, 2)
 
+    def body_reaction(self, points) -> np.ndarray:
+        """(x, y) force the body exerts on some points (a plate) [N/m]: their elastic,
+        Rayleigh, absorbing and contact forces summed (what ``servo_update`` reads too)."""
+        cats = [K.CAT_FEM, K.CAT_VISCOUS, K.CAT_ABSORB, K.CAT_CONTACT]
+        return self.point_fcat[np.asarray(points, np.int64)][:, cats].sum(axis=(0, 1))
+
     def set_servo(self, points, target_force: float, stiffness: float, response_time: float,
                   max_speed: float, every: int) -> None:  # fmt: skip
         """Servo-control the y velocity of held ``points`` (a plate) inside the time loop:

@@ -56,7 +56,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _dynamics_kernels as K
 from .contact._kernels import LAW_BLOCK
 from .contact.czm import CZMParams
 from .continuum.fem import ElasticMaterial, add_continuum
@@ -498,10 +497,7 @@ class SawcutRun:
         axial strain and the apparent friction (Eqs. 1-3) for the run file's history."""
         from .output.datasets import friction_apparent
 
-        pts = self.plates["upper"]
-        f = self.sim.point_fcat[pts][:, [K.CAT_FEM, K.CAT_VISCOUS, K.CAT_ABSORB,
-                                         K.CAT_CONTACT], 1]  # fmt: skip
-        s1 = float(f.sum()) / self.spec.width
+        s1 = float(self.sim.body_reaction(self.plates["upper"])[1]) / self.spec.width
         return {"sigma1": s1, "sigma3": self.spec.sigma3, "axial_strain": self.axial_strain(),
                 "friction_apparent": float(friction_apparent(s1, self.spec.sigma3))}  # fmt: skip
 

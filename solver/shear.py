@@ -51,7 +51,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _dynamics_kernels as K
 from .contact.czm import CZMParams
 from .continuum.fem import ElasticMaterial, add_continuum
 from .continuum.mesh import graded_mesh
@@ -327,10 +326,7 @@ class ShearRun:
     def plate_stress(self) -> np.ndarray:
         """(τ, σ) [Pa]: the upper block's force on the upper plate over L, τ along +x
         (resisting the plate's -x drive), σ along +y (compression positive)."""
-        pts = self.plates["upper"]
-        f = self.sim.point_fcat[pts][:, [K.CAT_FEM, K.CAT_VISCOUS, K.CAT_ABSORB,
-                                         K.CAT_CONTACT]].sum(axis=(0, 1))  # fmt: skip
-        return f / self.spec.length
+        return self.sim.body_reaction(self.plates["upper"]) / self.spec.length
 
     def load_point_displacement(self) -> float:
         """Travel of the upper plate along -x since the loading began [m]."""

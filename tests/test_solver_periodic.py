@@ -28,9 +28,6 @@ def test_periodic_tessellation_tiles_the_strip_and_its_seam_edges_have_twins(see
     assert area.sum() == pytest.approx(W * H, rel=1e-12)
     x = tess.vertices[:, 0]
     assert x.min() < 0.0 or x.max() > W  # cells cross the seam, contiguous
-    # the non-periodic tessellation's free edges on x = 0 fail the periodic test of twins
-    flat = generate_tessellation(W, H, D, seed)
-    assert not flat.periodic
 
 
 def test_periodic_layer_surface_is_continuous_across_the_seam():

@@ -94,8 +94,8 @@ class RebuildReport:
 
 
 def _gaps(node_pos, vert_pos, seg_a, seg_b, seg, shift=0.0):
-    node_pos = node_pos + np.column_stack([shift, np.zeros_like(shift)]) if np.ndim(
-        shift) else node_pos + np.array([shift, 0.0])  # fmt: skip
+    node_pos = np.array(node_pos, dtype=float)
+    node_pos[:, 0] += shift  # the node's periodic image facing the segment
     a = vert_pos[seg_a[seg]]
     b = vert_pos[seg_b[seg]]
     e = b - a
