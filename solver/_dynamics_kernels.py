@@ -11,7 +11,7 @@ elasticity, 6 finite-element (Rayleigh) damping, 7 absorbing layers.
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ._station_kernels import sample_stations
 from .contact._kernels import (
@@ -55,12 +55,11 @@ W_N = N_LAWS + 10
 
 
 @njit(cache=True)
-def update_vertices(
-    body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q, point_v, point_invm,
-    vert_pos, vert_vel, vert_invm,
+def _update_vertices_range(
+    i0, i1, body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q, point_v,
+    point_invm, vert_pos, vert_vel, vert_invm,
 ):  # fmt: skip
-    """World position, velocity and owner's translational inverse mass of every vertex."""
-    for i in range(vert_body.shape[0]):
+    for i in range(i0, i1):
         p = vert_point[i]
         if p >= 0:
             vert_pos[i, 0] = point_q[p, 0]
@@ -81,12 +80,35 @@ def update_vertices(
         vert_invm[i] = body_invm[b, 0]
 
 
+@njit(cache=True, parallel=True)
+def update_vertices(
+    body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q, point_v, point_invm,
+    vert_pos, vert_vel, vert_invm, n_jobs,
+):  # fmt: skip
+    """World position, velocity and owner's translational inverse mass of every vertex, in
+    ``n_jobs`` ranges on numba's threads (0: one range, serial; a pure map, so the same
+    bits either way)."""
+    n = vert_body.shape[0]
+    if n_jobs == 0:
+        _update_vertices_range(
+            0, n, body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q,
+            point_v, point_invm, vert_pos, vert_vel, vert_invm,
+        )  # fmt: skip
+        return
+    for job in prange(n_jobs):
+        _update_vertices_range(
+            job * n // n_jobs, (job + 1) * n // n_jobs, body_q, body_v, body_invm, vert_body,
+            vert_local, vert_point, point_q, point_v, point_invm, vert_pos, vert_vel,
+            vert_invm,
+        )  # fmt: skip
+
+
 @njit(cache=True)
-def update_nodes(
-    node_va, node_vb, node_xi, vert_pos, vert_vel, vert_invm, node_pos, node_vel, node_invm
-):
-    """Nodes interpolate the vertices of their own segment (exact for rigid owners)."""
-    for n in range(node_va.shape[0]):
+def _update_nodes_range(
+    n0, n1, node_va, node_vb, node_xi, vert_pos, vert_vel, vert_invm, node_pos, node_vel,
+    node_invm,
+):  # fmt: skip
+    for n in range(n0, n1):
         a = node_va[n]
         b = node_vb[n]
         xi = node_xi[n]
@@ -94,6 +116,27 @@ def update_nodes(
             node_pos[n, d] = (1.0 - xi) * vert_pos[a, d] + xi * vert_pos[b, d]
             node_vel[n, d] = (1.0 - xi) * vert_vel[a, d] + xi * vert_vel[b, d]
         node_invm[n] = (1.0 - xi) * vert_invm[a] + xi * vert_invm[b]
+
+
+@njit(cache=True, parallel=True)
+def update_nodes(
+    node_va, node_vb, node_xi, vert_pos, vert_vel, vert_invm, node_pos, node_vel, node_invm,
+    n_jobs,
+):  # fmt: skip
+    """Nodes interpolate the vertices of their own segment (exact for rigid owners); in
+    ``n_jobs`` ranges on numba's threads as :func:`update_vertices`."""
+    n = node_va.shape[0]
+    if n_jobs == 0:
+        _update_nodes_range(
+            0, n, node_va, node_vb, node_xi, vert_pos, vert_vel, vert_invm, node_pos,
+            node_vel, node_invm,
+        )  # fmt: skip
+        return
+    for job in prange(n_jobs):
+        _update_nodes_range(
+            job * n // n_jobs, (job + 1) * n // n_jobs, node_va, node_vb, node_xi, vert_pos,
+            vert_vel, vert_invm, node_pos, node_vel, node_invm,
+        )  # fmt: skip
 
 
 @njit(cache=True)
@@ -230,21 +273,30 @@ def compute_forces(
 ):  # fmt: skip
     """Positions of vertices and nodes from their owners, then all forces by category
     (``energy``: also the contacts' stored energies, see :func:`contact_forces`;
-    ``parallel``: the contacts on numba's threads, :func:`contact_forces_parallel` with its
-    scratch ``c_rec``, the same bits)."""
+    ``parallel``: the number of numba's threads to run the contacts on, 0 for the serial
+    kernel; :func:`contact_forces_parallel` with its scratch ``c_rec``, the same bits)."""
     update_vertices(
         body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q, point_v,
-        point_invm, vert_pos, vert_vel, vert_invm,
+        point_invm, vert_pos, vert_vel, vert_invm, parallel,
     )  # fmt: skip
     update_nodes(
-        node_va, node_vb, node_xi, vert_pos, vert_vel, vert_invm, node_pos, node_vel, node_invm
+        node_va,
+        node_vb,
+        node_xi,
+        vert_pos,
+        vert_vel,
+        vert_invm,
+        node_pos,
+        node_vel,
+        node_invm,
+        parallel,
     )
     if parallel:
         stuck = contact_forces_parallel(
             node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a,
             seg_b, seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt,
             c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
-            law, node_f, vert_f, acc, c_rec, energy,
+            law, node_f, vert_f, acc, c_rec, parallel, energy,
         )  # fmt: skip
     else:
         stuck = contact_forces(

@@ -37,6 +37,7 @@ from .contact._kernels import (
     LAW_WALL,
     N_LAWS,
 )
+from .contact._kernels_parallel import REC_ROWS
 from .contact.czm import CZMParams
 from .contact.history import ContactHistory, live_contacts, rebuild_contacts
 from .continuum._kernels import fem_row_sums
@@ -190,11 +191,11 @@ class Simulation:
         m = self.model
         K.update_vertices(
             m.body_q, m.body_v, m.body_invm, m.vert_body, m.vert_local, m.vert_point,
-            m.point_q, m.point_v, m.point_invm, self.vert_pos, self.vert_vel, self.vert_invm,
+            m.point_q, m.point_v, m.point_invm, self.vert_pos, self.vert_vel, self.vert_invm, 0,
         )  # fmt: skip
         K.update_nodes(
             self.node_va, self.node_vb, m.node_xi, self.vert_pos, self.vert_vel,
-            self.vert_invm, self.node_pos, self.node_vel, self.node_invm,
+            self.vert_invm, self.node_pos, self.node_vel, self.node_invm, 0,
         )  # fmt: skip
 
     def _corner_bounds(self):
@@ -498,9 +499,9 @@ class Simulation:
                         and self.contacts.n >= PARALLEL_MIN_CONTACTS)  # fmt: skip
         parallel = bool(parallel) and numba.get_num_threads() > 1
         cap = self.contacts.capacity if parallel else 1
-        if getattr(self, "_contact_rec", None) is None or self._contact_rec.shape[0] < cap:
-            self._contact_rec = np.zeros((cap, 20))
-        return self._contact_rec, parallel
+        if getattr(self, "_contact_rec", None) is None or self._contact_rec.shape[1] < cap:
+            self._contact_rec = np.zeros((REC_ROWS, cap))
+        return self._contact_rec, numba.get_num_threads() if parallel else 0
 
     def _forces(self):
         m = self.model

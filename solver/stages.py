@@ -150,6 +150,10 @@ def run_stages(
             continue
         if start is not None and index == start[0]:
             done, total = int(start[1]), int(start[2])
+            if done > 0 and stage.finished(run, done):
+                # saved after the stage's last chunk, before its end was checked: an
+                # uninterrupted run went on to the next stage there
+                continue
         else:
             run.begin(stage)
             total = stage.steps(run)

@@ -151,3 +151,49 @@ def test_rough_layers_start_clear_then_settle_onto_their_asperities():
     assert 0.0 < run.sim.broken_fraction() < 0.1  # a few crushed asperities
     run.start_loading()
     assert run.sim.law[LAW_BLOCK, 1] == spec.block_friction
+
+
+class _SettlingRun:
+    """A stand-in run whose confinement settles after 300 steps; logs what it is asked."""
+
+    def __init__(self):
+        self.sim = type("S", (), {"dt": 1e-9})()
+        self.steps = 0
+        self.log = []
+
+    def begin(self, stage):
+        self.log.append(("begin", stage.name))
+
+    def advance(self, n):
+        self.steps += n
+        self.log.append(("advance", n))
+
+    def confinement_error(self):
+        return 0.0 if self.steps >= 300 else 1.0
+
+    def plate_speed(self):
+        return 0.0
+
+
+def test_a_run_saved_after_a_stage_settled_resumes_into_the_next_stage():
+    """A checkpoint is written in the callback after a chunk, before the driver sees that
+    the stage has settled: resumed from it, the driver must go on to the next stage as the
+    uninterrupted run did, not step the settled stage once more."""
+    stages = [Confinement(max_duration=1e-6), Loading(duration=2e-7, velocity=1.0)]
+    whole = _SettlingRun()
+    run_stages(whole, stages, 100)
+    saved = []
+    first = _SettlingRun()
+
+    def stop_when_settled(run, stage, done, total):
+        if stage is stages[0] and done > 0 and stage.finished(run, done):
+            saved.append((0, done, total))
+            return True
+        return False
+
+    assert run_stages(first, stages, 100, on_sample=stop_when_settled) == saved[0]
+    resumed = _SettlingRun()
+    resumed.steps = first.steps
+    run_stages(resumed, stages, 100, start=saved[0])
+    assert first.log + resumed.log == whole.log
+    assert ("advance", 100) in resumed.log  # the loading stage ran

@@ -8,7 +8,7 @@ import xarray as xr
 from labquake.solver import load_scene, simulate
 from labquake.solver.contact import _generate_parallel
 from labquake.solver.contact._kernels import contact_forces
-from labquake.solver.contact._kernels_parallel import contact_forces_parallel
+from labquake.solver.contact._kernels_parallel import REC_ROWS, contact_forces_parallel
 from labquake.solver.contact.czm import CZMParams
 from labquake.solver.dynamics import Simulation
 from labquake.solver.grains.tessellation import generate_tessellation
@@ -61,7 +61,7 @@ def test_parallel_contact_kernel_gives_the_serial_bits(threads):
     before = numba.get_num_threads()
     numba.set_num_threads(threads)
     try:
-        parallel = call(contact_forces_parallel, np.zeros((c.capacity, 20)))
+        parallel = call(contact_forces_parallel, np.zeros((REC_ROWS, c.capacity)), threads)
     finally:
         numba.set_num_threads(before)
     assert serial[0] == parallel[0]

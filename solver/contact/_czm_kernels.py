@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def czm_law(dn, dt, k, p_lim, p_res, d_lim, d_res, d_loss, damage, d_max, slip, lost):
     """One evaluation of the normative law.
 

@@ -38,6 +38,8 @@ ACC_ELASTIC = N_LAWS
 ACC_STRIP = 2 * N_LAWS
 ACC_FEM = 2 * N_LAWS + 1
 ACC_N = 2 * N_LAWS + 2
+# contacts per block of the energy sums (contact_forces)
+ENERGY_BLOCK = 4096
 
 
 @njit(cache=True)
@@ -231,7 +233,7 @@ def broad_phase(
     return found
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _wall_law(dn, dt, k, mu, slip):
     """Frictional contact without cohesion (plates): penalty k, Coulomb friction mu."""
     if dn >= 0.0:
@@ -263,14 +265,36 @@ def damping_coefficient(gamma, m_eff, k, w, node_w):
     return (w / node_w) * 2.0 * gamma * math.sqrt(m_eff * k * node_w)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
+def _frame(px, py, vert_pos, a, b):
+    """The node p in the frame of the segment a-b, with one square root and one division:
+    projection parameter t, signed gap g along the right-hand normal (ty, -tx) (the
+    contact's normal gap, opening > 0), length, its inverse and the unit tangent."""
+    ax = vert_pos[a, 0]
+    ay = vert_pos[a, 1]
+    ex = vert_pos[b, 0] - ax
+    ey = vert_pos[b, 1] - ay
+    inv = 1.0 / math.sqrt(ex * ex + ey * ey)
+    tx = ex * inv
+    ty = ey * inv
+    rx = px - ax
+    ry = py - ay
+    return (rx * tx + ry * ty) * inv, rx * ty - ry * tx, (ex * ex + ey * ey) * inv, inv, tx, ty
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _walk(px, py, j, t_old, vert_pos, seg_a, seg_b, seg_next, seg_prev, seg_corner):
     """Segment of the partner contour the node projects on, after walking from ``j``.
 
-    Returns the segment, the projection parameter t on it, its length and the path
-    travelled along the contour [m] since the parameter ``t_old`` on ``j`` (for δ_t),
-    whether the walk hit its limit, and the segment's unit tangent (that of its last
-    projection, so the caller need not project again).
+    Returns the segment, the projection parameter t on it, the node's signed gap to its
+    line, its length and inverse length, the path travelled along the contour [m] since
+    the parameter ``t_old`` on ``j`` (for δ_t), whether the walk hit its limit, and the
+    segment's unit tangent (the caller need not project again).
+
+    Along the contour, a node hands over to the neighbour it projects on at once when it
+    is outside either line; when it penetrates both it waits until the neighbour's line
+    is at least as near, so that the normal gap, hence the stored energy, is continuous
+    through the handover.
 
     ``seg_corner[j]`` bounds tan(φ/2) of the turns φ at the start and end corners of ``j``
     (inf where a switch cannot be excluded): a node at depth d below ``j`` at a distance s
@@ -282,11 +306,9 @@ def _walk(px, py, j, t_old, vert_pos, seg_a, seg_b, seg_next, seg_prev, seg_corn
     walked = 0
     stuck = False
     while True:
-        a = seg_a[j]
-        b = seg_b[j]
-        t, length, tx, ty = _project(
-            px, py, vert_pos[a, 0], vert_pos[a, 1], vert_pos[b, 0], vert_pos[b, 1]
-        )
+        t, g, length, inv, tx, ty = _frame(px, py, vert_pos, seg_a[j], seg_b[j])
+        if t >= 0.0 and t <= 1.0:
+            break
         if walked >= 64:
             stuck = True
             break
@@ -294,45 +316,31 @@ def _walk(px, py, j, t_old, vert_pos, seg_a, seg_b, seg_next, seg_prev, seg_corn
             jn = seg_next[j]
             if jn < 0:
                 break  # end of an open contour
-            an = seg_a[jn]
-            bn = seg_b[jn]
-            tn, _, _, _ = _project(
-                px, py, vert_pos[an, 0], vert_pos[an, 1], vert_pos[bn, 0], vert_pos[bn, 1]
-            )
+            tn, gn, _, _, _, _ = _frame(px, py, vert_pos, seg_a[jn], seg_b[jn])
             if tn < 0.0:
                 break  # beyond a convex corner: stay on the extended segment
-            if not _nearer(px, py, vert_pos, a, b, an, bn):
+            if g < 0.0 and gn < 0.0 and gn < g:
                 break  # penetrated: wait for the bisector, where the gap is continuous
             path += (1.0 - t_old) * length
             t_old = 0.0
             j = jn
-            walked += 1
-        elif t < 0.0:
+        else:
             jp = seg_prev[j]
             if jp < 0:
                 break
-            ap = seg_a[jp]
-            bp = seg_b[jp]
-            tp, _, _, _ = _project(
-                px, py, vert_pos[ap, 0], vert_pos[ap, 1], vert_pos[bp, 0], vert_pos[bp, 1]
-            )
+            tp, gp, _, _, _, _ = _frame(px, py, vert_pos, seg_a[jp], seg_b[jp])
             if tp > 1.0:
                 break
-            if not _nearer(px, py, vert_pos, a, b, ap, bp):
+            if g < 0.0 and gp < 0.0 and gp < g:
                 break
             path += (0.0 - t_old) * length
             t_old = 1.0
             j = jp
-            walked += 1
-        else:
-            break
+        walked += 1
     # a penetrating node follows the nearest face of the partner: near a convex corner
     # that face changes on the bisector, before the projection leaves the segment,
     # and switching there keeps the normal gap (and the stored energy) continuous
     for k in range(4):
-        a = seg_a[j]
-        b = seg_b[j]
-        g = _signed_gap(px, py, vert_pos[a, 0], vert_pos[a, 1], vert_pos[b, 0], vert_pos[b, 1])
         if g >= 0.0:
             break
         if k == 0 and t >= 0.0 and t <= 1.0:
@@ -345,52 +353,39 @@ def _walk(px, py, j, t_old, vert_pos, seg_a, seg_b, seg_next, seg_prev, seg_corn
         jp = seg_prev[j]
         gn = 1.0
         gp = 1.0
+        tn = tp = ln = lp = invn = invp = txn = tyn = txp = typ = 0.0
         if jn >= 0:
-            an, bn = seg_a[jn], seg_b[jn]
-            gn = _signed_gap(
-                px, py, vert_pos[an, 0], vert_pos[an, 1], vert_pos[bn, 0], vert_pos[bn, 1]
-            )
+            tn, gn, ln, invn, txn, tyn = _frame(px, py, vert_pos, seg_a[jn], seg_b[jn])
         if jp >= 0:
-            ap, bp = seg_a[jp], seg_b[jp]
-            gp = _signed_gap(
-                px, py, vert_pos[ap, 0], vert_pos[ap, 1], vert_pos[bp, 0], vert_pos[bp, 1]
-            )
+            tp, gp, lp, invp, txp, typ = _frame(px, py, vert_pos, seg_a[jp], seg_b[jp])
         # switch only onto a face the node projects on: at a real corner the bisector
         # lies over both faces, while along a nearly straight chain (a membrane) the
         # neighbour's line passes close to the node far from that neighbour
         if gn > g and gn < 0.0 and gn >= gp:
-            tn, ln, txn, tyn = _project(
-                px, py, vert_pos[an, 0], vert_pos[an, 1], vert_pos[bn, 0], vert_pos[bn, 1]
-            )
             if tn < 0.0 and t <= 1.0:
                 break
             # along j to its end, then along jn (tn < 0: the node is short of jn)
             path += (1.0 - t_old) * length + tn * ln
             j = jn
-            t = tn
+            t, g, length, inv, tx, ty = tn, gn, ln, invn, txn, tyn
             t_old = tn
-            length = ln
-            tx = txn
-            ty = tyn
         elif gp > g and gp < 0.0:
-            tp, lp, txp, typ = _project(
-                px, py, vert_pos[ap, 0], vert_pos[ap, 1], vert_pos[bp, 0], vert_pos[bp, 1]
-            )
             if tp > 1.0 and t >= 0.0:
                 break
             path += (0.0 - t_old) * length - (1.0 - tp) * lp
             j = jp
-            t = tp
+            t, g, length, inv, tx, ty = tp, gp, lp, invp, txp, typ
             t_old = tp
-            length = lp
-            tx = txp
-            ty = typ
         else:
             break
-    return j, t, length, path + (t - t_old) * length, stuck, tx, ty
+    return j, t, g, length, inv, path + (t - t_old) * length, stuck, tx, ty
 
 
-@njit(cache=True)
+# _nrt=False: the kernel allocates nothing, and without numba's reference counting the
+# arrays handed to the inlined segment walk are not incref'd and decref'd (atomic
+# operations, six arrays) for every contact, which numba's pruning cannot remove across
+# the walk's loops: 2.1x faster on a 1e4-grain assembly (docs/solver.md)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def contact_forces(
     node_pos,
     node_vel,
@@ -467,22 +462,17 @@ def contact_forces(
     """
     node_f[:, :] = 0.0
     vert_f[:, :] = 0.0
-    bond_czm = 0.0
-    bond_wall = 0.0
-    bond_mem = 0.0
-    bond_tie = 0.0
-    bond_blk = 0.0
-    el_czm = 0.0
-    el_wall = 0.0
-    el_mem = 0.0
-    el_tie = 0.0
-    el_blk = 0.0
+    acc[:ACC_STRIP] = 0.0
+    # the energies are summed over blocks of ENERGY_BLOCK contacts, then the blocks in order:
+    # the parallel kernel sums blocks on its threads and gets these bits
+    bond_czm = bond_wall = bond_mem = bond_tie = bond_blk = 0.0
+    el_czm = el_wall = el_mem = el_tie = el_blk = 0.0
     stuck = 0
     for i in range(n_contacts):
         n = c_node[i]
         px = node_pos[n, 0] + c_shift[i]
         py = node_pos[n, 1]
-        j, t, length, path, hit, tx, ty = _walk(
+        j, t, g, length, inv, path, hit, tx, ty = _walk(
             px, py, c_seg[i], c_t[i], vert_pos, seg_a, seg_b, seg_next, seg_prev, seg_corner
         )
         if hit:
@@ -498,13 +488,8 @@ def contact_forces(
             jx = seg_next[j] if t > 1.0 else seg_prev[j]
             outside = jx < 0
             if not outside:
-                ax, bx = seg_a[jx], seg_b[jx]
-                outside = (
-                    _signed_gap(
-                        px, py, vert_pos[ax, 0], vert_pos[ax, 1], vert_pos[bx, 0], vert_pos[bx, 1]
-                    )
-                    >= 0.0
-                )
+                _, gx, _, _, _, _ = _frame(px, py, vert_pos, seg_a[jx], seg_b[jx])
+                outside = gx >= 0.0
             if cz:
                 corner = c_lost[i] != 0
                 # a live cohesive node that has left the partner beyond its convex corner
@@ -535,7 +520,7 @@ def contact_forces(
                 tx = -ny_
                 ty = nx_
         else:
-            dn = (px - vert_pos[a, 0]) * nx_ + (py - vert_pos[a, 1]) * ny_
+            dn = g
         dt = c_dt[i] + path
         w = c_w[i]
         row = c_law[i]
@@ -602,6 +587,19 @@ def contact_forces(
         else:
             bond_blk -= dw
             el_blk += w * e_el
+        if i % ENERGY_BLOCK == ENERGY_BLOCK - 1 or i == n_contacts - 1:
+            acc[ACC_BOND + LAW_CZM] += bond_czm
+            acc[ACC_BOND + LAW_WALL] += bond_wall
+            acc[ACC_BOND + LAW_MEMBRANE] += bond_mem
+            acc[ACC_BOND + LAW_TIE] += bond_tie
+            acc[ACC_BOND + LAW_BLOCK] += bond_blk
+            acc[ACC_ELASTIC + LAW_CZM] += el_czm
+            acc[ACC_ELASTIC + LAW_WALL] += el_wall
+            acc[ACC_ELASTIC + LAW_MEMBRANE] += el_mem
+            acc[ACC_ELASTIC + LAW_TIE] += el_tie
+            acc[ACC_ELASTIC + LAW_BLOCK] += el_blk
+            bond_czm = bond_wall = bond_mem = bond_tie = bond_blk = 0.0
+            el_czm = el_wall = el_mem = el_tie = el_blk = 0.0
         c_seg[i] = j
         c_t[i] = t
         c_dn[i] = dn
@@ -617,10 +615,12 @@ def contact_forces(
         tc = min(max(t, 0.0), 1.0)
         ex = vert_pos[b, 0] - vert_pos[a, 0]
         ey = vert_pos[b, 1] - vert_pos[a, 1]
-        l2 = ex * ex + ey * ey
+        inv_l2 = inv * inv
         qx = vert_pos[a, 0] + tc * ex
         qy = vert_pos[a, 1] + tc * ey
-        om = (ex * (vert_vel[b, 1] - vert_vel[a, 1]) - ey * (vert_vel[b, 0] - vert_vel[a, 0])) / l2
+        dvx = vert_vel[b, 0] - vert_vel[a, 0]
+        dvy = vert_vel[b, 1] - vert_vel[a, 1]
+        om = (ex * dvy - ey * dvx) * inv_l2
         rx = px - qx
         ry = py - qy
         # damping on the relative velocity of the node and the segment's material point at p
@@ -633,10 +633,12 @@ def contact_forces(
         if gamma > 0.0:
             inv_m = node_invm[n] + (1.0 - tc) * vert_invm[a] + tc * vert_invm[b]
             if inv_m > 0.0:
-                m_eff = 1.0 / inv_m
-                cn = damping_coefficient(gamma, m_eff, kn, w, node_w[n])
+                # damping_coefficient, 2 γ (w / node_w) sqrt(m_eff k node_w), written with
+                # one division: 2 γ w sqrt(k m_eff / node_w)
+                m_per_w = 1.0 / (inv_m * node_w[n])
+                cn = 2.0 * gamma * w * math.sqrt(kn * m_per_w)
                 # the same stiffness both ways (ties, sliding contacts): the same number
-                ct = cn if kt == kn else damping_coefficient(gamma, m_eff, kt, w, node_w[n])
+                ct = cn if kt == kn else 2.0 * gamma * w * math.sqrt(kt * m_per_w)
                 vn = vrx * nx_ + vry * ny_
                 vt = vrx * tx + vry * ty
                 fdx = -(cn * vn * nx_ + ct * vt * tx)
@@ -647,8 +649,8 @@ def contact_forces(
         node_f[n, 3] += fdy
         # segment side: -f at q, plus the moment (p - q) x (-f) as the vertex couple
         # (-c, +c) along the segment's left normal (-e_y, e_x) / L, c = moment / L
-        ce = -(rx * fy - ry * fx) / l2
-        cd = -(rx * fdy - ry * fdx) / l2
+        ce = -(rx * fy - ry * fx) * inv_l2
+        cd = -(rx * fdy - ry * fdx) * inv_l2
         vert_f[a, 0] += -(1.0 - tc) * fx + ce * ey
         vert_f[a, 1] += -(1.0 - tc) * fy - ce * ex
         vert_f[b, 0] += -tc * fx - ce * ey
@@ -657,18 +659,8 @@ def contact_forces(
         vert_f[a, 3] += -(1.0 - tc) * fdy - cd * ex
         vert_f[b, 2] += -tc * fdx - cd * ey
         vert_f[b, 3] += -tc * fdy + cd * ex
-    acc[ACC_BOND + LAW_CZM] = bond_czm
-    acc[ACC_BOND + LAW_WALL] = bond_wall
-    acc[ACC_BOND + LAW_MEMBRANE] = bond_mem
-    acc[ACC_BOND + LAW_TIE] = bond_tie
-    acc[ACC_BOND + LAW_BLOCK] = bond_blk
     if not energy:
-        el_czm = el_wall = el_mem = el_tie = el_blk = np.nan
-    acc[ACC_ELASTIC + LAW_CZM] = el_czm
-    acc[ACC_ELASTIC + LAW_WALL] = el_wall
-    acc[ACC_ELASTIC + LAW_MEMBRANE] = el_mem
-    acc[ACC_ELASTIC + LAW_TIE] = el_tie
-    acc[ACC_ELASTIC + LAW_BLOCK] = el_blk
+        acc[ACC_ELASTIC : ACC_ELASTIC + N_LAWS] = np.nan
     return stuck
 
 

@@ -2,9 +2,9 @@
 :func:`labquake.solver.contact._kernels.contact_forces`: do not edit (see that module).
 
 :func:`contact_forces_parallel` takes the serial kernel's arguments plus a scratch array
-``rec`` of shape (capacity, 20) before ``energy``, and returns the same bits.
+``rec`` of shape (REC_ROWS, capacity) and the thread count before ``energy``, and returns
+the same bits.
 """
-# ruff: noqa: E501
 
 import math
 
@@ -15,27 +15,30 @@ from ._czm_kernels import czm_elastic_energy, czm_law
 from ._kernels import (
     ACC_BOND,
     ACC_ELASTIC,
+    ACC_STRIP,
+    ENERGY_BLOCK,
     LAW_BLOCK,
     LAW_CZM,
     LAW_MEMBRANE,
     LAW_TIE,
     LAW_WALL,
-    _signed_gap,
+    N_LAWS,
+    _frame,
+    _walk,
     _wall_law,
-    damping_coefficient,
 )
-from ._kernels import _walk as _walk_inlined
 
-# called, not inlined at the IR level: inlined into the prange loop, the walk sent numba's
-# parfor reduction analysis into endless recursion (RecursionError, numba 0.68)
-_walk = njit(_walk_inlined.py_func)
+__all__ = ["REC_ROWS", "contact_forces_parallel"]
 
-__all__ = ["contact_forces_parallel"]
+REC_ROWS = 14  # rows of the scratch array: forces to the node and the two vertices, vertices
+CHUNKS_PER_THREAD = 4  # contact chunks per thread (scheduling only: the bits do not depend on it)
 
 
 # fmt: off
-@njit(cache=True, parallel=True)
-def contact_forces_parallel(
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _contact_range(
+    i0,
+    i1,
     node_pos,
     node_vel,
     node_invm,
@@ -65,72 +68,28 @@ def contact_forces_parallel(
     c_shift,
     n_contacts,
     law,
-    node_f,
-    vert_f,
-    acc,
     rec,
+    blk,
     energy=True,
 ):
-    """Update every contact (gaps, law, state) and scatter its forces to nodes and vertices.
-
-    Parameters
-    ----------
-    node_pos, node_vel : ndarray of shape (n_nodes, 2)
-        Current node positions [m] and velocities [m/s].
-    node_invm : ndarray of shape (n_nodes,)
-        Translational inverse mass at each node (interpolated from its own vertices).
-    node_w : ndarray of shape (n_nodes,)
-        Tributary length of each node [m] (for the damping of two-sided interfaces).
-    c_shift : ndarray of shape (capacity,)
-        x offset [m] added to each contact's node position: the periodic image of the node
-        that faces the partner (0 without periodicity, see :func:`broad_phase`).
-    vert_pos, vert_vel : ndarray of shape (n_vertices, 2)
-        Current vertex positions and velocities.
-    vert_invm : ndarray of shape (n_vertices,)
-        Translational inverse mass of each vertex's owner [m/kg] (for the damping).
-    law : ndarray of shape (N_LAWS, 8)
-        Row 0 (CZM): k, p_lim, p_res, d_lim, d_res, d_loss, gamma, unused.
-        Rows 1, 2, 4 (frictional: plates, membranes, continuum pairs): k, mu, gamma, unused...
-        Row 3 (tie: linear and unbreakable in both directions): k, unused, gamma, unused...
-    node_f, vert_f : ndarray of shape (n_nodes, 4), (n_vertices, 4)
-        Output, zeroed here: elastic (columns 0-1) and damping (2-3) forces [N/m] on the
-        nodes (node side; :func:`scatter_node_forces` hands them to the node's vertices) and
-        on the vertices (segment side).  Contacts are sorted by node, so the node-side
-        writes are sequential.
-    acc : ndarray of shape (ACC_N,)
-        Output: bond work this step (trapezoid in gap space) and stored elastic energy,
-        by law [J/m] (the strip entry is left alone).
-    energy : bool
-        Whether to evaluate the stored elastic energies (a quarter of the kernel's time):
-        without, their entries of ``acc`` are NaN.  The bond work, which the energy
-        balance integrates, is always accumulated.
-
-    Returns
-    -------
-    int
-        Number of contacts whose segment walk hit its limit (0 in sane runs).
-    """
-    node_f[:, :] = 0.0
-    vert_f[:, :] = 0.0
-    bond_czm = 0.0
-    bond_wall = 0.0
-    bond_mem = 0.0
-    bond_tie = 0.0
-    bond_blk = 0.0
-    el_czm = 0.0
-    el_wall = 0.0
-    el_mem = 0.0
-    el_tie = 0.0
-    el_blk = 0.0
+    """The serial kernel's update of contacts ``i0:i1`` (whole energy blocks), its
+    forces written to their columns of ``rec`` (rows 0-3 the node's, 4-7 and 8-11
+    the segment's vertices', 12-13 the vertices, -1 in row 12 when the contact
+    sends nothing) and its blocks' energy sums to their rows of ``blk``."""
+    # the energies are summed over blocks of ENERGY_BLOCK contacts, then the blocks in order:
+    # the parallel kernel sums blocks on its threads and gets these bits
+    bond_czm = bond_wall = bond_mem = bond_tie = bond_blk = 0.0
+    el_czm = el_wall = el_mem = el_tie = el_blk = 0.0
     stuck = 0
-    for i in prange(n_contacts):
+    for i in range(i0, i1):
         n = c_node[i]
         px = node_pos[n, 0] + c_shift[i]
         py = node_pos[n, 1]
-        j, t, length, path, hit, tx, ty = _walk(
+        j, t, g, length, inv, path, hit, tx, ty = _walk(
             px, py, c_seg[i], c_t[i], vert_pos, seg_a, seg_b, seg_next, seg_prev, seg_corner
         )
-        rec[i, 19] = 1.0 if hit else 0.0
+        if hit:
+            stuck += 1
         a = seg_a[j]
         b = seg_b[j]
         nx_ = ty
@@ -142,13 +101,8 @@ def contact_forces_parallel(
             jx = seg_next[j] if t > 1.0 else seg_prev[j]
             outside = jx < 0
             if not outside:
-                ax, bx = seg_a[jx], seg_b[jx]
-                outside = (
-                    _signed_gap(
-                        px, py, vert_pos[ax, 0], vert_pos[ax, 1], vert_pos[bx, 0], vert_pos[bx, 1]
-                    )
-                    >= 0.0
-                )
+                _, gx, _, _, _, _ = _frame(px, py, vert_pos, seg_a[jx], seg_b[jx])
+                outside = gx >= 0.0
             if cz:
                 corner = c_lost[i] != 0
                 # a live cohesive node that has left the partner beyond its convex corner
@@ -179,7 +133,7 @@ def contact_forces_parallel(
                 tx = -ny_
                 ty = nx_
         else:
-            dn = (px - vert_pos[a, 0]) * nx_ + (py - vert_pos[a, 1]) * ny_
+            dn = g
         dt = c_dt[i] + path
         w = c_w[i]
         row = c_law[i]
@@ -230,104 +184,166 @@ def contact_forces_parallel(
             if dn < 0.0:
                 e_el = 0.5 * k_w * (dt - slip) ** 2 + 0.5 * k_w * dn * dn
         dw = w * (0.5 * (pn + c_pn[i]) * (dn - c_dn[i]) + 0.5 * (pt + c_pt[i]) * (dt - c_dt[i]))
-        rec[i, 16] = dw
-        rec[i, 17] = w * e_el
+        # constant indices per law keep the accumulators out of the loop's memory traffic
+        if cz:
+            bond_czm -= dw
+            el_czm += w * e_el
+        elif row == LAW_WALL:
+            bond_wall -= dw
+            el_wall += w * e_el
+        elif row == LAW_MEMBRANE:
+            bond_mem -= dw
+            el_mem += w * e_el
+        elif row == LAW_TIE:
+            bond_tie -= dw
+            el_tie += w * e_el
+        else:
+            bond_blk -= dw
+            el_blk += w * e_el
+        if i % ENERGY_BLOCK == ENERGY_BLOCK - 1 or i == n_contacts - 1:
+            blk[i // ENERGY_BLOCK, ACC_BOND + LAW_CZM] = bond_czm
+            blk[i // ENERGY_BLOCK, ACC_BOND + LAW_WALL] = bond_wall
+            blk[i // ENERGY_BLOCK, ACC_BOND + LAW_MEMBRANE] = bond_mem
+            blk[i // ENERGY_BLOCK, ACC_BOND + LAW_TIE] = bond_tie
+            blk[i // ENERGY_BLOCK, ACC_BOND + LAW_BLOCK] = bond_blk
+            blk[i // ENERGY_BLOCK, ACC_ELASTIC + LAW_CZM] = el_czm
+            blk[i // ENERGY_BLOCK, ACC_ELASTIC + LAW_WALL] = el_wall
+            blk[i // ENERGY_BLOCK, ACC_ELASTIC + LAW_MEMBRANE] = el_mem
+            blk[i // ENERGY_BLOCK, ACC_ELASTIC + LAW_TIE] = el_tie
+            blk[i // ENERGY_BLOCK, ACC_ELASTIC + LAW_BLOCK] = el_blk
+            bond_czm = bond_wall = bond_mem = bond_tie = bond_blk = 0.0
+            el_czm = el_wall = el_mem = el_tie = el_blk = 0.0
         c_seg[i] = j
         c_t[i] = t
         c_dn[i] = dn
         c_dt[i] = dt
         c_pn[i] = pn
         c_pt[i] = pt
-        rec[i, 15] = 0.0
-        if not (pn == 0.0 and pt == 0.0 and kn == 0.0 and kt == 0.0):
-            rec[i, 15] = 1.0
-            fx = w * (pn * nx_ + pt * tx)
-            fy = w * (pn * ny_ + pt * ty)
-            # the segment's material point under the node, q, and the segment's rotation rate
-            # (exactly the body's for a rigid owner)
-            tc = min(max(t, 0.0), 1.0)
-            ex = vert_pos[b, 0] - vert_pos[a, 0]
-            ey = vert_pos[b, 1] - vert_pos[a, 1]
-            l2 = ex * ex + ey * ey
-            qx = vert_pos[a, 0] + tc * ex
-            qy = vert_pos[a, 1] + tc * ey
-            om = (ex * (vert_vel[b, 1] - vert_vel[a, 1]) - ey * (vert_vel[b, 0] - vert_vel[a, 0])) / l2
-            rx = px - qx
-            ry = py - qy
-            # damping on the relative velocity of the node and the segment's material point at p
-            vsx = (1.0 - tc) * vert_vel[a, 0] + tc * vert_vel[b, 0] - om * ry
-            vsy = (1.0 - tc) * vert_vel[a, 1] + tc * vert_vel[b, 1] + om * rx
-            vrx = node_vel[n, 0] - vsx
-            vry = node_vel[n, 1] - vsy
-            fdx = 0.0
-            fdy = 0.0
-            if gamma > 0.0:
-                inv_m = node_invm[n] + (1.0 - tc) * vert_invm[a] + tc * vert_invm[b]
-                if inv_m > 0.0:
-                    m_eff = 1.0 / inv_m
-                    cn = damping_coefficient(gamma, m_eff, kn, w, node_w[n])
-                    # the same stiffness both ways (ties, sliding contacts): the same number
-                    ct = cn if kt == kn else damping_coefficient(gamma, m_eff, kt, w, node_w[n])
-                    vn = vrx * nx_ + vry * ny_
-                    vt = vrx * tx + vry * ty
-                    fdx = -(cn * vn * nx_ + ct * vt * tx)
-                    fdy = -(cn * vn * ny_ + ct * vt * ty)
-            rec[i, 0] = fx
-            rec[i, 1] = fy
-            rec[i, 2] = fdx
-            rec[i, 3] = fdy
-            # segment side: -f at q, plus the moment (p - q) x (-f) as the vertex couple
-            # (-c, +c) along the segment's left normal (-e_y, e_x) / L, c = moment / L
-            ce = -(rx * fy - ry * fx) / l2
-            cd = -(rx * fdy - ry * fdx) / l2
-            rec[i, 4] = -(1.0 - tc) * fx + ce * ey
-            rec[i, 5] = -(1.0 - tc) * fy - ce * ex
-            rec[i, 8] = -tc * fx - ce * ey
-            rec[i, 9] = -tc * fy + ce * ex
-            rec[i, 6] = -(1.0 - tc) * fdx + cd * ey
-            rec[i, 7] = -(1.0 - tc) * fdy - cd * ex
-            rec[i, 10] = -tc * fdx - cd * ey
-            rec[i, 11] = -tc * fdy + cd * ex
-    for i in range(n_contacts):
-        if rec[i, 19] != 0.0:
-            stuck += 1
-        # the serial kernel's sums, in its order
-        row = c_law[i]
-        if row == LAW_CZM:
-            bond_czm -= rec[i, 16]
-            el_czm += rec[i, 17]
-        elif row == LAW_WALL:
-            bond_wall -= rec[i, 16]
-            el_wall += rec[i, 17]
-        elif row == LAW_MEMBRANE:
-            bond_mem -= rec[i, 16]
-            el_mem += rec[i, 17]
-        elif row == LAW_TIE:
-            bond_tie -= rec[i, 16]
-            el_tie += rec[i, 17]
-        else:
-            bond_blk -= rec[i, 16]
-            el_blk += rec[i, 17]
-        if rec[i, 15] == 0.0:
+        if pn == 0.0 and pt == 0.0 and kn == 0.0 and kt == 0.0:
+            rec[12, i] = -1.0
             continue
-        n = c_node[i]
-        a = seg_a[c_seg[i]]
-        b = seg_b[c_seg[i]]
-        for k in range(4):
-            node_f[n, k] += rec[i, k]
-            vert_f[a, k] += rec[i, 4 + k]
-            vert_f[b, k] += rec[i, 8 + k]
-    acc[ACC_BOND + LAW_CZM] = bond_czm
-    acc[ACC_BOND + LAW_WALL] = bond_wall
-    acc[ACC_BOND + LAW_MEMBRANE] = bond_mem
-    acc[ACC_BOND + LAW_TIE] = bond_tie
-    acc[ACC_BOND + LAW_BLOCK] = bond_blk
+        fx = w * (pn * nx_ + pt * tx)
+        fy = w * (pn * ny_ + pt * ty)
+        # the segment's material point under the node, q, and the segment's rotation rate
+        # (exactly the body's for a rigid owner)
+        tc = min(max(t, 0.0), 1.0)
+        ex = vert_pos[b, 0] - vert_pos[a, 0]
+        ey = vert_pos[b, 1] - vert_pos[a, 1]
+        inv_l2 = inv * inv
+        qx = vert_pos[a, 0] + tc * ex
+        qy = vert_pos[a, 1] + tc * ey
+        dvx = vert_vel[b, 0] - vert_vel[a, 0]
+        dvy = vert_vel[b, 1] - vert_vel[a, 1]
+        om = (ex * dvy - ey * dvx) * inv_l2
+        rx = px - qx
+        ry = py - qy
+        # damping on the relative velocity of the node and the segment's material point at p
+        vsx = (1.0 - tc) * vert_vel[a, 0] + tc * vert_vel[b, 0] - om * ry
+        vsy = (1.0 - tc) * vert_vel[a, 1] + tc * vert_vel[b, 1] + om * rx
+        vrx = node_vel[n, 0] - vsx
+        vry = node_vel[n, 1] - vsy
+        fdx = 0.0
+        fdy = 0.0
+        if gamma > 0.0:
+            inv_m = node_invm[n] + (1.0 - tc) * vert_invm[a] + tc * vert_invm[b]
+            if inv_m > 0.0:
+                # damping_coefficient, 2 γ (w / node_w) sqrt(m_eff k node_w), written with
+                # one division: 2 γ w sqrt(k m_eff / node_w)
+                m_per_w = 1.0 / (inv_m * node_w[n])
+                cn = 2.0 * gamma * w * math.sqrt(kn * m_per_w)
+                # the same stiffness both ways (ties, sliding contacts): the same number
+                ct = cn if kt == kn else 2.0 * gamma * w * math.sqrt(kt * m_per_w)
+                vn = vrx * nx_ + vry * ny_
+                vt = vrx * tx + vry * ty
+                fdx = -(cn * vn * nx_ + ct * vt * tx)
+                fdy = -(cn * vn * ny_ + ct * vt * ty)
+        rec[0, i] = fx
+        rec[1, i] = fy
+        rec[2, i] = fdx
+        rec[3, i] = fdy
+        # segment side: -f at q, plus the moment (p - q) x (-f) as the vertex couple
+        # (-c, +c) along the segment's left normal (-e_y, e_x) / L, c = moment / L
+        ce = -(rx * fy - ry * fx) * inv_l2
+        cd = -(rx * fdy - ry * fdx) * inv_l2
+        rec[4, i] = -(1.0 - tc) * fx + ce * ey
+        rec[5, i] = -(1.0 - tc) * fy - ce * ex
+        rec[8, i] = -tc * fx - ce * ey
+        rec[9, i] = -tc * fy + ce * ex
+        rec[6, i] = -(1.0 - tc) * fdx + cd * ey
+        rec[7, i] = -(1.0 - tc) * fdy - cd * ex
+        rec[10, i] = -tc * fdx - cd * ey
+        rec[11, i] = -tc * fdy + cd * ex
+        rec[12, i] = a
+        rec[13, i] = b
+    return stuck
+
+
+@njit(cache=True, parallel=True)
+def contact_forces_parallel(
+    node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
+    seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
+    c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, node_f, vert_f,
+    acc, rec, n_jobs, energy=True,
+):
+    """:func:`~labquake.solver.contact._kernels.contact_forces` on numba's threads, with its
+    bits: ``rec`` is a scratch array of shape (REC_ROWS, capacity), ``n_jobs`` the number of
+    numba's threads (``numba.get_num_threads()``; read inside, it would keep the kernel out
+    of the cache).
+
+    The contacts are updated in chunks of whole energy blocks (:func:`_contact_range`), each
+    writing what it sends to the nodes and vertices into its column of ``rec`` and its
+    blocks' energy sums into a row each; then each thread owns a range of nodes and one of
+    vertices, zeroes them and adds what the contacts send there in the contacts' order
+    (the serial kernel's order, so the same bits); the blocks' energies are added in order.
+    """
+    n_blocks = (n_contacts + ENERGY_BLOCK - 1) // ENERGY_BLOCK
+    blk = np.zeros((max(n_blocks, 1), ACC_STRIP))
+    n_chunks = min(n_blocks, CHUNKS_PER_THREAD * n_jobs)
+    stuck = 0
+    for chunk in prange(n_chunks):
+        b0 = chunk * n_blocks // n_chunks
+        b1 = (chunk + 1) * n_blocks // n_chunks
+        stuck += _contact_range(
+            b0 * ENERGY_BLOCK, min(b1 * ENERGY_BLOCK, n_contacts), node_pos, node_vel,
+            node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b, seg_next,
+            seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
+            c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, rec, blk,
+            energy,
+        )
+    n_nodes = node_f.shape[0]
+    n_vert = vert_f.shape[0]
+    for job in prange(n_jobs):
+        # the contacts are sorted by node: this job's nodes have a range of contacts
+        n0 = job * n_nodes // n_jobs
+        n1 = (job + 1) * n_nodes // n_jobs
+        node_f[n0:n1, :] = 0.0
+        i0 = np.searchsorted(c_node[:n_contacts], n0)
+        i1 = np.searchsorted(c_node[:n_contacts], n1)
+        for i in range(i0, i1):
+            if rec[12, i] >= 0.0:
+                n = c_node[i]
+                for k in range(4):
+                    node_f[n, k] += rec[k, i]
+        # any contact may send to this job's vertices: scan them all, in order
+        v0 = job * n_vert // n_jobs
+        v1 = (job + 1) * n_vert // n_jobs
+        vert_f[v0:v1, :] = 0.0
+        for i in range(n_contacts):
+            if rec[12, i] < 0.0:
+                continue
+            a = int(rec[12, i])
+            b = int(rec[13, i])
+            if a >= v0 and a < v1:
+                for k in range(4):
+                    vert_f[a, k] += rec[4 + k, i]
+            if b >= v0 and b < v1:
+                for k in range(4):
+                    vert_f[b, k] += rec[8 + k, i]
+    acc[:ACC_STRIP] = 0.0
+    for blk_i in range(n_blocks):
+        for k in range(ACC_STRIP):
+            acc[k] += blk[blk_i, k]
     if not energy:
-        el_czm = el_wall = el_mem = el_tie = el_blk = np.nan
-    acc[ACC_ELASTIC + LAW_CZM] = el_czm
-    acc[ACC_ELASTIC + LAW_WALL] = el_wall
-    acc[ACC_ELASTIC + LAW_MEMBRANE] = el_mem
-    acc[ACC_ELASTIC + LAW_TIE] = el_tie
-    acc[ACC_ELASTIC + LAW_BLOCK] = el_blk
+        acc[ACC_ELASTIC : ACC_ELASTIC + N_LAWS] = np.nan
     return stuck
 # fmt: on
