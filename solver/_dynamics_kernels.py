@@ -280,17 +280,9 @@ def compute_forces(
         point_invm, vert_pos, vert_vel, vert_invm, parallel,
     )  # fmt: skip
     update_nodes(
-        node_va,
-        node_vb,
-        node_xi,
-        vert_pos,
-        vert_vel,
-        vert_invm,
-        node_pos,
-        node_vel,
-        node_invm,
+        node_va, node_vb, node_xi, vert_pos, vert_vel, vert_invm, node_pos, node_vel, node_invm,
         parallel,
-    )
+    )  # fmt: skip
     if parallel:
         stuck = contact_forces_parallel(
             node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a,

@@ -65,29 +65,6 @@ def segment_distance(px, py, ax, ay, bx, by):
 
 
 @njit(cache=True)
-def _signed_gap(px, py, ax, ay, bx, by):
-    ex = bx - ax
-    ey = by - ay
-    length = math.sqrt(ex * ex + ey * ey)
-    return ((px - ax) * ey - (py - ay) * ex) / length
-
-
-@njit(cache=True)
-def _nearer(px, py, vert_pos, a, b, a2, b2):
-    """Whether a node may hand over from segment a-b to its neighbour a2-b2.
-
-    Outside the partner (either gap >= 0) it may at once; when it penetrates both lines it
-    waits until the neighbour's line is at least as near, so that the normal gap, hence
-    the stored energy, is continuous through the handover.
-    """
-    g1 = _signed_gap(px, py, vert_pos[a, 0], vert_pos[a, 1], vert_pos[b, 0], vert_pos[b, 1])
-    g2 = _signed_gap(px, py, vert_pos[a2, 0], vert_pos[a2, 1], vert_pos[b2, 0], vert_pos[b2, 1])
-    if g1 >= 0.0 or g2 >= 0.0:
-        return True
-    return g2 >= g1
-
-
-@njit(cache=True)
 def broad_phase(
     node_pos,
     node_body,
@@ -274,12 +251,13 @@ def _frame(px, py, vert_pos, a, b):
     ay = vert_pos[a, 1]
     ex = vert_pos[b, 0] - ax
     ey = vert_pos[b, 1] - ay
-    inv = 1.0 / math.sqrt(ex * ex + ey * ey)
+    l2 = ex * ex + ey * ey
+    inv = 1.0 / math.sqrt(l2)
     tx = ex * inv
     ty = ey * inv
     rx = px - ax
     ry = py - ay
-    return (rx * tx + ry * ty) * inv, rx * ty - ry * tx, (ex * ex + ey * ey) * inv, inv, tx, ty
+    return (rx * tx + ry * ty) * inv, rx * ty - ry * tx, l2 * inv, inv, tx, ty
 
 
 @njit(cache=True, inline="always", error_model="numpy")
