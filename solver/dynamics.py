@@ -39,7 +39,7 @@ from .contact._kernels import (
 )
 from .contact._kernels_parallel import REC_ROWS
 from .contact.czm import CZMParams
-from .contact.history import ContactHistory, live_contacts, rebuild_contacts
+from .contact.history import ContactHistory, count_missing, live_contacts, rebuild_contacts
 from .continuum._kernels import fem_row_sums
 
 __all__ = ["Simulation", "TimeStepError"]
@@ -85,7 +85,8 @@ class Simulation:
     global_damping : float
         Mass-proportional damping rate [1/s] (0: none), on bodies and points.
     capacity : int, optional
-        Initial contact capacity (grows as needed).
+        Initial contact capacity (default: what the first contact list needs; grows as
+        needed).
     """
 
     def __init__(
@@ -171,7 +172,8 @@ class Simulation:
         self.retained_live = 0
         self.dropped_live = 0
         self.stuck_walks = 0
-        self.contacts = ContactHistory.empty(capacity or 6 * self.node_pos.shape[0])
+        self.contacts = ContactHistory.empty(capacity or 1)
+        self._spare_contacts = None  # the history before the last rebuild, reused by the next
         # bond state per contact node, kept here because a contact leaves the list once
         # lost (and comes back fresh if it touches again): which nodes started bonded, and
         # the largest damage their bond reached
@@ -230,12 +232,13 @@ class Simulation:
         old = self.contacts
         live_keys = old.keys(m.n_bodies)[live_contacts(old)]
         self.contacts, report = rebuild_contacts(
-            self.contacts, m, self.node_pos, self.vert_pos, self.margin, self.czm.delta_lim,
-            initial=initial,
+            old, m, self.node_pos, self.vert_pos, self.margin, self.czm.delta_lim,
+            initial=initial, spare=self._spare_contacts,
         )  # fmt: skip
+        self._spare_contacts = old if old is not self.contacts else None
         self.retained_live += report.retained
         # invariant: a live contact is never dropped (checked, not assumed)
-        self.dropped_live += int((~np.isin(live_keys, self.contacts.keys(m.n_bodies))).sum())
+        self.dropped_live += count_missing(live_keys, self.contacts.keys(m.n_bodies))
         self.rebuilds += 1
         self.body_q_ref = m.body_q.copy()
         self.point_q_ref = m.point_q.copy()

@@ -15,7 +15,14 @@ import numpy as np
 from ..model import KIND_CONTINUUM, KIND_GRAIN, KIND_MEMBRANE, KIND_PLATE
 from ._kernels import LAW_BLOCK, LAW_CZM, LAW_MEMBRANE, LAW_TIE, LAW_WALL, broad_phase
 
-__all__ = ["ContactHistory", "live_contacts", "rebuild_contacts"]
+# cell size of the broad phase over the grain size: each node scans the segments binned in
+# its cell, each segment is binned in every cell its box grown by the margin overlaps.
+# Measured on the 2-core Xeon (the same pairs at any size): 1e4 free grains 33 / 24 / 17 ms
+# at 1.2 / 0.8 / 0.4 d; the full sawcut-S45 112 / 84 / 99 ms (its long continuum segments
+# fill many small cells)
+BROAD_CELL = 0.8
+
+__all__ = ["ContactHistory", "count_missing", "live_contacts", "rebuild_contacts"]
 
 
 @dataclass
@@ -72,6 +79,15 @@ class ContactHistory:
         return self.node[: self.n] * n_bodies + self.body[: self.n]
 
 
+def count_missing(keys: np.ndarray, sorted_keys: np.ndarray) -> int:
+    """How many of ``keys`` are not in ``sorted_keys`` (sorted, as a history's keys are):
+    a binary search each, where :func:`numpy.isin` hashes both lists."""
+    if sorted_keys.size == 0:
+        return int(keys.size)
+    pos = np.minimum(np.searchsorted(sorted_keys, keys), sorted_keys.size - 1)
+    return int((sorted_keys[pos] != keys).sum())
+
+
 def live_contacts(hist: ContactHistory) -> np.ndarray:
     """Mask of the contacts ``[:n]`` that carry or may carry a force, which a rebuild must
     never drop: cohesive bonds not lost, ties, frictional contacts in compression."""
@@ -122,6 +138,7 @@ def rebuild_contacts(
     bond_tolerance: float | None = None,
     initial: bool = False,
     candidate_capacity: int | None = None,
+    spare: ContactHistory | None = None,
 ):
     """New contact list from the broad phase, keeping the state of surviving contacts.
 
@@ -145,6 +162,12 @@ def rebuild_contacts(
         Create intact bonds (the start of a run).
     candidate_capacity : int, optional
         Initial capacity of the broad-phase output (for tests of the overflow path).
+    spare : ContactHistory, optional
+        A history (not ``hist``) whose arrays the result may reuse when they can hold it,
+        overwriting them: a run alternates between two histories instead of allocating
+        one per rebuild (fresh memory, touched for the first time, cost more than the rest
+        of a rebuild at the scale of ``sawcut-S45``).  Otherwise the result gets a new
+        history of capacity ``max(1.25 found, hist.capacity)``.
 
     Returns
     -------
@@ -161,7 +184,7 @@ def rebuild_contacts(
         out_shift = np.zeros(cap)
         found = broad_phase(
             node_pos, model.node_body, vert_pos, model.seg_a, model.seg_b, model.seg_body,
-            margin, max(margin, 1.2 * model.grain_size), out_node, out_body, out_seg, out_t,
+            margin, max(margin, BROAD_CELL * model.grain_size), out_node, out_body, out_seg, out_t,
             out_shift, float(model.period),
         )  # fmt: skip
         if found <= cap:
@@ -179,7 +202,10 @@ def rebuild_contacts(
         out_seg[order],
         out_shift[order],
     )
-    new = ContactHistory.empty(max(int(1.25 * found) + 16, hist.capacity))
+    if spare is not None and spare is not hist and spare.capacity >= found:
+        new = spare
+    else:
+        new = ContactHistory.empty(max(int(1.25 * found) + 16, hist.capacity))
     if new.capacity < found:
         raise AssertionError("contact capacity below the number of pairs")
     old_keys = hist.keys(nb)
