@@ -49,10 +49,9 @@ class TimeStepError(ValueError):
     """A time step above the critical step of the current contacts was requested."""
 
 
-# contacts from which, and up to which, the contact kernel runs on numba's threads by
-# default (about 3000 to 18 000 grains; see Simulation._contact_threads)
+# contacts from which the contact kernel runs on numba's threads by default (about 3000
+# grains; see Simulation._contact_threads)
 PARALLEL_MIN_CONTACTS = 50_000
-PARALLEL_MAX_CONTACTS = 250_000
 
 
 class Simulation:
@@ -492,20 +491,17 @@ class Simulation:
         (:func:`~labquake.solver.contact._kernels_parallel.contact_forces_parallel`, the
         same bits as the serial kernel): ``parallel_contacts`` True or False, or None (the
         default) for "when numba has more than one thread (``numba.set_num_threads``,
-        ``NUMBA_NUM_THREADS``) and there are ``PARALLEL_MIN_CONTACTS`` to
-        ``PARALLEL_MAX_CONTACTS`` contacts".  Below that a step's threads spend more time
-        meeting than working, and on a busy machine a step waits for a descheduled thread:
-        small scenes stay serial.  Above it the scratch columns (112 bytes per contact,
-        written and read back every step) cost more than the second thread gains: measured
-        on the 2-core Xeon, the kernel ran 1.35x as fast on two threads at 1.4e5 contacts
-        and 0.93x at 4.3e5 (the full sawcut-S45), docs/solver.md."""
+        ``NUMBA_NUM_THREADS``) and there are at least ``PARALLEL_MIN_CONTACTS`` contacts".
+        Below that a step's threads spend more time meeting than working, and on a busy
+        machine a step waits for a descheduled thread: small scenes stay serial.  Measured
+        on the 2-core Xeon, the kernel runs 1.4-1.5x as fast on two threads at 1.4e5
+        contacts and at 4.3e5 (the full sawcut-S45), docs/solver.md."""
         import numba
 
         parallel = self.parallel_contacts
         if parallel is None:
             n = self.contacts.n
-            parallel = (numba.get_num_threads() > 1
-                        and PARALLEL_MIN_CONTACTS <= n <= PARALLEL_MAX_CONTACTS)  # fmt: skip
+            parallel = numba.get_num_threads() > 1 and n >= PARALLEL_MIN_CONTACTS
         parallel = bool(parallel) and numba.get_num_threads() > 1
         cap = self.contacts.capacity if parallel else 1
         if getattr(self, "_contact_rec", None) is None or self._contact_rec.shape[1] < cap:

@@ -7,8 +7,12 @@ import xarray as xr
 
 from labquake.solver import load_scene, simulate
 from labquake.solver.contact import _generate_parallel
-from labquake.solver.contact._kernels import contact_forces
-from labquake.solver.contact._kernels_parallel import REC_ROWS, contact_forces_parallel
+from labquake.solver.contact._kernels import ENERGY_BLOCK, contact_forces
+from labquake.solver.contact._kernels_parallel import (
+    CHUNKS_PER_THREAD,
+    REC_ROWS,
+    contact_forces_parallel,
+)
 from labquake.solver.contact.czm import CZMParams
 from labquake.solver.dynamics import Simulation
 from labquake.solver.grains.tessellation import generate_tessellation
@@ -27,10 +31,10 @@ def test_the_parallel_kernel_is_generated_from_todays_serial_kernel():
     assert (here / "_kernels_parallel.py").read_text() == expected
 
 
-def _compressed_assembly():
+def _compressed_assembly(nx=14, ny=10):
     """Bonded grains, perturbed so that bonds are loaded, damaged and some broken."""
     d = 100e-6
-    model = build_model(generate_tessellation(14 * d, 10 * d, d, seed=5), 2700.0, plates=False)
+    model = build_model(generate_tessellation(nx * d, ny * d, d, seed=5), 2700.0, plates=False)
     czm = CZMParams(3.92e15 * 10e-6 / d, 50e6, 10e6, 0.2e-6 * d / 10e-6, 0.4e-6 * d / 10e-6)
     sim = Simulation(model, czm, 1e-12)
     rng = np.random.default_rng(11)
@@ -40,11 +44,26 @@ def _compressed_assembly():
     return model, sim
 
 
+def _chunking(c_node, c_body, n, n_jobs):
+    """The parallel kernel's chunks (as ``contact_forces_parallel`` cuts them): how many,
+    how many start on a node shared with the chunk before, how many contacts send their
+    segment side through the scratch (a body reached first by an earlier chunk)."""
+    n_blocks = -(-n // ENERGY_BLOCK)
+    n_chunks = max(min(n_blocks, CHUNKS_PER_THREAD * n_jobs), 1)
+    start = [min(k * n_blocks // n_chunks * ENERGY_BLOCK, n) for k in range(n_chunks + 1)]
+    shared = sum(c_node[start[k]] == c_node[start[k] - 1] for k in range(1, n_chunks))
+    first, kept = {}, 0
+    for k in range(n_chunks):
+        for i in range(start[k], start[k + 1]):
+            kept += first.setdefault(int(c_body[i]), k) != k
+    return n_chunks, shared, kept
+
+
 @pytest.mark.parametrize("threads", [1, 2])
 def test_parallel_contact_kernel_gives_the_serial_bits(threads):
     if threads > numba.config.NUMBA_NUM_THREADS:
         pytest.skip("one CPU: numba has one thread")
-    model, sim = _compressed_assembly()
+    model, sim = _compressed_assembly(48, 30)
     c = sim.contacts
 
     def call(kernel, *extra):
@@ -58,15 +77,24 @@ def test_parallel_contact_kernel_gives_the_serial_bits(threads):
         return stuck, state, out
 
     serial = call(contact_forces)
+    # the chunks as on 1 to 8 threads (more chunks than threads: numba runs them in turn);
+    # between them they cut at nodes shared by two chunks and send segment sides to the
+    # scratch, the two paths that must keep the serial order
+    jobs = (1, 2, 3, 5, 8)
+    cuts = [_chunking(c.node, c.body, c.n, n) for n in jobs]
+    assert all(k > 1 and kept > 0 for k, _, kept in cuts) and any(s for _, s, _ in cuts)
     before = numba.get_num_threads()
     numba.set_num_threads(threads)
     try:
-        parallel = call(contact_forces_parallel, np.zeros((REC_ROWS, c.capacity)), threads)
+        for n_jobs in jobs:
+            rec = np.zeros((REC_ROWS, c.capacity))
+            parallel = call(contact_forces_parallel, rec, n_jobs)
+            assert serial[0] == parallel[0]
+            for a, b in zip(serial[1] + list(serial[2]), parallel[1] + list(parallel[2]),
+                            strict=True):  # fmt: skip
+                np.testing.assert_array_equal(a, b, err_msg=f"{n_jobs} chunks of work")
     finally:
         numba.set_num_threads(before)
-    assert serial[0] == parallel[0]
-    for a, b in zip(serial[1] + list(serial[2]), parallel[1] + list(parallel[2]), strict=True):
-        np.testing.assert_array_equal(a, b)
     # the perturbation loaded the bonds: the check compares real forces and damage
     assert np.abs(serial[2][0]).max() > 0 and (serial[1][8][: c.n] > 0).any()
 

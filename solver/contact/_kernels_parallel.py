@@ -3,7 +3,7 @@
 
 :func:`contact_forces_parallel` takes the serial kernel's arguments plus a scratch array
 ``rec`` of shape (REC_ROWS, capacity) and the thread count before ``energy``, and returns
-the same bits.
+the same bits (see ``_generate_parallel`` for how).
 """
 
 import math
@@ -30,8 +30,11 @@ from ._kernels import (
 
 __all__ = ["REC_ROWS", "contact_forces_parallel"]
 
-REC_ROWS = 14  # rows of the scratch array: forces to the node and the two vertices, vertices
-CHUNKS_PER_THREAD = 4  # contact chunks per thread (scheduling only: the bits do not depend on it)
+# rows of the scratch array: 0-3 and 4-7 what a contact sends to its segment's vertices a and
+# b (elastic x, y, damping x, y), 8-9 the vertices; 10-13 what a node shared with the chunk
+# before receives, 14 whether that contact sent anything (1) or not (0)
+REC_ROWS = 15
+CHUNKS_PER_THREAD = 2  # contact chunks per thread (scheduling only: the bits do not depend on it)
 
 
 # fmt: off
@@ -39,6 +42,10 @@ CHUNKS_PER_THREAD = 4  # contact chunks per thread (scheduling only: the bits do
 def _contact_range(
     i0,
     i1,
+    chunk,
+    straddle,
+    first,
+    kept,
     node_pos,
     node_vel,
     node_invm,
@@ -68,14 +75,20 @@ def _contact_range(
     c_shift,
     n_contacts,
     law,
+    node_f,
+    vert_f,
     rec,
     blk,
     energy=True,
 ):
-    """The serial kernel's update of contacts ``i0:i1`` (whole energy blocks), its
-    forces written to their columns of ``rec`` (rows 0-3 the node's, 4-7 and 8-11
-    the segment's vertices', 12-13 the vertices, -1 in row 12 when the contact
-    sends nothing) and its blocks' energy sums to their rows of ``blk``."""
+    """The serial kernel's update of contacts ``i0:i1`` (whole energy blocks), chunk
+    ``chunk``: forces added to the nodes other than ``straddle`` (the node shared with
+    the chunk before, -1 for none; its forces go to rows 10-14 of its contacts'
+    columns of ``rec``) and to the vertices of the bodies that this chunk reaches first
+    (``first[body] == chunk``; the others' to rows 0-9 of columns ``i0``, ``i0 + 1``,
+    ..., ``kept[chunk]`` of them), its blocks' energy sums to their rows of ``blk``.
+    """
+    e = i0
     # the energies are summed over blocks of ENERGY_BLOCK contacts, then the blocks in order:
     # the parallel kernel sums blocks on its threads and gets these bits
     bond_czm = bond_wall = bond_mem = bond_tie = bond_blk = 0.0
@@ -220,7 +233,8 @@ def _contact_range(
         c_pn[i] = pn
         c_pt[i] = pt
         if pn == 0.0 and pt == 0.0 and kn == 0.0 and kt == 0.0:
-            rec[12, i] = -1.0
+            if n == straddle:
+                rec[14, i] = 0.0
             continue
         fx = w * (pn * nx_ + pt * tx)
         fy = w * (pn * ny_ + pt * ty)
@@ -257,24 +271,43 @@ def _contact_range(
                 vt = vrx * tx + vry * ty
                 fdx = -(cn * vn * nx_ + ct * vt * tx)
                 fdy = -(cn * vn * ny_ + ct * vt * ty)
-        rec[0, i] = fx
-        rec[1, i] = fy
-        rec[2, i] = fdx
-        rec[3, i] = fdy
+        if n != straddle:
+            node_f[n, 0] += fx
+            node_f[n, 1] += fy
+            node_f[n, 2] += fdx
+            node_f[n, 3] += fdy
+        else:
+            rec[10, i] = fx
+            rec[11, i] = fy
+            rec[12, i] = fdx
+            rec[13, i] = fdy
+            rec[14, i] = 1.0
         # segment side: -f at q, plus the moment (p - q) x (-f) as the vertex couple
         # (-c, +c) along the segment's left normal (-e_y, e_x) / L, c = moment / L
         ce = -(rx * fy - ry * fx) * inv_l2
         cd = -(rx * fdy - ry * fdx) * inv_l2
-        rec[4, i] = -(1.0 - tc) * fx + ce * ey
-        rec[5, i] = -(1.0 - tc) * fy - ce * ex
-        rec[8, i] = -tc * fx - ce * ey
-        rec[9, i] = -tc * fy + ce * ex
-        rec[6, i] = -(1.0 - tc) * fdx + cd * ey
-        rec[7, i] = -(1.0 - tc) * fdy - cd * ex
-        rec[10, i] = -tc * fdx - cd * ey
-        rec[11, i] = -tc * fdy + cd * ex
-        rec[12, i] = a
-        rec[13, i] = b
+        if first[c_body[i]] == chunk:
+            vert_f[a, 0] += -(1.0 - tc) * fx + ce * ey
+            vert_f[a, 1] += -(1.0 - tc) * fy - ce * ex
+            vert_f[b, 0] += -tc * fx - ce * ey
+            vert_f[b, 1] += -tc * fy + ce * ex
+            vert_f[a, 2] += -(1.0 - tc) * fdx + cd * ey
+            vert_f[a, 3] += -(1.0 - tc) * fdy - cd * ex
+            vert_f[b, 2] += -tc * fdx - cd * ey
+            vert_f[b, 3] += -tc * fdy + cd * ex
+        else:
+            rec[0, e] = -(1.0 - tc) * fx + ce * ey
+            rec[1, e] = -(1.0 - tc) * fy - ce * ex
+            rec[4, e] = -tc * fx - ce * ey
+            rec[5, e] = -tc * fy + ce * ex
+            rec[2, e] = -(1.0 - tc) * fdx + cd * ey
+            rec[3, e] = -(1.0 - tc) * fdy - cd * ex
+            rec[6, e] = -tc * fdx - cd * ey
+            rec[7, e] = -tc * fdy + cd * ex
+            rec[8, e] = a
+            rec[9, e] = b
+            e += 1
+    kept[chunk] = e - i0
     return stuck
 
 
@@ -290,55 +323,63 @@ def contact_forces_parallel(
     numba's threads (``numba.get_num_threads()``; read inside, it would keep the kernel out
     of the cache).
 
-    The contacts are updated in chunks of whole energy blocks (:func:`_contact_range`), each
-    writing what it sends to the nodes and vertices into its column of ``rec`` and its
-    blocks' energy sums into a row each; then each thread owns a range of nodes and one of
-    vertices, zeroes them and adds what the contacts send there in the contacts' order
-    (the serial kernel's order, so the same bits); the blocks' energies are added in order.
+    The contacts are updated in chunks of whole energy blocks (:func:`_contact_range`), which
+    add to their own nodes and to the vertices of the bodies they reach first directly and
+    keep the rest in ``rec``; those terms are then added chunk by chunk, in the contacts'
+    order, and the blocks' energies block by block: the serial kernel's order, its bits.
     """
     n_blocks = (n_contacts + ENERGY_BLOCK - 1) // ENERGY_BLOCK
     blk = np.zeros((max(n_blocks, 1), ACC_STRIP))
-    n_chunks = min(n_blocks, CHUNKS_PER_THREAD * n_jobs)
-    stuck = 0
-    for chunk in prange(n_chunks):
-        b0 = chunk * n_blocks // n_chunks
-        b1 = (chunk + 1) * n_blocks // n_chunks
-        stuck += _contact_range(
-            b0 * ENERGY_BLOCK, min(b1 * ENERGY_BLOCK, n_contacts), node_pos, node_vel,
-            node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b, seg_next,
-            seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
-            c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, rec, blk,
-            energy,
-        )
+    n_chunks = max(min(n_blocks, CHUNKS_PER_THREAD * n_jobs), 1)
+    start = np.empty(n_chunks + 1, np.int64)
+    for chunk in range(n_chunks + 1):
+        start[chunk] = min(chunk * n_blocks // n_chunks * ENERGY_BLOCK, n_contacts)
+    # the node each chunk shares with the one before (-1: none), the first chunk to reach
+    # each body
+    straddle = np.full(n_chunks, -1, np.int64)
+    for chunk in range(1, n_chunks):
+        i = start[chunk]
+        if i < n_contacts and c_node[i] == c_node[i - 1]:
+            straddle[chunk] = c_node[i]
+    n_bodies = 1
+    for i in range(n_contacts):
+        n_bodies = max(n_bodies, c_body[i] + 1)
+    first = np.full(n_bodies, -1, np.int64)
+    for chunk in range(n_chunks):
+        for i in range(start[chunk], start[chunk + 1]):
+            if first[c_body[i]] < 0:
+                first[c_body[i]] = chunk
     n_nodes = node_f.shape[0]
     n_vert = vert_f.shape[0]
     for job in prange(n_jobs):
-        # the contacts are sorted by node: this job's nodes have a range of contacts
-        n0 = job * n_nodes // n_jobs
-        n1 = (job + 1) * n_nodes // n_jobs
-        node_f[n0:n1, :] = 0.0
-        i0 = np.searchsorted(c_node[:n_contacts], n0)
-        i1 = np.searchsorted(c_node[:n_contacts], n1)
-        for i in range(i0, i1):
-            if rec[12, i] >= 0.0:
-                n = c_node[i]
-                for k in range(4):
-                    node_f[n, k] += rec[k, i]
-        # any contact may send to this job's vertices: scan them all, in order
-        v0 = job * n_vert // n_jobs
-        v1 = (job + 1) * n_vert // n_jobs
-        vert_f[v0:v1, :] = 0.0
-        for i in range(n_contacts):
-            if rec[12, i] < 0.0:
-                continue
-            a = int(rec[12, i])
-            b = int(rec[13, i])
-            if a >= v0 and a < v1:
-                for k in range(4):
-                    vert_f[a, k] += rec[4 + k, i]
-            if b >= v0 and b < v1:
-                for k in range(4):
-                    vert_f[b, k] += rec[8 + k, i]
+        node_f[job * n_nodes // n_jobs : (job + 1) * n_nodes // n_jobs, :] = 0.0
+        vert_f[job * n_vert // n_jobs : (job + 1) * n_vert // n_jobs, :] = 0.0
+    kept = np.zeros(n_chunks, np.int64)
+    stuck = 0
+    for chunk in prange(n_chunks):
+        stuck += _contact_range(
+            start[chunk], start[chunk + 1], chunk, straddle[chunk], first, kept, node_pos,
+            node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
+            seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn,
+            c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law,
+            node_f, vert_f, rec, blk, energy,
+        )
+    for chunk in range(n_chunks):
+        n = straddle[chunk]
+        if n >= 0:
+            i = start[chunk]
+            while i < start[chunk + 1] and c_node[i] == n:
+                if rec[14, i] != 0.0:
+                    for k in range(4):
+                        node_f[n, k] += rec[10 + k, i]
+                i += 1
+        for e in range(start[chunk], start[chunk] + kept[chunk]):
+            a = int(rec[8, e])
+            b = int(rec[9, e])
+            for k in range(4):
+                vert_f[a, k] += rec[k, e]
+            for k in range(4):
+                vert_f[b, k] += rec[4 + k, e]
     acc[:ACC_STRIP] = 0.0
     for blk_i in range(n_blocks):
         for k in range(ACC_STRIP):
