@@ -23,6 +23,7 @@ from .contact._kernels import (
     contact_forces,
     damping_coefficient,
     scatter_node_forces,
+    scatter_node_range,
 )
 from .contact._kernels_parallel import contact_forces_parallel
 from .continuum._kernels import absorbing_forces, fem_forces
@@ -167,7 +168,53 @@ def gather_vertex_forces(body_q, vert_body, vert_point, vert_pos, force, col, bo
 def gather_contact_forces(body_q, vert_body, vert_point, vert_pos, vert_f, body_fcat, point_fcat):
     """Vertex forces (elastic columns 0-1, damping 2-3) to the contact categories of their
     owners, in one pass."""
-    for v in range(vert_body.shape[0]):
+    _gather_contact_range(
+        0, vert_body.shape[0], body_q, vert_body, vert_point, vert_pos, vert_f, body_fcat,
+        point_fcat,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def owner_cuts(owner, n_jobs):
+    """``n_jobs + 1`` indices cutting ``0:len(owner)`` into ranges of about equal size that
+    never split a run of equal owners (``owner`` sorted: nodes and vertices are numbered
+    body after body), so that ranges of nodes or vertices write disjoint vertices, bodies
+    and points, each in the serial order."""
+    n = owner.shape[0]
+    cuts = np.empty(n_jobs + 1, np.int64)
+    cuts[0] = 0
+    for job in range(1, n_jobs):
+        i = max(job * n // n_jobs, cuts[job - 1])
+        while 0 < i < n and owner[i] == owner[i - 1]:
+            i += 1
+        cuts[job] = i
+    cuts[n_jobs] = n
+    return cuts
+
+
+@njit(cache=True, parallel=True)
+def scatter_and_gather(
+    node_va, node_vb, node_xi, node_f, vert_f, body_q, vert_body, vert_point, vert_pos,
+    body_fcat, point_fcat, node_cuts, vert_cuts,
+):  # fmt: skip
+    """:func:`scatter_node_forces` then :func:`gather_contact_forces` on numba's threads,
+    one range of :func:`owner_cuts` each (the serial bits)."""
+    for job in prange(node_cuts.shape[0] - 1):
+        scatter_node_range(
+            node_cuts[job], node_cuts[job + 1], node_va, node_vb, node_xi, node_f, vert_f
+        )
+    for job in prange(vert_cuts.shape[0] - 1):
+        _gather_contact_range(
+            vert_cuts[job], vert_cuts[job + 1], body_q, vert_body, vert_point, vert_pos,
+            vert_f, body_fcat, point_fcat,
+        )  # fmt: skip
+
+
+@njit(cache=True)
+def _gather_contact_range(
+    v0, v1, body_q, vert_body, vert_point, vert_pos, vert_f, body_fcat, point_fcat
+):  # fmt: skip
+    for v in range(v0, v1):
         p = vert_point[v]
         if p >= 0:
             for cat in range(2):
@@ -269,12 +316,14 @@ def compute_forces(
     press_p,
     global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam, tri_mu, tri_beta,
     corotational, point_alpha, point_dashpot, point_vref, point_vref_src, c_rec, parallel,
-    energy=True,
+    node_cuts, vert_cuts, energy=True,
 ):  # fmt: skip
     """Positions of vertices and nodes from their owners, then all forces by category
     (``energy``: also the contacts' stored energies, see :func:`contact_forces`;
     ``parallel``: the number of numba's threads to run the contacts on, 0 for the serial
-    kernel; :func:`contact_forces_parallel` with its scratch ``c_rec``, the same bits)."""
+    kernel; :func:`contact_forces_parallel` with its scratch ``c_rec``, then
+    :func:`scatter_and_gather` on the ranges ``node_cuts`` and ``vert_cuts`` of
+    :func:`owner_cuts`: the same bits)."""
     update_vertices(
         body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q, point_v,
         point_invm, vert_pos, vert_vel, vert_invm, parallel,
@@ -297,10 +346,18 @@ def compute_forces(
             c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
             law, node_f, vert_f, acc, energy,
         )  # fmt: skip
-    scatter_node_forces(node_va, node_vb, node_xi, node_f, vert_f)
     body_fcat[:, :, :] = 0.0
     point_fcat[:, :, :] = 0.0
-    gather_contact_forces(body_q, vert_body, vert_point, vert_pos, vert_f, body_fcat, point_fcat)
+    if parallel:
+        scatter_and_gather(
+            node_va, node_vb, node_xi, node_f, vert_f, body_q, vert_body, vert_point,
+            vert_pos, body_fcat, point_fcat, node_cuts, vert_cuts,
+        )  # fmt: skip
+    else:
+        scatter_node_forces(node_va, node_vb, node_xi, node_f, vert_f)
+        gather_contact_forces(
+            body_q, vert_body, vert_point, vert_pos, vert_f, body_fcat, point_fcat
+        )  # fmt: skip
     pressure_forces(
         press_seg, press_p, seg_a, seg_b, seg_next, seg_prev, body_q, vert_body, vert_point,
         vert_pos,
@@ -490,7 +547,7 @@ def run_steps(
     law,
     press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam,
     tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref, point_vref_src,
-    c_rec, parallel, group_ptr,
+    c_rec, parallel, node_cuts, vert_cuts, group_ptr,
     group_points, group_free, work, energy_out, step0, time0, servo_points, servo_params,
     sample_every, st_ref_q, st_origin, st_lower_a, st_lower_b, st_lower_xi, st_lower_chain,
     st_upper_chain, st_upper_j, st_adj_ptr, st_adj_tri, st_adj_w, st_weights, st_period,
@@ -549,7 +606,7 @@ def run_steps(
             law,
             press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area,
             tri_lam, tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref,
-            point_vref_src, c_rec, parallel, want_energy,
+            point_vref_src, c_rec, parallel, node_cuts, vert_cuts, want_energy,
         )  # fmt: skip
         _step_work(body_fcat, body_fcat_old, body_invm, body_v, dt, work)
         _step_work(point_fcat, point_fcat_old, point_invm2, point_v, dt, work)

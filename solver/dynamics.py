@@ -506,7 +506,22 @@ class Simulation:
         cap = self.contacts.capacity if parallel else 1
         if getattr(self, "_contact_rec", None) is None or self._contact_rec.shape[1] < cap:
             self._contact_rec = np.zeros((REC_ROWS, cap))
-        return self._contact_rec, numba.get_num_threads() if parallel else 0
+        n_jobs = numba.get_num_threads() if parallel else 0
+        cuts = getattr(self, "_owner_cuts", {})
+        if n_jobs not in cuts:
+            # ranges of nodes and vertices that write disjoint vertices, bodies and points:
+            # cut between bodies, as numbered body after body, every point one body's (else
+            # one range, serial)
+            m = self.model
+            deformable = m.vert_point >= 0
+            pairs = np.unique(np.stack([m.vert_point[deformable], m.vert_body[deformable]]), axis=1)
+            split = (np.unique(pairs[0]).size == pairs.shape[1]
+                     and (np.diff(m.node_body) >= 0).all()
+                     and (np.diff(m.vert_body) >= 0).all())  # fmt: skip
+            jobs = max(n_jobs, 1) if split else 1
+            cuts[n_jobs] = tuple(K.owner_cuts(owner, jobs) for owner in (m.node_body, m.vert_body))
+            self._owner_cuts = cuts
+        return self._contact_rec, n_jobs, *cuts[n_jobs]
 
     def _forces(self):
         m = self.model

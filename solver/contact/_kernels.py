@@ -645,7 +645,13 @@ def contact_forces(
 @njit(cache=True)
 def scatter_node_forces(node_va, node_vb, node_xi, node_f, vert_f):
     """Node forces to the two vertices of each node's own segment (1 - ξ, ξ)."""
-    for n in range(node_va.shape[0]):
+    scatter_node_range(0, node_va.shape[0], node_va, node_vb, node_xi, node_f, vert_f)
+
+
+@njit(cache=True)
+def scatter_node_range(n0, n1, node_va, node_vb, node_xi, node_f, vert_f):
+    """:func:`scatter_node_forces` for the nodes ``n0:n1``."""
+    for n in range(n0, n1):
         a = node_va[n]
         b = node_vb[n]
         xi = node_xi[n]
