@@ -12,13 +12,19 @@ noisy, so only ratios measured in the same run are compared):
 * ``fem_element_updates_per_s`` (the demo's continua) and ``bytes_per_grain`` (the model
   and simulation arrays of the 1e4-grain assembly over its grain count);
 * ``s45_projected_hours``: the full-scale ``sawcut-S45`` built (not timed), stepped for a
-  stretch on numba's default threads (``s45_threads``; both cores here) and projected to
-  its ``t_end`` (goal <= 24 h); not measured with ``quick``.
+  stretch (``s45_measured_steps`` steps right after the build, the isotropic stage's first
+  steps, with its ``s45_rebuilds`` contact rebuilds) on numba's default threads
+  (``s45_threads``; both cores here) at the scene's step (the paper's 0.2 ns) and
+  projected to its ``t_end`` (goal <= 24 h); beside it the same projection at labquake's
+  default step, 0.8 x the eigenvalue bound (``s45_projected_hours_default_step``, the step
+  whose error docs/time_step.md measured), and the cost of one rebuild with its step check
+  (``s45_rebuild_seconds``); not measured with ``quick``.
 
 ``contact_updates_per_s_2_threads`` and ``speedup_2_threads``: the same step on two of
-numba's threads (the contact kernel in parallel, its forces added up serially in the
-contacts' order, so the bits do not depend on the thread count; the rest of the step is
-serial); ``None`` on a machine with one CPU.  Every other figure is one thread.
+numba's threads (the contact kernel in chunks, node forces scattered and vertex forces
+gathered in ranges of bodies, all in the serial order, so the bits do not depend on the
+thread count; the integration and the rest of the step serial); ``None`` on a machine
+with one CPU.  Every other figure is one thread.
 """
 
 from __future__ import annotations
@@ -111,8 +117,10 @@ def run_bench(quick: bool = False, progress=None) -> dict:
             out["contact_updates_per_s"] = sim.contacts.n / t
             out["bare_updates_per_s"] = _bare_ceiling(model, sim, steps, repeats)
             out["ratio_to_bare"] = out["contact_updates_per_s"] / out["bare_updates_per_s"]
-            out["bytes_per_grain"] = (_nbytes(model) + _nbytes(sim) + _nbytes(sim.contacts)) / (
-                model.n_grains)  # fmt: skip
+            # the contact history twice: a rebuild fills the spare one, reused by the next
+            out["bytes_per_grain"] = (
+                _nbytes(model) + _nbytes(sim) + 2 * _nbytes(sim.contacts)
+            ) / model.n_grains
             out["contacts_per_grain"] = sim.contacts.n / model.n_grains
             if numba.config.NUMBA_NUM_THREADS >= 2:
                 numba.set_num_threads(2)
@@ -133,7 +141,7 @@ def run_bench(quick: bool = False, progress=None) -> dict:
     out["s45_projected_hours"] = None
     if not quick:
         say("sawcut-S45 at full scale (building takes a minute)")
-        out.update(_s45(steps=20, repeats=3))
+        out.update(_s45(steps=40, repeats=3))
     out["goals"] = dict(GOALS)
     out["time_step_study"] = [
         dict(zip(("step_fraction", "seconds_per_simulated_us", "first_peak", "events",
@@ -170,15 +178,29 @@ def _s45(steps, repeats):
     run = SawcutRun(scene.spec())
     build = time.perf_counter() - t0
     sim = run.sim
+    default_dt = sim.dt  # labquake's default: 0.8 x the eigenvalue bound (docs/time_step.md)
     dt = scene.time_step if scene.time_step <= 0.8 * run.step_bound else sim.dt
     sim.dt = dt
     sim.global_damping = run.default_isotropic_damping()
     sim.run(2)
+    r0 = sim.rebuilds
     t = _median_time(lambda: sim.run(steps), repeats) / steps
+    rebuilds = sim.rebuilds - r0
+
+    def rebuild():
+        sim._rebuild()
+        sim.check_time_step(sim.dt)
+
+    t_rebuild = _median_time(rebuild, 3)
     return {
         "s45_projected_hours": t * scene.t_end / dt / 3600.0,
         "s45_step_seconds": t,
         "s45_time_step": dt,
+        "s45_default_time_step": default_dt,
+        "s45_projected_hours_default_step": t * scene.t_end / default_dt / 3600.0,
+        "s45_measured_steps": steps * repeats,
+        "s45_rebuilds": rebuilds,
+        "s45_rebuild_seconds": t_rebuild,
         "s45_grains": run.model.n_grains,
         "s45_contacts": sim.contacts.n,
         "s45_build_seconds": build,
@@ -235,6 +257,11 @@ def format_bench(r: dict) -> str:
         ("bytes per grain", fmt(r["bytes_per_grain"], ".0f"), ""),
         ("S45 projected wall time [h]", fmt(r["s45_projected_hours"], ".3g"),
          f"<= {g['s45_projected_hours']:g}"),
+        ("  at the default step (0.8 x bound) [h]",
+         fmt(r.get("s45_projected_hours_default_step"), ".3g"), ""),
+        ("  step [s]; rebuild + step check [s]",
+         "not measured" if r.get("s45_step_seconds") is None else
+         f"{r['s45_step_seconds']:.4g}; {r['s45_rebuild_seconds']:.3g}", ""),
     ]  # fmt: skip
     width = max(len(a) for a, _, _ in rows)
     lines = [f"labquake bench on {r['machine']}" + (" (quick)" if r["quick"] else ""), ""]
