@@ -13,11 +13,13 @@ noisy, so only ratios measured in the same run are compared):
   and simulation arrays of the 1e4-grain assembly over its grain count);
 * ``s45_projected_hours``: the full-scale ``sawcut-S45`` built (not timed), stepped for a
   stretch (``s45_measured_steps`` steps right after the build, the isotropic stage's first
-  steps, with its ``s45_rebuilds`` contact rebuilds) on numba's default threads
-  (``s45_threads``; both cores here) at the scene's step (the paper's 0.2 ns) and
-  projected to its ``t_end`` (goal <= 24 h); beside it the same projection at labquake's
-  default step, 0.8 x the eigenvalue bound (``s45_projected_hours_default_step``, the step
-  whose error docs/time_step.md measured), and the cost of one rebuild with its step check
+  steps, with its ``s45_rebuilds`` contact rebuilds; ``s45_step_seconds`` is its mean,
+  ``s45_step_seconds_between_rebuilds`` the median of its chunks without a rebuild) on
+  numba's default threads (``s45_threads``; both cores here) at the scene's step (the
+  paper's 0.2 ns) and projected to its ``t_end`` (goal <= 24 h); beside it the same
+  projection at labquake's default step, 0.8 x the eigenvalue bound
+  (``s45_projected_hours_default_step``, the step whose error docs/time_step.md measured),
+  and the cost of one rebuild with its step check
   (``s45_rebuild_seconds``); not measured with ``quick``.
 
 ``contact_updates_per_s_2_threads`` and ``speedup_2_threads``: the same step on two of
@@ -141,7 +143,7 @@ def run_bench(quick: bool = False, progress=None) -> dict:
     out["s45_projected_hours"] = None
     if not quick:
         say("sawcut-S45 at full scale (building takes a minute)")
-        out.update(_s45(steps=40, repeats=3))
+        out.update(_s45(steps=20, repeats=8))
     out["goals"] = dict(GOALS)
     out["time_step_study"] = [
         dict(zip(("step_fraction", "seconds_per_simulated_us", "first_peak", "events",
@@ -183,8 +185,19 @@ def _s45(steps, repeats):
     sim.dt = dt
     sim.global_damping = run.default_isotropic_damping()
     sim.run(2)
+    # chunks of steps: the projection takes the mean over all of them, rebuilds included
+    # (they come every 30-60 steps here, the fault tips ringing under the new confinement),
+    # and the step between rebuilds is the median of the chunks without one
     r0 = sim.rebuilds
-    t = _median_time(lambda: sim.run(steps), repeats) / steps
+    chunk_times, quiet = [], []
+    for _ in range(repeats):
+        before = sim.rebuilds
+        t0 = time.perf_counter()
+        sim.run(steps)
+        chunk_times.append((time.perf_counter() - t0) / steps)
+        if sim.rebuilds == before:
+            quiet.append(chunk_times[-1])
+    t = float(np.mean(chunk_times))
     rebuilds = sim.rebuilds - r0
 
     def rebuild():
@@ -198,6 +211,7 @@ def _s45(steps, repeats):
         "s45_time_step": dt,
         "s45_default_time_step": default_dt,
         "s45_projected_hours_default_step": t * scene.t_end / default_dt / 3600.0,
+        "s45_step_seconds_between_rebuilds": float(np.median(quiet)) if quiet else None,
         "s45_measured_steps": steps * repeats,
         "s45_rebuilds": rebuilds,
         "s45_rebuild_seconds": t_rebuild,
@@ -259,9 +273,10 @@ def format_bench(r: dict) -> str:
          f"<= {g['s45_projected_hours']:g}"),
         ("  at the default step (0.8 x bound) [h]",
          fmt(r.get("s45_projected_hours_default_step"), ".3g"), ""),
-        ("  step [s]; rebuild + step check [s]",
+        ("  step [s]; without rebuilds; a rebuild [s]",
          "not measured" if r.get("s45_step_seconds") is None else
-         f"{r['s45_step_seconds']:.4g}; {r['s45_rebuild_seconds']:.3g}", ""),
+         f"{r['s45_step_seconds']:.4g}; {fmt(r['s45_step_seconds_between_rebuilds'], '.4g')}; "
+         f"{r['s45_rebuild_seconds']:.3g}", ""),
     ]  # fmt: skip
     width = max(len(a) for a, _, _ in rows)
     lines = [f"labquake bench on {r['machine']}" + (" (quick)" if r["quick"] else ""), ""]
