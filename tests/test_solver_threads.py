@@ -123,3 +123,23 @@ def test_a_fault_run_has_the_same_bits_on_one_and_two_threads(tmp_path):
         assert a.sizes == b.sizes
         for name in a.variables:
             np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+
+
+def test_owner_cuts_never_split_a_body_and_balance_the_rest():
+    """The ranges of the threaded scatter and gather: contiguous, covering, cut only where
+    the owner changes (two ranges writing one body would race), about equal otherwise."""
+    from labquake.solver._dynamics_kernels import owner_cuts
+
+    rng = np.random.default_rng(3)
+    owner = np.repeat(np.arange(300), rng.integers(1, 12, 300))
+    owner = np.concatenate([owner, np.full(400, 300)])  # a continuum: one long run
+    for n_jobs in (1, 2, 3, 7):
+        cuts = owner_cuts(owner, n_jobs)
+        assert cuts[0] == 0 and cuts[-1] == owner.size and (np.diff(cuts) >= 0).all()
+        for c in cuts[1:-1]:
+            assert c == owner.size or owner[c] != owner[c - 1]
+        if n_jobs == 2:  # the cut lands within one body of the middle
+            assert abs(cuts[1] - owner.size // 2) <= 12
+    # a run longer than a share: the ranges after it are empty, not overlapping
+    cuts = owner_cuts(np.zeros(10, np.int64), 3)
+    assert list(cuts) == [0, 10, 10, 10]
