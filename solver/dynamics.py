@@ -54,6 +54,31 @@ class TimeStepError(ValueError):
 PARALLEL_MIN_CONTACTS = 50_000
 
 
+def thread_safe_model(model) -> bool:
+    """Whether the threaded contact kernel, scatter and gather can run on ``model`` with
+    the serial bits and without races: nodes and vertices numbered body after body; every
+    node on a segment of its own body; every vertex in the segments of one body only, and
+    each segment's neighbours in its body (a contact's walk then stays on its partner body,
+    whose vertices only it writes); every deformable point moved by one body's vertices.
+    All the model builders give this; checked once per simulation, not assumed."""
+    m = model
+    seg_body = m.seg_body
+    ok = bool((np.diff(m.node_body) >= 0).all() and (np.diff(m.vert_body) >= 0).all())
+    ok = ok and bool((seg_body[m.node_seg] == m.node_body).all())
+    for nb in (m.seg_next, m.seg_prev):
+        has = nb >= 0
+        ok = ok and bool((seg_body[nb[has]] == seg_body[has]).all())
+
+    def one_owner(key, owner):  # every key (>= 0) goes with one owner only
+        keep = key >= 0
+        pairs = np.unique(np.stack([key[keep], owner[keep]]), axis=1)
+        return bool(np.unique(pairs[0]).size == pairs.shape[1])
+
+    ends = np.concatenate([m.seg_a, m.seg_b])
+    ok = ok and one_owner(ends, np.concatenate([seg_body, seg_body]))
+    return ok and one_owner(m.vert_point, m.vert_body)
+
+
 class Simulation:
     """Time integration of a :class:`~labquake.solver.model.Model`.
 
@@ -172,7 +197,9 @@ class Simulation:
         self.dropped_live = 0
         self.stuck_walks = 0
         self.contacts = ContactHistory.empty(capacity or 1)
-        self._spare_contacts = None  # the history before the last rebuild, reused by the next
+        # the history before the last rebuild, refilled by the next: a ContactHistory taken
+        # from sim.contacts is valid until the rebuild after next (copy what must last)
+        self._spare_contacts = None
         # bond state per contact node, kept here because a contact leaves the list once
         # lost (and comes back fresh if it touches again): which nodes started bonded, and
         # the largest damage their bond reached
@@ -487,39 +514,36 @@ class Simulation:
         )  # fmt: skip
 
     def _contact_threads(self):
-        """The contact kernel's scratch and whether to run it on numba's threads
+        """The contact kernel's scratch, whether to run it on numba's threads
         (:func:`~labquake.solver.contact._kernels_parallel.contact_forces_parallel`, the
-        same bits as the serial kernel): ``parallel_contacts`` True or False, or None (the
-        default) for "when numba has more than one thread (``numba.set_num_threads``,
-        ``NUMBA_NUM_THREADS``) and there are at least ``PARALLEL_MIN_CONTACTS`` contacts".
-        Below that a step's threads spend more time meeting than working, and on a busy
-        machine a step waits for a descheduled thread: small scenes stay serial.  Measured
-        on the 2-core Xeon, the kernel runs 1.4-1.5x as fast on two threads at 1.4e5
-        contacts and at 4.3e5 (the full sawcut-S45), docs/solver.md."""
+        same bits as the serial kernel) and the node and vertex ranges of the threaded
+        scatter and gather (:func:`~labquake.solver._dynamics_kernels.owner_cuts`).
+        ``parallel_contacts`` True or False, or None (the default) for "when numba has
+        more than one thread (``numba.set_num_threads``, ``NUMBA_NUM_THREADS``) and there
+        are at least ``PARALLEL_MIN_CONTACTS`` contacts".  Below that a step's threads
+        spend more time meeting than working, and on a busy machine a step waits for a
+        descheduled thread: small scenes stay serial.  Measured on the 2-core Xeon, the
+        kernel runs 1.4-1.5x as fast on two threads at 1.4e5 contacts and at 4.3e5 (the
+        full sawcut-S45), docs/solver.md.  A model that breaks what the threads' order
+        relies on (:func:`thread_safe_model`) always runs serially."""
         import numba
 
         parallel = self.parallel_contacts
         if parallel is None:
             n = self.contacts.n
             parallel = numba.get_num_threads() > 1 and n >= PARALLEL_MIN_CONTACTS
-        parallel = bool(parallel) and numba.get_num_threads() > 1
+        if getattr(self, "_thread_safe", None) is None:
+            self._thread_safe = thread_safe_model(self.model)
+        parallel = bool(parallel) and numba.get_num_threads() > 1 and self._thread_safe
         cap = self.contacts.capacity if parallel else 1
         if getattr(self, "_contact_rec", None) is None or self._contact_rec.shape[1] < cap:
             self._contact_rec = np.zeros((REC_ROWS, cap))
         n_jobs = numba.get_num_threads() if parallel else 0
         cuts = getattr(self, "_owner_cuts", {})
         if n_jobs not in cuts:
-            # ranges of nodes and vertices that write disjoint vertices, bodies and points:
-            # cut between bodies, as numbered body after body, every point one body's (else
-            # one range, serial)
             m = self.model
-            deformable = m.vert_point >= 0
-            pairs = np.unique(np.stack([m.vert_point[deformable], m.vert_body[deformable]]), axis=1)
-            split = (np.unique(pairs[0]).size == pairs.shape[1]
-                     and (np.diff(m.node_body) >= 0).all()
-                     and (np.diff(m.vert_body) >= 0).all())  # fmt: skip
-            jobs = max(n_jobs, 1) if split else 1
-            cuts[n_jobs] = tuple(K.owner_cuts(owner, jobs) for owner in (m.node_body, m.vert_body))
+            cuts[n_jobs] = tuple(K.owner_cuts(owner, max(n_jobs, 1))
+                                 for owner in (m.node_body, m.vert_body))  # fmt: skip
             self._owner_cuts = cuts
         return self._contact_rec, n_jobs, *cuts[n_jobs]
 

@@ -292,3 +292,43 @@ def test_eigen_step_check_remeasures_before_refusing():
     sim.check_time_step(0.99 * limit)  # above Gershgorin, below the eigenvalue bound
     with pytest.raises(TimeStepError, match="exceeds the critical step"):
         sim.check_time_step(1.01 * limit)
+
+
+def test_count_missing_agrees_with_isin():
+    """The live-contact invariant's count: keys not in a sorted key list."""
+    from labquake.solver.contact.history import count_missing
+
+    rng = np.random.default_rng(4)
+    sorted_keys = np.unique(rng.integers(0, 1000, 300))
+    keys = rng.integers(-5, 1010, 500)
+    assert count_missing(keys, sorted_keys) == int((~np.isin(keys, sorted_keys)).sum()) > 0
+    assert count_missing(keys, sorted_keys[:0]) == keys.size
+    assert count_missing(keys[:0], sorted_keys) == 0
+
+
+def test_a_rebuild_into_the_spare_history_gives_the_same_list():
+    """rebuild_contacts(spare=...) refills the spare's arrays (stale entries from another
+    list in them) and returns what a rebuild into fresh arrays returns."""
+    from dataclasses import fields
+
+    from labquake.solver.contact.history import ContactHistory
+
+    m = assembly(5, 5)
+    sim = Simulation(m, CZM, dt=1e-10)
+    m.body_q[:, :2] += np.random.default_rng(2).normal(scale=0.02 * D, size=(m.n_bodies, 2))
+    sim._update_points()
+    args = (sim.contacts, m, sim.node_pos, sim.vert_pos, sim.margin, CZM.delta_lim)
+    fresh, _ = rebuild_contacts(*args)
+    spare = ContactHistory.empty(2 * sim.contacts.capacity)
+    for f in fields(ContactHistory):
+        if f.name != "n":
+            getattr(spare, f.name)[:] = 7  # stale
+    reused, _ = rebuild_contacts(*args, spare=spare)
+    assert reused is spare and reused.n == fresh.n > 0
+    for f in fields(ContactHistory):
+        if f.name != "n":
+            a, b = getattr(reused, f.name), getattr(fresh, f.name)
+            np.testing.assert_array_equal(a[: fresh.n], b[: fresh.n], err_msg=f.name)
+    # a spare too small, or the history itself, is not reused
+    assert rebuild_contacts(*args, spare=ContactHistory.empty(1))[0] is not spare
+    assert rebuild_contacts(*args, spare=sim.contacts)[0] is not sim.contacts

@@ -137,9 +137,57 @@ def test_owner_cuts_never_split_a_body_and_balance_the_rest():
         cuts = owner_cuts(owner, n_jobs)
         assert cuts[0] == 0 and cuts[-1] == owner.size and (np.diff(cuts) >= 0).all()
         for c in cuts[1:-1]:
-            assert c == owner.size or owner[c] != owner[c - 1]
+            assert 0 < c and (c == owner.size or owner[c] != owner[c - 1])
         if n_jobs == 2:  # the cut lands within one body of the middle
             assert abs(cuts[1] - owner.size // 2) <= 12
     # a run longer than a share: the ranges after it are empty, not overlapping
     cuts = owner_cuts(np.zeros(10, np.int64), 3)
     assert list(cuts) == [0, 10, 10, 10]
+
+
+def test_threaded_scatter_and_gather_give_the_serial_bits():
+    """Node forces to vertices and vertex forces to bodies, in ranges cut between bodies,
+    against the serial passes, on random forces (every category and column nonzero)."""
+    from labquake.solver import _dynamics_kernels as K
+    from labquake.solver.contact._kernels import scatter_node_forces
+
+    model, sim = _compressed_assembly(20, 12)
+    rng = np.random.default_rng(8)
+    node_f = rng.normal(size=sim.node_f.shape)
+    vert_f0 = rng.normal(size=sim.vert_f.shape)
+
+    def serial():
+        vf, bf, pf = vert_f0.copy(), np.zeros_like(sim.body_fcat), np.zeros_like(sim.point_fcat)
+        scatter_node_forces(sim.node_va, sim.node_vb, model.node_xi, node_f, vf)
+        K.gather_contact_forces(model.body_q, model.vert_body, model.vert_point, sim.vert_pos,
+                                vf, bf, pf)  # fmt: skip
+        return vf, bf, pf
+
+    expected = serial()
+    assert np.abs(expected[1]).max() > 0
+    for jobs in (1, 2, 3, 8):
+        vf, bf, pf = vert_f0.copy(), np.zeros_like(sim.body_fcat), np.zeros_like(sim.point_fcat)
+        cuts = [K.owner_cuts(o, jobs) for o in (model.node_body, model.vert_body)]
+        K.scatter_and_gather(sim.node_va, sim.node_vb, model.node_xi, node_f, vf, model.body_q,
+                             model.vert_body, model.vert_point, sim.vert_pos, bf, pf,
+                             *cuts)  # fmt: skip
+        for a, b in zip(expected, (vf, bf, pf), strict=True):
+            np.testing.assert_array_equal(a, b, err_msg=f"{jobs} ranges")
+
+
+def test_a_model_that_breaks_the_threads_order_runs_serially():
+    """thread_safe_model: the grain models pass; a vertex shared by two bodies' segments,
+    or nodes out of body order, fail (the threads would race there)."""
+    import copy
+
+    from labquake.solver.dynamics import thread_safe_model
+
+    model, _ = _compressed_assembly()
+    assert thread_safe_model(model)
+    shared = copy.deepcopy(model)
+    s = np.flatnonzero(shared.seg_body != shared.seg_body[0])[0]
+    shared.seg_a[s] = shared.seg_a[0]  # a vertex of body 0 in another body's segment
+    assert not thread_safe_model(shared)
+    unsorted = copy.deepcopy(model)
+    unsorted.node_body = unsorted.node_body[::-1].copy()
+    assert not thread_safe_model(unsorted)

@@ -17,11 +17,15 @@ a row of ``blk`` and adds its forces where the serial kernel's order allows:
   chunks are done.
 
 Every node and vertex so receives its terms in the serial kernel's order, so the forces and
-energies are the serial kernel's bits whatever the number of threads.  Only the contacts
-on a body first reached by an earlier chunk, a band along each chunk boundary, go through
-the scratch.  (The range function is called from the ``prange`` loop, not inlined into it:
-inlined at numba's IR level, the walk sent the parfor reduction analysis into endless
-recursion, numba 0.68.)
+energies are the serial kernel's bits whatever the number of threads, on models where a
+vertex belongs to the segments of one body only (checked by
+:func:`~labquake.solver.dynamics.thread_safe_model`).  Only the contacts on a body first
+reached by an earlier chunk go through the scratch: a band along each chunk boundary and,
+in a sawcut, the band of the upper grain layer along the fault, reached first by the lower
+layer's contacts (7 % of the contacts of ``sawcut-S45`` in 4 chunks, 27 % of the 25 µm
+demo's, whose grain bands are 8 grains thick).  (The range function is called from the
+``prange`` loop, not inlined into it: inlined at numba's IR level, the walk sent the
+parfor reduction analysis into endless recursion, numba 0.68.)
 """
 
 from __future__ import annotations
@@ -220,6 +224,8 @@ def parallel_source(serial_module_source: str) -> str:
     for line in vert_lines.rstrip("\n").split("\n"):
         target, value = line.strip().split(" += ")
         vertex, col = target[len("vert_f[") : -1].split(", ")
+        if vertex not in ("a", "b"):
+            raise RuntimeError("the serial kernel's vertex scatter changed shape")
         row = int(col) + (0 if vertex == "a" else 4)
         direct.append("            " + line.strip())
         kept_lines.append(f"            rec[{row}, e] = {value}")
@@ -234,7 +240,9 @@ def parallel_source(serial_module_source: str) -> str:
     tail = ("    if not energy:\n        acc[ACC_ELASTIC : ACC_ELASTIC + N_LAWS] = np.nan\n"
             "    return stuck\n")  # fmt: skip
     body = _replace_once(body, tail, "    kept[chunk] = e - i0\n    return stuck\n")
-    if "acc[" in body:
+    # every write to the forces is one of the replaced ones: 4 node and 8 vertex lines,
+    # each kept once as a direct write (a new write elsewhere would race on the threads)
+    if "acc[" in body or body.count("node_f[") != 4 or body.count("vert_f[") != 8:
         raise RuntimeError("the serial kernel's force scatter changed shape")
     kernel = head + doc + body
     return HEADER + "# fmt: off\n" + kernel.rstrip() + "\n" + DRIVER + "# fmt: on\n"

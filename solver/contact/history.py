@@ -167,7 +167,8 @@ def rebuild_contacts(
         overwriting them: a run alternates between two histories instead of allocating
         one per rebuild (fresh memory, touched for the first time, cost more than the rest
         of a rebuild at the scale of ``sawcut-S45``).  Otherwise the result gets a new
-        history of capacity ``max(1.25 found, hist.capacity)``.
+        history of capacity ``max(1.25 found + 16, hist.capacity)``.  A history handed in
+        as ``spare`` is no snapshot any more: keep copies of its arrays, not the object.
 
     Returns
     -------
