@@ -587,12 +587,20 @@ def run_steps(
     half = 0.5 * dt
     servo_every = int(servo_params[SERVO_EVERY]) if servo_points.shape[0] > 0 else 0
     capacity = buf_time.shape[0]
+    body_out, body_old_out = body_fcat, body_fcat_old  # the caller's arrays, as on entry
+    point_out, point_old_out = point_fcat, point_fcat_old
+    swapped = False
+    done_steps = n_steps
     for step in range(n_steps):
         _kick(body_fcat, body_invm, body_v, half)
         _kick(point_fcat, point_invm2, point_v, half)
         rigid_groups(group_ptr, group_points, group_free, point_v, point_invm)
-        body_fcat_old[:, :, :] = body_fcat
-        point_fcat_old[:, :, :] = point_fcat
+        # the forces become the old ones by swapping the buffers, not copying them:
+        # compute_forces overwrites every entry of the new ones (72 to 192 bytes per body
+        # and point saved twice a step, memory traffic that cost more than the kicks)
+        body_fcat, body_fcat_old = body_fcat_old, body_fcat
+        point_fcat, point_fcat_old = point_fcat_old, point_fcat
+        swapped = not swapped
         _drift(body_q, body_v, dt)
         _drift(point_q, point_v, dt)
         want_energy = step == n_steps - 1 or step < energy_out.shape[0]
@@ -642,12 +650,21 @@ def run_steps(
             buf_mu[k] = mu
             buf_count[0] = k + 1
             if k + 1 == capacity:
-                return step + 1, stuck
+                done_steps = step + 1
+                break
         if max_displacement(body_q, body_q_ref, body_radius, point_q, point_q_ref) > (
             rebuild_distance
         ):
-            return step + 1, stuck
-    return n_steps, stuck
+            done_steps = step + 1
+            break
+    if swapped:
+        # the caller's arrays hold each other's forces: exchange their contents, so that
+        # they hold the current and the previous forces again
+        for out, other in ((body_out, body_old_out), (point_out, point_old_out)):
+            tmp = other.copy()
+            other[:, :, :] = out
+            out[:, :, :] = tmp
+    return done_steps, stuck
 
 
 @njit(cache=True, inline="always")
