@@ -23,7 +23,8 @@ noisy, so only ratios measured in the same run are compared):
   (``s45_rebuild_seconds``); not measured with ``quick``.
 
 ``contact_updates_per_s_2_threads`` and ``speedup_2_threads``: the same step on two of
-numba's threads (the contact kernel in chunks, node forces scattered and vertex forces
+numba's threads, timed in turn with one thread (the speed-up is the median of the pairs'
+ratios) (the contact kernel in chunks, node forces scattered and vertex forces
 gathered in ranges of bodies, all in the serial order, so the bits do not depend on the
 thread count; the integration and the rest of the step serial); ``None`` on a machine
 with one CPU.  Every other figure is one thread.
@@ -127,14 +128,26 @@ def run_bench(quick: bool = False, progress=None) -> dict:
             if numba.config.NUMBA_NUM_THREADS >= 2:
                 numba.set_num_threads(2)
                 sim.run(2)  # the parallel kernel compiled
-                two = _median_time(lambda sim=sim: sim.run(steps), repeats) / steps
+                # one and two threads in turn, the speed-up the median of the pairs' ratios
+                # (a slower spell of the shared machine then hits both of a pair)
+                pairs = []
+                for _ in range(repeats):
+                    pair = []
+                    for n_threads in (1, 2):
+                        numba.set_num_threads(n_threads)
+                        pair.append(_median_time(lambda sim=sim: sim.run(steps), 1) / steps)
+                    pairs.append(pair)
                 numba.set_num_threads(1)
+                pairs = np.array(pairs)
+                two = float(np.median(pairs[:, 1]))
                 out["contact_updates_per_s_2_threads"] = sim.contacts.n / two
-                out["speedup_2_threads"] = t / two
+                out["speedup_2_threads"] = float(np.median(pairs[:, 0] / pairs[:, 1]))
+                out["thread_pairs_seconds"] = pairs.tolist()  # per step: [1 thread, 2]
     finally:
         numba.set_num_threads(threads)
     out.setdefault("contact_updates_per_s_2_threads", None)
     out.setdefault("speedup_2_threads", None)
+    out.setdefault("thread_pairs_seconds", None)
     out["step_seconds"] = step_seconds
     per_grain = np.array([t / n for n, t in step_seconds.items()])
     out["step_per_grain_spread"] = float(per_grain.max() / per_grain.min() - 1.0)

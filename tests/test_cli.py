@@ -253,15 +253,20 @@ def test_bench_json_has_the_issue_keys_and_consistent_figures(capsys):
                                                / r["bare_updates_per_s"], rel=1e-12)  # fmt: skip
     per_grain = [t / int(n) for n, t in r["step_seconds"].items()]
     assert r["step_per_grain_spread"] == pytest.approx(max(per_grain) / min(per_grain) - 1)
-    # two threads timed where numba has two (the ratio of the two timings, not a goal:
-    # no speed is asserted), said as None where it has one; quick skips the S45
+    # two threads timed where numba has two, in turn with one (the speed-up is the median
+    # of the pairs' ratios, the 2-thread rate from the pairs' median; no speed is
+    # asserted), said as None where it has one; quick skips the S45
     import numba
 
     if numba.config.NUMBA_NUM_THREADS >= 2:
-        assert r["speedup_2_threads"] == pytest.approx(
-            r["contact_updates_per_s_2_threads"] / r["contact_updates_per_s"], rel=1e-12
+        pairs = np.array(r["thread_pairs_seconds"])
+        assert pairs.shape == (3, 2) and (pairs > 0).all()
+        assert r["speedup_2_threads"] == pytest.approx(np.median(pairs[:, 0] / pairs[:, 1]))
+        n_contacts = r["contact_updates_per_s"] * r["step_seconds"]["10000"]
+        assert r["contact_updates_per_s_2_threads"] == pytest.approx(
+            n_contacts / np.median(pairs[:, 1]), rel=1e-9
         )
     else:
-        assert r["speedup_2_threads"] is None
+        assert r["speedup_2_threads"] is None and r["thread_pairs_seconds"] is None
     assert r["s45_projected_hours"] is None
     assert 4 < r["contacts_per_grain"] < 30 and r["bytes_per_grain"] > 1000
