@@ -23,11 +23,11 @@ noisy, so only ratios measured in the same run are compared):
   (``s45_rebuild_seconds``); not measured with ``quick``.
 
 ``contact_updates_per_s_2_threads`` and ``speedup_2_threads``: the same step on two of
-numba's threads, timed in turn with one thread (the speed-up is the median of the pairs'
-ratios) (the contact kernel in chunks, node forces scattered and vertex forces
-gathered in ranges of bodies, all in the serial order, so the bits do not depend on the
-thread count; the integration and the rest of the step serial); ``None`` on a machine
-with one CPU.  Every other figure is one thread.
+numba's threads, timed in turn with one thread, the speed-up the median of the pairs'
+ratios (``thread_pairs_seconds``).  On the threads run the contact kernel in chunks and
+the scatter and gather in ranges of bodies, all in the serial order, so the bits do not
+depend on the thread count; the integration and the rest of the step are serial.
+``None`` on a machine with one CPU.  Every other figure is one thread.
 """
 
 from __future__ import annotations

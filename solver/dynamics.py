@@ -187,6 +187,8 @@ class Simulation:
         # inside the time loop: a servo on some held points' y velocity (set_servo) and a
         # station sampler (labquake.solver.output.stations.StationSampler); none by default
         self.parallel_contacts = None  # None: by size and thread count (_contact_threads)
+        self._thread_safe = None  # thread_safe_model(model), once the threads are wanted
+        self._owner_cuts = {}  # thread count -> (node, vertex) ranges of the threaded passes
         self.servo_points = np.zeros(0, np.int64)
         self.servo_params = np.zeros(4)
         self.sampler = None
@@ -532,20 +534,19 @@ class Simulation:
         if parallel is None:
             n = self.contacts.n
             parallel = numba.get_num_threads() > 1 and n >= PARALLEL_MIN_CONTACTS
-        if getattr(self, "_thread_safe", None) is None:
+        parallel = bool(parallel) and numba.get_num_threads() > 1
+        if parallel and self._thread_safe is None:
             self._thread_safe = thread_safe_model(self.model)
-        parallel = bool(parallel) and numba.get_num_threads() > 1 and self._thread_safe
+        parallel = parallel and self._thread_safe
         cap = self.contacts.capacity if parallel else 1
         if getattr(self, "_contact_rec", None) is None or self._contact_rec.shape[1] < cap:
             self._contact_rec = np.zeros((REC_ROWS, cap))
         n_jobs = numba.get_num_threads() if parallel else 0
-        cuts = getattr(self, "_owner_cuts", {})
-        if n_jobs not in cuts:
+        if n_jobs not in self._owner_cuts:
             m = self.model
-            cuts[n_jobs] = tuple(K.owner_cuts(owner, max(n_jobs, 1))
-                                 for owner in (m.node_body, m.vert_body))  # fmt: skip
-            self._owner_cuts = cuts
-        return self._contact_rec, n_jobs, *cuts[n_jobs]
+            self._owner_cuts[n_jobs] = tuple(K.owner_cuts(owner, max(n_jobs, 1))
+                                             for owner in (m.node_body, m.vert_body))  # fmt: skip
+        return self._contact_rec, n_jobs, *self._owner_cuts[n_jobs]
 
     def _forces(self):
         m = self.model
