@@ -25,7 +25,7 @@ from .contact._kernels import (
     scatter_node_forces,
     scatter_node_range,
 )
-from .contact._kernels_parallel import contact_forces_parallel
+from .contact._kernels_parallel import contact_forces_planned
 from .continuum._kernels import absorbing_forces, fem_forces
 
 N_CAT = 8
@@ -316,14 +316,15 @@ def compute_forces(
     press_p,
     global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam, tri_mu, tri_beta,
     corotational, point_alpha, point_dashpot, point_vref, point_vref_src, c_rec, parallel,
-    node_cuts, vert_cuts, energy=True,
+    node_cuts, vert_cuts, chunk_start, chunk_straddle, body_first, energy=True,
 ):  # fmt: skip
     """Positions of vertices and nodes from their owners, then all forces by category
     (``energy``: also the contacts' stored energies, see :func:`contact_forces`;
     ``parallel``: the number of numba's threads to run the contacts on, 0 for the serial
-    kernel; :func:`contact_forces_parallel` with its scratch ``c_rec``, then
-    :func:`scatter_and_gather` on the ranges ``node_cuts`` and ``vert_cuts`` of
-    :func:`owner_cuts`: the same bits)."""
+    kernel; :func:`contact_forces_planned` with its scratch ``c_rec`` on the contacts'
+    :func:`~labquake.solver.contact._kernels_parallel.chunk_plan` ``chunk_start``,
+    ``chunk_straddle``, ``body_first``, then :func:`scatter_and_gather` on the ranges
+    ``node_cuts`` and ``vert_cuts`` of :func:`owner_cuts`: the same bits)."""
     update_vertices(
         body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q, point_v,
         point_invm, vert_pos, vert_vel, vert_invm, parallel,
@@ -333,11 +334,12 @@ def compute_forces(
         parallel,
     )  # fmt: skip
     if parallel:
-        stuck = contact_forces_parallel(
+        stuck = contact_forces_planned(
             node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a,
             seg_b, seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt,
             c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
-            law, node_f, vert_f, acc, c_rec, parallel, energy,
+            law, node_f, vert_f, acc, c_rec, chunk_start, chunk_straddle, body_first,
+            parallel, energy,
         )  # fmt: skip
     else:
         stuck = contact_forces(
@@ -426,6 +428,16 @@ def _kick(fcat, invm_dof, vel, half):
 
 
 @njit(cache=True)
+def _kick_total(f_total, invm_dof, vel, half):
+    """:func:`_kick` with the total forces the step before kept (:func:`_work_and_kick`):
+    the same sums, read from 8 to 24 bytes per body instead of 64 to 192."""
+    for i in range(vel.shape[0]):
+        for d in range(vel.shape[1]):
+            if invm_dof[i, d] > 0.0:
+                vel[i, d] += half * f_total[i, d] * invm_dof[i, d]
+
+
+@njit(cache=True)
 def rigid_groups(group_ptr, group_points, group_free, point_v, point_invm):
     """Points of a group move as one rigid translation in its free directions (a rigid
     plate made of a block's outer-face nodes): after a kick, their velocities are replaced
@@ -465,14 +477,20 @@ _CAT_WORK = (W_CONTACT_BODY, W_DAMPING, -1, W_GLOBAL_DAMPING, W_STRIP_BODY, W_FE
 
 
 @njit(cache=True)
-def _step_work(fcat, fcat_old, invm_dof, vel, dt, work):
-    """Work of each force category over the step (trapezoid on forces, exact drift)."""
+def _work_and_kick(fcat, fcat_old, invm_dof, vel, dt, work, half, f_total):
+    """Work of each force category over the step (trapezoid on forces, exact drift), then
+    the second half kick of each free direction in the same pass over the forces, keeping
+    its total force in ``f_total`` for the next step's first kick (:func:`_kick_total`).
+    A direction's work uses its velocity before its kick, as when work and kick were two
+    passes (until stop 18): the same bits, one read of the forces fewer."""
     for i in range(vel.shape[0]):
         for d in range(vel.shape[1]):
             dq = 0.5 * dt * vel[i, d]
             prescribed = invm_dof[i, d] == 0.0
             driver = 0.0
+            f = 0.0
             for cat in range(N_CAT):
+                f += fcat[i, cat, d]
                 w = (fcat[i, cat, d] + fcat_old[i, cat, d]) * dq
                 if cat == CAT_EXTERNAL:
                     # a pressure on a prescribed direction does no work on the system
@@ -485,6 +503,9 @@ def _step_work(fcat, fcat_old, invm_dof, vel, dt, work):
             if prescribed:
                 # prescribed motion: the driver does the work against the sample's forces
                 work[W_BOUNDARY] -= driver
+            if invm_dof[i, d] > 0.0:
+                f_total[i, d] = f
+                vel[i, d] += half * f * invm_dof[i, d]
 
 
 @njit(cache=True)
@@ -547,7 +568,7 @@ def run_steps(
     law,
     press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam,
     tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref, point_vref_src,
-    c_rec, parallel, node_cuts, vert_cuts, group_ptr,
+    c_rec, parallel, node_cuts, vert_cuts, chunk_start, chunk_straddle, body_first, group_ptr,
     group_points, group_free, work, energy_out, step0, time0, servo_points, servo_params,
     sample_every, st_ref_q, st_origin, st_lower_a, st_lower_b, st_lower_xi, st_lower_chain,
     st_upper_chain, st_upper_j, st_adj_ptr, st_adj_tri, st_adj_w, st_weights, st_period,
@@ -591,9 +612,16 @@ def run_steps(
     point_out, point_old_out = point_fcat, point_fcat_old
     swapped = False
     done_steps = n_steps
+    # total force of each free direction, kept by the second kick for the next first one
+    body_ftot = np.empty(body_v.shape)
+    point_ftot = np.empty(point_v.shape)
     for step in range(n_steps):
-        _kick(body_fcat, body_invm, body_v, half)
-        _kick(point_fcat, point_invm2, point_v, half)
+        if step == 0:
+            _kick(body_fcat, body_invm, body_v, half)
+            _kick(point_fcat, point_invm2, point_v, half)
+        else:
+            _kick_total(body_ftot, body_invm, body_v, half)
+            _kick_total(point_ftot, point_invm2, point_v, half)
         rigid_groups(group_ptr, group_points, group_free, point_v, point_invm)
         # the forces become the old ones by swapping the buffers, not copying them:
         # compute_forces overwrites every entry of the new ones (72 to 192 bytes per body
@@ -614,17 +642,20 @@ def run_steps(
             law,
             press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area,
             tri_lam, tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref,
-            point_vref_src, c_rec, parallel, node_cuts, vert_cuts, want_energy,
+            point_vref_src, c_rec, parallel, node_cuts, vert_cuts, chunk_start, chunk_straddle,
+            body_first, want_energy,
         )  # fmt: skip
-        _step_work(body_fcat, body_fcat_old, body_invm, body_v, dt, work)
-        _step_work(point_fcat, point_fcat_old, point_invm2, point_v, dt, work)
+        # (the reference work reads other points' velocities: before the kicks)
         work[W_ABSORB_REF] += _absorb_reference_work(
             point_fcat, point_fcat_old, point_vref, point_vref_src, point_v, dt
         )
         for law_row in range(N_LAWS):
             work[W_BOND + law_row] += acc[ACC_BOND + law_row]
-        _kick(body_fcat, body_invm, body_v, half)
-        _kick(point_fcat, point_invm2, point_v, half)
+        # the step's work and the second half kick in one pass over the forces
+        _work_and_kick(body_fcat, body_fcat_old, body_invm, body_v, dt, work, half, body_ftot)
+        _work_and_kick(
+            point_fcat, point_fcat_old, point_invm2, point_v, dt, work, half, point_ftot
+        )
         rigid_groups(group_ptr, group_points, group_free, point_v, point_invm)
         if step < energy_out.shape[0]:
             energy_out[step, 0] = kinetic_energy(body_v, body_invm, point_v, point_invm)

@@ -37,7 +37,7 @@ from .contact._kernels import (
     LAW_WALL,
     N_LAWS,
 )
-from .contact._kernels_parallel import REC_ROWS
+from .contact._kernels_parallel import REC_ROWS, chunk_plan
 from .contact.czm import CZMParams
 from .contact.history import ContactHistory, count_missing, live_contacts, rebuild_contacts
 from .continuum._kernels import fem_row_sums
@@ -189,6 +189,7 @@ class Simulation:
         self.parallel_contacts = None  # None: by size and thread count (_contact_threads)
         self._thread_safe = None  # thread_safe_model(model), once the threads are wanted
         self._owner_cuts = {}  # thread count -> (node, vertex) ranges of the threaded passes
+        self._chunk_plans = {}  # thread count -> chunk_plan of the current contacts
         self.servo_points = np.zeros(0, np.int64)
         self.servo_params = np.zeros(4)
         self.sampler = None
@@ -218,6 +219,17 @@ class Simulation:
         self.initial_energy = self.kinetic_energy() + self.elastic_energy()
 
     # -- contacts -------------------------------------------------------------------------
+    @property
+    def contacts(self) -> ContactHistory:
+        """The current contact list (replaced, never edited in place, by a rebuild or a
+        restart: the threaded kernel's chunk plans are kept for it until then)."""
+        return self._contacts
+
+    @contacts.setter
+    def contacts(self, history: ContactHistory) -> None:
+        self._contacts = history
+        self._chunk_plans = {}
+
     def _update_points(self):
         m = self.model
         K.update_vertices(
@@ -518,8 +530,10 @@ class Simulation:
     def _contact_threads(self):
         """The contact kernel's scratch, whether to run it on numba's threads
         (:func:`~labquake.solver.contact._kernels_parallel.contact_forces_parallel`, the
-        same bits as the serial kernel) and the node and vertex ranges of the threaded
-        scatter and gather (:func:`~labquake.solver._dynamics_kernels.owner_cuts`).
+        same bits as the serial kernel), the node and vertex ranges of the threaded
+        scatter and gather (:func:`~labquake.solver._dynamics_kernels.owner_cuts`) and the
+        kernel's :func:`~labquake.solver.contact._kernels_parallel.chunk_plan` of the
+        current contacts (made once per contact list, dummies for the serial kernel).
         ``parallel_contacts`` True or False, or None (the default) for "when numba has
         more than one thread (``numba.set_num_threads``, ``NUMBA_NUM_THREADS``) and there
         are at least ``PARALLEL_MIN_CONTACTS`` contacts".  Below that a step's threads
@@ -546,7 +560,12 @@ class Simulation:
             m = self.model
             self._owner_cuts[n_jobs] = tuple(K.owner_cuts(owner, max(n_jobs, 1))
                                              for owner in (m.node_body, m.vert_body))  # fmt: skip
-        return self._contact_rec, n_jobs, *self._owner_cuts[n_jobs]
+        if n_jobs not in self._chunk_plans:
+            c = self.contacts
+            self._chunk_plans[n_jobs] = (
+                chunk_plan(c.node, c.body, c.n, n_jobs) if n_jobs else _NO_PLAN
+            )
+        return self._contact_rec, n_jobs, *self._owner_cuts[n_jobs], *self._chunk_plans[n_jobs]
 
     def _forces(self):
         m = self.model
@@ -661,6 +680,10 @@ class Simulation:
                 abs(self.initial_energy),
             ),
         }
+
+
+# the chunk plan argument of the serial kernel's runs (unused there)
+_NO_PLAN = (np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
 
 
 class _NoSampler:

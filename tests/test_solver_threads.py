@@ -11,6 +11,7 @@ from labquake.solver.contact._kernels import ENERGY_BLOCK, contact_forces
 from labquake.solver.contact._kernels_parallel import (
     CHUNKS_PER_THREAD,
     REC_ROWS,
+    chunk_plan,
     contact_forces_parallel,
 )
 from labquake.solver.contact.czm import CZMParams
@@ -44,19 +45,71 @@ def _compressed_assembly(nx=14, ny=10):
     return model, sim
 
 
-def _chunking(c_node, c_body, n, n_jobs):
-    """The parallel kernel's chunks (as ``contact_forces_parallel`` cuts them): how many,
-    how many start on a node shared with the chunk before, how many contacts send their
-    segment side through the scratch (a body reached first by an earlier chunk)."""
+def _plan(c_node, c_body, n, n_jobs):
+    """The parallel kernel's chunks, written out: first contact of each chunk (whole energy
+    blocks, two chunks per thread), the node a chunk shares with the one before (-1: none),
+    the first chunk to reach each body."""
     n_blocks = -(-n // ENERGY_BLOCK)
     n_chunks = max(min(n_blocks, CHUNKS_PER_THREAD * n_jobs), 1)
     start = [min(k * n_blocks // n_chunks * ENERGY_BLOCK, n) for k in range(n_chunks + 1)]
-    shared = sum(c_node[start[k]] == c_node[start[k] - 1] for k in range(1, n_chunks))
-    first, kept = {}, 0
+    straddle = [-1] + [
+        int(c_node[start[k]]) if start[k] < n and c_node[start[k]] == c_node[start[k] - 1] else -1
+        for k in range(1, n_chunks)
+    ]
+    first = {}
     for k in range(n_chunks):
         for i in range(start[k], start[k + 1]):
-            kept += first.setdefault(int(c_body[i]), k) != k
-    return n_chunks, shared, kept
+            first.setdefault(int(c_body[i]), k)
+    return start, straddle, first
+
+
+def _chunking(c_node, c_body, n, n_jobs):
+    """How many chunks, how many start on a node shared with the chunk before, how many
+    contacts send their segment side through the scratch (a body reached first by an
+    earlier chunk)."""
+    start, straddle, first = _plan(c_node, c_body, n, n_jobs)
+    kept = sum(first[int(c_body[i])] != k for k in range(len(start) - 1)
+               for i in range(start[k], start[k + 1]))  # fmt: skip
+    return len(start) - 1, sum(s >= 0 for s in straddle), kept
+
+
+def test_chunk_plan_is_the_written_out_cut():
+    _, sim = _compressed_assembly(48, 30)
+    c = sim.contacts
+    for n_jobs in (1, 2, 3, 5, 8):
+        start, straddle, first = chunk_plan(c.node, c.body, c.n, n_jobs)
+        ref_start, ref_straddle, ref_first = _plan(c.node, c.body, c.n, n_jobs)
+        assert list(start) == ref_start and list(straddle) == ref_straddle
+        expected = np.full(first.size, -1)
+        expected[list(ref_first)] = list(ref_first.values())
+        assert first.size == c.body[: c.n].max() + 1
+        np.testing.assert_array_equal(first, expected)
+
+
+@pytest.mark.skipif(not TWO_THREADS, reason="one CPU: numba has one thread")
+def test_a_simulation_keeps_its_chunk_plan_until_the_contacts_change():
+    """The plan is made once per contact list (a pass over all contacts that cost 0.9 ms
+    of each S45 step); a rebuild or a restart replaces the list, and a plan of the old
+    list would make threads race, so it must be made again."""
+    _, sim = _compressed_assembly(20, 12)
+    sim.parallel_contacts = True
+    before = numba.get_num_threads()
+    numba.set_num_threads(2)
+    try:
+        plan = sim._contact_threads()[-3:]
+        assert all(a is b for a, b in zip(plan, sim._contact_threads()[-3:], strict=True))
+        c = sim.contacts
+        for a, b in zip(plan, chunk_plan(c.node, c.body, c.n, 2), strict=True):
+            np.testing.assert_array_equal(a, b)
+        sim._rebuild()
+        assert sim.contacts is not c
+        fresh = sim._contact_threads()[-3:]
+        assert all(a is not b for a, b in zip(plan, fresh, strict=True))
+        c = sim.contacts
+        for a, b in zip(fresh, chunk_plan(c.node, c.body, c.n, 2), strict=True):
+            np.testing.assert_array_equal(a, b)
+    finally:
+        numba.set_num_threads(before)
 
 
 @pytest.mark.parametrize("threads", [1, 2])

@@ -3,7 +3,8 @@
 
 :func:`contact_forces_parallel` takes the serial kernel's arguments plus a scratch array
 ``rec`` of shape (REC_ROWS, capacity) and the thread count before ``energy``, and returns
-the same bits (see ``_generate_parallel`` for how).
+the same bits (see ``_generate_parallel`` for how); :func:`contact_forces_planned` does
+the same on a :func:`chunk_plan` kept from one rebuild to the next.
 """
 
 import math
@@ -28,7 +29,7 @@ from ._kernels import (
     _wall_law,
 )
 
-__all__ = ["REC_ROWS", "contact_forces_parallel"]
+__all__ = ["REC_ROWS", "chunk_plan", "contact_forces_parallel", "contact_forces_planned"]
 
 # rows of the scratch array: 0-3 and 4-7 what a contact sends to its segment's vertices a and
 # b (elastic x, y, damping x, y), 8-9 the vertices; 10-13 what a node shared with the chunk
@@ -311,31 +312,20 @@ def _contact_range(
     return stuck
 
 
-@njit(cache=True, parallel=True)
-def contact_forces_parallel(
-    node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
-    seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
-    c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, node_f, vert_f,
-    acc, rec, n_jobs, energy=True,
-):
-    """:func:`~labquake.solver.contact._kernels.contact_forces` on numba's threads, with its
-    bits: ``rec`` is a scratch array of shape (REC_ROWS, capacity), ``n_jobs`` the number of
-    numba's threads (``numba.get_num_threads()``; read inside, it would keep the kernel out
-    of the cache).
-
-    The contacts are updated in chunks of whole energy blocks (:func:`_contact_range`), which
-    add to their own nodes and to the vertices of the bodies they reach first directly and
-    keep the rest in ``rec``; those terms are then added chunk by chunk, in the contacts'
-    order, and the blocks' energies block by block: the serial kernel's order, its bits.
+@njit(cache=True)
+def chunk_plan(c_node, c_body, n_contacts, n_jobs):
+    """How :func:`contact_forces_planned` cuts contacts ``0:n_contacts`` for ``n_jobs``
+    threads: the chunks' first contacts ``start`` (whole energy blocks, one more entry than
+    chunks), the node each chunk shares with the one before (``straddle``, -1: none) and the
+    first chunk to reach each body (``first``, -1: none).  It depends on the contact list
+    only (nodes and partner bodies), so a run computes it once per rebuild: a pass over
+    ``c_body`` that cost 0.9 ms of each S45 step when the kernel redid it every step.
     """
     n_blocks = (n_contacts + ENERGY_BLOCK - 1) // ENERGY_BLOCK
-    blk = np.zeros((max(n_blocks, 1), ACC_STRIP))
     n_chunks = max(min(n_blocks, CHUNKS_PER_THREAD * n_jobs), 1)
     start = np.empty(n_chunks + 1, np.int64)
     for chunk in range(n_chunks + 1):
         start[chunk] = min(chunk * n_blocks // n_chunks * ENERGY_BLOCK, n_contacts)
-    # the node each chunk shares with the one before (-1: none), the first chunk to reach
-    # each body
     straddle = np.full(n_chunks, -1, np.int64)
     for chunk in range(1, n_chunks):
         i = start[chunk]
@@ -349,6 +339,49 @@ def contact_forces_parallel(
         for i in range(start[chunk], start[chunk + 1]):
             if first[c_body[i]] < 0:
                 first[c_body[i]] = chunk
+    return start, straddle, first
+
+
+@njit(cache=True)
+def contact_forces_parallel(
+    node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
+    seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
+    c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, node_f, vert_f,
+    acc, rec, n_jobs, energy=True,
+):
+    """:func:`~labquake.solver.contact._kernels.contact_forces` on numba's threads, with its
+    bits: ``rec`` is a scratch array of shape (REC_ROWS, capacity), ``n_jobs`` the number of
+    numba's threads (``numba.get_num_threads()``; read inside, it would keep the kernel out
+    of the cache).  :func:`contact_forces_planned` with the :func:`chunk_plan` made here
+    (a run keeps the plan between rebuilds instead).
+    """
+    start, straddle, first = chunk_plan(c_node, c_body, n_contacts, n_jobs)
+    return contact_forces_planned(
+        node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
+        seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
+        c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, node_f,
+        vert_f, acc, rec, start, straddle, first, n_jobs, energy,
+    )
+
+
+@njit(cache=True, parallel=True)
+def contact_forces_planned(
+    node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
+    seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
+    c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, node_f, vert_f,
+    acc, rec, start, straddle, first, n_jobs, energy=True,
+):
+    """:func:`contact_forces_parallel` on the chunks of a :func:`chunk_plan` of these
+    contacts (``start``, ``straddle``, ``first``; a plan of another list would race).
+
+    The contacts are updated in chunks of whole energy blocks (:func:`_contact_range`), which
+    add to their own nodes and to the vertices of the bodies they reach first directly and
+    keep the rest in ``rec``; those terms are then added chunk by chunk, in the contacts'
+    order, and the blocks' energies block by block: the serial kernel's order, its bits.
+    """
+    n_blocks = (n_contacts + ENERGY_BLOCK - 1) // ENERGY_BLOCK
+    blk = np.zeros((max(n_blocks, 1), ACC_STRIP))
+    n_chunks = straddle.shape[0]
     n_nodes = node_f.shape[0]
     n_vert = vert_f.shape[0]
     for job in prange(n_jobs):
