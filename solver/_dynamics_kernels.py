@@ -60,6 +60,10 @@ def _update_vertices_range(
     i0, i1, body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q, point_v,
     point_invm, vert_pos, vert_vel, vert_invm,
 ):  # fmt: skip
+    # the rotation of a body once for its run of vertices (they are numbered body after
+    # body), not once per vertex: the same values, a sixth of the cos and sin calls
+    last = -1
+    c = s = 0.0
     for i in range(i0, i1):
         p = vert_point[i]
         if p >= 0:
@@ -70,8 +74,10 @@ def _update_vertices_range(
             vert_invm[i] = point_invm[p]
             continue
         b = vert_body[i]
-        c = math.cos(body_q[b, 2])
-        s = math.sin(body_q[b, 2])
+        if b != last:
+            c = math.cos(body_q[b, 2])
+            s = math.sin(body_q[b, 2])
+            last = b
         rx = c * vert_local[i, 0] - s * vert_local[i, 1]
         ry = s * vert_local[i, 0] + c * vert_local[i, 1]
         vert_pos[i, 0] = body_q[b, 0] + rx
@@ -653,9 +659,7 @@ def run_steps(
             work[W_BOND + law_row] += acc[ACC_BOND + law_row]
         # the step's work and the second half kick in one pass over the forces
         _work_and_kick(body_fcat, body_fcat_old, body_invm, body_v, dt, work, half, body_ftot)
-        _work_and_kick(
-            point_fcat, point_fcat_old, point_invm2, point_v, dt, work, half, point_ftot
-        )
+        _work_and_kick(point_fcat, point_fcat_old, point_invm2, point_v, dt, work, half, point_ftot)
         rigid_groups(group_ptr, group_points, group_free, point_v, point_invm)
         if step < energy_out.shape[0]:
             energy_out[step, 0] = kinetic_energy(body_v, body_invm, point_v, point_invm)
