@@ -397,6 +397,48 @@ def compute_forces(
 
 
 @njit(cache=True)
+def corner_bounds(vert_pos, vert_point, seg_a, seg_b, seg_next, seg_prev):
+    """tan(φ/2) of the turn φ at each segment's start (column 0) and end corner (column 1),
+    for the segment walk's guard (``contact._kernels._walk``): at a convex corner the
+    turn with a margin (relative 1e-9 and 1e-12 rad of round-off where both segments are
+    rigid; 0.05 rad where one has a deformable vertex, whose corner turns as it strains
+    between rebuilds), inf at a reflex or nearly reversed corner (no exclusion), 0 at an
+    open end (no neighbour to switch to).  One pass over the segments at a rebuild."""
+    n = seg_a.shape[0]
+    out = np.zeros((n, 2))
+    for s in range(n):
+        ex = vert_pos[seg_b[s], 0] - vert_pos[seg_a[s], 0]
+        ey = vert_pos[seg_b[s], 1] - vert_pos[seg_a[s], 1]
+        norm = math.sqrt(ex * ex + ey * ey)
+        tx = ex / norm
+        ty = ey / norm
+        soft = vert_point[seg_a[s]] >= 0 or vert_point[seg_b[s]] >= 0
+        for col in range(2):
+            nb = seg_next[s] if col == 1 else seg_prev[s]
+            if nb < 0:
+                continue
+            fx = vert_pos[seg_b[nb], 0] - vert_pos[seg_a[nb], 0]
+            fy = vert_pos[seg_b[nb], 1] - vert_pos[seg_a[nb], 1]
+            fn = math.sqrt(fx * fx + fy * fy)
+            ux = fx / fn
+            uy = fy / fn
+            # the turn from the earlier segment to the later one along the contour
+            if col == 1:
+                phi = math.atan2(tx * uy - ty * ux, tx * ux + ty * uy)
+            else:
+                phi = math.atan2(ux * ty - uy * tx, ux * tx + uy * ty)
+            if soft or vert_point[seg_a[nb]] >= 0 or vert_point[seg_b[nb]] >= 0:
+                phi_eff = phi + 0.05
+            else:
+                phi_eff = phi * (1 + 1e-9) + 1e-12
+            if phi > 0.0 and phi_eff < math.pi - 1e-6:
+                out[s, col] = math.tan(0.5 * phi_eff)
+            else:
+                out[s, col] = np.inf
+    return out
+
+
+@njit(cache=True)
 def kinetic_energy(body_v, body_invm, point_v, point_invm):
     e = 0.0
     for b in range(body_v.shape[0]):

@@ -245,24 +245,11 @@ class Simulation:
         """tan(φ/2) of the turn at each segment's start and end corner, (n_segments, 2), for
         the narrow phase's guard (see ``_walk``): a convex corner's value with a margin
         (round-off for rigid owners; 0.05 rad for deformable segments, whose corners turn
-        as they strain between rebuilds), inf at a reflex corner, 0 at an open end."""
+        as they strain between rebuilds), inf at a reflex corner, 0 at an open end
+        (:func:`~labquake.solver._dynamics_kernels.corner_bounds`)."""
         m = self.model
-        v = self.vert_pos
-        e = v[m.seg_b] - v[m.seg_a]
-        t = e / np.linalg.norm(e, axis=1)[:, None]
-        deformable = (m.vert_point[m.seg_a] >= 0) | (m.vert_point[m.seg_b] >= 0)
-        out = np.zeros((m.seg_a.size, 2))
-        for col, nb in ((1, m.seg_next), (0, m.seg_prev)):
-            has = nb >= 0
-            mine, other = t[has], t[nb[has]]
-            first, second = (mine, other) if col == 1 else (other, mine)
-            phi = np.arctan2(first[:, 0] * second[:, 1] - first[:, 1] * second[:, 0],
-                             np.einsum("ij,ij->i", first, second))  # fmt: skip
-            soft = deformable[has] | deformable[nb[has]]
-            phi_eff = np.where(soft, phi + 0.05, phi * (1 + 1e-9) + 1e-12)
-            bound = np.where((phi > 0) & (phi_eff < np.pi - 1e-6), np.tan(0.5 * phi_eff), np.inf)
-            out[has, col] = bound
-        return out
+        return K.corner_bounds(self.vert_pos, m.vert_point, m.seg_a, m.seg_b, m.seg_next,
+                               m.seg_prev)  # fmt: skip
 
     def _rebuild(self, initial: bool = False):
         m = self.model

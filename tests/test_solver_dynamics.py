@@ -332,3 +332,54 @@ def test_a_rebuild_into_the_spare_history_gives_the_same_list():
     # a spare too small, or the history itself, is not reused
     assert rebuild_contacts(*args, spare=ContactHistory.empty(1))[0] is not spare
     assert rebuild_contacts(*args, spare=sim.contacts)[0] is not sim.contacts
+
+
+def _broad_phase_brute_force(model, node_pos, vert_pos, margin, period=0.0):
+    """Every (node, foreign body) pair closer than ``margin``: all segments tried, the
+    nearest kept (ties to the lower segment id), the periodic image as the kernel picks it
+    (the nearest to each segment's midpoint)."""
+    from labquake.solver.contact._kernels import segment_distance
+
+    found = {}
+    for n in range(node_pos.shape[0]):
+        px, py = node_pos[n]
+        for s in range(model.seg_a.size):
+            body = int(model.seg_body[s])
+            if body == model.node_body[n]:
+                continue
+            a, b = model.seg_a[s], model.seg_b[s]
+            shift = 0.0
+            if period > 0:
+                mid = 0.5 * (vert_pos[a, 0] + vert_pos[b, 0])
+                shift = period * np.floor((mid - px) / period + 0.5)
+            dist, t = segment_distance(px + shift, py, *vert_pos[a], *vert_pos[b])
+            if dist < margin and ((n, body) not in found or dist < found[n, body][0]):
+                found[n, body] = (dist, s, t, shift)
+    return found
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_broad_phase_finds_the_brute_force_pairs(periodic):
+    """The cell lists drop no pair and keep the nearest segment: the same pairs, segments,
+    parameters and images as trying every segment, on a perturbed assembly with a margin
+    of a tenth of a grain."""
+    from labquake.solver.contact._kernels import broad_phase
+
+    m = assembly(4, 4, seed=3)
+    sim = Simulation(m, CZM, dt=1e-10)
+    rng = np.random.default_rng(8)
+    m.body_q[:, :2] += rng.normal(scale=0.03 * D, size=(m.n_bodies, 2))
+    m.body_q[:, 2] += rng.normal(scale=0.02, size=m.n_bodies)
+    sim._update_points()
+    margin = 0.1 * D
+    period = 4 * D if periodic else 0.0
+    cap = 20 * sim.node_pos.shape[0]
+    out = [np.empty(cap, np.int64) for _ in range(3)] + [np.empty(cap), np.zeros(cap)]
+    n = broad_phase(sim.node_pos, m.node_body, sim.vert_pos, m.seg_a, m.seg_b, m.seg_body,
+                    margin, 0.8 * D, *out, period)  # fmt: skip
+    expected = _broad_phase_brute_force(m, sim.node_pos, sim.vert_pos, margin, period)
+    got = {(int(out[0][i]), int(out[1][i])): (int(out[2][i]), out[3][i], out[4][i])
+           for i in range(n)}  # fmt: skip
+    assert n == len(got) == len(expected) > 2 * m.n_bodies
+    for key, (_, s, t, shift) in expected.items():
+        assert got[key] == (s, t, shift), key
