@@ -260,7 +260,7 @@ class Simulation:
         live_keys = old.keys(m.n_bodies)[live_contacts(old)]
         self.contacts, report = rebuild_contacts(
             old, m, self.node_pos, self.vert_pos, self.margin, self.czm.delta_lim,
-            initial=initial, spare=self._spare_contacts,
+            initial=initial, spare=self._spare_contacts, n_jobs=self._threads(),
         )  # fmt: skip
         self._spare_contacts = old if old is not self.contacts else None
         self.retained_live += report.retained
@@ -529,20 +529,10 @@ class Simulation:
         kernel runs 1.4-1.5x as fast on two threads at 1.4e5 contacts and at 4.3e5 (the
         full sawcut-S45), docs/solver.md.  A model that breaks what the threads' order
         relies on (:func:`thread_safe_model`) always runs serially."""
-        import numba
-
-        parallel = self.parallel_contacts
-        if parallel is None:
-            n = self.contacts.n
-            parallel = numba.get_num_threads() > 1 and n >= PARALLEL_MIN_CONTACTS
-        parallel = bool(parallel) and numba.get_num_threads() > 1
-        if parallel and self._thread_safe is None:
-            self._thread_safe = thread_safe_model(self.model)
-        parallel = parallel and self._thread_safe
-        cap = self.contacts.capacity if parallel else 1
+        n_jobs = self._threads()
+        cap = self.contacts.capacity if n_jobs else 1
         if getattr(self, "_contact_rec", None) is None or self._contact_rec.shape[1] < cap:
             self._contact_rec = np.zeros((REC_ROWS, cap))
-        n_jobs = numba.get_num_threads() if parallel else 0
         if n_jobs not in self._owner_cuts:
             m = self.model
             self._owner_cuts[n_jobs] = tuple(K.owner_cuts(owner, max(n_jobs, 1))
@@ -553,6 +543,20 @@ class Simulation:
                 chunk_plan(c.node, c.body, c.n, n_jobs) if n_jobs else _NO_PLAN
             )
         return self._contact_rec, n_jobs, *self._owner_cuts[n_jobs], *self._chunk_plans[n_jobs]
+
+    def _threads(self) -> int:
+        """numba's thread count when the contacts run on threads (see
+        :meth:`_contact_threads`), else 0."""
+        import numba
+
+        parallel = self.parallel_contacts
+        if parallel is None:
+            n = self.contacts.n
+            parallel = numba.get_num_threads() > 1 and n >= PARALLEL_MIN_CONTACTS
+        parallel = bool(parallel) and numba.get_num_threads() > 1
+        if parallel and self._thread_safe is None:
+            self._thread_safe = thread_safe_model(self.model)
+        return numba.get_num_threads() if parallel and self._thread_safe else 0
 
     def _forces(self):
         m = self.model

@@ -383,3 +383,44 @@ def test_broad_phase_finds_the_brute_force_pairs(periodic):
     assert n == len(got) == len(expected) > 2 * m.n_bodies
     for key, (_, s, t, shift) in expected.items():
         assert got[key] == (s, t, shift), key
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_threaded_broad_phase_gives_the_serial_list(periodic):
+    """Nodes scanned in ranges on the threads: the serial list, pair for pair and in order,
+    for any number of ranges; a share of the capacity too small is an overflow reported
+    above the capacity (the caller reallocates), never a dropped pair."""
+    from labquake.solver.contact._kernels import broad_phase, broad_phase_parallel
+
+    m = assembly(4, 4, seed=3)
+    sim = Simulation(m, CZM, dt=1e-10)
+    m.body_q[:, :2] += np.random.default_rng(8).normal(scale=0.03 * D, size=(m.n_bodies, 2))
+    sim._update_points()
+    period = 4 * D if periodic else 0.0
+
+    def run(kernel, cap, *extra):
+        out = [np.zeros(cap, np.int64) for _ in range(3)] + [np.zeros(cap), np.zeros(cap)]
+        n = kernel(sim.node_pos, m.node_body, sim.vert_pos, m.seg_a, m.seg_b, m.seg_body,
+                   0.1 * D, 0.8 * D, *out, period, *extra)  # fmt: skip
+        return n, [a[: min(n, cap)] for a in out]
+
+    cap = 20 * sim.node_pos.shape[0]
+    n, serial = run(broad_phase, cap)
+    assert n > 2 * m.n_bodies
+    for n_jobs in (1, 2, 3, 7):
+        n_par, par = run(broad_phase_parallel, cap, n_jobs)
+        assert n_par == n
+        for a, b in zip(serial, par, strict=True):
+            np.testing.assert_array_equal(a, b, err_msg=f"{n_jobs} ranges")
+        # room for all pairs in total but not in every range's share
+        tight = n + 1
+        n_tight, got = run(broad_phase_parallel, tight, n_jobs)
+        if n_jobs > 1:
+            assert n_tight > tight
+        # what the caller does then: grow and retry until it fits, with the same result
+        while n_tight > tight:
+            tight = int(1.5 * n_tight) + 16
+            n_tight, got = run(broad_phase_parallel, tight, n_jobs)
+        assert n_tight == n
+        for a, b in zip(serial, got, strict=True):
+            np.testing.assert_array_equal(a, b)

@@ -17,7 +17,7 @@ moment and a deformable one the matching work on its rotation.
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ._czm_kernels import czm_elastic_energy, czm_law
 
@@ -65,37 +65,11 @@ def segment_distance(px, py, ax, ay, bx, by):
 
 
 @njit(cache=True)
-def broad_phase(
-    node_pos,
-    node_body,
-    vert_pos,
-    seg_a,
-    seg_b,
-    seg_body,
-    margin,
-    cell_size,
-    out_node,
-    out_body,
-    out_seg,
-    out_t,
-    out_shift,
-    period,
-):
-    """Every (node, foreign body) pair closer than ``margin``, with the nearest segment.
-
-    Segments are binned (cell lists) over the cells their bounding box, grown by
-    ``margin``, overlaps; each node then scans its own cell.  Pairs are written up to the
-    capacity of the ``out_*`` arrays; the return value is the number found, which exceeds
-    the capacity on overflow (the caller reallocates and calls again: nothing is dropped).
-
-    ``period`` > 0 makes the domain periodic along x with that length [m]: positions are
-    not wrapped (bodies keep contiguous coordinates), the cells are, and each pair gets the
-    shift ``k * period`` (written to ``out_shift``) that puts the node nearest to the
-    segment's image; a node sees one image of each body, the nearest.
-    """
-    n_nodes = node_pos.shape[0]
+def _bin_segments(vert_pos, seg_a, seg_b, margin, cell_size, period):
+    """Cell lists of the segments (each in every cell its box, grown by ``margin``,
+    overlaps): the cells' start offsets into the segment list, the list, and the grid
+    (x and y origin, cells along x and y, cell width along x)."""
     n_seg = seg_a.shape[0]
-    capacity = out_node.shape[0]
     xmin = np.inf
     ymin = np.inf
     xmax = -np.inf
@@ -118,6 +92,7 @@ def broad_phase(
         cell_x = cell_size
     ny = int((ymax + margin - ymin) / cell_size) + 1
     count = np.zeros(nx * ny + 1, dtype=np.int64)
+    cell_seg = np.empty(0, dtype=np.int64)
     for pass_ in range(2):
         if pass_ == 1:
             for c in range(nx * ny):
@@ -145,6 +120,18 @@ def broad_phase(
                     else:
                         cell_seg[fill[c]] = s
                         fill[c] += 1
+    return count, cell_seg, xmin, ymin, nx, ny, cell_x
+
+
+@njit(cache=True)
+def _scan_nodes(
+    n0, n1, node_pos, node_body, vert_pos, seg_a, seg_b, seg_body, margin, cell_size, period,
+    count, cell_seg, xmin, ymin, nx, ny, cell_x, out_node, out_body, out_seg, out_t,
+    out_shift, o0, o1,
+):  # fmt: skip
+    """The pairs of nodes ``n0:n1``, written to ``out_*[o0:o1]``; returns how many there
+    are (more than ``o1 - o0`` on overflow: the rest are not written)."""
+    periodic = period > 0.0
     # per node: nearest segment of each foreign body among those in its cell
     max_local = 64
     loc_body = np.empty(max_local, dtype=np.int64)
@@ -153,7 +140,7 @@ def broad_phase(
     loc_t = np.empty(max_local)
     loc_shift = np.zeros(max_local)
     found = 0
-    for n in range(n_nodes):
+    for n in range(n0, n1):
         px = node_pos[n, 0]
         py = node_pos[n, 1]
         if periodic:
@@ -200,14 +187,96 @@ def broad_phase(
                 loc_t[slot] = t
                 loc_shift[slot] = shift
         for m in range(n_loc):
-            if found < capacity:
-                out_node[found] = n
-                out_body[found] = loc_body[m]
-                out_seg[found] = loc_seg[m]
-                out_t[found] = loc_t[m]
-                out_shift[found] = loc_shift[m]
+            if o0 + found < o1:
+                out_node[o0 + found] = n
+                out_body[o0 + found] = loc_body[m]
+                out_seg[o0 + found] = loc_seg[m]
+                out_t[o0 + found] = loc_t[m]
+                out_shift[o0 + found] = loc_shift[m]
             found += 1
     return found
+
+
+@njit(cache=True)
+def broad_phase(
+    node_pos,
+    node_body,
+    vert_pos,
+    seg_a,
+    seg_b,
+    seg_body,
+    margin,
+    cell_size,
+    out_node,
+    out_body,
+    out_seg,
+    out_t,
+    out_shift,
+    period,
+):
+    """Every (node, foreign body) pair closer than ``margin``, with the nearest segment.
+
+    Segments are binned (cell lists) over the cells their bounding box, grown by
+    ``margin``, overlaps; each node then scans its own cell.  Pairs are written up to the
+    capacity of the ``out_*`` arrays; the return value is the number found, which exceeds
+    the capacity on overflow (the caller reallocates and calls again: nothing is dropped).
+
+    ``period`` > 0 makes the domain periodic along x with that length [m]: positions are
+    not wrapped (bodies keep contiguous coordinates), the cells are, and each pair gets the
+    shift ``k * period`` (written to ``out_shift``) that puts the node nearest to the
+    segment's image; a node sees one image of each body, the nearest.
+    """
+    count, cell_seg, xmin, ymin, nx, ny, cell_x = _bin_segments(
+        vert_pos, seg_a, seg_b, margin, cell_size, period
+    )
+    return _scan_nodes(
+        0, node_pos.shape[0], node_pos, node_body, vert_pos, seg_a, seg_b, seg_body, margin,
+        cell_size, period, count, cell_seg, xmin, ymin, nx, ny, cell_x, out_node, out_body,
+        out_seg, out_t, out_shift, 0, out_node.shape[0],
+    )  # fmt: skip
+
+
+@njit(cache=True, parallel=True)
+def broad_phase_parallel(
+    node_pos, node_body, vert_pos, seg_a, seg_b, seg_body, margin, cell_size, out_node,
+    out_body, out_seg, out_t, out_shift, period, n_jobs,
+):  # fmt: skip
+    """:func:`broad_phase` with the nodes scanned in ``n_jobs`` ranges on numba's threads:
+    the same pairs in the same order.  Each range writes into its share of the capacity,
+    then the shares are closed up in order.  On overflow (a share too small, even if the
+    total would fit) it returns ``n_jobs`` times the largest range's count, above the
+    capacity, for the caller to reallocate."""
+    count, cell_seg, xmin, ymin, nx, ny, cell_x = _bin_segments(
+        vert_pos, seg_a, seg_b, margin, cell_size, period
+    )
+    n_nodes = node_pos.shape[0]
+    capacity = out_node.shape[0]
+    found = np.zeros(n_jobs, np.int64)
+    for job in prange(n_jobs):
+        found[job] = _scan_nodes(
+            job * n_nodes // n_jobs, (job + 1) * n_nodes // n_jobs, node_pos, node_body,
+            vert_pos, seg_a, seg_b, seg_body, margin, cell_size, period, count, cell_seg, xmin,
+            ymin, nx, ny, cell_x, out_node, out_body, out_seg, out_t, out_shift,
+            job * capacity // n_jobs, (job + 1) * capacity // n_jobs,
+        )  # fmt: skip
+    largest = 0
+    overflow = False
+    for job in range(n_jobs):
+        largest = max(largest, found[job])
+        overflow |= found[job] > (job + 1) * capacity // n_jobs - job * capacity // n_jobs
+    if overflow:
+        return max(n_jobs * (largest + 1), capacity + 1)
+    total = 0
+    for job in range(n_jobs):
+        src = job * capacity // n_jobs
+        for k in range(found[job]):  # to lower indices, in order: never over unread pairs
+            out_node[total + k] = out_node[src + k]
+            out_body[total + k] = out_body[src + k]
+            out_seg[total + k] = out_seg[src + k]
+            out_t[total + k] = out_t[src + k]
+            out_shift[total + k] = out_shift[src + k]
+        total += found[job]
+    return total
 
 
 @njit(cache=True, error_model="numpy")

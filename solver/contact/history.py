@@ -13,7 +13,15 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ..model import KIND_CONTINUUM, KIND_GRAIN, KIND_MEMBRANE, KIND_PLATE
-from ._kernels import LAW_BLOCK, LAW_CZM, LAW_MEMBRANE, LAW_TIE, LAW_WALL, broad_phase
+from ._kernels import (
+    LAW_BLOCK,
+    LAW_CZM,
+    LAW_MEMBRANE,
+    LAW_TIE,
+    LAW_WALL,
+    broad_phase,
+    broad_phase_parallel,
+)
 
 # cell size of the broad phase over the grain size: each node scans the segments binned in
 # its cell, each segment is binned in every cell its box grown by the margin overlaps.
@@ -139,6 +147,7 @@ def rebuild_contacts(
     initial: bool = False,
     candidate_capacity: int | None = None,
     spare: ContactHistory | None = None,
+    n_jobs: int = 0,
 ):
     """New contact list from the broad phase, keeping the state of surviving contacts.
 
@@ -169,6 +178,9 @@ def rebuild_contacts(
         of a rebuild at the scale of ``sawcut-S45``).  Otherwise the result gets a new
         history of capacity ``max(1.25 found + 16, hist.capacity)``.  A history handed in
         as ``spare`` is no snapshot any more: keep copies of its arrays, not the object.
+    n_jobs : int
+        Above 1: the broad phase scans the nodes in that many ranges on numba's threads
+        (:func:`~labquake.solver.contact._kernels.broad_phase_parallel`, the same list).
 
     Returns
     -------
@@ -183,11 +195,12 @@ def rebuild_contacts(
         out_seg = np.empty(cap, np.int64)
         out_t = np.empty(cap)
         out_shift = np.zeros(cap)
-        found = broad_phase(
+        args = (
             node_pos, model.node_body, vert_pos, model.seg_a, model.seg_b, model.seg_body,
             margin, max(margin, BROAD_CELL * model.grain_size), out_node, out_body, out_seg, out_t,
             out_shift, float(model.period),
         )  # fmt: skip
+        found = broad_phase_parallel(*args, n_jobs) if n_jobs > 1 else broad_phase(*args)
         if found <= cap:
             break
         cap = int(1.5 * found) + 16
