@@ -203,6 +203,7 @@ class Simulation:
         # the history before the last rebuild, refilled by the next: a ContactHistory taken
         # from sim.contacts is valid until the rebuild after next (copy what must last)
         self._spare_contacts = None
+        self._broad_scratch = []  # the broad phase's output arrays, kept between rebuilds
         # bond state per contact node, kept here because a contact leaves the list once
         # lost (and comes back fresh if it touches again): which nodes started bonded, and
         # the largest damage their bond reached
@@ -261,6 +262,7 @@ class Simulation:
         self.contacts, report = rebuild_contacts(
             old, m, self.node_pos, self.vert_pos, self.margin, self.czm.delta_lim,
             initial=initial, spare=self._spare_contacts, n_jobs=self._threads(),
+            scratch=self._broad_scratch,
         )  # fmt: skip
         self._spare_contacts = old if old is not self.contacts else None
         self.retained_live += report.retained

@@ -306,6 +306,27 @@ def test_count_missing_agrees_with_isin():
     assert count_missing(keys[:0], sorted_keys) == 0
 
 
+def test_match_sorted_agrees_with_searchsorted():
+    """The rebuild's walk along the new and old key lists finds what a binary search does,
+    and moves exactly the matched contacts' state."""
+    from labquake.solver.contact._kernels import match_sorted, take_matched
+
+    rng = np.random.default_rng(5)
+    old = np.unique(rng.integers(0, 3000, 900))
+    new = np.unique(rng.integers(-10, 3100, 1000))
+    match = match_sorted(new, old)
+    pos = np.minimum(np.searchsorted(old, new), old.size - 1)
+    expected = np.where(old[pos] == new, pos, -1)
+    np.testing.assert_array_equal(match, expected)
+    assert 0 < (match >= 0).sum() < new.size
+    assert (match_sorted(new, old[:0]) == -1).all() and match_sorted(new[:0], old).size == 0
+    state = rng.normal(size=old.size)
+    dst = np.full(new.size, np.nan)
+    take_matched(dst, state, match)
+    np.testing.assert_array_equal(dst[match >= 0], state[match[match >= 0]])
+    assert np.isnan(dst[match < 0]).all()
+
+
 def test_a_rebuild_into_the_spare_history_gives_the_same_list():
     """rebuild_contacts(spare=...) refills the spare's arrays (stale entries from another
     list in them) and returns what a rebuild into fresh arrays returns."""

@@ -279,6 +279,29 @@ def broad_phase_parallel(
     return total
 
 
+@njit(cache=True)
+def match_sorted(keys, old_keys):
+    """For each of the sorted, distinct ``keys``, the index of the equal entry of the
+    sorted, distinct ``old_keys`` (-1: none), by one walk along both lists."""
+    match = np.full(keys.shape[0], -1, np.int64)
+    j = 0
+    for i in range(keys.shape[0]):
+        while j < old_keys.shape[0] and old_keys[j] < keys[i]:
+            j += 1
+        if j < old_keys.shape[0] and old_keys[j] == keys[i]:
+            match[i] = j
+    return match
+
+
+@njit(cache=True)
+def take_matched(dst, src, match):
+    """``dst[i] = src[match[i]]`` where ``match[i] >= 0``: a kept contact's state, in one
+    pass (no index arrays, no temporaries)."""
+    for i in range(match.shape[0]):
+        if match[i] >= 0:
+            dst[i] = src[match[i]]
+
+
 @njit(cache=True, error_model="numpy")
 def _wall_law(dn, dt, k, mu, slip):
     """Frictional contact without cohesion (plates): penalty k, Coulomb friction mu."""

@@ -21,6 +21,8 @@ from ._kernels import (
     LAW_WALL,
     broad_phase,
     broad_phase_parallel,
+    match_sorted,
+    take_matched,
 )
 
 # cell size of the broad phase over the grain size: each node scans the segments binned in
@@ -148,6 +150,7 @@ def rebuild_contacts(
     candidate_capacity: int | None = None,
     spare: ContactHistory | None = None,
     n_jobs: int = 0,
+    scratch: list | None = None,
 ):
     """New contact list from the broad phase, keeping the state of surviving contacts.
 
@@ -181,6 +184,10 @@ def rebuild_contacts(
     n_jobs : int
         Above 1: the broad phase scans the nodes in that many ranges on numba's threads
         (:func:`~labquake.solver.contact._kernels.broad_phase_parallel`, the same list).
+    scratch : list, optional
+        The broad phase's output arrays kept from the last call (filled or replaced here):
+        fresh ones cost their first touch, which on this VM's threads took as long as the
+        threaded scan itself (52 against 85 ms at the S45).  Nothing returned refers to them.
 
     Returns
     -------
@@ -190,11 +197,17 @@ def rebuild_contacts(
     cap = candidate_capacity or max(hist.capacity, 4 * model.node_body.size)
     reallocations = 0
     while True:
-        out_node = np.empty(cap, np.int64)
-        out_body = np.empty(cap, np.int64)
-        out_seg = np.empty(cap, np.int64)
-        out_t = np.empty(cap)
-        out_shift = np.zeros(cap)
+        if scratch and scratch[0].shape[0] >= cap:
+            out_node, out_body, out_seg, out_t, out_shift = scratch
+            cap = out_node.shape[0]
+        else:
+            out_node = np.empty(cap, np.int64)
+            out_body = np.empty(cap, np.int64)
+            out_seg = np.empty(cap, np.int64)
+            out_t = np.empty(cap)
+            out_shift = np.empty(cap)  # (every pair found gets its shift)
+            if scratch is not None:
+                scratch[:] = [out_node, out_body, out_seg, out_t, out_shift]
         args = (
             node_pos, model.node_body, vert_pos, model.seg_a, model.seg_b, model.seg_body,
             margin, max(margin, BROAD_CELL * model.grain_size), out_node, out_body, out_seg, out_t,
@@ -223,17 +236,14 @@ def rebuild_contacts(
     if new.capacity < found:
         raise AssertionError("contact capacity below the number of pairs")
     old_keys = hist.keys(nb)
-    pos = np.searchsorted(old_keys, keys)
-    pos_c = np.minimum(pos, max(old_keys.size - 1, 0))
-    kept = (
-        (old_keys.size > 0) & (old_keys[pos_c] == keys) if old_keys.size else np.zeros(found, bool)
-    )
-    src = pos_c[kept]
+    match = match_sorted(keys, old_keys)
+    kept = match >= 0
+    src = match[kept]
     new.n = found
     for f in fields(ContactHistory):
         if f.name == "n":
             continue
-        getattr(new, f.name)[:found][kept] = getattr(hist, f.name)[: hist.n][src]
+        take_matched(getattr(new, f.name)[:found], getattr(hist, f.name)[: hist.n], match)
     fresh = ~kept
     nf = np.flatnonzero(fresh)
     new.node[nf] = out_node[fresh]
