@@ -396,14 +396,16 @@ def compute_forces(
     return stuck
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def corner_bounds(vert_pos, vert_point, seg_a, seg_b, seg_next, seg_prev):
     """tan(φ/2) of the turn φ at each segment's start (column 0) and end corner (column 1),
     for the segment walk's guard (``contact._kernels._walk``): at a convex corner the
     turn with a margin (relative 1e-9 and 1e-12 rad of round-off where both segments are
     rigid; 0.05 rad where one has a deformable vertex, whose corner turns as it strains
     between rebuilds), inf at a reflex or nearly reversed corner (no exclusion), 0 at an
-    open end (no neighbour to switch to).  One pass over the segments at a rebuild."""
+    open end (no neighbour to switch to).  One pass over the segments at a rebuild; a
+    segment of zero length has no direction (0/0 is NaN here, not an error) and gets inf
+    at both ends, as with the numpy version this replaced."""
     n = seg_a.shape[0]
     out = np.zeros((n, 2))
     for s in range(n):

@@ -91,10 +91,14 @@ def _bare_ceiling(model, sim, steps, repeats):
 
 
 def _nbytes(obj):
+    """Bytes of the arrays an object holds, directly or in lists and tuples (the broad
+    phase's kept output arrays)."""
     total = 0
     for value in vars(obj).values():
         if isinstance(value, np.ndarray):
             total += value.nbytes
+        elif isinstance(value, (list, tuple)):
+            total += sum(v.nbytes for v in value if isinstance(v, np.ndarray))
     return total
 
 

@@ -539,6 +539,10 @@ class Simulation:
             m = self.model
             self._owner_cuts[n_jobs] = tuple(K.owner_cuts(owner, max(n_jobs, 1))
                                              for owner in (m.node_body, m.vert_body))  # fmt: skip
+        plan = self._chunk_plans.get(n_jobs)
+        if n_jobs and (plan is None or plan[0][-1] != self.contacts.n):
+            # (a list edited in place, not through the setter, must not reuse a plan)
+            self._chunk_plans.pop(n_jobs, None)
         if n_jobs not in self._chunk_plans:
             c = self.contacts
             self._chunk_plans[n_jobs] = (

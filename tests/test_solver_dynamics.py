@@ -445,3 +445,107 @@ def test_threaded_broad_phase_gives_the_serial_list(periodic):
         assert n_tight == n
         for a, b in zip(serial, got, strict=True):
             np.testing.assert_array_equal(a, b)
+
+
+def _corner_bounds_numpy(vert_pos, vert_point, seg_a, seg_b, seg_next, seg_prev):
+    """The numpy version that ``corner_bounds`` replaced (stop 17), as the reference."""
+    e = vert_pos[seg_b] - vert_pos[seg_a]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = e / np.linalg.norm(e, axis=1)[:, None]
+    deformable = (vert_point[seg_a] >= 0) | (vert_point[seg_b] >= 0)
+    out = np.zeros((seg_a.size, 2))
+    for col, nb in ((1, seg_next), (0, seg_prev)):
+        has = nb >= 0
+        mine, other = t[has], t[nb[has]]
+        first, second = (mine, other) if col == 1 else (other, mine)
+        phi = np.arctan2(first[:, 0] * second[:, 1] - first[:, 1] * second[:, 0],
+                         np.einsum("ij,ij->i", first, second))  # fmt: skip
+        soft = deformable[has] | deformable[nb[has]]
+        phi_eff = np.where(soft, phi + 0.05, phi * (1 + 1e-9) + 1e-12)
+        with np.errstate(invalid="ignore"):
+            bound = np.where((phi > 0) & (phi_eff < np.pi - 1e-6), np.tan(0.5 * phi_eff), np.inf)
+        out[has, col] = bound
+    return out
+
+
+def test_corner_bounds_match_the_numpy_version_on_any_contour():
+    """Closed and open contours, convex and reflex corners, deformable vertices and a
+    segment of zero length: the numba pass puts 0 (open ends) and inf (reflex, reversed,
+    degenerate) where the numpy version did, and the finite bounds agree to round-off
+    (their arctan2 and tan differ in the last bits)."""
+    from labquake.solver._dynamics_kernels import corner_bounds
+
+    rng = np.random.default_rng(12)
+    pos, point, seg_a, seg_b, nxt, prv = [], [], [], [], [], []
+    for k in range(60):
+        n = int(rng.integers(3, 9))
+        closed = k % 3 != 0
+        ang = np.sort(rng.uniform(0, 2 * np.pi, n))
+        r = rng.uniform(0.5, 1.5, n) * D
+        v0 = len(pos)
+        pos += list(np.c_[r * np.cos(ang), r * np.sin(ang)] + rng.normal(size=2) * D)
+        if k == 5:
+            pos[v0 + 1] = pos[v0].copy()  # a collapsed edge
+        point += list(np.where(rng.random(n) < 0.2, 1, -1))
+        m = n if closed else n - 1
+        s0 = len(seg_a)
+        for i in range(m):
+            seg_a.append(v0 + i)
+            seg_b.append(v0 + (i + 1) % n)
+            nxt.append(s0 + (i + 1) % m if closed or i < m - 1 else -1)
+            prv.append(s0 + (i - 1) % m if closed or i > 0 else -1)
+    args = [np.array(pos, float), np.array(point, np.int64)] + [
+        np.array(a, np.int64) for a in (seg_a, seg_b, nxt, prv)
+    ]
+    got = corner_bounds(*args)
+    ref = _corner_bounds_numpy(*args)
+    assert np.array_equal(got == 0, ref == 0) and np.array_equal(np.isinf(got), np.isinf(ref))
+    finite = np.isfinite(ref) & (ref > 0)
+    assert finite.sum() > 100 and np.isinf(got).sum() > 10 and (got == 0).sum() > 10
+    np.testing.assert_allclose(got[finite], ref[finite], rtol=1e-13)
+
+
+def test_threaded_rebuild_with_kept_arrays_gives_the_serial_list():
+    """rebuild_contacts on the threads, reusing the broad phase's kept output arrays (and
+    overflowing them), returns the serial rebuild's list field for field, and nothing it
+    returns shares memory with the kept arrays (the next rebuild overwrites them)."""
+    from dataclasses import fields
+
+    m = assembly(6, 6, seed=4)
+    sim = Simulation(m, CZM, dt=1e-10)
+    m.body_q[:, :2] += np.random.default_rng(6).normal(scale=0.02 * D, size=(m.n_bodies, 2))
+    sim._update_points()
+    args = (sim.contacts, m, sim.node_pos, sim.vert_pos, sim.margin, CZM.delta_lim)
+    serial, _ = rebuild_contacts(*args)
+    for n_jobs in (2, 3, 7):
+        scratch = []
+        for size in (None, 8):  # first a fresh list, then kept arrays far too small
+            if size:
+                scratch[:] = [np.empty(size, a.dtype) for a in scratch]
+            got, _ = rebuild_contacts(*args, n_jobs=n_jobs, scratch=scratch)
+            assert got.n == serial.n and len(scratch) == 5
+            for f in fields(type(serial)):
+                if f.name == "n":
+                    continue
+                a, b = getattr(serial, f.name)[: serial.n], getattr(got, f.name)[: got.n]
+                np.testing.assert_array_equal(a, b, err_msg=f"{f.name}, {n_jobs} ranges")
+                assert not any(np.shares_memory(getattr(got, f.name), k) for k in scratch)
+
+
+def test_a_run_cut_into_single_steps_has_the_bits_of_one_call():
+    """The step keeps the total force of each direction for the next first kick; a run of
+    N steps in one call and in N calls of one step (each starting from the force arrays)
+    must agree bit for bit, through rebuilds."""
+    states = []
+    for calls in (1, 400):
+        m = assembly(5, 5, seed=2)
+        perturb(m, 40.0, seed=3)  # fast enough to rebuild every 50-100 steps
+        sim = Simulation(m, CZM, dt=2e-10, margin=9e-6)
+        for _ in range(calls):
+            sim.run(400 // calls)
+        states.append((m.body_q.copy(), m.body_v.copy(), sim.work.copy(), sim.rebuilds))
+    (q1, v1, w1, r1), (q2, v2, w2, r2) = states
+    assert r1 == r2 > 2
+    np.testing.assert_array_equal(q1, q2)
+    np.testing.assert_array_equal(v1, v2)
+    np.testing.assert_array_equal(w1, w2)

@@ -244,8 +244,9 @@ def broad_phase_parallel(
     """:func:`broad_phase` with the nodes scanned in ``n_jobs`` ranges on numba's threads:
     the same pairs in the same order.  Each range writes into its share of the capacity,
     then the shares are closed up in order.  On overflow (a share too small, even if the
-    total would fit) it returns ``n_jobs`` times the largest range's count, above the
-    capacity, for the caller to reallocate."""
+    total would fit) it returns ``max(n_jobs * (largest + 1), capacity + 1)``, with
+    ``largest`` the largest range's count: above the capacity, and enough for every share
+    once the caller has reallocated."""
     count, cell_seg, xmin, ymin, nx, ny, cell_x = _bin_segments(
         vert_pos, seg_a, seg_b, margin, cell_size, period
     )

@@ -188,25 +188,30 @@ def rebuild_contacts(
         The broad phase's output arrays kept from the last call (filled or replaced here):
         fresh ones cost their first touch, which on this VM's threads took as long as the
         threaded scan itself (52 against 85 ms at the S45).  Nothing returned refers to them.
+        Not used when ``candidate_capacity`` is given (the overflow path stays testable);
+        sized at twice the list found (an overflow grows it, as above).
 
     Returns
     -------
     ContactHistory, RebuildReport
     """
     nb = model.n_bodies
-    cap = candidate_capacity or max(hist.capacity, 4 * model.node_body.size)
+    reuse = scratch is not None and not candidate_capacity
+    if reuse and scratch:
+        cap = scratch[0].shape[0]  # sized from the last list: an overflow grows it
+    else:
+        cap = candidate_capacity or max(hist.capacity, 4 * model.node_body.size)
     reallocations = 0
     while True:
-        if scratch and scratch[0].shape[0] >= cap:
+        if reuse and scratch and scratch[0].shape[0] >= cap:
             out_node, out_body, out_seg, out_t, out_shift = scratch
-            cap = out_node.shape[0]
         else:
             out_node = np.empty(cap, np.int64)
             out_body = np.empty(cap, np.int64)
             out_seg = np.empty(cap, np.int64)
             out_t = np.empty(cap)
             out_shift = np.empty(cap)  # (every pair found gets its shift)
-            if scratch is not None:
+            if reuse:
                 scratch[:] = [out_node, out_body, out_seg, out_t, out_shift]
         args = (
             node_pos, model.node_body, vert_pos, model.seg_a, model.seg_b, model.seg_body,
@@ -218,6 +223,12 @@ def rebuild_contacts(
             break
         cap = int(1.5 * found) + 16
         reallocations += 1
+    if reuse and cap > 3 * found + 64:
+        # kept for the next rebuild at twice this list (the first build's guess, four
+        # pairs per node, is thrice what a bonded assembly needs): touched then, once
+        size = 2 * found + 64
+        scratch[:] = [np.empty(size, np.int64), np.empty(size, np.int64),
+                      np.empty(size, np.int64), np.empty(size), np.empty(size)]  # fmt: skip
     out_node, out_body, out_seg = out_node[:found], out_body[:found], out_seg[:found]
     out_shift = out_shift[:found]
     keys = out_node * nb + out_body
