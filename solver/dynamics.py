@@ -680,7 +680,8 @@ class Simulation:
 
 
 # the chunk plan argument of the serial kernel's runs (unused there)
-_NO_PLAN = (np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
+_NO_PLAN = (np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros(1, np.int64),
+            np.full(1, -1, np.int64))  # fmt: skip
 
 
 class _NoSampler:

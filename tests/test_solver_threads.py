@@ -77,13 +77,19 @@ def test_chunk_plan_is_the_written_out_cut():
     _, sim = _compressed_assembly(48, 30)
     c = sim.contacts
     for n_jobs in (1, 2, 3, 5, 8):
-        start, straddle, first = chunk_plan(c.node, c.body, c.n, n_jobs)
+        start, straddle, scratch_start, scratch = chunk_plan(c.node, c.body, c.n, n_jobs)
         ref_start, ref_straddle, ref_first = _plan(c.node, c.body, c.n, n_jobs)
         assert list(start) == ref_start and list(straddle) == ref_straddle
-        expected = np.full(first.size, -1)
-        expected[list(ref_first)] = list(ref_first.values())
-        assert first.size == c.body[: c.n].max() + 1
-        np.testing.assert_array_equal(first, expected)
+        # each chunk's contacts on bodies an earlier chunk reached first, in order, then -1
+        expected, offsets = [], []
+        for k in range(len(ref_start) - 1):
+            offsets.append(len(expected))
+            expected += [i for i in range(ref_start[k], ref_start[k + 1])
+                         if ref_first[int(c.body[i])] != k] + [-1]  # fmt: skip
+        offsets.append(len(expected))
+        assert list(scratch) == expected and list(scratch_start) == offsets
+        if n_jobs > 1:
+            assert len(expected) > 2 * len(offsets)  # the scratch is used
 
 
 @pytest.mark.skipif(not TWO_THREADS, reason="one CPU: numba has one thread")
@@ -96,14 +102,14 @@ def test_a_simulation_keeps_its_chunk_plan_until_the_contacts_change():
     before = numba.get_num_threads()
     numba.set_num_threads(2)
     try:
-        plan = sim._contact_threads()[-3:]
-        assert all(a is b for a, b in zip(plan, sim._contact_threads()[-3:], strict=True))
+        plan = sim._contact_threads()[-4:]
+        assert all(a is b for a, b in zip(plan, sim._contact_threads()[-4:], strict=True))
         c = sim.contacts
         for a, b in zip(plan, chunk_plan(c.node, c.body, c.n, 2), strict=True):
             np.testing.assert_array_equal(a, b)
         sim._rebuild()
         assert sim.contacts is not c
-        fresh = sim._contact_threads()[-3:]
+        fresh = sim._contact_threads()[-4:]
         assert all(a is not b for a, b in zip(plan, fresh, strict=True))
         c = sim.contacts
         for a, b in zip(fresh, chunk_plan(c.node, c.body, c.n, 2), strict=True):

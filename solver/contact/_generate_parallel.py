@@ -82,10 +82,14 @@ DRIVER = """
 def chunk_plan(c_node, c_body, n_contacts, n_jobs):
     \"\"\"How :func:`contact_forces_planned` cuts contacts ``0:n_contacts`` for ``n_jobs``
     threads: the chunks' first contacts ``start`` (whole energy blocks, one more entry than
-    chunks), the node each chunk shares with the one before (``straddle``, -1: none) and the
-    first chunk to reach each body (``first``, -1: none).  It depends on the contact list
-    only (nodes and partner bodies), so a run computes it once per rebuild: a pass over
-    ``c_body`` that cost 0.9 ms of each S45 step when the kernel redid it every step.
+    chunks), the node each chunk shares with the one before (``straddle``, -1: none), and
+    the contacts that send their segment side through the scratch because an earlier chunk
+    reached their partner body first: chunk ``k``'s in ``scratch[scratch_start[k]:]`` in
+    increasing order, then -1.  It depends on the contact list only (nodes and partner
+    bodies), so a run computes it once per rebuild (a pass over ``c_body`` that cost 0.9 ms
+    of each S45 step when the kernel redid it every step), and the kernel compares each
+    contact with the next listed one instead of reading its body's first chunk (a load of
+    ``c_body`` and one of the body's entry per contact: ≈ 4 % of the range's time).
     \"\"\"
     n_blocks = (n_contacts + ENERGY_BLOCK - 1) // ENERGY_BLOCK
     n_chunks = max(min(n_blocks, CHUNKS_PER_THREAD * n_jobs), 1)
@@ -101,11 +105,26 @@ def chunk_plan(c_node, c_body, n_contacts, n_jobs):
     for i in range(n_contacts):
         n_bodies = max(n_bodies, c_body[i] + 1)
     first = np.full(n_bodies, -1, np.int64)
+    n_scratch = 0
     for chunk in range(n_chunks):
         for i in range(start[chunk], start[chunk + 1]):
             if first[c_body[i]] < 0:
                 first[c_body[i]] = chunk
-    return start, straddle, first
+            elif first[c_body[i]] != chunk:
+                n_scratch += 1
+    scratch_start = np.empty(n_chunks + 1, np.int64)
+    scratch = np.empty(n_scratch + n_chunks, np.int64)
+    p = 0
+    for chunk in range(n_chunks):
+        scratch_start[chunk] = p
+        for i in range(start[chunk], start[chunk + 1]):
+            if first[c_body[i]] != chunk:
+                scratch[p] = i
+                p += 1
+        scratch[p] = -1
+        p += 1
+    scratch_start[n_chunks] = p
+    return start, straddle, scratch_start, scratch
 
 
 @njit(cache=True)
@@ -121,12 +140,12 @@ def contact_forces_parallel(
     of the cache).  :func:`contact_forces_planned` with the :func:`chunk_plan` made here
     (a run keeps the plan between rebuilds instead).
     \"\"\"
-    start, straddle, first = chunk_plan(c_node, c_body, n_contacts, n_jobs)
+    start, straddle, scratch_start, scratch = chunk_plan(c_node, c_body, n_contacts, n_jobs)
     return contact_forces_planned(
         node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
         seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
         c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, node_f,
-        vert_f, acc, rec, start, straddle, first, n_jobs, energy,
+        vert_f, acc, rec, start, straddle, scratch_start, scratch, n_jobs, energy,
     )
 
 
@@ -135,10 +154,11 @@ def contact_forces_planned(
     node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
     seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
     c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, node_f, vert_f,
-    acc, rec, start, straddle, first, n_jobs, energy=True,
+    acc, rec, start, straddle, scratch_start, scratch, n_jobs, energy=True,
 ):
     \"\"\":func:`contact_forces_parallel` on the chunks of a :func:`chunk_plan` of these
-    contacts (``start``, ``straddle``, ``first``; a plan of another list would race).
+    contacts (``start``, ``straddle``, ``scratch_start``, ``scratch``; a plan of another
+    list would race).
 
     The contacts are updated in chunks of whole energy blocks (:func:`_contact_range`), which
     add to their own nodes and to the vertices of the bodies they reach first directly and
@@ -153,15 +173,14 @@ def contact_forces_planned(
     for job in prange(n_jobs):
         node_f[job * n_nodes // n_jobs : (job + 1) * n_nodes // n_jobs, :] = 0.0
         vert_f[job * n_vert // n_jobs : (job + 1) * n_vert // n_jobs, :] = 0.0
-    kept = np.zeros(n_chunks, np.int64)
     stuck = 0
     for chunk in prange(n_chunks):
         stuck += _contact_range(
-            start[chunk], start[chunk + 1], chunk, straddle[chunk], first, kept, node_pos,
-            node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
-            seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn,
-            c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law,
-            node_f, vert_f, rec, blk, energy,
+            start[chunk], start[chunk + 1], chunk, straddle[chunk], scratch_start, scratch,
+            node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a,
+            seg_b, seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt,
+            c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
+            law, node_f, vert_f, rec, blk, energy,
         )
     for chunk in range(n_chunks):
         n = straddle[chunk]
@@ -172,8 +191,11 @@ def contact_forces_planned(
                     for k in range(4):
                         node_f[n, k] += rec[10 + k, i]
                 i += 1
-        for e in range(start[chunk], start[chunk] + kept[chunk]):
+        for p in range(scratch_start[chunk], scratch_start[chunk + 1] - 1):
+            e = p - chunk
             a = int(rec[8, e])
+            if a < 0:
+                continue
             b = int(rec[9, e])
             for k in range(4):
                 vert_f[a, k] += rec[k, e]
@@ -208,20 +230,28 @@ def parallel_source(serial_module_source: str) -> str:
     head, _, body = _cut(kernel, '    """', "    node_f[:, :] = 0.0\n")
     head = _replace_once(head, "def contact_forces(\n",
                          "def _contact_range(\n    i0,\n    i1,\n    chunk,\n    straddle,\n"
-                         "    first,\n    kept,\n")  # fmt: skip
+                         "    scratch_start,\n    scratch,\n")  # fmt: skip
     head = _replace_once(head, "    acc,\n", "    rec,\n    blk,\n")
     doc = (
         '    """The serial kernel\'s update of contacts ``i0:i1`` (whole energy blocks), chunk\n'
         "    ``chunk``: forces added to the nodes other than ``straddle`` (the node shared with\n"
         "    the chunk before, -1 for none; its forces go to rows 10-14 of its contacts'\n"
-        "    columns of ``rec``) and to the vertices of the bodies that this chunk reaches first\n"
-        "    (``first[body] == chunk``; the others' to rows 0-9 of columns ``i0``, ``i0 + 1``,\n"
-        "    ..., ``kept[chunk]`` of them), its blocks' energy sums to their rows of ``blk``.\n"
+        "    columns of ``rec``) and to the vertices of the bodies that this chunk reaches first;\n"
+        "    the contacts listed in ``scratch[scratch_start[chunk]:]`` (up to its -1) send their\n"
+        "    segment side to rows 0-9 of ``rec``, column ``p - chunk`` for list entry ``p``\n"
+        "    (row 8 -1: nothing sent), its blocks' energy sums to their rows of ``blk``.\n"
         '    """\n'
     )
     zeroing = "    node_f[:, :] = 0.0\n    vert_f[:, :] = 0.0\n    acc[:ACC_STRIP] = 0.0\n"
-    body = _replace_once(body, zeroing, "    e = i0\n")
-    body = _replace_once(body, "    for i in range(n_contacts):\n", "    for i in range(i0, i1):\n")
+    # the loop counts from 0 after a test of i0's sign: LLVM then knows every i >= 0 and
+    # drops the negative-index wrap of each c_*[i] (for i in range(i0, i1) kept it, 5-7 %
+    # of the range's time at 1e4 grains)
+    start_range = (
+        "    if i0 < 0:\n        return 0\n    p = scratch_start[chunk]\n    nxt = scratch[p]\n"
+    )
+    body = _replace_once(body, zeroing, start_range)
+    body = _replace_once(body, "    for i in range(n_contacts):\n",
+                         "    for k_ in range(i1 - i0):\n        i = i0 + k_\n")  # fmt: skip
     flush_start = "        if i % ENERGY_BLOCK == ENERGY_BLOCK - 1 or i == n_contacts - 1:\n"
     before, flush, after = _cut(body, flush_start, "        c_seg[i] = j\n")
     lines = []
@@ -235,8 +265,12 @@ def parallel_source(serial_module_source: str) -> str:
         raise RuntimeError("the serial kernel's energy flush changed shape")
     body = before + flush + after
     skip = "        if pn == 0.0 and pt == 0.0 and kn == 0.0 and kt == 0.0:\n            continue\n"
+    if body.count("continue\n") != 1:
+        raise RuntimeError("the serial kernel's loop has another continue")
     body = _replace_once(body, skip, skip.replace("            continue\n",
                          "            if n == straddle:\n                rec[14, i] = 0.0\n"
+                         "            if i == nxt:\n                rec[8, p - chunk] = -1.0\n"
+                         "                p += 1\n                nxt = scratch[p]\n"
                          "            continue\n"))  # fmt: skip
     # the node side: directly, or (the node shared with the chunk before) to rec
     sent = ("fx", "fy", "fdx", "fdy")
@@ -261,18 +295,19 @@ def parallel_source(serial_module_source: str) -> str:
             raise RuntimeError("the serial kernel's vertex scatter changed shape")
         row = int(col) + (0 if vertex == "a" else 4)
         direct.append("            " + line.strip())
-        kept_lines.append(f"            rec[{row}, e] = {value}")
+        kept_lines.append(f"            rec[{row}, p - chunk] = {value}")
     if len(direct) != 8:
         raise RuntimeError("the serial kernel's vertex scatter changed shape")
     vert_block = (
-        "        if first[c_body[i]] == chunk:\n" + "\n".join(direct) + "\n"
+        "        if i != nxt:\n" + "\n".join(direct) + "\n"
         "        else:\n" + "\n".join(kept_lines) + "\n"
-        "            rec[8, e] = a\n            rec[9, e] = b\n            e += 1\n"
+        "            rec[8, p - chunk] = a\n            rec[9, p - chunk] = b\n"
+        "            p += 1\n            nxt = scratch[p]\n"
     )
     body = body[:v0] + vert_block + body[v1:]
     tail = ("    if not energy:\n        acc[ACC_ELASTIC : ACC_ELASTIC + N_LAWS] = np.nan\n"
             "    return stuck\n")  # fmt: skip
-    body = _replace_once(body, tail, "    kept[chunk] = e - i0\n    return stuck\n")
+    body = _replace_once(body, tail, "    return stuck\n")
     # every write to the forces is one of the replaced ones: 4 node and 8 vertex lines,
     # each kept once as a direct write (a new write elsewhere would race on the threads)
     if "acc[" in body or body.count("node_f[") != 4 or body.count("vert_f[") != 8:

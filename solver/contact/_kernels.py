@@ -140,7 +140,10 @@ def _scan_nodes(
     loc_t = np.empty(max_local)
     loc_shift = np.zeros(max_local)
     found = 0
-    for n in range(n0, n1):
+    if n0 < 0:  # (with the count from 0: LLVM knows n >= 0, see scatter_node_range)
+        return 0
+    for n_ in range(n1 - n0):
+        n = n0 + n_
         px = node_pos[n, 0]
         py = node_pos[n, 1]
         if periodic:
@@ -744,7 +747,12 @@ def scatter_node_forces(node_va, node_vb, node_xi, node_f, vert_f):
 @njit(cache=True)
 def scatter_node_range(n0, n1, node_va, node_vb, node_xi, node_f, vert_f):
     """:func:`scatter_node_forces` for the nodes ``n0:n1``."""
-    for n in range(n0, n1):
+    # counted from 0 after a test of n0's sign, LLVM proves n >= 0 and drops the negative-
+    # index wrap of every [n], as in the threaded contact kernel's ranges
+    if n0 < 0:
+        return
+    for k in range(n1 - n0):
+        n = n0 + k
         a = node_va[n]
         b = node_vb[n]
         xi = node_xi[n]

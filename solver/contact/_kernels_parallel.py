@@ -45,8 +45,8 @@ def _contact_range(
     i1,
     chunk,
     straddle,
-    first,
-    kept,
+    scratch_start,
+    scratch,
     node_pos,
     node_vel,
     node_invm,
@@ -85,17 +85,22 @@ def _contact_range(
     """The serial kernel's update of contacts ``i0:i1`` (whole energy blocks), chunk
     ``chunk``: forces added to the nodes other than ``straddle`` (the node shared with
     the chunk before, -1 for none; its forces go to rows 10-14 of its contacts'
-    columns of ``rec``) and to the vertices of the bodies that this chunk reaches first
-    (``first[body] == chunk``; the others' to rows 0-9 of columns ``i0``, ``i0 + 1``,
-    ..., ``kept[chunk]`` of them), its blocks' energy sums to their rows of ``blk``.
+    columns of ``rec``) and to the vertices of the bodies that this chunk reaches first;
+    the contacts listed in ``scratch[scratch_start[chunk]:]`` (up to its -1) send their
+    segment side to rows 0-9 of ``rec``, column ``p - chunk`` for list entry ``p``
+    (row 8 -1: nothing sent), its blocks' energy sums to their rows of ``blk``.
     """
-    e = i0
+    if i0 < 0:
+        return 0
+    p = scratch_start[chunk]
+    nxt = scratch[p]
     # the energies are summed over blocks of ENERGY_BLOCK contacts, then the blocks in order:
     # the parallel kernel sums blocks on its threads and gets these bits
     bond_czm = bond_wall = bond_mem = bond_tie = bond_blk = 0.0
     el_czm = el_wall = el_mem = el_tie = el_blk = 0.0
     stuck = 0
-    for i in range(i0, i1):
+    for k_ in range(i1 - i0):
+        i = i0 + k_
         n = c_node[i]
         px = node_pos[n, 0] + c_shift[i]
         py = node_pos[n, 1]
@@ -236,6 +241,10 @@ def _contact_range(
         if pn == 0.0 and pt == 0.0 and kn == 0.0 and kt == 0.0:
             if n == straddle:
                 rec[14, i] = 0.0
+            if i == nxt:
+                rec[8, p - chunk] = -1.0
+                p += 1
+                nxt = scratch[p]
             continue
         fx = w * (pn * nx_ + pt * tx)
         fy = w * (pn * ny_ + pt * ty)
@@ -287,7 +296,7 @@ def _contact_range(
         # (-c, +c) along the segment's left normal (-e_y, e_x) / L, c = moment / L
         ce = -(rx * fy - ry * fx) * inv_l2
         cd = -(rx * fdy - ry * fdx) * inv_l2
-        if first[c_body[i]] == chunk:
+        if i != nxt:
             vert_f[a, 0] += -(1.0 - tc) * fx + ce * ey
             vert_f[a, 1] += -(1.0 - tc) * fy - ce * ex
             vert_f[b, 0] += -tc * fx - ce * ey
@@ -297,18 +306,18 @@ def _contact_range(
             vert_f[b, 2] += -tc * fdx - cd * ey
             vert_f[b, 3] += -tc * fdy + cd * ex
         else:
-            rec[0, e] = -(1.0 - tc) * fx + ce * ey
-            rec[1, e] = -(1.0 - tc) * fy - ce * ex
-            rec[4, e] = -tc * fx - ce * ey
-            rec[5, e] = -tc * fy + ce * ex
-            rec[2, e] = -(1.0 - tc) * fdx + cd * ey
-            rec[3, e] = -(1.0 - tc) * fdy - cd * ex
-            rec[6, e] = -tc * fdx - cd * ey
-            rec[7, e] = -tc * fdy + cd * ex
-            rec[8, e] = a
-            rec[9, e] = b
-            e += 1
-    kept[chunk] = e - i0
+            rec[0, p - chunk] = -(1.0 - tc) * fx + ce * ey
+            rec[1, p - chunk] = -(1.0 - tc) * fy - ce * ex
+            rec[4, p - chunk] = -tc * fx - ce * ey
+            rec[5, p - chunk] = -tc * fy + ce * ex
+            rec[2, p - chunk] = -(1.0 - tc) * fdx + cd * ey
+            rec[3, p - chunk] = -(1.0 - tc) * fdy - cd * ex
+            rec[6, p - chunk] = -tc * fdx - cd * ey
+            rec[7, p - chunk] = -tc * fdy + cd * ex
+            rec[8, p - chunk] = a
+            rec[9, p - chunk] = b
+            p += 1
+            nxt = scratch[p]
     return stuck
 
 
@@ -316,10 +325,14 @@ def _contact_range(
 def chunk_plan(c_node, c_body, n_contacts, n_jobs):
     """How :func:`contact_forces_planned` cuts contacts ``0:n_contacts`` for ``n_jobs``
     threads: the chunks' first contacts ``start`` (whole energy blocks, one more entry than
-    chunks), the node each chunk shares with the one before (``straddle``, -1: none) and the
-    first chunk to reach each body (``first``, -1: none).  It depends on the contact list
-    only (nodes and partner bodies), so a run computes it once per rebuild: a pass over
-    ``c_body`` that cost 0.9 ms of each S45 step when the kernel redid it every step.
+    chunks), the node each chunk shares with the one before (``straddle``, -1: none), and
+    the contacts that send their segment side through the scratch because an earlier chunk
+    reached their partner body first: chunk ``k``'s in ``scratch[scratch_start[k]:]`` in
+    increasing order, then -1.  It depends on the contact list only (nodes and partner
+    bodies), so a run computes it once per rebuild (a pass over ``c_body`` that cost 0.9 ms
+    of each S45 step when the kernel redid it every step), and the kernel compares each
+    contact with the next listed one instead of reading its body's first chunk (a load of
+    ``c_body`` and one of the body's entry per contact: ≈ 4 % of the range's time).
     """
     n_blocks = (n_contacts + ENERGY_BLOCK - 1) // ENERGY_BLOCK
     n_chunks = max(min(n_blocks, CHUNKS_PER_THREAD * n_jobs), 1)
@@ -335,11 +348,26 @@ def chunk_plan(c_node, c_body, n_contacts, n_jobs):
     for i in range(n_contacts):
         n_bodies = max(n_bodies, c_body[i] + 1)
     first = np.full(n_bodies, -1, np.int64)
+    n_scratch = 0
     for chunk in range(n_chunks):
         for i in range(start[chunk], start[chunk + 1]):
             if first[c_body[i]] < 0:
                 first[c_body[i]] = chunk
-    return start, straddle, first
+            elif first[c_body[i]] != chunk:
+                n_scratch += 1
+    scratch_start = np.empty(n_chunks + 1, np.int64)
+    scratch = np.empty(n_scratch + n_chunks, np.int64)
+    p = 0
+    for chunk in range(n_chunks):
+        scratch_start[chunk] = p
+        for i in range(start[chunk], start[chunk + 1]):
+            if first[c_body[i]] != chunk:
+                scratch[p] = i
+                p += 1
+        scratch[p] = -1
+        p += 1
+    scratch_start[n_chunks] = p
+    return start, straddle, scratch_start, scratch
 
 
 @njit(cache=True)
@@ -355,12 +383,12 @@ def contact_forces_parallel(
     of the cache).  :func:`contact_forces_planned` with the :func:`chunk_plan` made here
     (a run keeps the plan between rebuilds instead).
     """
-    start, straddle, first = chunk_plan(c_node, c_body, n_contacts, n_jobs)
+    start, straddle, scratch_start, scratch = chunk_plan(c_node, c_body, n_contacts, n_jobs)
     return contact_forces_planned(
         node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
         seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
         c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, node_f,
-        vert_f, acc, rec, start, straddle, first, n_jobs, energy,
+        vert_f, acc, rec, start, straddle, scratch_start, scratch, n_jobs, energy,
     )
 
 
@@ -369,10 +397,11 @@ def contact_forces_planned(
     node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
     seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
     c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, node_f, vert_f,
-    acc, rec, start, straddle, first, n_jobs, energy=True,
+    acc, rec, start, straddle, scratch_start, scratch, n_jobs, energy=True,
 ):
     """:func:`contact_forces_parallel` on the chunks of a :func:`chunk_plan` of these
-    contacts (``start``, ``straddle``, ``first``; a plan of another list would race).
+    contacts (``start``, ``straddle``, ``scratch_start``, ``scratch``; a plan of another
+    list would race).
 
     The contacts are updated in chunks of whole energy blocks (:func:`_contact_range`), which
     add to their own nodes and to the vertices of the bodies they reach first directly and
@@ -387,15 +416,14 @@ def contact_forces_planned(
     for job in prange(n_jobs):
         node_f[job * n_nodes // n_jobs : (job + 1) * n_nodes // n_jobs, :] = 0.0
         vert_f[job * n_vert // n_jobs : (job + 1) * n_vert // n_jobs, :] = 0.0
-    kept = np.zeros(n_chunks, np.int64)
     stuck = 0
     for chunk in prange(n_chunks):
         stuck += _contact_range(
-            start[chunk], start[chunk + 1], chunk, straddle[chunk], first, kept, node_pos,
-            node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
-            seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn,
-            c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law,
-            node_f, vert_f, rec, blk, energy,
+            start[chunk], start[chunk + 1], chunk, straddle[chunk], scratch_start, scratch,
+            node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a,
+            seg_b, seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt,
+            c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
+            law, node_f, vert_f, rec, blk, energy,
         )
     for chunk in range(n_chunks):
         n = straddle[chunk]
@@ -406,8 +434,11 @@ def contact_forces_planned(
                     for k in range(4):
                         node_f[n, k] += rec[10 + k, i]
                 i += 1
-        for e in range(start[chunk], start[chunk] + kept[chunk]):
+        for p in range(scratch_start[chunk], scratch_start[chunk + 1] - 1):
+            e = p - chunk
             a = int(rec[8, e])
+            if a < 0:
+                continue
             b = int(rec[9, e])
             for k in range(4):
                 vert_f[a, k] += rec[k, e]
