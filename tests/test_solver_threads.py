@@ -118,6 +118,14 @@ def test_a_simulation_keeps_its_chunk_plan_until_the_contacts_change():
         numba.set_num_threads(before)
 
 
+def _stale_scratch(capacity, n_vertices):
+    rng = np.random.default_rng(21)
+    rec = rng.normal(size=(REC_ROWS, capacity))
+    rec[8:10] = rng.integers(0, n_vertices, size=(2, capacity))
+    rec[14] = 1.0
+    return rec
+
+
 @pytest.mark.parametrize("threads", [1, 2])
 def test_parallel_contact_kernel_gives_the_serial_bits(threads):
     if threads > numba.config.NUMBA_NUM_THREADS:
@@ -142,11 +150,20 @@ def test_parallel_contact_kernel_gives_the_serial_bits(threads):
     jobs = (1, 2, 3, 5, 8)
     cuts = [_chunking(c.node, c.body, c.n, n) for n in jobs]
     assert all(k > 1 and kept > 0 for k, _, kept in cuts) and any(s for _, s, _ in cuts)
+    # some contacts sent through the scratch carry no force this step: their columns must be
+    # marked as empty, not left stale
+    scratch = chunk_plan(c.node, c.body, c.n, 5)[3]
+    listed = scratch[scratch >= 0]
+    idle = (serial[1][6][listed] == 0) & (serial[1][7][listed] == 0)
+    assert idle.any() and not idle.all()
     before = numba.get_num_threads()
     numba.set_num_threads(threads)
     try:
         for n_jobs in jobs:
-            rec = np.zeros((REC_ROWS, c.capacity))
+            # a scratch left over from other steps: stale forces and vertex numbers, so
+            # that a column read but not written this step (a contact of the list that
+            # sent nothing and was not marked so) changes the forces
+            rec = _stale_scratch(c.capacity, sim.vert_f.shape[0])
             parallel = call(contact_forces_parallel, rec, n_jobs)
             assert serial[0] == parallel[0]
             for a, b in zip(serial[1] + list(serial[2]), parallel[1] + list(parallel[2]),
