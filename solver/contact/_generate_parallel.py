@@ -268,7 +268,7 @@ def parallel_source(serial_module_source: str) -> str:
     if body.count("continue\n") != 1:
         raise RuntimeError("the serial kernel's loop has another continue")
     body = _replace_once(body, skip, skip.replace("            continue\n",
-                         "            if n == straddle:\n                rec[14, i] = 0.0\n"
+                         "            if c_node[i] == straddle:\n                rec[14, i] = 0.0\n"
                          "            if i == nxt:\n                rec[8, p - chunk] = -1.0\n"
                          "                p += 1\n                nxt = scratch[p]\n"
                          "            continue\n"))  # fmt: skip
@@ -276,7 +276,7 @@ def parallel_source(serial_module_source: str) -> str:
     sent = ("fx", "fy", "fdx", "fdy")
     node_lines = "".join(f"        node_f[n, {k}] += {x}\n" for k, x in enumerate(sent))
     node_block = (
-        "        if n != straddle:\n"
+        "        if c_node[i] != straddle:\n"
         + node_lines.replace("        node_f", "            node_f")
         + "        else:\n"
         + "".join(f"            rec[{10 + k}, i] = {x}\n" for k, x in enumerate(sent))

@@ -343,10 +343,14 @@ def _frame(px, py, vert_pos, a, b):
     """The node p in the frame of the segment a-b, with one square root and one division:
     projection parameter t, signed gap g along the right-hand normal (ty, -tx) (the
     contact's normal gap, opening > 0), length, its inverse and the unit tangent."""
-    ax = vert_pos[a, 0]
-    ay = vert_pos[a, 1]
-    ex = vert_pos[b, 0] - ax
-    ey = vert_pos[b, 1] - ay
+    # unsigned indices: numba wraps a negative signed index on every access (a[i] reads
+    # a[i + len] for i < 0), an unsigned one cannot be negative (see contact_forces)
+    ua = np.uint64(a)
+    ub = np.uint64(b)
+    ax = vert_pos[ua, 0]
+    ay = vert_pos[ua, 1]
+    ex = vert_pos[ub, 0] - ax
+    ey = vert_pos[ub, 1] - ay
     l2 = ex * ex + ey * ey
     inv = 1.0 / math.sqrt(l2)
     tx = ex * inv
@@ -543,7 +547,11 @@ def contact_forces(
     el_czm = el_wall = el_mem = el_tie = el_blk = 0.0
     stuck = 0
     for i in range(n_contacts):
-        n = c_node[i]
+        # the node and the segment's vertices as unsigned indices: numba wraps a negative
+        # signed index on every access (a[i] reads a[i + len] for i < 0) unless LLVM can
+        # prove it >= 0, which it cannot for an index loaded from memory; an unsigned one
+        # needs no wrap (the same values; 3-10 % of the kernel, docs/solver.md)
+        n = np.uint64(c_node[i])
         px = node_pos[n, 0] + c_shift[i]
         py = node_pos[n, 1]
         j, t, g, length, inv, path, hit, tx, ty = _walk(
@@ -551,8 +559,8 @@ def contact_forces(
         )
         if hit:
             stuck += 1
-        a = seg_a[j]
-        b = seg_b[j]
+        a = np.uint64(seg_a[j])
+        b = np.uint64(seg_b[j])
         nx_ = ty
         ny_ = -tx
         cz = c_law[i] == LAW_CZM

@@ -101,7 +101,11 @@ def _contact_range(
     stuck = 0
     for k_ in range(i1 - i0):
         i = i0 + k_
-        n = c_node[i]
+        # the node and the segment's vertices as unsigned indices: numba wraps a negative
+        # signed index on every access (a[i] reads a[i + len] for i < 0) unless LLVM can
+        # prove it >= 0, which it cannot for an index loaded from memory; an unsigned one
+        # needs no wrap (the same values; 3-10 % of the kernel, docs/solver.md)
+        n = np.uint64(c_node[i])
         px = node_pos[n, 0] + c_shift[i]
         py = node_pos[n, 1]
         j, t, g, length, inv, path, hit, tx, ty = _walk(
@@ -109,8 +113,8 @@ def _contact_range(
         )
         if hit:
             stuck += 1
-        a = seg_a[j]
-        b = seg_b[j]
+        a = np.uint64(seg_a[j])
+        b = np.uint64(seg_b[j])
         nx_ = ty
         ny_ = -tx
         cz = c_law[i] == LAW_CZM
@@ -239,7 +243,7 @@ def _contact_range(
         c_pn[i] = pn
         c_pt[i] = pt
         if pn == 0.0 and pt == 0.0 and kn == 0.0 and kt == 0.0:
-            if n == straddle:
+            if c_node[i] == straddle:
                 rec[14, i] = 0.0
             if i == nxt:
                 rec[8, p - chunk] = -1.0
@@ -281,7 +285,7 @@ def _contact_range(
                 vt = vrx * tx + vry * ty
                 fdx = -(cn * vn * nx_ + ct * vt * tx)
                 fdy = -(cn * vn * ny_ + ct * vt * ty)
-        if n != straddle:
+        if c_node[i] != straddle:
             node_f[n, 0] += fx
             node_f[n, 1] += fy
             node_f[n, 2] += fdx
