@@ -120,7 +120,7 @@ def _update_nodes_range(
 ):  # fmt: skip
     # a range counted from 0 after a test of n0's sign lets LLVM prove n >= 0 and drop the
     # negative-index wrap of every [n] (range(n0, n1) keeps it): the same code as a loop
-    # over range(n); measured on the contact kernel's ranges, 5-7 % of their time
+    # over range(n) (5-7 % of the contact kernel's ranges; not timed on this one)
     if n0 < 0:
         return
     for k in range(n1 - n0):

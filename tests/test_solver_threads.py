@@ -13,6 +13,7 @@ from labquake.solver.contact._kernels_parallel import (
     REC_ROWS,
     chunk_plan,
     contact_forces_parallel,
+    contact_forces_planned,
 )
 from labquake.solver.contact.czm import CZMParams
 from labquake.solver.dynamics import Simulation
@@ -30,6 +31,28 @@ def test_the_parallel_kernel_is_generated_from_todays_serial_kernel():
     here = Path(_generate_parallel.__file__).parent
     expected = _generate_parallel.parallel_source((here / "_kernels.py").read_text())
     assert (here / "_kernels_parallel.py").read_text() == expected
+
+
+@pytest.mark.parametrize(
+    "old, new",
+    [
+        # a break or return in the contact loop: a chunk would stop alone
+        ("        if hit:\n            stuck += 1\n",
+         "        if hit:\n            stuck += 1\n            break\n"),
+        ("        if hit:\n            stuck += 1\n",
+         "        if hit:\n            stuck += 1\n            return stuck\n"),
+        # a force array written through an alias or inside a branch: it would race
+        ("        node_f[n, 0] += fx\n", "        nf = node_f\n        nf[n, 0] += fx\n"),
+        ("        node_f[n, 0] += fx\n", "        if fx != 0.0:\n            node_f[n, 0] += fx\n"),
+    ],
+)  # fmt: skip
+def test_the_generator_refuses_a_serial_kernel_it_would_derive_wrongly(old, new):
+    from pathlib import Path
+
+    source = (Path(_generate_parallel.__file__).parent / "_kernels.py").read_text()
+    assert source.count(old) == 1
+    with pytest.raises(RuntimeError):
+        _generate_parallel.parallel_source(source.replace(old, new))
 
 
 def _compressed_assembly(nx=14, ny=10):
@@ -133,15 +156,21 @@ def test_parallel_contact_kernel_gives_the_serial_bits(threads):
     model, sim = _compressed_assembly(48, 30)
     c = sim.contacts
 
-    def call(kernel, *extra):
+    def call(kernel, *extra, n=c.n):
         state = [a.copy() for a in c.kernel_arrays()]
         out = (np.zeros_like(sim.node_f), np.zeros_like(sim.vert_f), np.zeros_like(sim.acc))
         stuck = kernel(
             sim.node_pos, sim.node_vel, sim.node_invm, model.node_weight, sim.vert_pos,
             sim.vert_vel, sim.vert_invm, model.seg_a, model.seg_b, model.seg_next,
-            model.seg_prev, sim.seg_corner, *state, c.n, sim.law, *out, *extra, True,
+            model.seg_prev, sim.seg_corner, *state, n, sim.law, *out, *extra, True,
         )  # fmt: skip
         return stuck, state, out
+
+    def same(reference, result, what):
+        assert reference[0] == result[0], what
+        for a, b in zip(reference[1] + list(reference[2]), result[1] + list(result[2]),
+                        strict=True):  # fmt: skip
+            np.testing.assert_array_equal(a, b, err_msg=what)
 
     serial = call(contact_forces)
     # the chunks as on 1 to 8 threads (more chunks than threads: numba runs them in turn);
@@ -165,10 +194,19 @@ def test_parallel_contact_kernel_gives_the_serial_bits(threads):
             # sent nothing and was not marked so) changes the forces
             rec = _stale_scratch(c.capacity, sim.vert_f.shape[0])
             parallel = call(contact_forces_parallel, rec, n_jobs)
-            assert serial[0] == parallel[0]
-            for a, b in zip(serial[1] + list(serial[2]), parallel[1] + list(parallel[2]),
-                            strict=True):  # fmt: skip
-                np.testing.assert_array_equal(a, b, err_msg=f"{n_jobs} chunks of work")
+            same(serial, parallel, f"{n_jobs} chunks of work")
+            if n_jobs == 5:  # the idle listed contacts marked their columns empty
+                assert (rec[8, : listed.size] == -1.0).sum() == idle.sum()
+        # plans the bodies do not force, but valid: every contact after the first chunk in
+        # the scratch (one body for all), and lists of less than one or two energy blocks
+        one_body = np.zeros_like(c.body)
+        for n, bodies, n_jobs in ((c.n, one_body, 2), (c.n, one_body, 8), (100, c.body, 2),
+                                  (ENERGY_BLOCK + 1, c.body, 2)):  # fmt: skip
+            plan = chunk_plan(c.node, bodies, n, n_jobs)
+            rec = _stale_scratch(c.capacity, sim.vert_f.shape[0])
+            what = f"{n} contacts, {plan[1].size} chunks"
+            same(call(contact_forces, n=n),
+                 call(contact_forces_planned, rec, *plan, n_jobs, n=n), what)  # fmt: skip
     finally:
         numba.set_num_threads(before)
     # the perturbation loaded the bonds: the check compares real forces and damage

@@ -94,6 +94,10 @@ def _contact_range(
         return 0
     p = scratch_start[chunk]
     nxt = scratch[p]
+    k_ = i0
+    while k_ < i1 and c_node[k_] == straddle:
+        rec[14, k_] = 0.0
+        k_ += 1
     # the energies are summed over blocks of ENERGY_BLOCK contacts, then the blocks in order:
     # the parallel kernel sums blocks on its threads and gets these bits
     bond_czm = bond_wall = bond_mem = bond_tie = bond_blk = 0.0
@@ -101,6 +105,12 @@ def _contact_range(
     stuck = 0
     for k_ in range(i1 - i0):
         i = i0 + k_
+        listed = i == nxt
+        col = p - chunk
+        if listed:
+            rec[8, col] = -1.0
+            p += 1
+            nxt = scratch[p]
         # the node and the segment's vertices as unsigned indices: numba wraps a negative
         # signed index on every access (a[i] reads a[i + len] for i < 0) unless LLVM can
         # prove it >= 0, which it cannot for an index loaded from memory; an unsigned one
@@ -243,12 +253,6 @@ def _contact_range(
         c_pn[i] = pn
         c_pt[i] = pt
         if pn == 0.0 and pt == 0.0 and kn == 0.0 and kt == 0.0:
-            if c_node[i] == straddle:
-                rec[14, i] = 0.0
-            if i == nxt:
-                rec[8, p - chunk] = -1.0
-                p += 1
-                nxt = scratch[p]
             continue
         fx = w * (pn * nx_ + pt * tx)
         fy = w * (pn * ny_ + pt * ty)
@@ -300,7 +304,7 @@ def _contact_range(
         # (-c, +c) along the segment's left normal (-e_y, e_x) / L, c = moment / L
         ce = -(rx * fy - ry * fx) * inv_l2
         cd = -(rx * fdy - ry * fdx) * inv_l2
-        if i != nxt:
+        if not listed:
             vert_f[a, 0] += -(1.0 - tc) * fx + ce * ey
             vert_f[a, 1] += -(1.0 - tc) * fy - ce * ex
             vert_f[b, 0] += -tc * fx - ce * ey
@@ -310,18 +314,16 @@ def _contact_range(
             vert_f[b, 2] += -tc * fdx - cd * ey
             vert_f[b, 3] += -tc * fdy + cd * ex
         else:
-            rec[0, p - chunk] = -(1.0 - tc) * fx + ce * ey
-            rec[1, p - chunk] = -(1.0 - tc) * fy - ce * ex
-            rec[4, p - chunk] = -tc * fx - ce * ey
-            rec[5, p - chunk] = -tc * fy + ce * ex
-            rec[2, p - chunk] = -(1.0 - tc) * fdx + cd * ey
-            rec[3, p - chunk] = -(1.0 - tc) * fdy - cd * ex
-            rec[6, p - chunk] = -tc * fdx - cd * ey
-            rec[7, p - chunk] = -tc * fdy + cd * ex
-            rec[8, p - chunk] = a
-            rec[9, p - chunk] = b
-            p += 1
-            nxt = scratch[p]
+            rec[0, col] = -(1.0 - tc) * fx + ce * ey
+            rec[1, col] = -(1.0 - tc) * fy - ce * ex
+            rec[4, col] = -tc * fx - ce * ey
+            rec[5, col] = -tc * fy + ce * ex
+            rec[2, col] = -(1.0 - tc) * fdx + cd * ey
+            rec[3, col] = -(1.0 - tc) * fdy - cd * ex
+            rec[6, col] = -tc * fdx - cd * ey
+            rec[7, col] = -tc * fdy + cd * ex
+            rec[8, col] = a
+            rec[9, col] = b
     return stuck
 
 
