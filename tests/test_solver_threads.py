@@ -51,7 +51,8 @@ def test_the_generator_refuses_a_serial_kernel_it_would_derive_wrongly(old, new)
 
     source = (Path(_generate_parallel.__file__).parent / "_kernels.py").read_text()
     assert source.count(old) == 1
-    with pytest.raises(RuntimeError):
+    # refused by the check of the loop's syntax tree, not by a later mismatch of the text
+    with pytest.raises(RuntimeError, match=r"break or return|other than by its own"):
         _generate_parallel.parallel_source(source.replace(old, new))
 
 
