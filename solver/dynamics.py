@@ -22,6 +22,8 @@ kinematics of the contacts, not only the integrator.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from . import _dynamics_kernels as K
@@ -36,6 +38,8 @@ from .contact._kernels import (
     LAW_TIE,
     LAW_WALL,
     N_LAWS,
+    convex_rigid_bodies,
+    separation_bound,
 )
 from .contact._kernels_parallel import REC_ROWS, chunk_plan
 from .contact.czm import CZMParams
@@ -52,6 +56,13 @@ class TimeStepError(ValueError):
 # contacts from which the contact kernel runs on numba's threads by default (about 3000
 # grains; see Simulation._contact_threads)
 PARALLEL_MIN_CONTACTS = 50_000
+
+# lost cohesive contacts farther from their convex partner than this many rebuild distances
+# leave the list at a rebuild (Simulation.lost_drop): every point moves less than one
+# rebuild distance before the next rebuild (up to the last step's overshoot, checked), so
+# the pair closes by less than two of them and cannot touch; 12 % of the contacts of a
+# bonded 1e4-grain assembly and 11 % of the sawcut-S45's after its first steps
+LOST_DROP = 2.2
 
 
 def thread_safe_model(model) -> bool:
@@ -111,6 +122,20 @@ class Simulation:
     capacity : int, optional
         Initial contact capacity (default: what the first contact list needs; grows as
         needed).
+    lost_drop : float or None
+        At each rebuild (the first list included), lost cohesive contacts (broken bonds, pairs never bonded) whose
+        node is farther than ``lost_drop`` rebuild distances (:attr:`rebuild_distance`)
+        from a convex rigid partner leave the list (:func:`~labquake.solver.contact.
+        history.rebuild_contacts`, ``drop_gap``); a contact that touches again later comes
+        back fresh, as one out of the broad phase's reach does (default ``LOST_DROP``,
+        2.2; None keeps them).  They carry no force, so the forces are unchanged; the
+        step saves their update (12 % of the contacts of a bonded 1e4-grain assembly).
+        An attribute too, read at each rebuild.
+        Only the last step before a rebuild can take a point past the rebuild distance
+        (by one step's motion, 11 % of it in the demo's first steps): when a point has
+        moved half the gap or more, the left-out contacts are bounded again at the
+        current positions, and any that may touch (a step late: the rebuild finds it
+        again) is counted in ``drop_overshoots``, with a warning.
     """
 
     def __init__(
@@ -134,9 +159,15 @@ class Simulation:
         global_damping: float = 0.0,
         capacity: int | None = None,
         bond: bool = True,
+        lost_drop: float | None = LOST_DROP,
     ):
         self.model = model
         self.czm = czm
+        self.lost_drop = lost_drop
+        self.dropped_lost = 0  # lost contacts left out by the rebuilds (lost_drop)
+        self.drop_overshoots = 0  # rebuilds after a point moved beyond half the drop gap
+        self._drop_gap = None  # the gap past which the last rebuild left them out [m]
+        self._dropped = ()  # their nodes, segments and shifts
         d = model.grain_size
         self.margin = max(0.1 * d, 1.5 * czm.delta_loss) if margin is None else float(margin)
         if self.margin <= czm.delta_loss:
@@ -209,6 +240,10 @@ class Simulation:
         # the largest damage their bond reached
         n_nodes = self.node_pos.shape[0]
         self.node_damage = np.zeros(n_nodes)
+        # the rigid bodies whose contour is a convex polygon (their shape does not change)
+        self._convex = convex_rigid_bodies(self.vert_pos, model.vert_point, model.seg_a,
+                                           model.seg_b, model.seg_next, model.seg_body,
+                                           model.n_bodies)  # fmt: skip
         self._rebuild(initial=bond)
         c = self.contacts
         self.node_bonded = np.zeros(n_nodes, bool)
@@ -259,11 +294,20 @@ class Simulation:
         self.bond_damage()  # before lost contacts leave the list
         old = self.contacts
         live_keys = old.keys(m.n_bodies)[live_contacts(old)]
+        if self.lost_drop is not None and not self.lost_drop >= 2.0:
+            raise ValueError(
+                f"lost_drop is {self.lost_drop!r}; expected None or at least 2 rebuild "
+                "distances (a pair closes by up to two of them before the next rebuild)"
+            )
+        drop_gap = self.lost_drop * self.rebuild_distance if self.lost_drop else None
         self.contacts, report = rebuild_contacts(
             old, m, self.node_pos, self.vert_pos, self.margin, self.czm.delta_lim,
             initial=initial, spare=self._spare_contacts, n_jobs=self._threads(),
-            scratch=self._broad_scratch,
+            scratch=self._broad_scratch, drop_gap=drop_gap, convex=self._convex,
         )  # fmt: skip
+        self._drop_gap = drop_gap
+        self._dropped = report.dropped
+        self.dropped_lost += report.dropped_lost
         self._spare_contacts = old if old is not self.contacts else None
         self.retained_live += report.retained
         # invariant: a live contact is never dropped (checked, not assumed)
@@ -272,6 +316,13 @@ class Simulation:
         self.body_q_ref = m.body_q.copy()
         self.point_q_ref = m.point_q.copy()
         self.last_report = report
+
+    @property
+    def rebuild_distance(self) -> float:
+        """Displacement of any point since the last rebuild that triggers the next [m]:
+        half of what the margin leaves beyond δ_loss, so that a pair closes by less than
+        the margin before a live contact could leave the list."""
+        return 0.5 * (self.margin - self.czm.delta_loss)
 
     def bond_damage(self) -> np.ndarray:
         """Largest damage reached by the bond of every contact node, shape (n_nodes,) [1]
@@ -584,7 +635,7 @@ class Simulation:
         out = np.zeros((n_steps if record_energy else 0, 4))
         invm2 = np.repeat(m.point_invm[:, None], 2, axis=1)
         invm2[self.point_hold] = 0.0
-        rebuild_distance = 0.5 * (self.margin - self.czm.delta_loss)
+        rebuild_distance = self.rebuild_distance
         done = 0
         sampler = self.sampler if self.sampler is not None else _NO_SAMPLER
         while done < n_steps:
@@ -606,6 +657,8 @@ class Simulation:
             moved = K.max_displacement(
                 m.body_q, self.body_q_ref, m.body_radius, m.point_q, self.point_q_ref
             )
+            if self._dropped and 2.0 * moved >= self._drop_gap:
+                self._check_dropped(moved)
             if moved > rebuild_distance:
                 # (run_steps stops early for this, or for full station buffers) the forces
                 # of the current state stay valid: the new list holds the same live
@@ -613,6 +666,29 @@ class Simulation:
                 self._rebuild()
                 self.check_time_step(self.dt)
         return out if record_energy else None
+
+    def _check_dropped(self, moved):
+        """A point moved at least half the drop gap since the last rebuild (in the step
+        that passed the rebuild distance): bound the left-out contacts' distances again at
+        the current positions, and count and report those that may be touching."""
+        m = self.model
+        node, seg, shift = self._dropped
+        self._update_points()
+        gap = separation_bound(self.node_pos, self.vert_pos, m.seg_a, m.seg_b, m.seg_next,
+                               m.seg_prev, node, seg, shift, node.size)  # fmt: skip
+        late = int((gap <= 0.0).sum())
+        if late == 0:
+            return
+        if self.drop_overshoots == 0:
+            warnings.warn(
+                f"a point moved {moved:.3g} m since the last rebuild in the step that ended "
+                f"at t = {self.time:.6g} s, at least half the gap {self._drop_gap:.3g} m "
+                f"past which lost contacts were left out of the list: {late} of them may "
+                "touch, a step late (Simulation.lost_drop; counted in drop_overshoots)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        self.drop_overshoots += late
 
     # -- energies -------------------------------------------------------------------------
     def kinetic_energy(self) -> float:

@@ -137,9 +137,10 @@ def test_overflowing_capacity_is_reallocated_not_dropped():
     sim = Simulation(m, CZM, dt=1e-10)
     small, report = rebuild_contacts(
         sim.contacts.__class__.empty(4), m, sim.node_pos, sim.vert_pos, sim.margin,
-        CZM.delta_lim, initial=True, candidate_capacity=8,
+        CZM.delta_lim, initial=True, candidate_capacity=8, drop_gap=sim._drop_gap,
+        convex=sim._convex,
     )  # fmt: skip
-    assert report.reallocations >= 1
+    assert report.reallocations >= 1 and report.dropped_lost > 0
     assert small.n == sim.contacts.n
     np.testing.assert_array_equal(small.node[: small.n], sim.contacts.node[: sim.contacts.n])
     np.testing.assert_array_equal(small.seg[: small.n], sim.contacts.seg[: sim.contacts.n])

@@ -61,7 +61,8 @@ def _compressed_assembly(nx=14, ny=10):
     d = 100e-6
     model = build_model(generate_tessellation(nx * d, ny * d, d, seed=5), 2700.0, plates=False)
     czm = CZMParams(3.92e15 * 10e-6 / d, 50e6, 10e6, 0.2e-6 * d / 10e-6, 0.4e-6 * d / 10e-6)
-    sim = Simulation(model, czm, 1e-12)
+    # every lost pair kept: the list these tests' chunk cuts were chosen on
+    sim = Simulation(model, czm, 1e-12, lost_drop=None)
     rng = np.random.default_rng(11)
     model.body_q[:, :2] += rng.normal(scale=2 * czm.delta_res, size=(model.n_bodies, 2))
     model.body_v[:, :2] = rng.normal(scale=1.0, size=(model.n_bodies, 2))

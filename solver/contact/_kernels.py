@@ -306,6 +306,62 @@ def take_matched(dst, src, match):
             dst[i] = src[match[i]]
 
 
+@njit(cache=True)
+def convex_rigid_bodies(vert_pos, vert_point, seg_a, seg_b, seg_next, seg_body, n_bodies):
+    """Whether each body's contour is a closed convex polygon of rigid vertices (every
+    segment's next one exists and turns left, or goes straight, at their shared corner:
+    contours run counter-clockwise with their outward normal on the right).  Any
+    deformable vertex, open end or right turn, however small, makes a body non-convex."""
+    convex = np.ones(n_bodies, np.bool_)
+    for s in range(seg_a.shape[0]):
+        body = seg_body[s]
+        a = seg_a[s]
+        b = seg_b[s]
+        if vert_point[a] >= 0 or vert_point[b] >= 0 or seg_next[s] < 0:
+            convex[body] = False
+            continue
+        c = seg_b[seg_next[s]]
+        ex = vert_pos[b, 0] - vert_pos[a, 0]
+        ey = vert_pos[b, 1] - vert_pos[a, 1]
+        fx = vert_pos[c, 0] - vert_pos[b, 0]
+        fy = vert_pos[c, 1] - vert_pos[b, 1]
+        if ex * fy - ey * fx < 0.0:
+            convex[body] = False
+    return convex
+
+
+@njit(cache=True, error_model="numpy")
+def separation_bound(node_pos, vert_pos, seg_a, seg_b, seg_next, seg_prev, c_node, c_seg,
+                     c_shift, n_contacts):  # fmt: skip
+    """A lower bound of the distance from each contact's node to its partner's polygon [m],
+    valid where the partner is convex (:func:`convex_rigid_bodies`), from the contact's
+    segment j and its two neighbours: exact in j's slab (the gap to j's line, when the node
+    projects on j) and in the wedge beyond either end of j (the distance to that corner,
+    when the node projects beyond j and before the next segment, or the mirror), elsewhere
+    the largest gap to the three lines (a convex polygon lies inside each of its lines, and
+    a gap to a line is 1-Lipschitz).  Negative or zero: the node may be inside."""
+    out = np.empty(n_contacts)
+    for i in range(n_contacts):
+        n = c_node[i]
+        px = node_pos[n, 0] + c_shift[i]
+        py = node_pos[n, 1]
+        j = c_seg[i]
+        jn = seg_next[j]
+        jp = seg_prev[j]
+        t, g, _, _, _, _ = _frame(px, py, vert_pos, seg_a[j], seg_b[j])
+        tn, gn, _, _, _, _ = _frame(px, py, vert_pos, seg_a[jn], seg_b[jn])
+        tp, gp, _, _, _, _ = _frame(px, py, vert_pos, seg_a[jp], seg_b[jp])
+        if t >= 0.0 and t <= 1.0:
+            out[i] = g
+        elif t > 1.0 and tn < 0.0:
+            out[i] = math.hypot(px - vert_pos[seg_b[j], 0], py - vert_pos[seg_b[j], 1])
+        elif t < 0.0 and tp > 1.0:
+            out[i] = math.hypot(px - vert_pos[seg_a[j], 0], py - vert_pos[seg_a[j], 1])
+        else:
+            out[i] = max(g, gn, gp)
+    return out
+
+
 @njit(cache=True, error_model="numpy")
 def _wall_law(dn, dt, k, mu, slip):
     """Frictional contact without cohesion (plates): penalty k, Coulomb friction mu."""

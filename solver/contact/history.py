@@ -22,6 +22,7 @@ from ._kernels import (
     broad_phase,
     broad_phase_parallel,
     match_sorted,
+    separation_bound,
     take_matched,
 )
 
@@ -111,12 +112,16 @@ def live_contacts(hist: ContactHistory) -> np.ndarray:
 @dataclass
 class RebuildReport:
     """What a rebuild did: pairs found, new contacts, live contacts kept although the broad
-    phase no longer saw them, reallocations of the candidate arrays."""
+    phase no longer saw them, reallocations of the candidate arrays, and lost cohesive
+    contacts left out because they cannot touch before the next rebuild (``drop_gap``):
+    how many, and their nodes, segments and periodic shifts (``dropped``)."""
 
     found: int
     new: int
     retained: int
     reallocations: int
+    dropped_lost: int = 0
+    dropped: tuple = ()
 
 
 def _gaps(node_pos, vert_pos, seg_a, seg_b, seg, shift=0.0):
@@ -151,6 +156,8 @@ def rebuild_contacts(
     spare: ContactHistory | None = None,
     n_jobs: int = 0,
     scratch: list | None = None,
+    drop_gap: float | None = None,
+    convex: np.ndarray | None = None,
 ):
     """New contact list from the broad phase, keeping the state of surviving contacts.
 
@@ -190,6 +197,17 @@ def rebuild_contacts(
         threaded scan itself (52 against 85 ms at the S45).  Nothing returned refers to them.
         Not used when ``candidate_capacity`` is given (the overflow path stays testable);
         sized at twice the list found (an overflow grows it, as above).
+    drop_gap : float, optional
+        Leave out the lost cohesive contacts (broken bonds and pairs never bonded) whose
+        node is farther than this from its partner's polygon, where the partner is convex
+        and rigid (``convex``, one flag per body, :func:`~labquake.solver.contact._kernels.
+        convex_rigid_bodies`; the distance bounded below by :func:`~labquake.solver.
+        contact._kernels.separation_bound`).  Such a contact carries no force and keeps no
+        state that matters (a lost contact that touches again starts as a fresh one: D = 1,
+        its slip offset reset), so it may leave the list early, as it would once out of
+        the broad phase's reach.  With ``drop_gap`` at least twice the largest
+        displacement of any point until the next rebuild, none of them can touch before
+        it (the caller checks that, see :class:`~labquake.solver.dynamics.Simulation`).
 
     Returns
     -------
@@ -299,6 +317,26 @@ def rebuild_contacts(
     new.damage[nf] = np.where(bond, 0.0, 1.0)
     new.lost[nf] = np.where(bond | wall, 0, 1)
     new.bonded[nf] = bond & ~tie  # bond damage and grain damage count grain-grain bonds
+    dropped = 0
+    dropped_arrays = ()
+    n_found = found
+    if drop_gap is not None and found:
+        gap = separation_bound(node_pos, vert_pos, model.seg_a, model.seg_b, model.seg_next,
+                               model.seg_prev, new.node, new.seg, new.shift, found)  # fmt: skip
+        drop = (new.lost[:found] == 1) & (new.law[:found] == LAW_CZM)
+        drop &= convex[new.body[:found]] & (gap > drop_gap)
+        dropped = int(drop.sum())
+        if dropped:
+            dropped_arrays = (new.node[:found][drop], new.seg[:found][drop],
+                              new.shift[:found][drop])  # fmt: skip
+            stay = np.flatnonzero(~drop)
+            for f in fields(ContactHistory):
+                if f.name != "n":
+                    a = getattr(new, f.name)
+                    a[: stay.size] = a[:found][stay]
+            keys = keys[stay]
+            found = stay.size
+            new.n = found
     # a live contact the broad phase no longer sees (a cohesive node beyond a corner, a
     # deep impact) is kept, never dropped; it leaves the list once lost
     gone = np.ones(hist.n, bool)
@@ -317,9 +355,11 @@ def rebuild_contacts(
         merged.n = total
         new = merged
     report = RebuildReport(
-        found=found,
+        found=n_found,
         new=int(fresh.sum()),
         retained=int(keep.size),
         reallocations=reallocations,
+        dropped_lost=dropped,
+        dropped=dropped_arrays,
     )
     return new, report

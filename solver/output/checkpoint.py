@@ -35,7 +35,10 @@ _SIM_ARRAYS = ("body_fcat", "body_fcat_old", "point_fcat", "point_fcat_old", "ac
                "body_q_ref", "point_q_ref", "law")  # fmt: skip
 _SIM_SCALARS = ("time", "steps", "rebuilds", "retained_live", "dropped_live", "stuck_walks",
                 "dt", "global_damping", "initial_energy", "initial_bonds",
-                "step_ratio")  # fmt: skip
+                "step_ratio", "dropped_lost", "drop_overshoots")  # fmt: skip
+_DROPPED = ("dropped_node", "dropped_seg", "dropped_shift")
+# scalars added later, with the value a checkpoint written before them restores
+_SIM_SCALAR_DEFAULTS = {"dropped_lost": 0, "drop_overshoots": 0}
 
 
 def model_hash(model) -> str:
@@ -64,6 +67,10 @@ def simulation_state(sim) -> dict:
             out[f"contacts/{f.name}"] = getattr(c, f.name)[: c.n]
     out["contacts/n"] = c.n
     out["contacts/capacity"] = c.capacity
+    # the contacts the last rebuild left out (Simulation.lost_drop), for its overshoot check
+    empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+    for name, a in zip(_DROPPED, sim._dropped or empty, strict=True):
+        out[f"sim/{name}"] = a
     return out
 
 
@@ -75,7 +82,9 @@ def restore_simulation(sim, state: dict) -> None:
     for k in _SIM_ARRAYS:
         setattr(sim, k, np.array(state[f"sim/{k}"]))
     for k in _SIM_SCALARS:
-        v = state[f"sim/{k}"]
+        v = state.get(f"sim/{k}", _SIM_SCALAR_DEFAULTS.get(k))
+        if v is None:
+            raise KeyError(f"sim/{k}")
         setattr(sim, k, type(getattr(sim, k))(v))
     n = int(state["contacts/n"])
     hist = ContactHistory.empty(int(state["contacts/capacity"]))
@@ -84,6 +93,10 @@ def restore_simulation(sim, state: dict) -> None:
             getattr(hist, f.name)[:n] = state[f"contacts/{f.name}"]
     hist.n = n
     sim.contacts = hist
+    # (a checkpoint from before lost_drop: nothing left out, nothing to check)
+    dropped = tuple(np.array(state.get(f"sim/{k}", [])) for k in _DROPPED)
+    sim._dropped = dropped if dropped[0].size else ()
+    sim._drop_gap = sim.lost_drop * sim.rebuild_distance if sim._dropped else None
     sim._group_arrays()  # the free directions of the plates follow the held ones
     sim._update_points()
     sim.seg_corner = sim._corner_bounds()
