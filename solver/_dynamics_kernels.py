@@ -323,6 +323,18 @@ def strip_forces(
     return energy
 
 
+@njit(cache=True, parallel=True)
+def _zero(a, n_jobs):
+    """a[...] = 0 for an array of shape (n, N_CAT, d), in ``n_jobs`` ranges of rows on
+    numba's threads (0: serial)."""
+    n = a.shape[0]
+    if n_jobs == 0:
+        a[:, :, :] = 0.0
+        return
+    for job in prange(n_jobs):
+        a[job * n // n_jobs : (job + 1) * n // n_jobs, :, :] = 0.0
+
+
 @njit(cache=True)
 def compute_forces(
     body_q, body_v, body_invm, body_fcat, point_q, point_v, point_invm, point_fcat,
@@ -366,8 +378,8 @@ def compute_forces(
             c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
             law, node_f, vert_f, acc, energy,
         )  # fmt: skip
-    body_fcat[:, :, :] = 0.0
-    point_fcat[:, :, :] = 0.0
+    _zero(body_fcat, parallel)
+    _zero(point_fcat, parallel)
     if parallel:
         scatter_and_gather(
             node_va, node_vb, node_xi, node_f, vert_f, body_q, vert_body, vert_point,
@@ -490,13 +502,29 @@ def _kick(fcat, invm_dof, vel, half):
 
 
 @njit(cache=True)
-def _kick_total(f_total, invm_dof, vel, half):
-    """:func:`_kick` with the total forces the step before kept (:func:`_work_and_kick`):
-    the same sums, read from 8 to 24 bytes per body instead of 64 to 192."""
-    for i in range(vel.shape[0]):
+def _kick_total_range(r0, r1, f_total, invm_dof, vel, half):
+    """:func:`_kick` with the total forces the step before kept (:func:`_work_and_kick`),
+    rows ``r0:r1``: the same sums, read from 8 to 24 bytes per body instead of 64 to 192."""
+    if r0 < 0:  # (counted from 0: LLVM knows i >= 0, see _update_nodes_range)
+        return
+    for k in range(r1 - r0):
+        i = r0 + k
         for d in range(vel.shape[1]):
             if invm_dof[i, d] > 0.0:
                 vel[i, d] += half * f_total[i, d] * invm_dof[i, d]
+
+
+@njit(cache=True, parallel=True)
+def _kick_total(f_total, invm_dof, vel, half, n_jobs):
+    """:func:`_kick_total_range` over all rows, in ``n_jobs`` ranges on numba's threads (0:
+    serial; a pure map, the same bits either way)."""
+    n = vel.shape[0]
+    if n_jobs == 0:
+        _kick_total_range(0, n, f_total, invm_dof, vel, half)
+        return
+    for job in prange(n_jobs):
+        _kick_total_range(job * n // n_jobs, (job + 1) * n // n_jobs, f_total, invm_dof, vel,
+                          half)  # fmt: skip
 
 
 @njit(cache=True)
@@ -527,10 +555,60 @@ def rigid_groups(group_ptr, group_points, group_free, point_v, point_invm):
 
 
 @njit(cache=True)
-def _drift(q, v, dt):
-    for i in range(q.shape[0]):
+def _drift_range(r0, r1, q, v, dt):
+    if r0 < 0:
+        return
+    for k in range(r1 - r0):
+        i = r0 + k
         for d in range(q.shape[1]):
             q[i, d] += dt * v[i, d]
+
+
+@njit(cache=True, parallel=True)
+def _drift(q, v, dt, n_jobs):
+    """q += dt v, in ``n_jobs`` ranges on numba's threads as :func:`_kick_total`."""
+    n = q.shape[0]
+    if n_jobs == 0:
+        _drift_range(0, n, q, v, dt)
+        return
+    for job in prange(n_jobs):
+        _drift_range(job * n // n_jobs, (job + 1) * n // n_jobs, q, v, dt)
+
+
+@njit(cache=True)
+def _displacement_range(r0, r1, q, q_ref, radius):
+    """Largest displacement of rows ``r0:r1`` since the reference: for rigid bodies
+    (``radius`` given, one per row) the translation plus |rotation| times the radius, for
+    points the translation (:func:`max_displacement`'s terms)."""
+    m = 0.0
+    if r0 < 0:
+        return m
+    for k in range(r1 - r0):
+        i = r0 + k
+        d = math.hypot(q[i, 0] - q_ref[i, 0], q[i, 1] - q_ref[i, 1])
+        if radius.shape[0] > 0:
+            d += abs(q[i, 2] - q_ref[i, 2]) * radius[i]
+        m = max(m, d)
+    return m
+
+
+@njit(cache=True, parallel=True)
+def _max_displacement_threaded(body_q, body_q_ref, body_radius, point_q, point_q_ref, n_jobs):
+    """:func:`max_displacement` in ``n_jobs`` ranges of bodies and of points on numba's
+    threads (a maximum: the same value in any order)."""
+    out = np.zeros(2 * n_jobs)
+    nb = body_q.shape[0]
+    npt = point_q.shape[0]
+    no_radius = np.zeros(0)
+    for job in prange(2 * n_jobs):
+        if job < n_jobs:
+            out[job] = _displacement_range(job * nb // n_jobs, (job + 1) * nb // n_jobs,
+                                           body_q, body_q_ref, body_radius)  # fmt: skip
+        else:
+            k = job - n_jobs
+            out[job] = _displacement_range(k * npt // n_jobs, (k + 1) * npt // n_jobs,
+                                           point_q, point_q_ref, no_radius)  # fmt: skip
+    return out.max()
 
 
 # work accumulator of each force category (-1: the external one, booked apart)
@@ -538,14 +616,18 @@ _CAT_WORK = (W_CONTACT_BODY, W_DAMPING, -1, W_GLOBAL_DAMPING, W_STRIP_BODY, W_FE
              W_VISCOUS, W_ABSORB)  # fmt: skip
 
 
+# rows (bodies or points) per block of the step's work: each block sums its rows' terms, then
+# the blocks are added in order, so that the bits do not depend on the number of threads
+WORK_BLOCK = 4096
+
+
 @njit(cache=True)
-def _work_and_kick(fcat, fcat_old, invm_dof, vel, dt, work, half, f_total):
-    """Work of each force category over the step (trapezoid on forces, exact drift), then
-    the second half kick of each free direction in the same pass over the forces, keeping
-    its total force in ``f_total`` for the next step's first kick (:func:`_kick_total`).
-    A direction's work uses its velocity before its kick, as when work and kick were two
-    passes (until stop 18): the same bits, one read of the forces fewer."""
-    for i in range(vel.shape[0]):
+def _work_and_kick_range(r0, r1, fcat, fcat_old, invm_dof, vel, dt, work, half, f_total):
+    """Rows ``r0:r1`` of :func:`_work_and_kick`, their work added to ``work``."""
+    if r0 < 0:
+        return
+    for k in range(r1 - r0):
+        i = r0 + k
         for d in range(vel.shape[1]):
             dq = 0.5 * dt * vel[i, d]
             prescribed = invm_dof[i, d] == 0.0
@@ -568,6 +650,32 @@ def _work_and_kick(fcat, fcat_old, invm_dof, vel, dt, work, half, f_total):
             if invm_dof[i, d] > 0.0:
                 f_total[i, d] = f
                 vel[i, d] += half * f * invm_dof[i, d]
+
+
+@njit(cache=True, parallel=True)
+def _work_and_kick(fcat, fcat_old, invm_dof, vel, dt, work, half, f_total, n_jobs):
+    """Work of each force category over the step (trapezoid on forces, exact drift), then
+    the second half kick of each free direction in the same pass over the forces, keeping
+    its total force in ``f_total`` for the next step's first kick (:func:`_kick_total`).
+    A direction's work uses its velocity before its kick, as when work and kick were two
+    passes (until stop 18).  The rows go in blocks of ``WORK_BLOCK``, on numba's threads
+    when ``n_jobs`` > 0, each block's work summed apart and the blocks' sums added to
+    ``work`` in order: the same bits for any thread count (since stop 20; before, one sum
+    over all rows, which differs at round-off)."""
+    n = vel.shape[0]
+    n_blocks = (n + WORK_BLOCK - 1) // WORK_BLOCK
+    part = np.zeros((n_blocks, work.shape[0]))
+    if n_jobs == 0:
+        for blk in range(n_blocks):
+            _work_and_kick_range(blk * WORK_BLOCK, min(n, (blk + 1) * WORK_BLOCK), fcat,
+                                 fcat_old, invm_dof, vel, dt, part[blk], half, f_total)  # fmt: skip
+    else:
+        for blk in prange(n_blocks):
+            _work_and_kick_range(blk * WORK_BLOCK, min(n, (blk + 1) * WORK_BLOCK), fcat,
+                                 fcat_old, invm_dof, vel, dt, part[blk], half, f_total)  # fmt: skip
+    for blk in range(n_blocks):
+        for k in range(work.shape[0]):
+            work[k] += part[blk, k]
 
 
 @njit(cache=True)
@@ -683,8 +791,8 @@ def run_steps(
             _kick(body_fcat, body_invm, body_v, half)
             _kick(point_fcat, point_invm2, point_v, half)
         else:
-            _kick_total(body_ftot, body_invm, body_v, half)
-            _kick_total(point_ftot, point_invm2, point_v, half)
+            _kick_total(body_ftot, body_invm, body_v, half, parallel)
+            _kick_total(point_ftot, point_invm2, point_v, half, parallel)
         rigid_groups(group_ptr, group_points, group_free, point_v, point_invm)
         # the forces become the old ones by swapping the buffers, not copying them:
         # compute_forces overwrites every entry of the new ones (72 to 192 bytes per body
@@ -692,8 +800,8 @@ def run_steps(
         body_fcat, body_fcat_old = body_fcat_old, body_fcat
         point_fcat, point_fcat_old = point_fcat_old, point_fcat
         swapped = not swapped
-        _drift(body_q, body_v, dt)
-        _drift(point_q, point_v, dt)
+        _drift(body_q, body_v, dt, parallel)
+        _drift(point_q, point_v, dt, parallel)
         want_energy = step == n_steps - 1 or step < energy_out.shape[0]
         stuck += compute_forces(
             body_q, body_v, body_invm, body_fcat, point_q, point_v, point_invm, point_fcat,
@@ -715,8 +823,10 @@ def run_steps(
         for law_row in range(N_LAWS):
             work[W_BOND + law_row] += acc[ACC_BOND + law_row]
         # the step's work and the second half kick in one pass over the forces
-        _work_and_kick(body_fcat, body_fcat_old, body_invm, body_v, dt, work, half, body_ftot)
-        _work_and_kick(point_fcat, point_fcat_old, point_invm2, point_v, dt, work, half, point_ftot)
+        _work_and_kick(body_fcat, body_fcat_old, body_invm, body_v, dt, work, half, body_ftot,
+                       parallel)  # fmt: skip
+        _work_and_kick(point_fcat, point_fcat_old, point_invm2, point_v, dt, work, half,
+                       point_ftot, parallel)  # fmt: skip
         rigid_groups(group_ptr, group_points, group_free, point_v, point_invm)
         if step < energy_out.shape[0]:
             energy_out[step, 0] = kinetic_energy(body_v, body_invm, point_v, point_invm)
@@ -744,9 +854,12 @@ def run_steps(
             if k + 1 == capacity:
                 done_steps = step + 1
                 break
-        if max_displacement(body_q, body_q_ref, body_radius, point_q, point_q_ref) > (
-            rebuild_distance
-        ):
+        if parallel:
+            moved = _max_displacement_threaded(body_q, body_q_ref, body_radius, point_q,
+                                               point_q_ref, parallel)  # fmt: skip
+        else:
+            moved = max_displacement(body_q, body_q_ref, body_radius, point_q, point_q_ref)
+        if moved > rebuild_distance:
             done_steps = step + 1
             break
     if swapped:

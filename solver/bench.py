@@ -25,8 +25,10 @@ noisy, so only ratios measured in the same run are compared):
 ``contact_updates_per_s_2_threads`` and ``speedup_2_threads``: the same step on two of
 numba's threads, timed in turn with one thread, the speed-up the median of the pairs'
 ratios (``thread_pairs_seconds``).  On the threads run the contact kernel in chunks and
-the scatter and gather in ranges of bodies, all in the serial order, so the bits do not
-depend on the thread count; the integration and the rest of the step are serial.
+the scatter and gather in ranges of bodies, all in the serial order, and the integration
+passes (kicks, drift, the step's work in fixed blocks of rows, the rebuild test, the
+zeroing of the forces) in ranges of rows, so the bits do not depend on the thread count;
+pressure, membrane strips and finite elements stay serial.
 ``None`` on a machine with one CPU.  Every other figure is one thread.
 """
 

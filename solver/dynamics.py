@@ -123,19 +123,24 @@ class Simulation:
         Initial contact capacity (default: what the first contact list needs; grows as
         needed).
     lost_drop : float or None
-        At each rebuild (the first list included), lost cohesive contacts (broken bonds, pairs never bonded) whose
-        node is farther than ``lost_drop`` rebuild distances (:attr:`rebuild_distance`)
-        from a convex rigid partner leave the list (:func:`~labquake.solver.contact.
-        history.rebuild_contacts`, ``drop_gap``); a contact that touches again later comes
-        back fresh, as one out of the broad phase's reach does (default ``LOST_DROP``,
-        2.2; None keeps them).  They carry no force, so the forces are unchanged; the
-        step saves their update (12 % of the contacts of a bonded 1e4-grain assembly).
-        An attribute too, read at each rebuild.
-        Only the last step before a rebuild can take a point past the rebuild distance
-        (by one step's motion, 11 % of it in the demo's first steps): when a point has
-        moved half the gap or more, the left-out contacts are bounded again at the
-        current positions, and any that may touch (a step late: the rebuild finds it
-        again) is counted in ``drop_overshoots``, with a warning.
+        At each rebuild (the first list included), the lost cohesive contacts (broken
+        bonds, pairs never bonded) whose node is farther than ``lost_drop`` rebuild
+        distances (:attr:`rebuild_distance`) from a convex rigid partner leave the list
+        (:func:`~labquake.solver.contact.history.rebuild_contacts`, ``drop_gap``); one that
+        touches again later comes back fresh, as one out of the broad phase's reach does
+        (default ``LOST_DROP``, 2.2; None keeps them; also an attribute, read at each
+        rebuild and saved in checkpoints).  They carry no force, so the forces are
+        unchanged, up to round-off once such a contact touches again: it comes back with
+        its tangential gap counted from 0, not from its old value.  The step saves their
+        update (12 % of the contacts of a bonded 1e4-grain assembly).  Only the last step
+        before a rebuild can take a point past the rebuild distance (by one step's motion,
+        11 % of it in the demo's first steps): when a point has moved half the gap or
+        more, the left-out contacts are bounded again at the current positions, and any
+        that may touch is counted in ``drop_overshoots``, with a warning; the rebuild
+        finds it again, and it acts one step late (it misses the force of the step it
+        touched in: half a kick at the end of that step, half at the start of the next;
+        tested).  Re-evaluating the forces after the rebuild would save half of that but
+        take every contact's damping at the full-step velocity once.
     """
 
     def __init__(
@@ -165,7 +170,7 @@ class Simulation:
         self.czm = czm
         self.lost_drop = lost_drop
         self.dropped_lost = 0  # lost contacts left out by the rebuilds (lost_drop)
-        self.drop_overshoots = 0  # rebuilds after a point moved beyond half the drop gap
+        self.drop_overshoots = 0  # left-out contacts that may have touched a step late
         self._drop_gap = None  # the gap past which the last rebuild left them out [m]
         self._dropped = ()  # their nodes, segments and shifts
         d = model.grain_size
@@ -294,11 +299,6 @@ class Simulation:
         self.bond_damage()  # before lost contacts leave the list
         old = self.contacts
         live_keys = old.keys(m.n_bodies)[live_contacts(old)]
-        if self.lost_drop is not None and not self.lost_drop >= 2.0:
-            raise ValueError(
-                f"lost_drop is {self.lost_drop!r}; expected None or at least 2 rebuild "
-                "distances (a pair closes by up to two of them before the next rebuild)"
-            )
         drop_gap = self.lost_drop * self.rebuild_distance if self.lost_drop else None
         self.contacts, report = rebuild_contacts(
             old, m, self.node_pos, self.vert_pos, self.margin, self.czm.delta_lim,
@@ -316,6 +316,20 @@ class Simulation:
         self.body_q_ref = m.body_q.copy()
         self.point_q_ref = m.point_q.copy()
         self.last_report = report
+
+    @property
+    def lost_drop(self) -> float | None:
+        """Rebuild distances beyond which lost contacts leave the list (None: kept)."""
+        return self._lost_drop
+
+    @lost_drop.setter
+    def lost_drop(self, value) -> None:
+        if value is not None and not float(value) >= 2.0:
+            raise ValueError(
+                f"lost_drop is {value!r}; expected None or at least 2 rebuild distances "
+                "(a pair closes by up to two of them before the next rebuild)"
+            )
+        self._lost_drop = None if value is None else float(value)
 
     @property
     def rebuild_distance(self) -> float:
@@ -670,7 +684,9 @@ class Simulation:
     def _check_dropped(self, moved):
         """A point moved at least half the drop gap since the last rebuild (in the step
         that passed the rebuild distance): bound the left-out contacts' distances again at
-        the current positions, and count and report those that may be touching."""
+        the current positions, count and report those that may be touching (the rebuild
+        that follows finds them again: they miss this step's force, and act from the next
+        one on, one step late); returns how many."""
         m = self.model
         node, seg, shift = self._dropped
         self._update_points()
@@ -678,17 +694,19 @@ class Simulation:
                                m.seg_prev, node, seg, shift, node.size)  # fmt: skip
         late = int((gap <= 0.0).sum())
         if late == 0:
-            return
+            return 0
         if self.drop_overshoots == 0:
             warnings.warn(
                 f"a point moved {moved:.3g} m since the last rebuild in the step that ended "
                 f"at t = {self.time:.6g} s, at least half the gap {self._drop_gap:.3g} m "
                 f"past which lost contacts were left out of the list: {late} of them may "
-                "touch, a step late (Simulation.lost_drop; counted in drop_overshoots)",
+                "touch, and act one step late (Simulation.lost_drop; counted in "
+                "drop_overshoots)",
                 RuntimeWarning,
                 stacklevel=3,
             )
         self.drop_overshoots += late
+        return late
 
     # -- energies -------------------------------------------------------------------------
     def kinetic_energy(self) -> float:

@@ -14,6 +14,7 @@ from labquake.solver.contact._kernels import (
     segment_distance,
     separation_bound,
 )
+from labquake.solver.contact.history import rebuild_contacts
 from labquake.solver.dynamics import Simulation
 from labquake.solver.grains.tessellation import generate_tessellation
 from labquake.solver.model import build_model
@@ -53,13 +54,14 @@ def test_separation_bound_is_a_lower_bound_and_exact_near_the_nearest_face_or_co
         poly = pos[m.seg_a[segs]]
         centre = poly.mean(0)
         pts = centre + rng.uniform(-1.2 * D, 1.2 * D, (300, 2))
-        node_pos = pts
+        # half the nodes seen through a periodic image: stored one period off, shifted back
+        shift = np.where(np.arange(pts.shape[0]) % 2 == 0, 0.0, 7 * D)
+        node_pos = pts - np.stack([shift, np.zeros_like(shift)], axis=1)
         for s in segs:
             c_node = np.arange(pts.shape[0])
             c_seg = np.full(pts.shape[0], s)
             bound = separation_bound(node_pos, pos, m.seg_a, m.seg_b, m.seg_next,
-                                     m.seg_prev, c_node, c_seg, np.zeros(pts.shape[0]),
-                                     pts.shape[0])  # fmt: skip
+                                     m.seg_prev, c_node, c_seg, shift, pts.shape[0])  # fmt: skip
             for p, b in zip(pts, bound, strict=True):
                 d, inside = _polygon_distance(p, poly)
                 if inside:
@@ -79,18 +81,20 @@ def test_convex_rigid_bodies_flags_grains_not_reflex_or_deformable_contours():
 
     square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float) * D
     ell = np.array([[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], float) * D
-    body, local, seg_a, seg_b, seg_next, _ = _polygon_bodies([square, ell, square])
-    offsets = np.array([[0, 0], [3 * D, 0], [6 * D, 0]])
+    # a pentagram: every turn a left turn, twice round
+    star = np.array([[np.cos(a), np.sin(a)] for a in np.pi / 2 + 4 * np.pi / 5 * np.arange(5)])
+    body, local, seg_a, seg_b, seg_next, _ = _polygon_bodies([square, ell, square, star * D])
+    offsets = np.array([[0, 0], [3 * D, 0], [6 * D, 0], [9 * D, 0]])
     pos = local + offsets[body]
     vert_point = np.full(body.size, -1)
     vert_point[body == 2] = np.arange((body == 2).sum())  # a deformable contour
-    flags = convex_rigid_bodies(pos, vert_point, seg_a, seg_b, seg_next, body, 3)
-    assert flags.tolist() == [True, False, False]
-    # the tessellation's grains are convex Voronoi cells
-    m = assembly(5, 5, seed=1)
+    flags = convex_rigid_bodies(pos, vert_point, seg_a, seg_b, seg_next, body, 4)
+    assert flags.tolist() == [True, False, False, False]
+    # the tessellation's grains are convex Voronoi cells; the plates' rectangles too
+    m = assembly(5, 5, seed=1, plates=True)
     flags = convex_rigid_bodies(m.vertex_positions(), m.vert_point, m.seg_a, m.seg_b,
                                 m.seg_next, m.seg_body, m.n_bodies)  # fmt: skip
-    assert flags[: m.n_grains].mean() > 0.95
+    assert flags.all()
 
 
 def _crushed(lost_drop):
@@ -104,7 +108,11 @@ def _crushed(lost_drop):
     return m, sim
 
 
-def test_far_lost_contacts_leave_the_list_and_the_motion_keeps_its_bits():
+def test_far_lost_contacts_leave_the_list_and_the_motion_is_unchanged():
+    """The crushed assembly with and without the drop: the same motion, to round-off (bit
+    for bit today; a contact that leaves the list, comes back and touches again carries its
+    tangential gap from 0 instead of its old value).  A force missed for one step would
+    change a grain's velocity by 1e-2 m/s."""
     runs = {}
     for drop in (None, 2.2):
         m, sim = _crushed(drop)
@@ -115,22 +123,22 @@ def test_far_lost_contacts_leave_the_list_and_the_motion_keeps_its_bits():
     assert s1.dropped_lost > 0.05 * s0.contacts.n * s0.rebuilds / 2
     assert s1.contacts.n < s0.contacts.n and s1.drop_overshoots == 0
     assert s0.dropped_lost == 0
-    np.testing.assert_array_equal(m0.body_q, m1.body_q)
-    np.testing.assert_array_equal(m0.body_v, m1.body_v)
-    assert s0.broken_fraction() == s1.broken_fraction() > 0  # bonds broke on the way
+    np.testing.assert_allclose(m1.body_q[:, :2], m0.body_q[:, :2], rtol=0, atol=1e-9 * D)
+    np.testing.assert_allclose(m1.body_v, m0.body_v, rtol=0, atol=1e-6 * np.abs(m0.body_v).max())
+    assert s0.broken_fraction() == s1.broken_fraction() > 0.3  # bonds broke on the way
     # the forces too: the work done on the bonds, summed in other blocks, to round-off
     np.testing.assert_allclose(s1.work, s0.work, rtol=1e-12, atol=1e-12 * np.abs(s0.work).max())
 
 
-def _head_on():
+def _head_on(gap=8.9e-6):
     """Two square grains, never bonded, 17.8 rebuild distances apart (inside the margin)
     and offset by a third of a side, flying at each other at 2 m/s each: their gap closes
-    by two rebuild distances between rebuilds, the most the drop allows for."""
+    by two rebuild distances between rebuilds, the most the drop allows for (the default
+    gap, 17.8 of them, is 1.74 of them after eight rebuilds)."""
     from labquake.solver.model import GAUSS, Model, _polygon_bodies
 
     square = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float) * 0.5 * D
     body, local, a, b, nxt, prv = _polygon_bodies([square, square])
-    gap = 8.9e-6  # 17.8 rebuild distances: 1.74 of them after eight rebuilds
     q = np.array([[0.0, 0.0, 0.0], [D + gap, D / 3, 0.0]])
     mass = 2700.0 * D * D
     invm = np.array([1 / mass, 1 / mass, 6 / (mass * D * D)])
@@ -145,6 +153,57 @@ def _head_on():
         node_weight=np.repeat(0.5 * length, 2), node_seg=np.repeat(seg, 2), grain_size=D,
     )  # fmt: skip
     return m
+
+
+def test_a_pair_meeting_while_sliding_moves_as_with_every_contact_kept():
+    """The head-on pair with one grain also sliding along the other (0.7 m/s): the contacts
+    that come back fresh touch with a tangential gap counted from 0, not from their old
+    value, so the motion is the same to round-off, not bit for bit."""
+    runs = {}
+    for drop in (None, 2.2):
+        m = _head_on()
+        m.body_v[1, 1] = 0.7
+        sim = Simulation(m, CZM, dt=1e-9, margin=9e-6, bond=False, lost_drop=drop)
+        sim.run(4000)
+        runs[drop] = (m, sim)
+    (m0, _), (m1, s1) = runs[None], runs[2.2]
+    assert s1.dropped_lost > 0 and abs(m0.body_v[0, 0]) < 1.0  # left out, then they met
+    np.testing.assert_allclose(m1.body_q[:, :2], m0.body_q[:, :2], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(m1.body_v, m0.body_v, rtol=0, atol=1e-7)
+
+
+def test_a_pair_that_closes_past_the_gap_in_one_step_is_caught_and_acts_a_step_late():
+    """Both grains of the pair jump 0.55 of their gap (3.8 rebuild distances, left out)
+    towards each other in one step: each moves less than the drop gap but both together
+    more, so the re-check runs (it takes both sides' motion), finds the faces through each
+    other, and the rebuild takes them back.  Their force then acts one step late: after
+    the grains are stopped and stepped once more, they differ from the run that kept the
+    contacts by the missed first half kick of that force, to 3 % (the step's own forces
+    differ to second order: velocities, the tangential gap that starts at the touch)."""
+    runs = {}
+    for drop in (None, 2.2):
+        m = _head_on(gap=3.8 * 0.5e-6)
+        m.body_v[:] = 0.0
+        sim = Simulation(m, CZM, dt=1e-9, margin=9e-6, bond=False, lost_drop=drop)
+        assert bool(sim._dropped) == bool(drop)
+        assert sim.rebuild_distance == pytest.approx(0.5e-6)
+        jump = 0.55 * 3.8 * sim.rebuild_distance / sim.dt
+        m.body_v[0, 0], m.body_v[1, 0] = jump, -jump
+        if drop:
+            with pytest.warns(RuntimeWarning, match="act one step late"):
+                sim.run(1)
+            assert sim.drop_overshoots > 0
+        else:
+            sim.run(1)
+            kick = 0.5 * sim.dt * sim.body_fcat.sum(axis=1) * m.body_invm
+        m.body_v[:] = 0.0
+        sim.run(1)
+        runs[drop] = (m, sim)
+    (m0, _), (m1, _) = runs[None], runs[2.2]
+    assert np.abs(kick[:, 0]).max() > 1.0  # the faces pushed each other apart (m/s)
+    diff = m0.body_v - m1.body_v
+    np.testing.assert_allclose(diff[:, [0, 2]], kick[:, [0, 2]], rtol=0.03, atol=0)
+    assert np.abs(diff[:, 1]).max() < 0.01 * np.abs(kick[:, 0]).max()
 
 
 @pytest.mark.parametrize("lost_drop", [2.2, 3.0])
@@ -232,9 +291,22 @@ def test_a_step_that_may_let_a_left_out_contact_touch_is_reported():
 
 def test_a_drop_gap_below_two_rebuild_distances_is_refused():
     _, sim = _crushed(2.2)
-    sim.lost_drop = 1.5
     with pytest.raises(ValueError, match=r"lost_drop is 1\.5; expected None or at least 2"):
-        sim._rebuild()
+        sim.lost_drop = 1.5
+    assert sim.lost_drop == 2.2
+    with pytest.raises(ValueError, match=r"lost_drop is nan"):
+        Simulation(assembly(3, 3, seed=1), CZM, dt=1e-9, lost_drop=float("nan"))
+    with pytest.raises(ValueError, match="drop_gap is 1e-06 and convex is None"):
+        rebuild_contacts(sim.contacts, sim.model, sim.node_pos, sim.vert_pos, sim.margin,
+                         CZM.delta_lim, drop_gap=1e-6)  # fmt: skip
+
+
+def test_non_convex_partners_keep_their_lost_contacts():
+    _, sim = _crushed(2.2)
+    sim._convex[:] = False
+    before = sim.dropped_lost
+    sim.run(2000)
+    assert sim.rebuilds > 10 and sim.dropped_lost == before
 
 
 def test_a_checkpoint_from_before_the_drop_counters_restores_them_as_zero():
@@ -242,8 +314,29 @@ def test_a_checkpoint_from_before_the_drop_counters_restores_them_as_zero():
     sim.run(300)
     assert sim.dropped_lost > 0
     state = simulation_state(sim)
-    del state["sim/dropped_lost"], state["sim/drop_overshoots"]
-    m2, sim2 = _crushed(2.2)
+    for key in ("dropped_lost", "drop_overshoots", "dropped_node", "dropped_seg",
+                "dropped_shift", "drop_gap", "lost_drop"):  # fmt: skip
+        del state[f"sim/{key}"]
+    m2, sim2 = _crushed(3.0)
     restore_simulation(sim2, state)
     assert sim2.dropped_lost == 0 and sim2.drop_overshoots == 0
+    assert sim2.lost_drop == 3.0 and sim2._dropped == () and sim2._drop_gap is None
     np.testing.assert_array_equal(m2.body_q, m.body_q)
+
+
+@pytest.mark.parametrize("saved, into", [(None, 2.2), (2.2, None), (3.0, 2.2)])
+def test_a_run_resumes_with_its_own_drop_setting(saved, into):
+    m, sim = _crushed(saved)
+    sim.run(300)
+    state = simulation_state(sim)
+    m2, sim2 = _crushed(into)
+    restore_simulation(sim2, state)
+    assert sim2.lost_drop == saved and sim2._drop_gap == sim._drop_gap
+    assert len(sim2._dropped) == len(sim._dropped)
+    for a, b in zip(sim2._dropped, sim._dropped, strict=True):
+        np.testing.assert_array_equal(a, b)
+    sim.run(300)
+    sim2.run(300)
+    np.testing.assert_array_equal(m2.body_q, m.body_q)
+    np.testing.assert_array_equal(m2.body_v, m.body_v)
+    assert sim2.rebuilds == sim.rebuilds and sim2.dropped_lost == sim.dropped_lost

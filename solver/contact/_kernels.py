@@ -308,11 +308,13 @@ def take_matched(dst, src, match):
 
 @njit(cache=True)
 def convex_rigid_bodies(vert_pos, vert_point, seg_a, seg_b, seg_next, seg_body, n_bodies):
-    """Whether each body's contour is a closed convex polygon of rigid vertices (every
-    segment's next one exists and turns left, or goes straight, at their shared corner:
-    contours run counter-clockwise with their outward normal on the right).  Any
-    deformable vertex, open end or right turn, however small, makes a body non-convex."""
+    """Whether each body's contour is a closed convex polygon of rigid vertices: every
+    segment's next one exists and turns left, or goes straight, at their shared corner
+    (contours run counter-clockwise with their outward normal on the right), and the turns
+    add up to one full turn (a star's turn twice or more).  Any deformable vertex, open
+    end or right turn, however small, makes a body non-convex."""
     convex = np.ones(n_bodies, np.bool_)
+    turn = np.zeros(n_bodies)
     for s in range(seg_a.shape[0]):
         body = seg_body[s]
         a = seg_a[s]
@@ -325,7 +327,12 @@ def convex_rigid_bodies(vert_pos, vert_point, seg_a, seg_b, seg_next, seg_body, 
         ey = vert_pos[b, 1] - vert_pos[a, 1]
         fx = vert_pos[c, 0] - vert_pos[b, 0]
         fy = vert_pos[c, 1] - vert_pos[b, 1]
-        if ex * fy - ey * fx < 0.0:
+        cross = ex * fy - ey * fx
+        if cross < 0.0:
+            convex[body] = False
+        turn[body] += math.atan2(cross, ex * fx + ey * fy)
+    for body in range(n_bodies):
+        if convex[body] and abs(turn[body] - 2.0 * math.pi) > 1e-6:
             convex[body] = False
     return convex
 
@@ -335,8 +342,9 @@ def separation_bound(node_pos, vert_pos, seg_a, seg_b, seg_next, seg_prev, c_nod
                      c_shift, n_contacts):  # fmt: skip
     """A lower bound of the distance from each contact's node to its partner's polygon [m],
     valid where the partner is convex (:func:`convex_rigid_bodies`), from the contact's
-    segment j and its two neighbours: exact in j's slab (the gap to j's line, when the node
-    projects on j) and in the wedge beyond either end of j (the distance to that corner,
+    segment j and its two neighbours: exact in j's slab outside the partner (the gap to j's
+    line, when the node projects on j; inside, a bound <= 0) and in the wedge beyond
+    either end of j (the distance to that corner,
     when the node projects beyond j and before the next segment, or the mirror), elsewhere
     the largest gap to the three lines (a convex polygon lies inside each of its lines, and
     a gap to a line is 1-Lipschitz).  Negative or zero: the node may be inside."""
@@ -623,22 +631,28 @@ def contact_forces(
         corner = False
         lose = False
         if t > 1.0 or t < 0.0:
-            jx = seg_next[j] if t > 1.0 else seg_prev[j]
-            outside = jx < 0
-            if not outside:
-                _, gx, _, _, _, _ = _frame(px, py, vert_pos, seg_a[jx], seg_b[jx])
-                outside = gx >= 0.0
-            if cz:
-                corner = c_lost[i] != 0
-                # a live cohesive node that has left the partner beyond its convex corner
-                # by more than δ_loss has no material in front of it: it is lost (evaluated
-                # in this step's segment frame, so the work of the force drop is the
-                # trapezoid of the last step), and then measures its gap to the corner
-                overshoot = ((t - 1.0) if t > 1.0 else -t) * length
-                lose = not corner and outside and overshoot > law[0, 5]
+            if cz and c_lost[i] != 0:
+                # a lost cohesive contact measures its gap to the corner, inside or outside
+                # the neighbouring face (whose frame it so need not compute: the walk's
+                # neighbour check had done it once already)
+                corner = True
             else:
-                # a tie keeps its segment's extended frame, like a live cohesive bond
-                corner = outside and c_law[i] != LAW_TIE
+                jx = seg_next[j] if t > 1.0 else seg_prev[j]
+                outside = jx < 0
+                if not outside:
+                    _, gx, _, _, _, _ = _frame(px, py, vert_pos, seg_a[jx], seg_b[jx])
+                    outside = gx >= 0.0
+                if cz:
+                    # a live cohesive node that has left the partner beyond its convex
+                    # corner by more than δ_loss has no material in front of it: it is lost
+                    # (evaluated in this step's segment frame, so the work of the force
+                    # drop is the trapezoid of the last step), and then measures its gap
+                    # to the corner
+                    overshoot = ((t - 1.0) if t > 1.0 else -t) * length
+                    lose = outside and overshoot > law[0, 5]
+                else:
+                    # a tie keeps its segment's extended frame, like a live cohesive bond
+                    corner = outside and c_law[i] != LAW_TIE
         if corner:
             # beyond a convex corner a lost cohesive contact, or a frictional one outside
             # the neighbouring face, is outside the partner: its gap is the distance to the

@@ -131,22 +131,28 @@ def _contact_range(
         corner = False
         lose = False
         if t > 1.0 or t < 0.0:
-            jx = seg_next[j] if t > 1.0 else seg_prev[j]
-            outside = jx < 0
-            if not outside:
-                _, gx, _, _, _, _ = _frame(px, py, vert_pos, seg_a[jx], seg_b[jx])
-                outside = gx >= 0.0
-            if cz:
-                corner = c_lost[i] != 0
-                # a live cohesive node that has left the partner beyond its convex corner
-                # by more than δ_loss has no material in front of it: it is lost (evaluated
-                # in this step's segment frame, so the work of the force drop is the
-                # trapezoid of the last step), and then measures its gap to the corner
-                overshoot = ((t - 1.0) if t > 1.0 else -t) * length
-                lose = not corner and outside and overshoot > law[0, 5]
+            if cz and c_lost[i] != 0:
+                # a lost cohesive contact measures its gap to the corner, inside or outside
+                # the neighbouring face (whose frame it so need not compute: the walk's
+                # neighbour check had done it once already)
+                corner = True
             else:
-                # a tie keeps its segment's extended frame, like a live cohesive bond
-                corner = outside and c_law[i] != LAW_TIE
+                jx = seg_next[j] if t > 1.0 else seg_prev[j]
+                outside = jx < 0
+                if not outside:
+                    _, gx, _, _, _, _ = _frame(px, py, vert_pos, seg_a[jx], seg_b[jx])
+                    outside = gx >= 0.0
+                if cz:
+                    # a live cohesive node that has left the partner beyond its convex
+                    # corner by more than δ_loss has no material in front of it: it is lost
+                    # (evaluated in this step's segment frame, so the work of the force
+                    # drop is the trapezoid of the last step), and then measures its gap
+                    # to the corner
+                    overshoot = ((t - 1.0) if t > 1.0 else -t) * length
+                    lose = outside and overshoot > law[0, 5]
+                else:
+                    # a tie keeps its segment's extended frame, like a live cohesive bond
+                    corner = outside and c_law[i] != LAW_TIE
         if corner:
             # beyond a convex corner a lost cohesive contact, or a frictional one outside
             # the neighbouring face, is outside the partner: its gap is the distance to the

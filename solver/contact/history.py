@@ -111,7 +111,8 @@ def live_contacts(hist: ContactHistory) -> np.ndarray:
 
 @dataclass
 class RebuildReport:
-    """What a rebuild did: pairs found, new contacts, live contacts kept although the broad
+    """What a rebuild did: pairs found, new contacts (both counted before the drop below),
+    live contacts kept although the broad
     phase no longer saw them, reallocations of the candidate arrays, and lost cohesive
     contacts left out because they cannot touch before the next rebuild (``drop_gap``):
     how many, and their nodes, segments and periodic shifts (``dropped``)."""
@@ -203,11 +204,13 @@ def rebuild_contacts(
         and rigid (``convex``, one flag per body, :func:`~labquake.solver.contact._kernels.
         convex_rigid_bodies`; the distance bounded below by :func:`~labquake.solver.
         contact._kernels.separation_bound`).  Such a contact carries no force and keeps no
-        state that matters (a lost contact that touches again starts as a fresh one: D = 1,
-        its slip offset reset), so it may leave the list early, as it would once out of
-        the broad phase's reach.  With ``drop_gap`` at least twice the largest
-        displacement of any point until the next rebuild, none of them can touch before
-        it (the caller checks that, see :class:`~labquake.solver.dynamics.Simulation`).
+        state the law uses again (a lost contact that touches starts as a fresh one does:
+        D = 1, its slip offset reset to its tangential gap; only the gap's round-off
+        differs, counted from 0 instead of from its old value), so it may leave the list
+        early, as it would once out of the broad phase's reach.  With ``drop_gap`` at
+        least twice the largest displacement of any point until the next rebuild, none
+        of them can touch before it (the caller checks that, see
+        :class:`~labquake.solver.dynamics.Simulation`).
 
     Returns
     -------
@@ -317,6 +320,11 @@ def rebuild_contacts(
     new.damage[nf] = np.where(bond, 0.0, 1.0)
     new.lost[nf] = np.where(bond | wall, 0, 1)
     new.bonded[nf] = bond & ~tie  # bond damage and grain damage count grain-grain bonds
+    if drop_gap is not None and convex is None:
+        raise ValueError(
+            f"drop_gap is {drop_gap!r} and convex is None; expected one convexity flag per "
+            "body with a drop gap (convex_rigid_bodies)"
+        )
     dropped = 0
     dropped_arrays = ()
     n_found = found

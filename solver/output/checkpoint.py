@@ -67,10 +67,13 @@ def simulation_state(sim) -> dict:
             out[f"contacts/{f.name}"] = getattr(c, f.name)[: c.n]
     out["contacts/n"] = c.n
     out["contacts/capacity"] = c.capacity
-    # the contacts the last rebuild left out (Simulation.lost_drop), for its overshoot check
+    # the contacts the last rebuild left out (Simulation.lost_drop), for its overshoot check,
+    # the gap it used and the setting (NaN: None)
     empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
     for name, a in zip(_DROPPED, sim._dropped or empty, strict=True):
         out[f"sim/{name}"] = a
+    out["sim/drop_gap"] = np.nan if sim._drop_gap is None else sim._drop_gap
+    out["sim/lost_drop"] = np.nan if sim.lost_drop is None else sim.lost_drop
     return out
 
 
@@ -93,10 +96,15 @@ def restore_simulation(sim, state: dict) -> None:
             getattr(hist, f.name)[:n] = state[f"contacts/{f.name}"]
     hist.n = n
     sim.contacts = hist
-    # (a checkpoint from before lost_drop: nothing left out, nothing to check)
+    # the run goes on with its own lost_drop (a checkpoint from before it: the setting of
+    # the simulation it is restored into, nothing left out, nothing to check)
+    if "sim/lost_drop" in state:
+        value = float(state["sim/lost_drop"])
+        sim.lost_drop = None if np.isnan(value) else value
     dropped = tuple(np.array(state.get(f"sim/{k}", [])) for k in _DROPPED)
-    sim._dropped = dropped if dropped[0].size else ()
-    sim._drop_gap = sim.lost_drop * sim.rebuild_distance if sim._dropped else None
+    gap = float(state.get("sim/drop_gap", np.nan))
+    sim._dropped = dropped if dropped[0].size and not np.isnan(gap) else ()
+    sim._drop_gap = gap if sim._dropped else None
     sim._group_arrays()  # the free directions of the plates follow the held ones
     sim._update_points()
     sim.seg_corner = sim._corner_bounds()
