@@ -307,6 +307,14 @@ def take_matched(dst, src, match):
 
 
 @njit(cache=True)
+def compact(a, stay):
+    """``a[:len(stay)] = a[stay]`` in place, for increasing ``stay`` (each entry moves down
+    or stays): one pass, no temporary."""
+    for j in range(stay.shape[0]):
+        a[j] = a[stay[j]]
+
+
+@njit(cache=True)
 def convex_rigid_bodies(vert_pos, vert_point, seg_a, seg_b, seg_next, seg_body, n_bodies):
     """Whether each body's contour is a closed convex polygon of rigid vertices: every
     segment's next one exists and turns left, or goes straight, at their shared corner

@@ -21,6 +21,7 @@ from ._kernels import (
     LAW_WALL,
     broad_phase,
     broad_phase_parallel,
+    compact,
     match_sorted,
     separation_bound,
     take_matched,
@@ -329,19 +330,23 @@ def rebuild_contacts(
     dropped_arrays = ()
     n_found = found
     if drop_gap is not None and found:
+        # the distance bound only for the lost cohesive contacts on convex partners
+        # (a fifth of the list), then the list compacted in place, one pass per field
+        lost = np.flatnonzero((new.lost[:found] == 1) & (new.law[:found] == LAW_CZM)
+                              & convex[new.body[:found]])  # fmt: skip
         gap = separation_bound(node_pos, vert_pos, model.seg_a, model.seg_b, model.seg_next,
-                               model.seg_prev, new.node, new.seg, new.shift, found)  # fmt: skip
-        drop = (new.lost[:found] == 1) & (new.law[:found] == LAW_CZM)
-        drop &= convex[new.body[:found]] & (gap > drop_gap)
-        dropped = int(drop.sum())
+                               model.seg_prev, new.node[lost], new.seg[lost],
+                               new.shift[lost], lost.size)  # fmt: skip
+        drop = lost[gap > drop_gap]
+        dropped = int(drop.size)
         if dropped:
-            dropped_arrays = (new.node[:found][drop], new.seg[:found][drop],
-                              new.shift[:found][drop])  # fmt: skip
-            stay = np.flatnonzero(~drop)
+            dropped_arrays = (new.node[drop], new.seg[drop], new.shift[drop])
+            out = np.zeros(found, bool)
+            out[drop] = True
+            stay = np.flatnonzero(~out)
             for f in fields(ContactHistory):
                 if f.name != "n":
-                    a = getattr(new, f.name)
-                    a[: stay.size] = a[:found][stay]
+                    compact(getattr(new, f.name), stay)
             keys = keys[stay]
             found = stay.size
             new.n = found
