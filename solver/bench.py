@@ -8,7 +8,9 @@ noisy, so only ratios measured in the same run are compared):
   and beside it ``bare_updates_per_s``, a bare numba spring kernel on as many pairs (the
   ceiling a contact step could approach; goal: labquake >= 0.25 of it);
 * ``step_seconds``: seconds per step against grain count (1e3, 1e4 and, without
-  ``quick``, 1e5 grains; goal: the cost per grain constant within ±20 %);
+  ``quick``, 1e5 grains; goal: the cost per grain constant within ±20 %), the sizes timed
+  in turn, round after round (since stop 20; before, one size after the other, so a slow
+  spell of the shared machine could fall on one size and widen the spread);
 * ``fem_element_updates_per_s`` (the demo's continua) and ``bytes_per_grain`` (the model
   and simulation arrays of the 1e4-grain assembly over its grain count);
 * ``s45_projected_hours``: the full-scale ``sawcut-S45`` built (not timed), stepped for a
@@ -116,39 +118,49 @@ def run_bench(quick: bool = False, progress=None) -> dict:
     numba.set_num_threads(1)
     two = None
     try:
-        for n in (1000, 10_000) + (() if quick else (100_000,)):
+        sizes = (1000, 10_000) + (() if quick else (100_000,))
+        built = {}
+        for n in sizes:
             say(f"assembly of {n} grains")
-            model, sim = _assembly(n)
-            t = _median_time(lambda sim=sim: sim.run(steps), repeats) / steps
-            step_seconds[n] = t
-            if n != 10_000:
-                continue
-            out["contact_updates_per_s"] = sim.contacts.n / t
-            out["bare_updates_per_s"] = _bare_ceiling(model, sim, steps, repeats)
-            out["ratio_to_bare"] = out["contact_updates_per_s"] / out["bare_updates_per_s"]
-            # the contact history twice: a rebuild fills the spare one, reused by the next
-            out["bytes_per_grain"] = (
-                _nbytes(model) + _nbytes(sim) + 2 * _nbytes(sim.contacts)
-            ) / model.n_grains
-            out["contacts_per_grain"] = sim.contacts.n / model.n_grains
-            if numba.config.NUMBA_NUM_THREADS >= 2:
-                numba.set_num_threads(2)
-                sim.run(2)  # the parallel kernel compiled
-                # one and two threads in turn, the speed-up the median of the pairs' ratios
-                # (a slower spell of the shared machine then hits both of a pair)
-                pairs = []
-                for _ in range(repeats):
-                    pair = []
-                    for n_threads in (1, 2):
-                        numba.set_num_threads(n_threads)
-                        pair.append(_median_time(lambda sim=sim: sim.run(steps), 1) / steps)
-                    pairs.append(pair)
-                numba.set_num_threads(1)
-                pairs = np.array(pairs)
-                two = float(np.median(pairs[:, 1]))
-                out["contact_updates_per_s_2_threads"] = sim.contacts.n / two
-                out["speedup_2_threads"] = float(np.median(pairs[:, 0] / pairs[:, 1]))
-                out["thread_pairs_seconds"] = pairs.tolist()  # per step: [1 thread, 2]
+            built[n] = _assembly(n)
+        # the sizes in turn, round after round (a slower spell of the shared machine then
+        # hits every size, not one): the median of each size's rounds, over its steps
+        rounds = {n: [] for n in sizes}
+        for _ in range(repeats):
+            for n in sizes:
+                sim = built[n][1]
+                rounds[n].append(_median_time(lambda sim=sim: sim.run(steps), 1) / steps)
+        for n in sizes:
+            step_seconds[n] = float(np.median(rounds[n]))
+        model, sim = built[10_000]
+        del built  # (the other sizes' memory back)
+        t = step_seconds[10_000]
+        out["contact_updates_per_s"] = sim.contacts.n / t
+        out["bare_updates_per_s"] = _bare_ceiling(model, sim, steps, repeats)
+        out["ratio_to_bare"] = out["contact_updates_per_s"] / out["bare_updates_per_s"]
+        # the contact history twice: a rebuild fills the spare one, reused by the next
+        out["bytes_per_grain"] = (
+            _nbytes(model) + _nbytes(sim) + 2 * _nbytes(sim.contacts)
+        ) / model.n_grains
+        out["contacts_per_grain"] = sim.contacts.n / model.n_grains
+        if numba.config.NUMBA_NUM_THREADS >= 2:
+            numba.set_num_threads(2)
+            sim.run(2)  # the parallel kernel compiled
+            # one and two threads in turn, the speed-up the median of the pairs' ratios
+            # (a slower spell of the shared machine then hits both of a pair)
+            pairs = []
+            for _ in range(repeats):
+                pair = []
+                for n_threads in (1, 2):
+                    numba.set_num_threads(n_threads)
+                    pair.append(_median_time(lambda sim=sim: sim.run(steps), 1) / steps)
+                pairs.append(pair)
+            numba.set_num_threads(1)
+            pairs = np.array(pairs)
+            two = float(np.median(pairs[:, 1]))
+            out["contact_updates_per_s_2_threads"] = sim.contacts.n / two
+            out["speedup_2_threads"] = float(np.median(pairs[:, 0] / pairs[:, 1]))
+            out["thread_pairs_seconds"] = pairs.tolist()  # per step: [1 thread, 2]
     finally:
         numba.set_num_threads(threads)
     out.setdefault("contact_updates_per_s_2_threads", None)
