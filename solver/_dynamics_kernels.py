@@ -479,15 +479,11 @@ def kinetic_energy(body_v, body_invm, point_v, point_invm):
 
 @njit(cache=True)
 def max_displacement(body_q, body_q_ref, body_radius, point_q, point_q_ref):
-    """Largest displacement of any body point or deformable point since the reference [m]."""
-    m = 0.0
-    for b in range(body_q.shape[0]):
-        d = math.hypot(body_q[b, 0] - body_q_ref[b, 0], body_q[b, 1] - body_q_ref[b, 1])
-        d += abs(body_q[b, 2] - body_q_ref[b, 2]) * body_radius[b]
-        m = max(m, d)
-    for p in range(point_q.shape[0]):
-        m = max(m, math.hypot(point_q[p, 0] - point_q_ref[p, 0], point_q[p, 1] - point_q_ref[p, 1]))
-    return m
+    """Largest displacement of any body point or deformable point since the reference [m]:
+    a body's translation plus |rotation| times its radius, a point's translation."""
+    m = _displacement_range(0, body_q.shape[0], body_q, body_q_ref, body_radius)
+    no_radius = np.zeros(0)
+    return max(m, _displacement_range(0, point_q.shape[0], point_q, point_q_ref, no_radius))
 
 
 @njit(cache=True)
@@ -579,7 +575,7 @@ def _drift(q, v, dt, n_jobs):
 def _displacement_range(r0, r1, q, q_ref, radius):
     """Largest displacement of rows ``r0:r1`` since the reference: for rigid bodies
     (``radius`` given, one per row) the translation plus |rotation| times the radius, for
-    points the translation (:func:`max_displacement`'s terms)."""
+    points the translation."""
     m = 0.0
     if r0 < 0:
         return m

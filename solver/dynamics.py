@@ -689,7 +689,7 @@ class Simulation:
         one on, one step late); returns how many."""
         m = self.model
         node, seg, shift = self._dropped
-        self._update_points()
+        # (the step's force evaluation left node_pos and vert_pos at these positions)
         gap = separation_bound(self.node_pos, self.vert_pos, m.seg_a, m.seg_b, m.seg_next,
                                m.seg_prev, node, seg, shift, node.size)  # fmt: skip
         late = int((gap <= 0.0).sum())

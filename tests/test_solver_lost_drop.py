@@ -227,20 +227,36 @@ def test_a_head_on_pair_touches_on_the_step_it_would_with_every_contact_kept(los
     np.testing.assert_array_equal(m0.body_v, m1.body_v)
 
 
+def _gas():
+    """The 8 x 8 assembly's grains shrunk by 10 % about their centres, never bonded, flying
+    at 3 m/s between the plates: broken contacts close and touch again all the time."""
+    m = assembly(8, 8, seed=5, plates=True)
+    g = m.n_grains
+    m.vert_local[m.vert_body < g] *= 0.9
+    m.body_radius[:g] *= 0.9
+    sim = Simulation(m, CZM, dt=1e-9, margin=9e-6, bond=False, lost_drop=None)
+    rng = np.random.default_rng(6)
+    m.body_v[:g, :2] = rng.normal(0, 3.0, (g, 2))
+    return m, sim
+
+
 def test_no_contact_left_out_touches_before_the_next_rebuild():
-    """The claim itself, on the crushed assembly with every contact kept: at each rebuild,
-    the lost contacts a drop would leave out are followed step by step until the next
-    rebuild, and none of them gets a force or loses its lost flag."""
-    m, sim = _crushed(None)
+    """The claim itself, in a run that keeps every contact: at each rebuild, every lost
+    cohesive contact on a convex partner is followed step by step until the next rebuild,
+    with its distance bound at the rebuild.  Some touch again within the stretch (so the
+    run can tell), and every one that does started nearer than the drop gap, 2.2 rebuild
+    distances."""
+    m, sim = _gas()
     followed = 0
+    touched = []
     while sim.steps < 6000:
         c = sim.contacts
         n = c.n
         gap = separation_bound(sim.node_pos, sim.vert_pos, m.seg_a, m.seg_b, m.seg_next,
                                m.seg_prev, c.node, c.seg, c.shift, n)  # fmt: skip
         out = (c.lost[:n] == 1) & (c.law[:n] == LAW_CZM) & sim._convex[c.body[:n]]
-        out &= gap > 2.2 * sim.rebuild_distance
-        keys = c.keys(m.n_bodies)[out]
+        out &= gap > 0.0
+        keys, gap = c.keys(m.n_bodies)[out], gap[out] / sim.rebuild_distance
         followed += keys.size
         rebuilds = sim.rebuilds
         while sim.rebuilds == rebuilds and sim.steps < 6000:
@@ -252,11 +268,11 @@ def test_no_contact_left_out_touches_before_the_next_rebuild():
             # all still in the list, except after the rebuild that ends the stretch
             # (which keeps every live contact: dropped_live stays 0)
             assert sim.rebuilds > rebuilds or there.all()
-            idx = idx[there]
-            assert np.all(c.lost[idx] == 1) and np.all(c.pn[idx] == 0.0)
-            assert np.all(c.pt[idx] == 0.0)
-    assert sim.rebuilds > 100 and followed > 1000 and sim.dropped_live == 0
-    assert sim.broken_fraction() > 0.3
+            hit = there & ((c.lost[idx] == 0) | (c.pn[idx] != 0.0) | (c.pt[idx] != 0.0))
+            touched.extend(gap[hit].tolist())
+            keys, gap = keys[~hit], gap[~hit]
+    assert sim.rebuilds > 50 and followed > 5000 and sim.dropped_live == 0
+    assert len(touched) > 20 and max(touched) < 2.2
 
 
 def test_a_step_that_may_let_a_left_out_contact_touch_is_reported():

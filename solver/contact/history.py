@@ -113,10 +113,10 @@ def live_contacts(hist: ContactHistory) -> np.ndarray:
 @dataclass
 class RebuildReport:
     """What a rebuild did: pairs found, new contacts (both counted before the drop below),
-    live contacts kept although the broad
-    phase no longer saw them, reallocations of the candidate arrays, and lost cohesive
-    contacts left out because they cannot touch before the next rebuild (``drop_gap``):
-    how many, and their nodes, segments and periodic shifts (``dropped``)."""
+    live contacts kept although the broad phase no longer saw them, reallocations of the
+    candidate arrays, and lost cohesive contacts left out because they cannot touch before
+    the next rebuild (``drop_gap``): how many, and their nodes, segments and periodic
+    shifts (``dropped``)."""
 
     found: int
     new: int
