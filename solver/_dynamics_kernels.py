@@ -432,7 +432,20 @@ def corner_bounds(vert_pos, vert_point, seg_a, seg_b, seg_next, seg_prev):
     at both ends, as with the numpy version this replaced."""
     n = seg_a.shape[0]
     out = np.zeros((n, 2))
-    for s in range(n):
+    update_corner_bounds(vert_pos, vert_point, seg_a, seg_b, seg_next, seg_prev,
+                         np.arange(n), out)  # fmt: skip
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def update_corner_bounds(vert_pos, vert_point, seg_a, seg_b, seg_next, seg_prev, rows, out):
+    """:func:`corner_bounds` of the segments ``rows`` only, written to their rows of
+    ``out`` (a rebuild renews the deformable ones: a rigid polygon's turns do not change
+    as it moves, up to round-off far inside the bound's margin)."""
+    for r in range(rows.shape[0]):
+        s = rows[r]
+        out[s, 0] = 0.0
+        out[s, 1] = 0.0
         ex = vert_pos[seg_b[s], 0] - vert_pos[seg_a[s], 0]
         ey = vert_pos[seg_b[s], 1] - vert_pos[seg_a[s], 1]
         norm = math.sqrt(ex * ex + ey * ey)
@@ -461,7 +474,6 @@ def corner_bounds(vert_pos, vert_point, seg_a, seg_b, seg_next, seg_prev):
                 out[s, col] = math.tan(0.5 * phi_eff)
             else:
                 out[s, col] = np.inf
-    return out
 
 
 @njit(cache=True)
@@ -937,6 +949,41 @@ def _gershgorin_add(
 
 
 @njit(cache=True, inline="always")
+def _gershgorin_add_both(
+    n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, kw, c, sq_body, sq_point, row_body,
+    row_point, rowc_body, rowc_point, g,
+):  # fmt: skip
+    """:func:`_gershgorin_add` of a spring ``kw`` and a dashpot ``c`` (> 0) on the same
+    degrees of freedom at once: their kinematic vectors are the same, so they are built
+    once (each row gets the same sums, in the same order, as from two calls)."""
+    for direction in range(2):
+        ux = 1.0 if direction == 0 else 0.0
+        uy = 1.0 - ux
+        norm1 = 0.0
+        for e in range(n_ent):
+            i = ent_idx[e]
+            if ent_kind[e] == 0:
+                g[e, 0] = ent_w[e] * ux * sq_body[i, 0]
+                g[e, 1] = ent_w[e] * uy * sq_body[i, 1]
+                g[e, 2] = ent_w[e] * (ent_rx[e] * uy - ent_ry[e] * ux) * sq_body[i, 2]
+            else:
+                g[e, 0] = ent_w[e] * ux * sq_point[i]
+                g[e, 1] = ent_w[e] * uy * sq_point[i]
+                g[e, 2] = 0.0
+            norm1 += abs(g[e, 0]) + abs(g[e, 1]) + abs(g[e, 2])
+        for e in range(n_ent):
+            i = ent_idx[e]
+            if ent_kind[e] == 0:
+                for d in range(3):
+                    row_body[i, d] += kw * abs(g[e, d]) * norm1
+                    rowc_body[i, d] += c * abs(g[e, d]) * norm1
+            else:
+                for d in range(2):
+                    row_point[i, d] += kw * abs(g[e, d]) * norm1
+                    rowc_point[i, d] += c * abs(g[e, d]) * norm1
+
+
+@njit(cache=True, inline="always")
 def _contact_entries(
     i, body_q, vert_body, vert_point, vert_pos, vert_invm, node_pos, node_invm, node_w,
     node_seg, node_xi, seg_a, seg_b, c_node, c_seg, c_t, c_law, c_w, c_shift, law, ent_kind,
@@ -1057,11 +1104,13 @@ def _critical_time_step(
             node_seg, node_xi, seg_a, seg_b, c_node, c_seg, c_t, c_law, c_w, c_shift, law,
             ent_kind, ent_idx, ent_w, ent_rx, ent_ry,
         )  # fmt: skip
-        _gershgorin_add(n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, kw, sq_body, sq_point,
-                        row_body, row_point, g)  # fmt: skip
         if c > 0.0:
-            _gershgorin_add(n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, c, sq_body,
-                            sq_point, rowc_body, rowc_point, g)  # fmt: skip
+            _gershgorin_add_both(n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, kw, c,
+                                 sq_body, sq_point, row_body, row_point, rowc_body, rowc_point,
+                                 g)  # fmt: skip
+        else:
+            _gershgorin_add(n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, kw, sq_body,
+                            sq_point, row_body, row_point, g)  # fmt: skip
     for k in range(spring_a.shape[0]):
         n_ent, stiffness = _strip_entries(
             k, spring_a, spring_b, spring_l0, spring_ea, body_q, vert_body, vert_point,

@@ -289,8 +289,24 @@ class Simulation:
         as they strain between rebuilds), inf at a reflex corner, 0 at an open end
         (:func:`~labquake.solver._dynamics_kernels.corner_bounds`)."""
         m = self.model
-        return K.corner_bounds(self.vert_pos, m.vert_point, m.seg_a, m.seg_b, m.seg_next,
-                               m.seg_prev)  # fmt: skip
+        corner = getattr(self, "seg_corner", None)
+        if corner is None or corner.shape != (m.seg_a.shape[0], 2):
+            corner = K.corner_bounds(self.vert_pos, m.vert_point, m.seg_a, m.seg_b, m.seg_next,
+                                     m.seg_prev)  # fmt: skip
+            # later rebuilds renew the corners with a deformable vertex only: a rigid
+            # polygon's turns do not change as it moves (up to round-off, which the rigid
+            # corners' margin covers a thousand times over), and renewing all of them
+            # was a tenth of a rebuild at the S45
+            soft = m.vert_point >= 0
+            own = soft[m.seg_a] | soft[m.seg_b]
+            near = own.copy()
+            for nb in (m.seg_next, m.seg_prev):
+                near |= np.where(nb >= 0, own[np.maximum(nb, 0)], False)
+            self._soft_corners = np.flatnonzero(near)
+            return corner
+        K.update_corner_bounds(self.vert_pos, m.vert_point, m.seg_a, m.seg_b, m.seg_next,
+                               m.seg_prev, self._soft_corners, corner)  # fmt: skip
+        return corner
 
     def _rebuild(self, initial: bool = False):
         m = self.model
@@ -352,13 +368,14 @@ class Simulation:
             return 0.0
         return float((self.bond_damage()[self.node_bonded] >= 1.0).sum() / self.initial_bonds)
 
-    def critical_time_step(self) -> float:
+    def critical_time_step(self, _points_current: bool = False) -> float:
         """Largest stable step for the current contacts, strips, damping and masses [s]
         (Gershgorin bounds on stiffness and damping, see
         :func:`~labquake.solver._dynamics_kernels.critical_time_step`)."""
         m = self.model
         c = self.contacts
-        self._update_points()
+        if not _points_current:  # (right after a rebuild they are)
+            self._update_points()
         row = np.zeros((m.n_points, 2))
         row_c = np.zeros((m.n_points, 2))
         fem_row_sums(
@@ -438,11 +455,11 @@ class Simulation:
         self.step_ratio = max(limit / self.critical_time_step(), 1.0)
         return limit
 
-    def check_time_step(self, dt: float) -> None:
+    def check_time_step(self, dt: float, _points_current: bool = False) -> None:
         """Raise :class:`TimeStepError` when ``dt`` exceeds the critical step."""
         if not (np.isfinite(dt) and dt > 0):
             raise TimeStepError(f"time step is {dt!r} s; expected a positive number")
-        gershgorin = self.critical_time_step()
+        gershgorin = self.critical_time_step(_points_current)
         limit = self.step_ratio * gershgorin
         if dt > limit and self.step_ratio > 1.0:
             limit = self.stable_time_step()  # measured again on the current contacts
@@ -678,7 +695,7 @@ class Simulation:
                 # of the current state stay valid: the new list holds the same live
                 # contacts, plus lost ones that carry nothing
                 self._rebuild()
-                self.check_time_step(self.dt)
+                self.check_time_step(self.dt, _points_current=True)
         return out if record_energy else None
 
     def _check_dropped(self, moved):

@@ -140,6 +140,7 @@ def _scan_nodes(
     loc_t = np.empty(max_local)
     loc_shift = np.zeros(max_local)
     found = 0
+    reach = margin * (1.0 + 1e-6)
     if n0 < 0:  # (with the count from 0: LLVM knows n >= 0, see scatter_node_range)
         return 0
     for n_ in range(n1 - n0):
@@ -154,21 +155,32 @@ def _scan_nodes(
         if i < 0 or j < 0 or i >= nx or j >= ny:
             continue
         c = j * nx + i
+        own = node_body[n]
         n_loc = 0
         for k in range(count[c], count[c + 1]):
             s = cell_seg[k]
             body = seg_body[s]
-            if body == node_body[n]:
+            if body == own:
                 continue
             a = seg_a[s]
             b = seg_b[s]
+            ax = vert_pos[a, 0]
+            ay = vert_pos[a, 1]
+            bx = vert_pos[b, 0]
+            by = vert_pos[b, 1]
+            # the segment's box grown by the margin (and a part in 1e6 of it, far above
+            # the round-off of either test): a node outside it is farther than the margin
+            # from every point of the segment, which the distance below would find
+            # (four comparisons instead of a square root and two divisions: 3 in 4 of a
+            # cell's foreign segments are out of reach at the S45)
+            if py - max(ay, by) > reach or min(ay, by) - py > reach:
+                continue
             shift = 0.0
             if periodic:
-                mid = 0.5 * (vert_pos[a, 0] + vert_pos[b, 0])
-                shift = period * math.floor((mid - px) / period + 0.5)
-            dist, t = segment_distance(
-                px + shift, py, vert_pos[a, 0], vert_pos[a, 1], vert_pos[b, 0], vert_pos[b, 1]
-            )
+                shift = period * math.floor((0.5 * (ax + bx) - px) / period + 0.5)
+            if px + shift - max(ax, bx) > reach or min(ax, bx) - (px + shift) > reach:
+                continue
+            dist, t = segment_distance(px + shift, py, ax, ay, bx, by)
             if dist >= margin:
                 continue
             slot = -1
@@ -189,6 +201,16 @@ def _scan_nodes(
                 loc_seg[slot] = s
                 loc_t[slot] = t
                 loc_shift[slot] = shift
+        # the node's pairs by partner body (insertion sort of a handful): the list comes
+        # out sorted by key (node, body), as the contact history keeps it
+        for m in range(1, n_loc):
+            k = m
+            while k > 0 and loc_body[k - 1] > loc_body[k]:
+                for arr in (loc_body, loc_seg):
+                    arr[k - 1], arr[k] = arr[k], arr[k - 1]
+                for arr in (loc_dist, loc_t, loc_shift):
+                    arr[k - 1], arr[k] = arr[k], arr[k - 1]
+                k -= 1
         for m in range(n_loc):
             if o0 + found < o1:
                 out_node[o0 + found] = n
@@ -229,13 +251,11 @@ def broad_phase(
     shift ``k * period`` (written to ``out_shift``) that puts the node nearest to the
     segment's image; a node sees one image of each body, the nearest.
     """
-    count, cell_seg, xmin, ymin, nx, ny, cell_x = _bin_segments(
-        vert_pos, seg_a, seg_b, margin, cell_size, period
-    )
+    bins = _bin_segments(vert_pos, seg_a, seg_b, margin, cell_size, period)
     return _scan_nodes(
         0, node_pos.shape[0], node_pos, node_body, vert_pos, seg_a, seg_b, seg_body, margin,
-        cell_size, period, count, cell_seg, xmin, ymin, nx, ny, cell_x, out_node, out_body,
-        out_seg, out_t, out_shift, 0, out_node.shape[0],
+        cell_size, period, *bins, out_node, out_body, out_seg, out_t, out_shift, 0,
+        out_node.shape[0],
     )  # fmt: skip
 
 
@@ -250,18 +270,16 @@ def broad_phase_parallel(
     total would fit) it returns ``max(n_jobs * (largest + 1), capacity + 1)``, with
     ``largest`` the largest range's count: above the capacity, and enough for every share
     once the caller has reallocated."""
-    count, cell_seg, xmin, ymin, nx, ny, cell_x = _bin_segments(
-        vert_pos, seg_a, seg_b, margin, cell_size, period
-    )
+    bins = _bin_segments(vert_pos, seg_a, seg_b, margin, cell_size, period)
     n_nodes = node_pos.shape[0]
     capacity = out_node.shape[0]
     found = np.zeros(n_jobs, np.int64)
     for job in prange(n_jobs):
         found[job] = _scan_nodes(
             job * n_nodes // n_jobs, (job + 1) * n_nodes // n_jobs, node_pos, node_body,
-            vert_pos, seg_a, seg_b, seg_body, margin, cell_size, period, count, cell_seg, xmin,
-            ymin, nx, ny, cell_x, out_node, out_body, out_seg, out_t, out_shift,
-            job * capacity // n_jobs, (job + 1) * capacity // n_jobs,
+            vert_pos, seg_a, seg_b, seg_body, margin, cell_size, period, *bins, out_node,
+            out_body, out_seg, out_t, out_shift, job * capacity // n_jobs,
+            (job + 1) * capacity // n_jobs,
         )  # fmt: skip
     largest = 0
     overflow = False
@@ -295,6 +313,105 @@ def match_sorted(keys, old_keys):
         if j < old_keys.shape[0] and old_keys[j] == keys[i]:
             match[i] = j
     return match
+
+
+@njit(cache=True)
+def count_missing_sorted(keys, sorted_keys):
+    """How many of the sorted ``keys`` are not in the sorted ``sorted_keys``: one walk
+    along both lists (:func:`~labquake.solver.contact.history.count_missing` for keys in
+    any order)."""
+    missing = 0
+    j = 0
+    for i in range(keys.shape[0]):
+        while j < sorted_keys.shape[0] and sorted_keys[j] < keys[i]:
+            j += 1
+        if j == sorted_keys.shape[0] or sorted_keys[j] != keys[i]:
+            missing += 1
+    return missing
+
+
+@njit(cache=True, error_model="numpy")
+def init_fresh_contacts(
+    match, out_node, out_body, out_seg, out_shift, node_pos, vert_pos, seg_a, seg_b,
+    node_weight, node_body, body_kind, kinds, d_lim, bond_tol, c_node, c_body, c_seg, c_shift,
+    c_t, c_dn, c_dt, c_pn, c_pt, c_slip, c_dmax, c_law, c_w, c_damage, c_lost, c_bonded,
+):  # fmt: skip
+    """The state of the pairs a rebuild found that the old list did not hold (``match``
+    -1), written to the same rows of the new list; returns how many there are.
+
+    Gaps as the force kernel measures them (beyond a segment's end, the distance to its
+    end vertex; the reference is ``history._gaps``, the same bits); law and weight from
+    the two bodies' kinds (``kinds``: the codes of grain, continuum, membrane and plate):
+    membranes and plates frictional, continuum against continuum frictional (``LAW_BLOCK``),
+    anything else cohesive; a pair between two bodies that both carry nodes is seen from
+    both sides, so it takes half its node's tributary length.  With ``bond_tol`` >= 0 (the
+    start of a run) a cohesive pair whose node projects inside the segment within
+    ``bond_tol`` of it is an intact bond (a tie between a grain and a continuum);
+    otherwise cohesive pairs are born lost, contacts that start broken when they touch."""
+    grain, continuum, membrane, plate = kinds[0], kinds[1], kinds[2], kinds[3]
+    fresh = 0
+    for i in range(match.shape[0]):
+        if match[i] >= 0:
+            continue
+        fresh += 1
+        node = out_node[i]
+        body = out_body[i]
+        seg = out_seg[i]
+        shift = out_shift[i]
+        c_node[i] = node
+        c_body[i] = body
+        c_seg[i] = seg
+        c_shift[i] = shift
+        px = node_pos[node, 0] + shift
+        py = node_pos[node, 1]
+        ax = vert_pos[seg_a[seg], 0]
+        ay = vert_pos[seg_a[seg], 1]
+        bx = vert_pos[seg_b[seg], 0]
+        by = vert_pos[seg_b[seg], 1]
+        length = math.hypot(bx - ax, by - ay)
+        tx = (bx - ax) / length
+        ty = (by - ay) / length
+        rx = px - ax
+        ry = py - ay
+        t = (rx * tx + ry * ty) / length
+        dn = rx * ty - ry * tx
+        if t < 0.0:
+            dn = math.hypot(rx, ry)
+        elif t > 1.0:
+            dn = math.hypot(px - bx, py - by)
+        c_t[i] = t
+        c_dn[i] = dn
+        c_dt[i] = 0.0
+        c_pn[i] = 0.0
+        c_pt[i] = 0.0
+        c_slip[i] = 0.0
+        c_dmax[i] = d_lim
+        k_node = body_kind[node_body[node]]
+        k_partner = body_kind[body]
+        is_membrane = k_node == membrane or k_partner == membrane
+        is_plate = k_partner == plate
+        is_block = k_node == continuum and k_partner == continuum
+        wall = is_membrane or is_plate or is_block
+        if is_membrane:
+            c_law[i] = LAW_MEMBRANE
+        elif is_plate:
+            c_law[i] = LAW_WALL
+        elif is_block:
+            c_law[i] = LAW_BLOCK
+        else:
+            c_law[i] = LAW_CZM
+        c_w[i] = node_weight[node] if is_plate else 0.5 * node_weight[node]
+        bond = not wall and bond_tol >= 0.0 and abs(dn) <= bond_tol and t >= 0.0 and t <= 1.0
+        tie = bond and (
+            (k_node == grain and k_partner == continuum)
+            or (k_node == continuum and k_partner == grain)
+        )
+        if tie:
+            c_law[i] = LAW_TIE
+        c_damage[i] = 0.0 if bond else 1.0
+        c_lost[i] = 0 if bond or wall else 1
+        c_bonded[i] = 1 if bond and not tie else 0
+    return fresh
 
 
 @njit(cache=True)

@@ -13,15 +13,17 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ..model import KIND_CONTINUUM, KIND_GRAIN, KIND_MEMBRANE, KIND_PLATE
-from ._kernels import (
-    LAW_BLOCK,
+from ._kernels import (  # (the law codes also for callers that import them from here)
+    LAW_BLOCK,  # noqa: F401
     LAW_CZM,
-    LAW_MEMBRANE,
+    LAW_MEMBRANE,  # noqa: F401
     LAW_TIE,
-    LAW_WALL,
+    LAW_WALL,  # noqa: F401
     broad_phase,
     broad_phase_parallel,
     compact,
+    count_missing_sorted,
+    init_fresh_contacts,
     match_sorted,
     separation_bound,
     take_matched,
@@ -93,9 +95,12 @@ class ContactHistory:
 
 def count_missing(keys: np.ndarray, sorted_keys: np.ndarray) -> int:
     """How many of ``keys`` are not in ``sorted_keys`` (sorted, as a history's keys are):
-    a binary search each, where :func:`numpy.isin` hashes both lists."""
+    one walk along both lists when ``keys`` are sorted too, else a binary search each
+    (where :func:`numpy.isin` hashes both lists)."""
     if sorted_keys.size == 0:
         return int(keys.size)
+    if keys.size < 2 or bool(np.all(keys[1:] >= keys[:-1])):
+        return int(count_missing_sorted(keys, sorted_keys))  # (a rebuild's: sorted too)
     pos = np.minimum(np.searchsorted(sorted_keys, keys), sorted_keys.size - 1)
     return int((sorted_keys[pos] != keys).sum())
 
@@ -254,14 +259,17 @@ def rebuild_contacts(
     out_node, out_body, out_seg = out_node[:found], out_body[:found], out_seg[:found]
     out_shift = out_shift[:found]
     keys = out_node * nb + out_body
-    order = np.argsort(keys, kind="stable")
-    keys, out_node, out_body, out_seg, out_shift = (
-        keys[order],
-        out_node[order],
-        out_body[order],
-        out_seg[order],
-        out_shift[order],
-    )
+    # the broad phase writes the pairs sorted by key (nodes in order, each node's partners
+    # by body): checked, not assumed
+    if found > 1 and not np.all(keys[1:] > keys[:-1]):
+        order = np.argsort(keys, kind="stable")
+        keys, out_node, out_body, out_seg, out_shift = (
+            keys[order],
+            out_node[order],
+            out_body[order],
+            out_seg[order],
+            out_shift[order],
+        )
     if spare is not None and spare is not hist and spare.capacity >= found:
         new = spare
     else:
@@ -277,50 +285,17 @@ def rebuild_contacts(
         if f.name == "n":
             continue
         take_matched(getattr(new, f.name)[:found], getattr(hist, f.name)[: hist.n], match)
-    fresh = ~kept
-    nf = np.flatnonzero(fresh)
-    new.node[nf] = out_node[fresh]
-    new.body[nf] = out_body[fresh]
-    new.seg[nf] = out_seg[fresh]
-    new.shift[nf] = out_shift[fresh]
-    dn, t = _gaps(node_pos[out_node[fresh]], vert_pos, model.seg_a, model.seg_b, out_seg[fresh],
-                  out_shift[fresh])  # fmt: skip
-    new.t[nf] = t
-    new.dn[nf] = dn
-    new.dt[nf] = 0.0
-    new.pn[nf] = 0.0
-    new.pt[nf] = 0.0
-    new.slip[nf] = 0.0
-    new.dmax[nf] = d_lim
-    node_w = model.node_weight[out_node[fresh]]
-    kind_node = model.body_kind[model.node_body[out_node[fresh]]]
-    kind_partner = model.body_kind[out_body[fresh]]
-    membrane = (kind_node == KIND_MEMBRANE) | (kind_partner == KIND_MEMBRANE)
-    plate = kind_partner == KIND_PLATE
-    # continuum against continuum (sample and block, the two half-samples): frictional;
-    # a grain against a continuum: cohesive like a grain pair (a tie where bonded at t = 0,
-    # else born broken when it touches: gouge on a crack face or on the frontier)
-    block = (kind_node == KIND_CONTINUUM) & (kind_partner == KIND_CONTINUUM)
-    grain_continuum = ((kind_node == KIND_GRAIN) & (kind_partner == KIND_CONTINUUM)) | (
-        (kind_node == KIND_CONTINUUM) & (kind_partner == KIND_GRAIN)
-    )
-    wall = membrane | plate | block  # frictional, no cohesion
-    new.law[nf] = np.where(
-        membrane, LAW_MEMBRANE, np.where(plate, LAW_WALL, np.where(block, LAW_BLOCK, LAW_CZM))
-    )
-    # interfaces between bodies that both carry nodes (grains, membranes) are seen from
-    # both sides (each node against the other's segments); plates carry no nodes
-    new.w[nf] = np.where(plate, node_w, 0.5 * node_w)
+    kinds = np.array([KIND_GRAIN, KIND_CONTINUUM, KIND_MEMBRANE, KIND_PLATE], np.int64)
     if initial:
-        tol = 1e-9 * model.grain_size if bond_tolerance is None else bond_tolerance
-        bond = ~wall & (np.abs(dn) <= tol) & (t >= 0.0) & (t <= 1.0)
+        bond_tol = 1e-9 * model.grain_size if bond_tolerance is None else bond_tolerance
     else:
-        bond = np.zeros(nf.size, bool)
-    tie = bond & grain_continuum
-    new.law[nf[tie]] = LAW_TIE
-    new.damage[nf] = np.where(bond, 0.0, 1.0)
-    new.lost[nf] = np.where(bond | wall, 0, 1)
-    new.bonded[nf] = bond & ~tie  # bond damage and grain damage count grain-grain bonds
+        bond_tol = -1.0  # no bonds after the start
+    n_fresh = init_fresh_contacts(
+        match, out_node, out_body, out_seg, out_shift, node_pos, vert_pos, model.seg_a,
+        model.seg_b, model.node_weight, model.node_body, model.body_kind, kinds, d_lim,
+        float(bond_tol), new.node, new.body, new.seg, new.shift, new.t, new.dn, new.dt, new.pn,
+        new.pt, new.slip, new.dmax, new.law, new.w, new.damage, new.lost, new.bonded,
+    )  # fmt: skip
     if drop_gap is not None and convex is None:
         raise ValueError(
             f"drop_gap is {drop_gap!r} and convex is None; expected one convexity flag per "
@@ -369,7 +344,7 @@ def rebuild_contacts(
         new = merged
     report = RebuildReport(
         found=n_found,
-        new=int(fresh.sum()),
+        new=int(n_fresh),
         retained=int(keep.size),
         reallocations=reallocations,
         dropped_lost=dropped,
