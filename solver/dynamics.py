@@ -65,6 +65,20 @@ PARALLEL_MIN_CONTACTS = 50_000
 LOST_DROP = 2.2
 
 
+def _corners_to_renew(model) -> np.ndarray:
+    """The segments whose corner bounds a rebuild renews: those whose own vertices or
+    whose neighbours' vertices are not all of one rigid body (a deformable vertex, or a
+    segment joining two bodies)."""
+    m = model
+    body = np.where(m.vert_point >= 0, -1, m.vert_body)  # -1: a deformable vertex
+    owner = np.where(body[m.seg_a] == body[m.seg_b], body[m.seg_a], -1)  # -1: none rigid
+    renew = owner < 0
+    for nb in (m.seg_next, m.seg_prev):
+        has = nb >= 0
+        renew |= has & (owner[np.maximum(nb, 0)] != owner)
+    return np.flatnonzero(renew)
+
+
 def thread_safe_model(model) -> bool:
     """Whether the threaded contact kernel, scatter and gather can run on ``model`` with
     the serial bits and without races: nodes and vertices numbered body after body; every
@@ -290,22 +304,20 @@ class Simulation:
         (:func:`~labquake.solver._dynamics_kernels.corner_bounds`)."""
         m = self.model
         corner = getattr(self, "seg_corner", None)
-        if corner is None or corner.shape != (m.seg_a.shape[0], 2):
+        soft = getattr(self, "_soft_corners", None)
+        if corner is None or soft is None or corner.shape != (m.seg_a.shape[0], 2):
             corner = K.corner_bounds(self.vert_pos, m.vert_point, m.seg_a, m.seg_b, m.seg_next,
                                      m.seg_prev)  # fmt: skip
-            # later rebuilds renew the corners with a deformable vertex only: a rigid
-            # polygon's turns do not change as it moves (up to round-off, which the rigid
-            # corners' margin covers a thousand times over), and renewing all of them
-            # was a tenth of a rebuild at the S45
-            soft = m.vert_point >= 0
-            own = soft[m.seg_a] | soft[m.seg_b]
-            near = own.copy()
-            for nb in (m.seg_next, m.seg_prev):
-                near |= np.where(nb >= 0, own[np.maximum(nb, 0)], False)
-            self._soft_corners = np.flatnonzero(near)
+            # later rebuilds renew only the corners whose vertices are not all of one rigid
+            # body: a rigid polygon's turns do not change as it moves (up to round-off,
+            # which the rigid corners' margin covers ten thousand times over), and
+            # renewing all of them was a tenth of a rebuild at the S45
+            self._soft_corners = _corners_to_renew(m)
             return corner
+        # a new array, not the old one edited: whoever holds the last bounds keeps them
+        corner = corner.copy()
         K.update_corner_bounds(self.vert_pos, m.vert_point, m.seg_a, m.seg_b, m.seg_next,
-                               m.seg_prev, self._soft_corners, corner)  # fmt: skip
+                               m.seg_prev, soft, corner)  # fmt: skip
         return corner
 
     def _rebuild(self, initial: bool = False):

@@ -2,6 +2,8 @@
 state, the corner bounds kept for rigid polygons, the sorted broad-phase list and the
 live-contact invariant's count."""
 
+from dataclasses import fields
+
 import numpy as np
 import pytest
 
@@ -91,9 +93,11 @@ def test_fresh_contacts_match_the_numpy_version(bond_tol):
     node_pos[out_node[on], 0] -= out_shift[on]
     match = np.where(rng.random(n_pairs) < 0.3, 7, -1)  # 7: a kept pair, left alone
     new = ContactHistory.empty(n_pairs)
-    for f in ("t", "dn", "dt", "pn", "pt", "slip", "dmax", "w", "damage"):
+    for f in ("t", "dn", "dt", "pn", "pt", "slip", "dmax", "w", "damage", "shift"):
         getattr(new, f)[:] = -9.0
+    new.node[:] = new.body[:] = new.seg[:] = -9
     new.law[:] = new.lost[:] = new.bonded[:] = 99
+    stale = {f.name: getattr(new, f.name).copy() for f in fields(ContactHistory) if f.name != "n"}
     n = init_fresh_contacts(
         match, out_node, out_body, out_seg, out_shift, node_pos, vert_pos, seg_a, seg_b,
         node_weight, node_body, body_kind, KINDS, 3e-7, bond_tol, new.node, new.body, new.seg,
@@ -112,28 +116,40 @@ def test_fresh_contacts_match_the_numpy_version(bond_tol):
         assert ref["bonded"].sum() > 5
     for name, want in ref.items():
         np.testing.assert_array_equal(getattr(new, name)[fresh], want, err_msg=name)
-    np.testing.assert_array_equal(new.node[fresh], out_node[fresh])
-    np.testing.assert_array_equal(new.shift[fresh], out_shift[fresh])
-    assert np.all(new.dmax[fresh] == 3e-7) and np.all(new.dt[fresh] == 0.0)
-    assert np.all(new.t[~fresh] == -9.0) and np.all(new.law[~fresh] == 99)
+    for name, want in (("node", out_node), ("body", out_body), ("seg", out_seg),
+                       ("shift", out_shift)):  # fmt: skip
+        np.testing.assert_array_equal(getattr(new, name)[fresh], want[fresh], err_msg=name)
+    assert np.all(new.dmax[fresh] == 3e-7)
+    for name in ("dt", "pn", "pt", "slip"):
+        assert np.all(getattr(new, name)[fresh] == 0.0), name
+    for name, old in stale.items():  # the kept rows are the caller's to fill
+        np.testing.assert_array_equal(getattr(new, name)[~fresh], old[~fresh], err_msg=name)
 
 
 def test_the_broad_phase_writes_its_pairs_sorted_by_key():
     """Nodes in order, each node's partners by body: the contact history's order, so that
-    a rebuild need not sort (it checks)."""
+    a rebuild need not sort (it checks).  The segments are listed in a shuffled order, so
+    that the cells meet a node's partners out of body order; the pairs are those of the
+    unshuffled list."""
     m = build_model(generate_tessellation(5 * D, 5 * D, D, seed=3), 2700.0, plates=True)
     sim = Simulation(m, CZM, dt=1e-10)
     rng = np.random.default_rng(2)
     m.body_q[:, :2] += rng.normal(scale=0.05 * D, size=(m.n_bodies, 2))
     sim._update_points()
     cap = 20 * sim.node_pos.shape[0]
-    out = [np.empty(cap, np.int64) for _ in range(3)] + [np.empty(cap), np.zeros(cap)]
-    n = broad_phase(sim.node_pos, m.node_body, sim.vert_pos, m.seg_a, m.seg_b, m.seg_body,
-                    0.3 * D, 0.8 * D, *out, 0.0)  # fmt: skip
-    keys = out[0][:n] * m.n_bodies + out[1][:n]
-    per_node = np.bincount(out[0][:n])
+
+    def pairs(order):
+        out = [np.empty(cap, np.int64) for _ in range(3)] + [np.empty(cap), np.zeros(cap)]
+        n = broad_phase(sim.node_pos, m.node_body, sim.vert_pos, m.seg_a[order],
+                        m.seg_b[order], m.seg_body[order], 0.3 * D, 0.8 * D, *out, 0.0)  # fmt: skip
+        return out[0][:n] * m.n_bodies + out[1][:n]
+
+    listed = pairs(np.arange(m.seg_a.size))
+    keys = pairs(rng.permutation(m.seg_a.size))
+    per_node = np.bincount(keys // m.n_bodies)
     assert per_node.max() >= 3  # nodes with several partners, whose order is sorted here
     assert np.all(np.diff(keys) > 0)
+    np.testing.assert_array_equal(keys, listed)
 
 
 def test_count_missing_of_sorted_keys_agrees_with_isin():
@@ -209,9 +225,10 @@ def test_rigid_corners_kept_from_the_first_rebuild_change_no_bit():
     np.testing.assert_allclose(kept.seg_corner[finite], now[finite], rtol=1e-12, atol=0)
 
 
-def test_the_corners_renewed_are_those_next_to_a_deformable_vertex():
+def test_the_corners_renewed_are_those_not_all_on_one_rigid_body():
     """On the demo sawcut (grains and continua): exactly the segments with a deformable
-    vertex or a neighbour segment with one, renewed to the full pass's bits."""
+    vertex or a neighbour segment with one, renewed to the full pass's bits into a new
+    array (a caller's last bounds stay as they were)."""
     from labquake.solver.sawcut import SawcutRun
     from labquake.solver.scenes import load_scene
 
@@ -227,9 +244,38 @@ def test_the_corners_renewed_are_those_next_to_a_deformable_vertex():
     assert 0 < len(want) < m.seg_a.size
     # the continua strain, then a rebuild: the renewed rows are the full pass's
     m.point_q[:, 0] *= 1.001
+    held = sim.seg_corner
+    before = held.copy()
     sim._rebuild()
     full = corner_bounds(sim.vert_pos, m.vert_point, m.seg_a, m.seg_b, m.seg_next, m.seg_prev)
     np.testing.assert_array_equal(sim.seg_corner[want], full[want])
+    assert sim.seg_corner is not held and np.array_equal(held, before, equal_nan=True)
+    assert not np.array_equal(held[want], full[want])  # (the strain did turn them)
+
+
+def test_a_segment_joining_two_rigid_bodies_has_its_corners_renewed():
+    """A corner is kept only when the segment and its neighbours are all on one rigid
+    body: a segment whose vertices, or whose neighbour's, belong to another rigid body
+    or to a deformable point is renewed at every rebuild."""
+    from types import SimpleNamespace
+
+    from labquake.solver.dynamics import _corners_to_renew
+
+    # two closed squares, vertices 0-3 of body 0 and 4-7 of body 1; segment s joins s, s + 1
+    seg_a = np.arange(8)
+    seg_b = np.array([1, 2, 3, 0, 5, 6, 7, 4])
+    seg_next = np.array([1, 2, 3, 0, 5, 6, 7, 4])
+    seg_prev = np.array([3, 0, 1, 2, 7, 4, 5, 6])
+    model = SimpleNamespace(
+        vert_point=np.full(8, -1), vert_body=np.repeat([0, 1], 4), seg_a=seg_a, seg_b=seg_b,
+        seg_next=seg_next, seg_prev=seg_prev,
+    )  # fmt: skip
+    assert _corners_to_renew(model).size == 0
+    model.vert_body = np.array([0, 0, 1, 0, 1, 1, 1, 1])  # vertex 2 on the other body
+    np.testing.assert_array_equal(_corners_to_renew(model), [0, 1, 2, 3])  # 1, 2 and their
+    model.vert_body = np.repeat([0, 1], 4)  # neighbours 0 and 3 (whose corner it is)
+    model.vert_point = np.array([-1, -1, -1, -1, -1, 0, -1, -1])  # vertex 5 deformable
+    np.testing.assert_array_equal(_corners_to_renew(model), [4, 5, 6, 7])
 
 
 def test_gershgorin_rows_of_a_spring_and_its_dashpot_at_once_are_those_of_two_passes():

@@ -168,11 +168,12 @@ def _scan_nodes(
             ay = vert_pos[a, 1]
             bx = vert_pos[b, 0]
             by = vert_pos[b, 1]
-            # the segment's box grown by the margin (and a part in 1e6 of it, far above
-            # the round-off of either test): a node outside it is farther than the margin
-            # from every point of the segment, which the distance below would find
-            # (four comparisons instead of a square root and two divisions: 3 in 4 of a
-            # cell's foreign segments are out of reach at the S45)
+            # the segment's box grown by the margin and a part in 1e6 of it (above the
+            # round-off of either test while the margin exceeds 1e-10 of the coordinates;
+            # the scenes' margins are 1e-4 of them or more): a node outside it is farther
+            # than the margin from every point of the segment, which the distance below
+            # would find (four comparisons instead of a square root and two divisions:
+            # 3 in 4 of a cell's foreign segments are out of reach at the S45)
             if py - max(ay, by) > reach or min(ay, by) - py > reach:
                 continue
             shift = 0.0
