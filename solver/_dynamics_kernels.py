@@ -918,26 +918,37 @@ def _side_entries(
 
 
 @njit(cache=True, inline="always")
+def _gershgorin_vectors(direction, n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, sq_body,
+                        sq_point, g):  # fmt: skip
+    """The mass-scaled kinematic vector g of a spring along x (``direction`` 0) or y (1)
+    over its entries' degrees of freedom, into ``g`` (n_ent, 3); returns its 1-norm (for
+    the Gershgorin rows; the eigenvalue operator uses g alone)."""
+    ux = 1.0 if direction == 0 else 0.0
+    uy = 1.0 - ux
+    norm1 = 0.0
+    for e in range(n_ent):
+        i = ent_idx[e]
+        if ent_kind[e] == 0:
+            g[e, 0] = ent_w[e] * ux * sq_body[i, 0]
+            g[e, 1] = ent_w[e] * uy * sq_body[i, 1]
+            g[e, 2] = ent_w[e] * (ent_rx[e] * uy - ent_ry[e] * ux) * sq_body[i, 2]
+        else:
+            g[e, 0] = ent_w[e] * ux * sq_point[i]
+            g[e, 1] = ent_w[e] * uy * sq_point[i]
+            g[e, 2] = 0.0
+        norm1 += abs(g[e, 0]) + abs(g[e, 1]) + abs(g[e, 2])
+    return norm1
+
+
+@njit(cache=True, inline="always")
 def _gershgorin_add(
     n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, kw, sq_body, sq_point, row_body,
     row_point, g,
 ):  # fmt: skip
     """Row sums of one spring k g g^T (mass-scaled) for two orthogonal directions."""
     for direction in range(2):
-        ux = 1.0 if direction == 0 else 0.0
-        uy = 1.0 - ux
-        norm1 = 0.0
-        for e in range(n_ent):
-            i = ent_idx[e]
-            if ent_kind[e] == 0:
-                g[e, 0] = ent_w[e] * ux * sq_body[i, 0]
-                g[e, 1] = ent_w[e] * uy * sq_body[i, 1]
-                g[e, 2] = ent_w[e] * (ent_rx[e] * uy - ent_ry[e] * ux) * sq_body[i, 2]
-            else:
-                g[e, 0] = ent_w[e] * ux * sq_point[i]
-                g[e, 1] = ent_w[e] * uy * sq_point[i]
-                g[e, 2] = 0.0
-            norm1 += abs(g[e, 0]) + abs(g[e, 1]) + abs(g[e, 2])
+        norm1 = _gershgorin_vectors(direction, n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry,
+                                    sq_body, sq_point, g)  # fmt: skip
         for e in range(n_ent):
             i = ent_idx[e]
             if ent_kind[e] == 0:
@@ -957,20 +968,8 @@ def _gershgorin_add_both(
     degrees of freedom at once: their kinematic vectors are the same, so they are built
     once (each row gets the same sums, in the same order, as from two calls)."""
     for direction in range(2):
-        ux = 1.0 if direction == 0 else 0.0
-        uy = 1.0 - ux
-        norm1 = 0.0
-        for e in range(n_ent):
-            i = ent_idx[e]
-            if ent_kind[e] == 0:
-                g[e, 0] = ent_w[e] * ux * sq_body[i, 0]
-                g[e, 1] = ent_w[e] * uy * sq_body[i, 1]
-                g[e, 2] = ent_w[e] * (ent_rx[e] * uy - ent_ry[e] * ux) * sq_body[i, 2]
-            else:
-                g[e, 0] = ent_w[e] * ux * sq_point[i]
-                g[e, 1] = ent_w[e] * uy * sq_point[i]
-                g[e, 2] = 0.0
-            norm1 += abs(g[e, 0]) + abs(g[e, 1]) + abs(g[e, 2])
+        norm1 = _gershgorin_vectors(direction, n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry,
+                                    sq_body, sq_point, g)  # fmt: skip
         for e in range(n_ent):
             i = ent_idx[e]
             if ent_kind[e] == 0:
@@ -1143,19 +1142,14 @@ def _spring_apply(n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, kw, sq_body, 
                   x_body, x_point, y_body, y_point, g):  # fmt: skip
     """y += kw g (g . x) for one spring acting alike in x and y (mass-scaled)."""
     for direction in range(2):
-        ux = 1.0 if direction == 0 else 0.0
-        uy = 1.0 - ux
+        _gershgorin_vectors(direction, n_ent, ent_kind, ent_idx, ent_w, ent_rx, ent_ry, sq_body,
+                            sq_point, g)  # fmt: skip
         dot = 0.0
         for e in range(n_ent):
             i = ent_idx[e]
             if ent_kind[e] == 0:
-                g[e, 0] = ent_w[e] * ux * sq_body[i, 0]
-                g[e, 1] = ent_w[e] * uy * sq_body[i, 1]
-                g[e, 2] = ent_w[e] * (ent_rx[e] * uy - ent_ry[e] * ux) * sq_body[i, 2]
                 dot += g[e, 0] * x_body[i, 0] + g[e, 1] * x_body[i, 1] + g[e, 2] * x_body[i, 2]
             else:
-                g[e, 0] = ent_w[e] * ux * sq_point[i]
-                g[e, 1] = ent_w[e] * uy * sq_point[i]
                 dot += g[e, 0] * x_point[i, 0] + g[e, 1] * x_point[i, 1]
         s = kw * dot
         for e in range(n_ent):
