@@ -300,3 +300,46 @@ def test_gershgorin_rows_of_a_spring_and_its_dashpot_at_once_are_those_of_two_pa
         _gershgorin_add_both(n_ent, *ent, kw, c, sq_body, sq_point, *both, g)
     for a, b in zip(one, both, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_the_walk_guard_with_the_corner_bounds_is_the_walk_without_it():
+    """The narrow-phase guard, where it matters: nodes deep inside a convex hexagon, each
+    starting on a face it projects on.  With the hexagon's corner bounds the walk ends on
+    the same face with the same gap, parameter and path, bit for bit, as with no guard
+    (inf bounds), for every node; with bounds of 0 (every switch skipped) it does not, for
+    many: the nodes nearer a neighbouring face, which the bounds must let through.  Bounds
+    1 % below the hexagon's fail the first assertion (checked by hand): the scenes' crushed
+    assemblies and gases, where a node seldom switches faces inside a segment, could not
+    show that."""
+    from labquake.solver.contact._kernels import _walk
+
+    angle = np.linspace(0, 2 * np.pi, 7)[:-1] + np.random.default_rng(1).uniform(-0.2, 0.2, 6)
+    vert_pos = 1e-4 * np.stack([np.cos(angle), np.sin(angle)], 1)  # counter-clockwise
+    seg_a = np.arange(6)
+    seg_b = (seg_a + 1) % 6
+    seg_next, seg_prev = seg_b.copy(), (seg_a - 1) % 6
+    bounds = corner_bounds(vert_pos, np.full(6, -1), seg_a, seg_b, seg_next, seg_prev)
+    assert np.all(np.isfinite(bounds))
+    rng = np.random.default_rng(2)
+    runs = {"bounds": [], "none": [], "zero": []}
+    starts = 0
+    while starts < 3000:
+        p = rng.uniform(-1e-4, 1e-4, 2)
+        j = int(rng.integers(0, 6))
+        a, b = vert_pos[seg_a[j]], vert_pos[seg_b[j]]
+        e = b - a
+        t = np.dot(p - a, e) / np.dot(e, e)
+        ex, ey = (vert_pos[seg_b] - vert_pos[seg_a]).T
+        rx, ry = (p - vert_pos[seg_a]).T
+        inside = bool(np.all(ex * ry - ey * rx > 0))  # left of every face
+        if not (inside and 0.0 <= t <= 1.0):
+            continue
+        starts += 1
+        for name, corner in (("bounds", bounds), ("none", np.full((6, 2), np.inf)),
+                             ("zero", np.zeros((6, 2)))):  # fmt: skip
+            runs[name].append(
+                _walk(p[0], p[1], j, t, vert_pos, seg_a, seg_b, seg_next, seg_prev, corner)
+            )
+    assert runs["bounds"] == runs["none"]
+    moved = sum(r[0] != z[0] for r, z in zip(runs["none"], runs["zero"], strict=True))
+    assert moved > 0.5 * starts  # deep nodes: most (74 %) are nearer another face
