@@ -233,7 +233,7 @@ def _s45(steps, repeats):
 
     def rebuild():
         sim._rebuild()
-        sim.check_time_step(sim.dt)
+        sim.check_time_step(sim.dt, _points_current=True)  # (as in Simulation.run)
 
     t_rebuild = _median_time(rebuild, 3)
     return {

@@ -132,6 +132,8 @@ class RebuildReport:
 
 
 def _gaps(node_pos, vert_pos, seg_a, seg_b, seg, shift=0.0):
+    """Gaps and projection parameters of nodes on segments, in numpy: the reference of
+    :func:`~labquake.solver.contact._kernels.init_fresh_contacts` (tests)."""
     node_pos = np.array(node_pos, dtype=float)
     node_pos[:, 0] += shift  # the node's periodic image facing the segment
     a = vert_pos[seg_a[seg]]
