@@ -13,6 +13,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from . import _damping_kernels
+from ._damping_kernels import damp_contacts
 from ._station_kernels import sample_stations
 from .contact._kernels import (
     ACC_BOND,
@@ -53,6 +55,7 @@ W_VISCOUS = N_LAWS + 7  # dissipated by Rayleigh damping
 W_ABSORB = N_LAWS + 8  # work of the absorbing forces on the points (-f . v)
 W_ABSORB_REF = N_LAWS + 9  # f . v_ref of the absorbing forces: what the plates do through them
 W_N = N_LAWS + 10
+assert (_damping_kernels.W_DAMPING, _damping_kernels.W_BOUNDARY) == (W_DAMPING, W_BOUNDARY)
 
 
 @njit(cache=True)
@@ -342,8 +345,8 @@ def compute_forces(
     node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b, seg_next, seg_prev,
     seg_corner, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn,
     c_dt, c_pn,
-    c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, press_seg,
-    press_p,
+    c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, c_damp,
+    press_seg, press_p,
     global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam, tri_mu, tri_beta,
     corotational, point_alpha, point_dashpot, point_vref, point_vref_src, c_rec, parallel,
     node_cuts, vert_cuts, chunk_start, chunk_straddle, scratch_start, scratch, energy=True,
@@ -368,7 +371,7 @@ def compute_forces(
             node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a,
             seg_b, seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt,
             c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
-            law, node_f, vert_f, acc, c_rec, chunk_start, chunk_straddle, scratch_start,
+            law, c_damp, node_f, vert_f, acc, c_rec, chunk_start, chunk_straddle, scratch_start,
             scratch, parallel, energy,
         )  # fmt: skip
     else:
@@ -376,7 +379,7 @@ def compute_forces(
             node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a,
             seg_b, seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt,
             c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
-            law, node_f, vert_f, acc, energy,
+            law, c_damp, node_f, vert_f, acc, energy,
         )  # fmt: skip
     _zero(body_fcat, parallel)
     _zero(point_fcat, parallel)
@@ -743,12 +746,12 @@ def run_steps(
     seg_next, seg_prev, seg_corner, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body,
     c_seg, c_t,
     c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
-    law,
+    law, c_damp,
     press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam,
     tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref, point_vref_src,
     c_rec, parallel, node_cuts, vert_cuts, chunk_start, chunk_straddle, scratch_start, scratch,
-    group_ptr,
-    group_points, group_free, work, energy_out, step0, time0, servo_points, servo_params,
+    group_ptr, group_points, group_free, point_group, group_invm, work, energy_out, step0, time0,
+    servo_points, servo_params,
     sample_every, st_ref_q, st_origin, st_lower_a, st_lower_b, st_lower_xi, st_lower_chain,
     st_upper_chain, st_upper_j, st_adj_ptr, st_adj_tri, st_adj_w, st_weights, st_period,
     buf_rate, buf_slip, buf_normal, buf_shear, buf_time, buf_theta, buf_mu, buf_count,
@@ -818,7 +821,7 @@ def run_steps(
             seg_corner, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t,
             c_dn, c_dt,
             c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
-            law,
+            law, c_damp,
             press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area,
             tri_lam, tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref,
             point_vref_src, c_rec, parallel, node_cuts, vert_cuts, chunk_start, chunk_straddle,
@@ -836,6 +839,15 @@ def run_steps(
         _work_and_kick(point_fcat, point_fcat_old, point_invm2, point_v, dt, work, half,
                        point_ftot, parallel)  # fmt: skip
         rigid_groups(group_ptr, group_points, group_free, point_v, point_invm)
+        if c_damp.shape[0] > 0:
+            # the contact dashpots, each integrated exactly over the step in turn (split
+            # from the velocity-Verlet step at the new positions, see damp_contacts)
+            damp_contacts(
+                dt, c_damp, c_node, c_seg, c_t, c_shift, n_contacts, node_va, node_vb,
+                node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q,
+                body_v, body_invm, point_v, point_invm2, point_group, group_ptr,
+                group_points, group_invm, work,
+            )  # fmt: skip
         if step < energy_out.shape[0]:
             energy_out[step, 0] = kinetic_energy(body_v, body_invm, point_v, point_invm)
             energy_out[step, 1] = acc[ACC_ELASTIC]

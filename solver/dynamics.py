@@ -104,6 +104,9 @@ def thread_safe_model(model) -> bool:
     return ok and one_owner(m.vert_point, m.vert_body)
 
 
+DAMPING_SCHEMES = ("explicit", "split")  # Simulation(damping=...)
+
+
 class Simulation:
     """Time integration of a :class:`~labquake.solver.model.Model`.
 
@@ -133,6 +136,15 @@ class Simulation:
         stiffness [Pa/m] (default the CZM k), Coulomb friction, damping ratio (default γ).
     global_damping : float
         Mass-proportional damping rate [1/s] (0: none), on bodies and points.
+    damping : {"explicit", "split"}
+        How the contact dashpots are integrated (also an attribute, set before a run).
+        ``"explicit"`` (the default): as forces at the half-step velocity, inside the
+        velocity-Verlet step; they then bound the stable step with the springs
+        (:meth:`critical_time_step`).  ``"split"``: each dashpot integrated exactly over
+        the step, contact after contact, after the Verlet step
+        (:func:`~labquake.solver._damping_kernels.damp_contacts`): stable at any step, so
+        that only the springs, the finite elements and their Rayleigh damping bound it
+        (on the demo 3.9 ns instead of 1.9 ns, docs/solver.md, "Split damping").
     capacity : int, optional
         Initial contact capacity (default: what the first contact list needs; grows as
         needed).
@@ -176,6 +188,7 @@ class Simulation:
         block_friction: float = 0.3,
         block_gamma: float | None = None,
         global_damping: float = 0.0,
+        damping: str = "explicit",
         capacity: int | None = None,
         bond: bool = True,
         lost_drop: float | None = LOST_DROP,
@@ -206,6 +219,7 @@ class Simulation:
             self.law[row, :3] = [czm.k if k is None else float(k), mu,
                                  czm.gamma if g is None else float(g)]  # fmt: skip
         self.global_damping = float(global_damping)
+        self.damping = damping
         self.step_ratio = 1.0  # eigenvalue / Gershgorin step bound (use_eigen_step_bound)
         nb = model.n_bodies
         npt = model.n_points
@@ -272,6 +286,55 @@ class Simulation:
         self.check_time_step(self.dt)
         self._forces()
         self.initial_energy = self.kinetic_energy() + self.elastic_energy()
+
+    # -- damping scheme -------------------------------------------------------------------
+    @property
+    def damping(self) -> str:
+        """How the contact dashpots are integrated: ``"explicit"`` or ``"split"`` (see the
+        class's parameters)."""
+        return self._damping
+
+    @damping.setter
+    def damping(self, value: str) -> None:
+        if value not in DAMPING_SCHEMES:
+            raise ValueError(
+                f"damping is {value!r}; expected one of {', '.join(map(repr, DAMPING_SCHEMES))}"
+            )
+        if value != getattr(self, "_damping", value):
+            self.step_ratio = 1.0  # (an eigenvalue bound measured for the other scheme)
+        self._damping = value
+
+    def _damping_arrays(self):
+        """The contact kernel's ``c_damp``: empty for explicit damping, else one row per
+        contact of the capacity (kept between steps; it holds no state)."""
+        if self._damping == "explicit":
+            return _NO_DAMP
+        cap = self.contacts.capacity
+        if getattr(self, "_c_damp", None) is None or self._c_damp.shape[0] < cap:
+            self._c_damp = np.zeros((cap, 4))
+        return self._c_damp
+
+    def _bound_law(self):
+        """The law table the step bounds see: with split damping the contact dashpots are
+        stable at any step, so their damping ratios are left out."""
+        if self._damping == "explicit":
+            return self.law
+        law = self.law.copy()
+        law[LAW_CZM, 6] = 0.0
+        law[1:, 2] = 0.0
+        return law
+
+    def _group_damping(self):
+        """Each point's rigid group (-1: none) and each group's inverse mass in its free
+        directions (0 in held ones), for the split dashpots."""
+        m = self.model
+        point_group = np.full(m.n_points, -1, np.int64)
+        group_invm = np.zeros((len(self.groups), 2))
+        for g, pts in enumerate(self.groups):
+            point_group[pts] = g
+            mass = float(np.sum(1.0 / m.point_invm[pts]))
+            group_invm[g] = np.where(self.group_free[g], 1.0 / mass, 0.0)
+        return point_group, group_invm
 
     # -- contacts -------------------------------------------------------------------------
     @property
@@ -405,7 +468,8 @@ class Simulation:
             m.body_q, m.body_invm, m.point_invm, m.vert_body, m.vert_point, self.vert_pos,
             self.vert_invm, self.node_pos, self.node_invm, m.node_weight, m.node_seg, m.node_xi,
             m.seg_a,
-            m.seg_b, c.node, c.seg, c.t, c.lost, c.law, c.w, c.shift, c.n, self.law, m.spring_a,
+            m.seg_b, c.node, c.seg, c.t, c.lost, c.law, c.w, c.shift, c.n, self._bound_law(),
+            m.spring_a,
             m.spring_b, m.spring_l0, m.spring_ea, row, row_c,
         )  # fmt: skip
 
@@ -431,7 +495,7 @@ class Simulation:
             m.body_q, m.body_invm, m.point_invm, m.vert_body, m.vert_point, self.vert_pos,
             self.vert_invm, self.node_pos, self.node_invm, m.node_weight, m.node_seg,
             m.node_xi, m.seg_a, m.seg_b, c.node, c.seg, c.t, c.lost, c.law, c.w, c.shift, c.n,
-            self.law, m.spring_a, m.spring_b, m.spring_l0, m.spring_ea, m.tri, m.tri_dndx,
+            self._bound_law(), m.spring_a, m.spring_b, m.spring_l0, m.spring_ea, m.tri, m.tri_dndx,
             m.tri_area, m.tri_lam, m.tri_mu, m.tri_beta, m.point_alpha, m.point_dashpot,
         )  # fmt: skip
 
@@ -578,7 +642,7 @@ class Simulation:
             self.node_pos, self.node_vel, self.node_invm, m.node_weight, self.vert_pos,
             self.vert_vel, self.vert_invm, m.seg_a, m.seg_b, m.seg_next, m.seg_prev,
             self.seg_corner, *arrays,
-            sel.size, self.law, node_f, vert_f, acc,
+            sel.size, self.law, _NO_DAMP, node_f, vert_f, acc,
         )  # fmt: skip
         scatter_node_forces(self.node_va, self.node_vb, m.node_xi, node_f, vert_f)
         body_fcat = np.zeros((m.n_bodies, K.N_CAT, 3))
@@ -604,7 +668,8 @@ class Simulation:
             self.node_vel, self.node_invm, m.node_weight, m.seg_a, m.seg_b, m.seg_next, m.seg_prev,
             self.seg_corner,
             m.spring_a, m.spring_b, m.spring_l0, m.spring_ea, *self.contacts.kernel_arrays(),
-            self.contacts.n, self.law, self.press_seg, self.press_p, self.global_damping,
+            self.contacts.n, self.law, self._damping_arrays(), self.press_seg, self.press_p,
+            self.global_damping,
             self.node_f, self.vert_f, self.acc, m.tri, m.tri_dndx, m.tri_area, m.tri_lam,
             m.tri_mu, m.tri_beta, m.corotational, m.point_alpha, m.point_dashpot, m.point_vref,
             m.point_vref_src, *self._contact_threads(),
@@ -681,6 +746,7 @@ class Simulation:
         rebuild_distance = self.rebuild_distance
         done = 0
         sampler = self.sampler if self.sampler is not None else _NO_SAMPLER
+        group_damping = self._group_damping()
         while done < n_steps:
             rec = out[done:] if record_energy else out
             steps, stuck = K.run_steps(
@@ -688,8 +754,8 @@ class Simulation:
                 self.body_fcat, self.body_fcat_old, self.body_q_ref, m.body_radius, m.point_q,
                 m.point_v, invm2, m.point_invm, self.point_fcat, self.point_fcat_old,
                 self.point_q_ref, *self._geometry(), self.group_ptr, self.group_points,
-                self.group_free, self.work, rec, self.steps, self.time, self.servo_points,
-                self.servo_params, *sampler.kernel_arrays(),
+                self.group_free, *group_damping, self.work, rec, self.steps, self.time,
+                self.servo_points, self.servo_params, *sampler.kernel_arrays(),
             )  # fmt: skip
             done += steps
             self.steps += steps
@@ -803,6 +869,8 @@ class Simulation:
 
 
 # the chunk plan argument of the serial kernel's runs (unused there)
+# the contact kernel's c_damp with explicit damping (dashpots as forces inside the step)
+_NO_DAMP = np.zeros((0, 4))
 _NO_PLAN = (np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros(1, np.int64),
             np.full(1, -1, np.int64))  # fmt: skip
 

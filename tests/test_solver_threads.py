@@ -158,15 +158,17 @@ def test_parallel_contact_kernel_gives_the_serial_bits(threads):
     model, sim = _compressed_assembly(48, 30)
     c = sim.contacts
 
-    def call(kernel, *extra, n=c.n):
+    def call(kernel, *extra, n=c.n, split=False):
         state = [a.copy() for a in c.kernel_arrays()]
         out = (np.zeros_like(sim.node_f), np.zeros_like(sim.vert_f), np.zeros_like(sim.acc))
+        # split damping: the kernel writes each contact's dashpots (stale rows beforehand)
+        c_damp = np.full((c.capacity, 4), np.nan) if split else np.zeros((0, 4))
         stuck = kernel(
             sim.node_pos, sim.node_vel, sim.node_invm, model.node_weight, sim.vert_pos,
             sim.vert_vel, sim.vert_invm, model.seg_a, model.seg_b, model.seg_next,
-            model.seg_prev, sim.seg_corner, *state, n, sim.law, *out, *extra, True,
+            model.seg_prev, sim.seg_corner, *state, n, sim.law, c_damp, *out, *extra, True,
         )  # fmt: skip
-        return stuck, state, out
+        return stuck, state, (*out, c_damp[:n])
 
     def same(reference, result, what):
         assert reference[0] == result[0], what
@@ -209,10 +211,25 @@ def test_parallel_contact_kernel_gives_the_serial_bits(threads):
             what = f"{n} contacts, {plan[1].size} chunks"
             same(call(contact_forces, n=n),
                  call(contact_forces_planned, rec, *plan, n_jobs, n=n), what)  # fmt: skip
+        # split damping: the dashpots' coefficients and normals instead of their forces
+        split = call(contact_forces, split=True)
+        same(split, call(contact_forces_parallel, _stale_scratch(c.capacity, sim.vert_f.shape[0]),
+                         5, split=True), "split damping, 5 chunks")  # fmt: skip
     finally:
         numba.set_num_threads(before)
     # the perturbation loaded the bonds: the check compares real forces and damage
     assert np.abs(serial[2][0]).max() > 0 and (serial[1][8][: c.n] > 0).any()
+    # with split damping the elastic forces, energies and state are the same bits, the
+    # damping columns empty, and the dashpots written where the explicit kernel damps
+    for a, b in zip(serial[1], split[1], strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(serial[2][0][:, :2], split[2][0][:, :2])
+    np.testing.assert_array_equal(serial[2][1][:, :2], split[2][1][:, :2])
+    np.testing.assert_array_equal(serial[2][2], split[2][2])
+    assert not split[2][0][:, 2:].any() and not split[2][1][:, 2:].any()
+    damped = split[2][3][:, 0] > 0
+    assert damped.any() and (~damped).any() and np.isfinite(split[2][3][:, :2]).all()
+    assert np.allclose(np.hypot(split[2][3][damped, 2], split[2][3][damped, 3]), 1.0)
 
 
 @pytest.mark.slow

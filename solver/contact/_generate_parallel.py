@@ -136,8 +136,8 @@ def chunk_plan(c_node, c_body, n_contacts, n_jobs):
 def contact_forces_parallel(
     node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
     seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
-    c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, node_f, vert_f,
-    acc, rec, n_jobs, energy=True,
+    c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, c_damp, node_f,
+    vert_f, acc, rec, n_jobs, energy=True,
 ):
     \"\"\":func:`~labquake.solver.contact._kernels.contact_forces` on numba's threads, with its
     bits: ``rec`` is a scratch array of shape (REC_ROWS, capacity), ``n_jobs`` the number of
@@ -149,7 +149,7 @@ def contact_forces_parallel(
     return contact_forces_planned(
         node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
         seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
-        c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, node_f,
+        c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, c_damp, node_f,
         vert_f, acc, rec, start, straddle, scratch_start, scratch, n_jobs, energy,
     )
 
@@ -158,8 +158,8 @@ def contact_forces_parallel(
 def contact_forces_planned(
     node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
     seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
-    c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, node_f, vert_f,
-    acc, rec, start, straddle, scratch_start, scratch, n_jobs, energy=True,
+    c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, c_damp, node_f,
+    vert_f, acc, rec, start, straddle, scratch_start, scratch, n_jobs, energy=True,
 ):
     \"\"\":func:`contact_forces_parallel` on the chunks of a :func:`chunk_plan` of these
     contacts (``start``, ``straddle``, ``scratch_start``, ``scratch``; a plan of another
@@ -185,7 +185,7 @@ def contact_forces_planned(
             node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a,
             seg_b, seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt,
             c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
-            law, node_f, vert_f, rec, blk, energy,
+            law, c_damp, node_f, vert_f, rec, blk, energy,
         )
     for chunk in range(n_chunks):
         n = straddle[chunk]

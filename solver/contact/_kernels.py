@@ -684,6 +684,7 @@ def contact_forces(
     c_shift,
     n_contacts,
     law,
+    c_damp,
     node_f,
     vert_f,
     acc,
@@ -710,6 +711,12 @@ def contact_forces(
         Row 0 (CZM): k, p_lim, p_res, d_lim, d_res, d_loss, gamma, unused.
         Rows 1, 2, 4 (frictional: plates, membranes, continuum pairs): k, mu, gamma, unused...
         Row 3 (tie: linear and unbreakable in both directions): k, unused, gamma, unused...
+    c_damp : ndarray of shape (capacity, 4) or (0, 4)
+        Empty: the dashpots act here, as forces at the half-step velocity (explicit, the
+        default).  Otherwise the contacts' damping is left to the exact pass after the
+        step (:func:`~labquake.solver._dynamics_kernels.damp_contacts`): each contact
+        writes its normal and tangential dashpot coefficients [N s/m per m] and its unit
+        normal (x, y) there instead (coefficients 0: no dashpot), and no damping force.
     node_f, vert_f : ndarray of shape (n_nodes, 4), (n_vertices, 4)
         Output, zeroed here: elastic (columns 0-1) and damping (2-3) forces [N/m] on the
         nodes (node side; :func:`scatter_node_forces` hands them to the node's vertices) and
@@ -736,7 +743,11 @@ def contact_forces(
     bond_czm = bond_wall = bond_mem = bond_tie = bond_blk = 0.0
     el_czm = el_wall = el_mem = el_tie = el_blk = 0.0
     stuck = 0
+    split = c_damp.shape[0] > 0
     for i in range(n_contacts):
+        if split:
+            c_damp[i, 0] = 0.0
+            c_damp[i, 1] = 0.0
         # the node and the segment's vertices as unsigned indices: numba wraps a negative
         # signed index on every access (a[i] reads a[i + len] for i < 0) unless LLVM can
         # prove it >= 0, which it cannot for an index loaded from memory; an unsigned one
@@ -917,10 +928,16 @@ def contact_forces(
                 cn = 2.0 * gamma * w * math.sqrt(kn * m_per_w)
                 # the same stiffness both ways (ties, sliding contacts): the same number
                 ct = cn if kt == kn else 2.0 * gamma * w * math.sqrt(kt * m_per_w)
-                vn = vrx * nx_ + vry * ny_
-                vt = vrx * tx + vry * ty
-                fdx = -(cn * vn * nx_ + ct * vt * tx)
-                fdy = -(cn * vn * ny_ + ct * vt * ty)
+                if split:
+                    c_damp[i, 0] = cn
+                    c_damp[i, 1] = ct
+                    c_damp[i, 2] = nx_
+                    c_damp[i, 3] = ny_
+                else:
+                    vn = vrx * nx_ + vry * ny_
+                    vt = vrx * tx + vry * ty
+                    fdx = -(cn * vn * nx_ + ct * vt * tx)
+                    fdy = -(cn * vn * ny_ + ct * vt * ty)
         node_f[n, 0] += fx
         node_f[n, 1] += fy
         node_f[n, 2] += fdx

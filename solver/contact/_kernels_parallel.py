@@ -76,6 +76,7 @@ def _contact_range(
     c_shift,
     n_contacts,
     law,
+    c_damp,
     node_f,
     vert_f,
     rec,
@@ -103,6 +104,7 @@ def _contact_range(
     bond_czm = bond_wall = bond_mem = bond_tie = bond_blk = 0.0
     el_czm = el_wall = el_mem = el_tie = el_blk = 0.0
     stuck = 0
+    split = c_damp.shape[0] > 0
     for k_ in range(i1 - i0):
         i = i0 + k_
         listed = i == nxt
@@ -111,6 +113,9 @@ def _contact_range(
             rec[8, col] = -1.0
             p += 1
             nxt = scratch[p]
+        if split:
+            c_damp[i, 0] = 0.0
+            c_damp[i, 1] = 0.0
         # the node and the segment's vertices as unsigned indices: numba wraps a negative
         # signed index on every access (a[i] reads a[i + len] for i < 0) unless LLVM can
         # prove it >= 0, which it cannot for an index loaded from memory; an unsigned one
@@ -291,10 +296,16 @@ def _contact_range(
                 cn = 2.0 * gamma * w * math.sqrt(kn * m_per_w)
                 # the same stiffness both ways (ties, sliding contacts): the same number
                 ct = cn if kt == kn else 2.0 * gamma * w * math.sqrt(kt * m_per_w)
-                vn = vrx * nx_ + vry * ny_
-                vt = vrx * tx + vry * ty
-                fdx = -(cn * vn * nx_ + ct * vt * tx)
-                fdy = -(cn * vn * ny_ + ct * vt * ty)
+                if split:
+                    c_damp[i, 0] = cn
+                    c_damp[i, 1] = ct
+                    c_damp[i, 2] = nx_
+                    c_damp[i, 3] = ny_
+                else:
+                    vn = vrx * nx_ + vry * ny_
+                    vt = vrx * tx + vry * ty
+                    fdx = -(cn * vn * nx_ + ct * vt * tx)
+                    fdy = -(cn * vn * ny_ + ct * vt * ty)
         if c_node[i] != straddle:
             node_f[n, 0] += fx
             node_f[n, 1] += fy
@@ -386,8 +397,8 @@ def chunk_plan(c_node, c_body, n_contacts, n_jobs):
 def contact_forces_parallel(
     node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
     seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
-    c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, node_f, vert_f,
-    acc, rec, n_jobs, energy=True,
+    c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, c_damp, node_f,
+    vert_f, acc, rec, n_jobs, energy=True,
 ):
     """:func:`~labquake.solver.contact._kernels.contact_forces` on numba's threads, with its
     bits: ``rec`` is a scratch array of shape (REC_ROWS, capacity), ``n_jobs`` the number of
@@ -399,7 +410,7 @@ def contact_forces_parallel(
     return contact_forces_planned(
         node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
         seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
-        c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, node_f,
+        c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, c_damp, node_f,
         vert_f, acc, rec, start, straddle, scratch_start, scratch, n_jobs, energy,
     )
 
@@ -408,8 +419,8 @@ def contact_forces_parallel(
 def contact_forces_planned(
     node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
     seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
-    c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, node_f, vert_f,
-    acc, rec, start, straddle, scratch_start, scratch, n_jobs, energy=True,
+    c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, c_damp, node_f,
+    vert_f, acc, rec, start, straddle, scratch_start, scratch, n_jobs, energy=True,
 ):
     """:func:`contact_forces_parallel` on the chunks of a :func:`chunk_plan` of these
     contacts (``start``, ``straddle``, ``scratch_start``, ``scratch``; a plan of another
@@ -435,7 +446,7 @@ def contact_forces_planned(
             node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a,
             seg_b, seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt,
             c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
-            law, node_f, vert_f, rec, blk, energy,
+            law, c_damp, node_f, vert_f, rec, blk, energy,
         )
     for chunk in range(n_chunks):
         n = straddle[chunk]

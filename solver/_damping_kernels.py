@@ -1,0 +1,357 @@
+"""The contact dashpots integrated exactly, one after the other (split damping).
+
+With ``Simulation(damping="split")`` the contact kernel leaves the dashpots out of the
+forces and writes, per contact, the normal and tangential dashpot coefficients c_n, c_t
+(the same numbers as the explicit path's, :func:`~labquake.solver.contact._kernels.
+damping_coefficient`) and the contact normal into ``c_damp``.  After the velocity-Verlet
+step, :func:`damp_contacts` then visits the contacts in the list's order and, for each, its
+normal then its tangential dashpot, and integrates that dashpot alone exactly over the step.
+
+One dashpot c along the unit direction u couples the degrees of freedom V of the node's
+vertices and the segment's vertices through the kinematic vector G (the same map that sends
+the contact's force to those vertices, the segment's moment couple included): its relative
+velocity is v_u = G . V, its force -c v_u G, so with a = G^T M^-1 G (the contact's inverse
+effective mass along u, rotations included),
+
+    dv_u/dt = -c a v_u,    v_u(h) = v_u e^{-c a h},
+
+which the impulse J = -c h v_u psi(c a h), psi(x) = (1 - e^{-x}) / x, applied as
+M^-1 G J, gives exactly.  Each such update conserves linear and angular momentum (the
+impulse acts on both sides, with its moment) and removes kinetic energy
+
+    D = -J (v_u + a J / 2) = c h v_u^2 psi (1 - (1 - e^{-x}) / 2) >= 0,
+
+whatever the step: this pass is stable for any h, so the step's stability limit is that of
+the undamped springs (the contact damping no longer enters the step bound; the finite
+elements' Rayleigh damping and the absorbing layers stay explicit and still do).  For
+c a h << 1 the impulse is the explicit -c v_u h to O(c a h).  The splitting (Verlet step,
+then the dashpots one by one at the new positions; one pass per step, the half passes at
+the end of a step and the start of the next merged) and the order of the contacts are the
+scheme's error, measured against the explicit scheme in docs/solver.md.
+
+Held directions (inverse mass 0) keep their velocity; the work the dashpot's impulse does
+on them counts as boundary work, as for any force (``_work_and_kick``).  Points of a rigid
+group (a plate) move as one in the group's free directions: there the group's total mass
+is the one the impulse moves, and it moves every point of the group.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .contact._kernels import N_LAWS
+
+W_DAMPING = N_LAWS  # (= _dynamics_kernels.W_DAMPING, W_BOUNDARY: the run's work entries)
+W_BOUNDARY = N_LAWS + 2
+STREAMS = 4  # interleaved runs of the contact list (_damp_contacts)
+MAX_ENTRIES = 4  # owners one dashpot moves: the node's two vertices and the segment's two
+
+
+@njit(cache=True, inline="always")
+def psi(x):
+    """(1 - e^-x) / x for x >= 0 (1 at 0), to round-off."""
+    if x < 1e-8:
+        return 1.0 - 0.5 * x
+    return -math.expm1(-x) / x
+
+
+@njit(cache=True, inline="always")
+def _add_entry(n_ent, ent_kind, ent_idx, ent_g, kind, idx, gx, gy, gr):
+    """Add the kinematic components (gx, gy, g_theta) of one vertex to its owner's entry,
+    a new one if the owner has none yet; returns the number of entries."""
+    for e in range(n_ent):
+        if ent_kind[e] == kind and ent_idx[e] == idx:
+            ent_g[e, 0] += gx
+            ent_g[e, 1] += gy
+            ent_g[e, 2] += gr
+            return n_ent
+    ent_kind[n_ent] = kind
+    ent_idx[n_ent] = idx
+    ent_g[n_ent, 0] = gx
+    ent_g[n_ent, 1] = gy
+    ent_g[n_ent, 2] = gr
+    return n_ent + 1
+
+
+@njit(cache=True, inline="always")
+def _vertex_entry(
+    v, fx, fy, n_ent, ent_kind, ent_idx, ent_g, vert_body, vert_point, vert_pos, body_q,
+    point_group,
+):  # fmt: skip
+    """The entry of vertex ``v`` receiving the force (fx, fy) per unit impulse: a rigid
+    body (kind 0: force and moment about its centre), a point (kind 1) or a rigid group of
+    points (kind 2)."""
+    p = vert_point[v]
+    if p >= 0:
+        g = point_group[p]
+        if g >= 0:
+            return _add_entry(n_ent, ent_kind, ent_idx, ent_g, 2, g, fx, fy, 0.0)
+        return _add_entry(n_ent, ent_kind, ent_idx, ent_g, 1, p, fx, fy, 0.0)
+    b = vert_body[v]
+    rx = vert_pos[v, 0] - body_q[b, 0]
+    ry = vert_pos[v, 1] - body_q[b, 1]
+    return _add_entry(n_ent, ent_kind, ent_idx, ent_g, 0, b, fx, fy, rx * fy - ry * fx)
+
+
+@njit(cache=True, inline="always")
+def _entry_invm(e, d, ent_kind, ent_idx, ent_rep, body_invm, point_invm2, group_invm):
+    i = ent_idx[e]
+    if ent_kind[e] == 0:
+        return body_invm[i, d]
+    if d == 2:
+        return 0.0
+    if ent_kind[e] == 1:
+        return point_invm2[i, d]
+    return group_invm[i, d]
+
+
+@njit(cache=True, inline="always")
+def _entry_vel(e, d, ent_kind, ent_idx, ent_rep, body_v, point_v):
+    if ent_kind[e] == 0:
+        return body_v[ent_idx[e], d]
+    if d == 2:
+        return 0.0
+    return point_v[ent_rep[e], d]
+
+
+@njit(cache=True, inline="always")
+def _damp_one(
+    i, h, c_damp, c_node, c_seg, c_t, c_shift, node_va, node_vb, node_xi, node_pos, seg_a,
+    seg_b, vert_body, vert_point, vert_pos, body_q, body_v, body_invm, point_v, point_invm2,
+    point_group, group_ptr, group_points, group_invm, ent_kind, ent_idx, ent_rep, ent_g,
+):  # fmt: skip
+    """Contact ``i``'s two dashpots; returns the energy they dissipate and the work of
+    their impulses on held directions."""
+    dissipated = 0.0
+    boundary = 0.0
+    if c_damp[i, 0] == 0.0 and c_damp[i, 1] == 0.0:
+        return dissipated, boundary
+    n = c_node[i]
+    j = c_seg[i]
+    tc = min(max(c_t[i], 0.0), 1.0)
+    xi = node_xi[n]
+    va = node_va[n]
+    vb = node_vb[n]
+    a = seg_a[j]
+    b = seg_b[j]
+    ex = vert_pos[b, 0] - vert_pos[a, 0]
+    ey = vert_pos[b, 1] - vert_pos[a, 1]
+    inv_l2 = 1.0 / (ex * ex + ey * ey)
+    # the node's image facing the segment and its arm from the segment's point under it
+    rx = node_pos[n, 0] + c_shift[i] - (vert_pos[a, 0] + tc * ex)
+    ry = node_pos[n, 1] - (vert_pos[a, 1] + tc * ey)
+    nx = c_damp[i, 2]
+    ny = c_damp[i, 3]
+    b1 = vert_body[va]
+    b2 = vert_body[a]
+    if (vert_point[va] < 0 and vert_point[vb] < 0 and vert_body[vb] == b1
+            and vert_point[a] < 0 and vert_point[b] < 0 and vert_body[b] == b2
+            and b1 != b2):  # fmt: skip
+        # two rigid bodies (grain pairs, most contacts): the node's body takes the
+        # impulse at the node, the segment's body its opposite at the node's image
+        # (the vertex couple sums to that moment), as scalars
+        r1x = node_pos[n, 0] - body_q[b1, 0]
+        r1y = node_pos[n, 1] - body_q[b1, 1]
+        r2x = node_pos[n, 0] + c_shift[i] - body_q[b2, 0]
+        r2y = node_pos[n, 1] - body_q[b2, 1]
+        for direction in range(2):
+            c = c_damp[i, direction]
+            if c == 0.0:
+                continue
+            ux = nx if direction == 0 else -ny
+            uy = ny if direction == 0 else nx
+            m1 = r1x * uy - r1y * ux
+            m2 = r2x * uy - r2y * ux
+            vu = (
+                body_v[b1, 0] * ux
+                + body_v[b1, 1] * uy
+                + body_v[b1, 2] * m1
+                - body_v[b2, 0] * ux
+                - body_v[b2, 1] * uy
+                - body_v[b2, 2] * m2
+            )
+            i1x = body_invm[b1, 0] * ux
+            i1y = body_invm[b1, 1] * uy
+            i1r = body_invm[b1, 2] * m1
+            i2x = body_invm[b2, 0] * ux
+            i2y = body_invm[b2, 1] * uy
+            i2r = body_invm[b2, 2] * m2
+            inv_a = i1x * ux + i1y * uy + i1r * m1 + i2x * ux + i2y * uy + i2r * m2
+            vu_held = 0.0
+            if body_invm[b1, 0] == 0.0:
+                vu_held += body_v[b1, 0] * ux
+            if body_invm[b1, 1] == 0.0:
+                vu_held += body_v[b1, 1] * uy
+            if body_invm[b1, 2] == 0.0:
+                vu_held += body_v[b1, 2] * m1
+            if body_invm[b2, 0] == 0.0:
+                vu_held -= body_v[b2, 0] * ux
+            if body_invm[b2, 1] == 0.0:
+                vu_held -= body_v[b2, 1] * uy
+            if body_invm[b2, 2] == 0.0:
+                vu_held -= body_v[b2, 2] * m2
+            jimp = -c * h * vu * psi(c * inv_a * h)
+            dissipated -= jimp * (vu + 0.5 * inv_a * jimp)
+            boundary -= jimp * vu_held
+            body_v[b1, 0] += i1x * jimp
+            body_v[b1, 1] += i1y * jimp
+            body_v[b1, 2] += i1r * jimp
+            body_v[b2, 0] -= i2x * jimp
+            body_v[b2, 1] -= i2y * jimp
+            body_v[b2, 2] -= i2r * jimp
+        return dissipated, boundary
+    for direction in range(2):
+        c = c_damp[i, direction]
+        if c == 0.0:
+            continue
+        # u: the normal, then the tangent (-n_y, n_x)
+        ux = nx if direction == 0 else -ny
+        uy = ny if direction == 0 else nx
+        # the segment side: -u at its point under the node plus the moment of the arm,
+        # as the vertex couple kappa (e_y, -e_x) on a and its opposite on b (the contact
+        # kernel's map of a force to the segment's vertices)
+        kappa = -(rx * uy - ry * ux) * inv_l2
+        n_ent = _vertex_entry(
+            va,
+            (1.0 - xi) * ux,
+            (1.0 - xi) * uy,
+            0,
+            ent_kind,
+            ent_idx,
+            ent_g,
+            vert_body,
+            vert_point,
+            vert_pos,
+            body_q,
+            point_group,
+        )
+        n_ent = _vertex_entry(
+            vb,
+            xi * ux,
+            xi * uy,
+            n_ent,
+            ent_kind,
+            ent_idx,
+            ent_g,
+            vert_body,
+            vert_point,
+            vert_pos,
+            body_q,
+            point_group,
+        )
+        n_ent = _vertex_entry(
+            a,
+            -(1.0 - tc) * ux + kappa * ey,
+            -(1.0 - tc) * uy - kappa * ex,
+            n_ent,
+            ent_kind,
+            ent_idx,
+            ent_g,
+            vert_body,
+            vert_point,
+            vert_pos,
+            body_q,
+            point_group,
+        )
+        n_ent = _vertex_entry(b, -tc * ux - kappa * ey, -tc * uy + kappa * ex, n_ent,
+                              ent_kind, ent_idx, ent_g, vert_body, vert_point, vert_pos,
+                              body_q, point_group)  # fmt: skip
+        for e in range(n_ent):  # a point of each group, for its (common) velocity
+            if ent_kind[e] == 2:
+                ent_rep[e] = group_points[group_ptr[ent_idx[e]]]
+            else:
+                ent_rep[e] = ent_idx[e]
+        vu = 0.0
+        vu_held = 0.0
+        inv_a = 0.0
+        for e in range(n_ent):
+            for d in range(3):
+                gd = ent_g[e, d]
+                im = _entry_invm(e, d, ent_kind, ent_idx, ent_rep, body_invm, point_invm2,
+                                 group_invm)  # fmt: skip
+                vel = _entry_vel(e, d, ent_kind, ent_idx, ent_rep, body_v, point_v)
+                vu += gd * vel
+                inv_a += gd * gd * im
+                if im == 0.0:
+                    vu_held += gd * vel
+        jimp = -c * h * vu * psi(c * inv_a * h)
+        dissipated -= jimp * (vu + 0.5 * inv_a * jimp)
+        boundary -= jimp * vu_held
+        for e in range(n_ent):
+            k = ent_idx[e]
+            if ent_kind[e] == 0:
+                for d in range(3):
+                    body_v[k, d] += body_invm[k, d] * ent_g[e, d] * jimp
+            elif ent_kind[e] == 1:
+                for d in range(2):
+                    point_v[k, d] += point_invm2[k, d] * ent_g[e, d] * jimp
+            else:
+                for d in range(2):
+                    dv = group_invm[k, d] * ent_g[e, d] * jimp
+                    if dv != 0.0:
+                        for m in range(group_ptr[k], group_ptr[k + 1]):
+                            point_v[group_points[m], d] += dv
+    return dissipated, boundary
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _damp_contacts(
+    h, c_damp, c_node, c_seg, c_t, c_shift, n_contacts, node_va, node_vb, node_xi, node_pos,
+    seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v, body_invm, point_v,
+    point_invm2, point_group, group_ptr, group_points, group_invm, work, ent_kind, ent_idx,
+    ent_rep, ent_g,
+):  # fmt: skip
+    """:func:`damp_contacts` with its scratch passed in (compiled without reference
+    counting, as the contact kernel)."""
+    # the contacts in STREAMS interleaved runs of the list (contact k of each run, then
+    # k + 1 of each): consecutive contacts of a run share bodies, so each waits for the
+    # velocities the one before wrote, while the runs' are independent and overlap in the
+    # processor (a fixed order: the same bits on every machine and thread count)
+    dissipated = 0.0
+    boundary = 0.0
+    run = (n_contacts + STREAMS - 1) // STREAMS
+    for k in range(run):
+        for s_ in range(STREAMS):
+            i = s_ * run + k
+            if i < n_contacts:
+                d_, b_ = _damp_one(
+                    i, h, c_damp, c_node, c_seg, c_t, c_shift, node_va, node_vb, node_xi,
+                    node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v,
+                    body_invm, point_v, point_invm2, point_group, group_ptr, group_points,
+                    group_invm, ent_kind[s_], ent_idx[s_], ent_rep[s_], ent_g[s_],
+                )  # fmt: skip
+                dissipated += d_
+                boundary += b_
+    work[W_DAMPING] += dissipated
+    work[W_BOUNDARY] += boundary
+
+
+@njit(cache=True)
+def damp_contacts(
+    h, c_damp, c_node, c_seg, c_t, c_shift, n_contacts, node_va, node_vb, node_xi, node_pos,
+    seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v, body_invm, point_v,
+    point_invm2, point_group, group_ptr, group_points, group_invm, work,
+):  # fmt: skip
+    """Integrate every contact's normal and tangential dashpot (``c_damp``: c_n, c_t, n_x,
+    n_y per contact, written by the contact kernel at the current positions) exactly over
+    the step ``h``, contact after contact in the list's order (see the module's text).
+
+    ``point_invm2`` (n_points, 2) is 0 on held directions; ``point_group`` the rigid group
+    of each point (-1: none), ``group_invm`` (n_groups, 2) the inverse of a group's mass in
+    its free directions (0 in its held ones); ``group_ptr``, ``group_points`` the groups
+    in CSR form.  Adds the energy the dashpots dissipate to ``work[W_DAMPING]`` and the
+    work of their impulses on held directions (with the opposite sign: what the driver
+    does) to ``work[W_BOUNDARY]``.  The vertex and node positions must be the current ones;
+    their velocities (derived from the bodies' and points') are not read, nor updated.
+    """
+    ent_kind = np.zeros((STREAMS, MAX_ENTRIES), np.int64)
+    ent_idx = np.zeros((STREAMS, MAX_ENTRIES), np.int64)
+    ent_rep = np.zeros((STREAMS, MAX_ENTRIES), np.int64)
+    ent_g = np.zeros((STREAMS, MAX_ENTRIES, 3))
+    _damp_contacts(
+        h, c_damp, c_node, c_seg, c_t, c_shift, n_contacts, node_va, node_vb, node_xi,
+        node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v, body_invm,
+        point_v, point_invm2, point_group, group_ptr, group_points, group_invm, work,
+        ent_kind, ent_idx, ent_rep, ent_g,
+    )  # fmt: skip
