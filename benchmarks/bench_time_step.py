@@ -97,6 +97,12 @@ def cases(quick: bool) -> dict:
     for f in REPEATED[1:]:
         out[f"step-{f:.1f}+"] = {"factor": f, "scale": 1 + JITTER}
         out[f"step-{f:.1f}-"] = {"factor": f, "scale": 1 - JITTER}
+    # split damping (the contact dashpots integrated exactly after the step): its default,
+    # 0.8 x its own bound (about twice the explicit one), three realisations
+    split = {"damping": "split"}
+    out["split-0.8"] = {"factor": 0.8, "overrides": split}
+    out["split-0.8+"] = {"factor": 0.8, "scale": 1 + JITTER, "overrides": split}
+    out["split-0.8-"] = {"factor": 0.8, "scale": 1 - JITTER, "overrides": split}
     return out
 
 

@@ -48,12 +48,42 @@ STREAMS = 4  # interleaved runs of the contact list (_damp_contacts)
 MAX_ENTRIES = 4  # owners one dashpot moves: the node's two vertices and the segment's two
 
 
+# 1/(k+1)! for k = 0..15: psi's Taylor coefficients in -x (and, shifted by one, exp's)
+_INV_FACT = tuple(1.0 / math.factorial(k + 1) for k in range(16))
+
+
+@njit(cache=True, inline="always")
+def _series(y):
+    """sum_k (-y)^k / (k+1)! to k = 15 (Horner): psi(y) to < 1e-18 relative for y <= 0.5."""
+    acc = _INV_FACT[15]
+    for k in range(14, -1, -1):
+        acc = _INV_FACT[k] - y * acc
+    return acc
+
+
 @njit(cache=True, inline="always")
 def psi(x):
-    """(1 - e^-x) / x for x >= 0 (1 at 0), to round-off."""
-    if x < 1e-8:
-        return 1.0 - 0.5 * x
-    return -math.expm1(-x) / x
+    """(1 - e^-x) / x for x >= 0 (1 at 0), to 2e-14 relative.
+
+    Written out instead of ``-math.expm1(-x) / x``: a libm call in the contact loop makes
+    the processor save every live register around it (0.3 of the pass's time).  Below 0.5
+    the Taylor series; above, e^-x as (e^-y)^(2^m) with y = x / 2^m <= 0.5 (m <= 7 up to
+    x = 36, each squaring doubling the relative error of e^-y, 1e-16), and 1 / x beyond 36,
+    where e^-x < 3e-16.
+    """
+    if x <= 0.5:
+        return _series(x)
+    if x > 36.0:
+        return 1.0 / x
+    y = x
+    m = 0
+    while y > 0.5:
+        y *= 0.5
+        m += 1
+    e = 1.0 - y * _series(y)  # e^-y = 1 - y psi(y)
+    for _ in range(m):
+        e *= e
+    return (1.0 - e) / x
 
 
 @njit(cache=True, inline="always")
@@ -117,44 +147,34 @@ def _entry_vel(e, d, ent_kind, ent_idx, ent_rep, body_v, point_v):
 
 @njit(cache=True, inline="always")
 def _damp_one(
-    i, h, c_damp, c_node, c_seg, c_t, c_shift, node_va, node_vb, node_xi, node_pos, seg_a,
-    seg_b, vert_body, vert_point, vert_pos, body_q, body_v, body_invm, point_v, point_invm2,
-    point_group, group_ptr, group_points, group_invm, ent_kind, ent_idx, ent_rep, ent_g,
+    i, h, c_damp, c_node, c_body, c_seg, c_t, c_shift, node_body, body_rigid, node_va, node_vb,
+    node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v, body_invm,
+    point_v, point_invm2, point_group, group_ptr, group_points, group_invm, ent_int, ent_g,
 ):  # fmt: skip
     """Contact ``i``'s two dashpots; returns the energy they dissipate and the work of
-    their impulses on held directions."""
+    their impulses on held directions.  (At most 30 arguments: CPython passes a longer call
+    as a tuple, which numba cannot inline.)"""
+    ent_kind = ent_int[0]
+    ent_idx = ent_int[1]
+    ent_rep = ent_int[2]
     dissipated = 0.0
     boundary = 0.0
     if c_damp[i, 0] == 0.0 and c_damp[i, 1] == 0.0:
         return dissipated, boundary
-    n = c_node[i]
-    j = c_seg[i]
-    tc = min(max(c_t[i], 0.0), 1.0)
-    xi = node_xi[n]
-    va = node_va[n]
-    vb = node_vb[n]
-    a = seg_a[j]
-    b = seg_b[j]
-    ex = vert_pos[b, 0] - vert_pos[a, 0]
-    ey = vert_pos[b, 1] - vert_pos[a, 1]
-    inv_l2 = 1.0 / (ex * ex + ey * ey)
-    # the node's image facing the segment and its arm from the segment's point under it
-    rx = node_pos[n, 0] + c_shift[i] - (vert_pos[a, 0] + tc * ex)
-    ry = node_pos[n, 1] - (vert_pos[a, 1] + tc * ey)
     nx = c_damp[i, 2]
     ny = c_damp[i, 3]
-    b1 = vert_body[va]
-    b2 = vert_body[a]
-    if (vert_point[va] < 0 and vert_point[vb] < 0 and vert_body[vb] == b1
-            and vert_point[a] < 0 and vert_point[b] < 0 and vert_body[b] == b2
-            and b1 != b2):  # fmt: skip
+    # (indices loaded from memory as unsigned: no negative-index wrap, as the contact kernel)
+    b1 = np.uint64(node_body[c_node[i]])
+    b2 = np.uint64(c_body[i])
+    if body_rigid[b1] and body_rigid[b2] and b1 != b2:
         # two rigid bodies (grain pairs, most contacts): the node's body takes the
         # impulse at the node, the segment's body its opposite at the node's image
         # (the vertex couple sums to that moment), as scalars
-        r1x = node_pos[n, 0] - body_q[b1, 0]
-        r1y = node_pos[n, 1] - body_q[b1, 1]
-        r2x = node_pos[n, 0] + c_shift[i] - body_q[b2, 0]
-        r2y = node_pos[n, 1] - body_q[b2, 1]
+        nu = np.uint64(c_node[i])  # (n below is signed)
+        r1x = node_pos[nu, 0] - body_q[b1, 0]
+        r1y = node_pos[nu, 1] - body_q[b1, 1]
+        r2x = node_pos[nu, 0] + c_shift[i] - body_q[b2, 0]
+        r2y = node_pos[nu, 1] - body_q[b2, 1]
         for direction in range(2):
             c = c_damp[i, direction]
             if c == 0.0:
@@ -201,6 +221,20 @@ def _damp_one(
             body_v[b2, 1] -= i2y * jimp
             body_v[b2, 2] -= i2r * jimp
         return dissipated, boundary
+    n = c_node[i]
+    j = c_seg[i]
+    tc = min(max(c_t[i], 0.0), 1.0)
+    xi = node_xi[n]
+    va = node_va[n]
+    vb = node_vb[n]
+    a = seg_a[j]
+    b = seg_b[j]
+    ex = vert_pos[b, 0] - vert_pos[a, 0]
+    ey = vert_pos[b, 1] - vert_pos[a, 1]
+    inv_l2 = 1.0 / (ex * ex + ey * ey)
+    # the node's image facing the segment and its arm from the segment's point under it
+    rx = node_pos[n, 0] + c_shift[i] - (vert_pos[a, 0] + tc * ex)
+    ry = node_pos[n, 1] - (vert_pos[a, 1] + tc * ey)
     for direction in range(2):
         c = c_damp[i, direction]
         if c == 0.0:
@@ -297,10 +331,10 @@ def _damp_one(
 
 @njit(cache=True, error_model="numpy", _nrt=False)
 def _damp_contacts(
-    h, c_damp, c_node, c_seg, c_t, c_shift, n_contacts, node_va, node_vb, node_xi, node_pos,
-    seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v, body_invm, point_v,
-    point_invm2, point_group, group_ptr, group_points, group_invm, work, ent_kind, ent_idx,
-    ent_rep, ent_g,
+    h, c_damp, c_node, c_body, c_seg, c_t, c_shift, n_contacts, node_body, body_rigid, node_va,
+    node_vb, node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v,
+    body_invm, point_v, point_invm2, point_group, group_ptr, group_points, group_invm, work,
+    ent_int, ent_g,
 ):  # fmt: skip
     """:func:`damp_contacts` with its scratch passed in (compiled without reference
     counting, as the contact kernel)."""
@@ -316,10 +350,10 @@ def _damp_contacts(
             i = s_ * run + k
             if i < n_contacts:
                 d_, b_ = _damp_one(
-                    i, h, c_damp, c_node, c_seg, c_t, c_shift, node_va, node_vb, node_xi,
-                    node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v,
-                    body_invm, point_v, point_invm2, point_group, group_ptr, group_points,
-                    group_invm, ent_kind[s_], ent_idx[s_], ent_rep[s_], ent_g[s_],
+                    i, h, c_damp, c_node, c_body, c_seg, c_t, c_shift, node_body, body_rigid,
+                    node_va, node_vb, node_xi, node_pos, seg_a, seg_b, vert_body, vert_point,
+                    vert_pos, body_q, body_v, body_invm, point_v, point_invm2, point_group,
+                    group_ptr, group_points, group_invm, ent_int[s_], ent_g[s_],
                 )  # fmt: skip
                 dissipated += d_
                 boundary += b_
@@ -329,9 +363,9 @@ def _damp_contacts(
 
 @njit(cache=True)
 def damp_contacts(
-    h, c_damp, c_node, c_seg, c_t, c_shift, n_contacts, node_va, node_vb, node_xi, node_pos,
-    seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v, body_invm, point_v,
-    point_invm2, point_group, group_ptr, group_points, group_invm, work,
+    h, c_damp, c_node, c_body, c_seg, c_t, c_shift, n_contacts, node_body, body_rigid, node_va,
+    node_vb, node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v,
+    body_invm, point_v, point_invm2, point_group, group_ptr, group_points, group_invm, work,
 ):  # fmt: skip
     """Integrate every contact's normal and tangential dashpot (``c_damp``: c_n, c_t, n_x,
     n_y per contact, written by the contact kernel at the current positions) exactly over
@@ -345,13 +379,11 @@ def damp_contacts(
     does) to ``work[W_BOUNDARY]``.  The vertex and node positions must be the current ones;
     their velocities (derived from the bodies' and points') are not read, nor updated.
     """
-    ent_kind = np.zeros((STREAMS, MAX_ENTRIES), np.int64)
-    ent_idx = np.zeros((STREAMS, MAX_ENTRIES), np.int64)
-    ent_rep = np.zeros((STREAMS, MAX_ENTRIES), np.int64)
+    ent_int = np.zeros((STREAMS, 3, MAX_ENTRIES), np.int64)  # owner kind, index, a point
     ent_g = np.zeros((STREAMS, MAX_ENTRIES, 3))
     _damp_contacts(
-        h, c_damp, c_node, c_seg, c_t, c_shift, n_contacts, node_va, node_vb, node_xi,
-        node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v, body_invm,
-        point_v, point_invm2, point_group, group_ptr, group_points, group_invm, work,
-        ent_kind, ent_idx, ent_rep, ent_g,
+        h, c_damp, c_node, c_body, c_seg, c_t, c_shift, n_contacts, node_body, body_rigid, node_va,
+        node_vb, node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v,
+        body_invm, point_v, point_invm2, point_group, group_ptr, group_points, group_invm, work,
+        ent_int, ent_g,
     )  # fmt: skip

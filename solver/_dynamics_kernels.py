@@ -750,8 +750,8 @@ def run_steps(
     press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam,
     tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref, point_vref_src,
     c_rec, parallel, node_cuts, vert_cuts, chunk_start, chunk_straddle, scratch_start, scratch,
-    group_ptr, group_points, group_free, point_group, group_invm, work, energy_out, step0, time0,
-    servo_points, servo_params,
+    group_ptr, group_points, group_free, point_group, group_invm, node_body, body_rigid, work,
+    energy_out, step0, time0, servo_points, servo_params,
     sample_every, st_ref_q, st_origin, st_lower_a, st_lower_b, st_lower_xi, st_lower_chain,
     st_upper_chain, st_upper_j, st_adj_ptr, st_adj_tri, st_adj_w, st_weights, st_period,
     buf_rate, buf_slip, buf_normal, buf_shear, buf_time, buf_theta, buf_mu, buf_count,
@@ -843,10 +843,10 @@ def run_steps(
             # the contact dashpots, each integrated exactly over the step in turn (split
             # from the velocity-Verlet step at the new positions, see damp_contacts)
             damp_contacts(
-                dt, c_damp, c_node, c_seg, c_t, c_shift, n_contacts, node_va, node_vb,
-                node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q,
-                body_v, body_invm, point_v, point_invm2, point_group, group_ptr,
-                group_points, group_invm, work,
+                dt, c_damp, c_node, c_body, c_seg, c_t, c_shift, n_contacts, node_body,
+                body_rigid, node_va, node_vb, node_xi, node_pos, seg_a, seg_b, vert_body,
+                vert_point, vert_pos, body_q, body_v, body_invm, point_v, point_invm2,
+                point_group, group_ptr, group_points, group_invm, work,
             )  # fmt: skip
         if step < energy_out.shape[0]:
             energy_out[step, 0] = kinetic_energy(body_v, body_invm, point_v, point_invm)

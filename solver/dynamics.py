@@ -325,8 +325,9 @@ class Simulation:
         return law
 
     def _group_damping(self):
-        """Each point's rigid group (-1: none) and each group's inverse mass in its free
-        directions (0 in held ones), for the split dashpots."""
+        """What the split dashpots need besides the contacts: each point's rigid group (-1:
+        none), each group's inverse mass in its free directions (0 in held ones), each
+        node's body and whether each body is rigid (no vertex on a point)."""
         m = self.model
         point_group = np.full(m.n_points, -1, np.int64)
         group_invm = np.zeros((len(self.groups), 2))
@@ -334,7 +335,9 @@ class Simulation:
             point_group[pts] = g
             mass = float(np.sum(1.0 / m.point_invm[pts]))
             group_invm[g] = np.where(self.group_free[g], 1.0 / mass, 0.0)
-        return point_group, group_invm
+        body_rigid = np.ones(m.n_bodies, np.bool_)
+        body_rigid[m.vert_body[m.vert_point >= 0]] = False
+        return point_group, group_invm, np.ascontiguousarray(m.node_body), body_rigid
 
     # -- contacts -------------------------------------------------------------------------
     @property

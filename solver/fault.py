@@ -177,6 +177,7 @@ class FaultRunner:
             "loading_velocity": s.plate_velocity,
             "time_step": self.sim.dt,
             "time_step_requested": s.time_step,
+            "damping": self.sim.damping,
             "n_grains": int(m.n_grains),
             "labquake_version": __version__,
         }

@@ -60,7 +60,7 @@ from .contact._kernels import LAW_BLOCK
 from .contact.czm import CZMParams
 from .continuum.fem import ElasticMaterial, add_continuum
 from .continuum.mesh import graded_mesh
-from .dynamics import Simulation
+from .dynamics import DAMPING_SCHEMES, Simulation
 from .grains.layer import SURFACES, fault_frame, grain_layer, layer_tessellation, surface_envelope
 from .loading.absorbing import add_absorbing_layer, segments_on_line
 from .stages import Confinement, Loading
@@ -106,8 +106,13 @@ class SawcutSpec:
     fault_surface: str = "grains"  # "grains" (the paper's) or "flat" (grains cut straight)
     time_step_bound: str = "eigen"  # "eigen" (Lanczos) or "gershgorin" (row sums, safe)
     contact_margin: float | None = None  # Verlet margin [m] (default: the Simulation's)
+    damping: str = "explicit"  # of the contact dashpots: "explicit" or "split"
 
     def __post_init__(self):
+        if self.damping not in DAMPING_SCHEMES:
+            raise ValueError(
+                f"sawcut damping is {self.damping!r}; expected one of {DAMPING_SCHEMES}"
+            )
         if self.time_step_bound not in ("eigen", "gershgorin"):
             raise ValueError(
                 f"sawcut time_step_bound is {self.time_step_bound!r}; expected 'eigen' or "
@@ -355,6 +360,7 @@ class SawcutRun:
         self.step_bound = None  # the stable step bound measured at the start [s]
         dt = 1e-12 if time_step is None else time_step
         sim_options.setdefault("block_friction", s.block_friction)
+        sim_options.setdefault("damping", s.damping)
         if s.contact_margin is not None:
             sim_options.setdefault("margin", s.contact_margin)
         self.sim = Simulation(model, s.czm, dt, **sim_options)

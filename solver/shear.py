@@ -54,7 +54,7 @@ import numpy as np
 from .contact.czm import CZMParams
 from .continuum.fem import ElasticMaterial, add_continuum
 from .continuum.mesh import graded_mesh
-from .dynamics import Simulation
+from .dynamics import DAMPING_SCHEMES, Simulation
 from .grains.layer import SURFACES, grain_layer, layer_tessellation, surface_envelope
 from .loading.absorbing import add_absorbing_layer, segments_on_line
 from .sawcut import PLATE_LAYER_R0, _floor_digits, _merge_grains, _segment_points
@@ -100,10 +100,15 @@ class ShearSpec:
     fault_surface: str = "grains"
     time_step_bound: str = "eigen"
     contact_margin: float | None = None
+    damping: str = "explicit"  # of the contact dashpots: "explicit" or "split"
     servo_time: float = 2e-6  # [s] response time of the normal-load servo
     servo_speed: float = 1.0  # [m/s] its largest plate speed
 
     def __post_init__(self):
+        if self.damping not in DAMPING_SCHEMES:
+            raise ValueError(
+                f"shear damping is {self.damping!r}; expected one of {DAMPING_SCHEMES}"
+            )
         if self.time_step_bound not in ("eigen", "gershgorin"):
             raise ValueError(
                 f"shear time_step_bound is {self.time_step_bound!r}; expected 'eigen' or "
@@ -234,6 +239,7 @@ class ShearRun:
         self.step_bound = None
         self.plate_start = None
         dt = 1e-12 if time_step is None else time_step
+        sim_options.setdefault("damping", s.damping)
         if s.contact_margin is not None:
             sim_options.setdefault("margin", s.contact_margin)
         self.sim = Simulation(model, s.czm, dt, **sim_options)

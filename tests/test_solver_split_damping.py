@@ -14,8 +14,9 @@ import math
 
 import numpy as np
 import pytest
+import xarray as xr
 
-from labquake.solver import load_scene
+from labquake.solver import load_scene, resume, simulate
 from labquake.solver._damping_kernels import STREAMS, damp_contacts, psi
 from labquake.solver._dynamics_kernels import W_BOUNDARY, W_DAMPING
 from labquake.solver.contact.czm import CZMParams
@@ -59,12 +60,13 @@ def _args(sim, body_v, point_v, work, n=None, c_damp=None):
     c = sim.contacts
     invm2 = np.repeat(m.point_invm[:, None], 2, axis=1)
     invm2[sim.point_hold] = 0.0
-    point_group, group_invm = sim._group_damping()
+    point_group, group_invm, node_body, body_rigid = sim._group_damping()
     return (
-        sim.dt, sim._c_damp if c_damp is None else c_damp, c.node, c.seg, c.t, c.shift,
-        c.n if n is None else n, sim.node_va, sim.node_vb, m.node_xi, sim.node_pos, m.seg_a,
-        m.seg_b, m.vert_body, m.vert_point, sim.vert_pos, m.body_q, body_v, m.body_invm,
-        point_v, invm2, point_group, sim.group_ptr, sim.group_points, group_invm, work,
+        sim.dt, sim._c_damp if c_damp is None else c_damp, c.node, c.body, c.seg, c.t,
+        c.shift, c.n if n is None else n, node_body, body_rigid, sim.node_va, sim.node_vb,
+        m.node_xi, sim.node_pos, m.seg_a, m.seg_b, m.vert_body, m.vert_point, sim.vert_pos,
+        m.body_q, body_v, m.body_invm, point_v, invm2, point_group, sim.group_ptr,
+        sim.group_points, group_invm, work,
     )  # fmt: skip
 
 
@@ -80,7 +82,7 @@ def _reference(sim, body_v, point_v, n, c_damp=None):
     cd = sim._c_damp if c_damp is None else c_damp
     invm2 = np.repeat(m.point_invm[:, None], 2, axis=1)
     invm2[sim.point_hold] = 0.0
-    point_group, group_invm = sim._group_damping()
+    point_group, group_invm, _, _ = sim._group_damping()
     body_v = body_v.copy()
     point_v = point_v.copy()
     xv = sim.vert_pos
@@ -335,3 +337,36 @@ def test_the_damping_scheme_is_checked():
     with pytest.raises(ValueError, match=r"damping is 'implicit'; expected one of 'explicit'"):
         sim.damping = "implicit"
     assert sim.damping == "split"
+
+
+def test_psi_is_expm1_s_to_round_off():
+    xs = np.concatenate([np.logspace(-14, 3, 3000), np.linspace(0.49, 0.51, 41),
+                         np.linspace(35.9, 36.1, 41)])  # fmt: skip
+    exact = -np.expm1(-xs) / xs
+    got = np.array([psi(x) for x in xs])
+    assert np.max(np.abs(got - exact) / exact) < 2e-15
+    assert psi(0.0) == 1.0
+
+
+@pytest.mark.slow
+def test_a_split_damping_fault_run_resumes_to_the_same_bits(tmp_path):
+    opts = dict(grain_size=100e-6, t_end=8e-6, isotropic_duration=5e-6, snapshot_interval=1e-6,
+                fault_surface="flat", damping="split", time_step=1.0)  # fmt: skip
+    # (a time step above the bound: the run takes 0.8 x the bound, the split scheme's)
+    scene = load_scene("demo", **opts)
+    whole = simulate(scene, tmp_path / "whole.nc", progress=False)
+    explicit = load_scene("demo", **(opts | {"damping": "explicit"}))
+    with xr.open_dataset(whole, engine="h5netcdf") as ds:
+        assert ds.attrs["damping"] == "split"
+        dt = ds.attrs["time_step"]
+    stopped = simulate(scene, tmp_path / "stopped.nc", progress=False, stop_at=6.1e-6)
+    resume(stopped, progress=False)
+    for group in (None, "history", "grains"):
+        a = xr.open_dataset(whole, engine="h5netcdf", group=group)
+        b = xr.open_dataset(stopped, engine="h5netcdf", group=group)
+        assert a.sizes == b.sizes
+        for name in a.variables:
+            np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+    # the step is the split bound's, above what the explicit scheme allows on this sample
+    run = SawcutRun(explicit.spec(), time_step=None)
+    assert dt > 1.15 * run.step_bound

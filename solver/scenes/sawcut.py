@@ -8,20 +8,24 @@ Keys (SI units): ``width``, ``height`` [m] of the sample; ``fault_angle_deg`` [d
 uses the stable bound instead when that is smaller, and says so); ``t_end`` [s]; ``seed``.
 Loading system: ``block_height`` [m], ``block_width`` [m] (default: the sample's width),
 ``apparatus_stiffness`` [N/m per metre of width], ``block_friction`` [1] (sample–block
-Coulomb friction), ``absorbing_thickness`` [m] (default: half the block height).
-Numerics: ``mesh_growth`` [1] (element size ratio between layers away from the fault),
-``mesh_h_max`` [m] (default W/10), ``corotational`` (finite-rotation elements),
-``lloyd_iterations``; ``fault_surface`` (``"grains"``: the layers' fault sides are made of
-whole grain edges, rough at the grain scale as in the paper's Figure 6E; ``"flat"``: cut
-straight); ``time_step_bound`` (``"eigen"``: the stable step from the largest eigenvalues
-of the stiffness and damping, about twice the ``"gershgorin"`` row-sum bound; the run uses
-0.8 of it); ``contact_margin`` [m] (Verlet margin of the contact list, default
-max(0.1 d, 1.5 δ_loss); it must exceed δ_loss: smaller is fewer candidate contacts, more
-rebuilds).  Stage 1: ``isotropic_duration`` [s] (at most), ``isotropic_tolerance``
-[1], ``isotropic_damping`` [1/s] (default π c_P / (H + 2 H_b)).  Output: ``station_spacing``
-[m] (default: the grain size), ``output_interval`` [s] of the fault stations (default: 100
-steps), ``history_interval`` [s] (default: 10 output intervals), ``snapshot_interval`` [s]
-of the grain snapshots (default: t_end / 20).
+Coulomb friction), ``absorbing_thickness`` [m] (default: half the block height). Numerics:
+``mesh_growth`` [1] (element size ratio between layers away from the fault), ``mesh_h_max``
+[m] (default W/10), ``corotational`` (finite-rotation elements), ``lloyd_iterations``;
+``fault_surface`` (``"grains"``: the layers' fault sides are made of whole grain edges,
+rough at the grain scale as in the paper's Figure 6E; ``"flat"``: cut straight);
+``time_step_bound`` (``"eigen"``: the stable step from the largest eigenvalues of the
+stiffness and damping, about twice the ``"gershgorin"`` row-sum bound; the run uses 0.8 of
+it); ``contact_margin`` [m] (Verlet margin of the contact list, default max(0.1 d, 1.5
+δ_loss); it must exceed δ_loss: smaller is fewer candidate contacts, more rebuilds);
+``damping`` (``"explicit"``: the contact dashpots as forces inside the step, which then
+bound it with the springs; ``"split"``: each dashpot integrated exactly after the step,
+stable at any step, so that only the springs and the continuum bound it, about twice the
+explicit bound on the demo; docs/solver.md, "Split damping"). Stage 1:
+``isotropic_duration`` [s] (at most), ``isotropic_tolerance`` [1], ``isotropic_damping``
+[1/s] (default π c_P / (H + 2 H_b)). Output: ``station_spacing`` [m] (default: the grain
+size), ``output_interval`` [s] of the fault stations (default: 100 steps),
+``history_interval`` [s] (default: 10 output intervals), ``snapshot_interval`` [s] of the
+grain snapshots (default: t_end / 20).
 """
 
 from __future__ import annotations
@@ -71,6 +75,7 @@ class SawcutScene:
     fault_surface: str = "grains"
     time_step_bound: str = "eigen"
     contact_margin: float | None = None
+    damping: str = "explicit"
     isotropic_duration: float = 100e-6
     isotropic_tolerance: float = 0.02
     isotropic_damping: float | None = None
@@ -122,4 +127,5 @@ class SawcutScene:
             corotational=self.corotational, seed=self.seed,
             lloyd_iterations=self.lloyd_iterations, fault_surface=self.fault_surface,
             time_step_bound=self.time_step_bound, contact_margin=self.contact_margin,
+            damping=self.damping,
         )  # fmt: skip

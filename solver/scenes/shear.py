@@ -2,21 +2,21 @@
 long event catalogues.
 
 Keys (SI units): ``length`` [m] of the fault, which is also the period along it;
-``layer_thickness`` [m] of each grain layer; ``grain_size`` [m]; ``sample_thickness`` [m]
-of marble between each layer and its loading block; ``block_height`` [m] of each loading
-block; the contact law ``k`` [Pa/m], ``p_lim``, ``p_res`` [Pa], ``delta_res``,
-``delta_loss`` [m], ``gamma`` [1]; ``density`` [kg/m^3], ``youngs_modulus`` [Pa],
-``poisson_ratio`` [1] of the marble; ``normal_stress`` [Pa] (constant, servo-controlled:
-``servo_time`` [s], ``servo_speed`` [m/s]); ``plate_velocity`` [m/s] of the upper plate;
-``shear_stiffness`` [Pa/m] of the loading system per fault area (the blocks' G_b / (2 H_b));
+``layer_thickness`` [m] of each grain layer; ``grain_size`` [m]; ``sample_thickness`` [m] of
+marble between each layer and its loading block; ``block_height`` [m] of each loading block;
+the contact law ``k`` [Pa/m], ``p_lim``, ``p_res`` [Pa], ``delta_res``, ``delta_loss`` [m],
+``gamma`` [1]; ``density`` [kg/m^3], ``youngs_modulus`` [Pa], ``poisson_ratio`` [1] of the
+marble; ``normal_stress`` [Pa] (constant, servo-controlled: ``servo_time`` [s],
+``servo_speed`` [m/s]); ``plate_velocity`` [m/s] of the upper plate; ``shear_stiffness``
+[Pa/m] of the loading system per fault area (the blocks' G_b / (2 H_b));
 ``absorbing_thickness`` [m] (default: half the block height); ``time_step`` [s] (the run
 uses the stable bound instead when that is smaller, and says so); ``t_end`` [s]; ``seed``.
 Numerics: ``mesh_growth``, ``mesh_h_max`` [m] (default L / 10), ``lloyd_iterations``,
 ``fault_surface`` (``"grains"`` or ``"flat"``), ``time_step_bound`` (``"eigen"`` or
-``"gershgorin"``), ``contact_margin`` [m].  Stage 1: ``isotropic_duration`` [s] (at most;
-the normal loading), ``isotropic_tolerance`` [1], ``isotropic_damping`` [1/s].  Output:
-``station_spacing`` [m], ``output_interval``, ``history_interval``, ``snapshot_interval``
-[s], as for the sawcut scenes.
+``"gershgorin"``), ``contact_margin`` [m], ``damping`` (``"explicit"`` or ``"split"``).
+Stage 1: ``isotropic_duration`` [s] (at most; the normal loading), ``isotropic_tolerance``
+[1], ``isotropic_damping`` [1/s]. Output: ``station_spacing`` [m], ``output_interval``,
+``history_interval``, ``snapshot_interval`` [s], as for the sawcut scenes.
 """
 
 from __future__ import annotations
@@ -62,6 +62,7 @@ class ShearScene:
     fault_surface: str = "grains"
     time_step_bound: str = "eigen"
     contact_margin: float | None = None
+    damping: str = "explicit"
     servo_time: float = 2e-6
     servo_speed: float = 1.0
     isotropic_duration: float = 30e-6
@@ -124,5 +125,6 @@ class ShearScene:
             mesh_h_max=self.mesh_h_max, seed=self.seed,
             lloyd_iterations=self.lloyd_iterations, fault_surface=self.fault_surface,
             time_step_bound=self.time_step_bound, contact_margin=self.contact_margin,
+            damping=self.damping,
             servo_time=self.servo_time, servo_speed=self.servo_speed,
         )  # fmt: skip
