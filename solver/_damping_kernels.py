@@ -38,7 +38,7 @@ is the one the impulse moves, and it moves every point of the group.
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .contact._kernels import N_LAWS
 
@@ -146,21 +146,175 @@ def _entry_vel(e, d, ent_kind, ent_idx, ent_rep, body_v, point_v):
 
 
 @njit(cache=True, inline="always")
-def _damp_one(
-    i, h, c_damp, c_node, c_body, c_seg, c_t, c_shift, node_body, body_rigid, node_va, node_vb,
-    node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v, body_invm,
-    point_v, point_invm2, point_group, group_ptr, group_points, group_invm, ent_int, ent_g,
+def _rigid_arms(i, b1, b2, c_node, c_shift, node_pos, body_q):
+    """Arms of a rigid pair's impulse: from the node's body to the node, from the segment's
+    body to the node's image facing it."""
+    n = np.uint64(c_node[i])
+    x = node_pos[n, 0]
+    y = node_pos[n, 1]
+    return x - body_q[b1, 0], y - body_q[b1, 1], x + c_shift[i] - body_q[b2, 0], y - body_q[b2, 1]
+
+
+@njit(cache=True, inline="always")
+def _general_entries(
+    i, ux, uy, c_node, c_seg, c_t, c_shift, node_va, node_vb, node_xi, node_pos, seg_a, seg_b,
+    vert_body, vert_point, vert_pos, body_q, point_group, group_ptr, group_points, ent_kind,
+    ent_idx, ent_rep, ent_g,
 ):  # fmt: skip
-    """Contact ``i``'s two dashpots; returns the energy they dissipate and the work of
-    their impulses on held directions.  (At most 30 arguments: CPython passes a longer call
-    as a tuple, which numba cannot inline.)"""
+    """The owners a dashpot along u moves and its kinematic components on each (any mix of
+    rigid bodies, points and rigid groups); returns their number."""
+    n = c_node[i]
+    j = c_seg[i]
+    tc = min(max(c_t[i], 0.0), 1.0)
+    xi = node_xi[n]
+    a = seg_a[j]
+    b = seg_b[j]
+    ex = vert_pos[b, 0] - vert_pos[a, 0]
+    ey = vert_pos[b, 1] - vert_pos[a, 1]
+    inv_l2 = 1.0 / (ex * ex + ey * ey)
+    # the node's image facing the segment and its arm from the segment's point under it
+    rx = node_pos[n, 0] + c_shift[i] - (vert_pos[a, 0] + tc * ex)
+    ry = node_pos[n, 1] - (vert_pos[a, 1] + tc * ey)
+    # the segment side: -u at its point under the node plus the moment of the arm, as the
+    # vertex couple kappa (e_y, -e_x) on a and its opposite on b (the contact kernel's map
+    # of a force to the segment's vertices)
+    kappa = -(rx * uy - ry * ux) * inv_l2
+    n_ent = _vertex_entry(
+        node_va[n],
+        (1.0 - xi) * ux,
+        (1.0 - xi) * uy,
+        0,
+        ent_kind,
+        ent_idx,
+        ent_g,
+        vert_body,
+        vert_point,
+        vert_pos,
+        body_q,
+        point_group,
+    )
+    n_ent = _vertex_entry(
+        node_vb[n],
+        xi * ux,
+        xi * uy,
+        n_ent,
+        ent_kind,
+        ent_idx,
+        ent_g,
+        vert_body,
+        vert_point,
+        vert_pos,
+        body_q,
+        point_group,
+    )
+    n_ent = _vertex_entry(
+        a,
+        -(1.0 - tc) * ux + kappa * ey,
+        -(1.0 - tc) * uy - kappa * ex,
+        n_ent,
+        ent_kind,
+        ent_idx,
+        ent_g,
+        vert_body,
+        vert_point,
+        vert_pos,
+        body_q,
+        point_group,
+    )
+    n_ent = _vertex_entry(b, -tc * ux - kappa * ey, -tc * uy + kappa * ex, n_ent, ent_kind,
+                          ent_idx, ent_g, vert_body, vert_point, vert_pos, body_q,
+                          point_group)  # fmt: skip
+    for e in range(n_ent):  # a point of each group, for its (common) velocity
+        if ent_kind[e] == 2:
+            ent_rep[e] = group_points[group_ptr[ent_idx[e]]]
+        else:
+            ent_rep[e] = ent_idx[e]
+    return n_ent
+
+
+@njit(cache=True, inline="always")
+def _prepare_one(
+    i, h, c_damp, c_node, c_body, c_seg, c_t, c_shift, node_body, body_rigid, node_va, node_vb,
+    node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_invm,
+    point_invm2, point_group, group_ptr, group_points, group_invm, ent_int, ent_g,
+):  # fmt: skip
+    """Contact ``i``'s impulse factors c h psi(c a h) and inverse effective masses a of its
+    two dashpots, into ``c_damp[i, 4:6]`` and ``c_damp[i, 6:8]``: what does not depend on
+    the velocities.  (At most 30 arguments: CPython passes a longer call as a tuple, which
+    numba cannot inline.)"""
+    ent_kind = ent_int[0]
+    ent_idx = ent_int[1]
+    ent_rep = ent_int[2]
+    nx = c_damp[i, 2]
+    ny = c_damp[i, 3]
+    b1 = np.uint64(node_body[c_node[i]])
+    b2 = np.uint64(c_body[i])
+    rigid = body_rigid[b1] and body_rigid[b2] and b1 != b2
+    r1x = r1y = r2x = r2y = 0.0
+    if rigid:
+        r1x, r1y, r2x, r2y = _rigid_arms(i, b1, b2, c_node, c_shift, node_pos, body_q)
+    for direction in range(2):
+        c = c_damp[i, direction]
+        inv_a = 0.0
+        if c > 0.0:
+            ux = nx if direction == 0 else -ny
+            uy = ny if direction == 0 else nx
+            if rigid:
+                m1 = r1x * uy - r1y * ux
+                m2 = r2x * uy - r2y * ux
+                inv_a = (body_invm[b1, 0] * ux * ux + body_invm[b1, 1] * uy * uy
+                         + body_invm[b1, 2] * m1 * m1 + body_invm[b2, 0] * ux * ux
+                         + body_invm[b2, 1] * uy * uy + body_invm[b2, 2] * m2 * m2)  # fmt: skip
+            else:
+                n_ent = _general_entries(
+                    i, ux, uy, c_node, c_seg, c_t, c_shift, node_va, node_vb, node_xi,
+                    node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q,
+                    point_group, group_ptr, group_points, ent_kind, ent_idx, ent_rep, ent_g,
+                )  # fmt: skip
+                for e in range(n_ent):
+                    for d in range(3):
+                        im = _entry_invm(e, d, ent_kind, ent_idx, ent_rep, body_invm,
+                                         point_invm2, group_invm)  # fmt: skip
+                        inv_a += ent_g[e, d] * ent_g[e, d] * im
+        c_damp[i, 4 + direction] = c * h * psi(c * inv_a * h)
+        c_damp[i, 6 + direction] = inv_a
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _prepare_range(
+    i0, i1, h, c_damp, c_node, c_body, c_seg, c_t, c_shift, node_body, body_rigid, node_va,
+    node_vb, node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q,
+    body_invm, point_invm2, point_group, group_ptr, group_points, group_invm, ent_int, ent_g,
+):  # fmt: skip
+    if i0 < 0:  # (counted from 0 after the test: LLVM then knows i >= 0)
+        return
+    for k in range(i1 - i0):
+        i = i0 + k
+        if c_damp[i, 0] == 0.0 and c_damp[i, 1] == 0.0:
+            continue
+        _prepare_one(
+            i, h, c_damp, c_node, c_body, c_seg, c_t, c_shift, node_body, body_rigid, node_va,
+            node_vb, node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q,
+            body_invm, point_invm2, point_group, group_ptr, group_points, group_invm, ent_int,
+            ent_g,
+        )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _damp_one(
+    i, c_damp, c_node, c_body, c_seg, c_t, c_shift, node_body, body_rigid, node_va, node_vb,
+    node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v,
+    body_invm, point_v, point_invm2, point_group, group_ptr, group_points, group_invm,
+    ent_int, ent_g,
+):  # fmt: skip
+    """Contact ``i``'s two dashpots, their impulses -c h psi(c a h) v_u from the prepared
+    factors; returns the energy they dissipate and the work of their impulses on held
+    directions."""
     ent_kind = ent_int[0]
     ent_idx = ent_int[1]
     ent_rep = ent_int[2]
     dissipated = 0.0
     boundary = 0.0
-    if c_damp[i, 0] == 0.0 and c_damp[i, 1] == 0.0:
-        return dissipated, boundary
     nx = c_damp[i, 2]
     ny = c_damp[i, 3]
     # (indices loaded from memory as unsigned: no negative-index wrap, as the contact kernel)
@@ -170,34 +324,16 @@ def _damp_one(
         # two rigid bodies (grain pairs, most contacts): the node's body takes the
         # impulse at the node, the segment's body its opposite at the node's image
         # (the vertex couple sums to that moment), as scalars
-        nu = np.uint64(c_node[i])  # (n below is signed)
-        r1x = node_pos[nu, 0] - body_q[b1, 0]
-        r1y = node_pos[nu, 1] - body_q[b1, 1]
-        r2x = node_pos[nu, 0] + c_shift[i] - body_q[b2, 0]
-        r2y = node_pos[nu, 1] - body_q[b2, 1]
+        r1x, r1y, r2x, r2y = _rigid_arms(i, b1, b2, c_node, c_shift, node_pos, body_q)
         for direction in range(2):
-            c = c_damp[i, direction]
-            if c == 0.0:
+            if c_damp[i, direction] == 0.0:
                 continue
             ux = nx if direction == 0 else -ny
             uy = ny if direction == 0 else nx
             m1 = r1x * uy - r1y * ux
             m2 = r2x * uy - r2y * ux
-            vu = (
-                body_v[b1, 0] * ux
-                + body_v[b1, 1] * uy
-                + body_v[b1, 2] * m1
-                - body_v[b2, 0] * ux
-                - body_v[b2, 1] * uy
-                - body_v[b2, 2] * m2
-            )
-            i1x = body_invm[b1, 0] * ux
-            i1y = body_invm[b1, 1] * uy
-            i1r = body_invm[b1, 2] * m1
-            i2x = body_invm[b2, 0] * ux
-            i2y = body_invm[b2, 1] * uy
-            i2r = body_invm[b2, 2] * m2
-            inv_a = i1x * ux + i1y * uy + i1r * m1 + i2x * ux + i2y * uy + i2r * m2
+            vu = (body_v[b1, 0] * ux + body_v[b1, 1] * uy + body_v[b1, 2] * m1
+                  - body_v[b2, 0] * ux - body_v[b2, 1] * uy - body_v[b2, 2] * m2)  # fmt: skip
             vu_held = 0.0
             if body_invm[b1, 0] == 0.0:
                 vu_held += body_v[b1, 0] * ux
@@ -211,106 +347,38 @@ def _damp_one(
                 vu_held -= body_v[b2, 1] * uy
             if body_invm[b2, 2] == 0.0:
                 vu_held -= body_v[b2, 2] * m2
-            jimp = -c * h * vu * psi(c * inv_a * h)
-            dissipated -= jimp * (vu + 0.5 * inv_a * jimp)
+            jimp = -c_damp[i, 4 + direction] * vu
+            dissipated -= jimp * (vu + 0.5 * c_damp[i, 6 + direction] * jimp)
             boundary -= jimp * vu_held
-            body_v[b1, 0] += i1x * jimp
-            body_v[b1, 1] += i1y * jimp
-            body_v[b1, 2] += i1r * jimp
-            body_v[b2, 0] -= i2x * jimp
-            body_v[b2, 1] -= i2y * jimp
-            body_v[b2, 2] -= i2r * jimp
+            body_v[b1, 0] += body_invm[b1, 0] * ux * jimp
+            body_v[b1, 1] += body_invm[b1, 1] * uy * jimp
+            body_v[b1, 2] += body_invm[b1, 2] * m1 * jimp
+            body_v[b2, 0] -= body_invm[b2, 0] * ux * jimp
+            body_v[b2, 1] -= body_invm[b2, 1] * uy * jimp
+            body_v[b2, 2] -= body_invm[b2, 2] * m2 * jimp
         return dissipated, boundary
-    n = c_node[i]
-    j = c_seg[i]
-    tc = min(max(c_t[i], 0.0), 1.0)
-    xi = node_xi[n]
-    va = node_va[n]
-    vb = node_vb[n]
-    a = seg_a[j]
-    b = seg_b[j]
-    ex = vert_pos[b, 0] - vert_pos[a, 0]
-    ey = vert_pos[b, 1] - vert_pos[a, 1]
-    inv_l2 = 1.0 / (ex * ex + ey * ey)
-    # the node's image facing the segment and its arm from the segment's point under it
-    rx = node_pos[n, 0] + c_shift[i] - (vert_pos[a, 0] + tc * ex)
-    ry = node_pos[n, 1] - (vert_pos[a, 1] + tc * ey)
     for direction in range(2):
-        c = c_damp[i, direction]
-        if c == 0.0:
+        if c_damp[i, direction] == 0.0:
             continue
-        # u: the normal, then the tangent (-n_y, n_x)
-        ux = nx if direction == 0 else -ny
+        ux = nx if direction == 0 else -ny  # u: the normal, then the tangent (-n_y, n_x)
         uy = ny if direction == 0 else nx
-        # the segment side: -u at its point under the node plus the moment of the arm,
-        # as the vertex couple kappa (e_y, -e_x) on a and its opposite on b (the contact
-        # kernel's map of a force to the segment's vertices)
-        kappa = -(rx * uy - ry * ux) * inv_l2
-        n_ent = _vertex_entry(
-            va,
-            (1.0 - xi) * ux,
-            (1.0 - xi) * uy,
-            0,
-            ent_kind,
-            ent_idx,
-            ent_g,
-            vert_body,
-            vert_point,
-            vert_pos,
-            body_q,
-            point_group,
-        )
-        n_ent = _vertex_entry(
-            vb,
-            xi * ux,
-            xi * uy,
-            n_ent,
-            ent_kind,
-            ent_idx,
-            ent_g,
-            vert_body,
-            vert_point,
-            vert_pos,
-            body_q,
-            point_group,
-        )
-        n_ent = _vertex_entry(
-            a,
-            -(1.0 - tc) * ux + kappa * ey,
-            -(1.0 - tc) * uy - kappa * ex,
-            n_ent,
-            ent_kind,
-            ent_idx,
-            ent_g,
-            vert_body,
-            vert_point,
-            vert_pos,
-            body_q,
-            point_group,
-        )
-        n_ent = _vertex_entry(b, -tc * ux - kappa * ey, -tc * uy + kappa * ex, n_ent,
-                              ent_kind, ent_idx, ent_g, vert_body, vert_point, vert_pos,
-                              body_q, point_group)  # fmt: skip
-        for e in range(n_ent):  # a point of each group, for its (common) velocity
-            if ent_kind[e] == 2:
-                ent_rep[e] = group_points[group_ptr[ent_idx[e]]]
-            else:
-                ent_rep[e] = ent_idx[e]
+        n_ent = _general_entries(
+            i, ux, uy, c_node, c_seg, c_t, c_shift, node_va, node_vb, node_xi, node_pos,
+            seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, point_group, group_ptr,
+            group_points, ent_kind, ent_idx, ent_rep, ent_g,
+        )  # fmt: skip
         vu = 0.0
         vu_held = 0.0
-        inv_a = 0.0
         for e in range(n_ent):
             for d in range(3):
-                gd = ent_g[e, d]
                 im = _entry_invm(e, d, ent_kind, ent_idx, ent_rep, body_invm, point_invm2,
                                  group_invm)  # fmt: skip
                 vel = _entry_vel(e, d, ent_kind, ent_idx, ent_rep, body_v, point_v)
-                vu += gd * vel
-                inv_a += gd * gd * im
+                vu += ent_g[e, d] * vel
                 if im == 0.0:
-                    vu_held += gd * vel
-        jimp = -c * h * vu * psi(c * inv_a * h)
-        dissipated -= jimp * (vu + 0.5 * inv_a * jimp)
+                    vu_held += ent_g[e, d] * vel
+        jimp = -c_damp[i, 4 + direction] * vu
+        dissipated -= jimp * (vu + 0.5 * c_damp[i, 6 + direction] * jimp)
         boundary -= jimp * vu_held
         for e in range(n_ent):
             k = ent_idx[e]
@@ -331,26 +399,26 @@ def _damp_one(
 
 @njit(cache=True, error_model="numpy", _nrt=False)
 def _damp_contacts(
-    h, c_damp, c_node, c_body, c_seg, c_t, c_shift, n_contacts, node_body, body_rigid, node_va,
+    c_damp, c_node, c_body, c_seg, c_t, c_shift, n_contacts, node_body, body_rigid, node_va,
     node_vb, node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v,
     body_invm, point_v, point_invm2, point_group, group_ptr, group_points, group_invm, work,
     ent_int, ent_g,
 ):  # fmt: skip
-    """:func:`damp_contacts` with its scratch passed in (compiled without reference
-    counting, as the contact kernel)."""
+    """The serial sweep of :func:`damp_contacts` over prepared contacts, with its scratch
+    passed in (compiled without reference counting, as the contact kernel)."""
     # the contacts in STREAMS interleaved runs of the list (contact k of each run, then
     # k + 1 of each): consecutive contacts of a run share bodies, so each waits for the
-    # velocities the one before wrote, while the runs' are independent and overlap in the
-    # processor (a fixed order: the same bits on every machine and thread count)
+    # velocities the one before wrote, while the runs' are independent and may overlap in
+    # the processor (a fixed order: the same bits on every machine and thread count)
     dissipated = 0.0
     boundary = 0.0
     run = (n_contacts + STREAMS - 1) // STREAMS
     for k in range(run):
         for s_ in range(STREAMS):
             i = s_ * run + k
-            if i < n_contacts:
+            if i < n_contacts and (c_damp[i, 0] != 0.0 or c_damp[i, 1] != 0.0):
                 d_, b_ = _damp_one(
-                    i, h, c_damp, c_node, c_body, c_seg, c_t, c_shift, node_body, body_rigid,
+                    i, c_damp, c_node, c_body, c_seg, c_t, c_shift, node_body, body_rigid,
                     node_va, node_vb, node_xi, node_pos, seg_a, seg_b, vert_body, vert_point,
                     vert_pos, body_q, body_v, body_invm, point_v, point_invm2, point_group,
                     group_ptr, group_points, group_invm, ent_int[s_], ent_g[s_],
@@ -361,29 +429,52 @@ def _damp_contacts(
     work[W_BOUNDARY] += boundary
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def damp_contacts(
     h, c_damp, c_node, c_body, c_seg, c_t, c_shift, n_contacts, node_body, body_rigid, node_va,
     node_vb, node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v,
     body_invm, point_v, point_invm2, point_group, group_ptr, group_points, group_invm, work,
+    n_jobs,
 ):  # fmt: skip
-    """Integrate every contact's normal and tangential dashpot (``c_damp``: c_n, c_t, n_x,
-    n_y per contact, written by the contact kernel at the current positions) exactly over
-    the step ``h``, contact after contact in the list's order (see the module's text).
+    """Integrate every contact's normal and tangential dashpot (``c_damp[:, :4]``: c_n, c_t,
+    n_x, n_y per contact, written by the contact kernel at the current positions) exactly
+    over the step ``h``, contact after contact in a fixed order (see the module's text).
 
-    ``point_invm2`` (n_points, 2) is 0 on held directions; ``point_group`` the rigid group
-    of each point (-1: none), ``group_invm`` (n_groups, 2) the inverse of a group's mass in
-    its free directions (0 in its held ones); ``group_ptr``, ``group_points`` the groups
-    in CSR form.  Adds the energy the dashpots dissipate to ``work[W_DAMPING]`` and the
-    work of their impulses on held directions (with the opposite sign: what the driver
-    does) to ``work[W_BOUNDARY]``.  The vertex and node positions must be the current ones;
-    their velocities (derived from the bodies' and points') are not read, nor updated.
+    First, for every contact, the parts of each impulse that do not depend on the
+    velocities (its inverse effective mass a and the factor c h psi(c a h), into
+    ``c_damp[:, 4:8]``), in ``n_jobs`` ranges on numba's threads (0: serial; a pure map:
+    the same bits either way); then the sweep itself, serial.  ``point_invm2`` (n_points,
+    2) is 0 on held directions; ``point_group`` the rigid group of each point (-1: none),
+    ``group_invm`` (n_groups, 2) the inverse of a group's mass in its free directions (0 in
+    its held ones); ``group_ptr``, ``group_points`` the groups in CSR form; ``node_body``
+    each node's body, ``body_rigid`` whether a body has no vertex on a point.  Adds the
+    energy the dashpots dissipate to ``work[W_DAMPING]`` and the work of their impulses on
+    held directions (with the opposite sign: what the driver does) to ``work[W_BOUNDARY]``.
+    The vertex and node positions must be the current ones; their velocities (derived from
+    the bodies' and points') are neither read nor updated.
     """
-    ent_int = np.zeros((STREAMS, 3, MAX_ENTRIES), np.int64)  # owner kind, index, a point
-    ent_g = np.zeros((STREAMS, MAX_ENTRIES, 3))
+    jobs = max(n_jobs, 1)
+    ent_int = np.zeros((max(jobs, STREAMS), 3, MAX_ENTRIES), np.int64)  # kind, index, a point
+    ent_g = np.zeros((max(jobs, STREAMS), MAX_ENTRIES, 3))
+    if n_jobs == 0:
+        _prepare_range(
+            0, n_contacts, h, c_damp, c_node, c_body, c_seg, c_t, c_shift, node_body,
+            body_rigid, node_va, node_vb, node_xi, node_pos, seg_a, seg_b, vert_body,
+            vert_point, vert_pos, body_q, body_invm, point_invm2, point_group, group_ptr,
+            group_points, group_invm, ent_int[0], ent_g[0],
+        )  # fmt: skip
+    else:
+        for job in prange(n_jobs):
+            _prepare_range(
+                job * n_contacts // n_jobs, (job + 1) * n_contacts // n_jobs, h, c_damp,
+                c_node, c_body, c_seg, c_t, c_shift, node_body, body_rigid, node_va, node_vb,
+                node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q,
+                body_invm, point_invm2, point_group, group_ptr, group_points, group_invm,
+                ent_int[job], ent_g[job],
+            )  # fmt: skip
     _damp_contacts(
-        h, c_damp, c_node, c_body, c_seg, c_t, c_shift, n_contacts, node_body, body_rigid, node_va,
-        node_vb, node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v,
-        body_invm, point_v, point_invm2, point_group, group_ptr, group_points, group_invm, work,
-        ent_int, ent_g,
+        c_damp, c_node, c_body, c_seg, c_t, c_shift, n_contacts, node_body, body_rigid,
+        node_va, node_vb, node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos,
+        body_q, body_v, body_invm, point_v, point_invm2, point_group, group_ptr, group_points,
+        group_invm, work, ent_int, ent_g,
     )  # fmt: skip

@@ -846,7 +846,7 @@ def run_steps(
                 dt, c_damp, c_node, c_body, c_seg, c_t, c_shift, n_contacts, node_body,
                 body_rigid, node_va, node_vb, node_xi, node_pos, seg_a, seg_b, vert_body,
                 vert_point, vert_pos, body_q, body_v, body_invm, point_v, point_invm2,
-                point_group, group_ptr, group_points, group_invm, work,
+                point_group, group_ptr, group_points, group_invm, work, parallel,
             )  # fmt: skip
         if step < energy_out.shape[0]:
             energy_out[step, 0] = kinetic_energy(body_v, body_invm, point_v, point_invm)

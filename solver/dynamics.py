@@ -305,13 +305,15 @@ class Simulation:
         self._damping = value
 
     def _damping_arrays(self):
-        """The contact kernel's ``c_damp``: empty for explicit damping, else one row per
-        contact of the capacity (kept between steps; it holds no state)."""
+        """The contact kernel's ``c_damp``: empty for explicit damping, else one row of 8
+        per contact of the capacity (kept between steps; it holds no state)."""
         if self._damping == "explicit":
             return _NO_DAMP
         cap = self.contacts.capacity
         if getattr(self, "_c_damp", None) is None or self._c_damp.shape[0] < cap:
-            self._c_damp = np.zeros((cap, 4))
+            # the kernel's 4 columns (c_n, c_t, n_x, n_y), then the pass's 4 (impulse
+            # factors and inverse effective masses, damp_contacts)
+            self._c_damp = np.zeros((cap, 8))
         return self._c_damp
 
     def _bound_law(self):

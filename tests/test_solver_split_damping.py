@@ -55,7 +55,7 @@ def _small_sawcut():
     return run
 
 
-def _args(sim, body_v, point_v, work, n=None, c_damp=None):
+def _args(sim, body_v, point_v, work, n=None, c_damp=None, n_jobs=0):
     m = sim.model
     c = sim.contacts
     invm2 = np.repeat(m.point_invm[:, None], 2, axis=1)
@@ -66,7 +66,7 @@ def _args(sim, body_v, point_v, work, n=None, c_damp=None):
         c.shift, c.n if n is None else n, node_body, body_rigid, sim.node_va, sim.node_vb,
         m.node_xi, sim.node_pos, m.seg_a, m.seg_b, m.vert_body, m.vert_point, sim.vert_pos,
         m.body_q, body_v, m.body_invm, point_v, invm2, point_group, sim.group_ptr,
-        sim.group_points, group_invm, work,
+        sim.group_points, group_invm, work, n_jobs,
     )  # fmt: skip
 
 
@@ -197,6 +197,12 @@ def test_the_pass_is_the_probed_reference_conserves_momentum_and_books_its_dissi
     body_v, point_v = model.body_v.copy(), model.point_v.copy()
     work = np.zeros_like(sim.work)
     damp_contacts(*_args(sim, body_v, point_v, work))
+    # the velocity-free factors prepared in ranges (as on threads): the same bits
+    for jobs in (2, 3):
+        b2, p2, w2 = model.body_v.copy(), model.point_v.copy(), np.zeros_like(sim.work)
+        damp_contacts(*_args(sim, b2, p2, w2, n_jobs=jobs))
+        np.testing.assert_array_equal(b2, body_v)
+        np.testing.assert_array_equal(w2, work)
     ref_b, _, ref_diss = _reference(sim, model.body_v, model.point_v, c.n)
     scale = np.abs(ref_b).max(axis=0)  # (m/s, m/s, rad/s)
     assert scale.min() > 0

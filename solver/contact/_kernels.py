@@ -711,12 +711,13 @@ def contact_forces(
         Row 0 (CZM): k, p_lim, p_res, d_lim, d_res, d_loss, gamma, unused.
         Rows 1, 2, 4 (frictional: plates, membranes, continuum pairs): k, mu, gamma, unused...
         Row 3 (tie: linear and unbreakable in both directions): k, unused, gamma, unused...
-    c_damp : ndarray of shape (capacity, 4) or (0, 4)
+    c_damp : ndarray of shape (capacity, >= 4) or (0, 4)
         Empty: the dashpots act here, as forces at the half-step velocity (explicit, the
         default).  Otherwise the contacts' damping is left to the exact pass after the
         step (:func:`~labquake.solver._dynamics_kernels.damp_contacts`): each contact
         writes its normal and tangential dashpot coefficients [N s/m per m] and its unit
-        normal (x, y) there instead (coefficients 0: no dashpot), and no damping force.
+        normal (x, y) into its first 4 columns instead (coefficients 0: no dashpot), and no
+        damping force.
     node_f, vert_f : ndarray of shape (n_nodes, 4), (n_vertices, 4)
         Output, zeroed here: elastic (columns 0-1) and damping (2-3) forces [N/m] on the
         nodes (node side; :func:`scatter_node_forces` hands them to the node's vertices) and
