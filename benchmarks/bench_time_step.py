@@ -103,6 +103,7 @@ def cases(quick: bool) -> dict:
     out["split-0.8"] = {"factor": 0.8, "overrides": split}
     out["split-0.8+"] = {"factor": 0.8, "scale": 1 + JITTER, "overrides": split}
     out["split-0.8-"] = {"factor": 0.8, "scale": 1 - JITTER, "overrides": split}
+    out["split-0.4"] = {"factor": 0.4, "overrides": split}  # its half step (1.41 ns)
     return out
 
 

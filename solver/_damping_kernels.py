@@ -44,44 +44,42 @@ from .contact._kernels import N_LAWS
 
 W_DAMPING = N_LAWS  # (= _dynamics_kernels.W_DAMPING, W_BOUNDARY: the run's work entries)
 W_BOUNDARY = N_LAWS + 2
-STREAMS = 4  # interleaved runs of the contact list (_damp_contacts)
+STREAMS = 1  # interleaved runs of the contact list (_damp_contacts)
 MAX_ENTRIES = 4  # owners one dashpot moves: the node's two vertices and the segment's two
 
 
-# 1/(k+1)! for k = 0..15: psi's Taylor coefficients in -x (and, shifted by one, exp's)
-_INV_FACT = tuple(1.0 / math.factorial(k + 1) for k in range(16))
+# 1/(k+1)! for k = 0..10: psi's Taylor coefficients in -x
+_INV_FACT = tuple(1.0 / math.factorial(k + 1) for k in range(11))
+_SQUARINGS = 8  # psi above 1/4: e^-x = (e^-y)^256, y = x / 256
 
 
 @njit(cache=True, inline="always")
 def _series(y):
-    """sum_k (-y)^k / (k+1)! to k = 15 (Horner): psi(y) to < 1e-18 relative for y <= 0.5."""
-    acc = _INV_FACT[15]
-    for k in range(14, -1, -1):
+    """sum_k (-y)^k / (k+1)! to k = 10 (Horner): psi(y) to 1e-16 relative for y <= 1/4."""
+    acc = _INV_FACT[10]
+    for k in range(9, -1, -1):
         acc = _INV_FACT[k] - y * acc
     return acc
 
 
 @njit(cache=True, inline="always")
 def psi(x):
-    """(1 - e^-x) / x for x >= 0 (1 at 0), to 2e-14 relative.
+    """(1 - e^-x) / x for x >= 0 (1 at 0), to 1e-13 relative (tested against ``expm1``).
 
-    Written out instead of ``-math.expm1(-x) / x``: a libm call in the contact loop makes
-    the processor save every live register around it (0.3 of the pass's time).  Below 0.5
-    the Taylor series; above, e^-x as (e^-y)^(2^m) with y = x / 2^m <= 0.5 (m <= 7 up to
-    x = 36, each squaring doubling the relative error of e^-y, 1e-16), and 1 / x beyond 36,
+    Written out instead of ``-math.expm1(-x) / x``: a libm call in a contact loop makes
+    the processor save every live register around it.  Up to 1/4 the Taylor series; above,
+    e^-x as (e^-y)^256 with y = x / 256 (8 squarings, each doubling the 1e-16 relative
+    error of e^-y: no branch on x, whose size varies from contact to contact) and
+    (1 - e^-x) / x >= 0.88 (1 - e^-x), so that error stays below 1e-13; 1 / x beyond 36,
     where e^-x < 3e-16.
     """
-    if x <= 0.5:
+    if x <= 0.25:
         return _series(x)
     if x > 36.0:
         return 1.0 / x
-    y = x
-    m = 0
-    while y > 0.5:
-        y *= 0.5
-        m += 1
+    y = x * (1.0 / 256.0)
     e = 1.0 - y * _series(y)  # e^-y = 1 - y psi(y)
-    for _ in range(m):
+    for _ in range(_SQUARINGS):
         e *= e
     return (1.0 - e) / x
 

@@ -144,7 +144,11 @@ class Simulation:
         the step, contact after contact, after the Verlet step
         (:func:`~labquake.solver._damping_kernels.damp_contacts`): stable at any step, so
         that only the springs, the finite elements and their Rayleigh damping bound it
-        (on the demo 3.9 ns instead of 1.9 ns, docs/solver.md, "Split damping").
+        (on the demo 3.5 ns instead of 1.9 ns).  Experimental: the splitting lets the
+        heavily overdamped grain modes creep too fast (up to (c a h)/2 times their
+        terminal velocity), and at 0.8 of its bound the demo's catalogue differs beyond
+        its run-to-run spread (docs/solver.md, "Split damping"); no scene uses it by
+        default.
     capacity : int, optional
         Initial contact capacity (default: what the first contact list needs; grows as
         needed).

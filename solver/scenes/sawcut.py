@@ -18,14 +18,14 @@ stiffness and damping, about twice the ``"gershgorin"`` row-sum bound; the run u
 it); ``contact_margin`` [m] (Verlet margin of the contact list, default max(0.1 d, 1.5
 δ_loss); it must exceed δ_loss: smaller is fewer candidate contacts, more rebuilds);
 ``damping`` (``"explicit"``: the contact dashpots as forces inside the step, which then
-bound it with the springs; ``"split"``: each dashpot integrated exactly after the step,
-stable at any step, so that only the springs and the continuum bound it, about twice the
-explicit bound on the demo; docs/solver.md, "Split damping"). Stage 1:
-``isotropic_duration`` [s] (at most), ``isotropic_tolerance`` [1], ``isotropic_damping``
-[1/s] (default π c_P / (H + 2 H_b)). Output: ``station_spacing`` [m] (default: the grain
-size), ``output_interval`` [s] of the fault stations (default: 100 steps),
-``history_interval`` [s] (default: 10 output intervals), ``snapshot_interval`` [s] of the
-grain snapshots (default: t_end / 20).
+bound it with the springs; ``"split"``, experimental: each dashpot integrated exactly after
+the step, stable at any step, so that only the springs and the continuum bound it, about
+twice the explicit bound on the demo, but its splitting changes the demo's catalogue beyond
+the run-to-run spread; docs/solver.md, "Split damping"). Stage 1: ``isotropic_duration`` [s]
+(at most), ``isotropic_tolerance`` [1], ``isotropic_damping`` [1/s] (default π c_P / (H + 2
+H_b)). Output: ``station_spacing`` [m] (default: the grain size), ``output_interval`` [s] of
+the fault stations (default: 100 steps), ``history_interval`` [s] (default: 10 output
+intervals), ``snapshot_interval`` [s] of the grain snapshots (default: t_end / 20).
 """
 
 from __future__ import annotations

@@ -13,10 +13,11 @@ marble; ``normal_stress`` [Pa] (constant, servo-controlled: ``servo_time`` [s],
 uses the stable bound instead when that is smaller, and says so); ``t_end`` [s]; ``seed``.
 Numerics: ``mesh_growth``, ``mesh_h_max`` [m] (default L / 10), ``lloyd_iterations``,
 ``fault_surface`` (``"grains"`` or ``"flat"``), ``time_step_bound`` (``"eigen"`` or
-``"gershgorin"``), ``contact_margin`` [m], ``damping`` (``"explicit"`` or ``"split"``).
-Stage 1: ``isotropic_duration`` [s] (at most; the normal loading), ``isotropic_tolerance``
-[1], ``isotropic_damping`` [1/s]. Output: ``station_spacing`` [m], ``output_interval``,
-``history_interval``, ``snapshot_interval`` [s], as for the sawcut scenes.
+``"gershgorin"``), ``contact_margin`` [m], ``damping`` (``"explicit"`` or the experimental
+``"split"``, see the sawcut scenes). Stage 1: ``isotropic_duration`` [s] (at most; the
+normal loading), ``isotropic_tolerance`` [1], ``isotropic_damping`` [1/s]. Output:
+``station_spacing`` [m], ``output_interval``, ``history_interval``, ``snapshot_interval``
+[s], as for the sawcut scenes.
 """
 
 from __future__ import annotations
