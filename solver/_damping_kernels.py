@@ -177,51 +177,18 @@ def _general_entries(
     # vertex couple kappa (e_y, -e_x) on a and its opposite on b (the contact kernel's map
     # of a force to the segment's vertices)
     kappa = -(rx * uy - ry * ux) * inv_l2
-    n_ent = _vertex_entry(
-        node_va[n],
-        (1.0 - xi) * ux,
-        (1.0 - xi) * uy,
-        0,
-        ent_kind,
-        ent_idx,
-        ent_g,
-        vert_body,
-        vert_point,
-        vert_pos,
-        body_q,
-        point_group,
-    )
-    n_ent = _vertex_entry(
-        node_vb[n],
-        xi * ux,
-        xi * uy,
-        n_ent,
-        ent_kind,
-        ent_idx,
-        ent_g,
-        vert_body,
-        vert_point,
-        vert_pos,
-        body_q,
-        point_group,
-    )
-    n_ent = _vertex_entry(
-        a,
-        -(1.0 - tc) * ux + kappa * ey,
-        -(1.0 - tc) * uy - kappa * ex,
-        n_ent,
-        ent_kind,
-        ent_idx,
-        ent_g,
-        vert_body,
-        vert_point,
-        vert_pos,
-        body_q,
-        point_group,
-    )
-    n_ent = _vertex_entry(b, -tc * ux - kappa * ey, -tc * uy + kappa * ex, n_ent, ent_kind,
-                          ent_idx, ent_g, vert_body, vert_point, vert_pos, body_q,
-                          point_group)  # fmt: skip
+    n_ent = 0
+    for slot in range(4):  # the node's two vertices, then the segment's
+        if slot == 0:
+            v, fx, fy = node_va[n], (1.0 - xi) * ux, (1.0 - xi) * uy
+        elif slot == 1:
+            v, fx, fy = node_vb[n], xi * ux, xi * uy
+        elif slot == 2:
+            v, fx, fy = a, -(1.0 - tc) * ux + kappa * ey, -(1.0 - tc) * uy - kappa * ex
+        else:
+            v, fx, fy = b, -tc * ux - kappa * ey, -tc * uy + kappa * ex
+        n_ent = _vertex_entry(v, fx, fy, n_ent, ent_kind, ent_idx, ent_g, vert_body,
+                              vert_point, vert_pos, body_q, point_group)  # fmt: skip
     for e in range(n_ent):  # a point of each group, for its (common) velocity
         if ent_kind[e] == 2:
             ent_rep[e] = group_points[group_ptr[ent_idx[e]]]
