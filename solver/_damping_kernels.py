@@ -64,24 +64,23 @@ def _series(y):
 
 @njit(cache=True, inline="always")
 def psi(x):
-    """(1 - e^-x) / x for x >= 0 (1 at 0), to 1e-13 relative (tested against ``expm1``).
+    """(1 - e^-x) / x for x >= 0 (1 at 0), to 2e-15 relative (tested against ``expm1``).
 
     Written out instead of ``-math.expm1(-x) / x``: a libm call in a contact loop makes
     the processor save every live register around it.  Up to 1/4 the Taylor series; above,
-    e^-x as (e^-y)^256 with y = x / 256 (8 squarings, each doubling the 1e-16 relative
-    error of e^-y: no branch on x, whose size varies from contact to contact) and
-    (1 - e^-x) / x >= 0.88 (1 - e^-x), so that error stays below 1e-13; 1 / x beyond 36,
-    where e^-x < 3e-16.
+    with y = x / 256, d = 1 - e^-y = y psi(y) from the series and 8 squarings of e^-y
+    carried as d <- d (2 - d) (1 - e^2 = d (2 - d): no cancellation, and no branch on x,
+    whose size varies from contact to contact); 1 / x beyond 36, where e^-x < 3e-16.
     """
     if x <= 0.25:
         return _series(x)
     if x > 36.0:
         return 1.0 / x
     y = x * (1.0 / 256.0)
-    e = 1.0 - y * _series(y)  # e^-y = 1 - y psi(y)
+    d = y * _series(y)  # 1 - e^-y
     for _ in range(_SQUARINGS):
-        e *= e
-    return (1.0 - e) / x
+        d = d * (2.0 - d)
+    return d / x
 
 
 @njit(cache=True, inline="always")
@@ -372,9 +371,9 @@ def _damp_contacts(
     """The serial sweep of :func:`damp_contacts` over prepared contacts, with its scratch
     passed in (compiled without reference counting, as the contact kernel)."""
     # the contacts in STREAMS interleaved runs of the list (contact k of each run, then
-    # k + 1 of each): consecutive contacts of a run share bodies, so each waits for the
-    # velocities the one before wrote, while the runs' are independent and may overlap in
-    # the processor (a fixed order: the same bits on every machine and thread count)
+    # k + 1 of each; a fixed order: the same bits on every machine and thread count).  One
+    # run, the list's order, measured fastest on the demo (2 and 4 runs: 1.1-1.4 x): the
+    # runs' independent chains did not overlap enough to pay for their scattered reads
     dissipated = 0.0
     boundary = 0.0
     run = (n_contacts + STREAMS - 1) // STREAMS

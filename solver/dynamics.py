@@ -145,10 +145,10 @@ class Simulation:
         (:func:`~labquake.solver._damping_kernels.damp_contacts`): stable at any step, so
         that only the springs, the finite elements and their Rayleigh damping bound it
         (on the demo 3.5 ns instead of 1.9 ns).  Experimental: the splitting lets the
-        heavily overdamped grain modes creep too fast (up to (c a h)/2 times their
-        terminal velocity), and at 0.8 of its bound the demo's catalogue differs beyond
-        its run-to-run spread (docs/solver.md, "Split damping"); no scene uses it by
-        default.
+        heavily overdamped grain modes creep too fast ((x/2) coth(x/2) times their
+        terminal velocity, x = c a h: about x/2 for x >> 1), and at 0.8 of its bound
+        the demo's catalogue differs beyond its run-to-run spread (docs/solver.md,
+        "Split damping"); no scene uses it by default.
     capacity : int, optional
         Initial contact capacity (default: what the first contact list needs; grows as
         needed).
@@ -304,9 +304,12 @@ class Simulation:
             raise ValueError(
                 f"damping is {value!r}; expected one of {', '.join(map(repr, DAMPING_SCHEMES))}"
             )
-        if value != getattr(self, "_damping", value):
-            self.step_ratio = 1.0  # (an eigenvalue bound measured for the other scheme)
+        changed = value != getattr(self, "_damping", value)
         self._damping = value
+        if changed:
+            self.step_ratio = 1.0  # (an eigenvalue bound measured for the other scheme)
+            # the stored forces are the next step's first kick: with or without dashpots
+            self._forces()
 
     def _damping_arrays(self):
         """The contact kernel's ``c_damp``: empty for explicit damping, else one row of 8

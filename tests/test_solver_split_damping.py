@@ -82,11 +82,18 @@ def _reference(sim, body_v, point_v, n, c_damp=None):
     cd = sim._c_damp if c_damp is None else c_damp
     invm2 = np.repeat(m.point_invm[:, None], 2, axis=1)
     invm2[sim.point_hold] = 0.0
-    point_group, group_invm, _, _ = sim._group_damping()
+    # the groups' inverse masses from the points' (not from the solver's arrays)
+    point_group = np.full(m.n_points, -1)
+    group_invm = np.zeros((len(sim.groups), 2))
+    for g, pts in enumerate(sim.groups):
+        point_group[pts] = g
+        free = ~sim.point_hold[pts].any(axis=0)
+        group_invm[g] = np.where(free, 1.0 / np.sum(1.0 / m.point_invm[pts]), 0.0)
     body_v = body_v.copy()
     point_v = point_v.copy()
     xv = sim.vert_pos
     dissipated = 0.0
+    boundary = 0.0
 
     def vertex_velocity(v, dof):
         """Velocity of vertex v from one owner degree of freedom (kind, index, d) at 1."""
@@ -167,14 +174,17 @@ def _reference(sim, body_v, point_v, n, c_damp=None):
             inv_a = np.sum(row * row * im)
             jimp = -coef * sim.dt * vu * psi(coef * inv_a * sim.dt)
             dissipated -= jimp * (vu + 0.5 * inv_a * jimp)
+            boundary -= jimp * np.sum((row * vel)[im == 0.0])  # the driver's work
             for dof, g, mi in zip(dofs, row, im, strict=True):
                 kick(dof, mi * g * jimp)
-    return body_v, point_v, dissipated
+    return body_v, point_v, dissipated, boundary
 
 
 def _momentum(m, body_v, point_v):
-    mass = 1.0 / m.body_invm[:, 0]
-    inertia = 1.0 / m.body_invm[:, 2]
+    """Linear and angular momentum (a continuum's body row, inverse mass 0, has none)."""
+    free = m.body_invm[:, 0] > 0
+    mass = np.where(free, 1.0 / np.where(free, m.body_invm[:, 0], 1.0), 0.0)
+    inertia = np.where(free, 1.0 / np.where(free, m.body_invm[:, 2], 1.0), 0.0)
     pmass = 1.0 / m.point_invm
     lin = (mass[:, None] * body_v[:, :2]).sum(0) + (pmass[:, None] * point_v).sum(0)
     q, pq = m.body_q, m.point_q
@@ -184,7 +194,11 @@ def _momentum(m, body_v, point_v):
 
 
 def _kinetic(m, body_v, point_v):
-    return 0.5 * (np.sum(body_v**2 / m.body_invm) + np.sum(point_v**2 / m.point_invm[:, None]))
+    """Kinetic energy of the free degrees of freedom (a continuum's body row has inverse
+    mass 0 and no velocity; a held point direction keeps its velocity)."""
+    free = m.body_invm > 0
+    k = np.sum(body_v[free] ** 2 / m.body_invm[free])
+    return 0.5 * (k + np.sum(point_v**2 / m.point_invm[:, None]))
 
 
 @pytest.mark.parametrize("steps", [1.0, 40.0])  # dt x: c a h from ~1e-3 to beyond 1
@@ -203,7 +217,7 @@ def test_the_pass_is_the_probed_reference_conserves_momentum_and_books_its_dissi
         damp_contacts(*_args(sim, b2, p2, w2, n_jobs=jobs))
         np.testing.assert_array_equal(b2, body_v)
         np.testing.assert_array_equal(w2, work)
-    ref_b, _, ref_diss = _reference(sim, model.body_v, model.point_v, c.n)
+    ref_b, _, ref_diss, _ = _reference(sim, model.body_v, model.point_v, c.n)
     scale = np.abs(ref_b).max(axis=0)  # (m/s, m/s, rad/s)
     assert scale.min() > 0
     np.testing.assert_allclose(body_v / scale, ref_b / scale, rtol=0, atol=1e-12)
@@ -288,6 +302,11 @@ def test_the_pass_on_a_sawcut_with_points_ties_held_plates_and_a_rigid_group():
     assert pts.size >= 3
     m.point_v[pts] = m.point_v[pts].mean(axis=0)  # (moving as one)
     sim.add_rigid_group(pts)
+    # and other such points held in x: the impulses on them are the driver's work
+    held_pts = np.unique(m.vert_point[np.concatenate([m.seg_a[seg[20:40]], m.seg_b[seg[20:40]]])])
+    held_pts = np.setdiff1d(held_pts, np.concatenate(sim.groups))
+    assert held_pts.size >= 3
+    sim.hold_points(held_pts, directions=(0,))
     kinds = {"points": 0, "bodies": 0}
     for arr in (m.seg_a[c.seg[: c.n]], sim.node_va[c.node[: c.n]]):
         kinds["points"] += int((m.vert_point[arr] >= 0).sum())
@@ -297,7 +316,7 @@ def test_the_pass_on_a_sawcut_with_points_ties_held_plates_and_a_rigid_group():
     body_v, point_v = m.body_v.copy(), m.point_v.copy()
     work = np.zeros_like(sim.work)
     damp_contacts(*_args(sim, body_v, point_v, work))
-    ref_b, ref_p, ref_diss = _reference(sim, m.body_v, m.point_v, c.n)
+    ref_b, ref_p, ref_diss, ref_bnd = _reference(sim, m.body_v, m.point_v, c.n)
     scale = np.abs(ref_b).max(axis=0)  # (m/s, m/s, rad/s)
     assert scale.min() > 0
     np.testing.assert_allclose(body_v / scale, ref_b / scale, rtol=0, atol=1e-12)
@@ -305,10 +324,23 @@ def test_the_pass_on_a_sawcut_with_points_ties_held_plates_and_a_rigid_group():
     assert np.ptp(point_v[pts], axis=0).max() < 1e-12  # the group still moves as one
     assert np.abs(point_v[pts] - m.point_v[pts]).max() > 0  # and was moved
     assert math.isclose(work[W_DAMPING], ref_diss, rel_tol=1e-9)
-    # held plate directions keep their velocity; the work on them is the driver's
+    # held directions keep their velocity; the work on them is the driver's, and the
+    # kinetic energy changes by what the driver did less what the dashpots dissipated
     held = sim.point_hold
-    assert held.any()
     np.testing.assert_array_equal(point_v[held], m.point_v[held])
+    assert abs(work[W_BOUNDARY]) > 1e-3 * work[W_DAMPING]
+    assert math.isclose(work[W_BOUNDARY], ref_bnd, rel_tol=1e-9)
+    k0, k1 = _kinetic(m, m.body_v, m.point_v), _kinetic(m, body_v, point_v)
+    assert math.isclose(k1 - k0, work[W_BOUNDARY] - work[W_DAMPING], rel_tol=1e-9,
+                        abs_tol=1e-12 * k0)  # fmt: skip
+    lin0, _ = _momentum(m, m.body_v, m.point_v)
+    lin1, _ = _momentum(m, body_v, point_v)
+    # momentum: conserved but for the impulses on held x directions
+    free = m.body_invm[:, 0] > 0
+    p_scale = np.sum(np.abs(m.body_v[free, 1]) / m.body_invm[free, 0])
+    p_scale += np.sum(np.abs(m.point_v[:, 1]) / m.point_invm)
+    assert abs(lin1[1] - lin0[1]) < 1e-12 * p_scale
+    assert abs(lin1[0] - lin0[0]) > 1e-9 * p_scale  # (x: the held points took impulses)
 
 
 def test_split_damping_steps_stably_beyond_the_explicit_bound():
@@ -332,8 +364,9 @@ def test_split_damping_steps_stably_beyond_the_explicit_bound():
     # external work on the demo, docs/time_step.md)
     assert abs(e["residual"]) < 5e-3 * abs(e["external_work"])
     assert e["damping_work"] > e0["damping_work"] > 0
-    # the explicit scheme refuses that step on the same contacts
+    # the explicit scheme refuses that step on the same contacts, on its eigenvalue bound
     sim.damping = "explicit"
+    assert sim.use_eigen_step_bound() < sim.dt
     with pytest.raises(TimeStepError, match="exceeds the critical step"):
         sim.check_time_step(sim.dt)
 
@@ -350,7 +383,7 @@ def test_psi_is_expm1_s_to_round_off():
                          np.linspace(35.9, 36.1, 41)])  # fmt: skip
     exact = -np.expm1(-xs) / xs
     got = np.array([psi(x) for x in xs])
-    assert np.max(np.abs(got - exact) / exact) < 1e-13
+    assert np.max(np.abs(got - exact) / exact) < 2e-15
     assert psi(0.0) == 1.0
 
 
