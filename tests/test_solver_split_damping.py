@@ -409,3 +409,23 @@ def test_a_split_damping_fault_run_resumes_to_the_same_bits(tmp_path):
     # the step is the split bound's, above what the explicit scheme allows on this sample
     run = SawcutRun(explicit.spec(), time_step=None)
     assert dt > 1.15 * run.step_bound
+
+
+def test_at_a_tiny_step_the_impulses_are_the_explicit_dashpot_forces():
+    """c a h << 1: J = -c h v_u (1 + O(c a h)), so the pass's velocity change over h is the
+    explicit kernel's damping force through M^-1: the split kernel's coefficients and
+    normals are the explicit scheme's dashpots."""
+    from labquake.solver._dynamics_kernels import CAT_DAMPING
+
+    model, sim = _assembly()
+    sim.damping = "explicit"  # (recomputes the forces: the explicit dashpots at this state)
+    force = sim.body_fcat[:, CAT_DAMPING, :].copy()
+    assert np.abs(force).max() > 0
+    sim.damping = "split"  # (the kernel writes the dashpots at the same state)
+    sim.dt = 1e-16
+    body_v, point_v = model.body_v.copy(), model.point_v.copy()
+    damp_contacts(*_args(sim, body_v, point_v, np.zeros_like(sim.work)))
+    rate = (body_v - model.body_v) / sim.dt
+    expected = force * model.body_invm
+    scale = np.abs(expected).max(axis=0)
+    np.testing.assert_allclose(rate / scale, expected / scale, rtol=0, atol=1e-6)
