@@ -362,12 +362,13 @@ def _median_record(records) -> dict:
         "name": records[0]["name"], "status": records[0]["status"]}  # fmt: skip
 
 
-def step_groups(records: dict) -> dict:
+def step_groups(records: dict, prefix: str = "step-") -> dict:
     """The time-step cases by step: ``"step-0.8"`` -> its realisations (``step-0.8``,
-    ``step-0.8+``, ``step-0.8-`` where present), ordered by step."""
+    ``step-0.8+``, ``step-0.8-`` where present), ordered by step (``prefix="split-"``: the
+    split-damping cases, likewise)."""
     out = {}
     for name, r in records.items():
-        if name.startswith("step-"):
+        if name.startswith(prefix):
             out.setdefault(name.rstrip("+-"), []).append(r)
     return dict(sorted(out.items(), key=lambda kv: kv[1][0]["factor"]))
 
@@ -391,7 +392,9 @@ def _fmt(v, spec):
 def step_table(records: dict) -> str:
     """The speed-against-error table of the time step, as Markdown rows: every run, then
     for a repeated step the median of its realisations; the verdict on each step's median
-    (or single run) against the reference's median, and the tolerances in the last row."""
+    (or single run) against the reference's median, and the tolerances in the last row.
+    The split-damping cases come after, judged likewise (the run-to-run spreads are the
+    explicit steps' only)."""
     groups = step_groups(records)
     if REFERENCE not in groups:
         return f"(no reference run: the half-step case {REFERENCE} is missing)"
@@ -433,7 +436,7 @@ def step_table(records: dict) -> str:
             _fmt(100 * r["broken_fraction"], ".1f"), _fmt(r["energy_residual"], ".1e"), judged,
         ]) + " |"  # fmt: skip
 
-    for name, group in groups.items():
+    for name, group in {**groups, **step_groups(records, "split-")}.items():
         for r in group:
             lines.append(row(r, r["name"], judge=len(group) == 1 and name != REFERENCE))
         if len(group) > 1:

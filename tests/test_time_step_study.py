@@ -106,3 +106,31 @@ def test_step_groups_and_the_run_to_run_spread_of_the_repeated_steps():
     # only the step with three realisations counts: single runs carry no spread
     assert sp["n_events"] == 5 and sp["first_peak"] == pytest.approx(0.02)
     assert math.isnan(sp["stick_lo"])
+
+
+def test_split_damping_rows_are_judged_on_the_explicit_steps_spreads():
+    base = {"dt": 1e-9, "factor": 0.4, "s_per_us": 1.0, "sigma1_early": 42.5e6,
+            "broken_early": 0.088, "first_peak": 0.43, "first_peak_strain": 0.0077,
+            "stick_lo": 0.30, "stick_hi": 0.41, "n_events": 30, "mw_max": -4.5,
+            "slip_max_um": 4.0, "extent_max_mm": 3.0, "drop_median_mpa": 2.0,
+            "drop_mean_mpa": 3.0, "broken_fraction": 0.30, "energy_residual": 2e-3,
+            "status": "complete"}  # fmt: skip
+
+    def rec(name, **kw):
+        return base | {"name": name} | kw
+
+    records = {r["name"]: r for r in [
+        rec("step-0.4", n_events=30), rec("step-0.4+", n_events=28),
+        rec("step-0.4-", n_events=31),
+        # split: a wide spread of its own (16 to 40) must not widen the tolerance
+        rec("split-0.8", factor=0.8, n_events=16), rec("split-0.8+", factor=0.8, n_events=19),
+        rec("split-0.8-", factor=0.8, n_events=40),
+        rec("split-0.4", factor=0.4, n_events=29),
+    ]}  # fmt: skip
+    assert list(bts.step_groups(records)) == ["step-0.4"]
+    assert list(bts.step_groups(records, "split-")) == ["split-0.4", "split-0.8"]
+    table = bts.step_table(records).split("\n")
+    median = next(line for line in table if "split-0.8: median of 3" in line)
+    assert median.rstrip(" |").endswith("no: n_events")  # 19 against 30, range 3
+    single = next(line for line in table if line.startswith("| split-0.4 |"))
+    assert single.rstrip(" |").endswith("yes")  # 29 against 30
