@@ -44,7 +44,6 @@ from .contact._kernels import N_LAWS
 
 W_DAMPING = N_LAWS  # (= _dynamics_kernels.W_DAMPING, W_BOUNDARY: the run's work entries)
 W_BOUNDARY = N_LAWS + 2
-STREAMS = 1  # interleaved runs of the contact list (_damp_contacts)
 MAX_ENTRIES = 4  # owners one dashpot moves: the node's two vertices and the segment's two
 
 
@@ -122,7 +121,7 @@ def _vertex_entry(
 
 
 @njit(cache=True, inline="always")
-def _entry_invm(e, d, ent_kind, ent_idx, ent_rep, body_invm, point_invm2, group_invm):
+def _entry_invm(e, d, ent_kind, ent_idx, body_invm, point_invm2, group_invm):
     i = ent_idx[e]
     if ent_kind[e] == 0:
         return body_invm[i, d]
@@ -237,8 +236,8 @@ def _prepare_one(
                 )  # fmt: skip
                 for e in range(n_ent):
                     for d in range(3):
-                        im = _entry_invm(e, d, ent_kind, ent_idx, ent_rep, body_invm,
-                                         point_invm2, group_invm)  # fmt: skip
+                        im = _entry_invm(e, d, ent_kind, ent_idx, body_invm, point_invm2,
+                                         group_invm)  # fmt: skip
                         inv_a += ent_g[e, d] * ent_g[e, d] * im
         c_damp[i, 4 + direction] = c * h * psi(c * inv_a * h)
         c_damp[i, 6 + direction] = inv_a
@@ -335,8 +334,7 @@ def _damp_one(
         vu_held = 0.0
         for e in range(n_ent):
             for d in range(3):
-                im = _entry_invm(e, d, ent_kind, ent_idx, ent_rep, body_invm, point_invm2,
-                                 group_invm)  # fmt: skip
+                im = _entry_invm(e, d, ent_kind, ent_idx, body_invm, point_invm2, group_invm)
                 vel = _entry_vel(e, d, ent_kind, ent_idx, ent_rep, body_v, point_v)
                 vu += ent_g[e, d] * vel
                 if im == 0.0:
@@ -370,25 +368,21 @@ def _damp_contacts(
 ):  # fmt: skip
     """The serial sweep of :func:`damp_contacts` over prepared contacts, with its scratch
     passed in (compiled without reference counting, as the contact kernel)."""
-    # the contacts in STREAMS interleaved runs of the list (contact k of each run, then
-    # k + 1 of each; a fixed order: the same bits on every machine and thread count).  One
-    # run, the list's order, measured fastest on the demo (2 and 4 runs: 1.1-1.4 x): the
-    # runs' independent chains did not overlap enough to pay for their scattered reads
+    # in the list's order, a fixed one: the same bits on every machine and thread count
+    # (two or four interleaved runs of the list were 1.1-1.4 x slower on the demo: their
+    # independent chains did not overlap enough to pay for their scattered reads)
     dissipated = 0.0
     boundary = 0.0
-    run = (n_contacts + STREAMS - 1) // STREAMS
-    for k in range(run):
-        for s_ in range(STREAMS):
-            i = s_ * run + k
-            if i < n_contacts and (c_damp[i, 0] != 0.0 or c_damp[i, 1] != 0.0):
-                d_, b_ = _damp_one(
-                    i, c_damp, c_node, c_body, c_seg, c_t, c_shift, node_body, body_rigid,
-                    node_va, node_vb, node_xi, node_pos, seg_a, seg_b, vert_body, vert_point,
-                    vert_pos, body_q, body_v, body_invm, point_v, point_invm2, point_group,
-                    group_ptr, group_points, group_invm, ent_int[s_], ent_g[s_],
-                )  # fmt: skip
-                dissipated += d_
-                boundary += b_
+    for i in range(n_contacts):
+        if c_damp[i, 0] != 0.0 or c_damp[i, 1] != 0.0:
+            d_, b_ = _damp_one(
+                i, c_damp, c_node, c_body, c_seg, c_t, c_shift, node_body, body_rigid, node_va,
+                node_vb, node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos,
+                body_q, body_v, body_invm, point_v, point_invm2, point_group, group_ptr,
+                group_points, group_invm, ent_int, ent_g,
+            )  # fmt: skip
+            dissipated += d_
+            boundary += b_
     work[W_DAMPING] += dissipated
     work[W_BOUNDARY] += boundary
 
@@ -418,8 +412,8 @@ def damp_contacts(
     the bodies' and points') are neither read nor updated.
     """
     jobs = max(n_jobs, 1)
-    ent_int = np.zeros((max(jobs, STREAMS), 3, MAX_ENTRIES), np.int64)  # kind, index, a point
-    ent_g = np.zeros((max(jobs, STREAMS), MAX_ENTRIES, 3))
+    ent_int = np.zeros((jobs, 3, MAX_ENTRIES), np.int64)  # owner kind, index, a point
+    ent_g = np.zeros((jobs, MAX_ENTRIES, 3))
     if n_jobs == 0:
         _prepare_range(
             0, n_contacts, h, c_damp, c_node, c_body, c_seg, c_t, c_shift, node_body,
@@ -440,5 +434,5 @@ def damp_contacts(
         c_damp, c_node, c_body, c_seg, c_t, c_shift, n_contacts, node_body, body_rigid,
         node_va, node_vb, node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos,
         body_q, body_v, body_invm, point_v, point_invm2, point_group, group_ptr, group_points,
-        group_invm, work, ent_int, ent_g,
+        group_invm, work, ent_int[0], ent_g[0],
     )  # fmt: skip

@@ -336,7 +336,13 @@ class Simulation:
     def _group_damping(self):
         """What the split dashpots need besides the contacts: each point's rigid group (-1:
         none), each group's inverse mass in its free directions (0 in held ones), each
-        node's body and whether each body is rigid (no vertex on a point)."""
+        node's body and whether each body is rigid (no vertex on a point); made once, and
+        again when the groups or held directions change (:meth:`_group_arrays`)."""
+        if getattr(self, "_split_arrays", None) is None:
+            self._split_arrays = self._make_group_damping()
+        return self._split_arrays
+
+    def _make_group_damping(self):
         m = self.model
         point_group = np.full(m.n_points, -1, np.int64)
         group_invm = np.zeros((len(self.groups), 2))
@@ -597,6 +603,7 @@ class Simulation:
         self.group_free = np.array(
             [~self.point_hold[g].any(axis=0) for g in self.groups], bool
         ).reshape(-1, 2)
+        self._split_arrays = None  # (_group_damping: made again from these)
 
     def body_reaction(self, points) -> np.ndarray:
         """(x, y) force the body exerts on some points (a plate) [N/m]: their elastic,

@@ -51,3 +51,20 @@ def fault_dataset(v, t=None, x=None, tau=None, **attrs):
 @pytest.fixture
 def make_fault():
     return fault_dataset
+
+
+def _same_run_files(a, b, groups=(None, "history", "grains")):
+    """Two run files hold the same bits: every variable of each group, and its sizes."""
+    for group in groups:
+        with (xr.open_dataset(a, engine="h5netcdf", group=group) as da,
+              xr.open_dataset(b, engine="h5netcdf", group=group) as db):  # fmt: skip
+            assert da.sizes == db.sizes, group
+            for name in da.variables:
+                np.testing.assert_array_equal(da[name].values, db[name].values,
+                                              err_msg=f"{group}/{name}")  # fmt: skip
+
+
+@pytest.fixture
+def same_run_files():
+    """:func:`_same_run_files`: a run file against another, bit for bit."""
+    return _same_run_files

@@ -174,15 +174,6 @@ def test_a_complete_run_file_is_not_overwritten(short_run):
         simulate(scene, path, progress=False)
 
 
-def _same_files(a, b):
-    for group in (None, "history", "grains"):
-        da = xr.open_dataset(a, engine="h5netcdf", group=group)
-        db = xr.open_dataset(b, engine="h5netcdf", group=group)
-        assert da.sizes == db.sizes
-        for name in da.variables:
-            np.testing.assert_array_equal(da[name].values, db[name].values, err_msg=name)
-
-
 RESTART_SCENE = dict(grain_size=100e-6, t_end=10e-6, isotropic_duration=6e-6,
                      snapshot_interval=1e-6, fault_surface="flat")  # fmt: skip
 
@@ -194,7 +185,9 @@ def uninterrupted(tmp_path_factory):
 
 
 @pytest.mark.slow
-def test_stopped_and_resumed_run_is_bitwise_the_uninterrupted_one(uninterrupted, tmp_path):
+def test_stopped_and_resumed_run_is_bitwise_the_uninterrupted_one(
+    uninterrupted, tmp_path, same_run_files
+):
     from labquake.solver import resume
 
     scene = load_scene("demo", **RESTART_SCENE)
@@ -202,7 +195,7 @@ def test_stopped_and_resumed_run_is_bitwise_the_uninterrupted_one(uninterrupted,
     assert xr.open_dataset(path, engine="h5netcdf").attrs["status"] == "stopped"
     resume(path, progress=False)
     assert xr.open_dataset(path, engine="h5netcdf").attrs["status"] == "complete"
-    _same_files(uninterrupted, path)
+    same_run_files(uninterrupted, path)
 
 
 KILL_SCRIPT = textwrap.dedent(
@@ -217,7 +210,7 @@ KILL_SCRIPT = textwrap.dedent(
 
 @pytest.mark.slow
 @pytest.mark.parametrize("delay", [0.0, 0.7])
-def test_killed_run_resumes_to_the_same_bits(uninterrupted, tmp_path, delay):
+def test_killed_run_resumes_to_the_same_bits(uninterrupted, tmp_path, delay, same_run_files):
     """SIGKILL at an arbitrary moment after the first checkpoint (the run file has rows
     past the checkpoint then, or is in the middle of a write); resume cuts it back and
     finishes the same file."""
@@ -242,7 +235,7 @@ def test_killed_run_resumes_to_the_same_bits(uninterrupted, tmp_path, delay):
     assert ds.attrs["status"] == "running" and ds.sizes["time"] > 0
     ds.close()
     resume(path, progress=False)
-    _same_files(uninterrupted, path)
+    same_run_files(uninterrupted, path)
 
 
 def test_profiles_bin_damage_and_the_time_averaged_shear_rate():

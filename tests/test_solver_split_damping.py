@@ -17,7 +17,7 @@ import pytest
 import xarray as xr
 
 from labquake.solver import load_scene, resume, simulate
-from labquake.solver._damping_kernels import STREAMS, damp_contacts, psi
+from labquake.solver._damping_kernels import damp_contacts, psi
 from labquake.solver._dynamics_kernels import W_BOUNDARY, W_DAMPING
 from labquake.solver.contact.czm import CZMParams
 from labquake.solver.dynamics import Simulation, TimeStepError
@@ -68,11 +68,6 @@ def _args(sim, body_v, point_v, work, n=None, c_damp=None, n_jobs=0):
         m.body_q, body_v, m.body_invm, point_v, invm2, point_group, sim.group_ptr,
         sim.group_points, group_invm, work, n_jobs,
     )  # fmt: skip
-
-
-def _order(n):
-    run = (n + STREAMS - 1) // STREAMS
-    return [s * run + k for k in range(run) for s in range(STREAMS) if s * run + k < n]
 
 
 def _reference(sim, body_v, point_v, n, c_damp=None):
@@ -142,7 +137,7 @@ def _reference(sim, body_v, point_v, n, c_damp=None):
         else:
             point_v[sim.groups[idx], d] += dv
 
-    for i in _order(n):
+    for i in range(n):  # (the pass's order)
         if cd[i, 0] == 0.0 and cd[i, 1] == 0.0:
             continue
         node, j = c.node[i], c.seg[i]
@@ -388,7 +383,7 @@ def test_psi_is_expm1_s_to_round_off():
 
 
 @pytest.mark.slow
-def test_a_split_damping_fault_run_resumes_to_the_same_bits(tmp_path):
+def test_a_split_damping_fault_run_resumes_to_the_same_bits(tmp_path, same_run_files):
     opts = dict(grain_size=100e-6, t_end=8e-6, isotropic_duration=5e-6, snapshot_interval=1e-6,
                 fault_surface="flat", damping="split", time_step=1.0)  # fmt: skip
     # (a time step above the bound: the run takes 0.8 x the bound, the split scheme's)
@@ -400,12 +395,7 @@ def test_a_split_damping_fault_run_resumes_to_the_same_bits(tmp_path):
         dt = ds.attrs["time_step"]
     stopped = simulate(scene, tmp_path / "stopped.nc", progress=False, stop_at=6.1e-6)
     resume(stopped, progress=False)
-    for group in (None, "history", "grains"):
-        a = xr.open_dataset(whole, engine="h5netcdf", group=group)
-        b = xr.open_dataset(stopped, engine="h5netcdf", group=group)
-        assert a.sizes == b.sizes
-        for name in a.variables:
-            np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+    same_run_files(whole, stopped)
     # the step is the split bound's, above what the explicit scheme allows on this sample
     run = SawcutRun(explicit.spec(), time_step=None)
     assert dt > 1.15 * run.step_bound

@@ -157,15 +157,6 @@ def test_one_sweep_per_folder_at_a_time(tmp_path):
 
 
 # -- a sweep with a killed worker ---------------------------------------------------------------
-def _same_files(a, b):
-    for group in (None, "history", "grains", "interface"):
-        da = xr.open_dataset(a, engine="h5netcdf", group=group)
-        db = xr.open_dataset(b, engine="h5netcdf", group=group)
-        assert da.sizes == db.sizes, group
-        for name in da.variables:
-            np.testing.assert_array_equal(da[name].values, db[name].values, err_msg=name)
-        da.close()
-        db.close()
 
 
 def _kill_worker_of(run_file: Path, found: dict, deadline: float):
@@ -191,7 +182,9 @@ def _kill_worker_of(run_file: Path, found: dict, deadline: float):
 
 
 @pytest.mark.slow
-def test_killed_worker_s_run_is_resumed_by_the_next_sweep_to_the_same_bits(tmp_path):
+def test_killed_worker_s_run_is_resumed_by_the_next_sweep_to_the_same_bits(
+    tmp_path, same_run_files
+):
     from distributed import LocalCluster
 
     from labquake.catalog import read_quakeml
@@ -238,7 +231,11 @@ def test_killed_worker_s_run_is_resumed_by_the_next_sweep_to_the_same_bits(tmp_p
     assert not (out / "report" / "error.txt").exists()
     assert s.loc["seed=1", "wall_time_total"] > s.loc["seed=1", "wall_time"]  # both calls
     for run_id in ("seed=0", "seed=1"):
-        _same_files(tmp_path / "ref" / "runs" / run_id / "run.nc", out / "runs" / run_id / "run.nc")
+        same_run_files(
+            tmp_path / "ref" / "runs" / run_id / "run.nc",
+            out / "runs" / run_id / "run.nc",
+            groups=(None, "history", "grains", "interface"),
+        )
     # the catalogues and statistics are the undisturbed ones too
     cat, cat_ref = read_catalog(out / "catalog.csv"), read_catalog(tmp_path / "ref" / "catalog.csv")
     pd.testing.assert_frame_equal(cat, cat_ref)
