@@ -415,8 +415,9 @@ def damp_contacts(
     ent_int = np.zeros((jobs, 3, MAX_ENTRIES), np.int64)  # owner kind, index, a point
     ent_g = np.zeros((jobs, MAX_ENTRIES, 3))
     if n_jobs == 0:
+        # (np.int64: see _dynamics_kernels._ZERO)
         _prepare_range(
-            0, n_contacts, h, c_damp, c_node, c_body, c_seg, c_t, c_shift, node_body,
+            np.int64(0), n_contacts, h, c_damp, c_node, c_body, c_seg, c_t, c_shift, node_body,
             body_rigid, node_va, node_vb, node_xi, node_pos, seg_a, seg_b, vert_body,
             vert_point, vert_pos, body_q, body_invm, point_invm2, point_group, group_ptr,
             group_points, group_invm, ent_int[0], ent_g[0],

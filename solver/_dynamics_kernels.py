@@ -55,6 +55,10 @@ W_VISCOUS = N_LAWS + 7  # dissipated by Rayleigh damping
 W_ABSORB = N_LAWS + 8  # work of the absorbing forces on the points (-f . v)
 W_ABSORB_REF = N_LAWS + 9  # f . v_ref of the absorbing forces: what the plates do through them
 W_N = N_LAWS + 10
+# the first row of a serial range (``_x_range(_ZERO, n, ...)``): a literal 0 would type as
+# numba's Literal[int](0), unlike the threaded ranges' int64 rows, and compile every range
+# kernel twice; an np.int64 global types as int64
+_ZERO = np.int64(0)
 assert (_damping_kernels.W_DAMPING, _damping_kernels.W_BOUNDARY) == (W_DAMPING, W_BOUNDARY)
 
 
@@ -104,7 +108,7 @@ def update_vertices(
     n = vert_body.shape[0]
     if n_jobs == 0:
         _update_vertices_range(
-            0, n, body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q,
+            _ZERO, n, body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q,
             point_v, point_invm, vert_pos, vert_vel, vert_invm,
         )  # fmt: skip
         return
@@ -147,7 +151,7 @@ def update_nodes(
     n = node_va.shape[0]
     if n_jobs == 0:
         _update_nodes_range(
-            0, n, node_va, node_vb, node_xi, vert_pos, vert_vel, vert_invm, node_pos,
+            _ZERO, n, node_va, node_vb, node_xi, vert_pos, vert_vel, vert_invm, node_pos,
             node_vel, node_invm,
         )  # fmt: skip
         return
@@ -187,7 +191,7 @@ def gather_contact_forces(body_q, vert_body, vert_point, vert_pos, vert_f, body_
     """Vertex forces (elastic columns 0-1, damping 2-3) to the contact categories of their
     owners, in one pass."""
     _gather_contact_range(
-        0, vert_body.shape[0], body_q, vert_body, vert_point, vert_pos, vert_f, body_fcat,
+        _ZERO, vert_body.shape[0], body_q, vert_body, vert_point, vert_pos, vert_f, body_fcat,
         point_fcat,
     )  # fmt: skip
 
@@ -349,7 +353,7 @@ def compute_forces(
     press_seg, press_p,
     global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam, tri_mu, tri_beta,
     corotational, point_alpha, point_dashpot, point_vref, point_vref_src, c_rec, parallel,
-    node_cuts, vert_cuts, chunk_start, chunk_straddle, scratch_start, scratch, energy=True,
+    node_cuts, vert_cuts, chunk_start, chunk_straddle, scratch_start, scratch, energy,
 ):  # fmt: skip
     """Positions of vertices and nodes from their owners, then all forces by category
     (``energy``: also the contacts' stored energies, see :func:`contact_forces`;
@@ -496,9 +500,9 @@ def kinetic_energy(body_v, body_invm, point_v, point_invm):
 def max_displacement(body_q, body_q_ref, body_radius, point_q, point_q_ref):
     """Largest displacement of any body point or deformable point since the reference [m]:
     a body's translation plus |rotation| times its radius, a point's translation."""
-    m = _displacement_range(0, body_q.shape[0], body_q, body_q_ref, body_radius)
+    m = _displacement_range(_ZERO, body_q.shape[0], body_q, body_q_ref, body_radius)
     no_radius = np.zeros(0)
-    return max(m, _displacement_range(0, point_q.shape[0], point_q, point_q_ref, no_radius))
+    return max(m, _displacement_range(_ZERO, point_q.shape[0], point_q, point_q_ref, no_radius))
 
 
 @njit(cache=True)
@@ -531,7 +535,7 @@ def _kick_total(f_total, invm_dof, vel, half, n_jobs):
     serial; a pure map, the same bits either way)."""
     n = vel.shape[0]
     if n_jobs == 0:
-        _kick_total_range(0, n, f_total, invm_dof, vel, half)
+        _kick_total_range(_ZERO, n, f_total, invm_dof, vel, half)
         return
     for job in prange(n_jobs):
         _kick_total_range(job * n // n_jobs, (job + 1) * n // n_jobs, f_total, invm_dof, vel,
@@ -580,7 +584,7 @@ def _drift(q, v, dt, n_jobs):
     """q += dt v, in ``n_jobs`` ranges on numba's threads as :func:`_kick_total`."""
     n = q.shape[0]
     if n_jobs == 0:
-        _drift_range(0, n, q, v, dt)
+        _drift_range(_ZERO, n, q, v, dt)
         return
     for job in prange(n_jobs):
         _drift_range(job * n // n_jobs, (job + 1) * n // n_jobs, q, v, dt)

@@ -661,7 +661,7 @@ class Simulation:
             self.node_pos, self.node_vel, self.node_invm, m.node_weight, self.vert_pos,
             self.vert_vel, self.vert_invm, m.seg_a, m.seg_b, m.seg_next, m.seg_prev,
             self.seg_corner, *arrays,
-            sel.size, self.law, _NO_DAMP, node_f, vert_f, acc,
+            sel.size, self.law, _NO_DAMP, node_f, vert_f, acc, True,
         )  # fmt: skip
         scatter_node_forces(self.node_va, self.node_vb, m.node_xi, node_f, vert_f)
         body_fcat = np.zeros((m.n_bodies, K.N_CAT, 3))
@@ -746,7 +746,7 @@ class Simulation:
         m = self.model
         self.stuck_walks += K.compute_forces(
             m.body_q, m.body_v, m.body_invm, self.body_fcat, m.point_q, m.point_v,
-            m.point_invm, self.point_fcat, *self._geometry(),
+            m.point_invm, self.point_fcat, *self._geometry(), True,
         )  # fmt: skip
 
     def run(self, n_steps: int, record_energy: bool = False):

@@ -688,7 +688,7 @@ def contact_forces(
     node_f,
     vert_f,
     acc,
-    energy=True,
+    energy,
 ):
     """Update every contact (gaps, law, state) and scatter its forces to nodes and vertices.
 
@@ -729,7 +729,9 @@ def contact_forces(
     energy : bool
         Whether to evaluate the stored elastic energies (a quarter of the kernel's time):
         without, their entries of ``acc`` are NaN.  The bond work, which the energy
-        balance integrates, is always accumulated.
+        balance integrates, is always accumulated.  No default: numba types an omitted
+        argument apart (``omitted(default=True)``, then ``Literal[bool](True)`` below), and
+        a call from Python without it compiled the whole contact chain a second time.
 
     Returns
     -------
@@ -963,7 +965,8 @@ def contact_forces(
 @njit(cache=True)
 def scatter_node_forces(node_va, node_vb, node_xi, node_f, vert_f):
     """Node forces to the two vertices of each node's own segment (1 - ξ, ξ)."""
-    scatter_node_range(0, node_va.shape[0], node_va, node_vb, node_xi, node_f, vert_f)
+    # (np.int64: a literal 0 would compile the range twice, see _dynamics_kernels._ZERO)
+    scatter_node_range(np.int64(0), node_va.shape[0], node_va, node_vb, node_xi, node_f, vert_f)
 
 
 @njit(cache=True)

@@ -81,7 +81,7 @@ def _contact_range(
     vert_f,
     rec,
     blk,
-    energy=True,
+    energy,
 ):
     """The serial kernel's update of contacts ``i0:i1`` (whole energy blocks), chunk
     ``chunk``: forces added to the nodes other than ``straddle`` (the node shared with
@@ -398,7 +398,7 @@ def contact_forces_parallel(
     node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
     seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
     c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, c_damp, node_f,
-    vert_f, acc, rec, n_jobs, energy=True,
+    vert_f, acc, rec, n_jobs, energy,
 ):
     """:func:`~labquake.solver.contact._kernels.contact_forces` on numba's threads, with its
     bits: ``rec`` is a scratch array of shape (REC_ROWS, capacity), ``n_jobs`` the number of
@@ -420,7 +420,7 @@ def contact_forces_planned(
     node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
     seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
     c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, c_damp, node_f,
-    vert_f, acc, rec, start, straddle, scratch_start, scratch, n_jobs, energy=True,
+    vert_f, acc, rec, start, straddle, scratch_start, scratch, n_jobs, energy,
 ):
     """:func:`contact_forces_parallel` on the chunks of a :func:`chunk_plan` of these
     contacts (``start``, ``straddle``, ``scratch_start``, ``scratch``; a plan of another
@@ -441,8 +441,10 @@ def contact_forces_planned(
         vert_f[job * n_vert // n_jobs : (job + 1) * n_vert // n_jobs, :] = 0.0
     stuck = 0
     for chunk in prange(n_chunks):
+        # (np.int64: numba types the index uint64 in the threaded loop and int64 where it
+        # first types the body, and would compile the chunk's update for both)
         stuck += _contact_range(
-            start[chunk], start[chunk + 1], chunk, straddle[chunk], scratch_start, scratch,
+            start[chunk], start[chunk + 1], np.int64(chunk), straddle[chunk], scratch_start, scratch,
             node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a,
             seg_b, seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt,
             c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
