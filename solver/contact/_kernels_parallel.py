@@ -444,8 +444,8 @@ def contact_forces_planned(
         # (np.int64: numba types the index uint64 in the threaded loop and int64 where it
         # first types the body, and would compile the chunk's update for both)
         stuck += _contact_range(
-            start[chunk], start[chunk + 1], np.int64(chunk), straddle[chunk], scratch_start, scratch,
-            node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a,
+            start[chunk], start[chunk + 1], np.int64(chunk), straddle[chunk], scratch_start,
+            scratch, node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a,
             seg_b, seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt,
             c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
             law, c_damp, node_f, vert_f, rec, blk, energy,
