@@ -1,0 +1,58 @@
+"""Each step kernel is compiled for one signature only.
+
+numba compiles a kernel apart for every distinct tuple of argument types, and a caller
+links and re-optimises the whole chain below it: an omitted default argument (typed
+``omitted(default=True)``, then ``Literal[bool](True)`` further down) or a literal ``0``
+(``Literal[int](0)`` beside the threaded ranges' ``int64``) once compiled the contact
+chain twice, 70 of a fresh run's 200 s of compilation.  A fresh interpreter steps a small
+fault run (the demo shortened: continuum, stations, rigid groups, the loading servo) on
+one and two threads, with both damping schemes, and lists the kernels that hold more
+than one signature.
+"""
+
+import subprocess
+import sys
+import textwrap
+
+SCRIPT = textwrap.dedent(
+    """
+    import tempfile
+    from pathlib import Path
+
+    import numba
+    from labquake.solver import _damping_kernels, _dynamics_kernels, _station_kernels, dynamics
+    from labquake.solver import load_scene, simulate
+    from labquake.solver.contact import _kernels, _kernels_parallel
+    from labquake.solver.continuum import _kernels as fem_kernels
+
+    dynamics.PARALLEL_MIN_CONTACTS = 0  # the threaded kernels on two threads, serial on one
+    out = Path(tempfile.mkdtemp())
+    for damping in ("explicit", "split"):
+        for threads in (1, 2):
+            numba.set_num_threads(threads)
+            scene = load_scene("demo", grain_size=100e-6, t_end=1.2e-6,
+                               isotropic_duration=1e-6, snapshot_interval=0.5e-6,
+                               fault_surface="flat", damping=damping)
+            simulate(scene, out / f"{damping}{threads}.nc", progress=False)
+    # (compact and take_matched are generic array helpers, used on several dtypes)
+    generic = {"compact", "take_matched"}
+    seen = set()
+    for mod in (_dynamics_kernels, _damping_kernels, _station_kernels, _kernels,
+                _kernels_parallel, fem_kernels):
+        for name, f in vars(mod).items():
+            if hasattr(f, "overloads") and id(f) not in seen and name not in generic:
+                seen.add(id(f))
+                if len(f.overloads) > 1:
+                    print(f.py_func.__module__, name, [str(s) for s in f.overloads])
+    print("done")
+    """
+)
+
+
+def test_step_kernels_compile_one_signature_each():
+    out = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True,
+                         timeout=900)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    lines = out.stdout.strip().splitlines()
+    assert lines[-1] == "done", out.stdout
+    assert lines[:-1] == [], "\n".join(lines[:-1])
