@@ -754,8 +754,8 @@ def run_steps(
     press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam,
     tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref, point_vref_src,
     c_rec, parallel, node_cuts, vert_cuts, chunk_start, chunk_straddle, scratch_start, scratch,
-    group_ptr, group_points, group_free, point_group, group_invm, node_body, body_rigid, work,
-    energy_out, step0, time0, servo_points, servo_params,
+    group_ptr, group_points, group_free, point_group, group_invm, node_body, body_rigid,
+    split_damp, work, energy_out, step0, time0, servo_points, servo_params,
     sample_every, st_ref_q, st_origin, st_lower_a, st_lower_b, st_lower_xi, st_lower_chain,
     st_upper_chain, st_upper_j, st_adj_ptr, st_adj_tri, st_adj_w, st_weights, st_period,
     buf_rate, buf_slip, buf_normal, buf_shear, buf_time, buf_theta, buf_mu, buf_count,
@@ -767,6 +767,11 @@ def run_steps(
 
     * a servo (``servo_points`` non-empty) updates the held y velocity of those points
       every ``servo_params[SERVO_EVERY]`` steps (:func:`servo_update`);
+    * split damping (``split_damp`` the kernel's ``c_damp``; None for explicit damping)
+      integrates the contact dashpots after each step (:func:`damp_contacts`).  None
+      prunes that branch before numba types it: a run of the default explicit scheme does
+      not compile the split pass (a fifth of a first run's compilation), and a split run
+      compiles its own loop;
     * fault stations (``sample_every`` > 0; the ``st_*`` arrays of
       :class:`~labquake.solver.output.stations.FaultStations`) are sampled every
       ``sample_every`` steps into row ``buf_count[0]`` of the ``buf_*`` buffers (their
@@ -843,11 +848,11 @@ def run_steps(
         _work_and_kick(point_fcat, point_fcat_old, point_invm2, point_v, dt, work, half,
                        point_ftot, parallel)  # fmt: skip
         rigid_groups(group_ptr, group_points, group_free, point_v, point_invm)
-        if c_damp.shape[0] > 0:
+        if split_damp is not None:
             # the contact dashpots, each integrated exactly over the step in turn (split
             # from the velocity-Verlet step at the new positions, see damp_contacts)
             damp_contacts(
-                dt, c_damp, c_node, c_body, c_seg, c_t, c_shift, n_contacts, node_body,
+                dt, split_damp, c_node, c_body, c_seg, c_t, c_shift, n_contacts, node_body,
                 body_rigid, node_va, node_vb, node_xi, node_pos, seg_a, seg_b, vert_body,
                 vert_point, vert_pos, body_q, body_v, body_invm, point_v, point_invm2,
                 point_group, group_ptr, group_points, group_invm, work, parallel,

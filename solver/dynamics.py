@@ -768,13 +768,16 @@ class Simulation:
         group_damping = self._group_damping()
         while done < n_steps:
             rec = out[done:] if record_energy else out
+            # (None: the loop without the split pass, see run_steps; the kernel's c_damp,
+            # the array _geometry hands the contact kernel, regrown by a rebuild)
+            split_damp = self._damping_arrays() if self._damping == "split" else None
             steps, stuck = K.run_steps(
                 n_steps - done, self.dt, rebuild_distance, m.body_q, m.body_v, m.body_invm,
                 self.body_fcat, self.body_fcat_old, self.body_q_ref, m.body_radius, m.point_q,
                 m.point_v, invm2, m.point_invm, self.point_fcat, self.point_fcat_old,
                 self.point_q_ref, *self._geometry(), self.group_ptr, self.group_points,
-                self.group_free, *group_damping, self.work, rec, self.steps, self.time,
-                self.servo_points, self.servo_params, *sampler.kernel_arrays(),
+                self.group_free, *group_damping, split_damp, self.work, rec, self.steps,
+                self.time, self.servo_points, self.servo_params, *sampler.kernel_arrays(),
             )  # fmt: skip
             done += steps
             self.steps += steps

@@ -7,7 +7,8 @@ links and re-optimises the whole chain below it: an omitted default argument (ty
 chain twice, 70 of a fresh run's 200 s of compilation.  A fresh interpreter steps a small
 fault run (the demo shortened: continuum, stations, rigid groups, the loading servo) on
 one and two threads, with both damping schemes, and lists the kernels that hold more
-than one signature.
+than one signature.  The explicit runs, labquake's default, must not compile the split
+damping pass (run_steps prunes it on a None argument).
 """
 
 import subprocess
@@ -34,6 +35,8 @@ SCRIPT = textwrap.dedent(
                                isotropic_duration=1e-6, snapshot_interval=0.5e-6,
                                fault_surface="flat", damping=damping)
             simulate(scene, out / f"{damping}{threads}.nc", progress=False)
+        if damping == "explicit" and _damping_kernels.damp_contacts.overloads:
+            print("the explicit runs compiled the split pass")
     # (compact and take_matched are generic array helpers, used on several dtypes)
     generic = {"compact", "take_matched"}
     seen = set()
@@ -42,8 +45,17 @@ SCRIPT = textwrap.dedent(
         for name, f in vars(mod).items():
             if hasattr(f, "overloads") and id(f) not in seen and name not in generic:
                 seen.add(id(f))
-                if len(f.overloads) > 1:
-                    print(f.py_func.__module__, name, [str(s) for s in f.overloads])
+                sigs = list(f.overloads)
+                # the arguments in which the signatures differ, with their types
+                differ = [(i, *map(str, types)) for i, types in enumerate(zip(*sigs))
+                          if len(set(types)) > 1]
+                if name == "run_steps" and len(sigs) == 2 and len(differ) == 1:
+                    # the one loop twice by design: split_damp None (explicit) or an array
+                    i, *types = differ[0]
+                    if sorted(t == "none" for t in types) == [False, True]:
+                        continue
+                if len(sigs) > 1:
+                    print(f.py_func.__module__, name, len(sigs), differ)
     print("done")
     """
 )
