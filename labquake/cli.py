@@ -48,7 +48,11 @@ def _cmd_detect(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The console script's parser: every subcommand, or with a known ``command`` only
+    the subpackage module that defines it (none for ``run`` and ``detect``), so that
+    ``labquake simulate`` does not import ObsPy, SciPy's statistics and the catalogue's
+    kernels first."""
     parser = argparse.ArgumentParser(
         prog="labquake",
         description="Laboratory-earthquake simulation and cataloguing of simulated faults.",
@@ -109,15 +113,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default=None, help="catalogue path [RUN.events.csv]")
     p.set_defaults(func=_cmd_detect)
 
-    _add_optional_commands(sub)
+    _add_optional_commands(sub, command)
     return parser
 
 
-def _add_optional_commands(sub) -> None:
-    """Subcommands registered by the subpackages (each module exposes add_*_parser)."""
+def _add_optional_commands(sub, command: str | None = None) -> None:
+    """Subcommands registered by the subpackages (each module exposes add_*_parser); with
+    ``command``, only the module that registers it."""
     import importlib
 
-    for module, names in _REGISTRY:
+    for module, names, commands in _REGISTRY:
+        if command in _KNOWN_COMMANDS and command not in commands:
+            continue
         try:
             mod = importlib.import_module(module)
         except ModuleNotFoundError as exc:
@@ -128,14 +135,18 @@ def _add_optional_commands(sub) -> None:
             getattr(mod, name)(sub)
 
 
-# (module, registration functions) of the subpackages' subcommands
-_REGISTRY: list[tuple[str, tuple[str, ...]]] = [
-    ("labquake.catalog._cli_families", ("add_cluster_parser", "add_export_parser")),
-    ("labquake.stats._cli", ("add_plot_parser",)),
-    ("labquake.solver._cli", ("add_simulate_parser", "add_bench_parser")),
-    ("labquake.report", ("add_report_parser",)),
-    ("labquake.sweep", ("add_sweep_parser",)),
-]
+# (module, registration functions, the subcommands they add) of the subpackages
+_REGISTRY: list[tuple[str, tuple[str, ...], tuple[str, ...]]] = [
+    ("labquake.catalog._cli_families", ("add_cluster_parser", "add_export_parser"),
+     ("cluster", "export")),
+    ("labquake.stats._cli", ("add_plot_parser",), ("plot",)),
+    ("labquake.solver._cli", ("add_simulate_parser", "add_bench_parser"),
+     ("simulate", "bench")),
+    ("labquake.report", ("add_report_parser",), ("report",)),
+    ("labquake.sweep", ("add_sweep_parser",), ("sweep",)),
+]  # fmt: skip
+# the commands this module defines, then the subpackages'
+_KNOWN_COMMANDS = {"run", "detect"} | {c for _, _, commands in _REGISTRY for c in commands}
 
 
 def main(argv=None) -> int:
@@ -146,13 +157,14 @@ def main(argv=None) -> int:
 
         print(f"labquake {__version__}")
         return 0
-    from labquake.data_schema import SchemaError
-
-    parser = build_parser()
+    # the parser of the command named first only (its modules' imports, not all of them:
+    # 0.2-1 s instead of 3.5 s before any work); --help and the rest build the whole one
+    parser = build_parser(argv[0] if argv else None)
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (SchemaError, ValueError, FileNotFoundError, ModuleNotFoundError) as exc:
+    except (ValueError, FileNotFoundError, ModuleNotFoundError) as exc:
+        # (the schema's SchemaError is a ValueError)
         print(f"labquake {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

@@ -119,6 +119,29 @@ def test_version_is_answered_without_the_heavy_imports():
     assert stdout.startswith("detect_events <module 'labquake.solver'")
 
 
+def test_a_command_s_help_imports_only_what_defines_it():
+    # `labquake run --help` took 3.8 s: building the parser imported every subpackage's
+    # command module (ObsPy, SciPy's statistics, numba's catalogue kernels) first
+    from pathlib import Path
+
+    script = Path(sys.executable).with_name("labquake")
+    stdout, modules = _imported([str(script), "run", "--help"])
+    assert stdout.startswith("usage: labquake run")
+    assert not modules & set(HEAVY), modules & set(HEAVY)
+    # a subpackage's command: its own module, not the catalogue's nor the statistics'
+    code = ("import sys; from labquake.cli import build_parser; "
+            "build_parser('simulate').parse_args(['simulate', 'demo', '-o', 'x.nc']); "
+            "print(sorted(m for m in sys.modules if m.startswith('labquake.')"
+            " and m.split('.')[1] in ('catalog', 'stats')))")  # fmt: skip
+    stdout, modules = _imported(["-c", code])
+    assert stdout.strip() == "[]" and "obspy" not in modules
+    # --help lists every command
+    help_all = subprocess.run([str(script), "--help"], capture_output=True, text=True).stdout
+    for command in ("run", "detect", "cluster", "export", "plot", "simulate", "bench",
+                    "report", "sweep"):  # fmt: skip
+        assert f"    {command}" in help_all, command
+
+
 def test_bad_inputs_fail_early_and_clearly(tmp_path, capsys):
     afile = tmp_path / "afile"
     afile.write_text("")
