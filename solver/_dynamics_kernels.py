@@ -770,7 +770,7 @@ def run_steps(
     * split damping (``split_damp`` the kernel's ``c_damp``; None for explicit damping)
       integrates the contact dashpots after each step (:func:`damp_contacts`).  None
       prunes that branch before numba types it: a run of the default explicit scheme does
-      not compile the split pass (a fifth of a first run's compilation), and a split run
+      not compile the split pass (a quarter of a first run's compilation), and a split run
       compiles its own loop;
     * fault stations (``sample_every`` > 0; the ``st_*`` arrays of
       :class:`~labquake.solver.output.stations.FaultStations`) are sampled every

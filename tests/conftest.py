@@ -22,6 +22,31 @@ def pytest_configure(config):
     )
 
 
+def pytest_collection_modifyitems(session, config, items):
+    # the compile check (tests/test_solver_compile.py) compiles the step kernels on an
+    # empty numba cache in an interpreter of its own, about two minutes of one core: started
+    # here, once the suite is known to hold it, it runs beside the other tests
+    for item in items:
+        if item.path.name == "test_solver_compile.py":
+            started = item.module.start_check()
+            config.stash[item.module.COMPILE_CHECK] = started
+            _STARTED.append(started)
+            return
+
+
+_STARTED = []  # (process, cache folder) of the compile check
+
+
+def pytest_sessionfinish(session, exitstatus):
+    # a session stopped before the compile check collected it: stop it, remove its cache
+    import shutil
+
+    for proc, cache in _STARTED:
+        proc.kill()
+        proc.wait()
+        shutil.rmtree(cache, ignore_errors=True)
+
+
 def fault_dataset(v, t=None, x=None, tau=None, **attrs):
     """A minimal valid root-group Dataset around a slip-rate array (nt, nx)."""
     v = np.asarray(v)

@@ -136,7 +136,9 @@ def test_a_command_s_help_imports_only_what_defines_it():
     stdout, modules = _imported(["-c", code])
     assert stdout.strip() == "[]" and "obspy" not in modules
     # --help lists every command
-    help_all = subprocess.run([str(script), "--help"], capture_output=True, text=True).stdout
+    proc = subprocess.run([str(script), "--help"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    help_all = proc.stdout
     for command in ("run", "detect", "cluster", "export", "plot", "simulate", "bench",
                     "report", "sweep"):  # fmt: skip
         assert f"    {command}" in help_all, command
