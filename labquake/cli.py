@@ -157,8 +157,9 @@ def main(argv=None) -> int:
 
         print(f"labquake {__version__}")
         return 0
-    # the parser of the command named first only (its modules' imports, not all of them:
-    # 0.2-1 s instead of 3.5 s before any work); --help and the rest build the whole one
+    # the parser of the command named first only, with its own subpackage's imports, not
+    # every one's (`labquake run --help` 0.13 s instead of 3.8); --help and the rest build
+    # the whole parser
     parser = build_parser(argv[0] if argv else None)
     args = parser.parse_args(argv)
     try:
