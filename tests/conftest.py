@@ -22,6 +22,7 @@ def pytest_configure(config):
     )
 
 
+@pytest.hookimpl(trylast=True)  # after -k and -m have deselected: only if it will run
 def pytest_collection_modifyitems(session, config, items):
     # the compile check (tests/test_solver_compile.py) compiles the step kernels on an
     # empty numba cache in an interpreter of its own, about two minutes of one core: started
