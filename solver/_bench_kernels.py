@@ -1,4 +1,8 @@
-"""The bare spring kernel that ``labquake bench`` times as the ceiling of a contact step."""
+"""Reference kernels for the solver's benchmarks: the bare spring kernel that ``labquake
+bench`` times as the ceiling of a contact step, and the node-to-segment floor of
+``benchmarks/bench_contact_floor.py``."""
+
+import math
 
 import numpy as np
 from numba import njit
@@ -25,3 +29,55 @@ def bare_springs(n_steps, dt, k, pos, vel, inv_m, pair_i, pair_j, rest, force):
             vel[i, 1] += dt * force[i, 1] * inv_m[i]
             pos[i, 0] += dt * vel[i, 0]
             pos[i, 1] += dt * vel[i, 1]
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def segment_springs(
+    n_steps, k, node_pos, vert_pos, seg_a, seg_b, c_node, c_seg, c_shift, c_w, n_contacts,
+    node_f, vert_f,
+):  # fmt: skip
+    """Floor: the least a node-to-segment contact step does in labquake's data layout.
+
+    For every contact in the list: the node (its periodic image) and its segment's two
+    vertices are read, the node is projected on the segment (t along it, the signed gap g
+    along the right-hand normal: one square root, one division), a linear spring -k w g
+    along the normal acts on the node and, with its moment, on the segment's vertices, as
+    the contact kernel hands a force to them.  No law, damage, friction, damping, segment
+    walk, corner, state or energy: what the full kernel
+    (:func:`~labquake.solver.contact._kernels.contact_forces`) does beyond this is the
+    physics.  Forces are zeroed and accumulated as there (node_f, vert_f columns 0-1)."""
+    for _ in range(n_steps):
+        node_f[:, :] = 0.0
+        vert_f[:, :] = 0.0
+        for i in range(n_contacts):
+            n = np.uint64(c_node[i])
+            j = np.uint64(c_seg[i])
+            a = np.uint64(seg_a[j])
+            b = np.uint64(seg_b[j])
+            px = node_pos[n, 0] + c_shift[i]
+            py = node_pos[n, 1]
+            ax = vert_pos[a, 0]
+            ay = vert_pos[a, 1]
+            ex = vert_pos[b, 0] - ax
+            ey = vert_pos[b, 1] - ay
+            l2 = ex * ex + ey * ey
+            inv = 1.0 / math.sqrt(l2)
+            rx = px - ax
+            ry = py - ay
+            t = (rx * ex + ry * ey) * inv * inv
+            nx = ey * inv  # right-hand normal (e_y, -e_x) / L
+            ny = -ex * inv
+            g = rx * nx + ry * ny
+            f = -k * c_w[i] * g
+            fx = f * nx
+            fy = f * ny
+            node_f[n, 0] += fx
+            node_f[n, 1] += fy
+            # the arm from the segment's point under the node, and the moment as a couple
+            qx = rx - t * ex
+            qy = ry - t * ey
+            ce = -(qx * fy - qy * fx) * inv * inv
+            vert_f[a, 0] += -(1.0 - t) * fx + ce * ey
+            vert_f[a, 1] += -(1.0 - t) * fy - ce * ex
+            vert_f[b, 0] += -t * fx - ce * ey
+            vert_f[b, 1] += -t * fy + ce * ex

@@ -6,7 +6,10 @@ noisy, so only ratios measured in the same run are compared):
 * ``contact_updates_per_s``: contacts updated per second by the full step (contacts, their
   law and damping, the integration) on a free bonded assembly of 1e4 grains, one thread,
   and beside it ``bare_updates_per_s``, a bare numba spring kernel on as many pairs (the
-  ceiling a contact step could approach; goal: labquake >= 0.25 of it);
+  ceiling a contact step could approach; goal: labquake >= 0.25 of it), and
+  ``floor_updates_per_s``, the same contacts through the least a node-to-segment contact
+  does in labquake's layout (a linear spring along the segment normal, nothing else:
+  ``_bench_kernels.segment_springs``, benchmarks/bench_contact_floor.py);
 * ``step_seconds``: seconds per step against grain count (1e3, 1e4 and, without
   ``quick``, 1e5 grains; goal: the cost per grain constant within ±20 %), the sizes timed
   in turn, round after round (since stop 20; before, one size after the other, so a slow
@@ -94,6 +97,23 @@ def _bare_ceiling(model, sim, steps, repeats):
     return n / (t / steps)
 
 
+def _floor_rate(sim, steps, repeats):
+    """Contacts per second of the node-to-segment floor
+    (:func:`~labquake.solver._bench_kernels.segment_springs`) on the simulation's contacts,
+    into scratch force arrays."""
+    from ._bench_kernels import segment_springs
+
+    c = sim.contacts
+    node_f = np.zeros_like(sim.node_f)
+    vert_f = np.zeros_like(sim.vert_f)
+    m = sim.model
+    args = (float(sim.law[0, 0]), sim.node_pos, sim.vert_pos, m.seg_a, m.seg_b, c.node, c.seg,
+            c.shift, c.w, c.n, node_f, vert_f)  # fmt: skip
+    segment_springs(1, *args)
+    t = _median_time(lambda: segment_springs(steps, *args), repeats)
+    return c.n / (t / steps)
+
+
 def _nbytes(obj):
     """Bytes of the arrays an object holds, directly or in lists and tuples (the broad
     phase's kept output arrays)."""
@@ -138,6 +158,7 @@ def run_bench(quick: bool = False, progress=None) -> dict:
         out["contact_updates_per_s"] = sim.contacts.n / t
         out["bare_updates_per_s"] = _bare_ceiling(model, sim, steps, repeats)
         out["ratio_to_bare"] = out["contact_updates_per_s"] / out["bare_updates_per_s"]
+        out["floor_updates_per_s"] = _floor_rate(sim, steps, repeats)
         # the contact history twice: a rebuild fills the spare one, reused by the next
         out["bytes_per_grain"] = (
             _nbytes(model) + _nbytes(sim) + 2 * _nbytes(sim.contacts)
@@ -292,6 +313,7 @@ def format_bench(r: dict) -> str:
         ("contact updates/s (1 thread)", fmt(r["contact_updates_per_s"], ".3g"), ""),
         ("bare spring ceiling updates/s", fmt(r["bare_updates_per_s"], ".3g"), ""),
         ("ratio to the ceiling", fmt(r["ratio_to_bare"], ".3f"), f">= {g['ratio_to_bare']}"),
+        ("node-to-segment floor updates/s", fmt(r.get("floor_updates_per_s"), ".3g"), ""),
         ("contact updates/s (2 threads)", fmt(r["contact_updates_per_s_2_threads"], ".3g"), ""),
         ("speedup with 2 threads", fmt(r["speedup_2_threads"], ".2f"),
          f">= {g['speedup_2_threads']}"),

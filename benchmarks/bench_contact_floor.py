@@ -1,0 +1,150 @@
+"""How far a contact step can go on this machine: the bare spring ceiling, the
+node-to-segment floor and labquake's contact kernel on the same contacts, and what they
+imply for the full-scale ``sawcut-S45`` (issue 10's goal: <= 24 h on 2 cores).
+
+    python benchmarks/bench_contact_floor.py [--grains 10000] [--rounds 7] [--s45]
+
+On the free bonded assembly of ``labquake bench`` (1e4 grains, d = 180 µm), one numba thread,
+timed in turn, round after round (this machine is shared and noisy: only ratios measured in
+one round are compared), ns per contact:
+
+* ``bare``: ``labquake bench``'s ceiling, central springs between sequential point pairs
+  (``pair_j = pair_i + 1``), forces and a symplectic Euler update of the points;
+* ``floor``: :func:`~labquake.solver._bench_kernels.segment_springs`, a linear spring along
+  each contact's segment normal, read and written in labquake's layout (node, segment, its two
+  vertices, the moment as a vertex couple), nothing else: the least a node-to-segment contact
+  costs here, before any physics;
+* ``kernel``: :func:`~labquake.solver.contact._kernels.contact_forces` (the law, damage,
+  damping, segment walk, corners, state and bond work; the stored energies off, as in the
+  steps between outputs);
+* ``step``: a whole step (vertex and node updates, the kernel, scatter and gather, kicks,
+  drift, the rebuild test), per contact, as ``contact_updates_per_s`` counts it.
+
+Then the S45 at each of these costs per contact, on two ideal threads (2x), at the scene's
+step (the paper's 0.2 ns) and at labquake's default (0.8 x the eigenvalue bound, 0.296 ns;
+``--s45`` builds the scene to measure its contact count and default step, a minute; otherwise
+the figures of docs/solver.md: 383 617 contacts after the first rebuilds).
+Speed is measured here, never asserted in tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+S45_CONTACTS = 383_617  # docs/solver.md, stop 20: the S45's list after its first rebuilds
+S45_DEFAULT_STEP = 0.296e-9  # 0.8 x its eigenvalue bound (bench: s45_default_time_step)
+
+
+def _time(fn, repeats=3):
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return float(np.median(out))
+
+
+def measure(n_grains, rounds, steps=10):
+    import numba
+
+    from labquake.solver._bench_kernels import bare_springs, segment_springs
+    from labquake.solver.bench import _assembly
+    from labquake.solver.contact._kernels import contact_forces
+
+    numba.set_num_threads(1)
+    _, sim = _assembly(n_grains)
+    sim.run(2)
+    g = sim._geometry()
+    (_, _, _, vert_pos, vert_vel, vert_invm, _, _, _, node_pos, node_vel, node_invm, node_w,
+     seg_a, seg_b, seg_next, seg_prev, seg_corner) = g[:18]  # fmt: skip
+    ca = g[22:37]
+    n, law, c_damp, _, _, _, node_f, vert_f, acc = g[37:46]
+    c = sim.contacts
+    # the kernels' copies: none of them may change the assembly between rounds
+    nf, vf = node_f.copy(), vert_f.copy()
+    state = [a.copy() for a in ca]
+
+    pos = node_pos.copy()
+    pair_i = np.sort(c.node[:n]).astype(np.int64)
+    pair_j = (pair_i + 1) % pos.shape[0]
+    rest = np.hypot(*(pos[pair_j] - pos[pair_i]).T)
+    vel, force, inv_m = np.zeros_like(pos), np.zeros_like(pos), np.full(pos.shape[0], 1e3)
+
+    def bare():
+        bare_springs(steps, 1e-12, 1.0, pos, vel, inv_m, pair_i, pair_j, rest, force)
+
+    k = float(law[0, 0])
+
+    def floor():
+        segment_springs(steps, k, node_pos, vert_pos, seg_a, seg_b, c.node, c.seg, c.shift,
+                        c.w, n, nf, vf)  # fmt: skip
+
+    def kernel():
+        for _ in range(steps):
+            contact_forces(node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel,
+                           vert_invm, seg_a, seg_b, seg_next, seg_prev, seg_corner, *state, n,
+                           law, c_damp, nf, vf, acc, False)  # fmt: skip
+
+    def step():
+        sim.run(steps)
+
+    cases = {"bare": bare, "floor": floor, "kernel": kernel, "step": step}
+    for fn in cases.values():
+        fn()  # compiled
+    ns = {name: [] for name in cases}
+    for _ in range(rounds):
+        for name, fn in cases.items():
+            ns[name].append(_time(fn) / steps / n * 1e9)
+    return n, {name: np.array(v) for name, v in ns.items()}
+
+
+def s45_figures():
+    from labquake.solver.sawcut import SawcutRun
+    from labquake.solver.scenes import load_scene
+
+    scene = load_scene("sawcut-S45")
+    run = SawcutRun(scene.spec())
+    run.sim.run(2)
+    return run.sim.contacts.n, run.sim.dt
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--grains", type=int, default=10_000)
+    ap.add_argument("--rounds", type=int, default=7)
+    ap.add_argument("--s45", action="store_true", help="build the S45 for its figures")
+    args = ap.parse_args(argv)
+    n, ns = measure(args.grains, args.rounds)
+    print(f"{args.grains} grains, {n} contacts, one thread, {args.rounds} rounds "
+          "(ns per contact; ratios within each round, then their median)")  # fmt: skip
+    print(f"{'':8} {'median ns':>10} {'range':>15} {'bare / x':>9}")
+    for name, v in ns.items():
+        ratio = np.median(ns["bare"] / v)
+        print(f"{name:8} {np.median(v):10.1f} {v.min():7.1f}-{v.max():<7.1f} {ratio:9.3f}")
+    print(f"floor / bare {np.median(ns['floor'] / ns['bare']):.2f}, kernel / floor "
+          f"{np.median(ns['kernel'] / ns['floor']):.2f}, step / kernel "
+          f"{np.median(ns['step'] / ns['kernel']):.2f}")  # fmt: skip
+
+    from labquake.solver.scenes import load_scene
+
+    scene = load_scene("sawcut-S45")
+    contacts, default_dt = s45_figures() if args.s45 else (S45_CONTACTS, S45_DEFAULT_STEP)
+    print(f"\nsawcut-S45: {contacts} contacts, t_end {scene.t_end:g} s; hours on two ideal "
+          "threads (2x one thread) if a whole step cost, per contact, as much as:")  # fmt: skip
+    head_scene = f"scene step {scene.time_step:.3g} s"
+    head_default = f"default step {default_dt:.3g} s"
+    print(f"{'':8} {head_scene:>20} {head_default:>22}")
+    for name, v in ns.items():
+        per_step = np.median(v) * 1e-9 * contacts / 2.0
+        print(f"{name:8} {per_step * scene.t_end / scene.time_step / 3600:20.1f} "
+              f"{per_step * scene.t_end / default_dt / 3600:22.1f}")  # fmt: skip
+    need = 24 * 3600 * 2.0 / (contacts * scene.t_end / default_dt) * 1e9
+    print(f"24 h at the default step needs <= {need:.1f} ns per contact per step on one "
+          "thread with an ideal 2x (all of the step, not the kernel alone)")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
