@@ -21,9 +21,10 @@ one round are compared), ns per contact:
   drift, the rebuild test), per contact, as ``contact_updates_per_s`` counts it.
 
 Then the S45 at each of these costs per contact, on two ideal threads (2x), at the scene's
-step (the paper's 0.2 ns) and at labquake's default (0.8 x the eigenvalue bound, 0.296 ns;
-``--s45`` builds the scene to measure its contact count and default step, a minute; otherwise
-the figures of docs/solver.md: 383 617 contacts after the first rebuilds).
+step (the paper's 0.2 ns) and at labquake's default (0.8 x the eigenvalue bound, 0.296 ns),
+with the 1e4-grain costs and the S45's 383 617 contacts (docs/solver.md); ``--s45`` builds
+the scene (a minute), steps it 40 times and times the same cases on its own contacts, whose
+costs and count it then projects.
 Speed is measured here, never asserted in tests.
 """
 
@@ -63,8 +64,9 @@ def measure(n_grains, rounds, steps=10):
     ca = g[22:37]
     n, law, c_damp, _, _, _, node_f, vert_f, acc = g[37:46]
     c = sim.contacts
-    # the kernels' copies: none of them may change the assembly between rounds
-    nf, vf = node_f.copy(), vert_f.copy()
+    # the floor and the kernel write into copies (forces, contact state, energies) and read
+    # the positions, which the whole steps move between rounds (by < 1e-3 of a grain)
+    nf, vf, acc = node_f.copy(), vert_f.copy(), acc.copy()
     state = [a.copy() for a in ca]
 
     pos = node_pos.copy()
@@ -101,25 +103,22 @@ def measure(n_grains, rounds, steps=10):
     return n, {name: np.array(v) for name, v in ns.items()}
 
 
-def s45_figures():
+def s45_sim():
+    """The full-scale S45 after its first steps, at the scene's step (as ``labquake bench``)."""
     from labquake.solver.sawcut import SawcutRun
     from labquake.solver.scenes import load_scene
 
     scene = load_scene("sawcut-S45")
     run = SawcutRun(scene.spec())
-    run.sim.run(2)
-    return run.sim.contacts.n, run.sim.dt
+    sim = run.sim
+    default_dt = sim.dt
+    sim.dt = scene.time_step
+    sim.global_damping = run.default_isotropic_damping()
+    sim.run(40)
+    return sim, default_dt
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--grains", type=int, default=10_000)
-    ap.add_argument("--rounds", type=int, default=7)
-    ap.add_argument("--s45", action="store_true", help="build the S45 for its figures")
-    args = ap.parse_args(argv)
-    n, ns = measure(args.grains, args.rounds)
-    print(f"{args.grains} grains, {n} contacts, one thread, {args.rounds} rounds "
-          "(ns per contact; ratios within each round, then their median)")  # fmt: skip
+def _table(ns):
     print(f"{'':8} {'median ns':>10} {'range':>15} {'bare / x':>9}")
     for name, v in ns.items():
         ratio = np.median(ns["bare"] / v)
@@ -128,10 +127,31 @@ def main(argv=None):
           f"{np.median(ns['kernel'] / ns['floor']):.2f}, step / kernel "
           f"{np.median(ns['step'] / ns['kernel']):.2f}")  # fmt: skip
 
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--grains", type=int, default=10_000)
+    ap.add_argument("--rounds", type=int, default=7)
+    ap.add_argument("--s45", action="store_true", help="build the S45 for its figures")
+    args = ap.parse_args(argv)
+    from labquake.solver.bench import _assembly
     from labquake.solver.scenes import load_scene
 
+    _, sim = _assembly(args.grains)
+    n, ns = measure(sim, args.rounds)
+    print(f"{args.grains} grains, {n} contacts, one thread, {args.rounds} rounds "
+          "(ns per contact; ratios within each round, then their median)")  # fmt: skip
+    _table(ns)
     scene = load_scene("sawcut-S45")
-    contacts, default_dt = s45_figures() if args.s45 else (S45_CONTACTS, S45_DEFAULT_STEP)
+    contacts, default_dt = S45_CONTACTS, S45_DEFAULT_STEP
+    if args.s45:
+        del sim
+        sim, default_dt = s45_sim()
+        n, ns = measure(sim, args.rounds)
+        contacts = n
+        print(f"\nsawcut-S45 after 40 steps, {n} contacts, one thread (its step on one "
+              "thread; its runs use two), the same cases:")  # fmt: skip
+        _table(ns)
     print(f"\nsawcut-S45: {contacts} contacts, t_end {scene.t_end:g} s; hours on two ideal "
           "threads (2x one thread) if a whole step cost, per contact, as much as:")  # fmt: skip
     head_scene = f"scene step {scene.time_step:.3g} s"
@@ -141,9 +161,10 @@ def main(argv=None):
         per_step = np.median(v) * 1e-9 * contacts / 2.0
         print(f"{name:8} {per_step * scene.t_end / scene.time_step / 3600:20.1f} "
               f"{per_step * scene.t_end / default_dt / 3600:22.1f}")  # fmt: skip
-    need = 24 * 3600 * 2.0 / (contacts * scene.t_end / default_dt) * 1e9
-    print(f"24 h at the default step needs <= {need:.1f} ns per contact per step on one "
-          "thread with an ideal 2x (all of the step, not the kernel alone)")  # fmt: skip
+    for label, dt in (("the scene's", scene.time_step), ("the default", default_dt)):
+        need = 24 * 3600 * 2.0 / (contacts * scene.t_end / dt) * 1e9
+        print(f"24 h at {label} step needs <= {need:.1f} ns per contact per step on one "
+              "thread with an ideal 2x (all of the step, not the kernel alone)")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -45,7 +45,10 @@ def segment_springs(
     the contact kernel hands a force to them.  No law, damage, friction, damping, segment
     walk, corner, state or energy: what the full kernel
     (:func:`~labquake.solver.contact._kernels.contact_forces`) does beyond this is the
-    physics.  Forces are zeroed and accumulated as there (node_f, vert_f columns 0-1)."""
+    physics.  Forces are zeroed and accumulated as there (node_f, vert_f columns 0-1), the
+    foot of the node clamped to the segment as there (beyond an end the arm p - q leaves the
+    normal and the couple acts).  Every index is loaded as unsigned (the real kernel indexes
+    the segment arrays with a signed one and pays its wrap test): a floor, if anything low."""
     for _ in range(n_steps):
         node_f[:, :] = 0.0
         vert_f[:, :] = 0.0
@@ -74,10 +77,11 @@ def segment_springs(
             node_f[n, 0] += fx
             node_f[n, 1] += fy
             # the arm from the segment's point under the node, and the moment as a couple
-            qx = rx - t * ex
-            qy = ry - t * ey
+            tc = min(max(t, 0.0), 1.0)
+            qx = rx - tc * ex
+            qy = ry - tc * ey
             ce = -(qx * fy - qy * fx) * inv * inv
-            vert_f[a, 0] += -(1.0 - t) * fx + ce * ey
-            vert_f[a, 1] += -(1.0 - t) * fy - ce * ex
-            vert_f[b, 0] += -t * fx - ce * ey
-            vert_f[b, 1] += -t * fy + ce * ex
+            vert_f[a, 0] += -(1.0 - tc) * fx + ce * ey
+            vert_f[a, 1] += -(1.0 - tc) * fy - ce * ex
+            vert_f[b, 0] += -tc * fx - ce * ey
+            vert_f[b, 1] += -tc * fy + ce * ex

@@ -23,48 +23,62 @@ def _loaded_assembly():
 
 def test_the_node_to_segment_floor_is_a_linear_spring_along_each_segment_normal():
     """Node side -k w g n (g the signed distance to the segment's line, n its right-hand
-    normal, computed here with numpy); segment side -f split by the lever rule plus the couple
-    that balances the moment, solved here from the moment balance of each contact."""
+    normal, computed here with numpy); segment side -f split by the lever rule at the foot
+    clamped to the segment, plus the couple that balances the moment, solved here from the
+    moment balance of each contact.  Half the contacts are moved to their segment's next
+    one, so that many feet fall beyond an end (where the couple acts), and every node gets
+    an x shift (the periodic image)."""
     model, sim = _loaded_assembly()
     c = sim.contacts
     n = c.n
+    rng = np.random.default_rng(7)
+    seg = c.seg[:n].copy()
+    nxt = model.seg_next[seg]
+    move = (rng.random(n) < 0.5) & (nxt >= 0)
+    seg[move] = nxt[move]
+    shift = rng.normal(scale=20e-6, size=n)
     k = 2.0e14
     node_f = np.full_like(sim.node_f, np.nan)  # zeroed by the kernel
     vert_f = np.full_like(sim.vert_f, np.nan)
-    segment_springs(2, k, sim.node_pos, sim.vert_pos, model.seg_a, model.seg_b, c.node, c.seg,
-                    c.shift, c.w, n, node_f, vert_f)  # fmt: skip
+    segment_springs(2, k, sim.node_pos, sim.vert_pos, model.seg_a, model.seg_b, c.node, seg,
+                    shift, c.w, n, node_f, vert_f)  # fmt: skip
 
-    p = sim.node_pos[c.node[:n]] + np.stack([c.shift[:n], np.zeros(n)], axis=1)
-    a = model.seg_a[c.seg[:n]]
-    b = model.seg_b[c.seg[:n]]
+    p = sim.node_pos[c.node[:n]] + np.stack([shift, np.zeros(n)], axis=1)
+    a = model.seg_a[seg]
+    b = model.seg_b[seg]
     pa, pb = sim.vert_pos[a], sim.vert_pos[b]
     e = pb - pa
     length = np.hypot(e[:, 0], e[:, 1])
     normal = np.stack([e[:, 1], -e[:, 0]], axis=1) / length[:, None]
     g = np.einsum("ij,ij->i", p - pa, normal)
-    assert np.abs(g).max() > 1e-7  # the perturbation loads the springs
     f = (-k * c.w[:n] * g)[:, None] * normal
     ref_node = np.zeros((sim.node_pos.shape[0], 2))
     np.add.at(ref_node, c.node[:n], f)
     scale = np.abs(f).max()
     np.testing.assert_allclose(node_f[:, :2], ref_node, rtol=0, atol=1e-12 * scale)
 
-    # the segment side: -(1 - t) f and -t f, plus a couple +-c e_perp with c from the moment
-    # balance (the moments of the vertex forces about the node's foot equal -(p - q) x f)
-    t = np.einsum("ij,ij->i", p - pa, e) / length**2
+    # the segment side: -(1 - t) f and -t f at the clamped foot q, plus a couple +-c e_perp
+    # with c from the moment balance (the moments about q of the vertex forces equal
+    # -(p - q) x f)
+    t = np.clip(np.einsum("ij,ij->i", p - pa, e) / length**2, 0.0, 1.0)
+    beyond = (t == 0.0) | (t == 1.0)
+    assert 0.2 * n < beyond.sum() < 0.8 * n
     q = pa + t[:, None] * e
     cross = lambda u, v: u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]  # noqa: E731
     perp = np.stack([e[:, 1], -e[:, 0]], axis=1)  # couple direction on a (opposite on b)
     # moment about q of  c perp at a and -c perp at b  is  c (a - b) x perp = -c e x perp
     c_couple = -cross(p - q, f) / -cross(e, perp)
+    # beyond an end the couple carries a real share of the load: a wrong couple shows
+    assert np.abs(c_couple * length).max() > 0.1 * scale
     ref_vert = np.zeros((sim.vert_pos.shape[0], 2))
     np.add.at(ref_vert, a, -(1 - t)[:, None] * f + c_couple[:, None] * perp)
     np.add.at(ref_vert, b, -t[:, None] * f - c_couple[:, None] * perp)
     np.testing.assert_allclose(vert_f[:, :2], ref_vert, rtol=0, atol=1e-12 * scale)
 
-    # every contact balanced: no net force, no net moment about the origin
-    x_all = np.concatenate([sim.node_pos, sim.vert_pos])
-    f_all = np.concatenate([node_f[:, :2], vert_f[:, :2]])
+    # every contact balanced: no net force, no net moment about the origin (the node at its
+    # shifted image, where its force acts)
+    x_all = np.concatenate([p, sim.vert_pos])
+    f_all = np.concatenate([f, vert_f[:, :2]])
     assert np.abs(f_all.sum(axis=0)).max() < 1e-11 * scale * n
     moment = cross(x_all, f_all).sum()
     assert abs(moment) < 1e-11 * scale * n * np.abs(x_all).max()
