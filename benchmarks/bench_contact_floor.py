@@ -48,16 +48,14 @@ def _time(fn, repeats=3):
     return float(np.median(out))
 
 
-def measure(n_grains, rounds, steps=10):
+def measure(sim, rounds, steps=20):
+    """ns per contact of the four cases on ``sim``'s contacts, one thread, in turn."""
     import numba
 
     from labquake.solver._bench_kernels import bare_springs, segment_springs
-    from labquake.solver.bench import _assembly
     from labquake.solver.contact._kernels import contact_forces
 
     numba.set_num_threads(1)
-    _, sim = _assembly(n_grains)
-    sim.run(2)
     g = sim._geometry()
     (_, _, _, vert_pos, vert_vel, vert_invm, _, _, _, node_pos, node_vel, node_invm, node_w,
      seg_a, seg_b, seg_next, seg_prev, seg_corner) = g[:18]  # fmt: skip
@@ -69,7 +67,9 @@ def measure(n_grains, rounds, steps=10):
     nf, vf, acc = node_f.copy(), vert_f.copy(), acc.copy()
     state = [a.copy() for a in ca]
 
-    pos = node_pos.copy()
+    # (its own copy of the points, moved by 1e-9 of a grain: nodes that coincide, as at the
+    # S45's block-layer ties, would give the central spring a zero length)
+    pos = node_pos + np.random.default_rng(0).normal(scale=1e-13, size=node_pos.shape)
     pair_i = np.sort(c.node[:n]).astype(np.int64)
     pair_j = (pair_i + 1) % pos.shape[0]
     rest = np.hypot(*(pos[pair_j] - pos[pair_i]).T)

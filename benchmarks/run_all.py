@@ -21,6 +21,7 @@ BENCHMARKS = {
     "bench_cluster.py": ([], ["--repeats", "1"]),
     "bench_stats.py": ([], ["--quick"]),
     "bench_solver.py": ([], ["--max-grains", "10000", "--repeats", "1"]),
+    "bench_contact_floor.py": ([], ["--rounds", "2"]),
     "bench_continuum.py": ([], ["--quick"]),
     "bench_output.py": ([], ["--quick"]),
     "bench_fault.py": ([], ["--quick"]),
