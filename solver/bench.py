@@ -27,6 +27,11 @@ noisy, so only ratios measured in the same run are compared):
   and the cost of one rebuild with its step check
   (``s45_rebuild_seconds``); not measured with ``quick``.
 
+* ``time_step_study``, ``output_interval_study``, ``grain_size_study``: the speed-against-
+  error rows of the demo's time step, output interval and grain size, recorded from
+  benchmarks/bench_time_step.py (35 minutes of simulation; docs/time_step.md, whose tables
+  ``tests/test_solver_bench_kernels.py`` checks them against), not measured here.
+
 ``contact_updates_per_s_2_threads`` and ``speedup_2_threads``: the same step on two of
 numba's threads, timed in turn with one thread, the speed-up the median of the pairs'
 ratios (``thread_pairs_seconds``).  On the threads run the contact kernel in chunks and
@@ -202,6 +207,16 @@ def run_bench(quick: bool = False, progress=None) -> dict:
                   "broken_percent"), row, strict=True))
         for row in TIME_STEP_STUDY
     ]  # fmt: skip
+    out["output_interval_study"] = [
+        dict(zip(("step_fraction", "every", "interval_ns", "events", "largest_mw",
+                  "events_found_percent", "moment_found_percent"), row, strict=True))
+        for row in OUTPUT_INTERVAL_STUDY
+    ]  # fmt: skip
+    out["grain_size_study"] = [
+        dict(zip(("grain_um", "grains", "time_step_ns", "seconds_per_simulated_us",
+                  "first_peak", "events", "broken_percent"), row, strict=True))
+        for row in GRAIN_SIZE_STUDY
+    ]  # fmt: skip
     return out
 
 
@@ -302,6 +317,28 @@ TIME_STEP_STUDY = [  # (dt / bound, wall s per simulated us, first peak, events,
 ]
 
 
+# the same study (docs/time_step.md, "The output interval"): the stations' record of the
+# runs at 0.4 and 0.8 x the bound decimated to every k-th sample and catalogued again
+OUTPUT_INTERVAL_STUDY = [  # (dt / bound, every, interval ns, events, largest Mw,
+    # events found %, moment found %): medians of the three realisations
+    (0.4, 1, 155, 28, -4.52, 100, 100),
+    (0.4, 2, 310, 16, -4.51, 65, 91),
+    (0.4, 4, 620, 8, -4.45, 45, 89),
+    (0.4, 8, 1240, 6, -4.49, 32, 83),
+    (0.8, 1, 155, 19, -4.47, 100, 100),
+    (0.8, 2, 310, 8, -4.51, 53, 90),
+    (0.8, 4, 620, 4, -4.63, 29, 89),
+    (0.8, 8, 1240, 4, -4.68, 24, 85),
+]
+# and its grain sizes (docs/time_step.md, "Grain size"), 0.8 x each one's own bound, one run
+GRAIN_SIZE_STUDY = [  # (grain um, grains, dt ns, wall s per simulated us, first peak, events,
+    # broken %)
+    (40, 897, 1.24, 1.602, 0.3451, 24, 23.8),
+    (50, 570, 1.55, 0.810, 0.4160, 21, 29.3),
+    (70, 297, 2.214, 0.254, 0.1280, 3, 24.2),
+]
+
+
 def format_bench(r: dict) -> str:
     """The figures as a table, each beside its goal."""
 
@@ -339,4 +376,19 @@ def format_bench(r: dict) -> str:
     w0 = TIME_STEP_STUDY[0][1]
     lines += [f"  {f:8.1f}  {w:5.3f}  {w0 / w:5.2f}  {p:10.4f}  {n:6d}  {b:8.1f}"
               for f, w, p, n, b in TIME_STEP_STUDY]  # fmt: skip
+    lines += [
+        "",
+        "output interval (recorded: the same runs' stations decimated; medians of 3):",
+        "  dt/bound  every  interval ns  events  largest Mw  events found  moment found",
+    ]
+    lines += [f"  {f:8.1f}  {k:5d}  {ns:11d}  {n:6d}  {mw:10.2f}  {e:11d} %  {m:11d} %"
+              for f, k, ns, n, mw, e, m in OUTPUT_INTERVAL_STUDY]  # fmt: skip
+    g0 = GRAIN_SIZE_STUDY[0][3]
+    lines += [
+        "",
+        "grain size (recorded: 0.8 x each one's bound, one run each; speed vs finest):",
+        "  grain um  grains  dt ns   s/us  speed  first peak  events  broken %",
+    ]
+    lines += [f"  {d:8d}  {n:6d}  {dt:5.3g}  {w:5.3f}  {g0 / w:5.2f}  {p:10.4f}  {e:6d}  {b:8.1f}"
+              for d, n, dt, w, p, e, b in GRAIN_SIZE_STUDY]  # fmt: skip
     return "\n".join(lines)

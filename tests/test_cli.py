@@ -271,7 +271,8 @@ def test_bench_json_has_the_issue_keys_and_consistent_figures(capsys):
     r = json.loads(capsys.readouterr().out)
     for key in ("contact_updates_per_s", "contact_updates_per_s_2_threads", "speedup_2_threads",
                 "bare_updates_per_s", "step_seconds", "fem_element_updates_per_s",
-                "bytes_per_grain", "s45_projected_hours", "floor_updates_per_s"):  # fmt: skip
+                "bytes_per_grain", "s45_projected_hours", "floor_updates_per_s",
+                "time_step_study", "output_interval_study", "grain_size_study"):  # fmt: skip
         assert key in r, key
     assert set(r["step_seconds"]) == {"1000", "10000"}
     assert r["ratio_to_bare"] == pytest.approx(r["contact_updates_per_s"]

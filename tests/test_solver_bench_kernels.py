@@ -1,5 +1,5 @@
-"""The benchmarks' reference kernels compute what they claim to (their speed is measured in
-benchmarks/, never here)."""
+"""The benchmarks' reference kernels compute what they claim to, and ``labquake bench``'s
+recorded rows are the study's (their speed is measured in benchmarks/, never here)."""
 
 import numpy as np
 
@@ -82,3 +82,54 @@ def test_the_node_to_segment_floor_is_a_linear_spring_along_each_segment_normal(
     assert np.abs(f_all.sum(axis=0)).max() < 1e-11 * scale * n
     moment = cross(x_all, f_all).sum()
     assert abs(moment) < 1e-11 * scale * n * np.abs(x_all).max()
+
+
+def _md_rows(text, heading):
+    """The rows (lists of cell strings) of the first Markdown table after ``heading``."""
+    lines = text[text.index(heading) :].splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("|"))
+    rows = []
+    for line in lines[start + 2 :]:
+        if not line.startswith("|"):
+            break
+        rows.append([cell.strip() for cell in line.strip("|").split("|")])
+    return rows
+
+
+def test_the_bench_s_recorded_study_rows_are_docs_time_step_tables():
+    """``labquake bench`` prints the time-step, output-interval and grain-size rows recorded
+    from benchmarks/bench_time_step.py; they must be the numbers docs/time_step.md shows."""
+    from pathlib import Path
+
+    from labquake.solver.bench import GRAIN_SIZE_STUDY, OUTPUT_INTERVAL_STUDY, TIME_STEP_STUDY
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "time_step.md").read_text()
+    # (a repeated step's "median of 3" row comes after its runs and takes their name)
+    steps = {r[0].strip("*").split(":")[0]: r for r in _md_rows(text, "## The time step")}
+    assert len(TIME_STEP_STUDY) == 5
+    for fraction, wall, peak, events, broken in TIME_STEP_STUDY:
+        name = f"step-{fraction}"
+        row = steps[name]
+        assert ("median of 3" in row[0]) == (f"{name}+" in steps), name
+        assert float(row[3]) == wall, name
+        assert float(row[7].split()[0]) == peak, name
+        assert int(row[10]) == events, name
+        assert float(row[15]) == broken, name
+
+    intervals = _md_rows(text, "## The output interval")
+    assert len(intervals) == len(OUTPUT_INTERVAL_STUDY)
+    for row, (fraction, every, ns, events, mw, found, moment) in zip(
+        intervals, OUTPUT_INTERVAL_STUDY, strict=True
+    ):
+        assert row[0] == f"step-{fraction} (3 runs), every {every}"
+        assert int(row[1]) == ns
+        assert int(row[2].split()[0]) == events
+        assert float(row[3].split()[0]) == mw
+        assert int(row[4].split()[0]) == found
+        assert int(row[5].split()[0]) == moment
+
+    grains = _md_rows(text, "## Grain size")
+    assert len(grains) == len(GRAIN_SIZE_STUDY)
+    for row, (d, n, dt, wall, peak, events, broken) in zip(grains, GRAIN_SIZE_STUDY, strict=True):
+        assert (int(row[0]), int(row[1]), float(row[2]), float(row[3])) == (d, n, dt, wall)
+        assert (float(row[5]), int(row[8]), float(row[11])) == (peak, events, broken)
