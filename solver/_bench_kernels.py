@@ -2,10 +2,10 @@
 bench`` times as the ceiling of a contact step, and the node-to-segment floor of
 ``benchmarks/bench_contact_floor.py``."""
 
-import math
-
 import numpy as np
 from numba import njit
+
+from .contact._kernels import _frame
 
 
 @njit(cache=True)
@@ -53,34 +53,28 @@ def segment_springs(
         node_f[:, :] = 0.0
         vert_f[:, :] = 0.0
         for i in range(n_contacts):
+            # the contact kernel's own reads, frame and hand-over of the force, without
+            # anything in between
             n = np.uint64(c_node[i])
             j = np.uint64(c_seg[i])
             a = np.uint64(seg_a[j])
             b = np.uint64(seg_b[j])
             px = node_pos[n, 0] + c_shift[i]
             py = node_pos[n, 1]
-            ax = vert_pos[a, 0]
-            ay = vert_pos[a, 1]
-            ex = vert_pos[b, 0] - ax
-            ey = vert_pos[b, 1] - ay
-            l2 = ex * ex + ey * ey
-            inv = 1.0 / math.sqrt(l2)
-            rx = px - ax
-            ry = py - ay
-            t = (rx * ex + ry * ey) * inv * inv
-            nx = ey * inv  # right-hand normal (e_y, -e_x) / L
-            ny = -ex * inv
-            g = rx * nx + ry * ny
-            f = -k * c_w[i] * g
-            fx = f * nx
-            fy = f * ny
+            t, g, _, inv, tx, ty = _frame(px, py, vert_pos, a, b)
+            f = -k * c_w[i] * g  # along the right-hand normal (ty, -tx)
+            fx = f * ty
+            fy = -f * tx
             node_f[n, 0] += fx
             node_f[n, 1] += fy
             # the arm from the segment's point under the node, and the moment as a couple
             tc = min(max(t, 0.0), 1.0)
-            qx = rx - tc * ex
-            qy = ry - tc * ey
-            ce = -(qx * fy - qy * fx) * inv * inv
+            ex = vert_pos[b, 0] - vert_pos[a, 0]
+            ey = vert_pos[b, 1] - vert_pos[a, 1]
+            inv_l2 = inv * inv
+            rx = px - (vert_pos[a, 0] + tc * ex)
+            ry = py - (vert_pos[a, 1] + tc * ey)
+            ce = -(rx * fy - ry * fx) * inv_l2
             vert_f[a, 0] += -(1.0 - tc) * fx + ce * ey
             vert_f[a, 1] += -(1.0 - tc) * fy - ce * ex
             vert_f[b, 0] += -tc * fx - ce * ey
