@@ -31,7 +31,6 @@ Speed is measured here, never asserted in tests.
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
@@ -39,20 +38,12 @@ S45_CONTACTS = 383_617  # docs/solver.md, stop 20: the S45's list after its firs
 S45_DEFAULT_STEP = 0.296e-9  # 0.8 x its eigenvalue bound (bench: s45_default_time_step)
 
 
-def _time(fn, repeats=3):
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return float(np.median(out))
-
-
 def measure(sim, rounds, steps=20):
     """ns per contact of the four cases on ``sim``'s contacts, one thread, in turn."""
     import numba
 
     from labquake.solver._bench_kernels import bare_springs, segment_springs
+    from labquake.solver.bench import _median_time
     from labquake.solver.contact._kernels import contact_forces
 
     numba.set_num_threads(1)
@@ -99,7 +90,7 @@ def measure(sim, rounds, steps=20):
     ns = {name: [] for name in cases}
     for _ in range(rounds):
         for name, fn in cases.items():
-            ns[name].append(_time(fn) / steps / n * 1e9)
+            ns[name].append(_median_time(fn, 3) / steps / n * 1e9)
     return n, {name: np.array(v) for name, v in ns.items()}
 
 

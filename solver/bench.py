@@ -371,24 +371,22 @@ def format_bench(r: dict) -> str:
     width = max(len(a) for a, _, _ in rows)
     lines = [f"labquake bench on {r['machine']}" + (" (quick)" if r["quick"] else ""), ""]
     lines += [f"{a:<{width}}  {b:>32}  {c}" for a, b, c in rows]
-    lines += ["", "time step of the demo (recorded, benchmarks/bench_time_step.py; reference 0.4):",
-              "  dt/bound   s/us  speed  first peak  events  broken %"]  # fmt: skip
     w0 = TIME_STEP_STUDY[0][1]
-    lines += [f"  {f:8.1f}  {w:5.3f}  {w0 / w:5.2f}  {p:10.4f}  {n:6d}  {b:8.1f}"
-              for f, w, p, n, b in TIME_STEP_STUDY]  # fmt: skip
-    lines += [
-        "",
-        "output interval (recorded: the same runs' stations decimated; medians of 3):",
-        "  dt/bound  every  interval ns  events  largest Mw  events found  moment found",
-    ]
-    lines += [f"  {f:8.1f}  {k:5d}  {ns:11d}  {n:6d}  {mw:10.2f}  {e:11d} %  {m:11d} %"
-              for f, k, ns, n, mw, e, m in OUTPUT_INTERVAL_STUDY]  # fmt: skip
     g0 = GRAIN_SIZE_STUDY[0][3]
-    lines += [
-        "",
-        "grain size (recorded: 0.8 x each one's bound, one run each; speed vs finest):",
-        "  grain um  grains  dt ns   s/us  speed  first peak  events  broken %",
-    ]
-    lines += [f"  {d:8d}  {n:6d}  {dt:5.3g}  {w:5.3f}  {g0 / w:5.2f}  {p:10.4f}  {e:6d}  {b:8.1f}"
-              for d, n, dt, w, p, e, b in GRAIN_SIZE_STUDY]  # fmt: skip
+    recorded = [
+        ("time step of the demo (recorded, benchmarks/bench_time_step.py; reference 0.4):",
+         "  dt/bound   s/us  speed  first peak  events  broken %",
+         [f"  {f:8.1f}  {w:5.3f}  {w0 / w:5.2f}  {p:10.4f}  {n:6d}  {b:8.1f}"
+          for f, w, p, n, b in TIME_STEP_STUDY]),
+        ("output interval (recorded: the same runs' stations decimated; medians of 3):",
+         "  dt/bound  every  interval ns  events  largest Mw  events found  moment found",
+         [f"  {f:8.1f}  {k:5d}  {ns:11d}  {n:6d}  {mw:10.2f}  {e:11d} %  {m:11d} %"
+          for f, k, ns, n, mw, e, m in OUTPUT_INTERVAL_STUDY]),
+        ("grain size (recorded: 0.8 x each one's bound, one run each; speed vs finest):",
+         "  grain um  grains  dt ns   s/us  speed  first peak  events  broken %",
+         [f"  {d:8d}  {n:6d}  {dt:5.3g}  {w:5.3f}  {g0 / w:5.2f}  {p:10.4f}  {e:6d}  {b:8.1f}"
+          for d, n, dt, w, p, e, b in GRAIN_SIZE_STUDY]),
+    ]  # fmt: skip
+    for title, header, table in recorded:
+        lines += ["", title, header, *table]
     return "\n".join(lines)
