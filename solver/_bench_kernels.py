@@ -53,8 +53,8 @@ def segment_springs(
         node_f[:, :] = 0.0
         vert_f[:, :] = 0.0
         for i in range(n_contacts):
-            # the contact kernel's own reads, frame and hand-over of the force, without
-            # anything in between
+            # the contact kernel's own reads, frame and hand-over of the force, and nothing
+            # in between
             n = np.uint64(c_node[i])
             j = np.uint64(c_seg[i])
             a = np.uint64(seg_a[j])
@@ -65,16 +65,19 @@ def segment_springs(
             f = -k * c_w[i] * g  # along the right-hand normal (ty, -tx)
             fx = f * ty
             fy = -f * tx
+            # the arm from the segment's point under the node, and the moment as a couple;
+            # every store after the last load (a store in between would make LLVM load the
+            # vertices again, which the kernel does but a floor need not)
+            tc = min(max(t, 0.0), 1.0)
+            ax = vert_pos[a, 0]
+            ay = vert_pos[a, 1]
+            ex = vert_pos[b, 0] - ax
+            ey = vert_pos[b, 1] - ay
+            rx = px - (ax + tc * ex)
+            ry = py - (ay + tc * ey)
+            ce = -(rx * fy - ry * fx) * (inv * inv)
             node_f[n, 0] += fx
             node_f[n, 1] += fy
-            # the arm from the segment's point under the node, and the moment as a couple
-            tc = min(max(t, 0.0), 1.0)
-            ex = vert_pos[b, 0] - vert_pos[a, 0]
-            ey = vert_pos[b, 1] - vert_pos[a, 1]
-            inv_l2 = inv * inv
-            rx = px - (vert_pos[a, 0] + tc * ex)
-            ry = py - (vert_pos[a, 1] + tc * ey)
-            ce = -(rx * fy - ry * fx) * inv_l2
             vert_f[a, 0] += -(1.0 - tc) * fx + ce * ey
             vert_f[a, 1] += -(1.0 - tc) * fy - ce * ex
             vert_f[b, 0] += -tc * fx - ce * ey
