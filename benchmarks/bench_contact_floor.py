@@ -43,7 +43,7 @@ def measure(sim, rounds, steps=20):
     import numba
 
     from labquake.solver._bench_kernels import bare_springs, segment_springs
-    from labquake.solver.bench import _median_time
+    from labquake.solver.bench import _bare_args, _floor_args, _median_time
     from labquake.solver.contact._kernels import contact_forces
 
     numba.set_num_threads(1)
@@ -52,28 +52,20 @@ def measure(sim, rounds, steps=20):
      seg_a, seg_b, seg_next, seg_prev, seg_corner) = g[:18]  # fmt: skip
     ca = g[22:37]
     n, law, c_damp, _, _, _, node_f, vert_f, acc = g[37:46]
-    c = sim.contacts
     # the floor and the kernel write into copies (forces, contact state, energies) and read
     # the positions, which the whole steps move between rounds (by < 1e-3 of a grain)
     nf, vf, acc = node_f.copy(), vert_f.copy(), acc.copy()
     state = [a.copy() for a in ca]
-
-    # (its own copy of the points, moved by 1e-9 of a grain: nodes that coincide, as at the
-    # S45's block-layer ties, would give the central spring a zero length)
-    pos = node_pos + np.random.default_rng(0).normal(scale=1e-13, size=node_pos.shape)
-    pair_i = np.sort(c.node[:n]).astype(np.int64)
-    pair_j = (pair_i + 1) % pos.shape[0]
-    rest = np.hypot(*(pos[pair_j] - pos[pair_i]).T)
-    vel, force, inv_m = np.zeros_like(pos), np.zeros_like(pos), np.full(pos.shape[0], 1e3)
+    # (the ceiling's points moved by 1e-9 of a grain: nodes that coincide, as at the S45's
+    # block-layer ties, would give a central spring a zero length)
+    bare_args = _bare_args(sim, jitter=1e-13)
+    floor_args = _floor_args(sim)
 
     def bare():
-        bare_springs(steps, 1e-12, 1.0, pos, vel, inv_m, pair_i, pair_j, rest, force)
-
-    k = float(law[0, 0])
+        bare_springs(steps, *bare_args)
 
     def floor():
-        segment_springs(steps, k, node_pos, vert_pos, seg_a, seg_b, c.node, c.seg, c.shift,
-                        c.w, n, nf, vf)  # fmt: skip
+        segment_springs(steps, *floor_args)
 
     def kernel():
         for _ in range(steps):

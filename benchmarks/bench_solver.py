@@ -36,7 +36,7 @@ def bench(n_grains, repeats, steps):
     t_step = median_time(lambda: sim.run(steps), repeats) / steps
     n_contacts = sim.contacts.n
     active = int((sim.contacts.lost[:n_contacts] == 0).sum())
-    bare_rate = _bare_ceiling(model, sim, steps, repeats)
+    bare_rate = _bare_ceiling(sim, steps, repeats)
     return {
         "grains": model.n_grains,
         "contacts": n_contacts,

@@ -84,39 +84,50 @@ def _assembly(n_grains):
     return model, sim
 
 
-def _bare_ceiling(model, sim, steps, repeats):
-    from ._bench_kernels import bare_springs
-
+def _bare_args(sim, jitter=0.0):
+    """Arguments of :func:`~labquake.solver._bench_kernels.bare_springs` after its step count:
+    as many central springs as ``sim`` has contacts, between each contact's node (sorted) and
+    the next node, on a copy of the node positions (moved by normal noise of ``jitter`` m,
+    for scenes whose nodes coincide: a zero rest length)."""
     n = sim.contacts.n
-    n_pts = model.node_body.size
-    pos = model.node_positions().copy()
+    pos = sim.node_pos.copy()
+    if jitter:
+        pos += np.random.default_rng(0).normal(scale=jitter, size=pos.shape)
     pair_i = np.sort(sim.contacts.node[:n]).astype(np.int64)
-    pair_j = (pair_i + 1) % n_pts
+    pair_j = (pair_i + 1) % pos.shape[0]
     rest = np.hypot(*(pos[pair_j] - pos[pair_i]).T)
     vel = np.zeros_like(pos)
-    force = np.zeros_like(pos)
-    inv_m = np.full(n_pts, 1e3)
-    bare_springs(2, 1e-12, 1.0, pos, vel, inv_m, pair_i, pair_j, rest, force)
-    t = _median_time(lambda: bare_springs(steps, 1e-12, 1.0, pos, vel, inv_m, pair_i, pair_j,
-                                          rest, force), repeats)  # fmt: skip
-    return n / (t / steps)
+    inv_m = np.full(pos.shape[0], 1e3)
+    return 1e-12, 1.0, pos, vel, inv_m, pair_i, pair_j, rest, np.zeros_like(pos)
+
+
+def _floor_args(sim):
+    """Arguments of :func:`~labquake.solver._bench_kernels.segment_springs` after its step
+    count: the simulation's contacts at its current positions, into scratch force arrays."""
+    c = sim.contacts
+    m = sim.model
+    return (float(sim.law[0, 0]), sim.node_pos, sim.vert_pos, m.seg_a, m.seg_b, c.node, c.seg,
+            c.shift, c.w, c.n, np.zeros_like(sim.node_f), np.zeros_like(sim.vert_f))  # fmt: skip
+
+
+def _bare_ceiling(sim, steps, repeats):
+    from ._bench_kernels import bare_springs
+
+    args = _bare_args(sim)
+    bare_springs(2, *args)
+    t = _median_time(lambda: bare_springs(steps, *args), repeats)
+    return sim.contacts.n / (t / steps)
 
 
 def _floor_rate(sim, steps, repeats):
     """Contacts per second of the node-to-segment floor
-    (:func:`~labquake.solver._bench_kernels.segment_springs`) on the simulation's contacts,
-    into scratch force arrays."""
+    (:func:`~labquake.solver._bench_kernels.segment_springs`) on the simulation's contacts."""
     from ._bench_kernels import segment_springs
 
-    c = sim.contacts
-    node_f = np.zeros_like(sim.node_f)
-    vert_f = np.zeros_like(sim.vert_f)
-    m = sim.model
-    args = (float(sim.law[0, 0]), sim.node_pos, sim.vert_pos, m.seg_a, m.seg_b, c.node, c.seg,
-            c.shift, c.w, c.n, node_f, vert_f)  # fmt: skip
+    args = _floor_args(sim)
     segment_springs(1, *args)
     t = _median_time(lambda: segment_springs(steps, *args), repeats)
-    return c.n / (t / steps)
+    return sim.contacts.n / (t / steps)
 
 
 def _nbytes(obj):
@@ -161,7 +172,7 @@ def run_bench(quick: bool = False, progress=None) -> dict:
         del built  # (the other sizes' memory back)
         t = step_seconds[10_000]
         out["contact_updates_per_s"] = sim.contacts.n / t
-        out["bare_updates_per_s"] = _bare_ceiling(model, sim, steps, repeats)
+        out["bare_updates_per_s"] = _bare_ceiling(sim, steps, repeats)
         out["ratio_to_bare"] = out["contact_updates_per_s"] / out["bare_updates_per_s"]
         out["floor_updates_per_s"] = _floor_rate(sim, steps, repeats)
         # the contact history twice: a rebuild fills the spare one, reused by the next
