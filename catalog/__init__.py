@@ -7,7 +7,8 @@
 - :func:`cluster_events`, :func:`window_clusters` — foreshock–mainshock–aftershock families
   (``cluster.py``)
 - :func:`to_obspy`, :func:`from_obspy`, :func:`write_quakeml`, :func:`read_quakeml` — ObsPy
-  catalogues and QuakeML (``quakeml.py``)
+  catalogues and QuakeML (``quakeml.py``); :func:`rewrite_invalid_ids` makes ids that QuakeML
+  refuses valid (:class:`QuakeMLValidityError`)
 - :mod:`~labquake.catalog.synthetic` — synthetic ruptures on a sampled fault with ground truth;
   :mod:`~labquake.catalog.sequences` — synthetic family sequences at the table level
 """
@@ -17,13 +18,22 @@ from .catalogue import DETECTION_DEFAULTS, DetectionDefaults, catalogue_run, pla
 from .cluster import cluster_events, nearest_neighbours, window_clusters
 from .detect import DetectOptions, detect_events, moment_magnitude, p_wave_speed
 from .noise import NoiseFloor, noise_floor
-from .quakeml import from_obspy, read_quakeml, read_quakeml_catalog, to_obspy, write_quakeml
+from .quakeml import (
+    QuakeMLValidityError,
+    from_obspy,
+    read_quakeml,
+    read_quakeml_catalog,
+    rewrite_invalid_ids,
+    to_obspy,
+    write_quakeml,
+)
 
 __all__ = [
     "DETECTION_DEFAULTS",
     "DetectOptions",
     "DetectionDefaults",
     "NoiseFloor",
+    "QuakeMLValidityError",
     "catalogue_run",
     "cluster_events",
     "detect_events",
@@ -35,6 +45,7 @@ __all__ = [
     "plan_detection",
     "read_quakeml",
     "read_quakeml_catalog",
+    "rewrite_invalid_ids",
     "sequences",
     "synthetic",
     "to_obspy",

@@ -25,7 +25,15 @@ def test_shortened_demo_writes_the_run_the_catalogue_and_the_figures(short_demo)
     _, s = short_demo
     ds = open_run(s.run_file)
     assert ds.attrs["scene"] == "demo" and ds.attrs["status"] == "complete"
-    assert s.threshold == pytest.approx(5 * ds.attrs["loading_velocity"])
+    # the shared rule: the larger of 5 V and the record's noise floor + 6 sigma
+    from labquake.catalog import plan_detection
+
+    plan = plan_detection(s.run_file)
+    assert s.threshold == pytest.approx(plan.threshold, rel=1e-12)
+    assert s.threshold >= 5 * ds.attrs["loading_velocity"] * (1 - 1e-12)
+    assert s.threshold == pytest.approx(
+        max(5 * ds.attrs["loading_velocity"], plan.noise.level(6.0)), rel=1e-12
+    )
     ev = read_catalog(s.catalogue)
     validate_catalog(ev)
     assert len(ev) == s.n_events

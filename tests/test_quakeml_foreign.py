@@ -638,3 +638,17 @@ def test_rewritten_ids_are_valid_unique_and_keep_the_originals(tmp_path):
     assert rewrite_invalid_ids(df, authority="my.lab")["resource_id"].iloc[0] == "smi:my.lab/orig2"
     with pytest.raises(ValueError, match="authority='a/b' is not a QuakeML authority"):
         rewrite_invalid_ids(df, authority="a/b")
+
+
+def test_the_way_out_that_the_refusal_names_is_importable_beside_the_writer(tmp_path):
+    """``write_quakeml`` refuses invalid ids and names ``rewrite_invalid_ids()``: both it and
+    the error are importable from ``labquake.catalog``, beside the writer, and work there."""
+    import labquake.catalog as cat
+
+    df = badly_named()
+    with pytest.raises(cat.QuakeMLValidityError) as info:
+        cat.write_quakeml(df, tmp_path / "a.xml")
+    assert "rewrite_invalid_ids()" in str(info.value)
+    path = cat.write_quakeml(cat.rewrite_invalid_ids(df), tmp_path / "a.xml")
+    assert _validate(str(path)) is True
+    assert {"QuakeMLValidityError", "rewrite_invalid_ids"} <= set(cat.__all__)

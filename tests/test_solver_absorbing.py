@@ -87,3 +87,42 @@ def test_absorbed_energy_closes_the_balance():
     en = sim.energies()
     assert en["absorbed_work"] > 0.5 * e0  # most of it went out through the bottom
     assert abs(en["residual"]) <= 1e-4 * e0
+
+
+def _demo_plate_layer(frequency):
+    """The demo sawcut's own plate layer: its block material, layer thickness and block
+    mesh size, a rigid plate behind, at a pulse of dominant ``frequency``."""
+    from labquake.solver.experiments._common import PLATE_LAYER_R0
+    from labquake.solver.experiments.sawcut import block_material
+    from labquake.solver.scenes import load_scene
+
+    s = load_scene("demo").spec()
+    mat = block_material(2.0 * s.block_height * s.apparatus_stiffness / s.width,
+                         s.block_poisson_ratio, s.block_density)  # fmt: skip
+    layer = 0.5 * s.block_height  # the sawcut's default absorbing_thickness
+    h = min(s.width / 10, s.block_height / 4)  # the sawcut's block mesh
+    lam = mat.p_wave_speed / frequency
+    return reflection_experiment(layer / lam, end="fixed", reflection=PLATE_LAYER_R0,
+                                 material=mat, frequency=frequency,
+                                 element_size=min(h, lam / 8))  # fmt: skip
+
+
+def test_a_thin_layer_at_a_rigid_plate_absorbs_only_the_short_waves():
+    """The demo's plate layer is half a millimetre: it is thin for the sample's ringing
+    (a wavelength of ~14 mm in the block) and less thin for shorter waves, so what it sends
+    back falls with frequency; a rigid plate without a layer sends back everything."""
+    r = [_demo_plate_layer(f)["R"] for f in (0.2e6, 1e6, 5e6)]
+    assert r[0] > r[1] + 0.2 > r[2] + 0.4
+    plate_only = reflection_experiment(0.0, end="fixed")["R"]
+    assert plate_only == pytest.approx(1.0, abs=0.01)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the loading system rings at 0.2-0.35 MHz, the lumped "
+    "mode of the sample on the blocks' compliance; its wavelength in the block "
+    "(~14 mm) is 28 times the 0.5 mm layer, which reflects 95 % of it "
+    "(docs/continuum.md, 'Loading system')",
+)
+def test_the_demo_plate_layer_absorbs_the_frequency_the_sample_rings_at():
+    assert _demo_plate_layer(0.2e6)["R"] <= 0.10

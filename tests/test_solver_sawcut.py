@@ -44,15 +44,22 @@ def test_geometry_halves_and_bands_fill_the_sample():
         SawcutSpec(fault_angle_deg=90.0)
 
 
-def test_block_material_has_the_apparatus_stiffness_and_the_sample_bulk_modulus():
+def test_block_material_has_the_apparatus_stiffness_and_a_steel_pistons_lateral_expansion():
+    """Plane strain, lateral stress held: ε_xx / Δσ_yy = ν (1 + ν) / E, the same for the
+    block and for the steel piston it stands for, whatever the block's axial modulus."""
     for e_plane in (10e9, 40e9, 120e9):
-        b = block_material(e_plane, MARBLE)
+        b = block_material(e_plane)
         assert b.youngs_modulus / (1 - b.poisson_ratio**2) == pytest.approx(e_plane, rel=1e-12)
-        k_block = b.lame_lambda + b.shear_modulus
-        assert k_block == pytest.approx(MARBLE.lame_lambda + MARBLE.shear_modulus, rel=1e-12)
+        lateral = b.poisson_ratio * (1 + b.poisson_ratio) / b.youngs_modulus
+        assert lateral == pytest.approx(0.3 * 1.3 / 200e9, rel=1e-12)
+        # the sample (marble) expands more than the piston: the block friction holds it in
+        assert lateral < MARBLE.poisson_ratio * (1 + MARBLE.poisson_ratio) / MARBLE.youngs_modulus
+    assert block_material(20e9).poisson_ratio == pytest.approx(0.0375, abs=5e-4)
     with pytest.raises(ValueError, match="block_poisson_ratio"):
-        block_material(300e9, MARBLE)
-    fixed = block_material(40e9, MARBLE, poisson_ratio=0.25)
+        block_material(600e9)  # stiffer than the piston allows below ν = 0.5
+    with pytest.raises(ValueError, match=r"block_poisson_ratio is 0\.5"):
+        block_material(40e9, poisson_ratio=0.5)
+    fixed = block_material(40e9, poisson_ratio=0.25)
     assert fixed.poisson_ratio == 0.25
 
 

@@ -192,6 +192,9 @@ class FaultRunner:
             "time_step_requested": s.time_step,
             "damping": self.sim.damping,
             "czm_weighting": s.czm_weighting,
+            # the loading blocks' material (the shear scene's blocks share the sample's ν)
+            "block_youngs_modulus": float(self.run.block_material.youngs_modulus),
+            "block_poisson_ratio": float(self.run.block_material.poisson_ratio),
             "n_grains": int(m.n_grains),
             "labquake_version": __version__,
         }

@@ -30,6 +30,8 @@ def reflection_experiment(
     dashpots: bool = True,
     end: str = "free",
     material=None,
+    frequency: float | None = None,
+    element_size: float | None = None,
 ) -> dict:
     """Amplitude reflection coefficient of an absorbing layer, measured.
 
@@ -44,11 +46,16 @@ def reflection_experiment(
     dominant wavelengths of the pulse's strain energy, λ = 2π w / √2 (the peak of
     k² exp(-k² w² / 2)).
 
+    By default the pulse has w = 0.2 mm and eight elements per w.  A scene's own
+    configuration is measured with ``frequency`` [Hz] (the pulse's dominant frequency
+    c / λ, c the wave's speed in ``material``) and ``element_size`` [m] (the mesh size of
+    the scene's layer), e.g. a sawcut block's layer at the frequency its sample rings at.
+
     Returns
     -------
     dict
-        ``R`` (amplitude), ``thickness`` [m], ``wavelength`` [m], ``alpha_max`` [1/s],
-        ``steps``.
+        ``R`` (amplitude), ``thickness`` [m], ``wavelength`` [m], ``frequency`` [Hz],
+        ``alpha_max`` [1/s], ``steps``.
     """
     if wave not in ("P", "S"):
         raise ValueError(f"wave is {wave!r}; expected 'P' or 'S'")
@@ -57,8 +64,8 @@ def reflection_experiment(
     mat = material or ElasticMaterial(70e9, 0.29, 2700.0)
     c_tuned = mat.p_wave_speed
     c = mat.p_wave_speed if wave == "P" else mat.s_wave_speed
-    w = 0.2e-3
-    h = w / elements_per_width
+    w = 0.2e-3 if frequency is None else np.sqrt(2.0) * c / (2 * np.pi * frequency)
+    h = w / elements_per_width if element_size is None else float(element_size)
     lam = 2 * np.pi * w / np.sqrt(2.0)
     layer = thickness_wavelengths * lam
     x0 = 4 * w
@@ -100,6 +107,7 @@ def reflection_experiment(
         "R": float(np.sqrt(front / incident)),
         "thickness": float(layer),
         "wavelength": float(lam),
+        "frequency": float(c / lam),
         "alpha_max": float(model.point_alpha[absorbing].max()) if absorbing.size else 0.0,
         "steps": int(steps),
     }

@@ -25,12 +25,17 @@ tangent t at θ, normal n = t turned +90°, towards the upper half):
 The loading blocks are W wide (``block_width``) and :math:`H_b` high; two in series have
 the stiffness :math:`k_{app} = E_b' W_b / (2 H_b)` per width, with
 :math:`E_b' = E_b / (1 - \nu_b^2)` the plane-strain modulus in uniaxial stress.  The blocks
-stand for the press's compliance, not for a material, so by default their Poisson ratio
-gives them the sample's plane-strain bulk modulus :math:`K = \lambda + \mu`: under the
-isotropic σ3 blocks and sample then contract alike and their frictional interfaces are
-not sheared (with ν_b = 0.29 and E_b = 37 GPa the mismatch made the sample's mean σxx
-2.5 % above σ3).  With :math:`E'` and K given, :math:`\mu = E' K / (4K - E')`,
-:math:`\lambda = K - \mu`.
+stand for the press's compliance along the load; across it, where they touch the sample
+through friction, they stand for the press's steel pistons.  By default their Poisson ratio
+makes their lateral expansion under an axial stress increment that of a steel piston
+(E = 200 GPa, ν = 0.3, :data:`PISTON`): in plane strain with the lateral stress held,
+:math:`\varepsilon_{xx} / \Delta\sigma_{yy} = \nu (1 + \nu) / E = \nu_b / ((1 - \nu_b) E_b')`,
+so :math:`\nu_b / (1 - \nu_b) = E_b' \nu_s (1 + \nu_s) / E_s` (ν_b ≈ 0.04 at E_b' = 20 GPa).
+The pistons expand sideways 0.36 times as much as marble (ν = 0.29, E = 70 GPa) and so,
+through the block friction, hold the sample's ends in as a press does; a block of the
+sample's bulk modulus instead (ν_b = 0.458 at E_b' = 20 GPa) expanded 7.9 times as much as
+the sample and dragged its ends outward.  Under the isotropic σ3 the interfaces carry no
+friction (stage 1), so the blocks' other bulk modulus shears nothing.
 
 Isotropic stage (stage 1): σ3 acts as a follower pressure on the lateral sides of the
 half-samples and (``confine_blocks``) of the blocks, and on the plates with the factor
@@ -66,7 +71,10 @@ from ..integration.stages import Confinement, Loading
 from ..loading.absorbing import add_absorbing_layer, segments_on_line
 from ._common import PLATE_LAYER_R0, floor_digits, friction_apparent, merge_grains, segment_points
 
-__all__ = ["SawcutRun", "SawcutSpec", "block_material", "sawcut_geometry"]
+__all__ = ["PISTON", "SawcutRun", "SawcutSpec", "block_material", "sawcut_geometry"]
+
+# the press's pistons, whose lateral expansion the loading blocks have by default (steel)
+PISTON = ElasticMaterial(200e9, 0.3, 7850.0)
 
 
 @dataclass(frozen=True)
@@ -90,7 +98,7 @@ class SawcutSpec:
     block_height: float = 1e-3
     block_width: float | None = None
     apparatus_stiffness: float = 2e10  # N/m per metre of width
-    block_poisson_ratio: float | None = None  # default: the sample's bulk modulus
+    block_poisson_ratio: float | None = None  # default: a steel piston's lateral expansion
     block_density: float = 2700.0
     block_friction: float = 0.3
     confine_blocks: bool = True
@@ -142,19 +150,24 @@ class SawcutSpec:
             )
 
 
-def block_material(plane_modulus, sample, poisson_ratio=None, density=2700.0):
+def block_material(plane_modulus, poisson_ratio=None, density=2700.0, piston=PISTON):
     """Loading-block material of plane-strain modulus E' = ``plane_modulus`` [Pa]; its
-    Poisson ratio given, or (None) the one that gives it the sample's bulk modulus."""
+    Poisson ratio given, or (None) the one whose lateral expansion under an axial stress
+    increment is the ``piston``'s (the module notes)."""
     if poisson_ratio is None:
-        k = sample.lame_lambda + sample.shear_modulus
-        if not plane_modulus < 4 * k:
+        nu_s = piston.poisson_ratio
+        c = plane_modulus * nu_s * (1 + nu_s) / piston.youngs_modulus
+        if not c < 1.0:
             raise ValueError(
-                f"block plane-strain modulus {plane_modulus:.3g} Pa is not below 4 K = "
-                f"{4 * k:.3g} Pa of the sample: no Poisson ratio matches its bulk modulus; "
-                "give block_poisson_ratio"
+                f"block plane-strain modulus {plane_modulus:.3g} Pa is not below "
+                f"{plane_modulus / c:.3g} Pa: no Poisson ratio < 0.5 gives the blocks the "
+                "lateral expansion of a steel piston; give block_poisson_ratio"
             )
-        mu = plane_modulus * k / (4 * k - plane_modulus)
-        poisson_ratio = (k - mu) / (2 * k)
+        poisson_ratio = c / (1.0 + c)
+    if not 0.0 <= poisson_ratio < 0.5:
+        raise ValueError(
+            f"block_poisson_ratio is {poisson_ratio!r}; expected 0 <= ν < 0.5 (plane strain)"
+        )
     e = plane_modulus * (1 - poisson_ratio**2)
     return ElasticMaterial(e, poisson_ratio, density)
 
@@ -268,7 +281,7 @@ class SawcutRun:
         mat = ElasticMaterial(s.youngs_modulus, s.poisson_ratio, s.density)
         wb = s.width if s.block_width is None else s.block_width
         self.block_material = block_material(
-            2.0 * s.block_height * s.apparatus_stiffness / wb, mat, s.block_poisson_ratio,
+            2.0 * s.block_height * s.apparatus_stiffness / wb, s.block_poisson_ratio,
             s.block_density,
         )  # fmt: skip
         # apart, but by less than the contact margin (the fault's contacts exist from the
@@ -498,5 +511,3 @@ class SawcutRun:
         s1 = float(self.sim.body_reaction(self.plates["upper"])[1]) / self.spec.width
         return {"sigma1": s1, "sigma3": self.spec.sigma3, "axial_strain": self.axial_strain(),
                 "friction_apparent": float(friction_apparent(s1, self.spec.sigma3))}  # fmt: skip
-
-

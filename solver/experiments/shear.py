@@ -31,10 +31,12 @@ node with the nearest image of its partner (``Model.period``).
 The normal stress is servo-controlled (as in a biaxial press): the upper plate's normal
 velocity is set, inside the time loop every twentieth of ``servo_time``, from the error
 between σn and the plate's normal reaction (capped at ``servo_speed``).  Stage 1 (normal
-loading): the plate held in x closes the halves under global damping until it rests and
-carries σn.  Stage 2
-(loading): the upper plate moves at ``-plate_velocity`` along x, still under σn; the lower
-plate is fixed.
+loading): the plate, free along x (a rigid body) and servo-controlled in y, closes the
+halves under global damping until it rests, carries σn and no shear: the rough surfaces
+settle where the fault carries none (held in x instead, the closing left a shear of 2 %
+of σn on a 0.3 mm fault of 10 µm grains and 7 % on a 0.1 mm one).  Stage 2 (loading):
+the upper plate moves at ``-plate_velocity`` along x, still under σn; the lower plate is
+fixed.
 The upper half is driven towards -x so that slip, ``-(u_up - u_lo) . x``, is positive,
 as on the sawcut (tangent +x).
 
@@ -254,7 +256,11 @@ class ShearRun:
             self.sim.dt = floor_digits(0.8 * bound, 3)
         sim = self.sim
         sim.hold_points(self.plates["lower"], directions=(0, 1), velocity=0.0)
-        sim.hold_points(self.plates["upper"], directions=(0, 1), velocity=0.0)
+        # stage 1: the upper plate is servo-controlled in y and free along the fault (one
+        # rigid body), so that the halves settle with no shear on the fault, as a direct-
+        # shear press applies the normal load with its shear actuator at zero force
+        sim.hold_points(self.plates["upper"], directions=(1,), velocity=0.0)
+        self.plate_group = sim.add_rigid_group(self.plates["upper"])
         # the normal load's servo: the stack's normal stiffness per fault area (plane
         # strain, constrained moduli in series; the layers counted as marble)
         m_s = mat.lame_lambda + 2 * mat.shear_modulus
@@ -315,9 +321,10 @@ class ShearRun:
         self.sim.global_damping = stage.damping
 
     def confinement_error(self) -> float:
-        """Departure of the upper plate's normal reaction from σn, over σn."""
-        return float(abs(self.plate_stress()[1] - self.spec.normal_stress)
-                     / self.spec.normal_stress)  # fmt: skip
+        """Departure of the upper plate's reaction from (τ, σ) = (0, σn), over σn."""
+        tau, sig = self.plate_stress()
+        sn = self.spec.normal_stress
+        return float(max(abs(sig - sn), abs(tau)) / sn)
 
     def plate_speed(self) -> float:
         v = self.model.point_v

@@ -10,7 +10,9 @@ law, as in the paper's calibration; ``"shared"``: they share it, the interface i
 uses the stable bound instead when that is smaller, and says so); ``t_end`` [s]; ``seed``.
 Loading system: ``block_height`` [m], ``block_width`` [m] (default: the sample's width),
 ``apparatus_stiffness`` [N/m per metre of width], ``block_friction`` [1] (sample–block
-Coulomb friction), ``absorbing_thickness`` [m] (default: half the block height). Numerics:
+Coulomb friction), ``block_poisson_ratio`` [1] (default: the one that gives the blocks a
+steel piston's lateral expansion under axial load), ``absorbing_thickness`` [m] (default:
+half the block height). Numerics:
 ``mesh_growth`` [1] (element size ratio between layers away from the fault), ``mesh_h_max``
 [m] (default W/10), ``corotational`` (finite-rotation elements), ``lloyd_iterations``;
 ``fault_surface`` (``"grains"``: the layers' fault sides are made of whole grain edges,
@@ -70,6 +72,7 @@ class SawcutScene:
     block_width: float | None = None
     apparatus_stiffness: float = 2e10
     block_friction: float = 0.3
+    block_poisson_ratio: float | None = None
     absorbing_thickness: float | None = None
     mesh_growth: float = 1.2
     mesh_h_max: float | None = None
@@ -130,7 +133,8 @@ class SawcutScene:
             poisson_ratio=self.poisson_ratio, czm=self.czm, sigma3=self.sigma3,
             plate_velocity=self.plate_velocity, block_height=self.block_height,
             block_width=self.block_width, apparatus_stiffness=self.apparatus_stiffness,
-            block_friction=self.block_friction, absorbing_thickness=self.absorbing_thickness,
+            block_friction=self.block_friction, block_poisson_ratio=self.block_poisson_ratio,
+            absorbing_thickness=self.absorbing_thickness,
             mesh_growth=self.mesh_growth, mesh_h_max=self.mesh_h_max,
             corotational=self.corotational, seed=self.seed,
             lloyd_iterations=self.lloyd_iterations, fault_surface=self.fault_surface,
