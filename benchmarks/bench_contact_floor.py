@@ -1,6 +1,6 @@
 """How far a contact step can go on this machine: the bare spring ceiling, the
 node-to-segment floor and labquake's contact kernel on the same contacts, and what they
-imply for the full-scale ``sawcut-S45`` (issue 10's goal: <= 24 h on 2 cores).
+imply for the full-scale ``sawcut-S45`` (the goal: <= 24 h on 2 cores).
 
     python benchmarks/bench_contact_floor.py [--grains 10000] [--rounds 7] [--s45]
 
@@ -22,7 +22,7 @@ one round are compared), ns per contact:
 
 Then the S45 at each of these costs per contact, on two ideal threads (2x), at the scene's
 step (the paper's 0.2 ns) and at labquake's default (0.8 x the eigenvalue bound, 0.296 ns),
-with the 1e4-grain costs and the S45's 383 617 contacts (docs/solver.md); ``--s45`` builds
+with the 1e4-grain costs and the S45's 383 617 contacts (docs/performance.md); ``--s45`` builds
 the scene (a minute), steps it 40 times and times the same cases on its own contacts, whose
 costs and count it then projects.
 Speed is measured here, never asserted in tests.
@@ -34,7 +34,7 @@ import argparse
 
 import numpy as np
 
-S45_CONTACTS = 383_617  # docs/solver.md, stop 20: the S45's list after its first rebuilds
+S45_CONTACTS = 383_617  # docs/performance.md: the S45's list after its first rebuilds
 S45_DEFAULT_STEP = 0.296e-9  # 0.8 x its eigenvalue bound (bench: s45_default_time_step)
 
 

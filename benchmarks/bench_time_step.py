@@ -121,7 +121,7 @@ def _step_runner_class():
             n = max(1, round(scene.output_interval / (factor * bound)))
             self.sim.dt = scene.output_interval / n * scale
             self.every = n
-            if hasattr(self, "sampler"):  # stations sampled inside the time loop (issue 9)
+            if hasattr(self, "sampler"):  # stations sampled inside the time loop
                 self.sampler.every = n
             self.hist_every = 1
             self.eigen_checks = 0  # eigenvalue bounds measured again after a rebuild

@@ -1,6 +1,6 @@
 """The catalogue table: one row per slip event, SI units, units in ``attrs["units"]``.
 
-The columns are those of the public contract (README, "File formats"); labquake adds a few
+The columns are those of the public contract (docs/formats.md); labquake adds a few
 (``n_stations``, ``n_samples``, ``energy_heat``, ``gap``,
 ``rupture_velocity_unresolved``), clustering adds the family
 columns, and a catalogue read from other tools' QuakeML has the standard QuakeML fields

@@ -22,7 +22,7 @@ impulse acts on both sides, with its moment) and removes kinetic energy
     D = -J (v_u + a J / 2) = c h v_u^2 psi (1 - (1 - e^{-x}) / 2) >= 0,
 
 whatever the step: this pass is stable for any h, so the step's stability limit is that of
-the undamped springs (the contact damping no longer enters the step bound; the finite
+the undamped springs (the contact damping does not enter the step bound; the finite
 elements' Rayleigh damping and the absorbing layers stay explicit and still do).  For
 c a h << 1 the impulse is the explicit -c v_u h to O(c a h).  The splitting (Verlet step,
 then the dashpots one by one at the new positions; one pass per step, the half passes at

@@ -673,11 +673,11 @@ def _work_and_kick(fcat, fcat_old, invm_dof, vel, dt, work, half, f_total, n_job
     """Work of each force category over the step (trapezoid on forces, exact drift), then
     the second half kick of each free direction in the same pass over the forces, keeping
     its total force in ``f_total`` for the next step's first kick (:func:`_kick_total`).
-    A direction's work uses its velocity before its kick, as when work and kick were two
-    passes (until stop 18).  The rows go in blocks of ``WORK_BLOCK``, on numba's threads
-    when ``n_jobs`` > 0, each block's work summed apart and the blocks' sums added to
-    ``work`` in order: the same bits for any thread count (since stop 20; before, one sum
-    over all rows, which differs at round-off)."""
+    A direction's work uses its velocity before its kick, as if work and kick were two
+    passes.  The rows go in blocks of ``WORK_BLOCK``, on numba's threads when ``n_jobs``
+    > 0, each block's work summed apart and the blocks' sums added to ``work`` in order:
+    the same bits for any thread count (one running sum over all rows would differ at
+    round-off)."""
     n = vel.shape[0]
     n_blocks = (n + WORK_BLOCK - 1) // WORK_BLOCK
     part = np.zeros((n_blocks, work.shape[0]))

@@ -725,9 +725,9 @@ class Simulation:
         more than one thread (``numba.set_num_threads``, ``NUMBA_NUM_THREADS``) and there
         are at least ``PARALLEL_MIN_CONTACTS`` contacts".  Below that a step's threads
         spend more time meeting than working, and on a busy machine a step waits for a
-        descheduled thread: small scenes stay serial.  Measured on the 2-core Xeon, the
-        kernel runs 1.4-1.5x as fast on two threads at 1.4e5 contacts and at 4.3e5 (the
-        full sawcut-S45), docs/solver.md.  A model that breaks what the threads' order
+        descheduled thread: small scenes stay serial.  Measured on a 2-core Xeon, the
+        kernel runs 1.6-1.8x as fast on two threads at 1.4e5 contacts and at 4.3e5 (the
+        full sawcut-S45), docs/performance.md.  A model that breaks what the threads' order
         relies on (:func:`thread_safe_model`) always runs serially."""
         n_jobs = self._threads()
         cap = self.contacts.capacity if n_jobs else 1

@@ -12,8 +12,8 @@ noisy, so only ratios measured in the same run are compared):
   ``_bench_kernels.segment_springs``, benchmarks/bench_contact_floor.py);
 * ``step_seconds``: seconds per step against grain count (1e3, 1e4 and, without
   ``quick``, 1e5 grains; goal: the cost per grain constant within ±20 %), the sizes timed
-  in turn, round after round (since stop 20; before, one size after the other, so a slow
-  spell of the shared machine could fall on one size and widen the spread);
+  in turn, round after round (so that a slow spell of the shared machine cannot fall on one
+  size alone and widen the spread);
 * ``fem_element_updates_per_s`` (the demo's continua) and ``bytes_per_grain`` (the model
   and simulation arrays of the 1e4-grain assembly over its grain count);
 * ``s45_projected_hours``: the full-scale ``sawcut-S45`` built (not timed), stepped for a
