@@ -13,42 +13,24 @@
   :mod:`~labquake.catalog.sequences` — synthetic family sequences at the table level
 """
 
-from . import sequences, synthetic
-from .catalogue import DETECTION_DEFAULTS, DetectionDefaults, catalogue_run, plan_detection
-from .cluster import cluster_events, nearest_neighbours, window_clusters
-from .detect import DetectOptions, detect_events, moment_magnitude, p_wave_speed
-from .noise import NoiseFloor, noise_floor
-from .quakeml import (
-    QuakeMLValidityError,
-    from_obspy,
-    read_quakeml,
-    read_quakeml_catalog,
-    rewrite_invalid_ids,
-    to_obspy,
-    write_quakeml,
-)
+from typing import TYPE_CHECKING
 
-__all__ = [
-    "DETECTION_DEFAULTS",
-    "DetectOptions",
-    "DetectionDefaults",
-    "NoiseFloor",
-    "QuakeMLValidityError",
-    "catalogue_run",
-    "cluster_events",
-    "detect_events",
-    "from_obspy",
-    "moment_magnitude",
-    "nearest_neighbours",
-    "noise_floor",
-    "p_wave_speed",
-    "plan_detection",
-    "read_quakeml",
-    "read_quakeml_catalog",
-    "rewrite_invalid_ids",
-    "sequences",
-    "synthetic",
-    "to_obspy",
-    "window_clusters",
-    "write_quakeml",
-]
+from labquake._lazy import attach
+
+if TYPE_CHECKING:  # the exports, imported on first use (labquake/_lazy.py)
+    from . import sequences, synthetic
+    from .catalogue import DETECTION_DEFAULTS, DetectionDefaults, catalogue_run, plan_detection
+    from .cluster import cluster_events, nearest_neighbours, window_clusters
+    from .detect import DetectOptions, detect_events, moment_magnitude, p_wave_speed
+    from .noise import NoiseFloor, noise_floor
+    from .quakeml import (
+        QuakeMLValidityError,
+        from_obspy,
+        read_quakeml,
+        read_quakeml_catalog,
+        rewrite_invalid_ids,
+        to_obspy,
+        write_quakeml,
+    )
+
+__getattr__, __dir__, __all__ = attach(__name__, __file__)

@@ -1,11 +1,22 @@
-"""``labquake cluster`` and ``labquake export`` (registered by :mod:`labquake.cli`)."""
+"""``labquake cluster`` and ``labquake export`` (registered by :mod:`labquake.cli`).
+
+This module imports only the standard library at its top (the console script loads it
+without ``labquake.catalog``'s ``__init__``, which imports numba, ObsPy and SciPy): a
+command checks its arguments, input and output paths first, then imports what does the
+work.
+"""
 
 from __future__ import annotations
 
+import math
+import os
+import re
 from pathlib import Path
 
 _QUAKEML_SUFFIXES = (".xml", ".qml", ".quakeml")
 _FORMATS = ("quakeml", "csv", "parquet")
+# an ISO-8601 instant, as labquake.data_schema.ISO_INSTANT (a time_origin)
+_ISO_INSTANT = re.compile(r"^(\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d)(?:\.(\d+))?(Z|[+-]\d\d:?\d\d)?$")
 
 
 def _format_of(path: Path, given: str | None = None) -> str:
@@ -24,12 +35,51 @@ def _format_of(path: Path, given: str | None = None) -> str:
     )
 
 
+def _check_events_file(path: Path) -> str:
+    """The format of an input catalogue that exists (else ``FileNotFoundError``)."""
+    if not path.exists():
+        raise FileNotFoundError(f"catalogue file {str(path)!r} does not exist")
+    if path.is_dir():
+        raise ValueError(f"catalogue file {str(path)!r} is a folder; expected a file")
+    return _format_of(path)
+
+
+def _check_output_file(path: Path) -> None:
+    """A catalogue to be written: into an existing, writable folder (none is made)."""
+    if path.is_dir():
+        raise ValueError(f"-o {str(path)!r} is a folder; expected a file path")
+    folder = path.parent
+    if not folder.exists():
+        raise ValueError(f"-o {str(path)!r}: the folder {str(folder)!r} does not exist")
+    if not folder.is_dir():
+        raise ValueError(f"-o {str(path)!r}: {str(folder)!r} is not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"-o {str(path)!r}: the folder {str(folder)!r} is not writable")
+
+
+def _check_number(option: str, value, low=None, high=None, low_open=False) -> None:
+    """``value`` of ``option`` is finite (or None: not given) and within the bounds."""
+    if value is None:
+        return
+    ok = math.isfinite(value)
+    if ok and low is not None:
+        ok = value > low if low_open else value >= low
+    if ok and high is not None:
+        ok = value <= high
+    if not ok:
+        if low is not None and high is not None:
+            expected = f"{low} <= {option.lstrip('-')} <= {high}"
+        elif low is not None:
+            expected = f"a finite value {'>' if low_open else '>='} {low}"
+        else:
+            expected = "a finite number"
+        raise ValueError(f"{option} is {value!r}; expected {expected}")
+
+
 def read_events_file(path):
     """Read a catalogue from CSV, Parquet or QuakeML (by suffix)."""
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"catalogue file {str(path)!r} does not exist")
-    if _format_of(path) == "quakeml":
+    if _check_events_file(path) == "quakeml":
         from .quakeml import read_quakeml
 
         return read_quakeml(path)
@@ -51,7 +101,47 @@ def write_events_file(events, path, format: str | None = None, attrs=None) -> Pa
     return write_catalog(events, path, format=fmt)
 
 
+def _cluster_output(args) -> Path:
+    return Path(args.output) if args.output else Path(args.events).with_suffix(".families.csv")
+
+
+def _check_cluster(args) -> None:
+    """``labquake cluster``'s input, options and output, before the catalogue is imported."""
+    _check_events_file(Path(args.events))
+    window = ("window_time", "window_space", "window_magnitude")
+    if args.method == "window":
+        for key in ("eta0", "r_min"):
+            if getattr(args, key) is not None:
+                raise ValueError(
+                    f"--{key.replace('_', '-')} applies to the nearest-neighbour method"
+                )
+        missing = [f"--{k.replace('_', '-')}" for k in window if getattr(args, k) is None]
+        if missing:
+            raise ValueError(f"--method window needs {', '.join(missing)} (lab-scale windows "
+                             "are not guessed)")  # fmt: skip
+        _check_number("--window-time", args.window_time, 0, low_open=True)
+        _check_number("--window-space", args.window_space, 0)
+        _check_number("--window-magnitude", args.window_magnitude)
+        _check_number("--time-exponent", args.time_exponent)
+        _check_number("--space-exponent", args.space_exponent)
+        _check_number("--foreshock-fraction", args.foreshock_fraction, 0)
+    else:
+        given = [k for k in window if getattr(args, k)]
+        if given:
+            raise ValueError(f"--{given[0].replace('_', '-')} needs --method window")
+        _check_number("--eta0", args.eta0, 0, low_open=True)
+        _check_number("--b", args.b, 0)
+        _check_number("--d-f", args.d_f, 0, low_open=True)
+        _check_number("--q", args.q, 0, 1)
+        _check_number("--r-min", args.r_min, 0)
+        _check_number("--fallback-nsigma", args.fallback_nsigma)
+    path = _cluster_output(args)
+    _check_output_file(path)
+    _format_of(path)
+
+
 def _cmd_cluster(args) -> int:
+    _check_cluster(args)
     from .cluster import WINDOW_OPTIONS, cluster_events
 
     events = read_events_file(args.events)
@@ -67,24 +157,16 @@ def _cmd_cluster(args) -> int:
         "fallback_nsigma": args.fallback_nsigma,
         "threshold_method": args.threshold_method,
     }
-    if args.method == "window":
-        for key in ("eta0", "r_min"):
-            if options.pop(key) is not None:
-                raise ValueError(
-                    f"--{key.replace('_', '-')} applies to the nearest-neighbour method"
-                )
-        for key in ("b", "d_f", "q", "threshold_rule", "fallback_nsigma", "threshold_method"):
+    if args.method == "window":  # (--eta0 and --r-min are refused with it, above)
+        for key in ("eta0", "r_min", "b", "d_f", "q", "threshold_rule", "fallback_nsigma",
+                    "threshold_method"):  # fmt: skip
             options.pop(key)
         for key in WINDOW_OPTIONS:
             value = getattr(args, key)
             if value is not None:
                 options[key] = value
-    else:
-        given = [k for k in ("window_time", "window_space", "window_magnitude") if getattr(args, k)]
-        if given:
-            raise ValueError(f"--{given[0].replace('_', '-')} needs --method window")
     out = cluster_events(events, **options)
-    path = Path(args.output) if args.output else Path(args.events).with_suffix(".families.csv")
+    path = _cluster_output(args)
     write_events_file(out, path)
     roles = out["role"].value_counts().to_dict()
     n_fam = int((out["role"] == "mainshock").sum())
@@ -105,13 +187,24 @@ def _cmd_cluster(args) -> int:
     return 0
 
 
+def _check_export(args) -> None:
+    """``labquake export``'s options, input and output, before the catalogue is imported."""
+    if args.no_validate and args.format != "quakeml":
+        raise ValueError(f"--no-validate applies to --format quakeml ({args.format} files are "
+                         "not validated)")  # fmt: skip
+    _check_events_file(Path(args.events))
+    origin = args.time_origin
+    if args.format == "quakeml" and origin is not None and not _ISO_INSTANT.match(origin.strip()):
+        raise ValueError(f"--time-origin is {origin!r}; expected an ISO-8601 instant like "
+                         "'2024-01-01T00:00:00.5Z'")  # fmt: skip
+    _check_output_file(Path(args.output))
+
+
 def _cmd_export(args) -> int:
     import sys
     import warnings
 
-    if args.no_validate and args.format != "quakeml":
-        raise ValueError(f"--no-validate applies to --format quakeml ({args.format} files are "
-                         "not validated)")  # fmt: skip
+    _check_export(args)
     events = read_events_file(args.events)
     rewritten = 0
     if args.rewrite_ids:

@@ -1,18 +1,83 @@
-"""The ``labquake`` command line."""
+"""The ``labquake`` command line.
+
+Every command answers ``--help``, a bad argument value, a missing input file and an
+output path that cannot be written within a fraction of a second: the parser and those
+checks import only the standard library (the subpackages import their exports on first
+use, ``labquake/_lazy.py``, and their command modules only the standard library at their
+top), and a command imports NumPy, numba, xarray, ObsPy... (1.5-3 s) only once its
+arguments have passed.
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 from pathlib import Path
 
 
+def _mkdir_error(folder: Path) -> OSError | None:
+    """The error ``folder.mkdir(parents=True, exist_ok=True)`` would raise, told from its
+    nearest existing ancestor without creating anything; ``None`` where it would not."""
+    import errno
+
+    missing, p = None, folder
+    while not p.exists() and p != p.parent:  # (exists() is False below a file, too)
+        missing, p = p, p.parent
+    if not p.is_dir():
+        code = errno.EEXIST if missing is None else errno.ENOTDIR
+        return OSError(code, os.strerror(code), str(folder))
+    if missing is not None and not os.access(p, os.W_OK | os.X_OK):
+        return OSError(errno.EACCES, os.strerror(errno.EACCES), str(missing))
+    return None
+
+
+def _check_output_folder(out: Path) -> None:
+    """An output folder that is a file, cannot be made or is not writable is refused
+    before any work (nothing is created here)."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output folder {str(out)!r} is a file; expected a folder (or a new name)")
+    error = _mkdir_error(out)
+    if error is not None:
+        raise ValueError(f"cannot create the output folder {str(out)!r}: {error}")
+    if out.is_dir() and not os.access(out, os.W_OK | os.X_OK):
+        raise ValueError(f"output folder {str(out)!r} is not writable")
+
+
+def _check_output_file(path: Path, option: str = "-o") -> None:
+    """A file to be written into an existing folder (the catalogue writers make none)."""
+    if path.is_dir():
+        raise ValueError(f"{option} {str(path)!r} is a folder; expected a file path")
+    folder = path.parent
+    if not folder.exists():
+        raise ValueError(f"{option} {str(path)!r}: the folder {str(folder)!r} does not exist")
+    if not folder.is_dir():
+        raise ValueError(f"{option} {str(path)!r}: {str(folder)!r} is not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"{option} {str(path)!r}: the folder {str(folder)!r} is not writable")
+
+
+def _check_run(args) -> None:
+    """``labquake run``'s arguments, in the order the pipelines check them."""
+    if args.synthetic and args.t_end is not None:
+        raise ValueError("--t-end applies to the simulated demo, not to --synthetic")
+    threshold = args.threshold
+    if threshold is not None and not (math.isfinite(threshold) and threshold > 0):
+        raise ValueError(f"threshold is {threshold!r} m/s; expected a positive slip rate")
+    if args.t_end is not None:  # the scene's own check of t_end (labquake.solver.scenes)
+        if not math.isfinite(args.t_end):
+            raise ValueError(f"scene key 't_end' is {args.t_end!r}; expected a finite number")
+        if not args.t_end > 0:
+            raise ValueError(f"scene key 't_end' is {args.t_end!r}; expected > 0")
+    _check_output_folder(Path(args.out))
+
+
 def _cmd_run(args) -> int:
+    _check_run(args)
     from labquake import pipeline
 
     if args.synthetic:
-        if args.t_end is not None:
-            raise ValueError("--t-end applies to the simulated demo, not to --synthetic")
         threshold = 0.05 if args.threshold is None else args.threshold
         summary = pipeline.run_default(args.out, threshold=threshold, seed=args.seed,
                                        overwrite=args.overwrite)  # fmt: skip
@@ -25,7 +90,49 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _detect_output(args) -> Path:
+    return Path(args.output) if args.output else Path(args.run).with_suffix(".events.csv")
+
+
+def _check_detect(args) -> None:
+    """``labquake detect``'s arguments (the messages of ``detect_events``' own checks), its
+    run file and where its catalogue goes."""
+    threshold, off = args.threshold, args.threshold_off
+    if threshold is not None and not (math.isfinite(threshold) and threshold > 0):
+        raise ValueError(f"threshold must be a positive finite slip rate [m/s]; got {threshold!r}")
+    if off is not None:
+        if threshold is None and not (math.isfinite(off) and off >= 0):
+            raise ValueError(f"threshold_off must be a finite slip rate >= 0 [m/s]; got {off!r}")
+        if threshold is not None and not (math.isfinite(off) and 0 <= off <= threshold):
+            raise ValueError(f"threshold_off must satisfy 0 <= threshold_off <= threshold="
+                             f"{threshold!r} [m/s]; got {off!r}")  # fmt: skip
+    for name in ("merge_samples", "merge_stations", "max_gap"):
+        value = getattr(args, name)
+        if value is not None and value < 0:
+            raise ValueError(f"{name} must be a non-negative integer; got {value!r}")
+    for name in ("min_samples", "min_stations", "stress_window", "block_rows"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            raise ValueError(f"{name} must be a positive integer; got {value!r}")
+    for name in ("min_duration", "min_extent"):
+        value = getattr(args, name)
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"{name} must be a non-negative number (SI); got {value!r}")
+    run = Path(args.run)
+    if not run.exists():
+        raise FileNotFoundError(f"run file {str(run)!r} does not exist")
+    if run.is_dir():
+        raise ValueError(f"run file {str(run)!r} is a folder; expected a netCDF-4 file")
+    out = _detect_output(args)
+    _check_output_file(out)
+    fmt = out.suffix.lstrip(".").lower()
+    if fmt not in ("csv", "parquet", "pq", "parq"):
+        raise ValueError(f"-o {str(out)!r}: catalogue format {fmt!r} is not supported; expected "
+                         "a .csv or .parquet file (labquake export writes QuakeML)")  # fmt: skip
+
+
 def _cmd_detect(args) -> int:
+    _check_detect(args)
     from labquake.data_schema import write_catalog
 
     given = {
@@ -56,7 +163,7 @@ def _cmd_detect(args) -> int:
         from labquake.catalog import detect_events
 
         events = detect_events(Path(args.run), args.threshold, args.threshold_off, **options)
-    out = Path(args.output) if args.output else Path(args.run).with_suffix(".events.csv")
+    out = _detect_output(args)
     write_catalog(events, out)
     print(f"{len(events)} events -> {out}")
     return 0
@@ -64,9 +171,11 @@ def _cmd_detect(args) -> int:
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The console script's parser: every subcommand, or with a known ``command`` only
-    the subpackage module that defines it (none for ``run`` and ``detect``), so that
-    ``labquake simulate`` does not import ObsPy, SciPy's statistics and the catalogue's
-    kernels first."""
+    the subpackage module that defines it (none for ``run`` and ``detect``).  Those
+    modules import only the standard library at their top, and the subpackages import
+    their exports on first use (``labquake/_lazy.py``), so that neither ``labquake
+    simulate`` nor ``labquake --help`` imports ObsPy, SciPy's statistics, numba or xarray
+    first."""
     parser = argparse.ArgumentParser(
         prog="labquake",
         description="Laboratory-earthquake simulation and cataloguing of simulated faults.",
@@ -167,6 +276,45 @@ _REGISTRY: list[tuple[str, tuple[str, ...], tuple[str, ...]]] = [
 ]  # fmt: skip
 # the commands this module defines, then the subpackages'
 _KNOWN_COMMANDS = {"run", "detect"} | {c for _, _, commands in _REGISTRY for c in commands}
+def _check_report(args) -> None:
+    """``labquake report``'s arguments, before labquake.report imports matplotlib (the
+    checks of run_report and report, in their order)."""
+    events = args.events
+    if events is not None and len(events) != len(args.runs):
+        raise ValueError(f"--events names {len(events)} catalogues for {len(args.runs)} "
+                         "run files; give one per run ('-' to detect)")  # fmt: skip
+    if args.threshold is not None and not (math.isfinite(args.threshold) and args.threshold > 0):
+        raise ValueError(f"--threshold is {args.threshold!r}; expected a positive slip rate")
+    if not 10 <= args.dpi <= 1200:
+        raise ValueError(f"--dpi is {args.dpi!r}; expected 10 to 1200 dots per inch")
+    for run in map(Path, args.runs):
+        if not run.exists():
+            raise FileNotFoundError(f"run file {str(run)!r} does not exist")
+    for catalogue in events or ():
+        if catalogue != "-" and not Path(catalogue).exists():
+            raise FileNotFoundError(f"catalogue {catalogue!r} does not exist")
+    _check_output_folder(Path(args.out))
+
+
+def _check_sweep(args) -> None:
+    """``labquake sweep``'s campaign file and output folder, before the scenes are checked
+    (which imports the solver)."""
+    campaign = Path(args.campaign)
+    if not campaign.is_file():
+        raise FileNotFoundError(f"campaign file {str(campaign)!r} does not exist")
+    _check_output_folder(Path(args.out).resolve())
+
+
+# checks of the commands whose functions do not check their arguments before their imports
+_CHECKS = {"report": _check_report, "sweep": _check_sweep}
+
+
+def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.ArgumentParser:
+    """The parser of ``command`` (the top level's where there is none)."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return action.choices.get(command, parser)
+    return parser
 
 
 def _resume_hint(args) -> str:
@@ -188,12 +336,18 @@ def main(argv=None) -> int:
 
         print(f"labquake {__version__}")
         return 0
-    # the parser of the command named first only, with its own subpackage's imports, not
-    # every one's (`labquake run --help` 0.13 s instead of 3.8); --help and the rest build
-    # the whole parser
+    # the parser of the command named first only, not every one's; --help and the rest
+    # build the whole parser.  Neither imports a subpackage (`labquake cluster --help` and
+    # `labquake cluster missing.csv` 0.1 s instead of 2): the commands check their
+    # arguments, files and output paths (_CHECKS for those that do not) before they do
     parser = build_parser(argv[0] if argv else None)
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # said by the command's parser, with its usage, not the top level's
+        _subparser(parser, args.command).error(f"unrecognized arguments: {' '.join(extra)}")
     try:
+        check = _CHECKS.get(args.command)
+        if check is not None:
+            check(args)
         return args.func(args)
     except KeyboardInterrupt:
         print(f"labquake {args.command}: interrupted{_resume_hint(args)}", file=sys.stderr)

@@ -10,122 +10,72 @@ matplotlib).  Each module states its formulas and references; ``docs/stats.md`` 
 with what the tests check and the bias/spread benchmark.
 """
 
-from .completeness import (
-    McScan,
-    ks_test_gr,
-    mc_b_stability,
-    mc_b_stability_scan,
-    mc_gft,
-    mc_gft_scan,
-    mc_ks,
-    mc_ks_scan,
-    mc_maxc,
-)
-from .friction import (
-    correlation_length,
-    fault_stresses,
-    friction_apparent,
-    friction_fault,
-    friction_summary,
-    stress_ratio_autocorrelation,
-)
-from .gutenberg_richter import (
-    FMD,
-    BValue,
-    b_value,
-    bin_magnitudes,
-    check_binned,
-    fmd,
-    shi_bolt_std,
-    simulate_magnitudes,
-)
-from .omori import (
-    OmoriFit,
-    inverse_omori_fit,
-    omori_fit,
-    omori_loglik,
-    omori_rate,
-    sequence_times,
-    simulate_omori,
-)
-from .profiles import (
-    GrowthFit,
-    band_width,
-    damage_rate,
-    damage_thickness,
-    linear_growth,
-    mature_stage,
-    shear_thickness,
-    shear_thickness_rate,
-    thickness_series,
-    wear_rate,
-)
-from .scaling import (
-    SCALING_RELATIONS,
-    GammaFit,
-    PowerLawFit,
-    fit_interevent_gamma,
-    fit_power_law,
-    interevent_density,
-    interevent_times,
-    scaling_relations,
-)
-from .stick_slip import StickSlip, stick_slip
-from .summary import DELTA_M, MIN_EVENTS_B, CatalogueBValue, catalogue_b_value
+from typing import TYPE_CHECKING
 
-__all__ = [
-    "DELTA_M",
-    "FMD",
-    "MIN_EVENTS_B",
-    "SCALING_RELATIONS",
-    "BValue",
-    "CatalogueBValue",
-    "GammaFit",
-    "GrowthFit",
-    "McScan",
-    "OmoriFit",
-    "PowerLawFit",
-    "StickSlip",
-    "b_value",
-    "band_width",
-    "bin_magnitudes",
-    "catalogue_b_value",
-    "check_binned",
-    "correlation_length",
-    "damage_rate",
-    "damage_thickness",
-    "fault_stresses",
-    "fit_interevent_gamma",
-    "fit_power_law",
-    "fmd",
-    "friction_apparent",
-    "friction_fault",
-    "friction_summary",
-    "interevent_density",
-    "interevent_times",
-    "inverse_omori_fit",
-    "ks_test_gr",
-    "linear_growth",
-    "mature_stage",
-    "mc_b_stability",
-    "mc_b_stability_scan",
-    "mc_gft",
-    "mc_gft_scan",
-    "mc_ks",
-    "mc_ks_scan",
-    "mc_maxc",
-    "omori_fit",
-    "omori_loglik",
-    "omori_rate",
-    "scaling_relations",
-    "sequence_times",
-    "shear_thickness",
-    "shear_thickness_rate",
-    "shi_bolt_std",
-    "simulate_magnitudes",
-    "simulate_omori",
-    "stick_slip",
-    "stress_ratio_autocorrelation",
-    "thickness_series",
-    "wear_rate",
-]
+from labquake._lazy import attach
+
+if TYPE_CHECKING:  # the exports, imported on first use (labquake/_lazy.py)
+    from .completeness import (
+        McScan,
+        ks_test_gr,
+        mc_b_stability,
+        mc_b_stability_scan,
+        mc_gft,
+        mc_gft_scan,
+        mc_ks,
+        mc_ks_scan,
+        mc_maxc,
+    )
+    from .friction import (
+        correlation_length,
+        fault_stresses,
+        friction_apparent,
+        friction_fault,
+        friction_summary,
+        stress_ratio_autocorrelation,
+    )
+    from .gutenberg_richter import (
+        FMD,
+        BValue,
+        b_value,
+        bin_magnitudes,
+        check_binned,
+        fmd,
+        shi_bolt_std,
+        simulate_magnitudes,
+    )
+    from .omori import (
+        OmoriFit,
+        inverse_omori_fit,
+        omori_fit,
+        omori_loglik,
+        omori_rate,
+        sequence_times,
+        simulate_omori,
+    )
+    from .profiles import (
+        GrowthFit,
+        band_width,
+        damage_rate,
+        damage_thickness,
+        linear_growth,
+        mature_stage,
+        shear_thickness,
+        shear_thickness_rate,
+        thickness_series,
+        wear_rate,
+    )
+    from .scaling import (
+        SCALING_RELATIONS,
+        GammaFit,
+        PowerLawFit,
+        fit_interevent_gamma,
+        fit_power_law,
+        interevent_density,
+        interevent_times,
+        scaling_relations,
+    )
+    from .locking import StickSlip, stick_slip
+    from .summary import DELTA_M, MIN_EVENTS_B, CatalogueBValue, catalogue_b_value
+
+__getattr__, __dir__, __all__ = attach(__name__, __file__)

@@ -1,11 +1,15 @@
-"""``labquake plot RUN.nc|events.csv [-o OUTDIR]``: write the figures of a run file or catalogue."""
+"""``labquake plot RUN.nc|events.csv [-o OUTDIR]``: write the figures of a run file or catalogue.
+
+This module imports only the standard library at its top (the console script loads it
+without ``labquake.stats``' ``__init__``, which imports SciPy, pandas and xarray):
+:func:`run_plot` checks its arguments and paths first, then imports what draws.
+"""
 
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
-
-import numpy as np
 
 RUN_SUFFIXES = (".nc", ".nc4", ".h5", ".hdf5")
 CATALOG_SUFFIXES = (".csv", ".parquet", ".pq")
@@ -35,33 +39,69 @@ def add_plot_parser(subparsers) -> None:
     p.set_defaults(func=run_plot)
 
 
-def run_plot(args) -> int:
-    """Write the figures for ``args.path`` into ``args.outdir``; print one line per file."""
+def _mkdir_error(folder: Path) -> OSError | None:
+    """The error ``folder.mkdir(parents=True, exist_ok=True)`` would raise, told from its
+    nearest existing ancestor without creating anything; ``None`` where it would not."""
+    import errno
+
+    missing, p = None, folder
+    while not p.exists() and p != p.parent:  # (exists() is False below a file, too)
+        missing, p = p, p.parent
+    if not p.is_dir():
+        code = errno.EEXIST if missing is None else errno.ENOTDIR
+        return OSError(code, os.strerror(code), str(folder))
+    if missing is not None and not os.access(p, os.W_OK | os.X_OK):
+        return OSError(errno.EACCES, os.strerror(errno.EACCES), str(missing))
+    return None
+
+
+def _check_plot(args) -> str:
+    """The arguments of ``labquake plot``, its input and its output folder, checked before
+    anything is imported or drawn; returns the input's suffix."""
     path = Path(args.path)
     if not path.exists():
         raise FileNotFoundError(f"{str(path)!r} does not exist")
     # checked before any figure is drawn (a huge dpi asks for gigabytes of pixels)
     if not 10 <= args.dpi <= 1200:
         raise ValueError(f"--dpi is {args.dpi!r}; expected 10 to 1200 dots per inch")
-    if args.mc is not None and not (np.isfinite(args.mc) and -10.0 <= args.mc <= 12.0):
+    if args.mc is not None and not (math.isfinite(args.mc) and -10.0 <= args.mc <= 12.0):
         raise ValueError(f"--mc is {args.mc!r}; expected a magnitude between -10 and 12")
-    if not (np.isfinite(args.delta_m) and 0 < args.delta_m <= 1.0):
+    if not (math.isfinite(args.delta_m) and 0 < args.delta_m <= 1.0):
         raise ValueError(f"--delta-m is {args.delta_m!r}; expected a bin width in (0, 1]")
     window = getattr(args, "omori_window", None)
-    if window is not None and not (np.all(np.isfinite(window)) and 0 <= window[0] < window[1]):
+    if window is not None and not (all(map(math.isfinite, window)) and 0 <= window[0] < window[1]):
         raise ValueError(f"--omori-window is {window!r}; expected 0 <= START < END seconds")
-    outdir = Path(args.outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
     suffix = path.suffix.lower()
-    if suffix in RUN_SUFFIXES:
-        figures = _run_figures(path, args)
-    elif suffix in CATALOG_SUFFIXES:
-        figures = _catalog_figures(path, args)
-    else:
+    if suffix not in RUN_SUFFIXES + CATALOG_SUFFIXES:
         raise ValueError(
             f"cannot tell what {path.name!r} is from its suffix {suffix!r}; expected a run file "
             f"{RUN_SUFFIXES} or a catalogue {CATALOG_SUFFIXES}"
         )
+    if path.is_dir():
+        raise ValueError(f"{str(path)!r} is a folder; expected a run file or a catalogue")
+    events = getattr(args, "events", None)
+    if suffix in RUN_SUFFIXES and events and not Path(events).exists():
+        raise FileNotFoundError(f"catalogue file {str(events)!r} does not exist")
+    outdir = Path(args.outdir)
+    if outdir.exists() and not outdir.is_dir():
+        raise ValueError(f"--outdir {str(outdir)!r} is a file; expected a folder (or a new name)")
+    error = _mkdir_error(outdir)
+    if error is not None:
+        raise ValueError(f"cannot create the folder --outdir {str(outdir)!r}: {error}")
+    if outdir.is_dir() and not os.access(outdir, os.W_OK | os.X_OK):
+        raise ValueError(f"--outdir {str(outdir)!r} is not writable")
+    return suffix
+
+
+def run_plot(args) -> int:
+    """Write the figures for ``args.path`` into ``args.outdir``; print one line per file."""
+    suffix = _check_plot(args)
+    path, outdir = Path(args.path), Path(args.outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    if suffix in RUN_SUFFIXES:
+        figures = _run_figures(path, args)
+    else:
+        figures = _catalog_figures(path, args)
     stem = path.stem.removesuffix(".events")
     for name, fig in figures:
         target = outdir / f"{stem}_{name}.png"
@@ -102,12 +142,16 @@ def _run_figures(path, args):
 
 def _tau(ds):
     """Mean shear stress along the fault against time, when the run has it."""
+    import numpy as np
+
     if "shear_stress" not in ds:
         return None
     return ds["time"].values, np.nanmean(ds["shear_stress"].transpose("time", "x").values, axis=1)
 
 
 def _catalog_figures(path, args):
+    import numpy as np
+
     from labquake.data_schema import read_catalog
 
     from . import plots
@@ -135,6 +179,8 @@ def _stack_end(rel, k=10, p_gap=1e-3):
     with probability below ``p_gap``, it is dropped.  Such a straggler is an event of another
     sequence linked into a family (or a sequence cut off earlier), and would make the fit
     read the empty stretch before it as an exponential cut-off."""
+    import numpy as np
+
     y = np.log(np.sort(rel))
     while y.size > 2 * k:
         spacing = (y[-2] - y[-2 - k]) / k
@@ -151,6 +197,8 @@ def _omori_figure(events, window):
     so stacking on the mainshock mixes decays.  The default window starts after the longest
     rupture (earlier offspring overlap their trigger or each other in space-time and are
     missed or merged) and ends at the last stacked time, stragglers left out."""
+    import numpy as np
+
     from . import plots
     from .omori import sequence_times
 

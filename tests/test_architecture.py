@@ -23,7 +23,8 @@ FOLDERS = {
 }
 
 # Between the parts of the pipeline: a module may import its own part and the parts of a
-# lower rank.  ``labquake`` itself (its __init__: the version) is below everything.
+# lower rank.  ``labquake`` itself (its __init__: the version; ``_lazy``, the subpackages'
+# lazy namespaces) is below everything.
 PART_RANK = {
     "labquake": 0,
     "labquake.data_schema": 1,
@@ -115,7 +116,9 @@ def part_of(module: str) -> str:
     for part in ("labquake.data_schema", "labquake.solver", "labquake.catalog", "labquake.stats"):
         if module == part or module.startswith(part + "."):
             return part
-    return "labquake" if module == "labquake" else "labquake.app"
+    # the package's own base: its __init__ (the version) and the lazy namespaces of the
+    # subpackages (labquake/_lazy.py)
+    return "labquake" if module in ("labquake", "labquake._lazy") else "labquake.app"
 
 
 def solver_room(module: str) -> str:

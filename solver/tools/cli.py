@@ -1,10 +1,22 @@
-"""``labquake simulate SCENE -o RUN.nc [--set key=value ...]`` (registered by labquake.cli)."""
+"""``labquake simulate SCENE -o RUN.nc [--set key=value ...]`` and ``labquake bench``
+(registered by labquake.cli).
+
+This module imports only the standard library at its top (the console script loads it
+without ``labquake.solver``'s ``__init__``, which imports numba and xarray): ``simulate``
+checks its scene name, ``--set`` syntax, run files and output path first, then imports
+the solver, which checks the scene's keys and values.
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tomllib
+from pathlib import Path
+
+# the bundled scenes' TOML files (labquake.solver.scenes, beside this package)
+_SCENES = Path(__file__).resolve().parents[1] / "scenes"
 
 
 def _parse_set(items):
@@ -22,19 +34,77 @@ def _parse_set(items):
     return out
 
 
-def _run(args) -> int:
-    from ..drivers.simulate import resume, simulate
-    from ..scenes import load_scene
-
+def _bundled_scenes() -> list[str] | None:
+    """Names of the bundled scenes, from their files (None where they cannot be listed)."""
     try:
+        return sorted(p.name[:-5] for p in _SCENES.iterdir() if p.name.endswith(".toml"))
+    except OSError:
+        return None
+
+
+def _check_scene(name: str) -> None:
+    """A bundled scene's name or a file (load_scene's first check, with its message)."""
+    bundled = _bundled_scenes()
+    if bundled is None or name in bundled or Path(name).is_file():
+        return
+    import difflib
+
+    near = difflib.get_close_matches(name, bundled, n=1, cutoff=0.0)
+    raise ValueError(f"scene {name!r} is neither a bundled scene {bundled} nor a file"
+                     + (f"; did you mean {near[0]!r}?" if near else ""))  # fmt: skip
+
+
+def _mkdir_error(folder: Path) -> OSError | None:
+    """The error ``folder.mkdir(parents=True, exist_ok=True)`` would raise, told from its
+    nearest existing ancestor without creating anything; ``None`` where it would not."""
+    import errno
+
+    missing, p = None, folder
+    while not p.exists() and p != p.parent:  # (exists() is False below a file, too)
+        missing, p = p, p.parent
+    if not p.is_dir():
+        code = errno.EEXIST if missing is None else errno.ENOTDIR
+        return OSError(code, os.strerror(code), str(folder))
+    if missing is not None and not os.access(p, os.W_OK | os.X_OK):
+        return OSError(errno.EACCES, os.strerror(errno.EACCES), str(missing))
+    return None
+
+
+def _check_simulate(args) -> None:
+    """``labquake simulate``'s arguments, scene name, run file and output path, with the
+    solver's messages, before it is imported (it checks the scene's keys and values)."""
+    if args.resume is not None:
+        if args.scene is not None or args.set:
+            raise ValueError("--resume continues a run file's own scene: give no SCENE "
+                             "and no --set")  # fmt: skip
+        if not Path(args.resume).is_file():
+            raise FileNotFoundError(f"run file {str(args.resume)!r} does not exist: nothing "
+                                    "to resume")  # fmt: skip
+        return
+    if args.scene is None or args.output is None:
+        raise ValueError("expected SCENE and -o RUN.nc (or --resume RUN.nc)")
+    _parse_set(args.set)
+    _check_scene(args.scene)
+    out = Path(args.output)
+    error = _mkdir_error(out.parent)
+    if error is not None:
+        raise ValueError(f"cannot create the folder of {str(out)!r}: {error}")
+    if out.is_dir():
+        raise ValueError(f"output {str(out)!r} is a folder; expected a run file path")
+    if out.parent.is_dir() and not os.access(out.parent, os.W_OK | os.X_OK):
+        raise ValueError(f"cannot write {str(out)!r}: the folder {str(out.parent)!r} is not "
+                         "writable")  # fmt: skip
+
+
+def _run(args) -> int:
+    try:
+        _check_simulate(args)
+        from ..drivers.simulate import resume, simulate
+        from ..scenes import load_scene
+
         if args.resume is not None:
-            if args.scene is not None or args.set:
-                raise ValueError("--resume continues a run file's own scene: give no SCENE "
-                                 "and no --set")  # fmt: skip
             path = resume(args.resume, stop_at=args.stop_at, progress=not args.quiet)
         else:
-            if args.scene is None or args.output is None:
-                raise ValueError("expected SCENE and -o RUN.nc (or --resume RUN.nc)")
             scene = load_scene(args.scene, **_parse_set(args.set))
             path = simulate(scene, args.output, progress=not args.quiet,
                             stop_at=args.stop_at, overwrite=args.overwrite)  # fmt: skip
