@@ -44,6 +44,7 @@ if TYPE_CHECKING:  # the exports, imported on first use (labquake/_lazy.py)
         shi_bolt_std,
         simulate_magnitudes,
     )
+    from .locking import StickSlip, stick_slip
     from .omori import (
         OmoriFit,
         inverse_omori_fit,
@@ -75,7 +76,6 @@ if TYPE_CHECKING:  # the exports, imported on first use (labquake/_lazy.py)
         interevent_times,
         scaling_relations,
     )
-    from .locking import StickSlip, stick_slip
     from .summary import DELTA_M, MIN_EVENTS_B, CatalogueBValue, catalogue_b_value
 
 __getattr__, __dir__, __all__ = attach(__name__, __file__)
