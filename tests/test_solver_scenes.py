@@ -166,3 +166,23 @@ def test_physical_keys_are_range_checked(scene, key, value, expected):
 def test_n_snapshots_must_be_positive():
     with pytest.raises(ValueError, match=r"'n_snapshots' is -3; expected >= 1"):
         load_scene("triaxial", n_snapshots=-3)
+
+
+@pytest.mark.parametrize("name", ["demo", "sawcut-S45", "shear", "shear-faithful"])
+def test_a_fault_scenes_spec_carries_every_key_it_shares_with_the_experiment(name):
+    """The scene → spec mapping is by name, once (scenes/_base.spec_of): every field the
+    spec shares with the scene has the scene's value, the law is the scene's, the rest are
+    the spec's defaults."""
+    from dataclasses import fields
+
+    scene = load_scene(name, seed=7, mesh_growth=1.3)
+    spec = scene.spec()
+    shared = {f.name for f in fields(spec)} & {f.name for f in fields(scene)}
+    assert {"seed", "mesh_growth", "grain_size", "plate_velocity", "czm_weighting"} <= shared
+    for key in shared:
+        assert getattr(spec, key) == getattr(scene, key), key
+    assert spec.czm == scene.czm and spec.seed == 7 and spec.mesh_growth == 1.3
+    defaults = type(spec)()
+    for f in fields(spec):
+        if f.name not in shared and f.name != "czm":
+            assert getattr(spec, f.name) == getattr(defaults, f.name), f.name

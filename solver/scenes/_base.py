@@ -13,7 +13,7 @@ import types
 import typing
 from dataclasses import asdict, fields
 
-__all__ = ["check_keys", "check_ranges", "coerce_fields", "scene_to_toml"]
+__all__ = ["check_keys", "check_ranges", "coerce_fields", "scene_to_toml", "spec_of"]
 
 
 def _allowed(f):
@@ -101,3 +101,12 @@ def scene_to_toml(scene) -> str:
         else:
             lines.append(f"{key} = {value}")
     return "\n".join(lines) + "\n"
+
+
+def spec_of(scene, spec_cls):
+    """The experiment's spec of a fault scene: every field of ``spec_cls`` that the scene
+    has, by name, and the contact law (``scene.czm``); the spec's other fields keep their
+    defaults.  One mapping for every scene kind: a key added to both is carried over."""
+    names = {f.name for f in fields(scene)}
+    given = {f.name: getattr(scene, f.name) for f in fields(spec_cls) if f.name in names}
+    return spec_cls(**given, czm=scene.czm)

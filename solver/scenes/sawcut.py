@@ -37,7 +37,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..contact.czm import CZMParams
-from ._base import check_ranges, coerce_fields
+from ._base import check_ranges, coerce_fields, spec_of
 
 __all__ = ["SawcutScene"]
 
@@ -126,18 +126,4 @@ class SawcutScene:
         """The :class:`~labquake.solver.experiments.sawcut.SawcutSpec` of this scene."""
         from ..experiments.sawcut import SawcutSpec
 
-        return SawcutSpec(
-            width=self.width, height=self.height, fault_angle_deg=self.fault_angle_deg,
-            layer_thickness=self.layer_thickness, grain_size=self.grain_size,
-            density=self.density, youngs_modulus=self.youngs_modulus,
-            poisson_ratio=self.poisson_ratio, czm=self.czm, sigma3=self.sigma3,
-            plate_velocity=self.plate_velocity, block_height=self.block_height,
-            block_width=self.block_width, apparatus_stiffness=self.apparatus_stiffness,
-            block_friction=self.block_friction, block_poisson_ratio=self.block_poisson_ratio,
-            absorbing_thickness=self.absorbing_thickness,
-            mesh_growth=self.mesh_growth, mesh_h_max=self.mesh_h_max,
-            corotational=self.corotational, seed=self.seed,
-            lloyd_iterations=self.lloyd_iterations, fault_surface=self.fault_surface,
-            time_step_bound=self.time_step_bound, contact_margin=self.contact_margin,
-            damping=self.damping, czm_weighting=self.czm_weighting,
-        )  # fmt: skip
+        return spec_of(self, SawcutSpec)

@@ -27,7 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..contact.czm import CZMParams
-from ._base import check_ranges, coerce_fields
+from ._base import check_ranges, coerce_fields, spec_of
 
 __all__ = ["ShearScene"]
 
@@ -123,17 +123,4 @@ class ShearScene:
         """The :class:`~labquake.solver.experiments.shear.ShearSpec` of this scene."""
         from ..experiments.shear import ShearSpec
 
-        return ShearSpec(
-            length=self.length, layer_thickness=self.layer_thickness,
-            grain_size=self.grain_size, sample_thickness=self.sample_thickness,
-            block_height=self.block_height, density=self.density,
-            youngs_modulus=self.youngs_modulus, poisson_ratio=self.poisson_ratio,
-            czm=self.czm, normal_stress=self.normal_stress,
-            plate_velocity=self.plate_velocity, shear_stiffness=self.shear_stiffness,
-            absorbing_thickness=self.absorbing_thickness, mesh_growth=self.mesh_growth,
-            mesh_h_max=self.mesh_h_max, seed=self.seed,
-            lloyd_iterations=self.lloyd_iterations, fault_surface=self.fault_surface,
-            time_step_bound=self.time_step_bound, contact_margin=self.contact_margin,
-            damping=self.damping, czm_weighting=self.czm_weighting,
-            servo_time=self.servo_time, servo_speed=self.servo_speed,
-        )  # fmt: skip
+        return spec_of(self, ShearSpec)
