@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 from labquake._lazy import attach
 
 if TYPE_CHECKING:  # the exports, imported on first use (labquake/_lazy.py)
+    from .b_more_positive import b_more_positive
     from .completeness import (
         McScan,
         ks_test_gr,
@@ -77,5 +78,6 @@ if TYPE_CHECKING:  # the exports, imported on first use (labquake/_lazy.py)
         scaling_relations,
     )
     from .summary import DELTA_M, MIN_EVENTS_B, CatalogueBValue, catalogue_b_value
+    from .weichert import WeichertFit, b_weichert
 
 __getattr__, __dir__, __all__ = attach(__name__, __file__)

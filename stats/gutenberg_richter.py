@@ -62,11 +62,14 @@ class BValue:
     b : float
         The b-value.
     std : float
-        Shi & Bolt (1982) standard error of ``b``.
+        Shi & Bolt (1982) standard error of ``b``; for ``"more_positive"`` the bootstrap
+        error (its differences share partners, so Shi & Bolt underestimates the spread:
+        :func:`~labquake.stats.b_more_positive`).
     n : int
-        Number of magnitudes (for ``"positive"``: of positive differences) used.
+        Number of magnitudes (for ``"positive"`` and ``"more_positive"``: of differences)
+        used.
     method : str
-        ``"classic"``, ``"utsu"`` or ``"positive"``.
+        ``"classic"``, ``"utsu"``, ``"positive"`` or ``"more_positive"``.
     mc, delta_m : float
         Completeness magnitude (centre of the lowest bin) and bin width used.
     std_bootstrap : float
