@@ -19,6 +19,7 @@ from ._quakeml_schema import (
     _BED_NS,
     _ISO,
     _QUAKEML_ROOT,
+    LAYOUT_KEPT,
     NAMESPACE,
     _assemble,
     _iso_to_ns,
@@ -119,7 +120,8 @@ def _read_direct(path: Path) -> pd.DataFrame | None:
 
     Labquake's layout: one ``eventParameters`` under the root carrying ``lq:columns``,
     and under it events whose ``lq:`` children are exactly the listed columns, in one
-    order, each holding text only.  Such a file gives what :func:`from_obspy` of ObsPy's
+    order, each holding text only, and no ``lq:layout`` "kept" (ObsPy objects to keep, so
+    ObsPy's to read).  Such a file gives what :func:`from_obspy` of ObsPy's
     reading gives (every value comes from the ``lq:`` elements), without building ObsPy
     objects.  The file is parsed incrementally (events are dropped once read) with the
     locked-down parser of :func:`_safe_tree`, after the same DOCTYPE refusal.
@@ -170,8 +172,8 @@ def _read_direct(path: Path) -> pd.DataFrame | None:
         if len(child) or child.tag in texts:
             return None
         texts[child.tag] = child.text
-    if f"{lq}columns" not in texts:
-        return None
+    if f"{lq}columns" not in texts or texts.get(f"{lq}layout") == LAYOUT_KEPT:
+        return None  # not labquake's layout, or ObsPy objects to keep: ObsPy's
     meta = _metadata(lambda name: texts.get(lq + name), "read_quakeml")
     names = [lq + str(c["name"]) for c in meta[0]]
     position = {tag: k for k, tag in enumerate(tags or names)}
@@ -252,7 +254,11 @@ def read_quakeml(path, on_missing_origin: str = "skip") -> pd.DataFrame:
     times exact to the nanosecond in ``origin_time_ns``.  Both paths give the table of
     ``from_obspy(obspy.read_events(path))`` (but for the nanoseconds), and both refuse
     document type declarations before parsing and parse with entities, DTDs and network
-    off (see :func:`read_quakeml_catalog`).
+    off (see :func:`read_quakeml_catalog`).  The table of another tool's file keeps the
+    ObsPy catalogue read in ``attrs["obspy_catalog"]``, and ``write_quakeml`` writes the
+    table back into it: every origin, magnitude, pick, amplitude, uncertainty, comment,
+    custom element... of the file is kept (see :mod:`labquake.catalog.quakeml`); so does
+    the table of a file written that way (``lq:layout`` "kept", read through ObsPy).
 
     Parameters
     ----------
@@ -275,4 +281,5 @@ def read_quakeml(path, on_missing_origin: str = "skip") -> pd.DataFrame:
     table = _read_direct(path)
     if table is not None:
         return table
-    return _table(read_quakeml_catalog(path), on_missing_origin, "read_quakeml", stacklevel=3)
+    catalog = read_quakeml_catalog(path)  # nobody else holds it: kept without a copy
+    return _table(catalog, on_missing_origin, "read_quakeml", stacklevel=3, copy=False)

@@ -6,8 +6,10 @@ decodes a table identically: the namespace and fixed texts of the layout, exact
 nanosecond times, one value's text by column kind (and back), the checks and derived
 values of a table to be written (:func:`_prepare`, with the standard QuakeML fields that
 columns such as ``latitude``, ``magnitude_type`` or ``resource_id`` carry), and the table
-rebuilt from the catalogue's ``lq:`` metadata (:func:`_metadata`, :func:`_assemble`).  The
-layout itself is described in :mod:`labquake.catalog.quakeml`.
+rebuilt from the catalogue's ``lq:`` metadata (:func:`_metadata`, :func:`_assemble`), and
+the handle (:class:`KeptCatalog`, ``attrs["obspy_catalog"]``) that keeps beside a table the
+ObsPy catalogue it was read from.  The layout itself is described in
+:mod:`labquake.catalog.quakeml`.
 """
 
 from __future__ import annotations
@@ -52,6 +54,78 @@ _GEO_COORDINATES_NOTE = (
     f"(namespace {NAMESPACE}) with its dtype and units."
 )
 _ISO = ISO_INSTANT  # the run schema's definition of a time_origin
+
+KEPT_ATTR = "obspy_catalog"
+"""Key of ``attrs`` that holds the :class:`KeptCatalog` of a table read from QuakeML."""
+# text of the catalogue's lq:layout in a file whose events are the kept ObsPy objects
+# with the table written into them (read back through ObsPy, which keeps them again)
+LAYOUT_KEPT = "kept"
+
+
+class KeptCatalog(str):
+    """The ObsPy ``Catalog`` that a table was read from, kept in ``attrs["obspy_catalog"]``.
+
+    A handle, so that pandas, which deep-copies ``attrs`` into every frame and series it
+    derives from a table (every column access, ``copy``, ``assign``, ``iloc``...), copies
+    a reference and not the catalogue: ``copy.deepcopy`` returns the handle itself.  The
+    catalogue (:attr:`catalog`) is therefore shared by every table derived from the one
+    read, and nothing changes it in place: :func:`~labquake.catalog.quakeml.write_quakeml`
+    and :func:`~labquake.catalog.quakeml.to_obspy` write the table into copies of its
+    events, :func:`~labquake.catalog.quakeml.rewrite_invalid_ids` makes a new handle.
+
+    The handle is a ``str``, a sentence that says what it holds, so that whatever stores
+    ``attrs`` as JSON (``write_catalog``'s CSV header and Parquet metadata, pandas'
+    ``to_parquet``) stores that sentence and does not fail; such a file does not hold the
+    catalogue, and the QuakeML writer ignores a plain string there.  Two handles are equal
+    only if they are the same one (``pd.concat`` keeps ``attrs`` only where all inputs
+    have equal ones); pickling keeps the catalogue.
+    """
+
+    def __new__(cls, catalog):
+        text = (
+            f"ObsPy catalogue of {len(catalog)} events ({catalog.resource_id}) kept in "
+            "memory beside the table read from QuakeML; write_quakeml writes it, CSV and "
+            "Parquet files do not hold it"
+        )
+        handle = super().__new__(cls, text)
+        handle.catalog = catalog
+        return handle
+
+    def __deepcopy__(self, memo):
+        return self
+
+    def __copy__(self):
+        return self
+
+    def __reduce__(self):
+        return (KeptCatalog, (self.catalog,))
+
+    def __eq__(self, other):
+        return self is other
+
+    def __ne__(self, other):
+        return self is not other
+
+    __hash__ = object.__hash__
+
+    def __repr__(self) -> str:
+        return f"<KeptCatalog: {self}>"
+
+
+def _kept(events: pd.DataFrame, attrs=None):
+    """The kept ObsPy ``Catalog`` of a table (``events.attrs``, else ``attrs``); None."""
+    for source in (events.attrs, attrs or {}):
+        handle = source.get(KEPT_ATTR) if hasattr(source, "get") else None
+        if isinstance(handle, KeptCatalog):
+            return handle.catalog
+    return None
+
+
+def _attrs_text(mapping) -> str:
+    """``attrs`` as the JSON of ``lq:attrs``/``lq:run_attrs``, without the kept catalogue
+    (written as the events themselves) nor a stale text of one (from CSV/Parquet)."""
+    return json.dumps(_jsonable({k: v for k, v in dict(mapping).items() if k != KEPT_ATTR}))
+
 
 # Resource identifiers that a column gives, by object, when the table has it (tables read
 # from other tools' QuakeML do); the other standard fields are latitude, longitude, depth,
@@ -195,10 +269,10 @@ def _prepare(events: pd.DataFrame, attrs, who: str) -> _Prepared:
     extra = [
         ("time_origin", time_origin),
         ("columns", json.dumps(columns)),
-        ("attrs", json.dumps(_jsonable(dict(events.attrs)))),
+        ("attrs", _attrs_text(events.attrs)),
     ]
     if attrs is not None:
-        extra.append(("run_attrs", json.dumps(_jsonable(dict(attrs)))))
+        extra.append(("run_attrs", _attrs_text(attrs)))
     prefix = f"smi:labquake/{_tag(events, attrs)}"
     geographic = _check_positions(events, who)
     origin_ns = _origin_times(events, t0_ns, t_hypo, time_origin, who)

@@ -29,12 +29,16 @@ from ._quakeml_schema import (
     _METHOD_ID,
     _Q_NS,
     ID_COLUMNS,
+    KEPT_ATTR,
     NAMESPACE,
     REFERENCE_SYSTEM_ID,
+    KeptCatalog,
     _encode,
     _floats,
+    _kept,
     _ns_of,
     _prepare,
+    _row_id,
     _stf_duration,
     _texts,
 )
@@ -133,18 +137,9 @@ class _Writer:
             missing = {n: np.isnan(np.asarray(prep.data[n], dtype=np.float64))
                        for n in ("latitude", "longitude")}  # fmt: skip
             self.unplaced = np.flatnonzero(missing["latitude"] | missing["longitude"]).tolist()
-            if strict and self.unplaced:
-                row = self.unplaced[0]
-                name = "latitude" if missing["latitude"][row] else "longitude"
-                n = len(self.unplaced)
-                count = f" ({n} origins have none)" if n > 1 else ""
-                raise QuakeMLValidityError(
-                    f"{name!r} is nan (not given) at row {row}; QuakeML requires an origin "
-                    f"position{count}",
-                    f"validate=False writes it as an empty <{name}/>, as ObsPy does, into a "
-                    "file ObsPy's schema refuses",
-                    "positions",
-                )
+            self.no_latitude = missing["latitude"]
+            if strict:
+                self.refuse_positions()
         # resource identifiers from columns, escaped for an attribute and for a text
         self.ids = {}
         self.bad_ids = []  # (where, value) of every identifier the schema refuses
@@ -167,17 +162,8 @@ class _Writer:
         if _QUAKEML_ID.fullmatch(prep.catalog_id) is None:
             where = "the catalogue's resource identifier (catalog_resource_id)"
             self.bad_ids.append((where, prep.catalog_id))
-        if strict and self.bad_ids:
-            where, value = self.bad_ids[0]
-            count = len(self.bad_ids)
-            raise QuakeMLValidityError(
-                f"{where} is {value!r}, not a QuakeML resource identifier (smi:<authority>/"
-                "<path>, or quakeml:...)"
-                + (f"; {count} identifiers of the catalogue are not" if count > 1 else ""),
-                "rewrite_invalid_ids() makes valid smi:local/ ones and keeps the originals; "
-                "validate=False writes them unchanged into a file that is not valid QuakeML",
-                "ids",
-            )
+        if strict:
+            self.refuse_ids()
         catalog_id = _xml_attr(prep.catalog_id, "the catalogue's resource identifier")
         self.types = {}  # event_type, magnitude_type: escaped text per row; None: no column
         for name in ("event_type", "magnitude_type"):
@@ -235,6 +221,45 @@ class _Writer:
                     f"write_quakeml: event_id {key!r} at row {row} cannot be part of a QuakeML "
                     "resource identifier (letters, digits and -.*()+?_~'=,;#/& only)"
                 )
+
+    def refuse_positions(self) -> None:
+        """Raise the :class:`QuakeMLValidityError` of origins without a position, if any."""
+        if not self.unplaced:
+            return
+        row = self.unplaced[0]
+        name = "latitude" if self.no_latitude[row] else "longitude"
+        n = len(self.unplaced)
+        count = f" ({n} origins have none)" if n > 1 else ""
+        raise QuakeMLValidityError(
+            f"{name!r} is nan (not given) at row {row}; QuakeML requires an origin position{count}",
+            f"validate=False writes it as an empty <{name}/>, as ObsPy does, into a "
+            "file ObsPy's schema refuses",
+            "positions",
+        )
+
+    def refuse_ids(self, kept_bad=()) -> None:
+        """Raise the :class:`QuakeMLValidityError` of invalid identifiers, if any: the
+        table's, then ``kept_bad``, those of a kept catalogue's other objects."""
+        if not self.bad_ids and not kept_bad:
+            return
+        if self.bad_ids:
+            where, value = self.bad_ids[0]
+            count = len(self.bad_ids)
+            problem = (
+                f"{where} is {value!r}, not a QuakeML resource identifier (smi:<authority>/"
+                "<path>, or quakeml:...)"
+                + (f"; {count} identifiers of the catalogue are not" if count > 1 else "")
+            )
+            if kept_bad:
+                problem += f", and {_kept_ids_problem(kept_bad)}"
+        else:
+            problem = _kept_ids_problem(kept_bad, more=False)
+        raise QuakeMLValidityError(
+            problem,
+            "rewrite_invalid_ids() makes valid smi:local/ ones and keeps the originals; "
+            "validate=False writes them unchanged into a file that is not valid QuakeML",
+            "ids",
+        )
 
     def _id(self, kind: str, row: int, key: str) -> tuple[str, str]:
         """Resource identifier of object ``kind`` at ``row``, escaped (attribute, text)."""
@@ -397,7 +422,7 @@ class QuakeMLValidityError(ValueError):
         self.kind = kind  # "ids" or "positions"
 
 
-def _unvalidated_warning(writer: _Writer) -> str | None:
+def _unvalidated_warning(writer: _Writer, kept_bad=()) -> str | None:
     """The warning of a file written without validation that the schema would refuse."""
     parts = []
     if writer.bad_ids:
@@ -405,6 +430,8 @@ def _unvalidated_warning(writer: _Writer) -> str | None:
         n = len(writer.bad_ids)
         parts.append(f"{n} resource identifier{'s are' if n > 1 else ' is'} not valid QuakeML "
                      f"(the first: {value!r}, {where})")  # fmt: skip
+    if kept_bad:
+        parts.append(_kept_ids_problem(kept_bad, more=bool(writer.bad_ids)))
     if writer.unplaced:
         n, row = len(writer.unplaced), writer.unplaced[0]
         parts.append(f"{n} origin{'s have' if n > 1 else ' has'} no latitude or longitude "
@@ -442,6 +469,12 @@ def rewrite_invalid_ids(events: pd.DataFrame, authority: str = "local") -> pd.Da
     ``attrs["catalog_resource_id_original"]``.  Valid identifiers are left as they are;
     a table without invalid ones is returned as an unchanged copy.
 
+    A table with a kept ObsPy catalogue (``attrs["obspy_catalog"]``, read from another
+    tool's file) gets a new one whose identifiers are rewritten by the same rule and the
+    same mapping (those of the columns as the columns', so rows still find their events),
+    every one of its objects included; the originals of those no column holds are in
+    ``attrs["kept_ids_original"]`` (new -> original; not counted in ``rewritten_ids``).
+
     Parameters
     ----------
     events : pandas.DataFrame
@@ -451,7 +484,8 @@ def rewrite_invalid_ids(events: pd.DataFrame, authority: str = "local") -> pd.Da
     Returns
     -------
     pandas.DataFrame
-        The copy; ``attrs["rewritten_ids"]`` counts the values rewritten (0: none).
+        The copy; ``attrs["rewritten_ids"]`` counts the column values and catalogue
+        identifier rewritten (0: none).
     """
     if not isinstance(events, pd.DataFrame):
         raise TypeError(
@@ -469,6 +503,11 @@ def rewrite_invalid_ids(events: pd.DataFrame, authority: str = "local") -> pd.Da
     used = {v for c in columns for v in out[c].dropna().astype(str)}
     if catalog_id is not None:
         used.add(str(catalog_id))
+    kept = _kept(events)
+    if kept is not None:
+        from ._quakeml_obspy import _resource_ids
+
+        used.update(value.id for _, _, value, _ in _resource_ids(kept))
     used = {v for v in used if _QUAKEML_ID.fullmatch(v) is not None}
     mapping: dict = {}
 
@@ -514,6 +553,18 @@ def rewrite_invalid_ids(events: pd.DataFrame, authority: str = "local") -> pd.Da
         out.attrs.setdefault("catalog_resource_id_original", str(catalog_id))
         out.attrs["catalog_resource_id"] = new_id(str(catalog_id))
         count += 1
+    if kept is not None:  # the same identifiers in the kept objects, and all the others
+        import copy
+
+        from ._quakeml_obspy import _map_ids
+
+        in_columns = set(mapping)
+        catalog = copy.deepcopy(kept)
+        _map_ids(catalog, lambda v: v if _QUAKEML_ID.fullmatch(v) is not None else new_id(v))
+        others = {new: old for old, new in mapping.items() if old not in in_columns}
+        if others:
+            out.attrs["kept_ids_original"] = {**out.attrs.get("kept_ids_original", {}), **others}
+        out.attrs[KEPT_ATTR] = KeptCatalog(catalog)
     out.attrs["rewritten_ids"] = count
     return out
 
@@ -566,6 +617,15 @@ def write_quakeml(events: pd.DataFrame, path, attrs=None, validate=True) -> Path
     byte), formatted directly and a chunk of events at a time, so memory stays bounded
     and 1e5 events take seconds instead of minutes.
 
+    A table read from another tool's QuakeML keeps the ObsPy catalogue it was read from
+    (``attrs["obspy_catalog"]``): the file is then ObsPy's serializer of that catalogue
+    with the table written in (``to_obspy(events, attrs)``, see
+    :mod:`labquake.catalog.quakeml`), every event, origin, pick, uncertainty... of the file
+    read kept, and validation checks the whole document against ObsPy's RelaxNG schema
+    (the file read may hold what the schema refuses: the error names the event, and the
+    element of it, that does), and also refuses identifiers of the kept objects that ObsPy
+    cannot write as QuakeML ones.
+
     Parameters
     ----------
     events : pandas.DataFrame
@@ -600,11 +660,17 @@ def write_quakeml(events: pd.DataFrame, path, attrs=None, validate=True) -> Path
         Bad table (as :func:`to_obspy`), an ``event_id`` that cannot be part of a
         resource identifier, a string XML cannot carry, an invalid identifier or a
         missing position under validation (:class:`QuakeMLValidityError`, a
-        ``ValueError``), or a failed validation (naming the row); no file is left behind.
+        ``ValueError``), or a failed validation (naming the row); with a kept catalogue
+        also two rows of one ``resource_id`` and a column named as another namespace's
+        custom element of its event (as :func:`to_obspy`).  No file is left behind.
     """
     if validate not in (True, False, "relaxng"):
         raise ValueError(f"write_quakeml: validate={validate!r}; expected True, False or 'relaxng'")
     path = Path(path)
+    kept = _kept(events, attrs)
+    if kept is not None:  # refused after the merge, which finds the kept objects' ids
+        return _write_kept(events, attrs, kept, _Writer(events, attrs, strict=False), path,
+                           validate)  # fmt: skip
     writer = _Writer(events, attrs, strict=bool(validate))
     partial = path.with_name(path.name + ".partial")
     samples: dict = {}  # layout -> first event with it
@@ -634,3 +700,132 @@ def write_quakeml(events: pd.DataFrame, path, attrs=None, validate=True) -> Path
     if message is not None:
         warnings.warn(message, UserWarning, stacklevel=2)
     return path
+
+
+# ------------------------------------------------------------------ the kept catalogue
+
+
+def _kept_ids_problem(kept_bad: list, more: bool = True) -> str:
+    """What the identifiers of kept objects that ObsPy cannot write validly are: how many,
+    the first and where (``more``: beside the table's)."""
+    where, value = kept_bad[0]
+    n = len(kept_bad)
+    return (
+        f"{n}{' more' if more else ''} identifier{'s' if n > 1 else ''} of the ObsPy objects "
+        f"kept from the file read {'are' if n > 1 else 'is'} not valid QuakeML (the first: "
+        f"{value!r}, at {where})"
+    )
+
+
+def _obspy_keeps_valid(value) -> bool:
+    """Whether ObsPy's writer writes identifier ``value`` as a valid QuakeML one (as it is,
+    or with the ``smi:local/`` it prefixes where that is enough)."""
+    try:
+        value.get_quakeml_uri_str()
+    except ValueError:
+        return False
+    return True
+
+
+def _write_kept(events, attrs, kept, writer: _Writer, path: Path, validate) -> Path:
+    """:func:`write_quakeml` of a table with a kept catalogue: ObsPy's serializer of the
+    kept catalogue with the table written in, checked whole against the RelaxNG schema."""
+    from obspy.io.quakeml.core import Pickler
+
+    from ._quakeml_obspy import _merged_catalog, _resource_ids
+
+    catalog = _merged_catalog(writer.prep, events, attrs, kept, "write_quakeml", share=True)
+    counted = {value for _, value in writer.bad_ids}  # the table's, counted already
+    kept_bad = []  # (where, value) of the other identifiers ObsPy cannot write validly
+    for _, _, value, where in _resource_ids(catalog):
+        if value.id not in counted:
+            counted.add(value.id)
+            if not _obspy_keeps_valid(value):
+                kept_bad.append((where, value.id))
+    if validate:
+        writer.refuse_positions()
+        writer.refuse_ids(kept_bad)
+    nsmap = {**(getattr(catalog, "nsmap", None) or {}), "lq": NAMESPACE}
+    with warnings.catch_warnings():  # counted in one warning below
+        warnings.filterwarnings("ignore", r".* is not a valid QuakeML URI", UserWarning)
+        data = Pickler(nsmap=nsmap).dumps(catalog)
+    if validate:
+        _check_kept(data, writer)
+    partial = path.with_name(path.name + ".partial")
+    try:
+        partial.write_bytes(data)
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
+    os.replace(partial, path)
+    message = None if validate else _unvalidated_warning(writer, kept_bad)
+    if message is not None:
+        warnings.warn(message, UserWarning, stacklevel=3)
+    return path
+
+
+def _check_kept(data: bytes, writer: _Writer) -> None:
+    """The whole document against ObsPy's RelaxNG; a failure names the first bad event."""
+    from lxml import etree
+
+    schema = _schema("rng")
+    doc = etree.fromstring(data)
+    if schema.validate(doc):
+        return
+    error = schema.error_log.last_error
+    where = "the catalogue (outside its events)"
+    params = doc.find(f"{{{_BED_NS}}}eventParameters")
+    elements = [] if params is None else params.findall(f"{{{_BED_NS}}}event")
+    if elements:
+        at = params.index(elements[0])
+        for element in elements:
+            params.remove(element)
+        if schema.validate(doc):  # the catalogue alone is valid: an event is not
+            prep = writer.prep
+            rows = {_row_key(prep, row): row for row in range(writer.n)}
+            for element in elements:
+                params.insert(at, element)
+                if not schema.validate(doc):
+                    error = schema.error_log.last_error
+                    public_id = element.get("publicID")
+                    row = rows.get(public_id)
+                    where = (
+                        f"the event of row {row} ({public_id})"
+                        if row is not None
+                        else f"the event {public_id} (kept from the file read, no row)"
+                    )
+                    where += _bad_child(doc, schema, element)
+                    break
+                params.remove(element)
+    raise ValueError(
+        f"write_quakeml: {where} fails the QuakeML 1.2 RelaxNG: {error}; validate=False "
+        "writes the file unchecked, as ObsPy writes the catalogue"
+    )
+
+
+def _bad_child(doc, schema, event) -> str:
+    """``", its <tag publicID=...>"`` of the first child element that fails ``schema`` in
+    ``event`` on its own (RelaxNG names only the document's root); "" where none does."""
+    from lxml import etree
+
+    children = list(event)
+    for child in children:
+        event.remove(child)
+    found = ""
+    for child in children:
+        event.append(child)
+        valid = schema.validate(doc)
+        event.remove(child)
+        if not valid and isinstance(child.tag, str):
+            public_id = child.get("publicID")
+            found = f", its <{etree.QName(child).localname}" + (
+                f' publicID="{public_id}">' if public_id is not None else ">"
+            )
+            break
+    for child in children:
+        event.append(child)
+    return found
+
+
+def _row_key(prep, row: int) -> str:
+    return _row_id(prep, "event", row, str(prep.ids[row]))

@@ -95,14 +95,17 @@ def test_ctrl_c_is_one_line_not_a_traceback(tmp_path):
     deadline = time.monotonic() + 300
     while not list(out.glob("run.nc*")) and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.2)
-    for _ in range(10):
-        if proc.poll() is not None:
-            break
+    # (a cold numba cache compiles kernels lazily while it steps, for minutes on a loaded
+    # machine: press until it stops, within the deadline)
+    deadline = time.monotonic() + 420
+    while proc.poll() is None and time.monotonic() < deadline:
         proc.send_signal(signal.SIGINT)
         try:
             proc.wait(timeout=5)
         except subprocess.TimeoutExpired:
             continue
+    if proc.poll() is None:
+        proc.kill()
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     last = err.strip().splitlines()[-1]

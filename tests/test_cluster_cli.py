@@ -141,7 +141,9 @@ def test_export_of_quakeml_with_invalid_ids_through_the_console_script(tmp_path)
     assert proc.stderr == (
         "labquake export: warning: not validated, and ObsPy's QuakeML schema refuses the file: "
         "3 resource identifiers are not valid QuakeML (the first: 'smi:orig2', 'origin_id' at "
-        "row 0); written unchanged\n"
+        "row 0) and 4 more identifiers of the ObsPy objects kept from the file read are not "
+        "valid QuakeML (the first: 'smi:fm1', at catalog.events[0].focal_mechanisms[0]."
+        "resource_id); written unchanged\n"
     )
     back = read_quakeml(tmp_path / "b.xml")
     assert back["origin_id"].tolist() == ["smi:orig2"] and not _validate(str(tmp_path / "b.xml"))

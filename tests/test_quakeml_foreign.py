@@ -3,7 +3,8 @@
 The reference files are ObsPy's own QuakeML test files (every ``tests/data/*.xml`` of the
 installed ObsPy whose root is a QuakeML root: QuakeML 1.2 and 1.0).  Each goes through
 ``read_quakeml`` -> ``write_quakeml`` -> ObsPy, and what ObsPy reads back is compared with
-what ObsPy reads from the original file.
+what ObsPy reads from the original file, field by field of the table here, and through the
+whole object tree in ``tests/test_quakeml_whole.py``.
 """
 
 import calendar
@@ -64,6 +65,8 @@ def _obspy_quakeml_files() -> list[str]:
 
 
 FILES = _obspy_quakeml_files()
+# a file whose kept objects the RelaxNG schema refuses (moment tensors with dataUsed alone)
+SCHEMA_REFUSED = {"io/quakeml/tests/data/quakeml_1.2_data_used.xml"}
 
 
 def exact_ns(text: str) -> int:
@@ -149,7 +152,12 @@ def test_obspy_file_round_trips_through_labquake(tmp_path, name):
     ids += [v for c in ("focal_mechanism_id", "moment_tensor_id") for v in table[c].dropna()]
     ids.append(table.attrs["catalog_resource_id"])
     positions = table[["latitude", "longitude"]].notna().all(axis=None)
-    if all(valid_id(v) for v in ids) and positions:
+    if name in SCHEMA_REFUSED:
+        with pytest.raises(ValueError, match=r"fails the QuakeML 1\.2 RelaxNG"):
+            write_quakeml(table, out)
+        assert not out.exists()
+        write_quakeml(table, out, validate=False)
+    elif all(valid_id(v) for v in ids) and positions:
         write_quakeml(table, out)
         assert _validate(str(out)) is True
     else:  # what ObsPy's schema refuses: refused unless asked, then written unchanged
@@ -183,38 +191,45 @@ def test_obspy_file_round_trips_through_labquake(tmp_path, name):
         warnings.simplefilter("ignore", UserWarning)
         back = read_events(str(out))  # ObsPy alone: microseconds
     back_ns = read_quakeml_catalog(out)
-    assert len(back) == len(back_ns) == len(kept)
-    for k, (a, b, b_ns) in enumerate(zip(kept, back, back_ns, strict=True)):
-        assert str(b.resource_id) == str(a.resource_id)
+    # every event of the file, those without origin too (kept beside the table)
+    assert len(back) == len(back_ns) == len(ref)
+    assert [str(e.resource_id) for e in back] == [str(e.resource_id) for e in ref]
+    by_id = {str(e.resource_id): (e, e_ns) for e, e_ns in zip(back, back_ns, strict=True)}
+    for k, a in enumerate(kept):
+        b, b_ns = by_id[str(a.resource_id)]
         assert b.event_type == a.event_type
-        oa, ob = chosen(a.origins, a.preferred_origin_id), b.origins[0]
-        assert str(b.preferred_origin_id) == str(ob.resource_id) == str(oa.resource_id)
+        assert str(b.preferred_origin_id) == str(a.preferred_origin_id)  # as the file has it
+        oa, ob = chosen(a.origins, a.preferred_origin_id), chosen(b.origins, b.preferred_origin_id)
+        assert str(ob.resource_id) == str(oa.resource_id) == table["origin_id"].iloc[k]
         ns = exact_ns(texts[str(oa.resource_id)])
         assert table["origin_time_ns"].iloc[k] == ns
-        assert b_ns.origins[0].time._ns == ns  # every nanosecond of the file
+        ob_ns = chosen(b_ns.origins, b_ns.preferred_origin_id)
+        assert ob_ns.time._ns == ns  # every nanosecond of the file
         assert abs(ob.time._ns - oa.time._ns) <= 500  # ObsPy rounds both to the µs
         assert (ob.latitude, ob.longitude, ob.depth) == (oa.latitude, oa.longitude, oa.depth)
         ma = chosen(a.magnitudes, a.preferred_magnitude_id)
+        mb = chosen(b.magnitudes, b.preferred_magnitude_id)
+        assert len(b.magnitudes) == len(a.magnitudes)
         if ma is None:
-            assert b.magnitudes == [] and b.preferred_magnitude_id is None
+            assert mb is None
         else:
-            mb = b.magnitudes[0]
             assert (mb.mag, mb.magnitude_type) == (ma.mag, ma.magnitude_type)
-            assert str(mb.resource_id) == str(ma.resource_id) == str(b.preferred_magnitude_id)
+            assert str(mb.resource_id) == str(ma.resource_id)
         fa = chosen(a.focal_mechanisms, a.preferred_focal_mechanism_id)
-        mt = None if fa is None else fa.moment_tensor
-        if mt is None or mt.scalar_moment is None:
-            assert b.focal_mechanisms == []  # written only with a scalar moment
-        else:
-            fb = b.focal_mechanisms[0]
+        fb = chosen(b.focal_mechanisms, b.preferred_focal_mechanism_id)
+        assert len(b.focal_mechanisms) == len(a.focal_mechanisms)  # with a moment or not
+        if fa is not None:
             assert str(fb.resource_id) == str(fa.resource_id)
-            assert str(b.preferred_focal_mechanism_id) == str(fa.resource_id)
-            assert str(fb.moment_tensor.resource_id) == str(mt.resource_id)
-            assert fb.moment_tensor.scalar_moment == mt.scalar_moment
-            assert str(fb.moment_tensor.derived_origin_id) == str(oa.resource_id)
-        # no labquake conventions on another tool's event
-        assert ob.reference_system_id is None and ob.method_id is None
-        assert b.event_descriptions == [] and b.creation_info is None
+            mt, mt_b = fa.moment_tensor, fb.moment_tensor
+            assert (mt is None) == (mt_b is None)
+            if mt is not None:
+                assert str(mt_b.resource_id) == str(mt.resource_id)
+                assert mt_b.scalar_moment == mt.scalar_moment
+                assert str(mt_b.derived_origin_id) == str(mt.derived_origin_id)
+        # no labquake conventions on another tool's event: its own, as the file has them
+        assert (ob.reference_system_id, ob.method_id) == (oa.reference_system_id, oa.method_id)
+        assert b.event_descriptions == a.event_descriptions
+        assert (b.creation_info is None) == (a.creation_info is None)
 
 
 @NO_PRECISION_MIX
@@ -318,9 +333,13 @@ def test_catalogue_files_keep_the_quakeml_columns(tmp_path, fmt):
             and back[c].dropna().tolist() == table[c].dropna().tolist()
         ), c
     assert back.attrs["units"] == table.attrs["units"]
-    # and the file written from it is the file written from the table (but for the order
-    # of the attrs, which the catalogue file sorts)
-    a = write_quakeml(table, tmp_path / "a.xml").read_text()
+    # and the file written from it is the file written from the table without the ObsPy
+    # catalogue it keeps (but for the order of the attrs, which the catalogue file sorts):
+    # the catalogue file holds a sentence in its place, not the catalogue
+    assert "kept in memory" in back.attrs["obspy_catalog"]
+    columns_only = table.copy()
+    del columns_only.attrs["obspy_catalog"]
+    a = write_quakeml(columns_only, tmp_path / "a.xml").read_text()
     b = write_quakeml(back, tmp_path / "b.xml").read_text()
     attrs = re.compile(r"<lq:attrs>(.*)</lq:attrs>")
     assert json.loads(attrs.search(a).group(1)) == json.loads(attrs.search(b).group(1))
