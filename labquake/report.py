@@ -141,10 +141,12 @@ PAPER_VALUES: tuple[PaperValue, ...] = (
     PaperValue("n_large_events", "stick-slip", "events over >= 90 % of the span", "1",
                "“some of which concerning the whole fault”", _NO, _NO, "Sect. VII.1"),
     PaperValue("large_sigma1_drop", "stick-slip",
-               "largest σ1 drop across an event over >= 90 % of the span (history)", "MPa",
+               "σ1 drop across the event over >= 90 % of the span with the largest shear-stress "
+               "drop (history)", "MPa",
                "≈ 36 at the first mainshock (M180)", 36.0, 36.0, "Sect. VII.1, Fig. 9"),
     PaperValue("large_tau_drop", "stick-slip",
-               "its shear-stress drop on the fault plane (Eqs. 1–3), from σ1", "MPa",
+               "its shear-stress drop on the fault plane (Eqs. 1–3 from σ1; shear: the plate's)",
+               "MPa",
                "≈ 30 averaged on the fault (M180)", 30.0, 30.0, "Sect. VII.1, Fig. 12A"),
     PaperValue("large_stress_drop", "stick-slip",
                "the same event's catalogue stress drop Δσ_A", "MPa",
@@ -575,8 +577,11 @@ def measure(path, events=None, *, threshold=None, label=None) -> Measurement:
             if "slip_rate" not in run:
                 raise NotAvailableError("no slip_rate record")
             m = stick_slip(run, _need(history, "no history group"), ev)
-            big = max(m.large_events, key=lambda e: e["sigma1_drop"]
-                      if math.isfinite(e["sigma1_drop"]) else -math.inf, default=None)  # fmt: skip
+            # the largest by its shear-stress drop (Eqs. 1-3 from σ1; a shear run's plate τ)
+            def drop(e):
+                return e["tau_drop_history"] if math.isfinite(e["tau_drop_history"]) else -math.inf
+
+            big = max(m.large_events, key=drop, default=None)
             nan = math.nan
             data["stick_slip"] = m
             return (m.locked_fraction, m.creep_share, m.resolved_share, float(m.n_above_cs),

@@ -15,8 +15,9 @@ and over the station-time of the fault record (the span its stations cover):
 * **large events** (extent ≥ ``large_extent`` of the span): the static drop of σ1 in the
   history across the event (the means of ``window`` [s] of history before its start and
   after its end), the shear-stress drop it implies on the fault plane (Eqs. 1–3,
-  :math:`\Delta\tau = \Delta\sigma_1 \sin 2\theta / 2` at constant σ3), beside the
-  catalogue's ``stress_drop``.
+  :math:`\Delta\tau = \Delta\sigma_1 \sin 2\theta / 2` at constant σ3; on a shear run,
+  whose history has the plate's ``shear_stress_applied`` and whose σ1 is the servo's
+  normal stress, the drop of that shear stress), beside the catalogue's ``stress_drop``.
 
 "Outside events" is the complement of the events' space–time boxes
 (``[t_start, t_end] × [x_min, x_max]``), so an event's whole box counts as slipping.
@@ -134,19 +135,22 @@ def stick_slip(run, history, events, *, locked_factor=0.1, large_extent=0.9,
     span = x[-1] - x[0] if x.size > 1 else math.nan
     large = []
     s1 = np.asarray(history["sigma1"].values, float) if "sigma1" in history else None
+    tau = (np.asarray(history["shear_stress_applied"].values, float)
+           if "shear_stress_applied" in history else None)  # fmt: skip
     for r in events.itertuples():
         if not (r.extent >= large_extent * span) or s1 is None:
             continue
         before = (th >= r.t_start - window) & (th < r.t_start)
         after = (th > r.t_end) & (th <= r.t_end + window)
         if not before.any() or not after.any():
-            d_s1 = math.nan
+            d_s1 = d_tau = math.nan
         else:
             d_s1 = float(s1[before].mean() - s1[after].mean())
+            d_tau = (0.5 * d_s1 * math.sin(2 * math.radians(theta)) if tau is None
+                     else float(tau[before].mean() - tau[after].mean()))  # fmt: skip
         large.append({
             "event_id": int(r.event_id), "t_hypo": float(r.t_hypo), "extent": float(r.extent),
-            "sigma1_drop": d_s1,
-            "tau_drop_history": 0.5 * d_s1 * math.sin(2 * math.radians(theta)),
+            "sigma1_drop": d_s1, "tau_drop_history": d_tau,
             "stress_drop_catalogue": float(r.stress_drop),
         })  # fmt: skip
     return StickSlip(

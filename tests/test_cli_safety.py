@@ -86,9 +86,14 @@ def test_a_second_writer_into_the_same_folder_is_refused(tmp_path):
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT to a child process")
 def test_ctrl_c_is_one_line_not_a_traceback(tmp_path):
     out = tmp_path / "o"
+    # (a child inherits an ignored SIGINT, e.g. from a suite started in the background, and
+    # Python then leaves it ignored: the run starts with the default disposition)
+    def default_sigint():
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
     proc = subprocess.Popen([SCRIPT, "run", "-o", str(out), "--t-end", "60e-6"],
                             stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-                            cwd=tmp_path)  # fmt: skip
+                            cwd=tmp_path, preexec_fn=default_sigint)  # fmt: skip
     # interrupt it while it steps (its run file is open): an interrupt that lands inside
     # numba's compiler callbacks is swallowed by ctypes, so wait for the stepping, and
     # press again if the first did not take

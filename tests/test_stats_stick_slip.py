@@ -80,6 +80,22 @@ def test_rupture_speeds_against_the_wave_speeds_and_the_large_event_drops():
     assert big["stress_drop_catalogue"] == 5e6
 
 
+def test_a_shear_runs_large_event_drop_is_the_plates_shear_stress_drop():
+    """On a shear run σ1 is the servo's normal stress and the plate's τ is recorded: the
+    shear-stress drop is τ's, not Eqs. 1-3 of a fault at 0°, which would give 0."""
+    nt = 110
+    ds, history = _record(np.zeros((nt, NX)), p_wave_speed=5800.0, s_wave_speed=3200.0)
+    ds.attrs["fault_angle_deg"] = 0.0
+    t, x = ds["time"].values, ds["x"].values
+    tau = np.where(t < 50 * DT, 18e6, 3e6)  # a 15 MPa drop of the plate's shear stress
+    sig = np.where(t < 50 * DT, 50e6, 49.5e6)  # the servo's normal stress barely moves
+    history = history.assign(sigma1=("time", sig), shear_stress_applied=("time", tau))
+    events = _event(t[48], t[52], x[0], x[-1], rupture_velocity=2000.0)
+    (big,) = stick_slip(ds, history, events, window=1e-6).large_events
+    assert big["tau_drop_history"] == pytest.approx(15e6)
+    assert big["sigma1_drop"] == pytest.approx(0.5e6)
+
+
 def test_the_weighting_is_a_checked_scene_key_recorded_in_the_config():
     assert load_scene("demo").czm_weighting == "per_side"
     assert load_scene("triaxial-small", czm_weighting="shared").czm_weighting == "shared"
