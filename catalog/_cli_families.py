@@ -9,9 +9,10 @@ work.
 from __future__ import annotations
 
 import math
-import os
 import re
 from pathlib import Path
+
+from labquake._paths import check_output_file
 
 _QUAKEML_SUFFIXES = (".xml", ".qml", ".quakeml")
 _FORMATS = ("quakeml", "csv", "parquet")
@@ -42,19 +43,6 @@ def _check_events_file(path: Path) -> str:
     if path.is_dir():
         raise ValueError(f"catalogue file {str(path)!r} is a folder; expected a file")
     return _format_of(path)
-
-
-def _check_output_file(path: Path) -> None:
-    """A catalogue to be written: into an existing, writable folder (none is made)."""
-    if path.is_dir():
-        raise ValueError(f"-o {str(path)!r} is a folder; expected a file path")
-    folder = path.parent
-    if not folder.exists():
-        raise ValueError(f"-o {str(path)!r}: the folder {str(folder)!r} does not exist")
-    if not folder.is_dir():
-        raise ValueError(f"-o {str(path)!r}: {str(folder)!r} is not a folder")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise ValueError(f"-o {str(path)!r}: the folder {str(folder)!r} is not writable")
 
 
 def _check_number(option: str, value, low=None, high=None, low_open=False) -> None:
@@ -136,7 +124,7 @@ def _check_cluster(args) -> None:
         _check_number("--r-min", args.r_min, 0)
         _check_number("--fallback-nsigma", args.fallback_nsigma)
     path = _cluster_output(args)
-    _check_output_file(path)
+    check_output_file(path)
     _format_of(path)
 
 
@@ -197,7 +185,7 @@ def _check_export(args) -> None:
     if args.format == "quakeml" and origin is not None and not _ISO_INSTANT.match(origin.strip()):
         raise ValueError(f"--time-origin is {origin!r}; expected an ISO-8601 instant like "
                          "'2024-01-01T00:00:00.5Z'")  # fmt: skip
-    _check_output_file(Path(args.output))
+    check_output_file(Path(args.output))
 
 
 def _cmd_export(args) -> int:

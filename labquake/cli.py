@@ -16,21 +16,7 @@ import os
 import sys
 from pathlib import Path
 
-
-def _mkdir_error(folder: Path) -> OSError | None:
-    """The error ``folder.mkdir(parents=True, exist_ok=True)`` would raise, told from its
-    nearest existing ancestor without creating anything; ``None`` where it would not."""
-    import errno
-
-    missing, p = None, folder
-    while not p.exists() and p != p.parent:  # (exists() is False below a file, too)
-        missing, p = p, p.parent
-    if not p.is_dir():
-        code = errno.EEXIST if missing is None else errno.ENOTDIR
-        return OSError(code, os.strerror(code), str(folder))
-    if missing is not None and not os.access(p, os.W_OK | os.X_OK):
-        return OSError(errno.EACCES, os.strerror(errno.EACCES), str(missing))
-    return None
+from labquake._paths import check_output_file, mkdir_error
 
 
 def _check_output_folder(out: Path) -> None:
@@ -38,24 +24,11 @@ def _check_output_folder(out: Path) -> None:
     before any work (nothing is created here)."""
     if out.exists() and not out.is_dir():
         raise ValueError(f"output folder {str(out)!r} is a file; expected a folder (or a new name)")
-    error = _mkdir_error(out)
+    error = mkdir_error(out)
     if error is not None:
         raise ValueError(f"cannot create the output folder {str(out)!r}: {error}")
     if out.is_dir() and not os.access(out, os.W_OK | os.X_OK):
         raise ValueError(f"output folder {str(out)!r} is not writable")
-
-
-def _check_output_file(path: Path, option: str = "-o") -> None:
-    """A file to be written into an existing folder (the catalogue writers make none)."""
-    if path.is_dir():
-        raise ValueError(f"{option} {str(path)!r} is a folder; expected a file path")
-    folder = path.parent
-    if not folder.exists():
-        raise ValueError(f"{option} {str(path)!r}: the folder {str(folder)!r} does not exist")
-    if not folder.is_dir():
-        raise ValueError(f"{option} {str(path)!r}: {str(folder)!r} is not a folder")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise ValueError(f"{option} {str(path)!r}: the folder {str(folder)!r} is not writable")
 
 
 def _check_run(args) -> None:
@@ -124,7 +97,7 @@ def _check_detect(args) -> None:
     if run.is_dir():
         raise ValueError(f"run file {str(run)!r} is a folder; expected a netCDF-4 file")
     out = _detect_output(args)
-    _check_output_file(out)
+    check_output_file(out)
     fmt = out.suffix.lstrip(".").lower()
     if fmt not in ("csv", "parquet", "pq", "parq"):
         raise ValueError(f"-o {str(out)!r}: catalogue format {fmt!r} is not supported; expected "

@@ -11,6 +11,8 @@ import math
 import os
 from pathlib import Path
 
+from labquake._paths import mkdir_error
+
 RUN_SUFFIXES = (".nc", ".nc4", ".h5", ".hdf5")
 CATALOG_SUFFIXES = (".csv", ".parquet", ".pq")
 
@@ -37,22 +39,6 @@ def add_plot_parser(subparsers) -> None:
         "first event [longest event duration .. last stacked time]",
     )  # fmt: skip
     p.set_defaults(func=run_plot)
-
-
-def _mkdir_error(folder: Path) -> OSError | None:
-    """The error ``folder.mkdir(parents=True, exist_ok=True)`` would raise, told from its
-    nearest existing ancestor without creating anything; ``None`` where it would not."""
-    import errno
-
-    missing, p = None, folder
-    while not p.exists() and p != p.parent:  # (exists() is False below a file, too)
-        missing, p = p, p.parent
-    if not p.is_dir():
-        code = errno.EEXIST if missing is None else errno.ENOTDIR
-        return OSError(code, os.strerror(code), str(folder))
-    if missing is not None and not os.access(p, os.W_OK | os.X_OK):
-        return OSError(errno.EACCES, os.strerror(errno.EACCES), str(missing))
-    return None
 
 
 def _check_plot(args) -> str:
@@ -85,7 +71,7 @@ def _check_plot(args) -> str:
     outdir = Path(args.outdir)
     if outdir.exists() and not outdir.is_dir():
         raise ValueError(f"--outdir {str(outdir)!r} is a file; expected a folder (or a new name)")
-    error = _mkdir_error(outdir)
+    error = mkdir_error(outdir)
     if error is not None:
         raise ValueError(f"cannot create the folder --outdir {str(outdir)!r}: {error}")
     if outdir.is_dir() and not os.access(outdir, os.W_OK | os.X_OK):

@@ -24,7 +24,7 @@ FOLDERS = {
 
 # Between the parts of the pipeline: a module may import its own part and the parts of a
 # lower rank.  ``labquake`` itself (its __init__: the version; ``_lazy``, the subpackages'
-# lazy namespaces) is below everything.
+# lazy namespaces; ``_paths``, the commands' output checks) is below everything.
 PART_RANK = {
     "labquake": 0,
     "labquake.data_schema": 1,
@@ -116,9 +116,10 @@ def part_of(module: str) -> str:
     for part in ("labquake.data_schema", "labquake.solver", "labquake.catalog", "labquake.stats"):
         if module == part or module.startswith(part + "."):
             return part
-    # the package's own base: its __init__ (the version) and the lazy namespaces of the
-    # subpackages (labquake/_lazy.py)
-    return "labquake" if module in ("labquake", "labquake._lazy") else "labquake.app"
+    # the package's own base: its __init__ (the version), the lazy namespaces of the
+    # subpackages (labquake/_lazy.py) and the commands' output checks (labquake/_paths.py)
+    base = ("labquake", "labquake._lazy", "labquake._paths")
+    return "labquake" if module in base else "labquake.app"
 
 
 def solver_room(module: str) -> str:

@@ -267,7 +267,8 @@ def test_subpackages_import_their_exports_on_first_use(tmp_path):
     assert proc.returncode == 0, proc.stderr
     first, second, third = proc.stdout.splitlines()
     assert eval(first) == [
-        "labquake._lazy", "labquake.catalog", "labquake.catalog._cli_families", "labquake.cli",
+        "labquake._lazy", "labquake._paths", "labquake.catalog",
+        "labquake.catalog._cli_families", "labquake.cli",
         "labquake.report", "labquake.solver", "labquake.solver.tools",
         "labquake.solver.tools.cli", "labquake.stats", "labquake.stats._cli", "labquake.sweep",
     ]  # fmt: skip

@@ -15,6 +15,8 @@ import sys
 import tomllib
 from pathlib import Path
 
+from labquake._paths import mkdir_error
+
 # the bundled scenes' TOML files (labquake.solver.scenes, beside this package)
 _SCENES = Path(__file__).resolve().parents[1] / "scenes"
 
@@ -54,22 +56,6 @@ def _check_scene(name: str) -> None:
                      + (f"; did you mean {near[0]!r}?" if near else ""))  # fmt: skip
 
 
-def _mkdir_error(folder: Path) -> OSError | None:
-    """The error ``folder.mkdir(parents=True, exist_ok=True)`` would raise, told from its
-    nearest existing ancestor without creating anything; ``None`` where it would not."""
-    import errno
-
-    missing, p = None, folder
-    while not p.exists() and p != p.parent:  # (exists() is False below a file, too)
-        missing, p = p, p.parent
-    if not p.is_dir():
-        code = errno.EEXIST if missing is None else errno.ENOTDIR
-        return OSError(code, os.strerror(code), str(folder))
-    if missing is not None and not os.access(p, os.W_OK | os.X_OK):
-        return OSError(errno.EACCES, os.strerror(errno.EACCES), str(missing))
-    return None
-
-
 def _check_simulate(args) -> None:
     """``labquake simulate``'s arguments, scene name, run file and output path, with the
     solver's messages, before it is imported (it checks the scene's keys and values)."""
@@ -86,7 +72,7 @@ def _check_simulate(args) -> None:
     _parse_set(args.set)
     _check_scene(args.scene)
     out = Path(args.output)
-    error = _mkdir_error(out.parent)
+    error = mkdir_error(out.parent)
     if error is not None:
         raise ValueError(f"cannot create the folder of {str(out)!r}: {error}")
     if out.is_dir():
