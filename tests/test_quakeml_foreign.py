@@ -16,7 +16,6 @@ from datetime import datetime
 from pathlib import Path
 
 import numpy as np
-import obspy
 import pandas as pd
 import pytest
 from lxml import etree
@@ -44,27 +43,15 @@ from labquake.data_schema import (
     write_catalog,
 )
 
-OBSPY = Path(obspy.__file__).parent
-_ROOT = re.compile(r"\{http://quakeml\.org/xmlns/quakeml/[^}]+\}quakeml")
+from ._obspy_quakeml import OBSPY, obspy_quakeml_files
+
 # ObsPy's deprecation warning when times of different precision are compared: an error
 NO_PRECISION_MIX = pytest.mark.filterwarnings(
     "error:Comparing UTCDateTime objects of different precision"
 )
 
 
-def _obspy_quakeml_files() -> list[str]:
-    files = []
-    for path in sorted(OBSPY.glob("**/tests/data/*.xml")):
-        try:
-            root = etree.parse(str(path), etree.XMLParser(resolve_entities=False)).getroot()
-        except etree.XMLSyntaxError:
-            continue
-        if _ROOT.fullmatch(str(root.tag)):
-            files.append(str(path.relative_to(OBSPY)))
-    return files
-
-
-FILES = _obspy_quakeml_files()
+FILES = obspy_quakeml_files()
 # a file whose kept objects the RelaxNG schema refuses (moment tensors with dataUsed alone)
 SCHEMA_REFUSED = {"io/quakeml/tests/data/quakeml_1.2_data_used.xml"}
 

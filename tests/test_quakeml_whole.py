@@ -12,15 +12,11 @@ namespace prefix, and what ObsPy's own writer changes (:data:`OBSPY_OWN_CHANGES`
 import copy
 import io
 import math
-import re
 import warnings
-from pathlib import Path
 
 import numpy as np
-import obspy
 import pandas as pd
 import pytest
-from lxml import etree
 from obspy import UTCDateTime, read_events
 from obspy.core.event import Catalog, ResourceIdentifier
 from obspy.core.util import AttribDict
@@ -40,9 +36,9 @@ from labquake.catalog.quakeml import (
 )
 from labquake.data_schema import read_catalog, write_catalog
 
-OBSPY = Path(obspy.__file__).parent
+from ._obspy_quakeml import OBSPY, obspy_quakeml_files
+
 QUAKEML_DATA = "io/quakeml/tests/data/"
-_ROOT = re.compile(r"\{http://quakeml\.org/xmlns/quakeml/[^}]+\}quakeml")
 KEPT = "obspy_catalog"
 # ObsPy's deprecation warning when times of different precision are compared: an error
 pytestmark = pytest.mark.filterwarnings(
@@ -50,20 +46,7 @@ pytestmark = pytest.mark.filterwarnings(
 )
 
 
-def _quakeml_files() -> list[str]:
-    """Every file of ObsPy's test data whose root is a QuakeML root (1.2 and 1.0)."""
-    files = []
-    for path in sorted(OBSPY.glob("**/tests/data/*.xml")):
-        try:
-            root = etree.parse(str(path), etree.XMLParser(resolve_entities=False)).getroot()
-        except etree.XMLSyntaxError:
-            continue
-        if _ROOT.fullmatch(str(root.tag)):
-            files.append(str(path.relative_to(OBSPY)))
-    return files
-
-
-FILES = _quakeml_files()
+FILES = obspy_quakeml_files()
 
 # What ObsPy's own round trip (read_events -> Catalog.write -> read_events) changes, by file:
 # the path of the first difference and why.  labquake's file goes through ObsPy's writer
