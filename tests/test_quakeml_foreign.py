@@ -171,8 +171,14 @@ def test_obspy_file_round_trips_through_labquake(tmp_path, name):
         if positions:
             fixed_out = write_quakeml(fixed, tmp_path / "fixed.xml")
             assert _validate(str(fixed_out)) is True
-    # the direct reader gives the table back exactly
-    pd.testing.assert_frame_equal(read_quakeml(out), table, check_exact=True)
+    # the direct reader gives the table back exactly (the origin-less events kept in the
+    # file are skipped from the table again, and said so)
+    if table.attrs.get("skipped_without_origin"):
+        with pytest.warns(UserWarning, match="that have no origin time"):
+            again = read_quakeml(out)
+    else:
+        again = read_quakeml(out)
+    pd.testing.assert_frame_equal(again, table, check_exact=True)
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
