@@ -469,15 +469,12 @@ def _assert_weichert_matches(monkeypatch, magnitudes, years, table, mag_max, las
     import seismostats.analysis.bvalue.weichert as sw
 
     times = np.array([f"{int(y):04d}-06-15" for y in years], dtype="datetime64[D]")
-    theirs = _quiet(
-        sw.estimate_b_weichert,
-        magnitudes,
-        times,
-        np.asarray(table, float),
-        mag_max,
-        last_year=last_year,
-        delta_m=0.1,
-    )
+
+    def seismostats():
+        return _quiet(sw.estimate_b_weichert, magnitudes, times, np.asarray(table, float),
+                      mag_max, last_year=last_year, delta_m=0.1)  # fmt: skip
+
+    theirs = seismostats()
     mcs, starts = _table_to_periods(table, 0.1)
     ours = b_weichert(
         magnitudes, np.asarray(years, float), mcs, starts, 0.1, end_time=last_year, empty_bins=False
@@ -505,15 +502,7 @@ def _assert_weichert_matches(monkeypatch, magnitudes, years, table, mag_max, las
     # ... and given our beta, its b, errors, rate and a-value are ours to rounding
     fake = types.SimpleNamespace(x=np.array([ours.beta]))
     monkeypatch.setattr(sw, "minimize", lambda *args, **kwargs: fake)
-    given = _quiet(
-        sw.estimate_b_weichert,
-        magnitudes,
-        times,
-        np.asarray(table, float),
-        mag_max,
-        last_year=last_year,
-        delta_m=0.1,
-    )
+    given = seismostats()
     np.testing.assert_allclose(values, np.array(given, float), rtol=1e-12)
     monkeypatch.undo()
     return ours
