@@ -22,49 +22,6 @@ from labquake.solver.model import build_model
 TWO_THREADS = numba.config.NUMBA_NUM_THREADS >= 2
 
 
-def _load_generator():
-    """The generator of the threaded kernel, a development script outside the package."""
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "dev" / "generate_parallel_kernel.py"
-    spec = importlib.util.spec_from_file_location("generate_parallel_kernel", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-_generate_parallel = _load_generator()
-
-
-def test_the_parallel_kernel_is_generated_from_todays_serial_kernel():
-    """``_kernels_parallel.py`` is derived from the serial kernel's source: regenerate it
-    (``python dev/generate_parallel_kernel.py``) after changing that."""
-    expected = _generate_parallel.parallel_source(_generate_parallel.SOURCE.read_text())
-    assert _generate_parallel.TARGET.read_text() == expected
-
-
-@pytest.mark.parametrize(
-    "old, new",
-    [
-        # a break or return in the contact loop: a chunk would stop alone
-        ("        if hit:\n            stuck += 1\n",
-         "        if hit:\n            stuck += 1\n            break\n"),
-        ("        if hit:\n            stuck += 1\n",
-         "        if hit:\n            stuck += 1\n            return stuck\n"),
-        # a force array written through an alias or inside a branch: it would race
-        ("        node_f[n, 0] += fx\n", "        nf = node_f\n        nf[n, 0] += fx\n"),
-        ("        node_f[n, 0] += fx\n", "        if fx != 0.0:\n            node_f[n, 0] += fx\n"),
-    ],
-)  # fmt: skip
-def test_the_generator_refuses_a_serial_kernel_it_would_derive_wrongly(old, new):
-    source = _generate_parallel.SOURCE.read_text()
-    assert source.count(old) == 1
-    # refused by the check of the loop's syntax tree, not by a later mismatch of the text
-    with pytest.raises(RuntimeError, match=r"break or return|other than by its own"):
-        _generate_parallel.parallel_source(source.replace(old, new))
-
-
 def _compressed_assembly(nx=14, ny=10):
     """Bonded grains, perturbed so that bonds are loaded, damaged and some broken."""
     d = 100e-6

@@ -657,6 +657,215 @@ def _walk(px, py, j, t_old, vert_pos, seg_a, seg_b, seg_next, seg_prev, seg_corn
     return j, t, g, length, inv, path + (t - t_old) * length, stuck, tx, ty
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def contact_update(i, nodes, verts, segs, state, law, c_damp, split, energy):
+    """Update contact ``i`` (walk, gaps, law, state) and return what it sends.
+
+    ``nodes`` is ``(node_pos, node_vel, node_invm, node_w)``, ``verts`` ``(vert_pos,
+    vert_vel, vert_invm)``, ``segs`` ``(seg_a, seg_b, seg_next, seg_prev, seg_corner)`` and
+    ``state`` the contacts' arrays ``(c_node, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage,
+    c_dmax, c_slip, c_lost, c_law, c_w, c_shift)``, as :func:`contact_forces` takes them one
+    by one (grouped, the call stays under the 30 arguments beyond which Python passes them
+    as ``*args``, which numba cannot inline).
+
+    The one per-contact step of every contact kernel: the serial :func:`contact_forces`,
+    the threaded one (:mod:`~labquake.solver.contact._kernels_parallel`) and the CUDA one
+    (:mod:`~labquake.solver.contact._cuda_kernels`) call it and differ only in where they
+    add its forces.  It writes the contact's state (``c_seg`` ... ``c_lost``, and its
+    dashpot row of ``c_damp`` when ``split``) and returns
+
+    ``(n, a, b, hit, law_row, dw, e_el, active, fx, fy, fdx, fdy, fa0, fa1, fa2, fa3, fb0,
+    fb1, fb2, fb3)``:
+
+    the node ``n`` and the partner segment's vertices ``a``, ``b`` (unsigned); whether the
+    segment walk hit its limit; the contact's law row (its energy accumulator); the bond
+    work increment ``dw`` of this step (the accumulators take ``-dw``) and the stored
+    elastic energy ``e_el`` [J/m] (weighted; 0 unless ``energy``); whether it exerts a
+    force at all (when not, the forces returned are 0 and need not be added); the elastic
+    (``fx``, ``fy``) and damping (``fdx``, ``fdy``) forces on the node [N/m]; and the
+    segment side's elastic x, y and damping x, y forces on ``a`` then ``b`` (the force at
+    the projection point q plus the moment that carries it to the node, as a couple).
+    """
+    node_pos, node_vel, node_invm, node_w = nodes
+    vert_pos, vert_vel, vert_invm = verts
+    seg_a, seg_b, seg_next, seg_prev, seg_corner = segs
+    (c_node, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w,
+     c_shift) = state  # fmt: skip
+    if split:
+        c_damp[i, 0] = 0.0
+        c_damp[i, 1] = 0.0
+    # the node and the segment's vertices as unsigned indices: numba wraps a negative
+    # signed index on every access (a[i] reads a[i + len] for i < 0) unless LLVM can
+    # prove it >= 0, which it cannot for an index loaded from memory; an unsigned one
+    # needs no wrap (the same values; 3-10 % of the kernel, docs/solver.md)
+    n = np.uint64(c_node[i])
+    px = node_pos[n, 0] + c_shift[i]
+    py = node_pos[n, 1]
+    j, t, g, length, inv, path, hit, tx, ty = _walk(
+        px, py, c_seg[i], c_t[i], vert_pos, seg_a, seg_b, seg_next, seg_prev, seg_corner
+    )
+    a = np.uint64(seg_a[j])
+    b = np.uint64(seg_b[j])
+    nx_ = ty
+    ny_ = -tx
+    cz = c_law[i] == LAW_CZM
+    corner = False
+    lose = False
+    if t > 1.0 or t < 0.0:
+        if cz and c_lost[i] != 0:
+            # a lost cohesive contact measures its gap to the corner, inside or outside
+            # the neighbouring face (whose frame it so need not compute: the walk's
+            # neighbour check had done it once already)
+            corner = True
+        else:
+            jx = seg_next[j] if t > 1.0 else seg_prev[j]
+            outside = jx < 0
+            if not outside:
+                _, gx, _, _, _, _ = _frame(px, py, vert_pos, seg_a[jx], seg_b[jx])
+                outside = gx >= 0.0
+            if cz:
+                # a live cohesive node that has left the partner beyond its convex
+                # corner by more than δ_loss has no material in front of it: it is lost
+                # (evaluated in this step's segment frame, so the work of the force
+                # drop is the trapezoid of the last step), and then measures its gap
+                # to the corner
+                overshoot = ((t - 1.0) if t > 1.0 else -t) * length
+                lose = outside and overshoot > law[0, 5]
+            else:
+                # a tie keeps its segment's extended frame, like a live cohesive bond
+                corner = outside and c_law[i] != LAW_TIE
+    if corner:
+        # beyond a convex corner a lost cohesive contact, or a frictional one outside
+        # the neighbouring face, is outside the partner: its gap is the distance to the
+        # corner vertex, so that it cannot touch the extended line (a frictional node
+        # there is carried by the neighbouring face or body instead).  Live cohesive
+        # contacts keep the frame of their segment, extended (a smooth potential, hence
+        # no spurious work while they slide around the corner), up to δ_loss beyond it.
+        v = b if t > 1.0 else a
+        path += ((1.0 if t > 1.0 else 0.0) - t) * length
+        t = 1.0 if t > 1.0 else 0.0
+        rx = px - vert_pos[v, 0]
+        ry = py - vert_pos[v, 1]
+        dn = math.sqrt(rx * rx + ry * ry)
+        if dn > 0.0:
+            nx_ = rx / dn
+            ny_ = ry / dn
+            tx = -ny_
+            ty = nx_
+    else:
+        dn = g
+    dt = c_dt[i] + path
+    w = c_w[i]
+    row = c_law[i]
+    if lose:
+        c_damage[i] = 1.0
+        c_lost[i] = 1
+        pn = pt = kn = kt = 0.0
+        gamma = 0.0
+        e_el = 0.0
+    elif cz:
+        pn, pt, dmg, dmax, slip, lost, kn, kt = czm_law(
+            dn,
+            dt,
+            law[0, 0],
+            law[0, 1],
+            law[0, 2],
+            law[0, 3],
+            law[0, 4],
+            law[0, 5],
+            c_damage[i],
+            c_dmax[i],
+            c_slip[i],
+            c_lost[i] != 0,
+        )
+        c_damage[i] = dmg
+        c_dmax[i] = dmax
+        c_slip[i] = slip
+        c_lost[i] = 1 if lost else 0
+        gamma = law[0, 6]
+        e_el = 0.0
+        if energy:
+            e_el = czm_elastic_energy(
+                dn, dt, law[0, 0], law[0, 1], law[0, 2], dmg, dmax, slip, lost
+            )
+    elif row == LAW_TIE:
+        # the paper's "very highly cohesive law": the intact CZM branch without a limit
+        kn = kt = law[row, 0]
+        pn = -kn * dn
+        pt = -kt * dt
+        gamma = law[row, 2]
+        e_el = 0.5 * kn * (dn * dn + dt * dt)
+    else:
+        k_w = law[row, 0]
+        pn, pt, slip, kn, kt = _wall_law(dn, dt, k_w, law[row, 1], c_slip[i])
+        c_slip[i] = slip
+        gamma = law[row, 2]
+        e_el = 0.0
+        if dn < 0.0:
+            e_el = 0.5 * k_w * (dt - slip) ** 2 + 0.5 * k_w * dn * dn
+    dw = w * (0.5 * (pn + c_pn[i]) * (dn - c_dn[i]) + 0.5 * (pt + c_pt[i]) * (dt - c_dt[i]))
+    c_seg[i] = j
+    c_t[i] = t
+    c_dn[i] = dn
+    c_dt[i] = dt
+    c_pn[i] = pn
+    c_pt[i] = pt
+    if pn == 0.0 and pt == 0.0 and kn == 0.0 and kt == 0.0:
+        z = 0.0
+        return n, a, b, hit, row, dw, w * e_el, False, z, z, z, z, z, z, z, z, z, z, z, z
+    fx = w * (pn * nx_ + pt * tx)
+    fy = w * (pn * ny_ + pt * ty)
+    # the segment's material point under the node, q, and the segment's rotation rate
+    # (exactly the body's for a rigid owner)
+    tc = min(max(t, 0.0), 1.0)
+    ex = vert_pos[b, 0] - vert_pos[a, 0]
+    ey = vert_pos[b, 1] - vert_pos[a, 1]
+    inv_l2 = inv * inv
+    qx = vert_pos[a, 0] + tc * ex
+    qy = vert_pos[a, 1] + tc * ey
+    dvx = vert_vel[b, 0] - vert_vel[a, 0]
+    dvy = vert_vel[b, 1] - vert_vel[a, 1]
+    om = (ex * dvy - ey * dvx) * inv_l2
+    rx = px - qx
+    ry = py - qy
+    # damping on the relative velocity of the node and the segment's material point at p
+    vsx = (1.0 - tc) * vert_vel[a, 0] + tc * vert_vel[b, 0] - om * ry
+    vsy = (1.0 - tc) * vert_vel[a, 1] + tc * vert_vel[b, 1] + om * rx
+    vrx = node_vel[n, 0] - vsx
+    vry = node_vel[n, 1] - vsy
+    fdx = 0.0
+    fdy = 0.0
+    if gamma > 0.0:
+        inv_m = node_invm[n] + (1.0 - tc) * vert_invm[a] + tc * vert_invm[b]
+        if inv_m > 0.0:
+            # damping_coefficient, 2 γ (w / node_w) sqrt(m_eff k node_w), written with
+            # one division: 2 γ w sqrt(k m_eff / node_w)
+            m_per_w = 1.0 / (inv_m * node_w[n])
+            cn = 2.0 * gamma * w * math.sqrt(kn * m_per_w)
+            # the same stiffness both ways (ties, sliding contacts): the same number
+            ct = cn if kt == kn else 2.0 * gamma * w * math.sqrt(kt * m_per_w)
+            if split:
+                c_damp[i, 0] = cn
+                c_damp[i, 1] = ct
+                c_damp[i, 2] = nx_
+                c_damp[i, 3] = ny_
+            else:
+                vn = vrx * nx_ + vry * ny_
+                vt = vrx * tx + vry * ty
+                fdx = -(cn * vn * nx_ + ct * vt * tx)
+                fdy = -(cn * vn * ny_ + ct * vt * ty)
+    # segment side: -f at q, plus the moment (p - q) x (-f) as the vertex couple
+    # (-c, +c) along the segment's left normal (-e_y, e_x) / L, c = moment / L
+    ce = -(rx * fy - ry * fx) * inv_l2
+    cd = -(rx * fdy - ry * fdx) * inv_l2
+    return (
+        n, a, b, hit, row, dw, w * e_el, True, fx, fy, fdx, fdy,
+        -(1.0 - tc) * fx + ce * ey, -(1.0 - tc) * fy - ce * ex,
+        -(1.0 - tc) * fdx + cd * ey, -(1.0 - tc) * fdy - cd * ex,
+        -tc * fx - ce * ey, -tc * fy + ce * ex, -tc * fdx - cd * ey, -tc * fdy + cd * ex,
+    )  # fmt: skip
+
+
 # _nrt=False: the kernel allocates nothing, and without numba's reference counting the
 # arrays handed to the inlined segment walk are not incref'd and decref'd (atomic
 # operations, six arrays) for every contact, which numba's pruning cannot remove across
@@ -755,138 +964,34 @@ def contact_forces(
     el_czm = el_wall = el_mem = el_tie = el_blk = 0.0
     stuck = 0
     split = c_damp.shape[0] > 0
+    nodes = (node_pos, node_vel, node_invm, node_w)
+    verts = (vert_pos, vert_vel, vert_invm)
+    segs = (seg_a, seg_b, seg_next, seg_prev, seg_corner)
+    state = (c_node, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost,
+             c_law, c_w, c_shift)  # fmt: skip
     for i in range(n_contacts):
-        if split:
-            c_damp[i, 0] = 0.0
-            c_damp[i, 1] = 0.0
-        # the node and the segment's vertices as unsigned indices: numba wraps a negative
-        # signed index on every access (a[i] reads a[i + len] for i < 0) unless LLVM can
-        # prove it >= 0, which it cannot for an index loaded from memory; an unsigned one
-        # needs no wrap (the same values; 3-10 % of the kernel, docs/solver.md)
-        n = np.uint64(c_node[i])
-        px = node_pos[n, 0] + c_shift[i]
-        py = node_pos[n, 1]
-        j, t, g, length, inv, path, hit, tx, ty = _walk(
-            px, py, c_seg[i], c_t[i], vert_pos, seg_a, seg_b, seg_next, seg_prev, seg_corner
-        )
+        (
+            n, a, b, hit, row, dw, e_el, active, fx, fy, fdx, fdy,
+            fa0, fa1, fa2, fa3, fb0, fb1, fb2, fb3,
+        ) = contact_update(i, nodes, verts, segs, state, law, c_damp, split, energy)  # fmt: skip
         if hit:
             stuck += 1
-        a = np.uint64(seg_a[j])
-        b = np.uint64(seg_b[j])
-        nx_ = ty
-        ny_ = -tx
-        cz = c_law[i] == LAW_CZM
-        corner = False
-        lose = False
-        if t > 1.0 or t < 0.0:
-            if cz and c_lost[i] != 0:
-                # a lost cohesive contact measures its gap to the corner, inside or outside
-                # the neighbouring face (whose frame it so need not compute: the walk's
-                # neighbour check had done it once already)
-                corner = True
-            else:
-                jx = seg_next[j] if t > 1.0 else seg_prev[j]
-                outside = jx < 0
-                if not outside:
-                    _, gx, _, _, _, _ = _frame(px, py, vert_pos, seg_a[jx], seg_b[jx])
-                    outside = gx >= 0.0
-                if cz:
-                    # a live cohesive node that has left the partner beyond its convex
-                    # corner by more than δ_loss has no material in front of it: it is lost
-                    # (evaluated in this step's segment frame, so the work of the force
-                    # drop is the trapezoid of the last step), and then measures its gap
-                    # to the corner
-                    overshoot = ((t - 1.0) if t > 1.0 else -t) * length
-                    lose = outside and overshoot > law[0, 5]
-                else:
-                    # a tie keeps its segment's extended frame, like a live cohesive bond
-                    corner = outside and c_law[i] != LAW_TIE
-        if corner:
-            # beyond a convex corner a lost cohesive contact, or a frictional one outside
-            # the neighbouring face, is outside the partner: its gap is the distance to the
-            # corner vertex, so that it cannot touch the extended line (a frictional node
-            # there is carried by the neighbouring face or body instead).  Live cohesive
-            # contacts keep the frame of their segment, extended (a smooth potential, hence
-            # no spurious work while they slide around the corner), up to δ_loss beyond it.
-            v = b if t > 1.0 else a
-            path += ((1.0 if t > 1.0 else 0.0) - t) * length
-            t = 1.0 if t > 1.0 else 0.0
-            rx = px - vert_pos[v, 0]
-            ry = py - vert_pos[v, 1]
-            dn = math.sqrt(rx * rx + ry * ry)
-            if dn > 0.0:
-                nx_ = rx / dn
-                ny_ = ry / dn
-                tx = -ny_
-                ty = nx_
-        else:
-            dn = g
-        dt = c_dt[i] + path
-        w = c_w[i]
-        row = c_law[i]
-        if lose:
-            c_damage[i] = 1.0
-            c_lost[i] = 1
-            pn = pt = kn = kt = 0.0
-            gamma = 0.0
-            e_el = 0.0
-        elif cz:
-            pn, pt, dmg, dmax, slip, lost, kn, kt = czm_law(
-                dn,
-                dt,
-                law[0, 0],
-                law[0, 1],
-                law[0, 2],
-                law[0, 3],
-                law[0, 4],
-                law[0, 5],
-                c_damage[i],
-                c_dmax[i],
-                c_slip[i],
-                c_lost[i] != 0,
-            )
-            c_damage[i] = dmg
-            c_dmax[i] = dmax
-            c_slip[i] = slip
-            c_lost[i] = 1 if lost else 0
-            gamma = law[0, 6]
-            e_el = 0.0
-            if energy:
-                e_el = czm_elastic_energy(
-                    dn, dt, law[0, 0], law[0, 1], law[0, 2], dmg, dmax, slip, lost
-                )
-        elif row == LAW_TIE:
-            # the paper's "very highly cohesive law": the intact CZM branch without a limit
-            kn = kt = law[row, 0]
-            pn = -kn * dn
-            pt = -kt * dt
-            gamma = law[row, 2]
-            e_el = 0.5 * kn * (dn * dn + dt * dt)
-        else:
-            k_w = law[row, 0]
-            pn, pt, slip, kn, kt = _wall_law(dn, dt, k_w, law[row, 1], c_slip[i])
-            c_slip[i] = slip
-            gamma = law[row, 2]
-            e_el = 0.0
-            if dn < 0.0:
-                e_el = 0.5 * k_w * (dt - slip) ** 2 + 0.5 * k_w * dn * dn
-        dw = w * (0.5 * (pn + c_pn[i]) * (dn - c_dn[i]) + 0.5 * (pt + c_pt[i]) * (dt - c_dt[i]))
         # constant indices per law keep the accumulators out of the loop's memory traffic
-        if cz:
+        if row == LAW_CZM:
             bond_czm -= dw
-            el_czm += w * e_el
+            el_czm += e_el
         elif row == LAW_WALL:
             bond_wall -= dw
-            el_wall += w * e_el
+            el_wall += e_el
         elif row == LAW_MEMBRANE:
             bond_mem -= dw
-            el_mem += w * e_el
+            el_mem += e_el
         elif row == LAW_TIE:
             bond_tie -= dw
-            el_tie += w * e_el
+            el_tie += e_el
         else:
             bond_blk -= dw
-            el_blk += w * e_el
+            el_blk += e_el
         if i % ENERGY_BLOCK == ENERGY_BLOCK - 1 or i == n_contacts - 1:
             acc[ACC_BOND + LAW_CZM] += bond_czm
             acc[ACC_BOND + LAW_WALL] += bond_wall
@@ -900,71 +1005,20 @@ def contact_forces(
             acc[ACC_ELASTIC + LAW_BLOCK] += el_blk
             bond_czm = bond_wall = bond_mem = bond_tie = bond_blk = 0.0
             el_czm = el_wall = el_mem = el_tie = el_blk = 0.0
-        c_seg[i] = j
-        c_t[i] = t
-        c_dn[i] = dn
-        c_dt[i] = dt
-        c_pn[i] = pn
-        c_pt[i] = pt
-        if pn == 0.0 and pt == 0.0 and kn == 0.0 and kt == 0.0:
+        if not active:
             continue
-        fx = w * (pn * nx_ + pt * tx)
-        fy = w * (pn * ny_ + pt * ty)
-        # the segment's material point under the node, q, and the segment's rotation rate
-        # (exactly the body's for a rigid owner)
-        tc = min(max(t, 0.0), 1.0)
-        ex = vert_pos[b, 0] - vert_pos[a, 0]
-        ey = vert_pos[b, 1] - vert_pos[a, 1]
-        inv_l2 = inv * inv
-        qx = vert_pos[a, 0] + tc * ex
-        qy = vert_pos[a, 1] + tc * ey
-        dvx = vert_vel[b, 0] - vert_vel[a, 0]
-        dvy = vert_vel[b, 1] - vert_vel[a, 1]
-        om = (ex * dvy - ey * dvx) * inv_l2
-        rx = px - qx
-        ry = py - qy
-        # damping on the relative velocity of the node and the segment's material point at p
-        vsx = (1.0 - tc) * vert_vel[a, 0] + tc * vert_vel[b, 0] - om * ry
-        vsy = (1.0 - tc) * vert_vel[a, 1] + tc * vert_vel[b, 1] + om * rx
-        vrx = node_vel[n, 0] - vsx
-        vry = node_vel[n, 1] - vsy
-        fdx = 0.0
-        fdy = 0.0
-        if gamma > 0.0:
-            inv_m = node_invm[n] + (1.0 - tc) * vert_invm[a] + tc * vert_invm[b]
-            if inv_m > 0.0:
-                # damping_coefficient, 2 γ (w / node_w) sqrt(m_eff k node_w), written with
-                # one division: 2 γ w sqrt(k m_eff / node_w)
-                m_per_w = 1.0 / (inv_m * node_w[n])
-                cn = 2.0 * gamma * w * math.sqrt(kn * m_per_w)
-                # the same stiffness both ways (ties, sliding contacts): the same number
-                ct = cn if kt == kn else 2.0 * gamma * w * math.sqrt(kt * m_per_w)
-                if split:
-                    c_damp[i, 0] = cn
-                    c_damp[i, 1] = ct
-                    c_damp[i, 2] = nx_
-                    c_damp[i, 3] = ny_
-                else:
-                    vn = vrx * nx_ + vry * ny_
-                    vt = vrx * tx + vry * ty
-                    fdx = -(cn * vn * nx_ + ct * vt * tx)
-                    fdy = -(cn * vn * ny_ + ct * vt * ty)
         node_f[n, 0] += fx
         node_f[n, 1] += fy
         node_f[n, 2] += fdx
         node_f[n, 3] += fdy
-        # segment side: -f at q, plus the moment (p - q) x (-f) as the vertex couple
-        # (-c, +c) along the segment's left normal (-e_y, e_x) / L, c = moment / L
-        ce = -(rx * fy - ry * fx) * inv_l2
-        cd = -(rx * fdy - ry * fdx) * inv_l2
-        vert_f[a, 0] += -(1.0 - tc) * fx + ce * ey
-        vert_f[a, 1] += -(1.0 - tc) * fy - ce * ex
-        vert_f[b, 0] += -tc * fx - ce * ey
-        vert_f[b, 1] += -tc * fy + ce * ex
-        vert_f[a, 2] += -(1.0 - tc) * fdx + cd * ey
-        vert_f[a, 3] += -(1.0 - tc) * fdy - cd * ex
-        vert_f[b, 2] += -tc * fdx - cd * ey
-        vert_f[b, 3] += -tc * fdy + cd * ex
+        vert_f[a, 0] += fa0
+        vert_f[a, 1] += fa1
+        vert_f[b, 0] += fb0
+        vert_f[b, 1] += fb1
+        vert_f[a, 2] += fa2
+        vert_f[a, 3] += fa3
+        vert_f[b, 2] += fb2
+        vert_f[b, 3] += fb3
     if not energy:
         acc[ACC_ELASTIC : ACC_ELASTIC + N_LAWS] = np.nan
     return stuck

@@ -1,0 +1,493 @@
+"""CUDA kernels of the contact forces: the serial kernel's update, one thread per contact,
+and gathers in a fixed order instead of atomic additions of floats.
+
+Each thread updates its contact with :func:`~labquake.solver.contact._kernels.contact_update`,
+the same function the serial and threaded CPU kernels call (numba compiles it for the device
+from its Python source), and writes what the contact sends into a record row instead of
+adding it to the nodes and vertices.  The records are then gathered:
+
+* **nodes**: the contact list is sorted by node, so a node's contacts are the range
+  ``node_ptr[n]:node_ptr[n + 1]`` of the list (made once per rebuild), summed in order;
+* **vertices**: a contact sends its segment side to the two vertices of the segment it
+  projects on after its walk, which can change every step.  Each step the active contacts
+  are listed per segment (counted with integer atomics, placed, then each short list sorted
+  by contact index), and each vertex merges the lists of its segments (a vertex is the end
+  ``a`` or ``b`` of at most a few segments: a static incidence) by contact index; then it
+  adds what the nodes on its own segments pass on (``scatter_node_forces``), in node order;
+* **energies**: one thread per block of ``ENERGY_BLOCK`` contacts sums its block in the
+  contacts' order, one thread sums the blocks in order.
+
+Every node and vertex so receives its terms in the serial kernel's order: the forces,
+states and energies are the serial kernel's bits under numba's CUDA simulator, and on a
+device they differ only by the floating-point contractions of its compiler (fused
+multiply-adds), the same on every run.  No float is added atomically.
+
+Under the simulator (``NUMBA_ENABLE_CUDASIM=1``) the threads run as Python and call the
+CPU-compiled ``contact_update`` on the simulator's arrays unwrapped (:func:`_host`); on a
+device, :func:`_host` is the identity.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import config, cuda
+
+from ._kernels import (
+    ACC_BOND,
+    ACC_ELASTIC,
+    ACC_STRIP,
+    ENERGY_BLOCK,
+    LAW_BLOCK,
+    LAW_CZM,
+    LAW_MEMBRANE,
+    LAW_TIE,
+    LAW_WALL,
+    N_LAWS,
+    contact_update,
+)
+
+__all__ = [
+    "REC_F",
+    "REC_I",
+    "SIMULATOR",
+    "THREADS",
+    "ContactIncidence",
+    "contact_forces_device",
+    "contact_incidence",
+    "node_ranges",
+]
+
+SIMULATOR = bool(config.ENABLE_CUDASIM)
+THREADS = 128  # threads per block of every launch
+SCAN_CHUNK = 256  # segments per thread of the segment-count scan
+# record columns: 0-3 the node's elastic x, y and damping x, y forces, 4-7 vertex a's,
+# 8-11 vertex b's, 12 the bond work increment dw, 13 the weighted elastic energy, 14 active
+REC_F = 15
+# integer record columns: vertex a, vertex b, law row, walk limit hit
+REC_I = 4
+
+if SIMULATOR:
+
+    def _host(a):
+        """The simulator's array as the numpy array it wraps (a CPU-compiled function
+        cannot take the simulator's array types)."""
+        a = a.__dict__.get("_item", a)  # the array type inside a simulated kernel
+        return a.__dict__.get("_ary", a)
+
+else:
+
+    @cuda.jit(device=True)
+    def _host(a):
+        return a
+
+
+@cuda.jit
+def _update_contacts(
+    node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
+    seg_next, seg_prev, seg_corner, c_node, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage,
+    c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, c_damp, split, energy,
+    rec, rec_i,
+):  # fmt: skip
+    """One thread per contact: :func:`contact_update`, its result to row ``i`` of ``rec``
+    and ``rec_i``."""
+    i = cuda.grid(1)
+    if i >= n_contacts:
+        return
+    nodes = (_host(node_pos), _host(node_vel), _host(node_invm), _host(node_w))
+    verts = (_host(vert_pos), _host(vert_vel), _host(vert_invm))
+    segs = (_host(seg_a), _host(seg_b), _host(seg_next), _host(seg_prev), _host(seg_corner))
+    state = (
+        _host(c_node), _host(c_seg), _host(c_t), _host(c_dn), _host(c_dt), _host(c_pn),
+        _host(c_pt), _host(c_damage), _host(c_dmax), _host(c_slip), _host(c_lost),
+        _host(c_law), _host(c_w), _host(c_shift),
+    )  # fmt: skip
+    d_law = _host(law)
+    d_damp = _host(c_damp)
+    (
+        _, a, b, hit, row, dw, e_el, active, fx, fy, fdx, fdy,
+        fa0, fa1, fa2, fa3, fb0, fb1, fb2, fb3,
+    ) = contact_update(i, nodes, verts, segs, state, d_law, d_damp, split, energy)  # fmt: skip
+    rec[i, 0] = fx
+    rec[i, 1] = fy
+    rec[i, 2] = fdx
+    rec[i, 3] = fdy
+    rec[i, 4] = fa0
+    rec[i, 5] = fa1
+    rec[i, 6] = fa2
+    rec[i, 7] = fa3
+    rec[i, 8] = fb0
+    rec[i, 9] = fb1
+    rec[i, 10] = fb2
+    rec[i, 11] = fb3
+    rec[i, 12] = dw
+    rec[i, 13] = e_el
+    rec[i, 14] = 1.0 if active else 0.0
+    rec_i[i, 0] = a
+    rec_i[i, 1] = b
+    rec_i[i, 2] = row
+    rec_i[i, 3] = 1 if hit else 0
+
+
+@cuda.jit
+def _count_segments(c_seg, rec, n_contacts, seg_count):
+    """Active contacts per segment (integer atomics: the counts do not depend on order)."""
+    i = cuda.grid(1)
+    if i < n_contacts and rec[i, 14] != 0.0:
+        cuda.atomic.add(seg_count, c_seg[i], 1)
+
+
+@cuda.jit
+def _chunk_sums(seg_count, n_seg, chunk_sum):
+    k = cuda.grid(1)
+    if k * SCAN_CHUNK < n_seg:
+        s = 0
+        for j in range(k * SCAN_CHUNK, min((k + 1) * SCAN_CHUNK, n_seg)):
+            s += seg_count[j]
+        chunk_sum[k] = s
+
+
+@cuda.jit
+def _scan_chunks(chunk_sum, n_chunks):
+    """Exclusive prefix sum of the chunk sums, in place (one thread)."""
+    if cuda.grid(1) == 0:
+        s = 0
+        for k in range(n_chunks):
+            c = chunk_sum[k]
+            chunk_sum[k] = s
+            s += c
+
+
+@cuda.jit
+def _chunk_prefix(seg_count, n_seg, chunk_sum, seg_ptr, seg_fill):
+    """``seg_ptr`` (exclusive prefix of the counts, one more entry than segments) and the
+    fill cursors zeroed."""
+    k = cuda.grid(1)
+    if k * SCAN_CHUNK < n_seg:
+        s = chunk_sum[k]
+        for j in range(k * SCAN_CHUNK, min((k + 1) * SCAN_CHUNK, n_seg)):
+            seg_ptr[j] = s
+            seg_fill[j] = 0
+            s += seg_count[j]
+        if (k + 1) * SCAN_CHUNK >= n_seg:
+            seg_ptr[n_seg] = s
+
+
+@cuda.jit
+def _fill_segments(c_seg, rec, n_contacts, seg_ptr, seg_fill, seg_list):
+    i = cuda.grid(1)
+    if i < n_contacts and rec[i, 14] != 0.0:
+        j = c_seg[i]
+        seg_list[seg_ptr[j] + cuda.atomic.add(seg_fill, j, 1)] = i
+
+
+@cuda.jit
+def _sort_segment_lists(seg_ptr, n_seg, seg_list):
+    """Each segment's contacts by index (insertion sort: a segment holds a few contacts)."""
+    j = cuda.grid(1)
+    if j < n_seg:
+        lo = seg_ptr[j]
+        for p in range(lo + 1, seg_ptr[j + 1]):
+            x = seg_list[p]
+            q = p - 1
+            while q >= lo and seg_list[q] > x:
+                seg_list[q + 1] = seg_list[q]
+                q -= 1
+            seg_list[q + 1] = x
+
+
+@cuda.jit
+def _gather_nodes(node_ptr, n_nodes, rec, node_f):
+    """Each node's forces: its contacts (a range of the sorted list) in order."""
+    n = cuda.grid(1)
+    if n < n_nodes:
+        s0 = s1 = s2 = s3 = 0.0
+        for i in range(node_ptr[n], node_ptr[n + 1]):
+            if rec[i, 14] != 0.0:
+                s0 += rec[i, 0]
+                s1 += rec[i, 1]
+                s2 += rec[i, 2]
+                s3 += rec[i, 3]
+        node_f[n, 0] = s0
+        node_f[n, 1] = s1
+        node_f[n, 2] = s2
+        node_f[n, 3] = s3
+
+
+@cuda.jit
+def _gather_vertices(
+    vseg_ptr, vseg_seg, vseg_end, vnode_ptr, vnode_node, vnode_end, node_xi, seg_ptr,
+    seg_list, rec, node_f, n_vert, vert_f,
+):  # fmt: skip
+    """Each vertex's forces: the segment sides of the contacts on its segments, merged by
+    contact index (the serial kernel's order), then its nodes' shares in node order."""
+    v = cuda.grid(1)
+    if v >= n_vert:
+        return
+    s0 = s1 = s2 = s3 = 0.0
+    k0 = vseg_ptr[v]
+    k1 = vseg_ptr[v + 1]
+    # cursors into the lists of the vertex's segments: at most 8 (checked on the host)
+    cur = cuda.local.array(8, np.int64)
+    for k in range(k0, k1):
+        cur[k - k0] = seg_ptr[vseg_seg[k]]
+    while True:
+        best = -1
+        best_i = 0
+        for k in range(k0, k1):
+            p = cur[k - k0]
+            if p < seg_ptr[vseg_seg[k] + 1]:
+                i = seg_list[p]
+                if best < 0 or i < best_i:
+                    best = k
+                    best_i = i
+        if best < 0:
+            break
+        cur[best - k0] += 1
+        col = 4 if vseg_end[best] == 0 else 8
+        s0 += rec[best_i, col]
+        s1 += rec[best_i, col + 1]
+        s2 += rec[best_i, col + 2]
+        s3 += rec[best_i, col + 3]
+    for k in range(vnode_ptr[v], vnode_ptr[v + 1]):
+        n = vnode_node[k]
+        xi = node_xi[n]
+        if vnode_end[k] == 0:
+            s0 += (1.0 - xi) * node_f[n, 0]
+            s1 += (1.0 - xi) * node_f[n, 1]
+            s2 += (1.0 - xi) * node_f[n, 2]
+            s3 += (1.0 - xi) * node_f[n, 3]
+        else:
+            s0 += xi * node_f[n, 0]
+            s1 += xi * node_f[n, 1]
+            s2 += xi * node_f[n, 2]
+            s3 += xi * node_f[n, 3]
+    vert_f[v, 0] = s0
+    vert_f[v, 1] = s1
+    vert_f[v, 2] = s2
+    vert_f[v, 3] = s3
+
+
+@cuda.jit
+def _energy_blocks(rec, rec_i, n_contacts, blk, blk_hits):
+    """One thread per block of ENERGY_BLOCK contacts: its energy sums by law, in order."""
+    k = cuda.grid(1)
+    i0 = k * ENERGY_BLOCK
+    if i0 >= n_contacts:
+        return
+    bond_czm = bond_wall = bond_mem = bond_tie = bond_blk = 0.0
+    el_czm = el_wall = el_mem = el_tie = el_blk = 0.0
+    hits = 0
+    for i in range(i0, min(i0 + ENERGY_BLOCK, n_contacts)):
+        row = rec_i[i, 2]
+        dw = rec[i, 12]
+        e_el = rec[i, 13]
+        hits += rec_i[i, 3]
+        if row == LAW_CZM:
+            bond_czm -= dw
+            el_czm += e_el
+        elif row == LAW_WALL:
+            bond_wall -= dw
+            el_wall += e_el
+        elif row == LAW_MEMBRANE:
+            bond_mem -= dw
+            el_mem += e_el
+        elif row == LAW_TIE:
+            bond_tie -= dw
+            el_tie += e_el
+        else:
+            bond_blk -= dw
+            el_blk += e_el
+    blk[k, ACC_BOND + LAW_CZM] = bond_czm
+    blk[k, ACC_BOND + LAW_WALL] = bond_wall
+    blk[k, ACC_BOND + LAW_MEMBRANE] = bond_mem
+    blk[k, ACC_BOND + LAW_TIE] = bond_tie
+    blk[k, ACC_BOND + LAW_BLOCK] = bond_blk
+    blk[k, ACC_ELASTIC + LAW_CZM] = el_czm
+    blk[k, ACC_ELASTIC + LAW_WALL] = el_wall
+    blk[k, ACC_ELASTIC + LAW_MEMBRANE] = el_mem
+    blk[k, ACC_ELASTIC + LAW_TIE] = el_tie
+    blk[k, ACC_ELASTIC + LAW_BLOCK] = el_blk
+    blk_hits[k] = hits
+
+
+@cuda.jit
+def _sum_blocks(blk, blk_hits, n_blocks, energy, acc, stuck):
+    """The blocks' sums in order into ``acc`` (one thread), as the serial kernel adds them."""
+    if cuda.grid(1) != 0:
+        return
+    for k in range(ACC_STRIP):
+        acc[k] = 0.0
+    hits = 0
+    for b in range(n_blocks):
+        for k in range(ACC_STRIP):
+            acc[k] += blk[b, k]
+        hits += blk_hits[b]
+    if not energy:
+        for k in range(ACC_ELASTIC, ACC_ELASTIC + N_LAWS):
+            acc[k] = np.nan
+    stuck[0] = hits
+
+
+class ContactIncidence:
+    """What a vertex gathers from, fixed for a model: the segments it ends (``vseg_*``:
+    CSR by vertex of segment and end, 0 = ``a``, 1 = ``b``) and the nodes on its own
+    segments (``vnode_*``: CSR by vertex of node and end, in node order)."""
+
+    def __init__(self, vseg_ptr, vseg_seg, vseg_end, vnode_ptr, vnode_node, vnode_end):
+        self.vseg_ptr = vseg_ptr
+        self.vseg_seg = vseg_seg
+        self.vseg_end = vseg_end
+        self.vnode_ptr = vnode_ptr
+        self.vnode_node = vnode_node
+        self.vnode_end = vnode_end
+
+
+def _csr(keys: np.ndarray, n: int):
+    """Stable CSR of ``keys`` (< n): the pointer array and the order of the entries."""
+    order = np.argsort(keys, kind="stable")
+    ptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(keys, minlength=n), out=ptr[1:])
+    return ptr, order
+
+
+def contact_incidence(seg_a, seg_b, node_va, node_vb, n_vert) -> ContactIncidence:
+    """The static incidence of vertices on segments and nodes (see :class:`ContactIncidence`).
+
+    Raises ``ValueError`` if a vertex ends more than 8 segments (the gather's cursor array).
+    """
+    seg_a = np.asarray(seg_a, np.int64)
+    seg_b = np.asarray(seg_b, np.int64)
+    n_seg = seg_a.size
+    ends = np.concatenate([seg_a, seg_b])
+    vseg_ptr, order = _csr(ends, n_vert)
+    width = int(np.diff(vseg_ptr).max(initial=0))
+    if width > 8:
+        v = int(np.argmax(np.diff(vseg_ptr)))
+        raise ValueError(f"vertex {v} ends {width} segments; the CUDA gather takes at most 8")
+    vseg_seg = (order % n_seg).astype(np.int64)
+    vseg_end = (order // n_seg).astype(np.int64)
+    node_va = np.asarray(node_va, np.int64)
+    node_vb = np.asarray(node_vb, np.int64)
+    n_nodes = node_va.size
+    # node order within a vertex, then a before b (the serial scatter's order: node by
+    # node, its a then its b)
+    owners = np.concatenate([node_va, node_vb])
+    idx = np.concatenate([np.arange(n_nodes) * 2, np.arange(n_nodes) * 2 + 1])
+    order = np.lexsort((idx, owners))
+    vnode_ptr = np.zeros(n_vert + 1, np.int64)
+    np.cumsum(np.bincount(owners, minlength=n_vert), out=vnode_ptr[1:])
+    vnode_node = (idx[order] // 2).astype(np.int64)
+    vnode_end = (idx[order] % 2).astype(np.int64)
+    return ContactIncidence(vseg_ptr, vseg_seg, vseg_end, vnode_ptr, vnode_node, vnode_end)
+
+
+def node_ranges(c_node, n_contacts: int, n_nodes: int) -> np.ndarray:
+    """``node_ptr``: the contacts of node ``n`` are ``node_ptr[n]:node_ptr[n + 1]`` of the
+    list (sorted by node, as a contact history keeps it; made once per rebuild)."""
+    c_node = np.asarray(c_node[:n_contacts], np.int64)
+    if n_contacts and (np.diff(c_node) < 0).any():
+        raise ValueError("the contact list is not sorted by node")
+    return np.searchsorted(c_node, np.arange(n_nodes + 1)).astype(np.int64)
+
+
+# the host arrays the device writes, copied back after the call
+_WRITTEN = (
+    "c_seg", "c_t", "c_dn", "c_dt", "c_pn", "c_pt", "c_damage", "c_dmax", "c_slip", "c_lost",
+    "c_damp", "node_f", "vert_f", "acc",
+)  # fmt: skip
+
+
+def _blocks(n: int) -> int:
+    return max((n + THREADS - 1) // THREADS, 1)
+
+
+def contact_forces_device(
+    node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
+    seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
+    c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, c_damp, node_f,
+    vert_f, acc, energy, node_va, node_vb, node_xi, incidence=None, node_ptr=None,
+):  # fmt: skip
+    """:func:`~labquake.solver.contact._kernels.contact_forces` followed by
+    :func:`~labquake.solver.contact._kernels.scatter_node_forces`, on the CUDA device.
+
+    Takes the serial kernel's arguments (host arrays or device arrays; host arrays are
+    copied there and back, the contacts' state and the outputs included) plus the nodes'
+    own segment ends and parameters (``node_va``, ``node_vb``, ``node_xi``), and optionally
+    the model's :func:`contact_incidence` and the list's :func:`node_ranges` (made here
+    when not given).  ``c_body`` is not read: a contact's vertices come from its segment.
+    Returns the number of contacts whose walk hit its limit.
+    """
+    del c_body
+    n_vert = vert_pos.shape[0]
+    n_nodes = node_pos.shape[0]
+    n_seg = seg_a.shape[0]
+    if incidence is None:
+        incidence = contact_incidence(seg_a, seg_b, node_va, node_vb, n_vert)
+    if node_ptr is None:
+        node_ptr = node_ranges(c_node, n_contacts, n_nodes)
+    host = {}
+
+    def dev(name, a):
+        if isinstance(a, np.ndarray):
+            d = cuda.to_device(np.ascontiguousarray(a))
+            host[name] = (a, d)
+            return d
+        return a
+
+    args = [
+        dev(k, a)
+        for k, a in (
+            ("node_pos", node_pos), ("node_vel", node_vel), ("node_invm", node_invm),
+            ("node_w", node_w), ("vert_pos", vert_pos), ("vert_vel", vert_vel),
+            ("vert_invm", vert_invm), ("seg_a", seg_a), ("seg_b", seg_b),
+            ("seg_next", seg_next), ("seg_prev", seg_prev), ("seg_corner", seg_corner),
+            ("c_node", c_node), ("c_seg", c_seg), ("c_t", c_t), ("c_dn", c_dn), ("c_dt", c_dt),
+            ("c_pn", c_pn), ("c_pt", c_pt), ("c_damage", c_damage), ("c_dmax", c_dmax),
+            ("c_slip", c_slip), ("c_lost", c_lost), ("c_law", c_law), ("c_w", c_w),
+            ("c_shift", c_shift),
+        )
+    ]  # fmt: skip
+    d_law = dev("law", law)
+    d_damp = dev("c_damp", c_damp)
+    split = c_damp.shape[0] > 0
+    cap = max(n_contacts, 1)
+    rec = cuda.device_array((cap, REC_F), np.float64)
+    rec_i = cuda.device_array((cap, REC_I), np.int64)
+    d_node_f = dev("node_f", node_f)
+    d_vert_f = dev("vert_f", vert_f)
+    d_acc = dev("acc", acc)
+    inc = {k: cuda.to_device(v) for k, v in vars(incidence).items()}
+    d_node_ptr = cuda.to_device(node_ptr)
+    d_xi = dev("node_xi", node_xi)
+    c_seg_d = args[13]
+    g = _blocks(n_contacts)
+    _update_contacts[g, THREADS](*args, n_contacts, d_law, d_damp, split, energy, rec, rec_i)
+    seg_count = cuda.to_device(np.zeros(n_seg, np.int64))
+    _count_segments[g, THREADS](c_seg_d, rec, n_contacts, seg_count)
+    n_chunks = max((n_seg + SCAN_CHUNK - 1) // SCAN_CHUNK, 1)
+    chunk_sum = cuda.device_array(n_chunks, np.int64)
+    seg_ptr = cuda.device_array(n_seg + 1, np.int64)
+    seg_fill = cuda.device_array(max(n_seg, 1), np.int64)
+    seg_list = cuda.device_array(cap, np.int64)
+    _chunk_sums[_blocks(n_chunks), THREADS](seg_count, n_seg, chunk_sum)
+    _scan_chunks[1, 1](chunk_sum, n_chunks)
+    _chunk_prefix[_blocks(n_chunks), THREADS](seg_count, n_seg, chunk_sum, seg_ptr, seg_fill)
+    _fill_segments[g, THREADS](c_seg_d, rec, n_contacts, seg_ptr, seg_fill, seg_list)
+    _sort_segment_lists[_blocks(n_seg), THREADS](seg_ptr, n_seg, seg_list)
+    _gather_nodes[_blocks(n_nodes), THREADS](d_node_ptr, n_nodes, rec, d_node_f)
+    _gather_vertices[_blocks(n_vert), THREADS](
+        inc["vseg_ptr"], inc["vseg_seg"], inc["vseg_end"], inc["vnode_ptr"],
+        inc["vnode_node"], inc["vnode_end"], d_xi, seg_ptr, seg_list, rec, d_node_f, n_vert,
+        d_vert_f,
+    )  # fmt: skip
+    n_blocks = max((n_contacts + ENERGY_BLOCK - 1) // ENERGY_BLOCK, 1)
+    blk = cuda.to_device(np.zeros((n_blocks, ACC_STRIP)))
+    blk_hits = cuda.to_device(np.zeros(n_blocks, np.int64))
+    stuck = cuda.to_device(np.zeros(1, np.int64))
+    _energy_blocks[_blocks(n_blocks), THREADS](rec, rec_i, n_contacts, blk, blk_hits)
+    _sum_blocks[1, 1](blk, blk_hits, n_blocks if n_contacts else 0, energy, d_acc, stuck)
+    for name in _WRITTEN:
+        if name in host:
+            a, d = host[name]
+            a[...] = d.copy_to_host()
+    return int(stuck.copy_to_host()[0])

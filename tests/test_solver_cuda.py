@@ -1,0 +1,154 @@
+"""The CUDA contact kernel: the serial kernel's bits under numba's CUDA simulator, PTX for
+a real device where the CUDA compiler is installed, and the incidences it gathers through.
+
+The simulator runs in a subprocess (it replaces numba's CUDA module, so it must be chosen
+before that is first imported); ``tests/_cuda_contact_check.py`` does the comparisons.
+"""
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+CHECK = Path(__file__).with_name("_cuda_contact_check.py")
+
+
+def _run(mode, **env):
+    proc = subprocess.run(
+        [sys.executable, str(CHECK), mode], capture_output=True, text=True, timeout=600,
+        env={**os.environ, **env}, cwd=CHECK.parents[1],
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def simulated():
+    return _run("simulate", NUMBA_ENABLE_CUDASIM="1")
+
+
+def test_the_simulator_ran(simulated):
+    assert simulated["simulator"] is True
+
+
+def test_cuda_contacts_give_the_serial_bits_step_after_step(simulated):
+    """Forces on nodes and vertices (after the node scatter), energies, every state array
+    and the split-damping rows equal the serial kernel's bit for bit, on bonded grains
+    alone and with rigid plates (CZM and wall laws), with and without the energies."""
+    laws = set()
+    for case in simulated["cases"]:
+        laws |= set(case["laws"])
+        for step in case["steps"]:
+            assert all(step["bitwise"].values()), step
+            assert step["stuck"][0] == step["stuck"][1]
+            assert step["nonzero_vert_f"] > 0
+    assert {0, 1} <= laws
+
+
+def test_the_comparison_covers_walks_and_broken_bonds(simulated):
+    """Contacts change segment between steps (the per-step segment lists are exercised)
+    and bonds are lost (the lost-contact branch)."""
+    steps = [s for case in simulated["cases"] for s in case["steps"]]
+    assert sum(s["segments_changed"] for s in steps) >= 5
+    assert max(s["lost"] for s in steps) > 0
+
+
+def _has_cuda_compiler():
+    if importlib.util.find_spec("numba_cuda") is None:
+        return False
+    try:
+        from numba.cuda.cudadrv import nvvm
+
+        return bool(nvvm.is_available())
+    except Exception:  # no libNVVM: numba-cuda installed without the toolkit
+        return False
+
+
+@pytest.mark.skipif(not _has_cuda_compiler(), reason="numba-cuda with the CUDA compiler")
+def test_every_cuda_kernel_compiles_for_a_device():
+    """The per-contact update (walk, laws, damping) and every gather compile for sm_90
+    with the argument types of a real call: no device is needed, only the compiler."""
+    sizes = _run("ptx")["ptx_bytes"]
+    assert len(sizes) == 11 and min(sizes.values()) > 1000
+
+
+def _gpu_present():
+    if os.environ.get("NUMBA_ENABLE_CUDASIM") == "1":
+        return False
+    try:
+        from numba import cuda
+
+        return bool(cuda.is_available())
+    except Exception:
+        return False
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not _gpu_present(), reason="needs a CUDA device")
+def test_on_a_device_the_forces_agree_to_1e_12_and_repeat_bitwise():
+    sys.path.insert(0, str(CHECK.parent))
+    import _cuda_contact_check as check
+
+    from labquake.solver.contact._cuda_kernels import contact_forces_device
+
+    _, sim = check.assembly(12, 8, True)
+    m = sim.model
+    ref = check._cpu(sim, [a.copy() for a in sim.contacts.kernel_arrays()], np.zeros((0, 4)), True)
+    runs = []
+    for _ in range(2):
+        state = [a.copy() for a in sim.contacts.kernel_arrays()]
+        runs.append(check._call(contact_forces_device, sim, state, np.zeros((0, 4)), True,
+                                (sim.node_va, sim.node_vb, m.node_xi)))  # fmt: skip
+    for k in (1, 2):
+        assert np.array_equal(runs[0][k], runs[1][k])
+        assert check._max_rel(ref[k], runs[0][k]) < 1e-12
+
+
+# -- the incidences, against slow references -------------------------------------------
+
+
+def test_contact_incidence_lists_each_vertex_segments_and_nodes_in_order():
+    from labquake.solver.contact._cuda_kernels import contact_incidence
+
+    rng = np.random.default_rng(0)
+    n_vert, n_seg, n_nodes = 30, 40, 25
+    seg_a = rng.integers(0, n_vert, n_seg)
+    seg_b = (seg_a + 1 + rng.integers(0, n_vert - 1, n_seg)) % n_vert
+    node_va = rng.integers(0, n_vert, n_nodes)
+    node_vb = (node_va + 1) % n_vert
+    inc = contact_incidence(seg_a, seg_b, node_va, node_vb, n_vert)
+    for v in range(n_vert):
+        lo, hi = inc.vseg_ptr[v], inc.vseg_ptr[v + 1]
+        got = sorted(zip(inc.vseg_seg[lo:hi].tolist(), inc.vseg_end[lo:hi].tolist(), strict=True))
+        want = sorted([(j, 0) for j in range(n_seg) if seg_a[j] == v]
+                      + [(j, 1) for j in range(n_seg) if seg_b[j] == v])  # fmt: skip
+        assert got == want
+        lo, hi = inc.vnode_ptr[v], inc.vnode_ptr[v + 1]
+        got = list(zip(inc.vnode_node[lo:hi].tolist(), inc.vnode_end[lo:hi].tolist(), strict=True))
+        want = [(n, e) for n in range(n_nodes) for e, w in ((0, node_va[n]), (1, node_vb[n]))
+                if w == v]  # fmt: skip
+        assert got == want  # node order, a before b: the serial scatter's order
+
+
+def test_contact_incidence_refuses_a_vertex_on_too_many_segments():
+    from labquake.solver.contact._cuda_kernels import contact_incidence
+
+    seg_a = np.zeros(9, np.int64)
+    seg_b = np.arange(1, 10)
+    with pytest.raises(ValueError, match="vertex 0 ends 9 segments"):
+        contact_incidence(seg_a, seg_b, np.zeros(0, np.int64), np.zeros(0, np.int64), 10)
+
+
+def test_node_ranges_are_the_sorted_list_ranges_and_refuse_an_unsorted_list():
+    from labquake.solver.contact._cuda_kernels import node_ranges
+
+    c_node = np.array([0, 0, 2, 2, 2, 5, -7, -7])  # capacity beyond n = 6 ignored
+    ptr = node_ranges(c_node, 6, 7)
+    assert ptr.tolist() == [0, 2, 2, 5, 5, 5, 6, 6]
+    with pytest.raises(ValueError, match="not sorted by node"):
+        node_ranges(np.array([1, 0]), 2, 3)
