@@ -1,4 +1,4 @@
-"""The CUDA contact kernel against the serial CPU kernel, step by step (run as a script).
+"""The CUDA contact and finite-element kernels against the CPU kernels (run as a script).
 
 ``python tests/_cuda_contact_check.py MODE``: MODE ``simulate`` runs both on models of
 bonded grains (with rigid plates: CZM and wall laws) over several steps of motion, under
@@ -112,6 +112,45 @@ def simulate() -> dict:
             model.body_q[:, 2] += rng.normal(scale=2e-3, size=model.n_bodies)
             sim._update_points()
         out["cases"].append(case)
+    out["fem"] = fem()
+    return out
+
+
+def fem() -> list:
+    """The finite elements on the device against the CPU kernel: a graded mesh of a
+    trapezoid, small-strain and co-rotational (large rotation), Rayleigh damping on half
+    the elements, forces accumulated onto non-zero arrays."""
+    from labquake.solver.continuum import _kernels as FK
+    from labquake.solver.continuum._cuda_kernels import fem_forces_device
+    from labquake.solver.continuum.fem import ElasticMaterial, add_continuum
+    from labquake.solver.continuum.mesh import graded_mesh
+    from labquake.solver.model import empty_model
+
+    trapezoid = np.array([[0.0, 0.0], [2e-3, 0.0], [1.6e-3, 1e-3], [0.3e-3, 1e-3]])
+    mesh = graded_mesh(trapezoid, 100e-6, frontier=2, growth=1.4, seed=1, jitter=0.25)
+    out = []
+    for corot in (False, True):
+        model, _ = add_continuum(empty_model(1e-4), mesh, ElasticMaterial(70e9, 0.29, 2700.0),
+                                 rayleigh_beta=2e-9, corotational=corot)  # fmt: skip
+        beta = model.tri_beta.copy()
+        beta[::2] = 0.0
+        rng = np.random.default_rng(0)
+        th = 0.7 if corot else 0.0
+        rot = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+        q = model.point_q @ rot.T * 1.01 + 5e-8 * rng.standard_normal(model.point_q.shape)
+        v = rng.standard_normal(q.shape)
+        f0 = rng.standard_normal(q.shape)
+        args = (model.tri, model.tri_dndx, model.tri_area, model.tri_lam, model.tri_mu, beta,
+                model.corotational)  # fmt: skip
+        fe1, fd1, fe2, fd2 = f0.copy(), -f0, f0.copy(), -f0
+        e1 = FK.fem_forces(*args, q, v, fe1, fd1)
+        e2 = fem_forces_device(*args, q, v, fe2, fd2)
+        out.append({
+            "corot": corot, "elements": int(model.tri.shape[0]),
+            "bitwise": {"force_el": bool(np.array_equal(fe1, fe2)),
+                        "force_damp": bool(np.array_equal(fd1, fd2))},
+            "energy_rel": abs(e1 - e2) / abs(e1), "energy": e1,
+        })  # fmt: skip
     return out
 
 
@@ -167,11 +206,35 @@ def ptx() -> dict:
         "_energy_blocks": [f82, i82, 1, blk, i8],
         "_sum_blocks": [blk, i8, 1, True, sim.acc, i8],
     }
+    from labquake.solver.continuum import _cuda_kernels as F
+
+    tri = np.zeros((1, 3), np.int64)
+    f2 = np.zeros((1, 2))
+    f1 = np.zeros(1)
+    fem_calls = {
+        "_update_elements": [
+            tri,
+            np.zeros((1, 3, 2)),
+            f1,
+            f1,
+            f1,
+            f1,
+            True,
+            f2,
+            f2,
+            1,
+            np.zeros((1, F.REC_FEM)),
+        ],
+        "_gather_points": [i8, i8, i8, np.zeros((1, F.REC_FEM)), 1, f2, f2],
+        "_energy_blocks": [np.zeros((1, F.REC_FEM)), 1, f1],
+        "_sum_blocks": [f1, 1, f1],
+    }
     sizes = {}
-    for name, values in calls.items():
-        sig = tuple(numba.typeof(v) for v in values)
-        code, _ = cuda.compile_ptx(getattr(K, name).py_func, sig, cc=(9, 0))
-        sizes[name] = len(code)
+    for module, table in ((K, calls), (F, fem_calls)):
+        for name, values in table.items():
+            sig = tuple(numba.typeof(v) for v in values)
+            code, _ = cuda.compile_ptx(getattr(module, name).py_func, sig, cc=(9, 0))
+            sizes[f"{module.__name__.split('.')[-2]}.{name}"] = len(code)
     return {"ptx_bytes": sizes}
 
 

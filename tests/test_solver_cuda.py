@@ -1,5 +1,6 @@
-"""The CUDA contact kernel: the serial kernel's bits under numba's CUDA simulator, PTX for
-a real device where the CUDA compiler is installed, and the incidences it gathers through.
+"""The CUDA contact and finite-element kernels: the CPU kernels' bits under numba's CUDA
+simulator, PTX for a real device where the CUDA compiler is installed, and the incidences
+they gather through.
 
 The simulator runs in a subprocess (it replaces numba's CUDA module, so it must be chosen
 before that is first imported); ``tests/_cuda_contact_check.py`` does the comparisons.
@@ -58,6 +59,17 @@ def test_the_comparison_covers_walks_and_broken_bonds(simulated):
     assert max(s["lost"] for s in steps) > 0
 
 
+@pytest.mark.parametrize("kinematics", ["small strain", "co-rotational"])
+def test_cuda_finite_elements_give_the_cpu_bits(simulated, kinematics):
+    """Elastic and Rayleigh forces accumulated onto non-zero arrays equal the CPU kernel's
+    bit for bit (half the elements damped, a 0.7 rad rotation in the co-rotational case);
+    the strain energy, summed by blocks, agrees to rounding."""
+    case = simulated["fem"][kinematics == "co-rotational"]
+    assert case["corot"] is (kinematics == "co-rotational")
+    assert all(case["bitwise"].values()) and case["elements"] > 20
+    assert case["energy"] > 0.0 and case["energy_rel"] <= 1e-14
+
+
 def _has_cuda_compiler():
     if importlib.util.find_spec("numba_cuda") is None:
         return False
@@ -74,7 +86,7 @@ def test_every_cuda_kernel_compiles_for_a_device():
     """The per-contact update (walk, laws, damping) and every gather compile for sm_90
     with the argument types of a real call: no device is needed, only the compiler."""
     sizes = _run("ptx")["ptx_bytes"]
-    assert len(sizes) == 11 and min(sizes.values()) > 1000
+    assert len(sizes) == 15 and min(sizes.values()) > 1000
 
 
 def _gpu_present():
@@ -152,3 +164,14 @@ def test_node_ranges_are_the_sorted_list_ranges_and_refuse_an_unsorted_list():
     assert ptr.tolist() == [0, 2, 2, 5, 5, 5, 6, 6]
     with pytest.raises(ValueError, match="not sorted by node"):
         node_ranges(np.array([1, 0]), 2, 3)
+
+
+def test_point_incidence_lists_each_point_elements_in_element_order():
+    from labquake.solver.continuum._cuda_kernels import point_incidence
+
+    tri = np.random.default_rng(1).integers(0, 12, (40, 3))
+    inc = point_incidence(tri, 14)
+    for p in range(14):
+        lo, hi = inc.ptr[p], inc.ptr[p + 1]
+        got = list(zip(inc.el[lo:hi].tolist(), inc.corner[lo:hi].tolist(), strict=True))
+        assert got == [(e, k) for e in range(40) for k in range(3) if tri[e, k] == p]

@@ -55,6 +55,78 @@ def _gradient(tri, dndx, e, field):
     return f00, f01, f10, f11
 
 
+@njit(cache=True, inline="always")
+def element_update(e, tri, dndx, area, lam, mu, beta, corot, point_q, point_v):
+    """Triangle ``e``'s strain energy and the forces it sends to its corners.
+
+    The one per-element step of :func:`fem_forces` and of the CUDA kernel
+    (:mod:`~labquake.solver.continuum._cuda_kernels`).  Returns ``(i0, i1, i2, w, damped,
+    e0x, e0y, d0x, d0y, e1x, ..., d2y)``: the corner points, the strain energy [J/m],
+    whether the element has Rayleigh damping, and for each corner the elastic (``e``) and
+    damping (``d``) force terms that the corner *subtracts* [N/m] (f_i = -A P grad N_i).
+    """
+    i0 = tri[e, 0]
+    i1 = tri[e, 1]
+    i2 = tri[e, 2]
+    f00, f01, f10, f11 = _gradient(tri, dndx, e, point_q)
+    c, s = _rotation(f00, f01, f10, f11, corot)
+    # U = R^T F (symmetric for the polar rotation; sym() keeps small strain exact)
+    u00 = c * f00 + s * f10
+    u01 = c * f01 + s * f11
+    u10 = -s * f00 + c * f10
+    u11 = -s * f01 + c * f11
+    exx = u00 - 1.0
+    eyy = u11 - 1.0
+    exy = 0.5 * (u01 + u10)
+    la = lam[e]
+    m2 = 2.0 * mu[e]
+    tr = exx + eyy
+    sxx = la * tr + m2 * exx
+    syy = la * tr + m2 * eyy
+    sxy = m2 * exy
+    a = area[e]
+    w = 0.5 * a * (sxx * exx + syy * eyy + 2.0 * sxy * exy)
+    # damping stress on sym(R^T dF/dt)
+    b = beta[e]
+    dxx = dyy = dxy = 0.0
+    if b > 0.0:
+        g00, g01, g10, g11 = _gradient(tri, dndx, e, point_v)
+        r00 = c * g00 + s * g10
+        r01 = c * g01 + s * g11
+        r10 = -s * g00 + c * g10
+        r11 = -s * g01 + c * g11
+        rxy = 0.5 * (r01 + r10)
+        rtr = r00 + r11
+        dxx = b * (la * rtr + m2 * r00)
+        dyy = b * (la * rtr + m2 * r11)
+        dxy = b * m2 * rxy
+    # P = R sigma (first Piola-Kirchhoff), f_i = -A P grad N_i
+    p00 = c * sxx - s * sxy
+    p01 = c * sxy - s * syy
+    p10 = s * sxx + c * sxy
+    p11 = s * sxy + c * syy
+    q00 = c * dxx - s * dxy
+    q01 = c * dxy - s * dyy
+    q10 = s * dxx + c * dxy
+    q11 = s * dxy + c * dyy
+    # f_i = -A P grad N_i: the terms each corner subtracts (elastic x, y; damping x, y)
+    g0x = dndx[e, 0, 0]
+    g0y = dndx[e, 0, 1]
+    g1x = dndx[e, 1, 0]
+    g1y = dndx[e, 1, 1]
+    g2x = dndx[e, 2, 0]
+    g2y = dndx[e, 2, 1]
+    return (
+        i0, i1, i2, w, b > 0.0,
+        a * (p00 * g0x + p01 * g0y), a * (p10 * g0x + p11 * g0y),
+        a * (q00 * g0x + q01 * g0y), a * (q10 * g0x + q11 * g0y),
+        a * (p00 * g1x + p01 * g1y), a * (p10 * g1x + p11 * g1y),
+        a * (q00 * g1x + q01 * g1y), a * (q10 * g1x + q11 * g1y),
+        a * (p00 * g2x + p01 * g2y), a * (p10 * g2x + p11 * g2y),
+        a * (q00 * g2x + q01 * g2y), a * (q10 * g2x + q11 * g2y),
+    )  # fmt: skip
+
+
 @njit(cache=True)
 def fem_forces(
     tri, dndx, area, lam, mu, beta, corot, point_q, point_v, force_el, force_damp
@@ -83,59 +155,26 @@ def fem_forces(
     """
     energy = 0.0
     for e in range(tri.shape[0]):
-        i0 = tri[e, 0]
-        i1 = tri[e, 1]
-        i2 = tri[e, 2]
-        f00, f01, f10, f11 = _gradient(tri, dndx, e, point_q)
-        c, s = _rotation(f00, f01, f10, f11, corot)
-        # U = R^T F (symmetric for the polar rotation; sym() keeps small strain exact)
-        u00 = c * f00 + s * f10
-        u01 = c * f01 + s * f11
-        u10 = -s * f00 + c * f10
-        u11 = -s * f01 + c * f11
-        exx = u00 - 1.0
-        eyy = u11 - 1.0
-        exy = 0.5 * (u01 + u10)
-        la = lam[e]
-        m2 = 2.0 * mu[e]
-        tr = exx + eyy
-        sxx = la * tr + m2 * exx
-        syy = la * tr + m2 * eyy
-        sxy = m2 * exy
-        a = area[e]
-        energy += 0.5 * a * (sxx * exx + syy * eyy + 2.0 * sxy * exy)
-        # damping stress on sym(R^T dF/dt)
-        b = beta[e]
-        dxx = dyy = dxy = 0.0
-        if b > 0.0:
-            g00, g01, g10, g11 = _gradient(tri, dndx, e, point_v)
-            r00 = c * g00 + s * g10
-            r01 = c * g01 + s * g11
-            r10 = -s * g00 + c * g10
-            r11 = -s * g01 + c * g11
-            rxy = 0.5 * (r01 + r10)
-            rtr = r00 + r11
-            dxx = b * (la * rtr + m2 * r00)
-            dyy = b * (la * rtr + m2 * r11)
-            dxy = b * m2 * rxy
-        # P = R sigma (first Piola-Kirchhoff), f_i = -A P grad N_i
-        p00 = c * sxx - s * sxy
-        p01 = c * sxy - s * syy
-        p10 = s * sxx + c * sxy
-        p11 = s * sxy + c * syy
-        q00 = c * dxx - s * dxy
-        q01 = c * dxy - s * dyy
-        q10 = s * dxx + c * dxy
-        q11 = s * dxy + c * dyy
-        for k in range(3):
-            p = i0 if k == 0 else (i1 if k == 1 else i2)
-            gx = dndx[e, k, 0]
-            gy = dndx[e, k, 1]
-            force_el[p, 0] -= a * (p00 * gx + p01 * gy)
-            force_el[p, 1] -= a * (p10 * gx + p11 * gy)
-            if b > 0.0:
-                force_damp[p, 0] -= a * (q00 * gx + q01 * gy)
-                force_damp[p, 1] -= a * (q10 * gx + q11 * gy)
+        (
+            i0, i1, i2, w, damped,
+            e0x, e0y, d0x, d0y, e1x, e1y, d1x, d1y, e2x, e2y, d2x, d2y,
+        ) = element_update(e, tri, dndx, area, lam, mu, beta, corot, point_q, point_v)  # fmt: skip
+        energy += w
+        force_el[i0, 0] -= e0x
+        force_el[i0, 1] -= e0y
+        if damped:
+            force_damp[i0, 0] -= d0x
+            force_damp[i0, 1] -= d0y
+        force_el[i1, 0] -= e1x
+        force_el[i1, 1] -= e1y
+        if damped:
+            force_damp[i1, 0] -= d1x
+            force_damp[i1, 1] -= d1y
+        force_el[i2, 0] -= e2x
+        force_el[i2, 1] -= e2y
+        if damped:
+            force_damp[i2, 0] -= d2x
+            force_damp[i2, 1] -= d2y
     return energy
 
 
