@@ -33,16 +33,11 @@ import numpy as np
 from numba import config, cuda
 
 from ._kernels import (
-    ACC_BOND,
     ACC_ELASTIC,
     ACC_STRIP,
     ENERGY_BLOCK,
-    LAW_BLOCK,
-    LAW_CZM,
-    LAW_MEMBRANE,
-    LAW_TIE,
-    LAW_WALL,
     N_LAWS,
+    add_energy,
     contact_update,
 )
 
@@ -274,39 +269,16 @@ def _energy_blocks(rec, rec_i, n_contacts, blk, blk_hits):
     i0 = k * ENERGY_BLOCK
     if i0 >= n_contacts:
         return
-    bond_czm = bond_wall = bond_mem = bond_tie = bond_blk = 0.0
-    el_czm = el_wall = el_mem = el_tie = el_blk = 0.0
+    sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     hits = 0
     for i in range(i0, min(i0 + ENERGY_BLOCK, n_contacts)):
         row = rec_i[i, 2]
         dw = rec[i, 12]
         e_el = rec[i, 13]
         hits += rec_i[i, 3]
-        if row == LAW_CZM:
-            bond_czm -= dw
-            el_czm += e_el
-        elif row == LAW_WALL:
-            bond_wall -= dw
-            el_wall += e_el
-        elif row == LAW_MEMBRANE:
-            bond_mem -= dw
-            el_mem += e_el
-        elif row == LAW_TIE:
-            bond_tie -= dw
-            el_tie += e_el
-        else:
-            bond_blk -= dw
-            el_blk += e_el
-    blk[k, ACC_BOND + LAW_CZM] = bond_czm
-    blk[k, ACC_BOND + LAW_WALL] = bond_wall
-    blk[k, ACC_BOND + LAW_MEMBRANE] = bond_mem
-    blk[k, ACC_BOND + LAW_TIE] = bond_tie
-    blk[k, ACC_BOND + LAW_BLOCK] = bond_blk
-    blk[k, ACC_ELASTIC + LAW_CZM] = el_czm
-    blk[k, ACC_ELASTIC + LAW_WALL] = el_wall
-    blk[k, ACC_ELASTIC + LAW_MEMBRANE] = el_mem
-    blk[k, ACC_ELASTIC + LAW_TIE] = el_tie
-    blk[k, ACC_ELASTIC + LAW_BLOCK] = el_blk
+        sums = add_energy(sums, row, dw, e_el)
+    for j in range(ACC_STRIP):
+        blk[k, j] = sums[j]
     blk_hits[k] = hits
 
 

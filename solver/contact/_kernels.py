@@ -866,6 +866,34 @@ def contact_update(i, nodes, verts, segs, state, law, c_damp, split, energy):
     )  # fmt: skip
 
 
+@njit(cache=True, inline="always")
+def add_energy(sums, row, dw, e_el):
+    """One contact's bond work ``dw`` and elastic energy ``e_el`` added to the sums of its
+    law ``row``: ``sums`` holds the bond work then the elastic energy of each law, in the
+    order of their entries of the accumulator ``acc`` (``ACC_BOND + law``, ``ACC_ELASTIC +
+    law``).  Scalars, not an array: the sums stay out of the loop's memory traffic."""
+    bond_czm, bond_wall, bond_mem, bond_tie, bond_blk, el_czm, el_wall, el_mem, el_tie, el_blk = (
+        sums
+    )
+    if row == LAW_CZM:
+        bond_czm -= dw
+        el_czm += e_el
+    elif row == LAW_WALL:
+        bond_wall -= dw
+        el_wall += e_el
+    elif row == LAW_MEMBRANE:
+        bond_mem -= dw
+        el_mem += e_el
+    elif row == LAW_TIE:
+        bond_tie -= dw
+        el_tie += e_el
+    else:
+        bond_blk -= dw
+        el_blk += e_el
+    return (bond_czm, bond_wall, bond_mem, bond_tie, bond_blk,
+            el_czm, el_wall, el_mem, el_tie, el_blk)  # fmt: skip
+
+
 # _nrt=False: the kernel allocates nothing, and without numba's reference counting the
 # arrays handed to the inlined segment walk are not incref'd and decref'd (atomic
 # operations, six arrays) for every contact, which numba's pruning cannot remove across
@@ -960,8 +988,7 @@ def contact_forces(
     acc[:ACC_STRIP] = 0.0
     # the energies are summed over blocks of ENERGY_BLOCK contacts, then the blocks in order:
     # the parallel kernel sums blocks on its threads and gets these bits
-    bond_czm = bond_wall = bond_mem = bond_tie = bond_blk = 0.0
-    el_czm = el_wall = el_mem = el_tie = el_blk = 0.0
+    sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     stuck = 0
     split = c_damp.shape[0] > 0
     nodes = (node_pos, node_vel, node_invm, node_w)
@@ -976,35 +1003,11 @@ def contact_forces(
         ) = contact_update(i, nodes, verts, segs, state, law, c_damp, split, energy)  # fmt: skip
         if hit:
             stuck += 1
-        # constant indices per law keep the accumulators out of the loop's memory traffic
-        if row == LAW_CZM:
-            bond_czm -= dw
-            el_czm += e_el
-        elif row == LAW_WALL:
-            bond_wall -= dw
-            el_wall += e_el
-        elif row == LAW_MEMBRANE:
-            bond_mem -= dw
-            el_mem += e_el
-        elif row == LAW_TIE:
-            bond_tie -= dw
-            el_tie += e_el
-        else:
-            bond_blk -= dw
-            el_blk += e_el
+        sums = add_energy(sums, row, dw, e_el)
         if i % ENERGY_BLOCK == ENERGY_BLOCK - 1 or i == n_contacts - 1:
-            acc[ACC_BOND + LAW_CZM] += bond_czm
-            acc[ACC_BOND + LAW_WALL] += bond_wall
-            acc[ACC_BOND + LAW_MEMBRANE] += bond_mem
-            acc[ACC_BOND + LAW_TIE] += bond_tie
-            acc[ACC_BOND + LAW_BLOCK] += bond_blk
-            acc[ACC_ELASTIC + LAW_CZM] += el_czm
-            acc[ACC_ELASTIC + LAW_WALL] += el_wall
-            acc[ACC_ELASTIC + LAW_MEMBRANE] += el_mem
-            acc[ACC_ELASTIC + LAW_TIE] += el_tie
-            acc[ACC_ELASTIC + LAW_BLOCK] += el_blk
-            bond_czm = bond_wall = bond_mem = bond_tie = bond_blk = 0.0
-            el_czm = el_wall = el_mem = el_tie = el_blk = 0.0
+            for k in range(ACC_STRIP):
+                acc[k] += sums[k]
+            sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         if not active:
             continue
         node_f[n, 0] += fx

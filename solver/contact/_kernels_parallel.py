@@ -35,16 +35,11 @@ import numpy as np
 from numba import njit, prange
 
 from ._kernels import (
-    ACC_BOND,
     ACC_ELASTIC,
     ACC_STRIP,
     ENERGY_BLOCK,
-    LAW_BLOCK,
-    LAW_CZM,
-    LAW_MEMBRANE,
-    LAW_TIE,
-    LAW_WALL,
     N_LAWS,
+    add_energy,
     contact_update,
 )
 
@@ -85,8 +80,7 @@ def _contact_range(
     while k_ < i1 and c_node[k_] == straddle:
         rec[14, k_] = 0.0
         k_ += 1
-    bond_czm = bond_wall = bond_mem = bond_tie = bond_blk = 0.0
-    el_czm = el_wall = el_mem = el_tie = el_blk = 0.0
+    sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     stuck = 0
     split = c_damp.shape[0] > 0
     nodes = (node_pos, node_vel, node_invm, node_w)
@@ -110,34 +104,11 @@ def _contact_range(
         ) = contact_update(i, nodes, verts, segs, state, law, c_damp, split, energy)  # fmt: skip
         if hit:
             stuck += 1
-        if row == LAW_CZM:
-            bond_czm -= dw
-            el_czm += e_el
-        elif row == LAW_WALL:
-            bond_wall -= dw
-            el_wall += e_el
-        elif row == LAW_MEMBRANE:
-            bond_mem -= dw
-            el_mem += e_el
-        elif row == LAW_TIE:
-            bond_tie -= dw
-            el_tie += e_el
-        else:
-            bond_blk -= dw
-            el_blk += e_el
+        sums = add_energy(sums, row, dw, e_el)
         if i % ENERGY_BLOCK == ENERGY_BLOCK - 1 or i == n_contacts - 1:
-            blk[i // ENERGY_BLOCK, ACC_BOND + LAW_CZM] = bond_czm
-            blk[i // ENERGY_BLOCK, ACC_BOND + LAW_WALL] = bond_wall
-            blk[i // ENERGY_BLOCK, ACC_BOND + LAW_MEMBRANE] = bond_mem
-            blk[i // ENERGY_BLOCK, ACC_BOND + LAW_TIE] = bond_tie
-            blk[i // ENERGY_BLOCK, ACC_BOND + LAW_BLOCK] = bond_blk
-            blk[i // ENERGY_BLOCK, ACC_ELASTIC + LAW_CZM] = el_czm
-            blk[i // ENERGY_BLOCK, ACC_ELASTIC + LAW_WALL] = el_wall
-            blk[i // ENERGY_BLOCK, ACC_ELASTIC + LAW_MEMBRANE] = el_mem
-            blk[i // ENERGY_BLOCK, ACC_ELASTIC + LAW_TIE] = el_tie
-            blk[i // ENERGY_BLOCK, ACC_ELASTIC + LAW_BLOCK] = el_blk
-            bond_czm = bond_wall = bond_mem = bond_tie = bond_blk = 0.0
-            el_czm = el_wall = el_mem = el_tie = el_blk = 0.0
+            for k in range(ACC_STRIP):
+                blk[i // ENERGY_BLOCK, k] = sums[k]
+            sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         if not active:
             continue
         # the node side: directly, or (the node shared with the chunk before) to rec
