@@ -3,7 +3,9 @@
 - :func:`detect_events` — space–time detection and measurement (``detect.py``)
 - :func:`catalogue_run` — the one catalogue step of a run: its loading stage, thresholds
   from the loading velocity and the noise floor (:func:`noise_floor`), events of a few
-  samples and stations, families (``catalogue.py``, ``noise.py``)
+  samples and stations, families (``catalogue.py``, ``noise.py``); :func:`catalogue_flags`
+  counts the estimates a reader must be told about (negative energies, stress increases,
+  truncated events)
 - :func:`cluster_events`, :func:`window_clusters` — foreshock–mainshock–aftershock families
   (``cluster.py``)
 - :func:`to_obspy`, :func:`from_obspy`, :func:`write_quakeml`, :func:`read_quakeml` — ObsPy
@@ -19,8 +21,16 @@ from labquake._lazy import attach
 
 if TYPE_CHECKING:  # the exports, imported on first use (labquake/_lazy.py)
     from . import sequences, synthetic
-    from .catalogue import DETECTION_DEFAULTS, DetectionDefaults, catalogue_run, plan_detection
-    from .cluster import cluster_events, nearest_neighbours, window_clusters
+    from .catalogue import (
+        DETECTION_DEFAULTS,
+        DetectionDefaults,
+        catalogue_flags,
+        catalogue_run,
+        describe_flags,
+        loading_start,
+        plan_detection,
+    )
+    from .cluster import cluster_events, nearest_neighbours, nearest_neighbours_map, window_clusters
     from .detect import DetectOptions, detect_events, moment_magnitude, p_wave_speed
     from .noise import NoiseFloor, noise_floor
     from .quakeml import (

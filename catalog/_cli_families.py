@@ -64,16 +64,38 @@ def _check_number(option: str, value, low=None, high=None, low_open=False) -> No
         raise ValueError(f"{option} is {value!r}; expected {expected}")
 
 
-def read_events_file(path):
-    """Read a catalogue from CSV, Parquet or QuakeML (by suffix)."""
+def read_events_file(path, command: str | None = None):
+    """Read a catalogue from CSV, Parquet or QuakeML (by suffix), refusing duplicated
+    event ids and events that end before they start (as ``read_catalog`` does) in QuakeML
+    too; with ``command``, the readers' warnings (units converted, repeated events) are
+    printed as ``labquake COMMAND: warning: ...`` lines on stderr."""
+    import sys
+    import warnings
+
     path = Path(path)
-    if _check_events_file(path) == "quakeml":
-        from .quakeml import read_quakeml
+    with warnings.catch_warnings(record=command is not None) as caught:
+        if command is not None:
+            warnings.simplefilter("always")
+        if _check_events_file(path) == "quakeml":
+            from labquake.data_schema.catalog import check_rows, duplicate_events
 
-        return read_quakeml(path)
-    from labquake.data_schema import read_catalog
+            from .quakeml import read_quakeml
 
-    return read_catalog(path)
+            events = read_quakeml(path)
+            check_rows(events, where=f"{path.name}: ")
+            repeated = duplicate_events(events)
+            if repeated is not None:
+                warnings.warn(f"{path.name}: {repeated}", UserWarning, stacklevel=2)
+        else:
+            from labquake.data_schema import read_catalog
+
+            events = read_catalog(path)
+    for w in caught or ():
+        if issubclass(w.category, UserWarning):
+            print(f"labquake {command}: warning: {w.message}", file=sys.stderr)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return events
 
 
 def write_events_file(events, path, format: str | None = None, attrs=None) -> Path:
@@ -130,9 +152,9 @@ def _check_cluster(args) -> None:
 
 def _cmd_cluster(args) -> int:
     _check_cluster(args)
-    from .cluster import WINDOW_OPTIONS, cluster_events
+    from .cluster import DISTANCE_LABELS, WINDOW_OPTIONS, cluster_events
 
-    events = read_events_file(args.events)
+    events = read_events_file(args.events, "cluster")
     options = {
         "method": args.method,
         "b": args.b,
@@ -171,6 +193,10 @@ def _cmd_cluster(args) -> int:
         th = info["threshold"]
         line += f"; eta0 = {info['eta0']:.4g} ({th['method']}"
         line += f": {th['reason']})" if th.get("reason") else ")"
+    used, d_f = out.attrs["cluster_distance"], out.attrs["cluster_d_f"]
+    line += f"; distance {used} ({DISTANCE_LABELS[used]}"
+    line += ", chosen automatically)" if args.distance == "auto" else ")"
+    line += f", d_f = {d_f:g}" if d_f is not None else ""
     print(f"{line} -> {path}")
     return 0
 
@@ -193,7 +219,7 @@ def _cmd_export(args) -> int:
     import warnings
 
     _check_export(args)
-    events = read_events_file(args.events)
+    events = read_events_file(args.events, "export")
     rewritten = 0
     if args.rewrite_ids:
         from .quakeml import rewrite_invalid_ids
@@ -249,9 +275,22 @@ def add_cluster_parser(subparsers) -> None:
     p.add_argument("--method", choices=("nearest-neighbour", "window"), default="nearest-neighbour")
     p.add_argument("--eta0", type=float, default=None, help="threshold eta0 [s m^d_f]")
     p.add_argument("--b", type=float, default=1.0, help="b-value in eta [1.0]")
-    p.add_argument("--d-f", dest="d_f", type=float, default=1.0, help="fractal dimension [1.0]")
+    p.add_argument(
+        "--d-f",
+        dest="d_f",
+        type=float,
+        default=None,
+        help="fractal dimension [1 along the fault, 1.6 epicentral, 2.2 hypocentral]",
+    )
     p.add_argument("--q", type=float, default=0.5, help="T/R split of the magnitude term [0.5]")
-    p.add_argument("--distance", choices=("hypocentre", "rupture"), default="hypocentre")
+    p.add_argument(
+        "--distance",
+        choices=("auto", "hypocentre", "rupture", "epicentral", "hypocentral"),
+        default="auto",
+        help="auto: epicentral (great-circle, sphere of 6371 km) when the catalogue has "
+        "latitude/longitude, else hypocentre (along-fault x_hypo); hypocentral uses depth "
+        "[auto]",
+    )
     p.add_argument("--r-min", dest="r_min", type=float, default=None, help="distance floor [m]")
     p.add_argument("--threshold-rule", choices=("antimode", "bayes"), default="antimode")
     p.add_argument("--fallback-nsigma", type=float, default=2.0, help="unimodal fallback k [2]")

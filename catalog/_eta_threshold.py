@@ -5,7 +5,10 @@ below when its modes are clearly separated; otherwise, if the links are closer t
 time-randomized copies of the catalogue (:func:`randomization_test`; Zaliapin & Ben-Zion
 2020, J. Geophys. Res. 125, e2018JB017120), a 2-D Gaussian mixture in
 (log10 T, log10 R) (:func:`estimate_eta0_2d`; Zaliapin & Ben-Zion 2013) with as many
-links below η0 as it assigns to the clustered mode; else the fallback.  The rest of this
+links below η0 as it assigns to the clustered mode; else the fallback.  With map
+distances (``rule2d="expected-f1"``) every clustered catalogue, a clear 1-D dip
+included, takes the 2-D mixture, and η0 maximises the F1 expected under its posteriors
+(:func:`expected_f1_threshold`).  The rest of this
 docstring is the 1-D mixture (``threshold_method="mixture1d"``).
 
 Reference: Zaliapin & Ben-Zion (2013), J. Geophys. Res. 118, 2847–2864: log10 η of a
@@ -379,7 +382,46 @@ def count_threshold(log_eta, fraction: float) -> float:
     return float(0.5 * (ys[k - 1] + ys[k]))
 
 
-def estimate_eta0_2d(log_t, log_r, *, log_eta=None, time=None, min_weight: float = 0.02) -> dict:
+RULES_2D = ("count", "expected-f1")
+"""How :func:`estimate_eta0_2d` places η0 from the 2-D mixture."""
+
+
+def expected_f1_threshold(log_eta, p_clustered) -> tuple[float, float, int]:
+    """log10 η0 that maximises the F1 of "triggered" expected under the posteriors.
+
+    With the links in increasing order of η and p_i the posterior probability that link i
+    belongs to the clustered component, keeping the k closest has the expected F1
+    (ratio of the expectations) ``2 Σ_{i<=k} p_i / (k + Σ_i p_i)``; k is the best of
+    these over the cuts between distinct η values (k = 0 included), and log10 η0 the
+    midpoint between the k-th and the next value.  Returns ``(log10_eta0,
+    expected_f1, k)``.
+    """
+    y = np.asarray(log_eta, dtype=np.float64)
+    p = np.asarray(p_clustered, dtype=np.float64)
+    order = np.argsort(y, kind="stable")
+    ys, ps = y[order], p[order]
+    n = ys.size
+    if n == 0:
+        return -np.inf, 0.0, 0
+    k = np.arange(1, n + 1)
+    ef1 = 2.0 * np.cumsum(ps) / (k + ps.sum())
+    ef1[:-1][ys[1:] == ys[:-1]] = -1.0  # a threshold cannot split equal values
+    best = int(np.argmax(ef1))
+    if not ef1[best] > 0.0:
+        return float(ys[0]), 0.0, 0
+    hi = ys[best + 1] if best + 1 < n else ys[best] + 1.0
+    return float(0.5 * (ys[best] + hi)), float(ef1[best]), best + 1
+
+
+def estimate_eta0_2d(
+    log_t,
+    log_r,
+    *,
+    log_eta=None,
+    time=None,
+    min_weight: float = 0.02,
+    rule: str = "count",
+) -> dict:
     """log10 η0 from a 2-D Gaussian mixture in (log10 T, log10 R) and the count rule.
 
     Zaliapin & Ben-Zion (2013, J. Geophys. Res. 118, 2847–2864) show the joint
@@ -387,10 +429,13 @@ def estimate_eta0_2d(log_t, log_r, *, log_eta=None, time=None, min_weight: float
     background mode along a line log T + log R = const and a clustered mode at smaller
     T and R.  A two-component mixture is fitted in that plane
     (:func:`em_two_gaussians_2d`); the component with the smaller mean log10 η is the
-    clustered one and its weight φ is the estimated fraction of triggered links.  The
-    threshold is then placed so that a fraction φ of the links lies below it
-    (:func:`count_threshold`, on ``log_eta``, default ``log_t + log_r``): as many links
-    are kept as the mixture assigns to the clustered mode, taken in order of η.
+    clustered one and its weight φ is the estimated fraction of triggered links.  With
+    ``rule="count"`` (default) the threshold is then placed so that a fraction φ of the
+    links lies below it (:func:`count_threshold`, on ``log_eta``, default ``log_t +
+    log_r``): as many links are kept as the mixture assigns to the clustered mode, taken
+    in order of η.  With ``rule="expected-f1"`` (the default of map distances) it is
+    the cut in order of η that maximises the F1 expected under the posterior
+    probabilities of the clustered component (:func:`expected_f1_threshold`).
 
     Above :data:`EXACT_MAX` links the mixture is fitted to every k-th link in time order
     (``time``; row order without it), k = ceil(n / EXACT_MAX); the count is taken on all
@@ -399,8 +444,11 @@ def estimate_eta0_2d(log_t, log_r, *, log_eta=None, time=None, min_weight: float
     Returns a dict with ``method`` ("mixture2d" or "fallback" when a component collapses
     or weighs less than ``min_weight``; the caller then supplies the value),
     ``log10_eta0``, ``clustered_fraction``, ``weights``, ``means``, ``covariances``,
-    ``n_fit`` and ``reason``.
+    ``n_fit``, ``reason`` and ``rule`` (with ``"expected-f1"`` also ``expected_f1`` and
+    ``kept``, the number of links below η0).
     """
+    if rule not in RULES_2D:
+        raise ValueError(f"estimate_eta0_2d: rule={rule!r}; expected one of {RULES_2D}")
     log_t = np.asarray(log_t, dtype=np.float64)
     log_r = np.asarray(log_r, dtype=np.float64)
     log_eta = log_t + log_r if log_eta is None else np.asarray(log_eta, dtype=np.float64)
@@ -427,11 +475,14 @@ def estimate_eta0_2d(log_t, log_r, *, log_eta=None, time=None, min_weight: float
         out.update(method="fallback", reason=f"2-D mixture: {why}")
         return out
     phi = float(w[0])
-    out.update(
-        method="mixture2d",
-        clustered_fraction=phi,
-        log10_eta0=count_threshold(log_eta[ok], phi),
-    )
+    out.update(method="mixture2d", clustered_fraction=phi, rule=rule)
+    if rule == "count":
+        out["log10_eta0"] = count_threshold(log_eta[ok], phi)
+        return out
+    logp = np.c_[_log_gauss_2d(X, w[0], mu[0], cov[0]), _log_gauss_2d(X, w[1], mu[1], cov[1])]
+    p = np.exp(logp[:, 0] - np.logaddexp(logp[:, 0], logp[:, 1]))
+    value, ef1, kept = expected_f1_threshold(log_eta[ok], p)
+    out.update(log10_eta0=value, expected_f1=ef1, kept=kept)
     return out
 
 
@@ -488,6 +539,7 @@ def estimate_eta0_auto(
     fallback_nsigma: float = 2.0,
     min_weight: float = 0.02,
     min_links: int = 20,
+    rule2d: str = "count",
 ) -> dict:
     """The default threshold of :func:`labquake.catalog.cluster_events`.
 
@@ -506,6 +558,11 @@ def estimate_eta0_auto(
         randomization steps; ``"auto"``: the rule below.
     rule, fallback_nsigma, min_weight, min_links :
         As in :func:`estimate_eta0`.
+    rule2d : {"count", "expected-f1"}, default "count"
+        How the 2-D mixture places η0 (:func:`estimate_eta0_2d`).  ``"expected-f1"``
+        (what :func:`~labquake.catalog.cluster_events` uses with map distances) also
+        changes step 1: a clear dip only says that the catalogue is clustered, and the
+        threshold still comes from the 2-D mixture (the 1-D antimode if that collapses).
 
     The rule (``"auto"``):
 
@@ -531,6 +588,8 @@ def estimate_eta0_auto(
         raise ValueError(
             f"cluster_events: threshold_method={method!r}; expected one of {THRESHOLD_METHODS}"
         )
+    if rule2d not in RULES_2D:
+        raise ValueError(f"estimate_eta0_auto: rule2d={rule2d!r}; expected one of {RULES_2D}")
     y = np.asarray(log_eta, dtype=np.float64)
     fit1 = estimate_eta0(
         y, rule=rule, fallback_nsigma=fallback_nsigma, min_weight=min_weight, min_links=min_links
@@ -551,13 +610,19 @@ def estimate_eta0_auto(
 
     if n < min_links:
         return fallback(fit1["reason"] or f"only {n} links", "too few links")
+    clear_dip = False
     if method == "auto":
         ratio = dip_ratio(fit1)
         out["dip_ratio"] = ratio
-        if fit1["method"] == "mixture" and ratio <= DIP_MAX:
+        clear_dip = fit1["method"] == "mixture" and ratio <= DIP_MAX
+        dip_text = f"1-D mixture with a clear dip (dip ratio {ratio:.2f} <= {DIP_MAX})"
+        if clear_dip and rule2d == "count":
             out.update({k: v for k, v in fit1.items() if k not in out})
-            out["choice"] = f"1-D mixture with a clear dip (dip ratio {ratio:.2f} <= {DIP_MAX})"
+            out["choice"] = dip_text
             return out
+    if method == "auto" and clear_dip:
+        choice = dip_text + "; clustered; 2-D mixture, expected-F1 threshold"
+    elif method == "auto":
         from_1d = (
             f"1-D mixture without a clear dip (dip ratio {ratio:.2f} > {DIP_MAX})"
             if fit1["method"] == "mixture"
@@ -572,13 +637,21 @@ def estimate_eta0_auto(
                 from_1d + "; not clustered",
             )
         choice = from_1d + f"; clustered (randomization z = {test['z']:.1f}); 2-D mixture"
+        if rule2d != "count":
+            choice += ", expected-F1 threshold"
     else:
         choice = "2-D mixture (mixture2d)"
     t_links = None if time is None else np.asarray(time)[finite]
     lt = np.asarray(log_t, dtype=np.float64)[finite]
     lr = np.asarray(log_r, dtype=np.float64)[finite]
-    fit2 = estimate_eta0_2d(lt, lr, log_eta=y[finite], time=t_links, min_weight=min_weight)
+    fit2 = estimate_eta0_2d(
+        lt, lr, log_eta=y[finite], time=t_links, min_weight=min_weight, rule=rule2d
+    )
     out["mixture2d"] = fit2
+    if fit2["method"] != "mixture2d" and clear_dip:  # the 1-D antimode after all
+        out.update({k: v for k, v in fit1.items() if k not in out})
+        out["choice"] = f"{dip_text}; the 2-D mixture failed ({fit2['reason']})"
+        return out
     if fit2["method"] != "mixture2d":
         return fallback(fit2["reason"], choice)
     out.update(method="mixture2d", log10_eta0=fit2["log10_eta0"], reason="", choice=choice)

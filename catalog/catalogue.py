@@ -36,7 +36,9 @@ __all__ = [
     "DETECTION_DEFAULTS",
     "DetectionDefaults",
     "DetectionPlan",
+    "catalogue_flags",
     "catalogue_run",
+    "describe_flags",
     "loading_start",
     "plan_detection",
 ]
@@ -226,3 +228,77 @@ def catalogue_run(run, history=None, *, threshold=None, threshold_off=None, clus
     events.attrs = {**attrs, **events.attrs, **plan.as_attrs(), "units": units,
                     "detection_defaults": str(asdict(defaults))}  # fmt: skip
     return events
+
+
+# energy columns whose negative estimates are flagged, with their symbols
+_ENERGIES = (("energy_radiated", "E_R"), ("energy_fracture", "E_G"),
+             ("energy_dissipated", "E_D"))  # fmt: skip
+
+
+def catalogue_flags(events, loading_start: float | None = None) -> dict:
+    """Count the events whose estimates a reader should know about before using them.
+
+    None of them is an error, so none is hidden: a negative energy estimate (radiated,
+    fracture or dissipated: the stress record's ringing and back-slip in the integrals), a
+    negative stress drop (the stress rose over the rupture), a truncated event (cut by
+    the record's or the fault's ends, or a long gap: its size is a lower bound), and,
+    given ``loading_start`` [s], an event that starts before the loading stage (the
+    isotropic stage's slip, which :func:`catalogue_run` leaves out).
+
+    Returns
+    -------
+    dict
+        ``n_events``, ``negative_energy`` (events with any negative energy estimate),
+        ``negative`` ({symbol: count} per energy column), ``stress_increase``,
+        ``truncated``, ``largest_truncated`` (the event of largest moment is truncated),
+        ``before_loading`` and ``out_of_plane_width`` (from ``attrs``, NaN when absent).
+    """
+    n = len(events)
+    negative, any_negative = {}, np.zeros(n, bool)
+    for column, symbol in _ENERGIES:
+        if column in events.columns:
+            below = np.asarray(events[column], float) < 0
+            negative[symbol] = int(below.sum())
+            any_negative |= below
+    stress_increase = 0
+    if "stress_drop" in events.columns:
+        stress_increase = int((np.asarray(events["stress_drop"], float) < 0).sum())
+    truncated = largest = 0
+    if "truncated" in events.columns and n:
+        flags = np.asarray(events["truncated"], bool)
+        truncated = int(flags.sum())
+        if "moment" in events.columns and np.isfinite(np.asarray(events["moment"], float)).any():
+            largest = bool(flags[int(np.nanargmax(np.asarray(events["moment"], float)))])
+    before = 0
+    if loading_start is not None and math.isfinite(loading_start) and "t_start" in events:
+        before = int((np.asarray(events["t_start"], float) < loading_start).sum())
+    width = events.attrs.get("out_of_plane_width", math.nan)
+    return {"n_events": n, "negative_energy": int(any_negative.sum()), "negative": negative,
+            "stress_increase": stress_increase, "truncated": truncated,
+            "largest_truncated": bool(largest), "before_loading": before,
+            "out_of_plane_width": float(width)}  # fmt: skip
+
+
+def describe_flags(events, loading_start: float | None = None) -> str:
+    """:func:`catalogue_flags` as a clause of a one-line summary ("" for no events), e.g.
+    ``flagged: 2 with a negative energy estimate (E_R < 0: 2), 6 truncated (the largest
+    too); Mw for out_of_plane_width = 1 m``."""
+    f = catalogue_flags(events, loading_start)
+    if not f["n_events"]:
+        return ""
+    parts = []
+    if f["negative_energy"]:
+        each = ", ".join(f"{k} < 0: {v}" for k, v in f["negative"].items() if v)
+        parts.append(f"{f['negative_energy']} with a negative energy estimate ({each})")
+    if f["stress_increase"]:
+        parts.append(f"{f['stress_increase']} with a stress increase (stress_drop < 0)")
+    if f["truncated"]:
+        largest = " (the largest too)" if f["largest_truncated"] else ""
+        parts.append(f"{f['truncated']} truncated{largest}")
+    if f["before_loading"]:
+        parts.append(f"{f['before_loading']} before the loading stage (t < "
+                     f"{loading_start:.4g} s)")  # fmt: skip
+    text = "flagged: " + (", ".join(parts) if parts else "none")
+    if math.isfinite(f["out_of_plane_width"]):
+        text += f"; Mw for out_of_plane_width = {f['out_of_plane_width']:g} m"
+    return text

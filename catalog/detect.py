@@ -292,6 +292,7 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
     buf0 = 0
     done: set[tuple[int, int]] = set()
     results = []
+    n_negative = 0
     starts = range(0, nt, block_rows)
     bar = tqdm(starts, desc="detect", unit="block", disable=not progress, leave=False)
     for a in bar:
@@ -300,6 +301,7 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
         v, nan_orig = _prepare(_read_rows(v_var, ra, rb), opts, row0=ra)
         off, grown = _masks(v, opts)
         crop = slice(a - ra, b - ra)
+        n_negative += _count_negative(v[crop], opts)
         block = {"v": v[crop], "nan": nan_orig[crop], "off": off[crop]}
         if grown is not off:  # without merging the grown mask is the grow mask itself
             block["grown"] = grown[crop]
@@ -346,8 +348,33 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
             buf = {k: arr[keep_from:] for k, arr in buf.items()}
             buf0 += keep_from
     if not results:
-        return np.empty((0, K.N_FIELDS))
-    return np.concatenate(results, axis=0)
+        return np.empty((0, K.N_FIELDS)), n_negative
+    return np.concatenate(results, axis=0), n_negative
+
+
+def _count_negative(v: np.ndarray, opts: DetectOptions) -> int:
+    """Samples slipping faster than the threshold in the negative sense."""
+    with np.errstate(invalid="ignore"):
+        return int(np.count_nonzero(v < -opts.threshold))
+
+
+def _warn_negative_sense(n_negative: int, n_event_samples: int, n_events: int,
+                         opts: DetectOptions) -> None:  # fmt: skip
+    """Warn when more samples slip faster than the threshold backwards than the events
+    hold: the run's slip rate has the sign opposite to the convention (positive in the
+    sense of loading), and its events are missed."""
+    if n_negative == 0 or n_negative <= n_event_samples:
+        return
+    warnings.warn(
+        f"detect_events: 'slip_rate' is below -threshold = {-opts.threshold:g} m/s at "
+        f"{n_negative} samples, more than the {n_event_samples} samples of the {n_events} "
+        "event(s) detected above +threshold: the fault slips against the convention "
+        "(slip_rate positive in the sense of loading, upper minus lower side), and events "
+        "are only detected in that sense; if the run's sign is reversed, negate slip_rate "
+        "(ds['slip_rate'] = -ds['slip_rate'], and shear_stress if it is reversed too)",
+        UserWarning,
+        stacklevel=3,
+    )
 
 
 # ---------------------------------------------------------------------------------- public
@@ -401,8 +428,16 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
         columns plus ``energy_heat``, ``n_stations``, ``n_samples``, ``gap``,
         ``rupture_velocity_unresolved``;
         ``attrs["units"]`` maps columns to units and ``attrs`` also records the thresholds,
-        ``shear_modulus``, ``out_of_plane_width`` and ``time_origin`` of the run.
+        ``shear_modulus``, ``out_of_plane_width`` (the width the moment and Mw are for,
+        stated in ``magnitude_basis``) and ``time_origin`` of the run.
         Stress and energy columns are NaN when the run has no ``shear_stress``.
+
+    Warns
+    -----
+    UserWarning
+        When more samples slip faster than ``threshold`` in the negative sense than the
+        events hold: the slip rate's sign is opposite to the convention (positive in the
+        sense of loading), and events are detected in that sense only.
     """
     block_rows = options.get("block_rows")
     opts = _resolve_options(threshold, threshold_off, options)
@@ -430,7 +465,8 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
         if int(block_rows) != block_rows or block_rows < 1:
             raise ValueError(f"block_rows must be a positive integer; got {block_rows!r}")
         _warn_many_blocks(int(block_rows), t.size, x.size)
-        m = _detect_chunked(ds, opts, int(block_rows), bool(options.get("progress", False)))
+        m, n_negative = _detect_chunked(ds, opts, int(block_rows),
+                                        bool(options.get("progress", False)))  # fmt: skip
     else:
         v = np.asarray(ds["slip_rate"].values)
         if v.size and np.isnan(v).all():
@@ -440,6 +476,8 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
             )  # fmt: skip
         tau = np.asarray(ds["shear_stress"].values) if "shear_stress" in ds.variables else None
         m = _detect_array(v, tau, t, x, opts) if t.size and x.size else np.empty((0, K.N_FIELDS))
+        n_negative = _count_negative(v, opts)
+    _warn_negative_sense(n_negative, int(m[:, K.F_NSAMP].sum()), len(m), opts)
     vr_max = opts.max_rupture_velocity
     if vr_max is None:
         vr_max = p_wave_speed(ds.attrs)
@@ -452,6 +490,8 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
             "max_rupture_velocity": math.inf if vr_max is None else float(vr_max),
             "shear_modulus": G,
             "out_of_plane_width": W,
+            "magnitude_basis": f"Mw of moment = shear_modulus x out_of_plane_width x integral "
+            f"of slip dx, with out_of_plane_width = {W:g} m",
             "time_origin": str(ds.attrs.get("time_origin", DEFAULT_TIME_ORIGIN)),
             "source": str(ds.attrs.get("source", "")),
             "schema_version": "1",

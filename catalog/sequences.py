@@ -24,7 +24,9 @@ files).
 
 :func:`etas_sequence` is an epidemic-type aftershock sequence (ETAS; Ogata 1988, J. Am.
 Stat. Assoc. 83, 9–27) on the same fault: every event, background or triggered, has
-offspring, and the truth is each event's direct parent.
+offspring, and the truth is each event's direct parent.  :func:`etas_sequence_map` is the
+same process on the map (latitude, longitude, depth in a rectangle such as
+:data:`SWISS_RECTANGLE`), with an isotropic 2-D power-law triggering kernel.
 """
 
 from __future__ import annotations
@@ -39,10 +41,13 @@ from labquake.data_schema import (
 )
 
 __all__ = [
+    "ETAS_MAP_SETS",
     "ETAS_SETS",
+    "SWISS_RECTANGLE",
     "assignment_accuracy",
     "best_triggered_f1",
     "etas_sequence",
+    "etas_sequence_map",
     "family_sequence",
     "triggered_f1",
 ]
@@ -537,6 +542,229 @@ def etas_sequence(
     events.attrs["source"] = "labquake.catalog.sequences.etas_sequence"
     events.attrs["seed"] = seed if isinstance(seed, int) else None
     events.attrs["branching_ratio"] = float(branching_ratio)
+    return events
+
+
+YEAR = 365.25 * 86400.0
+"""A Julian year [s]."""
+SWISS_RECTANGLE = (45.8, 47.8, 5.9, 10.5)
+"""(latitude min, max, longitude min, max) [degrees] of a rectangle around Switzerland."""
+_EARTH_RADIUS = 6_371_000.0  # [m], as labquake.catalog.cluster.EARTH_RADIUS
+
+# ETAS parameter sets on the map the default threshold is checked on (tests,
+# docs/families.md "Families on the map"): keyword arguments of etas_sequence_map
+ETAS_MAP_SETS = {
+    "M1": {},
+    "M2": {"rate": 60.0 / YEAR, "branching_ratio": 0.5, "spread": 1000.0},
+    "M3": {"rate": 10.0 / YEAR, "branching_ratio": 0.75, "omori_p": 1.2, "alpha": 0.9},
+}
+
+
+def _destination(lat, lon, distance, bearing):
+    """Point at ``distance`` [m] along the great circle leaving (lat, lon) [degrees] at
+    ``bearing`` [rad from north]: latitude and longitude [degrees], longitude in (-180,
+    180]."""
+    p1, l1 = np.deg2rad(lat), np.deg2rad(lon)
+    delta = np.asarray(distance) / _EARTH_RADIUS
+    sin_p2 = np.sin(p1) * np.cos(delta) + np.cos(p1) * np.sin(delta) * np.cos(bearing)
+    p2 = np.arcsin(np.clip(sin_p2, -1.0, 1.0))
+    l2 = l1 + np.arctan2(
+        np.sin(bearing) * np.sin(delta) * np.cos(p1), np.cos(delta) - np.sin(p1) * sin_p2
+    )
+    lon2 = np.rad2deg(l2)
+    return np.rad2deg(p2), lon2 - 360.0 * np.floor((lon2 + 180.0) / 360.0)
+
+
+def etas_sequence_map(
+    rate: float = 20.0 / YEAR,
+    *,
+    duration: float = 10.0 * YEAR,
+    region: tuple[float, float, float, float] = SWISS_RECTANGLE,
+    depth_range: tuple[float, float] = (0.0, 25e3),
+    m_min: float = 2.0,
+    m_max: float = 5.0,
+    b: float = 1.0,
+    branching_ratio: float = 0.6,
+    alpha: float = 1.0,
+    omori_c: float = 864.0,
+    omori_p: float = 1.1,
+    tau_max: float | None = None,
+    spread: float = 300.0,
+    spread_exponent: float = 0.5,
+    spatial_q: float = 1.5,
+    max_events: int = 1_000_000,
+    seed=0,
+) -> pd.DataFrame:
+    """An ETAS catalogue on the map, in a latitude–longitude rectangle, with true parents.
+
+    The process of :func:`etas_sequence` in map coordinates.  Background events are a
+    Poisson process of ``rate`` [1/s] over ``[0, duration]`` [s], uniform over the area of
+    ``region`` = (lat_min, lat_max, lon_min, lon_max) [degrees] on the sphere (uniform in
+    longitude and in sin latitude) and in depth over ``depth_range`` [m], with
+    Gutenberg–Richter magnitudes in ``[m_min, m_max]``.  Every event of magnitude m
+    triggers a Poisson number of offspring of mean :math:`K 10^{\\alpha (m - m_{min})}`
+    (K set so that the mean number per event is ``branching_ratio``), with magnitudes
+    from the same law, Omori–Utsu delays as :func:`etas_sequence`, and epicentres at a
+    great-circle distance r and a uniform bearing from the parent's epicentre, r drawn
+    from the isotropic 2-D power-law kernel (per unit area; Ogata 1998, Ann. Inst. Stat.
+    Math. 50, 379–402)
+
+    .. math::
+
+        f(x, y) = \\frac{q - 1}{\\pi d^2} \\left(1 + \\frac{r^2}{d^2}\\right)^{-q}, \\qquad
+        P(> r) = \\left(1 + \\frac{r^2}{d^2}\\right)^{1 - q}, \\qquad
+        d = \\text{spread} \\cdot 10^{\\gamma (m_{parent} - m_{min})},
+
+    q = ``spatial_q`` > 1, γ = ``spread_exponent`` (0.5: d grows as the rupture length),
+    ``spread`` [m] the scale d of a parent at m_min.  The offspring's depth is the parent's
+    plus a Gaussian of standard deviation d, reflected into ``depth_range``.  Offspring
+    outside the rectangle or after ``duration`` are dropped with their own offspring, as a
+    regional catalogue of finite length would miss them.
+
+    Parameters
+    ----------
+    rate : float
+        Background rate [1/s] (default 20 per year, :data:`YEAR`).
+    duration : float
+        Record length [s] (default 10 years).
+    region : tuple of 4 floats
+        (lat_min, lat_max, lon_min, lon_max) [degrees]; default :data:`SWISS_RECTANGLE`.
+    depth_range : tuple of 2 floats
+        Depths [m below sea level] of the background, and the range offspring depths are
+        reflected into.
+    m_min, m_max, b : float
+        Magnitude range and b-value.
+    branching_ratio, alpha : float
+        Mean offspring per event n (0 <= n < 1) and the productivity exponent α.
+    omori_c, omori_p, tau_max : float
+        Omori–Utsu c [s] (default 0.01 day), p and, optionally, the longest delay [s].
+    spread, spread_exponent, spatial_q : float
+        d [m] of a parent at ``m_min``, γ, and q > 1 of the spatial kernel.
+    max_events : int
+        Refuse catalogues larger than this (a guard against near-critical parameters).
+    seed : int or numpy.random.Generator
+
+    Returns
+    -------
+    pandas.DataFrame
+        In time order: ``event_id``, ``t_hypo`` [s], ``latitude``, ``longitude``
+        [degrees], ``depth`` [m below sea level], ``magnitude``, and the truth as
+        :func:`etas_sequence` (``parent_id``, ``generation``, ``family_id``, ``role``).
+    """
+    rng = np.random.default_rng(seed)
+    lat_min, lat_max, lon_min, lon_max = (float(v) for v in region)
+    z_min, z_max = (float(v) for v in depth_range)
+    for name, v in (
+        ("rate", rate),
+        ("duration", duration),
+        ("omori_c", omori_c),
+        ("spread", spread),
+    ):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"etas_sequence_map: {name}={v!r}; expected a finite value > 0")
+    if not (-90.0 <= lat_min < lat_max <= 90.0 and lon_min < lon_max <= lon_min + 360.0):
+        raise ValueError(
+            f"etas_sequence_map: region={region!r}; expected (lat_min, lat_max, lon_min, "
+            "lon_max) with -90 <= lat_min < lat_max <= 90 and lon_min < lon_max"
+        )
+    if not z_min <= z_max:
+        raise ValueError(f"etas_sequence_map: depth_range={depth_range!r}; expected (min, max)")
+    if not m_max > m_min:
+        raise ValueError(f"etas_sequence_map: m_max={m_max!r} must exceed m_min={m_min!r}")
+    if not 0.0 <= branching_ratio < 1.0:
+        raise ValueError(
+            f"etas_sequence_map: branching_ratio={branching_ratio!r}; expected 0 <= n < 1 "
+            "(n >= 1 is supercritical)"
+        )
+    if tau_max is None and not omori_p > 1.0:
+        raise ValueError(f"etas_sequence_map: omori_p={omori_p!r} needs tau_max (p <= 1)")
+    if not spatial_q > 1.0:
+        raise ValueError(f"etas_sequence_map: spatial_q={spatial_q!r}; expected > 1")
+    k_prod = branching_ratio / _gr_productivity(b, alpha, m_min, m_max)
+
+    def inside(la, lo):
+        lo = lon_min + np.mod(lo - lon_min, 360.0)  # the rectangle's own longitude range
+        return (la >= lat_min) & (la <= lat_max) & (lo <= lon_max), lo
+
+    n_bg = int(rng.poisson(rate * duration))
+    t = np.sort(rng.uniform(0.0, duration, n_bg))
+    s_lo, s_hi = np.sin(np.deg2rad(lat_min)), np.sin(np.deg2rad(lat_max))
+    lat = np.rad2deg(np.arcsin(rng.uniform(s_lo, s_hi, n_bg)))
+    lon = rng.uniform(lon_min, lon_max, n_bg)
+    z = rng.uniform(z_min, z_max, n_bg)
+    m = _gr(rng, n_bg, b, m_min, m_max)
+    parent = np.full(n_bg, -1, np.int64)
+    generation = np.zeros(n_bg, np.int64)
+    current = np.arange(n_bg)
+    level = 0
+    while current.size:
+        level += 1
+        count = rng.poisson(k_prod * 10.0 ** (alpha * (m[current] - m_min)))
+        owner = np.repeat(current, count)
+        k = owner.size
+        if tau_max is None:
+            tau = omori_c * np.expm1(-np.log1p(-rng.random(k)) / (omori_p - 1.0))
+        else:
+            tau = _omori(rng, k, omori_c, omori_p, tau_max)
+        d = spread * 10.0 ** (spread_exponent * (m[owner] - m_min))
+        r = d * np.sqrt(np.expm1(np.log1p(-rng.random(k)) / (1.0 - spatial_q)))
+        la, lo = _destination(lat[owner], lon[owner], r, rng.uniform(0.0, 2.0 * np.pi, k))
+        if z_max > z_min:
+            zc = z_min + _reflect(z[owner] + d * rng.standard_normal(k) - z_min, z_max - z_min)
+        else:
+            zc = np.full(k, z_min)
+        tc = t[owner] + tau
+        mc = _gr(rng, k, b, m_min, m_max)
+        ok, lo = inside(la, lo)
+        keep = (tc <= duration) & ok
+        start = t.size
+        t = np.r_[t, tc[keep]]
+        lat = np.r_[lat, la[keep]]
+        lon = np.r_[lon, lo[keep]]
+        z = np.r_[z, zc[keep]]
+        m = np.r_[m, mc[keep]]
+        parent = np.r_[parent, owner[keep]]
+        generation = np.r_[generation, np.full(int(keep.sum()), level, np.int64)]
+        if t.size > max_events:
+            raise ValueError(
+                f"etas_sequence_map: more than max_events={max_events} events (generation "
+                f"{level}); lower rate, duration or branching_ratio={branching_ratio}"
+            )
+        current = np.arange(start, t.size)
+    root = np.arange(t.size)
+    for i in np.flatnonzero(parent >= 0):
+        root[i] = root[parent[i]]
+
+    order = np.lexsort((np.arange(t.size), t))
+    rank = np.empty(t.size, np.int64)
+    rank[order] = np.arange(t.size)
+    par = parent[order]
+    events = pd.DataFrame(
+        {
+            "event_id": np.arange(t.size, dtype=np.int64),
+            "t_hypo": t[order],
+            "latitude": lat[order],
+            "longitude": lon[order],
+            "depth": z[order],
+            "magnitude": m[order],
+        }
+    )
+    from .cluster import _roles
+
+    family_id, role, _ = _roles(
+        rank[root[order]], events["magnitude"].to_numpy(), events["t_hypo"].to_numpy()
+    )
+    events["family_id"] = family_id
+    events["role"] = pd.array(role.astype(str), dtype="str")
+    events["parent_id"] = np.where(par >= 0, rank[np.maximum(par, 0)], -1).astype(np.int64)
+    events["generation"] = generation[order]
+    units = column_units(events.columns.drop("generation"))
+    units["generation"] = "1"
+    events.attrs["units"] = units
+    events.attrs["source"] = "labquake.catalog.sequences.etas_sequence_map"
+    events.attrs["seed"] = seed if isinstance(seed, int) else None
+    events.attrs["branching_ratio"] = float(branching_ratio)
+    events.attrs["region"] = [lat_min, lat_max, lon_min, lon_max]
     return events
 
 

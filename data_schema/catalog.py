@@ -13,6 +13,7 @@ expected.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -140,7 +141,14 @@ def validate_catalog(events: pd.DataFrame, families: bool | None = None) -> None
     Raises
     ------
     SchemaError
-        Naming the column and what was wrong.
+        Naming the column and what was wrong; a duplicated ``event_id`` and an event whose
+        ``t_end`` precedes its ``t_start`` name the event (:func:`check_rows`).
+
+    Warns
+    -----
+    UserWarning
+        Rows that repeat an earlier event exactly under another id
+        (:func:`duplicate_events`).
     """
     if not isinstance(events, pd.DataFrame):
         raise SchemaError(f"catalogue must be a pandas.DataFrame; got {type(events).__name__}")
@@ -177,6 +185,7 @@ def validate_catalog(events: pd.DataFrame, families: bool | None = None) -> None
                 f"expected {col.units!r}"
             )
     n = len(events)
+    check_rows(events)
     ids = events["event_id"].to_numpy()
     if not np.array_equal(ids, np.arange(n)):
         raise SchemaError("column 'event_id' must be 0..N-1 in row order")
@@ -186,13 +195,94 @@ def validate_catalog(events: pd.DataFrame, families: bool | None = None) -> None
         raise SchemaError(
             f"rows must be ordered by 't_start'; row {i} has t_start={float(t_start[i])!r}"
         )
-    bad = events["t_end"].to_numpy(float) < t_start
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise SchemaError(f"row {i}: 't_end' < 't_start'")
     if "role" in events.columns and families is not False:
         roles = set(events["role"].unique()) - set(ROLES)
         if roles:
             raise SchemaError(
                 f"column 'role' has value(s) {sorted(roles)}; expected one of {ROLES}"
             )
+    message = duplicate_events(events)
+    if message is not None:
+        warnings.warn(f"validate_catalog: {message}", UserWarning, stacklevel=2)
+
+
+# what makes two rows the same event: its times, its position and extent, its size
+_SAME_EVENT = ("t_start", "t_end", "t_hypo", "origin_time_ns", "x_hypo", "x_min", "x_max",
+               "latitude", "longitude", "depth", "magnitude", "moment")  # fmt: skip
+
+
+def check_rows(events: pd.DataFrame, where: str = "") -> None:
+    """The row checks of every catalogue, read or built: ``event_id`` unique, and no
+    event that ends before it starts (the columns that are there).
+
+    Raises
+    ------
+    SchemaError
+        Naming the first duplicated ``event_id`` and how many ids are duplicated, or the
+        first event whose ``t_end`` precedes its ``t_start``, with both values.
+    """
+    if "event_id" in events.columns:
+        ids = events["event_id"]
+        repeated = ids[ids.duplicated(keep=False)]
+        if len(repeated):
+            first = _plain(repeated.iloc[0])
+            rows = np.flatnonzero((ids == first).to_numpy()).tolist()
+            shown = rows if len(rows) <= 5 else [*rows[:5], "..."]
+            n_ids = int(repeated.nunique())
+            more = f"; {n_ids} ids are duplicated" if n_ids > 1 else ""
+            raise SchemaError(
+                f"{where}column 'event_id': event_id {first!r} appears {len(rows)} times "
+                f"(rows {shown}){more}; expected one row per event_id (two catalogues "
+                "concatenated? renumber the events or drop the copies)"
+            )
+    if {"t_start", "t_end"} <= set(events.columns):
+        t0 = events["t_start"].to_numpy(float)
+        t1 = events["t_end"].to_numpy(float)
+        bad = np.flatnonzero(t1 < t0)  # (NaN compares False: a missing end is no error)
+        if bad.size:
+            i = int(bad[0])
+            name = _event_name(events, i)
+            more = f" ({bad.size} events in all)" if bad.size > 1 else ""
+            raise SchemaError(
+                f"{where}{name}: 't_end' = {float(t1[i])!r} s precedes 't_start' = "
+                f"{float(t0[i])!r} s{more}; expected t_end >= t_start"
+            )
+
+
+def duplicate_events(events: pd.DataFrame) -> str | None:
+    """Say which rows are exact copies of an earlier event (the same time, position and
+    magnitude, under other ids), or None when there are none.
+
+    Such copies are well-formed rows (two agencies' reports of one earthquake, a
+    catalogue appended to itself), so they are warned about, not refused; but no
+    detection makes two events of one hypocentre sample, and clustering takes each copy
+    as the nearest neighbour of its original at zero time and distance.
+    """
+    subset = [c for c in _SAME_EVENT if c in events.columns]
+    if not ({"t_start", "t_hypo", "origin_time_ns"} & set(subset)) or len(events) < 2:
+        return None
+    copies = events.duplicated(subset=subset, keep="first").to_numpy()
+    if not copies.any():
+        return None
+    j = int(np.flatnonzero(copies)[0])
+    same = (events[subset].iloc[:j] == events[subset].iloc[j]) | (
+        events[subset].iloc[:j].isna() & events[subset].iloc[j].isna()
+    )
+    i = int(np.flatnonzero(same.all(axis=1).to_numpy())[0])
+    return (
+        f"{int(copies.sum())} event(s) repeat an earlier one exactly (the same "
+        f"{', '.join(subset)}), the first {_event_name(events, j)} repeating "
+        f"{_event_name(events, i)}: a catalogue concatenated with itself? Clustering links "
+        "each copy to its original at zero time and distance; drop the copies "
+        "(DataFrame.drop_duplicates on those columns) and renumber event_id"
+    )
+
+
+def _plain(value):
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _event_name(events: pd.DataFrame, row: int) -> str:
+    if "event_id" in events.columns:
+        return f"event_id {_plain(events['event_id'].iloc[row])!r}"
+    return f"row {row}"

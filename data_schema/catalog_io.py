@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -24,9 +25,12 @@ from .catalog import (
     EXTRA_EVENT_COLUMNS,
     FAMILY_COLUMNS,
     QUAKEML_COLUMNS,
+    check_rows,
     column_units,
+    duplicate_events,
 )
 from .errors import SchemaError
+from .units import convert, to_schema_unit
 
 _MAGIC = "# labquake catalogue, schema_version "
 _KINDS = {
@@ -109,7 +113,18 @@ def read_catalog(path, format: str | None = None) -> pd.DataFrame:
     """Read a catalogue written by :func:`write_catalog` (CSV or Parquet).
 
     Known columns get their schema dtypes back (int64, float64, bool, str); units and the
-    other attributes are restored in ``events.attrs``.
+    other attributes are restored in ``events.attrs``.  A column the file declares in
+    another unit of its quantity (``attrs["units"]``: ``ms``, ``dyn cm``, ``MPa``...;
+    :mod:`labquake.data_schema.units`) is converted to the schema's SI unit, recorded in
+    ``attrs["units_converted"]`` and warned about.
+
+    Raises
+    ------
+    SchemaError
+        A declared unit that is unknown or of another quantity (``t_hypo`` in ``m``), a
+        duplicated ``event_id``, an event whose ``t_end`` precedes its ``t_start``; each
+        naming the column or event, the value and what was expected.  Rows that repeat an
+        earlier event exactly under another id are warned about (``UserWarning``).
     """
     path = Path(path)
     if not path.exists():
@@ -152,8 +167,44 @@ def read_catalog(path, format: str | None = None) -> pd.DataFrame:
         elif kind == "f":
             events[name] = events[name].astype(np.float64)
     events.attrs.update(attrs)
-    events.attrs["units"] = {**column_units(events.columns), **attrs.get("units", {})}
+    declared = attrs.get("units", {}) or {}
+    if not isinstance(declared, dict):
+        raise SchemaError(f"{path.name}: attrs['units'] is {declared!r}; expected a mapping "
+                          "column -> unit")  # fmt: skip
+    events.attrs["units"] = {**column_units(events.columns), **declared}
+    _to_schema_units(events, declared, path.name)
+    check_rows(events, where=f"{path.name}: ")
+    message = duplicate_events(events)
+    if message is not None:
+        warnings.warn(f"read_catalog: {path.name}: {message}", UserWarning, stacklevel=2)
     return events
+
+
+def _to_schema_units(events: pd.DataFrame, declared: dict, name: str) -> None:
+    """Convert the columns the file declares in other units than the schema's (a unit of
+    the column's quantity, :mod:`labquake.data_schema.units`) to the schema's, in place;
+    record each in ``attrs["units_converted"]`` and say so in one warning.  A unit that is
+    unknown or of another quantity is refused before anything is converted."""
+    schema = column_units(events.columns)
+    factors = {}
+    for column, unit in declared.items():
+        if column not in schema or unit == schema[column]:
+            continue
+        try:
+            factor = to_schema_unit(column, unit, schema[column])
+        except SchemaError as exc:
+            raise SchemaError(f"{name}: {exc}") from None
+        factors[column] = (unit, factor)
+    said = []
+    for column, (unit, factor) in factors.items():
+        events[column] = convert(events[column], factor)
+        events.attrs["units"][column] = schema[column]
+        if factor != 1:
+            events.attrs.setdefault("units_converted", {})[column] = f"{unit} -> {schema[column]}"
+            said.append(f"{column!r} from {unit!r} to {schema[column]!r} (x {float(factor):g})")
+    if said:
+        warnings.warn(f"read_catalog: {name}: converted {', '.join(said)}, as the file "
+                      "declares", UserWarning, stacklevel=3)  # fmt: skip
 
 
 def _pyarrow():

@@ -136,10 +136,29 @@ def _cmd_detect(args) -> int:
         from labquake.catalog import detect_events
 
         events = detect_events(Path(args.run), args.threshold, args.threshold_off, **options)
+    from labquake.catalog import describe_flags
+
+    # (with --threshold every sample is searched: events of the isotropic stage are counted)
+    flags = describe_flags(events, _loading_start(Path(args.run)))
     out = _detect_output(args)
     write_catalog(events, out)
-    print(f"{len(events)} events -> {out}")
+    print(f"{len(events)} events -> {out}" + (f"; {flags}" if flags else ""))
     return 0
+
+
+def _loading_start(run: Path) -> float | None:
+    """When the run's loading stage starts [s] (None: it has no staged history)."""
+    from labquake.catalog import loading_start
+    from labquake.data_schema import open_run
+
+    try:
+        history = open_run(run, group="history")
+    except (OSError, ValueError, KeyError):
+        return None
+    try:
+        return loading_start(history)
+    finally:
+        history.close()
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:

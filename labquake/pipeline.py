@@ -198,7 +198,10 @@ def format_summary(summary: RunSummary, events=None) -> str:
         "true b = 1)",
     ]
     if len(ev):
+        from labquake.catalog import describe_flags
+
         lines += [
+            f"flagged              {describe_flags(ev).removeprefix('flagged: ')}",
             f"Mw range             {ev['magnitude'].min():8.2f} .. {ev['magnitude'].max():.2f}",
             f"total moment         {ev['moment'].sum():12.4g} N m",
             f"median duration      {1e6 * ev['duration'].median():10.3f} us",
@@ -243,8 +246,7 @@ class DemoSummary:
     final_strain: float
     simulated: float
     seconds: dict
-
-
+    b_reason: str = ""  # why there is no b-value (NaN), e.g. too few events
 
 
 def run_demo(out_dir="labquake-run", threshold=None, seed=None, t_end=None, figures=True,
@@ -374,6 +376,7 @@ def _run_demo(out_dir="labquake-run", threshold=None, seed=None, t_end=None, fig
         broken_fraction=float(history["broken_fraction"].values[-1]),
         final_strain=float(history["axial_strain"].values[-1]),
         simulated=float(history["time"].values[-1]), seconds=seconds,
+        b_reason=headline.reason,
     )  # fmt: skip
     run.close()
     return summary
@@ -403,6 +406,11 @@ def format_demo_summary(summary: DemoSummary) -> str:
         f"({summary.detection_rule}; loading stage, >= 3 samples and 3 stations), "
         f"{summary.n_families} families",
     ]
+    if len(ev):
+        from labquake.catalog import describe_flags
+
+        flags = describe_flags(ev, ev.attrs.get("detection_start"))
+        lines.append(f"flagged    {flags.removeprefix('flagged: ')}")
     ss = summary.stick_slip
     if ss:
         lines.append(
@@ -423,6 +431,8 @@ def format_demo_summary(summary: DemoSummary) -> str:
         lines.append(f"Mw range   {m0:.2f} .. {m1:.2f}")
     if np.isfinite(summary.b):
         lines.append(f"b-value    {summary.b:.3f} ± {summary.b_std:.3f}   (Mc {summary.mc:.2f})")
+    elif summary.b_reason:
+        lines.append(f"b-value    none: {summary.b_reason}")
     if len(ev):
         lines += [
             "",

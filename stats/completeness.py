@@ -246,7 +246,7 @@ def mc_ks_scan(
         b_mc = b
         if b is None:
             try:
-                b_mc = b_value(sample, mc, delta_m, min_events=min_events).b
+                b_mc = b_value(sample, mc, delta_m, min_events=min_events, warn_below=0).b
             except ValueError:
                 continue  # too few events or all in the lowest bin: no test possible
         if sample.size < min_events:
@@ -308,7 +308,7 @@ def mc_b_stability_scan(
 
     def estimate(mc):
         try:
-            return b_value(m, mc, delta_m, method, min_events=min_events)
+            return b_value(m, mc, delta_m, method, min_events=min_events, warn_below=0)
         except ValueError:
             return None
 
@@ -369,7 +369,7 @@ def mc_gft_scan(
     tested, bs, rs = [], [], []
     for mc in mcs:
         try:
-            est = b_value(m, mc, delta_m, min_events=min_events)
+            est = b_value(m, mc, delta_m, min_events=min_events, warn_below=0)
         except ValueError:
             continue
         k = np.round((m[m >= mc - delta_m / 2 - _TOL] - mc) / delta_m).astype(np.int64)

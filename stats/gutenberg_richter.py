@@ -43,6 +43,7 @@ van der Elst, N. J. (2021), JGR Solid Earth 126, e2020JB021027.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,6 +52,9 @@ from ._validate import as_float_array, as_scalar, check_choice, rng_from
 
 METHODS = ("classic", "utsu", "positive")
 LN10 = math.log(10.0)
+# fewer events than this give a b-value that is noise: its standard error b/sqrt(n) is 0.3
+# at n = 10 (b_value warns; labquake.stats.catalogue_b_value gives none)
+MIN_EVENTS_B = 10
 
 
 @dataclass(frozen=True)
@@ -183,6 +187,7 @@ def b_value(
     seed=None,
     min_events: int = 2,
     binning_tolerance: float = 1e-8,
+    warn_below: int = MIN_EVENTS_B,
 ) -> BValue:
     """Estimate the Gutenberg–Richter b-value of binned magnitudes.
 
@@ -214,6 +219,10 @@ def b_value(
         Fewest magnitudes (differences) accepted; at least 2.
     binning_tolerance : float, optional
         Largest distance [magnitude units] of a magnitude from its grid point.
+    warn_below : int, optional
+        Warn (``UserWarning``) when the estimate uses fewer magnitudes (differences) than
+        this (default :data:`MIN_EVENTS_B` = 10: a b-value of fewer events is noise); 0
+        never warns.
 
     Returns
     -------
@@ -268,6 +277,13 @@ def b_value(
         raise ValueError(f"the total weight of the {n} {what} is {total}; need more than 1")
     b = float(_beta_from_mean(excess, delta_m, method)) / LN10
     std = shi_bolt_std(sample, b, w)
+    if n < warn_below:
+        warnings.warn(
+            f"b_value: b = {b:.3g} ± {std:.2g} from n = {n} {what}, fewer than {warn_below}: "
+            "its error is of the order of b itself, it says little about the catalogue",
+            UserWarning,
+            stacklevel=2,
+        )
     std_boot = math.nan
     if n_bootstrap:
         std_boot = _bootstrap_std(sample, w, d_mc, delta_m, method, int(n_bootstrap), seed)

@@ -70,13 +70,18 @@ class OmoriFit:
     cov : ndarray of shape (3, 3)
         Covariance of ``(K, c, p)``.
     converged : bool
-        Whether the optimiser reached a stationary point.
+        Whether the fit is a maximum with standard errors: the optimiser reached a
+        stationary point, no parameter is at a bound of the search, the covariance is
+        positive definite and the errors are finite.  When False, ``reason`` says which
+        failed, and the parameters and errors are not estimates to report.
     t_start, t_end : float
         The fitted window [s] (in time before the mainshock for inverse Omori).
     c_at_boundary : bool
         The maximum lies on the boundary c → 0 (c below 1e-9 of the window end): the
-        sequence shows no resolvable onset time, ``c_err`` is undefined (NaN) and ``p``
-        should be read as that of a pure power law.
+        sequence shows no resolvable onset time, ``c_err`` is undefined (NaN) and the fit
+        is not converged (the likelihood still rises towards the bound).
+    reason : str
+        Why the fit did not converge ("" when it did).
     """
 
     K: float
@@ -92,6 +97,7 @@ class OmoriFit:
     t_start: float
     t_end: float
     c_at_boundary: bool = False
+    reason: str = ""
 
     def rate(self, t):
         """Fitted rate [1/s] at times ``t`` [s]."""
@@ -171,7 +177,9 @@ def omori_fit(times, t_start: float, t_end: float, *, min_events: int = 10) -> O
     Returns
     -------
     OmoriFit
-        ``K``, ``c``, ``p``, their standard errors, the covariance and the log-likelihood.
+        ``K``, ``c``, ``p``, their standard errors, the covariance and the log-likelihood;
+        ``converged`` False, with the ``reason``, when the point is not a maximum with
+        finite errors (c at its bound 0, a covariance that is not positive definite).
 
     Raises
     ------
@@ -237,7 +245,7 @@ def omori_fit(times, t_start: float, t_end: float, *, min_events: int = 10) -> O
     ll, _, hess = _derivatives(t, t_start, t_end, K, c, p)
     # trust-exact stops with "bad approximation" once rounding dominates; the gradient in
     # (ln K, ln c, p), of order n * eps there, says whether that is the optimum.
-    converged = bool(res.success) or float(np.max(np.abs(res.jac))) <= 1e-6 * n
+    stationary = bool(res.success) or float(np.max(np.abs(res.jac))) <= 1e-6 * n
     try:
         cov = np.linalg.inv(-hess)
     except np.linalg.LinAlgError:
@@ -247,10 +255,37 @@ def omori_fit(times, t_start: float, t_end: float, *, min_events: int = 10) -> O
     at_boundary = c < 1e-9 * abs(t_end)
     if at_boundary:
         err[1] = np.nan
+    reasons = []
+    if not stationary:
+        reasons.append(f"the optimiser stopped away from a stationary point ({res.message})")
+    if at_boundary:
+        reasons.append(f"c = {c:.3g} s is at its lower bound 0 (no resolvable onset: the "
+                       "likelihood still rises towards c = 0)")  # fmt: skip
+    if not _positive_definite(cov):
+        reasons.append("the covariance is not positive definite (not a maximum in every "
+                       "direction)")  # fmt: skip
+    if not np.all(np.isfinite(err)):
+        names = [k for k, e in zip(("K_err", "c_err", "p_err"), err, strict=True)
+                 if not math.isfinite(e)]  # fmt: skip
+        reasons.append(f"{', '.join(names)} not finite")
     return OmoriFit(
         K, c, p, float(err[0]), float(err[1]), float(err[2]), n, float(ll), cov,
-        converged, t_start, t_end, bool(at_boundary),
+        not reasons, t_start, t_end, bool(at_boundary), "; ".join(reasons),
     )  # fmt: skip
+
+
+def _positive_definite(cov: np.ndarray) -> bool:
+    """Whether ``cov`` is a covariance: finite, positive variances, and its correlation
+    matrix (free of the parameters' scales) has a Cholesky factor."""
+    d = np.diag(cov)
+    if not (np.all(np.isfinite(cov)) and np.all(d > 0)):
+        return False
+    scale = np.sqrt(d)
+    try:
+        np.linalg.cholesky(0.5 * (cov + cov.T) / np.outer(scale, scale))
+    except np.linalg.LinAlgError:
+        return False
+    return True
 
 
 def _grid_start(t, t_start, t_end, scale):

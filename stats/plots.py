@@ -17,7 +17,7 @@ from matplotlib.ticker import NullFormatter
 
 from .completeness import mc_maxc
 from .friction import friction_apparent
-from .gutenberg_richter import b_value, fmd
+from .gutenberg_richter import MIN_EVENTS_B, b_value, fmd
 from .omori import OmoriFit, omori_fit
 from .profiles import damage_thickness
 from .scaling import (
@@ -58,14 +58,17 @@ def plot_frequency_magnitude(magnitudes, delta_m: float, *, mc=None, method="cla
     shown = dist.counts > 0
     ax.semilogy(dist.bins[shown], dist.counts[shown], "s", ms=3, mfc="none", label="per bin")
     ax.axvline(mc, color="0.4", ls="--", lw=1, label=f"Mc = {mc:.2f}")
-    try:
-        est = b_value(magnitudes, mc, delta_m, method)
+    try:  # (few events are said in the figure, not warned about)
+        est = b_value(magnitudes, mc, delta_m, method, warn_below=0)
     except ValueError as exc:
         ax.set_title(f"no b-value: {exc}"[:80], fontsize=8)
     else:
         m = dist.bins[dist.bins >= mc - delta_m / 2]
         ax.semilogy(m, est.n * 10 ** (-est.b * (m - mc)), "k-", lw=1.2,
                     label=f"b = {est.b:.2f} ± {est.std:.2f} ({method}, n = {est.n})")  # fmt: skip
+        if est.n < MIN_EVENTS_B:
+            ax.set_title(f"b from n = {est.n} < {MIN_EVENTS_B} events: not a reliable estimate",
+                         fontsize=8)  # fmt: skip
     ax.set_xlabel("magnitude Mw")
     ax.set_ylabel("number of events")
     ax.legend(fontsize=8)
@@ -107,16 +110,24 @@ def plot_omori(
     shown = counts > 0
     rate, err = counts[shown] / widths[shown], np.sqrt(counts[shown]) / widths[shown]
     ax.errorbar(centres[shown], rate, yerr=err, fmt="o", ms=4, label="observed")
-    tt = np.geomspace(lo, t_end, 200)
-    # K/(t + c)^p is a rate in 1/s, so K is in s^(p-1)
-    k_unit = rf"s$^{{{fit.p - 1:.2f}}}$"
-    stack = "" if n_families is None else f" (sum of {n_families} families)"
-    ax.plot(tt, fit.rate(tt), "k-",
-            label=f"K={fit.K:.3g} {k_unit}{stack}, c={fit.c:.2g} s, "
-                  f"p={fit.p:.2f}±{fit.p_err:.2f}")  # fmt: skip
+    if fit.converged:
+        tt = np.geomspace(lo, t_end, 200)
+        # K/(t + c)^p is a rate in 1/s, so K is in s^(p-1)
+        k_unit = rf"s$^{{{fit.p - 1:.2f}}}$"
+        stack = "" if n_families is None else f" (sum of {n_families} families)"
+        ax.plot(tt, fit.rate(tt), "k-",
+                label=f"K={fit.K:.3g} {k_unit}{stack}, c={fit.c:.2g} s, "
+                      f"p={fit.p:.2f}±{fit.p_err:.2f}")  # fmt: skip
+    else:  # no curve, no numbers: a point that is not a maximum says nothing
+        ax.text(0.5, 0.5, "Omori–Utsu fit did not converge:\n" + _wrap(fit.reason),
+                transform=ax.transAxes, ha="center", va="center", fontsize=8,
+                color="C3")  # fmt: skip
     if n_families is not None:
         ax.set_title(f"{n_families} families stacked, {fit.n} events in "
                      f"[{t_start:.3g}, {t_end:.3g}] s", fontsize=9)  # fmt: skip
+    elif not fit.converged:
+        ax.set_title(f"{fit.n} events in [{t_start:.3g}, {t_end:.3g}] s: fit did not "
+                     "converge", fontsize=9)  # fmt: skip
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel(f"time since {since} [s]")
@@ -125,12 +136,31 @@ def plot_omori(
     return fig
 
 
+def _wrap(text: str, width: int = 60) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width))
+
+
 def plot_scaling(events, *, exclude_truncated: bool = True) -> Figure:
-    """Moment against duration and extent, stress drop against moment, with power-law fits."""
+    """Moment against duration and extent, stress drop against moment, with power-law fits.
+
+    Raises
+    ------
+    ValueError
+        No relation has events enough for a fit (an empty catalogue, or every event
+        truncated): the figure would be empty axes.
+    """
     fits = scaling_relations(events, exclude_truncated=exclude_truncated)
     rows = events
     if exclude_truncated and "truncated" in events.columns:
         rows = events[~events["truncated"].to_numpy(bool)]
+    if not fits:
+        left = f", {len(rows)} not truncated" if len(rows) != len(events) else ""
+        raise ValueError(
+            f"no scaling relation to draw: the catalogue has {len(events)} events{left}; "
+            "a power-law fit needs at least 3 with finite positive values"
+        )
     fig = Figure(figsize=(12, 4), layout="constrained")
     for ax, (name, (xc, yc)) in zip(fig.subplots(1, 3), SCALING_RELATIONS.items(), strict=True):
         ax.set_xscale("log")

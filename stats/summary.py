@@ -16,12 +16,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .completeness import mc_maxc
-from .gutenberg_richter import b_value, bin_magnitudes
+from .gutenberg_richter import MIN_EVENTS_B, b_value, bin_magnitudes
 
 __all__ = ["DELTA_M", "MIN_EVENTS_B", "CatalogueBValue", "catalogue_b_value"]
 
 DELTA_M = 0.1  # magnitude bin of the b-value and the frequency–magnitude figure
-MIN_EVENTS_B = 10  # fewer events (in all, or at or above Mc): no b-value
+# MIN_EVENTS_B (10): fewer events (in all, or at or above Mc): no b-value
 
 
 @dataclass(frozen=True)

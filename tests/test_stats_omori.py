@@ -82,10 +82,12 @@ def test_fit_is_a_stationary_point_and_matches_count():
 )
 def test_two_sigma_coverage(K, c, p, S, T):
     rng = np.random.default_rng(123)
-    reps, hits = 300, np.zeros(3)
+    reps, hits, at_zero = 300, np.zeros(3), 0
     for _ in range(reps):
         fit = omori_fit(simulate_omori(K, c, p, S, T, seed=rng), S, T)
-        assert fit.converged
+        # a sample whose likelihood rises all the way to c = 0 is no converged fit
+        assert fit.converged or (fit.c_at_boundary and "lower bound" in fit.reason)
+        at_zero += fit.c_at_boundary
         hits += np.abs([fit.K - K, fit.c - c, fit.p - p]) < 2 * np.array(
             [fit.K_err, fit.c_err, fit.p_err]
         )
@@ -94,6 +96,7 @@ def test_two_sigma_coverage(K, c, p, S, T):
     assert np.all(hits[[0, 2]] / reps >= 0.915), hits / reps
     assert hits[1] / reps >= 0.90, hits / reps
     assert np.all(hits / reps <= 0.99), hits / reps
+    assert at_zero / reps < 0.06, at_zero  # 0 and 13 of 300 on these two sets
 
 
 def test_large_sequence_recovers_truth():

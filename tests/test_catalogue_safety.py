@@ -1,0 +1,488 @@
+"""Nothing silently wrong on the catalogue side: declared units, duplicated rows, events that
+end before they start, a reversed slip sense, the estimates a reader must be told about, and
+fits and figures that have nothing to say.
+
+Each case is either handled correctly or refused in one line (exit status 2 from the command
+line, a ``ValueError`` naming the field, the value and what was expected from the API),
+before any work and without touching what is on disk.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import xarray as xr
+
+from labquake.catalog import catalogue_flags, catalogue_run, describe_flags, detect_events
+from labquake.cli import main
+from labquake.data_schema import (
+    EVENT_COLUMNS,
+    EXTRA_EVENT_COLUMNS,
+    SchemaError,
+    column_units,
+    read_catalog,
+    validate_catalog,
+    write_catalog,
+    write_run,
+)
+from labquake.data_schema.units import normalise_unit, to_schema_unit
+
+from .conftest import fault_dataset
+
+
+def _events(n: int = 4) -> pd.DataFrame:
+    """A valid catalogue of ``n`` distinct events (SI units)."""
+    k = np.arange(n, dtype=np.float64)
+    t_start = 1e-3 * (k + 1)
+    moment = 10.0**k
+    data = {
+        "event_id": np.arange(n, dtype=np.int64),
+        "t_start": t_start,
+        "t_end": t_start + 5e-6,
+        "duration": np.full(n, 5e-6),
+        "t_hypo": t_start + 1e-6,
+        "x_hypo": 1e-3 * (k + 1),
+        "x_min": 1e-3 * (k + 1) - 1e-4,
+        "x_max": 1e-3 * (k + 1) + 1e-4,
+        "extent": np.full(n, 2e-4),
+        "slip_mean": 1e-6 * (k + 1),
+        "slip_max": 2e-6 * (k + 1),
+        "peak_slip_rate": 1.0 + k,
+        "moment": moment,
+        "magnitude": (2.0 / 3.0) * (np.log10(moment) - 9.1),
+        "stress_drop": 1e6 * (k + 1),
+        "stress_drop_energy": 1e6 * (k + 1),
+        "energy_radiated": 1e-3 * (k + 1),
+        "energy_fracture": 1e-3 * (k + 1),
+        "energy_dissipated": 1e-2 * (k + 1),
+        "rupture_velocity": 2000.0 + k,
+        "truncated": np.zeros(n, bool),
+        "energy_heat": 1e-2 * (k + 1),
+        "n_stations": np.full(n, 5, np.int64),
+        "n_samples": np.full(n, 20, np.int64),
+        "gap": np.zeros(n, bool),
+        "rupture_velocity_unresolved": np.zeros(n, bool),
+    }
+    ev = pd.DataFrame(data)
+    assert list(ev.columns) == [c.name for c in EVENT_COLUMNS + EXTRA_EVENT_COLUMNS]
+    ev.attrs = {"units": column_units(ev.columns), "out_of_plane_width": 1.0}
+    return ev
+
+
+def _declare(path: Path, **units) -> Path:
+    """Rewrite the ``# attrs:`` header of a CSV catalogue to declare ``units``."""
+    lines = path.read_text(encoding="utf-8").splitlines(keepends=True)
+    attrs = json.loads(lines[1][len("# attrs: ") :])
+    attrs["units"].update(units)
+    lines[1] = "# attrs: " + json.dumps(attrs) + "\n"
+    path.write_text("".join(lines), encoding="utf-8")
+    return path
+
+
+def _one_line_error(capsys, command: str) -> str:
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"labquake {command}: error: "), err
+    return err
+
+
+# ------------------------------------------------------------------- 1. declared units
+def test_declared_units_are_converted_to_si_exactly_and_said(tmp_path):
+    ev = _events()
+    ev["moment"] = [1.0, 3.0, 10.0, 2.5e7]  # in dyn cm, as the file will declare
+    ev["t_hypo"] = ev["t_start"] * 1e3 + [1.0, 0.5, 0.25, 0.125]  # ms
+    path = _declare(write_catalog(ev, tmp_path / "cgs.csv"), moment="dyn·cm", t_hypo="ms")
+    with pytest.warns(UserWarning, match=r"converted 'moment' from 'dyn·cm' to 'N m' \(x 1e-07"
+                      r"\), 't_hypo' from 'ms' to 's' \(x 0\.001\)") as rec:  # fmt: skip
+        back = read_catalog(path)
+    assert len(rec) == 1 and rec[0].filename == __file__
+    assert back["moment"][0] == 1e-7  # 1 dyn cm = 1e-7 N m, exactly
+    assert back["moment"][3] == 2.5
+    assert back["t_hypo"][0] == pytest.approx(1e-3 + 1e-3, rel=1e-15)
+    one_ms = _declare(write_catalog(ev.assign(t_hypo=1.0), tmp_path / "ms.csv"), t_hypo="ms")
+    with pytest.warns(UserWarning, match="'t_hypo' from 'ms'"):
+        assert (read_catalog(one_ms)["t_hypo"] == 1e-3).all()  # 1 ms = 1e-3 s, exactly
+    assert back.attrs["units"]["moment"] == "N m" and back.attrs["units"]["t_hypo"] == "s"
+    assert back.attrs["units_converted"] == {"moment": "dyn·cm -> N m", "t_hypo": "ms -> s"}
+    pd.testing.assert_series_equal(back["t_start"], ev["t_start"])  # undeclared: unchanged
+    validate_catalog(back)
+    # written back in SI and read again: nothing is converted twice
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        again = read_catalog(write_catalog(back, tmp_path / "si.csv"))
+    pd.testing.assert_frame_equal(again, back, check_exact=True)
+
+
+@pytest.mark.parametrize(("column", "unit", "value", "si"), [
+    ("moment", "dyn*cm", 1.0, 1e-7), ("moment", "dyne-cm", 1.0, 1e-7),
+    ("moment", "N·m", 2.0, 2.0), ("moment", "Nm", 2.0, 2.0),
+    ("t_hypo", "us", 1.0, 1e-6), ("t_hypo", "µs", 1.0, 1e-6), ("t_hypo", "ns", 1.0, 1e-9),
+    ("x_hypo", "mm", 1.0, 1e-3), ("x_hypo", "um", 1.0, 1e-6), ("x_hypo", "km", 1.0, 1e3),
+    ("stress_drop", "MPa", 1.5, 1.5e6), ("stress_drop", "bar", 1.0, 1e5),
+    ("stress_drop", "kPa", 1.0, 1e3), ("peak_slip_rate", "mm/s", 1.0, 1e-3),
+    ("peak_slip_rate", "m s-1", 1.0, 1.0), ("energy_radiated", "erg", 1.0, 1e-7),
+])  # fmt: skip
+def test_each_spelling_of_a_known_unit_converts(tmp_path, column, unit, value, si):
+    path = write_catalog(_events().assign(**{column: value}), tmp_path / "e.csv")
+    _declare(path, **{column: unit})
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        back = read_catalog(path)
+    assert (back[column] == si).all()
+    assert back.attrs["units"][column] == column_units([column])[column]
+    said = [str(w.message) for w in rec]
+    assert said == ([] if si == value else [said[0]]) and all(unit in s for s in said)
+
+
+@pytest.mark.parametrize(("column", "unit", "match"), [
+    ("t_hypo", "m", r"column 't_hypo' is declared in 'm', a unit of length; expected a unit "
+                    r"of time \(s, ms, us, ns\)"),
+    ("moment", "J", r"column 'moment' is declared in 'J', a unit of energy; expected a unit "
+                    r"of moment \(N m, dyn cm\)"),
+    ("stress_drop", "psi", r"column 'stress_drop' is declared in the unknown unit 'psi'; "
+                           r"expected a unit of stress \(Pa, kPa, MPa, GPa, bar\)"),
+    ("magnitude", "Mw", r"column 'magnitude' is declared in 'Mw'; expected '1'"),
+    ("truncated", "s", r"column 'truncated' is declared in 's'; expected '1'"),
+])  # fmt: skip
+def test_a_unit_of_another_quantity_or_unknown_is_refused(tmp_path, column, unit, match):
+    path = _declare(write_catalog(_events(), tmp_path / "bad.csv"), **{column: unit})
+    with pytest.raises(SchemaError, match=f"^bad.csv: {match}"):
+        read_catalog(path)
+
+
+def test_parquet_declared_units_are_converted_too(tmp_path):
+    pytest.importorskip("pyarrow")
+    ev = _events().assign(moment=1.0)
+    ev.attrs["units"] = {**ev.attrs["units"], "moment": "dyn cm"}
+    path = write_catalog(ev, tmp_path / "cgs.parquet")
+    with pytest.warns(UserWarning, match="'moment' from 'dyn cm' to 'N m'"):
+        assert (read_catalog(path)["moment"] == 1e-7).all()
+
+
+def test_the_table_of_units_is_exact():
+    assert normalise_unit(" dyne - cm ") == "dyn cm" and normalise_unit("μs") == "us"
+    assert to_schema_unit("moment", "dyn·cm", "N m") * 10**7 == 1
+    assert to_schema_unit("t_hypo", "ms", "s") * 1000 == 1
+    assert to_schema_unit("t_hypo", "s", "s") == 1
+
+
+def test_export_writes_si_quakeml_from_declared_units_and_refuses_a_wrong_one(tmp_path, capsys):
+    from labquake.catalog import read_quakeml
+
+    ev = _events().assign(moment=[1e7, 2e7, 3e7, 4e7])
+    cgs = _declare(write_catalog(ev, tmp_path / "cgs.csv"), moment="dyne-cm")
+    assert main(["export", str(cgs), "--format", "quakeml", "-o", str(tmp_path / "a.xml")]) == 0
+    out = capsys.readouterr()
+    assert "labquake export: warning: read_catalog: cgs.csv: converted 'moment' from " in out.err
+    np.testing.assert_array_equal(read_quakeml(tmp_path / "a.xml")["moment"], [1, 2, 3, 4])
+    # a time in metres: refused, the earlier output untouched and nothing else written
+    bad = _declare(write_catalog(_events(), tmp_path / "bad.csv"), t_hypo="m")
+    before = (tmp_path / "a.xml").read_bytes()
+    files = sorted(tmp_path.iterdir())
+    assert main(["export", str(bad), "--format", "quakeml", "-o", str(tmp_path / "a.xml")]) == 2
+    err = _one_line_error(capsys, "export")
+    assert "column 't_hypo' is declared in 'm', a unit of length; expected a unit of time" in err
+    assert (tmp_path / "a.xml").read_bytes() == before and sorted(tmp_path.iterdir()) == files
+
+
+# ------------------------------------------------------------------- 2. duplicated rows
+def _concatenated(renumber: bool) -> pd.DataFrame:
+    ev = _events(3)
+    both = pd.concat([ev, ev], ignore_index=True).sort_values("t_start", kind="stable")
+    both = both.reset_index(drop=True)
+    if renumber:
+        both["event_id"] = np.arange(len(both))
+    both.attrs = ev.attrs
+    return both
+
+
+def test_duplicated_event_ids_are_refused_naming_the_first_and_the_count(tmp_path):
+    both = _concatenated(renumber=False)
+    match = (r"column 'event_id': event_id 0 appears 2 times \(rows \[0, 1\]\); 3 ids are "
+             r"duplicated; expected one row per event_id")  # fmt: skip
+    with pytest.raises(SchemaError, match=match):
+        validate_catalog(both)
+    path = write_catalog(both, tmp_path / "twice.csv")
+    with pytest.raises(SchemaError, match="^twice.csv: " + match):
+        read_catalog(path)
+
+
+def test_repeated_events_under_other_ids_are_warned_about(tmp_path):
+    both = _concatenated(renumber=True)
+    match = (r"3 event\(s\) repeat an earlier one exactly \(the same t_start, t_end, t_hypo, "
+             r"x_hypo, x_min, x_max, magnitude, moment\), the first event_id 1 repeating "
+             r"event_id 0")  # fmt: skip
+    with pytest.warns(UserWarning, match="validate_catalog: " + match):
+        validate_catalog(both)
+    path = write_catalog(both, tmp_path / "twice.csv")
+    with pytest.warns(UserWarning, match="read_catalog: twice.csv: " + match) as rec:
+        back = read_catalog(path)
+    assert len(rec) == 1 and rec[0].filename == __file__ and len(back) == 6
+    with warnings.catch_warnings():  # distinct events: no warning
+        warnings.simplefilter("error")
+        validate_catalog(_events())
+        read_catalog(write_catalog(_events(), tmp_path / "once.csv"))
+
+
+def test_cluster_refuses_duplicated_ids_and_warns_of_repeated_events(tmp_path, capsys):
+    ids = write_catalog(_concatenated(renumber=False), tmp_path / "ids.csv")
+    out = tmp_path / "families.csv"
+    assert main(["cluster", str(ids), "-o", str(out), "--eta0", "1"]) == 2
+    assert "event_id 0 appears 2 times (rows [0, 1])" in _one_line_error(capsys, "cluster")
+    assert not out.exists() and not out.with_name(out.name + ".partial").exists()
+    copies = write_catalog(_concatenated(renumber=True), tmp_path / "copies.csv")
+    assert main(["cluster", str(copies), "-o", str(out), "--eta0", "1"]) == 0
+    said = capsys.readouterr()
+    assert said.err.startswith("labquake cluster: warning: read_catalog: copies.csv: 3 event(s) "
+                               "repeat an earlier one exactly")  # fmt: skip
+    assert said.err.count("\n") == 1 and said.out.startswith("6 events")
+
+
+# -------------------------------------------------------- 3. an end before the start
+def test_an_event_that_ends_before_it_starts_is_refused(tmp_path, capsys):
+    ev = _events()
+    ev.loc[2, "t_end"] = ev.loc[2, "t_start"] - 1e-6
+    match = (r"event_id 2: 't_end' = 0\.002999 s precedes 't_start' = 0\.003 s; expected "
+             r"t_end >= t_start")  # fmt: skip
+    with pytest.raises(SchemaError, match=match):
+        validate_catalog(ev)
+    path = write_catalog(ev, tmp_path / "backwards.csv")
+    with pytest.raises(SchemaError, match="^backwards.csv: " + match):
+        read_catalog(path)
+    for argv in (
+        ["cluster", str(path), "--eta0", "1", "-o", str(tmp_path / "f.csv")],
+        ["export", str(path), "--format", "quakeml", "-o", str(tmp_path / "e.xml")],
+        ["export", str(path), "--format", "csv", "-o", str(tmp_path / "e.csv")],
+    ):
+        before = sorted(tmp_path.iterdir())
+        assert main(argv) == 2
+        assert "event_id 2: 't_end' = 0.002999 s precedes" in _one_line_error(capsys, argv[0])
+        assert sorted(tmp_path.iterdir()) == before
+
+
+def test_the_commands_check_quakeml_input_the_same_way(tmp_path, capsys):
+    from labquake.catalog import write_quakeml
+
+    ev = _events()
+    ev.loc[1, "t_end"] = ev.loc[1, "t_start"] - 1e-6  # QuakeML itself does not mind
+    bad = write_quakeml(ev, tmp_path / "backwards.xml")
+    out = tmp_path / "families.csv"
+    assert main(["cluster", str(bad), "--eta0", "1", "-o", str(out)]) == 2
+    assert "backwards.xml: event_id 1: 't_end' = 0.001999 s precedes 't_start' = 0.002 s" in (
+        _one_line_error(capsys, "cluster")
+    )
+    assert not out.exists()
+    copies = write_quakeml(_concatenated(renumber=True), tmp_path / "copies.xml")
+    assert main(["export", str(copies), "--format", "csv", "-o", str(tmp_path / "c.csv")]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith("labquake export: warning: copies.xml: 3 event(s) repeat an earlier")
+
+
+# ------------------------------------------------------------ 4. a reversed slip sense
+def _one_rupture(sign: float = 1.0):
+    v = np.zeros((60, 12))
+    v[20:26, 3:9] = 2.0
+    return fault_dataset(sign * v)
+
+
+def test_a_slip_rate_of_the_opposite_sign_is_warned_about(tmp_path):
+    with pytest.warns(UserWarning, match=r"'slip_rate' is below -threshold = -0\.5 m/s at 36 "
+                      r"samples, more than the 0 samples of the 0 event\(s\)") as rec:  # fmt: skip
+        events = detect_events(_one_rupture(-1.0), 0.5)
+    assert len(events) == 0 and rec[0].filename == __file__
+    assert "negate slip_rate" in str(rec[0].message)
+    path = tmp_path / "reversed.nc"
+    write_run(_one_rupture(-1.0), path)
+    with pytest.warns(UserWarning, match="at 36 samples, more than the 0 samples"):
+        detect_events(path, 0.5, block_rows=7)  # chunked: counted block by block
+    with warnings.catch_warnings():  # the convention's sign, with a little back-slip: none
+        warnings.simplefilter("error")
+        ds = _one_rupture()
+        ds["slip_rate"].values[27, 3:9] = -1.0
+        assert len(detect_events(ds, 0.5)) == 1
+
+
+def test_detect_command_warns_of_a_reversed_slip_sense(tmp_path, capsys):
+    write_run(_one_rupture(-1.0), tmp_path / "reversed.nc")
+    with pytest.warns(UserWarning, match="slips against the convention"):
+        assert main(["detect", str(tmp_path / "reversed.nc"), "--threshold", "0.5", "-o",
+                     str(tmp_path / "ev.csv")]) == 0  # fmt: skip
+    assert capsys.readouterr().out == f"0 events -> {tmp_path / 'ev.csv'}\n"
+
+
+# ------------------------------------------------------- 5. estimates to be told about
+def _flagged_run():
+    """One event at the fault's first station (truncated) in a stress that rises over it
+    and is negative throughout (a negative E_D)."""
+    v = np.zeros((60, 12))
+    v[20:26, 0:5] = 2.0
+    tau = np.full(v.shape, -1e6)
+    tau[26:] = -0.5e6
+    return fault_dataset(v, tau=tau)
+
+
+def test_flags_count_negative_estimates_stress_increases_and_truncation():
+    events = detect_events(_flagged_run(), 0.5)
+    assert len(events) == 1 and events["truncated"][0]
+    assert events["stress_drop"][0] < 0 and events["energy_dissipated"][0] < 0
+    assert events["energy_radiated"][0] > 0
+    flags = catalogue_flags(events)
+    assert flags == {"n_events": 1, "negative_energy": 1,
+                     "negative": {"E_R": 0, "E_G": 0, "E_D": 1}, "stress_increase": 1,
+                     "truncated": 1, "largest_truncated": True, "before_loading": 0,
+                     "out_of_plane_width": 0.01}  # fmt: skip
+    assert describe_flags(events) == (
+        "flagged: 1 with a negative energy estimate (E_D < 0: 1), 1 with a stress increase "
+        "(stress_drop < 0), 1 truncated (the largest too); Mw for out_of_plane_width = 0.01 m"
+    )
+    assert describe_flags(_events()) == "flagged: none; Mw for out_of_plane_width = 1 m"
+    assert describe_flags(_events().iloc[:0]) == ""
+    assert "out_of_plane_width = 0.01 m" in events.attrs["magnitude_basis"]
+
+
+def test_detect_summary_line_names_the_flags_and_the_width(tmp_path, capsys):
+    write_run(_flagged_run(), tmp_path / "run.nc")
+    out = tmp_path / "ev.csv"
+    assert main(["detect", str(tmp_path / "run.nc"), "--threshold", "0.5", "-o", str(out)]) == 0
+    assert capsys.readouterr().out == (
+        f"1 events -> {out}; flagged: 1 with a negative energy estimate (E_D < 0: 1), 1 with "
+        "a stress increase (stress_drop < 0), 1 truncated (the largest too); Mw for "
+        "out_of_plane_width = 0.01 m\n"
+    )
+
+
+def _staged(tmp_path):
+    """A run with one rupture in the isotropic stage (before 4 us) and one after."""
+    v = np.zeros((100, 12))
+    v[10:14, 3:9] = 2.0
+    v[60:64, 3:9] = 2.0
+    ds = fault_dataset(v)
+    th = np.arange(0, 100e-7, 1e-7)
+    history = xr.Dataset(
+        {"stage": ("time", (th >= 4e-6).astype(float), {"units": "1", "long_name": "stage"})},
+        coords={"time": ("time", th, {"units": "s", "long_name": "time"})},
+    )
+    write_run(ds, tmp_path / "staged.nc", groups={"history": history})
+    return ds, history
+
+
+def test_events_before_the_loading_stage_are_left_out_or_flagged(tmp_path, capsys):
+    ds, history = _staged(tmp_path)
+    kept = catalogue_run(ds, history, threshold=0.5, cluster=False)
+    assert len(kept) == 1 and kept["t_start"][0] >= 4e-6  # the catalogue step leaves it out
+    everything = detect_events(ds, 0.5)  # every sample: the isotropic stage's event too
+    assert len(everything) == 2
+    assert "1 before the loading stage (t < 4e-06 s)" in describe_flags(everything, 4e-6)
+    out = tmp_path / "ev.csv"
+    assert main(["detect", str(tmp_path / "staged.nc"), "--threshold", "0.5", "-o",
+                 str(out)]) == 0  # fmt: skip
+    assert "2 events -> " in (line := capsys.readouterr().out)
+    assert "1 before the loading stage (t < 4e-06 s)" in line
+
+
+def test_a_b_value_of_fewer_than_ten_events_warns():
+    from labquake.stats import b_value, mc_b_stability, mc_maxc
+
+    mags = np.round(np.array([1.0, 1.1, 1.1, 1.2, 1.4, 1.5, 1.9, 2.3]), 1)
+    with pytest.warns(UserWarning, match=r"b_value: b = .* from n = 8 magnitudes, fewer than "
+                      r"10") as rec:  # fmt: skip
+        b_value(mags, 1.0, 0.1)
+    assert rec[0].filename == __file__
+    many = np.round(np.concatenate([mags, [1.0, 1.3, 1.6]]), 1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        b_value(many, 1.0, 0.1)  # 11 events
+        b_value(mags, 1.0, 0.1, warn_below=0)
+        mc_maxc(mags, 0.1)
+        mc_b_stability(many, 0.1)  # its scan goes below 10 events above high Mc: silent
+
+
+def test_demo_summary_says_the_flags_and_why_there_is_no_b_value(tmp_path):
+    from labquake.pipeline import DemoSummary, format_demo_summary
+    from labquake.stats import catalogue_b_value
+
+    events = detect_events(_flagged_run(), 0.5)
+    events.attrs["detection_start"] = 0.0
+    path = write_catalog(events, tmp_path / "events.csv")
+    headline = catalogue_b_value(events["magnitude"])
+    summary = DemoSummary(
+        run_file=tmp_path / "run.nc", catalogue=path, quakeml=tmp_path / "events.xml",
+        figures=[], scene={"width": 2e-3, "height": 4e-3, "grain_size": 5e-5,
+                           "sigma3": 4.5e7, "plate_velocity": 0.5},
+        threshold=0.5, n_events=1, n_families=0, magnitude_range=(-6.0, -6.0),
+        detection_rule="given", stick_slip={}, b=headline.b, b_std=headline.std,
+        mc=headline.mc, first_peak=0.36, first_peak_strain=0.006, stick_slip_range=(0.28, 0.4),
+        damage_thickness=7e-5, broken_fraction=0.18, final_strain=0.016, simulated=1.45e-4,
+        seconds={}, b_reason=headline.reason,
+    )  # fmt: skip
+    lines = format_demo_summary(summary).splitlines()
+    assert ("flagged    1 with a negative energy estimate (E_D < 0: 1), 1 with a stress "
+            "increase (stress_drop < 0), 1 truncated (the largest too); Mw for "
+            "out_of_plane_width = 0.01 m") in lines  # fmt: skip
+    assert "b-value    none: 1 events; a b-value needs at least 10" in lines
+
+
+# ------------------------------------------------------------------ 6. fits and figures
+def _c_at_zero():
+    """Times whose likelihood rises all the way to c = 0, with a covariance whose c
+    variance comes out negative (found by a search over random samples)."""
+    rng = np.random.default_rng(6)
+    n = int(rng.integers(10, 40))
+    return np.sort(rng.uniform(0, 1, n) ** rng.uniform(0.5, 4)), 0.001, 1.0
+
+
+def test_omori_fit_at_a_bound_or_without_a_covariance_is_not_converged():
+    from labquake.stats import omori_fit, simulate_omori
+
+    t, S, T = _c_at_zero()
+    fit = omori_fit(t, S, T)
+    assert fit.c_at_boundary and np.diag(fit.cov)[1] < 0  # what used to pass as converged
+    assert not fit.converged
+    assert "is at its lower bound 0" in fit.reason
+    assert "the covariance is not positive definite" in fit.reason
+    assert "c_err not finite" in fit.reason
+    degenerate = omori_fit(np.full(20, 0.5), 0.0, 1.0)
+    assert not degenerate.converged and "lower bound" in degenerate.reason
+    good = omori_fit(simulate_omori(50.0, 0.01, 1.1, 0.0, 100.0, seed=3), 0.0, 100.0)
+    assert good.converged and good.reason == "" and np.all(np.linalg.eigvalsh(good.cov) > 0)
+
+
+def test_omori_figure_says_the_fit_did_not_converge_instead_of_drawing_it():
+    from labquake.stats import omori_fit, plots, simulate_omori
+
+    t, S, T = _c_at_zero()
+    fig = plots.plot_omori(t, S, T)
+    ax = fig.axes[0]
+    assert not [ln for ln in ax.get_lines() if ln.get_label().startswith("K=")]
+    texts = [x.get_text() for x in ax.texts]
+    assert any(x.startswith("Omori–Utsu fit did not converge:") for x in texts), texts
+    assert "fit did not converge" in ax.get_title()
+    times = simulate_omori(50.0, 0.01, 1.1, 0.0, 100.0, seed=3)
+    good = omori_fit(times, 0.0, 100.0)
+    assert good.converged
+    drawn = plots.plot_omori(times, 0.0, 100.0, fit=good).axes[0]
+    assert [ln for ln in drawn.get_lines() if ln.get_label().startswith("K=")]
+    assert not drawn.texts
+
+
+def test_no_scaling_figure_for_an_empty_catalogue(tmp_path, capsys):
+    from labquake.stats import plots
+
+    empty = _events().iloc[:0]
+    with pytest.raises(ValueError, match="no scaling relation to draw: the catalogue has 0 "
+                       "events"):  # fmt: skip
+        plots.plot_scaling(empty)
+    truncated = _events().assign(truncated=True)
+    with pytest.raises(ValueError, match="has 4 events, 0 not truncated"):
+        plots.plot_scaling(truncated)
+    path = write_catalog(empty, tmp_path / "empty.csv")
+    assert main(["plot", str(path), "-o", str(tmp_path / "figs")]) == 0
+    out = capsys.readouterr().out
+    assert "skipped scaling: no scaling relation to draw: the catalogue has 0 events" in out
+    assert not list((tmp_path / "figs").glob("*.png"))
+    assert math.isfinite(plots.plot_scaling(_events(6)).axes[0].get_xlim()[0])
