@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -113,6 +114,8 @@ def simulate() -> dict:
             sim._update_points()
         out["cases"].append(case)
     out["fem"] = fem()
+    out["forces"] = forces()
+    out["steps"] = time_loop()
     return out
 
 
@@ -152,6 +155,194 @@ def fem() -> list:
             "energy_rel": abs(e1 - e2) / abs(e1), "energy": e1,
         })  # fmt: skip
     return out
+
+
+def forces() -> list:
+    """The whole force pass (:class:`DeviceForces`) against the CPU's ``compute_forces``
+    on a grain layer tied between two continuum blocks (CZM, tie and block contacts,
+    finite elements with Rayleigh damping), with follower pressure on a rigid grain's and
+    a block's skin, absorbing damping on a band of points and global damping, over
+    steps of motion."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_solver_coupling import _tied_layer
+
+    from labquake.solver.integration._cuda_kernels import DeviceForces
+
+    sim, model, *_ = _tied_layer(global_damping=1e4)
+    m = model
+    rng = np.random.default_rng(7)
+    model.tri_beta[:] = 2e-9
+    band = np.flatnonzero(m.point_q[:, 1] == m.point_q[:, 1].min())
+    m.point_alpha[band[: max(len(band) // 2, 1)]] = 3e5
+    m.point_dashpot[band[-2:], :] = (10.0, 1.0, 20.0)
+    grain_segs = np.flatnonzero(m.seg_body == 0)
+    block_segs = np.flatnonzero(m.seg_body == m.seg_body.max())[:10]
+    sim.set_pressure(np.concatenate([grain_segs, block_segs]), 40e6)
+    out = []
+    for step in range(1):
+        m.body_q[:, :2] += rng.normal(scale=0.1e-6, size=(m.n_bodies, 2))
+        m.body_v[:] = rng.normal(scale=0.5, size=m.body_v.shape)
+        m.point_q += rng.normal(scale=0.05e-6, size=m.point_q.shape)
+        m.point_v[:] = rng.normal(scale=0.5, size=m.point_v.shape)
+        sim._update_points()
+        c = sim.contacts
+        saved = [a.copy() for a in c.kernel_arrays()]
+        acc0 = sim.acc.copy()
+        sim._forces()
+        cpu = (sim.body_fcat.copy(), sim.point_fcat.copy(), sim.acc.copy(),
+               [a.copy() for a in c.kernel_arrays()])  # fmt: skip
+        for a, b in zip(c.kernel_arrays(), saved, strict=True):
+            a[...] = b
+        sim.acc[...] = acc0
+        dev = DeviceForces(sim)
+        dev.compute()
+        state = [a.copy() for a in c.kernel_arrays()]
+        per_cat = [bool(np.array_equal(cpu[0][:, k], dev.body_fcat[:, k]) and
+                        np.array_equal(cpu[1][:, k], dev.point_fcat[:, k]))
+                   for k in range(cpu[0].shape[1])]  # fmt: skip
+        acc_rel = np.abs(cpu[2] - dev.acc) / np.maximum(np.abs(cpu[2]), 1e-300)
+        out.append({
+            "step": step, "contacts": int(c.n),
+            "laws": sorted({int(x) for x in c.law[: c.n]}),
+            "elements": int(m.tri.shape[0]), "pressure_segments": int(sim.press_seg.size),
+            "categories_bitwise": per_cat,
+            "nonzero_categories": [bool(np.any(cpu[0][:, k]) or np.any(cpu[1][:, k]))
+                                   for k in range(cpu[0].shape[1])],
+            "acc_bond_bitwise": bool(np.array_equal(cpu[2][:10], dev.acc[:10], equal_nan=True)),
+            "acc_max_rel": float(np.nanmax(acc_rel)),
+            "state_bitwise": bool(all(np.array_equal(a, b, equal_nan=True)
+                                      for a, b in zip(cpu[3], state, strict=True))),
+        })  # fmt: skip
+    return out
+
+
+def _same(x, y) -> bool:
+    return bool(np.array_equal(x, y, equal_nan=True))
+
+
+def time_loop() -> dict:
+    """The device time loop (``Simulation.device = "cuda"``) against the CPU's, from the
+    same state: (1) the tied layer with pressure, absorbing and global damping, fast
+    enough that every step rebuilds the contact list; (2) a small periodic shear
+    assembly with its servo, rigid plate group, absorbing layers and fault stations
+    sampled every step, through a full station buffer."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_solver_coupling import CZM, _tied_layer
+
+    from labquake.solver.experiments.shear import ShearRun, ShearSpec
+    from labquake.solver.output.stations import StationSampler, build_stations
+
+    def layer(device):
+        sim, m, *_ = _tied_layer(global_damping=1e4, margin=1.02 * CZM.delta_loss)
+        m.tri_beta[:] = 2e-9
+        band = np.flatnonzero(m.point_q[:, 1] == m.point_q[:, 1].min())
+        m.point_alpha[band[: max(len(band) // 2, 1)]] = 3e5
+        sim.set_pressure(np.flatnonzero(m.seg_body == 0), 40e6)
+        m.body_v[:] = np.random.default_rng(2).normal(scale=60.0, size=m.body_v.shape)
+        sim.dt = 0.3 * sim.critical_time_step()
+        sim.device = device
+        return sim, []
+
+    def shear(device):
+        spec = ShearSpec(length=0.4e-3, layer_thickness=100e-6, grain_size=50e-6,
+                         sample_thickness=0.15e-3, block_height=0.15e-3, mesh_h_max=75e-6,
+                         device=device)  # fmt: skip
+        run = ShearRun(spec, time_step=None)
+        sim, m = run.sim, run.model
+        stations = build_stations(m, run.lower, run.upper, run.geometry["origin"], 0.0,
+                                  spec.grain_size)  # fmt: skip
+        kept = []
+
+        def flush():
+            kept.append([a.copy() for a in sampler.kernel_arrays()[14:21]])
+            sampler.count[0] = 0
+
+        sampler = StationSampler(stations, 1, float(m.period), 8, on_full=flush)
+        sim.sampler = sampler
+        sim.servo_params[0] = 1.0  # the servo every step
+        rng = np.random.default_rng(1)
+        m.body_v[:, :2] += rng.normal(scale=0.5, size=(m.n_bodies, 2))
+        m.point_v[m.point_invm > 0] += 0.05
+        return sim, kept
+
+    out = {}
+    for name, build, calls in (("layer", layer, (3,)), ("shear", shear, (3, 3, 3))):
+        (a, kept_a), (b, kept_b) = build("cpu"), build("cuda")
+        assert b.device == "cuda"
+        for n in calls:
+            a.run(n)
+            b.run(n)
+        ma, mb = a.model, b.model
+        out[name] = {
+            "steps": [a.steps, b.steps], "rebuilds": [a.rebuilds, b.rebuilds],
+            "contacts": int(a.contacts.n), "servo_points": int(a.servo_points.size),
+            "samples_flushed": [len(kept_a), len(kept_b)],
+            "bitwise": {
+                "body": _same(ma.body_q, mb.body_q) and _same(ma.body_v, mb.body_v),
+                "points": _same(ma.point_q, mb.point_q) and _same(ma.point_v, mb.point_v),
+                "forces": _same(a.body_fcat, b.body_fcat) and _same(a.point_fcat, b.point_fcat),
+                "work": _same(a.work, b.work),
+                "contacts": all(_same(x, y) for x, y in zip(a.contacts.kernel_arrays(),
+                                                             b.contacts.kernel_arrays(),
+                                                             strict=True)),
+                "stations": all(_same(x, y) for ka, kb in zip(kept_a, kept_b, strict=True)
+                                for x, y in zip(ka, kb, strict=True)),
+            },
+        }  # fmt: skip
+    return out
+
+
+def time_loop_arguments() -> dict:
+    """Arguments of a real call of each integration kernel, from a small shear run."""
+    from labquake.solver.experiments.shear import ShearRun, ShearSpec
+    from labquake.solver.output.stations import StationSampler, build_stations
+
+    spec = ShearSpec(length=0.4e-3, layer_thickness=100e-6, grain_size=50e-6,
+                     sample_thickness=0.15e-3, block_height=0.15e-3, mesh_h_max=75e-6)  # fmt: skip
+    run = ShearRun(spec, time_step=None)
+    sim, m = run.sim, run.model
+    st = build_stations(m, run.lower, run.upper, run.geometry["origin"], 0.0, spec.grain_size)
+    smp = StationSampler(st, 1, float(m.period), 8, on_full=lambda: None).kernel_arrays()
+    f2, f1 = m.point_q, np.zeros(1)
+    i1 = np.zeros(1, np.int64)
+    rec2 = np.zeros((2, 2))
+    fcat_b, fcat_p = sim.body_fcat, sim.point_fcat
+    w = sim.work
+    return {
+        "_update_vertices": [m.body_q, m.body_v, m.body_invm, m.vert_body, m.vert_local,
+                             m.vert_point, m.point_q, m.point_v, m.point_invm, 1, sim.vert_pos,
+                             sim.vert_vel, sim.vert_invm],
+        "_update_nodes": [sim.node_va, sim.node_vb, m.node_xi, sim.vert_pos, sim.vert_vel,
+                          sim.vert_invm, 1, sim.node_pos, sim.node_vel, sim.node_invm],
+        "_zero3": [fcat_b, 1],
+        "_pressure_records": [i1, f1, m.seg_a, m.seg_b, m.seg_next, m.seg_prev, m.vert_point,
+                              sim.vert_pos, 1, rec2],
+        "_strip_records": [i1, i1, f1, f1, sim.vert_pos, 1, rec2, f1],
+        "_gather_owners": [i1, i1, i1, rec2, 0, 1, 1, m.body_q, sim.vert_pos, fcat_b[:, 0, :],
+                           fcat_p[:, 0, :]],
+        "_absorbing": [m.point_alpha, m.point_dashpot, m.point_v, m.point_vref,
+                       m.point_vref_src, m.point_invm, 1, fcat_p[:, 7, :]],
+        "_global_damping": [1.0, m.body_v, m.body_invm, m.point_v, m.point_invm, 1, 1, fcat_b,
+                            fcat_p],
+        "_sum_in_blocks": [f1, 1, f1],
+        "_store_sum": [f1, 1, sim.acc, 0],
+        "_first_kick": [fcat_b, m.body_invm, m.body_v, 0.5, 1],
+        "_kick_total": [m.body_v, m.body_invm, m.body_v, 0.5, 1],
+        "_drift": [m.body_q, m.body_v, 1e-9, 1],
+        "_rigid_groups": [sim.group_ptr, sim.group_points, sim.group_free, m.point_v,
+                          m.point_invm],
+        "_step_work": [fcat_p, fcat_p, m.point_vref, m.point_vref_src, m.point_v, 1e-9, sim.acc,
+                       w],
+        "_work_and_kick_blocks": [fcat_b, fcat_b, m.body_invm, m.body_v, 1e-9,
+                                  np.zeros((1, w.size)), 0.5, m.body_v.copy(), 1],
+        "_add_parts": [np.zeros((1, w.size)), 1, w],
+        "_energy_row": [m.body_v, m.body_invm, m.point_v, m.point_invm, sim.acc, np.zeros(4)],
+        "_servo": [fcat_p, m.point_v, m.point_invm, sim.servo_points, sim.servo_params, w],
+        "_sample": [m.point_q, m.point_v, *smp[1:13], m.tri, m.tri_dndx, m.tri_lam, m.tri_mu,
+                    bool(m.corotational), *smp[14:18], smp[13], 0, 0.0, *smp[18:22]],
+        "_displacement": [m.body_q, m.body_q, m.body_radius, f2, f2, np.zeros(0), 1, 1,
+                          np.zeros(2)],
+    }  # fmt: skip
 
 
 def ptx() -> dict:
@@ -229,7 +420,14 @@ def ptx() -> dict:
         "_energy_blocks": [np.zeros((1, F.REC_FEM)), 1, f1],
         "_sum_blocks": [f1, 1, f1],
     }
+    from labquake.solver.integration import _cuda_kernels as S
+
+    run_args = time_loop_arguments()
     sizes = {}
+    for name, values in run_args.items():
+        sig = tuple(numba.typeof(v) for v in values)
+        code, _ = cuda.compile_ptx(getattr(S, name).py_func, sig, cc=(9, 0))
+        sizes[f"integration.{name}"] = len(code)
     for module, table in ((K, calls), (F, fem_calls)):
         for name, values in table.items():
             sig = tuple(numba.typeof(v) for v in values)

@@ -70,6 +70,59 @@ def test_cuda_finite_elements_give_the_cpu_bits(simulated, kinematics):
     assert case["energy"] > 0.0 and case["energy_rel"] <= 1e-14
 
 
+def test_the_whole_force_pass_gives_the_cpu_bits_by_category(simulated):
+    """Contacts (elastic and damping), pressure, global damping, elements (elastic and
+    Rayleigh) and absorbing forces on bodies and points, the bond energies and the
+    contacts' state equal the CPU's ``compute_forces`` bit for bit (the strips are zero in
+    this model: their kernel is compiled but not compared)."""
+    for step in simulated["forces"]:
+        assert step["laws"] == [0, 3] and step["pressure_segments"] > 0
+        assert all(step["categories_bitwise"]), step
+        assert sum(step["nonzero_categories"]) == 7
+        assert step["acc_bond_bitwise"] and step["state_bitwise"]
+        assert step["acc_max_rel"] <= 1e-14
+
+
+@pytest.mark.parametrize("case", ["layer", "shear"])
+def test_the_device_time_loop_is_the_cpu_run_bit_for_bit(simulated, case):
+    """``Simulation.device = "cuda"`` gives the CPU run's positions, velocities, forces,
+    work by category, contact states and station samples bit for bit: through a rebuild
+    at every step (layer), and with the servo, rigid plate, absorbing layers and stations
+    through a full buffer (shear)."""
+    r = simulated["steps"][case]
+    assert r["steps"][0] == r["steps"][1] and r["rebuilds"][0] == r["rebuilds"][1]
+    assert all(r["bitwise"].values()), r
+    if case == "layer":
+        assert r["rebuilds"][0] >= r["steps"][0]
+    else:
+        assert r["servo_points"] > 0 and r["samples_flushed"] == [1, 1]
+
+
+def test_simulation_device_refuses_what_it_cannot_run():
+    sys.path.insert(0, str(CHECK.parent))
+    import _cuda_contact_check as check
+
+    _, sim = check.assembly(3, 2, False)
+    with pytest.raises(ValueError, match=r"device is 'gpu'; expected one of 'cpu', 'cuda'"):
+        sim.device = "gpu"
+    if not _gpu_present():
+        with pytest.raises(ValueError, match="numba finds no CUDA device"):
+            sim.device = "cuda"
+    sim.damping = "split"
+    with pytest.raises(ValueError, match="device 'cuda' needs damping 'explicit'"):
+        sim.device = "cuda"
+    assert sim.device == "cpu"
+
+
+def test_scene_device_key_is_checked():
+    from labquake.solver.experiments.shear import ShearSpec
+
+    with pytest.raises(ValueError, match="shear device is 'tpu'"):
+        ShearSpec(device="tpu")
+    with pytest.raises(ValueError, match="needs damping 'explicit'"):
+        ShearSpec(device="cuda", damping="split")
+
+
 def _has_cuda_compiler():
     if importlib.util.find_spec("numba_cuda") is None:
         return False
@@ -83,10 +136,12 @@ def _has_cuda_compiler():
 
 @pytest.mark.skipif(not _has_cuda_compiler(), reason="numba-cuda with the CUDA compiler")
 def test_every_cuda_kernel_compiles_for_a_device():
-    """The per-contact update (walk, laws, damping) and every gather compile for sm_90
-    with the argument types of a real call: no device is needed, only the compiler."""
+    """Every kernel of the step — the per-contact update (walk, laws, damping), the
+    elements, the gathers, the time loop's kicks, work, servo and station sampling (the
+    CPU's functions compiled for the device) — compiles for sm_90 with the argument types
+    of a real call: no device is needed, only the compiler."""
     sizes = _run("ptx")["ptx_bytes"]
-    assert len(sizes) == 15 and min(sizes.values()) > 1000
+    assert len(sizes) == 36 and min(sizes.values()) > 1000
 
 
 def _gpu_present():

@@ -284,7 +284,8 @@ def _energy_blocks(rec, rec_i, n_contacts, blk, blk_hits):
 
 @cuda.jit
 def _sum_blocks(blk, blk_hits, n_blocks, energy, acc, stuck):
-    """The blocks' sums in order into ``acc`` (one thread), as the serial kernel adds them."""
+    """The blocks' sums in order into ``acc`` (one thread), as the serial kernel adds them,
+    and the walks that hit their limit added to ``stuck[0]``."""
     if cuda.grid(1) != 0:
         return
     for k in range(ACC_STRIP):
@@ -297,7 +298,7 @@ def _sum_blocks(blk, blk_hits, n_blocks, energy, acc, stuck):
     if not energy:
         for k in range(ACC_ELASTIC, ACC_ELASTIC + N_LAWS):
             acc[k] = np.nan
-    stuck[0] = hits
+    stuck[0] += hits
 
 
 class ContactIncidence:
@@ -378,6 +379,7 @@ def contact_forces_device(
     seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
     c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, c_damp, node_f,
     vert_f, acc, energy, node_va, node_vb, node_xi, incidence=None, node_ptr=None,
+    stuck_out=None,
 ):  # fmt: skip
     """:func:`~labquake.solver.contact._kernels.contact_forces` followed by
     :func:`~labquake.solver.contact._kernels.scatter_node_forces`, on the CUDA device.
@@ -386,8 +388,10 @@ def contact_forces_device(
     copied there and back, the contacts' state and the outputs included) plus the nodes'
     own segment ends and parameters (``node_va``, ``node_vb``, ``node_xi``), and optionally
     the model's :func:`contact_incidence` and the list's :func:`node_ranges` (made here
-    when not given).  ``c_body`` is not read: a contact's vertices come from its segment.
-    Returns the number of contacts whose walk hit its limit.
+    when not given; host or device arrays).  ``c_body`` is not read: a contact's vertices
+    come from its segment.  Returns the number of contacts whose walk hit its limit, or,
+    given a device array ``stuck_out`` of one int64, adds that number to it on the device
+    and returns None (no transfer to the host).
     """
     del c_body
     n_vert = vert_pos.shape[0]
@@ -428,8 +432,8 @@ def contact_forces_device(
     d_node_f = dev("node_f", node_f)
     d_vert_f = dev("vert_f", vert_f)
     d_acc = dev("acc", acc)
-    inc = {k: cuda.to_device(v) for k, v in vars(incidence).items()}
-    d_node_ptr = cuda.to_device(node_ptr)
+    inc = {k: _device(v) for k, v in vars(incidence).items()}
+    d_node_ptr = _device(node_ptr)
     d_xi = dev("node_xi", node_xi)
     c_seg_d = args[13]
     g = _blocks(n_contacts)
@@ -455,11 +459,16 @@ def contact_forces_device(
     n_blocks = max((n_contacts + ENERGY_BLOCK - 1) // ENERGY_BLOCK, 1)
     blk = cuda.to_device(np.zeros((n_blocks, ACC_STRIP)))
     blk_hits = cuda.to_device(np.zeros(n_blocks, np.int64))
-    stuck = cuda.to_device(np.zeros(1, np.int64))
+    stuck = cuda.to_device(np.zeros(1, np.int64)) if stuck_out is None else stuck_out
     _energy_blocks[_blocks(n_blocks), THREADS](rec, rec_i, n_contacts, blk, blk_hits)
     _sum_blocks[1, 1](blk, blk_hits, n_blocks if n_contacts else 0, energy, d_acc, stuck)
     for name in _WRITTEN:
         if name in host:
             a, d = host[name]
             a[...] = d.copy_to_host()
-    return int(stuck.copy_to_host()[0])
+    return None if stuck_out is not None else int(stuck.copy_to_host()[0])
+
+
+def _device(a):
+    """A host array copied to the device; a device array as it is."""
+    return cuda.to_device(a) if isinstance(a, np.ndarray) else a

@@ -66,7 +66,7 @@ from ..contact.czm import CZMParams
 from ..continuum.fem import ElasticMaterial, add_continuum
 from ..continuum.mesh import graded_mesh
 from ..grains.layer import SURFACES, fault_frame, grain_layer, layer_tessellation, surface_envelope
-from ..integration.dynamics import DAMPING_SCHEMES, Simulation
+from ..integration.dynamics import DAMPING_SCHEMES, DEVICES, Simulation
 from ..integration.stages import Confinement, Loading
 from ..loading.absorbing import add_absorbing_layer, segments_on_line
 from ._common import PLATE_LAYER_R0, floor_digits, friction_apparent, merge_grains, segment_points
@@ -113,6 +113,7 @@ class SawcutSpec:
     time_step_bound: str = "eigen"  # "eigen" (Lanczos) or "gershgorin" (row sums, safe)
     contact_margin: float | None = None  # Verlet margin [m] (default: the Simulation's)
     damping: str = "explicit"  # of the contact dashpots: "explicit" or "split"
+    device: str = "cpu"  # where the time loop runs: "cpu" or "cuda" (Simulation.device)
     czm_weighting: str = "per_side"  # grain interfaces: "per_side" or "shared"
 
     def __post_init__(self):
@@ -120,6 +121,10 @@ class SawcutSpec:
             raise ValueError(
                 f"sawcut damping is {self.damping!r}; expected one of {DAMPING_SCHEMES}"
             )
+        if self.device not in DEVICES:
+            raise ValueError(f"sawcut device is {self.device!r}; expected one of {DEVICES}")
+        if self.device == "cuda" and self.damping != "explicit":
+            raise ValueError(f"sawcut device 'cuda' needs damping 'explicit'; got {self.damping!r}")
         if self.time_step_bound not in ("eigen", "gershgorin"):
             raise ValueError(
                 f"sawcut time_step_bound is {self.time_step_bound!r}; expected 'eigen' or "
@@ -371,6 +376,7 @@ class SawcutRun:
         if s.contact_margin is not None:
             sim_options.setdefault("margin", s.contact_margin)
         self.sim = Simulation(model, s.czm, dt, **sim_options)
+        self.sim.device = s.device
         if time_step is None:
             # the bound moves as contacts form and break (the fault closing): keep a margin;
             # three significant digits, so that the last bits of the eigenvalue solver (its

@@ -57,7 +57,7 @@ from ..contact.czm import CZMParams
 from ..continuum.fem import ElasticMaterial, add_continuum
 from ..continuum.mesh import graded_mesh
 from ..grains.layer import SURFACES, grain_layer, layer_tessellation, surface_envelope
-from ..integration.dynamics import DAMPING_SCHEMES, Simulation
+from ..integration.dynamics import DAMPING_SCHEMES, DEVICES, Simulation
 from ..integration.stages import Confinement, Loading
 from ..loading.absorbing import add_absorbing_layer, segments_on_line
 from ._common import PLATE_LAYER_R0, floor_digits, merge_grains, segment_points
@@ -103,6 +103,7 @@ class ShearSpec:
     time_step_bound: str = "eigen"
     contact_margin: float | None = None
     damping: str = "explicit"  # of the contact dashpots: "explicit" or "split"
+    device: str = "cpu"  # where the time loop runs: "cpu" or "cuda" (Simulation.device)
     czm_weighting: str = "per_side"  # grain interfaces: "per_side" or "shared"
     servo_time: float = 2e-6  # [s] response time of the normal-load servo
     servo_speed: float = 1.0  # [m/s] its largest plate speed
@@ -112,6 +113,10 @@ class ShearSpec:
             raise ValueError(
                 f"shear damping is {self.damping!r}; expected one of {DAMPING_SCHEMES}"
             )
+        if self.device not in DEVICES:
+            raise ValueError(f"shear device is {self.device!r}; expected one of {DEVICES}")
+        if self.device == "cuda" and self.damping != "explicit":
+            raise ValueError(f"shear device 'cuda' needs damping 'explicit'; got {self.damping!r}")
         if self.time_step_bound not in ("eigen", "gershgorin"):
             raise ValueError(
                 f"shear time_step_bound is {self.time_step_bound!r}; expected 'eigen' or "
@@ -247,6 +252,7 @@ class ShearRun:
         if s.contact_margin is not None:
             sim_options.setdefault("margin", s.contact_margin)
         self.sim = Simulation(model, s.czm, dt, **sim_options)
+        self.sim.device = s.device
         if time_step is None:
             if s.time_step_bound == "eigen":
                 bound = self.sim.use_eigen_step_bound()

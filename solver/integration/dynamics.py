@@ -22,6 +22,7 @@ kinematics of the contacts, not only the integrator.
 
 from __future__ import annotations
 
+import os
 import warnings
 
 import numpy as np
@@ -105,6 +106,7 @@ def thread_safe_model(model) -> bool:
 
 
 DAMPING_SCHEMES = ("explicit", "split")  # Simulation(damping=...)
+DEVICES = ("cpu", "cuda")  # Simulation.device
 # Simulation(czm_weighting=...): the share of the law each side of a grain–grain interface
 # applies on its node's tributary length
 CZM_WEIGHTINGS = {"per_side": 1.0, "shared": 0.5}
@@ -278,6 +280,8 @@ class Simulation:
         self._chunk_plans = {}  # thread count -> chunk_plan of the current contacts
         self.servo_points = np.zeros(0, np.int64)
         self.servo_params = np.zeros(4)
+        self._device = "cpu"
+        self._stepper = None
         self.sampler = None
         self.time = 0.0
         self.steps = 0
@@ -309,6 +313,39 @@ class Simulation:
         self._forces()
         self.initial_energy = self.kinetic_energy() + self.elastic_energy()
 
+    # -- where the time loop runs ---------------------------------------------------------
+    @property
+    def device(self) -> str:
+        """Where :meth:`run` advances the steps: ``"cpu"`` (numba's CPU kernels, the
+        default) or ``"cuda"`` (the same updates on a CUDA device,
+        :class:`~labquake.solver.integration._cuda_kernels.DeviceStepper`; numba-cuda, or
+        numba's CUDA simulator).  On the device the contact list is still rebuilt on the
+        host, and split damping is not supported."""
+        return self._device
+
+    @device.setter
+    def device(self, value: str) -> None:
+        if value not in DEVICES:
+            raise ValueError(
+                f"device is {value!r}; expected one of {', '.join(map(repr, DEVICES))}"
+            )
+        if value == "cuda":
+            if self._damping != "explicit":
+                raise ValueError(
+                    "device 'cuda' needs damping 'explicit'; this simulation's is "
+                    f"{self._damping!r}"
+                )
+            from numba import cuda
+
+            if not (cuda.is_available() or os.environ.get("NUMBA_ENABLE_CUDASIM") == "1"):
+                raise ValueError(
+                    "device is 'cuda' but numba finds no CUDA device (install labquake[gpu] "
+                    "on a machine with an NVIDIA GPU, or set NUMBA_ENABLE_CUDASIM=1 for "
+                    "numba's CUDA simulator)"
+                )
+        self._device = value
+        self._stepper = None
+
     # -- damping scheme -------------------------------------------------------------------
     @property
     def damping(self) -> str:
@@ -322,6 +359,8 @@ class Simulation:
             raise ValueError(
                 f"damping is {value!r}; expected one of {', '.join(map(repr, DAMPING_SCHEMES))}"
             )
+        if value != "explicit" and getattr(self, "_device", "cpu") == "cuda":
+            raise ValueError(f"damping is {value!r}; the device 'cuda' supports 'explicit' only")
         changed = value != getattr(self, "_damping", value)
         self._damping = value
         if changed:
@@ -791,7 +830,7 @@ class Simulation:
             # (None: the loop without the split pass, see run_steps; the kernel's c_damp,
             # the array _geometry hands the contact kernel, regrown by a rebuild)
             split_damp = self._damping_arrays() if self._damping == "split" else None
-            steps, stuck = K.run_steps(
+            steps, stuck = self._run_steps()(
                 n_steps - done, self.dt, rebuild_distance, m.body_q, m.body_v, m.body_invm,
                 self.body_fcat, self.body_fcat_old, self.body_q_ref, m.body_radius, m.point_q,
                 m.point_v, invm2, m.point_invm, self.point_fcat, self.point_fcat_old,
@@ -817,6 +856,16 @@ class Simulation:
                 self._rebuild()
                 self.check_time_step(self.dt, _points_current=True)
         return out if record_energy else None
+
+    def _run_steps(self):
+        """The time loop's kernel: the CPU's, or the device's (made once)."""
+        if self._device == "cpu":
+            return K.run_steps
+        if self._stepper is None:
+            from ._cuda_kernels import DeviceStepper
+
+            self._stepper = DeviceStepper(self)
+        return self._stepper.run_steps
 
     def _check_dropped(self, moved):
         """A point moved at least half the drop gap since the last rebuild (in the step

@@ -25,7 +25,9 @@ it); ``contact_margin`` [m] (Verlet margin of the contact list, default max(0.1 
 bound it with the springs; ``"split"``, experimental: each dashpot integrated exactly after
 the step, stable at any step, so that only the springs and the continuum bound it, about
 twice the explicit bound on the demo, but its splitting changes the demo's catalogue beyond
-the run-to-run spread; docs/solver.md, "Split damping"). Stage 1: ``isotropic_duration`` [s]
+the run-to-run spread; docs/solver.md, "Split damping"); ``device`` (``"cpu"``, or
+``"cuda"``: the time loop on a CUDA device with explicit damping, the contact list rebuilt
+on the host; docs/solver.md, "On a CUDA device"). Stage 1: ``isotropic_duration`` [s]
 (at most), ``isotropic_tolerance`` [1], ``isotropic_damping`` [1/s] (default π c_P / (H + 2
 H_b)). Output: ``station_spacing`` [m] (default: the grain size), ``output_interval`` [s] of
 the fault stations (default: 100 steps), ``history_interval`` [s] (default: 10 output
@@ -82,6 +84,7 @@ class SawcutScene:
     time_step_bound: str = "eigen"
     contact_margin: float | None = None
     damping: str = "explicit"
+    device: str = "cpu"
     isotropic_duration: float = 100e-6
     isotropic_tolerance: float = 0.02
     isotropic_damping: float | None = None

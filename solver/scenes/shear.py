@@ -16,7 +16,8 @@ uses the stable bound instead when that is smaller, and says so); ``t_end`` [s];
 Numerics: ``mesh_growth``, ``mesh_h_max`` [m] (default L / 10), ``lloyd_iterations``,
 ``fault_surface`` (``"grains"`` or ``"flat"``), ``time_step_bound`` (``"eigen"`` or
 ``"gershgorin"``), ``contact_margin`` [m], ``damping`` (``"explicit"`` or the experimental
-``"split"``, see the sawcut scenes). Stage 1: ``isotropic_duration`` [s] (at most; the
+``"split"``, see the sawcut scenes), ``device`` (``"cpu"`` or ``"cuda"``, as for the
+sawcut scenes). Stage 1: ``isotropic_duration`` [s] (at most; the
 normal loading), ``isotropic_tolerance`` [1], ``isotropic_damping`` [1/s]. Output:
 ``station_spacing`` [m], ``output_interval``, ``history_interval``, ``snapshot_interval``
 [s], as for the sawcut scenes.
@@ -67,6 +68,7 @@ class ShearScene:
     time_step_bound: str = "eigen"
     contact_margin: float | None = None
     damping: str = "explicit"
+    device: str = "cpu"
     servo_time: float = 2e-6
     servo_speed: float = 1.0
     isotropic_duration: float = 30e-6

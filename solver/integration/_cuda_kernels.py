@@ -1,0 +1,816 @@
+"""All the forces of a step on the CUDA device (:class:`DeviceForces`): the CPU's
+:func:`~labquake.solver.integration._dynamics_kernels.compute_forces`, by categories, with
+the same order of every sum.
+
+On the device, in turn: vertices from their owners and nodes from their segments (pure
+maps, one thread each); the contact forces (:mod:`~labquake.solver.contact._cuda_kernels`);
+the contacts' vertex forces, the follower pressures and the membrane strips gathered to
+their owners — a rigid body with the moment about its reference point, or a deformable
+point — each owner summing its terms in the CPU's order through a static incidence; the
+finite elements (:mod:`~labquake.solver.continuum._cuda_kernels`), the absorbing forces
+and the global damping (per point and body).  No float is added atomically; under numba's
+CUDA simulator the forces are the CPU's bits.
+
+The model's arrays live on the device between calls (:meth:`DeviceForces.upload` once,
+:meth:`DeviceForces.set_state` for what moves); the contact list is the host's, uploaded
+with its incidences when it changes (a rebuild).  The time loop is not on the device yet.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import cuda
+
+from ..contact._cuda_kernels import (
+    THREADS,
+    _blocks,
+    _host,
+    contact_forces_device,
+    contact_incidence,
+    node_ranges,
+)
+from ..contact._kernels import ACC_FEM, ACC_STRIP, ENERGY_BLOCK
+from ..continuum._cuda_kernels import (
+    REC_FEM,
+    _gather_points,
+    _update_elements,
+    point_incidence,
+)
+from ..continuum._cuda_kernels import (
+    _energy_blocks as _fem_energy_blocks,
+)
+from ._dynamics_kernels import (
+    ACC_BOND,
+    ACC_ELASTIC,
+    CAT_ABSORB,
+    CAT_CONTACT,
+    CAT_DAMPING,
+    CAT_EXTERNAL,
+    CAT_FEM,
+    CAT_GLOBAL,
+    CAT_STRIP,
+    CAT_VISCOUS,
+    N_LAWS,
+    PRESSURE_RAMP,
+    SERVO_EVERY,
+    W_ABSORB_REF,
+    W_BOND,
+    WORK_BLOCK,
+    _absorb_reference_work,
+    _displacement_range,
+    _drift_range,
+    _kick_total_range,
+    _work_and_kick_range,
+    kinetic_energy,
+    rigid_groups,
+    servo_update,
+)
+from ._station_kernels import sample_stations
+
+__all__ = ["DeviceForces", "DeviceStepper", "owner_incidence"]
+
+
+@cuda.jit
+def _update_vertices(
+    body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q, point_v,
+    point_invm, n_vert, vert_pos, vert_vel, vert_invm,
+):  # fmt: skip
+    i = cuda.grid(1)
+    if i >= n_vert:
+        return
+    p = vert_point[i]
+    if p >= 0:
+        vert_pos[i, 0] = point_q[p, 0]
+        vert_pos[i, 1] = point_q[p, 1]
+        vert_vel[i, 0] = point_v[p, 0]
+        vert_vel[i, 1] = point_v[p, 1]
+        vert_invm[i] = point_invm[p]
+        return
+    b = vert_body[i]
+    c = math.cos(body_q[b, 2])
+    s = math.sin(body_q[b, 2])
+    rx = c * vert_local[i, 0] - s * vert_local[i, 1]
+    ry = s * vert_local[i, 0] + c * vert_local[i, 1]
+    vert_pos[i, 0] = body_q[b, 0] + rx
+    vert_pos[i, 1] = body_q[b, 1] + ry
+    vert_vel[i, 0] = body_v[b, 0] - body_v[b, 2] * ry
+    vert_vel[i, 1] = body_v[b, 1] + body_v[b, 2] * rx
+    vert_invm[i] = body_invm[b, 0]
+
+
+@cuda.jit
+def _update_nodes(
+    node_va, node_vb, node_xi, vert_pos, vert_vel, vert_invm, n_nodes, node_pos, node_vel,
+    node_invm,
+):  # fmt: skip
+    n = cuda.grid(1)
+    if n >= n_nodes:
+        return
+    a = node_va[n]
+    b = node_vb[n]
+    xi = node_xi[n]
+    for d in range(2):
+        node_pos[n, d] = (1.0 - xi) * vert_pos[a, d] + xi * vert_pos[b, d]
+        node_vel[n, d] = (1.0 - xi) * vert_vel[a, d] + xi * vert_vel[b, d]
+    node_invm[n] = (1.0 - xi) * vert_invm[a] + xi * vert_invm[b]
+
+
+@cuda.jit
+def _zero3(a, n):
+    i = cuda.grid(1)
+    if i < n:
+        for j in range(a.shape[1]):
+            for k in range(a.shape[2]):
+                a[i, j, k] = 0.0
+
+
+@cuda.jit
+def _pressure_records(
+    press_seg, press_p, seg_a, seg_b, seg_next, seg_prev, vert_point, vert_pos, n_press, rec,
+):  # fmt: skip
+    """Each pressure segment's force on each of its two vertices (``pressure_forces``)."""
+    k = cuda.grid(1)
+    if k >= n_press:
+        return
+    s = press_seg[k]
+    a = seg_a[s]
+    b = seg_b[s]
+    ex = vert_pos[b, 0] - vert_pos[a, 0]
+    ey = vert_pos[b, 1] - vert_pos[a, 1]
+    w = 1.0
+    if vert_point[a] >= 0 or vert_point[b] >= 0:
+        ca = seg_a[seg_prev[s]] if seg_prev[s] >= 0 else a
+        cb = seg_b[seg_next[s]] if seg_next[s] >= 0 else b
+        cx = vert_pos[cb, 0] - vert_pos[ca, 0]
+        cy = vert_pos[cb, 1] - vert_pos[ca, 1]
+        norm = math.sqrt((ex * ex + ey * ey) * (cx * cx + cy * cy))
+        if norm > 0.0:
+            w = min(1.0, max(0.0, 1.0 + (ex * cx + ey * cy) / (norm * PRESSURE_RAMP)))
+    fx = -0.5 * w * press_p[k] * ey
+    fy = 0.5 * w * press_p[k] * ex
+    rec[2 * k, 0] = fx
+    rec[2 * k, 1] = fy
+    rec[2 * k + 1, 0] = fx
+    rec[2 * k + 1, 1] = fy
+
+
+@cuda.jit
+def _strip_records(spring_a, spring_b, spring_l0, spring_ea, vert_pos, n_springs, rec, energy):
+    """Each strip spring's force on its two vertices and its strain energy."""
+    k = cuda.grid(1)
+    if k >= n_springs:
+        return
+    a = spring_a[k]
+    b = spring_b[k]
+    ex = vert_pos[b, 0] - vert_pos[a, 0]
+    ey = vert_pos[b, 1] - vert_pos[a, 1]
+    length = math.sqrt(ex * ex + ey * ey)
+    stretch = length - spring_l0[k]
+    tension = spring_ea[k] * stretch / spring_l0[k]
+    energy[k] = 0.5 * tension * stretch
+    fx = tension * ex / length
+    fy = tension * ey / length
+    rec[2 * k, 0] = fx
+    rec[2 * k, 1] = fy
+    rec[2 * k + 1, 0] = -fx
+    rec[2 * k + 1, 1] = -fy
+
+
+@cuda.jit
+def _gather_owners(
+    own_ptr, own_rec, rec_vert, rec, col, n_bodies, n_owners, body_q, vert_pos, body_f,
+    point_f,
+):  # fmt: skip
+    """Each owner (bodies, then points) adds its records' forces ``rec[:, col:col + 2]``
+    in record order (the CPU's order), a body with the moment about its reference point."""
+    o = cuda.grid(1)
+    if o >= n_owners:
+        return
+    if o < n_bodies:
+        f0 = body_f[o, 0]
+        f1 = body_f[o, 1]
+        f2 = body_f[o, 2]
+        for k in range(own_ptr[o], own_ptr[o + 1]):
+            r = own_rec[k]
+            v = rec_vert[r]
+            fx = rec[r, col]
+            fy = rec[r, col + 1]
+            f0 += fx
+            f1 += fy
+            f2 += (vert_pos[v, 0] - body_q[o, 0]) * fy - (vert_pos[v, 1] - body_q[o, 1]) * fx
+        body_f[o, 0] = f0
+        body_f[o, 1] = f1
+        body_f[o, 2] = f2
+    else:
+        p = o - n_bodies
+        f0 = point_f[p, 0]
+        f1 = point_f[p, 1]
+        for k in range(own_ptr[o], own_ptr[o + 1]):
+            r = own_rec[k]
+            f0 += rec[r, col]
+            f1 += rec[r, col + 1]
+        point_f[p, 0] = f0
+        point_f[p, 1] = f1
+
+
+@cuda.jit
+def _absorbing(point_alpha, point_dashpot, point_v, point_vref, point_vref_src, point_invm,
+               n_points, force):  # fmt: skip
+    p = cuda.grid(1)
+    if p >= n_points or point_invm[p] == 0.0:
+        return
+    cxx = point_dashpot[p, 0]
+    cxy = point_dashpot[p, 1]
+    cyy = point_dashpot[p, 2]
+    a = point_alpha[p]
+    if a == 0.0 and cxx == 0.0 and cyy == 0.0:
+        return
+    m = a / point_invm[p]
+    src = point_vref_src[p]
+    if src >= 0:
+        vx = point_v[p, 0] - point_v[src, 0]
+        vy = point_v[p, 1] - point_v[src, 1]
+    else:
+        vx = point_v[p, 0] - point_vref[p, 0]
+        vy = point_v[p, 1] - point_vref[p, 1]
+    force[p, 0] = -(m + cxx) * vx - cxy * vy
+    force[p, 1] = -cxy * vx - (m + cyy) * vy
+
+
+@cuda.jit
+def _global_damping(c, body_v, body_invm, point_v, point_invm, n_bodies, n_points, body_fcat,
+                    point_fcat):  # fmt: skip
+    o = cuda.grid(1)
+    if o < n_bodies:
+        for d in range(3):
+            if body_invm[o, d] > 0.0:
+                body_fcat[o, CAT_GLOBAL, d] = -c * body_v[o, d] / body_invm[o, d]
+    elif o < n_bodies + n_points:
+        p = o - n_bodies
+        if point_invm[p] > 0.0:
+            for d in range(2):
+                point_fcat[p, CAT_GLOBAL, d] = -c * point_v[p, d] / point_invm[p]
+
+
+@cuda.jit
+def _sum_in_blocks(values, n, blk):
+    k = cuda.grid(1)
+    if k * ENERGY_BLOCK < n:
+        s = 0.0
+        for i in range(k * ENERGY_BLOCK, min((k + 1) * ENERGY_BLOCK, n)):
+            s += values[i]
+        blk[k] = s
+
+
+@cuda.jit
+def _store_sum(blk, n_blocks, acc, where):
+    if cuda.grid(1) == 0:
+        s = 0.0
+        for k in range(n_blocks):
+            s += blk[k]
+        acc[where] = s
+
+
+def owner_incidence(rec_vert, vert_body, vert_point, n_bodies, n_points):
+    """CSR over owners (the bodies, then the points) of the records ``rec_vert`` (the
+    vertex each record's force acts on), in record order: ``(own_ptr, own_rec)``."""
+    rec_vert = np.asarray(rec_vert, np.int64)
+    point = np.asarray(vert_point, np.int64)[rec_vert]
+    owner = np.where(point >= 0, n_bodies + point, np.asarray(vert_body, np.int64)[rec_vert])
+    n_owners = n_bodies + n_points
+    order = np.argsort(owner, kind="stable")
+    ptr = np.zeros(n_owners + 1, np.int64)
+    np.cumsum(np.bincount(owner, minlength=n_owners), out=ptr[1:])
+    return ptr, order.astype(np.int64)
+
+
+class DeviceForces:
+    """The forces of a :class:`~labquake.solver.integration.dynamics.Simulation`'s state,
+    computed on the CUDA device with the CPU kernel's order of every sum.
+
+    ``DeviceForces(sim)`` uploads the model's fixed arrays and incidences.
+    :meth:`forces` computes every force category of the state held in device arrays
+    (``state``: the bodies' and points' positions, velocities and inverse masses and the
+    segments' corner bounds; ``contacts``: the contact list's arrays on the device);
+    :meth:`compute` does it for the simulation's current host state and leaves the forces
+    in :attr:`body_fcat`, :attr:`point_fcat`, the accumulator in :attr:`acc` and the
+    contacts' updated state in the simulation's own arrays.  Split damping is not
+    supported yet (``ValueError``).
+    """
+
+    def __init__(self, sim):
+        if sim.damping != "explicit":
+            raise ValueError(
+                f"damping is {sim.damping!r}; the CUDA device supports 'explicit' only"
+            )
+        self.sim = sim
+        m = sim.model
+        self.n_bodies = m.n_bodies
+        self.n_points = m.n_points
+        n_vert = sim.vert_pos.shape[0]
+        self.n_vert = n_vert
+        self.n_nodes = sim.node_pos.shape[0]
+        up = cuda.to_device
+        self.fixed = {
+            name: up(np.ascontiguousarray(a))
+            for name, a in (
+                ("vert_body", m.vert_body), ("vert_local", m.vert_local),
+                ("vert_point", m.vert_point), ("node_va", sim.node_va),
+                ("node_vb", sim.node_vb), ("node_xi", m.node_xi), ("node_w", m.node_weight),
+                ("seg_a", m.seg_a), ("seg_b", m.seg_b), ("seg_next", m.seg_next),
+                ("seg_prev", m.seg_prev), ("law", sim.law), ("tri", m.tri),
+                ("tri_dndx", m.tri_dndx), ("tri_area", m.tri_area), ("tri_lam", m.tri_lam),
+                ("tri_mu", m.tri_mu), ("tri_beta", m.tri_beta), ("point_alpha", m.point_alpha),
+                ("point_dashpot", m.point_dashpot), ("point_vref", m.point_vref),
+                ("point_vref_src", m.point_vref_src), ("spring_a", m.spring_a),
+                ("spring_b", m.spring_b), ("spring_l0", m.spring_l0),
+                ("spring_ea", m.spring_ea), ("press_seg", sim.press_seg),
+                ("press_p", sim.press_p), ("no_damp", np.zeros((0, 4))),
+            )
+        }  # fmt: skip
+        inc = contact_incidence(m.seg_a, m.seg_b, sim.node_va, sim.node_vb, n_vert)
+        self.contact_inc = type(inc)(*(up(a) for a in vars(inc).values()))
+        fem_inc = point_incidence(m.tri, m.n_points)
+        self.fem_inc = tuple(up(a) for a in (fem_inc.ptr, fem_inc.el, fem_inc.corner))
+        # records gathered to owners: the contacts' vertex forces (one per vertex), the
+        # pressures and the strips (two per entry: end a, then end b)
+        verts = np.arange(n_vert)
+        press = np.stack([m.seg_a[sim.press_seg], m.seg_b[sim.press_seg]], 1).reshape(-1)
+        strips = np.stack([m.spring_a, m.spring_b], 1).reshape(-1)
+        self.gathers = {}
+        for name, rec_vert in (("contact", verts), ("pressure", press), ("strip", strips)):
+            ptr, order = owner_incidence(rec_vert, m.vert_body, m.vert_point, m.n_bodies,
+                                         m.n_points)  # fmt: skip
+            self.gathers[name] = (up(ptr), up(order), up(rec_vert.astype(np.int64)),
+                                  int(rec_vert.size))  # fmt: skip
+        self.n_owners = self.n_bodies + self.n_points
+        self.global_damping = float(sim.global_damping)
+        self.vert_pos = cuda.device_array((n_vert, 2))
+        self.vert_vel = cuda.device_array((n_vert, 2))
+        self.vert_invm = cuda.device_array(n_vert)
+        self.node_pos = cuda.device_array((self.n_nodes, 2))
+        self.node_vel = cuda.device_array((self.n_nodes, 2))
+        self.node_invm = cuda.device_array(self.n_nodes)
+        self.node_f = cuda.device_array((self.n_nodes, 4))
+        self.vert_f = cuda.device_array((n_vert, 4))
+
+    def set_loads(self, press_seg, press_p, law, global_damping):
+        """The follower pressures, the law table and the global damping of a run call
+        (a simulation may change them between calls)."""
+        m = self.sim.model
+        up = cuda.to_device
+        self.fixed["press_seg"] = up(np.ascontiguousarray(press_seg))
+        self.fixed["press_p"] = up(np.ascontiguousarray(press_p))
+        self.fixed["law"] = up(np.ascontiguousarray(law))
+        self.global_damping = float(global_damping)
+        press = np.stack([m.seg_a[press_seg], m.seg_b[press_seg]], 1).reshape(-1)
+        ptr, order = owner_incidence(press, m.vert_body, m.vert_point, m.n_bodies, m.n_points)
+        self.gathers["pressure"] = (up(ptr), up(order), up(press.astype(np.int64)), press.size)
+
+    def upload_state(self):
+        """The simulation's moving state and contact list, as device arrays."""
+        sim = self.sim
+        m = sim.model
+        up = cuda.to_device
+        state = {
+            name: up(np.ascontiguousarray(a))
+            for name, a in (
+                ("body_q", m.body_q), ("body_v", m.body_v), ("body_invm", m.body_invm),
+                ("point_q", m.point_q), ("point_v", m.point_v), ("point_invm", m.point_invm),
+                ("seg_corner", sim.seg_corner),
+            )
+        }  # fmt: skip
+        c = sim.contacts
+        contacts = [up(a) for a in c.kernel_arrays()]
+        node_ptr = up(node_ranges(c.node, c.n, self.n_nodes))
+        return state, contacts, c.n, node_ptr
+
+    def forces(self, state, contacts, n_contacts, node_ptr, body_fcat, point_fcat, acc,
+               energy, stuck):  # fmt: skip
+        """Every force category of the device state into ``body_fcat``, ``point_fcat``
+        (device arrays, overwritten), the energies into ``acc`` (device); the walks that
+        hit their limit added to ``stuck`` (device, one int64)."""
+        sim = self.sim
+        m = sim.model
+        f = self.fixed
+        s = state
+        _update_vertices[_blocks(self.n_vert), THREADS](
+            s["body_q"], s["body_v"], s["body_invm"], f["vert_body"], f["vert_local"],
+            f["vert_point"], s["point_q"], s["point_v"], s["point_invm"], self.n_vert,
+            self.vert_pos, self.vert_vel, self.vert_invm,
+        )  # fmt: skip
+        _update_nodes[_blocks(self.n_nodes), THREADS](
+            f["node_va"], f["node_vb"], f["node_xi"], self.vert_pos, self.vert_vel,
+            self.vert_invm, self.n_nodes, self.node_pos, self.node_vel, self.node_invm,
+        )  # fmt: skip
+        contact_forces_device(
+            self.node_pos, self.node_vel, self.node_invm, f["node_w"], self.vert_pos,
+            self.vert_vel, self.vert_invm, f["seg_a"], f["seg_b"], f["seg_next"],
+            f["seg_prev"], s["seg_corner"], *contacts, n_contacts, f["law"], f["no_damp"],
+            self.node_f, self.vert_f, acc, bool(energy), f["node_va"], f["node_vb"],
+            f["node_xi"], incidence=self.contact_inc, node_ptr=node_ptr, stuck_out=stuck,
+        )  # fmt: skip
+        _zero3[_blocks(self.n_bodies), THREADS](body_fcat, self.n_bodies)
+        _zero3[_blocks(self.n_points), THREADS](point_fcat, self.n_points)
+        g = self.gathers
+        for cat, col in ((CAT_CONTACT, 0), (CAT_DAMPING, 2)):
+            self._gather(g["contact"], self.vert_f, col, s, body_fcat, point_fcat, cat)
+        n_press = f["press_seg"].shape[0]
+        if n_press:
+            rec = cuda.device_array((2 * n_press, 2))
+            _pressure_records[_blocks(n_press), THREADS](
+                f["press_seg"], f["press_p"], f["seg_a"], f["seg_b"], f["seg_next"],
+                f["seg_prev"], f["vert_point"], self.vert_pos, n_press, rec,
+            )  # fmt: skip
+            self._gather(g["pressure"], rec, 0, s, body_fcat, point_fcat, CAT_EXTERNAL)
+        n_springs = m.spring_a.shape[0]
+        if n_springs:
+            rec = cuda.device_array((2 * n_springs, 2))
+            energy_k = cuda.device_array(n_springs)
+            _strip_records[_blocks(n_springs), THREADS](
+                f["spring_a"], f["spring_b"], f["spring_l0"], f["spring_ea"], self.vert_pos,
+                n_springs, rec, energy_k,
+            )  # fmt: skip
+            self._gather(g["strip"], rec, 0, s, body_fcat, point_fcat, CAT_STRIP)
+            self._block_sum(energy_k, n_springs, acc, ACC_STRIP)
+        else:
+            _store_sum[1, 1](acc, 0, acc, ACC_STRIP)  # an empty sum: 0
+        n_tri = m.tri.shape[0]
+        if n_tri:
+            rec = cuda.device_array((n_tri, REC_FEM))
+            _update_elements[_blocks(n_tri), THREADS](
+                f["tri"], f["tri_dndx"], f["tri_area"], f["tri_lam"], f["tri_mu"],
+                f["tri_beta"], bool(m.corotational), s["point_q"], s["point_v"], n_tri, rec,
+            )  # fmt: skip
+            _gather_points[_blocks(self.n_points), THREADS](
+                *self.fem_inc, rec, self.n_points, point_fcat[:, CAT_FEM, :],
+                point_fcat[:, CAT_VISCOUS, :],
+            )  # fmt: skip
+            n_blocks = (n_tri + ENERGY_BLOCK - 1) // ENERGY_BLOCK
+            blk = cuda.device_array(n_blocks)
+            _fem_energy_blocks[_blocks(n_blocks), THREADS](rec, n_tri, blk)
+            _store_sum[1, 1](blk, n_blocks, acc, ACC_FEM)
+            _absorbing[_blocks(self.n_points), THREADS](
+                f["point_alpha"], f["point_dashpot"], s["point_v"], f["point_vref"],
+                f["point_vref_src"], s["point_invm"], self.n_points,
+                point_fcat[:, CAT_ABSORB, :],
+            )  # fmt: skip
+        if self.global_damping > 0.0:
+            _global_damping[_blocks(self.n_owners), THREADS](
+                self.global_damping, s["body_v"], s["body_invm"], s["point_v"],
+                s["point_invm"], self.n_bodies, self.n_points, body_fcat, point_fcat,
+            )  # fmt: skip
+
+    def compute(self) -> int:
+        """Every force category at the simulation's current host state (see the class)."""
+        sim = self.sim
+        state, contacts, n, node_ptr = self.upload_state()
+        body_fcat = cuda.device_array(sim.body_fcat.shape)
+        point_fcat = cuda.device_array(sim.point_fcat.shape)
+        acc = cuda.to_device(sim.acc.copy())
+        stuck = cuda.to_device(np.zeros(1, np.int64))
+        self.forces(state, contacts, n, node_ptr, body_fcat, point_fcat, acc, True, stuck)
+        self.body_fcat = body_fcat.copy_to_host()
+        self.point_fcat = point_fcat.copy_to_host()
+        self.acc = acc.copy_to_host()
+        for a, d in zip(sim.contacts.kernel_arrays(), contacts, strict=True):
+            a[...] = d.copy_to_host()
+        return int(stuck.copy_to_host()[0])
+
+    def _gather(self, gather, rec, col, s, body_fcat, point_fcat, cat):
+        ptr, order, rec_vert, n_rec = gather
+        if n_rec == 0:
+            return
+        _gather_owners[_blocks(self.n_owners), THREADS](
+            ptr, order, rec_vert, rec, col, self.n_bodies, self.n_owners, s["body_q"],
+            self.vert_pos, body_fcat[:, cat, :], point_fcat[:, cat, :],
+        )  # fmt: skip
+
+    @staticmethod
+    def _block_sum(values, n, acc, where):
+        n_blocks = (n + ENERGY_BLOCK - 1) // ENERGY_BLOCK
+        blk = cuda.device_array(n_blocks)
+        _sum_in_blocks[_blocks(n_blocks), THREADS](values, n, blk)
+        _store_sum[1, 1](blk, n_blocks, acc, where)
+
+
+# -- the time loop ------------------------------------------------------------------------
+ROWS = 32  # rows (bodies or points) per thread of the range kernels
+
+
+@cuda.jit
+def _first_kick(fcat, invm_dof, vel, half, n_rows):
+    """:func:`~labquake.solver.integration._dynamics_kernels._kick`, one row per thread."""
+    i = cuda.grid(1)
+    if i < n_rows:
+        for d in range(vel.shape[1]):
+            if invm_dof[i, d] > 0.0:
+                f = 0.0
+                for cat in range(fcat.shape[1]):
+                    f += fcat[i, cat, d]
+                vel[i, d] += half * f * invm_dof[i, d]
+
+
+@cuda.jit
+def _kick_total(f_total, invm_dof, vel, half, n_rows):
+    j = cuda.grid(1)
+    if j * ROWS < n_rows:
+        _kick_total_range(j * ROWS, min((j + 1) * ROWS, n_rows), _host(f_total),
+                          _host(invm_dof), _host(vel), half)  # fmt: skip
+
+
+@cuda.jit
+def _drift(q, v, dt, n_rows):
+    j = cuda.grid(1)
+    if j * ROWS < n_rows:
+        _drift_range(j * ROWS, min((j + 1) * ROWS, n_rows), _host(q), _host(v), dt)
+
+
+@cuda.jit
+def _rigid_groups(group_ptr, group_points, group_free, point_v, point_invm):
+    if cuda.grid(1) == 0:
+        rigid_groups(_host(group_ptr), _host(group_points), _host(group_free), _host(point_v),
+                     _host(point_invm))  # fmt: skip
+
+
+@cuda.jit
+def _step_work(fcat, fcat_old, point_vref, point_vref_src, point_v, dt, acc, work):
+    """The absorbing forces' reference work and the bonds' work of the step (one thread,
+    the CPU's order)."""
+    if cuda.grid(1) == 0:
+        work[W_ABSORB_REF] += _absorb_reference_work(
+            _host(fcat), _host(fcat_old), _host(point_vref), _host(point_vref_src),
+            _host(point_v), dt,
+        )  # fmt: skip
+        for law_row in range(N_LAWS):
+            work[W_BOND + law_row] += acc[ACC_BOND + law_row]
+
+
+@cuda.jit
+def _work_and_kick_blocks(fcat, fcat_old, invm_dof, vel, dt, part, half, f_total, n_rows):
+    """One thread per block of WORK_BLOCK rows: the CPU's block of the step's work and
+    second half kick (the same function, the same order)."""
+    blk = cuda.grid(1)
+    if blk * WORK_BLOCK < n_rows:
+        row = _host(part)[blk]
+        for k in range(row.shape[0]):
+            row[k] = 0.0
+        _work_and_kick_range(
+            blk * WORK_BLOCK, min(n_rows, (blk + 1) * WORK_BLOCK), _host(fcat),
+            _host(fcat_old), _host(invm_dof), _host(vel), dt, row, half, _host(f_total),
+        )  # fmt: skip
+
+
+@cuda.jit
+def _add_parts(part, n_blocks, work):
+    if cuda.grid(1) == 0:
+        for blk in range(n_blocks):
+            for k in range(work.shape[0]):
+                work[k] += part[blk, k]
+
+
+@cuda.jit
+def _energy_row(body_v, body_invm, point_v, point_invm, acc, out):
+    if cuda.grid(1) == 0:
+        out[0] = kinetic_energy(_host(body_v), _host(body_invm), _host(point_v),
+                                _host(point_invm))  # fmt: skip
+        out[1] = acc[ACC_ELASTIC]
+        frictional = 0.0
+        for law_row in range(1, N_LAWS):
+            frictional += acc[ACC_ELASTIC + law_row]
+        out[2] = frictional
+        out[3] = acc[ACC_STRIP] + acc[ACC_FEM]
+
+
+@cuda.jit
+def _servo(point_fcat, point_v, point_invm, servo_points, servo_params, work):
+    if cuda.grid(1) == 0:
+        servo_update(_host(point_fcat), _host(point_v), _host(point_invm), _host(servo_points),
+                     _host(servo_params), _host(work))  # fmt: skip
+
+
+@cuda.jit
+def _sample(
+    point_q, point_v, st_ref_q, st_origin, st_lower_a, st_lower_b, st_lower_xi,
+    st_lower_chain, st_upper_chain, st_upper_j, st_adj_ptr, st_adj_tri, st_adj_w, st_weights,
+    tri, tri_dndx, tri_lam, tri_mu, corotational, buf_rate, buf_slip, buf_normal, buf_shear,
+    st_period, k, time, buf_time, buf_theta, buf_mu, buf_count,
+):  # fmt: skip
+    """One station sample into row ``k`` (one thread, the CPU's function)."""
+    if cuda.grid(1) == 0:
+        theta, mu = sample_stations(
+            _host(point_q), _host(point_v), _host(st_ref_q), _host(st_origin),
+            _host(st_lower_a), _host(st_lower_b), _host(st_lower_xi), _host(st_lower_chain),
+            _host(st_upper_chain), _host(st_upper_j), _host(st_adj_ptr), _host(st_adj_tri),
+            _host(st_adj_w), _host(st_weights), _host(tri), _host(tri_dndx), _host(tri_lam),
+            _host(tri_mu), corotational, _host(buf_rate)[k], _host(buf_slip)[k],
+            _host(buf_normal)[k], _host(buf_shear)[k], st_period,
+        )  # fmt: skip
+        buf_time[k] = time
+        buf_theta[k] = theta
+        buf_mu[k] = mu
+        buf_count[0] = k + 1
+
+
+@cuda.jit
+def _displacement(body_q, body_q_ref, body_radius, point_q, point_q_ref, no_radius, n_b,
+                  n_p, out):  # fmt: skip
+    """The largest displacement since the reference, by ranges of ROWS rows (bodies, then
+    points) into ``out`` (a maximum: the same value whatever the order)."""
+    j = cuda.grid(1)
+    nb = (n_b + ROWS - 1) // ROWS
+    if j < nb:
+        out[j] = _displacement_range(j * ROWS, min((j + 1) * ROWS, n_b), _host(body_q),
+                                     _host(body_q_ref), _host(body_radius))  # fmt: skip
+    elif (j - nb) * ROWS < n_p:
+        k = j - nb
+        out[j] = _displacement_range(k * ROWS, min((k + 1) * ROWS, n_p), _host(point_q),
+                                     _host(point_q_ref), _host(no_radius))  # fmt: skip
+
+
+def _ranges(n: int) -> int:
+    return max((n + ROWS - 1) // ROWS, 1)
+
+
+class DeviceStepper:
+    """:func:`~labquake.solver.integration._dynamics_kernels.run_steps` on the CUDA device,
+    for a :class:`~labquake.solver.integration.dynamics.Simulation` with
+    ``device="cuda"``.
+
+    :meth:`run_steps` takes the CPU kernel's arguments and does what it does: velocity
+    Verlet with every force category of :class:`DeviceForces`, rigid groups, the step's
+    work by categories, the servo, the fault stations, the recorded energies, stopping
+    early when a body or point has moved more than the rebuild distance or the station
+    buffers are full.  The state goes to the device at the call and comes back at its end
+    (the host rebuilds the contact list between calls); inside, the host launches the
+    kernels and reads one number a step (the largest displacement).  Each update is the
+    CPU's function on the same data in the same order: under numba's CUDA simulator the
+    run is the CPU run bit for bit.
+    """
+
+    def __init__(self, sim):
+        self.sim = sim
+        self.forces = DeviceForces(sim)
+
+    def run_steps(self, n_steps, dt, rebuild_distance, *args):
+        a = _RunArgs(*args)
+        if a.split_damp is not None:
+            raise ValueError("split damping is not supported on the CUDA device")
+        up = cuda.to_device
+        f = self.forces
+        f.set_loads(a.press_seg, a.press_p, a.law, a.global_damping)
+        sim = self.sim
+        m = sim.model
+        state = {
+            "body_q": up(a.body_q), "body_v": up(a.body_v), "body_invm": up(a.body_invm),
+            "point_q": up(a.point_q), "point_v": up(a.point_v),
+            "point_invm": up(a.point_invm), "seg_corner": up(a.seg_corner),
+        }  # fmt: skip
+        # the caller's c_body is not the kernel's business, the rest of the list is
+        contacts = [up(x) for x in a.contacts]
+        node_ptr = up(node_ranges(a.contacts[0], a.n_contacts, f.n_nodes))
+        body_fcat, body_fcat_old = up(a.body_fcat), up(a.body_fcat_old)
+        point_fcat, point_fcat_old = up(a.point_fcat), up(a.point_fcat_old)
+        body_ftot = cuda.device_array(a.body_v.shape)
+        point_ftot = cuda.device_array(a.point_v.shape)
+        invm2 = up(a.point_invm2)
+        acc = up(a.acc)
+        work = up(a.work)
+        stuck = up(np.zeros(1, np.int64))
+        groups = [up(x) for x in (a.group_ptr, a.group_points, a.group_free)]
+        q_ref = (up(a.body_q_ref), up(a.body_radius), up(a.point_q_ref), up(np.zeros(0)))
+        servo = (up(a.servo_points), up(a.servo_params))
+        servo_every = int(a.servo_params[SERVO_EVERY]) if a.servo_points.shape[0] > 0 else 0
+        sampler = [up(x) if isinstance(x, np.ndarray) else x for x in a.sampler]
+        sample_every = int(a.sampler[0])
+        capacity = a.sampler[_BUF_TIME].shape[0]
+        k_sample = int(a.sampler[_BUF_COUNT][0])
+        energy_out = up(a.energy_out) if a.energy_out.shape[0] else None
+        n_b, n_p = a.body_q.shape[0], a.point_q.shape[0]
+        n_parts = [(n + WORK_BLOCK - 1) // WORK_BLOCK for n in (n_b, n_p)]
+        parts = [cuda.device_array((max(n, 1), a.work.shape[0])) for n in n_parts]
+        moved_d = cuda.device_array(_ranges(n_b) + _ranges(n_p))
+        half = 0.5 * dt
+        done_steps = n_steps
+        for step in range(n_steps):
+            if step == 0:
+                _first_kick[_blocks(n_b), THREADS](body_fcat, state["body_invm"],
+                                                   state["body_v"], half, n_b)  # fmt: skip
+                _first_kick[_blocks(n_p), THREADS](point_fcat, invm2, state["point_v"], half,
+                                                   n_p)  # fmt: skip
+            else:
+                kb, kp = _blocks(_ranges(n_b)), _blocks(_ranges(n_p))
+                _kick_total[kb, THREADS](body_ftot, state["body_invm"], state["body_v"], half,
+                                         n_b)  # fmt: skip
+                _kick_total[kp, THREADS](point_ftot, invm2, state["point_v"], half, n_p)
+            _rigid_groups[1, 1](*groups, state["point_v"], state["point_invm"])
+            body_fcat, body_fcat_old = body_fcat_old, body_fcat
+            point_fcat, point_fcat_old = point_fcat_old, point_fcat
+            _drift[_blocks(_ranges(n_b)), THREADS](state["body_q"], state["body_v"], dt, n_b)
+            _drift[_blocks(_ranges(n_p)), THREADS](state["point_q"], state["point_v"], dt, n_p)
+            want_energy = step == n_steps - 1 or step < a.energy_out.shape[0]
+            f.forces(state, contacts, a.n_contacts, node_ptr, body_fcat, point_fcat, acc,
+                     want_energy, stuck)  # fmt: skip
+            _step_work[1, 1](
+                point_fcat, point_fcat_old, f.fixed["point_vref"], f.fixed["point_vref_src"],
+                state["point_v"], dt, acc, work,
+            )  # fmt: skip
+            for (fc, fo, invm, vel, ftot, n), part, nb in zip(
+                ((body_fcat, body_fcat_old, state["body_invm"], state["body_v"], body_ftot, n_b),
+                 (point_fcat, point_fcat_old, invm2, state["point_v"], point_ftot, n_p)),
+                parts, n_parts, strict=True,
+            ):  # fmt: skip
+                _work_and_kick_blocks[_blocks(nb), THREADS](fc, fo, invm, vel, dt, part, half,
+                                                            ftot, n)  # fmt: skip
+                _add_parts[1, 1](part, nb, work)
+            _rigid_groups[1, 1](*groups, state["point_v"], state["point_invm"])
+            if energy_out is not None and step < a.energy_out.shape[0]:
+                _energy_row[1, 1](state["body_v"], state["body_invm"], state["point_v"],
+                                  state["point_invm"], acc, energy_out[step])  # fmt: skip
+            done = a.step0 + step + 1
+            if servo_every > 0 and done % servo_every == 0:
+                _servo[1, 1](point_fcat, state["point_v"], state["point_invm"], *servo, work)
+            if sample_every > 0 and done % sample_every == 0:
+                _sample[1, 1](
+                    state["point_q"], state["point_v"], *sampler[1:13], f.fixed["tri"],
+                    f.fixed["tri_dndx"], f.fixed["tri_lam"], f.fixed["tri_mu"],
+                    bool(m.corotational), *sampler[14:18], a.sampler[13], k_sample,
+                    a.time0 + (step + 1) * dt, *sampler[18:22],
+                )  # fmt: skip
+                k_sample += 1
+                if k_sample == capacity:
+                    done_steps = step + 1
+                    break
+            _displacement[_blocks(moved_d.shape[0]), THREADS](
+                state["body_q"], q_ref[0], q_ref[1], state["point_q"], q_ref[2], q_ref[3],
+                n_b, n_p, moved_d,
+            )  # fmt: skip
+            if moved_d.copy_to_host().max(initial=0.0) > rebuild_distance:
+                done_steps = step + 1
+                break
+        # back to the caller's arrays: the current forces in body_fcat / point_fcat
+        for host, dev in (
+            (a.body_q, state["body_q"]), (a.body_v, state["body_v"]),
+            (a.point_q, state["point_q"]), (a.point_v, state["point_v"]),
+            (a.body_fcat, body_fcat), (a.body_fcat_old, body_fcat_old),
+            (a.point_fcat, point_fcat), (a.point_fcat_old, point_fcat_old), (a.acc, acc),
+            (a.work, work), *zip(a.contacts, contacts, strict=True),
+        ):  # fmt: skip
+            host[...] = dev.copy_to_host()
+        if energy_out is not None:
+            a.energy_out[...] = energy_out.copy_to_host()
+        for i in (*range(14, 18), *range(18, 22)):
+            a.sampler[i][...] = sampler[i].copy_to_host()
+        # the vertex and node positions of the final state, as the CPU loop leaves them
+        sim.vert_pos[...] = f.vert_pos.copy_to_host()
+        sim.vert_vel[...] = f.vert_vel.copy_to_host()
+        sim.node_pos[...] = f.node_pos.copy_to_host()
+        sim.node_vel[...] = f.node_vel.copy_to_host()
+        return done_steps, int(stuck.copy_to_host()[0])
+
+
+# positions of the station buffers in the sampler's kernel_arrays
+_BUF_TIME = 18
+_BUF_COUNT = 21
+
+
+class _RunArgs:
+    """The CPU ``run_steps`` arguments after ``n_steps, dt, rebuild_distance``, by name."""
+
+    def __init__(
+        self, body_q, body_v, body_invm, body_fcat, body_fcat_old, body_q_ref, body_radius,
+        point_q, point_v, point_invm2, point_invm, point_fcat, point_fcat_old, point_q_ref,
+        vert_body, vert_local, vert_point, vert_pos, vert_vel, vert_invm, node_va, node_vb,
+        node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b, seg_next, seg_prev,
+        seg_corner, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t,
+        c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift,
+        n_contacts, law, c_damp, press_seg, press_p, global_damping, node_f, vert_f, acc, tri,
+        tri_dndx, tri_area, tri_lam, tri_mu, tri_beta, corotational, point_alpha,
+        point_dashpot, point_vref, point_vref_src, c_rec, parallel, node_cuts, vert_cuts,
+        chunk_start, chunk_straddle, scratch_start, scratch, group_ptr, group_points,
+        group_free, point_group, group_invm, node_body, body_rigid, split_damp, work,
+        energy_out, step0, time0, servo_points, servo_params, *sampler,
+    ):  # fmt: skip
+        self.body_q, self.body_v, self.body_invm = body_q, body_v, body_invm
+        self.body_fcat, self.body_fcat_old = body_fcat, body_fcat_old
+        self.body_q_ref, self.body_radius = body_q_ref, body_radius
+        self.point_q, self.point_v, self.point_invm = point_q, point_v, point_invm
+        self.point_invm2 = point_invm2
+        self.point_fcat, self.point_fcat_old = point_fcat, point_fcat_old
+        self.point_q_ref = point_q_ref
+        self.seg_corner = seg_corner
+        self.contacts = (c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax,
+                         c_slip, c_lost, c_law, c_w, c_shift)  # fmt: skip
+        self.n_contacts = int(n_contacts)
+        self.law = law
+        self.press_seg, self.press_p, self.global_damping = press_seg, press_p, global_damping
+        self.acc = acc
+        self.group_ptr, self.group_points, self.group_free = group_ptr, group_points, group_free
+        self.split_damp = split_damp
+        self.work = work
+        self.energy_out = energy_out
+        self.step0, self.time0 = int(step0), float(time0)
+        self.servo_points, self.servo_params = servo_points, servo_params
+        self.sampler = sampler
