@@ -230,3 +230,16 @@ def test_point_incidence_lists_each_point_elements_in_element_order():
         lo, hi = inc.ptr[p], inc.ptr[p + 1]
         got = list(zip(inc.el[lo:hi].tolist(), inc.corner[lo:hi].tolist(), strict=True))
         assert got == [(e, k) for e in range(40) for k in range(3) if tri[e, k] == p]
+
+
+@pytest.mark.skipif(_gpu_present(), reason="a CUDA device is present: the bench would run")
+def test_the_device_bench_refuses_to_time_without_a_device(monkeypatch):
+    """No device, or the simulator (whose speed means nothing): a clear refusal, not a
+    table of meaningless numbers."""
+    from labquake.solver.tools.bench import run_bench_device
+
+    with pytest.raises(RuntimeError, match="needs a CUDA device"):
+        run_bench_device(quick=True)
+    monkeypatch.setenv("NUMBA_ENABLE_CUDASIM", "1")
+    with pytest.raises(RuntimeError, match="NUMBA_ENABLE_CUDASIM=1 selects the simulator"):
+        run_bench_device(quick=True)

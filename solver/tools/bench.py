@@ -401,3 +401,165 @@ def format_bench(r: dict) -> str:
     for title, header, table in recorded:
         lines += ["", title, header, *table]
     return "\n".join(lines)
+
+
+DEVICE_GOALS = {
+    "s45_projected_hours": 2.0,
+    "contact_updates_per_s": 1e9,
+    "step_per_grain_spread": 0.20,
+    "s45_device_gigabytes": 8.0,
+}
+
+
+def run_bench_device(quick: bool = False, progress=None) -> dict:
+    """``labquake bench --device cuda``: the same step on the CUDA device beside the CPU's
+    figures of this machine (one thread), with the device's goals.
+
+    * ``device_step_seconds``: seconds per step of a free bonded assembly against grain
+      count (1e3, 1e4 and, without ``quick``, 1e5), the sizes timed in turn, round after
+      round; ``cpu_step_seconds`` the same assemblies on one CPU thread (1e5 skipped there:
+      it takes minutes), and their ratio ``speedup``;
+    * ``contact_updates_per_s``: the 1e4- (1e5-) grain assembly's contacts per second;
+    * ``agreement``: the largest relative difference of the bodies' positions and
+      velocities between the device and the CPU after the timed steps, from one state
+      (the compiler's fused multiply-adds make it nonzero; goal ≤ 1e-12 per step is the
+      test suite's);
+    * ``device_bytes_per_grain``: device memory the stepper of the largest assembly holds,
+      per grain (from the driver's free memory before and after);
+    * ``s45_projected_hours``: the full ``sawcut-S45`` stepped for a stretch on the device
+      and projected to its ``t_end`` at the scene's step (not with ``quick``), with
+      ``s45_device_gigabytes``.
+
+    Refuses (``RuntimeError``) without a CUDA device, and under numba's CUDA simulator,
+    whose speed means nothing.
+    """
+    import os
+
+    from numba import cuda
+
+    if os.environ.get("NUMBA_ENABLE_CUDASIM") == "1" or not cuda.is_available():
+        raise RuntimeError(
+            "labquake bench --device cuda needs a CUDA device (numba finds none"
+            + (", and NUMBA_ENABLE_CUDASIM=1 selects the simulator)" if
+               os.environ.get("NUMBA_ENABLE_CUDASIM") == "1" else ")")
+        )  # fmt: skip
+    import numba
+
+    say = progress or (lambda msg: None)
+    steps, repeats = (20, 3) if quick else (50, 5)
+    out = {"machine": _machine(), "quick": bool(quick),
+           "device_name": cuda.get_current_device().name.decode()
+           if isinstance(cuda.get_current_device().name, bytes)
+           else str(cuda.get_current_device().name)}  # fmt: skip
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        sizes = (1000, 10_000) + (() if quick else (100_000,))
+        pairs = {}
+        for n in sizes:
+            say(f"assembly of {n} grains, CPU and device")
+            model_c, sim_c = _assembly(n)
+            model_d, sim_d = _assembly(n)
+            free0 = cuda.current_context().get_memory_info()[0]
+            sim_d.device = "cuda"
+            sim_d.run(2)  # compiled, the stepper built
+            held = free0 - cuda.current_context().get_memory_info()[0]
+            sim_c.run(2)
+            pairs[n] = (sim_c, sim_d, held, model_c, model_d)
+        dev_rounds = {n: [] for n in sizes}
+        cpu_rounds = {n: [] for n in sizes}
+        for _ in range(repeats):
+            for n in sizes:
+                sim_c, sim_d = pairs[n][:2]
+                dev_rounds[n].append(_median_time(lambda s=sim_d: s.run(steps), 1) / steps)
+                if n <= 10_000:
+                    cpu_rounds[n].append(_median_time(lambda s=sim_c: s.run(steps), 1) / steps)
+    finally:
+        numba.set_num_threads(threads)
+    out["device_step_seconds"] = {n: float(np.median(v)) for n, v in dev_rounds.items()}
+    out["cpu_step_seconds"] = {n: float(np.median(v)) for n, v in cpu_rounds.items() if v}
+    out["speedup"] = {n: out["cpu_step_seconds"][n] / out["device_step_seconds"][n]
+                      for n in out["cpu_step_seconds"]}  # fmt: skip
+    largest = sizes[-1]
+    sim_c, sim_d, held, model_c, model_d = pairs[largest]
+    out["contact_updates_per_s"] = sim_d.contacts.n / out["device_step_seconds"][largest]
+    per_grain = np.array([t / n for n, t in out["device_step_seconds"].items()])
+    out["step_per_grain_spread"] = float(per_grain.max() / per_grain.min() - 1.0)
+    out["device_bytes_per_grain"] = held / model_d.n_grains
+    agreement = {}
+    for n in out["cpu_step_seconds"]:
+        sim_c, sim_d, _, mc, md = pairs[n]
+        same_steps = sim_c.steps == sim_d.steps
+        scale = max(float(np.abs(mc.body_q[:, :2]).max()), 1e-300)
+        agreement[n] = {
+            "steps": [sim_c.steps, sim_d.steps],
+            "position_max_rel": float(np.abs(mc.body_q[:, :2] - md.body_q[:, :2]).max() / scale)
+            if same_steps else None,
+            "velocity_max_rel": float(np.abs(mc.body_v - md.body_v).max()
+                                      / max(float(np.abs(mc.body_v).max()), 1e-300))
+            if same_steps else None,
+        }  # fmt: skip
+    out["agreement"] = agreement
+    out["s45_projected_hours"] = None
+    if not quick:
+        say("sawcut-S45 at full scale on the device (building takes a minute)")
+        out.update(_s45_device(steps=20, repeats=8))
+    out["goals"] = dict(DEVICE_GOALS)
+    return out
+
+
+def _s45_device(steps, repeats):
+    from numba import cuda
+
+    from ..experiments.sawcut import SawcutRun
+    from ..scenes import load_scene
+
+    scene = load_scene("sawcut-S45")
+    run = SawcutRun(scene.spec())
+    sim = run.sim
+    dt = scene.time_step if scene.time_step <= 0.8 * run.step_bound else sim.dt
+    sim.dt = dt
+    sim.global_damping = run.default_isotropic_damping()
+    free0 = cuda.current_context().get_memory_info()[0]
+    sim.device = "cuda"
+    sim.run(2)
+    held = free0 - cuda.current_context().get_memory_info()[0]
+    t = _median_time(lambda: sim.run(steps), repeats) / steps
+    return {
+        "s45_projected_hours": t * scene.t_end / dt / 3600.0,
+        "s45_step_seconds": t,
+        "s45_time_step": dt,
+        "s45_grains": run.model.n_grains,
+        "s45_contacts": sim.contacts.n,
+        "s45_device_gigabytes": held / 1e9,
+    }
+
+
+def format_bench_device(r: dict) -> str:
+    """The device bench as a table, goals beside."""
+    g = r["goals"]
+    lines = [f"labquake bench --device cuda on {r['device_name']} "
+             f"(host: {r['machine']}){' (quick)' if r['quick'] else ''}", ""]  # fmt: skip
+    lines.append(f"{'grains':>8}  {'device s/step':>14}  {'CPU s/step':>12}  {'speed-up':>9}")
+    for n, t in r["device_step_seconds"].items():
+        c = r["cpu_step_seconds"].get(n)
+        sp = r["speedup"].get(n)
+        lines.append(f"{n:>8}  {t:>14.4g}  {c if c is None else format(c, '.4g'):>12}  "
+                     f"{sp if sp is None else format(sp, '.1f'):>9}")  # fmt: skip
+    lines += [
+        "",
+        f"contact updates/s on the device   {r['contact_updates_per_s']:.3g}  "
+        f"(goal >= {g['contact_updates_per_s']:.0e})",
+        f"cost per grain: spread            {100 * r['step_per_grain_spread']:.1f} %  "
+        f"(goal <= {100 * g['step_per_grain_spread']:.0f} %)",
+        f"device bytes per grain            {r['device_bytes_per_grain']:.0f}",
+    ]
+    for n, a in r["agreement"].items():
+        lines.append(f"device vs CPU at {n} grains: positions {a['position_max_rel']}, "
+                     f"velocities {a['velocity_max_rel']} (max relative)")  # fmt: skip
+    if r.get("s45_projected_hours") is not None:
+        lines.append(f"S45 projected wall time [h]       {r['s45_projected_hours']:.2f}  "
+                     f"(goal <= {g['s45_projected_hours']})")  # fmt: skip
+        lines.append(f"S45 device memory [GB]            {r['s45_device_gigabytes']:.2f}  "
+                     f"(goal <= {g['s45_device_gigabytes']})")  # fmt: skip
+    return "\n".join(lines)
