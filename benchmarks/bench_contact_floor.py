@@ -47,11 +47,21 @@ def measure(sim, rounds, steps=20):
     from labquake.solver.tools.bench import _bare_args, _floor_args, _median_time
 
     numba.set_num_threads(1)
-    g = sim._geometry()
-    (_, _, _, vert_pos, vert_vel, vert_invm, _, _, _, node_pos, node_vel, node_invm, node_w,
-     seg_a, seg_b, seg_next, seg_prev, seg_corner) = g[:18]  # fmt: skip
-    ca = g[22:37]
-    n, law, c_damp, _, _, _, node_f, vert_f, acc = g[37:46]
+    groups = sim.kernel_groups()
+    g, c, b = groups["geometry"], groups["contacts"], groups["buffers"]
+    vert_pos, vert_vel, vert_invm = g.vert_pos, g.vert_vel, g.vert_invm
+    node_pos, node_vel, node_invm, node_w = g.node_pos, g.node_vel, g.node_invm, g.node_w
+    seg_a, seg_b, seg_next, seg_prev, seg_corner = (
+        g.seg_a,
+        g.seg_b,
+        g.seg_next,
+        g.seg_prev,
+        g.seg_corner,
+    )
+    ca = (c.node, c.body, c.seg, c.t, c.dn, c.dt, c.pn, c.pt, c.damage, c.dmax, c.slip, c.lost,
+          c.law, c.w, c.shift)  # fmt: skip
+    n, law, c_damp = c.n, c.laws, c.damp
+    node_f, vert_f, acc = b.node_f, b.vert_f, b.acc
     # the floor and the kernel write into copies (forces, contact state, energies) and read
     # the positions, which the whole steps move between rounds (by < 1e-3 of a grain)
     nf, vf, acc = node_f.copy(), vert_f.copy(), acc.copy()

@@ -780,37 +780,30 @@ class _RunArgs:
     """The CPU ``run_steps`` arguments after ``n_steps, dt, rebuild_distance``, by name."""
 
     def __init__(
-        self, body_q, body_v, body_invm, body_fcat, body_fcat_old, body_q_ref, body_radius,
-        point_q, point_v, point_invm2, point_invm, point_fcat, point_fcat_old, point_q_ref,
-        vert_body, vert_local, vert_point, vert_pos, vert_vel, vert_invm, node_va, node_vb,
-        node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b, seg_next, seg_prev,
-        seg_corner, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t,
-        c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift,
-        n_contacts, law, c_damp, press_seg, press_p, global_damping, node_f, vert_f, acc, tri,
-        tri_dndx, tri_area, tri_lam, tri_mu, tri_beta, corotational, point_alpha,
-        point_dashpot, point_vref, point_vref_src, c_rec, parallel, node_cuts, vert_cuts,
-        chunk_start, chunk_straddle, scratch_start, scratch, group_ptr, group_points,
-        group_free, point_group, group_invm, node_body, body_rigid, split_damp, work,
-        energy_out, step0, time0, servo_points, servo_params, *sampler,
+        self, bodies, body_fcat, body_fcat_old, points, point_fcat, point_fcat_old, geometry,
+        strips, contacts, loads, buffers, elements, absorbing, threads, groups, split_damp,
+        work, energy_out, step0, time0, servo, stations,
     ):  # fmt: skip
-        self.body_q, self.body_v, self.body_invm = body_q, body_v, body_invm
+        self.body_q, self.body_v, self.body_invm = bodies.q, bodies.v, bodies.invm
         self.body_fcat, self.body_fcat_old = body_fcat, body_fcat_old
-        self.body_q_ref, self.body_radius = body_q_ref, body_radius
-        self.point_q, self.point_v, self.point_invm = point_q, point_v, point_invm
-        self.point_invm2 = point_invm2
+        self.body_q_ref, self.body_radius = bodies.q_ref, bodies.radius
+        self.point_q, self.point_v, self.point_invm = points.q, points.v, points.invm
+        self.point_invm2 = points.invm2
         self.point_fcat, self.point_fcat_old = point_fcat, point_fcat_old
-        self.point_q_ref = point_q_ref
-        self.seg_corner = seg_corner
-        self.contacts = (c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax,
-                         c_slip, c_lost, c_law, c_w, c_shift)  # fmt: skip
-        self.n_contacts = int(n_contacts)
-        self.law = law
-        self.press_seg, self.press_p, self.global_damping = press_seg, press_p, global_damping
-        self.acc = acc
-        self.group_ptr, self.group_points, self.group_free = group_ptr, group_points, group_free
+        self.point_q_ref = points.q_ref
+        self.seg_corner = geometry.seg_corner
+        c = contacts
+        self.contacts = (c.node, c.body, c.seg, c.t, c.dn, c.dt, c.pn, c.pt, c.damage, c.dmax,
+                         c.slip, c.lost, c.law, c.w, c.shift)  # fmt: skip
+        self.n_contacts = int(c.n)
+        self.law = c.laws
+        self.press_seg, self.press_p = loads.press_seg, loads.press_p
+        self.global_damping = loads.global_damping
+        self.acc = buffers.acc
+        self.group_ptr, self.group_points, self.group_free = groups.ptr, groups.points, groups.free
         self.split_damp = split_damp
         self.work = work
         self.energy_out = energy_out
         self.step0, self.time0 = int(step0), float(time0)
-        self.servo_points, self.servo_params = servo_points, servo_params
-        self.sampler = sampler
+        self.servo_points, self.servo_params = servo.points, servo.params
+        self.sampler = tuple(stations)

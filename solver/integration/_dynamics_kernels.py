@@ -10,6 +10,7 @@ elasticity, 6 finite-element (Rayleigh) damping, 7 absorbing layers.
 """
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
@@ -61,6 +62,41 @@ W_N = N_LAWS + 10
 # kernel twice; an np.int64 global types as int64
 _ZERO = np.int64(0)
 assert (_damping_kernels.W_DAMPING, _damping_kernels.W_BOUNDARY) == (W_DAMPING, W_BOUNDARY)
+
+
+# -- the kernels' arguments, grouped and named ----------------------------------------------
+# run_steps and compute_forces take these named tuples (built by name in
+# :meth:`~labquake.solver.integration.dynamics.Simulation.kernel_groups`), not some hundred
+# positional arrays whose order only the signature knows; numba types each group once.
+Bodies = namedtuple("Bodies", ["q", "v", "invm", "q_ref", "radius"])
+Points = namedtuple("Points", ["q", "v", "invm", "invm2", "q_ref"])
+Geometry = namedtuple("Geometry", [
+    "vert_body", "vert_local", "vert_point", "vert_pos", "vert_vel", "vert_invm", "node_va",
+    "node_vb", "node_xi", "node_pos", "node_vel", "node_invm", "node_w", "seg_a", "seg_b",
+    "seg_next", "seg_prev", "seg_corner",
+])  # fmt: skip
+Strips = namedtuple("Strips", ["a", "b", "l0", "ea"])
+Contacts = namedtuple("Contacts", [
+    "node", "body", "seg", "t", "dn", "dt", "pn", "pt", "damage", "dmax", "slip", "lost", "law",
+    "w", "shift", "n", "laws", "damp",
+])  # fmt: skip
+Loads = namedtuple("Loads", ["press_seg", "press_p", "global_damping"])
+Buffers = namedtuple("Buffers", ["node_f", "vert_f", "acc"])
+Elements = namedtuple("Elements", ["tri", "dndx", "area", "lam", "mu", "beta", "corotational"])
+Absorbing = namedtuple("Absorbing", ["alpha", "dashpot", "vref", "vref_src"])
+Threads = namedtuple("Threads", [
+    "rec", "parallel", "node_cuts", "vert_cuts", "chunk_start", "chunk_straddle",
+    "scratch_start", "scratch",
+])  # fmt: skip
+Groups = namedtuple("Groups", [
+    "ptr", "points", "free", "point_group", "group_invm", "node_body", "body_rigid",
+])  # fmt: skip
+Servo = namedtuple("Servo", ["points", "params"])
+Stations = namedtuple("Stations", [
+    "every", "ref_q", "origin", "lower_a", "lower_b", "lower_xi", "lower_chain", "upper_chain",
+    "upper_j", "adj_ptr", "adj_tri", "adj_w", "weights", "period", "rate", "slip", "normal",
+    "shear", "time", "theta", "mu", "count",
+])  # fmt: skip
 
 
 @njit(cache=True)
@@ -345,16 +381,8 @@ def _zero(a, n_jobs):
 
 @njit(cache=True)
 def compute_forces(
-    body_q, body_v, body_invm, body_fcat, point_q, point_v, point_invm, point_fcat,
-    vert_body, vert_local, vert_point, vert_pos, vert_vel, vert_invm, node_va, node_vb,
-    node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b, seg_next, seg_prev,
-    seg_corner, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t, c_dn,
-    c_dt, c_pn,
-    c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, c_damp,
-    press_seg, press_p,
-    global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam, tri_mu, tri_beta,
-    corotational, point_alpha, point_dashpot, point_vref, point_vref_src, c_rec, parallel,
-    node_cuts, vert_cuts, chunk_start, chunk_straddle, scratch_start, scratch, energy,
+    bodies, body_fcat, points, point_fcat, geometry, strips, contacts, loads, buffers,
+    elements, absorbing, threads, energy,
 ):  # fmt: skip
     """Positions of vertices and nodes from their owners, then all forces by category
     (``energy``: also the contacts' stored energies, see :func:`contact_forces`;
@@ -363,6 +391,32 @@ def compute_forces(
     :func:`~labquake.solver.contact._kernels_parallel.chunk_plan` ``chunk_start``,
     ``chunk_straddle``, ``scratch_start``, ``scratch``, then :func:`scatter_and_gather` on
     the ranges ``node_cuts`` and ``vert_cuts`` of :func:`owner_cuts`: the same bits)."""
+    body_q, body_v, body_invm = bodies.q, bodies.v, bodies.invm
+    point_q, point_v, point_invm = points.q, points.v, points.invm
+    g = geometry
+    vert_body, vert_local, vert_point = g.vert_body, g.vert_local, g.vert_point
+    vert_pos, vert_vel, vert_invm = g.vert_pos, g.vert_vel, g.vert_invm
+    node_va, node_vb, node_xi = g.node_va, g.node_vb, g.node_xi
+    node_pos, node_vel, node_invm, node_w = g.node_pos, g.node_vel, g.node_invm, g.node_w
+    seg_a, seg_b, seg_next, seg_prev = g.seg_a, g.seg_b, g.seg_next, g.seg_prev
+    seg_corner = g.seg_corner
+    spring_a, spring_b, spring_l0, spring_ea = strips.a, strips.b, strips.l0, strips.ea
+    c = contacts
+    c_node, c_body, c_seg, c_t, c_dn, c_dt = c.node, c.body, c.seg, c.t, c.dn, c.dt
+    c_pn, c_pt, c_damage, c_dmax, c_slip = c.pn, c.pt, c.damage, c.dmax, c.slip
+    c_lost, c_law, c_w, c_shift = c.lost, c.law, c.w, c.shift
+    n_contacts, law, c_damp = c.n, c.laws, c.damp
+    press_seg, press_p, global_damping = loads.press_seg, loads.press_p, loads.global_damping
+    node_f, vert_f, acc = buffers.node_f, buffers.vert_f, buffers.acc
+    e = elements
+    tri, tri_dndx, tri_area, tri_lam, tri_mu = e.tri, e.dndx, e.area, e.lam, e.mu
+    tri_beta, corotational = e.beta, e.corotational
+    point_alpha, point_dashpot = absorbing.alpha, absorbing.dashpot
+    point_vref, point_vref_src = absorbing.vref, absorbing.vref_src
+    c_rec, parallel = threads.rec, threads.parallel
+    node_cuts, vert_cuts = threads.node_cuts, threads.vert_cuts
+    chunk_start, chunk_straddle = threads.chunk_start, threads.chunk_straddle
+    scratch_start, scratch = threads.scratch_start, threads.scratch
     update_vertices(
         body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q, point_v,
         point_invm, vert_pos, vert_vel, vert_invm, parallel,
@@ -744,22 +798,9 @@ def servo_update(point_fcat, point_v, point_invm, servo_points, servo_params, wo
 
 @njit(cache=True)
 def run_steps(
-    n_steps, dt, rebuild_distance, body_q, body_v, body_invm, body_fcat, body_fcat_old,
-    body_q_ref, body_radius, point_q, point_v, point_invm2, point_invm, point_fcat,
-    point_fcat_old, point_q_ref, vert_body, vert_local, vert_point, vert_pos, vert_vel,
-    vert_invm, node_va, node_vb, node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b,
-    seg_next, seg_prev, seg_corner, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body,
-    c_seg, c_t,
-    c_dn, c_dt, c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
-    law, c_damp,
-    press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area, tri_lam,
-    tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref, point_vref_src,
-    c_rec, parallel, node_cuts, vert_cuts, chunk_start, chunk_straddle, scratch_start, scratch,
-    group_ptr, group_points, group_free, point_group, group_invm, node_body, body_rigid,
-    split_damp, work, energy_out, step0, time0, servo_points, servo_params,
-    sample_every, st_ref_q, st_origin, st_lower_a, st_lower_b, st_lower_xi, st_lower_chain,
-    st_upper_chain, st_upper_j, st_adj_ptr, st_adj_tri, st_adj_w, st_weights, st_period,
-    buf_rate, buf_slip, buf_normal, buf_shear, buf_time, buf_theta, buf_mu, buf_count,
+    n_steps, dt, rebuild_distance, bodies, body_fcat, body_fcat_old, points, point_fcat,
+    point_fcat_old, geometry, strips, contacts, loads, buffers, elements, absorbing, threads,
+    groups, split_damp, work, energy_out, step0, time0, servo, stations,
 ):  # fmt: skip
     """Advance up to ``n_steps`` velocity-Verlet steps.
 
@@ -796,6 +837,29 @@ def run_steps(
     stuck : int
         Segment walks that hit their limit (0 in sane runs).
     """
+    body_q, body_v, body_invm = bodies.q, bodies.v, bodies.invm
+    body_q_ref, body_radius = bodies.q_ref, bodies.radius
+    point_q, point_v, point_invm, point_invm2 = points.q, points.v, points.invm, points.invm2
+    point_q_ref = points.q_ref
+    g = geometry
+    vert_body, vert_point, vert_pos = g.vert_body, g.vert_point, g.vert_pos
+    node_va, node_vb, node_xi, node_pos = g.node_va, g.node_vb, g.node_xi, g.node_pos
+    seg_a, seg_b = g.seg_a, g.seg_b
+    c = contacts
+    c_node, c_body, c_seg, c_t, c_shift, n_contacts = c.node, c.body, c.seg, c.t, c.shift, c.n
+    acc = buffers.acc
+    tri, tri_dndx, tri_lam, tri_mu = elements.tri, elements.dndx, elements.lam, elements.mu
+    corotational = elements.corotational
+    point_vref, point_vref_src = absorbing.vref, absorbing.vref_src
+    parallel = threads.parallel
+    group_ptr, group_points, group_free = groups.ptr, groups.points, groups.free
+    point_group, group_invm = groups.point_group, groups.group_invm
+    node_body, body_rigid = groups.node_body, groups.body_rigid
+    servo_points, servo_params = servo.points, servo.params
+    st = stations
+    sample_every, st_period = st.every, st.period
+    buf_rate, buf_slip, buf_normal, buf_shear = st.rate, st.slip, st.normal, st.shear
+    buf_time, buf_theta, buf_mu, buf_count = st.time, st.theta, st.mu, st.count
     stuck = 0
     half = 0.5 * dt
     servo_every = int(servo_params[SERVO_EVERY]) if servo_points.shape[0] > 0 else 0
@@ -825,17 +889,8 @@ def run_steps(
         _drift(point_q, point_v, dt, parallel)
         want_energy = step == n_steps - 1 or step < energy_out.shape[0]
         stuck += compute_forces(
-            body_q, body_v, body_invm, body_fcat, point_q, point_v, point_invm, point_fcat,
-            vert_body, vert_local, vert_point, vert_pos, vert_vel, vert_invm, node_va, node_vb,
-            node_xi, node_pos, node_vel, node_invm, node_w, seg_a, seg_b, seg_next, seg_prev,
-            seg_corner, spring_a, spring_b, spring_l0, spring_ea, c_node, c_body, c_seg, c_t,
-            c_dn, c_dt,
-            c_pn, c_pt, c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts,
-            law, c_damp,
-            press_seg, press_p, global_damping, node_f, vert_f, acc, tri, tri_dndx, tri_area,
-            tri_lam, tri_mu, tri_beta, corotational, point_alpha, point_dashpot, point_vref,
-            point_vref_src, c_rec, parallel, node_cuts, vert_cuts, chunk_start, chunk_straddle,
-            scratch_start, scratch, want_energy,
+            bodies, body_fcat, points, point_fcat, geometry, strips, contacts, loads, buffers,
+            elements, absorbing, threads, want_energy,
         )  # fmt: skip
         # (the reference work reads other points' velocities: before the kicks)
         work[W_ABSORB_REF] += _absorb_reference_work(
@@ -872,9 +927,9 @@ def run_steps(
         if sample_every > 0 and done % sample_every == 0:
             k = buf_count[0]
             theta, mu = sample_stations(
-                point_q, point_v, st_ref_q, st_origin, st_lower_a, st_lower_b, st_lower_xi,
-                st_lower_chain, st_upper_chain, st_upper_j, st_adj_ptr, st_adj_tri, st_adj_w,
-                st_weights, tri, tri_dndx, tri_lam, tri_mu, corotational, buf_rate[k],
+                point_q, point_v, st.ref_q, st.origin, st.lower_a, st.lower_b, st.lower_xi,
+                st.lower_chain, st.upper_chain, st.upper_j, st.adj_ptr, st.adj_tri, st.adj_w,
+                st.weights, tri, tri_dndx, tri_lam, tri_mu, corotational, buf_rate[k],
                 buf_slip[k], buf_normal[k], buf_shear[k], st_period,
             )  # fmt: skip
             buf_time[k] = time0 + (step + 1) * dt

@@ -737,20 +737,46 @@ class Simulation:
         self.press_p = np.broadcast_to(np.asarray(pressure, float), self.press_seg.shape).copy()
 
     # -- time loop ------------------------------------------------------------------------
-    def _geometry(self):
+    def kernel_groups(self, invm2=None) -> dict:
+        """The time loop's and the force pass's arguments, grouped and named
+        (:mod:`~labquake.solver.integration._dynamics_kernels`: ``Bodies``, ``Points``,
+        ``Geometry``, ``Strips``, ``Contacts``, ``Loads``, ``Buffers``, ``Elements``,
+        ``Absorbing``, ``Threads``), each built by field name from the simulation's arrays
+        (views, not copies).  ``invm2``: the points' inverse mass per direction with the
+        held directions at 0 (the time loop's; default: ``point_invm`` on both)."""
         m = self.model
-        return (
-            m.vert_body, m.vert_local, m.vert_point, self.vert_pos, self.vert_vel,
-            self.vert_invm, self.node_va, self.node_vb, m.node_xi, self.node_pos,
-            self.node_vel, self.node_invm, m.node_weight, m.seg_a, m.seg_b, m.seg_next, m.seg_prev,
-            self.seg_corner,
-            m.spring_a, m.spring_b, m.spring_l0, m.spring_ea, *self.contacts.kernel_arrays(),
-            self.contacts.n, self.law, self._damping_arrays(), self.press_seg, self.press_p,
-            self.global_damping,
-            self.node_f, self.vert_f, self.acc, m.tri, m.tri_dndx, m.tri_area, m.tri_lam,
-            m.tri_mu, m.tri_beta, m.corotational, m.point_alpha, m.point_dashpot, m.point_vref,
-            m.point_vref_src, *self._contact_threads(),
-        )  # fmt: skip
+        c = self.contacts
+        if invm2 is None:
+            invm2 = np.repeat(m.point_invm[:, None], 2, axis=1)
+        rec, parallel, node_cuts, vert_cuts, *plan = self._contact_threads()
+        return {
+            "bodies": K.Bodies(q=m.body_q, v=m.body_v, invm=m.body_invm, q_ref=self.body_q_ref,
+                               radius=m.body_radius),
+            "points": K.Points(q=m.point_q, v=m.point_v, invm=m.point_invm, invm2=invm2,
+                               q_ref=self.point_q_ref),
+            "geometry": K.Geometry(
+                vert_body=m.vert_body, vert_local=m.vert_local, vert_point=m.vert_point,
+                vert_pos=self.vert_pos, vert_vel=self.vert_vel, vert_invm=self.vert_invm,
+                node_va=self.node_va, node_vb=self.node_vb, node_xi=m.node_xi,
+                node_pos=self.node_pos, node_vel=self.node_vel, node_invm=self.node_invm,
+                node_w=m.node_weight, seg_a=m.seg_a, seg_b=m.seg_b, seg_next=m.seg_next,
+                seg_prev=m.seg_prev, seg_corner=self.seg_corner,
+            ),
+            "strips": K.Strips(a=m.spring_a, b=m.spring_b, l0=m.spring_l0, ea=m.spring_ea),
+            "contacts": K.Contacts(
+                node=c.node, body=c.body, seg=c.seg, t=c.t, dn=c.dn, dt=c.dt, pn=c.pn,
+                pt=c.pt, damage=c.damage, dmax=c.dmax, slip=c.slip, lost=c.lost, law=c.law,
+                w=c.w, shift=c.shift, n=c.n, laws=self.law, damp=self._damping_arrays(),
+            ),
+            "loads": K.Loads(press_seg=self.press_seg, press_p=self.press_p,
+                             global_damping=self.global_damping),
+            "buffers": K.Buffers(node_f=self.node_f, vert_f=self.vert_f, acc=self.acc),
+            "elements": K.Elements(tri=m.tri, dndx=m.tri_dndx, area=m.tri_area, lam=m.tri_lam,
+                                   mu=m.tri_mu, beta=m.tri_beta, corotational=m.corotational),
+            "absorbing": K.Absorbing(alpha=m.point_alpha, dashpot=m.point_dashpot,
+                                     vref=m.point_vref, vref_src=m.point_vref_src),
+            "threads": K.Threads(rec, parallel, node_cuts, vert_cuts, *plan),
+        }  # fmt: skip
 
     def _contact_threads(self):
         """The contact kernel's scratch, whether to run it on numba's threads
@@ -802,10 +828,11 @@ class Simulation:
         return numba.get_num_threads() if parallel and self._thread_safe else 0
 
     def _forces(self):
-        m = self.model
+        g = self.kernel_groups()
         self.stuck_walks += K.compute_forces(
-            m.body_q, m.body_v, m.body_invm, self.body_fcat, m.point_q, m.point_v,
-            m.point_invm, self.point_fcat, *self._geometry(), True,
+            g["bodies"], self.body_fcat, g["points"], self.point_fcat, g["geometry"],
+            g["strips"], g["contacts"], g["loads"], g["buffers"], g["elements"],
+            g["absorbing"], g["threads"], True,
         )  # fmt: skip
 
     def run(self, n_steps: int, record_energy: bool = False):
@@ -830,13 +857,16 @@ class Simulation:
             # (None: the loop without the split pass, see run_steps; the kernel's c_damp,
             # the array _geometry hands the contact kernel, regrown by a rebuild)
             split_damp = self._damping_arrays() if self._damping == "split" else None
+            g = self.kernel_groups(invm2)
             steps, stuck = self._run_steps()(
-                n_steps - done, self.dt, rebuild_distance, m.body_q, m.body_v, m.body_invm,
-                self.body_fcat, self.body_fcat_old, self.body_q_ref, m.body_radius, m.point_q,
-                m.point_v, invm2, m.point_invm, self.point_fcat, self.point_fcat_old,
-                self.point_q_ref, *self._geometry(), self.group_ptr, self.group_points,
-                self.group_free, *group_damping, split_damp, self.work, rec, self.steps,
-                self.time, self.servo_points, self.servo_params, *sampler.kernel_arrays(),
+                n_steps - done, self.dt, rebuild_distance, g["bodies"], self.body_fcat,
+                self.body_fcat_old, g["points"], self.point_fcat, self.point_fcat_old,
+                g["geometry"], g["strips"], g["contacts"], g["loads"], g["buffers"],
+                g["elements"], g["absorbing"], g["threads"],
+                K.Groups(self.group_ptr, self.group_points, self.group_free, *group_damping),
+                split_damp, self.work, rec, self.steps, self.time,
+                K.Servo(points=self.servo_points, params=self.servo_params),
+                K.Stations(*sampler.kernel_arrays()),
             )  # fmt: skip
             done += steps
             self.steps += steps
