@@ -98,13 +98,15 @@ class DetectionPlan:
 
 
 def loading_start(history) -> float | None:
-    """Time of the first history sample of the loading stage (``stage`` = 1) [s], or None
-    when the history has no stage (a synthetic record)."""
+    """Time of the first history sample of the loading stage (``stage`` = 1) [s]; ``inf``
+    when the history has stages but the record ends before loading starts (a run stopped
+    or killed in its isotropic stage: nothing of it is an earthquake); None when the
+    history has no stage (a synthetic record)."""
     if history is None or "stage" not in history:
         return None
     stage = np.asarray(history["stage"].values)
     hit = np.flatnonzero(stage >= 1)
-    return float(history["time"].values[hit[0]]) if hit.size else None
+    return float(history["time"].values[hit[0]]) if hit.size else math.inf
 
 
 def _open(run, history):

@@ -13,6 +13,7 @@ from labquake.catalog import (
     DETECTION_DEFAULTS,
     catalogue_run,
     detect_events,
+    loading_start,
     noise_floor,
     p_wave_speed,
     plan_detection,
@@ -193,3 +194,19 @@ def test_a_record_that_ends_before_the_loading_stage_has_no_events():
                          coords={"time": ("time", th, {"units": "s"})})  # fmt: skip
     events = catalogue_run(ds, history)
     assert len(events) == 0 and events.attrs["detection_start"] >= 40e-6
+
+
+def test_a_run_stopped_in_its_isotropic_stage_has_no_events():
+    """A history with stages but no loading row (a run stopped or killed during stage 1):
+    the loading has not started, so nothing is searched — not the whole record."""
+    x, t = fault_grid(n_stations=30, length=1.5e-3, n_samples=300, dt=DT)
+    closing = Rupture(t0=10e-6, x0=7e-4, x_left=1e-4, x_right=1.4e-3, v_r=2000.0,
+                      slip_rate=5.0, rise_time=0.5e-6)  # fmt: skip
+    ds, _ = render([closing], x, t, noise=0.05, seed=1)
+    ds.attrs["loading_velocity"] = 0.5
+    th = np.arange(0, 30e-6, 1e-6)
+    history = xr.Dataset({"stage": ("time", np.zeros(th.size), {"units": "1"})},
+                         coords={"time": ("time", th, {"units": "s"})})  # fmt: skip
+    assert loading_start(history) == np.inf
+    assert len(catalogue_run(ds, history)) == 0
+    assert len(catalogue_run(ds)) == 1  # the same record without stages: searched whole
