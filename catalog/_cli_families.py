@@ -12,7 +12,7 @@ import math
 import re
 from pathlib import Path
 
-from labquake._paths import check_output_file
+from labquake._paths import add_out_option, check_output_file
 
 _QUAKEML_SUFFIXES = (".xml", ".qml", ".quakeml")
 _FORMATS = ("quakeml", "csv", "parquet")
@@ -271,7 +271,9 @@ def add_cluster_parser(subparsers) -> None:
         "(by suffix). See docs/families.md.",
     )
     p.add_argument("events", help="catalogue (.csv, .parquet or QuakeML .xml)")
-    p.add_argument("-o", "--output", default=None, help="output [EVENTS.families.csv]")
+    add_out_option(
+        p, "output", "--output", default=None, metavar="FILE", help="output [EVENTS.families.csv]"
+    )
     p.add_argument("--method", choices=("nearest-neighbour", "window"), default="nearest-neighbour")
     p.add_argument("--eta0", type=float, default=None, help="threshold eta0 [s m^d_f]")
     p.add_argument("--b", type=float, default=1.0, help="b-value in eta [1.0]")
@@ -323,7 +325,7 @@ def add_export_parser(subparsers) -> None:
     )
     p.add_argument("events", help="catalogue (.csv, .parquet or QuakeML .xml)")
     p.add_argument("--format", choices=_FORMATS, required=True)
-    p.add_argument("-o", "--output", required=True, help="output file")
+    add_out_option(p, "output", "--output", required=True, metavar="FILE", help="output file")
     p.add_argument(
         "--time-origin",
         default=None,

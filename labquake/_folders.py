@@ -3,9 +3,11 @@
 ``folder_lock(out, what)`` holds an exclusive ``flock`` on ``out/.labquake.lock`` for the
 whole job: a second ``labquake run`` into the same folder is refused with one line instead
 of two writers corrupting one HDF5 file.  (``labquake sweep`` holds the same kind of lock
-on its own file, ``.sweep.lock``; ``labquake simulate --resume`` takes none yet.)  The
-lock is the kernel's: it goes away with the process, so a killed job leaves no stale lock
-behind.
+on its own file, ``.sweep.lock``.)  The lock is the kernel's: it goes away with the
+process, so a killed job leaves no stale lock behind.
+
+One run file has a lock of its own, whoever writes it: ``labquake._paths.run_file_lock``,
+which :func:`labquake.solver.simulate` and :func:`~labquake.solver.resume` take.
 
 ``refuse_outputs(out, names, overwrite)`` refuses to start when the folder holds what the
 job would write, unless ``overwrite``; with it, those files are removed first, so that no

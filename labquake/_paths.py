@@ -3,16 +3,39 @@
 Every command refuses an output it could not write before it imports numba, ObsPy or
 xarray, and creates nothing while checking: these are the checks its parser-side code
 shares (``labquake/cli.py``, ``catalog/_cli_families.py``, ``stats/_cli.py``,
-``solver/tools/cli.py``).
+``solver/tools/cli.py``), and the output option they all spell ``-o/--out``.
+
+``run_file_lock(path, what)``: one writer per run file, whoever writes it (``labquake
+simulate -o RUN.nc``, ``labquake simulate --resume RUN.nc``, the run of ``labquake run`` or
+of a sweep: :func:`labquake.solver.simulate` and :func:`~labquake.solver.resume` take it).
+It holds an exclusive ``flock`` on ``RUN.nc.lock`` beside the file, which holds the
+writer's pid for the message a second writer gets and is removed when the writer ends; the
+kernel releases the lock with its process, so the lock file a killed writer leaves is
+taken over, with a warning naming that pid.  (``labquake/_folders.py`` locks the output
+folders of the pipelines the same way.)
 """
 
 from __future__ import annotations
 
 import errno
+import logging
 import os
 from pathlib import Path
 
-__all__ = ["check_output_file", "mkdir_error"]
+__all__ = ["add_out_option", "check_output_file", "mkdir_error", "run_file_lock"]
+
+
+def add_out_option(parser, dest: str, alias: str | None = None, **kwargs):
+    """A command's output option, ``-o/--out`` (every command spells it so), storing into
+    ``dest`` (the attribute the command reads).  ``alias``, an older long spelling
+    (``--output``, ``--outdir``), is accepted as well but left out of the help and the
+    usage, which show ``-o/--out`` only.  Returns the argparse action."""
+    names = ["-o", "--out"] + ([alias] if alias else [])
+    action = parser.add_argument(*names, dest=dest, **kwargs)
+    # (the parser looks every spelling up in its own table, filled by add_argument; the
+    # action's list is what the help, the usage and the error messages show)
+    action.option_strings = ["-o", "--out"]
+    return action
 
 
 def mkdir_error(folder: Path) -> OSError | None:
@@ -41,3 +64,90 @@ def check_output_file(path: Path, option: str = "-o") -> None:
         raise ValueError(f"{option} {str(path)!r}: {str(folder)!r} is not a folder")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise ValueError(f"{option} {str(path)!r}: the folder {str(folder)!r} is not writable")
+
+
+class run_file_lock:
+    """Exclusive lock of one run file (module docstring); a context manager.  A second
+    writer gets a ``ValueError`` naming the file and the holder's pid."""
+
+    def __init__(self, run_file, what: str = "labquake simulate"):
+        self.run_file = Path(run_file)
+        self.path = self.run_file.with_name(self.run_file.name + ".lock")
+        self.what = what
+        self.fd = None
+
+    def check(self) -> None:
+        """Refuse (as :meth:`__enter__` would) where another writer holds the lock now;
+        takes nothing and creates nothing (the command line asks before its imports)."""
+        try:
+            import fcntl
+
+            fd = os.open(self.path, os.O_RDWR)
+        except (ImportError, OSError):  # no lock file (or no locks): nobody holds it
+            return
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise self._busy(_read_pid(fd)) from None
+        finally:
+            os.close(fd)  # (releases what it took)
+
+    def _busy(self, holder) -> ValueError:
+        return ValueError(
+            f"{str(self.run_file)!r} is being written by another process (pid "
+            f"{holder or 'unknown'}, lock {str(self.path)!r}); wait for it to end or write "
+            "another file: one writer per run file"
+        )
+
+    def __enter__(self):
+        try:
+            import fcntl
+        except ImportError:  # not POSIX: no lock
+            return self
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise ValueError(f"cannot lock {str(self.run_file)!r} for writing: {exc}") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                holder = _read_pid(fd)
+                os.close(fd)
+                raise self._busy(holder) from None
+            # the holder before us removes the file as it ends: locked a removed file?
+            try:
+                current = os.stat(self.path)
+            except FileNotFoundError:
+                current = None
+            mine = os.fstat(fd)
+            if current is not None and os.path.samestat(current, mine):
+                break
+            os.close(fd)
+        left = _read_pid(fd)
+        if left and left != os.getpid():
+            logging.getLogger("labquake").warning(
+                "%s: taking over the lock %r that pid %s left (it no longer holds it: killed "
+                "or crashed)", self.what, str(self.path), left)  # fmt: skip
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self.fd = fd
+        return self
+
+    def __exit__(self, *exc):
+        if self.fd is not None:
+            try:
+                self.path.unlink()  # (removed while still held: see __enter__)
+            except OSError:
+                pass
+            os.close(self.fd)  # (closing releases the lock)
+            self.fd = None
+        return False
+
+
+def _read_pid(fd) -> int | None:
+    try:
+        text = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+        return int(text) if text else None
+    except (OSError, ValueError):
+        return None

@@ -16,7 +16,7 @@ import os
 import sys
 from pathlib import Path
 
-from labquake._paths import check_output_file, mkdir_error
+from labquake._paths import add_out_option, check_output_file, mkdir_error
 
 
 def _check_output_folder(out: Path) -> None:
@@ -35,6 +35,8 @@ def _check_run(args) -> None:
     """``labquake run``'s arguments, in the order the pipelines check them."""
     if args.synthetic and args.t_end is not None:
         raise ValueError("--t-end applies to the simulated demo, not to --synthetic")
+    if args.synthetic and args.device is not None:
+        raise ValueError("--device applies to the simulated demo, not to --synthetic")
     threshold = args.threshold
     if threshold is not None and not (math.isfinite(threshold) and threshold > 0):
         raise ValueError(f"threshold is {threshold!r} m/s; expected a positive slip rate")
@@ -56,9 +58,16 @@ def _cmd_run(args) -> int:
                                        overwrite=args.overwrite)  # fmt: skip
         print(pipeline.format_summary(summary))
         return 0
+    overrides = None
+    if args.device is not None:
+        overrides = {"device": args.device}
+        if args.device == "cuda":
+            from labquake.solver.tools.cli import check_cuda
+
+            check_cuda()
     summary = pipeline.run_demo(args.out, threshold=args.threshold, seed=args.seed,
                                 t_end=args.t_end, progress=not args.quiet,
-                                overwrite=args.overwrite)  # fmt: skip
+                                overwrite=args.overwrite, overrides=overrides)  # fmt: skip
     print(pipeline.format_demo_summary(summary))
     return 0
 
@@ -130,8 +139,11 @@ def _cmd_detect(args) -> int:
 
         events = catalogue_run(Path(args.run), threshold_off=args.threshold_off, cluster=False,
                                **options)  # fmt: skip
+        start = events.attrs["detection_start"]
+        where = (f"from t = {start:.4g} s" if start != float("inf")
+                 else "the run ends before its loading stage: nothing to search")  # fmt: skip
         print(f"threshold {events.attrs['threshold']:.4g} m/s ({events.attrs['detection_rule']}"
-              f"), from t = {events.attrs['detection_start']:.4g} s", file=sys.stderr)
+              f"), {where}", file=sys.stderr)
     else:
         from labquake.catalog import detect_events
 
@@ -186,7 +198,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         "write the catalogue (CSV, QuakeML), its statistics and figures, and print a summary. "
         "With --synthetic: the same on a synthetic rupture sequence with known truth.",
     )
-    p.add_argument("-o", "--out", default="labquake-run", help="output folder [labquake-run]")
+    add_out_option(
+        p, "out", default="labquake-run", metavar="DIR", help="output folder [labquake-run]"
+    )
     p.add_argument("--threshold", type=float, default=None,
                    help="slip-rate threshold [m/s] (default: 5 x the loading velocity; "
                    "0.05 with --synthetic)")  # fmt: skip
@@ -194,6 +208,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true",
                    help="replace the outputs of an earlier run in the folder (refused without)")
     p.add_argument("--t-end", type=float, default=None, help="end of the demo run [s]")
+    p.add_argument("--device", choices=("cpu", "cuda"), default=None,
+                   help="where the demo's time loop runs (cuda: labquake[gpu])")  # fmt: skip
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or lines")
     p.add_argument(
         "--synthetic",
@@ -231,7 +247,14 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--stress-window", type=int, default=None,
                    help="samples averaged each side of an event for its stress drop")  # fmt: skip
     p.add_argument("--block-rows", type=int, default=None, help="chunked mode: rows per block")
-    p.add_argument("-o", "--output", default=None, help="catalogue path [RUN.events.csv]")
+    add_out_option(
+        p,
+        "output",
+        "--output",
+        default=None,
+        metavar="FILE",
+        help="catalogue path [RUN.events.csv]",
+    )
     p.set_defaults(func=_cmd_detect)
 
     _add_optional_commands(sub, command)
@@ -309,15 +332,34 @@ def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.Argume
     return parser
 
 
-def _resume_hint(args) -> str:
-    """How to continue an interrupted run, when its run file and checkpoint are there."""
-    out = getattr(args, "out", None) if args.command == "run" else getattr(args, "output", None)
-    if not out:
+def _resume_hint(args, read_status: bool = True) -> str:
+    """How to go on after an interrupted ``labquake run`` or ``labquake simulate``: resume
+    the run file where its checkpoint is there (not where its status, read unless
+    ``read_status`` is False, says it is complete), else that nothing resumable was
+    written."""
+    if args.command == "run":
+        if getattr(args, "synthetic", False):
+            return ""
+        run = Path(args.out) / "run.nc"
+    elif args.command == "simulate":
+        out = getattr(args, "output", None) or getattr(args, "resume", None)
+        if not out:
+            return ""
+        run = Path(out)
+    else:
         return ""
-    run = Path(out) / "run.nc" if args.command == "run" else Path(out)
-    if run.exists() and run.with_name(run.stem + ".checkpoint.h5").exists():
-        return f"; `labquake simulate --resume {run}` continues it"
-    return ""
+    if not (run.is_file() and run.with_name(run.stem + ".checkpoint.h5").is_file()):
+        return f"; nothing resumable was written (no checkpoint beside {str(run)!r})"
+    if read_status:
+        from labquake._folders import _run_status
+
+        if _run_status(run) == "complete":
+            return f"; the run file {str(run)!r} is complete"
+    return f"; `labquake simulate --resume {run}` continues it"
+
+
+# the commands whose Ctrl-C labquake._interrupt keeps out of numba's compiler callbacks
+_INTERRUPTIBLE = ("run", "simulate")
 
 
 def main(argv=None) -> int:
@@ -336,13 +378,23 @@ def main(argv=None) -> int:
     args, extra = parser.parse_known_args(argv)
     if extra:  # said by the command's parser, with its usage, not the top level's
         _subparser(parser, args.command).error(f"unrecognized arguments: {' '.join(extra)}")
+    from contextlib import nullcontext
+
+    from labquake._interrupt import interrupts
+
+    def interrupted(read_status=True):
+        return f"labquake {args.command}: interrupted{_resume_hint(args, read_status)}"
+
+    guard = (interrupts(args.command, lambda: interrupted(read_status=False))
+             if args.command in _INTERRUPTIBLE else nullcontext())  # fmt: skip
     try:
-        check = _CHECKS.get(args.command)
-        if check is not None:
-            check(args)
-        return args.func(args)
+        with guard:
+            check = _CHECKS.get(args.command)
+            if check is not None:
+                check(args)
+            return args.func(args)
     except KeyboardInterrupt:
-        print(f"labquake {args.command}: interrupted{_resume_hint(args)}", file=sys.stderr)
+        print(interrupted(), file=sys.stderr)
         return 130
     except (ValueError, FileNotFoundError, FileExistsError, ModuleNotFoundError) as exc:
         # (the schema's SchemaError is a ValueError)

@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from labquake._paths import add_out_option
+
 
 @dataclass(frozen=True)
 class PaperValue:
@@ -1089,7 +1091,7 @@ def add_report_parser(subparsers) -> None:
         default=None,
         help="catalogues, one per run file, in the same order ('-' to detect)",
     )
-    p.add_argument("-o", "--out", default="report", help="output folder [report]")
+    add_out_option(p, "out", default="report", metavar="DIR", help="output folder [report]")
     p.add_argument(
         "--threshold",
         type=float,

@@ -40,6 +40,8 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from labquake._paths import add_out_option
+
 __all__ = [
     "Campaign",
     "CampaignRun",
@@ -553,6 +555,10 @@ def sweep(campaign, out_dir, scheduler: str | None = None, n_workers: int | None
         except OSError as exc:
             raise ValueError(f"cannot create the output folder {str(out)!r}: {exc}") from None
         with _folder_lock(out):
+            if progress and todo:  # what the campaign will take, before its first step
+                workers = max(1, sum(client.nthreads().values()))
+                print(_projection_line(scenes, todo, len(campaign.runs), workers),
+                      file=sys.stderr, flush=True)  # fmt: skip
             (out / "campaign.toml").write_text(campaign.text, encoding="utf-8")
             results: dict = {}
             try:
@@ -569,6 +575,36 @@ def sweep(campaign, out_dir, scheduler: str | None = None, n_workers: int | None
     finally:
         _close(client, cluster)
     return SweepResult(out, summary, catalogue, statistics, time.perf_counter() - t_start, n)
+
+
+def _projection_line(scenes: dict, todo: list, n_runs: int, workers: int) -> str:
+    """The line a sweep starts with: the steps of the runs to do (``t_end / time_step``
+    each, from t = 0: a run resumed has fewer) and their projected wall time on
+    ``workers`` (one thread each), from the recorded cost per grain and step
+    (:mod:`labquake.solver.drivers._progress`)."""
+    from labquake.solver.drivers._progress import (
+        COST_BASIS,
+        COST_PER_GRAIN_STEP,
+        estimated_grains,
+        format_duration,
+        long_run,
+    )
+
+    steps, grains, costs = 0.0, 0.0, []
+    for run in todo:
+        s = scenes[run.run_id]
+        end = s.t_end
+        if end is None:  # (a triaxial scene: to its axial strain)
+            end = s.isotropic_duration + s.axial_strain_max * s.height / s.plate_velocity
+        n, g = end / s.time_step, estimated_grains(s)
+        steps, grains = steps + n, grains + g
+        costs.append(n * g * COST_PER_GRAIN_STEP)
+    seconds = max(sum(costs) / workers, max(costs))
+    return (f"labquake sweep: {len(todo)} of {n_runs} runs to do, {steps:,.0f} steps in all "
+            f"(t_end / time_step, about {grains / len(todo):,.0f} grains each): about "
+            f"{format_duration(seconds)} of wall time on {workers} worker"
+            f"{'s' if workers != 1 else ''} ({COST_BASIS})"
+            + long_run(seconds, "the campaign's t_end"))  # fmt: skip
 
 
 def _open_client(scheduler, n_workers, allowed_failures, n_todo):
@@ -844,7 +880,7 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
         "again to resume them), 2 on a bad campaign. docs/sweep.md has the file format.",
     )
     p.add_argument("campaign", help="campaign TOML file")
-    p.add_argument("-o", "--out", required=True, help="output folder")
+    add_out_option(p, "out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,
                    help="a running Dask scheduler (tcp://host:8786) instead of the embedded "
                    "LocalCluster")  # fmt: skip

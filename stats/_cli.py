@@ -1,4 +1,4 @@
-"""``labquake plot RUN.nc|events.csv [-o OUTDIR]``: write the figures of a run file or catalogue.
+"""``labquake plot RUN.nc|events.csv [-o DIR]``: write the figures of a run file or catalogue.
 
 This module imports only the standard library at its top (the console script loads it
 without ``labquake.stats``' ``__init__``, which imports SciPy, pandas and xarray):
@@ -11,7 +11,7 @@ import math
 import os
 from pathlib import Path
 
-from labquake._paths import mkdir_error
+from labquake._paths import add_out_option, mkdir_error
 
 RUN_SUFFIXES = (".nc", ".nc4", ".h5", ".hdf5")
 CATALOG_SUFFIXES = (".csv", ".parquet", ".pq")
@@ -28,7 +28,9 @@ def add_plot_parser(subparsers) -> None:
         "for a clustered catalogue, the stacked Omori decay.",
     )
     p.add_argument("path", help="run file (.nc) or catalogue (.csv, .parquet)")
-    p.add_argument("-o", "--outdir", default=".", help="folder for the PNG files [.]")
+    add_out_option(
+        p, "outdir", "--outdir", default=".", metavar="DIR", help="folder for the PNG files [.]"
+    )
     p.add_argument("--events", default=None, help="catalogue to outline on a run's space-time plot")
     p.add_argument("--delta-m", type=float, default=0.1, help="magnitude bin width [0.1]")
     p.add_argument("--mc", type=float, default=None, help="completeness magnitude [max curvature]")
@@ -70,12 +72,12 @@ def _check_plot(args) -> str:
         raise FileNotFoundError(f"catalogue file {str(events)!r} does not exist")
     outdir = Path(args.outdir)
     if outdir.exists() and not outdir.is_dir():
-        raise ValueError(f"--outdir {str(outdir)!r} is a file; expected a folder (or a new name)")
+        raise ValueError(f"-o/--out {str(outdir)!r} is a file; expected a folder (or a new name)")
     error = mkdir_error(outdir)
     if error is not None:
-        raise ValueError(f"cannot create the folder --outdir {str(outdir)!r}: {error}")
+        raise ValueError(f"cannot create the folder -o/--out {str(outdir)!r}: {error}")
     if outdir.is_dir() and not os.access(outdir, os.W_OK | os.X_OK):
-        raise ValueError(f"--outdir {str(outdir)!r} is not writable")
+        raise ValueError(f"-o/--out {str(outdir)!r} is not writable")
     return suffix
 
 

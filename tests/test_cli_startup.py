@@ -107,7 +107,7 @@ ERRORS = [
      "-o 'nodir/out.xml': the folder 'nodir' does not exist"),
     (["export", "events.csv", "--format", "kml", "-o", "out.kml"],
      "argument --format: invalid choice: 'kml'"),
-    (["export", "events.csv"], "the following arguments are required: --format, -o/--output"),
+    (["export", "events.csv"], "the following arguments are required: --format, -o/--out"),
     # plot
     (["plot", "missing.nc"], "'missing.nc' does not exist"),
     (["plot", "run.nc", "--dpi", "100000"], "--dpi is 100000; expected 10 to 1200"),
@@ -115,7 +115,7 @@ ERRORS = [
     (["plot", "run.nc", "--delta-m", "0"], "--delta-m is 0.0; expected a bin width in (0, 1]"),
     (["plot", "run.nc", "--omori-window", "2", "1"], "--omori-window is [2.0, 1.0]"),
     (["plot", "notes.txt"], "cannot tell what 'notes.txt' is from its suffix '.txt'"),
-    (["plot", "run.nc", "-o", "afile"], "--outdir 'afile' is a file; expected a folder"),
+    (["plot", "run.nc", "-o", "afile"], "-o/--out 'afile' is a file; expected a folder"),
     (["plot", "run.nc", "--events", "missing.csv"], "catalogue file 'missing.csv' does not exist"),
     # simulate (its messages have no "error:")
     (["simulate", "nosuchscene", "-o", "x.nc"],

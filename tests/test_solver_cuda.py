@@ -243,3 +243,32 @@ def test_the_device_bench_refuses_to_time_without_a_device(monkeypatch):
     monkeypatch.setenv("NUMBA_ENABLE_CUDASIM", "1")
     with pytest.raises(RuntimeError, match="NUMBA_ENABLE_CUDASIM=1 selects the simulator"):
         run_bench_device(quick=True)
+
+
+@pytest.mark.skipif(_gpu_present(), reason="a CUDA device is present")
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["simulate", "demo", "-o", "{tmp}/x.nc", "--device", "cuda"],
+         "device is 'cuda' but numba finds no CUDA device"),
+        (["simulate", "demo", "-o", "{tmp}/x.nc", "--device", "cuda", "--set", "device=cpu"],
+         "give the device once"),
+        (["run", "-o", "{tmp}/r", "--device", "cuda", "--t-end", "12e-6"],
+         "device is 'cuda' but numba finds no CUDA device"),
+        (["run", "--synthetic", "-o", "{tmp}/r", "--device", "cuda"],
+         "--device applies to the simulated demo"),
+        (["bench", "--device", "cuda", "--quick"], "--device cuda needs a CUDA device"),
+    ],
+)  # fmt: skip
+def test_the_commands_refuse_a_cuda_device_they_cannot_use(tmp_path, capsys, argv, message):
+    """One line, exit status 2, before any work: nothing is written."""
+    from labquake.cli import main
+
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    with pytest.raises(SystemExit) as exc:
+        status = main(argv)
+        raise SystemExit(status)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert list(tmp_path.iterdir()) in ([], [tmp_path / "r"]) and not (tmp_path / "x.nc").exists()

@@ -44,7 +44,7 @@ from ..output.profiles import FaultProfiles
 from ..output.stations import StationSampler, build_stations
 from ..output.writer import RunWriter
 from ..scenes import scene_from_toml, scene_to_toml
-from ._progress import log_interval
+from ._progress import log_interval, projection, say
 
 __all__ = ["FAULT_HISTORY", "checkpoint_path", "resume_fault", "run_fault"]
 
@@ -160,6 +160,9 @@ class FaultRunner:
             # checkpoint included ("filter returned failure during read" on resume, 2 of 8
             # kill tests); an uncompressed chunk is rewritten in place with the same bytes
             # for those rows, so a kill cannot damage what the checkpoint relies on
+            # (a checkpoint left beside the file belongs to the run it replaces: resuming
+            # from it would cut this one back to that one's rows, so it goes first)
+            checkpoint_path(self.out_path).unlink(missing_ok=True)
             self.writer = RunWriter(
                 self.out_path, self.stations.x, self._attrs(), self.history_vars,
                 n_grains=m.n_grains, grain_area=self.grain_area, z=self.profiles.z,
@@ -401,6 +404,10 @@ class FaultRunner:
             self._log_every = log_interval(self.LOG_INTERVAL)
         self._t0_wall = self._last_log = t_wall
         self._t0_sim, self._steps0 = self.sim.time, self.sim.steps
+        if self.show_progress:  # the steps to go and their projected wall time, first
+            sim, end = self.sim, self.scene.t_end
+            say(projection(self.scene.name, max(end - sim.time, 0.0) / sim.dt,
+                           self.model.n_grains, sim.dt, end, sim.time))  # fmt: skip
         if progress and sys.stderr.isatty():
             from tqdm import tqdm
 

@@ -11,12 +11,14 @@ from pathlib import Path
 
 import numpy as np
 
+from labquake._paths import run_file_lock
+
 from ..experiments import FAULT_KINDS
 from ..experiments.triaxial import TriaxialRun, grain_damage
 from ..integration.stages import Loading, run_stages
 from ..output import HISTORY_VARIABLES, grains_dataset, history_dataset, write_triaxial_run
 from ..scenes import Scene, load_scene
-from ._progress import log_interval
+from ._progress import compilation_notice, log_interval, projection, say
 
 __all__ = ["resume", "run_triaxial", "simulate"]
 
@@ -139,6 +141,8 @@ def _run_stages(run, scene, progress, checkpoint):
             cache[stage] = set(snapshot_steps(run, stage, total))
         return cache[stage]
 
+    if progress:  # the steps to go and their projected wall time, first
+        say(projection(scene.name, planned_end / sim.dt, g, sim.dt, planned_end))
     run_stages(run, run.stages(), interval, on_sample=on_sample, stops=snapshot_steps)
     if bar is not None:
         bar.close()
@@ -224,6 +228,7 @@ def simulate(scene, out_path, progress: bool = True, stop_at=None, overwrite: bo
     """
     if isinstance(scene, str | Path):
         scene = load_scene(scene)
+    _check_stop_at(stop_at)
     out_path = Path(out_path)
     if progress:
         log_interval(LOG_INTERVAL)  # a bad $LABQUAKE_LOG_INTERVAL is refused before any computing
@@ -234,14 +239,21 @@ def simulate(scene, out_path, progress: bool = True, stop_at=None, overwrite: bo
         raise ValueError(f"cannot create the folder of {str(out_path)!r}: {exc}") from None
     if out_path.is_dir():
         raise ValueError(f"output {str(out_path)!r} is a folder; expected a run file path")
-    if getattr(scene, "kind", "triaxial") in FAULT_KINDS:
-        from .fault import run_fault
-
-        _refuse_complete(out_path, overwrite)
-        with _progress_lines(progress):
-            return run_fault(scene, out_path, progress=progress, stop_at=stop_at)
-    if stop_at is not None:
+    fault = getattr(scene, "kind", "triaxial") in FAULT_KINDS
+    if stop_at is not None and not fault:
         raise ValueError("stop_at: the triaxial scenes do not checkpoint yet (fault runs do)")
+    with run_file_lock(out_path, "labquake simulate"):  # one writer per run file
+        if fault:
+            from .fault import run_fault
+
+            _refuse_complete(out_path, overwrite)
+            with _progress_lines(progress), compilation_notice(scene.name, progress):
+                return run_fault(scene, out_path, progress=progress, stop_at=stop_at)
+        return _simulate_triaxial(scene, out_path, progress)
+
+
+def _simulate_triaxial(scene, out_path: Path, progress: bool) -> Path:
+    """The triaxial branch of :func:`simulate`, its run file locked."""
 
     def write(run, records, snaps, status):
         # a complete, readable file at every checkpoint: a killed run loses at most the
@@ -258,7 +270,7 @@ def simulate(scene, out_path, progress: bool = True, stop_at=None, overwrite: bo
             )  # fmt: skip
         write_triaxial_run(out_path, scene, g, history, grains, status=status)
 
-    with _progress_lines(progress):
+    with _progress_lines(progress), compilation_notice(scene.name, progress):
         run, records, snaps = run_triaxial(scene, progress=progress, checkpoint=write)
     write(run, records, snaps, "complete")
     return out_path
@@ -272,7 +284,24 @@ def resume(out_path, stop_at=None, progress: bool = True) -> Path:
     """
     from .fault import resume_fault
 
+    _check_stop_at(stop_at)
     if progress:
         log_interval(LOG_INTERVAL)  # a bad $LABQUAKE_LOG_INTERVAL is refused before any computing
-    with _progress_lines(progress):
-        return resume_fault(out_path, stop_at=stop_at, progress=progress)
+    out_path = Path(out_path)
+    if not out_path.is_file():  # (no lock file beside a run file that is not there)
+        raise FileNotFoundError(f"run file {str(out_path)!r} does not exist: nothing to resume")
+    with run_file_lock(out_path, "labquake simulate --resume"):  # one writer per run file
+        with _progress_lines(progress), compilation_notice(out_path.stem, progress):
+            return resume_fault(out_path, stop_at=stop_at, progress=progress)
+
+
+def _check_stop_at(stop_at) -> None:
+    """``stop_at`` [s of simulated time]: None, or a finite time > 0."""
+    if stop_at is None:
+        return
+    try:
+        value = float(stop_at)
+    except (TypeError, ValueError):
+        value = math.nan
+    if isinstance(stop_at, bool) or not (math.isfinite(value) and value > 0):
+        raise ValueError(f"stop_at is {stop_at!r}; expected a simulated time > 0 [s]")

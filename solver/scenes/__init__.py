@@ -9,6 +9,7 @@ key and the nearest valid one; every value is type-checked.
 from __future__ import annotations
 
 import difflib
+import math
 import tomllib
 from dataclasses import fields, replace
 from importlib import resources
@@ -94,9 +95,9 @@ def load_scene(name_or_path, **overrides):
     cls = _kind_class(overrides.get("kind", data.get("kind", "triaxial")), where)
     check_keys(cls, data, where)
     check_keys(cls, overrides, "overrides")
-    if cls in (SawcutScene, ShearScene) and "grain_size" in overrides:
-        d0 = float(data.get("grain_size", cls.grain_size))
-        factor = float(overrides["grain_size"]) / d0
+    if cls in (SawcutScene, ShearScene) and _positive(overrides.get("grain_size")):
+        d0 = data.get("grain_size", cls.grain_size)
+        factor = float(overrides["grain_size"]) / d0 if _positive(d0) else 1.0
         for key, power in _SCALED_WITH_GRAIN.items():
             if key not in overrides:
                 default = next(f.default for f in fields(cls) if f.name == key)
@@ -105,6 +106,13 @@ def load_scene(name_or_path, **overrides):
                     data[key] = float(value) * factor**power
     data.update(overrides)
     return cls(**data)
+
+
+def _positive(value) -> bool:
+    """A positive finite number (a grain size to rescale by; any other value is left to the
+    scene's own check, which names it)."""
+    return (isinstance(value, int | float) and not isinstance(value, bool)
+            and math.isfinite(value) and value > 0)  # fmt: skip
 
 
 def scene_from_toml(text: str, where: str = "scene text"):

@@ -13,7 +13,15 @@ import types
 import typing
 from dataclasses import asdict, fields
 
-__all__ = ["check_keys", "check_ranges", "coerce_fields", "scene_to_toml", "spec_of"]
+__all__ = [
+    "check_keys",
+    "check_loading_after_isotropic",
+    "check_poisson",
+    "check_ranges",
+    "coerce_fields",
+    "scene_to_toml",
+    "spec_of",
+]
 
 
 def _allowed(f):
@@ -74,6 +82,36 @@ def check_ranges(obj, positive=(), nonnegative=(), optional_positive=(), unit_in
             value = getattr(obj, name)
             if not ok(value):
                 raise ValueError(f"scene key {name!r} is {value!r}; expected {expected}")
+
+
+def check_poisson(obj, name, at_least=None, optional=False) -> None:
+    """A Poisson ratio of an isotropic elastic solid: -1 < ν < 0.5 (at 0.5 the solid is
+    incompressible, its P-wave speed and so the stable step unbounded), or ``at_least`` <=
+    ν < 0.5 where the part it describes needs more; None where ``optional`` (a default
+    derived from other keys)."""
+    value = getattr(obj, name)
+    if value is None and optional:
+        return
+    if at_least is None:
+        ok, bound = -1.0 < value < 0.5, f"-1 < {name} < 0.5"
+    else:
+        ok, bound = at_least <= value < 0.5, f"{at_least:g} <= {name} < 0.5"
+    if not ok:
+        raise ValueError(f"scene key {name!r} is {value!r}; expected {bound}"
+                         + (" (or leave it out)" if optional else ""))  # fmt: skip
+
+
+def check_loading_after_isotropic(obj) -> None:
+    """The run's end after its isotropic stage (stage 1 lasts at most
+    ``isotropic_duration``; the loading stage runs from its end to ``t_end``): a ``t_end``
+    inside it would end the run before any loading, and is refused naming both keys."""
+    t_end, iso = obj.t_end, obj.isotropic_duration
+    if t_end is not None and not t_end > iso:
+        raise ValueError(
+            f"scene key 't_end' is {t_end!r} s, not after the isotropic stage "
+            f"('isotropic_duration' is {iso!r} s): the run would end before any loading; "
+            "expected t_end > isotropic_duration (raise t_end or lower isotropic_duration)"
+        )
 
 
 def check_keys(cls, keys, where) -> None:

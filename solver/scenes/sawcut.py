@@ -39,7 +39,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..contact.czm import CZMParams
-from ._base import check_ranges, coerce_fields, spec_of
+from ._base import (
+    check_loading_after_isotropic,
+    check_poisson,
+    check_ranges,
+    coerce_fields,
+    spec_of,
+)
 
 __all__ = ["SawcutScene"]
 
@@ -102,7 +108,7 @@ class SawcutScene:
             positive=("width", "height", "layer_thickness", "grain_size", "density",
                       "youngs_modulus", "plate_velocity", "time_step", "t_end", "block_height",
                       "apparatus_stiffness", "mesh_growth", "isotropic_duration"),
-            nonnegative=("sigma3", "block_friction", "lloyd_iterations"),
+            nonnegative=("sigma3", "block_friction", "lloyd_iterations", "seed"),
             unit_interval=("gamma", "isotropic_tolerance"),
             optional_positive=("block_width", "absorbing_thickness", "mesh_h_max",
                                "contact_margin", "isotropic_damping", "station_spacing",
@@ -111,6 +117,10 @@ class SawcutScene:
         )  # fmt: skip
         if self.mesh_growth < 1.0:
             raise ValueError(f"scene key 'mesh_growth' is {self.mesh_growth!r}; expected >= 1")
+        check_poisson(self, "poisson_ratio")
+        # (the blocks' own bound: the build's block_material refuses a negative one)
+        check_poisson(self, "block_poisson_ratio", at_least=0.0, optional=True)
+        check_loading_after_isotropic(self)
         if self.czm_weighting not in ("per_side", "shared"):
             raise ValueError(
                 f"scene key 'czm_weighting' is {self.czm_weighting!r}; expected 'per_side' "

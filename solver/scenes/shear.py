@@ -28,7 +28,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..contact.czm import CZMParams
-from ._base import check_ranges, coerce_fields, spec_of
+from ._base import (
+    check_loading_after_isotropic,
+    check_poisson,
+    check_ranges,
+    coerce_fields,
+    spec_of,
+)
 
 __all__ = ["ShearScene"]
 
@@ -89,7 +95,7 @@ class ShearScene:
                       "block_height", "density", "youngs_modulus", "normal_stress",
                       "plate_velocity", "shear_stiffness", "time_step", "t_end",
                       "mesh_growth", "isotropic_duration", "servo_time", "servo_speed"),
-            nonnegative=("lloyd_iterations",),
+            nonnegative=("lloyd_iterations", "seed"),
             unit_interval=("gamma", "isotropic_tolerance"),
             optional_positive=("absorbing_thickness", "mesh_h_max", "contact_margin",
                                "isotropic_damping", "station_spacing", "output_interval",
@@ -97,6 +103,8 @@ class ShearScene:
         )  # fmt: skip
         if self.mesh_growth < 1.0:
             raise ValueError(f"scene key 'mesh_growth' is {self.mesh_growth!r}; expected >= 1")
+        check_poisson(self, "poisson_ratio")
+        check_loading_after_isotropic(self)
         if self.czm_weighting not in ("per_side", "shared"):
             raise ValueError(
                 f"scene key 'czm_weighting' is {self.czm_weighting!r}; expected 'per_side' "

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..contact.czm import CZMParams
-from ._base import check_ranges, coerce_fields
+from ._base import check_loading_after_isotropic, check_ranges, coerce_fields
 
 __all__ = ["Scene"]
 
@@ -69,10 +69,11 @@ class Scene:
                       "membrane_modulus", "membrane_thickness", "membrane_density",
                       "membrane_penalty", "membrane_resolution"),
             nonnegative=("sigma3", "isotropic_duration", "isotropic_damping", "axial_damping",
-                         "membrane_friction", "plate_friction", "lloyd_iterations"),
+                         "membrane_friction", "plate_friction", "lloyd_iterations", "seed"),
             optional_positive=("t_end",),
             unit_interval=("gamma", "isotropic_tolerance"),
         )  # fmt: skip
+        check_loading_after_isotropic(self)
         if self.n_snapshots < 1:
             raise ValueError(f"scene key 'n_snapshots' is {self.n_snapshots!r}; expected >= 1")
         if self.confinement not in ("membrane", "pressure"):

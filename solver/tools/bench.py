@@ -439,7 +439,7 @@ def run_bench_device(quick: bool = False, progress=None) -> dict:
 
     if os.environ.get("NUMBA_ENABLE_CUDASIM") == "1" or not cuda.is_available():
         raise RuntimeError(
-            "labquake bench --device cuda needs a CUDA device (numba finds none"
+            "--device cuda needs a CUDA device (numba finds none"
             + (", and NUMBA_ENABLE_CUDASIM=1 selects the simulator)" if
                os.environ.get("NUMBA_ENABLE_CUDASIM") == "1" else ")")
         )  # fmt: skip
