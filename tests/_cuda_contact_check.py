@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -157,27 +156,35 @@ def fem() -> list:
     return out
 
 
+def _small_shear(device="cpu", **spec):
+    """A periodic shear assembly of 31 grains between two small continua (CZM and tie
+    contacts, absorbing layers, a rigid plate on a servo)."""
+    from labquake.solver.experiments.shear import ShearRun, ShearSpec
+
+    spec = ShearSpec(length=0.4e-3, layer_thickness=100e-6, grain_size=50e-6,
+                     sample_thickness=0.15e-3, block_height=0.15e-3, mesh_h_max=75e-6,
+                     device=device, **spec)  # fmt: skip
+    return ShearRun(spec, time_step=None)
+
+
+def _loaded(run, global_damping=1e4):
+    """Follower pressure on two grains' skins, global and Rayleigh damping besides."""
+    sim, m = run.sim, run.model
+    m.tri_beta[:] = 2e-9
+    sim.global_damping = global_damping
+    sim.set_pressure(np.flatnonzero((m.seg_body == 0) | (m.seg_body == 1)), 40e6)
+    return sim, m
+
+
 def forces() -> list:
     """The whole force pass (:class:`DeviceForces`) against the CPU's ``compute_forces``
-    on a grain layer tied between two continuum blocks (CZM, tie and block contacts,
-    finite elements with Rayleigh damping), with follower pressure on a rigid grain's and
-    a block's skin, absorbing damping on a band of points and global damping, over
-    steps of motion."""
-    sys.path.insert(0, str(Path(__file__).parent))
-    from test_solver_coupling import _tied_layer
-
+    on the small shear assembly (CZM and tie contacts, finite elements with Rayleigh
+    damping, absorbing layers) with follower pressure on two grains' skins and global
+    damping, from a perturbed state."""
     from labquake.solver.integration._cuda_kernels import DeviceForces
 
-    sim, model, *_ = _tied_layer(global_damping=1e4)
-    m = model
+    sim, m = _loaded(_small_shear())
     rng = np.random.default_rng(7)
-    model.tri_beta[:] = 2e-9
-    band = np.flatnonzero(m.point_q[:, 1] == m.point_q[:, 1].min())
-    m.point_alpha[band[: max(len(band) // 2, 1)]] = 3e5
-    m.point_dashpot[band[-2:], :] = (10.0, 1.0, 20.0)
-    grain_segs = np.flatnonzero(m.seg_body == 0)
-    block_segs = np.flatnonzero(m.seg_body == m.seg_body.max())[:10]
-    sim.set_pressure(np.concatenate([grain_segs, block_segs]), 40e6)
     out = []
     for step in range(1):
         m.body_q[:, :2] += rng.normal(scale=0.1e-6, size=(m.n_bodies, 2))
@@ -222,35 +229,25 @@ def _same(x, y) -> bool:
 
 def time_loop() -> dict:
     """The device time loop (``Simulation.device = "cuda"``) against the CPU's, from the
-    same state: (1) the tied layer with pressure, absorbing and global damping, fast
-    enough that every step rebuilds the contact list; (2) a small periodic shear
-    assembly with its servo, rigid plate group, absorbing layers and fault stations
-    sampled every step, through a full station buffer."""
-    sys.path.insert(0, str(Path(__file__).parent))
-    from test_solver_coupling import CZM, _tied_layer
-
-    from labquake.solver.experiments.shear import ShearRun, ShearSpec
+    same state, on the small shear assembly: (1) with pressure and global damping, its
+    grains fast and its margin small enough that every step rebuilds the contact list;
+    (2) with its servo, rigid plate group, absorbing layers and fault stations sampled
+    every step, through a full station buffer."""
     from labquake.solver.output.stations import StationSampler, build_stations
 
-    def layer(device):
-        sim, m, *_ = _tied_layer(global_damping=1e4, margin=1.02 * CZM.delta_loss)
-        m.tri_beta[:] = 2e-9
-        band = np.flatnonzero(m.point_q[:, 1] == m.point_q[:, 1].min())
-        m.point_alpha[band[: max(len(band) // 2, 1)]] = 3e5
-        sim.set_pressure(np.flatnonzero(m.seg_body == 0), 40e6)
-        m.body_v[:] = np.random.default_rng(2).normal(scale=60.0, size=m.body_v.shape)
-        sim.dt = 0.3 * sim.critical_time_step()
-        sim.device = device
+    def rebuilds(device):
+        from labquake.solver.experiments.shear import ShearSpec
+
+        run = _small_shear(device, contact_margin=1.02 * ShearSpec().czm.delta_loss)
+        sim, m = _loaded(run)
+        m.body_v[:, :2] += np.random.default_rng(2).normal(scale=30.0, size=(m.n_bodies, 2))
         return sim, []
 
     def shear(device):
-        spec = ShearSpec(length=0.4e-3, layer_thickness=100e-6, grain_size=50e-6,
-                         sample_thickness=0.15e-3, block_height=0.15e-3, mesh_h_max=75e-6,
-                         device=device)  # fmt: skip
-        run = ShearRun(spec, time_step=None)
+        run = _small_shear(device)
         sim, m = run.sim, run.model
         stations = build_stations(m, run.lower, run.upper, run.geometry["origin"], 0.0,
-                                  spec.grain_size)  # fmt: skip
+                                  run.spec.grain_size)  # fmt: skip
         kept = []
 
         def flush():
@@ -266,7 +263,7 @@ def time_loop() -> dict:
         return sim, kept
 
     out = {}
-    for name, build, calls in (("layer", layer, (3,)), ("shear", shear, (3, 3, 3))):
+    for name, build, calls in (("rebuilds", rebuilds, (3,)), ("shear", shear, (3, 3, 3))):
         (a, kept_a), (b, kept_b) = build("cpu"), build("cuda")
         assert b.device == "cuda"
         for n in calls:

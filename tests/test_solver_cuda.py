@@ -83,16 +83,16 @@ def test_the_whole_force_pass_gives_the_cpu_bits_by_category(simulated):
         assert step["acc_max_rel"] <= 1e-14
 
 
-@pytest.mark.parametrize("case", ["layer", "shear"])
+@pytest.mark.parametrize("case", ["rebuilds", "shear"])
 def test_the_device_time_loop_is_the_cpu_run_bit_for_bit(simulated, case):
     """``Simulation.device = "cuda"`` gives the CPU run's positions, velocities, forces,
-    work by category, contact states and station samples bit for bit: through a rebuild
-    at every step (layer), and with the servo, rigid plate, absorbing layers and stations
-    through a full buffer (shear)."""
+    work by category, contact states and station samples bit for bit: with pressure and
+    global damping through a rebuild at every step (rebuilds), and with the servo, rigid
+    plate, absorbing layers and stations through a full buffer (shear)."""
     r = simulated["steps"][case]
     assert r["steps"][0] == r["steps"][1] and r["rebuilds"][0] == r["rebuilds"][1]
     assert all(r["bitwise"].values()), r
-    if case == "layer":
+    if case == "rebuilds":
         assert r["rebuilds"][0] >= r["steps"][0]
     else:
         assert r["servo_points"] > 0 and r["samples_flushed"] == [1, 1]
