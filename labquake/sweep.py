@@ -407,7 +407,7 @@ def run_task(run_dir: str, run_id: str, config: str, threshold_factor=DEFAULT_TH
             # new, or stopped before its first checkpoint (or an unreadable file): from t = 0
             result["action"] = "simulated" if not run_file.exists() else "restarted"
             scene = scene_from_toml(config, where=f"run {run_id!r}")
-            simulate(scene, run_file, progress=False)
+            simulate(scene, run_file, progress=False, overwrite=True)  # its own file
         events, thr = _catalogue(run_file, folder / "events.csv", threshold_factor, threshold)
         result.update(_run_statistics(run_file, events), threshold=thr)
         result["status"] = "complete"

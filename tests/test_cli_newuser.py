@@ -438,3 +438,30 @@ def test_two_writers_of_one_run_file_through_the_console_script(tmp_path):
         resumed.stderr
     )
     assert not (tmp_path / "w.nc.lock").exists()
+
+
+@pytest.mark.parametrize("kind", ["resumable", "no checkpoint", "not a run file"])
+def test_simulate_replaces_nothing_it_was_not_asked_to(tmp_path, kind):
+    """A stopped run its checkpoint can continue, a run file without one, and a file that
+    is not a run file (a catalogue given as -o by mistake) are all refused before any
+    work, saying what they are; nothing is touched."""
+    import h5py
+
+    from labquake.solver import load_scene, simulate
+
+    path = tmp_path / ("precious.csv" if kind == "not a run file" else "run.nc")
+    if kind == "not a run file":
+        path.write_text("event_id,t_hypo\n0,1e-6\n")
+    else:
+        with h5py.File(path, "w") as f:
+            f.attrs["status"] = "stopped"
+        if kind == "resumable":
+            (tmp_path / "run.checkpoint.h5").write_bytes(b"checkpoint")
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    expected = {"resumable": r"resumable run \(status 'stopped'\): 'labquake simulate --resume",
+                "no checkpoint": r"run file \(status 'stopped', no checkpoint\)",
+                "not a run file": "exists and is not a run file"}[kind]  # fmt: skip
+    with pytest.raises(FileExistsError, match=expected) as exc:
+        simulate(load_scene("demo"), path, progress=False)
+    assert "--overwrite" in str(exc.value)
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before

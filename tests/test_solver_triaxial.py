@@ -194,7 +194,10 @@ def test_a_crashed_run_leaves_a_readable_file(tmp_path, monkeypatch):
     assert h.sizes["time"] > 10 and 1 <= g.sizes["snapshot"] < 4
     assert np.isfinite(h.sigma1).all()
     monkeypatch.setattr(TriaxialRun, "advance", advance)
-    simulate(scene, tmp_path / "tri.nc", progress=False)
+    # the failed run is not replaced unless asked
+    with pytest.raises(FileExistsError, match=r"status 'failed: KeyboardInterrupt: '"):
+        simulate(scene, tmp_path / "tri.nc", progress=False)
+    simulate(scene, tmp_path / "tri.nc", progress=False, overwrite=True)
     assert run_schema.open_run(tmp_path / "tri.nc").attrs["status"] == "complete"
 
 

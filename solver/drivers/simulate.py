@@ -175,10 +175,15 @@ def _progress_lines(progress: bool):
         log.propagate = propagate
 
 
-def _refuse_complete(path: Path, overwrite: bool) -> None:
-    """A complete run file is not replaced without ``overwrite``."""
+def _refuse_replace(path: Path, overwrite: bool) -> None:
+    """Nothing at ``path`` is replaced without ``overwrite``: a complete run, a run that
+    ``resume`` continues (its checkpoint beside it), any other run file, or a file that is
+    not a run file at all (``FileExistsError`` saying which, and the way out)."""
     if overwrite or not path.exists():
         return
+    from .fault import checkpoint_path
+
+    way_out = "pass overwrite=True (CLI --overwrite) to replace it"
     try:
         import h5py
 
@@ -186,12 +191,19 @@ def _refuse_complete(path: Path, overwrite: bool) -> None:
             status = f.attrs.get("status", "")
             status = status.decode() if isinstance(status, bytes) else str(status)
     except OSError:
-        return  # not a readable run file: nothing worth keeping
-    if status == "complete":
         raise FileExistsError(
-            f"{str(path)!r} holds a complete run; pass overwrite=True (CLI --overwrite) to "
-            "replace it"
+            f"{str(path)!r} exists and is not a run file; expected a new path, or {way_out}"
+        ) from None
+    if status == "complete":
+        raise FileExistsError(f"{str(path)!r} holds a complete run; {way_out}")
+    if checkpoint_path(path).exists():
+        raise FileExistsError(
+            f"{str(path)!r} holds a resumable run (status {status or 'none'!r}): "
+            f"'labquake simulate --resume {path}' continues it; {way_out}"
         )
+    raise FileExistsError(
+        f"{str(path)!r} holds a run file (status {status or 'none'!r}, no checkpoint); {way_out}"
+    )
 
 
 def simulate(scene, out_path, progress: bool = True, stop_at=None, overwrite: bool = False) -> Path:
@@ -213,7 +225,9 @@ def simulate(scene, out_path, progress: bool = True, stop_at=None, overwrite: bo
         Simulated time [s] at which a fault run checkpoints and stops (status
         ``"stopped"``; :func:`resume` continues it).
     overwrite : bool
-        Replace a complete run file at ``out_path`` (otherwise an error; fault runs).
+        Replace whatever is at ``out_path``: without it, an existing file — a complete
+        run, a resumable one, any other run file or not a run file — is an error
+        (``FileExistsError``).
 
     Returns
     -------
@@ -243,10 +257,10 @@ def simulate(scene, out_path, progress: bool = True, stop_at=None, overwrite: bo
     if stop_at is not None and not fault:
         raise ValueError("stop_at: the triaxial scenes do not checkpoint yet (fault runs do)")
     with run_file_lock(out_path, "labquake simulate"):  # one writer per run file
+        _refuse_replace(out_path, overwrite)
         if fault:
             from .fault import run_fault
 
-            _refuse_complete(out_path, overwrite)
             with _progress_lines(progress), compilation_notice(scene.name, progress):
                 return run_fault(scene, out_path, progress=progress, stop_at=stop_at)
         return _simulate_triaxial(scene, out_path, progress)
