@@ -264,21 +264,32 @@ def absorbing_forces(
     ``point_vref_src`` (a plate's point: the layer follows the plate whether it is driven
     or pressure-controlled) or, where that is -1, ``point_vref``."""
     for p in range(point_alpha.shape[0]):
-        if point_invm[p] == 0.0:
-            continue
-        cxx = point_dashpot[p, 0]
-        cxy = point_dashpot[p, 1]
-        cyy = point_dashpot[p, 2]
-        a = point_alpha[p]
-        if a == 0.0 and cxx == 0.0 and cyy == 0.0:
-            continue
-        m = a / point_invm[p]
-        src = point_vref_src[p]
-        if src >= 0:
-            vx = point_v[p, 0] - point_v[src, 0]
-            vy = point_v[p, 1] - point_v[src, 1]
-        else:
-            vx = point_v[p, 0] - point_vref[p, 0]
-            vy = point_v[p, 1] - point_vref[p, 1]
-        force[p, 0] = -(m + cxx) * vx - cxy * vy
-        force[p, 1] = -cxy * vx - (m + cyy) * vy
+        applies, fx, fy = absorbing_force(p, point_alpha, point_dashpot, point_v, point_vref,
+                                          point_vref_src, point_invm)  # fmt: skip
+        if applies:
+            force[p, 0] = fx
+            force[p, 1] = fy
+
+
+@njit(cache=True, inline="always")
+def absorbing_force(p, point_alpha, point_dashpot, point_v, point_vref, point_vref_src,
+                    point_invm):  # fmt: skip
+    """Point ``p`` of :func:`absorbing_forces`: whether it is absorbing, and its force
+    (shared with the CUDA kernel)."""
+    if point_invm[p] == 0.0:
+        return False, 0.0, 0.0
+    cxx = point_dashpot[p, 0]
+    cxy = point_dashpot[p, 1]
+    cyy = point_dashpot[p, 2]
+    a = point_alpha[p]
+    if a == 0.0 and cxx == 0.0 and cyy == 0.0:
+        return False, 0.0, 0.0
+    m = a / point_invm[p]
+    src = point_vref_src[p]
+    if src >= 0:
+        vx = point_v[p, 0] - point_v[src, 0]
+        vy = point_v[p, 1] - point_v[src, 1]
+    else:
+        vx = point_v[p, 0] - point_vref[p, 0]
+        vy = point_v[p, 1] - point_vref[p, 1]
+    return True, -(m + cxx) * vx - cxy * vy, -cxy * vx - (m + cyy) * vy

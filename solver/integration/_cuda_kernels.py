@@ -41,6 +41,7 @@ from ..continuum._cuda_kernels import (
 from ..continuum._cuda_kernels import (
     _energy_blocks as _fem_energy_blocks,
 )
+from ..continuum._kernels import absorbing_force
 from ._dynamics_kernels import (
     ACC_BOND,
     ACC_ELASTIC,
@@ -53,7 +54,6 @@ from ._dynamics_kernels import (
     CAT_STRIP,
     CAT_VISCOUS,
     N_LAWS,
-    PRESSURE_RAMP,
     SERVO_EVERY,
     W_ABSORB_REF,
     W_BOND,
@@ -64,8 +64,10 @@ from ._dynamics_kernels import (
     _kick_total_range,
     _work_and_kick_range,
     kinetic_energy,
+    pressure_force,
     rigid_groups,
     servo_update,
+    strip_force,
 )
 from ._station_kernels import sample_stations
 
@@ -130,26 +132,15 @@ def _zero3(a, n):
 def _pressure_records(
     press_seg, press_p, seg_a, seg_b, seg_next, seg_prev, vert_point, vert_pos, n_press, rec,
 ):  # fmt: skip
-    """Each pressure segment's force on each of its two vertices (``pressure_forces``)."""
+    """Each pressure segment's force on each of its two vertices (the CPU's
+    ``pressure_force``)."""
     k = cuda.grid(1)
     if k >= n_press:
         return
-    s = press_seg[k]
-    a = seg_a[s]
-    b = seg_b[s]
-    ex = vert_pos[b, 0] - vert_pos[a, 0]
-    ey = vert_pos[b, 1] - vert_pos[a, 1]
-    w = 1.0
-    if vert_point[a] >= 0 or vert_point[b] >= 0:
-        ca = seg_a[seg_prev[s]] if seg_prev[s] >= 0 else a
-        cb = seg_b[seg_next[s]] if seg_next[s] >= 0 else b
-        cx = vert_pos[cb, 0] - vert_pos[ca, 0]
-        cy = vert_pos[cb, 1] - vert_pos[ca, 1]
-        norm = math.sqrt((ex * ex + ey * ey) * (cx * cx + cy * cy))
-        if norm > 0.0:
-            w = min(1.0, max(0.0, 1.0 + (ex * cx + ey * cy) / (norm * PRESSURE_RAMP)))
-    fx = -0.5 * w * press_p[k] * ey
-    fy = 0.5 * w * press_p[k] * ex
+    _, _, fx, fy = pressure_force(
+        k, _host(press_seg), _host(press_p), _host(seg_a), _host(seg_b), _host(seg_next),
+        _host(seg_prev), _host(vert_point), _host(vert_pos),
+    )  # fmt: skip
     rec[2 * k, 0] = fx
     rec[2 * k, 1] = fy
     rec[2 * k + 1, 0] = fx
@@ -158,20 +149,14 @@ def _pressure_records(
 
 @cuda.jit
 def _strip_records(spring_a, spring_b, spring_l0, spring_ea, vert_pos, n_springs, rec, energy):
-    """Each strip spring's force on its two vertices and its strain energy."""
+    """Each strip spring's force on its two vertices and its strain energy (the CPU's
+    ``strip_force``)."""
     k = cuda.grid(1)
     if k >= n_springs:
         return
-    a = spring_a[k]
-    b = spring_b[k]
-    ex = vert_pos[b, 0] - vert_pos[a, 0]
-    ey = vert_pos[b, 1] - vert_pos[a, 1]
-    length = math.sqrt(ex * ex + ey * ey)
-    stretch = length - spring_l0[k]
-    tension = spring_ea[k] * stretch / spring_l0[k]
-    energy[k] = 0.5 * tension * stretch
-    fx = tension * ex / length
-    fy = tension * ey / length
+    _, _, fx, fy, e = strip_force(k, _host(spring_a), _host(spring_b), _host(spring_l0),
+                                  _host(spring_ea), _host(vert_pos))  # fmt: skip
+    energy[k] = e
     rec[2 * k, 0] = fx
     rec[2 * k, 1] = fy
     rec[2 * k + 1, 0] = -fx
@@ -218,25 +203,17 @@ def _gather_owners(
 @cuda.jit
 def _absorbing(point_alpha, point_dashpot, point_v, point_vref, point_vref_src, point_invm,
                n_points, force):  # fmt: skip
+    """Each point's absorbing force (the CPU's ``absorbing_force``)."""
     p = cuda.grid(1)
-    if p >= n_points or point_invm[p] == 0.0:
+    if p >= n_points:
         return
-    cxx = point_dashpot[p, 0]
-    cxy = point_dashpot[p, 1]
-    cyy = point_dashpot[p, 2]
-    a = point_alpha[p]
-    if a == 0.0 and cxx == 0.0 and cyy == 0.0:
-        return
-    m = a / point_invm[p]
-    src = point_vref_src[p]
-    if src >= 0:
-        vx = point_v[p, 0] - point_v[src, 0]
-        vy = point_v[p, 1] - point_v[src, 1]
-    else:
-        vx = point_v[p, 0] - point_vref[p, 0]
-        vy = point_v[p, 1] - point_vref[p, 1]
-    force[p, 0] = -(m + cxx) * vx - cxy * vy
-    force[p, 1] = -cxy * vx - (m + cyy) * vy
+    applies, fx, fy = absorbing_force(
+        p, _host(point_alpha), _host(point_dashpot), _host(point_v), _host(point_vref),
+        _host(point_vref_src), _host(point_invm),
+    )  # fmt: skip
+    if applies:
+        force[p, 0] = fx
+        force[p, 1] = fy
 
 
 @cuda.jit

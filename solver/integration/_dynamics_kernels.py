@@ -320,25 +320,33 @@ def pressure_forces(
     forces, so the energy balance holds whatever w is.
     """
     for k in range(press_seg.shape[0]):
-        s = press_seg[k]
-        a = seg_a[s]
-        b = seg_b[s]
-        ex = vert_pos[b, 0] - vert_pos[a, 0]
-        ey = vert_pos[b, 1] - vert_pos[a, 1]
-        w = 1.0
-        if vert_point[a] >= 0 or vert_point[b] >= 0:
-            ca = seg_a[seg_prev[s]] if seg_prev[s] >= 0 else a
-            cb = seg_b[seg_next[s]] if seg_next[s] >= 0 else b
-            cx = vert_pos[cb, 0] - vert_pos[ca, 0]
-            cy = vert_pos[cb, 1] - vert_pos[ca, 1]
-            norm = math.sqrt((ex * ex + ey * ey) * (cx * cx + cy * cy))
-            if norm > 0.0:
-                w = min(1.0, max(0.0, 1.0 + (ex * cx + ey * cy) / (norm * PRESSURE_RAMP)))
-        # right-hand normal times length is (ey, -ex)
-        fx = -0.5 * w * press_p[k] * ey
-        fy = 0.5 * w * press_p[k] * ex
+        a, b, fx, fy = pressure_force(k, press_seg, press_p, seg_a, seg_b, seg_next, seg_prev,
+                                      vert_point, vert_pos)  # fmt: skip
         _add_vertex_force(a, fx, fy, body_q, vert_body, vert_point, vert_pos, body_f, point_f)
         _add_vertex_force(b, fx, fy, body_q, vert_body, vert_point, vert_pos, body_f, point_f)
+
+
+@njit(cache=True, inline="always")
+def pressure_force(k, press_seg, press_p, seg_a, seg_b, seg_next, seg_prev, vert_point,
+                   vert_pos):  # fmt: skip
+    """Pressure entry ``k`` of :func:`pressure_forces`: its segment's vertices ``a``, ``b``
+    and the force each receives (the same one), shared with the CUDA kernel."""
+    s = press_seg[k]
+    a = seg_a[s]
+    b = seg_b[s]
+    ex = vert_pos[b, 0] - vert_pos[a, 0]
+    ey = vert_pos[b, 1] - vert_pos[a, 1]
+    w = 1.0
+    if vert_point[a] >= 0 or vert_point[b] >= 0:
+        ca = seg_a[seg_prev[s]] if seg_prev[s] >= 0 else a
+        cb = seg_b[seg_next[s]] if seg_next[s] >= 0 else b
+        cx = vert_pos[cb, 0] - vert_pos[ca, 0]
+        cy = vert_pos[cb, 1] - vert_pos[ca, 1]
+        norm = math.sqrt((ex * ex + ey * ey) * (cx * cx + cy * cy))
+        if norm > 0.0:
+            w = min(1.0, max(0.0, 1.0 + (ex * cx + ey * cy) / (norm * PRESSURE_RAMP)))
+    # right-hand normal times length is (ey, -ex)
+    return a, b, -0.5 * w * press_p[k] * ey, 0.5 * w * press_p[k] * ex
 
 
 @njit(cache=True)
@@ -352,19 +360,25 @@ def strip_forces(
     """
     energy = 0.0
     for k in range(spring_a.shape[0]):
-        a = spring_a[k]
-        b = spring_b[k]
-        ex = vert_pos[b, 0] - vert_pos[a, 0]
-        ey = vert_pos[b, 1] - vert_pos[a, 1]
-        length = math.sqrt(ex * ex + ey * ey)
-        stretch = length - spring_l0[k]
-        tension = spring_ea[k] * stretch / spring_l0[k]
-        energy += 0.5 * tension * stretch
-        fx = tension * ex / length
-        fy = tension * ey / length
+        a, b, fx, fy, e = strip_force(k, spring_a, spring_b, spring_l0, spring_ea, vert_pos)
+        energy += e
         _add_vertex_force(a, fx, fy, body_q, vert_body, vert_point, vert_pos, body_f, point_f)
         _add_vertex_force(b, -fx, -fy, body_q, vert_body, vert_point, vert_pos, body_f, point_f)
     return energy
+
+
+@njit(cache=True, inline="always")
+def strip_force(k, spring_a, spring_b, spring_l0, spring_ea, vert_pos):
+    """Strip spring ``k`` of :func:`strip_forces`: its vertices, the force on ``a`` (``b``
+    receives the opposite) and its strain energy, shared with the CUDA kernel."""
+    a = spring_a[k]
+    b = spring_b[k]
+    ex = vert_pos[b, 0] - vert_pos[a, 0]
+    ey = vert_pos[b, 1] - vert_pos[a, 1]
+    length = math.sqrt(ex * ex + ey * ey)
+    stretch = length - spring_l0[k]
+    tension = spring_ea[k] * stretch / spring_l0[k]
+    return a, b, tension * ex / length, tension * ey / length, 0.5 * tension * stretch
 
 
 @njit(cache=True, parallel=True)
