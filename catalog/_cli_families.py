@@ -150,11 +150,55 @@ def _check_cluster(args) -> None:
     _format_of(path)
 
 
+# what to do about a QuakeML file validation refuses, in each command's words
+_REWRITE_HINT = ("--rewrite-ids replaces them with valid smi:local/ ones (the originals kept "
+                 "in <column>_original columns)")  # fmt: skip
+_QUAKEML_HINTS = {
+    "export": {"ids": f"{_REWRITE_HINT}; --no-validate writes them unchanged (not valid QuakeML)",
+               "positions": "--no-validate writes the file anyway (not valid QuakeML)"},
+    "cluster": {"ids": _REWRITE_HINT,
+                "positions": "write the families as .csv or .parquet, then `labquake export "
+                "--no-validate` writes them as QuakeML anyway (not valid QuakeML)"},
+}  # fmt: skip
+
+
+def _quakeml_refusal(exc, command: str) -> ValueError:
+    """A :class:`~labquake.catalog.QuakeMLValidityError` as the one line of ``command``,
+    with the command's options instead of the library's."""
+    return ValueError(f"{exc.problem}; {_QUAKEML_HINTS[command][exc.kind]}")
+
+
+def _rewrite_ids(events):
+    """``rewrite_invalid_ids(events)`` and the line that says how many were rewritten
+    (None: none)."""
+    from .quakeml import rewrite_invalid_ids
+
+    events = rewrite_invalid_ids(events)
+    rewritten = events.attrs.pop("rewritten_ids")
+    if not rewritten:
+        return events, None
+    were = "identifiers were" if rewritten > 1 else "identifier was"
+    return events, (f"{rewritten} resource {were} not valid QuakeML: rewritten as "
+                    "smi:local/..., the originals kept in <column>_original columns")  # fmt: skip
+
+
 def _cmd_cluster(args) -> int:
     _check_cluster(args)
     from .cluster import DISTANCE_LABELS, WINDOW_OPTIONS, cluster_events
 
     events = read_events_file(args.events, "cluster")
+    said = None
+    if args.rewrite_ids:
+        events, said = _rewrite_ids(events)
+    path = _cluster_output(args)
+    quakeml = _format_of(path) == "quakeml"
+    if quakeml:  # what the validated QuakeML would refuse, before the clustering
+        from ._quakeml_write import QuakeMLValidityError, refuse_invalid
+
+        try:
+            refuse_invalid(events)
+        except QuakeMLValidityError as exc:
+            raise _quakeml_refusal(exc, "cluster") from None
     options = {
         "method": args.method,
         "b": args.b,
@@ -176,8 +220,17 @@ def _cmd_cluster(args) -> int:
             if value is not None:
                 options[key] = value
     out = cluster_events(events, **options)
-    path = _cluster_output(args)
-    write_events_file(out, path)
+    if quakeml:
+        from .quakeml import QuakeMLValidityError
+
+        try:
+            write_events_file(out, path)
+        except QuakeMLValidityError as exc:  # (the kept objects' identifiers, found here)
+            raise _quakeml_refusal(exc, "cluster") from None
+    else:
+        write_events_file(out, path)
+    if said is not None:
+        print(said)
     roles = out["role"].value_counts().to_dict()
     n_fam = int((out["role"] == "mainshock").sum())
     info = out.attrs["clustering"]
@@ -211,7 +264,21 @@ def _check_export(args) -> None:
     if args.format == "quakeml" and origin is not None and not _ISO_INSTANT.match(origin.strip()):
         raise ValueError(f"--time-origin is {origin!r}; expected an ISO-8601 instant like "
                          "'2024-01-01T00:00:00.5Z'")  # fmt: skip
-    check_output_file(Path(args.output))
+    output = Path(args.output)
+    check_output_file(output)
+    try:
+        named = _format_of(output)
+    except ValueError:  # a suffix of no catalogue format: --format decides
+        named = args.format
+    if named != args.format:
+        suffix = {"quakeml": ".xml", "csv": ".csv", "parquet": ".parquet"}[args.format]
+        raise ValueError(f"-o {str(output)!r} has the suffix of a {_FORMAT_NAMES[named]} file, "
+                         f"but --format {args.format} writes {_FORMAT_NAMES[args.format]}: "
+                         f"name it {output.with_suffix(suffix).name!r}, or give --format "
+                         f"{named}")  # fmt: skip
+
+
+_FORMAT_NAMES = {"quakeml": "QuakeML", "csv": "CSV", "parquet": "Parquet"}
 
 
 def _cmd_export(args) -> int:
@@ -220,12 +287,9 @@ def _cmd_export(args) -> int:
 
     _check_export(args)
     events = read_events_file(args.events, "export")
-    rewritten = 0
+    said = None
     if args.rewrite_ids:
-        from .quakeml import rewrite_invalid_ids
-
-        events = rewrite_invalid_ids(events)
-        rewritten = events.attrs.pop("rewritten_ids")
+        events, said = _rewrite_ids(events)
     attrs = None
     if args.time_origin is not None:
         attrs = {**events.attrs, "time_origin": args.time_origin}
@@ -243,19 +307,12 @@ def _cmd_export(args) -> int:
                 path = write_quakeml(events, Path(args.output), attrs=attrs,
                                      validate=not args.no_validate)  # fmt: skip
             except QuakeMLValidityError as exc:
-                hint = "--no-validate writes the file anyway (not valid QuakeML)"
-                if exc.kind == "ids":
-                    hint = ("--rewrite-ids replaces them with valid smi:local/ ones (the "
-                            "originals kept in <column>_original columns); --no-validate "
-                            "writes them unchanged (not valid QuakeML)")  # fmt: skip
-                raise ValueError(f"{exc.problem}; {hint}") from None
+                raise _quakeml_refusal(exc, "export") from None
         for w in caught:
             text = str(w.message).removeprefix("write_quakeml: ")
             print(f"labquake export: warning: {text}", file=sys.stderr)
-    if rewritten:
-        were = "identifiers were" if rewritten > 1 else "identifier was"
-        print(f"{rewritten} resource {were} not valid QuakeML: rewritten as smi:local/..., "
-              "the originals kept in <column>_original columns")  # fmt: skip
+    if said is not None:
+        print(said)
     print(f"{len(events)} events -> {path} ({args.format})")
     return 0
 
@@ -268,7 +325,9 @@ def add_cluster_parser(subparsers) -> None:
         description="Zaliapin-Ben-Zion nearest-neighbour families (threshold from "
         "Gaussian mixtures on log10 eta or (log10 T, log10 R) unless --eta0 is given) or "
         "magnitude-dependent space-time windows. Reads and writes CSV, Parquet or QuakeML "
-        "(by suffix). See docs/families.md.",
+        "(by suffix); QuakeML is validated, and a catalogue with resource identifiers the "
+        "QuakeML schema refuses is refused before the clustering unless --rewrite-ids is "
+        "given. See docs/families.md.",
     )
     p.add_argument("events", help="catalogue (.csv, .parquet or QuakeML .xml)")
     add_out_option(
@@ -310,6 +369,14 @@ def add_cluster_parser(subparsers) -> None:
     p.add_argument("--time-exponent", type=float, default=None, help="a_T [0.5]")
     p.add_argument("--space-exponent", type=float, default=None, help="a_L [0.5]")
     p.add_argument("--foreshock-fraction", type=float, default=None, help="f [1.0]")
+    p.add_argument(
+        "--rewrite-ids",
+        action="store_true",
+        help="replace resource identifiers that are not valid QuakeML (other tools' files "
+        "have some: smi:orig2, smi://eu.emsc/unid) with smi:local/... ones, each original "
+        "kept in a <column>_original column, as labquake export --rewrite-ids; without it a "
+        "QuakeML output of such a catalogue is refused",
+    )
     p.set_defaults(func=_cmd_cluster)
 
 

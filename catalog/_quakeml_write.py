@@ -422,6 +422,14 @@ class QuakeMLValidityError(ValueError):
         self.kind = kind  # "ids" or "positions"
 
 
+def refuse_invalid(events: pd.DataFrame, attrs=None) -> None:
+    """Raise the :class:`QuakeMLValidityError` that :func:`write_quakeml` (validated) would
+    raise for the table's own resource identifiers or origin positions, without writing
+    anything: a command checks its input with it before its work.  (The identifiers of a
+    kept catalogue's other objects are found when the file is written.)"""
+    _Writer(events, attrs, strict=True)
+
+
 def _unvalidated_warning(writer: _Writer, kept_bad=()) -> str | None:
     """The warning of a file written without validation that the schema would refuse."""
     parts = []

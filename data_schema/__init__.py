@@ -1,6 +1,8 @@
 """What a labquake run file and a catalogue are, with validators (contract v1).
 
-Run files: :func:`open_run`, :func:`validate_run`, :func:`write_run`.
+Run files: :func:`open_run`, :func:`validate_run`, :func:`write_run`; :func:`open_run_tree`
+opens a whole run file as one ``xarray.DataTree`` (which ``xarray.open_datatree`` refuses:
+the groups' ``time`` dimensions differ).
 Catalogues: :data:`EVENT_COLUMNS` (and extensions), :func:`validate_catalog`,
 :func:`read_catalog`, :func:`write_catalog`.  Every failure raises :class:`SchemaError`
 naming the variable, attribute or column, the value found and what was expected.
@@ -32,6 +34,7 @@ from .run import (
     validate_run,
     write_run,
 )
+from .tree import open_run_tree
 
 __all__ = [
     "DEFAULT_TIME_ORIGIN",
@@ -50,6 +53,7 @@ __all__ = [
     "column_units",
     "empty_catalog",
     "open_run",
+    "open_run_tree",
     "parse_time_origin",
     "read_catalog",
     "time_weights",

@@ -133,8 +133,10 @@ def read_catalog(path, format: str | None = None) -> pd.DataFrame:
     if fmt == "csv":
         attrs, skip = {}, 0
         with open(path, encoding="utf-8") as fh:
+            header = None
             for line in fh:
                 if not line.startswith("#"):
+                    header = line
                     break
                 skip += 1
                 if line.startswith("# attrs: "):
@@ -144,6 +146,8 @@ def read_catalog(path, format: str | None = None) -> pd.DataFrame:
                         raise SchemaError(
                             f"{path.name}: the '# attrs:' header line is not valid JSON ({exc})"
                         ) from None
+            if header is not None:
+                _refuse_joined(fh.read(), header, skip + 2, path.name)
         # pandas >= 3 parses floats round-trip by default (and deprecates the option)
         exact = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
         events = pd.read_csv(path, skiprows=skip, dtype=_TEXTS, **exact)
@@ -178,6 +182,32 @@ def read_catalog(path, format: str | None = None) -> pd.DataFrame:
     if message is not None:
         warnings.warn(f"read_catalog: {path.name}: {message}", UserWarning, stacklevel=2)
     return events
+
+
+def _refuse_joined(body: str, header: str, first: int, name: str) -> None:
+    """Refuse a CSV catalogue whose ``body`` (the text after its column header row
+    ``header``, from line number ``first`` on) holds a second header, as two catalogues
+    joined by ``cat a.csv b.csv`` do: a labquake header line (``# labquake catalogue``,
+    ``# attrs:``) or the column header row again.  Without this, pandas fails on the JSON
+    line with a tokenizer message, or reads the header row as an event."""
+    text = "\n" + body + ("" if body.endswith("\n") else "\n")
+    row = header if header.endswith("\n") else header + "\n"
+    found = []
+    for mark, what in ((f"\n{_MAGIC.rstrip()}", "a second labquake header line"),
+                       ("\n# attrs:", "a second '# attrs:' header line"),
+                       ("\n" + row, "the column header row again")):  # fmt: skip
+        at = text.find(mark)
+        if at >= 0:
+            found.append((at, what))
+    if not found:
+        return
+    at, what = min(found)
+    number = first + text.count("\n", 0, at + 1) - 1
+    raise SchemaError(
+        f"{name}: line {number} is {what}: the file looks like two catalogues joined (cat "
+        "a.csv b.csv); read each with read_catalog, join them with pandas.concat and "
+        "renumber event_id 0..N-1, or cut the file before that line"
+    )
 
 
 def _to_schema_units(events: pd.DataFrame, declared: dict, name: str) -> None:

@@ -18,6 +18,7 @@ import math
 import sys
 import time
 import tomllib
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -329,6 +330,43 @@ def _uniform_stresses(run, rows):
     return tau, sig, x
 
 
+def _check_events_span(run, events, name: str, run_name: str) -> None:
+    """A catalogue given for a run must lie in its record: every event's times within the
+    run's ``time`` and its positions along the fault within its stations (one sample or
+    station spacing of slack), else ``ValueError`` naming the first event outside, its
+    value and the run's span (the catalogue of another run, or of a file that was
+    replaced, would be measured against this one's record without a word)."""
+    if isinstance(run, NotAvailable) or not len(events):
+        return
+    for coord, columns, unit in (("time", ("t_start", "t_hypo", "t_end"), "s"),
+                                 ("x", ("x_min", "x_hypo", "x_max"), "m")):  # fmt: skip
+        if coord not in run.variables or run[coord].size == 0:
+            continue
+        c = np.asarray(run[coord].values, np.float64)
+        slack = float(np.max(np.diff(c))) if c.size > 1 else 0.0
+        lo, hi = float(c[0]) - slack, float(c[-1]) + slack
+        for column in columns:
+            if column not in events.columns:
+                continue
+            value = np.asarray(events[column], np.float64)
+            outside = np.flatnonzero(np.isfinite(value) & ((value < lo) | (value > hi)))
+            if not outside.size:
+                continue
+            i = int(outside[0])
+            ids = events["event_id"] if "event_id" in events.columns else range(len(events))
+            more = f" (and {outside.size - 1} more events)" if outside.size > 1 else ""
+            raise ValueError(
+                f"catalogue {name}: event {int(list(ids)[i])} has {column} = {value[i]:.6g} "
+                f"{unit}{more}, outside the record of the run file {run_name!r} ({coord} = "
+                f"{c[0]:.6g} to {c[-1]:.6g} {unit}); expected the catalogue of this run "
+                f"(labquake detect {run_name}), or none to detect its events"
+            )
+
+
+def _catalogue_name(events) -> str:
+    return repr(str(events)) if isinstance(events, (str, Path)) else "(a DataFrame)"
+
+
 def _events_for(run, path, events, threshold, values, notes):
     """The catalogue: read, or made by :func:`labquake.catalog.catalogue_run` (thresholds
     from the loading velocity and the noise floor unless ``threshold`` is given)."""
@@ -337,6 +375,7 @@ def _events_for(run, path, events, threshold, values, notes):
 
     if events is not None:
         ev = read_catalog(events) if isinstance(events, (str, Path)) else events
+        _check_events_span(run, ev, _catalogue_name(events), Path(path).name)
         source = f"read from {events}" if isinstance(events, (str, Path)) else "given"
         if "threshold" in getattr(ev, "attrs", {}):
             values["threshold"] = float(ev.attrs["threshold"])
@@ -373,8 +412,9 @@ def measure(path, events=None, *, threshold=None, label=None) -> Measurement:
         Run file (contract v1).  Groups it lacks make their rows
         :class:`NotAvailable` (with the reason), not an error.
     events : path or pandas.DataFrame, optional
-        Its catalogue; by default events are detected where the slip rate exceeds
-        ``threshold`` and clustered.
+        Its catalogue (a ``ValueError`` when an event's times or positions lie outside
+        the run's record: the catalogue of another run); by default events are detected
+        where the slip rate exceeds ``threshold`` and clustered.
     threshold : float, optional
         Detection threshold [m/s] without a catalogue; default 5 x the run's
         ``loading_velocity``.
@@ -954,6 +994,9 @@ def report(runs, out_dir, *, events=None, threshold=None, labels=None, dpi: int 
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ValueError(f"output folder {str(out)!r} is a file")
+    for path, ev in zip(paths, events, strict=True):  # each catalogue is its run's: before any work
+        if ev is not None:
+            _check_given_events(path, ev)
     out.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda line: None)
     seconds: dict = {}
@@ -1089,7 +1132,8 @@ def add_report_parser(subparsers) -> None:
         "--events",
         nargs="+",
         default=None,
-        help="catalogues, one per run file, in the same order ('-' to detect)",
+        help="catalogues, one per run file, in the same order ('-' to detect); one whose "
+        "events lie outside its run's record (the catalogue of another run) is refused",
     )
     add_out_option(p, "out", default="report", metavar="DIR", help="output folder [report]")
     p.add_argument(
@@ -1101,6 +1145,23 @@ def add_report_parser(subparsers) -> None:
     p.add_argument("--labels", nargs="+", default=None, help="column names of the runs")
     p.add_argument("--dpi", type=int, default=110, help="resolution of the PNG files [110]")
     p.set_defaults(func=run_report)  # fmt: skip
+
+
+def _check_given_events(path: Path, events) -> None:
+    """:func:`_check_events_span` of a catalogue (path or DataFrame) against its run file,
+    before :func:`report` writes anything (a run file the report cannot read is said by
+    :func:`measure`)."""
+    from labquake.data_schema import read_catalog
+
+    data: dict = {}
+    run = _open_group(path, None, data)
+    try:
+        with warnings.catch_warnings():  # (the reader's warnings come once, from measure)
+            warnings.simplefilter("ignore")
+            ev = read_catalog(events) if isinstance(events, (str, Path)) else events
+        _check_events_span(run, ev, _catalogue_name(events), path.name)
+    finally:
+        _close(data.get("_open", []))
 
 
 def run_report(args) -> int:

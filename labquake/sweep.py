@@ -26,6 +26,7 @@ every subcommand's parser on each call); :func:`sweep` and the worker task impor
 from __future__ import annotations
 
 import argparse
+import contextlib
 import difflib
 import hashlib
 import itertools
@@ -34,6 +35,7 @@ import math
 import os
 import re
 import sys
+import threading
 import time
 import tomllib
 import uuid
@@ -270,8 +272,11 @@ def _scene_ref(scene: str, campaign_path) -> str:
 
 def resolve_scenes(campaign: Campaign) -> dict:
     """``{run_id: scene}`` from :func:`labquake.solver.load_scene` for every run, before any
-    run starts: an unknown key or a bad value is refused, naming the run."""
+    run starts: an unknown key or a bad value is refused, naming the run, and so is a scene
+    that is not a fault scene (the sawcut scenes and the periodic ``shear`` ones, all run by
+    the same fault runner: they checkpoint and have slip events)."""
     from labquake.solver import load_scene
+    from labquake.solver.experiments import FAULT_KINDS
 
     where = _where(campaign.path)
     scenes = {}
@@ -280,10 +285,12 @@ def resolve_scenes(campaign: Campaign) -> dict:
             scene = load_scene(run.scene, **run.overrides)
         except (ValueError, TypeError) as exc:
             raise ValueError(f"{where}: run {run.run_id!r}: {exc}") from None
-        if getattr(scene, "kind", "triaxial") != "sawcut":
-            raise ValueError(f"{where}: run {run.run_id!r}: scene {run.scene!r} is a "
-                             f"{getattr(scene, 'kind', 'triaxial')} scene; a sweep runs fault "
-                             "(sawcut) scenes, which checkpoint and have slip events")  # fmt: skip
+        kind = getattr(scene, "kind", "triaxial")
+        if kind not in FAULT_KINDS:
+            kinds = " or ".join(map(repr, FAULT_KINDS))
+            raise ValueError(f"{where}: run {run.run_id!r}: scene {run.scene!r} is a {kind} "
+                             f"scene; a sweep runs fault scenes (kind {kinds}), which "
+                             "checkpoint and have slip events")  # fmt: skip
         scenes[run.run_id] = scene
     return scenes
 
@@ -377,17 +384,86 @@ def _catalogue(run_file: Path, events_file: Path, threshold_factor, threshold):
     return events, float(events.attrs["threshold"])
 
 
+@contextlib.contextmanager
+def _report_compiling(topic: str | None, run_id: str):
+    """While open, in a Dask worker: the first kernel numba compiles (a cold cache) is
+    reported to the sweep's client as an event of ``topic`` (``Worker.log_event``), which
+    says it once for all its workers (:func:`_compile_notice`); the worker prints nothing.
+    Nothing outside a worker or without a ``topic``."""
+    worker = event = None
+    if topic is not None:
+        try:
+            from distributed import get_worker
+            from numba.core import event
+
+            worker = get_worker()
+        except (ImportError, ValueError):  # (not in a worker: no one to tell)
+            worker = None
+    if worker is None:
+        yield
+        return
+
+    class Compiling(event.Listener):
+        said = False
+
+        def on_start(self, ev):
+            if not self.said:
+                self.said = True
+                with contextlib.suppress(Exception):  # (the run goes on, told or not)
+                    worker.log_event(topic, {"run_id": run_id, "worker": worker.address})
+
+        def on_end(self, ev):
+            pass
+
+    listener = Compiling()
+    event.register("numba:compile", listener)
+    try:
+        yield
+    finally:
+        event.unregister("numba:compile", listener)
+
+
+@contextlib.contextmanager
+def _compile_notice(client, topic: str, enabled: bool):
+    """While open, the client says in one line on stderr, once, that the workers' numba
+    compiles labquake's kernels, when the first worker reports it (:func:`_report_compiling`);
+    ``enabled=False`` (``-q``): nothing."""
+    if not enabled:
+        yield
+        return
+    said = threading.Lock()
+
+    def handler(event):
+        if said.acquire(blocking=False):
+            print("labquake sweep: numba is compiling labquake's kernels in the workers "
+                  "(they are not in its cache: the first run after an install or a change of "
+                  "them); this takes a few minutes, once", file=sys.stderr, flush=True)  # fmt: skip
+
+    client.subscribe_topic(topic, handler)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(Exception):  # (a client that lost its scheduler)
+            client.unsubscribe_topic(topic)
+
+
 def run_task(run_dir: str, run_id: str, config: str, threshold_factor=DEFAULT_THRESHOLD_FACTOR,
-             threshold=None) -> dict:  # fmt: skip
+             threshold=None, compile_topic: str | None = None) -> dict:  # fmt: skip
     """One run of a sweep, on a worker: simulate it (or resume it from its checkpoint, or
     skip it when its run file is complete), then detect, cluster and measure its events.
 
     Never raises for a failed run: returns ``status="failed"`` and the ``error``.  Appends
-    what it did to ``run_dir/sweep.json`` (actions, wall times).
+    what it did to ``run_dir/sweep.json`` (actions, wall times).  Prints nothing: with
+    ``compile_topic``, the first kernel numba compiles is reported to the client as an
+    event of that topic, which the client says once for all its workers.
     """
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # (only effective before numba loads)
+    with _report_compiling(compile_topic, run_id):
+        return _run_task(Path(run_dir), run_id, config, threshold_factor, threshold)
+
+
+def _run_task(folder: Path, run_id: str, config: str, threshold_factor, threshold) -> dict:
     t0 = time.perf_counter()
-    folder = Path(run_dir)
     run_file = folder / "run.nc"
     result = {"run_id": run_id, "status": "failed", "error": "", "action": ""}
     try:
@@ -480,6 +556,30 @@ def _local_cluster(n_workers: int, allowed_failures: int):
         )  # fmt: skip
 
 
+def _check_scheduler(scheduler) -> None:
+    """``scheduler`` is None, an address or a running ``distributed.Client`` (else
+    ``TypeError``, or ``ValueError`` for an empty address or a closed client)."""
+    if scheduler is None:
+        return
+    if isinstance(scheduler, str):
+        if not scheduler.strip():
+            raise ValueError(f"scheduler is {scheduler!r}; expected the address of a running "
+                             "Dask scheduler, e.g. 'tcp://host:8786'")  # fmt: skip
+        return
+    from distributed import Client
+
+    if not isinstance(scheduler, Client):
+        hint = ""
+        if hasattr(scheduler, "scheduler_address"):  # a cluster object (LocalCluster...)
+            hint = "; for a cluster, pass cluster.scheduler_address or Client(cluster)"
+        raise TypeError(f"scheduler is {scheduler!r} ({type(scheduler).__name__}); expected "
+                        "the address of a running Dask scheduler (a str, e.g. "
+                        f"'tcp://host:8786') or a distributed.Client{hint}")  # fmt: skip
+    if scheduler.status in ("closing", "closed"):
+        raise ValueError(f"scheduler is a distributed.Client whose status is "
+                         f"{scheduler.status!r}; expected one that is running")  # fmt: skip
+
+
 def _connect(scheduler: str):
     from distributed import Client
 
@@ -489,7 +589,7 @@ def _connect(scheduler: str):
         raise ValueError(f"cannot reach the Dask scheduler at {scheduler!r}: {exc}") from None
 
 
-def sweep(campaign, out_dir, scheduler: str | None = None, n_workers: int | None = None,
+def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
           allowed_failures: int = 0, progress: bool = True,
           report: bool = True) -> SweepResult:  # fmt: skip
     """Run a campaign on Dask distributed and catalogue it.
@@ -502,10 +602,12 @@ def sweep(campaign, out_dir, scheduler: str | None = None, n_workers: int | None
         Output folder: ``runs/<run_id>/run.nc`` (+ checkpoint, ``events.csv``,
         ``sweep.json``), ``catalog.csv``, ``catalog.xml``, ``summary.csv``,
         ``statistics.csv`` and ``campaign.toml`` (a copy of the campaign).
-    scheduler : str, optional
-        Address of a running Dask scheduler (``tcp://host:8786``); its workers must import
-        labquake and see ``out_dir`` at the same path.  Default: an embedded
-        ``LocalCluster`` of ``n_workers`` processes with one thread each.
+    scheduler : str or distributed.Client, optional
+        A running Dask scheduler: its address (``tcp://host:8786``), to which the sweep
+        connects a client of its own and closes it at the end, or a ``distributed.Client``
+        you hold, which the sweep uses and leaves open.  Its workers must import labquake
+        and see ``out_dir`` at the same path.  Default: an embedded ``LocalCluster`` of
+        ``n_workers`` processes with one thread each.
     n_workers : int, optional
         Workers of the embedded cluster (default: the cores, at most one per run to do).
     allowed_failures : int
@@ -514,11 +616,22 @@ def sweep(campaign, out_dir, scheduler: str | None = None, n_workers: int | None
         new worker resumes from its checkpoint.  0 (default): reported at once, resumed by
         the next call.  With ``scheduler``, that scheduler's own setting applies.
     progress : bool
-        One line on stderr per finished run.
+        A line on stderr with the campaign's projected wall time first, one when the
+        workers' numba compiles labquake's kernels (a cold cache: said once, however many
+        workers compile), and one per finished run.
 
     Returns
     -------
     SweepResult
+
+    Raises
+    ------
+    TypeError
+        ``scheduler`` is neither an address nor a ``distributed.Client``.
+    ValueError
+        A bad campaign (:func:`load_campaign`, :func:`resolve_scenes`) or option, an output
+        folder that cannot be made, a scheduler that cannot be reached: before any run
+        starts or anything is written.
     """
     t_start = time.perf_counter()
     if not isinstance(campaign, Campaign):
@@ -532,6 +645,7 @@ def sweep(campaign, out_dir, scheduler: str | None = None, n_workers: int | None
     if n_workers is not None and (isinstance(n_workers, bool) or not isinstance(n_workers, int)
                                   or n_workers < 1):  # fmt: skip
         raise ValueError(f"n_workers is {n_workers!r}; expected an integer >= 1")
+    _check_scheduler(scheduler)
     if scheduler is not None and n_workers is not None:
         raise ValueError("n_workers sets the embedded cluster; with a scheduler the cluster "
                          "has its own workers")  # fmt: skip
@@ -548,7 +662,7 @@ def sweep(campaign, out_dir, scheduler: str | None = None, n_workers: int | None
             if (_read_attrs(out / "runs" / r.run_id / "run.nc") or {}).get("status")
             != "complete"]  # fmt: skip
     # the cluster is started (or reached) before anything is written
-    client, cluster = _open_client(scheduler, n_workers, allowed_failures, len(todo))
+    client, cluster, owned = _open_client(scheduler, n_workers, allowed_failures, len(todo))
     try:
         try:
             (out / "runs").mkdir(parents=True, exist_ok=True)
@@ -567,13 +681,13 @@ def sweep(campaign, out_dir, scheduler: str | None = None, n_workers: int | None
                 _summary(campaign, out, results)  # what finished, the rest "pending"
                 raise
             finally:
-                _close(client, cluster)
+                _close(client, cluster, owned)
             summary = _summary(campaign, out, results)
             catalogue, statistics = _combine(campaign, out, summary)
             if report:
                 _report(out, summary)
     finally:
-        _close(client, cluster)
+        _close(client, cluster, owned)
     return SweepResult(out, summary, catalogue, statistics, time.perf_counter() - t_start, n)
 
 
@@ -608,21 +722,26 @@ def _projection_line(scenes: dict, todo: list, n_runs: int, workers: int) -> str
 
 
 def _open_client(scheduler, n_workers, allowed_failures, n_todo):
+    """``(client, cluster, owned)``: the caller's client as given (``owned`` False: it is
+    left open), or a client of the sweep's own to an address or to an embedded cluster."""
     from distributed import Client
 
+    if isinstance(scheduler, Client):
+        return scheduler, None, False
     if scheduler is not None:
-        return _connect(scheduler), None
+        return _connect(scheduler), None, True
     n = n_workers or max(1, min(_cores(), n_todo or 1))
     cluster = _local_cluster(n, allowed_failures)
     try:
-        return Client(cluster), cluster
+        return Client(cluster), cluster, True
     except BaseException:
         cluster.close()
         raise
 
 
-def _close(client, cluster) -> None:
-    client.close()
+def _close(client, cluster, owned: bool = True) -> None:
+    if owned:
+        client.close()
     if cluster is not None:
         cluster.close()
 
@@ -639,11 +758,13 @@ def _run_all(client, campaign, out, configs, results, progress) -> int:
     from distributed import as_completed
 
     active = {}
+    notice = contextlib.ExitStack()
     try:
         n = len(client.nthreads())
         pending = list(campaign.runs)
         queue = as_completed()
         call = uuid.uuid4().hex[:8]
+        topic = f"labquake-sweep-{call}-compiling"
 
         def top_up():
             # as many runs in flight as worker threads: each worker holds one run at a time,
@@ -653,12 +774,13 @@ def _run_all(client, campaign, out, configs, results, progress) -> int:
                 run = pending.pop(0)
                 fut = client.submit(
                     run_task, str(out / "runs" / run.run_id), run.run_id, configs[run.run_id],
-                    campaign.threshold_factor, campaign.threshold,
+                    campaign.threshold_factor, campaign.threshold, topic,
                     key=f"labquake-sweep-{call}-{run.run_id}", pure=False,
                 )  # fmt: skip
                 active[fut] = (run, time.perf_counter())
                 queue.add(fut)
 
+        notice.enter_context(_compile_notice(client, topic, progress))
         top_up()
         for fut in queue:
             run, submitted = active.pop(fut)
@@ -678,6 +800,7 @@ def _run_all(client, campaign, out, configs, results, progress) -> int:
     finally:
         for fut in active:
             fut.cancel()
+        notice.close()
     return n
 
 

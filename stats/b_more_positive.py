@@ -64,7 +64,7 @@ import math
 import numpy as np
 
 from ._validate import as_float_array, as_scalar, rng_from
-from .gutenberg_richter import LN10, BValue, check_binned
+from .gutenberg_richter import LN10, MIN_EVENTS_B, BValue, check_binned, warn_few_events
 
 METHOD = "more_positive"
 
@@ -146,6 +146,7 @@ def b_more_positive(
     seed=None,
     min_events: int = 2,
     binning_tolerance: float = 1e-8,
+    warn_below: int = MIN_EVENTS_B,
 ) -> BValue:
     """Estimate the Gutenberg–Richter b-value with b-more-positive (Lippiello & Petrillo 2024).
 
@@ -180,6 +181,10 @@ def b_more_positive(
         Fewest differences accepted; at least 2.
     binning_tolerance : float, optional
         Largest distance [magnitude units] of a magnitude from its grid point.
+    warn_below : int, optional
+        Warn (``UserWarning``) when the estimate uses fewer differences than this (default
+        :data:`~labquake.stats.MIN_EVENTS_B` = 10, as :func:`~labquake.stats.b_value`); 0
+        never warns.
 
     Returns
     -------
@@ -248,6 +253,8 @@ def b_more_positive(
     std = math.nan
     if n_bootstrap:
         std = _bootstrap_std(mags, wk, delta_m, dmc, n_bootstrap, seed, binning_tolerance)
+    warn_few_events("b_more_positive", b, std, n, "more-positive magnitude differences",
+                    warn_below)  # fmt: skip
     return BValue(b, std, n, METHOD, mc, delta_m, std)
 
 

@@ -57,6 +57,22 @@ LN10 = math.log(10.0)
 MIN_EVENTS_B = 10
 
 
+def warn_few_events(function: str, b: float, std: float, n: int, what: str,
+                    warn_below: int, stacklevel: int = 3) -> None:  # fmt: skip
+    """The ``UserWarning`` of a b-value estimated from fewer than ``warn_below`` (default
+    :data:`MIN_EVENTS_B`) magnitudes, differences or events ``what``: one rule for every
+    estimator.  ``stacklevel`` 3 points at the caller of the estimator that calls this."""
+    if n >= warn_below:
+        return
+    error = f" ± {std:.2g}" if math.isfinite(std) else ""
+    warnings.warn(
+        f"{function}: b = {b:.3g}{error} from n = {n} {what}, fewer than {warn_below}: "
+        "its error is of the order of b itself, it says little about the catalogue",
+        UserWarning,
+        stacklevel=stacklevel,
+    )
+
+
 @dataclass(frozen=True)
 class BValue:
     """A b-value estimate.
@@ -277,13 +293,7 @@ def b_value(
         raise ValueError(f"the total weight of the {n} {what} is {total}; need more than 1")
     b = float(_beta_from_mean(excess, delta_m, method)) / LN10
     std = shi_bolt_std(sample, b, w)
-    if n < warn_below:
-        warnings.warn(
-            f"b_value: b = {b:.3g} ± {std:.2g} from n = {n} {what}, fewer than {warn_below}: "
-            "its error is of the order of b itself, it says little about the catalogue",
-            UserWarning,
-            stacklevel=2,
-        )
+    warn_few_events("b_value", b, std, n, what, warn_below)
     std_boot = math.nan
     if n_bootstrap:
         std_boot = _bootstrap_std(sample, w, d_mc, delta_m, method, int(n_bootstrap), seed)

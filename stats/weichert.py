@@ -81,7 +81,7 @@ import numpy as np
 from scipy import optimize
 
 from ._validate import as_float_array, as_scalar
-from .gutenberg_richter import LN10, check_binned
+from .gutenberg_richter import LN10, MIN_EVENTS_B, check_binned, warn_few_events
 
 
 @dataclass(frozen=True)
@@ -175,6 +175,7 @@ def b_weichert(
     mag_max: float | None = None,
     empty_bins: bool = True,
     binning_tolerance: float = 1e-8,
+    warn_below: int = MIN_EVENTS_B,
 ) -> WeichertFit:
     """Estimate b and the rate with Weichert's (1980) method for time-varying completeness.
 
@@ -203,6 +204,10 @@ def b_weichert(
         hold complete events (False, as SeismoStats 1.0).
     binning_tolerance : float, optional
         Largest distance [magnitude units] of a magnitude from its grid point.
+    warn_below : int, optional
+        Warn (``UserWarning``) when fewer complete events than this give the estimate
+        (default :data:`~labquake.stats.MIN_EVENTS_B` = 10, as
+        :func:`~labquake.stats.b_value`); 0 never warns.
 
     Returns
     -------
@@ -337,6 +342,7 @@ def b_weichert(
         k_low = 0
     b = beta / LN10
     a = math.log10(rate) + b * (m0 + k_low * delta_m - delta_m / 2.0)
+    warn_few_events("b_weichert", b, std_beta / LN10, n, "complete events", warn_below)
     return WeichertFit(
         b=b,
         std=std_beta / LN10,

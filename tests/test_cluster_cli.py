@@ -104,6 +104,25 @@ def test_export_reads_quakeml_and_overrides_time_origin(events_csv, tmp_path):
     )
 
 
+def test_export_refuses_a_format_the_output_suffix_contradicts(events_csv, tmp_path):
+    path, _ = events_csv
+    cases = (("csv", "CSV", "out.xml", "QuakeML", "quakeml", "out.csv"),
+             ("quakeml", "QuakeML", "out.csv", "CSV", "csv", "out.xml"),
+             ("parquet", "Parquet", "out.csv", "CSV", "csv", "out.parquet"))  # fmt: skip
+    for fmt, writes, name, named, other, fix in cases:
+        out = tmp_path / name
+        with pytest.raises(ValueError) as info:
+            run(["export", str(path), "--format", fmt, "-o", str(out)])
+        assert str(info.value) == (
+            f"-o {str(out)!r} has the suffix of a {named} file, but --format {fmt} writes "
+            f"{writes}: name it {fix!r}, or give --format {other}"
+        )
+        assert not out.exists()
+    # a suffix of no catalogue format: --format decides
+    assert run(["export", str(path), "--format", "csv", "-o", str(tmp_path / "out.txt")]) == 0
+    assert (tmp_path / "out.txt").read_text().startswith("# labquake catalogue")
+
+
 def test_unknown_suffix_is_explained(tmp_path):
     bad = tmp_path / "events.txt"
     bad.write_text("x")
@@ -162,6 +181,52 @@ def test_export_of_quakeml_with_invalid_ids_through_the_console_script(tmp_path)
                      cwd=tmp_path)  # fmt: skip
     assert proc.returncode == 2 and "--no-validate applies to --format quakeml" in proc.stderr
     assert not (tmp_path / "d.csv").exists()
+
+
+def test_cluster_rewrites_invalid_ids_or_refuses_them_before_clustering(tmp_path, monkeypatch):
+    src = Path(obspy.__file__).parent / "io/quakeml/tests/data/preferred.xml"
+    # a QuakeML output: refused in one line that names the option, before any clustering
+    proc = _labquake("cluster", str(src), "-o", "a.xml", cwd=tmp_path)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+    assert proc.stderr.startswith(
+        "labquake cluster: error: 'origin_id' at row 0 is 'smi:orig2', not a QuakeML resource "
+        "identifier"
+    )
+    assert "3 identifiers of the catalogue are not" in proc.stderr
+    assert proc.stderr.rstrip().endswith(
+        "--rewrite-ids replaces them with valid smi:local/ ones "
+        "(the originals kept in <column>_original columns)"
+    )
+    assert "rewrite_invalid_ids()" not in proc.stderr and "validate=False" not in proc.stderr
+    assert not (tmp_path / "a.xml").exists()
+    import labquake.catalog.cluster as cluster_module
+
+    def never(*args, **kwargs):
+        raise AssertionError("clustered before the ids were checked")
+
+    with monkeypatch.context() as m:
+        m.setattr(cluster_module, "cluster_events", never)
+        with pytest.raises(ValueError, match="--rewrite-ids replaces them"):
+            run(["cluster", str(src), "-o", str(tmp_path / "b.xml")])
+    # --rewrite-ids: valid QuakeML with the families, the originals kept
+    proc = _labquake("cluster", str(src), "-o", "c.xml", "--rewrite-ids", cwd=tmp_path)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    first, second = proc.stdout.splitlines()
+    assert first.startswith("3 resource identifiers were not valid QuakeML: rewritten")
+    assert second.startswith("1 events, 0 families") and second.endswith("-> c.xml")
+    assert _validate(str(tmp_path / "c.xml")) is True
+    fixed = read_quakeml(tmp_path / "c.xml")
+    assert fixed["origin_id"].tolist() == ["smi:local/orig2"]
+    assert fixed["origin_id_original"].tolist() == ["smi:orig2"]
+    assert fixed["role"].tolist() == ["isolated"]
+    # a CSV output needs no valid ids: written as read
+    proc = _labquake("cluster", str(src), "-o", "d.csv", cwd=tmp_path)
+    assert proc.returncode == 0 and read_catalog(tmp_path / "d.csv")["origin_id"].tolist() == [
+        "smi:orig2"]  # fmt: skip
+    # the option is in the command's help
+    proc = _labquake("cluster", "--help", cwd=tmp_path)
+    assert "--rewrite-ids" in proc.stdout and "smi:local/" in proc.stdout
 
 
 def test_export_of_origins_without_position(tmp_path, capsys):

@@ -257,6 +257,40 @@ def test_clear_errors(tmp_path, capsys):
     assert "one per run" in capsys.readouterr().err
 
 
+def test_a_catalogue_of_another_run_is_refused_before_any_output(tmp_path, capsys):
+    from labquake.catalog import detect_events
+
+    path = _tiny_run(tmp_path / "run.nc", groups=())
+    events = detect_events(open_run(path), 2.5)
+    assert len(events) == 3
+    later = events.copy()
+    later[["t_start", "t_hypo", "t_end"]] += 1.0  # a catalogue of a longer run
+    write_catalog(later, tmp_path / "later.csv")
+    out = tmp_path / "o"
+    assert main(["report", str(path), "--events", str(tmp_path / "later.csv"), "-o",
+                 str(out)]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert err == (
+        f"labquake report: error: catalogue {str(tmp_path / 'later.csv')!r}: event 0 has "
+        f"t_start = {later['t_start'][0]:.6g} s (and 2 more events), outside the record of "
+        "the run file 'run.nc' (time = 0 to 2.99e-05 s); expected the catalogue of this run "
+        "(labquake detect run.nc), or none to detect its events\n"
+    )
+    assert not out.exists()
+    # the same check on a catalogue given as a table, and along the fault
+    aside = events.copy()
+    aside.loc[1, ["x_min", "x_hypo", "x_max"]] += 0.01
+    with pytest.raises(ValueError, match=r"catalogue \(a DataFrame\): event 1 has x_min = "
+                       r"[\d.e-]+ m, outside the record of the run file 'run.nc' \(x = 0.0001 "
+                       r"to 0.00205 m\)"):  # fmt: skip
+        rp.measure(path, aside)
+    assert not out.exists()
+    # the run's own catalogue, to the last sample and station: measured
+    m = rp.measure(path, events)
+    assert m.values["n_events"] == 3
+    rp.close(m)
+
+
 def test_several_runs_side_by_side_with_trends(tmp_path):
     a = _tiny_run(tmp_path / "s45" / "run.nc", 45e6)
     b = _tiny_run(tmp_path / "s90" / "run.nc", 90e6, seed=1)

@@ -163,6 +163,74 @@ def test_open_run_errors(tmp_path):
         open_run(path, group="grains")
 
 
+def _grains(n_snap=3, n_grain=4):
+    rng = np.random.default_rng(2)
+
+    def var(values, units, long_name):
+        return (("snapshot", "grain"), values, {"units": units, "long_name": long_name})
+
+    return xr.Dataset(
+        {"x": var(rng.random((n_snap, n_grain)) * 1e-3, "m", "grain centroid x"),
+         "y": var(rng.random((n_snap, n_grain)) * 1e-3, "m", "grain centroid y"),
+         "damage": var(rng.random((n_snap, n_grain)), "1", "grain relative damage")},
+        coords={"snapshot_time": ("snapshot", np.arange(n_snap) * 1e-4,
+                                  {"units": "s", "long_name": "time of the snapshot"})},
+    )  # fmt: skip
+
+
+def test_open_run_tree_aligns_the_groups_that_open_datatree_refuses(tmp_path):
+    from labquake.data_schema import open_run_tree
+
+    v = np.random.default_rng(0).random((64, 9))
+    path = tmp_path / "run.nc"
+    write_run(fault_dataset(v), path, groups={"history": _history(), "grains": _grains()})
+    # the root's time (64 station samples) is not the history's (5): xarray refuses the file
+    with pytest.raises(ValueError, match="group '/history' is not aligned with its parents"):
+        xr.open_datatree(path, engine="h5netcdf")
+    with open_run_tree(path) as tree:
+        assert set(tree.children) == {"history", "grains"}
+        root, history, grains = tree["/"], tree["history"], tree["grains"]
+        np.testing.assert_array_equal(root["slip_rate"].values, v)
+        assert root["slip_rate"].dims == ("time", "x") and root.sizes["time"] == 64
+        # history on its own time, named history_time in the tree, and said so
+        assert history["sigma1"].dims == ("history_time",)
+        assert history.attrs["renamed"] == '{"time": "history_time"}'
+        with open_run(path, group="history") as h:
+            np.testing.assert_array_equal(history["history_time"].values, h["time"].values)
+            np.testing.assert_array_equal(history["sigma1"].values, h["sigma1"].values)
+            assert history["history_time"].attrs == h["time"].attrs  # units, long_name
+        # the grain centroids' x, which the root's station coordinate x would hide
+        assert grains.attrs["renamed"] == '{"x": "grains_x"}'
+        assert grains["grains_x"].dims == ("snapshot", "grain")
+        assert grains["grains_x"].attrs["units"] == "m"
+        assert grains["y"].dims == ("snapshot", "grain")
+        assert "renamed" not in root.attrs
+    # the file is the file: open_run reads it as before, unchanged
+    assert open_run(path, group="grains")["x"].dims == ("snapshot", "grain")
+
+
+def test_open_run_tree_errors_name_the_file(tmp_path):
+    from labquake.data_schema import open_run_tree
+
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        open_run_tree(tmp_path / "nope.nc")
+    junk = tmp_path / "junk.nc"
+    junk.write_text("not a netcdf file")
+    with pytest.raises(SchemaError, match="not a readable netCDF-4/HDF5 run file"):
+        open_run_tree(junk)
+    path = tmp_path / "run.nc"
+    history = _history()
+    history["sigma1"].attrs["units"] = "MPa"
+    write_run(fault_dataset(np.zeros((3, 2))), path)
+    xr.Dataset({"sigma1": history["sigma1"]}).to_netcdf(path, mode="a", group="history",
+                                                        engine="h5netcdf")  # fmt: skip
+    with pytest.raises(SchemaError, match=r"run.nc: group 'history': variable 'sigma1' has "
+                       r"units 'MPa'; expected 'Pa'"):  # fmt: skip
+        open_run_tree(path)
+    with open_run_tree(path, validate=False) as tree:
+        assert tree["history"]["sigma1"].attrs["units"] == "MPa"
+
+
 def test_time_weights_are_tributary():
     t = np.array([0.0, 1.0, 3.0, 6.0])
     np.testing.assert_allclose(time_weights(t), [0.5, 1.5, 2.5, 1.5])
@@ -193,6 +261,30 @@ def test_catalogue_round_trip_exact(tmp_path, suffix):
     assert back.attrs["units"]["moment"] == "N m"
     assert back.attrs["threshold"] == 0.1
     validate_catalog(back)
+
+
+def test_two_catalogues_joined_by_cat_are_refused_naming_the_line(tmp_path):
+    a = write_catalog(_catalogue(), tmp_path / "a.csv")
+    text = a.read_text()
+    lines = text.splitlines(keepends=True)  # 2 header lines, the column row, 4 events
+    assert len(lines) == 7
+    joined = tmp_path / "ab.csv"
+    joined.write_text(text + text)  # cat a.csv a.csv > ab.csv
+    repeated = tmp_path / "repeated.csv"  # a column header row inside the table
+    repeated.write_text("".join([*lines[:5], lines[2], *lines[5:]]))
+    empty_first = tmp_path / "empty_first.csv"  # an empty catalogue, then a full one
+    empty_first.write_text("".join(lines[:3]) + text)
+    cases = [(joined, 8, "a second labquake header line"),
+             (repeated, 6, "the column header row again"),
+             (empty_first, 4, "a second labquake header line")]  # fmt: skip
+    for path, line, what in cases:
+        with pytest.raises(SchemaError) as info:
+            read_catalog(path)
+        message = str(info.value)
+        assert message.startswith(f"{path.name}: line {line} is {what}: the file looks like "
+                                  "two catalogues joined (cat a.csv b.csv)"), message  # fmt: skip
+        assert "pandas.concat" in message and "\n" not in message
+    pd.testing.assert_frame_equal(read_catalog(a), _catalogue())  # one catalogue: read as ever
 
 
 def test_catalogue_validation_errors():

@@ -134,13 +134,44 @@ def test_more_positive_weights_of_the_later_event():
     # pairs: 1.0 -> 1.2 (0.2), 1.2 -> 1.5 (0.3), 1.1 -> 1.5 (0.4); 1.5 has no partner
     m = [1.0, 1.2, 1.1, 1.5]
     w = [5.0, 1.0, 7.0, 3.0]
-    fit = b_more_positive(m, 1.0, 0.1, weights=w, n_bootstrap=0)
+    few = {"n_bootstrap": 0, "warn_below": 0}  # (three differences: warned about otherwise)
+    fit = b_more_positive(m, 1.0, 0.1, weights=w, **few)
     mean = (0.2 * 1.0 + 0.3 * 3.0 + 0.4 * 3.0) / 7.0
     assert fit.n == 3
     assert fit.b == pytest.approx(math.log(1 + 0.1 / (mean - 0.1)) / 0.1 / LN10, rel=1e-12)
     # a uniform weight changes nothing
-    uniform = b_more_positive(m, 1.0, 0.1, weights=[0.5] * 4, n_bootstrap=0)
-    assert uniform.b == pytest.approx(b_more_positive(m, 1.0, 0.1, n_bootstrap=0).b, rel=1e-14)
+    uniform = b_more_positive(m, 1.0, 0.1, weights=[0.5] * 4, **few)
+    assert uniform.b == pytest.approx(b_more_positive(m, 1.0, 0.1, **few).b, rel=1e-14)
+
+
+def test_fewer_than_ten_warn_as_b_value_does():
+    from labquake.stats import MIN_EVENTS_B
+
+    assert MIN_EVENTS_B == 10
+    # 8 events, each but the last followed by a larger one: 7 differences
+    m = np.round([1.0, 1.2, 1.1, 1.5, 1.3, 1.7, 1.4, 2.0], 1)
+    t = np.arange(m.size, dtype=float)
+    cases = [
+        (lambda **kw: b_more_positive(m, 1.0, 0.1, n_bootstrap=0, **kw),
+         r"b_more_positive: b = [\d.]+ from n = 7 more-positive magnitude differences, "
+         r"fewer than 10: its error is of the order of b itself"),
+        (lambda **kw: b_weichert(m, t, 1.0, 0.0, 0.1, end_time=10.0, **kw),
+         r"b_weichert: b = [\d.]+ ± [\d.]+ from n = 8 complete events, fewer than 10: its "
+         r"error is of the order of b itself"),
+    ]  # fmt: skip
+    for estimate, message in cases:
+        with pytest.warns(UserWarning, match=message) as rec:
+            fit = estimate()
+        assert len(rec) == 1 and rec[0].filename == __file__  # the caller's line
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            assert estimate(warn_below=0).b == fit.b  # 0: never, and the same estimate
+    # ten or more: silent
+    many = np.round(np.concatenate([m, [1.1, 1.6, 1.2, 1.8]]), 1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert b_more_positive(many, 1.0, 0.1, n_bootstrap=0).n >= 10
+        assert b_weichert(many, np.arange(many.size, dtype=float), 1.0, 0.0, 0.1).n == 12
 
 
 @pytest.mark.parametrize("b", [0.7, 1.0, 1.5])

@@ -6,6 +6,7 @@ import subprocess
 import sys
 import threading
 import time
+import types
 from pathlib import Path
 
 import numpy as np
@@ -122,7 +123,10 @@ def test_bad_campaigns_are_refused_naming_the_key(tmp_path, text, message):
     [
         ('scene = "demo"\n[grid]\nsigma = [1e6, 2e6]', "run 'sigma=1e+06': "),
         ('scene = "demo"\n[grid]\nseed = [0, "x"]', "run 'seed=x': "),
-        ('scene = "triaxial-small"', "is a triaxial scene"),
+        (
+            'scene = "triaxial-small"',
+            "is a triaxial scene; a sweep runs fault scenes (kind 'sawcut' or 'shear')",
+        ),
         ('scene = "demoo"', "did you mean 'demo'"),
     ],
 )
@@ -132,6 +136,77 @@ def test_every_run_s_scene_is_checked_before_any_work(tmp_path, text, message):
         sweep(_campaign(tmp_path, text), out)
     assert message in str(info.value)
     assert not out.exists()
+
+
+def test_shear_scenes_resolve_like_sawcut_ones():
+    c = load_campaign('scene = "shear"\n[grid]\nnormal_stress = [40e6, 60e6]\n', text=True)
+    scenes = resolve_scenes(c)
+    assert list(scenes) == ["normal_stress=4e+07", "normal_stress=6e+07"]
+    assert [(s.kind, s.normal_stress) for s in scenes.values()] == [("shear", 40e6),
+                                                                    ("shear", 60e6)]  # fmt: skip
+    # a shear key on the shear scene is checked as for any scene
+    bad = load_campaign('scene = "shear"\n[overrides]\nsigma3 = 4e7\n', text=True)
+    with pytest.raises(ValueError, match=r"run 'run': .*'sigma3'"):
+        resolve_scenes(bad)
+
+
+@pytest.mark.parametrize(
+    ("scheduler", "error", "message"),
+    [
+        (8786, TypeError, r"scheduler is 8786 \(int\); expected the address of a running Dask "
+         r"scheduler \(a str, e.g. 'tcp://host:8786'\) or a distributed.Client$"),
+        (Path("tcp:/host"), TypeError, r"scheduler is PosixPath\('tcp:/host'\) \(PosixPath\)"),
+        (types.SimpleNamespace(scheduler_address="tcp://a:1"), TypeError,
+         r"or a distributed.Client; for a cluster, pass cluster.scheduler_address or "
+         r"Client\(cluster\)$"),
+        ("  ", ValueError, r"scheduler is '  '; expected the address of a running Dask"),
+    ],
+)  # fmt: skip
+def test_a_scheduler_that_is_neither_address_nor_client_is_refused(tmp_path, scheduler, error,
+                                                                   message):  # fmt: skip
+    out = tmp_path / "out"
+    with pytest.raises(error, match=message):
+        sweep(_campaign(tmp_path, TINY), out, scheduler=scheduler, progress=False)
+    assert not out.exists()
+
+
+def test_a_sweep_says_once_that_its_workers_compile(capsys):
+    """The workers' numba compiles kernels a sweep's client says in one line, once, whatever
+    the number of workers and runs that compile; the workers print nothing; -q: nothing."""
+    from distributed import Client, LocalCluster
+
+    from labquake.sweep import _compile_notice, _report_compiling
+
+    def task(i, topic):
+        import numba
+
+        with _report_compiling(topic, f"run{i}"):
+            kernel = numba.njit(lambda x: x + i)  # a new kernel: compiled here, not cached
+            return kernel(1) + kernel(1.5)
+
+    notice = "labquake sweep: numba is compiling labquake's kernels in the workers"
+    with (LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                       dashboard_address=None) as cluster, Client(cluster) as client):  # fmt: skip
+        for enabled, topic in ((True, "compiling-a"), (False, "compiling-b")):
+            with _compile_notice(client, topic, enabled):
+                assert client.gather(client.map(task, range(4), topic=topic, pure=False)) == [
+                    2.5, 4.5, 6.5, 8.5]  # fmt: skip
+                deadline = time.monotonic() + 20
+                while len(client.get_events(topic)) < 4 and time.monotonic() < deadline:
+                    time.sleep(0.05)  # every task told the scheduler ...
+                time.sleep(0.5)  # ... and the client heard it
+            assert len(client.get_events(topic)) == 4
+            captured = capsys.readouterr()
+            lines = (captured.err + captured.out).splitlines()
+            assert lines == ([f"{notice} (they are not in its cache: the first run after an "
+                              "install or a change of them); this takes a few minutes, once"]
+                             if enabled else []), lines  # fmt: skip
+    # outside a worker (a test calling run_task itself) nothing is reported or printed
+    with _report_compiling("compiling-c", "run"):
+        import numba
+
+        assert numba.njit(lambda x: 2 * x)(2) == 4
+    assert capsys.readouterr().err == ""
 
 
 def test_console_script_reports_a_bad_campaign_in_one_line(tmp_path):
@@ -261,3 +336,47 @@ def test_killed_worker_s_run_is_resumed_by_the_next_sweep_to_the_same_bits(
     changed = _campaign(tmp_path, TINY.replace("t_end = 10e-6", "t_end = 12e-6"), "changed.toml")
     with pytest.raises(ValueError, match=r"made from another scene \(keys \['t_end'\]"):
         sweep(changed, out, progress=False)
+
+
+# -- a shear campaign on a client of the caller's ------------------------------------------------
+
+# the bundled periodic shear scene, reduced (80 grains, 4 us: about 6 s on one core)
+TINY_SHEAR = """
+scene = "shear"
+[overrides]
+grain_size = 100e-6
+isotropic_duration = 1e-6
+t_end = 4e-6
+snapshot_interval = 1e-6
+[detect]
+threshold = 0.05
+"""
+
+
+@pytest.mark.slow
+def test_a_shear_campaign_runs_on_a_client_of_the_caller_s_and_is_reported(tmp_path):
+    from distributed import Client, LocalCluster
+
+    from labquake.data_schema import open_run, read_catalog
+
+    out = tmp_path / "swept"
+    with (LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                       dashboard_address=None) as cluster, Client(cluster) as client):  # fmt: skip
+        result = sweep(_campaign(tmp_path, TINY_SHEAR), out, scheduler=client, progress=False)
+        # the caller's client is used, not closed: it still runs work
+        assert client.status == "running" and client.submit(sum, [1, 2]).result() == 3
+    assert result.n_workers == 1
+    s = result.summary.set_index("run_id")
+    assert s.loc["run", "status"] == "complete", s.loc["run", "error"]
+    assert s.loc["run", "scene"] == "shear" and s.loc["run", "action"] == "simulated"
+    run_file = out / "runs" / "run" / "run.nc"
+    with open_run(run_file) as root, open_run(run_file, group="history") as history:
+        assert root.attrs["scene"] == "shear" and root.attrs["status"] == "complete"
+        assert "shear_stress_applied" in history  # the shear run's own loading
+        assert s.loc["run", "simulated_time"] == float(history["time"][-1])
+    events = read_catalog(out / "runs" / "run" / "events.csv")
+    assert s.loc["run", "n_events"] == len(events) == len(read_catalog(out / "catalog.csv"))
+    # the report across runs works on a shear run's file
+    assert not (out / "report" / "error.txt").exists()
+    table = pd.read_csv(out / "report" / "report.csv").set_index("key")
+    assert table.loc["scene", "run"] == "shear"
