@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import os
 import sys
 from pathlib import Path
 
@@ -60,7 +61,15 @@ myst_heading_anchors = 3
 
 # --- notebooks: executed at every build, an error fails it -------------------------
 nb_execution_mode = "force"
-nb_execution_timeout = 180  # per cell [s]; each tutorial runs in well under a minute
+# per cell [s]; each tutorial runs in well under a minute.  The two that simulate
+# (first_lab_quake, campaign_report) allow 900 s in their own metadata ("mystnb"), for
+# numba's first compilation of the solver's kernels on a cold cache.
+nb_execution_timeout = 180
+# The tutorials' runs are a few hundred grains, below the size where the solver's contact
+# kernel goes parallel: their kernels run on one thread, as each worker of labquake sweep
+# does; more threads only wait on one another on a busy machine (the notebooks' kernels
+# inherit this environment).
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 nb_execution_raise_on_error = True
 nb_execution_in_temp = True  # (a notebook that writes files leaves none in docs/)
 nb_execution_show_tb = True
@@ -77,6 +86,46 @@ numpydoc_show_class_members = False  # the class template lists the members inst
 numpydoc_class_members_toctree = False
 numpydoc_attributes_as_param_list = False
 numpydoc_xref_param_type = False  # no intersphinx (the build runs offline)
+
+# --- cross-references: every one must resolve --------------------------------------
+nitpicky = True
+# The names of other packages (numpy, xarray, ObsPy, ...) stay code without a link: the
+# build runs offline, so it has no intersphinx inventories to link them to.
+EXTERNAL = r"(numpy|scipy|pandas|xarray|matplotlib|obspy|dask|distributed|h5py|numba)"
+nitpick_ignore_regex = [(r"py:.*", EXTERNAL + r"(\..*)?")]
+# References in docstrings of labquake.catalog, labquake.data_schema and labquake.stats to
+# objects that the API reference does not document (private modules, a name without its
+# module): {file: [(role, target), ...]}.  Each is to be written as a documented name or as
+# plain code in its docstring; tests/test_docs_build.py fails once an entry is no longer in
+# its file, so that it is removed here.
+UNRESOLVED_REFERENCES = {
+    "catalog/_quakeml_obspy.py": [
+        ("py:class", "labquake.catalog.quakeml.KeptCatalog"),
+        ("py:func", "labquake.catalog.quakeml.read_quakeml"),
+        ("py:mod", "labquake.catalog.quakeml"),
+    ],
+    "catalog/_quakeml_read.py": [
+        ("py:func", "labquake.catalog.quakeml.from_obspy"),
+        ("py:mod", "labquake.catalog.quakeml"),
+    ],
+    "catalog/_quakeml_write.py": [("py:mod", "labquake.catalog.quakeml")],
+    "catalog/cluster.py": [
+        ("py:data", "D_F_DEFAULTS"),
+        ("py:func", "default_r_min"),
+        ("py:func", "default_r_min_map"),
+        ("py:func", "epicentral_distance"),
+        ("py:func", "hypocentral_distance"),
+        ("py:func", "resolve_distance"),
+        ("py:func", "labquake.catalog._eta_threshold.estimate_eta0"),
+        ("py:func", "labquake.catalog._eta_threshold.estimate_eta0_auto"),
+    ],
+    "catalog/sequences.py": [("py:data", "YEAR")],
+    "catalog/synthetic.py": [("py:func", "labquake.catalog.noise.surrogate_noise")],
+    "data_schema/catalog.py": [("py:func", "check_rows"), ("py:func", "duplicate_events")],
+    "data_schema/catalog_io.py": [("py:mod", "labquake.data_schema.units")],
+    "stats/plots.py": [("py:func", "mc_maxc"), ("py:func", "omori_fit")],
+}
+nitpick_ignore = [ref for refs in UNRESOLVED_REFERENCES.values() for ref in refs]
 
 # the modules of the API reference (api/index.md lists the same), each object documented
 # once: where a higher module re-exports it (labquake.solver.Scene is

@@ -1,4 +1,5 @@
-"""The documentation site builds with warnings as errors, tutorials executed (docs/README.md).
+"""The documentation site builds with warnings as errors, nitpicky (every cross-reference
+resolves), tutorials executed (docs/README.md).
 
 The build needs the ``docs`` extra (``pip install -e ".[docs]"``) and skips without it; the
 generated reference pages (commands, scene keys, schema: ``docs/_ext/labquake_docs.py``)
@@ -46,20 +47,45 @@ def test_generated_pages_ask_for_their_part(page, marker):
     assert _generators().MARKER.findall(text) == [marker]
 
 
+def _conf_value(name: str):
+    """The literal value docs/conf.py assigns to ``name`` (read, not executed)."""
+    import ast
+
+    tree = ast.parse((DOCS / "conf.py").read_text(encoding="utf-8"))
+    return next(
+        ast.literal_eval(node.value)
+        for node in tree.body
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == name
+    )
+
+
 def test_api_pages_are_the_modules_conf_documents():
     """docs/api/index.md asks autosummary for the modules that docs/conf.py's API_MODULES
     names (the one lists what each object's home is from)."""
-    import ast
     import re
 
-    tree = ast.parse((DOCS / "conf.py").read_text(encoding="utf-8"))
-    listed = next(
-        ast.literal_eval(node.value)
-        for node in tree.body
-        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == "API_MODULES"
-    )
+    listed = _conf_value("API_MODULES")
     page = (DOCS / "api" / "index.md").read_text(encoding="utf-8")
     assert re.findall(r"^   (labquake[\w.]*)$", page, re.MULTILINE) == listed
+
+
+def test_the_build_is_nitpicky_and_its_exceptions_are_still_needed():
+    """conf.py's UNRESOLVED_REFERENCES lets the nitpicky build pass over references that
+    docstrings make to objects the API reference does not document; an entry whose role is
+    no longer in its file is stale (remove it there)."""
+    import re
+
+    assert _conf_value("nitpicky") is True
+    unresolved = _conf_value("UNRESOLVED_REFERENCES")
+    stale = []
+    for name, refs in unresolved.items():
+        text = (ROOT / name).read_text(encoding="utf-8")
+        for role, target in refs:
+            kind = role.split(":", 1)[1]
+            # :func:`target`, :func:`~target`, :func:`title <target>`
+            if not re.search(rf":{kind}:`(?:[~!]?|[^`<]*<){re.escape(target)}>?`", text):
+                stale.append(f"{name}: {role} {target}")
+    assert stale == [], "no longer in their files: remove them from docs/conf.py"
 
 
 def test_cli_reference_has_every_command_and_option():
@@ -123,13 +149,16 @@ def test_sphinx_build_has_no_warnings(tmp_path):
     for module in ("sphinx", "myst_nb", "numpydoc", "furo", "ipykernel"):
         pytest.importorskip(module, reason='the docs extra: pip install -e ".[docs]"')
     out = tmp_path / "html"
-    command = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
+    command = [sys.executable, "-m", "sphinx", "-W", "-n", "--keep-going", "-q", "-b", "html",
                "-d", str(tmp_path / "doctrees"), str(DOCS), str(out)]  # fmt: skip
     done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=1200)
     log = (done.stdout + done.stderr)[-6000:]
     assert done.returncode == 0, f"sphinx-build failed:\n{log}"
+    tutorials = sorted(p.stem for p in (DOCS / "tutorials").glob("*.ipynb"))
+    assert {"first_lab_quake", "campaign_report", "catalogue_quakeml"} <= set(tutorials)
     for page in ("index", "cli", "scenes", "schema", "api/index",
-                 "tutorials/catalogue_quakeml", "tutorials/gutenberg_richter_omori"):  # fmt: skip
+                 *(f"tutorials/{name}" for name in tutorials)):  # fmt: skip
         assert (out / f"{page}.html").is_file(), page
     # the notebooks ran: their figures are in the pages
-    assert "<img" in (out / "tutorials" / "gutenberg_richter_omori.html").read_text()
+    for name in tutorials:
+        assert "<img" in (out / "tutorials" / f"{name}.html").read_text(), name

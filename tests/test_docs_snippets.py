@@ -1,11 +1,17 @@
-"""Every ```python block of README.md and docs/*.md runs.
+"""Every ```python block of README.md and the Markdown pages of docs/ (docs/*.md,
+docs/howto/*.md, docs/tutorials/*.md) runs.
 
 The blocks of one file run in order in one namespace, in a fresh working folder (the files
 a block writes are there for the next).  A block may be left out with an HTML comment
 ``<!-- no-test: why -->`` on the line before its opening fence, only when it needs a long
 simulation or a file the user must supply; the comment says which.
+
+The tutorial notebooks (docs/tutorials/*.ipynb) are executed by the documentation build
+(tests/test_docs_build.py); here they are read: saved without outputs, and every code cell
+is Python that compiles (IPython's ``%`` lines aside).
 """
 
+import json
 import re
 from pathlib import Path
 
@@ -41,10 +47,17 @@ def python_blocks(path: Path):
     return blocks
 
 
+DOCS = ROOT / "docs"
+# the Markdown documents whose blocks run: README.md, the pages of docs/, the how-to guides
+# and any Markdown tutorial
+PAGES = [ROOT / "README.md", *sorted(DOCS.glob("*.md")), *sorted(DOCS.glob("howto/*.md")),
+         *sorted(DOCS.glob("tutorials/*.md"))]  # fmt: skip
+NOTEBOOKS = sorted(DOCS.glob("tutorials/*.ipynb"))
+
+
 def _documents():
-    paths = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
     params = []
-    for path in paths:
+    for path in PAGES:
         if not any(not skipped for _, _, skipped in python_blocks(path)):
             continue
         name = path.relative_to(ROOT).as_posix()
@@ -84,3 +97,26 @@ def test_snippets_run(name, tmp_path, monkeypatch):
             exec(compile(code, f"{name}:{line}", "exec"), namespace)
         except Exception as exc:
             pytest.fail(f"{name}, block at line {line}: {type(exc).__name__}: {exc}")
+
+
+def test_the_how_to_guides_and_tutorials_are_read():
+    names = {p.relative_to(ROOT).as_posix() for p in PAGES}
+    assert {"README.md", "docs/index.md", "docs/howto/simulate.md"} <= names
+    assert len(NOTEBOOKS) >= 2
+
+
+def notebook_cells(path: Path, kind: str) -> list[str]:
+    """The source of each cell of ``kind`` (``"code"``, ``"markdown"``) of a notebook."""
+    cells = json.loads(path.read_text(encoding="utf-8"))["cells"]
+    return ["".join(c["source"]) for c in cells if c["cell_type"] == kind]
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_notebooks_are_saved_without_outputs_and_compile(path):
+    cells = json.loads(path.read_text(encoding="utf-8"))["cells"]
+    code = [(i, c) for i, c in enumerate(cells) if c["cell_type"] == "code"]
+    ran = [i for i, c in code if c.get("outputs") or c.get("execution_count")]
+    assert ran == [], f"{path.name}: cells {ran} have outputs (the build executes the notebooks)"
+    for i, code in enumerate(notebook_cells(path, "code")):
+        lines = ["" if line.lstrip().startswith("%") else line for line in code.splitlines()]
+        compile("\n".join(lines) + "\n", f"{path.name}, code cell {i}", "exec")

@@ -213,7 +213,7 @@ def simulate(scene, out_path, progress: bool = True, stop_at=None, overwrite: bo
     ----------
     scene : Scene, SawcutScene or str
         A scene or a name/path for :func:`load_scene`.  Sawcut scenes run the fault
-        (:func:`labquake.solver.drivers.fault.run_fault`), streaming their run file.
+        (``run_fault`` of ``labquake.solver.drivers.fault``), streaming their run file.
     out_path : str or os.PathLike
         Run file to write (netCDF-4, groups ``history`` and ``grains``).
     progress : bool

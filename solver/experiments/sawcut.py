@@ -70,6 +70,7 @@ from ..integration.dynamics import DAMPING_SCHEMES, DEVICES, Simulation
 from ..integration.stages import Confinement, Loading
 from ..loading.absorbing import add_absorbing_layer, segments_on_line
 from ._common import PLATE_LAYER_R0, floor_digits, friction_apparent, merge_grains, segment_points
+from ._registry import register_run
 
 __all__ = ["PISTON", "SawcutRun", "SawcutSpec", "block_material", "sawcut_geometry"]
 
@@ -264,6 +265,7 @@ def sawcut_geometry(spec: SawcutSpec) -> dict:
     }
 
 
+@register_run("sawcut", fault=True)
 class SawcutRun:
     """The assembled sawcut sample in the press, with its measurements and stages.
 

@@ -61,6 +61,7 @@ from ..integration.dynamics import DAMPING_SCHEMES, DEVICES, Simulation
 from ..integration.stages import Confinement, Loading
 from ..loading.absorbing import add_absorbing_layer, segments_on_line
 from ._common import PLATE_LAYER_R0, floor_digits, merge_grains, segment_points
+from ._registry import register_run
 
 __all__ = ["SHEAR_HISTORY", "ShearRun", "ShearSpec", "shear_closing_gap"]
 
@@ -164,6 +165,7 @@ def shear_closing_gap(lower, upper, length: float, gap: float) -> float:
     return float(gap + np.max(e_l + e_u))
 
 
+@register_run("shear", fault=True)
 class ShearRun:
     """The assembled periodic shear scene, with its measurements and stages (the stage
     driver's and the fault runner's interface, like

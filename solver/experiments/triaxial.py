@@ -31,6 +31,7 @@ from ..integration.stages import Confinement, Loading
 from ..loading.membrane import add_membranes
 from ..model import build_model
 from ._common import grain_damage
+from ._registry import register_run
 
 if TYPE_CHECKING:  # the scene layer sits above the experiments; only its type is named
     from ..scenes import Scene
@@ -56,6 +57,7 @@ def _skin(model, width, height, tol):
     return segs, chains[0], chains[1]
 
 
+@register_run("triaxial")
 class TriaxialRun:
     """Builds and advances the triaxial test of a :class:`Scene`.
 

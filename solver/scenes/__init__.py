@@ -58,8 +58,9 @@ def load_scene(name_or_path, **overrides):
     Parameters
     ----------
     name_or_path : str or os.PathLike
-        A bundled scene (:func:`bundled_scenes`: ``"triaxial"``, ``"triaxial-small"``,
-        ``"sawcut-S45"`` ... ``"sawcut-M180"``, ``"demo"``) or a TOML path.
+        A bundled scene (:func:`~labquake.solver.scenes.bundled_scenes`: ``"triaxial"``,
+        ``"triaxial-small"``, ``"sawcut-S45"`` ... ``"sawcut-M180"``, ``"demo"``) or a TOML
+        path.
     **overrides
         Scene keys, e.g. ``sigma3=120e6``.  For a sawcut or shear scene, overriding ``grain_size``
         rescales ``k`` (∝ 1/d), ``delta_res``, ``delta_loss`` and a set ``contact_margin``

@@ -136,7 +136,7 @@ class SawcutScene:
         )
 
     def spec(self):
-        """The :class:`~labquake.solver.experiments.sawcut.SawcutSpec` of this scene."""
+        """The ``SawcutSpec`` of this scene (``labquake.solver.experiments.sawcut``)."""
         from ..experiments.sawcut import SawcutSpec
 
         return spec_of(self, SawcutSpec)

@@ -1,4 +1,4 @@
-"""The periodic direct-shear scene (:mod:`labquake.solver.experiments.shear`): the minimal scene for
+"""The periodic direct-shear scene (``labquake.solver.experiments.shear``): the minimal scene for
 long event catalogues.
 
 Keys (SI units): ``length`` [m] of the fault, which is also the period along it;
@@ -130,7 +130,7 @@ class ShearScene:
         return self.normal_stress
 
     def spec(self):
-        """The :class:`~labquake.solver.experiments.shear.ShearSpec` of this scene."""
+        """The ``ShearSpec`` of this scene (``labquake.solver.experiments.shear``)."""
         from ..experiments.shear import ShearSpec
 
         return spec_of(self, ShearSpec)
