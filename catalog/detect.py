@@ -292,7 +292,7 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
     buf0 = 0
     done: set[tuple[int, int]] = set()
     results = []
-    n_negative = 0
+    n_negative = (0, 0.0, 0.0)
     starts = range(0, nt, block_rows)
     bar = tqdm(starts, desc="detect", unit="block", disable=not progress, leave=False)
     for a in bar:
@@ -301,7 +301,7 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
         v, nan_orig = _prepare(_read_rows(v_var, ra, rb), opts, row0=ra)
         off, grown = _masks(v, opts)
         crop = slice(a - ra, b - ra)
-        n_negative += _count_negative(v[crop], opts)
+        n_negative = _add_negative(n_negative, _count_negative(v[crop], opts))
         block = {"v": v[crop], "nan": nan_orig[crop], "off": off[crop]}
         if grown is not off:  # without merging the grown mask is the grow mask itself
             block["grown"] = grown[crop]
@@ -352,23 +352,43 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
     return np.concatenate(results, axis=0), n_negative
 
 
-def _count_negative(v: np.ndarray, opts: DetectOptions) -> int:
-    """Samples slipping faster than the threshold in the negative sense."""
+def _count_negative(v: np.ndarray, opts: DetectOptions) -> tuple:
+    """Samples slipping faster than the threshold in the negative sense, with the fastest
+    slip rate of each sense: ``(count, fastest backwards (>= 0), fastest forwards)``."""
     with np.errstate(invalid="ignore"):
-        return int(np.count_nonzero(v < -opts.threshold))
+        n = int(np.count_nonzero(v < -opts.threshold))
+    finite = v[np.isfinite(v)] if v.size else v
+    if not finite.size:
+        return n, 0.0, 0.0
+    return n, max(0.0, -float(finite.min())), max(0.0, float(finite.max()))
 
 
-def _warn_negative_sense(n_negative: int, n_event_samples: int, n_events: int,
+def _add_negative(a: tuple, b: tuple) -> tuple:
+    return a[0] + b[0], max(a[1], b[1]), max(a[2], b[2])
+
+
+# a record slipping against the convention has its fastest slips backwards: they exceed the
+# fastest forward ones by this factor before the sign is questioned (ringing and noise
+# reach about the same speed both ways)
+BACKWARD_PEAK_FACTOR = 1.5
+
+
+def _warn_negative_sense(negative: tuple, n_event_samples: int, n_events: int,
                          opts: DetectOptions) -> None:  # fmt: skip
     """Warn when more samples slip faster than the threshold backwards than the events
-    hold: the run's slip rate has the sign opposite to the convention (positive in the
-    sense of loading), and its events are missed."""
+    hold, and the fastest of them outpace the fastest forward slip by
+    :data:`BACKWARD_PEAK_FACTOR`: the run's slip rate has the sign opposite to the
+    convention (positive in the sense of loading), and its events are missed."""
+    n_negative, back, forth = negative
     if n_negative == 0 or n_negative <= n_event_samples:
+        return
+    if back < BACKWARD_PEAK_FACTOR * forth:
         return
     warnings.warn(
         f"detect_events: 'slip_rate' is below -threshold = {-opts.threshold:g} m/s at "
         f"{n_negative} samples, more than the {n_event_samples} samples of the {n_events} "
-        "event(s) detected above +threshold: the fault slips against the convention "
+        f"event(s) detected above +threshold, and reaches {back:g} m/s backwards against "
+        f"{forth:g} m/s forwards: the fault slips against the convention "
         "(slip_rate positive in the sense of loading, upper minus lower side), and events "
         "are only detected in that sense; if the run's sign is reversed, negate slip_rate "
         "(ds['slip_rate'] = -ds['slip_rate'], and shear_stress if it is reversed too)",

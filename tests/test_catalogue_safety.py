@@ -307,6 +307,23 @@ def test_a_slip_rate_of_the_opposite_sign_is_warned_about(tmp_path):
         assert len(detect_events(ds, 0.5)) == 1
 
 
+def test_ringing_as_fast_both_ways_is_not_taken_for_a_reversed_record():
+    """A record whose slip rate rings through the threshold both ways, backwards at more
+    samples than its one event holds but no faster than it slips forwards (the demo's
+    loading system after a start): the convention is not questioned."""
+    ds = _one_rupture()
+    v = ds["slip_rate"].values
+    v[20:26, 3:9] = 0.0
+    v[10, 4:6] = 0.7  # one short event forwards ...
+    v[40:44, 2:8] = -0.6  # ... and ringing backwards at 24 samples, slower than it
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert len(detect_events(ds, 0.5)) == 1
+    v[40:44, 2:8] = -1.2  # backwards faster by more than the factor: warned
+    with pytest.warns(UserWarning, match="reaches 1.2 m/s backwards against 0.7 m/s forwards"):
+        detect_events(ds, 0.5)
+
+
 def test_detect_command_warns_of_a_reversed_slip_sense(tmp_path, capsys):
     write_run(_one_rupture(-1.0), tmp_path / "reversed.nc")
     with pytest.warns(UserWarning, match="slips against the convention"):

@@ -82,7 +82,7 @@ def test_the_old_spelling_reaches_the_command_s_own_checks(tmp_path):
 
 
 # -- 2. scene values refused at validation, on every path ---------------------------------
-@pytest.mark.parametrize("scene, t_end, iso", [("demo", 5e-6, 1e-05), ("shear", 20e-6, 3e-05),
+@pytest.mark.parametrize("scene, t_end, iso", [("demo", 5e-6, 3e-05), ("shear", 20e-6, 3e-05),
                                                ("triaxial-small", 30e-6, 6e-05)])  # fmt: skip
 def test_t_end_inside_the_isotropic_stage_is_refused(scene, t_end, iso):
     with pytest.raises(ValueError) as info:

@@ -33,7 +33,7 @@ def test_run_refuses_a_folder_with_an_earlier_run_and_changes_nothing(tmp_path):
     (out / "frequency_magnitude.png").write_bytes(b"old figure")
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     t0 = time.monotonic()
-    proc = _labquake("run", "-o", str(out), "--t-end", "12e-6", cwd=tmp_path)
+    proc = _labquake("run", "-o", str(out), "--t-end", "40e-6", cwd=tmp_path)
     assert proc.returncode == 2
     err = proc.stderr.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("labquake run: error: ")
@@ -69,7 +69,7 @@ def test_a_second_writer_into_the_same_folder_is_refused(tmp_path):
     out = tmp_path / "busy"
     out.mkdir()
     with folder_lock(out, "labquake run"):
-        proc = _labquake("run", "-o", str(out), "--t-end", "12e-6", cwd=tmp_path)
+        proc = _labquake("run", "-o", str(out), "--t-end", "40e-6", cwd=tmp_path)
         with pytest.raises(ValueError, match="another labquake run is writing"):
             with folder_lock(out, "labquake run"):
                 pass

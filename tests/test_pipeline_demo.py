@@ -59,7 +59,7 @@ def test_shortened_demo_loads_the_fault_and_damages_it(short_demo):
     h = open_run(s.run_file, group="history")
     loading = h.stage.values >= 1
     mu = h.friction_fault.values[loading]
-    # 30 us of elastic loading: friction climbs (paper: first peak 0.3-0.4 at ~0.7 %)
+    # 22 us of loading: friction climbs (paper: first peak 0.3-0.4 at ~0.7 %)
     assert mu[-5:].mean() > mu[:5].mean() + 0.05
     assert 0.0 < s.final_strain < 0.01
     # damage grows with slip and never heals: the asperities crushed when the rough

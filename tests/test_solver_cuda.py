@@ -253,7 +253,7 @@ def test_the_device_bench_refuses_to_time_without_a_device(monkeypatch):
          "device is 'cuda' but numba finds no CUDA device"),
         (["simulate", "demo", "-o", "{tmp}/x.nc", "--device", "cuda", "--set", "device=cpu"],
          "give the device once"),
-        (["run", "-o", "{tmp}/r", "--device", "cuda", "--t-end", "12e-6"],
+        (["run", "-o", "{tmp}/r", "--device", "cuda", "--t-end", "40e-6"],
          "device is 'cuda' but numba finds no CUDA device"),
         (["run", "--synthetic", "-o", "{tmp}/r", "--device", "cuda"],
          "--device applies to the simulated demo"),

@@ -133,8 +133,9 @@ def test_plate_pressure_factor_keeps_a_wide_block_assembly_isotropic():
 def test_rough_layers_start_clear_then_settle_onto_their_asperities():
     """Grain-scale rough surfaces (paper Figure 6E): the upper half starts straight above the
     lower one, clear of it by the set gap at its closest point; in stage 1 the halves close
-    by a fraction of a grain along the fault normal, crushing a few asperity bonds, and the
-    frictionless stage-1 block contacts let them slide sideways without dragging the blocks."""
+    by a fraction of a grain along the fault normal, crushing a few asperity bonds, on
+    frictionless block contacts (they slide sideways without dragging the blocks); then
+    the pistons grip and the stage ends on its own criterion, at rest, before its cap."""
     from labquake.solver.experiments.sawcut import _surface_overlap
 
     spec = SawcutSpec(seed=2)
@@ -153,14 +154,31 @@ def test_rough_layers_start_clear_then_settle_onto_their_asperities():
     t, n = run.geometry["tangent"], run.geometry["normal"]
     up0 = run.model.point_q[run.upper.points].mean(0).copy()
     lo0 = run.model.point_q[run.lower.points].mean(0).copy()
-    assert run.sim.law[LAW_BLOCK, 1] == 0.0
-    run_stages(run, [run.stages(isotropic_duration=8e-6, loading_duration=1e-6)[0]], 500)
+    assert run.sim.law[LAW_BLOCK, 1] == 0.0 and not run.gripped
+    grips = []
+
+    def watch(r, stage, done, total):
+        grips.append((done, total, r.gripped))
+
+    stage = run.stages(isotropic_duration=30e-6, loading_duration=1e-6)[0]
+    run_stages(run, [stage], 500, on_sample=watch)
     rel = (run.model.point_q[run.upper.points].mean(0) - up0) - (
         run.model.point_q[run.lower.points].mean(0) - lo0)  # fmt: skip
     closing, sliding = -rel @ n, rel @ t
     assert 0.1 * d < closing < shift[1] * np.cos(th)  # closed, not through each other
     assert abs(sliding) < 0.5 * closing  # mostly normal: no shear on the fault
     assert 0.0 < run.sim.broken_fraction() < 0.1  # a few crushed asperities
+    # frictionless while closing, gripped once closed, then at rest on the criterion
+    first_grip = next(k for k, g in enumerate(grips) if g[2])
+    assert first_grip > 1 and all(g[2] for g in grips[first_grip:])
+    assert run.sim.law[LAW_BLOCK, 1] == spec.block_friction
+    done, total, _ = grips[-1]
+    assert done < total
+    assert run.plate_speed() < stage.rest_speed
+    # the upper plate's load is sigma3 within 1 %; the shear the pistons hold is what the
+    # asperities lock in (0.8 % of sigma3 on this seed, 0.3-3.3 % on seeds 0-3)
+    assert run.confinement_error() < 0.01
+    assert abs(run.sample_shear()) < 0.02 * spec.sigma3
     run.start_loading()
     assert run.sim.law[LAW_BLOCK, 1] == spec.block_friction
 

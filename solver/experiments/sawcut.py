@@ -48,11 +48,20 @@ vertical part the plate), so
 .. math:: p_{plate} = \sigma_3\, W / W_b .
 
 The plates are pressure-controlled in y and guided (held) in x.  The halves close their
-initial gap along n, which moves them sideways against the blocks' friction: a gap of a
-quarter grain left a mean shear stress of 11 % of σ3 in the sample, the default 2 % of a
-grain 0.7 % (plates left free in x instead let the blocks creep sideways on the sample,
-overdamped, for tens of µs).  Loading stage (stage 2): the lower plate is fixed, the upper
-one moves down at ``plate_velocity``, both still guided in x.
+initial gap along n, which moves them sideways against the blocks: a gap of a quarter grain
+left a mean shear stress of 11 % of σ3 in the sample with the blocks frictional from the
+start, the default 2 % of a grain 0.7 % (plates left free in x instead let the blocks creep
+sideways on the sample, overdamped, for tens of µs).  So the block interfaces start
+frictionless, and the pistons grip once the halves have closed (:meth:`SawcutRun.closed`:
+the upper plate carries 90 % of its load through the sample and the plates close slower
+than :data:`GRIP_SPEED` × the loading velocity).  Left frictionless, the closed halves of a
+rough fault would not come to rest: its broken contacts carry at most P_res in shear
+whatever their normal stress, so the net slope of the asperities that touch (of a few
+degrees on a hundred contacts) drives them along the fault, resisted by damping alone.
+Gripped, the pistons hold that slope, the plates stop closing within a few µs, and the
+stage ends on its criterion (:meth:`SawcutRun.confinement_error`, the plates' closing
+speed).  Loading stage (stage 2): the lower plate is fixed, the upper one moves down at
+``plate_velocity``, both still guided in x.
 """
 
 from __future__ import annotations
@@ -76,6 +85,10 @@ __all__ = ["PISTON", "SawcutRun", "SawcutSpec", "block_material", "sawcut_geomet
 
 # the press's pistons, whose lateral expansion the loading blocks have by default (steel)
 PISTON = ElasticMaterial(200e9, 0.3, 7850.0)
+
+
+# stage 1: the pistons grip once the plates close slower than this times the loading velocity
+GRIP_SPEED = 0.01
 
 
 @dataclass(frozen=True)
@@ -356,9 +369,12 @@ class SawcutRun:
                                 power=2.0, reference_point=int(self.plates[plate][0]))  # fmt: skip
 
         lateral = []
+        sides = {"left": [], "right": []}
         for part, dx in ((self.lower, 0.0), (self.upper, shift[0])):
-            for x in (dx, s.width + dx):
+            for side, x in (("left", dx), ("right", s.width + dx)):
                 lateral.append(segments_on_line(model, part.segments, (x, 0.0), (1, 0), tol))
+                sides[side].append(segment_points(model, lateral[-1]))
+        self.sample_sides = {k: np.concatenate(v) for k, v in sides.items()}
         if s.confine_blocks:
             for part, dx in ((self.lower_block, 0.0), (self.upper_block, shift[0])):
                 for x in (x0 + dx, x0 + wb + dx):
@@ -397,9 +413,9 @@ class SawcutRun:
 
     # -- loads and stages -------------------------------------------------------------------
     def _apply_loads(self):
-        # stage 1 lets the halves settle onto each other's asperities without dragging the
-        # blocks sideways (that sheared the sample); the interfaces are frictional from the
-        # loading stage on
+        # stage 1 lets the halves close onto each other's asperities without dragging the
+        # blocks sideways (that sheared the sample); the pistons grip once they have
+        # closed (advance), and the interfaces stay frictional through the loading stage
         self.sim.law[LAW_BLOCK, 1] = 0.0 if self.stage == "isotropic" else self.spec.block_friction
         segs = [self.lateral_segments]
         p = [np.full(self.lateral_segments.size, self.spec.sigma3)]
@@ -419,6 +435,31 @@ class SawcutRun:
 
     def advance(self, n_steps: int):
         self.sim.run(n_steps)
+        if self.stage == "isotropic" and not self.gripped and self.closed():
+            self.grip()
+
+    def closed(self) -> bool:
+        """Whether the halves have closed: the upper plate carries nine tenths of its load
+        through the sample and the plates close slower than :data:`GRIP_SPEED` × the loading
+        velocity."""
+        s = self.spec
+        load = float(self.sim.body_reaction(self.plates["upper"])[1])
+        return (load > 0.9 * s.sigma3 * s.width
+                and self.closing_speed() < GRIP_SPEED * s.plate_velocity)  # fmt: skip
+
+    @property
+    def gripped(self) -> bool:
+        """Whether the block interfaces are frictional (the law table, which checkpoints
+        keep, holds the state)."""
+        return bool(self.sim.law[LAW_BLOCK, 1] > 0.0)
+
+    def grip(self) -> None:
+        """The pistons grip the sample: the block interfaces get their friction.  In stage
+        1 this happens once the halves have closed (:meth:`closed`): frictionless, the
+        closed halves would go on sliding along the fault, down the net slope of the few
+        asperities that touch (a grain-scale rough fault of a hundred contacts has one of
+        a few degrees), resisted only by damping."""
+        self.sim.law[LAW_BLOCK, 1] = self.spec.block_friction
 
     # -- the stage driver's interface (labquake.solver.integration.stages) ---------
     def stages(self, isotropic_duration: float, loading_duration: float,
@@ -453,14 +494,38 @@ class SawcutRun:
         self.sim.global_damping = stage.damping
 
     def confinement_error(self) -> float:
-        """Largest departure of the sample's mean stress from -σ3 I, over σ3."""
-        s3 = self.spec.sigma3
-        sxx, syy, sxy = self.mean_sample_stress()
-        return float(max(abs(sxx + s3), abs(syy + s3), abs(sxy)) / s3)
+        """Departure of the plates' load from the confinement, over σ3: the upper plate's
+        load per width against σ3 (the lateral stress is a follower pressure, σ3 by
+        construction).  With :meth:`plate_speed` the stage driver's end of stage 1: the
+        sample at rest under σ3.
+
+        The shear the sample carries at rest, :meth:`sample_shear`, is not part of it:
+        once the pistons grip it is what the asperities lock in, and no longer settling
+        changes it.  Nor are the mean normal stresses of :meth:`mean_sample_stress`: the
+        sample's outline is not loaded where the fault meets the sides (the halves stand
+        apart there by the height of their asperities), which puts them a few percent
+        from σ3 at rest on 50 µm grains."""
+        s = self.spec
+        load = float(self.sim.body_reaction(self.plates["upper"])[1]) / s.width
+        return abs(load - s.sigma3) / s.sigma3
+
+    def sample_shear(self) -> float:
+        """Shear stress the sample carries [Pa], as a press measures it: the lateral force
+        of the upper piston on the sample over its width (x towards +x on the sample)."""
+        return float(-self.sim.body_reaction(self.plates["upper"])[0]) / self.spec.width
 
     def plate_speed(self) -> float:
+        """Speed at which the plates close [m/s] (the stage driver's rest measure).  Both
+        plates are pressure-controlled in stage 1, so the stack as a whole is free in y and
+        drifts under any small imbalance of the loads (the lateral pressure on sides a
+        fraction of a degree off vertical): a rigid motion that is no sign of the sample
+        settling, left out."""
+        return self.closing_speed()
+
+    def closing_speed(self) -> float:
+        """|v_y(upper plate) − v_y(lower plate)| [m/s]."""
         v = self.model.point_v
-        return float(max(np.abs(v[pts]).max() for pts in self.plates.values()))
+        return float(abs(v[self.plates["upper"], 1].mean() - v[self.plates["lower"], 1].mean()))
 
     def sample_height(self) -> float:
         """Mean distance between the sample's top and bottom faces [m]."""
@@ -487,19 +552,34 @@ class SawcutRun:
 
     def mean_sample_stress(self) -> np.ndarray:
         """Mean Cauchy stress of the sample (σxx, σyy, σxy) [Pa], tension positive, from the
-        external forces on it (pressure and block contacts),
-        :math:`\\bar\\sigma = \\frac{1}{A} \\sum_i \\mathrm{sym}(x_i \\otimes f_i)`, exact in
-        static equilibrium; A is the sample's current area."""
+        external forces on it (pressure and block contacts), as a press measures it:
+
+        .. math:: \\bar\\sigma = \\frac{1}{A} \\sum_i \\mathrm{sym}(x_i \\otimes f_i),
+
+        exact in static equilibrium, with the contacts' elastic forces (their dashpots act
+        only on motion) and A the area inside the sample's outline, :meth:`sample_envelope`
+        (not the area of its material: two rough surfaces pressed together leave voids
+        between their asperities, and the material around them carries more than the
+        applied stress).  Meant for the isotropic stage; once the halves have slid apart
+        along the fault the outline is no longer a rectangle."""
         sim, m = self.sim, self.model
-        fp, _ = sim.contact_forces_of_law(LAW_BLOCK)
+        fp, _ = sim.contact_forces_of_law(LAW_BLOCK, damping=False)
         pts = self.sample_points()
         f = fp[pts] + sim.point_fcat[pts, 2]  # block contacts + pressure
         x = m.point_q[pts]
         s = np.array([np.sum(x[:, 0] * f[:, 0]), np.sum(x[:, 1] * f[:, 1]),
                       0.5 * np.sum(x[:, 0] * f[:, 1] + x[:, 1] * f[:, 0])])  # fmt: skip
-        return s / self.sample_area()
+        return s / self.sample_envelope()
+
+    def sample_envelope(self) -> float:
+        """Area inside the sample's outline [m² per width]: the mean distance between its
+        lateral sides times the mean distance between its top and bottom faces."""
+        q = self.model.point_q
+        width = q[self.sample_sides["right"], 0].mean() - q[self.sample_sides["left"], 0].mean()
+        return float(width * self.sample_height())
 
     def sample_area(self) -> float:
+        """Area of the sample's material [m² per width]: its continuum triangles and grains."""
         m = self.model
         area = 0.0
         for part in (self.lower, self.upper):

@@ -385,9 +385,14 @@ class Simulation:
         stable at any step, so their damping ratios are left out."""
         if self._damping == "explicit":
             return self.law
+        return self._law_without_dashpots()
+
+    def _law_without_dashpots(self):
+        """A copy of the law table with every damping ratio 0 (the CZM's γ in its column 6,
+        the other laws' in column 2)."""
         law = self.law.copy()
         law[LAW_CZM, 6] = 0.0
-        law[1:, 2] = 0.0
+        law[np.arange(law.shape[0]) != LAW_CZM, 2] = 0.0
         return law
 
     def _group_damping(self):
@@ -701,16 +706,23 @@ class Simulation:
         after = 0.5 * np.sum(mass * m.point_v[points, direction] ** 2)
         self.work[K.W_BOUNDARY] += after - before
 
-    def contact_forces_of_law(self, law: int):
+    def contact_forces_of_law(self, law: int, damping: bool = True):
         """Forces of the contacts of one law alone at the current state (the state of the
         contacts is not changed): point forces (n_points, 2) and body forces
-        (n_bodies, 3) [N/m], elastic plus damping."""
+        (n_bodies, 3) [N/m], elastic plus, with ``damping``, the dashpots.
+
+        The contacts are evaluated again at the positions of the last step, so a contact
+        that slid in that step sits on its limit with no slip left to make: a frictional
+        one counts as sticking, and its tangential dashpot, off while it slid, comes back
+        on.  ``damping=False`` gives the elastic (static) forces alone, which is what a
+        measure of equilibrium wants."""
         from ..contact._kernels import contact_forces, scatter_node_forces
 
         m = self.model
         c = self.contacts
         sel = np.flatnonzero(c.law[: c.n] == law)
         arrays = [a[: c.n][sel].copy() for a in c.kernel_arrays()]
+        table = self.law if damping else self._law_without_dashpots()
         node_f = np.zeros_like(self.node_f)
         vert_f = np.zeros_like(self.vert_f)
         acc = np.zeros_like(self.acc)
@@ -719,7 +731,7 @@ class Simulation:
             self.node_pos, self.node_vel, self.node_invm, m.node_weight, self.vert_pos,
             self.vert_vel, self.vert_invm, m.seg_a, m.seg_b, m.seg_next, m.seg_prev,
             self.seg_corner, *arrays,
-            sel.size, self.law, _NO_DAMP, node_f, vert_f, acc, True,
+            sel.size, table, _NO_DAMP, node_f, vert_f, acc, True,
         )  # fmt: skip
         scatter_node_forces(self.node_va, self.node_vb, m.node_xi, node_f, vert_f)
         body_fcat = np.zeros((m.n_bodies, K.N_CAT, 3))
