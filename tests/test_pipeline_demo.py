@@ -103,7 +103,7 @@ def test_full_demo_catalogues_fault_wide_ruptures(tmp_path):
     """The numbers the README quotes, on the full 145 us demo."""
     s = run_demo(tmp_path, progress=False)
     ev = read_catalog(s.catalogue)
-    assert s.n_events >= 5  # README: 6, 4 of them over the whole fault
+    assert s.n_events >= 5  # README: 11, 3 of them over the whole fault
     # ruptures, not noise bursts: every event spans >= 3 samples and >= 3 stations, and no
     # rupture speed above c_P is reported as a number
     ss = s.stick_slip
@@ -122,7 +122,7 @@ def test_full_demo_catalogues_fault_wide_ruptures(tmp_path):
     not __import__("os").environ.get("LABQUAKE_FULL_DEMO"),
     reason="the full demo takes about three minutes: LABQUAKE_FULL_DEMO=1 runs it",
 )
-@pytest.mark.xfail(strict=True, reason="the demo creeps between events: locked 17 % (README)")
+@pytest.mark.xfail(strict=True, reason="the demo creeps between events: locked 15.5 % (README)")
 def test_full_demo_fault_is_locked_between_events(tmp_path):
     s = run_demo(tmp_path, progress=False)
     assert s.stick_slip["locked_fraction"] >= 0.8
