@@ -1,7 +1,7 @@
 """Catalogue table ⇄ ObsPy ``Catalog``, through ObsPy's event object model.
 
 :func:`to_obspy` builds one ``Event`` per row in labquake's layout (described in
-:mod:`labquake.catalog.quakeml`); :func:`from_obspy` rebuilds the table from the ``lq:``
+``labquake.catalog.quakeml``); :func:`from_obspy` rebuilds the table from the ``lq:``
 extras, derives a column an event lacks from the standard fields, and gives the table of
 the standard fields for catalogues from other tools (positions, depth, magnitude and its
 type, moment, event type, resource identifiers, exact origin times); events without an
@@ -60,10 +60,10 @@ def to_obspy(events: pd.DataFrame, attrs=None):
         where missing); ``attrs["catalog_resource_id"]`` names the catalogue.
 
         A table read from QuakeML of other tools (:func:`from_obspy`,
-        :func:`~labquake.catalog.quakeml.read_quakeml`) keeps the ObsPy catalogue it was
+        :func:`~labquake.catalog.read_quakeml`) keeps the ObsPy catalogue it was
         read from in ``attrs["obspy_catalog"]``: the result is then that catalogue with
         the table written into copies of its events (see
-        :mod:`labquake.catalog.quakeml`): each row into the event of its
+        ``labquake.catalog.quakeml``): each row into the event of its
         ``resource_id`` (its other origins, magnitudes, picks, amplitudes, uncertainties,
         comments... unchanged, a field the table changed overwritten), a row without
         such an event as a new event, and an event whose row is gone left out.
@@ -274,7 +274,7 @@ def _without_lq(extra) -> dict:
 
 
 def _merged_catalog(prep, events: pd.DataFrame, attrs, kept, who: str, share: bool = False):
-    """The kept catalogue with the table written in (see :mod:`labquake.catalog.quakeml`).
+    """The kept catalogue with the table written in (see ``labquake.catalog.quakeml``).
 
     Each row is written into a deep copy of the kept event of its resource identifier (the
     ``resource_id`` column, else labquake's), or is a new event in labquake's layout; kept
@@ -695,9 +695,9 @@ def from_obspy(catalog, on_missing_origin: str = "skip") -> pd.DataFrame:
     ``focal_mechanism_id``, ``moment_tensor_id``; missing values are NaN.  Units are in
     ``attrs["units"]``, the catalogue's identifier in ``attrs["catalog_resource_id"]``.
     Such a table also keeps a deep copy of ``catalog`` in ``attrs["obspy_catalog"]``
-    (:class:`~labquake.catalog.quakeml.KeptCatalog`), which :func:`to_obspy` and
+    (``labquake.catalog.quakeml.KeptCatalog``), which :func:`to_obspy` and
     ``write_quakeml`` write the table into, so that nothing of the catalogue is lost (see
-    :mod:`labquake.catalog.quakeml`); so does a catalogue that labquake wrote that way
+    ``labquake.catalog.quakeml``); so does a catalogue that labquake wrote that way
     (``lq:layout`` "kept").
 
     Parameters

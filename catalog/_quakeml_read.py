@@ -4,7 +4,7 @@ Every path refuses a document type declaration on the raw bytes before any parse
 then parses with entities, DTDs and network off and refuses a DOCTYPE or a foreign root
 found after parsing.  Files in labquake's layout are read straight from the XML
 (:func:`_read_direct`); any other QuakeML is handed to ObsPy (:func:`read_quakeml_catalog`)
-and converted with :func:`~labquake.catalog.quakeml.from_obspy`.
+and converted with :func:`~labquake.catalog.from_obspy`.
 """
 
 from __future__ import annotations
@@ -250,14 +250,14 @@ def read_quakeml(path, on_missing_origin: str = "skip") -> pd.DataFrame:
     Files in labquake's layout (from :func:`write_quakeml`) are read straight from the
     XML; any other QuakeML (1.2, or 1.0 where ObsPy reads it) goes through ObsPy,
     ``from_obspy(read_quakeml_catalog(path), on_missing_origin)``: one row per event with
-    its standard fields (see :func:`~labquake.catalog.quakeml.from_obspy`) and origin
+    its standard fields (see :func:`~labquake.catalog.from_obspy`) and origin
     times exact to the nanosecond in ``origin_time_ns``.  Both paths give the table of
     ``from_obspy(obspy.read_events(path))`` (but for the nanoseconds), and both refuse
     document type declarations before parsing and parse with entities, DTDs and network
     off (see :func:`read_quakeml_catalog`).  The table of another tool's file keeps the
     ObsPy catalogue read in ``attrs["obspy_catalog"]``, and ``write_quakeml`` writes the
     table back into it: every origin, magnitude, pick, amplitude, uncertainty, comment,
-    custom element... of the file is kept (see :mod:`labquake.catalog.quakeml`); so does
+    custom element... of the file is kept (see ``labquake.catalog.quakeml``); so does
     the table of a file written that way (``lq:layout`` "kept", read through ObsPy).
 
     Parameters

@@ -69,9 +69,9 @@ class KeptCatalog(str):
     derives from a table (every column access, ``copy``, ``assign``, ``iloc``...), copies
     a reference and not the catalogue: ``copy.deepcopy`` returns the handle itself.  The
     catalogue (:attr:`catalog`) is therefore shared by every table derived from the one
-    read, and nothing changes it in place: :func:`~labquake.catalog.quakeml.write_quakeml`
-    and :func:`~labquake.catalog.quakeml.to_obspy` write the table into copies of its
-    events, :func:`~labquake.catalog.quakeml.rewrite_invalid_ids` makes a new handle.
+    read, and nothing changes it in place: :func:`~labquake.catalog.write_quakeml`
+    and :func:`~labquake.catalog.to_obspy` write the table into copies of its
+    events, :func:`~labquake.catalog.rewrite_invalid_ids` makes a new handle.
 
     The handle is a ``str``, a sentence that says what it holds, so that whatever stores
     ``attrs`` as JSON (``write_catalog``'s CSV header and Parquet metadata, pandas'

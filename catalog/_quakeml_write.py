@@ -628,7 +628,7 @@ def write_quakeml(events: pd.DataFrame, path, attrs=None, validate=True) -> Path
     A table read from another tool's QuakeML keeps the ObsPy catalogue it was read from
     (``attrs["obspy_catalog"]``): the file is then ObsPy's serializer of that catalogue
     with the table written in (``to_obspy(events, attrs)``, see
-    :mod:`labquake.catalog.quakeml`), every event, origin, pick, uncertainty... of the file
+    ``labquake.catalog.quakeml``), every event, origin, pick, uncertainty... of the file
     read kept, and validation checks the whole document against ObsPy's RelaxNG schema
     (the file read may hold what the schema refuses: the error names the event, and the
     element of it, that does), and also refuses identifiers of the kept objects that ObsPy

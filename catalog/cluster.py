@@ -298,8 +298,8 @@ def nearest_neighbours(
     q : float, default 0.5
         Split of the magnitude term between T and R.
     r_min : float, optional
-        Distance floor [m]: closer pairs count as ``r_min`` apart (default
-        :func:`default_r_min` of the source centres).
+        Distance floor [m]: closer pairs count as ``r_min`` apart (default: the median
+        gap between the distinct source centres, ``labquake.catalog.cluster.default_r_min``).
     leaf_size : int, default 32
         Events per leaf of the search tree (speed only).
     brute_force : bool, default False
@@ -378,17 +378,21 @@ def nearest_neighbours_map(
     magnitude : array_like of shape (n,)
         Magnitudes.
     depth : array_like of shape (n,), optional
-        Depths [m below sea level].  Given: the hypocentral (straight-line) distance
-        :func:`hypocentral_distance`; otherwise the great-circle epicentral distance
-        :func:`epicentral_distance` (haversine, sphere of radius 6371 km).
+        Depths [m below sea level].  Given: the hypocentral (straight-line) distance;
+        otherwise the great-circle epicentral distance (haversine, sphere of radius
+        6371 km): ``hypocentral_distance`` and ``epicentral_distance`` of
+        ``labquake.catalog.cluster``.
     b : float, default 1.0
         b-value weighting the parent magnitude.
     d_f : float, optional
-        Fractal dimension (default :data:`D_F_DEFAULTS`: 1.6 epicentral, 2.2 hypocentral).
+        Fractal dimension (default 1.6 epicentral, 2.2 hypocentral:
+        ``labquake.catalog.cluster.D_F_DEFAULTS``).
     q : float, default 0.5
         Split of the magnitude term between T and R.
     r_min : float, optional
-        Distance floor [m] (default :func:`default_r_min_map`).
+        Distance floor [m] (default: the 10 % quantile of the distances from a distinct
+        position to its nearest distinct neighbour,
+        ``labquake.catalog.cluster.default_r_min_map``).
     leaf_size : int, default 32
         Events per leaf of the k-d tree (speed only).
     brute_force : bool, default False
@@ -660,37 +664,39 @@ def cluster_events(
     b, q : float
         b-value and T/R split of η (defaults 1, 0.5).
     d_f : float, optional
-        Fractal dimension of the positions; default by distance (:data:`D_F_DEFAULTS`):
-        1 along the fault, 1.6 epicentral (Zaliapin & Ben-Zion 2013), 2.2 hypocentral
-        (Kagan 2007, the correlation dimension of shallow hypocentres).
+        Fractal dimension of the positions; default by distance
+        (``labquake.catalog.cluster.D_F_DEFAULTS``): 1 along the fault, 1.6 epicentral
+        (Zaliapin & Ben-Zion 2013), 2.2 hypocentral (Kagan 2007, the correlation dimension
+        of shallow hypocentres).
     distance : {"auto", "hypocentre", "rupture", "epicentral", "hypocentral"}
         ``"hypocentre"``: along the fault between the ``x_hypo``; ``"rupture"``: from
         the child's hypocentre to the parent's rupture ``[x_min, x_max]``;
         ``"epicentral"``: great-circle distance between the epicentres (haversine
-        formula on a sphere of radius 6371 km, :func:`epicentral_distance`);
-        ``"hypocentral"``: straight-line distance between the hypocentres on that
-        sphere, sqrt((ρ_i − ρ_j)² + 4 ρ_i ρ_j h) with ρ = 6371 km − depth and h the
-        haversine of the central angle (:func:`hypocentral_distance`).  ``"auto"``
-        (default, :func:`resolve_distance`): ``"epicentral"`` when the table has
-        ``latitude`` and ``longitude`` columns, else ``"hypocentre"``.  The choice is
-        in ``attrs["cluster_distance"]`` and ``attrs["cluster_d_f"]``.  Map positions
-        must be finite, latitudes in [-90, 90], longitudes in [-180, 360] (else a
-        ``ValueError`` naming the field, row and value).
+        formula on a sphere of radius 6371 km); ``"hypocentral"``: straight-line distance
+        between the hypocentres on that sphere, sqrt((ρ_i − ρ_j)² + 4 ρ_i ρ_j h) with
+        ρ = 6371 km − depth and h the haversine of the central angle (the functions
+        ``epicentral_distance`` and ``hypocentral_distance`` of
+        ``labquake.catalog.cluster``).  ``"auto"`` (default, ``resolve_distance`` there):
+        ``"epicentral"`` when the table has ``latitude`` and ``longitude`` columns, else
+        ``"hypocentre"``.  The choice is in ``attrs["cluster_distance"]`` and
+        ``attrs["cluster_d_f"]``.  Map positions must be finite, latitudes in [-90, 90],
+        longitudes in [-180, 360] (else a ``ValueError`` naming the field, row and value).
     r_min : float, optional
         Distance floor [m] (default: along the fault, the median gap between distinct
-        source positions, the station spacing for gridded hypocentres; on the map, the
-        median distance from a distinct position to its nearest distinct neighbour,
-        :func:`default_r_min_map`).
+        source positions, the station spacing for gridded hypocentres,
+        ``labquake.catalog.cluster.default_r_min``; on the map, the 10 % quantile of the
+        distances from a distinct position to its nearest distinct neighbour,
+        ``labquake.catalog.cluster.default_r_min_map``).
     threshold_rule : {"antimode", "bayes"}
         Threshold between the 1-D mixture's means: density minimum (default) or equal
         posterior.
     fallback_nsigma, min_weight : float
-        Threshold estimation options (:func:`~labquake.catalog._eta_threshold.estimate_eta0`).
+        Threshold estimation options (``labquake.catalog._eta_threshold.estimate_eta0``).
     leaf_size : int
         Search-tree leaf size (speed only).
     threshold_method : {"auto", "mixture1d", "mixture2d"}
         How η0 is estimated when not given
-        (:func:`~labquake.catalog._eta_threshold.estimate_eta0_auto`).  ``"auto"``
+        (``labquake.catalog._eta_threshold.estimate_eta0_auto``).  ``"auto"``
         (default): the 1-D mixture's antimode when log10 η has two clearly separated
         modes; otherwise, if the links are closer than in time-randomized copies of the
         catalogue, a 2-D Gaussian mixture in (log10 T, log10 R) with as many links below
@@ -699,11 +705,11 @@ def cluster_events(
         ``"mixture2d"``: the 2-D mixture alone.  With map distances the 2-D mixture
         places η0 where the F1 expected under its posteriors is largest, and a clear
         1-D dip only says that the catalogue is clustered (``rule2d="expected-f1"``
-        of :func:`~labquake.catalog._eta_threshold.estimate_eta0_auto`; measured in
+        of ``labquake.catalog._eta_threshold.estimate_eta0_auto``; measured in
         ``docs/families.md``, "Families on the map").
     threshold_rule_2d : {"count", "expected-f1"}, optional
         Override of that choice (``rule2d`` of
-        :func:`~labquake.catalog._eta_threshold.estimate_eta0_auto`); default
+        ``labquake.catalog._eta_threshold.estimate_eta0_auto``); default
         ``"expected-f1"`` with map distances, ``"count"`` along the fault.
 
     Returns

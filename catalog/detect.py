@@ -41,6 +41,8 @@ blocks (or the longest event, if longer).
 from __future__ import annotations
 
 import math
+import os
+import sys
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,7 +51,6 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 from scipy import ndimage
-from tqdm.auto import tqdm
 
 from labquake.data_schema import SchemaError, column_units, open_run, time_weights, validate_run
 from labquake.data_schema.run import DEFAULT_TIME_ORIGIN
@@ -270,6 +271,43 @@ def _read_rows(var: xr.DataArray, a: int, b: int) -> np.ndarray:
     return np.asarray(var[a:b].values)
 
 
+def _progress_bar(iterable, enabled: bool, **options):
+    """``iterable`` itself, or with a tqdm bar when ``enabled``: a widget in a Jupyter
+    notebook that has ipywidgets, else tqdm's text bar (on stderr).
+
+    tqdm is imported here, when a bar is made, not with this module: ``tqdm.auto`` warns
+    (``TqdmWarning``: "IProgress not found") as soon as it is imported in a Jupyter kernel
+    without ipywidgets, whether or not a bar is ever shown.
+    """
+    if not enabled:
+        return iterable
+    from tqdm.std import tqdm
+
+    if _notebook_widgets():
+        from tqdm.notebook import tqdm
+    return tqdm(iterable, **options)
+
+
+def _notebook_widgets() -> bool:
+    """Whether this is a Jupyter notebook's kernel that can show tqdm's widget bar: the
+    conditions of ``tqdm.autonotebook`` (an ipykernel shell, not Qt console or Spyder),
+    and ipywidgets importable (where ``tqdm.autonotebook`` would warn and fall back to
+    the text bar)."""
+    if "ipykernel.zmqshell" not in sys.modules:
+        return False
+    if any(key == "QT_API" or key.startswith("SPYDER") for key in os.environ):
+        return False
+    try:
+        shell = sys.modules["IPython"].get_ipython().__class__.__name__.lower()
+    except Exception:
+        return False
+    if "qt" in shell or "spyder" in shell:
+        return False
+    from tqdm.notebook import IProgress  # None without ipywidgets (no warning on import)
+
+    return IProgress is not None
+
+
 def _detect_chunked(ds, opts, block_rows, progress=False):
     """Streaming detection over time blocks of ``ds``, each row read once.
 
@@ -294,7 +332,7 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
     results = []
     n_negative = (0, 0.0, 0.0)
     starts = range(0, nt, block_rows)
-    bar = tqdm(starts, desc="detect", unit="block", disable=not progress, leave=False)
+    bar = _progress_bar(starts, progress, desc="detect", unit="block", leave=False)
     for a in bar:
         b = min(a + block_rows, nt)
         ra, rb = max(a - M, 0), min(b + M, nt)
@@ -439,7 +477,8 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
         (about 0.4 ms): a value that cuts the run into more than 10 000 blocks where
         larger ones would fit in 64 MB is warned about, with that size.
     progress : bool, default False
-        Show a progress bar over blocks in chunked mode (tqdm; silent when not a terminal).
+        Show a progress bar over blocks in chunked mode (tqdm: a widget in a Jupyter
+        notebook with ipywidgets, else a text bar on stderr).
 
     Returns
     -------

@@ -624,7 +624,7 @@ def etas_sequence_map(
     Parameters
     ----------
     rate : float
-        Background rate [1/s] (default 20 per year, :data:`YEAR`).
+        Background rate [1/s] (default 20 per year; ``YEAR`` is the Julian year [s]).
     duration : float
         Record length [s] (default 10 years).
     region : tuple of 4 floats

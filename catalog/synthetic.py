@@ -157,7 +157,7 @@ def render(
         Background slip rate added everywhere [m/s] (keep it below the detection threshold).
     noise : float or ndarray of shape (n_t, n_x)
         Standard deviation of additive white Gaussian noise on the slip rate [m/s], or a
-        noise field added as it is (e.g. :func:`labquake.catalog.noise.surrogate_noise`, or
+        noise field added as it is (e.g. ``labquake.catalog.noise.surrogate_noise``, or
         a measured record's own fluctuations).
     nan_fraction : float
         Fraction of samples set to NaN, in runs of ``nan_run`` samples at a station.

@@ -142,13 +142,14 @@ def validate_catalog(events: pd.DataFrame, families: bool | None = None) -> None
     ------
     SchemaError
         Naming the column and what was wrong; a duplicated ``event_id`` and an event whose
-        ``t_end`` precedes its ``t_start`` name the event (:func:`check_rows`).
+        ``t_end`` precedes its ``t_start`` name the event
+        (``labquake.data_schema.catalog.check_rows``).
 
     Warns
     -----
     UserWarning
         Rows that repeat an earlier event exactly under another id
-        (:func:`duplicate_events`).
+        (``labquake.data_schema.catalog.duplicate_events``).
     """
     if not isinstance(events, pd.DataFrame):
         raise SchemaError(f"catalogue must be a pandas.DataFrame; got {type(events).__name__}")

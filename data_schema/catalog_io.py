@@ -115,7 +115,7 @@ def read_catalog(path, format: str | None = None) -> pd.DataFrame:
     Known columns get their schema dtypes back (int64, float64, bool, str); units and the
     other attributes are restored in ``events.attrs``.  A column the file declares in
     another unit of its quantity (``attrs["units"]``: ``ms``, ``dyn cm``, ``MPa``...;
-    :mod:`labquake.data_schema.units`) is converted to the schema's SI unit, recorded in
+    ``labquake.data_schema.units``) is converted to the schema's SI unit, recorded in
     ``attrs["units_converted"]`` and warned about.
 
     Raises
@@ -212,7 +212,7 @@ def _refuse_joined(body: str, header: str, first: int, name: str) -> None:
 
 def _to_schema_units(events: pd.DataFrame, declared: dict, name: str) -> None:
     """Convert the columns the file declares in other units than the schema's (a unit of
-    the column's quantity, :mod:`labquake.data_schema.units`) to the schema's, in place;
+    the column's quantity, ``labquake.data_schema.units``) to the schema's, in place;
     record each in ``attrs["units_converted"]`` and say so in one warning.  A unit that is
     unknown or of another quantity is refused before anything is converted."""
     schema = column_units(events.columns)

@@ -93,38 +93,14 @@ nitpicky = True
 # build runs offline, so it has no intersphinx inventories to link them to.
 EXTERNAL = r"(numpy|scipy|pandas|xarray|matplotlib|obspy|dask|distributed|h5py|numba)"
 nitpick_ignore_regex = [(r"py:.*", EXTERNAL + r"(\..*)?")]
-# References in docstrings of labquake.catalog, labquake.data_schema and labquake.stats to
-# objects that the API reference does not document (private modules, a name without its
-# module): {file: [(role, target), ...]}.  Each is to be written as a documented name or as
-# plain code in its docstring; tests/test_docs_build.py fails once an entry is no longer in
-# its file, so that it is removed here.
-UNRESOLVED_REFERENCES = {
-    "catalog/_quakeml_obspy.py": [
-        ("py:class", "labquake.catalog.quakeml.KeptCatalog"),
-        ("py:func", "labquake.catalog.quakeml.read_quakeml"),
-        ("py:mod", "labquake.catalog.quakeml"),
-    ],
-    "catalog/_quakeml_read.py": [
-        ("py:func", "labquake.catalog.quakeml.from_obspy"),
-        ("py:mod", "labquake.catalog.quakeml"),
-    ],
-    "catalog/_quakeml_write.py": [("py:mod", "labquake.catalog.quakeml")],
-    "catalog/cluster.py": [
-        ("py:data", "D_F_DEFAULTS"),
-        ("py:func", "default_r_min"),
-        ("py:func", "default_r_min_map"),
-        ("py:func", "epicentral_distance"),
-        ("py:func", "hypocentral_distance"),
-        ("py:func", "resolve_distance"),
-        ("py:func", "labquake.catalog._eta_threshold.estimate_eta0"),
-        ("py:func", "labquake.catalog._eta_threshold.estimate_eta0_auto"),
-    ],
-    "catalog/sequences.py": [("py:data", "YEAR")],
-    "catalog/synthetic.py": [("py:func", "labquake.catalog.noise.surrogate_noise")],
-    "data_schema/catalog.py": [("py:func", "check_rows"), ("py:func", "duplicate_events")],
-    "data_schema/catalog_io.py": [("py:mod", "labquake.data_schema.units")],
-    "stats/plots.py": [("py:func", "mc_maxc"), ("py:func", "omori_fit")],
-}
+# References in docstrings to objects that the API reference does not document (private
+# modules, a name without its module), let through while they wait to be fixed:
+# {file: [(role, target), ...]}, e.g. {"catalog/cluster.py": [("py:func", "default_r_min")]}.
+# None is waiting: a new one is best written at once as the documented name (what the
+# package's __all__ exports: :func:`labquake.stats.mc_maxc`) or as plain ``code``.
+# tests/test_docs_build.py fails once an entry is no longer in its file, so that it is
+# removed here.
+UNRESOLVED_REFERENCES = {}
 nitpick_ignore = [ref for refs in UNRESOLVED_REFERENCES.values() for ref in refs]
 
 # the modules of the API reference (api/index.md lists the same), each object documented

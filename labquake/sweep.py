@@ -601,7 +601,8 @@ def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
     out_dir : path
         Output folder: ``runs/<run_id>/run.nc`` (+ checkpoint, ``events.csv``,
         ``sweep.json``), ``catalog.csv``, ``catalog.xml``, ``summary.csv``,
-        ``statistics.csv`` and ``campaign.toml`` (a copy of the campaign).
+        ``statistics.csv``, ``campaign.toml`` (a copy of the campaign) and ``report/``
+        (see ``report``).
     scheduler : str or distributed.Client, optional
         A running Dask scheduler: its address (``tcp://host:8786``), to which the sweep
         connects a client of its own and closes it at the end, or a ``distributed.Client``
@@ -619,6 +620,14 @@ def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
         A line on stderr with the campaign's projected wall time first, one when the
         workers' numba compiles labquake's kernels (a cold cache: said once, however many
         workers compile), and one per finished run.
+    report : bool
+        Write what ``labquake report`` writes for the complete runs and their catalogues
+        into ``out_dir/report`` (``labquake.report.report``: ``report.csv`` and
+        ``report.md``, one column per run named by its run id, and the figures; with
+        several runs each run's in ``report/<run_id>/`` and the trends against σ3 in
+        ``trends.png``), again at every call.  True (default); False skips it
+        (``labquake sweep --no-report``).  A report that fails does not fail the sweep:
+        its error goes to ``report/error.txt`` and to stderr, and the results stand.
 
     Returns
     -------

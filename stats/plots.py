@@ -46,7 +46,7 @@ def plot_frequency_magnitude(magnitudes, delta_m: float, *, mc=None, method="cla
     delta_m : float
         Bin width.
     mc : float, optional
-        Completeness magnitude; default :func:`mc_maxc`.
+        Completeness magnitude; default :func:`labquake.stats.mc_maxc`.
     method : str, optional
         b-value estimator (see :func:`labquake.stats.b_value`).
     """
@@ -89,7 +89,7 @@ def plot_omori(
         Window [s], ``t_start > 0`` for the logarithmic axis (0 is replaced by the first
         event time).
     fit : OmoriFit, optional
-        Default: :func:`omori_fit` on the window.
+        Default: :func:`labquake.stats.omori_fit` on the window.
     n_families : int, optional
         The times are those of this many families stacked: the title says so and K (the
         productivity of the stack, the sum of the families') is labelled as such.
