@@ -119,7 +119,7 @@ def _listing(folder: Path) -> list:
 
 @pytest.mark.parametrize("setting, message", [
     ("t_end=5e-6", "scene key 't_end' is 5e-06 s, not after the isotropic stage "
-                   "('isotropic_duration' is 1e-05 s)"),
+                   "('isotropic_duration' is 3e-05 s)"),
     ("poisson_ratio=0.5", "scene key 'poisson_ratio' is 0.5; expected -1 < poisson_ratio < 0.5"),
     ("seed=-2", "scene key 'seed' is -2; expected >= 0"),
     # (the grain-size rescaling of k and the gaps divided by it first: a ZeroDivisionError)
@@ -136,13 +136,13 @@ def test_run_and_sweep_refuse_t_end_inside_the_isotropic_stage(tmp_path, capsys)
     out = tmp_path / "labquake-run"
     assert main(["run", "--t-end", "5e-6", "-o", str(out)]) == 2
     line = _one_error_line(capsys.readouterr().err, "labquake run: error: scene key 't_end' is")
-    assert "'isotropic_duration' is 1e-05 s" in line
+    assert "'isotropic_duration' is 3e-05 s" in line
     assert not out.exists()
     campaign = tmp_path / "c.toml"
     campaign.write_text('scene = "demo"\n[grid]\nt_end = [50e-6, 4e-6]\n')
     assert main(["sweep", str(campaign), "-o", str(tmp_path / "sweep")]) == 2
     line = _one_error_line(capsys.readouterr().err, "labquake sweep: error: ")
-    assert "'t_end' is 4e-06 s" in line and "'isotropic_duration' is 1e-05 s" in line
+    assert "'t_end' is 4e-06 s" in line and "'isotropic_duration' is 3e-05 s" in line
     assert not (tmp_path / "sweep").exists()
 
 

@@ -44,14 +44,14 @@ def test_grid_product_gives_the_runs_in_file_order(tmp_path):
     c = load_campaign(_campaign(tmp_path, """
         scene = "demo"
         [overrides]
-        t_end = 2e-5
+        t_end = 4e-5
         [grid]
         sigma3 = [45e6, 90e6, 180e6]
         seed = [0, 1]
     """))  # fmt: skip
     ids = [r.run_id for r in c.runs]
     assert ids == [f"sigma3={s}_seed={k}" for s in ("4.5e+07", "9e+07", "1.8e+08") for k in (0, 1)]
-    assert c.runs[3].overrides == {"t_end": 2e-5, "sigma3": 90e6, "seed": 1}
+    assert c.runs[3].overrides == {"t_end": 4e-5, "sigma3": 90e6, "seed": 1}
     assert c.name == "campaign" and c.threshold_factor == 5.0 and c.threshold is None
     scenes = resolve_scenes(c)
     assert scenes["sigma3=1.8e+08_seed=1"].sigma3 == 180e6
@@ -104,7 +104,7 @@ def test_explicit_runs_and_a_scene_path_beside_the_campaign(tmp_path):
         ('scene = "demo"\n[grid]\nseed = [1, 1]', "[grid] key 'seed' lists 1 more than once"),
         ('scene = "demo"\n[overrides]\nseed = 1\n[grid]\nseed = [0, 2]',
          "key 'seed' is both in [overrides] and in [grid]"),
-        ('scene = "demo"\n[grid]\nt_end = [1e-5, 1.0e-5]', "lists 1e-05 more than once"),
+        ('scene = "demo"\n[grid]\nt_end = [4e-5, 4.0e-5]', "lists 4e-05 more than once"),
         ('scene = "demo"\n[detect]\nthreshold_factr = 2', "unknown [detect] key 'threshold_factr'"),
         ('scene = "demo"\n[detect]\nthreshold = -1', "[detect] key 'threshold' is -1"),
         ('scene = "demo"\noverrides = 3', "'overrides' is 3; expected a table"),
