@@ -62,6 +62,8 @@ from ._dynamics_kernels import (
     _displacement_range,
     _drift_range,
     _kick_total_range,
+    _update_nodes_range,
+    _update_vertices_range,
     _work_and_kick_range,
     kinetic_energy,
     pressure_force,
@@ -79,27 +81,14 @@ def _update_vertices(
     body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q, point_v,
     point_invm, n_vert, vert_pos, vert_vel, vert_invm,
 ):  # fmt: skip
+    """The CPU's vertex update (``_update_vertices_range``), one vertex per thread."""
     i = cuda.grid(1)
-    if i >= n_vert:
-        return
-    p = vert_point[i]
-    if p >= 0:
-        vert_pos[i, 0] = point_q[p, 0]
-        vert_pos[i, 1] = point_q[p, 1]
-        vert_vel[i, 0] = point_v[p, 0]
-        vert_vel[i, 1] = point_v[p, 1]
-        vert_invm[i] = point_invm[p]
-        return
-    b = vert_body[i]
-    c = math.cos(body_q[b, 2])
-    s = math.sin(body_q[b, 2])
-    rx = c * vert_local[i, 0] - s * vert_local[i, 1]
-    ry = s * vert_local[i, 0] + c * vert_local[i, 1]
-    vert_pos[i, 0] = body_q[b, 0] + rx
-    vert_pos[i, 1] = body_q[b, 1] + ry
-    vert_vel[i, 0] = body_v[b, 0] - body_v[b, 2] * ry
-    vert_vel[i, 1] = body_v[b, 1] + body_v[b, 2] * rx
-    vert_invm[i] = body_invm[b, 0]
+    if i < n_vert:
+        _update_vertices_range(
+            i, i + 1, _host(body_q), _host(body_v), _host(body_invm), _host(vert_body),
+            _host(vert_local), _host(vert_point), _host(point_q), _host(point_v),
+            _host(point_invm), _host(vert_pos), _host(vert_vel), _host(vert_invm),
+        )  # fmt: skip
 
 
 @cuda.jit
@@ -107,16 +96,14 @@ def _update_nodes(
     node_va, node_vb, node_xi, vert_pos, vert_vel, vert_invm, n_nodes, node_pos, node_vel,
     node_invm,
 ):  # fmt: skip
+    """The CPU's node update (``_update_nodes_range``), one node per thread."""
     n = cuda.grid(1)
-    if n >= n_nodes:
-        return
-    a = node_va[n]
-    b = node_vb[n]
-    xi = node_xi[n]
-    for d in range(2):
-        node_pos[n, d] = (1.0 - xi) * vert_pos[a, d] + xi * vert_pos[b, d]
-        node_vel[n, d] = (1.0 - xi) * vert_vel[a, d] + xi * vert_vel[b, d]
-    node_invm[n] = (1.0 - xi) * vert_invm[a] + xi * vert_invm[b]
+    if n < n_nodes:
+        _update_nodes_range(
+            n, n + 1, _host(node_va), _host(node_vb), _host(node_xi), _host(vert_pos),
+            _host(vert_vel), _host(vert_invm), _host(node_pos), _host(node_vel),
+            _host(node_invm),
+        )  # fmt: skip
 
 
 @cuda.jit
