@@ -138,18 +138,23 @@ def _labquake(*args, cwd):
     return subprocess.run([str(script), *args], capture_output=True, text=True, cwd=cwd)
 
 
+def _refused_for_invalid_ids(proc, command):
+    """One line, exit 2, nothing on stdout, naming the first invalid id and the count."""
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+    assert proc.stderr.startswith(
+        f"labquake {command}: error: 'origin_id' at row 0 is 'smi:orig2', not a QuakeML "
+        "resource identifier"
+    )
+    assert "3 identifiers of the catalogue are not" in proc.stderr
+
+
 def test_export_of_quakeml_with_invalid_ids_through_the_console_script(tmp_path):
     # ObsPy's own test file: origin, magnitude and focal mechanism ids without authority
     src = Path(obspy.__file__).parent / "io/quakeml/tests/data/preferred.xml"
     # validated by default: refused, one line naming the first and the count, no file
     proc = _labquake("export", str(src), "--format", "quakeml", "-o", "a.xml", cwd=tmp_path)
-    assert proc.returncode == 2 and proc.stdout == ""
-    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
-    assert proc.stderr.startswith(
-        "labquake export: error: 'origin_id' at row 0 is 'smi:orig2', not a QuakeML resource "
-        "identifier"
-    )
-    assert "3 identifiers of the catalogue are not" in proc.stderr
+    _refused_for_invalid_ids(proc, "export")
     assert "--rewrite-ids" in proc.stderr and "--no-validate" in proc.stderr
     assert "validate=False" not in proc.stderr  # the CLI's words, not the API's
     assert not (tmp_path / "a.xml").exists()
@@ -187,13 +192,7 @@ def test_cluster_rewrites_invalid_ids_or_refuses_them_before_clustering(tmp_path
     src = Path(obspy.__file__).parent / "io/quakeml/tests/data/preferred.xml"
     # a QuakeML output: refused in one line that names the option, before any clustering
     proc = _labquake("cluster", str(src), "-o", "a.xml", cwd=tmp_path)
-    assert proc.returncode == 2 and proc.stdout == ""
-    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
-    assert proc.stderr.startswith(
-        "labquake cluster: error: 'origin_id' at row 0 is 'smi:orig2', not a QuakeML resource "
-        "identifier"
-    )
-    assert "3 identifiers of the catalogue are not" in proc.stderr
+    _refused_for_invalid_ids(proc, "cluster")
     assert proc.stderr.rstrip().endswith(
         "--rewrite-ids replaces them with valid smi:local/ ones "
         "(the originals kept in <column>_original columns)"

@@ -150,13 +150,17 @@ def test_group_validation():
         validate_run(h, group="histories")
 
 
-def test_open_run_errors(tmp_path):
+def _refuses_missing_and_junk_files(opener, tmp_path):
     with pytest.raises(FileNotFoundError, match="does not exist"):
-        open_run(tmp_path / "nope.nc")
+        opener(tmp_path / "nope.nc")
     junk = tmp_path / "junk.nc"
     junk.write_text("not a netcdf file")
     with pytest.raises(SchemaError, match="not a readable netCDF-4/HDF5 run file"):
-        open_run(junk)
+        opener(junk)
+
+
+def test_open_run_errors(tmp_path):
+    _refuses_missing_and_junk_files(open_run, tmp_path)
     path = tmp_path / "run.nc"
     write_run(fault_dataset(np.zeros((3, 2))), path)
     with pytest.raises(SchemaError, match="no group 'grains'"):
@@ -212,12 +216,7 @@ def test_open_run_tree_aligns_the_groups_that_open_datatree_refuses(tmp_path):
 def test_open_run_tree_errors_name_the_file(tmp_path):
     from labquake.data_schema import open_run_tree
 
-    with pytest.raises(FileNotFoundError, match="does not exist"):
-        open_run_tree(tmp_path / "nope.nc")
-    junk = tmp_path / "junk.nc"
-    junk.write_text("not a netcdf file")
-    with pytest.raises(SchemaError, match="not a readable netCDF-4/HDF5 run file"):
-        open_run_tree(junk)
+    _refuses_missing_and_junk_files(open_run_tree, tmp_path)
     path = tmp_path / "run.nc"
     history = _history()
     history["sigma1"].attrs["units"] = "MPa"
