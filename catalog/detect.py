@@ -30,7 +30,8 @@ fault, so non-uniform sampling and station spacing are exact for piecewise-const
 Missing samples (NaN): runs of at most ``max_gap`` samples at a station are filled by
 linear interpolation in time (the event is flagged ``gap``); longer runs are treated as
 "no data": they never seed or grow an event, and an event that touches one is flagged
-``gap`` and ``truncated``.
+``gap`` and ``truncated``; the catalogue's ``attrs["missing_samples"]`` counts their
+station-samples (an event wholly inside them is not in the catalogue).
 
 Chunked mode (``block_rows``) reads the run file in time blocks, stitches regions across
 block edges (union–find on the boundary rows) and measures each event from a window of the
@@ -330,7 +331,7 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
     buf0 = 0
     done: set[tuple[int, int]] = set()
     results = []
-    n_negative = (0, 0.0, 0.0)
+    n_negative = (0, 0.0, 0.0, 0)
     starts = range(0, nt, block_rows)
     bar = _progress_bar(starts, progress, desc="detect", unit="block", leave=False)
     for a in bar:
@@ -392,17 +393,21 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
 
 def _count_negative(v: np.ndarray, opts: DetectOptions) -> tuple:
     """Samples slipping faster than the threshold in the negative sense, with the fastest
-    slip rate of each sense: ``(count, fastest backwards (>= 0), fastest forwards)``."""
+    slip rate of each sense, and the samples without data left once short gaps are filled
+    (``v`` is the filled slip rate): ``(count, fastest backwards (>= 0), fastest forwards,
+    missing)``."""
     with np.errstate(invalid="ignore"):
         n = int(np.count_nonzero(v < -opts.threshold))
-    finite = v[np.isfinite(v)] if v.size else v
-    if not finite.size:
-        return n, 0.0, 0.0
-    return n, max(0.0, -float(finite.min())), max(0.0, float(finite.max()))
+    finite = np.isfinite(v)
+    missing = int(v.size - np.count_nonzero(finite))
+    if missing == v.size:
+        return n, 0.0, 0.0, missing
+    f = v[finite]
+    return n, max(0.0, -float(f.min())), max(0.0, float(f.max())), missing
 
 
 def _add_negative(a: tuple, b: tuple) -> tuple:
-    return a[0] + b[0], max(a[1], b[1]), max(a[2], b[2])
+    return a[0] + b[0], max(a[1], b[1]), max(a[2], b[2]), a[3] + b[3]
 
 
 # a record slipping against the convention has its fastest slips backwards: they exceed the
@@ -417,7 +422,7 @@ def _warn_negative_sense(negative: tuple, n_event_samples: int, n_events: int,
     hold, and the fastest of them outpace the fastest forward slip by
     :data:`BACKWARD_PEAK_FACTOR`: the run's slip rate has the sign opposite to the
     convention (positive in the sense of loading), and its events are missed."""
-    n_negative, back, forth = negative
+    n_negative, back, forth, _ = negative
     if n_negative == 0 or n_negative <= n_event_samples:
         return
     if back < BACKWARD_PEAK_FACTOR * forth:
@@ -535,7 +540,7 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
             )  # fmt: skip
         tau = np.asarray(ds["shear_stress"].values) if "shear_stress" in ds.variables else None
         m = _detect_array(v, tau, t, x, opts) if t.size and x.size else np.empty((0, K.N_FIELDS))
-        n_negative = _count_negative(v, opts)
+        n_negative = _count_negative(_prepare(v, opts)[0] if np.isnan(v).any() else v, opts)
     _warn_negative_sense(n_negative, int(m[:, K.F_NSAMP].sum()), len(m), opts)
     vr_max = opts.max_rupture_velocity
     if vr_max is None:
@@ -546,6 +551,9 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
             "units": column_units(events.columns),
             "threshold": opts.threshold,
             "threshold_off": opts.threshold_off,
+            # station-samples without data (NaN runs longer than max_gap): never searched
+            "missing_samples": int(n_negative[3]),
+            "max_gap": int(opts.max_gap),
             "max_rupture_velocity": math.inf if vr_max is None else float(vr_max),
             "shear_modulus": G,
             "out_of_plane_width": W,

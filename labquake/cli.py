@@ -154,6 +154,12 @@ def _cmd_detect(args) -> int:
     flags = describe_flags(events, _loading_start(Path(args.run)))
     out = _detect_output(args)
     write_catalog(events, out)
+    missing = int(events.attrs.get("missing_samples", 0))
+    if missing:
+        flags += ("; " if flags else "") + (
+            f"{missing} station-samples without data (NaN runs longer than max_gap = "
+            f"{events.attrs.get('max_gap')} samples) were not searched"
+        )
     print(f"{len(events)} events -> {out}" + (f"; {flags}" if flags else ""))
     return 0
 

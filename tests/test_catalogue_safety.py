@@ -324,6 +324,20 @@ def test_ringing_as_fast_both_ways_is_not_taken_for_a_reversed_record():
         detect_events(ds, 0.5)
 
 
+def test_detect_command_says_how_much_of_the_record_has_no_data(tmp_path, capsys):
+    """A run whose stations lost data for longer than max_gap: those samples are never
+    searched (an event inside them is not there), and the summary line says how many."""
+    ds = _one_rupture()
+    ds["slip_rate"].values[40:46, 2:5] = np.nan  # 6 samples at 3 stations
+    write_run(ds, tmp_path / "holed.nc")
+    assert main(["detect", str(tmp_path / "holed.nc"), "--threshold", "0.5", "-o",
+                 str(tmp_path / "ev.csv")]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert out.startswith(f"1 events -> {tmp_path / 'ev.csv'}; ")
+    assert "18 station-samples without data (NaN runs longer than max_gap = 1 samples) were " \
+        "not searched" in out
+
+
 def test_detect_command_warns_of_a_reversed_slip_sense(tmp_path, capsys):
     write_run(_one_rupture(-1.0), tmp_path / "reversed.nc")
     with pytest.warns(UserWarning, match="slips against the convention"):

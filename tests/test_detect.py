@@ -164,6 +164,10 @@ def test_nan_gaps_never_create_or_split_events():
     holed = clean.assign(slip_rate=(("time", "x"), v, clean.slip_rate.attrs))
     ev = detect_events(holed, THRESHOLD, max_gap=2)
     assert len(ev) == 1 and bool(ev.gap[0]) and bool(ev.truncated[0])
+    # the catalogue says how much of the record was not searched: the 5-sample run only
+    # (the short gaps are filled), the same in the chunked mode
+    assert ev.attrs["missing_samples"] == 5 and ev.attrs["max_gap"] == 2
+    assert detect_events(clean, THRESHOLD).attrs["missing_samples"] == 0
     assert np.isfinite(ev[["moment", "magnitude", "slip_mean", "energy_dissipated"]]).all(axis=None)
     assert ev.moment[0] < ev_clean.moment[0]
     assert ev.moment[0] == pytest.approx(ev_clean.moment[0], rel=0.01)  # one station in ~60
@@ -335,6 +339,7 @@ def test_chunked_equals_in_memory(tmp_path_factory, rng, block, options, nan_run
     a = detect_events(path, 1.0, 0.5, **options)
     b = detect_events(path, 1.0, 0.5, block_rows=block, **options)
     pd.testing.assert_frame_equal(a, b, check_exact=True)
+    assert a.attrs["missing_samples"] == b.attrs["missing_samples"]
 
 
 def test_infinite_slip_rate_is_refused_and_all_nan_warns():
