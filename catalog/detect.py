@@ -227,8 +227,12 @@ def _first_seed_pixels(lab: np.ndarray, v: np.ndarray, threshold: float):
 
 
 def _detect_array(v_raw, tau_raw, t, x, opts):
-    """In-memory detection: returns the measurement matrix (one row per event)."""
+    """In-memory detection: returns the measurement matrix (one row per event) and the
+    tally of :func:`_count_negative` on the filled slip rate."""
     v, nan_orig = _prepare(v_raw, opts)
+    tally = _count_negative(v, opts)
+    if not (t.size and x.size):
+        return np.empty((0, K.N_FIELDS)), tally
     off, grown = _masks(v, opts)
     lab, _ = ndimage.label(grown, structure=_structure(opts))
     lab *= off  # only samples above threshold_off belong to events
@@ -238,7 +242,7 @@ def _detect_array(v_raw, tau_raw, t, x, opts):
     return _measure(
         v, tau, nan_orig, lab, labels, _boxes(objects, labels), t, time_weights(t), x,
         time_weights(x), opts, True, True,
-    )  # fmt: skip
+    ), tally  # fmt: skip
 
 
 # ------------------------------------------------------------------------------ chunked mode
@@ -539,8 +543,7 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
                 UserWarning, stacklevel=2,
             )  # fmt: skip
         tau = np.asarray(ds["shear_stress"].values) if "shear_stress" in ds.variables else None
-        m = _detect_array(v, tau, t, x, opts) if t.size and x.size else np.empty((0, K.N_FIELDS))
-        n_negative = _count_negative(_prepare(v, opts)[0] if np.isnan(v).any() else v, opts)
+        m, n_negative = _detect_array(v, tau, t, x, opts)
     _warn_negative_sense(n_negative, int(m[:, K.F_NSAMP].sum()), len(m), opts)
     vr_max = opts.max_rupture_velocity
     if vr_max is None:

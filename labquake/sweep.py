@@ -390,11 +390,10 @@ def _report_compiling(topic: str | None, run_id: str):
     reported to the sweep's client as an event of ``topic`` (``Worker.log_event``), which
     says it once for all its workers (:func:`_compile_notice`); the worker prints nothing.
     Nothing outside a worker or without a ``topic``."""
-    worker = event = None
+    worker = None
     if topic is not None:
         try:
             from distributed import get_worker
-            from numba.core import event
 
             worker = get_worker()
         except (ImportError, ValueError):  # (not in a worker: no one to tell)
@@ -402,25 +401,14 @@ def _report_compiling(topic: str | None, run_id: str):
     if worker is None:
         yield
         return
+    from labquake.solver.drivers._progress import on_first_compile
 
-    class Compiling(event.Listener):
-        said = False
+    def tell():
+        with contextlib.suppress(Exception):  # (the run goes on, told or not)
+            worker.log_event(topic, {"run_id": run_id, "worker": worker.address})
 
-        def on_start(self, ev):
-            if not self.said:
-                self.said = True
-                with contextlib.suppress(Exception):  # (the run goes on, told or not)
-                    worker.log_event(topic, {"run_id": run_id, "worker": worker.address})
-
-        def on_end(self, ev):
-            pass
-
-    listener = Compiling()
-    event.register("numba:compile", listener)
-    try:
+    with on_first_compile(tell):
         yield
-    finally:
-        event.unregister("numba:compile", listener)
 
 
 @contextlib.contextmanager

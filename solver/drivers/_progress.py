@@ -123,36 +123,45 @@ def estimated_grains(scene) -> float:
 
 
 @contextlib.contextmanager
-def compilation_notice(name: str, enabled: bool = True):
-    """While open, the first kernel that numba compiles (a kernel without cached machine
-    code: the first run after an install or a change of the kernels; a cached one is
-    loaded without an event) is said in one line through :func:`say`.  ``enabled=False``
-    (``-q``): nothing."""
-    listener = None
-    if enabled:
-        try:
-            from numba.core import event
-        except ImportError:  # (a numba without its event API: no notice)
-            event = None
-        if event is not None:
+def on_first_compile(callback):
+    """While open, ``callback()`` once, when numba first compiles a kernel (a kernel
+    without cached machine code; a cached one is loaded without an event).  Nothing with a
+    numba that has no event API."""
+    try:
+        from numba.core import event
+    except ImportError:
+        yield
+        return
 
-            class Notice(event.Listener):
-                said = False
+    class FirstCompile(event.Listener):
+        said = False
 
-                def on_start(self, ev):
-                    if not self.said:
-                        self.said = True
-                        say(f"{name}: numba is compiling the solver's kernels (they are not "
-                            "in its cache: the first run after an install or a change of "
-                            "them); this takes a few minutes, once")  # fmt: skip
+        def on_start(self, ev):
+            if not self.said:
+                self.said = True
+                callback()
 
-                def on_end(self, ev):
-                    pass
+        def on_end(self, ev):
+            pass
 
-            listener = Notice()
-            event.register("numba:compile", listener)
+    listener = FirstCompile()
+    event.register("numba:compile", listener)
     try:
         yield
     finally:
-        if listener is not None:
-            event.unregister("numba:compile", listener)
+        event.unregister("numba:compile", listener)
+
+
+@contextlib.contextmanager
+def compilation_notice(name: str, enabled: bool = True):
+    """While open, the first kernel that numba compiles (the first run after an install or
+    a change of the kernels) is said in one line through :func:`say`.  ``enabled=False``
+    (``-q``): nothing."""
+    if not enabled:
+        yield
+        return
+    with on_first_compile(lambda: say(
+        f"{name}: numba is compiling the solver's kernels (they are not in its cache: the "
+        "first run after an install or a change of them); this takes a few minutes, once"
+    )):  # fmt: skip
+        yield

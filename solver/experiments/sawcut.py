@@ -443,9 +443,8 @@ class SawcutRun:
         through the sample and the plates close slower than :data:`GRIP_SPEED` × the loading
         velocity."""
         s = self.spec
-        load = float(self.sim.body_reaction(self.plates["upper"])[1])
-        return (load > 0.9 * s.sigma3 * s.width
-                and self.closing_speed() < GRIP_SPEED * s.plate_velocity)  # fmt: skip
+        return (self.axial_stress() > 0.9 * s.sigma3
+                and self.plate_speed() < GRIP_SPEED * s.plate_velocity)  # fmt: skip
 
     @property
     def gripped(self) -> bool:
@@ -506,8 +505,12 @@ class SawcutRun:
         apart there by the height of their asperities), which puts them a few percent
         from σ3 at rest on 50 µm grains."""
         s = self.spec
-        load = float(self.sim.body_reaction(self.plates["upper"])[1]) / s.width
-        return abs(load - s.sigma3) / s.sigma3
+        return abs(self.axial_stress() - s.sigma3) / s.sigma3
+
+    def axial_stress(self) -> float:
+        """σ1 as the press measures it [Pa]: the upper plate's force over the sample width
+        (compression > 0)."""
+        return float(self.sim.body_reaction(self.plates["upper"])[1]) / self.spec.width
 
     def sample_shear(self) -> float:
         """Shear stress the sample carries [Pa], as a press measures it: the lateral force
@@ -515,15 +518,11 @@ class SawcutRun:
         return float(-self.sim.body_reaction(self.plates["upper"])[0]) / self.spec.width
 
     def plate_speed(self) -> float:
-        """Speed at which the plates close [m/s] (the stage driver's rest measure).  Both
-        plates are pressure-controlled in stage 1, so the stack as a whole is free in y and
-        drifts under any small imbalance of the loads (the lateral pressure on sides a
-        fraction of a degree off vertical): a rigid motion that is no sign of the sample
-        settling, left out."""
-        return self.closing_speed()
-
-    def closing_speed(self) -> float:
-        """|v_y(upper plate) − v_y(lower plate)| [m/s]."""
+        """Speed at which the plates close, |v_y(upper) − v_y(lower)| [m/s] (the stage
+        driver's rest measure).  Both plates are pressure-controlled in stage 1, so the
+        stack as a whole is free in y and drifts under any small imbalance of the loads
+        (the lateral pressure on sides a fraction of a degree off vertical): a rigid motion
+        that is no sign of the sample settling, left out."""
         v = self.model.point_v
         return float(abs(v[self.plates["upper"], 1].mean() - v[self.plates["lower"], 1].mean()))
 
@@ -578,17 +577,6 @@ class SawcutRun:
         width = q[self.sample_sides["right"], 0].mean() - q[self.sample_sides["left"], 0].mean()
         return float(width * self.sample_height())
 
-    def sample_area(self) -> float:
-        """Area of the sample's material [m² per width]: its continuum triangles and grains."""
-        m = self.model
-        area = 0.0
-        for part in (self.lower, self.upper):
-            tri = m.tri[part.triangles]
-            p = m.point_q[tri]
-            e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
-            area += 0.5 * np.sum(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
-        return float(area + np.sum(m.body_mass[: m.n_grains]) / self.spec.density)
-
     def plate_gap(self) -> float:
         q = self.model.point_q
         return float(q[self.plates["upper"], 1].mean() - q[self.plates["lower"], 1].mean())
@@ -596,6 +584,6 @@ class SawcutRun:
     def loading_history(self) -> dict:
         """σ1 (the upper plate's force over the sample width, compression > 0), σ3, the
         axial strain and the apparent friction (Eqs. 1-3) for the run file's history."""
-        s1 = float(self.sim.body_reaction(self.plates["upper"])[1]) / self.spec.width
+        s1 = self.axial_stress()
         return {"sigma1": s1, "sigma3": self.spec.sigma3, "axial_strain": self.axial_strain(),
                 "friction_apparent": float(friction_apparent(s1, self.spec.sigma3))}  # fmt: skip
