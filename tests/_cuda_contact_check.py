@@ -23,13 +23,16 @@ from labquake.solver.integration.dynamics import Simulation
 from labquake.solver.model import build_model
 
 
-def assembly(nx, ny, plates, seed=5):
-    """Bonded grains perturbed so that bonds are loaded, damaged and some broken."""
+def assembly(nx, ny, plates, seed=5, perturb=True):
+    """Bonded grains perturbed so that bonds are loaded, damaged and some broken (not
+    perturbed: as tessellated)."""
     d = 100e-6
     model = build_model(generate_tessellation(nx * d, ny * d, d, seed=seed), 2700.0,
                         plates=plates)  # fmt: skip
     czm = CZMParams(3.92e15 * 10e-6 / d, 50e6, 10e6, 0.2e-6 * d / 10e-6, 0.4e-6 * d / 10e-6)
     sim = Simulation(model, czm, 1e-12, lost_drop=None)
+    if not perturb:
+        return model, sim
     rng = np.random.default_rng(11)
     model.body_q[:, :2] += rng.normal(scale=2 * czm.delta_res, size=(model.n_bodies, 2))
     model.body_v[:, :2] = rng.normal(scale=1.0, size=(model.n_bodies, 2))
@@ -115,6 +118,72 @@ def simulate() -> dict:
     out["fem"] = fem()
     out["forces"] = forces()
     out["steps"] = time_loop()
+    out["rebuild"] = rebuild()
+    return out
+
+
+def rebuild() -> list:
+    """The device's contact rebuild against the CPU's ``rebuild_contacts``: the first,
+    bonded list of plates and grains (not periodic) from an empty history, then from the
+    list of a perturbed periodic shear assembly at its margin (fresh pairs), with lost
+    contacts left out (``drop_gap``), and at a margin so small that most live contacts are
+    kept unseen (retention and the merge); the node ranges and the bond damage per node
+    of each list besides."""
+    from numba import cuda
+
+    from labquake.solver.contact._cuda_kernels import node_ranges
+    from labquake.solver.contact._cuda_rebuild import DeviceHistory, DeviceRebuild
+    from labquake.solver.contact.history import ContactHistory, rebuild_contacts
+
+    up = cuda.to_device
+    out = []
+
+    def compare(name, sim, old, margin, **kw):
+        m = sim.model
+        cpu, rep = rebuild_contacts(old, m, sim.node_pos, sim.vert_pos, margin,
+                                    sim.czm.delta_lim, convex=sim._convex, **kw)  # fmt: skip
+        dev_rb = DeviceRebuild(m, sim._convex)
+        bond_tol = 1e-9 * m.grain_size if kw.get("initial") else -1.0
+        new, drep = dev_rb.rebuild(
+            DeviceHistory.from_host(old), up(sim.node_pos), up(sim.vert_pos), margin,
+            sim.czm.delta_lim, bond_tol=bond_tol, drop_gap=kw.get("drop_gap"),
+        )  # fmt: skip
+        got = new.to_host()
+        ptr = dev_rb.node_ranges(new).copy_to_host()
+        damage = np.full(m.node_body.size, 0.25)
+        damage_dev = up(damage)
+        dev_rb.bond_damage(new, up(ptr), damage_dev)
+        bonded = cpu.bonded[: cpu.n] == 1
+        np.maximum.at(damage, cpu.node[: cpu.n][bonded], cpu.damage[: cpu.n][bonded])
+        dropped = dev_rb.dropped_host()
+        out.append({
+            "case": name, "n": [int(cpu.n), int(got.n)],
+            "fields": {k: _same(a[: cpu.n], b[: got.n])
+                       for k, a, b in zip(("node", "body", "seg", "t", "dn", "dt", "pn",
+                                           "pt", "damage", "dmax", "slip", "lost", "law",
+                                           "w", "shift", "bonded"),
+                                          _history(cpu), _history(got), strict=True)},
+            "report": [[rep.found, rep.new, rep.retained, rep.dropped_lost],
+                       [drep["found"], drep["new"], drep["retained"], drep["dropped_lost"]]],
+            "dropped_live": drep["dropped_live"],
+            "dropped_same": len(dropped) == len(rep.dropped) and all(
+                _same(a, b) for a, b in zip(dropped, rep.dropped, strict=True)),
+            "node_ranges": _same(ptr, node_ranges(cpu.node, cpu.n, m.node_body.size)),
+            "bond_damage": _same(damage, damage_dev.copy_to_host()),
+            "bonded": int(cpu.bonded[: cpu.n].sum()),
+        })  # fmt: skip
+        return cpu
+
+    _, sim = assembly(5, 4, True, perturb=False)
+    compare("initial", sim, ContactHistory.empty(1), sim.margin, initial=True)
+    run = _small_shear()
+    sim, m = run.sim, run.model
+    m.body_q[:, :2] += np.random.default_rng(1).normal(scale=1e-6, size=(m.n_bodies, 2))
+    sim._update_points()
+    old = sim.contacts
+    compare("fresh", sim, old, sim.margin)
+    compare("drop", sim, old, sim.margin, drop_gap=0.2 * sim.margin)
+    compare("retain", sim, old, 0.3e-6)
     return out
 
 
@@ -223,6 +292,11 @@ def forces() -> list:
     return out
 
 
+def _history(h):
+    """Every field of a contact history (the force kernels' arrays and the bond flags)."""
+    return (*h.kernel_arrays(), h.bonded)
+
+
 def _same(x, y) -> bool:
     return bool(np.array_equal(x, y, equal_nan=True))
 
@@ -263,7 +337,7 @@ def time_loop() -> dict:
         return sim, kept
 
     out = {}
-    for name, build, calls in (("rebuilds", rebuilds, (3,)), ("shear", shear, (3, 3, 3))):
+    for name, build, calls in (("rebuilds", rebuilds, (3, 2)), ("shear", shear, (3, 3, 3))):
         (a, kept_a), (b, kept_b) = build("cpu"), build("cuda")
         assert b.device == "cuda"
         for n in calls:
@@ -279,9 +353,13 @@ def time_loop() -> dict:
                 "points": _same(ma.point_q, mb.point_q) and _same(ma.point_v, mb.point_v),
                 "forces": _same(a.body_fcat, b.body_fcat) and _same(a.point_fcat, b.point_fcat),
                 "work": _same(a.work, b.work),
-                "contacts": all(_same(x, y) for x, y in zip(a.contacts.kernel_arrays(),
-                                                             b.contacts.kernel_arrays(),
-                                                             strict=True)),
+                "contacts": a.contacts.n == b.contacts.n and all(
+                    _same(x[: a.contacts.n], y[: b.contacts.n])
+                    for x, y in zip(_history(a.contacts), _history(b.contacts), strict=True)
+                ),
+                "bond_damage": _same(a.node_damage, b.node_damage),
+                "counters": [a.dropped_lost, a.retained_live, a.dropped_live, a.stuck_walks]
+                == [b.dropped_lost, b.retained_live, b.dropped_live, b.stuck_walks],
                 "stations": all(_same(x, y) for ka, kb in zip(kept_a, kept_b, strict=True)
                                 for x, y in zip(ka, kb, strict=True)),
             },
@@ -339,6 +417,38 @@ def time_loop_arguments() -> dict:
                     bool(m.corotational), *smp[14:18], smp[13], 0, 0.0, *smp[18:22]],
         "_displacement": [m.body_q, m.body_q, m.body_radius, f2, f2, np.zeros(0), 1, 1,
                           np.zeros(2)],
+        "_renew_corners": [sim.vert_pos, m.vert_point, m.seg_a, m.seg_b, m.seg_next,
+                           m.seg_prev, i1, 1, sim.seg_corner],
+    }  # fmt: skip
+
+
+def rebuild_arguments() -> dict:
+    """Arguments of a real call of each rebuild kernel (their types), from a small model."""
+    _, sim = assembly(3, 3, True, perturb=False)
+    m = sim.model
+    i1, f1, u1 = np.zeros(1, np.int64), np.zeros(1), np.zeros(1, np.uint8)
+    ci, cf, cs = np.zeros((3, 4), np.int64), np.zeros((10, 4)), np.zeros((3, 4), np.uint8)
+    gf, gi = np.zeros(3), np.zeros(2, np.int64)
+    pos, vp = sim.node_pos, sim.vert_pos
+    segs = (m.seg_a, m.seg_b)
+    return {
+        "_box_blocks": [vp, 1, np.zeros((1, 4))],
+        "_grid": [np.zeros((1, 4)), 1, 1e-6, 1e-5, 0.0, gf, gi],
+        "_bin_cells": [vp, *segs, 1, 1e-6, 1e-5, 0.0, gf, gi, i1, i1, i1, True],
+        "_scan_pairs": [pos, 1, m.node_body, vp, *segs, m.seg_body, 1e-6, 1e-5, 0.0, i1, i1,
+                        gf, gi, i1, True, ci, f1],
+        "_clear": [u1, 1],
+        "_carry_over": [ci, f1, 1, 4, ci, cf, cs, 1, u1, ci, cf, cs, pos, vp, *segs,
+                        m.node_weight, m.node_body, m.body_kind, i1, 1e-7, -1.0, 1.0, i1],
+        "_flags": [ci, cf, cs, 1, np.zeros(1, np.bool_), -1.0, pos, vp, *segs, m.seg_next,
+                   m.seg_prev, ci, cf, cs, 1, u1, i1, i1],
+        "_compact_index": [i1, i1, 1, i1, i1],
+        "_place": [ci, cf, cs, i1, 1, ci, cf, cs, i1, 1, 4, ci, cf, cs],
+        "_count_live_missing": [ci, cf, cs, 1, ci, 1, 4, i1],
+        "_take_dropped": [ci, cf, i1, 1, i1, i1, f1],
+        "_node_ranges": [ci, 1, 1, i1],
+        "_bond_damage": [i1, 1, cf, cs, f1],
+        "_count_touching": [pos, vp, *segs, m.seg_next, m.seg_prev, i1, i1, f1, 1, i1],
     }  # fmt: skip
 
 
@@ -425,6 +535,12 @@ def ptx() -> dict:
         sig = tuple(numba.typeof(v) for v in values)
         code, _ = cuda.compile_ptx(getattr(S, name).py_func, sig, cc=(9, 0))
         sizes[f"integration.{name}"] = len(code)
+    from labquake.solver.contact import _cuda_rebuild as R
+
+    for name, values in rebuild_arguments().items():
+        sig = tuple(numba.typeof(v) for v in values)
+        code, _ = cuda.compile_ptx(getattr(R, name).py_func, sig, cc=(9, 0))
+        sizes[f"rebuild.{name}"] = len(code)
     for module, table in ((K, calls), (F, fem_calls)):
         for name, values in table.items():
             sig = tuple(numba.typeof(v) for v in values)

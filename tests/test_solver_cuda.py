@@ -98,6 +98,24 @@ def test_the_device_time_loop_is_the_cpu_run_bit_for_bit(simulated, case):
         assert r["servo_points"] > 0 and r["samples_flushed"] == [1, 1]
 
 
+@pytest.mark.parametrize("case", ["initial", "fresh", "drop", "retain"])
+def test_the_device_rebuild_is_the_cpu_list_bit_for_bit(simulated, case):
+    """Every field of the rebuilt list, its counts, the lost contacts left out, the node
+    ranges and the bonds' damage per node equal the CPU's: the first bonded list (plates
+    and grains), fresh pairs of a perturbed periodic assembly, lost contacts left out past
+    a drop gap, and live contacts kept unseen at a margin too small to find them."""
+    r = next(c for c in simulated["rebuild"] if c["case"] == case)
+    assert r["n"][0] == r["n"][1] and r["n"][0] > 0
+    assert all(r["fields"].values()), r["fields"]
+    assert r["report"][0] == r["report"][1]
+    assert r["dropped_same"] and r["dropped_live"] == 0
+    assert r["node_ranges"] and r["bond_damage"]
+    _, new, retained, dropped = r["report"][0]
+    # each case exercises what it names
+    assert {"initial": r["bonded"] > 20, "fresh": new > 10, "drop": dropped > 10,
+            "retain": retained > 100}[case]  # fmt: skip
+
+
 def test_simulation_device_refuses_what_it_cannot_run():
     sys.path.insert(0, str(CHECK.parent))
     import _cuda_contact_check as check

@@ -64,11 +64,50 @@ def segment_distance(px, py, ax, ay, bx, by):
     return math.sqrt((px - qx) ** 2 + (py - qy) ** 2), t
 
 
+@njit(cache=True, inline="always")
+def cell_grid(xmin, xmax, ymin, ymax, margin, cell_size, period):
+    """The broad phase's grid over the vertices' box ``xmin..xmax, ymin..ymax``: its x and
+    y origin, cells along x and y, and cell width along x (a periodic domain tiles one
+    period exactly, with cells at least ``cell_size`` wide, from x = 0)."""
+    xmin -= margin
+    ymin -= margin
+    if period > 0.0:
+        xmin = 0.0
+        nx = max(int(period / cell_size), 1)
+        cell_x = period / nx
+    else:
+        nx = int((xmax + margin - xmin) / cell_size) + 1
+        cell_x = cell_size
+    ny = int((ymax + margin - ymin) / cell_size) + 1
+    return xmin, ymin, nx, ny, cell_x
+
+
+@njit(cache=True, inline="always")
+def segment_cells(s, vert_pos, seg_a, seg_b, margin, cell_size, period, xmin, ymin, nx, ny,
+                  cell_x):  # fmt: skip
+    """The cells segment ``s`` is binned in: its box grown by ``margin``, as the ranges
+    ``i0..i1`` along x (wrapped modulo ``nx`` when periodic) and ``j0..j1`` along y,
+    inclusive (empty when ``j1 < j0``)."""
+    a = seg_a[s]
+    b = seg_b[s]
+    # (int: numba's CUDA target floors to a float)
+    i0 = int(math.floor((min(vert_pos[a, 0], vert_pos[b, 0]) - margin - xmin) / cell_x))  # noqa: RUF046
+    i1 = int(math.floor((max(vert_pos[a, 0], vert_pos[b, 0]) + margin - xmin) / cell_x))  # noqa: RUF046
+    j0 = int((min(vert_pos[a, 1], vert_pos[b, 1]) - margin - ymin) / cell_size)
+    j1 = int((max(vert_pos[a, 1], vert_pos[b, 1]) + margin - ymin) / cell_size)
+    if period > 0.0:
+        i1 = min(i1, i0 + nx - 1)  # a segment longer than the period: every cell
+    else:
+        i0 = max(i0, 0)
+        i1 = min(i1, nx - 1)
+    return i0, i1, max(j0, 0), min(j1, ny - 1)
+
+
 @njit(cache=True)
 def _bin_segments(vert_pos, seg_a, seg_b, margin, cell_size, period):
     """Cell lists of the segments (each in every cell its box, grown by ``margin``,
-    overlaps): the cells' start offsets into the segment list, the list, and the grid
-    (x and y origin, cells along x and y, cell width along x)."""
+    overlaps, :func:`segment_cells`): the cells' start offsets into the segment list, the
+    list, and the grid (:func:`cell_grid`)."""
     n_seg = seg_a.shape[0]
     xmin = np.inf
     ymin = np.inf
@@ -79,18 +118,8 @@ def _bin_segments(vert_pos, seg_a, seg_b, margin, cell_size, period):
         xmax = max(xmax, vert_pos[v, 0])
         ymin = min(ymin, vert_pos[v, 1])
         ymax = max(ymax, vert_pos[v, 1])
-    xmin -= margin
-    ymin -= margin
+    xmin, ymin, nx, ny, cell_x = cell_grid(xmin, xmax, ymin, ymax, margin, cell_size, period)
     periodic = period > 0.0
-    if periodic:
-        # cells tile one period exactly (at least cell_size wide), indices wrap
-        xmin = 0.0
-        nx = max(int(period / cell_size), 1)
-        cell_x = period / nx
-    else:
-        nx = int((xmax + margin - xmin) / cell_size) + 1
-        cell_x = cell_size
-    ny = int((ymax + margin - ymin) / cell_size) + 1
     count = np.zeros(nx * ny + 1, dtype=np.int64)
     cell_seg = np.empty(0, dtype=np.int64)
     for pass_ in range(2):
@@ -100,18 +129,9 @@ def _bin_segments(vert_pos, seg_a, seg_b, margin, cell_size, period):
             fill = count[:-1].copy()
             cell_seg = np.empty(count[nx * ny], dtype=np.int64)
         for s in range(n_seg):
-            a = seg_a[s]
-            b = seg_b[s]
-            i0 = math.floor((min(vert_pos[a, 0], vert_pos[b, 0]) - margin - xmin) / cell_x)
-            i1 = math.floor((max(vert_pos[a, 0], vert_pos[b, 0]) + margin - xmin) / cell_x)
-            j0 = int((min(vert_pos[a, 1], vert_pos[b, 1]) - margin - ymin) / cell_size)
-            j1 = int((max(vert_pos[a, 1], vert_pos[b, 1]) + margin - ymin) / cell_size)
-            if periodic:
-                i1 = min(i1, i0 + nx - 1)  # a segment longer than the period: every cell
-            else:
-                i0 = max(i0, 0)
-                i1 = min(i1, nx - 1)
-            for j in range(max(j0, 0), min(j1, ny - 1) + 1):
+            i0, i1, j0, j1 = segment_cells(s, vert_pos, seg_a, seg_b, margin, cell_size,
+                                           period, xmin, ymin, nx, ny, cell_x)  # fmt: skip
+            for j in range(j0, j1 + 1):
                 for ii in range(i0, i1 + 1):
                     i = ii % nx if periodic else ii
                     c = j * nx + i
@@ -123,95 +143,134 @@ def _bin_segments(vert_pos, seg_a, seg_b, margin, cell_size, period):
     return count, cell_seg, xmin, ymin, nx, ny, cell_x
 
 
+# most foreign bodies within the margin of one node that the broad phase keeps (a node's
+# pairs are a handful; the scan's local arrays have this size)
+MAX_LOCAL = 64
+
+
+@njit(cache=True, inline="always")
+def scan_node(
+    n, node_pos, node_body, vert_pos, seg_a, seg_b, seg_body, margin, cell_size, period,
+    count, cell_seg, xmin, ymin, nx, ny, cell_x, loc_body, loc_seg, loc_dist, loc_t,
+    loc_shift,
+):  # fmt: skip
+    """The pairs of node ``n``: for each foreign body with a segment in the node's cell
+    closer than ``margin``, its nearest such segment, written to ``loc_*[:k]`` sorted by
+    body; returns ``k``.  ``loc_*`` hold :data:`MAX_LOCAL` entries (more bodies than that
+    within the margin of one node cannot happen in a polygon assembly; they are skipped)."""
+    periodic = period > 0.0
+    reach = margin * (1.0 + 1e-6)
+    px = node_pos[n, 0]
+    py = node_pos[n, 1]
+    if periodic:
+        i = int(math.floor(px / cell_x)) % nx  # noqa: RUF046 (a float on CUDA)
+    else:
+        i = int((px - xmin) / cell_size)
+    j = int((py - ymin) / cell_size)
+    if i < 0 or j < 0 or i >= nx or j >= ny:
+        return 0
+    c = j * nx + i
+    own = node_body[n]
+    n_loc = 0
+    for k in range(count[c], count[c + 1]):
+        s = cell_seg[k]
+        body = seg_body[s]
+        if body == own:
+            continue
+        a = seg_a[s]
+        b = seg_b[s]
+        ax = vert_pos[a, 0]
+        ay = vert_pos[a, 1]
+        bx = vert_pos[b, 0]
+        by = vert_pos[b, 1]
+        # the segment's box grown by the margin and a part in 1e6 of it (above the
+        # round-off of either test while the margin exceeds 1e-10 of the coordinates;
+        # the scenes' margins are 1e-4 of them or more): a node outside it is farther
+        # than the margin from every point of the segment, which the distance below
+        # would find (four comparisons instead of a square root and two divisions:
+        # 3 in 4 of a cell's foreign segments are out of reach at the S45)
+        if py - max(ay, by) > reach or min(ay, by) - py > reach:
+            continue
+        shift = 0.0
+        if periodic:
+            shift = period * math.floor((0.5 * (ax + bx) - px) / period + 0.5)
+        if px + shift - max(ax, bx) > reach or min(ax, bx) - (px + shift) > reach:
+            continue
+        dist, t = segment_distance(px + shift, py, ax, ay, bx, by)
+        if dist >= margin:
+            continue
+        slot = -1
+        for m in range(n_loc):
+            if loc_body[m] == body:
+                slot = m
+                break
+        if slot < 0:
+            if n_loc == MAX_LOCAL:
+                continue
+            slot = n_loc
+            n_loc += 1
+            loc_body[slot] = body
+            loc_dist[slot] = np.inf
+        # ties (a node at a shared vertex) go to the lower segment id: deterministic, and
+        # the same whatever the order of the cell's list
+        if dist < loc_dist[slot] or (dist == loc_dist[slot] and s < loc_seg[slot]):
+            loc_dist[slot] = dist
+            loc_seg[slot] = s
+            loc_t[slot] = t
+            loc_shift[slot] = shift
+    # the node's pairs by partner body (insertion sort of a handful): the list comes out
+    # sorted by key (node, body), as the contact history keeps it
+    for m in range(1, n_loc):
+        k = m
+        while k > 0 and loc_body[k - 1] > loc_body[k]:
+            loc_body[k - 1], loc_body[k] = loc_body[k], loc_body[k - 1]
+            loc_seg[k - 1], loc_seg[k] = loc_seg[k], loc_seg[k - 1]
+            loc_dist[k - 1], loc_dist[k] = loc_dist[k], loc_dist[k - 1]
+            loc_t[k - 1], loc_t[k] = loc_t[k], loc_t[k - 1]
+            loc_shift[k - 1], loc_shift[k] = loc_shift[k], loc_shift[k - 1]
+            k -= 1
+    return n_loc
+
+
 @njit(cache=True)
 def _scan_nodes(
     n0, n1, node_pos, node_body, vert_pos, seg_a, seg_b, seg_body, margin, cell_size, period,
     count, cell_seg, xmin, ymin, nx, ny, cell_x, out_node, out_body, out_seg, out_t,
     out_shift, o0, o1,
 ):  # fmt: skip
-    """The pairs of nodes ``n0:n1``, written to ``out_*[o0:o1]``; returns how many there
-    are (more than ``o1 - o0`` on overflow: the rest are not written)."""
-    periodic = period > 0.0
-    # per node: nearest segment of each foreign body among those in its cell
-    max_local = 64
-    loc_body = np.empty(max_local, dtype=np.int64)
-    loc_seg = np.empty(max_local, dtype=np.int64)
-    loc_dist = np.empty(max_local)
-    loc_t = np.empty(max_local)
-    loc_shift = np.zeros(max_local)
+    """The pairs of nodes ``n0:n1`` (:func:`scan_node`), written to ``out_*[o0:o1]``;
+    returns how many there are (more than ``o1 - o0`` on overflow: the rest are not
+    written)."""
+    return _scan_nodes_into(
+        n0, n1, node_pos, node_body, vert_pos, seg_a, seg_b, seg_body, margin, cell_size,
+        period, count, cell_seg, xmin, ymin, nx, ny, cell_x,
+        (out_node, out_body, out_seg), (out_t, out_shift), o0, o1,
+        (np.empty(MAX_LOCAL, dtype=np.int64), np.empty(MAX_LOCAL, dtype=np.int64)),
+        (np.empty(MAX_LOCAL), np.empty(MAX_LOCAL), np.zeros(MAX_LOCAL)),
+    )  # fmt: skip
+
+
+# _nrt=False: no reference counting of the arrays handed to the inlined scan_node for every
+# node (see contact_forces)
+@njit(cache=True, _nrt=False)
+def _scan_nodes_into(
+    n0, n1, node_pos, node_body, vert_pos, seg_a, seg_b, seg_body, margin, cell_size, period,
+    count, cell_seg, xmin, ymin, nx, ny, cell_x, out_i, out_f, o0, o1, loc_i, loc_f,
+):  # fmt: skip
+    out_node, out_body, out_seg = out_i
+    out_t, out_shift = out_f
+    loc_body, loc_seg = loc_i
+    loc_dist, loc_t, loc_shift = loc_f
     found = 0
-    reach = margin * (1.0 + 1e-6)
     if n0 < 0:  # (with the count from 0: LLVM knows n >= 0, see scatter_node_range)
         return 0
     for n_ in range(n1 - n0):
         n = n0 + n_
-        px = node_pos[n, 0]
-        py = node_pos[n, 1]
-        if periodic:
-            i = math.floor(px / cell_x) % nx
-        else:
-            i = int((px - xmin) / cell_size)
-        j = int((py - ymin) / cell_size)
-        if i < 0 or j < 0 or i >= nx or j >= ny:
-            continue
-        c = j * nx + i
-        own = node_body[n]
-        n_loc = 0
-        for k in range(count[c], count[c + 1]):
-            s = cell_seg[k]
-            body = seg_body[s]
-            if body == own:
-                continue
-            a = seg_a[s]
-            b = seg_b[s]
-            ax = vert_pos[a, 0]
-            ay = vert_pos[a, 1]
-            bx = vert_pos[b, 0]
-            by = vert_pos[b, 1]
-            # the segment's box grown by the margin and a part in 1e6 of it (above the
-            # round-off of either test while the margin exceeds 1e-10 of the coordinates;
-            # the scenes' margins are 1e-4 of them or more): a node outside it is farther
-            # than the margin from every point of the segment, which the distance below
-            # would find (four comparisons instead of a square root and two divisions:
-            # 3 in 4 of a cell's foreign segments are out of reach at the S45)
-            if py - max(ay, by) > reach or min(ay, by) - py > reach:
-                continue
-            shift = 0.0
-            if periodic:
-                shift = period * math.floor((0.5 * (ax + bx) - px) / period + 0.5)
-            if px + shift - max(ax, bx) > reach or min(ax, bx) - (px + shift) > reach:
-                continue
-            dist, t = segment_distance(px + shift, py, ax, ay, bx, by)
-            if dist >= margin:
-                continue
-            slot = -1
-            for m in range(n_loc):
-                if loc_body[m] == body:
-                    slot = m
-                    break
-            if slot < 0:
-                if n_loc == max_local:
-                    continue  # more than 64 bodies within the margin of one node: impossible
-                slot = n_loc
-                n_loc += 1
-                loc_body[slot] = body
-                loc_dist[slot] = np.inf
-            # ties (a node at a shared vertex) go to the lower segment id: deterministic
-            if dist < loc_dist[slot] or (dist == loc_dist[slot] and s < loc_seg[slot]):
-                loc_dist[slot] = dist
-                loc_seg[slot] = s
-                loc_t[slot] = t
-                loc_shift[slot] = shift
-        # the node's pairs by partner body (insertion sort of a handful): the list comes
-        # out sorted by key (node, body), as the contact history keeps it
-        for m in range(1, n_loc):
-            k = m
-            while k > 0 and loc_body[k - 1] > loc_body[k]:
-                for arr in (loc_body, loc_seg):
-                    arr[k - 1], arr[k] = arr[k], arr[k - 1]
-                for arr in (loc_dist, loc_t, loc_shift):
-                    arr[k - 1], arr[k] = arr[k], arr[k - 1]
-                k -= 1
+        n_loc = scan_node(
+            n, node_pos, node_body, vert_pos, seg_a, seg_b, seg_body, margin, cell_size,
+            period, count, cell_seg, xmin, ymin, nx, ny, cell_x, loc_body, loc_seg, loc_dist,
+            loc_t, loc_shift,
+        )  # fmt: skip
         for m in range(n_loc):
             if o0 + found < o1:
                 out_node[o0 + found] = n
@@ -331,6 +390,79 @@ def count_missing_sorted(keys, sorted_keys):
     return missing
 
 
+# (not inlined: a call of more than 30 arguments is a *args call in Python's bytecode,
+# which numba cannot inline; it runs for new pairs only)
+@njit(cache=True, error_model="numpy")
+def init_fresh_row(
+    i, out_node, out_body, out_seg, out_shift, node_pos, vert_pos, seg_a, seg_b, node_weight,
+    node_body, body_kind, kinds, d_lim, bond_tol, cohesive_share, c_node, c_body, c_seg,
+    c_shift, c_t, c_dn, c_dt, c_pn, c_pt, c_slip, c_dmax, c_law, c_w, c_damage, c_lost,
+    c_bonded,
+):  # fmt: skip
+    """The fresh state of pair ``i`` (see :func:`init_fresh_contacts`), in row ``i``."""
+    grain, continuum, membrane, plate = kinds[0], kinds[1], kinds[2], kinds[3]
+    node = out_node[i]
+    body = out_body[i]
+    seg = out_seg[i]
+    shift = out_shift[i]
+    c_node[i] = node
+    c_body[i] = body
+    c_seg[i] = seg
+    c_shift[i] = shift
+    px = node_pos[node, 0] + shift
+    py = node_pos[node, 1]
+    ax = vert_pos[seg_a[seg], 0]
+    ay = vert_pos[seg_a[seg], 1]
+    bx = vert_pos[seg_b[seg], 0]
+    by = vert_pos[seg_b[seg], 1]
+    length = math.hypot(bx - ax, by - ay)
+    tx = (bx - ax) / length
+    ty = (by - ay) / length
+    rx = px - ax
+    ry = py - ay
+    t = (rx * tx + ry * ty) / length
+    dn = rx * ty - ry * tx
+    if t < 0.0:
+        dn = math.hypot(rx, ry)
+    elif t > 1.0:
+        dn = math.hypot(px - bx, py - by)
+    c_t[i] = t
+    c_dn[i] = dn
+    c_dt[i] = 0.0
+    c_pn[i] = 0.0
+    c_pt[i] = 0.0
+    c_slip[i] = 0.0
+    c_dmax[i] = d_lim
+    k_node = body_kind[node_body[node]]
+    k_partner = body_kind[body]
+    is_membrane = k_node == membrane or k_partner == membrane
+    is_plate = k_partner == plate
+    is_block = k_node == continuum and k_partner == continuum
+    wall = is_membrane or is_plate or is_block
+    if is_membrane:
+        c_law[i] = LAW_MEMBRANE
+    elif is_plate:
+        c_law[i] = LAW_WALL
+    elif is_block:
+        c_law[i] = LAW_BLOCK
+    else:
+        c_law[i] = LAW_CZM
+    if is_plate:
+        c_w[i] = node_weight[node]
+    elif k_node == grain and k_partner == grain:
+        c_w[i] = cohesive_share * node_weight[node]
+    else:
+        c_w[i] = 0.5 * node_weight[node]
+    bond = not wall and bond_tol >= 0.0 and abs(dn) <= bond_tol and t >= 0.0 and t <= 1.0
+    tie = bond and ((k_node == grain and k_partner == continuum)
+                    or (k_node == continuum and k_partner == grain))  # fmt: skip
+    if tie:
+        c_law[i] = LAW_TIE
+    c_damage[i] = 0.0 if bond else 1.0
+    c_lost[i] = 0 if bond or wall else 1
+    c_bonded[i] = 1 if bond and not tie else 0
+
+
 @njit(cache=True, error_model="numpy")
 def init_fresh_contacts(
     match, out_node, out_body, out_seg, out_shift, node_pos, vert_pos, seg_a, seg_b,
@@ -352,74 +484,16 @@ def init_fresh_contacts(
     start of a run) a cohesive pair whose node projects inside the segment within
     ``bond_tol`` of it is an intact bond (a tie between a grain and a continuum);
     otherwise cohesive pairs are born lost, contacts that start broken when they touch."""
-    grain, continuum, membrane, plate = kinds[0], kinds[1], kinds[2], kinds[3]
     fresh = 0
     for i in range(match.shape[0]):
-        if match[i] >= 0:
-            continue
-        fresh += 1
-        node = out_node[i]
-        body = out_body[i]
-        seg = out_seg[i]
-        shift = out_shift[i]
-        c_node[i] = node
-        c_body[i] = body
-        c_seg[i] = seg
-        c_shift[i] = shift
-        px = node_pos[node, 0] + shift
-        py = node_pos[node, 1]
-        ax = vert_pos[seg_a[seg], 0]
-        ay = vert_pos[seg_a[seg], 1]
-        bx = vert_pos[seg_b[seg], 0]
-        by = vert_pos[seg_b[seg], 1]
-        length = math.hypot(bx - ax, by - ay)
-        tx = (bx - ax) / length
-        ty = (by - ay) / length
-        rx = px - ax
-        ry = py - ay
-        t = (rx * tx + ry * ty) / length
-        dn = rx * ty - ry * tx
-        if t < 0.0:
-            dn = math.hypot(rx, ry)
-        elif t > 1.0:
-            dn = math.hypot(px - bx, py - by)
-        c_t[i] = t
-        c_dn[i] = dn
-        c_dt[i] = 0.0
-        c_pn[i] = 0.0
-        c_pt[i] = 0.0
-        c_slip[i] = 0.0
-        c_dmax[i] = d_lim
-        k_node = body_kind[node_body[node]]
-        k_partner = body_kind[body]
-        is_membrane = k_node == membrane or k_partner == membrane
-        is_plate = k_partner == plate
-        is_block = k_node == continuum and k_partner == continuum
-        wall = is_membrane or is_plate or is_block
-        if is_membrane:
-            c_law[i] = LAW_MEMBRANE
-        elif is_plate:
-            c_law[i] = LAW_WALL
-        elif is_block:
-            c_law[i] = LAW_BLOCK
-        else:
-            c_law[i] = LAW_CZM
-        if is_plate:
-            c_w[i] = node_weight[node]
-        elif k_node == grain and k_partner == grain:
-            c_w[i] = cohesive_share * node_weight[node]
-        else:
-            c_w[i] = 0.5 * node_weight[node]
-        bond = not wall and bond_tol >= 0.0 and abs(dn) <= bond_tol and t >= 0.0 and t <= 1.0
-        tie = bond and (
-            (k_node == grain and k_partner == continuum)
-            or (k_node == continuum and k_partner == grain)
-        )
-        if tie:
-            c_law[i] = LAW_TIE
-        c_damage[i] = 0.0 if bond else 1.0
-        c_lost[i] = 0 if bond or wall else 1
-        c_bonded[i] = 1 if bond and not tie else 0
+        if match[i] < 0:
+            fresh += 1
+            init_fresh_row(
+                i, out_node, out_body, out_seg, out_shift, node_pos, vert_pos, seg_a, seg_b,
+                node_weight, node_body, body_kind, kinds, d_lim, bond_tol, cohesive_share,
+                c_node, c_body, c_seg, c_shift, c_t, c_dn, c_dt, c_pn, c_pt, c_slip, c_dmax,
+                c_law, c_w, c_damage, c_lost, c_bonded,
+            )  # fmt: skip
     return fresh
 
 
@@ -471,6 +545,30 @@ def convex_rigid_bodies(vert_pos, vert_point, seg_a, seg_b, seg_next, seg_body, 
     return convex
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def separation_row(i, node_pos, vert_pos, seg_a, seg_b, seg_next, seg_prev, c_node, c_seg,
+                   c_shift):  # fmt: skip
+    """:func:`separation_bound` of contact ``i``."""
+    n = c_node[i]
+    px = node_pos[n, 0] + c_shift[i]
+    py = node_pos[n, 1]
+    j = c_seg[i]
+    jn = seg_next[j]
+    jp = seg_prev[j]
+    t, g, _, _, _, _ = _frame(px, py, vert_pos, seg_a[j], seg_b[j])
+    tn, gn, _, _, _, _ = _frame(px, py, vert_pos, seg_a[jn], seg_b[jn])
+    tp, gp, _, _, _, _ = _frame(px, py, vert_pos, seg_a[jp], seg_b[jp])
+    if t >= 0.0 and t <= 1.0:
+        bound = g
+    elif t > 1.0 and tn < 0.0:
+        bound = math.hypot(px - vert_pos[seg_b[j], 0], py - vert_pos[seg_b[j], 1])
+    elif t < 0.0 and tp > 1.0:
+        bound = math.hypot(px - vert_pos[seg_a[j], 0], py - vert_pos[seg_a[j], 1])
+    else:
+        bound = max(g, gn, gp)
+    return bound
+
+
 @njit(cache=True, error_model="numpy")
 def separation_bound(node_pos, vert_pos, seg_a, seg_b, seg_next, seg_prev, c_node, c_seg,
                      c_shift, n_contacts):  # fmt: skip
@@ -483,25 +581,18 @@ def separation_bound(node_pos, vert_pos, seg_a, seg_b, seg_next, seg_prev, c_nod
     the largest gap to the three lines (a convex polygon lies inside each of its lines, and
     a gap to a line is 1-Lipschitz).  Negative or zero: the node may be inside."""
     out = np.empty(n_contacts)
-    for i in range(n_contacts):
-        n = c_node[i]
-        px = node_pos[n, 0] + c_shift[i]
-        py = node_pos[n, 1]
-        j = c_seg[i]
-        jn = seg_next[j]
-        jp = seg_prev[j]
-        t, g, _, _, _, _ = _frame(px, py, vert_pos, seg_a[j], seg_b[j])
-        tn, gn, _, _, _, _ = _frame(px, py, vert_pos, seg_a[jn], seg_b[jn])
-        tp, gp, _, _, _, _ = _frame(px, py, vert_pos, seg_a[jp], seg_b[jp])
-        if t >= 0.0 and t <= 1.0:
-            out[i] = g
-        elif t > 1.0 and tn < 0.0:
-            out[i] = math.hypot(px - vert_pos[seg_b[j], 0], py - vert_pos[seg_b[j], 1])
-        elif t < 0.0 and tp > 1.0:
-            out[i] = math.hypot(px - vert_pos[seg_a[j], 0], py - vert_pos[seg_a[j], 1])
-        else:
-            out[i] = max(g, gn, gp)
+    _separation_into(out, node_pos, vert_pos, seg_a, seg_b, seg_next, seg_prev, c_node, c_seg,
+                     c_shift, n_contacts)  # fmt: skip
     return out
+
+
+# _nrt=False: see _scan_nodes_into
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _separation_into(out, node_pos, vert_pos, seg_a, seg_b, seg_next, seg_prev, c_node, c_seg,
+                     c_shift, n_contacts):  # fmt: skip
+    for i in range(n_contacts):
+        out[i] = separation_row(i, node_pos, vert_pos, seg_a, seg_b, seg_next, seg_prev,
+                                c_node, c_seg, c_shift)  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")

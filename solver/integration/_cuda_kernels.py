@@ -18,8 +18,6 @@ with its incidences when it changes (a rebuild).  The time loop is not on the de
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import cuda
 
@@ -31,7 +29,9 @@ from ..contact._cuda_kernels import (
     contact_incidence,
     node_ranges,
 )
+from ..contact._cuda_rebuild import DeviceHistory, DeviceRebuild
 from ..contact._kernels import ACC_FEM, ACC_STRIP, ENERGY_BLOCK
+from ..contact.history import RebuildReport
 from ..continuum._cuda_kernels import (
     REC_FEM,
     _gather_points,
@@ -70,6 +70,7 @@ from ._dynamics_kernels import (
     rigid_groups,
     servo_update,
     strip_force,
+    update_corner_bounds,
 )
 from ._station_kernels import sample_stations
 
@@ -351,13 +352,8 @@ class DeviceForces:
         node_ptr = up(node_ranges(c.node, c.n, self.n_nodes))
         return state, contacts, c.n, node_ptr
 
-    def forces(self, state, contacts, n_contacts, node_ptr, body_fcat, point_fcat, acc,
-               energy, stuck):  # fmt: skip
-        """Every force category of the device state into ``body_fcat``, ``point_fcat``
-        (device arrays, overwritten), the energies into ``acc`` (device); the walks that
-        hit their limit added to ``stuck`` (device, one int64)."""
-        sim = self.sim
-        m = sim.model
+    def update_points(self, state):
+        """The vertices from their owners and the nodes from their segments (device)."""
         f = self.fixed
         s = state
         _update_vertices[_blocks(self.n_vert), THREADS](
@@ -369,6 +365,17 @@ class DeviceForces:
             f["node_va"], f["node_vb"], f["node_xi"], self.vert_pos, self.vert_vel,
             self.vert_invm, self.n_nodes, self.node_pos, self.node_vel, self.node_invm,
         )  # fmt: skip
+
+    def forces(self, state, contacts, n_contacts, node_ptr, body_fcat, point_fcat, acc,
+               energy, stuck):  # fmt: skip
+        """Every force category of the device state into ``body_fcat``, ``point_fcat``
+        (device arrays, overwritten), the energies into ``acc`` (device); the walks that
+        hit their limit added to ``stuck`` (device, one int64)."""
+        sim = self.sim
+        m = sim.model
+        f = self.fixed
+        s = state
+        self.update_points(s)
         contact_forces_device(
             self.node_pos, self.node_vel, self.node_invm, f["node_w"], self.vert_pos,
             self.vert_vel, self.vert_invm, f["seg_a"], f["seg_b"], f["seg_next"],
@@ -598,176 +605,321 @@ def _ranges(n: int) -> int:
     return max((n + ROWS - 1) // ROWS, 1)
 
 
-class DeviceStepper:
-    """:func:`~labquake.solver.integration._dynamics_kernels.run_steps` on the CUDA device,
-    for a :class:`~labquake.solver.integration.dynamics.Simulation` with
-    ``device="cuda"``.
+@cuda.jit
+def _renew_corners(vert_pos, vert_point, seg_a, seg_b, seg_next, seg_prev, rows, n_rows,
+                   corner):  # fmt: skip
+    """The CPU's ``update_corner_bounds`` of one deformable segment per thread."""
+    r = cuda.grid(1)
+    if r < n_rows:
+        update_corner_bounds(_host(vert_pos), _host(vert_point), _host(seg_a), _host(seg_b),
+                             _host(seg_next), _host(seg_prev), _host(rows)[r:r + 1],
+                             _host(corner))  # fmt: skip
 
-    :meth:`run_steps` takes the CPU kernel's arguments and does what it does: velocity
-    Verlet with every force category of :class:`DeviceForces`, rigid groups, the step's
-    work by categories, the servo, the fault stations, the recorded energies, stopping
-    early when a body or point has moved more than the rebuild distance or the station
-    buffers are full.  The state goes to the device at the call and comes back at its end
-    (the host rebuilds the contact list between calls); inside, the host launches the
-    kernels and reads one number a step (the largest displacement).  Each update is the
-    CPU's function on the same data in the same order: under numba's CUDA simulator the
-    run is the CPU run bit for bit.
+
+def _copy(dst, src) -> None:
+    """A device-to-device copy of a whole array."""
+    dst.copy_to_device(src)
+
+
+class _DeviceSteps:
+    """What :meth:`DeviceStepper.run` keeps on the device for one call."""
+
+
+class DeviceStepper:
+    """:meth:`~labquake.solver.integration.dynamics.Simulation.run` on the CUDA device, for
+    a :class:`~labquake.solver.integration.dynamics.Simulation` with ``device="cuda"``.
+
+    :meth:`run` does what the CPU's loop does, with the state on the device from the call's
+    start to its end: velocity Verlet with every force category of :class:`DeviceForces`,
+    rigid groups, the step's work by categories, the servo, the fault stations, the
+    recorded energies, and the **contact rebuild** whenever a body or point has moved more
+    than the rebuild distance (:class:`~labquake.solver.contact._cuda_rebuild.
+    DeviceRebuild`: the vertices and nodes updated, the deformable segments' corner bounds
+    renewed, the bonds' damage kept per node, the list rebuilt with its history, lost
+    contacts left out and live ones kept, the node ranges of the gathers).  The host reads
+    one number a step (the largest displacement), a few counts per rebuild, and after each
+    rebuild the stable step is checked on the host (:meth:`~labquake.solver.integration.
+    dynamics.Simulation.check_time_step`, from the new list's geometry and the current
+    positions copied back: the one step of the loop still on the host).  Full station
+    buffers come back to the host and are emptied by the sampler's ``on_full``; everything
+    else comes back at the end of the call.  Each update is the CPU's function on the same
+    data in the same order: under numba's CUDA simulator the run is the CPU run bit for bit.
     """
 
     def __init__(self, sim):
         self.sim = sim
         self.forces = DeviceForces(sim)
+        m = sim.model
+        self.rebuilder = DeviceRebuild(m, sim._convex)
+        soft = getattr(sim, "_soft_corners", None)
+        from .dynamics import CZM_WEIGHTINGS
 
-    def run_steps(self, n_steps, dt, rebuild_distance, *args):
-        a = _RunArgs(*args)
-        if a.split_damp is not None:
-            raise ValueError("split damping is not supported on the CUDA device")
-        up = cuda.to_device
-        f = self.forces
-        f.set_loads(a.press_seg, a.press_p, a.law, a.global_damping)
+        self.cohesive_share = CZM_WEIGHTINGS[sim.czm_weighting]
+        self.soft = cuda.to_device(np.asarray(soft if soft is not None else np.zeros(0),
+                                              np.int64))  # fmt: skip
+        self._spare = None  # the list before the last rebuild, refilled by the next
+
+    # -- the call ---------------------------------------------------------------------
+    def run(self, n_steps: int, record_energy: bool = False):
+        """Advance ``n_steps`` steps (see the class); returns what
+        :meth:`~labquake.solver.integration.dynamics.Simulation.run` returns."""
         sim = self.sim
         m = sim.model
-        state = {
-            "body_q": up(a.body_q), "body_v": up(a.body_v), "body_invm": up(a.body_invm),
-            "point_q": up(a.point_q), "point_v": up(a.point_v),
-            "point_invm": up(a.point_invm), "seg_corner": up(a.seg_corner),
+        if sim.damping != "explicit":
+            raise ValueError("split damping is not supported on the CUDA device")
+        out = np.zeros((n_steps if record_energy else 0, 4))
+        invm2 = np.repeat(m.point_invm[:, None], 2, axis=1)
+        invm2[sim.point_hold] = 0.0
+        rebuild_distance = sim.rebuild_distance
+        sampler = sim.sampler if sim.sampler is not None else _no_sampler()
+        d = self._upload(invm2, out, sampler)
+        done = 0
+        while done < n_steps:
+            steps, moved = self._steps(d, n_steps - done, done, sim.steps, sim.time, sampler)
+            done += steps
+            sim.steps += steps
+            sim.time += steps * sim.dt
+            if sampler.full():
+                self._empty_stations(d, sampler)
+            if d.dropped_gap is not None and 2.0 * moved >= d.dropped_gap:
+                late = self.rebuilder.touching_dropped(self.forces.node_pos,
+                                                       self.forces.vert_pos)  # fmt: skip
+                sim._report_late_drops(moved, late)
+            if moved > rebuild_distance:
+                self._rebuild(d)
+        self._download(d, sampler, record_energy, out)
+        return out if record_energy else None
+
+    def _upload(self, invm2, out, sampler):
+        sim = self.sim
+        m = sim.model
+        f = self.forces
+        f.set_loads(sim.press_seg, sim.press_p, sim.law, sim.global_damping)
+        up = cuda.to_device
+        d = _DeviceSteps()
+        d.state = {
+            "body_q": up(m.body_q), "body_v": up(m.body_v), "body_invm": up(m.body_invm),
+            "point_q": up(m.point_q), "point_v": up(m.point_v),
+            "point_invm": up(m.point_invm), "seg_corner": up(sim.seg_corner),
         }  # fmt: skip
-        # the caller's c_body is not the kernel's business, the rest of the list is
-        contacts = [up(x) for x in a.contacts]
-        node_ptr = up(node_ranges(a.contacts[0], a.n_contacts, f.n_nodes))
-        body_fcat, body_fcat_old = up(a.body_fcat), up(a.body_fcat_old)
-        point_fcat, point_fcat_old = up(a.point_fcat), up(a.point_fcat_old)
-        body_ftot = cuda.device_array(a.body_v.shape)
-        point_ftot = cuda.device_array(a.point_v.shape)
-        invm2 = up(a.point_invm2)
-        acc = up(a.acc)
-        work = up(a.work)
-        stuck = up(np.zeros(1, np.int64))
-        groups = [up(x) for x in (a.group_ptr, a.group_points, a.group_free)]
-        q_ref = (up(a.body_q_ref), up(a.body_radius), up(a.point_q_ref), up(np.zeros(0)))
-        servo = (up(a.servo_points), up(a.servo_params))
-        servo_every = int(a.servo_params[SERVO_EVERY]) if a.servo_points.shape[0] > 0 else 0
-        sampler = [up(x) if isinstance(x, np.ndarray) else x for x in a.sampler]
-        sample_every = int(a.sampler[0])
-        capacity = a.sampler[_BUF_TIME].shape[0]
-        k_sample = int(a.sampler[_BUF_COUNT][0])
-        energy_out = up(a.energy_out) if a.energy_out.shape[0] else None
-        n_b, n_p = a.body_q.shape[0], a.point_q.shape[0]
-        n_parts = [(n + WORK_BLOCK - 1) // WORK_BLOCK for n in (n_b, n_p)]
-        parts = [cuda.device_array((max(n, 1), a.work.shape[0])) for n in n_parts]
-        moved_d = cuda.device_array(_ranges(n_b) + _ranges(n_p))
+        d.hist = DeviceHistory.from_host(sim.contacts)
+        d.node_ptr = self.rebuilder.node_ranges(d.hist)
+        d.node_damage = up(sim.node_damage)
+        d.body_fcat, d.body_fcat_old = up(sim.body_fcat), up(sim.body_fcat_old)
+        d.point_fcat, d.point_fcat_old = up(sim.point_fcat), up(sim.point_fcat_old)
+        d.body_ftot = cuda.device_array(m.body_v.shape)
+        d.point_ftot = cuda.device_array(m.point_v.shape)
+        d.invm2 = up(invm2)
+        d.acc = up(sim.acc)
+        d.work = up(sim.work)
+        d.stuck = up(np.zeros(1, np.int64))
+        d.groups = [up(np.ascontiguousarray(x)) for x in (sim.group_ptr, sim.group_points,
+                                                          sim.group_free)]  # fmt: skip
+        d.q_ref = (up(sim.body_q_ref), up(m.body_radius), up(sim.point_q_ref), up(np.zeros(0)))
+        d.servo = (up(sim.servo_points), up(sim.servo_params))
+        d.servo_every = (int(sim.servo_params[SERVO_EVERY]) if sim.servo_points.shape[0] > 0
+                         else 0)  # fmt: skip
+        arrays = sampler.kernel_arrays()
+        d.sampler = [up(x) if isinstance(x, np.ndarray) else x for x in arrays]
+        d.sample_every = int(arrays[0])
+        d.energy_out = up(out) if out.shape[0] else None
+        n_b, n_p = m.body_q.shape[0], m.point_q.shape[0]
+        d.n_b, d.n_p = n_b, n_p
+        d.n_parts = [(n + WORK_BLOCK - 1) // WORK_BLOCK for n in (n_b, n_p)]
+        d.parts = [cuda.device_array((max(n, 1), sim.work.shape[0])) for n in d.n_parts]
+        d.moved = cuda.device_array(_ranges(n_b) + _ranges(n_p))
+        # the lost contacts the last rebuild left out (host or device made)
+        self.rebuilder.set_dropped(sim._dropped)
+        d.dropped_gap = sim._drop_gap if sim._dropped else None
+        return d
+
+    def _download(self, d, sampler, record_energy, out):
+        sim = self.sim
+        m = sim.model
+        s = d.state
+        for host, dev in (
+            (m.body_q, s["body_q"]), (m.body_v, s["body_v"]), (m.point_q, s["point_q"]),
+            (m.point_v, s["point_v"]), (sim.body_fcat, d.body_fcat),
+            (sim.body_fcat_old, d.body_fcat_old), (sim.point_fcat, d.point_fcat),
+            (sim.point_fcat_old, d.point_fcat_old), (sim.acc, d.acc), (sim.work, d.work),
+            (sim.seg_corner, s["seg_corner"]), (sim.body_q_ref, d.q_ref[0]),
+            (sim.point_q_ref, d.q_ref[2]), (sim.node_damage, d.node_damage),
+        ):  # fmt: skip
+            host[...] = dev.copy_to_host()
+        if record_energy:
+            out[...] = d.energy_out.copy_to_host()
+        arrays = sampler.kernel_arrays()
+        for i in range(14, 22):
+            arrays[i][...] = d.sampler[i].copy_to_host()
+        f = self.forces
+        sim.vert_pos[...] = f.vert_pos.copy_to_host()
+        sim.vert_vel[...] = f.vert_vel.copy_to_host()
+        sim.vert_invm[...] = f.vert_invm.copy_to_host()
+        sim.node_pos[...] = f.node_pos.copy_to_host()
+        sim.node_vel[...] = f.node_vel.copy_to_host()
+        sim.node_invm[...] = f.node_invm.copy_to_host()
+        sim.contacts = d.hist.to_host()
+        sim._spare_contacts = None
+        sim._dropped = self.rebuilder.dropped_host()
+        sim.stuck_walks += int(d.stuck.copy_to_host()[0])
+
+    def _empty_stations(self, d, sampler):
+        """The full station buffers to the host, emptied there by the sampler's
+        ``on_full``, the emptied count back to the device."""
+        arrays = sampler.kernel_arrays()
+        for i in range(14, 22):
+            arrays[i][...] = d.sampler[i].copy_to_host()
+        sampler.on_full()
+        d.sampler[_BUF_COUNT].copy_to_device(arrays[_BUF_COUNT])
+
+    # -- the steps between two rebuilds ---------------------------------------------------
+    def _steps(self, d, n_steps, out_row, step0, time0, sampler):
+        """Steps until ``n_steps`` are done, a body or point has moved more than the
+        rebuild distance, or the station buffers are full; returns the steps done and the
+        largest displacement since the last rebuild."""
+        sim = self.sim
+        m = sim.model
+        f = self.forces
+        state = d.state
+        dt = sim.dt
+        n_b, n_p = d.n_b, d.n_p
         half = 0.5 * dt
+        rebuild_distance = sim.rebuild_distance
+        contacts = d.hist.kernel_arrays()
+        n_contacts = d.hist.n
+        capacity = sampler.capacity if hasattr(sampler, "capacity") else 0
+        k_sample = int(sampler.kernel_arrays()[_BUF_COUNT][0])
+        n_energy = d.energy_out.shape[0] if d.energy_out is not None else 0
         done_steps = n_steps
+        moved = 0.0
         for step in range(n_steps):
-            if step == 0:
-                _first_kick[_blocks(n_b), THREADS](body_fcat, state["body_invm"],
+            if step == 0:  # each stretch starts, as the CPU's run_steps, with a first kick
+                _first_kick[_blocks(n_b), THREADS](d.body_fcat, state["body_invm"],
                                                    state["body_v"], half, n_b)  # fmt: skip
-                _first_kick[_blocks(n_p), THREADS](point_fcat, invm2, state["point_v"], half,
-                                                   n_p)  # fmt: skip
+                _first_kick[_blocks(n_p), THREADS](d.point_fcat, d.invm2, state["point_v"],
+                                                   half, n_p)  # fmt: skip
             else:
                 kb, kp = _blocks(_ranges(n_b)), _blocks(_ranges(n_p))
-                _kick_total[kb, THREADS](body_ftot, state["body_invm"], state["body_v"], half,
-                                         n_b)  # fmt: skip
-                _kick_total[kp, THREADS](point_ftot, invm2, state["point_v"], half, n_p)
-            _rigid_groups[1, 1](*groups, state["point_v"], state["point_invm"])
-            body_fcat, body_fcat_old = body_fcat_old, body_fcat
-            point_fcat, point_fcat_old = point_fcat_old, point_fcat
+                _kick_total[kb, THREADS](d.body_ftot, state["body_invm"], state["body_v"],
+                                         half, n_b)  # fmt: skip
+                _kick_total[kp, THREADS](d.point_ftot, d.invm2, state["point_v"], half, n_p)
+            _rigid_groups[1, 1](*d.groups, state["point_v"], state["point_invm"])
+            d.body_fcat, d.body_fcat_old = d.body_fcat_old, d.body_fcat
+            d.point_fcat, d.point_fcat_old = d.point_fcat_old, d.point_fcat
             _drift[_blocks(_ranges(n_b)), THREADS](state["body_q"], state["body_v"], dt, n_b)
             _drift[_blocks(_ranges(n_p)), THREADS](state["point_q"], state["point_v"], dt, n_p)
-            want_energy = step == n_steps - 1 or step < a.energy_out.shape[0]
-            f.forces(state, contacts, a.n_contacts, node_ptr, body_fcat, point_fcat, acc,
-                     want_energy, stuck)  # fmt: skip
+            row = out_row + step
+            want_energy = step == n_steps - 1 or row < n_energy
+            f.forces(state, contacts, n_contacts, d.node_ptr, d.body_fcat, d.point_fcat, d.acc,
+                     want_energy, d.stuck)  # fmt: skip
             _step_work[1, 1](
-                point_fcat, point_fcat_old, f.fixed["point_vref"], f.fixed["point_vref_src"],
-                state["point_v"], dt, acc, work,
+                d.point_fcat, d.point_fcat_old, f.fixed["point_vref"],
+                f.fixed["point_vref_src"], state["point_v"], dt, d.acc, d.work,
             )  # fmt: skip
             for (fc, fo, invm, vel, ftot, n), part, nb in zip(
-                ((body_fcat, body_fcat_old, state["body_invm"], state["body_v"], body_ftot, n_b),
-                 (point_fcat, point_fcat_old, invm2, state["point_v"], point_ftot, n_p)),
-                parts, n_parts, strict=True,
+                ((d.body_fcat, d.body_fcat_old, state["body_invm"], state["body_v"],
+                  d.body_ftot, n_b),
+                 (d.point_fcat, d.point_fcat_old, d.invm2, state["point_v"], d.point_ftot,
+                  n_p)),
+                d.parts, d.n_parts, strict=True,
             ):  # fmt: skip
                 _work_and_kick_blocks[_blocks(nb), THREADS](fc, fo, invm, vel, dt, part, half,
                                                             ftot, n)  # fmt: skip
-                _add_parts[1, 1](part, nb, work)
-            _rigid_groups[1, 1](*groups, state["point_v"], state["point_invm"])
-            if energy_out is not None and step < a.energy_out.shape[0]:
+                _add_parts[1, 1](part, nb, d.work)
+            _rigid_groups[1, 1](*d.groups, state["point_v"], state["point_invm"])
+            if row < n_energy:
                 _energy_row[1, 1](state["body_v"], state["body_invm"], state["point_v"],
-                                  state["point_invm"], acc, energy_out[step])  # fmt: skip
-            done = a.step0 + step + 1
-            if servo_every > 0 and done % servo_every == 0:
-                _servo[1, 1](point_fcat, state["point_v"], state["point_invm"], *servo, work)
-            if sample_every > 0 and done % sample_every == 0:
+                                  state["point_invm"], d.acc, d.energy_out[row])  # fmt: skip
+            done = step0 + step + 1
+            if d.servo_every > 0 and done % d.servo_every == 0:
+                _servo[1, 1](d.point_fcat, state["point_v"], state["point_invm"], *d.servo,
+                             d.work)  # fmt: skip
+            sampler_d = d.sampler
+            full = False
+            if d.sample_every > 0 and done % d.sample_every == 0:
                 _sample[1, 1](
-                    state["point_q"], state["point_v"], *sampler[1:13], f.fixed["tri"],
+                    state["point_q"], state["point_v"], *sampler_d[1:13], f.fixed["tri"],
                     f.fixed["tri_dndx"], f.fixed["tri_lam"], f.fixed["tri_mu"],
-                    bool(m.corotational), *sampler[14:18], a.sampler[13], k_sample,
-                    a.time0 + (step + 1) * dt, *sampler[18:22],
+                    bool(m.corotational), *sampler_d[14:18], sampler_d[13], k_sample,
+                    time0 + (step + 1) * dt, *sampler_d[18:22],
                 )  # fmt: skip
                 k_sample += 1
-                if k_sample == capacity:
-                    done_steps = step + 1
-                    break
-            _displacement[_blocks(moved_d.shape[0]), THREADS](
-                state["body_q"], q_ref[0], q_ref[1], state["point_q"], q_ref[2], q_ref[3],
-                n_b, n_p, moved_d,
+                full = k_sample == capacity
+            _displacement[_blocks(d.moved.shape[0]), THREADS](
+                state["body_q"], d.q_ref[0], d.q_ref[1], state["point_q"], d.q_ref[2],
+                d.q_ref[3], n_b, n_p, d.moved,
             )  # fmt: skip
-            if moved_d.copy_to_host().max(initial=0.0) > rebuild_distance:
+            moved = float(d.moved.copy_to_host().max(initial=0.0))
+            if full or moved > rebuild_distance:
                 done_steps = step + 1
                 break
-        # back to the caller's arrays: the current forces in body_fcat / point_fcat
-        for host, dev in (
-            (a.body_q, state["body_q"]), (a.body_v, state["body_v"]),
-            (a.point_q, state["point_q"]), (a.point_v, state["point_v"]),
-            (a.body_fcat, body_fcat), (a.body_fcat_old, body_fcat_old),
-            (a.point_fcat, point_fcat), (a.point_fcat_old, point_fcat_old), (a.acc, acc),
-            (a.work, work), *zip(a.contacts, contacts, strict=True),
-        ):  # fmt: skip
-            host[...] = dev.copy_to_host()
-        if energy_out is not None:
-            a.energy_out[...] = energy_out.copy_to_host()
-        for i in (*range(14, 18), *range(18, 22)):
-            a.sampler[i][...] = sampler[i].copy_to_host()
-        # the vertex and node positions of the final state, as the CPU loop leaves them
+        # the sampler's host count follows the device's (full(): the buffers come back)
+        sampler.kernel_arrays()[_BUF_COUNT][0] = k_sample
+        return done_steps, moved
+
+    # -- the rebuild ------------------------------------------------------------------
+    def _rebuild(self, d):
+        """The CPU's ``Simulation._rebuild`` and time-step check, on the device."""
+        sim = self.sim
+        f = self.forces
+        s = d.state
+        f.update_points(s)
+        n_soft = self.soft.shape[0]
+        if n_soft:
+            _renew_corners[_blocks(n_soft), THREADS](
+                f.vert_pos, f.fixed["vert_point"], f.fixed["seg_a"], f.fixed["seg_b"],
+                f.fixed["seg_next"], f.fixed["seg_prev"], self.soft, n_soft, s["seg_corner"],
+            )  # fmt: skip
+        self.rebuilder.bond_damage(d.hist, d.node_ptr, d.node_damage)
+        drop_gap = sim.lost_drop * sim.rebuild_distance if sim.lost_drop else None
+        old = d.hist
+        d.hist, report = self.rebuilder.rebuild(
+            old, f.node_pos, f.vert_pos, sim.margin, sim.czm.delta_lim,
+            cohesive_share=self.cohesive_share, drop_gap=drop_gap,
+            spare=self._spare,
+        )  # fmt: skip
+        self._spare = old
+        d.node_ptr = self.rebuilder.node_ranges(d.hist, d.node_ptr)
+        sim._drop_gap = drop_gap
+        d.dropped_gap = drop_gap if report["dropped_lost"] else None
+        sim.dropped_lost += report["dropped_lost"]
+        sim.retained_live += report["retained"]
+        sim.dropped_live += report["dropped_live"]
+        sim.rebuilds += 1
+        _copy(d.q_ref[0], s["body_q"])
+        _copy(d.q_ref[2], s["point_q"])
+        sim.last_report = RebuildReport(
+            found=report["found"], new=report["new"], retained=report["retained"],
+            reallocations=0, dropped_lost=report["dropped_lost"],
+        )  # fmt: skip
+        self._check_time_step(d)
+
+    def _check_time_step(self, d):
+        """:meth:`~labquake.solver.integration.dynamics.Simulation.check_time_step` of the
+        new list at the current positions (the list's geometry and the positions copied to
+        the host)."""
+        sim = self.sim
+        m = sim.model
+        f = self.forces
+        s = d.state
+        m.body_q[...] = s["body_q"].copy_to_host()
+        m.point_q[...] = s["point_q"].copy_to_host()
         sim.vert_pos[...] = f.vert_pos.copy_to_host()
-        sim.vert_vel[...] = f.vert_vel.copy_to_host()
+        sim.vert_invm[...] = f.vert_invm.copy_to_host()
         sim.node_pos[...] = f.node_pos.copy_to_host()
-        sim.node_vel[...] = f.node_vel.copy_to_host()
-        return done_steps, int(stuck.copy_to_host()[0])
+        sim.node_invm[...] = f.node_invm.copy_to_host()
+        # (the host's list is the device's until the call ends: the bound and, past the
+        # eigenvalue ratio, the eigenvalues read it)
+        self._host_list = sim.contacts = d.hist.to_host(getattr(self, "_host_list", None))
+        sim.check_time_step(sim.dt, _points_current=True)
+
+
+def _no_sampler():
+    from .dynamics import _NO_SAMPLER
+
+    return _NO_SAMPLER
 
 
 # positions of the station buffers in the sampler's kernel_arrays
 _BUF_TIME = 18
 _BUF_COUNT = 21
-
-
-class _RunArgs:
-    """The CPU ``run_steps`` arguments after ``n_steps, dt, rebuild_distance``, by name."""
-
-    def __init__(
-        self, bodies, body_fcat, body_fcat_old, points, point_fcat, point_fcat_old, geometry,
-        strips, contacts, loads, buffers, elements, absorbing, threads, groups, split_damp,
-        work, energy_out, step0, time0, servo, stations,
-    ):  # fmt: skip
-        self.body_q, self.body_v, self.body_invm = bodies.q, bodies.v, bodies.invm
-        self.body_fcat, self.body_fcat_old = body_fcat, body_fcat_old
-        self.body_q_ref, self.body_radius = bodies.q_ref, bodies.radius
-        self.point_q, self.point_v, self.point_invm = points.q, points.v, points.invm
-        self.point_invm2 = points.invm2
-        self.point_fcat, self.point_fcat_old = point_fcat, point_fcat_old
-        self.point_q_ref = points.q_ref
-        self.seg_corner = geometry.seg_corner
-        c = contacts
-        self.contacts = (c.node, c.body, c.seg, c.t, c.dn, c.dt, c.pn, c.pt, c.damage, c.dmax,
-                         c.slip, c.lost, c.law, c.w, c.shift)  # fmt: skip
-        self.n_contacts = int(c.n)
-        self.law = c.laws
-        self.press_seg, self.press_p = loads.press_seg, loads.press_p
-        self.global_damping = loads.global_damping
-        self.acc = buffers.acc
-        self.group_ptr, self.group_points, self.group_free = groups.ptr, groups.points, groups.free
-        self.split_damp = split_damp
-        self.work = work
-        self.energy_out = energy_out
-        self.step0, self.time0 = int(step0), float(time0)
-        self.servo_points, self.servo_params = servo.points, servo.params
-        self.sampler = tuple(stations)

@@ -856,6 +856,8 @@ class Simulation:
             With ``record_energy``: kinetic, elastic CZM, elastic frictional-contact and
             strip strain energy after each step [J/m].
         """
+        if self._device == "cuda":
+            return self._device_stepper().run(n_steps, record_energy)
         m = self.model
         out = np.zeros((n_steps if record_energy else 0, 4))
         invm2 = np.repeat(m.point_invm[:, None], 2, axis=1)
@@ -870,7 +872,7 @@ class Simulation:
             # the array _geometry hands the contact kernel, regrown by a rebuild)
             split_damp = self._damping_arrays() if self._damping == "split" else None
             g = self.kernel_groups(invm2)
-            steps, stuck = self._run_steps()(
+            steps, stuck = K.run_steps(
                 n_steps - done, self.dt, rebuild_distance, g["bodies"], self.body_fcat,
                 self.body_fcat_old, g["points"], self.point_fcat, self.point_fcat_old,
                 g["geometry"], g["strips"], g["contacts"], g["loads"], g["buffers"],
@@ -899,15 +901,13 @@ class Simulation:
                 self.check_time_step(self.dt, _points_current=True)
         return out if record_energy else None
 
-    def _run_steps(self):
-        """The time loop's kernel: the CPU's, or the device's (made once)."""
-        if self._device == "cpu":
-            return K.run_steps
+    def _device_stepper(self):
+        """The device's time loop (made once, on the first call)."""
         if self._stepper is None:
             from ._cuda_kernels import DeviceStepper
 
             self._stepper = DeviceStepper(self)
-        return self._stepper.run_steps
+        return self._stepper
 
     def _check_dropped(self, moved):
         """A point moved at least half the drop gap since the last rebuild (in the step
@@ -920,7 +920,10 @@ class Simulation:
         # (the step's force evaluation left node_pos and vert_pos at these positions)
         gap = separation_bound(self.node_pos, self.vert_pos, m.seg_a, m.seg_b, m.seg_next,
                                m.seg_prev, node, seg, shift, node.size)  # fmt: skip
-        late = int((gap <= 0.0).sum())
+        return self._report_late_drops(moved, int((gap <= 0.0).sum()))
+
+    def _report_late_drops(self, moved, late):
+        """Count, and the first time say, ``late`` left-out contacts that may touch."""
         if late == 0:
             return 0
         if self.drop_overshoots == 0:
