@@ -119,6 +119,49 @@ def simulate() -> dict:
     out["forces"] = forces()
     out["steps"] = time_loop()
     out["rebuild"] = rebuild()
+    out["step_bound"] = step_bound()
+    return out
+
+
+def step_bound() -> list:
+    """The device's Gershgorin step bound against the CPU's ``critical_time_step``: bonded
+    grains between rigid plates (bodies, CZM and wall contacts, damped), a grain layer
+    between two co-rotational continua with absorbing layers (points, elements, ties), and a
+    membrane-confined triaxial sample (strips)."""
+
+    from labquake.solver import load_scene
+    from labquake.solver.contact._cuda_rebuild import DeviceHistory
+    from labquake.solver.experiments.triaxial import TriaxialRun
+    from labquake.solver.integration._cuda_kernels import DeviceForces
+    from labquake.solver.integration._cuda_time_step import DeviceStepBound
+
+    def case(name, sim):
+        m = sim.model
+        sim._update_points()
+        cpu = sim.critical_time_step(_points_current=True)
+        f = DeviceForces(sim)
+        state, _, _, _ = f.upload_state()
+        f.update_points(state)
+        dev = DeviceStepBound(f).gershgorin(state, DeviceHistory.from_host(sim.contacts),
+                                            f.fixed["law"])  # fmt: skip
+        c = sim.contacts
+        return {"case": name, "cpu": cpu, "device": dev, "bitwise": cpu == dev,
+                "contacts": int(c.n), "lost": int(c.lost[: c.n].sum()),
+                "springs": int(m.spring_a.size), "elements": int(m.tri.shape[0]),
+                "bodies": int(m.n_bodies), "points": int(m.n_points)}  # fmt: skip
+
+    out = []
+    _, sim = assembly(5, 4, True)
+    out.append(case("plates", sim))
+    run = _small_shear()
+    sim, m = run.sim, run.model
+    m.corotational = True
+    m.point_q[:, :] += np.random.default_rng(4).normal(scale=0.3e-6, size=m.point_q.shape)
+    out.append(case("continua", sim))
+    d = 720e-6
+    scene = load_scene("triaxial-small", width=6 * d, height=12 * d, isotropic_duration=40e-6,
+                       history_interval=1e-6, confinement="membrane", sigma3=40e6)  # fmt: skip
+    out.append(case("membrane", TriaxialRun(scene).sim))
     return out
 
 
@@ -406,8 +449,9 @@ def time_loop_arguments() -> dict:
         "_drift": [m.body_q, m.body_v, 1e-9, 1],
         "_rigid_groups": [sim.group_ptr, sim.group_points, sim.group_free, m.point_v,
                           m.point_invm],
-        "_step_work": [fcat_p, fcat_p, m.point_vref, m.point_vref_src, m.point_v, 1e-9, sim.acc,
-                       w],
+        "_absorb_blocks": [fcat_p, fcat_p, m.point_vref, m.point_vref_src, m.point_v, 1e-9, 1,
+                           f1],
+        "_step_work": [f1, 1, sim.acc, w],
         "_work_and_kick_blocks": [fcat_b, fcat_b, m.body_invm, m.body_v, 1e-9,
                                   np.zeros((1, w.size)), 0.5, m.body_v.copy(), 1],
         "_add_parts": [np.zeros((1, w.size)), 1, w],
@@ -449,6 +493,34 @@ def rebuild_arguments() -> dict:
         "_node_ranges": [ci, 1, 1, i1],
         "_bond_damage": [i1, 1, cf, cs, f1],
         "_count_touching": [pos, vp, *segs, m.seg_next, m.seg_prev, i1, i1, f1, 1, i1],
+    }  # fmt: skip
+
+
+def step_bound_arguments() -> dict:
+    """Arguments of a real call of each step-bound kernel (their types)."""
+    run = _small_shear()
+    sim, m = run.sim, run.model
+    c = sim.contacts
+    i1, f1, u1 = np.zeros(1, np.int64), np.zeros(1), np.zeros(1, np.uint8)
+    f2, f3 = np.zeros((1, 2)), np.zeros((1, 3))
+    own = np.zeros((1, 4), np.int64)
+    terms = np.zeros((1, 2, 4, 3))
+    return {
+        "_fem_corner_sums": [m.tri, m.tri_dndx, m.tri_area, m.tri_lam, m.tri_mu, True,
+                             m.point_q, m.point_invm, 1, np.zeros((1, 6))],
+        "_point_rows": [i1, i1, i1, np.zeros((1, 6)), m.tri_beta, m.point_invm,
+                        m.point_alpha, m.point_dashpot, 1, f2, f2],
+        "_sqrt_invm": [m.body_invm, m.point_invm, 1, 1, f3, f1],
+        "_spring_terms": [m.body_q, m.vert_body, m.vert_point, sim.vert_pos, sim.vert_invm,
+                          sim.node_pos, sim.node_invm, m.node_weight, m.node_seg, m.node_xi,
+                          m.seg_a, m.seg_b, c.node, c.seg, c.t, c.lost, c.law, c.w, c.shift, 1,
+                          sim.law, m.spring_a, m.spring_b, m.spring_l0, m.spring_ea, 0, f3, f1,
+                          1, own, i1, terms, terms, u1],
+        "_count_terms": [own, i1, 1, i1, True, i1, i1, i1],
+        "_sort_lists": [i1, 1, i1],
+        "_owner_rows": [i1, i1, terms, terms, u1, 1, 1, 1, f3, f3, f2, f2],
+        "_row_max": [f3, f3, f2, f2, 1, 1, f2],
+        "_zero_rows": [f3, f3, 1],
     }  # fmt: skip
 
 
@@ -541,6 +613,12 @@ def ptx() -> dict:
         sig = tuple(numba.typeof(v) for v in values)
         code, _ = cuda.compile_ptx(getattr(R, name).py_func, sig, cc=(9, 0))
         sizes[f"rebuild.{name}"] = len(code)
+    from labquake.solver.integration import _cuda_time_step as T
+
+    for name, values in step_bound_arguments().items():
+        sig = tuple(numba.typeof(v) for v in values)
+        code, _ = cuda.compile_ptx(getattr(T, name).py_func, sig, cc=(9, 0))
+        sizes[f"time_step.{name}"] = len(code)
     for module, table in ((K, calls), (F, fem_calls)):
         for name, values in table.items():
             sig = tuple(numba.typeof(v) for v in values)

@@ -116,6 +116,19 @@ def test_the_device_rebuild_is_the_cpu_list_bit_for_bit(simulated, case):
             "retain": retained > 100}[case]  # fmt: skip
 
 
+@pytest.mark.parametrize("case", ["plates", "continua", "membrane"])
+def test_the_device_step_bound_is_the_cpu_bound_bit_for_bit(simulated, case):
+    """The Gershgorin step bound checked after each rebuild, measured on the device, is the
+    CPU's ``critical_time_step`` bit for bit: rigid grains and plates (CZM and wall
+    contacts, lost bonds skipped), a grain layer between co-rotational continua (element and
+    absorbing rows, ties), a membrane-confined sample (strips)."""
+    r = next(c for c in simulated["step_bound"] if c["case"] == case)
+    assert r["bitwise"], r
+    assert 0.0 < r["cpu"] < 1e-6 and r["contacts"] > 100 and r["lost"] > 0
+    assert {"plates": r["bodies"] > 20, "continua": r["elements"] > 50,
+            "membrane": r["springs"] > 20}[case]  # fmt: skip
+
+
 def test_simulation_device_refuses_what_it_cannot_run():
     sys.path.insert(0, str(CHECK.parent))
     import _cuda_contact_check as check

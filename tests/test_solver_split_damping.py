@@ -419,3 +419,15 @@ def test_at_a_tiny_step_the_impulses_are_the_explicit_dashpot_forces():
     expected = force * model.body_invm
     scale = np.abs(expected).max(axis=0)
     np.testing.assert_allclose(rate / scale, expected / scale, rtol=0, atol=1e-6)
+
+
+def test_a_point_in_two_rigid_groups_is_refused():
+    """A point moves with one rigid group: a group sharing points with another is refused
+    naming the group, and the groups stay as they were."""
+    sim = _small_sawcut().sim
+    assert sim.groups
+    before = [g.copy() for g in sim.groups]
+    with pytest.raises(ValueError, match=r"in rigid group 0 already; expected disjoint"):
+        sim.add_rigid_group(sim.groups[0][:1])
+    assert len(sim.groups) == len(before)
+    assert all(np.array_equal(a, b) for a, b in zip(sim.groups, before, strict=True))

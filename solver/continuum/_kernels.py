@@ -218,38 +218,60 @@ def fem_row_sums(tri, dndx, area, lam, mu, beta, corot, point_q, point_invm, row
     0) has no row and contributes nothing.
     """
     for e in range(tri.shape[0]):
-        f00, f01, f10, f11 = _gradient(tri, dndx, e, point_q)
-        c, s = _rotation(f00, f01, f10, f11, corot)
-        a = area[e]
-        la = lam[e]
-        m = mu[e]
+        c, s = element_rotation(e, tri, dndx, corot, point_q)
         for i in range(3):
             pi = tri[e, i]
             if point_invm[pi] == 0.0:
                 continue
-            gi0 = c * dndx[e, i, 0] - s * dndx[e, i, 1]
-            gi1 = s * dndx[e, i, 0] + c * dndx[e, i, 1]
-            for ai in range(2):
-                total = 0.0
-                gia = gi0 if ai == 0 else gi1
-                for j in range(3):
-                    pj = tri[e, j]
-                    if point_invm[pj] == 0.0:
-                        continue
-                    gj0 = c * dndx[e, j, 0] - s * dndx[e, j, 1]
-                    gj1 = s * dndx[e, j, 0] + c * dndx[e, j, 1]
-                    dot = gi0 * gj0 + gi1 * gj1
-                    scale = math.sqrt(point_invm[pi] * point_invm[pj])
-                    for bj in range(2):
-                        gjb = gj0 if bj == 0 else gj1
-                        gib = gi0 if bj == 0 else gi1
-                        gja = gj0 if ai == 0 else gj1
-                        k_ab = la * gia * gjb + m * gib * gja
-                        if ai == bj:
-                            k_ab += m * dot
-                        total += abs(a * k_ab) * scale
-                row[pi, ai] += total
-                row_c[pi, ai] += beta[e] * total
+            total0, total1 = corner_row_totals(e, i, c, s, tri, dndx, area, lam, mu,
+                                               point_invm)  # fmt: skip
+            row[pi, 0] += total0
+            row_c[pi, 0] += beta[e] * total0
+            row[pi, 1] += total1
+            row_c[pi, 1] += beta[e] * total1
+
+
+@njit(cache=True, inline="always")
+def element_rotation(e, tri, dndx, corot, point_q):
+    """cos and sin of element ``e``'s rotation (0 rad with ``corot`` False)."""
+    f00, f01, f10, f11 = _gradient(tri, dndx, e, point_q)
+    return _rotation(f00, f01, f10, f11, corot)
+
+
+@njit(cache=True, inline="always")
+def corner_row_totals(e, i, c, s, tri, dndx, area, lam, mu, point_invm):
+    """The Gershgorin row sums of element ``e`` at its corner ``i`` along x and y (see
+    :func:`fem_row_sums`), its rotation ``c``, ``s``."""
+    a = area[e]
+    la = lam[e]
+    m = mu[e]
+    pi = tri[e, i]
+    gi0 = c * dndx[e, i, 0] - s * dndx[e, i, 1]
+    gi1 = s * dndx[e, i, 0] + c * dndx[e, i, 1]
+    total0 = 0.0
+    total1 = 0.0
+    for j in range(3):
+        pj = tri[e, j]
+        if point_invm[pj] == 0.0:
+            continue
+        gj0 = c * dndx[e, j, 0] - s * dndx[e, j, 1]
+        gj1 = s * dndx[e, j, 0] + c * dndx[e, j, 1]
+        dot = gi0 * gj0 + gi1 * gj1
+        scale = math.sqrt(point_invm[pi] * point_invm[pj])
+        for ai in range(2):
+            gia = gi0 if ai == 0 else gi1
+            gja = gj0 if ai == 0 else gj1
+            for bj in range(2):
+                gjb = gj0 if bj == 0 else gj1
+                gib = gi0 if bj == 0 else gi1
+                k_ab = la * gia * gjb + m * gib * gja
+                if ai == bj:
+                    k_ab += m * dot
+                if ai == 0:
+                    total0 += abs(a * k_ab) * scale
+                else:
+                    total1 += abs(a * k_ab) * scale
+    return total0, total1
 
 
 @njit(cache=True)

@@ -42,6 +42,7 @@ from ..continuum._cuda_kernels import (
     _energy_blocks as _fem_energy_blocks,
 )
 from ..continuum._kernels import absorbing_force
+from ._cuda_time_step import DeviceStepBound
 from ._dynamics_kernels import (
     ACC_BOND,
     ACC_ELASTIC,
@@ -58,16 +59,16 @@ from ._dynamics_kernels import (
     W_ABSORB_REF,
     W_BOND,
     WORK_BLOCK,
-    _absorb_reference_work,
     _displacement_range,
     _drift_range,
     _kick_total_range,
     _update_nodes_range,
     _update_vertices_range,
     _work_and_kick_range,
+    absorb_reference_range,
     kinetic_energy,
     pressure_force,
-    rigid_groups,
+    rigid_group,
     servo_update,
     strip_force,
     update_corner_bounds,
@@ -501,20 +502,35 @@ def _drift(q, v, dt, n_rows):
 
 @cuda.jit
 def _rigid_groups(group_ptr, group_points, group_free, point_v, point_invm):
-    if cuda.grid(1) == 0:
-        rigid_groups(_host(group_ptr), _host(group_points), _host(group_free), _host(point_v),
-                     _host(point_invm))  # fmt: skip
+    """One thread per group and direction (the groups are disjoint): the CPU's
+    ``rigid_group``."""
+    t = cuda.grid(1)
+    if t < 2 * (group_ptr.shape[0] - 1):
+        rigid_group(t // 2, t % 2, _host(group_ptr), _host(group_points), _host(group_free),
+                    _host(point_v), _host(point_invm))  # fmt: skip
 
 
 @cuda.jit
-def _step_work(fcat, fcat_old, point_vref, point_vref_src, point_v, dt, acc, work):
-    """The absorbing forces' reference work and the bonds' work of the step (one thread,
-    the CPU's order)."""
-    if cuda.grid(1) == 0:
-        work[W_ABSORB_REF] += _absorb_reference_work(
-            _host(fcat), _host(fcat_old), _host(point_vref), _host(point_vref_src),
-            _host(point_v), dt,
+def _absorb_blocks(fcat, fcat_old, point_vref, point_vref_src, point_v, dt, n_points, part):
+    """One thread per block of WORK_BLOCK points: its share of the absorbing forces'
+    reference work (the CPU's ``absorb_reference_range``)."""
+    blk = cuda.grid(1)
+    if blk * WORK_BLOCK < n_points:
+        part[blk] = absorb_reference_range(
+            blk * WORK_BLOCK, min(n_points, (blk + 1) * WORK_BLOCK), _host(fcat),
+            _host(fcat_old), _host(point_vref), _host(point_vref_src), _host(point_v), dt,
         )  # fmt: skip
+
+
+@cuda.jit
+def _step_work(part, n_blocks, acc, work):
+    """The absorbing forces' reference work (its blocks in order, as the CPU adds them)
+    and the bonds' work of the step (one thread)."""
+    if cuda.grid(1) == 0:
+        w = 0.0
+        for blk in range(n_blocks):
+            w += part[blk]
+        work[W_ABSORB_REF] += w
         for law_row in range(N_LAWS):
             work[W_BOND + law_row] += acc[ACC_BOND + law_row]
 
@@ -636,11 +652,10 @@ class DeviceStepper:
     than the rebuild distance (:class:`~labquake.solver.contact._cuda_rebuild.
     DeviceRebuild`: the vertices and nodes updated, the deformable segments' corner bounds
     renewed, the bonds' damage kept per node, the list rebuilt with its history, lost
-    contacts left out and live ones kept, the node ranges of the gathers).  The host reads
-    one number a step (the largest displacement), a few counts per rebuild, and after each
-    rebuild the stable step is checked on the host (:meth:`~labquake.solver.integration.
-    dynamics.Simulation.check_time_step`, from the new list's geometry and the current
-    positions copied back: the one step of the loop still on the host).  Full station
+    contacts left out and live ones kept, the node ranges of the gathers) followed by the
+    stable-step check (its Gershgorin bound on the device, :class:`~labquake.solver.
+    integration._cuda_time_step.DeviceStepBound`).  The host reads one number a step (the
+    largest displacement) and a few counts per rebuild.  Full station
     buffers come back to the host and are emptied by the sampler's ``on_full``; everything
     else comes back at the end of the call.  Each update is the CPU's function on the same
     data in the same order: under numba's CUDA simulator the run is the CPU run bit for bit.
@@ -651,6 +666,7 @@ class DeviceStepper:
         self.forces = DeviceForces(sim)
         m = sim.model
         self.rebuilder = DeviceRebuild(m, sim._convex)
+        self.bound = DeviceStepBound(self.forces)
         soft = getattr(sim, "_soft_corners", None)
         from .dynamics import CZM_WEIGHTINGS
 
@@ -727,6 +743,8 @@ class DeviceStepper:
         d.n_b, d.n_p = n_b, n_p
         d.n_parts = [(n + WORK_BLOCK - 1) // WORK_BLOCK for n in (n_b, n_p)]
         d.parts = [cuda.device_array((max(n, 1), sim.work.shape[0])) for n in d.n_parts]
+        d.absorb_part = cuda.device_array(max(d.n_parts[1], 1))
+        d.n_group_rows = 2 * (sim.group_ptr.shape[0] - 1)
         d.moved = cuda.device_array(_ranges(n_b) + _ranges(n_p))
         # the lost contacts the last rebuild left out (host or device made)
         self.rebuilder.set_dropped(sim._dropped)
@@ -803,7 +821,8 @@ class DeviceStepper:
                 _kick_total[kb, THREADS](d.body_ftot, state["body_invm"], state["body_v"],
                                          half, n_b)  # fmt: skip
                 _kick_total[kp, THREADS](d.point_ftot, d.invm2, state["point_v"], half, n_p)
-            _rigid_groups[1, 1](*d.groups, state["point_v"], state["point_invm"])
+            _rigid_groups[_blocks(d.n_group_rows), THREADS](*d.groups, state["point_v"],
+                                                            state["point_invm"])  # fmt: skip
             d.body_fcat, d.body_fcat_old = d.body_fcat_old, d.body_fcat
             d.point_fcat, d.point_fcat_old = d.point_fcat_old, d.point_fcat
             _drift[_blocks(_ranges(n_b)), THREADS](state["body_q"], state["body_v"], dt, n_b)
@@ -812,10 +831,11 @@ class DeviceStepper:
             want_energy = step == n_steps - 1 or row < n_energy
             f.forces(state, contacts, n_contacts, d.node_ptr, d.body_fcat, d.point_fcat, d.acc,
                      want_energy, d.stuck)  # fmt: skip
-            _step_work[1, 1](
+            _absorb_blocks[_blocks(d.n_parts[1]), THREADS](
                 d.point_fcat, d.point_fcat_old, f.fixed["point_vref"],
-                f.fixed["point_vref_src"], state["point_v"], dt, d.acc, d.work,
+                f.fixed["point_vref_src"], state["point_v"], dt, n_p, d.absorb_part,
             )  # fmt: skip
+            _step_work[1, 1](d.absorb_part, d.n_parts[1], d.acc, d.work)
             for (fc, fo, invm, vel, ftot, n), part, nb in zip(
                 ((d.body_fcat, d.body_fcat_old, state["body_invm"], state["body_v"],
                   d.body_ftot, n_b),
@@ -826,7 +846,8 @@ class DeviceStepper:
                 _work_and_kick_blocks[_blocks(nb), THREADS](fc, fo, invm, vel, dt, part, half,
                                                             ftot, n)  # fmt: skip
                 _add_parts[1, 1](part, nb, d.work)
-            _rigid_groups[1, 1](*d.groups, state["point_v"], state["point_invm"])
+            _rigid_groups[_blocks(d.n_group_rows), THREADS](*d.groups, state["point_v"],
+                                                            state["point_invm"])  # fmt: skip
             if row < n_energy:
                 _energy_row[1, 1](state["body_v"], state["body_invm"], state["point_v"],
                                   state["point_invm"], d.acc, d.energy_out[row])  # fmt: skip
@@ -896,22 +917,24 @@ class DeviceStepper:
 
     def _check_time_step(self, d):
         """:meth:`~labquake.solver.integration.dynamics.Simulation.check_time_step` of the
-        new list at the current positions (the list's geometry and the positions copied to
-        the host)."""
+        new list at the current positions, its Gershgorin bound on the device
+        (:class:`~labquake.solver.integration._cuda_time_step.DeviceStepBound`); only where
+        the step then needs the eigenvalue bound again (after ``use_eigen_step_bound``,
+        contacts formed since) do the list and the positions come to the host."""
         sim = self.sim
-        m = sim.model
-        f = self.forces
-        s = d.state
-        m.body_q[...] = s["body_q"].copy_to_host()
-        m.point_q[...] = s["point_q"].copy_to_host()
-        sim.vert_pos[...] = f.vert_pos.copy_to_host()
-        sim.vert_invm[...] = f.vert_invm.copy_to_host()
-        sim.node_pos[...] = f.node_pos.copy_to_host()
-        sim.node_invm[...] = f.node_invm.copy_to_host()
-        # (the host's list is the device's until the call ends: the bound and, past the
-        # eigenvalue ratio, the eigenvalues read it)
-        self._host_list = sim.contacts = d.hist.to_host(getattr(self, "_host_list", None))
-        sim.check_time_step(sim.dt, _points_current=True)
+        gershgorin = self.bound.gershgorin(d.state, d.hist, self.forces.fixed["law"])
+        if sim.step_ratio > 1.0 and sim.dt > sim.step_ratio * gershgorin:
+            m = sim.model
+            f = self.forces
+            s = d.state
+            m.body_q[...] = s["body_q"].copy_to_host()
+            m.point_q[...] = s["point_q"].copy_to_host()
+            sim.vert_pos[...] = f.vert_pos.copy_to_host()
+            sim.vert_invm[...] = f.vert_invm.copy_to_host()
+            sim.node_pos[...] = f.node_pos.copy_to_host()
+            sim.node_invm[...] = f.node_invm.copy_to_host()
+            sim.contacts = d.hist.to_host()
+        sim.check_time_step(sim.dt, _points_current=True, _gershgorin=gershgorin)
 
 
 def _no_sampler():

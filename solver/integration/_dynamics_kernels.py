@@ -624,18 +624,25 @@ def rigid_groups(group_ptr, group_points, group_free, point_v, point_invm):
     """
     for g in range(group_ptr.shape[0] - 1):
         for d in range(2):
-            if not group_free[g, d]:
-                continue
-            mass = 0.0
-            momentum = 0.0
-            for k in range(group_ptr[g], group_ptr[g + 1]):
-                p = group_points[k]
-                m = 1.0 / point_invm[p]
-                mass += m
-                momentum += m * point_v[p, d]
-            v = momentum / mass
-            for k in range(group_ptr[g], group_ptr[g + 1]):
-                point_v[group_points[k], d] = v
+            rigid_group(g, d, group_ptr, group_points, group_free, point_v, point_invm)
+
+
+@njit(cache=True, inline="always")
+def rigid_group(g, d, group_ptr, group_points, group_free, point_v, point_invm):
+    """:func:`rigid_groups` of group ``g`` in direction ``d`` (the groups are disjoint, so
+    each group and direction is independent of the others)."""
+    if not group_free[g, d]:
+        return
+    mass = 0.0
+    momentum = 0.0
+    for k in range(group_ptr[g], group_ptr[g + 1]):
+        p = group_points[k]
+        m = 1.0 / point_invm[p]
+        mass += m
+        momentum += m * point_v[p, d]
+    v = momentum / mass
+    for k in range(group_ptr[g], group_ptr[g + 1]):
+        point_v[group_points[k], d] = v
 
 
 @njit(cache=True)
@@ -766,9 +773,22 @@ def _work_and_kick(fcat, fcat_old, invm_dof, vel, dt, work, half, f_total, n_job
 def _absorb_reference_work(fcat, fcat_old, point_vref, point_vref_src, point_v, dt):
     """Work of the absorbing forces along the reference motion over the step,
     sum of f . v_ref dt (trapezoid on the forces): the part of their work that the
-    driving plate does, not dissipation (the dissipation is -f . (v - v_ref) >= 0)."""
+    driving plate does, not dissipation (the dissipation is -f . (v - v_ref) >= 0).
+    Summed by blocks of ``WORK_BLOCK`` points, the blocks in order (a device sums its
+    blocks in parallel, with the same bits)."""
+    n = point_v.shape[0]
     w = 0.0
-    for p in range(point_v.shape[0]):
+    for blk in range((n + WORK_BLOCK - 1) // WORK_BLOCK):
+        w += absorb_reference_range(blk * WORK_BLOCK, min(n, (blk + 1) * WORK_BLOCK), fcat,
+                                    fcat_old, point_vref, point_vref_src, point_v, dt)  # fmt: skip
+    return w
+
+
+@njit(cache=True)
+def absorb_reference_range(p0, p1, fcat, fcat_old, point_vref, point_vref_src, point_v, dt):
+    """:func:`_absorb_reference_work` of the points ``p0:p1``, in order."""
+    w = 0.0
+    for p in range(p0, p1):
         fx = 0.5 * (fcat[p, CAT_ABSORB, 0] + fcat_old[p, CAT_ABSORB, 0])
         fy = 0.5 * (fcat[p, CAT_ABSORB, 1] + fcat_old[p, CAT_ABSORB, 1])
         if fx == 0.0 and fy == 0.0:

@@ -612,11 +612,14 @@ class Simulation:
         self.step_ratio = max(limit / self.critical_time_step(), 1.0)
         return limit
 
-    def check_time_step(self, dt: float, _points_current: bool = False) -> None:
+    def check_time_step(self, dt: float, _points_current: bool = False,
+                        _gershgorin: float | None = None) -> None:  # fmt: skip
         """Raise :class:`TimeStepError` when ``dt`` exceeds the critical step."""
         if not (np.isfinite(dt) and dt > 0):
             raise TimeStepError(f"time step is {dt!r} s; expected a positive number")
-        gershgorin = self.critical_time_step(_points_current)
+        # (_gershgorin: the bound measured on the device, the CPU's bits)
+        gershgorin = (self.critical_time_step(_points_current) if _gershgorin is None
+                      else _gershgorin)  # fmt: skip
         limit = self.step_ratio * gershgorin
         if dt > limit and self.step_ratio > 1.0:
             limit = self.stable_time_step()  # measured again on the current contacts
@@ -654,6 +657,14 @@ class Simulation:
         v = self.model.point_v[points]
         if points.size == 0 or np.ptp(v, axis=0).max() > 0:
             raise ValueError("a rigid group needs points that share one velocity")
+        for k, group in enumerate(self.groups):
+            shared = np.intersect1d(points, group)
+            if shared.size:
+                raise ValueError(
+                    f"points {shared[:5].tolist()}{' ...' if shared.size > 5 else ''} are "
+                    f"in rigid group {k} already; expected disjoint groups (a point moves "
+                    "with one rigid group)"
+                )
         self.groups.append(points)
         self._group_arrays()
         return len(self.groups) - 1
