@@ -403,6 +403,10 @@ def format_bench(r: dict) -> str:
     return "\n".join(lines)
 
 
+# the device's timed calls hold this many times the CPU's steps (a call's fixed cost,
+# measured apart, is then a small share of it)
+DEVICE_CALL_STEPS = 5
+
 DEVICE_GOALS = {
     "s45_projected_hours": 2.0,
     "contact_updates_per_s": 1e9,
@@ -417,8 +421,10 @@ def run_bench_device(quick: bool = False, progress=None) -> dict:
 
     * ``device_step_seconds``: seconds per step of a free bonded assembly against grain
       count (1e3, 1e4 and, without ``quick``, 1e5), the sizes timed in turn, round after
-      round; ``cpu_step_seconds`` the same assemblies on one CPU thread (1e5 skipped there:
-      it takes minutes), and their ratio ``speedup``;
+      round, without a call's fixed cost (``device_call_seconds``: ``Simulation.run(0)``,
+      the state to the device and back, which a run pays once per history interval);
+      ``cpu_step_seconds`` the same assemblies on one CPU thread (1e5 skipped there: it
+      takes minutes), and their ratio ``speedup``;
     * ``contact_updates_per_s``: the 1e4- (1e5-) grain assembly's contacts per second;
     * ``agreement``: the largest relative difference of the bodies' positions and
       velocities between the device and the CPU after the timed steps, from one state
@@ -427,8 +433,9 @@ def run_bench_device(quick: bool = False, progress=None) -> dict:
     * ``device_bytes_per_grain``: device memory the stepper of the largest assembly holds,
       per grain (from the driver's free memory before and after);
     * ``s45_projected_hours``: the full ``sawcut-S45`` stepped for a stretch on the device
-      and projected to its ``t_end`` at the scene's step (not with ``quick``), with
-      ``s45_device_gigabytes``.
+      and projected to its ``t_end`` at the scene's step (not with ``quick``), its steps
+      (``s45_step_seconds``, rebuilds included) plus a call's fixed cost
+      (``s45_call_seconds``) per history interval, with ``s45_device_gigabytes``.
 
     Refuses (``RuntimeError``) without a CUDA device, and under numba's CUDA simulator,
     whose speed means nothing.
@@ -467,16 +474,23 @@ def run_bench_device(quick: bool = False, progress=None) -> dict:
             sim_c.run(2)
             pairs[n] = (sim_c, sim_d, held, model_c, model_d)
         dev_rounds = {n: [] for n in sizes}
+        call_rounds = {n: [] for n in sizes}
         cpu_rounds = {n: [] for n in sizes}
         for _ in range(repeats):
             for n in sizes:
                 sim_c, sim_d = pairs[n][:2]
-                dev_rounds[n].append(_median_time(lambda s=sim_d: s.run(steps), 1) / steps)
+                # a call's fixed cost (the state up and back) apart from its steps: a
+                # run calls the loop once per history interval, thousands of steps
+                t0 = _median_time(lambda s=sim_d: s.run(0), 1)
+                t1 = _median_time(lambda s=sim_d: s.run(DEVICE_CALL_STEPS * steps), 1)
+                call_rounds[n].append(t0)
+                dev_rounds[n].append(max(t1 - t0, 0.0) / (DEVICE_CALL_STEPS * steps))
                 if n <= 10_000:
                     cpu_rounds[n].append(_median_time(lambda s=sim_c: s.run(steps), 1) / steps)
     finally:
         numba.set_num_threads(threads)
     out["device_step_seconds"] = {n: float(np.median(v)) for n, v in dev_rounds.items()}
+    out["device_call_seconds"] = {n: float(np.median(v)) for n, v in call_rounds.items()}
     out["cpu_step_seconds"] = {n: float(np.median(v)) for n, v in cpu_rounds.items() if v}
     out["speedup"] = {n: out["cpu_step_seconds"][n] / out["device_step_seconds"][n]
                       for n in out["cpu_step_seconds"]}  # fmt: skip
@@ -503,7 +517,7 @@ def run_bench_device(quick: bool = False, progress=None) -> dict:
     out["s45_projected_hours"] = None
     if not quick:
         say("sawcut-S45 at full scale on the device (building takes a minute)")
-        out.update(_s45_device(steps=20, repeats=8))
+        out.update(_s45_device(steps=200, repeats=5))
     out["goals"] = dict(DEVICE_GOALS)
     return out
 
@@ -524,10 +538,18 @@ def _s45_device(steps, repeats):
     sim.device = "cuda"
     sim.run(2)
     held = free0 - cuda.current_context().get_memory_info()[0]
-    t = _median_time(lambda: sim.run(steps), repeats) / steps
+    # the steps apart from a call's fixed cost (the state up and back), which a run pays
+    # once per history interval
+    call = _median_time(lambda: sim.run(0), repeats)
+    t = max(_median_time(lambda: sim.run(steps), repeats) - call, 0.0) / steps
+    n_steps = scene.t_end / dt
+    # one call of the loop per history interval (the fault driver's chunk)
+    every = max(1, round((scene.output_interval or 100 * dt) / dt))
+    n_calls = n_steps / max(round((scene.history_interval or 10 * every * dt) / dt), 1)
     return {
-        "s45_projected_hours": t * scene.t_end / dt / 3600.0,
+        "s45_projected_hours": (t * n_steps + call * n_calls) / 3600.0,
         "s45_step_seconds": t,
+        "s45_call_seconds": call,
         "s45_time_step": dt,
         "s45_grains": run.model.n_grains,
         "s45_contacts": sim.contacts.n,
@@ -540,12 +562,15 @@ def format_bench_device(r: dict) -> str:
     g = r["goals"]
     lines = [f"labquake bench --device cuda on {r['device_name']} "
              f"(host: {r['machine']}){' (quick)' if r['quick'] else ''}", ""]  # fmt: skip
-    lines.append(f"{'grains':>8}  {'device s/step':>14}  {'CPU s/step':>12}  {'speed-up':>9}")
+    lines.append(f"{'grains':>8}  {'device s/step':>14}  {'CPU s/step':>12}  {'speed-up':>9}"
+                 f"  {'device s/call':>13}")  # fmt: skip
     for n, t in r["device_step_seconds"].items():
         c = r["cpu_step_seconds"].get(n)
         sp = r["speedup"].get(n)
+        call = r.get("device_call_seconds", {}).get(n)
         lines.append(f"{n:>8}  {t:>14.4g}  {c if c is None else format(c, '.4g'):>12}  "
-                     f"{sp if sp is None else format(sp, '.1f'):>9}")  # fmt: skip
+                     f"{sp if sp is None else format(sp, '.1f'):>9}"
+                     f"  {call if call is None else format(call, '.4g'):>13}")  # fmt: skip
     lines += [
         "",
         f"contact updates/s on the device   {r['contact_updates_per_s']:.3g}  "
