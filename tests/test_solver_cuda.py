@@ -168,11 +168,12 @@ def _has_cuda_compiler():
 @pytest.mark.skipif(not _has_cuda_compiler(), reason="numba-cuda with the CUDA compiler")
 def test_every_cuda_kernel_compiles_for_a_device():
     """Every kernel of the step — the per-contact update (walk, laws, damping), the
-    elements, the gathers, the time loop's kicks, work, servo and station sampling (the
-    CPU's functions compiled for the device) — compiles for sm_90 with the argument types
-    of a real call: no device is needed, only the compiler."""
+    elements, the gathers, the time loop's kicks, work, servo and station sampling, the
+    contact rebuild and the step bound (the CPU's functions compiled for the device) —
+    compiles for sm_90 with the argument types of a real call: no device is needed, only
+    the compiler."""
     sizes = _run("ptx")["ptx_bytes"]
-    assert len(sizes) == 36 and min(sizes.values()) > 1000
+    assert len(sizes) == 61 and min(sizes.values()) > 1000
 
 
 def _gpu_present():
@@ -205,6 +206,78 @@ def test_on_a_device_the_forces_agree_to_1e_12_and_repeat_bitwise():
     for k in (1, 2):
         assert np.array_equal(runs[0][k], runs[1][k])
         assert check._max_rel(ref[k], runs[0][k]) < 1e-12
+
+
+def _relative(a, b):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return float(np.abs(a - b).max(initial=0.0) / max(np.abs(a).max(initial=0.0), 1e-300))
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not _gpu_present(), reason="needs a CUDA device")
+def test_on_a_device_the_rebuild_finds_the_cpu_list_and_repeats_bitwise():
+    """The device's rebuild of a perturbed periodic assembly (fresh pairs, lost contacts
+    left out) holds the CPU's pairs with their laws and flags, its gaps within 1e-12 of
+    the CPU's (the device's fused multiply-adds), and two rebuilds are the same bits."""
+    sys.path.insert(0, str(CHECK.parent))
+    import _cuda_contact_check as check
+    from numba import cuda
+
+    from labquake.solver.contact._cuda_rebuild import DeviceHistory, DeviceRebuild
+    from labquake.solver.contact.history import rebuild_contacts
+
+    run = check._small_shear()
+    sim, m = run.sim, run.model
+    m.body_q[:, :2] += np.random.default_rng(1).normal(scale=1e-6, size=(m.n_bodies, 2))
+    sim._update_points()
+    gap = 0.2 * sim.margin
+    cpu, rep = rebuild_contacts(sim.contacts, m, sim.node_pos, sim.vert_pos, sim.margin,
+                                sim.czm.delta_lim, drop_gap=gap, convex=sim._convex)  # fmt: skip
+    lists = []
+    for _ in range(2):
+        new, drep = DeviceRebuild(m, sim._convex).rebuild(
+            DeviceHistory.from_host(sim.contacts), cuda.to_device(sim.node_pos),
+            cuda.to_device(sim.vert_pos), sim.margin, sim.czm.delta_lim, drop_gap=gap,
+        )  # fmt: skip
+        lists.append(new.to_host())
+        assert [drep["found"], drep["new"], drep["dropped_lost"]] == [rep.found, rep.new,
+                                                                     rep.dropped_lost]
+    got = lists[0]
+    assert got.n == cpu.n > 100 and rep.new > 10 and rep.dropped_lost > 10
+    n = cpu.n
+    for name in ("node", "body", "seg", "lost", "law", "bonded"):
+        assert np.array_equal(getattr(got, name)[:n], getattr(cpu, name)[:n]), name
+    for name in ("t", "dn", "w", "shift", "damage", "dmax"):
+        assert _relative(getattr(cpu, name)[:n], getattr(got, name)[:n]) <= 1e-12, name
+    for name in ("node", "seg", "t", "dn", "law"):
+        assert np.array_equal(getattr(lists[0], name)[:n], getattr(lists[1], name)[:n])
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not _gpu_present(), reason="needs a CUDA device")
+def test_on_a_device_a_run_through_rebuilds_follows_the_cpu_and_repeats_bitwise():
+    """Twenty steps of the small shear assembly with its grains thrown (a rebuild every
+    step or two, on the device): the same steps and rebuilds as the CPU, positions within
+    1e-9 of the CPU's, and two device runs the same bits."""
+    sys.path.insert(0, str(CHECK.parent))
+    import _cuda_contact_check as check
+
+    from labquake.solver.experiments.shear import ShearSpec
+
+    def build(device):
+        run = check._small_shear(device, contact_margin=1.02 * ShearSpec().czm.delta_loss)
+        sim, m = check._loaded(run)
+        m.body_v[:, :2] += np.random.default_rng(2).normal(scale=30.0, size=(m.n_bodies, 2))
+        sim.run(20)
+        return sim, m
+
+    (a, ma), (b, mb), (c, mc) = build("cpu"), build("cuda"), build("cuda")
+    assert a.steps == b.steps == 20 and a.rebuilds == b.rebuilds >= 10
+    assert _relative(ma.body_q[:, :2], mb.body_q[:, :2]) <= 1e-9
+    assert _relative(ma.point_q, mb.point_q) <= 1e-9
+    assert b.contacts.n == a.contacts.n
+    assert np.array_equal(mb.body_q, mc.body_q) and np.array_equal(mb.point_q, mc.point_q)
+    assert np.array_equal(b.work, c.work)
 
 
 # -- the incidences, against slow references -------------------------------------------

@@ -668,16 +668,14 @@ class DeviceStepper:
         self.rebuilder = DeviceRebuild(m, sim._convex)
         self.bound = DeviceStepBound(self.forces)
         soft = getattr(sim, "_soft_corners", None)
-        from .dynamics import CZM_WEIGHTINGS
-
-        self.cohesive_share = CZM_WEIGHTINGS[sim.czm_weighting]
         self.soft = cuda.to_device(np.asarray(soft if soft is not None else np.zeros(0),
                                               np.int64))  # fmt: skip
         self._spare = None  # the list before the last rebuild, refilled by the next
 
     # -- the call ---------------------------------------------------------------------
-    def run(self, n_steps: int, record_energy: bool = False):
-        """Advance ``n_steps`` steps (see the class); returns what
+    def run(self, n_steps: int, record_energy: bool, sampler):
+        """Advance ``n_steps`` steps (see the class), sampling the stations into
+        ``sampler`` (the simulation's, or one that samples nothing); returns what
         :meth:`~labquake.solver.integration.dynamics.Simulation.run` returns."""
         sim = self.sim
         m = sim.model
@@ -687,7 +685,6 @@ class DeviceStepper:
         invm2 = np.repeat(m.point_invm[:, None], 2, axis=1)
         invm2[sim.point_hold] = 0.0
         rebuild_distance = sim.rebuild_distance
-        sampler = sim.sampler if sim.sampler is not None else _no_sampler()
         d = self._upload(invm2, out, sampler)
         done = 0
         while done < n_steps:
@@ -896,7 +893,7 @@ class DeviceStepper:
         old = d.hist
         d.hist, report = self.rebuilder.rebuild(
             old, f.node_pos, f.vert_pos, sim.margin, sim.czm.delta_lim,
-            cohesive_share=self.cohesive_share, drop_gap=drop_gap,
+            cohesive_share=sim.cohesive_share, drop_gap=drop_gap,
             spare=self._spare,
         )  # fmt: skip
         self._spare = old
@@ -935,12 +932,6 @@ class DeviceStepper:
             sim.node_invm[...] = f.node_invm.copy_to_host()
             sim.contacts = d.hist.to_host()
         sim.check_time_step(sim.dt, _points_current=True, _gershgorin=gershgorin)
-
-
-def _no_sampler():
-    from .dynamics import _NO_SAMPLER
-
-    return _NO_SAMPLER
 
 
 # positions of the station buffers in the sampler's kernel_arrays

@@ -475,7 +475,7 @@ class Simulation:
             old, m, self.node_pos, self.vert_pos, self.margin, self.czm.delta_lim,
             initial=initial, spare=self._spare_contacts, n_jobs=self._threads(),
             scratch=self._broad_scratch, drop_gap=drop_gap, convex=self._convex,
-            cohesive_share=CZM_WEIGHTINGS[self.czm_weighting],
+            cohesive_share=self.cohesive_share,
         )  # fmt: skip
         self._drop_gap = drop_gap
         self._dropped = report.dropped
@@ -488,6 +488,12 @@ class Simulation:
         self.body_q_ref = m.body_q.copy()
         self.point_q_ref = m.point_q.copy()
         self.last_report = report
+
+    @property
+    def cohesive_share(self) -> float:
+        """The share of the cohesive law each side of a grain–grain interface applies on its
+        node's tributary length (1: ``czm_weighting = "per_side"``, 0.5: ``"shared"``)."""
+        return CZM_WEIGHTINGS[self.czm_weighting]
 
     @property
     def lost_drop(self) -> float | None:
@@ -868,7 +874,8 @@ class Simulation:
             strip strain energy after each step [J/m].
         """
         if self._device == "cuda":
-            return self._device_stepper().run(n_steps, record_energy)
+            sampler = self.sampler if self.sampler is not None else _NO_SAMPLER
+            return self._device_stepper().run(n_steps, record_energy, sampler)
         m = self.model
         out = np.zeros((n_steps if record_energy else 0, 4))
         invm2 = np.repeat(m.point_invm[:, None], 2, axis=1)
