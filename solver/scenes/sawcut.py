@@ -26,8 +26,8 @@ bound it with the springs; ``"split"``, experimental: each dashpot integrated ex
 the step, stable at any step, so that only the springs and the continuum bound it, about
 twice the explicit bound on the demo, but its splitting changes the demo's catalogue beyond
 the run-to-run spread; docs/solver.md, "Split damping"); ``device`` (``"cpu"``, or
-``"cuda"``: the time loop on a CUDA device with explicit damping, the contact list rebuilt
-on the host; docs/solver.md, "On a CUDA device"). Stage 1: ``isotropic_duration`` [s]
+``"cuda"``: the time loop and the contact rebuild on a CUDA device, with explicit
+damping; docs/solver.md, "On a CUDA device"). Stage 1: ``isotropic_duration`` [s]
 (at most), ``isotropic_tolerance`` [1], ``isotropic_damping`` [1/s] (default π c_P / (H + 2
 H_b)). Output: ``station_spacing`` [m] (default: the grain size), ``output_interval`` [s] of
 the fault stations (default: 100 steps), ``history_interval`` [s] (default: 10 output
