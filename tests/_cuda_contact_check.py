@@ -552,6 +552,7 @@ def ptx() -> dict:
     calls = {
         "_update_contacts": args,
         "_count_segments": [i8, f82, 1, i8],
+        "_zero_ints": [i8, 1],
         "_chunk_sums": [i8, 1, i8],
         "_scan_chunks": [i8, 1],
         "_chunk_prefix": [i8, 1, i8, i8, i8],

@@ -47,6 +47,7 @@ __all__ = [
     "SIMULATOR",
     "THREADS",
     "ContactIncidence",
+    "Scratch",
     "contact_forces_device",
     "contact_incidence",
     "node_ranges",
@@ -379,7 +380,7 @@ def contact_forces_device(
     seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
     c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, c_damp, node_f,
     vert_f, acc, energy, node_va, node_vb, node_xi, incidence=None, node_ptr=None,
-    stuck_out=None,
+    stuck_out=None, scratch=None,
 ):  # fmt: skip
     """:func:`~labquake.solver.contact._kernels.contact_forces` followed by
     :func:`~labquake.solver.contact._kernels.scatter_node_forces`, on the CUDA device.
@@ -391,7 +392,8 @@ def contact_forces_device(
     when not given; host or device arrays).  ``c_body`` is not read: a contact's vertices
     come from its segment.  Returns the number of contacts whose walk hit its limit, or,
     given a device array ``stuck_out`` of one int64, adds that number to it on the device
-    and returns None (no transfer to the host).
+    and returns None (no transfer to the host).  ``scratch`` (a :class:`Scratch`) keeps
+    the per-step arrays between calls: a step then allocates nothing on the device.
     """
     del c_body
     n_vert = vert_pos.shape[0]
@@ -427,8 +429,9 @@ def contact_forces_device(
     d_damp = dev("c_damp", c_damp)
     split = c_damp.shape[0] > 0
     cap = max(n_contacts, 1)
-    rec = cuda.device_array((cap, REC_F), np.float64)
-    rec_i = cuda.device_array((cap, REC_I), np.int64)
+    sc = scratch if scratch is not None else Scratch()
+    rec = sc.get("contact_rec", cap, (REC_F,))
+    rec_i = sc.get("contact_rec_i", cap, (REC_I,), np.int64)
     d_node_f = dev("node_f", node_f)
     d_vert_f = dev("vert_f", vert_f)
     d_acc = dev("acc", acc)
@@ -438,13 +441,14 @@ def contact_forces_device(
     c_seg_d = args[13]
     g = _blocks(n_contacts)
     _update_contacts[g, THREADS](*args, n_contacts, d_law, d_damp, split, energy, rec, rec_i)
-    seg_count = cuda.to_device(np.zeros(n_seg, np.int64))
+    seg_count = sc.get("seg_count", max(n_seg, 1), (), np.int64)
+    _zero_ints[_blocks(n_seg), THREADS](seg_count, n_seg)
     _count_segments[g, THREADS](c_seg_d, rec, n_contacts, seg_count)
     n_chunks = max((n_seg + SCAN_CHUNK - 1) // SCAN_CHUNK, 1)
-    chunk_sum = cuda.device_array(n_chunks, np.int64)
-    seg_ptr = cuda.device_array(n_seg + 1, np.int64)
-    seg_fill = cuda.device_array(max(n_seg, 1), np.int64)
-    seg_list = cuda.device_array(cap, np.int64)
+    chunk_sum = sc.get("chunk_sum", n_chunks, (), np.int64)
+    seg_ptr = sc.get("seg_ptr", n_seg + 1, (), np.int64)
+    seg_fill = sc.get("seg_fill", max(n_seg, 1), (), np.int64)
+    seg_list = sc.get("seg_list", cap, (), np.int64)
     _chunk_sums[_blocks(n_chunks), THREADS](seg_count, n_seg, chunk_sum)
     _scan_chunks[1, 1](chunk_sum, n_chunks)
     _chunk_prefix[_blocks(n_chunks), THREADS](seg_count, n_seg, chunk_sum, seg_ptr, seg_fill)
@@ -457,8 +461,9 @@ def contact_forces_device(
         d_vert_f,
     )  # fmt: skip
     n_blocks = max((n_contacts + ENERGY_BLOCK - 1) // ENERGY_BLOCK, 1)
-    blk = cuda.to_device(np.zeros((n_blocks, ACC_STRIP)))
-    blk_hits = cuda.to_device(np.zeros(n_blocks, np.int64))
+    # (every block with contacts is written; no block is read without)
+    blk = sc.get("energy_blk", n_blocks, (ACC_STRIP,))
+    blk_hits = sc.get("energy_hits", n_blocks, (), np.int64)
     stuck = cuda.to_device(np.zeros(1, np.int64)) if stuck_out is None else stuck_out
     _energy_blocks[_blocks(n_blocks), THREADS](rec, rec_i, n_contacts, blk, blk_hits)
     _sum_blocks[1, 1](blk, blk_hits, n_blocks if n_contacts else 0, energy, d_acc, stuck)
@@ -467,6 +472,31 @@ def contact_forces_device(
             a, d = host[name]
             a[...] = d.copy_to_host()
     return None if stuck_out is not None else int(stuck.copy_to_host()[0])
+
+
+class Scratch:
+    """Device arrays kept between calls by name, grown (by a quarter, never shrunk) when a
+    call needs more rows: the steps between two rebuilds allocate nothing on the device
+    (an allocation is a driver call, far slower than the kernels of a small step)."""
+
+    def __init__(self):
+        self._arrays = {}
+
+    def get(self, name: str, rows: int, shape=(), dtype=np.float64):
+        """A device array of at least ``rows`` rows of ``shape`` (contents undefined)."""
+        a = self._arrays.get(name)
+        if a is None or a.shape[0] < rows or tuple(a.shape)[1:] != tuple(shape) \
+                or a.dtype != np.dtype(dtype):  # fmt: skip
+            a = cuda.device_array((max(int(1.25 * rows) + 16, 1), *shape), dtype)
+            self._arrays[name] = a
+        return a
+
+
+@cuda.jit
+def _zero_ints(a, n):
+    i = cuda.grid(1)
+    if i < n:
+        a[i] = 0
 
 
 def _device(a):

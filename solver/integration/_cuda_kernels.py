@@ -23,6 +23,7 @@ from numba import cuda
 
 from ..contact._cuda_kernels import (
     THREADS,
+    Scratch,
     _blocks,
     _host,
     contact_forces_device,
@@ -321,6 +322,7 @@ class DeviceForces:
         self.node_invm = cuda.device_array(self.n_nodes)
         self.node_f = cuda.device_array((self.n_nodes, 4))
         self.vert_f = cuda.device_array((n_vert, 4))
+        self.scratch = Scratch()  # the per-step arrays, kept between steps
 
     def set_loads(self, press_seg, press_p, law, global_damping):
         """The follower pressures, the law table and the global damping of a run call
@@ -383,6 +385,7 @@ class DeviceForces:
             f["seg_prev"], s["seg_corner"], *contacts, n_contacts, f["law"], f["no_damp"],
             self.node_f, self.vert_f, acc, bool(energy), f["node_va"], f["node_vb"],
             f["node_xi"], incidence=self.contact_inc, node_ptr=node_ptr, stuck_out=stuck,
+            scratch=self.scratch,
         )  # fmt: skip
         _zero3[_blocks(self.n_bodies), THREADS](body_fcat, self.n_bodies)
         _zero3[_blocks(self.n_points), THREADS](point_fcat, self.n_points)
@@ -391,7 +394,7 @@ class DeviceForces:
             self._gather(g["contact"], self.vert_f, col, s, body_fcat, point_fcat, cat)
         n_press = f["press_seg"].shape[0]
         if n_press:
-            rec = cuda.device_array((2 * n_press, 2))
+            rec = self.scratch.get("pressure_rec", 2 * n_press, (2,))
             _pressure_records[_blocks(n_press), THREADS](
                 f["press_seg"], f["press_p"], f["seg_a"], f["seg_b"], f["seg_next"],
                 f["seg_prev"], f["vert_point"], self.vert_pos, n_press, rec,
@@ -399,8 +402,8 @@ class DeviceForces:
             self._gather(g["pressure"], rec, 0, s, body_fcat, point_fcat, CAT_EXTERNAL)
         n_springs = m.spring_a.shape[0]
         if n_springs:
-            rec = cuda.device_array((2 * n_springs, 2))
-            energy_k = cuda.device_array(n_springs)
+            rec = self.scratch.get("strip_rec", 2 * n_springs, (2,))
+            energy_k = self.scratch.get("strip_energy", n_springs)
             _strip_records[_blocks(n_springs), THREADS](
                 f["spring_a"], f["spring_b"], f["spring_l0"], f["spring_ea"], self.vert_pos,
                 n_springs, rec, energy_k,
@@ -411,7 +414,7 @@ class DeviceForces:
             _store_sum[1, 1](acc, 0, acc, ACC_STRIP)  # an empty sum: 0
         n_tri = m.tri.shape[0]
         if n_tri:
-            rec = cuda.device_array((n_tri, REC_FEM))
+            rec = self.scratch.get("fem_rec", n_tri, (REC_FEM,))
             _update_elements[_blocks(n_tri), THREADS](
                 f["tri"], f["tri_dndx"], f["tri_area"], f["tri_lam"], f["tri_mu"],
                 f["tri_beta"], bool(m.corotational), s["point_q"], s["point_v"], n_tri, rec,
@@ -421,7 +424,7 @@ class DeviceForces:
                 point_fcat[:, CAT_VISCOUS, :],
             )  # fmt: skip
             n_blocks = (n_tri + ENERGY_BLOCK - 1) // ENERGY_BLOCK
-            blk = cuda.device_array(n_blocks)
+            blk = self.scratch.get("fem_energy_blk", n_blocks)
             _fem_energy_blocks[_blocks(n_blocks), THREADS](rec, n_tri, blk)
             _store_sum[1, 1](blk, n_blocks, acc, ACC_FEM)
             _absorbing[_blocks(self.n_points), THREADS](
@@ -460,10 +463,9 @@ class DeviceForces:
             self.vert_pos, body_fcat[:, cat, :], point_fcat[:, cat, :],
         )  # fmt: skip
 
-    @staticmethod
-    def _block_sum(values, n, acc, where):
+    def _block_sum(self, values, n, acc, where):
         n_blocks = (n + ENERGY_BLOCK - 1) // ENERGY_BLOCK
-        blk = cuda.device_array(n_blocks)
+        blk = self.scratch.get(f"blocks_{where}", n_blocks)
         _sum_in_blocks[_blocks(n_blocks), THREADS](values, n, blk)
         _store_sum[1, 1](blk, n_blocks, acc, where)
 
