@@ -488,18 +488,30 @@ def _first_kick(fcat, invm_dof, vel, half, n_rows):
 
 
 @cuda.jit
-def _kick_total(f_total, invm_dof, vel, half, n_rows):
+def _kick_total(f_total, invm_dof, vel, half, n_rows, f_total2, invm_dof2, vel2, n_rows2):
+    """The CPU's ``_kick_total_range`` by ranges of ROWS rows: the bodies' ranges, then the
+    points' (one launch for both)."""
     j = cuda.grid(1)
-    if j * ROWS < n_rows:
+    nb = (n_rows + ROWS - 1) // ROWS
+    if j < nb:
         _kick_total_range(j * ROWS, min((j + 1) * ROWS, n_rows), _host(f_total),
                           _host(invm_dof), _host(vel), half)  # fmt: skip
+    elif (j - nb) * ROWS < n_rows2:
+        k = j - nb
+        _kick_total_range(k * ROWS, min((k + 1) * ROWS, n_rows2), _host(f_total2),
+                          _host(invm_dof2), _host(vel2), half)  # fmt: skip
 
 
 @cuda.jit
-def _drift(q, v, dt, n_rows):
+def _drift(q, v, dt, n_rows, q2, v2, n_rows2):
+    """The CPU's ``_drift_range`` by ranges of ROWS rows: the bodies', then the points'."""
     j = cuda.grid(1)
-    if j * ROWS < n_rows:
+    nb = (n_rows + ROWS - 1) // ROWS
+    if j < nb:
         _drift_range(j * ROWS, min((j + 1) * ROWS, n_rows), _host(q), _host(v), dt)
+    elif (j - nb) * ROWS < n_rows2:
+        k = j - nb
+        _drift_range(k * ROWS, min((k + 1) * ROWS, n_rows2), _host(q2), _host(v2), dt)
 
 
 @cuda.jit
@@ -554,10 +566,14 @@ def _work_and_kick_blocks(fcat, fcat_old, invm_dof, vel, dt, part, half, f_total
 
 @cuda.jit
 def _add_parts(part, n_blocks, work):
-    if cuda.grid(1) == 0:
+    """The blocks' work added in order, one thread per work term (the CPU's order of each
+    term's sum)."""
+    k = cuda.grid(1)
+    if k < work.shape[0]:
+        w = work[k]
         for blk in range(n_blocks):
-            for k in range(work.shape[0]):
-                work[k] += part[blk, k]
+            w += part[blk, k]
+        work[k] = w
 
 
 @cuda.jit
@@ -816,16 +832,18 @@ class DeviceStepper:
                 _first_kick[_blocks(n_p), THREADS](d.point_fcat, d.invm2, state["point_v"],
                                                    half, n_p)  # fmt: skip
             else:
-                kb, kp = _blocks(_ranges(n_b)), _blocks(_ranges(n_p))
-                _kick_total[kb, THREADS](d.body_ftot, state["body_invm"], state["body_v"],
-                                         half, n_b)  # fmt: skip
-                _kick_total[kp, THREADS](d.point_ftot, d.invm2, state["point_v"], half, n_p)
+                _kick_total[_blocks(_ranges(n_b) + _ranges(n_p)), THREADS](
+                    d.body_ftot, state["body_invm"], state["body_v"], half, n_b, d.point_ftot,
+                    d.invm2, state["point_v"], n_p,
+                )  # fmt: skip
             _rigid_groups[_blocks(d.n_group_rows), THREADS](*d.groups, state["point_v"],
                                                             state["point_invm"])  # fmt: skip
             d.body_fcat, d.body_fcat_old = d.body_fcat_old, d.body_fcat
             d.point_fcat, d.point_fcat_old = d.point_fcat_old, d.point_fcat
-            _drift[_blocks(_ranges(n_b)), THREADS](state["body_q"], state["body_v"], dt, n_b)
-            _drift[_blocks(_ranges(n_p)), THREADS](state["point_q"], state["point_v"], dt, n_p)
+            _drift[_blocks(_ranges(n_b) + _ranges(n_p)), THREADS](
+                state["body_q"], state["body_v"], dt, n_b, state["point_q"], state["point_v"],
+                n_p,
+            )  # fmt: skip
             row = out_row + step
             want_energy = step == n_steps - 1 or row < n_energy
             f.forces(state, contacts, n_contacts, d.node_ptr, d.body_fcat, d.point_fcat, d.acc,
@@ -844,7 +862,7 @@ class DeviceStepper:
             ):  # fmt: skip
                 _work_and_kick_blocks[_blocks(nb), THREADS](fc, fo, invm, vel, dt, part, half,
                                                             ftot, n)  # fmt: skip
-                _add_parts[1, 1](part, nb, d.work)
+                _add_parts[_blocks(d.work.shape[0]), THREADS](part, nb, d.work)
             _rigid_groups[_blocks(d.n_group_rows), THREADS](*d.groups, state["point_v"],
                                                             state["point_invm"])  # fmt: skip
             if row < n_energy:
