@@ -15,7 +15,7 @@ adding it to the nodes and vertices.  The records are then gathered:
   ``a`` or ``b`` of at most a few segments: a static incidence) by contact index; then it
   adds what the nodes on its own segments pass on (``scatter_node_forces``), in node order;
 * **energies**: one thread per block of ``ENERGY_BLOCK`` contacts sums its block in the
-  contacts' order, one thread sums the blocks in order.
+  contacts' order, then one thread per sum adds the blocks in order.
 
 Every node and vertex so receives its terms in the serial kernel's order: the forces,
 states and energies are the serial kernel's bits under numba's CUDA simulator, and on a
@@ -285,21 +285,22 @@ def _energy_blocks(rec, rec_i, n_contacts, blk, blk_hits):
 
 @cuda.jit
 def _sum_blocks(blk, blk_hits, n_blocks, energy, acc, stuck):
-    """The blocks' sums in order into ``acc`` (one thread), as the serial kernel adds them,
-    and the walks that hit their limit added to ``stuck[0]``."""
-    if cuda.grid(1) != 0:
-        return
-    for k in range(ACC_STRIP):
-        acc[k] = 0.0
-    hits = 0
-    for b in range(n_blocks):
-        for k in range(ACC_STRIP):
-            acc[k] += blk[b, k]
-        hits += blk_hits[b]
-    if not energy:
-        for k in range(ACC_ELASTIC, ACC_ELASTIC + N_LAWS):
+    """The blocks' sums in order into ``acc``, one thread per sum (each in the serial
+    kernel's order), and the walks that hit their limit added to ``stuck[0]`` by one more."""
+    k = cuda.grid(1)
+    if k < ACC_STRIP:
+        if not energy and k >= ACC_ELASTIC and k < ACC_ELASTIC + N_LAWS:
             acc[k] = np.nan
-    stuck[0] += hits
+            return
+        w = 0.0
+        for b in range(n_blocks):
+            w += blk[b, k]
+        acc[k] = w
+    elif k == ACC_STRIP:
+        hits = 0
+        for b in range(n_blocks):
+            hits += blk_hits[b]
+        stuck[0] += hits
 
 
 class ContactIncidence:
@@ -466,7 +467,8 @@ def contact_forces_device(
     blk_hits = sc.get("energy_hits", n_blocks, (), np.int64)
     stuck = cuda.to_device(np.zeros(1, np.int64)) if stuck_out is None else stuck_out
     _energy_blocks[_blocks(n_blocks), THREADS](rec, rec_i, n_contacts, blk, blk_hits)
-    _sum_blocks[1, 1](blk, blk_hits, n_blocks if n_contacts else 0, energy, d_acc, stuck)
+    _sum_blocks[1, ACC_STRIP + 1](blk, blk_hits, n_blocks if n_contacts else 0, energy, d_acc,
+                                  stuck)  # fmt: skip
     for name in _WRITTEN:
         if name in host:
             a, d = host[name]

@@ -38,8 +38,13 @@ ACC_ELASTIC = N_LAWS
 ACC_STRIP = 2 * N_LAWS
 ACC_FEM = 2 * N_LAWS + 1
 ACC_N = 2 * N_LAWS + 2
-# contacts per block of the energy sums (contact_forces)
-ENERGY_BLOCK = 4096
+# contacts per block of the energy sums (contact_forces): each block is summed in order,
+# then the blocks in order, on the CPU's threads and on a CUDA device alike; small blocks
+# give a device one thread per 64 contacts for the bond work it sums every step
+ENERGY_BLOCK = 64
+# elements (or strip segments) per block of the strain energies' sums on a CUDA device
+# (summed on the steps whose energies are wanted only)
+STRAIN_BLOCK = 4096
 
 
 @njit(cache=True)

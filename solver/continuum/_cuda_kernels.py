@@ -6,7 +6,7 @@ Each thread runs :func:`~labquake.solver.continuum._kernels.element_update` (the
 terms its three corners subtract into a record row; each point then subtracts the terms of
 its elements in element order (a static incidence, :func:`point_incidence`).  The forces are
 so the CPU kernel's bits under numba's CUDA simulator (on a device, up to the compiler's
-fused multiply-adds).  The strain energy is summed by blocks of ``ENERGY_BLOCK`` elements,
+fused multiply-adds).  The strain energy is summed by blocks of ``STRAIN_BLOCK`` elements,
 then the blocks in order: the same on every run, within rounding (≈ 1e-15 relative) of the
 CPU's element-by-element sum.
 """
@@ -17,7 +17,7 @@ import numpy as np
 from numba import cuda
 
 from ..contact._cuda_kernels import THREADS, _blocks, _host
-from ..contact._kernels import ENERGY_BLOCK
+from ..contact._kernels import STRAIN_BLOCK
 from ._kernels import element_update
 
 __all__ = ["PointIncidence", "fem_forces_device", "point_incidence"]
@@ -82,10 +82,10 @@ def _gather_points(pel_ptr, pel_el, pel_corner, rec, n_points, force_el, force_d
 @cuda.jit
 def _energy_blocks(rec, n_tri, blk):
     k = cuda.grid(1)
-    e0 = k * ENERGY_BLOCK
+    e0 = k * STRAIN_BLOCK
     if e0 < n_tri:
         s = 0.0
-        for e in range(e0, min(e0 + ENERGY_BLOCK, n_tri)):
+        for e in range(e0, min(e0 + STRAIN_BLOCK, n_tri)):
             s += rec[e, 0]
         blk[k] = s
 
@@ -140,7 +140,7 @@ def fem_forces_device(
         cuda.to_device(incidence.ptr), cuda.to_device(incidence.el),
         cuda.to_device(incidence.corner), rec, n_points, d_el, d_damp,
     )  # fmt: skip
-    n_blocks = (n_tri + ENERGY_BLOCK - 1) // ENERGY_BLOCK
+    n_blocks = (n_tri + STRAIN_BLOCK - 1) // STRAIN_BLOCK
     blk = cuda.to_device(np.zeros(max(n_blocks, 1)))
     out = cuda.to_device(np.zeros(1))
     _energy_blocks[_blocks(n_blocks), THREADS](rec, n_tri, blk)

@@ -31,7 +31,7 @@ from ..contact._cuda_kernels import (
     node_ranges,
 )
 from ..contact._cuda_rebuild import DeviceHistory, DeviceRebuild
-from ..contact._kernels import ACC_FEM, ACC_STRIP, ENERGY_BLOCK
+from ..contact._kernels import ACC_FEM, ACC_STRIP, STRAIN_BLOCK
 from ..contact.history import RebuildReport
 from ..continuum._cuda_kernels import (
     REC_FEM,
@@ -224,9 +224,9 @@ def _global_damping(c, body_v, body_invm, point_v, point_invm, n_bodies, n_point
 @cuda.jit
 def _sum_in_blocks(values, n, blk):
     k = cuda.grid(1)
-    if k * ENERGY_BLOCK < n:
+    if k * STRAIN_BLOCK < n:
         s = 0.0
-        for i in range(k * ENERGY_BLOCK, min((k + 1) * ENERGY_BLOCK, n)):
+        for i in range(k * STRAIN_BLOCK, min((k + 1) * STRAIN_BLOCK, n)):
             s += values[i]
         blk[k] = s
 
@@ -409,7 +409,8 @@ class DeviceForces:
                 n_springs, rec, energy_k,
             )  # fmt: skip
             self._gather(g["strip"], rec, 0, s, body_fcat, point_fcat, CAT_STRIP)
-            self._block_sum(energy_k, n_springs, acc, ACC_STRIP)
+            if energy:  # (the strain energies only where wanted: the call's last step)
+                self._block_sum(energy_k, n_springs, acc, ACC_STRIP)
         else:
             _store_sum[1, 1](acc, 0, acc, ACC_STRIP)  # an empty sum: 0
         n_tri = m.tri.shape[0]
@@ -423,10 +424,11 @@ class DeviceForces:
                 *self.fem_inc, rec, self.n_points, point_fcat[:, CAT_FEM, :],
                 point_fcat[:, CAT_VISCOUS, :],
             )  # fmt: skip
-            n_blocks = (n_tri + ENERGY_BLOCK - 1) // ENERGY_BLOCK
-            blk = self.scratch.get("fem_energy_blk", n_blocks)
-            _fem_energy_blocks[_blocks(n_blocks), THREADS](rec, n_tri, blk)
-            _store_sum[1, 1](blk, n_blocks, acc, ACC_FEM)
+            if energy:
+                n_blocks = (n_tri + STRAIN_BLOCK - 1) // STRAIN_BLOCK
+                blk = self.scratch.get("fem_energy_blk", n_blocks)
+                _fem_energy_blocks[_blocks(n_blocks), THREADS](rec, n_tri, blk)
+                _store_sum[1, 1](blk, n_blocks, acc, ACC_FEM)
             _absorbing[_blocks(self.n_points), THREADS](
                 f["point_alpha"], f["point_dashpot"], s["point_v"], f["point_vref"],
                 f["point_vref_src"], s["point_invm"], self.n_points,
@@ -464,7 +466,7 @@ class DeviceForces:
         )  # fmt: skip
 
     def _block_sum(self, values, n, acc, where):
-        n_blocks = (n + ENERGY_BLOCK - 1) // ENERGY_BLOCK
+        n_blocks = (n + STRAIN_BLOCK - 1) // STRAIN_BLOCK
         blk = self.scratch.get(f"blocks_{where}", n_blocks)
         _sum_in_blocks[_blocks(n_blocks), THREADS](values, n, blk)
         _store_sum[1, 1](blk, n_blocks, acc, where)
