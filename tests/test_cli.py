@@ -264,9 +264,15 @@ def test_all_nan_slip_rate_warns_through_the_console_script(tmp_path):
     assert "UserWarning: variable 'slip_rate' is NaN everywhere" in proc.stderr
 
 
-def test_bench_json_has_the_issue_keys_and_consistent_figures(capsys):
+def test_bench_json_has_the_issue_keys_and_consistent_figures(capsys, monkeypatch):
+    """``labquake bench --quick --json`` on smaller assemblies than the bench's (the figures'
+    consistency does not depend on their sizes; the 1e4-grain timings took most of a
+    minute and a half of the suite)."""
     import json
 
+    from labquake.solver.tools import bench
+
+    monkeypatch.setattr(bench, "QUICK_SIZES", (300, 1000))
     assert main(["bench", "--quick", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     for key in ("contact_updates_per_s", "contact_updates_per_s_2_threads", "speedup_2_threads",
@@ -274,7 +280,7 @@ def test_bench_json_has_the_issue_keys_and_consistent_figures(capsys):
                 "bytes_per_grain", "s45_projected_hours", "floor_updates_per_s",
                 "time_step_study", "output_interval_study", "grain_size_study"):  # fmt: skip
         assert key in r, key
-    assert set(r["step_seconds"]) == {"1000", "10000"}
+    assert set(r["step_seconds"]) == {"300", "1000"}
     assert r["ratio_to_bare"] == pytest.approx(r["contact_updates_per_s"]
                                                / r["bare_updates_per_s"], rel=1e-12)  # fmt: skip
     per_grain = [t / int(n) for n, t in r["step_seconds"].items()]
@@ -288,7 +294,7 @@ def test_bench_json_has_the_issue_keys_and_consistent_figures(capsys):
         pairs = np.array(r["thread_pairs_seconds"])
         assert pairs.shape == (3, 2) and (pairs > 0).all()
         assert r["speedup_2_threads"] == pytest.approx(np.median(pairs[:, 0] / pairs[:, 1]))
-        n_contacts = r["contact_updates_per_s"] * r["step_seconds"]["10000"]
+        n_contacts = r["contact_updates_per_s"] * r["step_seconds"]["1000"]
         assert r["contact_updates_per_s_2_threads"] == pytest.approx(
             n_contacts / np.median(pairs[:, 1]), rel=1e-9
         )

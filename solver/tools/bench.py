@@ -142,6 +142,11 @@ def _nbytes(obj):
     return total
 
 
+# the assemblies timed by every bench, in grains (the full one adds 1e5); the contact rates
+# are the largest one's
+QUICK_SIZES = (1000, 10_000)
+
+
 def run_bench(quick: bool = False, progress=None) -> dict:
     """Measure the figures of the module docstring; returns them as one dict."""
     say = progress or (lambda msg: None)
@@ -154,7 +159,7 @@ def run_bench(quick: bool = False, progress=None) -> dict:
     numba.set_num_threads(1)
     two = None
     try:
-        sizes = (1000, 10_000) + (() if quick else (100_000,))
+        sizes = QUICK_SIZES + (() if quick else (100_000,))
         built = {}
         for n in sizes:
             say(f"assembly of {n} grains")
@@ -168,9 +173,9 @@ def run_bench(quick: bool = False, progress=None) -> dict:
                 rounds[n].append(_median_time(lambda sim=sim: sim.run(steps), 1) / steps)
         for n in sizes:
             step_seconds[n] = float(np.median(rounds[n]))
-        model, sim = built[10_000]
+        model, sim = built[QUICK_SIZES[-1]]
         del built  # (the other sizes' memory back)
-        t = step_seconds[10_000]
+        t = step_seconds[QUICK_SIZES[-1]]
         out["contact_updates_per_s"] = sim.contacts.n / t
         out["bare_updates_per_s"] = _bare_ceiling(sim, steps, repeats)
         out["ratio_to_bare"] = out["contact_updates_per_s"] / out["bare_updates_per_s"]
