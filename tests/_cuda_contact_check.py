@@ -349,7 +349,8 @@ def time_loop() -> dict:
     same state, on the small shear assembly: (1) with pressure and global damping, its
     grains fast and its margin small enough that every step rebuilds the contact list;
     (2) with its servo, rigid plate group, absorbing layers and fault stations sampled
-    every step, through a full station buffer."""
+    every step, through a full station buffer; the elements' Rayleigh damping changed after
+    the first call."""
     from labquake.solver.output.stations import StationSampler, build_stations
 
     def rebuilds(device):
@@ -383,9 +384,11 @@ def time_loop() -> dict:
     for name, build, calls in (("rebuilds", rebuilds, (3, 2)), ("shear", shear, (3, 3, 3))):
         (a, kept_a), (b, kept_b) = build("cpu"), build("cuda")
         assert b.device == "cuda"
-        for n in calls:
+        for k, n in enumerate(calls):
             a.run(n)
             b.run(n)
+            if k == 0:  # a parameter changed between two calls: the device sees it too
+                a.model.tri_beta[:] = b.model.tri_beta[:] = 3e-9
         ma, mb = a.model, b.model
         out[name] = {
             "steps": [a.steps, b.steps], "rebuilds": [a.rebuilds, b.rebuilds],
@@ -407,7 +410,40 @@ def time_loop() -> dict:
                                 for x, y in zip(ka, kb, strict=True)),
             },
         }  # fmt: skip
+    out["raises"] = _time_loop_raising()
     return out
+
+
+def _time_loop_raising() -> dict:
+    """The rebuilding case with its step raised past the critical one: the first rebuild's
+    check refuses it on both targets, and the host then holds the state it refused at."""
+    from labquake.solver.experiments.shear import ShearSpec
+    from labquake.solver.integration.dynamics import TimeStepError
+
+    sims, errors = [], []
+    for device in ("cpu", "cuda"):
+        run = _small_shear(device, contact_margin=1.02 * ShearSpec().czm.delta_loss)
+        sim, m = _loaded(run)
+        m.body_v[:, :2] += np.random.default_rng(2).normal(scale=30.0, size=(m.n_bodies, 2))
+        sim.dt = 1.2 * sim.step_ratio * sim.critical_time_step()  # (past either bound)
+        try:
+            sim.run(3)
+            errors.append(None)
+        except TimeStepError as exc:
+            errors.append(str(exc).split(";")[0])
+        sims.append(sim)
+    a, b = sims
+    return {
+        "errors": errors, "steps": [a.steps, b.steps], "rebuilds": [a.rebuilds, b.rebuilds],
+        "bitwise": {
+            "body": _same(a.model.body_q, b.model.body_q) and _same(a.model.body_v,
+                                                                     b.model.body_v),
+            "points": _same(a.model.point_q, b.model.point_q),
+            "contacts": a.contacts.n == b.contacts.n and _same(a.contacts.seg[: a.contacts.n],
+                                                               b.contacts.seg[: b.contacts.n]),
+            "work": _same(a.work, b.work),
+        },
+    }  # fmt: skip
 
 
 def time_loop_arguments() -> dict:

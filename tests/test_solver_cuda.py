@@ -129,6 +129,18 @@ def test_the_device_step_bound_is_the_cpu_bound_bit_for_bit(simulated, case):
             "membrane": r["springs"] > 20}[case]  # fmt: skip
 
 
+def test_a_device_run_refused_by_its_step_check_leaves_the_host_where_the_cpu_s_is(
+    simulated,
+):
+    """A step above the critical one, refused at the first rebuild's check on both
+    targets: the same error, and the device's run leaves the host at the state it was
+    refused at (positions, velocities, contacts, work), the CPU's bits."""
+    r = simulated["steps"]["raises"]
+    assert r["errors"][0] is not None and r["errors"] == [r["errors"][0]] * 2, r["errors"]
+    assert r["steps"][0] == r["steps"][1] >= 1 and r["rebuilds"][0] == r["rebuilds"][1]
+    assert all(r["bitwise"].values()), r
+
+
 def test_simulation_device_refuses_what_it_cannot_run():
     sys.path.insert(0, str(CHECK.parent))
     import _cuda_contact_check as check

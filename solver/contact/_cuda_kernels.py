@@ -54,7 +54,10 @@ __all__ = [
 ]
 
 SIMULATOR = bool(config.ENABLE_CUDASIM)
-THREADS = 128  # threads per block of every launch
+# threads per block of every launch (no kernel depends on it: each thread's work is set by
+# its global index alone); the simulator runs each thread as a Python thread, so it gets
+# blocks of 32, which start fewer threads for the tests' small models
+THREADS = 32 if SIMULATOR else 128
 SCAN_CHUNK = 256  # segments per thread of the segment-count scan
 # record columns: 0-3 the node's elastic x, y and damping x, y forces, 4-7 vertex a's,
 # 8-11 vertex b's, 12 the bond work increment dw, 13 the weighted elastic energy, 14 active
@@ -176,19 +179,24 @@ def _fill_segments(c_seg, rec, n_contacts, seg_ptr, seg_fill, seg_list):
         seg_list[seg_ptr[j] + cuda.atomic.add(seg_fill, j, 1)] = i
 
 
+@cuda.jit(device=True)
+def insertion_sort(keys, lo, hi):
+    """``keys[lo:hi]`` sorted in place (a short list)."""
+    for p in range(lo + 1, hi):
+        x = keys[p]
+        q = p - 1
+        while q >= lo and keys[q] > x:
+            keys[q + 1] = keys[q]
+            q -= 1
+        keys[q + 1] = x
+
+
 @cuda.jit
 def _sort_segment_lists(seg_ptr, n_seg, seg_list):
     """Each segment's contacts by index (insertion sort: a segment holds a few contacts)."""
     j = cuda.grid(1)
     if j < n_seg:
-        lo = seg_ptr[j]
-        for p in range(lo + 1, seg_ptr[j + 1]):
-            x = seg_list[p]
-            q = p - 1
-            while q >= lo and seg_list[q] > x:
-                seg_list[q + 1] = seg_list[q]
-                q -= 1
-            seg_list[q + 1] = x
+        insertion_sort(seg_list, seg_ptr[j], seg_ptr[j + 1])
 
 
 @cuda.jit

@@ -139,13 +139,15 @@ class DeviceHistory:
 
 # -- small device helpers ----------------------------------------------------------------
 @cuda.jit(device=True)
-def _key_below(key, ints, n, nb):
-    """How many keys of the sorted list ``ints[:, :n]`` are below ``key``."""
+def _key_below_at(key, ints, idx, n, nb, indexed):
+    """How many of the sorted keys ``ints[:, :n]`` (``indexed``: ``ints[:, idx[:n]]``) are
+    below ``key`` (a binary search)."""
     lo = 0
     hi = n
     while lo < hi:
         mid = (lo + hi) // 2
-        if ints[0, mid] * nb + ints[1, mid] < key:
+        j = idx[mid] if indexed else mid
+        if ints[0, j] * nb + ints[1, j] < key:
             lo = mid + 1
         else:
             hi = mid
@@ -153,18 +155,9 @@ def _key_below(key, ints, n, nb):
 
 
 @cuda.jit(device=True)
-def _key_below_at(key, ints, idx, n, nb):
-    """How many of the sorted keys ``ints[:, idx[:n]]`` are below ``key``."""
-    lo = 0
-    hi = n
-    while lo < hi:
-        mid = (lo + hi) // 2
-        j = idx[mid]
-        if ints[0, j] * nb + ints[1, j] < key:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
+def _key_below(key, ints, n, nb):
+    """How many keys of the sorted list ``ints[:, :n]`` are below ``key``."""
+    return _key_below_at(key, ints, ints[0], n, nb, False)
 
 
 @cuda.jit(device=True)
@@ -368,13 +361,13 @@ def _place(
     if m < n_stay:
         i = stay_idx[m]
         key = tmp_i[0, i] * nb + tmp_i[1, i]
-        r = m + _key_below_at(key, old_i, keep_idx, n_keep, nb)
+        r = m + _key_below_at(key, old_i, keep_idx, n_keep, nb, True)
         _copy_row(tmp_i, tmp_f, tmp_s, i, new_i, new_f, new_s, r)
     elif m < n_stay + n_keep:
         m -= n_stay
         j = keep_idx[m]
         key = old_i[0, j] * nb + old_i[1, j]
-        r = m + _key_below_at(key, tmp_i, stay_idx, n_stay, nb)
+        r = m + _key_below_at(key, tmp_i, stay_idx, n_stay, nb, True)
         _copy_row(old_i, old_f, old_s, j, new_i, new_f, new_s, r)
 
 

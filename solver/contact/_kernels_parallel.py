@@ -151,8 +151,9 @@ def _contact_range(
 @njit(cache=True)
 def chunk_plan(c_node, c_body, n_contacts, n_jobs):
     """How :func:`contact_forces_planned` cuts contacts ``0:n_contacts`` for ``n_jobs``
-    threads: the chunks' first contacts ``start`` (whole energy blocks, one more entry than
-    chunks), the node each chunk shares with the one before (``straddle``, -1: none), and
+    threads: the chunks' first contacts ``start`` (whole energy blocks of ``ENERGY_BLOCK``
+    contacts, one more entry than chunks), the node each chunk shares with the one before
+    (``straddle``, -1: none), and
     the contacts that send their segment side through the scratch because an earlier chunk
     reached their partner body first: chunk ``k``'s in ``scratch[scratch_start[k]:]`` in
     increasing order, then -1.  It depends on the contact list only (nodes and partner

@@ -324,11 +324,30 @@ class DeviceForces:
         self.vert_f = cuda.device_array((n_vert, 4))
         self.scratch = Scratch()  # the per-step arrays, kept between steps
 
+    # the model's parameters a caller may change between two calls (materials, damping,
+    # absorbing layers, strips), copied again at each call
+    PARAMETERS = (
+        ("tri_area", "tri_area"), ("tri_lam", "tri_lam"), ("tri_mu", "tri_mu"),
+        ("tri_beta", "tri_beta"), ("point_alpha", "point_alpha"),
+        ("point_dashpot", "point_dashpot"), ("point_vref", "point_vref"),
+        ("point_vref_src", "point_vref_src"), ("spring_l0", "spring_l0"),
+        ("spring_ea", "spring_ea"), ("node_w", "node_weight"),
+    )  # fmt: skip
+
     def set_loads(self, press_seg, press_p, law, global_damping):
         """The follower pressures, the law table and the global damping of a run call
-        (a simulation may change them between calls)."""
+        (a simulation may change them between calls), and the model's parameters again
+        (:attr:`PARAMETERS`: a change between calls is seen, not silently ignored)."""
         m = self.sim.model
         up = cuda.to_device
+        for name, attr in self.PARAMETERS:
+            host = np.ascontiguousarray(getattr(m, attr))
+            dev = self.fixed[name]
+            if tuple(dev.shape) == host.shape and dev.dtype == host.dtype:
+                if host.size:
+                    dev.copy_to_device(host)
+            else:
+                self.fixed[name] = up(host)
         self.fixed["press_seg"] = up(np.ascontiguousarray(press_seg))
         self.fixed["press_p"] = up(np.ascontiguousarray(press_p))
         self.fixed["law"] = up(np.ascontiguousarray(law))
@@ -707,20 +726,25 @@ class DeviceStepper:
         rebuild_distance = sim.rebuild_distance
         d = self._upload(invm2, out, sampler)
         done = 0
-        while done < n_steps:
-            steps, moved = self._steps(d, n_steps - done, done, sim.steps, sim.time, sampler)
-            done += steps
-            sim.steps += steps
-            sim.time += steps * sim.dt
-            if sampler.full():
-                self._empty_stations(d, sampler)
-            if d.dropped_gap is not None and 2.0 * moved >= d.dropped_gap:
-                late = self.rebuilder.touching_dropped(self.forces.node_pos,
-                                                       self.forces.vert_pos)  # fmt: skip
-                sim._report_late_drops(moved, late)
-            if moved > rebuild_distance:
-                self._rebuild(d)
-        self._download(d, sampler, record_energy, out)
+        try:
+            while done < n_steps:
+                steps, moved = self._steps(d, n_steps - done, done, sim.steps, sim.time,
+                                           sampler)  # fmt: skip
+                done += steps
+                sim.steps += steps
+                sim.time += steps * sim.dt
+                if sampler.full():
+                    self._empty_stations(d, sampler)
+                if d.dropped_gap is not None and 2.0 * moved >= d.dropped_gap:
+                    late = self.rebuilder.touching_dropped(self.forces.node_pos,
+                                                           self.forces.vert_pos)  # fmt: skip
+                    sim._report_late_drops(moved, late)
+                if moved > rebuild_distance:
+                    self._rebuild(d)
+        finally:
+            # (also when a check raises: the host then holds the state it raised at, as
+            # on the CPU)
+            self._download(d, sampler, record_energy, out)
         return out if record_energy else None
 
     def _upload(self, invm2, out, sampler):
@@ -762,10 +786,14 @@ class DeviceStepper:
         d.parts = [cuda.device_array((max(n, 1), sim.work.shape[0])) for n in d.n_parts]
         d.absorb_part = cuda.device_array(max(d.n_parts[1], 1))
         d.n_group_rows = 2 * (sim.group_ptr.shape[0] - 1)
-        d.moved = cuda.device_array(_ranges(n_b) + _ranges(n_p))
+        # one entry per range of ROWS bodies, then of points (at least one, zero)
+        d.moved = cuda.to_device(np.zeros(max(-(-n_b // ROWS) - (-n_p // ROWS), 1)))
+        # the node weights as refreshed by set_loads (new contacts take theirs)
+        self.rebuilder.fixed["node_weight"] = f.fixed["node_w"]
         # the lost contacts the last rebuild left out (host or device made)
         self.rebuilder.set_dropped(sim._dropped)
         d.dropped_gap = sim._drop_gap if sim._dropped else None
+        d.rebuilt = False
         return d
 
     def _download(self, d, sampler, record_energy, out):
@@ -796,6 +824,8 @@ class DeviceStepper:
         sim.contacts = d.hist.to_host()
         sim._spare_contacts = None
         sim._dropped = self.rebuilder.dropped_host()
+        if d.rebuilt:  # (the last rebuild's report with its dropped contacts, as the CPU's)
+            sim.last_report.dropped = sim._dropped
         sim.stuck_walks += int(d.stuck.copy_to_host()[0])
 
     def _empty_stations(self, d, sampler):
@@ -926,6 +956,7 @@ class DeviceStepper:
         sim.retained_live += report["retained"]
         sim.dropped_live += report["dropped_live"]
         sim.rebuilds += 1
+        d.rebuilt = True
         _copy(d.q_ref[0], s["body_q"])
         _copy(d.q_ref[2], s["point_q"])
         sim.last_report = RebuildReport(

@@ -27,7 +27,7 @@ import math
 import numpy as np
 from numba import cuda
 
-from ..contact._cuda_kernels import THREADS, _blocks, _host
+from ..contact._cuda_kernels import THREADS, _blocks, _host, insertion_sort
 from ..contact._cuda_rebuild import _scan
 from ..continuum._kernels import corner_row_totals, element_rotation
 from ._dynamics_kernels import _contact_entries, _gershgorin_vectors, _strip_entries
@@ -194,13 +194,7 @@ def _sort_lists(ptr, n_owners, keys):
     lo = ptr[o]
     n = ptr[o + 1] - lo
     if n <= LONG_LIST:
-        for p in range(lo + 1, lo + n):
-            x = keys[p]
-            q = p - 1
-            while q >= lo and keys[q] > x:
-                keys[q + 1] = keys[q]
-                q -= 1
-            keys[q + 1] = x
+        insertion_sort(keys, lo, lo + n)
         return
     for start in range((n - 2) // 2, -1, -1):
         _sift(keys, lo, start, n - 1)

@@ -319,8 +319,9 @@ class Simulation:
         """Where :meth:`run` advances the steps: ``"cpu"`` (numba's CPU kernels, the
         default) or ``"cuda"`` (the same updates on a CUDA device,
         :class:`~labquake.solver.integration._cuda_kernels.DeviceStepper`; numba-cuda, or
-        numba's CUDA simulator).  On the device the contact list is still rebuilt on the
-        host, and split damping is not supported."""
+        numba's CUDA simulator): the steps, the contact rebuilds and their step checks,
+        with the state on the device for the whole call.  Split damping is not supported
+        there."""
         return self._device
 
     @device.setter
