@@ -74,7 +74,7 @@ from ._dynamics_kernels import (
     strip_force,
     update_corner_bounds,
 )
-from ._station_kernels import sample_stations
+from ._station_kernels import fault_frame, sample_station
 
 __all__ = ["DeviceForces", "DeviceStepper", "owner_incidence"]
 
@@ -618,25 +618,55 @@ def _servo(point_fcat, point_v, point_invm, servo_points, servo_params, work):
 
 
 @cuda.jit
-def _sample(
-    point_q, point_v, st_ref_q, st_origin, st_lower_a, st_lower_b, st_lower_xi,
-    st_lower_chain, st_upper_chain, st_upper_j, st_adj_ptr, st_adj_tri, st_adj_w, st_weights,
-    tri, tri_dndx, tri_lam, tri_mu, corotational, buf_rate, buf_slip, buf_normal, buf_shear,
-    st_period, k, time, buf_time, buf_theta, buf_mu, buf_count,
-):  # fmt: skip
-    """One station sample into row ``k`` (one thread, the CPU's function)."""
+def _sample_frame(point_q, origin, lower_chain, upper_chain, frame):
+    """The fault frame of a station sample (one thread, the CPU's ``fault_frame``)."""
     if cuda.grid(1) == 0:
-        theta, mu = sample_stations(
-            _host(point_q), _host(point_v), _host(st_ref_q), _host(st_origin),
-            _host(st_lower_a), _host(st_lower_b), _host(st_lower_xi), _host(st_lower_chain),
-            _host(st_upper_chain), _host(st_upper_j), _host(st_adj_ptr), _host(st_adj_tri),
-            _host(st_adj_w), _host(st_weights), _host(tri), _host(tri_dndx), _host(tri_lam),
-            _host(tri_mu), corotational, _host(buf_rate)[k], _host(buf_slip)[k],
-            _host(buf_normal)[k], _host(buf_shear)[k], st_period,
+        theta, tx, ty, nx, ny, first = fault_frame(
+            _host(point_q), _host(origin), _host(lower_chain), _host(upper_chain)
+        )
+        frame[0] = theta
+        frame[1] = tx
+        frame[2] = ty
+        frame[3] = nx
+        frame[4] = ny
+        frame[5] = first
+
+
+@cuda.jit
+def _sample_each(
+    point_q, point_v, ref_q, origin, lower_a, lower_b, lower_xi, upper_chain, upper_j,
+    adj_ptr, adj_tri, adj_w, tri, dndx, lam, mu, corot, rate, slip, normal, shear, period,
+    frame, n_stations, terms,
+):  # fmt: skip
+    """One station per thread (the CPU's ``sample_station``) into its column of the
+    buffers' row; its shear and normal stress into ``terms``."""
+    k = cuda.grid(1)
+    if k < n_stations:
+        st, sn = sample_station(
+            k, _host(point_q), _host(point_v), _host(ref_q), _host(origin), _host(lower_a),
+            _host(lower_b), _host(lower_xi), _host(upper_chain), _host(upper_j),
+            _host(adj_ptr), _host(adj_tri), _host(adj_w), _host(tri), _host(dndx), _host(lam),
+            _host(mu), corot, _host(rate), _host(slip), _host(normal), _host(shear), period,
+            frame[1], frame[2], frame[3], frame[4], frame[5],
         )  # fmt: skip
+        terms[k, 0] = st
+        terms[k, 1] = sn
+
+
+@cuda.jit
+def _sample_close(weights, terms, n_stations, frame, k, time, buf_time, buf_theta, buf_mu,
+                  buf_count):  # fmt: skip
+    """The friction's sums in station order (one thread, as ``sample_stations``), the
+    sample's time, angle and friction into row ``k``."""
+    if cuda.grid(1) == 0:
+        num = 0.0
+        den = 0.0
+        for i in range(n_stations):
+            num += weights[i] * terms[i, 0]
+            den += weights[i] * terms[i, 1]
         buf_time[k] = time
-        buf_theta[k] = theta
-        buf_mu[k] = mu
+        buf_theta[k] = frame[0]
+        buf_mu[k] = num / den if den != 0.0 else np.nan
         buf_count[0] = k + 1
 
 
@@ -843,7 +873,6 @@ class DeviceStepper:
         rebuild distance, or the station buffers are full; returns the steps done and the
         largest displacement since the last rebuild."""
         sim = self.sim
-        m = sim.model
         f = self.forces
         state = d.state
         dt = sim.dt
@@ -904,15 +933,9 @@ class DeviceStepper:
             if d.servo_every > 0 and done % d.servo_every == 0:
                 _servo[1, 1](d.point_fcat, state["point_v"], state["point_invm"], *d.servo,
                              d.work)  # fmt: skip
-            sampler_d = d.sampler
             full = False
             if d.sample_every > 0 and done % d.sample_every == 0:
-                _sample[1, 1](
-                    state["point_q"], state["point_v"], *sampler_d[1:13], f.fixed["tri"],
-                    f.fixed["tri_dndx"], f.fixed["tri_lam"], f.fixed["tri_mu"],
-                    bool(m.corotational), *sampler_d[14:18], sampler_d[13], k_sample,
-                    time0 + (step + 1) * dt, *sampler_d[18:22],
-                )  # fmt: skip
+                self._sample(d, k_sample, time0 + (step + 1) * dt)
                 k_sample += 1
                 full = k_sample == capacity
             _displacement[_blocks(d.moved.shape[0]), THREADS](
@@ -926,6 +949,26 @@ class DeviceStepper:
         # the sampler's host count follows the device's (full(): the buffers come back)
         sampler.kernel_arrays()[_BUF_COUNT][0] = k_sample
         return done_steps, moved
+
+    def _sample(self, d, k, time):
+        """One station sample into row ``k``: the frame, the stations one thread each, the
+        friction's sums (the CPU's ``sample_stations``, the same bits)."""
+        f = self.forces
+        x = d.sampler
+        (ref_q, origin, lower_a, lower_b, lower_xi, lower_chain, upper_chain, upper_j,
+         adj_ptr, adj_tri, adj_w, weights) = x[1:13]  # fmt: skip
+        n = lower_a.shape[0]
+        frame = f.scratch.get("sample_frame", 6)
+        terms = f.scratch.get("sample_terms", max(n, 1), (2,))
+        _sample_frame[1, 1](d.state["point_q"], origin, lower_chain, upper_chain, frame)
+        _sample_each[_blocks(n), THREADS](
+            d.state["point_q"], d.state["point_v"], ref_q, origin, lower_a, lower_b,
+            lower_xi, upper_chain, upper_j, adj_ptr, adj_tri, adj_w, f.fixed["tri"],
+            f.fixed["tri_dndx"], f.fixed["tri_lam"], f.fixed["tri_mu"],
+            bool(self.sim.model.corotational), x[14][k], x[15][k], x[16][k], x[17][k], x[13],
+            frame, n, terms,
+        )  # fmt: skip
+        _sample_close[1, 1](weights, terms, n, frame, k, time, *x[18:22])
 
     # -- the rebuild ------------------------------------------------------------------
     def _rebuild(self, d):
