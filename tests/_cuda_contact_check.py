@@ -411,7 +411,37 @@ def time_loop() -> dict:
             },
         }  # fmt: skip
     out["raises"] = _time_loop_raising()
+    out["grains"] = _time_loop_grains()
     return out
+
+
+def _time_loop_grains() -> dict:
+    """Bonded grains between rigid plates, no deformable point at all (the displacement
+    maxima have no points' part), thrown so that they rebuild: the CPU's run."""
+    sims = []
+    for device in ("cpu", "cuda"):
+        _, sim = assembly(4, 3, True)
+        sim.margin = 1.02 * sim.czm.delta_loss  # (a rebuild distance of 40 nm)
+        sim.dt = 0.5 * sim.critical_time_step()
+        sim.model.body_v[:, :2] *= 100.0
+        if device == "cuda":
+            sim.device = "cuda"
+        sim.run(6)
+        sims.append(sim)
+    a, b = sims
+    return {
+        "steps": [a.steps, b.steps], "rebuilds": [a.rebuilds, b.rebuilds],
+        "points": int(a.model.n_points),
+        "bitwise": {
+            "body": _same(a.model.body_q, b.model.body_q) and _same(a.model.body_v,
+                                                                     b.model.body_v),
+            "contacts": a.contacts.n == b.contacts.n and all(
+                _same(x[: a.contacts.n], y[: b.contacts.n])
+                for x, y in zip(_history(a.contacts), _history(b.contacts), strict=True)
+            ),
+            "work": _same(a.work, b.work),
+        },
+    }  # fmt: skip
 
 
 def _time_loop_raising() -> dict:

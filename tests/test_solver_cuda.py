@@ -141,6 +141,15 @@ def test_a_device_run_refused_by_its_step_check_leaves_the_host_where_the_cpu_s_
     assert all(r["bitwise"].values()), r
 
 
+def test_a_device_run_of_rigid_bodies_alone_is_the_cpu_run(simulated):
+    """Grains and plates with no deformable point (the displacement test's points part
+    empty), through rebuilds: the CPU's steps, rebuilds, motion, contacts and work."""
+    r = simulated["steps"]["grains"]
+    assert r["points"] == 0 and r["steps"] == [6, 6]
+    assert r["rebuilds"][0] == r["rebuilds"][1] >= 5
+    assert all(r["bitwise"].values()), r
+
+
 def test_simulation_device_refuses_what_it_cannot_run():
     sys.path.insert(0, str(CHECK.parent))
     import _cuda_contact_check as check
