@@ -1031,5 +1031,4 @@ class DeviceStepper:
 
 
 # positions of the station buffers in the sampler's kernel_arrays
-_BUF_TIME = 18
 _BUF_COUNT = 21
