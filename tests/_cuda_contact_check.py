@@ -381,9 +381,15 @@ def time_loop() -> dict:
         return sim, kept
 
     out = {}
-    for name, build, calls in (("rebuilds", rebuilds, (3, 2)), ("shear", shear, (3, 3, 3))):
+    for name, build, calls, batch in (
+        ("rebuilds", rebuilds, (3, 2), None),
+        ("batched", rebuilds, (3, 2), 4),  # four steps queued a read: three after each halt
+        ("shear", shear, (3, 3, 3), None),
+    ):
         (a, kept_a), (b, kept_b) = build("cpu"), build("cuda")
         assert b.device == "cuda"
+        stepper = b._device_stepper()
+        stepper.batch = batch
         for k, n in enumerate(calls):
             a.run(n)
             b.run(n)
@@ -394,6 +400,8 @@ def time_loop() -> dict:
             "steps": [a.steps, b.steps], "rebuilds": [a.rebuilds, b.rebuilds],
             "contacts": int(a.contacts.n), "servo_points": int(a.servo_points.size),
             "samples_flushed": [len(kept_a), len(kept_b)],
+            "device_reads": {"reads": stepper.reads, "queued": stepper.queued,
+                             "idle": stepper.idle},
             "bitwise": {
                 "body": _same(ma.body_q, mb.body_q) and _same(ma.body_v, mb.body_v),
                 "points": _same(ma.point_q, mb.point_q) and _same(ma.point_v, mb.point_v),
@@ -489,6 +497,7 @@ def time_loop_arguments() -> dict:
     smp = StationSampler(st, 1, float(m.period), 8, on_full=lambda: None).kernel_arrays()
     f2, f1 = m.point_q, np.zeros(1)
     i1 = np.zeros(1, np.int64)
+    h = np.zeros(3)  # the halt array
     rec2 = np.zeros((2, 2))
     fcat_b, fcat_p = sim.body_fcat, sim.point_fcat
     w = sim.work
@@ -498,39 +507,42 @@ def time_loop_arguments() -> dict:
                              sim.vert_vel, sim.vert_invm],
         "_update_nodes": [sim.node_va, sim.node_vb, m.node_xi, sim.vert_pos, sim.vert_vel,
                           sim.vert_invm, 1, sim.node_pos, sim.node_vel, sim.node_invm],
-        "_zero3": [fcat_b, 1],
+        "_start_forces": [h, fcat_b, fcat_p, 1, 1, True, m.point_alpha, m.point_dashpot,
+                          m.point_vref, m.point_vref_src, 1.0, m.body_v, m.body_invm, m.point_v,
+                          m.point_invm],
         "_pressure_records": [i1, f1, m.seg_a, m.seg_b, m.seg_next, m.seg_prev, m.vert_point,
                               sim.vert_pos, 1, rec2],
         "_strip_records": [i1, i1, f1, f1, sim.vert_pos, 1, rec2, f1],
-        "_gather_owners": [i1, i1, i1, rec2, 0, 1, 1, m.body_q, sim.vert_pos, fcat_b[:, 0, :],
-                           fcat_p[:, 0, :]],
-        "_absorbing": [m.point_alpha, m.point_dashpot, m.point_v, m.point_vref,
-                       m.point_vref_src, m.point_invm, 1, fcat_p[:, 7, :]],
-        "_global_damping": [1.0, m.body_v, m.body_invm, m.point_v, m.point_invm, 1, 1, fcat_b,
-                            fcat_p],
+        "_gather_owners": [h, i1, i1, i1, rec2, 0, 1, 2, 3, 1, 1, m.body_q, sim.vert_pos,
+                           fcat_b, fcat_p],
         "_sum_in_blocks": [f1, 1, f1],
-        "_store_sum": [f1, 1, sim.acc, 0],
-        "_first_kick": [fcat_b, m.body_invm, m.body_v, 0.5, 1],
-        "_kick_total": [m.body_v, m.body_invm, m.body_v, 0.5, 1, m.point_v, m.point_v,
+        "_store_sum": [h, f1, 1, sim.acc, 0],
+        "_first_kick": [h, fcat_b, m.body_invm, m.body_v, 0.5, 1],
+        "_kick_total": [h, m.body_v, m.body_invm, m.body_v, 0.5, 1, m.point_v, m.point_v,
                         m.point_v, 1],
-        "_drift": [m.body_q, m.body_v, 1e-9, 1, m.point_q, m.point_v, 1],
-        "_rigid_groups": [sim.group_ptr, sim.group_points, sim.group_free, m.point_v,
+        "_drift": [h, m.body_q, m.body_v, 1e-9, 1, m.point_q, m.point_v, 1],
+        "_rigid_groups": [h, sim.group_ptr, sim.group_points, sim.group_free, m.point_v,
                           m.point_invm],
-        "_absorb_blocks": [fcat_p, fcat_p, m.point_vref, m.point_vref_src, m.point_v, 1e-9, 1,
-                           f1],
-        "_step_work": [f1, 1, sim.acc, w],
-        "_work_and_kick_blocks": [fcat_b, fcat_b, m.body_invm, m.body_v, 1e-9,
-                                  np.zeros((1, w.size)), 0.5, m.body_v.copy(), 1],
-        "_add_parts": [np.zeros((1, w.size)), 1, w],
-        "_energy_row": [m.body_v, m.body_invm, m.point_v, m.point_invm, sim.acc, np.zeros(4)],
-        "_servo": [fcat_p, m.point_v, m.point_invm, sim.servo_points, sim.servo_params, w],
+        "_absorb_blocks": [h, fcat_p, fcat_p, m.point_vref, m.point_vref_src, m.point_v, 1e-9,
+                           1, f1],
+        "_work_and_kick_blocks": [h, fcat_b, fcat_b, m.body_invm, m.body_v,
+                                  np.zeros((1, w.size)), m.body_v.copy(), 1, fcat_p, fcat_p,
+                                  m.point_v.copy(), m.point_v, np.zeros((1, w.size)),
+                                  m.point_v.copy(), 1, 1e-9, 0.5],
+        "_close_step": [h, f1, 1, sim.acc, np.zeros((1, w.size)), 1, np.zeros((1, w.size)), 1,
+                        w, sim.group_ptr, sim.group_points, sim.group_free, m.point_v,
+                        m.point_invm],
+        "_energy_row": [h, m.body_v, m.body_invm, m.point_v, m.point_invm, sim.acc,
+                        np.zeros(4)],
+        "_servo": [h, fcat_p, m.point_v, m.point_invm, sim.servo_points, sim.servo_params, w],
         "_sample_frame": [m.point_q, smp[2], smp[6], smp[7], np.zeros(6)],
-        "_sample_each": [m.point_q, m.point_v, *smp[1:6], *smp[7:12], m.tri, m.tri_dndx,
+        "_sample_each": [h, m.point_q, m.point_v, *smp[1:6], *smp[7:12], m.tri, m.tri_dndx,
                          m.tri_lam, m.tri_mu, bool(m.corotational), smp[14][0], smp[15][0],
                          smp[16][0], smp[17][0], smp[13], np.zeros(6), 1, np.zeros((1, 2))],
-        "_sample_close": [smp[12], np.zeros((1, 2)), 1, np.zeros(6), 0, 0.0, *smp[18:22]],
+        "_sample_close": [h, smp[12], np.zeros((1, 2)), 1, np.zeros(6), 0, 0.0, *smp[18:22]],
         "_displacement": [m.body_q, m.body_q, m.body_radius, f2, f2, np.zeros(0), 1, 1,
                           np.zeros(2)],
+        "_check_moved": [h, np.zeros(2), 1, 1e-7, 1],
         "_renew_corners": [sim.vert_pos, m.vert_point, m.seg_a, m.seg_b, m.seg_next,
                            m.seg_prev, i1, 1, sim.seg_corner],
     }  # fmt: skip
@@ -617,15 +629,13 @@ def ptx() -> dict:
     args = [sim.node_pos, sim.node_vel, sim.node_invm, m.node_weight, sim.vert_pos, sim.vert_vel,
             sim.vert_invm, m.seg_a, m.seg_b, m.seg_next, m.seg_prev, sim.seg_corner, *arrays,
             c.n, sim.law, np.zeros((0, 4)), False, True, f82, i82]  # fmt: skip
+    args = [np.zeros(3), *args]  # the halt array first
     inc = K.contact_incidence(m.seg_a, m.seg_b, sim.node_va, sim.node_vb, sim.vert_pos.shape[0])
     blk = np.zeros((1, 10))
     calls = {
         "_update_contacts": args,
         "_count_segments": [i8, f82, 1, i8],
-        "_zero_ints": [i8, 1],
-        "_chunk_sums": [i8, 1, i8],
-        "_scan_chunks": [i8, 1],
-        "_chunk_prefix": [i8, 1, i8, i8, i8],
+        "_block_scan": [i8, 1, i8, i8, True],
         "_fill_segments": [i8, f82, 1, i8, i8, i8],
         "_sort_segment_lists": [i8, 1, i8],
         "_gather_nodes": [i8, 1, f82, sim.node_f],
@@ -640,12 +650,12 @@ def ptx() -> dict:
             i8,
             i8,
             f82,
-            sim.node_f,
+            i8,
             1,
             sim.vert_f,
         ],
         "_energy_blocks": [f82, i82, 1, blk, i8],
-        "_sum_blocks": [blk, i8, 1, True, sim.acc, i8],
+        "_sum_blocks": [np.zeros(3), blk, i8, 1, True, sim.acc, i8],
     }
     from labquake.solver.continuum import _cuda_kernels as F
 
@@ -666,7 +676,7 @@ def ptx() -> dict:
             1,
             np.zeros((1, F.REC_FEM)),
         ],
-        "_gather_points": [i8, i8, i8, np.zeros((1, F.REC_FEM)), 1, f2, f2],
+        "_gather_points": [f1, i8, i8, i8, np.zeros((1, F.REC_FEM)), 1, f2, f2],
         "_energy_blocks": [np.zeros((1, F.REC_FEM)), 1, f1],
         "_sum_blocks": [f1, 1, f1],
     }

@@ -83,19 +83,36 @@ def test_the_whole_force_pass_gives_the_cpu_bits_by_category(simulated):
         assert step["acc_max_rel"] <= 1e-14
 
 
-@pytest.mark.parametrize("case", ["rebuilds", "shear"])
+@pytest.mark.parametrize("case", ["rebuilds", "batched", "shear"])
 def test_the_device_time_loop_is_the_cpu_run_bit_for_bit(simulated, case):
     """``Simulation.device = "cuda"`` gives the CPU run's positions, velocities, forces,
     work by category, contact states and station samples bit for bit: with pressure and
-    global damping through a rebuild at every step (rebuilds), and with the servo, rigid
-    plate, absorbing layers and stations through a full buffer (shear)."""
+    global damping through a rebuild at every step (rebuilds; batched: with four steps
+    queued per read of the device, so that steps are queued past each halt), and with the
+    servo, rigid plate, absorbing layers and stations through a full buffer (shear)."""
     r = simulated["steps"][case]
     assert r["steps"][0] == r["steps"][1] and r["rebuilds"][0] == r["rebuilds"][1]
     assert all(r["bitwise"].values()), r
-    if case == "rebuilds":
-        assert r["rebuilds"][0] >= r["steps"][0]
-    else:
+    if case == "shear":
         assert r["servo_points"] > 0 and r["samples_flushed"] == [1, 1]
+    else:
+        assert r["rebuilds"][0] >= r["steps"][0]
+
+
+def test_the_device_loop_reads_the_device_once_a_batch_of_steps(simulated):
+    """The host reads the device once per batch of queued steps, not once a step; where a
+    step must rebuild, the steps queued after it are launched and change nothing (the
+    batched case above is the CPU run through them)."""
+    steps = simulated["steps"]
+    batched = steps["batched"]["device_reads"]
+    # every step rebuilds: a read for each, and steps queued past the halts
+    assert batched["reads"] == steps["batched"]["steps"][1]
+    assert batched["idle"] >= 3
+    assert batched["queued"] == batched["reads"] + batched["idle"]
+    shear = steps["shear"]["device_reads"]
+    # nine steps in three calls, one rebuild, the station buffer full once: five reads
+    assert shear["queued"] == steps["shear"]["steps"][1] == 9 and shear["idle"] == 0
+    assert shear["reads"] <= 5
 
 
 @pytest.mark.parametrize("case", ["initial", "fresh", "drop", "retain"])
@@ -194,7 +211,7 @@ def test_every_cuda_kernel_compiles_for_a_device():
     compiles for sm_90 with the argument types of a real call: no device is needed, only
     the compiler."""
     sizes = _run("ptx")["ptx_bytes"]
-    assert len(sizes) == 64 and min(sizes.values()) > 1000
+    assert len(sizes) == 59 and min(sizes.values()) > 1000
 
 
 def _gpu_present():

@@ -51,6 +51,7 @@ __all__ = [
     "contact_forces_device",
     "contact_incidence",
     "node_ranges",
+    "running",
 ]
 
 SIMULATOR = bool(config.ENABLE_CUDASIM)
@@ -58,7 +59,8 @@ SIMULATOR = bool(config.ENABLE_CUDASIM)
 # its global index alone); the simulator runs each thread as a Python thread, so it gets
 # blocks of 32, which start fewer threads for the tests' small models
 THREADS = 32 if SIMULATOR else 128
-SCAN_CHUNK = 256  # segments per thread of the segment-count scan
+# threads of the one-block prefix sums (segment lists, candidate lists)
+SCAN_THREADS = 32 if SIMULATOR else 1024
 # record columns: 0-3 the node's elastic x, y and damping x, y forces, 4-7 vertex a's,
 # 8-11 vertex b's, 12 the bond work increment dw, 13 the weighted elastic energy, 14 active
 REC_F = 15
@@ -82,15 +84,15 @@ else:
 
 @cuda.jit
 def _update_contacts(
-    node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
+    halt, node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
     seg_next, seg_prev, seg_corner, c_node, c_seg, c_t, c_dn, c_dt, c_pn, c_pt, c_damage,
     c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, c_damp, split, energy,
     rec, rec_i,
 ):  # fmt: skip
     """One thread per contact: :func:`contact_update`, its result to row ``i`` of ``rec``
-    and ``rec_i``."""
+    and ``rec_i`` (nothing once ``halt[0]`` is set: see :func:`running`)."""
     i = cuda.grid(1)
-    if i >= n_contacts:
+    if i >= n_contacts or halt[0] != 0.0:
         return
     nodes = (_host(node_pos), _host(node_vel), _host(node_invm), _host(node_w))
     verts = (_host(vert_pos), _host(vert_vel), _host(vert_invm))
@@ -136,39 +138,38 @@ def _count_segments(c_seg, rec, n_contacts, seg_count):
 
 
 @cuda.jit
-def _chunk_sums(seg_count, n_seg, chunk_sum):
-    k = cuda.grid(1)
-    if k * SCAN_CHUNK < n_seg:
-        s = 0
-        for j in range(k * SCAN_CHUNK, min((k + 1) * SCAN_CHUNK, n_seg)):
-            s += seg_count[j]
-        chunk_sum[k] = s
-
-
-@cuda.jit
-def _scan_chunks(chunk_sum, n_chunks):
-    """Exclusive prefix sum of the chunk sums, in place (one thread)."""
-    if cuda.grid(1) == 0:
-        s = 0
-        for k in range(n_chunks):
-            c = chunk_sum[k]
-            chunk_sum[k] = s
-            s += c
-
-
-@cuda.jit
-def _chunk_prefix(seg_count, n_seg, chunk_sum, seg_ptr, seg_fill):
-    """``seg_ptr`` (exclusive prefix of the counts, one more entry than segments) and the
-    fill cursors zeroed."""
-    k = cuda.grid(1)
-    if k * SCAN_CHUNK < n_seg:
-        s = chunk_sum[k]
-        for j in range(k * SCAN_CHUNK, min((k + 1) * SCAN_CHUNK, n_seg)):
-            seg_ptr[j] = s
-            seg_fill[j] = 0
-            s += seg_count[j]
-        if (k + 1) * SCAN_CHUNK >= n_seg:
-            seg_ptr[n_seg] = s
+def _block_scan(count, n, ptr, fill, clear):
+    """``ptr[:n + 1]``: the exclusive prefix sum of ``count[:n]``, in one block of
+    SCAN_THREADS threads (each sums a run of entries, the runs' totals are scanned in shared
+    memory, each writes its run's pointers); ``fill[:n]`` zeroed, and ``count[:n]`` too
+    when ``clear`` (ready for the next count).  Integer sums: the same in any order."""
+    t = cuda.threadIdx.x
+    run = (n + SCAN_THREADS - 1) // SCAN_THREADS
+    lo = min(t * run, n)
+    hi = min(lo + run, n)
+    s = 0
+    for j in range(lo, hi):
+        s += count[j]
+    tot = cuda.shared.array(SCAN_THREADS, np.int64)
+    tot[t] = s
+    cuda.syncthreads()
+    off = 1
+    while off < SCAN_THREADS:  # inclusive scan of the runs' totals (Hillis-Steele)
+        v = tot[t - off] if t >= off else 0
+        cuda.syncthreads()
+        tot[t] += v
+        cuda.syncthreads()
+        off *= 2
+    p = tot[t] - s
+    for j in range(lo, hi):
+        c = count[j]
+        ptr[j] = p
+        fill[j] = 0
+        if clear:
+            count[j] = 0
+        p += c
+    if t == SCAN_THREADS - 1:
+        ptr[n] = tot[t]
 
 
 @cuda.jit
@@ -220,10 +221,11 @@ def _gather_nodes(node_ptr, n_nodes, rec, node_f):
 @cuda.jit
 def _gather_vertices(
     vseg_ptr, vseg_seg, vseg_end, vnode_ptr, vnode_node, vnode_end, node_xi, seg_ptr,
-    seg_list, rec, node_f, n_vert, vert_f,
+    seg_list, rec, node_ptr, n_vert, vert_f,
 ):  # fmt: skip
     """Each vertex's forces: the segment sides of the contacts on its segments, merged by
-    contact index (the serial kernel's order), then its nodes' shares in node order."""
+    contact index (the serial kernel's order), then its nodes' shares in node order (each
+    node's forces summed here as :func:`_gather_nodes` sums them)."""
     v = cuda.grid(1)
     if v >= n_vert:
         return
@@ -255,16 +257,18 @@ def _gather_vertices(
     for k in range(vnode_ptr[v], vnode_ptr[v + 1]):
         n = vnode_node[k]
         xi = node_xi[n]
-        if vnode_end[k] == 0:
-            s0 += (1.0 - xi) * node_f[n, 0]
-            s1 += (1.0 - xi) * node_f[n, 1]
-            s2 += (1.0 - xi) * node_f[n, 2]
-            s3 += (1.0 - xi) * node_f[n, 3]
-        else:
-            s0 += xi * node_f[n, 0]
-            s1 += xi * node_f[n, 1]
-            s2 += xi * node_f[n, 2]
-            s3 += xi * node_f[n, 3]
+        n0 = n1 = n2 = n3 = 0.0
+        for i in range(node_ptr[n], node_ptr[n + 1]):
+            if rec[i, 14] != 0.0:
+                n0 += rec[i, 0]
+                n1 += rec[i, 1]
+                n2 += rec[i, 2]
+                n3 += rec[i, 3]
+        w = (1.0 - xi) if vnode_end[k] == 0 else xi
+        s0 += w * n0
+        s1 += w * n1
+        s2 += w * n2
+        s3 += w * n3
     vert_f[v, 0] = s0
     vert_f[v, 1] = s1
     vert_f[v, 2] = s2
@@ -292,10 +296,13 @@ def _energy_blocks(rec, rec_i, n_contacts, blk, blk_hits):
 
 
 @cuda.jit
-def _sum_blocks(blk, blk_hits, n_blocks, energy, acc, stuck):
+def _sum_blocks(halt, blk, blk_hits, n_blocks, energy, acc, stuck):
     """The blocks' sums in order into ``acc``, one thread per sum (each in the serial
-    kernel's order), and the walks that hit their limit added to ``stuck[0]`` by one more."""
+    kernel's order), and the walks that hit their limit added to ``stuck[0]`` by one more
+    (nothing once ``halt[0]`` is set)."""
     k = cuda.grid(1)
+    if halt[0] != 0.0:
+        return
     if k < ACC_STRIP:
         if not energy and k >= ACC_ELASTIC and k < ACC_ELASTIC + N_LAWS:
             acc[k] = np.nan
@@ -389,7 +396,7 @@ def contact_forces_device(
     seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,
     c_damage, c_dmax, c_slip, c_lost, c_law, c_w, c_shift, n_contacts, law, c_damp, node_f,
     vert_f, acc, energy, node_va, node_vb, node_xi, incidence=None, node_ptr=None,
-    stuck_out=None, scratch=None,
+    stuck_out=None, scratch=None, halt=None, node_forces=True,
 ):  # fmt: skip
     """:func:`~labquake.solver.contact._kernels.contact_forces` followed by
     :func:`~labquake.solver.contact._kernels.scatter_node_forces`, on the CUDA device.
@@ -403,6 +410,9 @@ def contact_forces_device(
     given a device array ``stuck_out`` of one int64, adds that number to it on the device
     and returns None (no transfer to the host).  ``scratch`` (a :class:`Scratch`) keeps
     the per-step arrays between calls: a step then allocates nothing on the device.
+    ``halt`` (a device array, see :func:`running`): the contacts' states, ``acc`` and the
+    walk count are left as they are once ``halt[0]`` is set.  Without ``node_forces``,
+    ``node_f`` is not written (the vertices sum their nodes' forces themselves).
     """
     del c_body
     n_vert = vert_pos.shape[0]
@@ -449,24 +459,24 @@ def contact_forces_device(
     d_xi = dev("node_xi", node_xi)
     c_seg_d = args[13]
     g = _blocks(n_contacts)
-    _update_contacts[g, THREADS](*args, n_contacts, d_law, d_damp, split, energy, rec, rec_i)
-    seg_count = sc.get("seg_count", max(n_seg, 1), (), np.int64)
-    _zero_ints[_blocks(n_seg), THREADS](seg_count, n_seg)
+    if halt is None:
+        halt = running(sc)
+    _update_contacts[g, THREADS](halt, *args, n_contacts, d_law, d_damp, split, energy, rec,
+                                 rec_i)  # fmt: skip
+    # the counts are zero on entry: zeroed when made, and by each scan after its use
+    seg_count = sc.get("seg_count", max(n_seg, 1), (), np.int64, zero=True)
     _count_segments[g, THREADS](c_seg_d, rec, n_contacts, seg_count)
-    n_chunks = max((n_seg + SCAN_CHUNK - 1) // SCAN_CHUNK, 1)
-    chunk_sum = sc.get("chunk_sum", n_chunks, (), np.int64)
     seg_ptr = sc.get("seg_ptr", n_seg + 1, (), np.int64)
     seg_fill = sc.get("seg_fill", max(n_seg, 1), (), np.int64)
     seg_list = sc.get("seg_list", cap, (), np.int64)
-    _chunk_sums[_blocks(n_chunks), THREADS](seg_count, n_seg, chunk_sum)
-    _scan_chunks[1, 1](chunk_sum, n_chunks)
-    _chunk_prefix[_blocks(n_chunks), THREADS](seg_count, n_seg, chunk_sum, seg_ptr, seg_fill)
+    _block_scan[1, SCAN_THREADS](seg_count, n_seg, seg_ptr, seg_fill, True)
     _fill_segments[g, THREADS](c_seg_d, rec, n_contacts, seg_ptr, seg_fill, seg_list)
     _sort_segment_lists[_blocks(n_seg), THREADS](seg_ptr, n_seg, seg_list)
-    _gather_nodes[_blocks(n_nodes), THREADS](d_node_ptr, n_nodes, rec, d_node_f)
+    if node_forces:
+        _gather_nodes[_blocks(n_nodes), THREADS](d_node_ptr, n_nodes, rec, d_node_f)
     _gather_vertices[_blocks(n_vert), THREADS](
         inc["vseg_ptr"], inc["vseg_seg"], inc["vseg_end"], inc["vnode_ptr"],
-        inc["vnode_node"], inc["vnode_end"], d_xi, seg_ptr, seg_list, rec, d_node_f, n_vert,
+        inc["vnode_node"], inc["vnode_end"], d_xi, seg_ptr, seg_list, rec, d_node_ptr, n_vert,
         d_vert_f,
     )  # fmt: skip
     n_blocks = max((n_contacts + ENERGY_BLOCK - 1) // ENERGY_BLOCK, 1)
@@ -475,8 +485,8 @@ def contact_forces_device(
     blk_hits = sc.get("energy_hits", n_blocks, (), np.int64)
     stuck = cuda.to_device(np.zeros(1, np.int64)) if stuck_out is None else stuck_out
     _energy_blocks[_blocks(n_blocks), THREADS](rec, rec_i, n_contacts, blk, blk_hits)
-    _sum_blocks[1, ACC_STRIP + 1](blk, blk_hits, n_blocks if n_contacts else 0, energy, d_acc,
-                                  stuck)  # fmt: skip
+    _sum_blocks[1, ACC_STRIP + 1](halt, blk, blk_hits, n_blocks if n_contacts else 0, energy,
+                                  d_acc, stuck)  # fmt: skip
     for name in _WRITTEN:
         if name in host:
             a, d = host[name]
@@ -492,21 +502,29 @@ class Scratch:
     def __init__(self):
         self._arrays = {}
 
-    def get(self, name: str, rows: int, shape=(), dtype=np.float64):
-        """A device array of at least ``rows`` rows of ``shape`` (contents undefined)."""
+    def get(self, name: str, rows: int, shape=(), dtype=np.float64, zero=False):
+        """A device array of at least ``rows`` rows of ``shape`` (contents undefined; zeros
+        when ``zero`` and the array is new)."""
         a = self._arrays.get(name)
         if a is None or a.shape[0] < rows or tuple(a.shape)[1:] != tuple(shape) \
                 or a.dtype != np.dtype(dtype):  # fmt: skip
-            a = cuda.device_array((max(int(1.25 * rows) + 16, 1), *shape), dtype)
+            size = (max(int(1.25 * rows) + 16, 1), *shape)
+            a = cuda.to_device(np.zeros(size, dtype)) if zero else cuda.device_array(size, dtype)
             self._arrays[name] = a
         return a
 
 
-@cuda.jit
-def _zero_ints(a, n):
-    i = cuda.grid(1)
-    if i < n:
-        a[i] = 0
+def running(scratch: Scratch):
+    """A device ``halt`` array that never halts.
+
+    The kernels of a step that write what outlives the step (positions and velocities,
+    force categories, contact states, sums, work, energies, station rows) take a ``halt``
+    array first and do nothing once ``halt[0]`` is nonzero: the device time loop queues
+    several steps before it reads the device, and the step that must rebuild sets the flag,
+    so the steps queued after it leave the state where that step left it.  Kernels that
+    write only a step's own scratch (records, lists, the vertices and nodes of the frozen
+    state) run on: they recompute what they computed."""
+    return scratch.get("never_halt", 3, (), np.float64, zero=True)
 
 
 def _device(a):

@@ -41,13 +41,11 @@ from numba import cuda
 
 from ..model import KIND_CONTINUUM, KIND_GRAIN, KIND_MEMBRANE, KIND_PLATE
 from ._cuda_kernels import (
-    SCAN_CHUNK,
+    SCAN_THREADS,
     THREADS,
+    _block_scan,
     _blocks,
-    _chunk_prefix,
-    _chunk_sums,
     _host,
-    _scan_chunks,
     _sort_segment_lists,
 )
 from ._kernels import (
@@ -443,14 +441,7 @@ def _count_touching(node_pos, vert_pos, seg_a, seg_b, seg_next, seg_prev, d_node
 
 def _scan(count, n: int, ptr, fill) -> None:
     """``ptr[:n + 1]``: the exclusive prefix sum of ``count[:n]``; ``fill[:n]`` zeroed."""
-    n_chunks = max((n + SCAN_CHUNK - 1) // SCAN_CHUNK, 1)
-    chunk_sum = cuda.device_array(n_chunks, np.int64)
-    if n == 0:
-        ptr[:1].copy_to_device(np.zeros(1, np.int64))
-        return
-    _chunk_sums[_blocks(n_chunks), THREADS](count, n, chunk_sum)
-    _scan_chunks[1, 1](chunk_sum, n_chunks)
-    _chunk_prefix[_blocks(n_chunks), THREADS](count, n, chunk_sum, ptr, fill)
+    _block_scan[1, SCAN_THREADS](count, n, ptr, fill, False)
 
 
 def _int_at(a, k: int) -> int:

@@ -56,10 +56,12 @@ def _update_elements(tri, dndx, area, lam, mu, beta, corot, point_q, point_v, n_
 
 
 @cuda.jit
-def _gather_points(pel_ptr, pel_el, pel_corner, rec, n_points, force_el, force_damp):
-    """Each point subtracts its elements' terms, element by element (the CPU's order)."""
+def _gather_points(halt, pel_ptr, pel_el, pel_corner, rec, n_points, force_el, force_damp):
+    """Each point subtracts its elements' terms, element by element (the CPU's order);
+    nothing once ``halt[0]`` is set (:func:`~labquake.solver.contact._cuda_kernels.
+    running`)."""
     p = cuda.grid(1)
-    if p >= n_points:
+    if p >= n_points or halt[0] != 0.0:
         return
     s0 = force_el[p, 0]
     s1 = force_el[p, 1]
@@ -137,7 +139,7 @@ def fem_forces_device(
     rec = cuda.device_array((max(n_tri, 1), REC_FEM), np.float64)
     _update_elements[_blocks(n_tri), THREADS](*d, bool(corot), d_q, d_v, n_tri, rec)
     _gather_points[_blocks(n_points), THREADS](
-        cuda.to_device(incidence.ptr), cuda.to_device(incidence.el),
+        cuda.to_device(np.zeros(1)), cuda.to_device(incidence.ptr), cuda.to_device(incidence.el),
         cuda.to_device(incidence.corner), rec, n_points, d_el, d_damp,
     )  # fmt: skip
     n_blocks = (n_tri + STRAIN_BLOCK - 1) // STRAIN_BLOCK

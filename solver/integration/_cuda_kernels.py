@@ -7,13 +7,15 @@ maps, one thread each); the contact forces (:mod:`~labquake.solver.contact._cuda
 the contacts' vertex forces, the follower pressures and the membrane strips gathered to
 their owners — a rigid body with the moment about its reference point, or a deformable
 point — each owner summing its terms in the CPU's order through a static incidence; the
-finite elements (:mod:`~labquake.solver.continuum._cuda_kernels`), the absorbing forces
-and the global damping (per point and body).  No float is added atomically; under numba's
-CUDA simulator the forces are the CPU's bits.
+finite elements (:mod:`~labquake.solver.continuum._cuda_kernels`); the absorbing forces
+and the global damping with the categories' zeroing, one row a thread.  No float is added
+atomically; under numba's CUDA simulator the forces are the CPU's bits.
 
-The model's arrays live on the device between calls (:meth:`DeviceForces.upload` once,
-:meth:`DeviceForces.set_state` for what moves); the contact list is the host's, uploaded
-with its incidences when it changes (a rebuild).  The time loop is not on the device yet.
+The model's fixed arrays and incidences go to the device once (``DeviceForces(sim)``),
+its parameters at each call (:meth:`DeviceForces.set_loads`).  :class:`DeviceStepper` runs
+the time loop there, the contact list and its rebuild included
+(:class:`~labquake.solver.contact._cuda_rebuild.DeviceRebuild`), reading the device once
+per batch of steps.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from ..contact._cuda_kernels import (
     contact_forces_device,
     contact_incidence,
     node_ranges,
+    running,
 )
 from ..contact._cuda_rebuild import DeviceHistory, DeviceRebuild
 from ..contact._kernels import ACC_FEM, ACC_STRIP, STRAIN_BLOCK
@@ -110,12 +113,41 @@ def _update_nodes(
 
 
 @cuda.jit
-def _zero3(a, n):
+def _start_forces(
+    halt, body_fcat, point_fcat, n_bodies, n_points, absorb, point_alpha, point_dashpot,
+    point_vref, point_vref_src, c, body_v, body_invm, point_v, point_invm,
+):  # fmt: skip
+    """One row a thread, the bodies then the points: every force category zeroed, then
+    the forces of the row's own state: the absorbing force of a point (the CPU's
+    ``absorbing_force``, where ``absorb``) and the global damping ``-c v / invm`` of each
+    free degree of freedom (where ``c > 0``)."""
     i = cuda.grid(1)
-    if i < n:
-        for j in range(a.shape[1]):
-            for k in range(a.shape[2]):
-                a[i, j, k] = 0.0
+    if halt[0] != 0.0:
+        return
+    if i < n_bodies:
+        for j in range(body_fcat.shape[1]):
+            for k in range(body_fcat.shape[2]):
+                body_fcat[i, j, k] = 0.0
+        if c > 0.0:
+            for d in range(3):
+                if body_invm[i, d] > 0.0:
+                    body_fcat[i, CAT_GLOBAL, d] = -c * body_v[i, d] / body_invm[i, d]
+    elif i < n_bodies + n_points:
+        p = i - n_bodies
+        for j in range(point_fcat.shape[1]):
+            for k in range(point_fcat.shape[2]):
+                point_fcat[p, j, k] = 0.0
+        if absorb:
+            applies, fx, fy = absorbing_force(
+                p, _host(point_alpha), _host(point_dashpot), _host(point_v), _host(point_vref),
+                _host(point_vref_src), _host(point_invm),
+            )  # fmt: skip
+            if applies:
+                point_fcat[p, CAT_ABSORB, 0] = fx
+                point_fcat[p, CAT_ABSORB, 1] = fy
+        if c > 0.0 and point_invm[p] > 0.0:
+            for d in range(2):
+                point_fcat[p, CAT_GLOBAL, d] = -c * point_v[p, d] / point_invm[p]
 
 
 @cuda.jit
@@ -153,20 +185,13 @@ def _strip_records(spring_a, spring_b, spring_l0, spring_ea, vert_pos, n_springs
     rec[2 * k + 1, 1] = -fy
 
 
-@cuda.jit
-def _gather_owners(
-    own_ptr, own_rec, rec_vert, rec, col, n_bodies, n_owners, body_q, vert_pos, body_f,
-    point_f,
-):  # fmt: skip
-    """Each owner (bodies, then points) adds its records' forces ``rec[:, col:col + 2]``
-    in record order (the CPU's order), a body with the moment about its reference point."""
-    o = cuda.grid(1)
-    if o >= n_owners:
-        return
+@cuda.jit(device=True)
+def _gather_one(own_ptr, own_rec, rec_vert, rec, col, cat, n_bodies, o, body_q, vert_pos,
+                body_fcat, point_fcat):  # fmt: skip
     if o < n_bodies:
-        f0 = body_f[o, 0]
-        f1 = body_f[o, 1]
-        f2 = body_f[o, 2]
+        f0 = body_fcat[o, cat, 0]
+        f1 = body_fcat[o, cat, 1]
+        f2 = body_fcat[o, cat, 2]
         for k in range(own_ptr[o], own_ptr[o + 1]):
             r = own_rec[k]
             v = rec_vert[r]
@@ -175,50 +200,38 @@ def _gather_owners(
             f0 += fx
             f1 += fy
             f2 += (vert_pos[v, 0] - body_q[o, 0]) * fy - (vert_pos[v, 1] - body_q[o, 1]) * fx
-        body_f[o, 0] = f0
-        body_f[o, 1] = f1
-        body_f[o, 2] = f2
+        body_fcat[o, cat, 0] = f0
+        body_fcat[o, cat, 1] = f1
+        body_fcat[o, cat, 2] = f2
     else:
         p = o - n_bodies
-        f0 = point_f[p, 0]
-        f1 = point_f[p, 1]
+        f0 = point_fcat[p, cat, 0]
+        f1 = point_fcat[p, cat, 1]
         for k in range(own_ptr[o], own_ptr[o + 1]):
             r = own_rec[k]
             f0 += rec[r, col]
             f1 += rec[r, col + 1]
-        point_f[p, 0] = f0
-        point_f[p, 1] = f1
+        point_fcat[p, cat, 0] = f0
+        point_fcat[p, cat, 1] = f1
 
 
 @cuda.jit
-def _absorbing(point_alpha, point_dashpot, point_v, point_vref, point_vref_src, point_invm,
-               n_points, force):  # fmt: skip
-    """Each point's absorbing force (the CPU's ``absorbing_force``)."""
-    p = cuda.grid(1)
-    if p >= n_points:
-        return
-    applies, fx, fy = absorbing_force(
-        p, _host(point_alpha), _host(point_dashpot), _host(point_v), _host(point_vref),
-        _host(point_vref_src), _host(point_invm),
-    )  # fmt: skip
-    if applies:
-        force[p, 0] = fx
-        force[p, 1] = fy
-
-
-@cuda.jit
-def _global_damping(c, body_v, body_invm, point_v, point_invm, n_bodies, n_points, body_fcat,
-                    point_fcat):  # fmt: skip
+def _gather_owners(
+    halt, own_ptr, own_rec, rec_vert, rec, col, cat, col2, cat2, n_bodies, n_owners, body_q,
+    vert_pos, body_fcat, point_fcat,
+):  # fmt: skip
+    """Each owner (bodies, then points) adds its records' forces ``rec[:, col:col + 2]``
+    to its category ``cat``, in record order (the CPU's order), a body with the moment
+    about its reference point; then, where ``cat2 >= 0``, ``rec[:, col2:col2 + 2]`` to
+    ``cat2`` (two categories of the same records in one launch)."""
     o = cuda.grid(1)
-    if o < n_bodies:
-        for d in range(3):
-            if body_invm[o, d] > 0.0:
-                body_fcat[o, CAT_GLOBAL, d] = -c * body_v[o, d] / body_invm[o, d]
-    elif o < n_bodies + n_points:
-        p = o - n_bodies
-        if point_invm[p] > 0.0:
-            for d in range(2):
-                point_fcat[p, CAT_GLOBAL, d] = -c * point_v[p, d] / point_invm[p]
+    if o >= n_owners or halt[0] != 0.0:
+        return
+    _gather_one(own_ptr, own_rec, rec_vert, rec, col, cat, n_bodies, o, body_q, vert_pos,
+                body_fcat, point_fcat)  # fmt: skip
+    if cat2 >= 0:
+        _gather_one(own_ptr, own_rec, rec_vert, rec, col2, cat2, n_bodies, o, body_q,
+                    vert_pos, body_fcat, point_fcat)  # fmt: skip
 
 
 @cuda.jit
@@ -232,8 +245,8 @@ def _sum_in_blocks(values, n, blk):
 
 
 @cuda.jit
-def _store_sum(blk, n_blocks, acc, where):
-    if cuda.grid(1) == 0:
+def _store_sum(halt, blk, n_blocks, acc, where):
+    if cuda.grid(1) == 0 and halt[0] == 0.0:
         s = 0.0
         for k in range(n_blocks):
             s += blk[k]
@@ -389,14 +402,18 @@ class DeviceForces:
         )  # fmt: skip
 
     def forces(self, state, contacts, n_contacts, node_ptr, body_fcat, point_fcat, acc,
-               energy, stuck):  # fmt: skip
+               energy, stuck, halt=None):  # fmt: skip
         """Every force category of the device state into ``body_fcat``, ``point_fcat``
         (device arrays, overwritten), the energies into ``acc`` (device); the walks that
-        hit their limit added to ``stuck`` (device, one int64)."""
+        hit their limit added to ``stuck`` (device, one int64).  Nothing that outlives the
+        step is written once ``halt[0]`` is set (a device array; see
+        :func:`~labquake.solver.contact._cuda_kernels.running`)."""
         sim = self.sim
         m = sim.model
         f = self.fixed
         s = state
+        if halt is None:
+            halt = running(self.scratch)
         self.update_points(s)
         contact_forces_device(
             self.node_pos, self.node_vel, self.node_invm, f["node_w"], self.vert_pos,
@@ -404,13 +421,17 @@ class DeviceForces:
             f["seg_prev"], s["seg_corner"], *contacts, n_contacts, f["law"], f["no_damp"],
             self.node_f, self.vert_f, acc, bool(energy), f["node_va"], f["node_vb"],
             f["node_xi"], incidence=self.contact_inc, node_ptr=node_ptr, stuck_out=stuck,
-            scratch=self.scratch,
+            scratch=self.scratch, halt=halt, node_forces=False,
         )  # fmt: skip
-        _zero3[_blocks(self.n_bodies), THREADS](body_fcat, self.n_bodies)
-        _zero3[_blocks(self.n_points), THREADS](point_fcat, self.n_points)
+        n_tri = m.tri.shape[0]
+        _start_forces[_blocks(self.n_owners), THREADS](
+            halt, body_fcat, point_fcat, self.n_bodies, self.n_points, n_tri > 0,
+            f["point_alpha"], f["point_dashpot"], f["point_vref"], f["point_vref_src"],
+            self.global_damping, s["body_v"], s["body_invm"], s["point_v"], s["point_invm"],
+        )  # fmt: skip
         g = self.gathers
-        for cat, col in ((CAT_CONTACT, 0), (CAT_DAMPING, 2)):
-            self._gather(g["contact"], self.vert_f, col, s, body_fcat, point_fcat, cat)
+        self._gather(halt, g["contact"], self.vert_f, s, body_fcat, point_fcat, 0, CAT_CONTACT,
+                     2, CAT_DAMPING)  # fmt: skip
         n_press = f["press_seg"].shape[0]
         if n_press:
             rec = self.scratch.get("pressure_rec", 2 * n_press, (2,))
@@ -418,7 +439,7 @@ class DeviceForces:
                 f["press_seg"], f["press_p"], f["seg_a"], f["seg_b"], f["seg_next"],
                 f["seg_prev"], f["vert_point"], self.vert_pos, n_press, rec,
             )  # fmt: skip
-            self._gather(g["pressure"], rec, 0, s, body_fcat, point_fcat, CAT_EXTERNAL)
+            self._gather(halt, g["pressure"], rec, s, body_fcat, point_fcat, 0, CAT_EXTERNAL)
         n_springs = m.spring_a.shape[0]
         if n_springs:
             rec = self.scratch.get("strip_rec", 2 * n_springs, (2,))
@@ -427,12 +448,11 @@ class DeviceForces:
                 f["spring_a"], f["spring_b"], f["spring_l0"], f["spring_ea"], self.vert_pos,
                 n_springs, rec, energy_k,
             )  # fmt: skip
-            self._gather(g["strip"], rec, 0, s, body_fcat, point_fcat, CAT_STRIP)
+            self._gather(halt, g["strip"], rec, s, body_fcat, point_fcat, 0, CAT_STRIP)
             if energy:  # (the strain energies only where wanted: the call's last step)
-                self._block_sum(energy_k, n_springs, acc, ACC_STRIP)
-        else:
-            _store_sum[1, 1](acc, 0, acc, ACC_STRIP)  # an empty sum: 0
-        n_tri = m.tri.shape[0]
+                self._block_sum(halt, energy_k, n_springs, acc, ACC_STRIP)
+        elif energy:
+            _store_sum[1, 1](halt, acc, 0, acc, ACC_STRIP)  # an empty sum: 0
         if n_tri:
             rec = self.scratch.get("fem_rec", n_tri, (REC_FEM,))
             _update_elements[_blocks(n_tri), THREADS](
@@ -440,24 +460,14 @@ class DeviceForces:
                 f["tri_beta"], bool(m.corotational), s["point_q"], s["point_v"], n_tri, rec,
             )  # fmt: skip
             _gather_points[_blocks(self.n_points), THREADS](
-                *self.fem_inc, rec, self.n_points, point_fcat[:, CAT_FEM, :],
+                halt, *self.fem_inc, rec, self.n_points, point_fcat[:, CAT_FEM, :],
                 point_fcat[:, CAT_VISCOUS, :],
             )  # fmt: skip
             if energy:
                 n_blocks = (n_tri + STRAIN_BLOCK - 1) // STRAIN_BLOCK
                 blk = self.scratch.get("fem_energy_blk", n_blocks)
                 _fem_energy_blocks[_blocks(n_blocks), THREADS](rec, n_tri, blk)
-                _store_sum[1, 1](blk, n_blocks, acc, ACC_FEM)
-            _absorbing[_blocks(self.n_points), THREADS](
-                f["point_alpha"], f["point_dashpot"], s["point_v"], f["point_vref"],
-                f["point_vref_src"], s["point_invm"], self.n_points,
-                point_fcat[:, CAT_ABSORB, :],
-            )  # fmt: skip
-        if self.global_damping > 0.0:
-            _global_damping[_blocks(self.n_owners), THREADS](
-                self.global_damping, s["body_v"], s["body_invm"], s["point_v"],
-                s["point_invm"], self.n_bodies, self.n_points, body_fcat, point_fcat,
-            )  # fmt: skip
+                _store_sum[1, 1](halt, blk, n_blocks, acc, ACC_FEM)
 
     def compute(self) -> int:
         """Every force category at the simulation's current host state (see the class)."""
@@ -475,20 +485,21 @@ class DeviceForces:
             a[...] = d.copy_to_host()
         return int(stuck.copy_to_host()[0])
 
-    def _gather(self, gather, rec, col, s, body_fcat, point_fcat, cat):
+    def _gather(self, halt, gather, rec, s, body_fcat, point_fcat, col, cat, col2=0,
+                cat2=-1):  # fmt: skip
         ptr, order, rec_vert, n_rec = gather
         if n_rec == 0:
             return
         _gather_owners[_blocks(self.n_owners), THREADS](
-            ptr, order, rec_vert, rec, col, self.n_bodies, self.n_owners, s["body_q"],
-            self.vert_pos, body_fcat[:, cat, :], point_fcat[:, cat, :],
+            halt, ptr, order, rec_vert, rec, col, cat, col2, cat2, self.n_bodies, self.n_owners,
+            s["body_q"], self.vert_pos, body_fcat, point_fcat,
         )  # fmt: skip
 
-    def _block_sum(self, values, n, acc, where):
+    def _block_sum(self, halt, values, n, acc, where):
         n_blocks = (n + STRAIN_BLOCK - 1) // STRAIN_BLOCK
         blk = self.scratch.get(f"blocks_{where}", n_blocks)
         _sum_in_blocks[_blocks(n_blocks), THREADS](values, n, blk)
-        _store_sum[1, 1](blk, n_blocks, acc, where)
+        _store_sum[1, 1](halt, blk, n_blocks, acc, where)
 
 
 # -- the time loop ------------------------------------------------------------------------
@@ -496,10 +507,10 @@ ROWS = 32  # rows (bodies or points) per thread of the range kernels
 
 
 @cuda.jit
-def _first_kick(fcat, invm_dof, vel, half, n_rows):
+def _first_kick(halt, fcat, invm_dof, vel, half, n_rows):
     """:func:`~labquake.solver.integration._dynamics_kernels._kick`, one row per thread."""
     i = cuda.grid(1)
-    if i < n_rows:
+    if i < n_rows and halt[0] == 0.0:
         for d in range(vel.shape[1]):
             if invm_dof[i, d] > 0.0:
                 f = 0.0
@@ -509,11 +520,14 @@ def _first_kick(fcat, invm_dof, vel, half, n_rows):
 
 
 @cuda.jit
-def _kick_total(f_total, invm_dof, vel, half, n_rows, f_total2, invm_dof2, vel2, n_rows2):
+def _kick_total(halt, f_total, invm_dof, vel, half, n_rows, f_total2, invm_dof2, vel2,
+                n_rows2):  # fmt: skip
     """The CPU's ``_kick_total_range`` by ranges of ROWS rows: the bodies' ranges, then the
     points' (one launch for both)."""
     j = cuda.grid(1)
     nb = (n_rows + ROWS - 1) // ROWS
+    if halt[0] != 0.0:
+        return
     if j < nb:
         _kick_total_range(j * ROWS, min((j + 1) * ROWS, n_rows), _host(f_total),
                           _host(invm_dof), _host(vel), half)  # fmt: skip
@@ -524,10 +538,12 @@ def _kick_total(f_total, invm_dof, vel, half, n_rows, f_total2, invm_dof2, vel2,
 
 
 @cuda.jit
-def _drift(q, v, dt, n_rows, q2, v2, n_rows2):
+def _drift(halt, q, v, dt, n_rows, q2, v2, n_rows2):
     """The CPU's ``_drift_range`` by ranges of ROWS rows: the bodies', then the points'."""
     j = cuda.grid(1)
     nb = (n_rows + ROWS - 1) // ROWS
+    if halt[0] != 0.0:
+        return
     if j < nb:
         _drift_range(j * ROWS, min((j + 1) * ROWS, n_rows), _host(q), _host(v), dt)
     elif (j - nb) * ROWS < n_rows2:
@@ -536,21 +552,22 @@ def _drift(q, v, dt, n_rows, q2, v2, n_rows2):
 
 
 @cuda.jit
-def _rigid_groups(group_ptr, group_points, group_free, point_v, point_invm):
+def _rigid_groups(halt, group_ptr, group_points, group_free, point_v, point_invm):
     """One thread per group and direction (the groups are disjoint): the CPU's
     ``rigid_group``."""
     t = cuda.grid(1)
-    if t < 2 * (group_ptr.shape[0] - 1):
+    if t < 2 * (group_ptr.shape[0] - 1) and halt[0] == 0.0:
         rigid_group(t // 2, t % 2, _host(group_ptr), _host(group_points), _host(group_free),
                     _host(point_v), _host(point_invm))  # fmt: skip
 
 
 @cuda.jit
-def _absorb_blocks(fcat, fcat_old, point_vref, point_vref_src, point_v, dt, n_points, part):
+def _absorb_blocks(halt, fcat, fcat_old, point_vref, point_vref_src, point_v, dt, n_points,
+                   part):  # fmt: skip
     """One thread per block of WORK_BLOCK points: its share of the absorbing forces'
     reference work (the CPU's ``absorb_reference_range``)."""
     blk = cuda.grid(1)
-    if blk * WORK_BLOCK < n_points:
+    if blk * WORK_BLOCK < n_points and halt[0] == 0.0:
         part[blk] = absorb_reference_range(
             blk * WORK_BLOCK, min(n_points, (blk + 1) * WORK_BLOCK), _host(fcat),
             _host(fcat_old), _host(point_vref), _host(point_vref_src), _host(point_v), dt,
@@ -558,48 +575,72 @@ def _absorb_blocks(fcat, fcat_old, point_vref, point_vref_src, point_v, dt, n_po
 
 
 @cuda.jit
-def _step_work(part, n_blocks, acc, work):
-    """The absorbing forces' reference work (its blocks in order, as the CPU adds them)
-    and the bonds' work of the step (one thread)."""
-    if cuda.grid(1) == 0:
-        w = 0.0
-        for blk in range(n_blocks):
-            w += part[blk]
-        work[W_ABSORB_REF] += w
-        for law_row in range(N_LAWS):
-            work[W_BOND + law_row] += acc[ACC_BOND + law_row]
-
-
-@cuda.jit
-def _work_and_kick_blocks(fcat, fcat_old, invm_dof, vel, dt, part, half, f_total, n_rows):
-    """One thread per block of WORK_BLOCK rows: the CPU's block of the step's work and
-    second half kick (the same function, the same order)."""
+def _work_and_kick_blocks(
+    halt, fcat, fcat_old, invm_dof, vel, part, f_total, n_rows, fcat2, fcat_old2, invm_dof2,
+    vel2, part2, f_total2, n_rows2, dt, half,
+):  # fmt: skip
+    """One thread per block of WORK_BLOCK rows, the bodies' blocks then the points': the
+    CPU's block of the step's work and second half kick (the same function, the same
+    order)."""
     blk = cuda.grid(1)
-    if blk * WORK_BLOCK < n_rows:
-        row = _host(part)[blk]
-        for k in range(row.shape[0]):
-            row[k] = 0.0
-        _work_and_kick_range(
-            blk * WORK_BLOCK, min(n_rows, (blk + 1) * WORK_BLOCK), _host(fcat),
-            _host(fcat_old), _host(invm_dof), _host(vel), dt, row, half, _host(f_total),
-        )  # fmt: skip
+    nb = (n_rows + WORK_BLOCK - 1) // WORK_BLOCK
+    if halt[0] != 0.0:
+        return
+    if blk < nb:
+        _work_and_kick_block(blk, fcat, fcat_old, invm_dof, vel, part, f_total, n_rows, dt,
+                             half)  # fmt: skip
+    elif (blk - nb) * WORK_BLOCK < n_rows2:
+        _work_and_kick_block(blk - nb, fcat2, fcat_old2, invm_dof2, vel2, part2, f_total2,
+                             n_rows2, dt, half)  # fmt: skip
+
+
+@cuda.jit(device=True)
+def _work_and_kick_block(blk, fcat, fcat_old, invm_dof, vel, part, f_total, n_rows, dt, half):
+    row = _host(part)[blk]
+    for k in range(row.shape[0]):
+        row[k] = 0.0
+    _work_and_kick_range(
+        blk * WORK_BLOCK, min(n_rows, (blk + 1) * WORK_BLOCK), _host(fcat), _host(fcat_old),
+        _host(invm_dof), _host(vel), dt, row, half, _host(f_total),
+    )  # fmt: skip
 
 
 @cuda.jit
-def _add_parts(part, n_blocks, work):
-    """The blocks' work added in order, one thread per work term (the CPU's order of each
-    term's sum)."""
+def _close_step(halt, absorb_part, n_absorb, acc, part, n_blocks, part2, n_blocks2, work,
+                group_ptr, group_points, group_free, point_v, point_invm):  # fmt: skip
+    """The step's work, one thread per work term, each in the CPU's order: the absorbing
+    forces' reference work (its blocks summed in order) and the bonds' work of the step
+    where the term is theirs, then the bodies' blocks in order, then the points'; the
+    threads after the work terms are the rigid groups', one per group and direction (the
+    CPU's ``rigid_group`` after the second kick)."""
     k = cuda.grid(1)
-    if k < work.shape[0]:
-        w = work[k]
-        for blk in range(n_blocks):
-            w += part[blk, k]
-        work[k] = w
+    if halt[0] != 0.0:
+        return
+    n_work = work.shape[0]
+    if k >= n_work:
+        t = k - n_work
+        if t < 2 * (group_ptr.shape[0] - 1):
+            rigid_group(t // 2, t % 2, _host(group_ptr), _host(group_points),
+                        _host(group_free), _host(point_v), _host(point_invm))  # fmt: skip
+        return
+    w = work[k]
+    if k == W_ABSORB_REF:
+        a = 0.0
+        for blk in range(n_absorb):
+            a += absorb_part[blk]
+        w += a
+    if k >= W_BOND and k < W_BOND + N_LAWS:
+        w += acc[ACC_BOND + k - W_BOND]
+    for blk in range(n_blocks):
+        w += part[blk, k]
+    for blk in range(n_blocks2):
+        w += part2[blk, k]
+    work[k] = w
 
 
 @cuda.jit
-def _energy_row(body_v, body_invm, point_v, point_invm, acc, out):
-    if cuda.grid(1) == 0:
+def _energy_row(halt, body_v, body_invm, point_v, point_invm, acc, out):
+    if cuda.grid(1) == 0 and halt[0] == 0.0:
         out[0] = kinetic_energy(_host(body_v), _host(body_invm), _host(point_v),
                                 _host(point_invm))  # fmt: skip
         out[1] = acc[ACC_ELASTIC]
@@ -611,8 +652,8 @@ def _energy_row(body_v, body_invm, point_v, point_invm, acc, out):
 
 
 @cuda.jit
-def _servo(point_fcat, point_v, point_invm, servo_points, servo_params, work):
-    if cuda.grid(1) == 0:
+def _servo(halt, point_fcat, point_v, point_invm, servo_points, servo_params, work):
+    if cuda.grid(1) == 0 and halt[0] == 0.0:
         servo_update(_host(point_fcat), _host(point_v), _host(point_invm), _host(servo_points),
                      _host(servo_params), _host(work))  # fmt: skip
 
@@ -634,14 +675,14 @@ def _sample_frame(point_q, origin, lower_chain, upper_chain, frame):
 
 @cuda.jit
 def _sample_each(
-    point_q, point_v, ref_q, origin, lower_a, lower_b, lower_xi, upper_chain, upper_j,
+    halt, point_q, point_v, ref_q, origin, lower_a, lower_b, lower_xi, upper_chain, upper_j,
     adj_ptr, adj_tri, adj_w, tri, dndx, lam, mu, corot, rate, slip, normal, shear, period,
     frame, n_stations, terms,
 ):  # fmt: skip
     """One station per thread (the CPU's ``sample_station``) into its column of the
     buffers' row; its shear and normal stress into ``terms``."""
     k = cuda.grid(1)
-    if k < n_stations:
+    if k < n_stations and halt[0] == 0.0:
         st, sn = sample_station(
             k, _host(point_q), _host(point_v), _host(ref_q), _host(origin), _host(lower_a),
             _host(lower_b), _host(lower_xi), _host(upper_chain), _host(upper_j),
@@ -654,11 +695,11 @@ def _sample_each(
 
 
 @cuda.jit
-def _sample_close(weights, terms, n_stations, frame, k, time, buf_time, buf_theta, buf_mu,
-                  buf_count):  # fmt: skip
+def _sample_close(halt, weights, terms, n_stations, frame, k, time, buf_time, buf_theta,
+                  buf_mu, buf_count):  # fmt: skip
     """The friction's sums in station order (one thread, as ``sample_stations``), the
     sample's time, angle and friction into row ``k``."""
-    if cuda.grid(1) == 0:
+    if cuda.grid(1) == 0 and halt[0] == 0.0:
         num = 0.0
         den = 0.0
         for i in range(n_stations):
@@ -684,6 +725,39 @@ def _displacement(body_q, body_q_ref, body_radius, point_q, point_q_ref, no_radi
         k = j - nb
         out[j] = _displacement_range(k * ROWS, min((k + 1) * ROWS, n_p), _host(point_q),
                                      _host(point_q_ref), _host(no_radius))  # fmt: skip
+
+
+@cuda.jit(device=True)
+def _max_nan(a, b):
+    """The larger of two displacements, NaN if either is (numpy's ``max``)."""
+    return a if (a != a or a >= b) else b
+
+
+@cuda.jit
+def _check_moved(halt, moved, n, limit, step):
+    """The largest of the ``n`` range maxima into ``halt[2]`` (one block: a maximum is the
+    same in any order); past ``limit``, the stretch halts at ``step``: ``halt[0] = 1``,
+    ``halt[1] = step``, and the steps queued after it do nothing."""
+    if halt[0] != 0.0:
+        return
+    t = cuda.threadIdx.x
+    m = 0.0
+    for j in range(t, n, THREADS):
+        m = _max_nan(m, moved[j])
+    best = cuda.shared.array(THREADS, np.float64)
+    best[t] = m
+    cuda.syncthreads()
+    width = THREADS // 2
+    while width > 0:
+        if t < width:
+            best[t] = _max_nan(best[t], best[t + width])
+        cuda.syncthreads()
+        width //= 2
+    if t == 0:
+        halt[2] = best[0]
+        if best[0] > limit:
+            halt[1] = step
+            halt[0] = 1.0
 
 
 def _ranges(n: int) -> int:
@@ -723,10 +797,12 @@ class DeviceStepper:
     renewed, the bonds' damage kept per node, the list rebuilt with its history, lost
     contacts left out and live ones kept, the node ranges of the gathers) followed by the
     stable-step check (its Gershgorin bound on the device, :class:`~labquake.solver.
-    integration._cuda_time_step.DeviceStepBound`).  The host reads one number a step (the
-    largest displacement) and a few counts per rebuild.  Full station
-    buffers come back to the host and are emptied by the sampler's ``on_full``; everything
-    else comes back at the end of the call.  Each update is the CPU's function on the same
+    integration._cuda_time_step.DeviceStepBound`).  The host queues the steps in batches
+    and reads the device once a batch (:meth:`_steps`, :meth:`_batch`; :attr:`reads`,
+    :attr:`queued` and :attr:`idle` count the reads, the steps queued and those queued past
+    a halt), and a few counts per rebuild.  Full station buffers come back to the host
+    and are emptied by the sampler's ``on_full``; everything else comes back at the end of
+    the call.  Each update is the CPU's function on the same
     data in the same order: under numba's CUDA simulator the run is the CPU run bit for bit.
     """
 
@@ -740,6 +816,11 @@ class DeviceStepper:
         self.soft = cuda.to_device(np.asarray(soft if soft is not None else np.zeros(0),
                                               np.int64))  # fmt: skip
         self._spare = None  # the list before the last rebuild, refilled by the next
+        self.batch = None  # steps queued per read of the device; None: chosen (_batch)
+        self._stretch = 1  # the steps between the last two rebuilds
+        self._since, self._moved = 0, 0.0  # steps and displacement since the last rebuild
+        # host reads of the device in the steps, steps queued, steps queued after a halt
+        self.reads = self.queued = self.idle = 0
 
     # -- the call ---------------------------------------------------------------------
     def run(self, n_steps: int, record_energy: bool, sampler):
@@ -824,6 +905,7 @@ class DeviceStepper:
         self.rebuilder.set_dropped(sim._dropped)
         d.dropped_gap = sim._drop_gap if sim._dropped else None
         d.rebuilt = False
+        d.halt = cuda.to_device(_RUN)
         return d
 
     def _download(self, d, sampler, record_energy, out):
@@ -871,7 +953,13 @@ class DeviceStepper:
     def _steps(self, d, n_steps, out_row, step0, time0, sampler):
         """Steps until ``n_steps`` are done, a body or point has moved more than the
         rebuild distance, or the station buffers are full; returns the steps done and the
-        largest displacement since the last rebuild."""
+        largest displacement since the last rebuild.
+
+        The steps are queued in batches (:meth:`_batch`) and the device is read once per
+        batch: each step ends with :func:`_check_moved`, which halts the stretch at the
+        step that moved past the rebuild distance, so the steps queued after it change
+        nothing (:func:`~labquake.solver.contact._cuda_kernels.running`), and the host
+        then takes its own count of the steps, samples and force buffers back to it."""
         sim = self.sim
         f = self.forces
         state = d.state
@@ -884,71 +972,116 @@ class DeviceStepper:
         capacity = sampler.capacity if hasattr(sampler, "capacity") else 0
         k_sample = int(sampler.kernel_arrays()[_BUF_COUNT][0])
         n_energy = d.energy_out.shape[0] if d.energy_out is not None else 0
+        halt = d.halt
+        halt.copy_to_device(_RUN)
+        n_moved = d.moved.shape[0]
+        k_after = []  # the sample count after each queued step
         done_steps = n_steps
         moved = 0.0
-        for step in range(n_steps):
+        step = 0
+        since = self._since  # steps since the last rebuild, at the stretch's start
+        batch_end = self._batch(since, self._moved, n_steps)
+        while step < n_steps:
             if step == 0:  # each stretch starts, as the CPU's run_steps, with a first kick
-                _first_kick[_blocks(n_b), THREADS](d.body_fcat, state["body_invm"],
+                _first_kick[_blocks(n_b), THREADS](halt, d.body_fcat, state["body_invm"],
                                                    state["body_v"], half, n_b)  # fmt: skip
-                _first_kick[_blocks(n_p), THREADS](d.point_fcat, d.invm2, state["point_v"],
-                                                   half, n_p)  # fmt: skip
+                _first_kick[_blocks(n_p), THREADS](halt, d.point_fcat, d.invm2,
+                                                   state["point_v"], half, n_p)  # fmt: skip
             else:
                 _kick_total[_blocks(_ranges(n_b) + _ranges(n_p)), THREADS](
-                    d.body_ftot, state["body_invm"], state["body_v"], half, n_b, d.point_ftot,
-                    d.invm2, state["point_v"], n_p,
+                    halt, d.body_ftot, state["body_invm"], state["body_v"], half, n_b,
+                    d.point_ftot, d.invm2, state["point_v"], n_p,
                 )  # fmt: skip
-            _rigid_groups[_blocks(d.n_group_rows), THREADS](*d.groups, state["point_v"],
-                                                            state["point_invm"])  # fmt: skip
+            if d.n_group_rows:
+                _rigid_groups[_blocks(d.n_group_rows), THREADS](
+                    halt, *d.groups, state["point_v"], state["point_invm"])  # fmt: skip
             d.body_fcat, d.body_fcat_old = d.body_fcat_old, d.body_fcat
             d.point_fcat, d.point_fcat_old = d.point_fcat_old, d.point_fcat
             _drift[_blocks(_ranges(n_b) + _ranges(n_p)), THREADS](
-                state["body_q"], state["body_v"], dt, n_b, state["point_q"], state["point_v"],
-                n_p,
+                halt, state["body_q"], state["body_v"], dt, n_b, state["point_q"],
+                state["point_v"], n_p,
             )  # fmt: skip
             row = out_row + step
             want_energy = step == n_steps - 1 or row < n_energy
             f.forces(state, contacts, n_contacts, d.node_ptr, d.body_fcat, d.point_fcat, d.acc,
-                     want_energy, d.stuck)  # fmt: skip
-            _absorb_blocks[_blocks(d.n_parts[1]), THREADS](
-                d.point_fcat, d.point_fcat_old, f.fixed["point_vref"],
-                f.fixed["point_vref_src"], state["point_v"], dt, n_p, d.absorb_part,
+                     want_energy, d.stuck, halt)  # fmt: skip
+            if d.n_parts[1]:
+                _absorb_blocks[_blocks(d.n_parts[1]), THREADS](
+                    halt, d.point_fcat, d.point_fcat_old, f.fixed["point_vref"],
+                    f.fixed["point_vref_src"], state["point_v"], dt, n_p, d.absorb_part,
+                )  # fmt: skip
+            _work_and_kick_blocks[_blocks(d.n_parts[0] + d.n_parts[1]), THREADS](
+                halt, d.body_fcat, d.body_fcat_old, state["body_invm"], state["body_v"],
+                d.parts[0], d.body_ftot, n_b, d.point_fcat, d.point_fcat_old, d.invm2,
+                state["point_v"], d.parts[1], d.point_ftot, n_p, dt, half,
             )  # fmt: skip
-            _step_work[1, 1](d.absorb_part, d.n_parts[1], d.acc, d.work)
-            for (fc, fo, invm, vel, ftot, n), part, nb in zip(
-                ((d.body_fcat, d.body_fcat_old, state["body_invm"], state["body_v"],
-                  d.body_ftot, n_b),
-                 (d.point_fcat, d.point_fcat_old, d.invm2, state["point_v"], d.point_ftot,
-                  n_p)),
-                d.parts, d.n_parts, strict=True,
-            ):  # fmt: skip
-                _work_and_kick_blocks[_blocks(nb), THREADS](fc, fo, invm, vel, dt, part, half,
-                                                            ftot, n)  # fmt: skip
-                _add_parts[_blocks(d.work.shape[0]), THREADS](part, nb, d.work)
-            _rigid_groups[_blocks(d.n_group_rows), THREADS](*d.groups, state["point_v"],
-                                                            state["point_invm"])  # fmt: skip
+            _close_step[_blocks(d.work.shape[0] + d.n_group_rows), THREADS](
+                halt, d.absorb_part, d.n_parts[1], d.acc, d.parts[0], d.n_parts[0], d.parts[1],
+                d.n_parts[1], d.work, *d.groups, state["point_v"], state["point_invm"],
+            )  # fmt: skip
             if row < n_energy:
-                _energy_row[1, 1](state["body_v"], state["body_invm"], state["point_v"],
+                _energy_row[1, 1](halt, state["body_v"], state["body_invm"], state["point_v"],
                                   state["point_invm"], d.acc, d.energy_out[row])  # fmt: skip
             done = step0 + step + 1
             if d.servo_every > 0 and done % d.servo_every == 0:
-                _servo[1, 1](d.point_fcat, state["point_v"], state["point_invm"], *d.servo,
-                             d.work)  # fmt: skip
+                _servo[1, 1](halt, d.point_fcat, state["point_v"], state["point_invm"],
+                             *d.servo, d.work)  # fmt: skip
             full = False
             if d.sample_every > 0 and done % d.sample_every == 0:
                 self._sample(d, k_sample, time0 + (step + 1) * dt)
                 k_sample += 1
                 full = k_sample == capacity
-            _displacement[_blocks(d.moved.shape[0]), THREADS](
+            _displacement[_blocks(n_moved), THREADS](
                 state["body_q"], d.q_ref[0], d.q_ref[1], state["point_q"], d.q_ref[2],
                 d.q_ref[3], n_b, n_p, d.moved,
             )  # fmt: skip
-            moved = float(d.moved.copy_to_host().max(initial=0.0))
-            if full or moved > rebuild_distance:
-                done_steps = step + 1
+            _check_moved[1, THREADS](halt, d.moved, n_moved, rebuild_distance, step + 1)
+            k_after.append(k_sample)
+            step += 1
+            self.queued += 1
+            if not (full or step == batch_end or step == n_steps):
+                continue
+            h = halt.copy_to_host()  # (waits for the batch: the host's one read of it)
+            self.reads += 1
+            moved = float(h[2])
+            if h[0] != 0.0:  # the step that moved past the rebuild distance
+                done_steps = int(h[1])
+                self.idle += step - done_steps
+                if (step - done_steps) % 2:  # the force buffers as that step left them
+                    d.body_fcat, d.body_fcat_old = d.body_fcat_old, d.body_fcat
+                    d.point_fcat, d.point_fcat_old = d.point_fcat_old, d.point_fcat
+                k_sample = k_after[done_steps - 1]
+                self._stretch = since + done_steps
                 break
+            if full:
+                done_steps = step
+                break
+            batch_end = step + self._batch(since + step, moved, n_steps - step)
+        self._since = since + done_steps
+        self._moved = moved
         # the sampler's host count follows the device's (full(): the buffers come back)
         sampler.kernel_arrays()[_BUF_COUNT][0] = k_sample
         return done_steps, moved
+
+    def _batch(self, done: int, moved: float, left: int) -> int:
+        """How many steps to queue before the next read of the device, ``done`` steps
+        after the last rebuild, with the largest displacement since then ``moved``.
+
+        A read costs a wait for the device; a step queued past the rebuild is launched for
+        nothing.  The first batch of a stretch is nine tenths of the last stretch that
+        ended in a rebuild; later ones are the steps a displacement growing as the square
+        of time would take to the rebuild distance (fewer than a steady drift would:
+        the estimate errs toward another read).  :attr:`batch`, where set, fixes it."""
+        if self.batch is not None:
+            k = int(self.batch)
+        elif done == 0:
+            k = int(0.9 * self._stretch)
+        elif moved > 0.0:
+            ratio = self.sim.rebuild_distance / moved
+            k = int(done * (np.sqrt(ratio) - 1.0)) if ratio > 1.0 else 1
+        else:  # nothing has moved yet
+            k = MAX_BATCH
+        return max(1, min(k, MAX_BATCH, left))
 
     def _sample(self, d, k, time):
         """One station sample into row ``k``: the frame, the stations one thread each, the
@@ -962,13 +1095,13 @@ class DeviceStepper:
         terms = f.scratch.get("sample_terms", max(n, 1), (2,))
         _sample_frame[1, 1](d.state["point_q"], origin, lower_chain, upper_chain, frame)
         _sample_each[_blocks(n), THREADS](
-            d.state["point_q"], d.state["point_v"], ref_q, origin, lower_a, lower_b,
+            d.halt, d.state["point_q"], d.state["point_v"], ref_q, origin, lower_a, lower_b,
             lower_xi, upper_chain, upper_j, adj_ptr, adj_tri, adj_w, f.fixed["tri"],
             f.fixed["tri_dndx"], f.fixed["tri_lam"], f.fixed["tri_mu"],
             bool(self.sim.model.corotational), x[14][k], x[15][k], x[16][k], x[17][k], x[13],
             frame, n, terms,
         )  # fmt: skip
-        _sample_close[1, 1](weights, terms, n, frame, k, time, *x[18:22])
+        _sample_close[1, 1](d.halt, weights, terms, n, frame, k, time, *x[18:22])
 
     # -- the rebuild ------------------------------------------------------------------
     def _rebuild(self, d):
@@ -1000,6 +1133,7 @@ class DeviceStepper:
         sim.dropped_live += report["dropped_live"]
         sim.rebuilds += 1
         d.rebuilt = True
+        self._since, self._moved = 0, 0.0
         _copy(d.q_ref[0], s["body_q"])
         _copy(d.q_ref[2], s["point_q"])
         sim.last_report = RebuildReport(
@@ -1032,3 +1166,6 @@ class DeviceStepper:
 
 # positions of the station buffers in the sampler's kernel_arrays
 _BUF_COUNT = 21
+# a stretch's halt array at its start: not halted, no step, nothing moved
+_RUN = np.zeros(3)
+MAX_BATCH = 64  # the most steps queued before the host reads the device

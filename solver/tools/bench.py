@@ -543,6 +543,8 @@ def _s45_device(steps, repeats):
     sim.device = "cuda"
     sim.run(2)
     held = free0 - cuda.current_context().get_memory_info()[0]
+    stepper = sim._device_stepper()
+    stepper.reads = stepper.queued = stepper.idle = 0
     # the steps apart from a call's fixed cost (the state up and back), which a run pays
     # once per history interval
     call = _median_time(lambda: sim.run(0), repeats)
@@ -559,6 +561,9 @@ def _s45_device(steps, repeats):
         "s45_grains": run.model.n_grains,
         "s45_contacts": sim.contacts.n,
         "s45_device_gigabytes": held / 1e9,
+        # the host's reads of the device per step done, and the steps queued past a halt
+        "s45_reads_per_step": stepper.reads / max(stepper.queued - stepper.idle, 1),
+        "s45_idle_fraction": stepper.idle / max(stepper.queued, 1),
     }
 
 
@@ -592,4 +597,8 @@ def format_bench_device(r: dict) -> str:
                      f"(goal <= {g['s45_projected_hours']})")  # fmt: skip
         lines.append(f"S45 device memory [GB]            {r['s45_device_gigabytes']:.2f}  "
                      f"(goal <= {g['s45_device_gigabytes']})")  # fmt: skip
+        if "s45_reads_per_step" in r:
+            lines.append(f"S45 host reads per step           {r['s45_reads_per_step']:.3f}  "
+                         f"({100 * r['s45_idle_fraction']:.1f} % of queued steps past a "
+                         "halt)")  # fmt: skip
     return "\n".join(lines)
