@@ -120,6 +120,121 @@ def simulate() -> dict:
     out["steps"] = time_loop()
     out["rebuild"] = rebuild()
     out["step_bound"] = step_bound()
+    out["sums"] = sums()
+    return out
+
+
+def sums() -> dict:
+    """The two-level sums of a device over several groups of blocks (the test models have
+    fewer than SUM_GROUP blocks): the contacts' energies from records, and a step's work
+    (the absorbing layers' reference work, the bonds', the work and second kick of bodies
+    and points), against the CPU's functions in the CPU's order."""
+    from numba import cuda
+
+    from labquake.solver.contact._cuda_kernels import _energy_blocks, _sum_blocks
+    from labquake.solver.contact._kernels import (
+        ACC_N,
+        ACC_STRIP,
+        ENERGY_BLOCK,
+        SUM_GROUP,
+        add_energy,
+        group_sums,
+    )
+    from labquake.solver.integration import _cuda_kernels as S
+    from labquake.solver.integration import _dynamics_kernels as D
+
+    rng = np.random.default_rng(3)
+    out = {}
+    # (1) energies: records of three groups of blocks and a part
+    n = 2 * SUM_GROUP * ENERGY_BLOCK + 77
+    rec = np.zeros((n, 15))
+    rec[:, 12] = rng.normal(size=n) * 10.0 ** rng.integers(-12, 0, size=n)
+    rec[:, 13] = rng.normal(size=n) * 10.0 ** rng.integers(-12, 0, size=n)
+    rec_i = np.zeros((n, 4), np.int64)
+    rec_i[:, 2] = rng.integers(0, 5, size=n)
+    rec_i[:, 3] = rng.integers(0, 2, size=n)
+    n_blocks = -(-n // ENERGY_BLOCK)
+    n_groups = -(-n_blocks // SUM_GROUP)
+    blk = np.zeros((n_blocks, ACC_STRIP))
+    for b in range(n_blocks):
+        t = (0.0,) * ACC_STRIP
+        for i in range(b * ENERGY_BLOCK, min(n, (b + 1) * ENERGY_BLOCK)):
+            t = add_energy(t, rec_i[i, 2], rec[i, 12], rec[i, 13])
+        blk[b] = t
+    cpu = np.array([group_sums(blk[:, k], n_blocks, 0.0) for k in range(ACC_STRIP)])
+    flat = np.zeros(ACC_STRIP)
+    for b in range(n_blocks):  # the blocks in one running sum (no groups)
+        flat += blk[b]
+    d_blk = cuda.device_array((n_blocks, ACC_STRIP))
+    d_hits = cuda.device_array(n_blocks, np.int64)
+    d_group = cuda.device_array((n_groups, ACC_STRIP))
+    d_group_hits = cuda.device_array(n_groups, np.int64)
+    _energy_blocks[n_groups, SUM_GROUP](rec, rec_i, n, d_blk, d_hits, d_group, d_group_hits)
+    acc = np.zeros(ACC_N)
+    stuck = np.zeros(1, np.int64)
+    d_acc, d_stuck = cuda.to_device(acc), cuda.to_device(stuck)
+    _sum_blocks[1, ACC_STRIP + 1](np.zeros(3), d_group, d_group_hits, n_groups, True, d_acc,
+                                  d_stuck)  # fmt: skip
+    dev = d_acc.copy_to_host()[:ACC_STRIP]
+    out["energy"] = {
+        "groups": n_groups, "bitwise": _same(cpu, dev),
+        "hits": int(d_stuck.copy_to_host()[0]) == int(rec_i[:, 3].sum()),
+        "flat_differs": not _same(cpu, flat),
+    }  # fmt: skip
+    # (2) a step's work and second kick: bodies and points of three groups of blocks each
+    n_rows = 2 * SUM_GROUP * D.WORK_BLOCK + 130
+    shapes = {"body": 3, "point": 2}
+    arrays = {}
+    for name, dof in shapes.items():
+        fcat = rng.normal(size=(n_rows, D.N_CAT, dof)) * 10.0 ** rng.integers(-3, 3, (n_rows, 1, 1))
+        fcat_old = fcat + rng.normal(scale=1e-3, size=fcat.shape)
+        invm = np.abs(rng.normal(size=(n_rows, dof)))
+        invm[rng.random(size=invm.shape) < 0.1] = 0.0  # prescribed directions
+        vel = rng.normal(size=(n_rows, dof))
+        arrays[name] = (fcat, fcat_old, invm, vel)
+    point_vref = rng.normal(size=(n_rows, 2))
+    point_vref_src = np.where(rng.random(n_rows) < 0.5, -1, rng.integers(0, n_rows, n_rows))
+    dt, half = 1e-9, 0.5e-9
+    work0 = rng.normal(size=D.W_N) * 1e-6
+    acc = rng.normal(size=ACC_N) * 1e-6
+    # the CPU: run_steps' order
+    work = work0.copy()
+    c_vel = {k: v[3].copy() for k, v in arrays.items()}
+    c_ftot = {k: np.zeros_like(v[3]) for k, v in arrays.items()}
+    pf, pfo = arrays["point"][:2]
+    work[D.W_ABSORB_REF] += D._absorb_reference_work(pf, pfo, point_vref, point_vref_src,
+                                                     c_vel["point"], dt)  # fmt: skip
+    for law_row in range(D.N_LAWS):
+        work[D.W_BOND + law_row] += acc[D.ACC_BOND + law_row]
+    for name in shapes:
+        fcat, fcat_old, invm, _ = arrays[name]
+        D._work_and_kick(fcat, fcat_old, invm, c_vel[name], dt, work, half, c_ftot[name], 0)
+    # the device: the stepper's three launches
+    d = {k: [cuda.to_device(a) for a in v] for k, v in arrays.items()}
+    ftot = {k: cuda.to_device(np.zeros_like(v[3])) for k, v in arrays.items()}
+    nb = -(-n_rows // D.WORK_BLOCK)
+    ng = -(-nb // SUM_GROUP)
+    parts = {k: cuda.device_array((nb, D.W_N)) for k in shapes}
+    groups = {k: cuda.device_array((ng, D.W_N)) for k in shapes}
+    absorb_part, absorb_group = cuda.device_array(nb), cuda.device_array(ng)
+    halt = np.zeros(3)
+    S._absorb_blocks[ng, SUM_GROUP](halt, d["point"][0], d["point"][1], point_vref,
+                                    point_vref_src, d["point"][3], dt, n_rows, absorb_part,
+                                    absorb_group)  # fmt: skip
+    S._work_and_kick_blocks[2 * ng, SUM_GROUP](
+        halt, *d["body"][:4], parts["body"], groups["body"], ftot["body"], n_rows,
+        *d["point"][:4], parts["point"], groups["point"], ftot["point"], n_rows, dt, half,
+    )  # fmt: skip
+    d_work = cuda.to_device(work0)
+    no_group = np.zeros(1, np.int64)
+    S._close_step[1, 64](halt, absorb_group, ng, acc, groups["body"], ng, groups["point"], ng,
+                         d_work, no_group, no_group, no_group, d["point"][3],
+                         np.zeros(n_rows))  # fmt: skip
+    out["work"] = {
+        "groups": ng, "bitwise": _same(work, d_work.copy_to_host()),
+        "velocities": all(_same(c_vel[k], d[k][3].copy_to_host()) for k in shapes),
+        "total_forces": all(_same(c_ftot[k], ftot[k].copy_to_host()) for k in shapes),
+    }  # fmt: skip
     return out
 
 
@@ -524,10 +639,11 @@ def time_loop_arguments() -> dict:
         "_rigid_groups": [h, sim.group_ptr, sim.group_points, sim.group_free, m.point_v,
                           m.point_invm],
         "_absorb_blocks": [h, fcat_p, fcat_p, m.point_vref, m.point_vref_src, m.point_v, 1e-9,
-                           1, f1],
+                           1, f1, f1],
         "_work_and_kick_blocks": [h, fcat_b, fcat_b, m.body_invm, m.body_v,
-                                  np.zeros((1, w.size)), m.body_v.copy(), 1, fcat_p, fcat_p,
-                                  m.point_v.copy(), m.point_v, np.zeros((1, w.size)),
+                                  np.zeros((1, w.size)), np.zeros((1, w.size)),
+                                  m.body_v.copy(), 1, fcat_p, fcat_p, m.point_v.copy(),
+                                  m.point_v, np.zeros((1, w.size)), np.zeros((1, w.size)),
                                   m.point_v.copy(), 1, 1e-9, 0.5],
         "_close_step": [h, f1, 1, sim.acc, np.zeros((1, w.size)), 1, np.zeros((1, w.size)), 1,
                         w, sim.group_ptr, sim.group_points, sim.group_free, m.point_v,
@@ -654,7 +770,7 @@ def ptx() -> dict:
             1,
             sim.vert_f,
         ],
-        "_energy_blocks": [f82, i82, 1, blk, i8],
+        "_energy_blocks": [f82, i82, 1, blk, i8, blk, i8],
         "_sum_blocks": [np.zeros(3), blk, i8, 1, True, sim.acc, i8],
     }
     from labquake.solver.continuum import _cuda_kernels as F

@@ -99,6 +99,16 @@ def test_the_device_time_loop_is_the_cpu_run_bit_for_bit(simulated, case):
         assert r["rebuilds"][0] >= r["steps"][0]
 
 
+def test_the_device_sums_by_groups_of_blocks_give_the_cpu_bits(simulated):
+    """Over several groups of SUM_GROUP blocks (a thread block each), the contacts'
+    energies and the step's work equal the CPU's two-level sums bit for bit; the energies'
+    blocks in one running sum would give other bits, so the order is what is checked."""
+    energy, work = simulated["sums"]["energy"], simulated["sums"]["work"]
+    assert energy["groups"] >= 3 and work["groups"] >= 3
+    assert energy["bitwise"] and energy["hits"] and energy["flat_differs"]
+    assert work["bitwise"] and work["velocities"] and work["total_forces"]
+
+
 def test_the_device_loop_reads_the_device_once_a_batch_of_steps(simulated):
     """The host reads the device once per batch of queued steps, not once a step; where a
     step must rebuild, the steps queued after it are launched and change nothing (the

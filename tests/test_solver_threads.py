@@ -6,7 +6,7 @@ import pytest
 import xarray as xr
 
 from labquake.solver import load_scene, simulate
-from labquake.solver.contact._kernels import ENERGY_BLOCK, contact_forces
+from labquake.solver.contact._kernels import ENERGY_BLOCK, SUM_GROUP, contact_forces
 from labquake.solver.contact._kernels_parallel import (
     CHUNKS_PER_THREAD,
     REC_ROWS,
@@ -123,6 +123,7 @@ def test_parallel_contact_kernel_gives_the_serial_bits(threads):
         pytest.skip("one CPU: numba has one thread")
     model, sim = _compressed_assembly(48, 30)
     c = sim.contacts
+    assert c.n > 2 * SUM_GROUP * ENERGY_BLOCK  # the energies' sums span groups of blocks
 
     def call(kernel, *extra, n=c.n, split=False):
         state = [a.copy() for a in c.kernel_arrays()]

@@ -15,7 +15,9 @@ adding it to the nodes and vertices.  The records are then gathered:
   ``a`` or ``b`` of at most a few segments: a static incidence) by contact index; then it
   adds what the nodes on its own segments pass on (``scatter_node_forces``), in node order;
 * **energies**: one thread per block of ``ENERGY_BLOCK`` contacts sums its block in the
-  contacts' order, then one thread per sum adds the blocks in order.
+  contacts' order, one thread per sum and group of ``SUM_GROUP`` blocks adds the group's
+  blocks in order (a thread block per group), then one thread per sum adds the groups in
+  order.
 
 Every node and vertex so receives its terms in the serial kernel's order: the forces,
 states and energies are the serial kernel's bits under numba's CUDA simulator, and on a
@@ -37,6 +39,7 @@ from ._kernels import (
     ACC_STRIP,
     ENERGY_BLOCK,
     N_LAWS,
+    SUM_GROUP,
     add_energy,
     contact_update,
 )
@@ -276,28 +279,46 @@ def _gather_vertices(
 
 
 @cuda.jit
-def _energy_blocks(rec, rec_i, n_contacts, blk, blk_hits):
-    """One thread per block of ENERGY_BLOCK contacts: its energy sums by law, in order."""
-    k = cuda.grid(1)
+def _energy_blocks(rec, rec_i, n_contacts, blk, blk_hits, group, group_hits):
+    """One thread per block of ENERGY_BLOCK contacts, one thread block of SUM_GROUP threads
+    per group of blocks (launched so): each thread its block's energy sums by law in order,
+    then the group's first threads one sum each over the group's blocks in order (the
+    walks that hit their limit by the next thread)."""
+    t = cuda.threadIdx.x
+    g = cuda.blockIdx.x
+    k = g * SUM_GROUP + t
     i0 = k * ENERGY_BLOCK
-    if i0 >= n_contacts:
-        return
-    sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    hits = 0
-    for i in range(i0, min(i0 + ENERGY_BLOCK, n_contacts)):
-        row = rec_i[i, 2]
-        dw = rec[i, 12]
-        e_el = rec[i, 13]
-        hits += rec_i[i, 3]
-        sums = add_energy(sums, row, dw, e_el)
-    for j in range(ACC_STRIP):
-        blk[k, j] = sums[j]
-    blk_hits[k] = hits
+    if i0 < n_contacts:
+        sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        hits = 0
+        for i in range(i0, min(i0 + ENERGY_BLOCK, n_contacts)):
+            row = rec_i[i, 2]
+            dw = rec[i, 12]
+            e_el = rec[i, 13]
+            hits += rec_i[i, 3]
+            sums = add_energy(sums, row, dw, e_el)
+        for j in range(ACC_STRIP):
+            blk[k, j] = sums[j]
+        blk_hits[k] = hits
+    cuda.syncthreads()  # (the group's blocks written, seen by the group's threads)
+    n_blocks = (n_contacts + ENERGY_BLOCK - 1) // ENERGY_BLOCK
+    b0 = g * SUM_GROUP
+    b1 = min(b0 + SUM_GROUP, n_blocks)
+    if t < ACC_STRIP:
+        w = 0.0
+        for b in range(b0, b1):
+            w += blk[b, t]
+        group[g, t] = w
+    elif t == ACC_STRIP:
+        h = 0
+        for b in range(b0, b1):
+            h += blk_hits[b]
+        group_hits[g] = h
 
 
 @cuda.jit
-def _sum_blocks(halt, blk, blk_hits, n_blocks, energy, acc, stuck):
-    """The blocks' sums in order into ``acc``, one thread per sum (each in the serial
+def _sum_blocks(halt, group, group_hits, n_groups, energy, acc, stuck):
+    """The groups' sums in order into ``acc``, one thread per sum (each in the serial
     kernel's order), and the walks that hit their limit added to ``stuck[0]`` by one more
     (nothing once ``halt[0]`` is set)."""
     k = cuda.grid(1)
@@ -308,13 +329,13 @@ def _sum_blocks(halt, blk, blk_hits, n_blocks, energy, acc, stuck):
             acc[k] = np.nan
             return
         w = 0.0
-        for b in range(n_blocks):
-            w += blk[b, k]
+        for g in range(n_groups):
+            w += group[g, k]
         acc[k] = w
     elif k == ACC_STRIP:
         hits = 0
-        for b in range(n_blocks):
-            hits += blk_hits[b]
+        for g in range(n_groups):
+            hits += group_hits[g]
         stuck[0] += hits
 
 
@@ -481,12 +502,16 @@ def contact_forces_device(
     )  # fmt: skip
     n_blocks = max((n_contacts + ENERGY_BLOCK - 1) // ENERGY_BLOCK, 1)
     # (every block with contacts is written; no block is read without)
+    n_groups = (n_blocks + SUM_GROUP - 1) // SUM_GROUP
     blk = sc.get("energy_blk", n_blocks, (ACC_STRIP,))
     blk_hits = sc.get("energy_hits", n_blocks, (), np.int64)
+    group = sc.get("energy_group", n_groups, (ACC_STRIP,))
+    group_hits = sc.get("energy_group_hits", n_groups, (), np.int64)
     stuck = cuda.to_device(np.zeros(1, np.int64)) if stuck_out is None else stuck_out
-    _energy_blocks[_blocks(n_blocks), THREADS](rec, rec_i, n_contacts, blk, blk_hits)
-    _sum_blocks[1, ACC_STRIP + 1](halt, blk, blk_hits, n_blocks if n_contacts else 0, energy,
-                                  d_acc, stuck)  # fmt: skip
+    _energy_blocks[n_groups, SUM_GROUP](rec, rec_i, n_contacts, blk, blk_hits, group,
+                                        group_hits)  # fmt: skip
+    _sum_blocks[1, ACC_STRIP + 1](halt, group, group_hits, n_groups if n_contacts else 0,
+                                  energy, d_acc, stuck)  # fmt: skip
     for name in _WRITTEN:
         if name in host:
             a, d = host[name]

@@ -42,6 +42,12 @@ ACC_N = 2 * N_LAWS + 2
 # then the blocks in order, on the CPU's threads and on a CUDA device alike; small blocks
 # give a device one thread per 64 contacts for the bond work it sums every step
 ENERGY_BLOCK = 64
+# blocks per group of every two-level sum (the contacts' energies, the step's work, the
+# absorbing layers' reference work): each block is summed in order, each group of blocks
+# in order, then the groups in order.  A CUDA device sums a group in one thread block of
+# SUM_GROUP threads (the blocks' sums meet in shared memory), so that no thread adds more
+# than SUM_GROUP terms plus one per group; the CPU's kernels add in the same order
+SUM_GROUP = 64
 # elements (or strip segments) per block of the strain energies' sums on a CUDA device
 # (summed on the steps whose energies are wanted only)
 STRAIN_BLOCK = 4096
@@ -962,6 +968,27 @@ def contact_update(i, nodes, verts, segs, state, law, c_damp, split, energy):
     )  # fmt: skip
 
 
+@njit(cache=True)
+def group_sums(values, n, start):
+    """``start`` plus the first ``n`` block sums ``values`` by groups of SUM_GROUP: each
+    group summed in order from zero, the groups added to ``start`` in order (the order of
+    every two-level sum, on the CPU and a device alike)."""
+    total = start
+    for g0 in range(0, n, SUM_GROUP):
+        w = 0.0
+        for b in range(g0, min(g0 + SUM_GROUP, n)):
+            w += values[b]
+        total += w
+    return total
+
+
+@njit(cache=True, inline="always")
+def _add_sums(a, b):
+    """Two tuples of the ACC_STRIP energy sums, added term by term."""
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3], a[4] + b[4], a[5] + b[5],
+            a[6] + b[6], a[7] + b[7], a[8] + b[8], a[9] + b[9])  # fmt: skip
+
+
 @njit(cache=True, inline="always")
 def add_energy(sums, row, dw, e_el):
     """One contact's bond work ``dw`` and elastic energy ``e_el`` added to the sums of its
@@ -1082,9 +1109,11 @@ def contact_forces(
     node_f[:, :] = 0.0
     vert_f[:, :] = 0.0
     acc[:ACC_STRIP] = 0.0
-    # the energies are summed over blocks of ENERGY_BLOCK contacts, then the blocks in order:
-    # the parallel kernel sums blocks on its threads and gets these bits
+    # the energies are summed over blocks of ENERGY_BLOCK contacts, the blocks by groups
+    # of SUM_GROUP, then the groups in order: the parallel kernel sums blocks on its
+    # threads and gets these bits
     sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    group = sums
     stuck = 0
     split = c_damp.shape[0] > 0
     nodes = (node_pos, node_vel, node_invm, node_w)
@@ -1101,9 +1130,12 @@ def contact_forces(
             stuck += 1
         sums = add_energy(sums, row, dw, e_el)
         if i % ENERGY_BLOCK == ENERGY_BLOCK - 1 or i == n_contacts - 1:
-            for k in range(ACC_STRIP):
-                acc[k] += sums[k]
+            group = _add_sums(group, sums)
             sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            if (i // ENERGY_BLOCK) % SUM_GROUP == SUM_GROUP - 1 or i == n_contacts - 1:
+                for k in range(ACC_STRIP):
+                    acc[k] += group[k]
+                group = sums
         if not active:
             continue
         node_f[n, 0] += fx

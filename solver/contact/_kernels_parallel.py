@@ -41,6 +41,7 @@ from ._kernels import (
     N_LAWS,
     add_energy,
     contact_update,
+    group_sums,
 )
 
 __all__ = ["REC_ROWS", "chunk_plan", "contact_forces_parallel", "contact_forces_planned"]
@@ -275,9 +276,8 @@ def contact_forces_planned(
             for k in range(4):
                 vert_f[b, k] += rec[4 + k, e]
     acc[:ACC_STRIP] = 0.0
-    for blk_i in range(n_blocks):
-        for k in range(ACC_STRIP):
-            acc[k] += blk[blk_i, k]
+    for k in range(ACC_STRIP):
+        acc[k] = group_sums(blk[:, k], n_blocks, 0.0)
     if not energy:
         acc[ACC_ELASTIC : ACC_ELASTIC + N_LAWS] = np.nan
     return stuck

@@ -34,7 +34,7 @@ from ..contact._cuda_kernels import (
     running,
 )
 from ..contact._cuda_rebuild import DeviceHistory, DeviceRebuild
-from ..contact._kernels import ACC_FEM, ACC_STRIP, STRAIN_BLOCK
+from ..contact._kernels import ACC_FEM, ACC_STRIP, STRAIN_BLOCK, SUM_GROUP
 from ..contact.history import RebuildReport
 from ..continuum._cuda_kernels import (
     REC_FEM,
@@ -563,54 +563,80 @@ def _rigid_groups(halt, group_ptr, group_points, group_free, point_v, point_invm
 
 @cuda.jit
 def _absorb_blocks(halt, fcat, fcat_old, point_vref, point_vref_src, point_v, dt, n_points,
-                   part):  # fmt: skip
-    """One thread per block of WORK_BLOCK points: its share of the absorbing forces'
-    reference work (the CPU's ``absorb_reference_range``)."""
-    blk = cuda.grid(1)
-    if blk * WORK_BLOCK < n_points and halt[0] == 0.0:
+                   part, group):  # fmt: skip
+    """One thread per block of WORK_BLOCK points, a thread block per group of SUM_GROUP
+    blocks (launched so): each thread its block's share of the absorbing forces'
+    reference work (the CPU's ``absorb_reference_range``), then the group's first thread
+    the group's blocks in order."""
+    if halt[0] != 0.0:
+        return
+    t = cuda.threadIdx.x
+    g = cuda.blockIdx.x
+    blk = g * SUM_GROUP + t
+    n_blocks = (n_points + WORK_BLOCK - 1) // WORK_BLOCK
+    if blk < n_blocks:
         part[blk] = absorb_reference_range(
             blk * WORK_BLOCK, min(n_points, (blk + 1) * WORK_BLOCK), _host(fcat),
             _host(fcat_old), _host(point_vref), _host(point_vref_src), _host(point_v), dt,
         )  # fmt: skip
+    cuda.syncthreads()
+    if t == 0:
+        w = 0.0
+        for b in range(g * SUM_GROUP, min((g + 1) * SUM_GROUP, n_blocks)):
+            w += part[b]
+        group[g] = w
 
 
 @cuda.jit
 def _work_and_kick_blocks(
-    halt, fcat, fcat_old, invm_dof, vel, part, f_total, n_rows, fcat2, fcat_old2, invm_dof2,
-    vel2, part2, f_total2, n_rows2, dt, half,
+    halt, fcat, fcat_old, invm_dof, vel, part, group, f_total, n_rows, fcat2, fcat_old2,
+    invm_dof2, vel2, part2, group2, f_total2, n_rows2, dt, half,
 ):  # fmt: skip
-    """One thread per block of WORK_BLOCK rows, the bodies' blocks then the points': the
-    CPU's block of the step's work and second half kick (the same function, the same
-    order)."""
-    blk = cuda.grid(1)
-    nb = (n_rows + WORK_BLOCK - 1) // WORK_BLOCK
+    """One thread per block of WORK_BLOCK rows, a thread block per group of SUM_GROUP
+    blocks (launched so), the bodies' groups then the points': each thread the CPU's block
+    of the step's work and second half kick (the same function, the same order), then the
+    group's first threads one work term each over the group's blocks in order."""
     if halt[0] != 0.0:
         return
-    if blk < nb:
-        _work_and_kick_block(blk, fcat, fcat_old, invm_dof, vel, part, f_total, n_rows, dt,
-                             half)  # fmt: skip
-    elif (blk - nb) * WORK_BLOCK < n_rows2:
-        _work_and_kick_block(blk - nb, fcat2, fcat_old2, invm_dof2, vel2, part2, f_total2,
-                             n_rows2, dt, half)  # fmt: skip
+    g = cuda.blockIdx.x
+    ng = ((n_rows + WORK_BLOCK - 1) // WORK_BLOCK + SUM_GROUP - 1) // SUM_GROUP
+    if g < ng:
+        _work_and_kick_group(g, fcat, fcat_old, invm_dof, vel, part, group, f_total, n_rows,
+                             dt, half)  # fmt: skip
+    else:
+        _work_and_kick_group(g - ng, fcat2, fcat_old2, invm_dof2, vel2, part2, group2,
+                             f_total2, n_rows2, dt, half)  # fmt: skip
 
 
 @cuda.jit(device=True)
-def _work_and_kick_block(blk, fcat, fcat_old, invm_dof, vel, part, f_total, n_rows, dt, half):
-    row = _host(part)[blk]
-    for k in range(row.shape[0]):
-        row[k] = 0.0
-    _work_and_kick_range(
-        blk * WORK_BLOCK, min(n_rows, (blk + 1) * WORK_BLOCK), _host(fcat), _host(fcat_old),
-        _host(invm_dof), _host(vel), dt, row, half, _host(f_total),
-    )  # fmt: skip
+def _work_and_kick_group(g, fcat, fcat_old, invm_dof, vel, part, group, f_total, n_rows, dt,
+                         half):  # fmt: skip
+    t = cuda.threadIdx.x
+    blk = g * SUM_GROUP + t
+    n_blocks = (n_rows + WORK_BLOCK - 1) // WORK_BLOCK
+    if blk < n_blocks:
+        row = _host(part)[blk]
+        for k in range(row.shape[0]):
+            row[k] = 0.0
+        _work_and_kick_range(
+            blk * WORK_BLOCK, min(n_rows, (blk + 1) * WORK_BLOCK), _host(fcat),
+            _host(fcat_old), _host(invm_dof), _host(vel), dt, row, half, _host(f_total),
+        )  # fmt: skip
+    cuda.syncthreads()  # (the group's blocks written, seen by the group's threads)
+    if t < part.shape[1]:
+        w = 0.0
+        for b in range(g * SUM_GROUP, min((g + 1) * SUM_GROUP, n_blocks)):
+            w += part[b, t]
+        group[g, t] = w
 
 
 @cuda.jit
 def _close_step(halt, absorb_part, n_absorb, acc, part, n_blocks, part2, n_blocks2, work,
                 group_ptr, group_points, group_free, point_v, point_invm):  # fmt: skip
     """The step's work, one thread per work term, each in the CPU's order: the absorbing
-    forces' reference work (its blocks summed in order) and the bonds' work of the step
-    where the term is theirs, then the bodies' blocks in order, then the points'; the
+    forces' reference work (its groups summed in order) and the bonds' work of the step
+    where the term is theirs, then the bodies' groups of blocks in order, then the points'
+    (``part``, ``part2``: the groups' sums, ``n_blocks``, ``n_blocks2`` groups); the
     threads after the work terms are the rigid groups', one per group and direction (the
     CPU's ``rigid_group`` after the second kick)."""
     k = cuda.grid(1)
@@ -626,15 +652,15 @@ def _close_step(halt, absorb_part, n_absorb, acc, part, n_blocks, part2, n_block
     w = work[k]
     if k == W_ABSORB_REF:
         a = 0.0
-        for blk in range(n_absorb):
-            a += absorb_part[blk]
+        for g in range(n_absorb):
+            a += absorb_part[g]
         w += a
     if k >= W_BOND and k < W_BOND + N_LAWS:
         w += acc[ACC_BOND + k - W_BOND]
-    for blk in range(n_blocks):
-        w += part[blk, k]
-    for blk in range(n_blocks2):
-        w += part2[blk, k]
+    for g in range(n_blocks):
+        w += part[g, k]
+    for g in range(n_blocks2):
+        w += part2[g, k]
     work[k] = w
 
 
@@ -893,9 +919,14 @@ class DeviceStepper:
         d.energy_out = up(out) if out.shape[0] else None
         n_b, n_p = m.body_q.shape[0], m.point_q.shape[0]
         d.n_b, d.n_p = n_b, n_p
+        # the step's work by blocks of WORK_BLOCK rows and groups of SUM_GROUP blocks
         d.n_parts = [(n + WORK_BLOCK - 1) // WORK_BLOCK for n in (n_b, n_p)]
-        d.parts = [cuda.device_array((max(n, 1), sim.work.shape[0])) for n in d.n_parts]
+        d.n_groups = [(n + SUM_GROUP - 1) // SUM_GROUP for n in d.n_parts]
+        n_work = sim.work.shape[0]
+        d.parts = [cuda.device_array((max(n, 1), n_work)) for n in d.n_parts]
+        d.group_parts = [cuda.device_array((max(n, 1), n_work)) for n in d.n_groups]
         d.absorb_part = cuda.device_array(max(d.n_parts[1], 1))
+        d.absorb_group = cuda.device_array(max(d.n_groups[1], 1))
         d.n_group_rows = 2 * (sim.group_ptr.shape[0] - 1)
         # one entry per range of ROWS bodies, then of points (at least one, zero)
         d.moved = cuda.to_device(np.zeros(max(-(-n_b // ROWS) - (-n_p // ROWS), 1)))
@@ -1005,19 +1036,22 @@ class DeviceStepper:
             want_energy = step == n_steps - 1 or row < n_energy
             f.forces(state, contacts, n_contacts, d.node_ptr, d.body_fcat, d.point_fcat, d.acc,
                      want_energy, d.stuck, halt)  # fmt: skip
-            if d.n_parts[1]:
-                _absorb_blocks[_blocks(d.n_parts[1]), THREADS](
+            if d.n_parts[1]:  # (SUM_GROUP threads a block: a group of blocks each)
+                _absorb_blocks[d.n_groups[1], SUM_GROUP](
                     halt, d.point_fcat, d.point_fcat_old, f.fixed["point_vref"],
                     f.fixed["point_vref_src"], state["point_v"], dt, n_p, d.absorb_part,
+                    d.absorb_group,
                 )  # fmt: skip
-            _work_and_kick_blocks[_blocks(d.n_parts[0] + d.n_parts[1]), THREADS](
+            _work_and_kick_blocks[max(d.n_groups[0] + d.n_groups[1], 1), SUM_GROUP](
                 halt, d.body_fcat, d.body_fcat_old, state["body_invm"], state["body_v"],
-                d.parts[0], d.body_ftot, n_b, d.point_fcat, d.point_fcat_old, d.invm2,
-                state["point_v"], d.parts[1], d.point_ftot, n_p, dt, half,
+                d.parts[0], d.group_parts[0], d.body_ftot, n_b, d.point_fcat,
+                d.point_fcat_old, d.invm2, state["point_v"], d.parts[1], d.group_parts[1],
+                d.point_ftot, n_p, dt, half,
             )  # fmt: skip
             _close_step[_blocks(d.work.shape[0] + d.n_group_rows), THREADS](
-                halt, d.absorb_part, d.n_parts[1], d.acc, d.parts[0], d.n_parts[0], d.parts[1],
-                d.n_parts[1], d.work, *d.groups, state["point_v"], state["point_invm"],
+                halt, d.absorb_group, d.n_groups[1], d.acc, d.group_parts[0], d.n_groups[0],
+                d.group_parts[1], d.n_groups[1], d.work, *d.groups, state["point_v"],
+                state["point_invm"],
             )  # fmt: skip
             if row < n_energy:
                 _energy_row[1, 1](halt, state["body_v"], state["body_invm"], state["point_v"],

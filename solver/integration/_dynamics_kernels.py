@@ -21,8 +21,10 @@ from ..contact._kernels import (
     ACC_FEM,
     ACC_STRIP,
     N_LAWS,
+    SUM_GROUP,
     contact_forces,
     damping_coefficient,
+    group_sums,
     scatter_node_forces,
     scatter_node_range,
 )
@@ -751,9 +753,9 @@ def _work_and_kick(fcat, fcat_old, invm_dof, vel, dt, work, half, f_total, n_job
     its total force in ``f_total`` for the next step's first kick (:func:`_kick_total`).
     A direction's work uses its velocity before its kick, as if work and kick were two
     passes.  The rows go in blocks of ``WORK_BLOCK``, on numba's threads when ``n_jobs``
-    > 0, each block's work summed apart and the blocks' sums added to ``work`` in order:
-    the same bits for any thread count (one running sum over all rows would differ at
-    round-off)."""
+    > 0, each block's work summed apart and the blocks' sums added to ``work`` by groups
+    (:func:`~labquake.solver.contact._kernels.group_sums`): the same bits for any thread
+    count (one running sum over all rows would differ at round-off)."""
     n = vel.shape[0]
     n_blocks = (n + WORK_BLOCK - 1) // WORK_BLOCK
     part = np.zeros((n_blocks, work.shape[0]))
@@ -765,9 +767,8 @@ def _work_and_kick(fcat, fcat_old, invm_dof, vel, dt, work, half, f_total, n_job
         for blk in prange(n_blocks):
             _work_and_kick_range(blk * WORK_BLOCK, min(n, (blk + 1) * WORK_BLOCK), fcat,
                                  fcat_old, invm_dof, vel, dt, part[blk], half, f_total)  # fmt: skip
-    for blk in range(n_blocks):
-        for k in range(work.shape[0]):
-            work[k] += part[blk, k]
+    for k in range(work.shape[0]):
+        work[k] = group_sums(part[:, k], n_blocks, work[k])
 
 
 @njit(cache=True)
@@ -775,14 +776,19 @@ def _absorb_reference_work(fcat, fcat_old, point_vref, point_vref_src, point_v, 
     """Work of the absorbing forces along the reference motion over the step,
     sum of f . v_ref dt (trapezoid on the forces): the part of their work that the
     driving plate does, not dissipation (the dissipation is -f . (v - v_ref) >= 0).
-    Summed by blocks of ``WORK_BLOCK`` points, the blocks in order (a device sums its
-    blocks in parallel, with the same bits)."""
+    Summed by blocks of ``WORK_BLOCK`` points, the blocks by groups of ``SUM_GROUP`` (a
+    device sums its blocks and groups in parallel, with the same bits)."""
     n = point_v.shape[0]
-    w = 0.0
-    for blk in range((n + WORK_BLOCK - 1) // WORK_BLOCK):
-        w += absorb_reference_range(blk * WORK_BLOCK, min(n, (blk + 1) * WORK_BLOCK), fcat,
-                                    fcat_old, point_vref, point_vref_src, point_v, dt)  # fmt: skip
-    return w
+    n_blocks = (n + WORK_BLOCK - 1) // WORK_BLOCK
+    total = 0.0
+    for g0 in range(0, n_blocks, SUM_GROUP):  # (group_sums' order, without an array)
+        w = 0.0
+        for blk in range(g0, min(g0 + SUM_GROUP, n_blocks)):
+            w += absorb_reference_range(blk * WORK_BLOCK, min(n, (blk + 1) * WORK_BLOCK),
+                                        fcat, fcat_old, point_vref, point_vref_src, point_v,
+                                        dt)  # fmt: skip
+        total += w
+    return total
 
 
 @njit(cache=True)
