@@ -476,8 +476,11 @@ def time_loop() -> dict:
         m.body_v[:, :2] += np.random.default_rng(2).normal(scale=30.0, size=(m.n_bodies, 2))
         return sim, []
 
-    def shear(device):
-        run = _small_shear(device)
+    def shear(device, rebuild_each=False):
+        from labquake.solver.experiments.shear import ShearSpec
+
+        margin = {"contact_margin": 1.02 * ShearSpec().czm.delta_loss} if rebuild_each else {}
+        run = _small_shear(device, **margin)
         sim, m = run.sim, run.model
         stations = build_stations(m, run.lower, run.upper, run.geometry["origin"], 0.0,
                                   run.spec.grain_size)  # fmt: skip
@@ -491,23 +494,33 @@ def time_loop() -> dict:
         sim.sampler = sampler
         sim.servo_params[0] = 1.0  # the servo every step
         rng = np.random.default_rng(1)
-        m.body_v[:, :2] += rng.normal(scale=0.5, size=(m.n_bodies, 2))
+        # (rebuild_each: grains fast enough to move past the small margin every step)
+        m.body_v[:, :2] += rng.normal(scale=30.0 if rebuild_each else 0.5, size=(m.n_bodies, 2))
         m.point_v[m.point_invm > 0] += 0.05
         return sim, kept
 
+    def shear_rebuilds(device):  # the shear case through a rebuild at every step
+        return shear(device, rebuild_each=True)
+
     out = {}
+    energies = {}
     for name, build, calls, batch in (
         ("rebuilds", rebuilds, (3, 2), None),
-        ("batched", rebuilds, (3, 2), 4),  # four steps queued a read: three after each halt
+        # four steps queued per read of the device: steps queued past the halts
+        ("batched", rebuilds, (3, 2), 4),
         ("shear", shear, (3, 3, 3), None),
+        # the same past halts, with the servo, stations and energies of every step
+        ("batched_shear", shear_rebuilds, (5, 4), 4),
     ):
         (a, kept_a), (b, kept_b) = build("cpu"), build("cuda")
         assert b.device == "cuda"
         stepper = b._device_stepper()
         stepper.batch = batch
+        energies[name] = []
         for k, n in enumerate(calls):
-            a.run(n)
-            b.run(n)
+            ea = a.run(n, record_energy=True)
+            eb = b.run(n, record_energy=True)
+            energies[name].append(_same(ea, eb))
             if k == 0:  # a parameter changed between two calls: the device sees it too
                 a.model.tri_beta[:] = b.model.tri_beta[:] = 3e-9
         ma, mb = a.model, b.model
@@ -531,6 +544,7 @@ def time_loop() -> dict:
                 == [b.dropped_lost, b.retained_live, b.dropped_live, b.stuck_walks],
                 "stations": all(_same(x, y) for ka, kb in zip(kept_a, kept_b, strict=True)
                                 for x, y in zip(ka, kb, strict=True)),
+                "energies": all(energies[name]),
             },
         }  # fmt: skip
     out["raises"] = _time_loop_raising()

@@ -83,20 +83,23 @@ def test_the_whole_force_pass_gives_the_cpu_bits_by_category(simulated):
         assert step["acc_max_rel"] <= 1e-14
 
 
-@pytest.mark.parametrize("case", ["rebuilds", "batched", "shear"])
+@pytest.mark.parametrize("case", ["rebuilds", "batched", "shear", "batched_shear"])
 def test_the_device_time_loop_is_the_cpu_run_bit_for_bit(simulated, case):
     """``Simulation.device = "cuda"`` gives the CPU run's positions, velocities, forces,
-    work by category, contact states and station samples bit for bit: with pressure and
-    global damping through a rebuild at every step (rebuilds; batched: with four steps
-    queued per read of the device, so that steps are queued past each halt), and with the
-    servo, rigid plate, absorbing layers and stations through a full buffer (shear)."""
+    work by category, contact states, recorded energies and station samples bit for bit:
+    with pressure and global damping through a rebuild at every step (rebuilds; batched:
+    with four steps queued per read of the device, so that steps are queued past the
+    halts), and with the servo, rigid plate, absorbing layers and stations through a full
+    buffer (shear; batched_shear: through a rebuild at every step, four steps a read)."""
     r = simulated["steps"][case]
     assert r["steps"][0] == r["steps"][1] and r["rebuilds"][0] == r["rebuilds"][1]
     assert all(r["bitwise"].values()), r
-    if case == "shear":
+    if "shear" in case:
         assert r["servo_points"] > 0 and r["samples_flushed"] == [1, 1]
-    else:
+    if case != "shear":
         assert r["rebuilds"][0] >= r["steps"][0]
+    if case.startswith("batched"):
+        assert r["device_reads"]["idle"] > 0
 
 
 def test_the_device_sums_by_groups_of_blocks_give_the_cpu_bits(simulated):

@@ -547,8 +547,9 @@ def running(scratch: Scratch):
     array first and do nothing once ``halt[0]`` is nonzero: the device time loop queues
     several steps before it reads the device, and the step that must rebuild sets the flag,
     so the steps queued after it leave the state where that step left it.  Kernels that
-    write only a step's own scratch (records, lists, the vertices and nodes of the frozen
-    state) run on: they recompute what they computed."""
+    write only a step's own scratch (records, lists, the vertices and nodes) run on: what
+    they write is read only by kernels that take the flag, and the rebuild that follows a
+    halt computes the vertices and nodes again."""
     return scratch.get("never_halt", 3, (), np.float64, zero=True)
 
 

@@ -39,14 +39,15 @@ ACC_STRIP = 2 * N_LAWS
 ACC_FEM = 2 * N_LAWS + 1
 ACC_N = 2 * N_LAWS + 2
 # contacts per block of the energy sums (contact_forces): each block is summed in order,
-# then the blocks in order, on the CPU's threads and on a CUDA device alike; small blocks
-# give a device one thread per 64 contacts for the bond work it sums every step
+# then the blocks by groups (SUM_GROUP), on the CPU's threads and on a CUDA device alike;
+# small blocks give a device one thread per 64 contacts for the bond work it sums every step
 ENERGY_BLOCK = 64
 # blocks per group of every two-level sum (the contacts' energies, the step's work, the
 # absorbing layers' reference work): each block is summed in order, each group of blocks
 # in order, then the groups in order.  A CUDA device sums a group in one thread block of
-# SUM_GROUP threads (the blocks' sums meet in shared memory), so that no thread adds more
-# than SUM_GROUP terms plus one per group; the CPU's kernels add in the same order
+# SUM_GROUP threads (each thread's block sum read by the group's first threads after a
+# barrier), so that no thread adds more than SUM_GROUP terms plus one per group; the CPU's
+# kernels add in the same order
 SUM_GROUP = 64
 # elements (or strip segments) per block of the strain energies' sums on a CUDA device
 # (summed on the steps whose energies are wanted only)

@@ -710,8 +710,8 @@ _CAT_WORK = (W_CONTACT_BODY, W_DAMPING, -1, W_GLOBAL_DAMPING, W_STRIP_BODY, W_FE
 
 
 # rows (bodies or points) per block of the step's work: each block sums its rows' terms, then
-# the blocks are added in order, so that the bits do not depend on the number of threads
-# (numba's, or a CUDA device's: one thread per block of 64 rows there)
+# the blocks are added by groups (group_sums), so that the bits do not depend on the number
+# of threads (numba's, or a CUDA device's: one thread per block of 64 rows there)
 WORK_BLOCK = 64
 
 
