@@ -203,18 +203,25 @@ def _sort_segment_lists(seg_ptr, n_seg, seg_list):
         insertion_sort(seg_list, seg_ptr[j], seg_ptr[j + 1])
 
 
+@cuda.jit(device=True)
+def _node_sums(node_ptr, rec, n):
+    """Node ``n``'s forces: its active contacts (a range of the sorted list) in order."""
+    s0 = s1 = s2 = s3 = 0.0
+    for i in range(node_ptr[n], node_ptr[n + 1]):
+        if rec[i, 14] != 0.0:
+            s0 += rec[i, 0]
+            s1 += rec[i, 1]
+            s2 += rec[i, 2]
+            s3 += rec[i, 3]
+    return s0, s1, s2, s3
+
+
 @cuda.jit
 def _gather_nodes(node_ptr, n_nodes, rec, node_f):
-    """Each node's forces: its contacts (a range of the sorted list) in order."""
+    """Each node's forces (:func:`_node_sums`)."""
     n = cuda.grid(1)
     if n < n_nodes:
-        s0 = s1 = s2 = s3 = 0.0
-        for i in range(node_ptr[n], node_ptr[n + 1]):
-            if rec[i, 14] != 0.0:
-                s0 += rec[i, 0]
-                s1 += rec[i, 1]
-                s2 += rec[i, 2]
-                s3 += rec[i, 3]
+        s0, s1, s2, s3 = _node_sums(node_ptr, rec, n)
         node_f[n, 0] = s0
         node_f[n, 1] = s1
         node_f[n, 2] = s2
@@ -260,13 +267,7 @@ def _gather_vertices(
     for k in range(vnode_ptr[v], vnode_ptr[v + 1]):
         n = vnode_node[k]
         xi = node_xi[n]
-        n0 = n1 = n2 = n3 = 0.0
-        for i in range(node_ptr[n], node_ptr[n + 1]):
-            if rec[i, 14] != 0.0:
-                n0 += rec[i, 0]
-                n1 += rec[i, 1]
-                n2 += rec[i, 2]
-                n3 += rec[i, 3]
+        n0, n1, n2, n3 = _node_sums(node_ptr, rec, n)
         w = (1.0 - xi) if vnode_end[k] == 0 else xi
         s0 += w * n0
         s1 += w * n1
