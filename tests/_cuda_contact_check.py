@@ -673,6 +673,7 @@ def time_loop_arguments() -> dict:
         "_displacement": [m.body_q, m.body_q, m.body_radius, f2, f2, np.zeros(0), 1, 1,
                           np.zeros(2)],
         "_check_moved": [h, np.zeros(2), 1, 1e-7, 1],
+        "_reset_halt": [h],
         "_renew_corners": [sim.vert_pos, m.vert_point, m.seg_a, m.seg_b, m.seg_next,
                            m.seg_prev, i1, 1, sim.seg_corner],
     }  # fmt: skip

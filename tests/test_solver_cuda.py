@@ -224,7 +224,7 @@ def test_every_cuda_kernel_compiles_for_a_device():
     compiles for sm_90 with the argument types of a real call: no device is needed, only
     the compiler."""
     sizes = _run("ptx")["ptx_bytes"]
-    assert len(sizes) == 59 and min(sizes.values()) > 1000
+    assert len(sizes) == 60 and min(sizes.values()) > 1000
 
 
 def _gpu_present():

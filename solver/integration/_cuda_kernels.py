@@ -753,6 +753,15 @@ def _displacement(body_q, body_q_ref, body_radius, point_q, point_q_ref, no_radi
                                      _host(point_q_ref), _host(no_radius))  # fmt: skip
 
 
+@cuda.jit
+def _reset_halt(halt):
+    """A stretch's halt array at its start: not halted, no step, nothing moved."""
+    if cuda.grid(1) == 0:
+        halt[0] = 0.0
+        halt[1] = 0.0
+        halt[2] = 0.0
+
+
 @cuda.jit(device=True)
 def _max_nan(a, b):
     """The larger of two displacements, NaN if either is (numpy's ``max``)."""
@@ -936,7 +945,7 @@ class DeviceStepper:
         self.rebuilder.set_dropped(sim._dropped)
         d.dropped_gap = sim._drop_gap if sim._dropped else None
         d.rebuilt = False
-        d.halt = cuda.to_device(_RUN)
+        d.halt = cuda.device_array(3)
         return d
 
     def _download(self, d, sampler, record_energy, out):
@@ -1004,7 +1013,7 @@ class DeviceStepper:
         k_sample = int(sampler.kernel_arrays()[_BUF_COUNT][0])
         n_energy = d.energy_out.shape[0] if d.energy_out is not None else 0
         halt = d.halt
-        halt.copy_to_device(_RUN)
+        _reset_halt[1, 1](halt)  # (a launch, not a copy: the host does not wait for it)
         n_moved = d.moved.shape[0]
         k_after = []  # the sample count after each queued step
         done_steps = n_steps
@@ -1200,6 +1209,4 @@ class DeviceStepper:
 
 # positions of the station buffers in the sampler's kernel_arrays
 _BUF_COUNT = 21
-# a stretch's halt array at its start: not halted, no step, nothing moved
-_RUN = np.zeros(3)
 MAX_BATCH = 64  # the most steps queued before the host reads the device
