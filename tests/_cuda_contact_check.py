@@ -815,28 +815,71 @@ def ptx() -> dict:
 
     run_args = time_loop_arguments()
     sizes = {}
+    codes = {}
     for name, values in run_args.items():
         sig = tuple(numba.typeof(v) for v in values)
         code, _ = cuda.compile_ptx(getattr(S, name).py_func, sig, cc=(9, 0))
         sizes[f"integration.{name}"] = len(code)
+        codes[f"integration.{name}"] = code
     from labquake.solver.contact import _cuda_rebuild as R
 
     for name, values in rebuild_arguments().items():
         sig = tuple(numba.typeof(v) for v in values)
         code, _ = cuda.compile_ptx(getattr(R, name).py_func, sig, cc=(9, 0))
         sizes[f"rebuild.{name}"] = len(code)
+        codes[f"rebuild.{name}"] = code
     from labquake.solver.integration import _cuda_time_step as T
 
     for name, values in step_bound_arguments().items():
         sig = tuple(numba.typeof(v) for v in values)
         code, _ = cuda.compile_ptx(getattr(T, name).py_func, sig, cc=(9, 0))
         sizes[f"time_step.{name}"] = len(code)
+        codes[f"time_step.{name}"] = code
     for module, table in ((K, calls), (F, fem_calls)):
         for name, values in table.items():
             sig = tuple(numba.typeof(v) for v in values)
             code, _ = cuda.compile_ptx(getattr(module, name).py_func, sig, cc=(9, 0))
-            sizes[f"{module.__name__.split('.')[-2]}.{name}"] = len(code)
-    return {"ptx_bytes": sizes}
+            key = f"{module.__name__.split('.')[-2]}.{name}"
+            sizes[key] = len(code)
+            codes[key] = code
+    return {"ptx_bytes": sizes, "resources": _resources(codes)}
+
+
+def _resources(codes: dict) -> dict | None:
+    """Registers per thread, spilled bytes and static shared memory of each kernel, from
+    ``ptxas -v`` for sm_90 (None where the CUDA toolkit's assembler is not installed)."""
+    import re
+    import shutil
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    ptxas = shutil.which("ptxas")
+    if ptxas is None:
+        try:
+            import nvidia.cuda_nvcc as nvcc  # the pip wheel of the CUDA compiler
+
+            found = Path(next(iter(nvcc.__path__))) / "bin" / "ptxas"
+            ptxas = str(found) if found.exists() else None
+        except ImportError:
+            ptxas = None
+    if ptxas is None:
+        return None
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, code in codes.items():
+            src = Path(tmp) / "k.ptx"
+            src.write_text(code)
+            proc = subprocess.run([ptxas, "-v", "-arch=sm_90", str(src), "-o",
+                                   str(Path(tmp) / "k.cubin")], capture_output=True,
+                                  text=True, check=True)  # fmt: skip
+            info = proc.stderr
+            regs = [int(x) for x in re.findall(r"Used (\d+) registers", info)]
+            spill = [int(x) for x in re.findall(r"(\d+) bytes spill stores", info)]
+            smem = [int(x) for x in re.findall(r"(\d+) bytes smem", info)]
+            out[name] = {"registers": max(regs, default=0), "spill_bytes": max(spill, default=0),
+                         "shared_bytes": max(smem, default=0)}  # fmt: skip
+    return out
 
 
 if __name__ == "__main__":

@@ -222,9 +222,22 @@ def test_every_cuda_kernel_compiles_for_a_device():
     elements, the gathers, the time loop's kicks, work, servo and station sampling, the
     contact rebuild and the step bound (the CPU's functions compiled for the device) —
     compiles for sm_90 with the argument types of a real call: no device is needed, only
-    the compiler."""
-    sizes = _run("ptx")["ptx_bytes"]
+    the compiler.  Where the toolkit's assembler is installed too, each kernel fits the
+    block it is launched with on sm_90 (registers × threads within the 65 536 registers of
+    a block, static shared memory within 48 KiB) and spills no register to local memory."""
+    out = _run("ptx")
+    sizes = out["ptx_bytes"]
     assert len(sizes) == 60 and min(sizes.values()) > 1000
+    resources = out["resources"]
+    if resources is None:
+        return
+    assert set(resources) == set(sizes)
+    # the largest blocks: the one-block prefix sums; every other launch has <= 128 threads
+    widest = {"contact._block_scan": 1024}
+    for name, r in resources.items():
+        threads = widest.get(name, 128)
+        assert r["registers"] * threads <= 65536, (name, r)
+        assert r["shared_bytes"] <= 48 * 1024 and r["spill_bytes"] == 0, (name, r)
 
 
 def _gpu_present():
