@@ -8,7 +8,7 @@
 #
 # 1. the tests marked gpu (the device's forces, rebuild and time loop against the CPU's,
 #    and two device runs bit for bit), then the simulator and compiler tests of the same
-#    file;
+#    file, and each kernel's registers and shared memory (kernels.json);
 # 2. `labquake bench --device cuda --quick --json` (and, with `full`, the whole device
 #    bench with the S45 stretch), the figures beside the CPU's of the same machine.
 # Everything it prints also goes to $OUT.
@@ -28,6 +28,9 @@ python3 -m pytest -q -p no:cacheprovider -m gpu tests/test_solver_cuda.py 2>&1 \
     | tee "$OUT/gpu_tests.log"
 python3 -m pytest -q -p no:cacheprovider -m "not gpu" tests/test_solver_cuda.py 2>&1 \
     | tee "$OUT/simulator_tests.log"
+# each kernel's PTX size, registers, spills and shared memory for sm_90 (ptxas)
+python3 tests/_cuda_contact_check.py ptx >"$OUT/kernels.json" 2>"$OUT/kernels.log" \
+    && tail -c 400 "$OUT/kernels.json"
 timeout 300 labquake bench --device cuda --quick --json >"$OUT/bench_quick.json" \
     2>"$OUT/bench_quick.log"
 cat "$OUT/bench_quick.json"
