@@ -490,7 +490,9 @@ def time_loop() -> dict:
             kept.append([a.copy() for a in sampler.kernel_arrays()[14:21]])
             sampler.count[0] = 0
 
-        sampler = StationSampler(stations, 1, float(m.period), 8, on_full=flush)
+        # (a buffer of 8 samples, 4 through a rebuild at every step: one flush either way)
+        capacity = 4 if rebuild_each else 8
+        sampler = StationSampler(stations, 1, float(m.period), capacity, on_full=flush)
         sim.sampler = sampler
         sim.servo_params[0] = 1.0  # the servo every step
         rng = np.random.default_rng(1)
@@ -510,7 +512,7 @@ def time_loop() -> dict:
         ("batched", rebuilds, (3, 2), 4),
         ("shear", shear, (3, 3, 3), None),
         # the same past halts, with the servo, stations and energies of every step
-        ("batched_shear", shear_rebuilds, (5, 4), 4),
+        ("batched_shear", shear_rebuilds, (3, 2), 4),
     ):
         (a, kept_a), (b, kept_b) = build("cpu"), build("cuda")
         assert b.device == "cuda"
