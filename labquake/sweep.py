@@ -31,6 +31,7 @@ import difflib
 import hashlib
 import itertools
 import json
+import logging
 import math
 import os
 import re
@@ -58,6 +59,7 @@ __all__ = [
 CAMPAIGN_KEYS = ("scene", "name", "overrides", "grid", "runs", "detect")
 DETECT_KEYS = ("threshold_factor", "threshold")
 DEFAULT_THRESHOLD_FACTOR = 5.0  # x the run's loading velocity, as `labquake run`
+logger = logging.getLogger(__name__)
 RUN_ID_MAX = 120  # longer ids are cut and end with a hash of the whole id
 _ID_CHAR = re.compile(r"[^A-Za-z0-9._=+\-]")
 # columns of summary.csv after the run id, the scene and the overrides
@@ -457,6 +459,7 @@ def _run_task(folder: Path, run_id: str, config: str, threshold_factor, threshol
     try:
         from labquake.solver import resume, simulate
         from labquake.solver.drivers.fault import checkpoint_path
+        from labquake.solver.output.writer import RunFileDamaged
         from labquake.solver.scenes import scene_from_toml
 
         folder.mkdir(parents=True, exist_ok=True)
@@ -466,7 +469,14 @@ def _run_task(folder: Path, run_id: str, config: str, threshold_factor, threshol
             result["action"] = "skipped"
         elif attrs is not None and checkpoint_path(run_file).exists():
             result["action"] = "resumed"
-            resume(run_file, progress=False)
+            try:
+                resume(run_file, progress=False)
+            except RunFileDamaged as exc:  # killed mid-write: rows before the checkpoint lost
+                logger.warning("run %s cannot be resumed (%s): simulated again from t = 0",
+                               run_id, exc)  # fmt: skip
+                result["action"] = "restarted"
+                scene = scene_from_toml(config, where=f"run {run_id!r}")
+                simulate(scene, run_file, progress=False, overwrite=True)
         else:
             # new, or stopped before its first checkpoint (or an unreadable file): from t = 0
             result["action"] = "simulated" if not run_file.exists() else "restarted"

@@ -110,6 +110,89 @@ def test_a_killed_writer_leaves_a_file_readable_up_to_its_last_flush(tmp_path):
     assert h.sizes["time"] >= flushed + 1
 
 
+def _written(path, blocks, grains=True):
+    """A run file of ``blocks`` blocks of 32 fault rows (block k holds k), one history row
+    and one grain snapshot per block; the writer left open."""
+    from labquake.solver.drivers.fault import FAULT_HISTORY
+    from labquake.solver.output.writer import RunWriter
+
+    w = RunWriter(path, np.linspace(0, 1e-3, 8), {"schema_version": "1", "source": "test",
+                  "shear_modulus": 2.7e10, "out_of_plane_width": 1.0}, FAULT_HISTORY,
+                  n_grains=3 if grains else 0, compression=None)  # fmt: skip
+    for k in blocks:
+        _append_block(w, k)
+    return w
+
+
+def _append_block(w, k):
+    from labquake.solver.drivers.fault import FAULT_HISTORY
+
+    times = 1e-7 * np.arange(32 * k, 32 * (k + 1))
+    w.append_fault(times, {v: np.full((32, 8), float(k)) for v in
+                           ("slip_rate", "slip", "shear_stress", "normal_stress")})  # fmt: skip
+    w.append_history(times[:1], {h: [float(k)] for h in FAULT_HISTORY})
+    if w.n_grains:
+        w.append_grains(times[0], np.full(3, k), np.full(3, k), np.full(3, k))
+
+
+@pytest.mark.parametrize("detached", ["slip", None])
+def test_a_reopened_file_grows_every_variable_even_one_its_dimension_lost(
+    tmp_path, detached, same_run_files
+):
+    """A kill in the middle of a write can leave the ``time`` dimension's list of its
+    variables without one of them (HDF5 is not journalled): resizing the dimension then
+    left that variable behind, and the next append failed ("Can't broadcast (20, 31) ->
+    (0, 31)").  Reopening cuts back and grows each variable itself, re-attached."""
+    import h5py
+
+    from labquake.solver.drivers.fault import FAULT_HISTORY
+    from labquake.solver.output.writer import RunWriter
+
+    whole = _written(tmp_path / "whole.nc", range(5))
+    whole.close("complete")
+    w = _written(tmp_path / "killed.nc", range(3))  # rows past the checkpoint (2 blocks)
+    checkpoint = dict(w.rows)
+    _append_block(w, 2)
+    w.close("running")
+    if detached:
+        with h5py.File(tmp_path / "killed.nc", "a") as f:
+            f[detached].dims[0].detach_scale(f["time"])
+            assert len(f["time"].attrs["REFERENCE_LIST"]) == 3  # the state a kill left
+    checkpoint["fault"] -= 32  # the checkpoint was written after block 1
+    checkpoint["history"] -= 1
+    checkpoint["grains"] -= 1
+    w = RunWriter.reopen(tmp_path / "killed.nc", FAULT_HISTORY, checkpoint)
+    for k in (2, 3, 4):
+        _append_block(w, k)
+    w.close("complete")
+    with h5py.File(tmp_path / "killed.nc", "r") as f:
+        assert len(f["time"].attrs["REFERENCE_LIST"]) == 4  # the four fault variables
+    same_run_files(tmp_path / "whole.nc", tmp_path / "killed.nc")
+
+
+def test_a_file_shorter_than_its_checkpoint_is_refused_and_left_as_it_was(tmp_path):
+    import hashlib
+
+    import h5py
+
+    from labquake.solver.drivers.fault import FAULT_HISTORY
+    from labquake.solver.output.writer import RunWriter
+
+    path = tmp_path / "killed.nc"
+    w = _written(path, range(3))
+    rows = dict(w.rows)
+    w.close("running")
+    with h5py.File(path, "a") as f:
+        f["shear_stress"].resize(50, axis=0)  # rows lost before the checkpoint's 96
+    before = hashlib.sha256(path.read_bytes()).hexdigest()
+    with pytest.raises(ValueError, match=r"'shear_stress' holds 50 rows, its checkpoint 96"):
+        RunWriter.reopen(path, FAULT_HISTORY, rows)
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == before
+    with pytest.raises(ValueError, match=r"'history/time' holds 3 rows, its checkpoint 4"):
+        RunWriter.reopen(path, FAULT_HISTORY, {**rows, "fault": 50, "history": 4})
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == before
+
+
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
     """A reduced demo (d = 100 um, 142 grains) through stage 1 and 4 us of loading, the

@@ -380,3 +380,32 @@ def test_a_shear_campaign_runs_on_a_client_of_the_caller_s_and_is_reported(tmp_p
     assert not (out / "report" / "error.txt").exists()
     table = pd.read_csv(out / "report" / "report.csv").set_index("key")
     assert table.loc["scene", "run"] == "shear"
+
+
+@pytest.mark.slow
+def test_a_run_its_kill_left_shorter_than_its_checkpoint_is_simulated_again(tmp_path, caplog):
+    """A stopped run file that lost rows its checkpoint relies on cannot be resumed (the
+    resume refuses it, naming the variable): the sweep's worker simulates it again."""
+    import h5py
+
+    from labquake.solver import simulate
+    from labquake.solver.scenes import scene_to_toml
+    from labquake.sweep import run_task
+
+    scene = resolve_scenes(load_campaign(_campaign(tmp_path, TINY)))["seed=0"]
+    folder = tmp_path / "runs" / "seed=0"
+    folder.mkdir(parents=True)
+    stopped = simulate(scene, folder / "run.nc", progress=False, stop_at=3e-6)
+    with h5py.File(stopped, "a") as f:
+        held = f["time"].shape[0]
+        f["slip"].resize(held // 2, axis=0)
+    with caplog.at_level("WARNING", logger="labquake.sweep"):
+        result = run_task(str(folder), "seed=0", scene_to_toml(scene), threshold=0.05)
+    assert result["status"] == "complete", result["error"]
+    assert result["action"] == "restarted"
+    assert f"'slip' holds {held // 2} rows, its checkpoint" in caplog.text
+    with xr.open_dataset(stopped, engine="h5netcdf") as ds:
+        assert ds.attrs["status"] == "complete"
+        assert ds.sizes["time"] > held and ds["slip"].shape[0] == ds.sizes["time"]
+        step = float(ds.time.diff("time").max())
+        assert float(ds.time[-1]) == pytest.approx(scene.t_end, abs=step)

@@ -13,9 +13,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import h5netcdf
+import h5py
 import numpy as np
 
-__all__ = ["RunWriter"]
+__all__ = ["RunFileDamaged", "RunWriter"]
 
 FAULT_VARIABLES = {
     "slip_rate": ("m/s", "fault-parallel slip rate (upper minus lower side)"),
@@ -23,6 +24,10 @@ FAULT_VARIABLES = {
     "shear_stress": ("Pa", "shear stress sigma_nt on the fault (Eq. 5, lower frontier)"),
     "normal_stress": ("Pa", "normal stress sigma_nn on the fault, compression positive (Eq. 4)"),
 }
+
+
+class RunFileDamaged(ValueError):
+    """A stopped run file lacks rows its checkpoint relies on: it cannot be resumed."""
 
 
 class RunWriter:
@@ -50,22 +55,73 @@ class RunWriter:
     @classmethod
     def reopen(cls, path, history, rows: dict) -> RunWriter:
         """Reopen a run file to append, cut back to ``rows`` (the row counts of a
-        checkpoint: whatever a killed run flushed after it is dropped)."""
+        checkpoint: whatever a killed run flushed after it is dropped).
+
+        A process killed in the middle of a write may leave the file's metadata half
+        updated (HDF5 is not journalled).  So every appended variable is checked against
+        ``rows`` before anything changes: one shorter than its checkpoint (rows the
+        checkpoint relies on are lost) is a :class:`RunFileDamaged` naming it, and the file is
+        left as it was.  Each variable is then attached to its dimension and cut back to
+        its rows one by one, not through the dimension's list of its variables, which a
+        kill can leave without one of them.
+        """
         self = cls.__new__(cls)
         self.path = Path(path)
-        self._file = h5netcdf.File(self.path, "a")
         self._history = dict(history)
-        self.n_grains = (self._file["grains"].dimensions["grain"].size
-                         if "grains" in self._file.groups else 0)  # fmt: skip
         self.rows = {k: int(v) for k, v in rows.items()}
-        self._file.resize_dimension("time", self.rows["fault"])
-        self._file["history"].resize_dimension("time", self.rows["history"])
-        if self.n_grains:
-            self._file["grains"].resize_dimension("snapshot", self.rows["grains"])
-        if "interface" in self._file.groups:
-            self._file["interface"].resize_dimension("snapshot", self.rows["interface"])
+        with h5py.File(self.path, "r") as h5:  # checked before it is opened to write
+            self._layout(h5)
+            self.n_grains = h5["grains"]["grain"].shape[0] if "grains" in h5 else 0
+            for key, (group, dim, names) in self._appended.items():
+                for name in (dim, *names):
+                    where = f"{group}/{name}".lstrip("/")
+                    if name not in h5[group or "/"]:
+                        raise ValueError(f"run file {str(self.path)!r} has no variable "
+                                         f"{where!r}: not the file its checkpoint was written "
+                                         "beside")  # fmt: skip
+                    held = h5[group or "/"][name].shape[0]
+                    if held < self.rows[key]:
+                        raise RunFileDamaged(
+                            f"run file {str(self.path)!r}: {where!r} holds {held} rows, its "
+                            f"checkpoint {self.rows[key]}: rows the checkpoint relies on are "
+                            "lost (the stopped run was killed in the middle of a write); "
+                            "simulate the run again from t = 0"
+                        )
+        self._file = h5netcdf.File(self.path, "a")
+        h5 = self._file._h5file
+        for key, (group, dim, names) in self._appended.items():
+            scale = h5[group or "/"][dim]
+            for name in names:
+                ds = h5[group or "/"][name]
+                if not h5py.h5ds.is_attached(ds.id, scale.id, 0):
+                    ds.dims[0].attach_scale(scale)
+            self._resize(key, self.rows[key])
         self.flush("running")
         return self
+
+    def _layout(self, h5):
+        """``self._appended``: rows key -> (group, unlimited dimension, its variables other
+        than the dimension's own), the variables each ``append_*`` grows (``h5``: the file,
+        open in h5py)."""
+        self._appended = {"fault": ("", "time", list(FAULT_VARIABLES)),
+                          "history": ("history", "time", list(self._history))}  # fmt: skip
+        if "grains" in h5:
+            names = ["snapshot_time", "x", "y", "damage"]
+            names += [n for n in ("vertex_x", "vertex_y") if n in h5["grains"]]
+            self._appended["grains"] = ("grains", "snapshot", names)
+        if "interface" in h5:
+            names = ["snapshot_time", "damage_profile", "shear_rate_profile", "axial_strain",
+                     "mean_slip"]  # fmt: skip
+            self._appended["interface"] = ("interface", "snapshot", names)
+
+    def _resize(self, key, size):
+        """Every variable of an unlimited dimension to ``size`` rows, each one itself."""
+        group, dim, names = self._appended[key]
+        h5 = self._file._h5file[group or "/"]
+        (self._file[group] if group else self._file).resize_dimension(dim, size)
+        for name in names:
+            if h5[name].shape[0] != size:
+                h5[name].resize(size, axis=0)
 
     def __init__(self, path, x, attrs, history, n_grains=0, grain_area=None, chunk_rows=256,
                  compression="gzip", z=None, grain_vertex_ptr=None):  # fmt: skip
@@ -150,6 +206,7 @@ class RunWriter:
                 v = i.create_variable(name, dims, float, chunks=chunks, **opts)
                 v.attrs.update(units=units, long_name=long_name, coordinates="snapshot_time")
         self.rows = {"fault": 0, "history": 0, "grains": 0, "interface": 0}
+        self._layout(f._h5file)
         self.flush("running")
 
     @staticmethod
@@ -162,7 +219,7 @@ class RunWriter:
         i1 = i0 + len(values[var_names[0]])
         if i1 == i0:
             return
-        group.resize_dimension(dim, i1)
+        self._resize(count_key, i1)
         for name in var_names:
             group.variables[name][i0:i1, ...] = values[name]
         self.rows[count_key] = i1
