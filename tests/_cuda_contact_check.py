@@ -494,6 +494,9 @@ def time_loop() -> dict:
         capacity = 4 if rebuild_each else 8
         sampler = StationSampler(stations, 1, float(m.period), capacity, on_full=flush)
         sim.sampler = sampler
+        # every station's walk on the upper chain from its first point: the samples move
+        # the walks' starts, which come back to the host with the state
+        stations.upper_j[:] = 0
         sim.servo_params[0] = 1.0  # the servo every step
         rng = np.random.default_rng(1)
         # (rebuild_each: grains fast enough to move past the small margin every step)
@@ -530,6 +533,8 @@ def time_loop() -> dict:
             "steps": [a.steps, b.steps], "rebuilds": [a.rebuilds, b.rebuilds],
             "contacts": int(a.contacts.n), "servo_points": int(a.servo_points.size),
             "samples_flushed": [len(kept_a), len(kept_b)],
+            "walks_moved": 0 if a.sampler is None
+            else int(np.count_nonzero(a.sampler.stations.upper_j)),
             "device_reads": {"reads": stepper.reads, "queued": stepper.queued,
                              "idle": stepper.idle},
             "bitwise": {
@@ -545,7 +550,9 @@ def time_loop() -> dict:
                 "counters": [a.dropped_lost, a.retained_live, a.dropped_live, a.stuck_walks]
                 == [b.dropped_lost, b.retained_live, b.dropped_live, b.stuck_walks],
                 "stations": all(_same(x, y) for ka, kb in zip(kept_a, kept_b, strict=True)
-                                for x, y in zip(ka, kb, strict=True)),
+                                for x, y in zip(ka, kb, strict=True))
+                and (a.sampler is None or _same(a.sampler.stations.upper_j,
+                                                b.sampler.stations.upper_j)),
                 "energies": all(energies[name]),
             },
         }  # fmt: skip

@@ -90,12 +90,14 @@ def test_the_device_time_loop_is_the_cpu_run_bit_for_bit(simulated, case):
     with pressure and global damping through a rebuild at every step (rebuilds; batched:
     with four steps queued per read of the device, so that steps are queued past the
     halts), and with the servo, rigid plate, absorbing layers and stations through a full
-    buffer (shear; batched_shear: through a rebuild at every step, four steps a read)."""
+    buffer (shear; batched_shear: through a rebuild at every step, four steps a read), the
+    stations' walk starts on the upper chain included."""
     r = simulated["steps"][case]
     assert r["steps"][0] == r["steps"][1] and r["rebuilds"][0] == r["rebuilds"][1]
     assert all(r["bitwise"].values()), r
     if "shear" in case:
         assert r["servo_points"] > 0 and r["samples_flushed"] == [1, 1]
+        assert r["walks_moved"] > 0  # the stations' walk starts, moved, came back
     if case != "shear":
         assert r["rebuilds"][0] >= r["steps"][0]
     if case.startswith("batched"):

@@ -99,9 +99,13 @@ def segment_cells(s, vert_pos, seg_a, seg_b, margin, cell_size, period, xmin, ym
                   cell_x):  # fmt: skip
     """The cells segment ``s`` is binned in: its box grown by ``margin``, as the ranges
     ``i0..i1`` along x (wrapped modulo ``nx`` when periodic) and ``j0..j1`` along y,
-    inclusive (empty when ``j1 < j0``)."""
+    inclusive (empty when ``j1 < j0``; empty too for a vertex at NaN, which a blown-up run
+    can hold: ``int(nan)`` is a huge negative number on a CPU but 0 on a GPU)."""
     a = seg_a[s]
     b = seg_b[s]
+    total = vert_pos[a, 0] + vert_pos[a, 1] + vert_pos[b, 0] + vert_pos[b, 1]
+    if total != total:
+        return 0, -1, 0, -1
     # (int: numba's CUDA target floors to a float)
     i0 = int(math.floor((min(vert_pos[a, 0], vert_pos[b, 0]) - margin - xmin) / cell_x))  # noqa: RUF046
     i1 = int(math.floor((max(vert_pos[a, 0], vert_pos[b, 0]) + margin - xmin) / cell_x))  # noqa: RUF046
@@ -174,6 +178,8 @@ def scan_node(
     reach = margin * (1.0 + 1e-6)
     px = node_pos[n, 0]
     py = node_pos[n, 1]
+    if not (px == px and py == py):  # a node at NaN (a blown-up run) meets nothing
+        return 0
     if periodic:
         i = int(math.floor(px / cell_x)) % nx  # noqa: RUF046 (a float on CUDA)
     else:

@@ -964,7 +964,7 @@ class DeviceStepper:
         if record_energy:
             out[...] = d.energy_out.copy_to_host()
         arrays = sampler.kernel_arrays()
-        for i in range(14, 22):
+        for i in (_UPPER_J, *range(14, 22)):  # the walks' starts and the station buffers
             arrays[i][...] = d.sampler[i].copy_to_host()
         f = self.forces
         sim.vert_pos[...] = f.vert_pos.copy_to_host()
@@ -1207,6 +1207,8 @@ class DeviceStepper:
         sim.check_time_step(sim.dt, _points_current=True, _gershgorin=gershgorin)
 
 
-# positions of the station buffers in the sampler's kernel_arrays
+# positions in the sampler's kernel_arrays: each station's walk start on the upper chain
+# (updated by every sample), the count of the station buffers (14-20)
+_UPPER_J = 8
 _BUF_COUNT = 21
 MAX_BATCH = 64  # the most steps queued before the host reads the device
