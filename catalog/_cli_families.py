@@ -146,7 +146,7 @@ def _check_cluster(args) -> None:
         _check_number("--r-min", args.r_min, 0)
         _check_number("--fallback-nsigma", args.fallback_nsigma)
     path = _cluster_output(args)
-    check_output_file(path)
+    check_output_file(path, overwrite=args.overwrite, inputs=(args.events,))
     _format_of(path)
 
 
@@ -265,7 +265,7 @@ def _check_export(args) -> None:
         raise ValueError(f"--time-origin is {origin!r}; expected an ISO-8601 instant like "
                          "'2024-01-01T00:00:00.5Z'")  # fmt: skip
     output = Path(args.output)
-    check_output_file(output)
+    check_output_file(output, overwrite=args.overwrite, inputs=(args.events,))
     try:
         named = _format_of(output)
     except ValueError:  # a suffix of no catalogue format: --format decides
@@ -294,7 +294,7 @@ def _cmd_export(args) -> int:
     if args.time_origin is not None:
         attrs = {**events.attrs, "time_origin": args.time_origin}
         attrs.pop("units", None)
-    if args.format != "quakeml" and attrs is not None:
+    if attrs is not None:  # (the table's own attrs too: none keeps an older origin)
         events.attrs["time_origin"] = args.time_origin
     if args.format != "quakeml":
         path = write_events_file(events, args.output, format=args.format, attrs=attrs)
@@ -377,6 +377,8 @@ def add_cluster_parser(subparsers) -> None:
         "kept in a <column>_original column, as labquake export --rewrite-ids; without it a "
         "QuakeML output of such a catalogue is refused",
     )
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing output file (refused without)")  # fmt: skip
     p.set_defaults(func=_cmd_cluster)
 
 
@@ -412,4 +414,6 @@ def add_export_parser(subparsers) -> None:
         "refuses (invalid identifiers, origins without position) is written unchanged, as "
         "ObsPy writes it, with a warning that counts it",
     )
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing output file (refused without)")  # fmt: skip
     p.set_defaults(func=_cmd_export)

@@ -422,7 +422,8 @@ def _row_float(prep: _Prepared, name: str, row: int) -> float | None:
 
 
 def _metadata(text_of, who: str):
-    """Column list, attrs, run attrs and time origin [ns] from the catalogue's lq: texts.
+    """Column list, attrs, run attrs, time origin [ns] and its text from the catalogue's lq:
+    texts.
 
     ``text_of(name)`` is the text of the catalogue's ``lq:<name>`` (None when absent).
     """
@@ -441,18 +442,21 @@ def _metadata(text_of, who: str):
             f"{who}: the catalogue's lq:columns/lq:attrs are corrupt ({exc})"
         ) from None
     time_origin = text_of("time_origin")
-    t0_ns = _iso_to_ns(DEFAULT_TIME_ORIGIN if time_origin is None else time_origin, "time_origin")
-    return columns, attrs, run, t0_ns
+    time_origin = DEFAULT_TIME_ORIGIN if time_origin is None else time_origin.strip()
+    return columns, attrs, run, _iso_to_ns(time_origin, "time_origin"), time_origin
 
 
 def _assemble(meta, values_of) -> pd.DataFrame:
     """The table from :func:`_metadata` and ``values_of(column) -> [text or None]``."""
-    columns, attrs, run, _ = meta
+    columns, attrs, run, _, time_origin = meta
     out = {c["name"]: _decode(values_of(c), c["kind"], c["dtype"]) for c in columns}
     df = pd.DataFrame(out, columns=[c["name"] for c in columns])
     df.attrs = attrs
     for key, value in run.items():
         df.attrs.setdefault(key, value)
+    # the origins were written from lq:time_origin: it is the table's time origin, whatever
+    # an older one the catalogue's own attributes carry (an export given --time-origin)
+    df.attrs["time_origin"] = time_origin
     return df
 
 

@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from labquake._paths import partial_path
+
 from ._quakeml_schema import (
     _BED_NS,
     _CATALOG_DESCRIPTION,
@@ -680,7 +682,7 @@ def write_quakeml(events: pd.DataFrame, path, attrs=None, validate=True) -> Path
         return _write_kept(events, attrs, kept, _Writer(events, attrs, strict=False), path,
                            validate)  # fmt: skip
     writer = _Writer(events, attrs, strict=bool(validate))
-    partial = path.with_name(path.name + ".partial")
+    partial = partial_path(path)
     samples: dict = {}  # layout -> first event with it
     try:
         with open(partial, "wb") as fh:
@@ -759,7 +761,7 @@ def _write_kept(events, attrs, kept, writer: _Writer, path: Path, validate) -> P
         data = Pickler(nsmap=nsmap).dumps(catalog)
     if validate:
         _check_kept(data, writer)
-    partial = path.with_name(path.name + ".partial")
+    partial = partial_path(path)
     try:
         partial.write_bytes(data)
     except BaseException:

@@ -13,12 +13,13 @@ values.  Parquet keeps the same JSON under the file's key-value metadata ``labqu
 from __future__ import annotations
 
 import json
-import os
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
+from labquake._paths import replacing
 
 from .catalog import (
     EVENT_COLUMNS,
@@ -93,19 +94,18 @@ def write_catalog(events: pd.DataFrame, path, format: str | None = None) -> Path
     path = Path(path)
     fmt = _format(path, format)
     attrs = _attrs_for(events)
-    partial = path.with_name(path.name + ".partial")
-    if fmt == "csv":
-        with open(partial, "w", newline="", encoding="utf-8") as fh:
-            fh.write(f"{_MAGIC}{attrs.get('schema_version', '1')}\n")
-            fh.write("# attrs: " + json.dumps(attrs, sort_keys=True) + "\n")
-            events.to_csv(fh, index=False, lineterminator="\n")
-    else:
-        pa, pq = _pyarrow()
-        table = pa.Table.from_pandas(events, preserve_index=False)
-        meta = dict(table.schema.metadata or {})
-        meta[b"labquake"] = json.dumps(attrs, sort_keys=True).encode()
-        pq.write_table(table.replace_schema_metadata(meta), partial)
-    os.replace(partial, path)
+    with replacing(path) as partial:  # (a name of its own: two writers never share one)
+        if fmt == "csv":
+            with open(partial, "w", newline="", encoding="utf-8") as fh:
+                fh.write(f"{_MAGIC}{attrs.get('schema_version', '1')}\n")
+                fh.write("# attrs: " + json.dumps(attrs, sort_keys=True) + "\n")
+                events.to_csv(fh, index=False, lineterminator="\n")
+        else:
+            pa, pq = _pyarrow()
+            table = pa.Table.from_pandas(events, preserve_index=False)
+            meta = dict(table.schema.metadata or {})
+            meta[b"labquake"] = json.dumps(attrs, sort_keys=True).encode()
+            pq.write_table(table.replace_schema_metadata(meta), partial)
     return path
 
 

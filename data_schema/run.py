@@ -18,6 +18,8 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
+from labquake._paths import replacing
+
 from .errors import SchemaError
 
 SCHEMA_VERSION = "1"
@@ -283,8 +285,10 @@ def write_run(
     ds : xarray.Dataset
         Root group (fault kinematics and run attributes).
     path : str or os.PathLike
-        Destination; the file is written as ``path + ".partial"`` and renamed when complete,
-        so a crash never leaves a half-written file under the final name.
+        Destination; the file is written under a name of its own beside it
+        (``NAME.<pid>-<hex>.partial``) and renamed when complete, so a crash never leaves a
+        half-written file under the final name and two writers never share one.  Not the
+        file ``ds`` was opened from (its groups would be lost): refused.
     groups : dict of str to xarray.Dataset, optional
         ``{"history": ..., "interface": ..., "grains": ...}``.
     compression : {"gzip", "lzf", None}
@@ -298,6 +302,12 @@ def write_run(
     """
     path = Path(path)
     groups = dict(groups or {})
+    for given in (ds, *groups.values()):
+        source = getattr(given, "encoding", {}).get("source")
+        if source and path.exists() and Path(source).exists() and os.path.samefile(source, path):
+            _fail(f"path {str(path)!r} is the file the dataset was opened from: writing it "
+                  "there would replace that file with what is passed (its other groups "
+                  "lost); write it elsewhere")  # fmt: skip
     if compression not in ("gzip", "lzf", None):
         _fail(f"compression is {compression!r}; expected 'gzip', 'lzf' or None")
     unknown = set(groups) - set(GROUPS)
@@ -309,24 +319,21 @@ def write_run(
         validate_run(ds)
         for name, g in groups.items():
             validate_run(g, group=name)
-    partial = path.with_name(path.name + ".partial")
-    if partial.exists():
-        partial.unlink()
-    ds.to_netcdf(
-        partial,
-        engine="h5netcdf",
-        mode="w",
-        encoding=_encoding(ds, compression, compression_level, chunk_bytes),
-    )
-    for name, g in groups.items():
-        g.to_netcdf(
+    with replacing(path) as partial:
+        ds.to_netcdf(
             partial,
             engine="h5netcdf",
-            mode="a",
-            group=name,
-            encoding=_encoding(g, compression, compression_level, chunk_bytes),
+            mode="w",
+            encoding=_encoding(ds, compression, compression_level, chunk_bytes),
         )
-    os.replace(partial, path)
+        for name, g in groups.items():
+            g.to_netcdf(
+                partial,
+                engine="h5netcdf",
+                mode="a",
+                group=name,
+                encoding=_encoding(g, compression, compression_level, chunk_bytes),
+            )
 
 
 def open_run(path, group: str | None = None, *, chunks=None, validate: bool = True) -> xr.Dataset:

@@ -13,16 +13,28 @@ writer's pid for the message a second writer gets and is removed when the writer
 kernel releases the lock with its process, so the lock file a killed writer leaves is
 taken over, with a warning naming that pid.  (``labquake/_folders.py`` locks the output
 folders of the pipelines the same way.)
+
+``check_output_file(path, overwrite=..., inputs=...)``: an existing file is replaced only
+when asked (``--overwrite``), never when it is one of the command's inputs, and never by a
+catalogue when it is an HDF5 (run or checkpoint) file.  ``replacing(path)`` writes a file
+whole under a name of its own (:func:`partial_path`) and renames it onto ``path``: a
+reader never sees half a file, a killed writer leaves the old one, and two writers of one
+path never share a temporary file.
 """
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import logging
 import os
+import secrets
 from pathlib import Path
 
-__all__ = ["add_out_option", "check_output_file", "mkdir_error", "run_file_lock"]
+__all__ = ["add_out_option", "check_output_file", "mkdir_error", "partial_path", "replacing",
+           "run_file_lock"]  # fmt: skip
+
+HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
 
 def add_out_option(parser, dest: str, alias: str | None = None, **kwargs):
@@ -52,8 +64,14 @@ def mkdir_error(folder: Path) -> OSError | None:
     return None
 
 
-def check_output_file(path: Path, option: str = "-o") -> None:
-    """A file to be written into an existing, writable folder (the writers make none)."""
+def check_output_file(path: Path, option: str = "-o", overwrite: bool | None = None,
+                      inputs=(), what: str = "catalogue") -> None:  # fmt: skip
+    """A file to be written into an existing, writable folder (the writers make none).
+
+    With ``overwrite`` given (a command's ``--overwrite``), an existing file is refused
+    unless it is True; a file among ``inputs`` is always refused, and so is an HDF5 file
+    (a run file, a checkpoint) where ``what`` (a catalogue, figures) would replace it.
+    """
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"{option} {str(path)!r} is a folder; expected a file path")
@@ -64,6 +82,49 @@ def check_output_file(path: Path, option: str = "-o") -> None:
         raise ValueError(f"{option} {str(path)!r}: {str(folder)!r} is not a folder")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise ValueError(f"{option} {str(path)!r}: the folder {str(folder)!r} is not writable")
+    if not path.exists():
+        return
+    for given in inputs:
+        if given is not None and Path(given).exists() and os.path.samefile(given, path):
+            raise ValueError(f"{option} {str(path)!r} is the input {str(given)!r}: the {what} "
+                             "would replace what it is made from; write it elsewhere")  # fmt: skip
+    if _is_hdf5(path):
+        raise ValueError(f"{option} {str(path)!r} is an HDF5 file (a run file or a "
+                         f"checkpoint): a {what} never replaces one; choose another "
+                         "name")  # fmt: skip
+    if overwrite is False:
+        raise FileExistsError(f"{option} {str(path)!r} exists ({path.stat().st_size} bytes); "
+                              "pass --overwrite to replace it, or choose another name")  # fmt: skip
+
+
+def _is_hdf5(path: Path) -> bool:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(len(HDF5_SIGNATURE)) == HDF5_SIGNATURE
+    except OSError:
+        return False
+
+
+def partial_path(path) -> Path:
+    """The name a writer writes ``path`` under before the rename onto it: beside it,
+    ``NAME.<pid>-<8 hex digits>.partial``, its own (a second writer of ``path`` gets
+    another), with the suffix ``.partial`` that the outputs' cleanups look for."""
+    path = Path(path)
+    return path.with_name(f"{path.name}.{os.getpid()}-{secrets.token_hex(4)}.partial")
+
+
+@contextlib.contextmanager
+def replacing(path):
+    """``with replacing(path) as tmp:`` write ``tmp`` whole; it is renamed onto ``path``
+    when the block ends, removed if the block raises (the old ``path`` kept either way)."""
+    tmp = partial_path(path)
+    try:
+        yield tmp
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    os.replace(tmp, path)
 
 
 class run_file_lock:

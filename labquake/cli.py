@@ -106,7 +106,7 @@ def _check_detect(args) -> None:
     if run.is_dir():
         raise ValueError(f"run file {str(run)!r} is a folder; expected a netCDF-4 file")
     out = _detect_output(args)
-    check_output_file(out)
+    check_output_file(out, overwrite=args.overwrite, inputs=(run,))
     fmt = out.suffix.lstrip(".").lower()
     if fmt not in ("csv", "parquet", "pq", "parq"):
         raise ValueError(f"-o {str(out)!r}: catalogue format {fmt!r} is not supported; expected "
@@ -261,6 +261,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         metavar="FILE",
         help="catalogue path [RUN.events.csv]",
     )
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing catalogue file (refused without)")  # fmt: skip
     p.set_defaults(func=_cmd_detect)
 
     _add_optional_commands(sub, command)

@@ -64,8 +64,9 @@ class RunSummary:
 
 # what the pipelines write into their folder (refused there without overwrite, removed
 # first with it, so that no figure or catalogue of an earlier run stays beside a new one)
-OUTPUTS = ("run.nc", "run.nc.partial", "run.checkpoint.h5", "events.csv", "events.xml",
-           "truth.csv", "friction.png", "slip_rate_spacetime.png", "damage_map.png",
+# (and the temporary files a killed writer left: NAME.<pid>-<hex>.partial)
+OUTPUTS = ("run.nc", "run.nc.partial", "*.partial", "run.checkpoint.h5", "events.csv",
+           "events.xml", "truth.csv", "friction.png", "slip_rate_spacetime.png", "damage_map.png",
            "damage_profile.png", "frequency_magnitude.png")  # fmt: skip
 
 

@@ -43,7 +43,7 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from labquake._paths import add_out_option
+from labquake._paths import add_out_option, partial_path
 
 __all__ = [
     "Campaign",
@@ -506,7 +506,7 @@ def _log_call(folder: Path, run_id: str, result: dict) -> float:
     total = sum(float(c.get("wall_time") or 0.0) for c in calls if c.get("action") != "skipped")
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        partial = log.with_name(log.name + ".partial")
+        partial = partial_path(log)
         partial.write_text(json.dumps({"run_id": run_id, "wall_time_total": total,
                                        "calls": calls}, indent=1))  # fmt: skip
         os.replace(partial, log)

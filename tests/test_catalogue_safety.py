@@ -184,7 +184,8 @@ def test_export_writes_si_quakeml_from_declared_units_and_refuses_a_wrong_one(tm
     bad = _declare(write_catalog(_events(), tmp_path / "bad.csv"), t_hypo="m")
     before = (tmp_path / "a.xml").read_bytes()
     files = sorted(tmp_path.iterdir())
-    assert main(["export", str(bad), "--format", "quakeml", "-o", str(tmp_path / "a.xml")]) == 2
+    assert main(["export", str(bad), "--format", "quakeml", "-o", str(tmp_path / "a.xml"),
+                 "--overwrite"]) == 2  # fmt: skip
     err = _one_line_error(capsys, "export")
     assert "column 't_hypo' is declared in 'm', a unit of length; expected a unit of time" in err
     assert (tmp_path / "a.xml").read_bytes() == before and sorted(tmp_path.iterdir()) == files
@@ -517,3 +518,72 @@ def test_no_scaling_figure_for_an_empty_catalogue(tmp_path, capsys):
     assert "skipped scaling: no scaling relation to draw: the catalogue has 0 events" in out
     assert not list((tmp_path / "figs").glob("*.png"))
     assert math.isfinite(plots.plot_scaling(_events(6)).axes[0].get_xlim()[0])
+
+
+# ------------------------------------------------------------ 7. nothing replaced unasked
+def test_the_catalogue_commands_replace_an_output_only_when_asked(tmp_path, capsys):
+    """detect, cluster and export refuse an existing output (naming it and --overwrite),
+    change nothing on disk, and replace it with --overwrite."""
+    write_run(_one_rupture(), tmp_path / "run.nc")
+    ev = tmp_path / "ev.csv"
+    assert main(["detect", str(tmp_path / "run.nc"), "--threshold", "0.5", "-o", str(ev)]) == 0
+    fam = tmp_path / "fam.csv"
+    assert main(["cluster", str(ev), "-o", str(fam), "--eta0", "1e-3"]) == 0
+    xml = tmp_path / "ev.xml"
+    assert main(["export", str(ev), "--format", "quakeml", "-o", str(xml)]) == 0
+    capsys.readouterr()
+    for argv, out in (
+        (["cluster", str(ev), "--eta0", "1e-2"], fam),
+        (["export", str(ev), "--format", "quakeml"], xml),
+        (["detect", str(tmp_path / "run.nc"), "--threshold", "3.0"], ev),
+    ):
+        before, files = out.read_bytes(), sorted(tmp_path.iterdir())
+        assert main([*argv, "-o", str(out)]) == 2
+        err = _one_line_error(capsys, argv[0])
+        assert f"-o {str(out)!r} exists" in err and "pass --overwrite to replace it" in err
+        assert out.read_bytes() == before and sorted(tmp_path.iterdir()) == files
+        assert main([*argv, "-o", str(out), "--overwrite"]) == 0
+        assert sorted(tmp_path.iterdir()) == files  # replaced, no temporary file left
+    assert len(read_catalog(ev)) == 0  # 3 m/s: above the rupture's peak
+
+
+@pytest.mark.parametrize("command", ["cluster", "export"])
+def test_a_catalogue_never_replaces_its_input_or_a_run_file(tmp_path, capsys, command):
+    ev = write_catalog(_events(), tmp_path / "ev.csv")
+    write_run(_one_rupture(), tmp_path / "run.nc")
+    fmt = ["--format", "csv"] if command == "export" else []
+    for target, says in ((ev, "is the input"), (tmp_path / "run.nc", "is an HDF5 file")):
+        before = target.read_bytes()
+        assert main([command, str(ev), *fmt, "-o", str(target), "--overwrite"]) == 2
+        assert says in _one_line_error(capsys, command)
+        assert target.read_bytes() == before
+
+
+def test_two_writers_of_one_catalogue_never_share_a_temporary_file(tmp_path, monkeypatch):
+    """Each writer writes under a name of its own and renames it: the last rename wins, a
+    reader sees one writer's whole table, and a writer that fails leaves nothing behind."""
+    from labquake._paths import partial_path
+
+    path = tmp_path / "out.csv"
+    assert partial_path(path) != partial_path(path)
+    name = partial_path(path).name
+    assert name.startswith("out.csv.") and name.endswith(".partial")
+    write_catalog(_events(3), path)
+    monkeypatch.setattr(pd.DataFrame, "to_csv", lambda *a, **k: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        write_catalog(_events(5), path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv"]
+    assert len(read_catalog(path)) == 3
+
+
+def test_a_run_file_is_not_written_over_the_file_it_was_opened_from(tmp_path):
+    from labquake.data_schema import open_run
+
+    t = {"units": "s", "long_name": "time since the start of the run"}
+    sigma1 = ("time", np.full(5, 1e8), {"units": "Pa", "long_name": "axial stress"})
+    history = xr.Dataset({"sigma1": sigma1}, coords={"time": ("time", np.arange(5.0), t)})
+    write_run(_one_rupture(), tmp_path / "run.nc", groups={"history": history})
+    before = (tmp_path / "run.nc").read_bytes()
+    with open_run(tmp_path / "run.nc") as ds, pytest.raises(SchemaError, match="opened from"):
+        write_run(ds, tmp_path / "run.nc")
+    assert (tmp_path / "run.nc").read_bytes() == before

@@ -127,6 +127,22 @@ def test_every_dtype_round_trips(tmp_path):
     assert from_file.attrs["time_origin"] == "1999-12-31T23:59:59.999999999Z"
 
 
+def test_the_file_s_time_origin_is_the_table_s_over_an_older_one_it_carries(families, tmp_path):
+    """A catalogue whose own attributes carry an older time origin, written with another
+    (``labquake export --time-origin``): read back, the table's origin is the file's, so
+    that writing it again puts every event at the same instant (not 54 years earlier)."""
+    stale = families.copy()
+    stale.attrs = {**families.attrs, "time_origin": "1970-01-01T00:00:00Z"}
+    run = {"time_origin": "2024-01-01T00:00:00+05:00"}
+    first = [e.origins[0].time for e in to_obspy(stale, attrs=run).events]
+    assert first[0].year == 2023  # 19:00 UTC on New Year's Eve
+    for back in (read_quakeml(write_quakeml(stale, tmp_path / "a.xml", attrs=run)),
+                 from_obspy(to_obspy(stale, attrs=run))):  # fmt: skip
+        assert back.attrs["time_origin"] == "2024-01-01T00:00:00+05:00"
+        assert [e.origins[0].time for e in to_obspy(back).events] == first
+        pd.testing.assert_frame_equal(back, stale, check_exact=True)
+
+
 def test_empty_catalogue_round_trips(families, tmp_path):
     empty = families.iloc[:0].copy()
     empty.attrs = dict(families.attrs)

@@ -14,12 +14,13 @@ the builder) is refused instead of continuing from a state that does not belong 
 from __future__ import annotations
 
 import hashlib
-import os
 from dataclasses import fields
 from pathlib import Path
 
 import h5py
 import numpy as np
+
+from labquake._paths import replacing
 
 from ..contact.history import ContactHistory
 
@@ -113,14 +114,12 @@ def restore_simulation(sim, state: dict) -> None:
 def write_checkpoint(path, state: dict, attrs: dict) -> Path:
     """Write ``state`` (arrays and scalars) and ``attrs`` to ``path`` atomically."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".partial")
-    with h5py.File(tmp, "w") as f:
+    with replacing(path) as tmp, h5py.File(tmp, "w") as f:
         for key, value in state.items():
             f.create_dataset(key, data=np.asarray(value))
         for key, value in attrs.items():
             f.attrs[key] = value
         f.flush()
-    os.replace(tmp, path)
     return path
 
 
