@@ -45,6 +45,9 @@ _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(96)
 # or stopped anywhere on that ridge.  The fit stops at |p| <= _P_MAX, c <= _C_MAX t_end and
 # raises instead.
 _P_MAX = 10.0
+# the smallest chance of an empty end of the window under the fitted law that a fit accepts
+# (:func:`_check_end_gap`): one fit in a million of a true Omori sequence is refused
+END_GAP_CHANCE = 1e-6
 _C_MAX = 100.0  # in units of the window end
 
 
@@ -255,6 +258,8 @@ def omori_fit(times, t_start: float, t_end: float, *, min_events: int = 10) -> O
     at_boundary = c < 1e-9 * abs(t_end)
     if at_boundary:
         err[1] = np.nan
+    else:  # (a fit at the boundary is flagged already: not converged)
+        _check_end_gap(t, t_start, t_end, K, c, p)
     reasons = []
     if not stationary:
         reasons.append(f"the optimiser stopped away from a stationary point ({res.message})")
@@ -272,6 +277,29 @@ def omori_fit(times, t_start: float, t_end: float, *, min_events: int = 10) -> O
         K, c, p, float(err[0]), float(err[1]), float(err[2]), n, float(ll), cov,
         not reasons, t_start, t_end, bool(at_boundary), "; ".join(reasons),
     )  # fmt: skip
+
+
+def _check_end_gap(t, t_start, t_end, K, c, p) -> None:
+    """Refuse a window whose end runs past the sequence's.
+
+    Under the fitted law the n times, transformed by its integral Λ, are uniform on
+    [0, Λ(t_start, t_end)]: an empty end of the window holding a fraction f of Λ has the
+    chance (1 - f)**n.  Below END_GAP_CHANCE the events stopped before the window ends
+    (the record, or the sequence, ended there), and the fit, which bends p up to explain
+    the silence (p = 1.39 for a true 1.1 on a window ten times too long), is not one.
+    """
+    last = float(t.max())
+    total = K * float(_integrals(c, p, t_start, t_end)[0])
+    gap = K * float(_integrals(c, p, last, t_end)[0])
+    fraction = min(max(gap / total, 0.0), 1.0)
+    log_chance = t.size * math.log1p(-fraction) if fraction < 1.0 else -math.inf
+    if log_chance < math.log(END_GAP_CHANCE):
+        raise ValueError(
+            f"omori_fit: no event in [{last:g}, {t_end:g}] s, the end of the window, where "
+            f"the fitted law expects {gap:.3g} of the {t.size} (a chance of "
+            f"{math.exp(log_chance):.2g}): the window runs past the end of the sequence; "
+            f"fit a window that ends by its last event ({last:g} s)"
+        )
 
 
 def _positive_definite(cov: np.ndarray) -> bool:

@@ -217,6 +217,22 @@ def test_window_beyond_the_sequence_is_refused_clearly():
     assert abs(fit.p - 1.1) <= 2 * fit.p_err
 
 
+@pytest.mark.parametrize("t_end", [2e-2, 0.1, 1e3])
+def test_a_window_whose_end_is_empty_is_refused_even_where_a_maximum_exists(t_end):
+    """A sequence drawn on [0, 10 ms] fitted on a longer window has a maximum that bends p
+    up to explain the silent end (p = 1.23, 1.39, 1.52 for a true 1.1, each "converged"):
+    under that law the empty end has a chance below 1e-15, and the fit says so."""
+    t = simulate_omori(K=50, c=1e-5, p=1.1, t_start=0, t_end=1e-2, seed=1)
+    with pytest.raises(ValueError, match=r"no event in \[0\.0099\d*, [\d.e+-]+\] s, the end of "
+                       r"the window, .* the window runs past the end of the sequence"):  # fmt: skip
+        omori_fit(t, 0.0, t_end)
+    fit = omori_fit(t, 0.0, 1e-2)  # the window the events were drawn in
+    assert fit.converged and abs(fit.p - 1.1) <= 2 * fit.p_err
+    # the foreshock fit, mirrored, refuses a window that starts long before its first event
+    with pytest.raises(ValueError, match="runs past the end of the sequence"):
+        inverse_omori_fit(-t, -t_end, 0.0)
+
+
 def test_omori_errors():
     t = simulate_omori(50.0, 0.01, 1.1, 0.0, 100.0, seed=2)
     with pytest.raises(ValueError, match="at least 10 events"):
