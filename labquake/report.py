@@ -14,7 +14,10 @@ S- and M-faults of its Table 2 at full scale.  ``docs/report.md`` says what each
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import shutil
 import sys
 import time
 import tomllib
@@ -24,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from labquake._paths import add_out_option
+from labquake._folders import folder_lock
+from labquake._paths import add_out_option, partial_path
 
 
 @dataclass(frozen=True)
@@ -919,13 +923,32 @@ def _paper_bands():
 # -- the report ----------------------------------------------------------------------------
 
 
+def _folder_of(label: str) -> str:
+    """The folder of a run's figures in a report of several runs: its label, with ``/``
+    and ``\\`` as ``_``."""
+    return label.replace("/", "_").replace("\\", "_")
+
+
 def _labels(paths, labels):
     if labels is not None:
+        labels = [str(lab) for lab in labels]
         if len(labels) != len(paths):
             raise ValueError(f"{len(labels)} labels for {len(paths)} run files")
         if len(set(labels)) != len(labels):
             raise ValueError(f"labels must differ; got {list(labels)}")
-        return list(labels)
+        folders: dict = {}
+        for lab in labels:
+            folder = _folder_of(lab)
+            if folder.strip(".") == "" or "\0" in folder:
+                raise ValueError(f"label {lab!r} cannot name the folder of its run's figures "
+                                 "(its folder would be the report's own, or above it); "
+                                 "expected a name with a letter or digit")  # fmt: skip
+            if folder in folders:
+                raise ValueError(f"labels {folders[folder]!r} and {lab!r} would share the "
+                                 f"folder {folder!r} of their figures; expected labels that "
+                                 "differ in more than '/'")  # fmt: skip
+            folders[folder] = lab
+        return labels
     out = [p.stem for p in paths]
     if len(set(out)) < len(out):  # runs/<id>/run.nc: the folder names them
         out = [f"{p.parent.name}/{p.stem}" if p.parent.name else p.stem for p in paths]
@@ -938,7 +961,8 @@ def _labels(paths, labels):
 
 
 def report(runs, out_dir, *, events=None, threshold=None, labels=None, dpi: int = 110,
-           keep_figures: bool = False, progress=None) -> Report:  # fmt: skip
+           keep_figures: bool = False, progress=None,
+           overwrite: bool = True) -> Report:  # fmt: skip
     """Measure run files against the paper; write ``report.csv``, ``report.md`` and figures.
 
     Parameters
@@ -962,6 +986,13 @@ def report(runs, out_dir, *, events=None, threshold=None, labels=None, dpi: int 
         are dropped once saved.
     progress : callable, optional
         Called with a line of text as each run and figure is done.
+    overwrite : bool
+        What to do with the outputs of an earlier report in ``out_dir`` (its tables,
+        figures and per-run folders, :func:`earlier_report`): replaced (default; removed
+        once the new report is whole, so that none of its figures stays beside the new
+        ones, and kept as they were where the new one fails), or, with False, a
+        ``FileExistsError`` naming them (``labquake report`` without ``--overwrite``).
+        One report at a time writes into a folder (a second is refused).
 
     Returns
     -------
@@ -997,7 +1028,33 @@ def report(runs, out_dir, *, events=None, threshold=None, labels=None, dpi: int 
     for path, ev in zip(paths, events, strict=True):  # each catalogue is its run's: before any work
         if ev is not None:
             _check_given_events(path, ev)
+    if not overwrite:
+        _refuse_earlier(out)  # (before the lock, which creates its file)
     out.mkdir(parents=True, exist_ok=True)
+    with folder_lock(out, "labquake report"):
+        return _write_report(paths, events, names, out, threshold, dpi, keep_figures,
+                             progress, overwrite)  # fmt: skip
+
+
+def _write_report(paths, events, names, out, threshold, dpi, keep_figures, progress,
+                  overwrite) -> Report:  # fmt: skip
+    """:func:`report`'s work, in its folder (locked): the new report is written whole into
+    a staging folder beside the old one, which is replaced only once the new one is done
+    (a report that fails, or is killed, leaves the earlier one as it was)."""
+    if not overwrite:
+        _refuse_earlier(out)
+    earlier = earlier_report(out)
+    for stale in out.glob(".report.*.partial"):  # a killed report's (the folder is locked)
+        shutil.rmtree(stale, ignore_errors=True)
+    stage = partial_path(out / ".report")
+    staged = []  # (staged file, its place)
+
+    def place(target: Path) -> Path:
+        tmp = stage / target.relative_to(out)
+        tmp.parent.mkdir(parents=True, exist_ok=True)
+        staged.append((tmp, target))
+        return tmp
+
     say = progress or (lambda line: None)
     seconds: dict = {}
     clock = time.perf_counter()
@@ -1008,8 +1065,7 @@ def report(runs, out_dir, *, events=None, threshold=None, labels=None, dpi: int 
             m = measure(path, ev, threshold=threshold, label=name)
             measurements.append(m)
             seconds[f"{name}: measure"] = time.perf_counter() - t0
-            folder = out if len(paths) == 1 else out / name.replace("/", "_")
-            folder.mkdir(parents=True, exist_ok=True)
+            folder = out if len(paths) == 1 else out / _folder_of(name)
             figures[name], objects[name] = {}, {}
             t0 = time.perf_counter()
             for fig_name, build in _figure_builders(m).items():
@@ -1023,7 +1079,7 @@ def report(runs, out_dir, *, events=None, threshold=None, labels=None, dpi: int 
                     figures[name][fig_name] = NotAvailable(f"{type(exc).__name__}: {exc}")
                     continue
                 target = folder / f"{fig_name}.png"
-                fig.savefig(target, dpi=dpi)
+                fig.savefig(place(target), dpi=dpi, format="png")
                 figures[name][fig_name] = target
                 if keep_figures:
                     objects[name][fig_name] = fig
@@ -1035,20 +1091,65 @@ def report(runs, out_dir, *, events=None, threshold=None, labels=None, dpi: int 
 
             fig = plots.plot_sigma3_trends(_trend_frame(measurements), paper=_paper_bands())
             target = out / "trends.png"
-            fig.savefig(target, dpi=dpi)
+            fig.savefig(place(target), dpi=dpi, format="png")
             figures["trends"] = {"trends": target}
             if keep_figures:
                 objects["trends"] = {"trends": fig}
             say(str(target))
         csv = out / "report.csv"
-        table.to_csv(csv, index=False)
+        table.to_csv(place(csv), index=False)
         seconds["total"] = time.perf_counter() - clock
         md = out / "report.md"
-        md.write_text(_markdown(measurements, table, figures, out, seconds), encoding="utf-8")
+        place(md).write_text(_markdown(measurements, table, figures, out, seconds),
+                             encoding="utf-8")  # fmt: skip
+        # the new report is whole: the earlier one's files go, the new ones take their place
+        for p in earlier:
+            p.unlink(missing_ok=True)
+        for folder in sorted({p.parent for p in earlier} - {out}, reverse=True):
+            with contextlib.suppress(OSError):  # (a folder that holds other files stays)
+                folder.rmdir()
+        for tmp, target in staged:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(tmp, target)
     finally:
+        shutil.rmtree(stage, ignore_errors=True)
         for m in measurements:
             close(m)
     return Report(out, measurements, table, csv, md, figures, objects, seconds)
+
+
+def _refuse_earlier(out: Path) -> None:
+    earlier = earlier_report(out)
+    if earlier:
+        listed = ", ".join(str(p.relative_to(out)) for p in earlier[:6])
+        raise FileExistsError(
+            f"{str(out)!r} holds an earlier report: {listed}"
+            f"{' ...' if len(earlier) > 6 else ''}; pass --overwrite to replace it (its "
+            "files are removed), or choose another folder (-o)"
+        )
+
+
+REPORT_FILES = ("report.csv", "report.md", "trends.png")
+
+
+def earlier_report(out) -> list:
+    """The files of an earlier report in the folder ``out``: its tables, ``trends.png``,
+    the figures it names (:data:`FIGURES`) there and in its per-run folders (a folder
+    whose files are all such figures), and the temporary files a killed report left."""
+    out = Path(out)
+    if not out.is_dir():
+        return []
+    figures = {f"{name}.png" for name, _ in FIGURES}
+    found = [out / n for n in (*REPORT_FILES, *sorted(figures)) if (out / n).is_file()]
+    found += sorted(p for p in out.glob("*.partial") if p.is_file())
+    if not found:
+        return []  # not a report's folder: its subfolders are someone else's
+    for sub in sorted(p for p in out.iterdir() if p.is_dir()):
+        files = [p for p in sub.iterdir()]
+        if files and all(p.is_file() and (p.name in figures or p.suffix == ".partial")
+                         for p in files):  # fmt: skip
+            found += sorted(files)
+    return found
 
 
 def _scale_line(m) -> str:
@@ -1144,6 +1245,9 @@ def add_report_parser(subparsers) -> None:
     )
     p.add_argument("--labels", nargs="+", default=None, help="column names of the runs")
     p.add_argument("--dpi", type=int, default=110, help="resolution of the PNG files [110]")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an earlier report in the folder, its files removed first "
+                   "(refused without)")  # fmt: skip
     p.set_defaults(func=run_report)  # fmt: skip
 
 
@@ -1175,7 +1279,7 @@ def run_report(args) -> int:
     if args.threshold is not None and not (math.isfinite(args.threshold) and args.threshold > 0):
         raise ValueError(f"--threshold is {args.threshold!r}; expected a positive slip rate")
     rep = report(args.runs, args.out, events=events, threshold=args.threshold,
-                 labels=args.labels, dpi=args.dpi)  # fmt: skip
+                 labels=args.labels, dpi=args.dpi, overwrite=args.overwrite)  # fmt: skip
     labels = [m.label for m in rep.measurements]
     print(format_table(rep.table, labels))
     print()

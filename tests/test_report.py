@@ -2,6 +2,7 @@
 figure is drawn with its labels and written, and missing groups give 'not available' rows."""
 
 import math
+import re
 
 import numpy as np
 import pandas as pd
@@ -325,3 +326,50 @@ def test_several_runs_side_by_side_with_trends(tmp_path):
     md = rep.markdown.read_text(encoding="utf-8")
     assert "](trends.png)" in md and "](s45_run/friction.png)" in md
     assert math.isfinite(rep.seconds["total"])
+
+
+def test_an_earlier_report_is_replaced_only_when_asked_and_wholly(tmp_path, capsys, monkeypatch):
+    """A folder holding a report: refused without --overwrite (nothing changed); with it
+    none of the earlier report's figures stays beside the new one's; a report that fails
+    leaves the earlier one as it was, with no temporary file."""
+    from labquake.catalog import cluster_events, detect_events
+
+    full = _tiny_run(tmp_path / "full.nc")
+    events = tmp_path / "full.events.csv"
+    write_catalog(cluster_events(detect_events(open_run(full), 2.5)), events)
+    out = tmp_path / "o"
+    assert main(["report", str(full), "--events", str(events), "-o", str(out)]) == 0
+    first = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    assert {"friction.png", "damage_map.png", "report.md"} <= set(first)
+    bare = _tiny_run(tmp_path / "bare.nc", groups=())
+    capsys.readouterr()
+    assert main(["report", str(bare), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "holds an earlier report: " in err and "pass --overwrite" in err
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == first
+    # a report that fails once its figures are drawn: the earlier one untouched
+    monkeypatch.setattr(rp, "_markdown", lambda *a, **k: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        rp.report(bare, out)
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == first
+    assert not list(out.glob("*.partial")) and not list(out.glob(".report*"))
+    monkeypatch.undo()
+    assert main(["report", str(bare), "-o", str(out), "--overwrite"]) == 0
+    names = {p.name for p in out.iterdir() if p.is_file()}
+    # bare has no history nor grains: those figures of the full run are gone
+    assert not {"friction.png", "stress_history.png", "damage_map.png"} & names
+    assert {"slip_rate_spacetime.png", "report.csv", "report.md"} <= names
+    assert "bare" in (out / "report.csv").read_text()
+
+
+@pytest.mark.parametrize("labels, message", [
+    (["..", "x"], "label '..' cannot name the folder"),
+    (["p/q", "p_q"], "labels 'p/q' and 'p_q' would share the folder 'p_q'"),
+])  # fmt: skip
+def test_labels_that_would_write_outside_or_share_a_folder_are_refused(tmp_path, labels,
+                                                                       message):  # fmt: skip
+    a = _tiny_run(tmp_path / "a.nc", groups=())
+    b = _tiny_run(tmp_path / "b.nc", groups=(), seed=1)
+    with pytest.raises(ValueError, match=re.escape(message)):
+        rp.report([a, b], tmp_path / "o", labels=labels)
+    assert not (tmp_path / "o").exists()
