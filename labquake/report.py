@@ -27,7 +27,6 @@ from pathlib import Path
 
 import numpy as np
 
-from labquake._folders import folder_lock
 from labquake._paths import add_out_option, partial_path
 
 
@@ -1030,6 +1029,8 @@ def report(runs, out_dir, *, events=None, threshold=None, labels=None, dpi: int 
             _check_given_events(path, ev)
     if not overwrite:
         _refuse_earlier(out)  # (before the lock, which creates its file)
+    from labquake._folders import folder_lock
+
     out.mkdir(parents=True, exist_ok=True)
     with folder_lock(out, "labquake report"):
         return _write_report(paths, events, names, out, threshold, dpi, keep_figures,

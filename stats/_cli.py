@@ -11,10 +11,13 @@ import math
 import os
 from pathlib import Path
 
-from labquake._paths import add_out_option, mkdir_error
+from labquake._paths import add_out_option, mkdir_error, replacing
 
 RUN_SUFFIXES = (".nc", ".nc4", ".h5", ".hdf5")
 CATALOG_SUFFIXES = (".csv", ".parquet", ".pq")
+# the figures of each kind of input: STEM_<name>.png
+RUN_FIGURES = ("slip_rate", "friction", "damage")
+CATALOG_FIGURES = ("fmd", "scaling", "interevent", "omori")
 
 
 def add_plot_parser(subparsers) -> None:
@@ -40,6 +43,8 @@ def add_plot_parser(subparsers) -> None:
         help="window [s] of the stacked Omori fit, in time since the end of each family's "
         "first event [longest event duration .. last stacked time]",
     )  # fmt: skip
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace figures of the same names in the folder (refused without)")
     p.set_defaults(func=run_plot)
 
 
@@ -78,7 +83,26 @@ def _check_plot(args) -> str:
         raise ValueError(f"cannot create the folder -o/--out {str(outdir)!r}: {error}")
     if outdir.is_dir() and not os.access(outdir, os.W_OK | os.X_OK):
         raise ValueError(f"-o/--out {str(outdir)!r} is not writable")
+    if not getattr(args, "overwrite", False):
+        there = [t for t in _targets(path, outdir, suffix) if t.exists()]
+        if there:
+            raise FileExistsError(
+                f"-o/--out {str(outdir)!r} holds figures of these names already: "
+                f"{', '.join(t.name for t in there)} (of another file with the stem "
+                f"{_stem(path)!r}, or an earlier plot); pass --overwrite to replace them, or "
+                "choose another folder (-o)"
+            )
     return suffix
+
+
+def _stem(path: Path) -> str:
+    return path.stem.removesuffix(".events")
+
+
+def _targets(path: Path, outdir: Path, suffix: str) -> list:
+    """Every figure a plot of ``path`` can write."""
+    names = RUN_FIGURES if suffix in RUN_SUFFIXES else CATALOG_FIGURES
+    return [outdir / f"{_stem(path)}_{name}.png" for name in names]
 
 
 def run_plot(args) -> int:
@@ -90,10 +114,10 @@ def run_plot(args) -> int:
         figures = _run_figures(path, args)
     else:
         figures = _catalog_figures(path, args)
-    stem = path.stem.removesuffix(".events")
     for name, fig in figures:
-        target = outdir / f"{stem}_{name}.png"
-        fig.savefig(target, dpi=args.dpi)
+        target = outdir / f"{_stem(path)}_{name}.png"
+        with replacing(target) as tmp:  # (whole, then renamed into place)
+            fig.savefig(tmp, dpi=args.dpi, format="png")
         print(target)
     return 0
 

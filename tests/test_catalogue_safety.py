@@ -587,3 +587,23 @@ def test_a_run_file_is_not_written_over_the_file_it_was_opened_from(tmp_path):
     with open_run(tmp_path / "run.nc") as ds, pytest.raises(SchemaError, match="opened from"):
         write_run(ds, tmp_path / "run.nc")
     assert (tmp_path / "run.nc").read_bytes() == before
+
+
+def test_plot_replaces_figures_of_the_same_names_only_when_asked(tmp_path, capsys):
+    """Two catalogues with one stem (a/ev.csv, b/ev.csv) would write the same figures into
+    one folder: the second is refused, naming them, and --overwrite replaces them."""
+    for sub in ("a", "b"):
+        (tmp_path / sub).mkdir()
+        write_catalog(_events(12 if sub == "a" else 20), tmp_path / sub / "ev.csv")
+    figs = tmp_path / "figs"
+    assert main(["plot", str(tmp_path / "a" / "ev.csv"), "-o", str(figs)]) == 0
+    first = {p.name: p.read_bytes() for p in figs.iterdir()}
+    assert "ev_scaling.png" in first
+    capsys.readouterr()
+    assert main(["plot", str(tmp_path / "b" / "ev.csv"), "-o", str(figs)]) == 2
+    err = _one_line_error(capsys, "plot")
+    assert "holds figures of these names already: " in err and "ev_scaling.png" in err
+    assert {p.name: p.read_bytes() for p in figs.iterdir()} == first
+    assert main(["plot", str(tmp_path / "b" / "ev.csv"), "-o", str(figs), "--overwrite"]) == 0
+    after = {p.name: p.read_bytes() for p in figs.iterdir()}
+    assert set(after) == set(first) and after["ev_scaling.png"] != first["ev_scaling.png"]
