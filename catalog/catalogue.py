@@ -124,6 +124,21 @@ def _open(run, history):
     return run, history
 
 
+def _loading_velocity(value) -> float | None:
+    """The run's ``loading_velocity`` attribute [m/s]: None where absent; a number >= 0
+    (0: a run without loading, whose threshold comes from its noise floor alone)."""
+    if value is None:
+        return None
+    try:
+        v = float(np.asarray(value).item())
+    except (TypeError, ValueError):
+        v = math.nan
+    if not (math.isfinite(v) and v >= 0.0):
+        raise ValueError(f"the run's 'loading_velocity' attribute is {value!r}; expected a "
+                         "loading velocity >= 0 [m/s] (or give a threshold)")  # fmt: skip
+    return v
+
+
 def _sampling_interval(t: np.ndarray) -> float:
     return float(np.median(np.diff(t))) if t.size > 1 else math.nan
 
@@ -152,8 +167,7 @@ def plan_detection(run, history=None, *, threshold=None, threshold_off=None,
         noise = noise_floor(ds, t_start=t0)
     except ValueError:
         noise = None  # too short a record: the thresholds need a loading velocity or a value
-    v_load = ds.attrs.get("loading_velocity")
-    v_load = float(v_load) if v_load is not None else None
+    v_load = _loading_velocity(ds.attrs.get("loading_velocity"))
     if threshold is None:
         parts, how = [], []
         if v_load is not None and v_load > 0:
@@ -163,10 +177,11 @@ def plan_detection(run, history=None, *, threshold=None, threshold_off=None,
             parts.append(noise.level(defaults.noise_sigmas))
             how.append(f"the noise floor + {defaults.noise_sigmas:g} σ")
         if not parts:
+            said = ("no 'loading_velocity' attribute" if v_load is None
+                    else f"a 'loading_velocity' of {v_load!r} m/s")  # fmt: skip
             raise ValueError(
-                "no threshold given and none can be derived: the run has no "
-                "'loading_velocity' attribute and its slip rate no measurable noise floor; "
-                "expected a threshold [m/s]"
+                f"no threshold given and none can be derived: the run has {said} and its "
+                "slip rate no measurable noise floor; expected a threshold [m/s]"
             )
         threshold = max(parts)
         rule = "the larger of " + " and ".join(how) if len(how) > 1 else how[0]

@@ -187,6 +187,7 @@ def validate_catalog(events: pd.DataFrame, families: bool | None = None) -> None
             )
     n = len(events)
     check_rows(events)
+    check_consistency(events)
     ids = events["event_id"].to_numpy()
     if not np.array_equal(ids, np.arange(n)):
         raise SchemaError("column 'event_id' must be 0..N-1 in row order")
@@ -248,6 +249,74 @@ def check_rows(events: pd.DataFrame, where: str = "") -> None:
                 f"{where}{name}: 't_end' = {float(t1[i])!r} s precedes 't_start' = "
                 f"{float(t0[i])!r} s{more}; expected t_end >= t_start"
             )
+
+
+# Mw from the seismic moment (Hanks & Kanamori): what a catalogue's magnitude is
+def moment_magnitude(moment):
+    return (2.0 / 3.0) * (np.log10(moment) - 9.1)
+
+
+def check_consistency(events: pd.DataFrame) -> None:
+    """What the contract's columns say of each other: the times and positions of an event
+    finite and ordered (``x_min <= x_hypo <= x_max``, ``t_start <= t_hypo <= t_end``),
+    ``duration = t_end - t_start``, a moment >= 0 and ``magnitude`` its Mw.
+
+    Raises
+    ------
+    SchemaError
+        Naming the first event that breaks one, the values and what was expected (a
+        magnitude equal to the moment, a NaN start, an event outside its own extent are
+        numbers that would mislead every statistic, not a format error).
+    """
+    def col(name):
+        return events[name].to_numpy(float)
+
+    def fail(i, text, count):
+        more = f" ({count} events in all)" if count > 1 else ""
+        raise SchemaError(f"{_event_name(events, i)}: {text}{more}")
+
+    for name in ("t_start", "t_end", "t_hypo", "x_hypo", "x_min", "x_max"):
+        bad = np.flatnonzero(~np.isfinite(col(name)))
+        if bad.size:
+            fail(int(bad[0]), f"{name!r} is {float(col(name)[bad[0]])!r}; expected a finite value",
+                 bad.size)  # fmt: skip
+    t0, t1, th = col("t_start"), col("t_end"), col("t_hypo")
+    x0, x1, xh = col("x_min"), col("x_max"), col("x_hypo")
+
+    def outside(v, lo, hi, name, unit, span):
+        return lambda i: (f"{name!r} = {float(v[i])!r} {unit} is outside its {span} = "
+                          f"[{float(lo[i])!r}, {float(hi[i])!r}] {unit}")  # fmt: skip
+
+    for bad, text in (
+        (x1 < x0, lambda i: f"'x_max' = {float(x1[i])!r} m is below 'x_min' = "
+                            f"{float(x0[i])!r} m"),
+        ((th < t0) | (th > t1), outside(th, t0, t1, "t_hypo", "s", "[t_start, t_end]")),
+        ((xh < x0) | (xh > x1), outside(xh, x0, x1, "x_hypo", "m", "[x_min, x_max]")),
+    ):  # fmt: skip
+        rows = np.flatnonzero(bad)
+        if rows.size:
+            fail(int(rows[0]), text(int(rows[0])), rows.size)
+    duration = col("duration")
+    scale = np.maximum(np.abs(t0), np.abs(t1))
+    rows = np.flatnonzero(~(np.abs(duration - (t1 - t0)) <= 1e-9 * scale + 1e-300))
+    if rows.size:
+        i = int(rows[0])
+        fail(i, f"'duration' = {float(duration[i])!r} s but t_end - t_start = "
+             f"{float(t1[i] - t0[i])!r} s; expected them equal", rows.size)  # fmt: skip
+    moment, magnitude = col("moment"), col("magnitude")
+    rows = np.flatnonzero(moment < 0)
+    if rows.size:
+        fail(int(rows[0]), f"'moment' = {float(moment[rows[0]])!r} N m; expected a moment "
+             ">= 0", rows.size)  # fmt: skip
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mw = moment_magnitude(moment)
+    both = np.isfinite(mw) & np.isfinite(magnitude)
+    rows = np.flatnonzero(both & ~(np.abs(magnitude - mw) <= 1e-6))
+    if rows.size:
+        i = int(rows[0])
+        fail(i, f"'magnitude' = {float(magnitude[i])!r} but the moment {float(moment[i])!r} "
+             f"N m is Mw {mw[i]:.6g}; expected the moment magnitude 2/3 (log10 M0 - 9.1) (a "
+             "magnitude column holding moments?)", rows.size)  # fmt: skip
 
 
 def duplicate_events(events: pd.DataFrame) -> str | None:

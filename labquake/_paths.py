@@ -133,7 +133,10 @@ class run_file_lock:
 
     def __init__(self, run_file, what: str = "labquake simulate"):
         self.run_file = Path(run_file)
-        self.path = self.run_file.with_name(self.run_file.name + ".lock")
+        # beside the file itself: a link to it, or another spelling of its path, takes the
+        # same lock
+        real = Path(os.path.realpath(self.run_file))
+        self.path = real.with_name(real.name + ".lock")
         self.what = what
         self.fd = None
 

@@ -128,7 +128,23 @@ def damage_thickness(profile, z, threshold: float = 0.4, *, band: str = "total")
     Returns
     -------
     float or ndarray of shape (n_snapshot,)
+
+    Raises
+    ------
+    ValueError
+        ``threshold`` not in (0, 1), or a profile outside [0, 1] (a damage in percent):
+        either would give a width of the whole domain or of nothing.
     """
+    threshold = as_scalar("threshold", threshold)
+    if not 0.0 < threshold < 1.0:
+        raise ValueError(f"threshold must be a relative damage in (0, 1) (0.4 in the paper); "
+                         f"got {threshold!r}")  # fmt: skip
+    d = as_float_array("profile", profile, ndim=None, allow_nan=True)
+    top = float(np.nanmax(d)) if d.size and not np.all(np.isnan(d)) else 0.0
+    low = float(np.nanmin(d)) if d.size and not np.all(np.isnan(d)) else 0.0
+    if top > 1.0 + 1e-9 or low < -1e-9:
+        raise ValueError(f"profile holds relative damage from {low!r} to {top!r}; expected "
+                         "values in [0, 1] (a damage in percent? divide it by 100)")  # fmt: skip
     return band_width(profile, z, threshold, band)
 
 
@@ -154,6 +170,9 @@ def shear_thickness(profile, z, fraction: float = 0.2, *, band: str = "total", r
         0 for a profile with no positive shear rate.
     """
     fraction = as_scalar("fraction", fraction, minimum=0.0, strict=True)
+    if fraction > 1.0:
+        raise ValueError(f"fraction must be a fraction of the maximum shear rate in (0, 1] "
+                         f"(0.2 in the paper); got {fraction!r}")  # fmt: skip
     f = as_float_array("profile", profile, ndim=None)
     if f.ndim == 1:
         ref = f.max() if reference is None else as_scalar("reference", reference)

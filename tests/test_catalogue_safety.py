@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import warnings
 from pathlib import Path
 
@@ -95,7 +96,8 @@ def _one_line_error(capsys, command: str) -> str:
 def test_declared_units_are_converted_to_si_exactly_and_said(tmp_path):
     ev = _events()
     ev["moment"] = [1.0, 3.0, 10.0, 2.5e7]  # in dyn cm, as the file will declare
-    ev["t_hypo"] = ev["t_start"] * 1e3 + [1.0, 0.5, 0.25, 0.125]  # ms
+    ev["magnitude"] = (2.0 / 3.0) * (np.log10(1e-7 * ev["moment"]) - 9.1)  # (of N m)
+    ev["t_hypo"] = ev["t_start"] * 1e3 + [1e-3, 5e-4, 2.5e-4, 1.25e-4]  # ms
     path = _declare(write_catalog(ev, tmp_path / "cgs.csv"), moment="dyn·cm", t_hypo="ms")
     with pytest.warns(UserWarning, match=r"converted 'moment' from 'dyn·cm' to 'N m' \(x 1e-07"
                       r"\), 't_hypo' from 'ms' to 's' \(x 0\.001\)") as rec:  # fmt: skip
@@ -103,7 +105,7 @@ def test_declared_units_are_converted_to_si_exactly_and_said(tmp_path):
     assert len(rec) == 1 and rec[0].filename == __file__
     assert back["moment"][0] == 1e-7  # 1 dyn cm = 1e-7 N m, exactly
     assert back["moment"][3] == 2.5
-    assert back["t_hypo"][0] == pytest.approx(1e-3 + 1e-3, rel=1e-15)
+    assert back["t_hypo"][0] == pytest.approx(1e-3 + 1e-6, rel=1e-15)
     one_ms = _declare(write_catalog(ev.assign(t_hypo=1.0), tmp_path / "ms.csv"), t_hypo="ms")
     with pytest.warns(UserWarning, match="'t_hypo' from 'ms'"):
         assert (read_catalog(one_ms)["t_hypo"] == 1e-3).all()  # 1 ms = 1e-3 s, exactly
@@ -607,3 +609,12 @@ def test_plot_replaces_figures_of_the_same_names_only_when_asked(tmp_path, capsy
     assert main(["plot", str(tmp_path / "b" / "ev.csv"), "-o", str(figs), "--overwrite"]) == 0
     after = {p.name: p.read_bytes() for p in figs.iterdir()}
     assert set(after) == set(first) and after["ev_scaling.png"] != first["ev_scaling.png"]
+
+
+@pytest.mark.parametrize("value", [-0.01, float("nan"), "fast"])
+def test_a_bad_loading_velocity_attribute_is_named_not_taken_for_a_missing_one(value):
+    ds = _one_rupture()
+    ds.attrs["loading_velocity"] = value
+    with pytest.raises(ValueError, match=rf"the run's 'loading_velocity' attribute is "
+                       rf"{re.escape(repr(value))}; expected a loading velocity >= 0"):  # fmt: skip
+        catalogue_run(ds)

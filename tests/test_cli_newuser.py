@@ -166,6 +166,16 @@ def test_stop_at_must_be_a_positive_finite_time(tmp_path, value):
     assert _listing(tmp_path) == ["r.nc"]
 
 
+def test_a_stop_at_or_after_the_end_is_refused_not_ignored(tmp_path):
+    """--stop-at past t_end would never stop the run: said before anything is written."""
+    proc = _labquake("simulate", *TINY, "--set", "t_end=3e-6", "--stop-at", "5e-5", "-o",
+                     "x.nc", cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 2
+    line = _one_error_line(proc.stderr, "labquake simulate: stop_at is 5e-05 s, at or after ")
+    assert "the scene's t_end = 3e-06 s" in line
+    assert _listing(tmp_path) == []
+
+
 # -- 3. the steps and projected wall time before the first step ---------------------------
 def test_a_run_starts_with_its_steps_and_projected_wall_time(tmp_path):
     out = tmp_path / "p.nc"
@@ -406,8 +416,8 @@ def test_a_lock_a_killed_writer_left_is_taken_over_with_a_warning(tmp_path, capl
 
 
 def test_two_writers_of_one_run_file_through_the_console_script(tmp_path):
-    """A real writer holds its run file: a second one is refused; killed, it leaves its
-    lock file, which the resumed run takes over."""
+    """A real writer holds its run file: a second one is refused (through a link to the
+    file too); killed, it leaves its lock file, which the resumed run takes over."""
     run = tmp_path / "w.nc"
     env = {k: v for k, v in os.environ.items() if k != "LABQUAKE_LOG_INTERVAL"}
     env.update(ONE_THREAD)
@@ -427,6 +437,10 @@ def test_two_writers_of_one_run_file_through_the_console_script(tmp_path):
         assert f"is being written by another process (pid {writer.pid}, " in second.stderr
         again = _labquake("simulate", "--resume", str(run), cwd=tmp_path)
         assert again.returncode == 2 and f"(pid {writer.pid}, " in again.stderr
+        alias = tmp_path / "alias.nc"  # the same file under another name: the same lock
+        alias.symlink_to(run)
+        linked = _labquake("simulate", "--resume", str(alias), cwd=tmp_path)
+        assert linked.returncode == 2 and f"(pid {writer.pid}, " in linked.stderr
     finally:
         writer.kill()
         writer.wait()

@@ -243,7 +243,11 @@ def _catalogue(n=4):
     ev["event_id"] = np.arange(n)
     ev["t_start"] = np.sort(np.random.default_rng(1).random(n)) * 1e-3
     ev["t_end"] = ev["t_start"] + 1e-6 / 3
+    ev["duration"] = ev["t_end"] - ev["t_start"]
+    ev["t_hypo"] = ev["t_start"] + 1e-7
+    ev["x_min"], ev["x_hypo"], ev["x_max"] = 1e-4, 2e-4, 5e-4
     ev["moment"] = np.pi * 10.0 ** np.arange(n)
+    ev["magnitude"] = (2.0 / 3.0) * (np.log10(ev["moment"]) - 9.1)
     ev["truncated"] = [True, False] * (n // 2)
     ev.attrs["units"] = empty_catalog().attrs["units"]
     ev.attrs["threshold"] = 0.1
@@ -301,6 +305,27 @@ def test_catalogue_validation_errors():
     bad.attrs = ev.attrs
     with pytest.raises(SchemaError, match=r"ordered by 't_start'"):
         validate_catalog(bad)
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"magnitude": "moment"}, r"event_id 0: 'magnitude' = 3\.14\d* but the moment 3\.14\d* N m is "
+                              r"Mw -5\.73523; expected the moment magnitude .* \(4 events in all\)"),
+    ({"moment": -1.0}, r"event_id 0: 'moment' = -1\.0 N m; expected a moment >= 0"),
+    ({"x_min": 1e-3}, r"event_id 0: 'x_max' = 0\.0005 m is below 'x_min' = 0\.001 m"),
+    ({"t_start": np.nan}, r"event_id 0: 't_start' is nan; expected a finite value"),
+    ({"duration": 1.0}, r"event_id 0: 'duration' = 1\.0 s but t_end - t_start = 3\.3\d*e-07 s"),
+    ({"t_hypo": 2.0}, r"event_id 0: 't_hypo' = 2\.0 s is outside its \[t_start, t_end\]"),
+    ({"x_hypo": 0.0}, r"event_id 0: 'x_hypo' = 0\.0 m is outside its \[x_min, x_max\] = "
+                      r"\[0\.0001, 0\.0005\] m"),
+])  # fmt: skip
+def test_columns_that_contradict_each_other_are_refused_naming_the_event(change, message):
+    ev = _catalogue()
+    (name, value), = change.items()
+    ev.loc[0 if name != "magnitude" else slice(None), name] = (
+        ev["moment"] if value == "moment" else value
+    )
+    with pytest.raises(SchemaError, match=message):
+        validate_catalog(ev)
 
 
 def test_unknown_catalogue_format(tmp_path):

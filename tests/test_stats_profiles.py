@@ -171,3 +171,27 @@ def test_a_saturated_thickness_grows_by_exactly_nothing():
     y = np.full(12, 367e-6)  # the damage band fills the layer from the start
     fit = linear_growth(x, y, window=(0.0, 1.0))
     assert fit.rate == 0.0 and fit.rate_err == 0.0 and fit.intercept == 367e-6
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"threshold": -0.1}, r"threshold must be a relative damage in \(0, 1\)"),
+    ({"threshold": 1.5}, r"threshold must be a relative damage in \(0, 1\)"),
+    ({"percent": True}, r"relative damage from [\d.e-]+ to 90\.0; expected values in \[0, 1\] "
+                        r"\(a damage in percent\?"),
+])  # fmt: skip
+def test_a_damage_threshold_or_profile_out_of_0_1_is_refused(kwargs, message):
+    """Either would give the whole domain or nothing (0.0004 m or 0), not an error."""
+    z = np.linspace(-2e-4, 2e-4, 41)
+    profile = 0.9 * np.exp(-((z / 5e-5) ** 2))
+    if kwargs.pop("percent", False):
+        profile = 100.0 * profile
+    with pytest.raises(ValueError, match=message):
+        damage_thickness(profile, z, **kwargs)
+
+
+@pytest.mark.parametrize("fraction", [2.0, 20.0])
+def test_a_shear_fraction_above_one_is_refused(fraction):
+    z = np.linspace(-2e-4, 2e-4, 41)
+    with pytest.raises(ValueError, match=r"fraction must be a fraction of the maximum shear "
+                       r"rate in \(0, 1\]"):  # fmt: skip
+        shear_thickness(np.exp(-((z / 5e-5) ** 2)), z, fraction=fraction)

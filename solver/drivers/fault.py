@@ -461,6 +461,9 @@ def resume_fault(out_path, stop_at=None, progress: bool = True) -> Path:
     if status == "complete":
         raise ValueError(f"{str(out_path)!r} is a complete run: nothing to resume")
     scene = scene_from_toml(config, where=f"config of {str(out_path)!r}")
+    from .simulate import check_stop_before_end
+
+    check_stop_before_end(stop_at, scene.t_end)
     runner = FaultRunner(scene, out_path, resume=True)
     runner.run_to(stop_at=stop_at, progress=progress)
     return out_path
