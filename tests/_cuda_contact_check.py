@@ -235,6 +235,42 @@ def sums() -> dict:
         "velocities": all(_same(c_vel[k], d[k][3].copy_to_host()) for k in shapes),
         "total_forces": all(_same(c_ftot[k], ftot[k].copy_to_host()) for k in shapes),
     }  # fmt: skip
+    # (3) rigid groups longer than a thread block (a plate's face), by both launches
+    sizes = [3 * S.THREADS + 5, 3, 2 * S.THREADS, 1]
+    group_ptr = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    n_pts = int(group_ptr[-1]) + 10
+    group_points = rng.permutation(n_pts)[: group_ptr[-1]].astype(np.int64)
+    group_free = np.array([[1, 1], [1, 0], [0, 1], [1, 1]], np.int64).astype(bool)
+    point_v = rng.normal(size=(n_pts, 2)) * 10.0 ** rng.integers(-3, 3, (n_pts, 1))
+    point_invm = 10.0 ** rng.uniform(-2, 2, n_pts)
+    cpu_v = point_v.copy()
+    D.rigid_groups(group_ptr, group_points, group_free, cpu_v, point_invm)
+    rev_v = point_v.copy()  # the same sums in the reverse order: other bits
+    for g in range(len(sizes)):
+        for k in range(2):
+            if group_free[g, k]:
+                pts = group_points[group_ptr[g]:group_ptr[g + 1]][::-1]
+                m = 1.0 / point_invm[pts]
+                mass = momentum = 0.0
+                for j in range(pts.size):
+                    mass += m[j]
+                    momentum += m[j] * point_v[pts[j], k]
+                rev_v[group_points[group_ptr[g]:group_ptr[g + 1]], k] = momentum / mass
+    rows = 2 * len(sizes)
+    launches = {}
+    for name in ("_rigid_groups", "_close_step"):
+        d_v = cuda.to_device(point_v)
+        if name == "_rigid_groups":
+            S._rigid_groups[rows, S.THREADS](halt, group_ptr, group_points, group_free, d_v,
+                                             point_invm)  # fmt: skip
+        else:
+            S._close_step[1 + rows, S.THREADS](
+                halt, absorb_group, 0, acc, groups["body"], 0, groups["point"], 0,
+                cuda.to_device(work0), group_ptr, group_points, group_free, d_v, point_invm,
+            )  # fmt: skip
+        launches[name] = _same(cpu_v, d_v.copy_to_host())
+    out["rigid"] = {"sizes": sizes, "threads": S.THREADS, "bitwise": launches,
+                    "reverse_differs": not _same(cpu_v, rev_v)}  # fmt: skip
     return out
 
 
@@ -778,6 +814,7 @@ def ptx() -> dict:
         "_block_scan": [i8, 1, i8, i8, True],
         "_fill_segments": [i8, f82, 1, i8, i8, i8],
         "_sort_segment_lists": [i8, 1, i8],
+        "_rank_segments": [i8, f82, 1, i8, i8, i8],
         "_gather_nodes": [i8, 1, f82, sim.node_f],
         "_gather_vertices": [
             inc.vseg_ptr,

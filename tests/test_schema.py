@@ -308,8 +308,9 @@ def test_catalogue_validation_errors():
 
 
 @pytest.mark.parametrize("change, message", [
-    ({"magnitude": "moment"}, r"event_id 0: 'magnitude' = 3\.14\d* but the moment 3\.14\d* N m is "
-                              r"Mw -5\.73523; expected the moment magnitude .* \(4 events in all\)"),
+    ({"magnitude": "moment"}, r"event_id 0: 'magnitude' = 3\.14\d* but the moment 3\.14\d* N "
+                              r"m is Mw -5\.73523; expected the moment magnitude .* \(4 "
+                              r"events in all\)"),
     ({"moment": -1.0}, r"event_id 0: 'moment' = -1\.0 N m; expected a moment >= 0"),
     ({"x_min": 1e-3}, r"event_id 0: 'x_max' = 0\.0005 m is below 'x_min' = 0\.001 m"),
     ({"t_start": np.nan}, r"event_id 0: 't_start' is nan; expected a finite value"),

@@ -114,6 +114,17 @@ def test_the_device_sums_by_groups_of_blocks_give_the_cpu_bits(simulated):
     assert work["bitwise"] and work["velocities"] and work["total_forces"]
 
 
+def test_rigid_groups_longer_than_a_thread_block_give_the_cpu_bits(simulated):
+    """A rigid plate's points (more than a thread block of them: read a block at a time,
+    summed in the points' order by one thread) move as the CPU's ``rigid_groups`` moves
+    them, by the first kick's launch and the step's close; in the reverse order the sums
+    give other bits, so the order is what is checked."""
+    rigid = simulated["sums"]["rigid"]
+    assert max(rigid["sizes"]) > 3 * rigid["threads"]
+    assert rigid["bitwise"] == {"_rigid_groups": True, "_close_step": True}
+    assert rigid["reverse_differs"]
+
+
 def test_the_device_loop_reads_the_device_once_a_batch_of_steps(simulated):
     """The host reads the device once per batch of queued steps, not once a step; where a
     step must rebuild, the steps queued after it are launched and change nothing (the
@@ -229,7 +240,7 @@ def test_every_cuda_kernel_compiles_for_a_device():
     a block, static shared memory within 48 KiB) and spills no register to local memory."""
     out = _run("ptx")
     sizes = out["ptx_bytes"]
-    assert len(sizes) == 60 and min(sizes.values()) > 1000
+    assert len(sizes) == 61 and min(sizes.values()) > 1000
     resources = out["resources"]
     if resources is None:
         return

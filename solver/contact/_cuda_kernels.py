@@ -10,10 +10,12 @@ adding it to the nodes and vertices.  The records are then gathered:
   ``node_ptr[n]:node_ptr[n + 1]`` of the list (made once per rebuild), summed in order;
 * **vertices**: a contact sends its segment side to the two vertices of the segment it
   projects on after its walk, which can change every step.  Each step the active contacts
-  are listed per segment (counted with integer atomics, placed, then each short list sorted
-  by contact index), and each vertex merges the lists of its segments (a vertex is the end
-  ``a`` or ``b`` of at most a few segments: a static incidence) by contact index; then it
-  adds what the nodes on its own segments pass on (``scatter_node_forces``), in node order;
+  are listed per segment (counted with integer atomics, placed, then each contact moved to
+  its rank by contact index in its list: no list is sorted on one thread, and a rigid
+  plate's face holds hundreds), and each vertex merges the lists of its segments (a vertex
+  is the end ``a`` or ``b`` of at most a few segments: a static incidence) by contact
+  index; then it adds what the nodes on its own segments pass on
+  (``scatter_node_forces``), in node order;
 * **energies**: one thread per block of ``ENERGY_BLOCK`` contacts sums its block in the
   contacts' order, one thread per sum and group of ``SUM_GROUP`` blocks adds the group's
   blocks in order (a thread block per group), then one thread per sum adds the groups in
@@ -175,12 +177,40 @@ def _block_scan(count, n, ptr, fill, clear):
         ptr[n] = tot[t]
 
 
+# the simulator's atomics come in about the threads' order, which leaves each list nearly
+# sorted: there each list is filled from its end, the reverse order, so that the tests see
+# the ranks (:func:`_rank_segments`), not the arrival order, put every list in order
+_FILL_REVERSED = SIMULATOR
+
+
 @cuda.jit
 def _fill_segments(c_seg, rec, n_contacts, seg_ptr, seg_fill, seg_list):
     i = cuda.grid(1)
     if i < n_contacts and rec[i, 14] != 0.0:
         j = c_seg[i]
-        seg_list[seg_ptr[j] + cuda.atomic.add(seg_fill, j, 1)] = i
+        k = cuda.atomic.add(seg_fill, j, 1)
+        if _FILL_REVERSED:
+            seg_list[seg_ptr[j + 1] - 1 - k] = i
+        else:
+            seg_list[seg_ptr[j] + k] = i
+
+
+@cuda.jit
+def _rank_segments(c_seg, rec, n_contacts, seg_ptr, seg_list, ranked):
+    """Each active contact at its place in its segment's list ordered by contact index:
+    its rank among the entries the atomics placed in any order (``seg_list``), written
+    into ``ranked``.  No list is sorted by one thread: a rigid plate's face is one segment
+    that hundreds of contacts project on, which an insertion sort would shift n^2/4 times
+    on one thread at every step; here each contact reads its list once."""
+    i = cuda.grid(1)
+    if i < n_contacts and rec[i, 14] != 0.0:
+        j = c_seg[i]
+        lo = seg_ptr[j]
+        rank = 0
+        for p in range(lo, seg_ptr[j + 1]):
+            if seg_list[p] < i:
+                rank += 1
+        ranked[lo + rank] = i
 
 
 @cuda.jit(device=True)
@@ -493,12 +523,13 @@ def contact_forces_device(
     seg_list = sc.get("seg_list", cap, (), np.int64)
     _block_scan[1, SCAN_THREADS](seg_count, n_seg, seg_ptr, seg_fill, True)
     _fill_segments[g, THREADS](c_seg_d, rec, n_contacts, seg_ptr, seg_fill, seg_list)
-    _sort_segment_lists[_blocks(n_seg), THREADS](seg_ptr, n_seg, seg_list)
+    ranked = sc.get("seg_ranked", cap, (), np.int64)
+    _rank_segments[g, THREADS](c_seg_d, rec, n_contacts, seg_ptr, seg_list, ranked)
     if node_forces:
         _gather_nodes[_blocks(n_nodes), THREADS](d_node_ptr, n_nodes, rec, d_node_f)
     _gather_vertices[_blocks(n_vert), THREADS](
         inc["vseg_ptr"], inc["vseg_seg"], inc["vseg_end"], inc["vnode_ptr"],
-        inc["vnode_node"], inc["vnode_end"], d_xi, seg_ptr, seg_list, rec, d_node_ptr, n_vert,
+        inc["vnode_node"], inc["vnode_end"], d_xi, seg_ptr, ranked, rec, d_node_ptr, n_vert,
         d_vert_f,
     )  # fmt: skip
     n_blocks = max((n_contacts + ENERGY_BLOCK - 1) // ENERGY_BLOCK, 1)

@@ -72,7 +72,6 @@ from ._dynamics_kernels import (
     absorb_reference_range,
     kinetic_energy,
     pressure_force,
-    rigid_group,
     servo_update,
     strip_force,
     update_corner_bounds,
@@ -551,14 +550,52 @@ def _drift(halt, q, v, dt, n_rows, q2, v2, n_rows2):
         _drift_range(k * ROWS, min((k + 1) * ROWS, n_rows2), _host(q2), _host(v2), dt)
 
 
+@cuda.jit(device=True)
+def _rigid_row(row, group_ptr, group_points, group_free, point_v, point_invm):
+    """The CPU's ``rigid_group`` of group ``row // 2`` in direction ``row % 2``, by one
+    thread block (call it from every thread of the block, the same ``row``): the threads
+    read the group's points THREADS at a time into shared memory, where one thread adds
+    the masses and momenta in the points' order (the CPU's sums, without a chain of
+    dependent reads of global memory on one thread: a rigid plate has hundreds of
+    points); then all of them write the common velocity."""
+    g = row // 2
+    d = row % 2
+    if not group_free[g, d]:  # (the same for the whole block: no thread waits alone)
+        return
+    t = cuda.threadIdx.x
+    m_s = cuda.shared.array(THREADS, np.float64)
+    mv_s = cuda.shared.array(THREADS, np.float64)
+    k0 = group_ptr[g]
+    k1 = group_ptr[g + 1]
+    mass = 0.0
+    momentum = 0.0
+    for base in range(k0, k1, THREADS):
+        k = base + t
+        if k < k1:
+            p = group_points[k]
+            m = 1.0 / point_invm[p]
+            m_s[t] = m
+            mv_s[t] = m * point_v[p, d]
+        cuda.syncthreads()
+        if t == 0:
+            for j in range(min(THREADS, k1 - base)):
+                mass += m_s[j]
+                momentum += mv_s[j]
+        cuda.syncthreads()
+    if t == 0:
+        m_s[0] = momentum / mass
+    cuda.syncthreads()
+    v = m_s[0]
+    for k in range(k0 + t, k1, THREADS):
+        point_v[group_points[k], d] = v
+
+
 @cuda.jit
 def _rigid_groups(halt, group_ptr, group_points, group_free, point_v, point_invm):
-    """One thread per group and direction (the groups are disjoint): the CPU's
-    ``rigid_group``."""
-    t = cuda.grid(1)
-    if t < 2 * (group_ptr.shape[0] - 1) and halt[0] == 0.0:
-        rigid_group(t // 2, t % 2, _host(group_ptr), _host(group_points), _host(group_free),
-                    _host(point_v), _host(point_invm))  # fmt: skip
+    """One thread block per group and direction (the groups are disjoint):
+    :func:`_rigid_row`."""
+    if halt[0] == 0.0:
+        _rigid_row(cuda.blockIdx.x, group_ptr, group_points, group_free, point_v, point_invm)
 
 
 @cuda.jit
@@ -636,18 +673,17 @@ def _close_step(halt, absorb_part, n_absorb, acc, part, n_blocks, part2, n_block
     """The step's work, one thread per work term, each in the CPU's order: the absorbing
     forces' reference work (its groups summed in order) and the bonds' work of the step
     where the term is theirs, then the bodies' groups of blocks in order, then the points'
-    (``part``, ``part2``: the groups' sums, ``n_blocks``, ``n_blocks2`` groups); the
-    threads after the work terms are the rigid groups', one per group and direction (the
-    CPU's ``rigid_group`` after the second kick)."""
-    k = cuda.grid(1)
+    (``part``, ``part2``: the groups' sums, ``n_blocks``, ``n_blocks2`` groups), in the
+    first thread block; the blocks after it are the rigid groups', one per group and
+    direction (:func:`_rigid_row`, the CPU's ``rigid_group`` after the second kick)."""
     if halt[0] != 0.0:
         return
-    n_work = work.shape[0]
-    if k >= n_work:
-        t = k - n_work
-        if t < 2 * (group_ptr.shape[0] - 1):
-            rigid_group(t // 2, t % 2, _host(group_ptr), _host(group_points),
-                        _host(group_free), _host(point_v), _host(point_invm))  # fmt: skip
+    b = cuda.blockIdx.x
+    if b > 0:
+        _rigid_row(b - 1, group_ptr, group_points, group_free, point_v, point_invm)
+        return
+    k = cuda.threadIdx.x
+    if k >= work.shape[0]:
         return
     w = work[k]
     if k == W_ABSORB_REF:
@@ -932,6 +968,7 @@ class DeviceStepper:
         d.n_parts = [(n + WORK_BLOCK - 1) // WORK_BLOCK for n in (n_b, n_p)]
         d.n_groups = [(n + SUM_GROUP - 1) // SUM_GROUP for n in d.n_parts]
         n_work = sim.work.shape[0]
+        assert n_work <= THREADS  # (the step's work terms: one block of _close_step)
         d.parts = [cuda.device_array((max(n, 1), n_work)) for n in d.n_parts]
         d.group_parts = [cuda.device_array((max(n, 1), n_work)) for n in d.n_groups]
         d.absorb_part = cuda.device_array(max(d.n_parts[1], 1))
@@ -1033,7 +1070,7 @@ class DeviceStepper:
                     d.point_ftot, d.invm2, state["point_v"], n_p,
                 )  # fmt: skip
             if d.n_group_rows:
-                _rigid_groups[_blocks(d.n_group_rows), THREADS](
+                _rigid_groups[d.n_group_rows, THREADS](
                     halt, *d.groups, state["point_v"], state["point_invm"])  # fmt: skip
             d.body_fcat, d.body_fcat_old = d.body_fcat_old, d.body_fcat
             d.point_fcat, d.point_fcat_old = d.point_fcat_old, d.point_fcat
@@ -1057,7 +1094,7 @@ class DeviceStepper:
                 d.point_fcat_old, d.invm2, state["point_v"], d.parts[1], d.group_parts[1],
                 d.point_ftot, n_p, dt, half,
             )  # fmt: skip
-            _close_step[_blocks(d.work.shape[0] + d.n_group_rows), THREADS](
+            _close_step[1 + d.n_group_rows, THREADS](
                 halt, d.absorb_group, d.n_groups[1], d.acc, d.group_parts[0], d.n_groups[0],
                 d.group_parts[1], d.n_groups[1], d.work, *d.groups, state["point_v"],
                 state["point_invm"],
