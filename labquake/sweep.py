@@ -314,6 +314,25 @@ def _toml_diff(a: str, b: str) -> list:
     return [k for k in sorted(set(da) | set(db)) if da.get(k) != db.get(k)]
 
 
+def _check_campaign(out: Path, campaign, overwrite: bool) -> None:
+    """The folder's campaign, where it has one, is this one (what it says, not its
+    spelling), or ``overwrite``."""
+    saved = out / "campaign.toml"
+    if overwrite or not saved.is_file():
+        return
+    text = saved.read_text(encoding="utf-8")
+    try:
+        differs = _toml_diff(text, campaign.text)
+    except tomllib.TOMLDecodeError:
+        differs = ["(its campaign.toml is not TOML)"]
+    if differs:
+        raise ValueError(
+            f"{str(out)!r} holds another campaign (its campaign.toml differs in {differs}): "
+            "its summary, catalogue and report would be replaced by this one's; sweep into "
+            "another folder, or pass --overwrite to make the folder this campaign's"
+        )
+
+
 def _check_existing(run_dir: Path, config: str, run_id: str) -> None:
     """A run file already in the folder must be this run's (same resolved scene)."""
     attrs = _read_attrs(run_dir / "run.nc") if (run_dir / "run.nc").exists() else None
@@ -589,7 +608,7 @@ def _connect(scheduler: str):
 
 def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
           allowed_failures: int = 0, progress: bool = True,
-          report: bool = True) -> SweepResult:  # fmt: skip
+          report: bool = True, overwrite: bool = False) -> SweepResult:  # fmt: skip
     """Run a campaign on Dask distributed and catalogue it.
 
     Parameters
@@ -626,6 +645,13 @@ def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
         ``trends.png``), again at every call.  True (default); False skips it
         (``labquake sweep --no-report``).  A report that fails does not fail the sweep:
         its error goes to ``report/error.txt`` and to stderr, and the results stand.
+    overwrite : bool
+        A folder that holds another campaign (its ``campaign.toml`` says something else:
+        another grid, other overrides) is refused, naming what differs, unless True
+        (``labquake sweep --overwrite``): then it becomes this campaign's folder (its
+        ``campaign.toml``, summary, catalogue, statistics and report are this campaign's;
+        the runs of both stay under ``runs/``, and those of the same run id are this
+        campaign's runs, as the scene check says).  The same campaign again resumes it.
 
     Returns
     -------
@@ -663,6 +689,7 @@ def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
     out = Path(out_dir).resolve()
     if out.exists() and not out.is_dir():
         raise ValueError(f"output folder {str(out)!r} is a file; expected a folder (or a new name)")
+    _check_campaign(out, campaign, overwrite)
     for run in campaign.runs:
         _check_existing(out / "runs" / run.run_id, configs[run.run_id], run.run_id)
     todo = [r for r in campaign.runs
@@ -987,7 +1014,8 @@ def _cmd_sweep(args) -> int:
     try:
         result = sweep(args.campaign, args.out, scheduler=args.scheduler,
                        n_workers=args.workers, allowed_failures=args.allowed_failures or 0,
-                       progress=not args.quiet, report=not args.no_report)  # fmt: skip
+                       progress=not args.quiet, report=not args.no_report,
+                       overwrite=args.overwrite)  # fmt: skip
     except KeyboardInterrupt:
         print(f"labquake sweep: interrupted; {Path(args.out) / 'summary.csv'} lists the runs "
               "not finished, which the same command resumes", file=sys.stderr)  # fmt: skip
@@ -1023,5 +1051,8 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("-q", "--quiet", action="store_true", help="no line per finished run")
     p.add_argument("--no-report", action="store_true",
                    help="skip the report across runs (DIR/report: labquake report)")  # fmt: skip
+    p.add_argument("--overwrite", action="store_true",
+                   help="make a folder that holds another campaign this one's (refused "
+                   "without)")  # fmt: skip
     p.set_defaults(func=_cmd_sweep)
     return p

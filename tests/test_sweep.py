@@ -231,6 +231,27 @@ def test_one_sweep_per_folder_at_a_time(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == [".sweep.lock", "runs"]
 
 
+def test_a_folder_of_another_campaign_is_refused_unless_asked(tmp_path):
+    """Another grid into a folder that holds a campaign would replace its summary,
+    catalogue and report: refused before any work, naming what differs; the same campaign
+    spelled otherwise is the same campaign."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "campaign.toml").write_text(TINY)
+    other = _campaign(tmp_path, TINY.replace("seed = [0, 1]", "seed = [2]"), "other.toml")
+    with pytest.raises(ValueError, match=r"holds another campaign \(its campaign.toml "
+                       r"differs in \['grid'\]\).* pass --overwrite"):  # fmt: skip
+        sweep(other, out, n_workers=1, progress=False)
+    assert sorted(p.name for p in out.iterdir()) == ["campaign.toml"]
+    assert (out / "campaign.toml").read_text() == TINY
+    from labquake.sweep import _check_campaign
+
+    respelled = load_campaign(_campaign(tmp_path, TINY.replace("seed = [0, 1]",
+                                                                 "seed = [ 0,1 ]  # again")))
+    _check_campaign(out, respelled, overwrite=False)  # the same campaign: no error
+    _check_campaign(out, load_campaign(other), overwrite=True)
+
+
 # -- a sweep with a killed worker ---------------------------------------------------------------
 
 
