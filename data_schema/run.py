@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -103,6 +104,12 @@ GROUP_VARIABLES: dict[str, dict[str, Var]] = {
 
 ROOT_ATTRS_REQUIRED = ("schema_version", "source", "shear_modulus", "out_of_plane_width")
 _POSITIVE_ATTRS = ("shear_modulus", "out_of_plane_width", "density")
+# what a laboratory sample's are, from soft analogue gels to the stiffest rocks: outside, a
+# value in another unit (GPa or MPa given as Pa, g/cm3 as kg/m3) is warned about
+_PLAUSIBLE_ATTRS = {
+    "shear_modulus": (1e3, 1e12, "Pa", "any solid sample's shear modulus"),
+    "density": (100.0, 3e4, "kg/m3", "any solid sample's density"),
+}
 
 
 def _fail(msg: str):
@@ -206,6 +213,13 @@ def _validate_root(ds: xr.Dataset) -> None:
                 ok = False
             if not ok:
                 _fail(f"attribute {key!r} is {value!r}; expected a positive finite number [SI]")
+    for key, (low, high, unit, what) in _PLAUSIBLE_ATTRS.items():
+        if key in ds.attrs and not low <= float(ds.attrs[key]) <= high:
+            warnings.warn(
+                f"validate_run: attribute {key!r} is {float(ds.attrs[key])!r} {unit}, outside "
+                f"{what} ({low:g} to {high:g} {unit}): is it in another unit? The moments, "
+                "magnitudes and energies scale with it", UserWarning, stacklevel=3,
+            )  # fmt: skip
     if "time_origin" in ds.attrs:
         parse_time_origin(ds.attrs["time_origin"])
     _check_common(ds, where)

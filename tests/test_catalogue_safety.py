@@ -618,3 +618,17 @@ def test_a_bad_loading_velocity_attribute_is_named_not_taken_for_a_missing_one(v
     with pytest.raises(ValueError, match=rf"the run's 'loading_velocity' attribute is "
                        rf"{re.escape(repr(value))}; expected a loading velocity >= 0"):  # fmt: skip
         catalogue_run(ds)
+
+
+@pytest.mark.parametrize("key, value", [("shear_modulus", 30.0), ("density", 2.7)])
+def test_a_modulus_or_density_in_another_unit_is_warned_about(key, value):
+    from labquake.data_schema import validate_run
+
+    ds = _one_rupture()
+    ds.attrs[key] = value
+    with pytest.warns(UserWarning, match=rf"attribute '{key}' is {value!r} .* outside any "
+                      r"solid sample's .* is it in another unit\?"):  # fmt: skip
+        validate_run(ds)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        validate_run(_one_rupture())  # 30 GPa (and no density): nothing to say
