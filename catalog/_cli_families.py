@@ -144,7 +144,7 @@ def _check_cluster(args) -> None:
         _check_number("--d-f", args.d_f, 0, low_open=True)
         _check_number("--q", args.q, 0, 1)
         _check_number("--r-min", args.r_min, 0)
-        _check_number("--fallback-nsigma", args.fallback_nsigma)
+        _check_number("--fallback-nsigma", args.fallback_nsigma, 0)
     path = _cluster_output(args)
     check_output_file(path, overwrite=args.overwrite, inputs=(args.events,))
     _format_of(path)

@@ -211,6 +211,11 @@ def estimate_eta0(
     """
     if rule not in ("antimode", "bayes"):
         raise ValueError(f"estimate_eta0: rule={rule!r}; expected 'antimode' or 'bayes'")
+    k = float(fallback_nsigma)
+    if not (np.isfinite(k) and k >= 0.0):
+        raise ValueError(f"estimate_eta0: fallback_nsigma={fallback_nsigma!r}; expected k >= "
+                         "0 (the fallback threshold is k standard deviations below the "
+                         "mean)")  # fmt: skip
     y = np.asarray(log_eta, dtype=np.float64)
     y = y[np.isfinite(y)]
     n = y.size

@@ -429,3 +429,10 @@ def test_coincident_hypocentres_without_a_distance_floor_are_linked():
     # all links at eta = 0: no finite eta to fit a threshold on, still one family
     out = cluster_events(ev.iloc[:4], r_min=0.0)
     assert out["family_id"].nunique() == 1 and (out["role"] == "mainshock").sum() == 1
+
+
+@pytest.mark.parametrize("k", [-3.0, float("nan")])
+def test_a_negative_fallback_nsigma_is_refused(k):
+    """A fallback threshold above the mean of log10 eta would cluster most pairs."""
+    with pytest.raises(ValueError, match=r"fallback_nsigma=.*; expected k >= 0"):
+        estimate_eta0(np.random.default_rng(0).normal(size=50), fallback_nsigma=k)
