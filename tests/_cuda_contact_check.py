@@ -121,6 +121,35 @@ def simulate() -> dict:
     out["rebuild"] = rebuild()
     out["step_bound"] = step_bound()
     out["sums"] = sums()
+    out["scans"] = scans()
+    return out
+
+
+def scans() -> list:
+    """The device's prefix sums (one block, or tiles: totals, their sum, pointers) against
+    numpy's, over lengths about the tiles' edges, with and without clearing the counts."""
+    from numba import cuda
+
+    from labquake.solver.contact import _cuda_kernels as K
+
+    rng = np.random.default_rng(5)
+    out = []
+    for n in (0, 1, K.TILE - 1, K.TILE, K.TILE + 1, 5 * K.TILE + 3, 40 * K.TILE + 17):
+        for clear in (False, True):
+            count = rng.integers(0, 7, size=max(n, 1)).astype(np.int64)
+            expected = np.concatenate([[0], np.cumsum(count[:n])])
+            d_count = cuda.to_device(count)
+            ptr = cuda.to_device(np.full(n + 1, -1, np.int64))
+            fill = cuda.to_device(np.full(max(n, 1), 9, np.int64))
+            K.device_scan(d_count, n, ptr, fill, clear, K.Scratch())
+            after = d_count.copy_to_host()
+            out.append({
+                "n": n, "clear": clear, "tiled": n > K.ONE_BLOCK_SCAN,
+                "ptr": bool(np.array_equal(ptr.copy_to_host(), expected)),
+                "fill": bool(np.all(fill.copy_to_host()[:n] == 0)),
+                "count": bool(np.all(after[:n] == 0) if clear
+                              else np.array_equal(after, count)),
+            })  # fmt: skip
     return out
 
 
@@ -815,6 +844,8 @@ def ptx() -> dict:
         "_fill_segments": [i8, f82, 1, i8, i8, i8],
         "_sort_segment_lists": [i8, 1, i8],
         "_rank_segments": [i8, f82, 1, i8, i8, i8],
+        "_tile_totals": [i8, 1, i8],
+        "_tile_pointers": [i8, 1, i8, i8, i8, True],
         "_gather_nodes": [i8, 1, f82, sim.node_f],
         "_gather_vertices": [
             inc.vseg_ptr,

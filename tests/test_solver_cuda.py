@@ -114,6 +114,16 @@ def test_the_device_sums_by_groups_of_blocks_give_the_cpu_bits(simulated):
     assert work["bitwise"] and work["velocities"] and work["total_forces"]
 
 
+def test_the_device_prefix_sums_are_numpy_s_in_one_block_and_in_tiles(simulated):
+    """Lists' pointers (segment lists at each step, cell and candidate lists at each
+    rebuild) from counts: one block up to ONE_BLOCK_SCAN entries, tiles beyond (the
+    simulator's tiles are small, so that both run), about every tile edge."""
+    scans = simulated["scans"]
+    assert {s["tiled"] for s in scans} == {True, False}
+    for s in scans:
+        assert s["ptr"] and s["fill"] and s["count"], s
+
+
 def test_rigid_groups_longer_than_a_thread_block_give_the_cpu_bits(simulated):
     """A rigid plate's points (more than a thread block of them: read a block at a time,
     summed in the points' order by one thread) move as the CPU's ``rigid_groups`` moves
@@ -240,13 +250,15 @@ def test_every_cuda_kernel_compiles_for_a_device():
     a block, static shared memory within 48 KiB) and spills no register to local memory."""
     out = _run("ptx")
     sizes = out["ptx_bytes"]
-    assert len(sizes) == 61 and min(sizes.values()) > 1000
+    assert len(sizes) == 63 and min(sizes.values()) > 1000
     resources = out["resources"]
     if resources is None:
         return
     assert set(resources) == set(sizes)
-    # the largest blocks: the one-block prefix sums; every other launch has <= 128 threads
-    widest = {"contact._block_scan": 1024}
+    # the largest blocks: the one-block prefix sums and the tiles of the long ones; every
+    # other launch has <= 128 threads
+    widest = {"contact._block_scan": 1024, "contact._tile_totals": 256,
+              "contact._tile_pointers": 256}  # fmt: skip
     for name, r in resources.items():
         threads = widest.get(name, 128)
         assert r["registers"] * threads <= 65536, (name, r)

@@ -142,6 +142,36 @@ def _count_segments(c_seg, rec, n_contacts, seg_count):
         cuda.atomic.add(seg_count, c_seg[i], 1)
 
 
+@cuda.jit(device=True)
+def _scan_runs(tot, s, width):
+    """The block's runs: thread ``t``'s total ``s`` into ``tot[t]``, then ``tot[:width]``
+    scanned in place (inclusive, Hillis-Steele); every thread of the block calls it."""
+    t = cuda.threadIdx.x
+    tot[t] = s
+    cuda.syncthreads()
+    off = 1
+    while off < width:
+        v = tot[t - off] if t >= off else 0
+        cuda.syncthreads()
+        tot[t] += v
+        cuda.syncthreads()
+        off *= 2
+
+
+@cuda.jit(device=True)
+def _write_run(count, lo, hi, p, ptr, fill, clear):
+    """Pointers of entries ``lo:hi`` from ``p`` on; ``fill`` zeroed, ``count`` too when
+    ``clear``; returns the pointer after them."""
+    for j in range(lo, hi):
+        c = count[j]
+        ptr[j] = p
+        fill[j] = 0
+        if clear:
+            count[j] = 0
+        p += c
+    return p
+
+
 @cuda.jit
 def _block_scan(count, n, ptr, fill, clear):
     """``ptr[:n + 1]``: the exclusive prefix sum of ``count[:n]``, in one block of
@@ -156,25 +186,86 @@ def _block_scan(count, n, ptr, fill, clear):
     for j in range(lo, hi):
         s += count[j]
     tot = cuda.shared.array(SCAN_THREADS, np.int64)
-    tot[t] = s
-    cuda.syncthreads()
-    off = 1
-    while off < SCAN_THREADS:  # inclusive scan of the runs' totals (Hillis-Steele)
-        v = tot[t - off] if t >= off else 0
-        cuda.syncthreads()
-        tot[t] += v
-        cuda.syncthreads()
-        off *= 2
-    p = tot[t] - s
-    for j in range(lo, hi):
-        c = count[j]
-        ptr[j] = p
-        fill[j] = 0
-        if clear:
-            count[j] = 0
-        p += c
+    _scan_runs(tot, s, SCAN_THREADS)
+    end = _write_run(count, lo, hi, tot[t] - s, ptr, fill, clear)
     if t == SCAN_THREADS - 1:
-        ptr[n] = tot[t]
+        ptr[n] = end
+
+
+# the tiles of a long prefix sum (:func:`device_scan`): TILE_THREADS threads of a block,
+# TILE_ITEMS consecutive entries each; a sum longer than one tile goes by three launches
+# (the tiles' totals, their prefix sum in one block, each tile's pointers) instead of one
+# block of SCAN_THREADS threads that each walk n / SCAN_THREADS entries
+TILE_THREADS = 32 if SIMULATOR else 256
+TILE_ITEMS = 2 if SIMULATOR else 8
+TILE = TILE_THREADS * TILE_ITEMS
+# the longest sum left to the one-block kernel (under the simulator: one tile, so that the
+# tests' small models take the tiled path)
+ONE_BLOCK_SCAN = TILE if SIMULATOR else 8192
+
+
+@cuda.jit(device=True)
+def _tile_sum(count, n, b):
+    """Thread's run of tile ``b`` (its TILE_ITEMS entries, clipped to ``n``): its bounds
+    and total."""
+    lo = min(b * TILE + cuda.threadIdx.x * TILE_ITEMS, n)
+    hi = min(lo + TILE_ITEMS, n)
+    s = 0
+    for j in range(lo, hi):
+        s += count[j]
+    return lo, hi, s
+
+
+@cuda.jit
+def _tile_totals(count, n, totals):
+    """``totals[b]``: the sum of tile ``b`` of ``count[:n]`` (one block per tile)."""
+    b = cuda.blockIdx.x
+    _, _, s = _tile_sum(count, n, b)
+    part = cuda.shared.array(TILE_THREADS, np.int64)
+    t = cuda.threadIdx.x
+    part[t] = s
+    cuda.syncthreads()
+    width = TILE_THREADS // 2
+    while width > 0:
+        if t < width:
+            part[t] += part[t + width]
+        cuda.syncthreads()
+        width //= 2
+    if t == 0:
+        totals[b] = part[0]
+
+
+@cuda.jit
+def _tile_pointers(count, n, offsets, ptr, fill, clear):
+    """Tile ``b``'s pointers: ``offsets[b]`` (the tiles before it) plus the exclusive
+    prefix sum within the tile (its threads' runs scanned in shared memory); ``fill``
+    zeroed, ``count`` too when ``clear``; the last tile writes ``ptr[n]``."""
+    b = cuda.blockIdx.x
+    t = cuda.threadIdx.x
+    lo, hi, s = _tile_sum(count, n, b)
+    tot = cuda.shared.array(TILE_THREADS, np.int64)
+    _scan_runs(tot, s, TILE_THREADS)
+    end = _write_run(count, lo, hi, offsets[b] + tot[t] - s, ptr, fill, clear)
+    if t == TILE_THREADS - 1 and b == cuda.gridDim.x - 1:
+        ptr[n] = end
+
+
+def device_scan(count, n: int, ptr, fill, clear: bool, scratch) -> None:
+    """``ptr[:n + 1]``: the exclusive prefix sum of ``count[:n]`` (``fill[:n]`` zeroed,
+    ``count[:n]`` too when ``clear``), without a host read: up to ONE_BLOCK_SCAN entries
+    by :func:`_block_scan`, longer ones by tiles (:func:`_tile_totals`, the tiles' totals
+    by :func:`_block_scan`, :func:`_tile_pointers`).  Integer sums: the same in any
+    order."""
+    if n <= ONE_BLOCK_SCAN:
+        _block_scan[1, SCAN_THREADS](count, n, ptr, fill, clear)
+        return
+    n_tiles = (n + TILE - 1) // TILE
+    totals = scratch.get("scan_totals", n_tiles, (), np.int64)
+    offsets = scratch.get("scan_offsets", n_tiles + 1, (), np.int64)
+    spare = scratch.get("scan_fill", n_tiles, (), np.int64)
+    _tile_totals[n_tiles, TILE_THREADS](count, n, totals)
+    _block_scan[1, SCAN_THREADS](totals, n_tiles, offsets, spare, False)
+    _tile_pointers[n_tiles, TILE_THREADS](count, n, offsets, ptr, fill, clear)
 
 
 # the simulator's atomics come in about the threads' order, which leaves each list nearly
@@ -521,7 +612,7 @@ def contact_forces_device(
     seg_ptr = sc.get("seg_ptr", n_seg + 1, (), np.int64)
     seg_fill = sc.get("seg_fill", max(n_seg, 1), (), np.int64)
     seg_list = sc.get("seg_list", cap, (), np.int64)
-    _block_scan[1, SCAN_THREADS](seg_count, n_seg, seg_ptr, seg_fill, True)
+    device_scan(seg_count, n_seg, seg_ptr, seg_fill, True, sc)
     _fill_segments[g, THREADS](c_seg_d, rec, n_contacts, seg_ptr, seg_fill, seg_list)
     ranked = sc.get("seg_ranked", cap, (), np.int64)
     _rank_segments[g, THREADS](c_seg_d, rec, n_contacts, seg_ptr, seg_list, ranked)

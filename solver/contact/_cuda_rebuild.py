@@ -41,12 +41,12 @@ from numba import cuda
 
 from ..model import KIND_CONTINUUM, KIND_GRAIN, KIND_MEMBRANE, KIND_PLATE
 from ._cuda_kernels import (
-    SCAN_THREADS,
     THREADS,
-    _block_scan,
+    Scratch,
     _blocks,
     _host,
     _sort_segment_lists,
+    device_scan,
 )
 from ._kernels import (
     LAW_CZM,
@@ -439,9 +439,10 @@ def _count_touching(node_pos, vert_pos, seg_a, seg_b, seg_next, seg_prev, d_node
             cuda.atomic.add(late, 0, 1)
 
 
-def _scan(count, n: int, ptr, fill) -> None:
-    """``ptr[:n + 1]``: the exclusive prefix sum of ``count[:n]``; ``fill[:n]`` zeroed."""
-    _block_scan[1, SCAN_THREADS](count, n, ptr, fill, False)
+def _scan(count, n: int, ptr, fill, scratch) -> None:
+    """``ptr[:n + 1]``: the exclusive prefix sum of ``count[:n]``; ``fill[:n]`` zeroed
+    (:func:`~labquake.solver.contact._cuda_kernels.device_scan`)."""
+    device_scan(count, n, ptr, fill, False, scratch)
 
 
 def _int_at(a, k: int) -> int:
@@ -480,6 +481,7 @@ class DeviceRebuild:
             "convex": up(np.asarray(convex, np.bool_)),
         }  # fmt: skip
         self._s = {}  # scratch arrays by name
+        self._tiles = Scratch()  # the long prefix sums' tile totals
         self.dropped = None  # (node, seg, shift, n) of the last rebuild's dropped contacts
 
     def _scratch(self, name, size, dtype, shape=()):
@@ -520,7 +522,7 @@ class DeviceRebuild:
         _bin_cells[gs, THREADS](*args, dummy, False)
         count = self._scratch("cell_count", n_cells, np.int64)
         count[:n_cells].copy_to_device(cell_fill[:n_cells])
-        _scan(count, n_cells, cell_ptr, cell_fill)
+        _scan(count, n_cells, cell_ptr, cell_fill, self._tiles)
         n_entries = _int_at(cell_ptr, n_cells)
         cell_seg = self._scratch("cell_seg", max(n_entries, 1), np.int64)
         _bin_cells[gs, THREADS](*args, cell_seg, True)
@@ -536,7 +538,7 @@ class DeviceRebuild:
         p_ints = self._scratch("p_ints", 1, np.int64, (3,))
         p_shift = self._scratch("p_shift", 1, np.float64)
         _scan_pairs[gn, THREADS](*scan_args, node_count, False, p_ints, p_shift)
-        _scan(node_count, n_nodes, node_start, node_fill)
+        _scan(node_count, n_nodes, node_start, node_fill, self._tiles)
         found = _int_at(node_start, n_nodes)
         p_ints = self._scratch("p_ints", max(found, 1), np.int64, (3,))
         p_shift = self._scratch("p_shift", max(found, 1), np.float64)
@@ -570,8 +572,8 @@ class DeviceRebuild:
         stay_ptr = self._scratch("stay_ptr", found + 1, np.int64)
         keep_ptr = self._scratch("keep_ptr", n_old + 1, np.int64)
         fill = self._scratch("fill", both + 1, np.int64)
-        _scan(stay, found, stay_ptr, fill)
-        _scan(keep, n_old, keep_ptr, fill)
+        _scan(stay, found, stay_ptr, fill, self._tiles)
+        _scan(keep, n_old, keep_ptr, fill, self._tiles)
         n_stay = _int_at(stay_ptr, found)
         n_keep = _int_at(keep_ptr, n_old)
         n_drop = found - n_stay

@@ -27,7 +27,7 @@ import math
 import numpy as np
 from numba import cuda
 
-from ..contact._cuda_kernels import THREADS, _blocks, _host, insertion_sort
+from ..contact._cuda_kernels import THREADS, Scratch, _blocks, _host, insertion_sort
 from ..contact._cuda_rebuild import _scan
 from ..continuum._kernels import corner_row_totals, element_rotation
 from ._dynamics_kernels import _contact_entries, _gershgorin_vectors, _strip_entries
@@ -273,6 +273,7 @@ class DeviceStepBound:
         up = cuda.to_device
         self.node_seg = up(np.ascontiguousarray(m.node_seg))
         self._s = {}
+        self._tiles = Scratch()  # the long prefix sums' tile totals
 
     def _array(self, name, shape, dtype=np.float64):
         a = self._s.get(name)
@@ -339,7 +340,7 @@ class DeviceStepBound:
         fill = self._array("fill", (n_own,), np.int64)
         _count_terms[_blocks(n_rec), THREADS](owner, n_ent, n_rec, count, False, ptr, fill,
                                               count)  # fmt: skip
-        _scan(count, n_own, ptr, fill)
+        _scan(count, n_own, ptr, fill, self._tiles)
         n_terms = int(ptr[n_own : n_own + 1].copy_to_host()[0])
         keys = self._array("keys", (max(n_terms, 1),), np.int64)
         _count_terms[_blocks(n_rec), THREADS](owner, n_ent, n_rec, count, True, ptr, fill,
