@@ -444,6 +444,14 @@ def run_fault(scene, out_path, progress: bool = True, stop_at=None) -> Path:
     return runner.out_path
 
 
+def check_stop_before_end(stop_at, t_end) -> None:
+    """A stop at or after the scene's end would never happen: refused, not ignored."""
+    if stop_at is not None and float(stop_at) >= float(t_end):
+        raise ValueError(f"stop_at is {float(stop_at)!r} s, at or after the scene's t_end = "
+                         f"{float(t_end)!r} s, where the run ends anyway; expected a stop "
+                         "before t_end (or none)")  # fmt: skip
+
+
 def resume_fault(out_path, stop_at=None, progress: bool = True) -> Path:
     """Continue a stopped, failed or killed fault run from its last checkpoint."""
     import h5py
@@ -461,8 +469,6 @@ def resume_fault(out_path, stop_at=None, progress: bool = True) -> Path:
     if status == "complete":
         raise ValueError(f"{str(out_path)!r} is a complete run: nothing to resume")
     scene = scene_from_toml(config, where=f"config of {str(out_path)!r}")
-    from .simulate import check_stop_before_end
-
     check_stop_before_end(stop_at, scene.t_end)
     runner = FaultRunner(scene, out_path, resume=True)
     runner.run_to(stop_at=stop_at, progress=progress)

@@ -256,6 +256,8 @@ def simulate(scene, out_path, progress: bool = True, stop_at=None, overwrite: bo
     fault = getattr(scene, "kind", "triaxial") in FAULT_KINDS
     if stop_at is not None and not fault:
         raise ValueError("stop_at: the triaxial scenes do not checkpoint yet (fault runs do)")
+    from .fault import check_stop_before_end
+
     check_stop_before_end(stop_at, scene.t_end)
     with run_file_lock(out_path, "labquake simulate"):  # one writer per run file
         _refuse_replace(out_path, overwrite)
@@ -308,14 +310,6 @@ def resume(out_path, stop_at=None, progress: bool = True) -> Path:
     with run_file_lock(out_path, "labquake simulate --resume"):  # one writer per run file
         with _progress_lines(progress), compilation_notice(out_path.stem, progress):
             return resume_fault(out_path, stop_at=stop_at, progress=progress)
-
-
-def check_stop_before_end(stop_at, t_end) -> None:
-    """A stop at or after the scene's end would never happen: refused, not ignored."""
-    if stop_at is not None and float(stop_at) >= float(t_end):
-        raise ValueError(f"stop_at is {float(stop_at)!r} s, at or after the scene's t_end = "
-                         f"{float(t_end)!r} s, where the run ends anyway; expected a stop "
-                         "before t_end (or none)")  # fmt: skip
 
 
 def _check_stop_at(stop_at) -> None:
