@@ -689,9 +689,9 @@ def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
     out = Path(out_dir).resolve()
     if out.exists() and not out.is_dir():
         raise ValueError(f"output folder {str(out)!r} is a file; expected a folder (or a new name)")
-    _check_campaign(out, campaign, overwrite)
-    for run in campaign.runs:
+    for run in campaign.runs:  # (first: a run made from another scene is named)
         _check_existing(out / "runs" / run.run_id, configs[run.run_id], run.run_id)
+    _check_campaign(out, campaign, overwrite)
     todo = [r for r in campaign.runs
             if (_read_attrs(out / "runs" / r.run_id / "run.nc") or {}).get("status")
             != "complete"]  # fmt: skip

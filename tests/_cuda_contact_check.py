@@ -134,17 +134,17 @@ def scans() -> list:
 
     rng = np.random.default_rng(5)
     out = []
-    for n in (0, 1, K.TILE - 1, K.TILE, K.TILE + 1, 5 * K.TILE + 3, 40 * K.TILE + 17):
-        for clear in (False, True):
+    for n in (0, 1, K.TILE - 1, K.TILE, K.TILE + 1, 12 * K.TILE + 17):
+        for clear, one_block in ((False, 0), (True, 0), (True, K.ONE_BLOCK_SCAN)):
             count = rng.integers(0, 7, size=max(n, 1)).astype(np.int64)
             expected = np.concatenate([[0], np.cumsum(count[:n])])
             d_count = cuda.to_device(count)
             ptr = cuda.to_device(np.full(n + 1, -1, np.int64))
             fill = cuda.to_device(np.full(max(n, 1), 9, np.int64))
-            K.device_scan(d_count, n, ptr, fill, clear, K.Scratch())
+            K.device_scan(d_count, n, ptr, fill, clear, K.Scratch(), one_block=one_block)
             after = d_count.copy_to_host()
             out.append({
-                "n": n, "clear": clear, "tiled": n > K.ONE_BLOCK_SCAN,
+                "n": n, "clear": clear, "tiled": n > one_block,
                 "ptr": bool(np.array_equal(ptr.copy_to_host(), expected)),
                 "fill": bool(np.all(fill.copy_to_host()[:n] == 0)),
                 "count": bool(np.all(after[:n] == 0) if clear
@@ -256,20 +256,21 @@ def sums() -> dict:
     )  # fmt: skip
     d_work = cuda.to_device(work0)
     no_group = np.zeros(1, np.int64)
-    S._close_step[1, 64](halt, absorb_group, ng, acc, groups["body"], ng, groups["point"], ng,
-                         d_work, no_group, no_group, no_group, d["point"][3],
-                         np.zeros(n_rows))  # fmt: skip
+    # (a block narrower than the work terms: each thread takes several)
+    S._close_step[1, S.RIGID_THREADS](halt, absorb_group, ng, acc, groups["body"], ng,
+                                      groups["point"], ng, d_work, no_group, no_group,
+                                      no_group, d["point"][3], np.zeros(n_rows))  # fmt: skip
     out["work"] = {
         "groups": ng, "bitwise": _same(work, d_work.copy_to_host()),
         "velocities": all(_same(c_vel[k], d[k][3].copy_to_host()) for k in shapes),
         "total_forces": all(_same(c_ftot[k], ftot[k].copy_to_host()) for k in shapes),
     }  # fmt: skip
     # (3) rigid groups longer than a thread block (a plate's face), by both launches
-    sizes = [3 * S.THREADS + 5, 3, 2 * S.THREADS, 1]
+    sizes = [3 * S.THREADS + 5, 3, 2 * S.THREADS, 1, 2 * S.RIGID_THREADS + 1]
     group_ptr = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
     n_pts = int(group_ptr[-1]) + 10
     group_points = rng.permutation(n_pts)[: group_ptr[-1]].astype(np.int64)
-    group_free = np.array([[1, 1], [1, 0], [0, 1], [1, 1]], np.int64).astype(bool)
+    group_free = np.array([[1, 1], [1, 0], [0, 1], [1, 1], [1, 1]], np.int64).astype(bool)
     point_v = rng.normal(size=(n_pts, 2)) * 10.0 ** rng.integers(-3, 3, (n_pts, 1))
     point_invm = 10.0 ** rng.uniform(-2, 2, n_pts)
     cpu_v = point_v.copy()
@@ -289,11 +290,15 @@ def sums() -> dict:
     launches = {}
     for name in ("_rigid_groups", "_close_step"):
         d_v = cuda.to_device(point_v)
-        if name == "_rigid_groups":
-            S._rigid_groups[rows, S.THREADS](halt, group_ptr, group_points, group_free, d_v,
+        if name == "_rigid_groups":  # (the loop's block, and the widest)
+            for width in (S.RIGID_THREADS, S.THREADS):
+                d_v = cuda.to_device(point_v)
+                S._rigid_groups[rows, width](halt, group_ptr, group_points, group_free, d_v,
                                              point_invm)  # fmt: skip
+                launches[f"{name}[{width}]"] = _same(cpu_v, d_v.copy_to_host())
+            continue
         else:
-            S._close_step[1 + rows, S.THREADS](
+            S._close_step[1 + rows, S.RIGID_THREADS](
                 halt, absorb_group, 0, acc, groups["body"], 0, groups["point"], 0,
                 cuda.to_device(work0), group_ptr, group_points, group_free, d_v, point_invm,
             )  # fmt: skip

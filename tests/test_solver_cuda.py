@@ -21,7 +21,7 @@ CHECK = Path(__file__).with_name("_cuda_contact_check.py")
 
 def _run(mode, **env):
     proc = subprocess.run(
-        [sys.executable, str(CHECK), mode], capture_output=True, text=True, timeout=600,
+        [sys.executable, str(CHECK), mode], capture_output=True, text=True, timeout=900,
         env={**os.environ, **env}, cwd=CHECK.parents[1],
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -131,7 +131,8 @@ def test_rigid_groups_longer_than_a_thread_block_give_the_cpu_bits(simulated):
     give other bits, so the order is what is checked."""
     rigid = simulated["sums"]["rigid"]
     assert max(rigid["sizes"]) > 3 * rigid["threads"]
-    assert rigid["bitwise"] == {"_rigid_groups": True, "_close_step": True}
+    assert rigid["bitwise"] and all(rigid["bitwise"].values()), rigid["bitwise"]
+    assert len(rigid["bitwise"]) == 3  # two block widths of the loop's launch, the close
     assert rigid["reverse_differs"]
 
 

@@ -196,12 +196,13 @@ def _block_scan(count, n, ptr, fill, clear):
 # TILE_ITEMS consecutive entries each; a sum longer than one tile goes by three launches
 # (the tiles' totals, their prefix sum in one block, each tile's pointers) instead of one
 # block of SCAN_THREADS threads that each walk n / SCAN_THREADS entries
-TILE_THREADS = 32 if SIMULATOR else 256
-TILE_ITEMS = 2 if SIMULATOR else 8
+# (the simulator runs each thread as a Python thread: small tiles there, and the tests'
+# small models' sums in one block, the tiles checked on their own)
+TILE_THREADS = 8 if SIMULATOR else 256
+TILE_ITEMS = 4 if SIMULATOR else 8
 TILE = TILE_THREADS * TILE_ITEMS
-# the longest sum left to the one-block kernel (under the simulator: one tile, so that the
-# tests' small models take the tiled path)
-ONE_BLOCK_SCAN = TILE if SIMULATOR else 8192
+# the longest sum left to the one-block kernel
+ONE_BLOCK_SCAN = 8192
 
 
 @cuda.jit(device=True)
@@ -250,13 +251,14 @@ def _tile_pointers(count, n, offsets, ptr, fill, clear):
         ptr[n] = end
 
 
-def device_scan(count, n: int, ptr, fill, clear: bool, scratch) -> None:
+def device_scan(count, n: int, ptr, fill, clear: bool, scratch,
+                one_block: int = ONE_BLOCK_SCAN) -> None:  # fmt: skip
     """``ptr[:n + 1]``: the exclusive prefix sum of ``count[:n]`` (``fill[:n]`` zeroed,
-    ``count[:n]`` too when ``clear``), without a host read: up to ONE_BLOCK_SCAN entries
+    ``count[:n]`` too when ``clear``), without a host read: up to ``one_block`` entries
     by :func:`_block_scan`, longer ones by tiles (:func:`_tile_totals`, the tiles' totals
     by :func:`_block_scan`, :func:`_tile_pointers`).  Integer sums: the same in any
     order."""
-    if n <= ONE_BLOCK_SCAN:
+    if n <= one_block:
         _block_scan[1, SCAN_THREADS](count, n, ptr, fill, clear)
         return
     n_tiles = (n + TILE - 1) // TILE

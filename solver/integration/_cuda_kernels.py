@@ -24,6 +24,7 @@ import numpy as np
 from numba import cuda
 
 from ..contact._cuda_kernels import (
+    SIMULATOR,
     THREADS,
     Scratch,
     _blocks,
@@ -550,26 +551,33 @@ def _drift(halt, q, v, dt, n_rows, q2, v2, n_rows2):
         _drift_range(k * ROWS, min((k + 1) * ROWS, n_rows2), _host(q2), _host(v2), dt)
 
 
+# threads of a rigid group's block (:func:`_rigid_row`), and so of the step's close; the
+# simulator runs each thread as a Python thread, so there they are few (and a group of
+# more points than that is read in chunks)
+RIGID_THREADS = 4 if SIMULATOR else THREADS
+
+
 @cuda.jit(device=True)
 def _rigid_row(row, group_ptr, group_points, group_free, point_v, point_invm):
     """The CPU's ``rigid_group`` of group ``row // 2`` in direction ``row % 2``, by one
-    thread block (call it from every thread of the block, the same ``row``): the threads
-    read the group's points THREADS at a time into shared memory, where one thread adds
-    the masses and momenta in the points' order (the CPU's sums, without a chain of
-    dependent reads of global memory on one thread: a rigid plate has hundreds of
-    points); then all of them write the common velocity."""
+    thread block (call it from every thread of the block, the same ``row``; at most
+    THREADS threads): the threads read the group's points a block at a time into shared
+    memory, where one thread adds the masses and momenta in the points' order (the CPU's
+    sums, without a chain of dependent reads of global memory on one thread: a rigid plate
+    has hundreds of points); then all of them write the common velocity."""
     g = row // 2
     d = row % 2
     if not group_free[g, d]:  # (the same for the whole block: no thread waits alone)
         return
     t = cuda.threadIdx.x
+    width = cuda.blockDim.x
     m_s = cuda.shared.array(THREADS, np.float64)
     mv_s = cuda.shared.array(THREADS, np.float64)
     k0 = group_ptr[g]
     k1 = group_ptr[g + 1]
     mass = 0.0
     momentum = 0.0
-    for base in range(k0, k1, THREADS):
+    for base in range(k0, k1, width):
         k = base + t
         if k < k1:
             p = group_points[k]
@@ -578,7 +586,7 @@ def _rigid_row(row, group_ptr, group_points, group_free, point_v, point_invm):
             mv_s[t] = m * point_v[p, d]
         cuda.syncthreads()
         if t == 0:
-            for j in range(min(THREADS, k1 - base)):
+            for j in range(min(width, k1 - base)):
                 mass += m_s[j]
                 momentum += mv_s[j]
         cuda.syncthreads()
@@ -586,7 +594,7 @@ def _rigid_row(row, group_ptr, group_points, group_free, point_v, point_invm):
         m_s[0] = momentum / mass
     cuda.syncthreads()
     v = m_s[0]
-    for k in range(k0 + t, k1, THREADS):
+    for k in range(k0 + t, k1, width):
         point_v[group_points[k], d] = v
 
 
@@ -670,7 +678,7 @@ def _work_and_kick_group(g, fcat, fcat_old, invm_dof, vel, part, group, f_total,
 @cuda.jit
 def _close_step(halt, absorb_part, n_absorb, acc, part, n_blocks, part2, n_blocks2, work,
                 group_ptr, group_points, group_free, point_v, point_invm):  # fmt: skip
-    """The step's work, one thread per work term, each in the CPU's order: the absorbing
+    """The step's work, a thread per work term, each in the CPU's order: the absorbing
     forces' reference work (its groups summed in order) and the bonds' work of the step
     where the term is theirs, then the bodies' groups of blocks in order, then the points'
     (``part``, ``part2``: the groups' sums, ``n_blocks``, ``n_blocks2`` groups), in the
@@ -682,22 +690,20 @@ def _close_step(halt, absorb_part, n_absorb, acc, part, n_blocks, part2, n_block
     if b > 0:
         _rigid_row(b - 1, group_ptr, group_points, group_free, point_v, point_invm)
         return
-    k = cuda.threadIdx.x
-    if k >= work.shape[0]:
-        return
-    w = work[k]
-    if k == W_ABSORB_REF:
-        a = 0.0
-        for g in range(n_absorb):
-            a += absorb_part[g]
-        w += a
-    if k >= W_BOND and k < W_BOND + N_LAWS:
-        w += acc[ACC_BOND + k - W_BOND]
-    for g in range(n_blocks):
-        w += part[g, k]
-    for g in range(n_blocks2):
-        w += part2[g, k]
-    work[k] = w
+    for k in range(cuda.threadIdx.x, work.shape[0], cuda.blockDim.x):
+        w = work[k]
+        if k == W_ABSORB_REF:
+            a = 0.0
+            for g in range(n_absorb):
+                a += absorb_part[g]
+            w += a
+        if k >= W_BOND and k < W_BOND + N_LAWS:
+            w += acc[ACC_BOND + k - W_BOND]
+        for g in range(n_blocks):
+            w += part[g, k]
+        for g in range(n_blocks2):
+            w += part2[g, k]
+        work[k] = w
 
 
 @cuda.jit
@@ -968,7 +974,6 @@ class DeviceStepper:
         d.n_parts = [(n + WORK_BLOCK - 1) // WORK_BLOCK for n in (n_b, n_p)]
         d.n_groups = [(n + SUM_GROUP - 1) // SUM_GROUP for n in d.n_parts]
         n_work = sim.work.shape[0]
-        assert n_work <= THREADS  # (the step's work terms: one block of _close_step)
         d.parts = [cuda.device_array((max(n, 1), n_work)) for n in d.n_parts]
         d.group_parts = [cuda.device_array((max(n, 1), n_work)) for n in d.n_groups]
         d.absorb_part = cuda.device_array(max(d.n_parts[1], 1))
@@ -1070,7 +1075,7 @@ class DeviceStepper:
                     d.point_ftot, d.invm2, state["point_v"], n_p,
                 )  # fmt: skip
             if d.n_group_rows:
-                _rigid_groups[d.n_group_rows, THREADS](
+                _rigid_groups[d.n_group_rows, RIGID_THREADS](
                     halt, *d.groups, state["point_v"], state["point_invm"])  # fmt: skip
             d.body_fcat, d.body_fcat_old = d.body_fcat_old, d.body_fcat
             d.point_fcat, d.point_fcat_old = d.point_fcat_old, d.point_fcat
@@ -1094,7 +1099,7 @@ class DeviceStepper:
                 d.point_fcat_old, d.invm2, state["point_v"], d.parts[1], d.group_parts[1],
                 d.point_ftot, n_p, dt, half,
             )  # fmt: skip
-            _close_step[1 + d.n_group_rows, THREADS](
+            _close_step[1 + d.n_group_rows, RIGID_THREADS](
                 halt, d.absorb_group, d.n_groups[1], d.acc, d.group_parts[0], d.n_groups[0],
                 d.group_parts[1], d.n_groups[1], d.work, *d.groups, state["point_v"],
                 state["point_invm"],
