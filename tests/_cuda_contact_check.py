@@ -966,4 +966,10 @@ def _resources(codes: dict) -> dict | None:
 
 if __name__ == "__main__":
     mode = sys.argv[1]
+    # thread switches every 50 us rather than Python's 5 ms: each simulated thread is a
+    # Python thread, and a barrier is held until every thread of the block has been
+    # switched to, so the kernels with barriers (prefix sums, the rigid groups' blocks)
+    # run about ten times faster; the threads also interleave far more often than at
+    # 5 ms, a harder test of the kernels' synchronisation
+    sys.setswitchinterval(5e-5)
     print(json.dumps(simulate() if mode == "simulate" else ptx()))

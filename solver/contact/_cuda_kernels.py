@@ -33,6 +33,8 @@ device, :func:`_host` is the identity.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 from numba import config, cuda
 
@@ -72,7 +74,47 @@ REC_F = 15
 # integer record columns: vertex a, vertex b, law row, walk limit hit
 REC_I = 4
 
+
+def _lock_simulator_shared_arrays() -> None:
+    """Make the simulator's ``cuda.shared.array`` safe for its threads.
+
+    The simulator keys a block's shared arrays by the calling line and creates one on the
+    first call, by a look-up and then a store: two of a block's threads that are switched
+    between those two get two arrays, and each sees only its own writes (a prefix sum then
+    reads memory no thread wrote).  With Python's default switch interval of 5 ms that is
+    rare; it is frequent once threads switch often.  Here the look-up and the store are
+    done under one lock, the caller found from its frame (the same key, and much cheaper
+    than the simulator's walk of the whole stack)."""
+    import threading
+
+    from numba.cuda.simulator import kernelapi
+
+    shared = kernelapi.FakeCUDAShared
+    if getattr(shared.array, "_labquake_locked", False):
+        return
+    unlocked = shared.array
+    lock = threading.Lock()
+
+    def array(self, shape, dtype, *args, **kwargs):
+        if shape == 0 or args or kwargs:  # dynamic shared memory, an alignment: as before
+            return unlocked(self, shape, dtype, *args, **kwargs)
+        if isinstance(dtype, kernelapi.types.Type):
+            dtype = kernelapi.numpy_support.as_dtype(dtype)
+        frame = sys._getframe(1)
+        caller = (frame.f_code.co_filename, frame.f_lineno)
+        with lock:
+            res = self._allocations.get(caller)
+            if res is None:
+                res = np.empty(shape, dtype)
+                self._allocations[caller] = res
+        return res
+
+    array._labquake_locked = True
+    shared.array = array
+
+
 if SIMULATOR:
+    _lock_simulator_shared_arrays()
 
     def _host(a):
         """The simulator's array as the numpy array it wraps (a CPU-compiled function
