@@ -44,6 +44,24 @@ def test_geometry_halves_and_bands_fill_the_sample():
         SawcutSpec(fault_angle_deg=90.0)
 
 
+def test_a_fault_too_shallow_to_mesh_names_its_keys_and_the_sliver():
+    """At 1 deg the grain band's end is 3.5 um from the sample's side (T sin theta): the
+    mesher fails there, and the error names the angle, the mesh keys and the sliver, as a
+    ValueError (the commands print it without a traceback); a finer growth meshes it."""
+    from labquake.solver.continuum.mesh import MeshError, graded_mesh
+    from labquake.solver.scenes import load_scene
+
+    spec = load_scene("demo", fault_angle_deg=1.0).spec()
+    with pytest.raises(ValueError, match=r"fault_angle_deg = 1\.0.*mesh_growth = 1\.2.*"
+                                         r"3\.49e-06 m from the sample's side") as info:
+        SawcutRun(spec)
+    assert isinstance(info.value, MeshError) and isinstance(info.value, RuntimeError)
+    g = sawcut_geometry(spec)
+    mesh = graded_mesh(g["lower_polygon"], spec.grain_size, frontier=g["frontier_edge"],
+                       growth=1.1, h_max=spec.width / 10, seed=spec.seed)  # fmt: skip
+    assert mesh.triangles.shape[0] > 100
+
+
 def test_block_material_has_the_apparatus_stiffness_and_a_steel_pistons_lateral_expansion():
     """Plane strain, lateral stress held: ε_xx / Δσ_yy = ν (1 + ν) / E, the same for the
     block and for the steel piston it stands for, whatever the block's axial modulus."""

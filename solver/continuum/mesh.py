@@ -36,7 +36,13 @@ import numpy as np
 from matplotlib.path import Path
 from scipy.spatial import Delaunay
 
-__all__ = ["Mesh", "graded_mesh", "mesh_quality"]
+__all__ = ["Mesh", "MeshError", "graded_mesh", "mesh_quality"]
+
+
+class MeshError(ValueError, RuntimeError):
+    """A polygon the mesher could not mesh (its message says what failed).  A
+    ``ValueError``, as for any input that cannot be used; a ``RuntimeError`` too, as the
+    mesher raised before."""
 
 
 @dataclass(frozen=True)
@@ -332,7 +338,7 @@ def graded_mesh(
         simplices, area = _triangles(points, inside, size, ghosts=True)
         h_local = size(points[simplices].mean(axis=1))
     if np.any(area < 1e-6 * h_local**2):
-        raise RuntimeError(
+        raise MeshError(
             f"mesh has {int(np.sum(area < 1e-6 * h_local**2))} degenerate triangles; expected none"
         )
     mesh_boundary = np.arange(n_b, dtype=np.int64)
@@ -373,7 +379,7 @@ def _triangles(points, inside, size, ghosts):
         pts = np.vstack([points, c + 3.0 * r * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]])])
     tri = Delaunay(pts, qhull_options="Qbb Qc Qz Q12")
     if len(tri.coplanar):
-        raise RuntimeError(
+        raise MeshError(
             f"mesh generation dropped {len(tri.coplanar)} coincident points (sizes too small "
             "for the polygon?)"
         )
@@ -403,7 +409,7 @@ def _check_boundary(mesh: Mesh) -> None:
     loop = mesh.boundary_edges()
     loop_key = np.sort(loop[:, 0] * n + loop[:, 1])
     if not np.array_equal(np.sort(key[single]), loop_key):
-        raise RuntimeError(
+        raise MeshError(
             "mesh boundary loop does not match the triangles' free edges (a boundary edge "
             "of a non-convex polygon was not a Delaunay edge: refine h_min near it)"
         )

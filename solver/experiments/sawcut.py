@@ -73,7 +73,7 @@ import numpy as np
 from ..contact._kernels import LAW_BLOCK
 from ..contact.czm import CZMParams
 from ..continuum.fem import ElasticMaterial, add_continuum
-from ..continuum.mesh import graded_mesh
+from ..continuum.mesh import MeshError, graded_mesh
 from ..grains.layer import SURFACES, fault_frame, grain_layer, layer_tessellation, surface_envelope
 from ..integration.dynamics import DAMPING_SCHEMES, DEVICES, Simulation
 from ..integration.stages import Confinement, Loading
@@ -278,6 +278,24 @@ def sawcut_geometry(spec: SawcutSpec) -> dict:
     }
 
 
+def _unmeshed(spec: SawcutSpec, g: dict, h_max: float, exc: Exception) -> str:
+    """What to tell of a half-sample the mesher failed on: the keys that shape it."""
+    # the band's corner nearest the sample's side: tk sin(theta) from it, a sliver of the
+    # sample between them at a shallow fault
+    side_gap = float(g["lower_polygon"][5, 0])
+    sliver = (
+        f"; the grain band's end is {side_gap:.3g} m from the sample's side, far below one "
+        f"grain ({spec.grain_size:.3g} m): a steeper fault avoids that sliver"
+        if side_gap < spec.grain_size else ""
+    )  # fmt: skip
+    return (
+        f"sawcut: the half-samples cannot be meshed with fault_angle_deg = "
+        f"{spec.fault_angle_deg!r}, layer_thickness = {spec.layer_thickness!r} m, "
+        f"mesh_growth = {spec.mesh_growth!r} and mesh_h_max = {h_max:.3g} m ({exc}){sliver}; "
+        "expected a geometry the mesher can follow: try a smaller mesh_growth or mesh_h_max"
+    )
+
+
 @register_run("sawcut", fault=True)
 class SawcutRun:
     """The assembled sawcut sample in the press, with its measurements and stages.
@@ -327,10 +345,13 @@ class SawcutRun:
         model = merge_grains(lower_band, upper_band)
         poly_lo = g["lower_polygon"]
         poly_up = 2 * c - poly_lo + shift
-        mesh_lo = graded_mesh(poly_lo, s.grain_size, frontier=g["frontier_edge"],
-                              growth=s.mesh_growth, h_max=h_max, seed=s.seed)  # fmt: skip
-        mesh_up = graded_mesh(poly_up, s.grain_size, frontier=g["frontier_edge"],
-                              growth=s.mesh_growth, h_max=h_max, seed=s.seed + 1)  # fmt: skip
+        try:
+            mesh_lo = graded_mesh(poly_lo, s.grain_size, frontier=g["frontier_edge"],
+                                  growth=s.mesh_growth, h_max=h_max, seed=s.seed)  # fmt: skip
+            mesh_up = graded_mesh(poly_up, s.grain_size, frontier=g["frontier_edge"],
+                                  growth=s.mesh_growth, h_max=h_max, seed=s.seed + 1)  # fmt: skip
+        except MeshError as exc:
+            raise MeshError(_unmeshed(s, g, h_max, exc)) from exc
         model, self.lower = add_continuum(model, mesh_lo, mat, corotational=s.corotational)
         model, self.upper = add_continuum(model, mesh_up, mat, corotational=s.corotational)
         # loading blocks, fine (h_max) along the sample, on a uniform mesh
