@@ -29,6 +29,20 @@ def _sample(model, st):
     return np.degrees(theta), mu, out
 
 
+
+def test_a_station_facing_a_segment_shrunk_to_a_point_is_a_nan_sample():
+    """The upper chain's points pulled onto one point: every segment has zero length along
+    the fault, so no station can interpolate; each sample is NaN (numpy's error model, as
+    on the CUDA target) instead of a ZeroDivisionError out of the time loop."""
+    run = SawcutRun(SawcutSpec())
+    m, g = run.model, run.geometry
+    st = build_stations(m, run.lower, run.upper, g["origin"], 60.0, run.spec.grain_size)
+    m.point_q[st.upper_chain] = m.point_q[st.upper_chain[0]]
+    _, _, (rate, slip, normal, _) = _sample(m, st)
+    assert np.isnan(rate).all() and np.isnan(slip).all()
+    assert np.isfinite(normal).all()  # (the lower side's stress is still there)
+
+
 def test_stations_measure_slip_rate_slip_and_the_stresses_of_eqs_4_5():
     run = SawcutRun(SawcutSpec())
     m, g = run.model, run.geometry

@@ -124,6 +124,29 @@ def test_strip_kernel_matches_the_reference():
     assert np.abs(got_b[: m.n_grains]).max() == 0.0
 
 
+def test_a_strip_squeezed_to_zero_length_gives_nan_not_a_division_error():
+    """A strip spring whose two ends meet has no direction: NaN forces on its two ends
+    (numpy's error model, as on the CUDA target), which the drivers' next record reports
+    as a blown-up run, instead of a ZeroDivisionError from inside the force pass; the
+    other springs' forces stay finite."""
+    run = _perturbed_membrane_state(seed=7)
+    m, sim = run.model, run.sim
+    k = m.spring_a.shape[0] // 2
+    va, vb = m.spring_a[k], m.spring_b[k]
+    p = m.vert_point[vb]  # (a deformable point; va is a body's vertex)
+    assert p >= 0
+    sim._update_points()
+    m.point_q[p] = sim.vert_pos[va]
+    sim._update_points()
+    sim._forces()
+    strip = sim.point_fcat[:, K.CAT_STRIP]
+    assert np.isnan(strip[p]).all()
+    assert np.isnan(sim.body_fcat[m.vert_body[va], K.CAT_STRIP]).all()
+    assert np.isfinite(np.delete(strip, p, axis=0)).all()
+    # (its strain energy, E h (l - l0)^2 / (2 l0), is finite at l = 0)
+    assert np.isfinite(sim.energies()["membrane_strain_energy"])
+
+
 def test_membrane_pressure_resultant_is_sigma3_times_height_on_each_side():
     run = TriaxialRun(tiny(sigma3=40e6))
     sim, m = run.sim, run.model

@@ -351,7 +351,10 @@ def pressure_force(k, press_seg, press_p, seg_a, seg_b, seg_next, seg_prev, vert
     return a, b, -0.5 * w * press_p[k] * ey, 0.5 * w * press_p[k] * ex
 
 
-@njit(cache=True)
+# numpy's error model, as on the CUDA target: a strip squeezed to zero length gives NaN
+# forces and energy, which the drivers' next record reports as a blown-up run, rather than
+# a ZeroDivisionError out of the time loop
+@njit(cache=True, error_model="numpy")
 def strip_forces(
     spring_a, spring_b, spring_l0, spring_ea, body_q, vert_body, vert_point, vert_pos, body_f,
     point_f,

@@ -11,8 +11,10 @@ __all__ = ["fault_frame", "sample_station", "sample_stations"]
 
 
 # _nrt=False: no reference counting of the arrays handed to the inlined station sample for
-# every station (see contact_forces)
-@njit(cache=True, _nrt=False)
+# every station (see contact_forces); numpy's error model, as on the CUDA target: a station
+# whose upper segment has shrunk to a point along the fault (s1 = s0) is a NaN sample, not
+# a ZeroDivisionError out of the time loop
+@njit(cache=True, _nrt=False, error_model="numpy")
 def sample_stations(
     point_q, point_v, ref_q, origin, lower_a, lower_b, lower_xi, lower_chain, upper_chain,
     upper_j, adj_ptr, adj_tri, adj_w, weights, tri, dndx, lam, mu, corot, out_rate,
