@@ -556,6 +556,9 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
             "threshold_off": opts.threshold_off,
             # station-samples without data (NaN runs longer than max_gap): never searched
             "missing_samples": int(n_negative[3]),
+            # the fastest forward slip rate searched: with no event, whether any sample
+            # reached the threshold at all
+            "record_peak_slip_rate": float(n_negative[2]),
             "max_gap": int(opts.max_gap),
             "max_rupture_velocity": math.inf if vr_max is None else float(vr_max),
             "shear_modulus": G,

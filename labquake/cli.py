@@ -161,6 +161,12 @@ def _cmd_detect(args) -> int:
             f"{events.attrs.get('max_gap')} samples) were not searched"
         )
     print(f"{len(events)} events -> {out}" + (f"; {flags}" if flags else ""))
+    peak = events.attrs.get("record_peak_slip_rate")
+    if len(events) == 0 and peak is not None and peak < events.attrs["threshold"]:
+        print(f"no sample reached the threshold: the fastest slip rate searched is {peak:.4g} "
+              f"m/s, below {events.attrs['threshold']:.4g} m/s"
+              + (" (--threshold: try a lower one)" if args.threshold is not None else ""),
+              file=sys.stderr)  # fmt: skip
     return 0
 
 

@@ -51,6 +51,13 @@ def test_detect_command(tmp_path, capsys):
     assert "2 events" in capsys.readouterr().out
     ev = read_catalog(out)
     assert ev.n_samples.tolist() == [16, 4]
+    assert "no sample reached" not in capsys.readouterr().err
+    # a threshold above every sample: no event, and the record's fastest slip rate said
+    assert main(["detect", str(run), "--threshold", "2.5", "-o", str(tmp_path / "none.csv")]) == 0
+    text = capsys.readouterr()
+    assert "0 events" in text.out
+    assert "fastest slip rate searched is 1 m/s, below 2.5 m/s" in text.err
+    assert read_catalog(tmp_path / "none.csv").attrs["record_peak_slip_rate"] == 1.0
 
 
 def test_detect_bad_input_is_a_clear_error(tmp_path, capsys):
