@@ -30,12 +30,56 @@ Sections IV–V; ``docs/physics.md`` (fault measurements).
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
 from labquake.data_schema import time_weights
 
 from ._validate import as_float_array, as_scalar, check_choice
+
+# the largest magnitudes of sigma1 and sigma3 this far apart suggest two units (a press's
+# sigma1 / sigma3 stays below about a hundred; MPa beside Pa is a factor 1e6)
+STRESS_RATIO_WARN = 1e4
+
+
+def _fault_angle(theta_deg, stacklevel: int) -> float:
+    """``theta_deg`` checked: in [0, 90] degrees; a warning at or below pi/2 (radians?)."""
+    theta = as_scalar("theta_deg", theta_deg)
+    if not 0.0 <= theta <= 90.0:
+        raise ValueError(
+            f"theta_deg is {theta!r}; expected the fault's angle to the horizontal in degrees, "
+            "0 to 90"
+        )
+    if 0.0 < theta <= 0.5 * math.pi + 1e-12:
+        warnings.warn(
+            f"theta_deg is {theta!r}: a fault at {theta:.3g} degrees to the horizontal, or an "
+            f"angle in radians ({math.degrees(theta):.4g} degrees)? theta_deg is in degrees",
+            UserWarning, stacklevel=stacklevel,
+        )  # fmt: skip
+    return theta
+
+
+def _check_stress_units(sigma1, sigma3) -> None:
+    """DataArrays (or anything with ``attrs``) whose ``units`` differ are refused."""
+    u1 = getattr(sigma1, "attrs", {}).get("units")
+    u3 = getattr(sigma3, "attrs", {}).get("units")
+    if u1 is not None and u3 is not None and str(u1) != str(u3):
+        raise ValueError(
+            f"sigma1 is in {u1!r} and sigma3 in {u3!r}; expected both in the same unit (Pa)"
+        )
+
+
+def _warn_stress_ratio(s1, s3, stacklevel: int) -> None:
+    with np.errstate(invalid="ignore"):
+        a = float(np.nanmax(np.abs(s1))) if np.isfinite(s1).any() else 0.0
+        b = float(np.nanmax(np.abs(s3))) if np.isfinite(s3).any() else 0.0
+    if a > 0.0 and b > 0.0 and max(a / b, b / a) > STRESS_RATIO_WARN:
+        warnings.warn(
+            f"sigma1 reaches {a:.4g} and sigma3 {b:.4g}, a factor {max(a / b, b / a):.3g} "
+            "apart: are they in the same unit (both Pa, or both MPa)?",
+            UserWarning, stacklevel=stacklevel,
+        )  # fmt: skip
 
 
 def fault_stresses(sigma1, sigma3, theta_deg: float = 60.0):
@@ -51,10 +95,29 @@ def fault_stresses(sigma1, sigma3, theta_deg: float = 60.0):
     Returns
     -------
     sigma_n, tau : ndarray
+
+    Raises
+    ------
+    ValueError
+        ``theta_deg`` outside [0, 90], or ``sigma1`` and ``sigma3`` given as DataArrays whose
+        ``units`` attributes differ.
+
+    Warns
+    -----
+    UserWarning
+        ``theta_deg`` at most π/2 (an angle in radians?), or the two stresses' largest
+        magnitudes more than :data:`STRESS_RATIO_WARN` apart (one in MPa, the other in Pa?).
     """
+    return _fault_stresses(sigma1, sigma3, theta_deg, stacklevel=3)
+
+
+def _fault_stresses(sigma1, sigma3, theta_deg, stacklevel):
+    """:func:`fault_stresses`, its warnings ``stacklevel`` frames up (the user's call)."""
+    _check_stress_units(sigma1, sigma3)
     s1 = as_float_array("sigma1", sigma1, ndim=None, allow_nan=True)
     s3 = as_float_array("sigma3", sigma3, ndim=None, allow_nan=True)
-    theta = math.radians(as_scalar("theta_deg", theta_deg))
+    theta = math.radians(_fault_angle(theta_deg, stacklevel + 1))
+    _warn_stress_ratio(s1, s3, stacklevel + 1)
     mean, half = 0.5 * (s1 + s3), 0.5 * (s1 - s3)
     return mean + half * math.cos(2 * theta), half * math.sin(2 * theta)
 
@@ -79,7 +142,7 @@ def friction_apparent(sigma1, sigma3, theta_deg: float = 60.0):
     ValueError
         Where the normal stress on the fault is not compressive (``sigma_n <= 0``).
     """
-    sigma_n, tau = fault_stresses(sigma1, sigma3, theta_deg)
+    sigma_n, tau = _fault_stresses(sigma1, sigma3, theta_deg, stacklevel=3)
     bad = sigma_n <= 0
     if np.any(bad):
         i = np.flatnonzero(np.ravel(bad))[0]

@@ -121,6 +121,10 @@ def test_linear_detrend_removes_a_trend_exactly():
 def test_friction_errors():
     with pytest.raises(ValueError, match="must be compressive"):
         friction_apparent(-1e8, -2e8)
+    with pytest.raises(ValueError, match=r"theta_deg is 120\.0; expected .* in degrees, 0 to 90"):
+        friction_apparent(1e8, 4e7, 120.0)
+    with pytest.raises(ValueError, match=r"theta_deg is -30\.0"):
+        fault_stresses(1e8, 4e7, -30.0)
     with pytest.raises(ValueError, match="expected equal"):
         friction_fault(np.ones(3), np.ones(4))
     with pytest.raises(ValueError, match="x has 2 stations"):
@@ -129,3 +133,29 @@ def test_friction_errors():
         correlation_length(np.ones(4), np.ones(4), [0.0, 1.0, 3.0, 4.0])
     with pytest.raises(ValueError, match=r"x \(station positions"):
         correlation_length(np.ones(4), np.ones(4), None)
+
+
+def test_an_angle_in_radians_or_stresses_in_two_units_are_questioned():
+    """pi/3 given for 60 degrees, sigma1 in Pa beside sigma3 in MPa: warned, pointing at
+    the caller's line; DataArrays whose units differ: refused. A press's real ratios (a
+    hundred) and angles (30 degrees) pass silently."""
+    import warnings
+
+    import xarray as xr
+
+    with pytest.warns(UserWarning, match=r"radians \(60 degrees\)") as rec:
+        friction_apparent(1e8, 4e7, math.pi / 3)
+    assert rec[0].filename == __file__
+    with pytest.warns(UserWarning, match="a factor 3.75e\\+06 apart") as rec:
+        fault_stresses(150e6, 40.0)
+    assert rec[0].filename == __file__
+    with pytest.warns(UserWarning, match="same unit"):
+        friction_apparent([150.0, 160.0], [40e6, 40e6])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert friction_apparent(200e6, 2e6, 30.0) > 0  # (sigma1 / sigma3 = 100)
+        assert friction_apparent(np.array([np.nan, 1e8]), 0.0)[1] > 0  # (unconfined)
+    s1 = xr.DataArray([150.0], attrs={"units": "MPa"})
+    s3 = xr.DataArray([40e6], attrs={"units": "Pa"})
+    with pytest.raises(ValueError, match="sigma1 is in 'MPa' and sigma3 in 'Pa'"):
+        friction_apparent(s1, s3)
