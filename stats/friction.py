@@ -106,7 +106,7 @@ def fault_stresses(sigma1, sigma3, theta_deg: float = 60.0):
     -----
     UserWarning
         ``theta_deg`` at most π/2 (an angle in radians?), or the two stresses' largest
-        magnitudes more than :data:`STRESS_RATIO_WARN` apart (one in MPa, the other in Pa?).
+        magnitudes more than 10⁴ apart (one in MPa, the other in Pa?).
     """
     return _fault_stresses(sigma1, sigma3, theta_deg, stacklevel=3)
 

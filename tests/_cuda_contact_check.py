@@ -305,6 +305,42 @@ def sums() -> dict:
         launches[name] = _same(cpu_v, d_v.copy_to_host())
     out["rigid"] = {"sizes": sizes, "threads": S.THREADS, "bitwise": launches,
                     "reverse_differs": not _same(cpu_v, rev_v)}  # fmt: skip
+    # (4) the servo over servo lists longer than a block, in its proportional range (the
+    # cap unreached: the velocity is the forces' sum) and capped, two block widths
+    servo = {}
+    n_cat = D.N_CAT
+    for n_servo in (1, S.RIGID_THREADS, 2 * S.RIGID_THREADS + 1, 3 * S.THREADS + 5):
+        n_pts = n_servo + 7
+        pts = rng.permutation(n_pts)[:n_servo].astype(np.int64)
+        fcat = rng.normal(size=(n_pts, n_cat, 2)) * 10.0 ** rng.integers(-2, 3, (n_pts, 1, 1))
+        v0 = rng.normal(size=(n_pts, 2))
+        invm = 10.0 ** rng.uniform(-2, 2, n_pts)
+        total = sum(fcat[pts, k, 1].sum() for k in (D.CAT_FEM, D.CAT_VISCOUS, D.CAT_ABSORB,
+                                                        D.CAT_CONTACT))  # fmt: skip
+        for capped in (False, True):
+            params = np.zeros(4)
+            params[D.SERVO_TARGET] = total + 3.0
+            params[D.SERVO_STIFFNESS_TIME] = 7.0
+            params[D.SERVO_CAP] = 0.1 if capped else 10.0  # (|v| about 0.43 uncapped)
+            cpu_v, cpu_w = v0.copy(), rng.normal(size=D.W_N)
+            dev_w0 = cpu_w.copy()
+            D.servo_update(fcat, cpu_v, invm, pts, params, cpu_w)
+            for width in (S.RIGID_THREADS, S.THREADS):
+                d_v, d_w = cuda.to_device(v0), cuda.to_device(dev_w0)
+                S._servo[1, width](halt, fcat, d_v, invm, pts, params, d_w)
+                servo[f"{n_servo}/{'capped' if capped else 'proportional'}/{width}"] = (
+                    _same(cpu_v, d_v.copy_to_host()) and _same(cpu_w, d_w.copy_to_host()))
+            if not capped:  # the forces' order matters: the first block's alone differ
+                first = pts[: S.RIGID_THREADS]
+                f = 0.0
+                for p in first:
+                    f += fcat[p, D.CAT_FEM, 1] + fcat[p, D.CAT_VISCOUS, 1]
+                    f += fcat[p, D.CAT_ABSORB, 1] + fcat[p, D.CAT_CONTACT, 1]
+                v_first = -(params[D.SERVO_TARGET] - f) / params[D.SERVO_STIFFNESS_TIME]
+                servo[f"{n_servo}/uncapped_velocity"] = bool(
+                    abs(cpu_v[pts[0], 1]) < params[D.SERVO_CAP]
+                    and (n_servo <= S.RIGID_THREADS or v_first != cpu_v[pts[0], 1]))
+    out["servo"] = servo
     return out
 
 

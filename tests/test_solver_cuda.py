@@ -136,6 +136,16 @@ def test_rigid_groups_longer_than_a_thread_block_give_the_cpu_bits(simulated):
     assert rigid["reverse_differs"]
 
 
+def test_the_servo_gives_the_cpu_bits_over_lists_longer_than_a_block(simulated):
+    """The device's servo (a thread block reading the servo points' forces and energy
+    changes a block at a time, one thread adding them) sets the velocities and books the
+    boundary work as the CPU's ``servo_update``, bit for bit, for lists of 1 to more than
+    three blocks, two block widths, in its proportional range (where the velocity is the
+    forces' sum, and the first block's forces alone would give another) and capped."""
+    servo = simulated["sums"]["servo"]
+    assert len(servo) == 4 * 5 and all(servo.values()), servo
+
+
 def test_the_device_loop_reads_the_device_once_a_batch_of_steps(simulated):
     """The host reads the device once per batch of queued steps, not once a step; where a
     step must rebuild, the steps queued after it are launched and change nothing (the

@@ -87,7 +87,7 @@ WRITER_SCRIPT = textwrap.dedent(
     from labquake.solver.drivers.fault import FAULT_HISTORY
     w = RunWriter(sys.argv[1], np.linspace(0, 1e-3, 8), {"schema_version": "1",
                   "source": "test", "shear_modulus": 2.7e10, "out_of_plane_width": 1.0},
-                  FAULT_HISTORY, n_grains=3)
+                  FAULT_HISTORY, n_grains=3, compression="gzip")
     t = 0.0
     for k in range(100000):
         times = t + 1e-7 * np.arange(1, 33)
@@ -102,14 +102,18 @@ WRITER_SCRIPT = textwrap.dedent(
 
 
 @pytest.mark.slow
-def test_a_killed_writer_leaves_a_file_readable_up_to_its_last_flush(tmp_path):
+@pytest.mark.parametrize("kill_after", [20, 33, 47])
+def test_a_killed_writer_leaves_a_file_readable_up_to_its_last_flush(tmp_path, kill_after):
+    """SIGKILL while the writer appends: every row flushed before is read back, even with
+    ``compression="gzip"`` asked (only the grain snapshots take it; compressed row chunks,
+    rewritten by each append, were left unreadable by a kill, flushed rows included)."""
     path = tmp_path / "killed.nc"
     proc = subprocess.Popen([sys.executable, "-c", WRITER_SCRIPT, str(path)],
                             stdout=subprocess.PIPE, text=True)  # fmt: skip
     flushed = -1
     for line in proc.stdout:
         flushed = int(line)
-        if flushed >= 20:
+        if flushed >= kill_after:
             os.kill(proc.pid, signal.SIGKILL)
             break
     proc.wait()
@@ -118,11 +122,33 @@ def test_a_killed_writer_leaves_a_file_readable_up_to_its_last_flush(tmp_path):
     rows = ds.sizes["time"]
     assert rows >= 32 * (flushed + 1)  # every flushed block is there
     assert ds.attrs["status"] == "running"
-    np.testing.assert_array_equal(ds.slip_rate.values[: 32 * (flushed + 1), 0],
-                                  np.repeat(np.arange(flushed + 1.0), 32))  # fmt: skip
+    for name in ("slip_rate", "slip", "shear_stress", "normal_stress"):
+        np.testing.assert_array_equal(ds[name].values[: 32 * (flushed + 1), 0],
+                                      np.repeat(np.arange(flushed + 1.0), 32))  # fmt: skip
     h = xr.open_dataset(path, group="history", engine="h5netcdf")
     assert h.sizes["time"] >= flushed + 1
+    np.testing.assert_array_equal(h["time"].values[: flushed + 1] > 0, True)
 
+
+def test_only_the_grain_snapshots_take_the_compression(tmp_path):
+    """The row-appended variables carry no filter whatever ``compression`` says; the grain
+    snapshots carry the one asked."""
+    import h5py
+
+    from labquake.solver.drivers.fault import FAULT_HISTORY
+    from labquake.solver.output.writer import RunWriter
+
+    w = RunWriter(tmp_path / "r.nc", np.linspace(0, 1e-3, 8), {"schema_version": "1"},
+                  FAULT_HISTORY, n_grains=3, compression="gzip",
+                  z=np.linspace(-1, 1, 5))  # fmt: skip
+    w.close("complete")
+    with h5py.File(tmp_path / "r.nc", "r") as f:
+        rows = [f[n] for n in ("slip_rate", "slip", "shear_stress", "normal_stress")]
+        rows += [f["history"][n] for n in FAULT_HISTORY]
+        rows += [f["interface"][n] for n in ("damage_profile", "shear_rate_profile",
+                                             "axial_strain", "mean_slip")]  # fmt: skip
+        assert [d.name for d in rows if d.compression is not None] == []
+        assert {f["grains"][n].compression for n in ("x", "y", "damage")} == {"gzip"}
 
 def _written(path, blocks, grains=True):
     """A run file of ``blocks`` blocks of 32 fault rows (block k holds k), one history row

@@ -155,18 +155,14 @@ class FaultRunner:
         if resume:
             self._restore()
         else:
-            # uncompressed: appending rewrites the last, partial chunk of every variable,
-            # and a SIGKILL in the middle of that write tore gzip chunks, rows before the
-            # checkpoint included ("filter returned failure during read" on resume, 2 of 8
-            # kill tests); an uncompressed chunk is rewritten in place with the same bytes
-            # for those rows, so a kill cannot damage what the checkpoint relies on
+            # (uncompressed, the writer's default: kill-safe up to the last flush, RunWriter)
             # (a checkpoint left beside the file belongs to the run it replaces: resuming
             # from it would cut this one back to that one's rows, so it goes first)
             checkpoint_path(self.out_path).unlink(missing_ok=True)
             self.writer = RunWriter(
                 self.out_path, self.stations.x, self._attrs(), self.history_vars,
                 n_grains=m.n_grains, grain_area=self.grain_area, z=self.profiles.z,
-                grain_vertex_ptr=self.vertex_ptr, compression=None,
+                grain_vertex_ptr=self.vertex_ptr,
             )  # fmt: skip
 
     def _attrs(self):  # the root attributes of the run file

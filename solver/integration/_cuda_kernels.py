@@ -60,9 +60,13 @@ from ._dynamics_kernels import (
     CAT_STRIP,
     CAT_VISCOUS,
     N_LAWS,
+    SERVO_CAP,
     SERVO_EVERY,
+    SERVO_STIFFNESS_TIME,
+    SERVO_TARGET,
     W_ABSORB_REF,
     W_BOND,
+    W_BOUNDARY,
     WORK_BLOCK,
     _displacement_range,
     _drift_range,
@@ -73,11 +77,10 @@ from ._dynamics_kernels import (
     absorb_reference_range,
     kinetic_energy,
     pressure_force,
-    servo_update,
     strip_force,
     update_corner_bounds,
 )
-from ._station_kernels import fault_frame, sample_station
+from ._station_kernels import frame_of_moments, sample_station
 
 __all__ = ["DeviceForces", "DeviceStepper", "owner_incidence"]
 
@@ -551,9 +554,11 @@ def _drift(halt, q, v, dt, n_rows, q2, v2, n_rows2):
         _drift_range(k * ROWS, min((k + 1) * ROWS, n_rows2), _host(q2), _host(v2), dt)
 
 
-# threads of a rigid group's block (:func:`_rigid_row`), and so of the step's close; the
-# simulator runs each thread as a Python thread, so there they are few (and a group of
-# more points than that is read in chunks)
+# threads of a block whose threads read a list a block at a time into shared memory for
+# one thread to add in the CPU's order (a rigid group, :func:`_rigid_row`, and so the
+# step's close; the servo; a station sample's frame and friction); the simulator runs each
+# thread as a Python thread, so there they are few (and a list longer than that is read in
+# chunks)
 RIGID_THREADS = 4 if SIMULATOR else THREADS
 
 
@@ -721,17 +726,110 @@ def _energy_row(halt, body_v, body_invm, point_v, point_invm, acc, out):
 
 @cuda.jit
 def _servo(halt, point_fcat, point_v, point_invm, servo_points, servo_params, work):
-    if cuda.grid(1) == 0 and halt[0] == 0.0:
-        servo_update(_host(point_fcat), _host(point_v), _host(point_invm), _host(servo_points),
-                     _host(servo_params), _host(work))  # fmt: skip
+    """The CPU's ``servo_update`` by one thread block (launched so, at most THREADS
+    threads): the threads read the servo points' forces, then their kinetic-energy
+    changes, a block at a time into shared memory, where one thread adds them in the
+    points' order (the CPU's sums and their bits); then all of them set the velocity."""
+    if halt[0] != 0.0:
+        return
+    t = cuda.threadIdx.x
+    width = cuda.blockDim.x
+    a_s = cuda.shared.array(THREADS, np.float64)
+    b_s = cuda.shared.array(THREADS, np.float64)
+    n = servo_points.shape[0]
+    f = 0.0
+    for base in range(0, n, width):
+        k = base + t
+        if k < n:
+            p = servo_points[k]
+            a_s[t] = point_fcat[p, CAT_FEM, 1] + point_fcat[p, CAT_VISCOUS, 1]
+            b_s[t] = point_fcat[p, CAT_ABSORB, 1] + point_fcat[p, CAT_CONTACT, 1]
+        cuda.syncthreads()
+        if t == 0:
+            for j in range(min(width, n - base)):
+                f += a_s[j]
+                f += b_s[j]
+        cuda.syncthreads()
+    if t == 0:
+        v = -(servo_params[SERVO_TARGET] - f) / servo_params[SERVO_STIFFNESS_TIME]
+        cap = servo_params[SERVO_CAP]
+        a_s[0] = min(max(v, -cap), cap)
+    cuda.syncthreads()
+    v = a_s[0]
+    cuda.syncthreads()  # (every thread has read it before the array is reused)
+    w = work[W_BOUNDARY]
+    for base in range(0, n, width):
+        k = base + t
+        if k < n:
+            p = servo_points[k]
+            m = 1.0 / point_invm[p]
+            a_s[t] = 0.5 * m * (v * v - point_v[p, 1] * point_v[p, 1])
+        cuda.syncthreads()
+        if t == 0:
+            for j in range(min(width, n - base)):
+                w += a_s[j]
+        cuda.syncthreads()
+    if t == 0:
+        work[W_BOUNDARY] = w
+    for k in range(t, n, width):
+        point_v[servo_points[k], 1] = v
 
 
 @cuda.jit
 def _sample_frame(point_q, origin, lower_chain, upper_chain, frame):
-    """The fault frame of a station sample (one thread, the CPU's ``fault_frame``)."""
-    if cuda.grid(1) == 0:
-        theta, tx, ty, nx, ny, first = fault_frame(
-            _host(point_q), _host(origin), _host(lower_chain), _host(upper_chain)
+    """The fault frame of a station sample (the CPU's ``fault_frame``) by one thread block
+    (launched so, at most THREADS threads): the threads read the lower chain's points,
+    then their second moments, a block at a time into shared memory, where one thread adds
+    them in the chain's order (the CPU's sums and their bits)."""
+    t = cuda.threadIdx.x
+    width = cuda.blockDim.x
+    a_s = cuda.shared.array(THREADS, np.float64)
+    b_s = cuda.shared.array(THREADS, np.float64)
+    c_s = cuda.shared.array(THREADS, np.float64)
+    m = lower_chain.shape[0]
+    cx = 0.0
+    cy = 0.0
+    for base in range(0, m, width):
+        i = base + t
+        if i < m:
+            p = lower_chain[i]
+            a_s[t] = point_q[p, 0]
+            b_s[t] = point_q[p, 1]
+        cuda.syncthreads()
+        if t == 0:
+            for j in range(min(width, m - base)):
+                cx += a_s[j]
+                cy += b_s[j]
+        cuda.syncthreads()
+    if t == 0:
+        a_s[0] = cx / m
+        b_s[0] = cy / m
+    cuda.syncthreads()
+    cx = a_s[0]
+    cy = b_s[0]
+    cuda.syncthreads()  # (every thread has read them before the arrays are reused)
+    sxx = 0.0
+    syy = 0.0
+    sxy = 0.0
+    for base in range(0, m, width):
+        i = base + t
+        if i < m:
+            p = lower_chain[i]
+            dx = point_q[p, 0] - cx
+            dy = point_q[p, 1] - cy
+            a_s[t] = dx * dx
+            b_s[t] = dy * dy
+            c_s[t] = dx * dy
+        cuda.syncthreads()
+        if t == 0:
+            for j in range(min(width, m - base)):
+                sxx += a_s[j]
+                syy += b_s[j]
+                sxy += c_s[j]
+        cuda.syncthreads()
+    if t == 0:
+        theta, tx, ty, nx, ny, first = frame_of_moments(
+            sxx, syy, sxy, _host(point_q), _host(origin), _host(upper_chain)
         )
         frame[0] = theta
         frame[1] = tx
@@ -765,14 +863,30 @@ def _sample_each(
 @cuda.jit
 def _sample_close(halt, weights, terms, n_stations, frame, k, time, buf_time, buf_theta,
                   buf_mu, buf_count):  # fmt: skip
-    """The friction's sums in station order (one thread, as ``sample_stations``), the
-    sample's time, angle and friction into row ``k``."""
-    if cuda.grid(1) == 0 and halt[0] == 0.0:
-        num = 0.0
-        den = 0.0
-        for i in range(n_stations):
-            num += weights[i] * terms[i, 0]
-            den += weights[i] * terms[i, 1]
+    """The friction's sums in station order (as ``sample_stations``) by one thread block
+    (launched so, at most THREADS threads): the threads read the stations' weighted
+    stresses a block at a time into shared memory, where one thread adds them (the CPU's
+    sums and their bits); the sample's time, angle and friction into row ``k``."""
+    if halt[0] != 0.0:
+        return
+    t = cuda.threadIdx.x
+    width = cuda.blockDim.x
+    a_s = cuda.shared.array(THREADS, np.float64)
+    b_s = cuda.shared.array(THREADS, np.float64)
+    num = 0.0
+    den = 0.0
+    for base in range(0, n_stations, width):
+        i = base + t
+        if i < n_stations:
+            a_s[t] = weights[i] * terms[i, 0]
+            b_s[t] = weights[i] * terms[i, 1]
+        cuda.syncthreads()
+        if t == 0:
+            for j in range(min(width, n_stations - base)):
+                num += a_s[j]
+                den += b_s[j]
+        cuda.syncthreads()
+    if t == 0:
         buf_time[k] = time
         buf_theta[k] = frame[0]
         buf_mu[k] = num / den if den != 0.0 else np.nan
@@ -1109,8 +1223,8 @@ class DeviceStepper:
                                   state["point_invm"], d.acc, d.energy_out[row])  # fmt: skip
             done = step0 + step + 1
             if d.servo_every > 0 and done % d.servo_every == 0:
-                _servo[1, 1](halt, d.point_fcat, state["point_v"], state["point_invm"],
-                             *d.servo, d.work)  # fmt: skip
+                _servo[1, RIGID_THREADS](halt, d.point_fcat, state["point_v"],
+                                         state["point_invm"], *d.servo, d.work)  # fmt: skip
             full = False
             if d.sample_every > 0 and done % d.sample_every == 0:
                 self._sample(d, k_sample, time0 + (step + 1) * dt)
@@ -1178,7 +1292,8 @@ class DeviceStepper:
         n = lower_a.shape[0]
         frame = f.scratch.get("sample_frame", 6)
         terms = f.scratch.get("sample_terms", max(n, 1), (2,))
-        _sample_frame[1, 1](d.state["point_q"], origin, lower_chain, upper_chain, frame)
+        _sample_frame[1, RIGID_THREADS](d.state["point_q"], origin, lower_chain, upper_chain,
+                                        frame)  # fmt: skip
         _sample_each[_blocks(n), THREADS](
             d.halt, d.state["point_q"], d.state["point_v"], ref_q, origin, lower_a, lower_b,
             lower_xi, upper_chain, upper_j, adj_ptr, adj_tri, adj_w, f.fixed["tri"],
@@ -1186,7 +1301,7 @@ class DeviceStepper:
             bool(self.sim.model.corotational), x[14][k], x[15][k], x[16][k], x[17][k], x[13],
             frame, n, terms,
         )  # fmt: skip
-        _sample_close[1, 1](d.halt, weights, terms, n, frame, k, time, *x[18:22])
+        _sample_close[1, RIGID_THREADS](d.halt, weights, terms, n, frame, k, time, *x[18:22])
 
     # -- the rebuild ------------------------------------------------------------------
     def _rebuild(self, d):

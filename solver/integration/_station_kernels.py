@@ -7,7 +7,7 @@ from numba import njit
 
 from ..continuum._kernels import triangle_stress
 
-__all__ = ["fault_frame", "sample_station", "sample_stations"]
+__all__ = ["fault_frame", "frame_of_moments", "sample_station", "sample_stations"]
 
 
 # _nrt=False: no reference counting of the arrays handed to the inlined station sample for
@@ -59,6 +59,13 @@ def fault_frame(point_q, origin, lower_chain, upper_chain):
         sxx += dx * dx
         syy += dy * dy
         sxy += dx * dy
+    return frame_of_moments(sxx, syy, sxy, point_q, origin, upper_chain)
+
+
+@njit(cache=True, inline="always")
+def frame_of_moments(sxx, syy, sxy, point_q, origin, upper_chain):
+    """:func:`fault_frame` from the lower frontier's second moments about its centroid
+    (shared with the CUDA kernel, which adds the moments by a thread block)."""
     theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
     tx = np.cos(theta)
     ty = np.sin(theta)

@@ -49,7 +49,15 @@ class RunWriter:
     chunk_rows : int
         Rows per HDF5 chunk along the unlimited dimensions.
     compression : str or None
-        ``"gzip"`` (level 1), ``"lzf"`` or None.
+        None (the default), ``"gzip"`` (level 1) or ``"lzf"``: the filter of the ``grains``
+        snapshots' variables, one chunk per snapshot, written once (a process killed while
+        it writes one can leave that snapshot unreadable, not the earlier ones).  The
+        variables that grow by rows (fault, history, interface) are never compressed: each
+        append rewrites their last, partial chunk, and a process killed in the middle of
+        rewriting a compressed chunk leaves it unreadable ("filter returned failure during
+        read"), rows flushed before included; an uncompressed chunk is rewritten in place
+        with the same bytes for those rows, so a kill loses only the rows after the last
+        :meth:`flush`.
     """
 
     @classmethod
@@ -124,7 +132,7 @@ class RunWriter:
                 h5[name].resize(size, axis=0)
 
     def __init__(self, path, x, attrs, history, n_grains=0, grain_area=None, chunk_rows=256,
-                 compression="gzip", z=None, grain_vertex_ptr=None):  # fmt: skip
+                 compression=None, z=None, grain_vertex_ptr=None):  # fmt: skip
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         opts = {}
@@ -144,7 +152,7 @@ class RunWriter:
         xv.attrs.update(units="m", long_name="along-fault position of the station")
         for name, (units, long_name) in FAULT_VARIABLES.items():
             v = f.create_variable(name, ("time", "x"), float,
-                                  chunks=(chunk_rows, max(n, 1)), **opts)  # fmt: skip
+                                  chunks=(chunk_rows, max(n, 1)))  # fmt: skip
             v.attrs.update(units=units, long_name=long_name)
         for key, value in attrs.items():
             f.attrs[key] = value
@@ -153,7 +161,7 @@ class RunWriter:
         self._coord(h, "time", ("time",), "s", "time since the start of the run", chunk_rows)
         self._history = dict(history)
         for name, (units, long_name) in self._history.items():
-            v = h.create_variable(name, ("time",), float, chunks=(chunk_rows,), **opts)
+            v = h.create_variable(name, ("time",), float, chunks=(chunk_rows,))
             v.attrs.update(units=units, long_name=long_name)
         self.n_grains = int(n_grains)
         if self.n_grains:
@@ -203,7 +211,7 @@ class RunWriter:
                 ("mean_slip", ("snapshot",), "m", "mean fault slip at the snapshot"),
             ):  # fmt: skip
                 chunks = (16, self.z.size) if len(dims) == 2 else (16,)
-                v = i.create_variable(name, dims, float, chunks=chunks, **opts)
+                v = i.create_variable(name, dims, float, chunks=chunks)
                 v.attrs.update(units=units, long_name=long_name, coordinates="snapshot_time")
         self.rows = {"fault": 0, "history": 0, "grains": 0, "interface": 0}
         self._layout(f._h5file)
