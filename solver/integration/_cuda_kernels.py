@@ -563,6 +563,23 @@ RIGID_THREADS = 4 if SIMULATOR else THREADS
 
 
 @cuda.jit(device=True)
+def _chunk_sums(x, y, z, a_s, b_s, c_s, count, arrays):
+    """The block's running sums ``x``, ``y`` (and ``z`` when ``arrays`` is 3) plus the
+    first ``count`` entries of ``a_s``, ``b_s`` (``c_s``), each in order, on thread 0, once
+    every thread has written its entry: a barrier on each side, so every thread of the
+    block calls it.  The other threads' sums are left as they were."""
+    cuda.syncthreads()
+    if cuda.threadIdx.x == 0:
+        for j in range(count):
+            x += a_s[j]
+            y += b_s[j]
+            if arrays == 3:
+                z += c_s[j]
+    cuda.syncthreads()
+    return x, y, z
+
+
+@cuda.jit(device=True)
 def _rigid_row(row, group_ptr, group_points, group_free, point_v, point_invm):
     """The CPU's ``rigid_group`` of group ``row // 2`` in direction ``row % 2``, by one
     thread block (call it from every thread of the block, the same ``row``; at most
@@ -589,12 +606,8 @@ def _rigid_row(row, group_ptr, group_points, group_free, point_v, point_invm):
             m = 1.0 / point_invm[p]
             m_s[t] = m
             mv_s[t] = m * point_v[p, d]
-        cuda.syncthreads()
-        if t == 0:
-            for j in range(min(width, k1 - base)):
-                mass += m_s[j]
-                momentum += mv_s[j]
-        cuda.syncthreads()
+        mass, momentum, _ = _chunk_sums(mass, momentum, 0.0, m_s, mv_s, m_s,
+                                        min(width, k1 - base), 2)  # fmt: skip
     if t == 0:
         m_s[0] = momentum / mass
     cuda.syncthreads()
@@ -764,11 +777,8 @@ def _servo(halt, point_fcat, point_v, point_invm, servo_points, servo_params, wo
             p = servo_points[k]
             m = 1.0 / point_invm[p]
             a_s[t] = 0.5 * m * (v * v - point_v[p, 1] * point_v[p, 1])
-        cuda.syncthreads()
-        if t == 0:
-            for j in range(min(width, n - base)):
-                w += a_s[j]
-        cuda.syncthreads()
+            b_s[t] = 0.0
+        w, _, _ = _chunk_sums(w, 0.0, 0.0, a_s, b_s, a_s, min(width, n - base), 2)
     if t == 0:
         work[W_BOUNDARY] = w
     for k in range(t, n, width):
@@ -795,12 +805,7 @@ def _sample_frame(point_q, origin, lower_chain, upper_chain, frame):
             p = lower_chain[i]
             a_s[t] = point_q[p, 0]
             b_s[t] = point_q[p, 1]
-        cuda.syncthreads()
-        if t == 0:
-            for j in range(min(width, m - base)):
-                cx += a_s[j]
-                cy += b_s[j]
-        cuda.syncthreads()
+        cx, cy, _ = _chunk_sums(cx, cy, 0.0, a_s, b_s, c_s, min(width, m - base), 2)
     if t == 0:
         a_s[0] = cx / m
         b_s[0] = cy / m
@@ -820,13 +825,7 @@ def _sample_frame(point_q, origin, lower_chain, upper_chain, frame):
             a_s[t] = dx * dx
             b_s[t] = dy * dy
             c_s[t] = dx * dy
-        cuda.syncthreads()
-        if t == 0:
-            for j in range(min(width, m - base)):
-                sxx += a_s[j]
-                syy += b_s[j]
-                sxy += c_s[j]
-        cuda.syncthreads()
+        sxx, syy, sxy = _chunk_sums(sxx, syy, sxy, a_s, b_s, c_s, min(width, m - base), 3)
     if t == 0:
         theta, tx, ty, nx, ny, first = frame_of_moments(
             sxx, syy, sxy, _host(point_q), _host(origin), _host(upper_chain)
@@ -880,12 +879,8 @@ def _sample_close(halt, weights, terms, n_stations, frame, k, time, buf_time, bu
         if i < n_stations:
             a_s[t] = weights[i] * terms[i, 0]
             b_s[t] = weights[i] * terms[i, 1]
-        cuda.syncthreads()
-        if t == 0:
-            for j in range(min(width, n_stations - base)):
-                num += a_s[j]
-                den += b_s[j]
-        cuda.syncthreads()
+        num, den, _ = _chunk_sums(num, den, 0.0, a_s, b_s, a_s, min(width, n_stations - base),
+                                  2)  # fmt: skip
     if t == 0:
         buf_time[k] = time
         buf_theta[k] = frame[0]
