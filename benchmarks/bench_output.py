@@ -47,7 +47,9 @@ def bench(stations, rows, compression):
         path = Path(tmp) / "run.nc"
         attrs = {"schema_version": "1", "source": "bench", "shear_modulus": 2.71e10,
                  "out_of_plane_width": 1.0}  # fmt: skip
-        w = RunWriter(path, x, attrs, FAULT_HISTORY, compression=compression)
+        # (compressed rows are not kill-safe, RunWriter: measured here for what they save)
+        w = RunWriter(path, x, attrs, FAULT_HISTORY, compression=compression,
+                      compress_rows=compression is not None)  # fmt: skip
         rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         t0 = time.perf_counter()
         written = 0

@@ -131,8 +131,8 @@ def test_a_killed_writer_leaves_a_file_readable_up_to_its_last_flush(tmp_path, k
 
 
 def test_only_the_grain_snapshots_take_the_compression(tmp_path):
-    """The row-appended variables carry no filter whatever ``compression`` says; the grain
-    snapshots carry the one asked."""
+    """The row-appended variables carry no filter whatever ``compression`` says, unless
+    ``compress_rows``; the grain snapshots carry the one asked."""
     import h5py
 
     from labquake.solver.drivers.fault import FAULT_HISTORY
@@ -149,6 +149,12 @@ def test_only_the_grain_snapshots_take_the_compression(tmp_path):
                                              "axial_strain", "mean_slip")]  # fmt: skip
         assert [d.name for d in rows if d.compression is not None] == []
         assert {f["grains"][n].compression for n in ("x", "y", "damage")} == {"gzip"}
+    # asked for (not kill-safe): the rows are compressed too
+    w = RunWriter(tmp_path / "c.nc", np.linspace(0, 1e-3, 8), {"schema_version": "1"},
+                  FAULT_HISTORY, compression="lzf", compress_rows=True)  # fmt: skip
+    w.close("complete")
+    with h5py.File(tmp_path / "c.nc", "r") as f:
+        assert {f[n].compression for n in ("slip_rate", "slip")} == {"lzf"}
 
 def _written(path, blocks, grains=True):
     """A run file of ``blocks`` blocks of 32 fault rows (block k holds k), one history row

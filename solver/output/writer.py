@@ -58,6 +58,10 @@ class RunWriter:
         read"), rows flushed before included; an uncompressed chunk is rewritten in place
         with the same bytes for those rows, so a kill loses only the rows after the last
         :meth:`flush`.
+    compress_rows : bool
+        Compress the row-appended variables with ``compression`` too: a file that is not
+        kill-safe, for a writer that is never killed (``benchmarks/bench_output.py``
+        measures what it saves).
     """
 
     @classmethod
@@ -132,7 +136,7 @@ class RunWriter:
                 h5[name].resize(size, axis=0)
 
     def __init__(self, path, x, attrs, history, n_grains=0, grain_area=None, chunk_rows=256,
-                 compression=None, z=None, grain_vertex_ptr=None):  # fmt: skip
+                 compression=None, z=None, grain_vertex_ptr=None, compress_rows=False):  # fmt: skip
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         opts = {}
@@ -142,6 +146,7 @@ class RunWriter:
             opts = {"compression": "lzf", "shuffle": True}
         elif compression is not None:
             raise ValueError(f"compression is {compression!r}; expected 'gzip', 'lzf' or None")
+        rows_opts = opts if compress_rows else {}
         self._file = h5netcdf.File(self.path, "w")
         f = self._file
         n = int(np.asarray(x).size)
@@ -152,7 +157,7 @@ class RunWriter:
         xv.attrs.update(units="m", long_name="along-fault position of the station")
         for name, (units, long_name) in FAULT_VARIABLES.items():
             v = f.create_variable(name, ("time", "x"), float,
-                                  chunks=(chunk_rows, max(n, 1)))  # fmt: skip
+                                  chunks=(chunk_rows, max(n, 1)), **rows_opts)  # fmt: skip
             v.attrs.update(units=units, long_name=long_name)
         for key, value in attrs.items():
             f.attrs[key] = value
@@ -161,7 +166,7 @@ class RunWriter:
         self._coord(h, "time", ("time",), "s", "time since the start of the run", chunk_rows)
         self._history = dict(history)
         for name, (units, long_name) in self._history.items():
-            v = h.create_variable(name, ("time",), float, chunks=(chunk_rows,))
+            v = h.create_variable(name, ("time",), float, chunks=(chunk_rows,), **rows_opts)
             v.attrs.update(units=units, long_name=long_name)
         self.n_grains = int(n_grains)
         if self.n_grains:
@@ -211,7 +216,7 @@ class RunWriter:
                 ("mean_slip", ("snapshot",), "m", "mean fault slip at the snapshot"),
             ):  # fmt: skip
                 chunks = (16, self.z.size) if len(dims) == 2 else (16,)
-                v = i.create_variable(name, dims, float, chunks=chunks)
+                v = i.create_variable(name, dims, float, chunks=chunks, **rows_opts)
                 v.attrs.update(units=units, long_name=long_name, coordinates="snapshot_time")
         self.rows = {"fault": 0, "history": 0, "grains": 0, "interface": 0}
         self._layout(f._h5file)
