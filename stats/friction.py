@@ -71,9 +71,8 @@ def _check_stress_units(sigma1, sigma3) -> None:
 
 
 def _warn_stress_ratio(s1, s3, stacklevel: int) -> None:
-    with np.errstate(invalid="ignore"):
-        a = float(np.nanmax(np.abs(s1))) if np.isfinite(s1).any() else 0.0
-        b = float(np.nanmax(np.abs(s3))) if np.isfinite(s3).any() else 0.0
+    a = float(np.nanmax(np.abs(s1))) if np.isfinite(s1).any() else 0.0
+    b = float(np.nanmax(np.abs(s3))) if np.isfinite(s3).any() else 0.0
     if a > 0.0 and b > 0.0 and max(a / b, b / a) > STRESS_RATIO_WARN:
         warnings.warn(
             f"sigma1 reaches {a:.4g} and sigma3 {b:.4g}, a factor {max(a / b, b / a):.3g} "

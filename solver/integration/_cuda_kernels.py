@@ -60,10 +60,7 @@ from ._dynamics_kernels import (
     CAT_STRIP,
     CAT_VISCOUS,
     N_LAWS,
-    SERVO_CAP,
     SERVO_EVERY,
-    SERVO_STIFFNESS_TIME,
-    SERVO_TARGET,
     W_ABSORB_REF,
     W_BOND,
     W_BOUNDARY,
@@ -77,6 +74,9 @@ from ._dynamics_kernels import (
     absorb_reference_range,
     kinetic_energy,
     pressure_force,
+    servo_point_force,
+    servo_velocity,
+    servo_work,
     strip_force,
     update_corner_bounds,
 )
@@ -564,15 +564,16 @@ RIGID_THREADS = 4 if SIMULATOR else THREADS
 
 @cuda.jit(device=True)
 def _chunk_sums(x, y, z, a_s, b_s, c_s, count, arrays):
-    """The block's running sums ``x``, ``y`` (and ``z`` when ``arrays`` is 3) plus the
-    first ``count`` entries of ``a_s``, ``b_s`` (``c_s``), each in order, on thread 0, once
-    every thread has written its entry: a barrier on each side, so every thread of the
-    block calls it.  The other threads' sums are left as they were."""
+    """The block's running sums ``x`` (``y`` when ``arrays`` is 2 or more, ``z`` when 3)
+    plus the first ``count`` entries of ``a_s`` (``b_s``, ``c_s``), each in order, on
+    thread 0, once every thread has written its entry: a barrier on each side, so every
+    thread of the block calls it.  The other threads' sums are left as they were."""
     cuda.syncthreads()
     if cuda.threadIdx.x == 0:
         for j in range(count):
             x += a_s[j]
-            y += b_s[j]
+            if arrays >= 2:
+                y += b_s[j]
             if arrays == 3:
                 z += c_s[j]
     cuda.syncthreads()
@@ -754,9 +755,7 @@ def _servo(halt, point_fcat, point_v, point_invm, servo_points, servo_params, wo
     for base in range(0, n, width):
         k = base + t
         if k < n:
-            p = servo_points[k]
-            a_s[t] = point_fcat[p, CAT_FEM, 1] + point_fcat[p, CAT_VISCOUS, 1]
-            b_s[t] = point_fcat[p, CAT_ABSORB, 1] + point_fcat[p, CAT_CONTACT, 1]
+            a_s[t], b_s[t] = servo_point_force(_host(point_fcat), servo_points[k])
         cuda.syncthreads()
         if t == 0:
             for j in range(min(width, n - base)):
@@ -764,9 +763,7 @@ def _servo(halt, point_fcat, point_v, point_invm, servo_points, servo_params, wo
                 f += b_s[j]
         cuda.syncthreads()
     if t == 0:
-        v = -(servo_params[SERVO_TARGET] - f) / servo_params[SERVO_STIFFNESS_TIME]
-        cap = servo_params[SERVO_CAP]
-        a_s[0] = min(max(v, -cap), cap)
+        a_s[0] = servo_velocity(f, _host(servo_params))
     cuda.syncthreads()
     v = a_s[0]
     cuda.syncthreads()  # (every thread has read it before the array is reused)
@@ -774,11 +771,8 @@ def _servo(halt, point_fcat, point_v, point_invm, servo_points, servo_params, wo
     for base in range(0, n, width):
         k = base + t
         if k < n:
-            p = servo_points[k]
-            m = 1.0 / point_invm[p]
-            a_s[t] = 0.5 * m * (v * v - point_v[p, 1] * point_v[p, 1])
-            b_s[t] = 0.0
-        w, _, _ = _chunk_sums(w, 0.0, 0.0, a_s, b_s, a_s, min(width, n - base), 2)
+            a_s[t] = servo_work(_host(point_invm), _host(point_v), servo_points[k], v)
+        w, _, _ = _chunk_sums(w, 0.0, 0.0, a_s, a_s, a_s, min(width, n - base), 1)
     if t == 0:
         work[W_BOUNDARY] = w
     for k in range(t, n, width):

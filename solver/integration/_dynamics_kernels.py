@@ -827,17 +827,39 @@ def servo_update(point_fcat, point_v, point_invm, servo_points, servo_params, wo
     kinetic energy the change adds counts as boundary work, as for any set velocity."""
     f = 0.0
     for k in range(servo_points.shape[0]):
-        p = servo_points[k]
-        f += point_fcat[p, CAT_FEM, 1] + point_fcat[p, CAT_VISCOUS, 1]
-        f += point_fcat[p, CAT_ABSORB, 1] + point_fcat[p, CAT_CONTACT, 1]
-    v = -(servo_params[SERVO_TARGET] - f) / servo_params[SERVO_STIFFNESS_TIME]
-    cap = servo_params[SERVO_CAP]
-    v = min(max(v, -cap), cap)
+        a, b = servo_point_force(point_fcat, servo_points[k])
+        f += a
+        f += b
+    v = servo_velocity(f, servo_params)
     for k in range(servo_points.shape[0]):
         p = servo_points[k]
-        m = 1.0 / point_invm[p]
-        work[W_BOUNDARY] += 0.5 * m * (v * v - point_v[p, 1] * point_v[p, 1])
+        work[W_BOUNDARY] += servo_work(point_invm, point_v, p, v)
         point_v[p, 1] = v
+
+
+@njit(cache=True, inline="always")
+def servo_point_force(point_fcat, p):
+    """Servo point ``p``'s y force from the body, in two partial sums (elastic and
+    viscous, absorbing and contact: :func:`servo_update` adds them in this order; shared
+    with the CUDA kernel)."""
+    return (point_fcat[p, CAT_FEM, 1] + point_fcat[p, CAT_VISCOUS, 1],
+            point_fcat[p, CAT_ABSORB, 1] + point_fcat[p, CAT_CONTACT, 1])  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def servo_velocity(f, servo_params):
+    """The servo's velocity for the y force ``f`` on its points (:func:`servo_update`)."""
+    v = -(servo_params[SERVO_TARGET] - f) / servo_params[SERVO_STIFFNESS_TIME]
+    cap = servo_params[SERVO_CAP]
+    return min(max(v, -cap), cap)
+
+
+@njit(cache=True, inline="always")
+def servo_work(point_invm, point_v, p, v):
+    """The boundary work of setting point ``p``'s y velocity to ``v``: its kinetic
+    energy's change (:func:`servo_update`)."""
+    m = 1.0 / point_invm[p]
+    return 0.5 * m * (v * v - point_v[p, 1] * point_v[p, 1])
 
 
 @njit(cache=True)
