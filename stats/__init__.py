@@ -40,8 +40,10 @@ if TYPE_CHECKING:  # the exports, imported on first use (labquake/_lazy.py)
         BValue,
         b_value,
         bin_magnitudes,
+        binned_std,
         check_binned,
         fmd,
+        shi_bolt_ratio,
         shi_bolt_std,
         simulate_magnitudes,
     )

@@ -38,6 +38,7 @@ Mizrahi, L., Nandan, S. & Wiemer, S. (2021), SRL 92(4), 2333–2342 (KS for Mc).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -152,12 +153,15 @@ def ks_test_gr(
     mc, delta_m : float
         Lowest bin centre and bin width (``delta_m = 0``: continuous magnitudes).
     b : float
-        b-value of the null hypothesis (with ``refit``: estimated on each sample).
+        b-value of the null hypothesis: the law the synthetic samples are drawn from and,
+        without ``refit``, the law every distance is measured from.
     n_sim : int, optional
         Number of synthetic samples for the p-value.
     refit : bool, optional
-        Re-estimate b (classic estimator) on every synthetic sample (Lilliefors test).
-        Without it, and with ``delta_m = 0``, the p-value is the exact Kolmogorov one.
+        Lilliefors test: the observed sample's distance and every synthetic sample's are
+        measured from the classic b fitted to that sample, so the two are alike whatever
+        ``b`` is (a known ``b`` then only sets the synthetic samples' law).  Without it,
+        and with ``delta_m = 0``, the p-value is the exact Kolmogorov one.
     seed : int or numpy.random.Generator, optional
 
     Returns
@@ -182,7 +186,9 @@ def ks_test_gr(
     n_bins = max(int(k.max()) + 1, math.ceil(math.log(n * n_sim * 1e3) / (beta * delta_m)))
     kk = np.arange(n_bins)
     observed = np.bincount(k, minlength=n_bins)
-    d_obs = float(np.max(np.abs(np.cumsum(observed) / n - (1.0 - q ** (kk + 1)))))
+    # with refit, the observed sample's own classic fit, as each synthetic sample's below
+    q_obs = (k.mean() / (1.0 + k.mean())) if refit else q
+    d_obs = float(np.max(np.abs(np.cumsum(observed) / n - (1.0 - q_obs ** (kk + 1)))))
     probs = (1.0 - q) * q**kk
     probs[-1] = q ** (n_bins - 1)  # the tail beyond the last bin is lumped into it
     exceed = 0
@@ -211,9 +217,12 @@ def _ks_continuous(excess, beta, n_sim, refit, rng):
         i = np.arange(1, n + 1)
         return np.maximum(np.max(i / n - cdf, axis=-1), np.max(cdf - (i - 1) / n, axis=-1))
 
-    d_obs = float(distance(excess, beta))
     if not refit:
+        d_obs = float(distance(excess, beta))
         return float(sps.kstwo.sf(d_obs, n)), d_obs
+    if not excess.mean() > 0:
+        raise ValueError(f"all {n} magnitudes equal mc: no b-value to refit")
+    d_obs = float(distance(excess, 1.0 / excess.mean()))  # (its own fit, as each sample's)
     exceed = 0
     chunk = max(1, int(2e6 // n))
     for start in range(0, n_sim, chunk):
@@ -308,7 +317,9 @@ def mc_b_stability_scan(
 
     def estimate(mc):
         try:
-            return b_value(m, mc, delta_m, method, min_events=min_events, warn_below=0)
+            with warnings.catch_warnings():  # (the criterion is defined on Shi & Bolt's
+                warnings.simplefilter("ignore", UserWarning)  # error, coarse bins or not)
+                return b_value(m, mc, delta_m, method, min_events=min_events, warn_below=0)
         except ValueError:
             return None
 

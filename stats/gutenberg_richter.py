@@ -18,8 +18,8 @@ binned to a grid of width :math:`\delta` (``delta_m``) whose lowest complete bin
         d_i = m_{i+1} - m_i \ge d_{mc} - \delta/2 \text{ with } m_c \to d_{mc}
 
 The classic estimator is the exact maximum-likelihood estimator for binned magnitudes:
-binned exponential magnitudes are geometric in the bin index.  The standard error is that
-of Shi & Bolt (1982),
+binned exponential magnitudes are geometric in the bin index.  The standard error is by
+default that of Shi & Bolt (1982),
 
 .. math::
 
@@ -30,6 +30,19 @@ with :math:`n = \sum w_i` (the number of events without weights); for b-positive
 :math:`m_i` are the retained differences.  These definitions, the filtering and the
 handling of ``dmc`` and weights follow SeismoStats (v1.0), so the same input gives the same
 numbers.
+
+Shi & Bolt treat the magnitudes as continuous.  Binned, the classic estimate's asymptotic
+error is that of the geometric law's maximum-likelihood estimate (``std_method="binned"``,
+the error :func:`~labquake.stats.b_weichert` gives on one period),
+
+.. math::
+
+    \sigma_b = \frac{1 - q}{\ln 10 \; \delta \sqrt{n q}}, \qquad q = 10^{-\hat b \delta},
+
+which Shi & Bolt's underestimates by the factor :math:`(\beta\delta)^2 q / (1 - q)^2`:
+under 1 % at :math:`b = 1, \delta = 0.1`, 11 % at :math:`b = 1, \delta = 0.5`, 21 % at
+:math:`b = 1.5, \delta = 0.5`.  :func:`b_value` warns where that factor is below 0.9
+(:func:`shi_bolt_ratio`).
 
 References
 ----------
@@ -51,6 +64,9 @@ import numpy as np
 from ._validate import as_float_array, as_scalar, check_choice, rng_from
 
 METHODS = ("classic", "utsu", "positive")
+STD_METHODS = ("shi_bolt", "binned")  # b_value(std_method=...)
+# b_value warns where Shi & Bolt's error is below the binned law's by more than this factor
+SHI_BOLT_WARN = 0.9
 LN10 = math.log(10.0)
 # fewer events than this give a b-value that is noise: its standard error b/sqrt(n) is 0.3
 # at n = 10 (b_value warns; labquake.stats.catalogue_b_value gives none)
@@ -82,9 +98,9 @@ class BValue:
     b : float
         The b-value.
     std : float
-        Shi & Bolt (1982) standard error of ``b``; for ``"more_positive"`` the bootstrap
-        error (its differences share partners, so Shi & Bolt underestimates the spread:
-        :func:`~labquake.stats.b_more_positive`).
+        Standard error of ``b``: Shi & Bolt's (1982), or the binned law's (``std_method``);
+        for ``"more_positive"`` the bootstrap error (its differences share partners, so
+        Shi & Bolt underestimates the spread: :func:`~labquake.stats.b_more_positive`).
     n : int
         Number of magnitudes (for ``"positive"`` and ``"more_positive"``: of differences)
         used.
@@ -94,6 +110,8 @@ class BValue:
         Completeness magnitude (centre of the lowest bin) and bin width used.
     std_bootstrap : float
         Bootstrap standard error (NaN unless requested with ``n_bootstrap``).
+    std_method : str
+        How ``std`` was found: ``"shi_bolt"``, ``"binned"`` or ``"bootstrap"``.
     """
 
     b: float
@@ -103,6 +121,7 @@ class BValue:
     mc: float = math.nan
     delta_m: float = math.nan
     std_bootstrap: float = math.nan
+    std_method: str = "shi_bolt"
 
     @property
     def beta(self) -> float:
@@ -204,6 +223,7 @@ def b_value(
     min_events: int = 2,
     binning_tolerance: float = 1e-8,
     warn_below: int = MIN_EVENTS_B,
+    std_method: str = "shi_bolt",
 ) -> BValue:
     """Estimate the Gutenberg–Richter b-value of binned magnitudes.
 
@@ -239,19 +259,33 @@ def b_value(
         Warn (``UserWarning``) when the estimate uses fewer magnitudes (differences) than
         this (default :data:`MIN_EVENTS_B` = 10: a b-value of fewer events is noise); 0
         never warns.
+    std_method : {"shi_bolt", "binned"}
+        The standard error: Shi & Bolt's (SeismoStats' convention; it treats the
+        magnitudes as continuous), or the asymptotic error of the maximum-likelihood
+        estimate of binned magnitudes (``"classic"`` and ``"positive"`` only; Aki's
+        ``b / sqrt(n)`` for ``delta_m = 0``).  With ``"shi_bolt"`` a ``UserWarning`` says
+        when the bins are coarse enough that it is more than 10 % below the binned one.
 
     Returns
     -------
     BValue
-        ``b``, ``std`` (Shi & Bolt), ``n`` and the settings used.
+        ``b``, ``std``, ``n`` and the settings used.
 
     Raises
     ------
     ValueError
         Unknown method, magnitudes or ``mc`` off the binning grid, fewer than
-        ``min_events`` usable events, or all events in the lowest bin (b unbounded).
+        ``min_events`` usable events, or all events in the lowest bin (b unbounded, for
+        every method: Utsu's finite value there, ``2 / (delta_m ln 10)``, is the bin
+        width's, not the catalogue's).
     """
     method = check_choice("method", method, METHODS)
+    std_method = check_choice("std_method", std_method, STD_METHODS)
+    if std_method == "binned" and method == "utsu":
+        raise ValueError(
+            "std_method='binned' is the error of the maximum-likelihood estimates "
+            "(method 'classic' or 'positive'); Utsu's approximation takes 'shi_bolt'"
+        )
     m = as_float_array("magnitudes", magnitudes, allow_nan=True, decimal=True)
     mc = as_scalar("mc", mc)
     delta_m = as_scalar("delta_m", delta_m, minimum=0.0)
@@ -283,7 +317,7 @@ def b_value(
         )
     mean, _, total = _mean_and_spread(sample, w)
     excess = mean - d_mc
-    if method != "utsu" and not excess > binning_tolerance:
+    if not excess > binning_tolerance:
         ref = "dmc" if method == "positive" else "mc"
         raise ValueError(
             f"all {n} {what} are in the lowest bin (mean - {ref} = {excess:.3g}): the b-value "
@@ -293,11 +327,45 @@ def b_value(
         raise ValueError(f"the total weight of the {n} {what} is {total}; need more than 1")
     b = float(_beta_from_mean(excess, delta_m, method)) / LN10
     std = shi_bolt_std(sample, b, w)
+    if method != "utsu":
+        if std_method == "binned":
+            std = binned_std(b, delta_m, total)
+        elif delta_m > 0 and (ratio := shi_bolt_ratio(b, delta_m)) < SHI_BOLT_WARN:
+            warnings.warn(
+                f"b_value: at b = {b:.3g} and delta_m = {delta_m:g} Shi & Bolt's error (the "
+                f"default std, for continuous magnitudes) is {1 - ratio:.0%} below the binned "
+                "law's; std_method='binned' gives the latter",
+                UserWarning,
+                stacklevel=2,
+            )
     warn_few_events("b_value", b, std, n, what, warn_below)
     std_boot = math.nan
     if n_bootstrap:
         std_boot = _bootstrap_std(sample, w, d_mc, delta_m, method, int(n_bootstrap), seed)
-    return BValue(b, std, n, method, mc, delta_m, std_boot)
+    return BValue(b, std, n, method, mc, delta_m, std_boot, std_method)
+
+
+def shi_bolt_ratio(b: float, delta_m: float) -> float:
+    """Shi & Bolt's standard error over the binned law's (:func:`binned_std`) for a
+    Gutenberg–Richter sample of b-value ``b`` binned to ``delta_m``, in the limit of many
+    events: :math:`(\\beta\\delta)^2 q / (1 - q)^2`, 1 for ``delta_m = 0``."""
+    x = b * LN10 * delta_m
+    if x == 0:
+        return 1.0
+    return x * x * math.exp(-x) / math.expm1(-x) ** 2
+
+
+def binned_std(b: float, delta_m: float, n: float) -> float:
+    """Asymptotic standard error of the maximum-likelihood b-value of ``n`` magnitudes
+    binned to ``delta_m`` (geometric bin indices, :math:`q = 10^{-b\\delta}`):
+    :math:`(1 - q) / (\\ln 10 \\, \\delta \\sqrt{n q})`, and Aki's :math:`b / \\sqrt n`
+    for ``delta_m = 0``, its limit.  ``n`` may be a total weight."""
+    if n <= 0:
+        raise ValueError(f"binned_std needs a positive number of events; got {n}")
+    if delta_m == 0:
+        return b / math.sqrt(n)
+    q = math.exp(-b * LN10 * delta_m)
+    return -math.expm1(-b * LN10 * delta_m) / (LN10 * delta_m * math.sqrt(n * q))
 
 
 def _positive_differences(m, keep, w, times, delta_m, dmc, tol):

@@ -256,7 +256,10 @@ class GrowthFit:
     intercept : float
         Value at ``x = 0``.
     start, stop : int
-        The fitted samples are ``start:stop`` of the (finite) series.
+        The first fitted sample and one past the last, in the (finite) series.  On the
+        mature stage every sample between them is fitted; with a window, those inside it
+        (a series whose ``x`` turns back, as the axial strain does when a slip unloads the
+        sample, can hold samples between them outside the window).
     x_start, x_end : float
         The fitted range of ``x``.
     n : int
@@ -339,10 +342,11 @@ def linear_growth(x, y, *, window=None, min_points: int = 5) -> GrowthFit:
     Parameters
     ----------
     x, y : array_like of shape (n,)
-        The series (e.g. axial strain and damage thickness); NaN samples are dropped.
+        The series in time order (e.g. axial strain and damage thickness); NaN samples
+        are dropped.  The mature stage is the series' last run of samples, in this order.
     window : (float, float), optional
-        Fit the samples with ``window[0] <= x <= window[1]``; default: the mature stage
-        found by :func:`mature_stage`.
+        Fit the samples with ``window[0] <= x <= window[1]``, wherever they are in the
+        series; default: the mature stage found by :func:`mature_stage`.
     min_points : int, optional
         Fewest samples fitted.
 
@@ -355,6 +359,7 @@ def linear_growth(x, y, *, window=None, min_points: int = 5) -> GrowthFit:
     x, y = x[ok], y[ok]
     if window is None:
         start, stop = mature_stage(x, y, min_points=min_points), x.size
+        fitted = slice(start, stop)
     else:
         lo, hi = (as_scalar("window[0]", window[0]), as_scalar("window[1]", window[1]))
         inside = np.flatnonzero((x >= lo) & (x <= hi))
@@ -362,17 +367,18 @@ def linear_growth(x, y, *, window=None, min_points: int = 5) -> GrowthFit:
             raise ValueError(
                 f"window {lo:g}..{hi:g} holds {inside.size} samples; need {max(2, min_points)}"
             )
-        start, stop = int(inside[0]), int(inside[-1]) + 1
-    xs, ys = x[start:stop], y[start:stop]
+        start, stop, fitted = int(inside[0]), int(inside[-1]) + 1, inside
+    xs, ys = x[fitted], y[fitted]
     if np.ptp(xs) == 0:
         raise ValueError("x does not vary over the fitted stage; no growth rate exists")
     if np.ptp(ys) == 0:
         # a saturated band (T_D the whole layer): exactly no growth, not rounding residue
         # (the least-squares slope of a constant came out as 1e-33)
-        return GrowthFit(0.0, 0.0, float(ys[0]), start, stop, float(xs[0]), float(xs[-1]),
+        return GrowthFit(0.0, 0.0, float(ys[0]), start, stop, float(xs.min()), float(xs.max()),
                          xs.size)  # fmt: skip
     rate, err, intercept = _line(xs, ys)
-    return GrowthFit(rate, err, intercept, start, stop, float(xs[0]), float(xs[-1]), xs.size)
+    return GrowthFit(rate, err, intercept, start, stop, float(xs.min()), float(xs.max()),
+                     xs.size)  # fmt: skip
 
 
 def _series(source, column, x_column):

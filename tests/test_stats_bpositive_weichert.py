@@ -287,6 +287,9 @@ def test_weichert_one_completeness_equals_classic(b, mc, delta_m):
     # the Fisher-information error of the geometric law, 1/sqrt(n var_beta(m))
     q = math.exp(-one.beta * delta_m)
     assert one.std_beta == pytest.approx((1 - q) / (delta_m * math.sqrt(m.size * q)), rel=1e-10)
+    # and b_value's binned error is that one
+    binned = b_value(m, mc, delta_m, std_method="binned")
+    assert binned.std == pytest.approx(one.std, rel=1e-10) and binned.std_method == "binned"
 
 
 @pytest.mark.parametrize(

@@ -98,15 +98,20 @@ def test_ks_continuous_is_the_exact_kolmogorov_test():
     assert p == pytest.approx(ref.pvalue, rel=1e-9)
 
 
-@pytest.mark.parametrize("refit", [True, False])
-def test_ks_p_values_are_calibrated(refit):
+@pytest.mark.parametrize("refit, b_from, delta_m", [
+    (True, "data", 0.1), (False, "data", 0.1),
+    # a known b with refit: the observed distance is measured from the sample's own fit as
+    # every synthetic one is (measured from the known b instead, 27 % were rejected)
+    (True, "truth", 0.1), (True, "truth", 0.0),
+])  # fmt: skip
+def test_ks_p_values_are_calibrated(refit, b_from, delta_m):
     """Under the null the refit (Lilliefors) p-value is uniform; without refit conservative."""
     rng = np.random.default_rng(7)
     ps = []
     for _ in range(200):
-        m = simulate_magnitudes(200, 1.0, 1.0, 0.1, seed=rng)
-        b = b_value(m, 1.0, 0.1).b
-        ps.append(ks_test_gr(m, 1.0, 0.1, b, n_sim=500, refit=refit, seed=rng)[0])
+        m = simulate_magnitudes(200, 1.0, 1.0, delta_m, seed=rng)
+        b = b_value(m, 1.0, delta_m).b if b_from == "data" else 1.0
+        ps.append(ks_test_gr(m, 1.0, delta_m, b, n_sim=500, refit=refit, seed=rng)[0])
     rejected = np.mean(np.asarray(ps) < 0.1)
     if refit:
         assert 0.05 <= rejected <= 0.16  # 0.1 +- 2.5 binomial sd

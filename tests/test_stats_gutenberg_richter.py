@@ -11,6 +11,7 @@ from labquake.stats import (
     bin_magnitudes,
     fmd,
     mc_maxc,
+    shi_bolt_ratio,
     shi_bolt_std,
     simulate_magnitudes,
 )
@@ -196,3 +197,47 @@ def test_float32_binned_magnitudes_stay_on_their_grid():
     m32 = b_value(m.astype(np.float32), 1.0, 0.1)
     assert m32.b == pytest.approx(m64.b, rel=1e-12) and m32.n == m64.n
     assert mc_maxc(m.astype(np.float32), 0.1) == pytest.approx(mc_maxc(m, 0.1), abs=1e-12)
+
+
+def test_the_binned_error_covers_coarse_bins_where_shi_bolt_does_not():
+    """b = 1.5 in bins of 0.5: Shi & Bolt's error, for continuous magnitudes, is 21 % below
+    the binned law's (shi_bolt_ratio), and its ±2σ interval covers the truth 88 % of the
+    time; the binned law's (std_method="binned") covers it 95 % of the time.  1000
+    catalogues of 2000 events: the binomial sd of a 95 % coverage is 0.7 %."""
+    b, mc, dm, n = 1.5, 1.0, 0.5, 2000
+    rng = np.random.default_rng(11)
+    hit = {"binned": 0, "shi_bolt": 0}
+    for _ in range(1000):
+        m = simulate_magnitudes(n, b, mc, dm, seed=rng)
+        fit = b_value(m, mc, dm, std_method="binned")
+        hit["binned"] += abs(fit.b - b) <= 2 * fit.std
+        with pytest.warns(UserWarning, match=r"Shi & Bolt's error .* is \d+% below the binned"):
+            sb = b_value(m, mc, dm)
+        assert sb.b == fit.b and sb.std_method == "shi_bolt"
+        hit["shi_bolt"] += abs(sb.b - b) <= 2 * sb.std
+    assert 0.935 <= hit["binned"] / 1000 <= 0.965
+    assert hit["shi_bolt"] / 1000 < 0.91
+    assert shi_bolt_ratio(b, dm) == pytest.approx(0.7846, abs=1e-4)
+    assert shi_bolt_ratio(1.0, 0.1) > 0.99 and shi_bolt_ratio(1.0, 0.0) == 1.0
+    # fine bins: the two errors agree to under 1 % in the limit, and Shi & Bolt's stays
+    # the default (SeismoStats' convention) without a warning (the suite makes one an
+    # error); on one sample they differ by the spread's own noise, ~3 % at n = 2000
+    m = simulate_magnitudes(n, 1.0, mc, 0.1, seed=rng)
+    a, c = b_value(m, mc, 0.1), b_value(m, mc, 0.1, std_method="binned")
+    assert a.std == pytest.approx(c.std, rel=0.1)
+    # continuous magnitudes: Aki's b / sqrt(n)
+    m = simulate_magnitudes(n, 1.0, mc, 0.0, seed=rng)
+    c = b_value(m, mc, 0.0, std_method="binned")
+    assert c.std == pytest.approx(c.b / math.sqrt(n), rel=1e-12)
+    with pytest.raises(ValueError, match="std_method='binned' is the error of the maximum"):
+        b_value(m, mc, 0.0, "utsu", std_method="binned")
+    with pytest.raises(ValueError, match="std_method must be one of"):
+        b_value(m, mc, 0.0, std_method="aki")
+
+
+@pytest.mark.parametrize("method", ["classic", "utsu"])
+def test_every_event_in_the_lowest_bin_has_no_b_value_whatever_the_method(method):
+    """Utsu's formula gives 2 / (delta_m ln 10) = 8.69 there, with a zero error: the bin
+    width's number, not the catalogue's."""
+    with pytest.raises(ValueError, match="all 50 magnitudes are in the lowest bin"):
+        b_value(np.full(50, 1.0), 1.0, 0.1, method)

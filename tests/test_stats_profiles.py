@@ -195,3 +195,17 @@ def test_a_shear_fraction_above_one_is_refused(fraction):
     with pytest.raises(ValueError, match=r"fraction must be a fraction of the maximum shear "
                        r"rate in \(0, 1\]"):  # fmt: skip
         shear_thickness(np.exp(-((z / 5e-5) ** 2)), z, fraction=fraction)
+
+
+def test_a_window_fits_only_its_samples_where_the_strain_turns_back():
+    """A slip unloads the sample: the axial strain turns back, and a later sample lies
+    below the window's start.  The window fits only the samples inside it (its docstring),
+    not every sample between its first and last: here one sample of the unloading, at
+    2.5e-3 with a damage spike, falls between them."""
+    x = np.array([0, 1, 2, 3, 4, 5, 2.5, 3, 4, 5, 6, 7]) * 1e-3
+    y = 2.0 * x + 1e-5
+    y[6] = 50e-5  # (outside the window: must not enter the fit)
+    fit = linear_growth(x, y, window=(3e-3, 7e-3))
+    assert fit.n == 8 and (fit.start, fit.stop) == (3, 12)
+    assert fit.rate == pytest.approx(2.0, rel=1e-12)
+    assert (fit.x_start, fit.x_end) == (3e-3, 7e-3)
