@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from labquake.data_schema.catalog import column_units
+from labquake.data_schema.catalog_io import in_schema_units
 
 from ._quakeml_schema import (
     _CATALOG_DESCRIPTION,
@@ -86,6 +87,7 @@ def to_obspy(events: pd.DataFrame, attrs=None):
         with one resource identifier, or a column named as another namespace's custom
         element of the event it is written into.
     """
+    events = in_schema_units(events, "to_obspy")
     kept = _kept(events, attrs)
     prep = _prepare(events, attrs, "to_obspy")
     if kept is not None:

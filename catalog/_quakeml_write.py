@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from labquake._paths import partial_path
+from labquake.data_schema.catalog_io import in_schema_units
 
 from ._quakeml_schema import (
     _BED_NS,
@@ -429,7 +430,7 @@ def refuse_invalid(events: pd.DataFrame, attrs=None) -> None:
     raise for the table's own resource identifiers or origin positions, without writing
     anything: a command checks its input with it before its work.  (The identifiers of a
     kept catalogue's other objects are found when the file is written.)"""
-    _Writer(events, attrs, strict=True)
+    _Writer(in_schema_units(events, "write_quakeml"), attrs, strict=True)
 
 
 def _unvalidated_warning(writer: _Writer, kept_bad=()) -> str | None:
@@ -677,6 +678,7 @@ def write_quakeml(events: pd.DataFrame, path, attrs=None, validate=True) -> Path
     if validate not in (True, False, "relaxng"):
         raise ValueError(f"write_quakeml: validate={validate!r}; expected True, False or 'relaxng'")
     path = Path(path)
+    events = in_schema_units(events, "write_quakeml")
     kept = _kept(events, attrs)
     if kept is not None:  # refused after the merge, which finds the kept objects' ids
         return _write_kept(events, attrs, kept, _Writer(events, attrs, strict=False), path,

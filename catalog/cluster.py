@@ -31,7 +31,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from labquake.data_schema import column_units
+from labquake.data_schema import column_units, in_schema_units
+from labquake.data_schema.catalog import check_rows
 
 from . import _cluster_kernels as _k
 from . import _cluster_map_kernels as _mk
@@ -743,6 +744,9 @@ def cluster_events(
     unknown = set(window_options) - set(WINDOW_OPTIONS)
     if unknown:
         raise TypeError(f"cluster_events: unknown option(s) {sorted(unknown)}")
+    # the ids name parents: one row each; the times and positions in seconds and metres
+    check_rows(events, where="cluster_events: ")
+    events = in_schema_units(events, "cluster_events")
     n = len(events)
     used = resolve_distance(events.columns, distance)
     on_map = used in MAP_DISTANCES

@@ -505,7 +505,10 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
     UserWarning
         When more samples slip faster than ``threshold`` in the negative sense than the
         events hold: the slip rate's sign is opposite to the convention (positive in the
-        sense of loading), and events are detected in that sense only.
+        sense of loading), and events are detected in that sense only.  When the run
+        file's ``status`` is not ``"complete"`` (a run still being written or killed, one
+        stopped to be resumed, one that failed): the catalogue is of its record so far,
+        and ``attrs["run_status"]`` says so in every file written from it.
     """
     block_rows = options.get("block_rows")
     opts = _resolve_options(threshold, threshold_off, options)
@@ -520,6 +523,8 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
     G = float(ds.attrs["shear_modulus"])
     W = float(ds.attrs["out_of_plane_width"])
     t = np.asarray(ds["time"].values, np.float64)
+    status = ds.attrs.get("status")
+    _warn_unfinished(status, t)
     x = np.asarray(ds["x"].values, np.float64)
     for key, limit, what in (("merge_samples", t.size, "samples"), ("merge_stations", x.size,
                                                                      "stations")):  # fmt: skip
@@ -567,10 +572,34 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
             f"of slip dx, with out_of_plane_width = {W:g} m",
             "time_origin": str(ds.attrs.get("time_origin", DEFAULT_TIME_ORIGIN)),
             "source": str(ds.attrs.get("source", "")),
+            **({} if status is None else {"run_status": str(status)}),
             "schema_version": "1",
         }
     )
     return events
+
+
+def _warn_unfinished(status, t: np.ndarray) -> None:
+    """The warning of a catalogue made from a run file that is not complete."""
+    if status is None or str(status) == "complete":
+        return
+    status = str(status)
+    end = f"t = {t[-1]:.6g} s" if t.size else "its first sample"
+    if status == "running":
+        why = ("a run still being written, or one whose writer was killed: "
+               "`labquake simulate --resume RUN` continues it")  # fmt: skip
+    elif status == "stopped":
+        why = "a run stopped to be resumed: `labquake simulate --resume RUN` continues it"
+    elif status.startswith("failed"):
+        why = "a run that failed; the events near its end may be the failure's"
+    else:
+        why = "not one the contract knows: running, stopped, complete or failed: <reason>"
+    warnings.warn(
+        f"the run file's status is {status!r} ({why}): the catalogue covers its record up "
+        f"to {end} only, and attrs['run_status'] says so",
+        UserWarning,
+        stacklevel=3,
+    )
 
 
 def p_wave_speed(attrs) -> float | None:

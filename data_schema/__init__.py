@@ -19,7 +19,7 @@ from .catalog import (
     empty_catalog,
     validate_catalog,
 )
-from .catalog_io import read_catalog, write_catalog
+from .catalog_io import in_schema_units, read_catalog, write_catalog
 from .errors import SchemaError
 from .run import (
     DEFAULT_TIME_ORIGIN,
@@ -52,6 +52,7 @@ __all__ = [
     "Var",
     "column_units",
     "empty_catalog",
+    "in_schema_units",
     "open_run",
     "open_run_tree",
     "parse_time_origin",

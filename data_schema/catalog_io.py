@@ -12,6 +12,7 @@ values.  Parquet keeps the same JSON under the file's key-value metadata ``labqu
 
 from __future__ import annotations
 
+import copy
 import json
 import warnings
 from pathlib import Path
@@ -210,7 +211,35 @@ def _refuse_joined(body: str, header: str, first: int, name: str) -> None:
     )
 
 
-def _to_schema_units(events: pd.DataFrame, declared: dict, name: str) -> None:
+def in_schema_units(events: pd.DataFrame, who: str) -> pd.DataFrame:
+    """``events`` with every schema column in the schema's unit, for a function ``who``
+    that computes with them: the table itself when its ``attrs["units"]`` declares no
+    other unit for them, else a converted copy (``attrs["units_converted"]`` records each
+    column, one ``UserWarning`` says so), as :func:`read_catalog` converts a file.
+
+    Raises
+    ------
+    SchemaError
+        A declared unit that is unknown or of another quantity (``t_hypo`` in ``m``),
+        naming ``who``, the column and the unit; nothing is converted then.
+    """
+    if not isinstance(events, pd.DataFrame):
+        return events  # (the caller's own type check names it)
+    declared = events.attrs.get("units") or {}
+    if not isinstance(declared, dict):
+        raise SchemaError(f"{who}: attrs['units'] is {declared!r}; expected a mapping column "
+                          "-> unit")  # fmt: skip
+    schema = column_units(events.columns)
+    if all(declared.get(c, unit) == unit for c, unit in schema.items()):
+        return events
+    out = events.copy()
+    out.attrs = copy.deepcopy(events.attrs)
+    _to_schema_units(out, dict(declared), who, who=who)
+    return out
+
+
+def _to_schema_units(events: pd.DataFrame, declared: dict, name: str,
+                     who: str = "read_catalog") -> None:  # fmt: skip
     """Convert the columns the file declares in other units than the schema's (a unit of
     the column's quantity, ``labquake.data_schema.units``) to the schema's, in place;
     record each in ``attrs["units_converted"]`` and say so in one warning.  A unit that is
@@ -233,8 +262,10 @@ def _to_schema_units(events: pd.DataFrame, declared: dict, name: str) -> None:
             events.attrs.setdefault("units_converted", {})[column] = f"{unit} -> {schema[column]}"
             said.append(f"{column!r} from {unit!r} to {schema[column]!r} (x {float(factor):g})")
     if said:
-        warnings.warn(f"read_catalog: {name}: converted {', '.join(said)}, as the file "
-                      "declares", UserWarning, stacklevel=3)  # fmt: skip
+        where = f"{who}: {name}" if who == "read_catalog" else who
+        what = "the file" if who == "read_catalog" else "its attrs['units']"
+        warnings.warn(f"{where}: converted {', '.join(said)}, as {what} declares", UserWarning,
+                      stacklevel=3 if who == "read_catalog" else 4)  # fmt: skip
 
 
 def _pyarrow():

@@ -193,6 +193,114 @@ def test_export_writes_si_quakeml_from_declared_units_and_refuses_a_wrong_one(tm
     assert (tmp_path / "a.xml").read_bytes() == before and sorted(tmp_path.iterdir()) == files
 
 
+def _in_lab_units(ev: pd.DataFrame) -> pd.DataFrame:
+    """``ev`` with its times in µs, positions in mm and moments in dyn cm, honestly
+    declared in its ``attrs["units"]``."""
+    lab = ev.copy()
+    lab.attrs = {**ev.attrs, "units": dict(ev.attrs["units"])}
+    for column, unit, factor in (("t_start", "us", 1e6), ("t_end", "us", 1e6),
+                                 ("duration", "us", 1e6), ("t_hypo", "us", 1e6),
+                                 ("x_hypo", "mm", 1e3), ("x_min", "mm", 1e3),
+                                 ("x_max", "mm", 1e3), ("extent", "mm", 1e3),
+                                 ("moment", "dyn cm", 1e7)):  # fmt: skip
+        lab[column] = lab[column] * factor
+        lab.attrs["units"][column] = unit
+    return lab
+
+
+def test_the_quakeml_writers_convert_a_table_s_declared_units(tmp_path):
+    """A table in µs, mm and dyn cm that says so: to_obspy and write_quakeml write the SI
+    document of the SI table (origin times 1e6 too late and moments 1e7 too large before),
+    say so once, and leave the caller's table as it was."""
+    from obspy import read_events
+
+    from labquake.catalog import read_quakeml, to_obspy, write_quakeml
+
+    si, lab = _events(), _in_lab_units(_events())
+    before = lab.copy()
+    with pytest.warns(UserWarning, match=r"^to_obspy: converted 't_start' from 'us' to 's' "
+                                         r"\(x 1e-06\).* as its attrs\['units'\] declares") as rec:
+        cat = to_obspy(lab)
+    assert len(rec) == 1 and rec[0].filename == __file__
+    ref = to_obspy(si)
+    for a, b in zip(cat, ref, strict=True):
+        assert a.preferred_origin().time == b.preferred_origin().time
+        moment = a.focal_mechanisms[0].moment_tensor.scalar_moment
+        assert moment == pytest.approx(b.focal_mechanisms[0].moment_tensor.scalar_moment,
+                                       rel=1e-15)  # fmt: skip
+    with pytest.warns(UserWarning, match="^write_quakeml: converted 't_start'"):
+        write_quakeml(lab, tmp_path / "lab.xml")
+    back = read_quakeml(tmp_path / "lab.xml")
+    np.testing.assert_allclose(back["t_hypo"], si["t_hypo"], rtol=1e-15)
+    np.testing.assert_allclose(back["moment"], si["moment"], rtol=1e-15)
+    assert back.attrs["units"]["t_hypo"] == "s" and back.attrs["units"]["moment"] == "N m"
+    first = read_events(str(tmp_path / "lab.xml"))[0].preferred_origin().time
+    assert abs(first - ref[0].preferred_origin().time) < 1e-9
+    pd.testing.assert_frame_equal(lab, before)  # (the caller's table: not converted in place)
+    assert lab.attrs["units"]["t_hypo"] == "us"
+    # a time declared in metres: refused, naming the writer and the column
+    lab.attrs["units"]["t_hypo"] = "m"
+    with pytest.raises(SchemaError, match=r"^write_quakeml: column 't_hypo' is declared in "
+                                          r"'m', a unit of length"):  # fmt: skip
+        write_quakeml(lab, tmp_path / "bad.xml")
+    assert not (tmp_path / "bad.xml").exists()
+
+
+def test_cluster_events_converts_declared_units_and_refuses_duplicated_ids():
+    """The library's clustering as the command's: times in µs and positions in mm, declared,
+    give the SI families and η (η0 was 1e9 too large before), and two concatenated
+    catalogues, whose ids name two rows each, are refused."""
+    from labquake.catalog import cluster_events
+
+    si = _events(6)
+    si["t_hypo"] = si["t_start"] = np.array([0.0, 1e-4, 1.5e-4, 5e-3, 5.1e-3, 9e-3])
+    si["t_end"] = si["t_start"] + 5e-6
+    si["t_hypo"] = si["t_start"] + 1e-6
+    ref = cluster_events(si, eta0=1e-2)
+    with pytest.warns(UserWarning, match=r"^cluster_events: converted 't_start' from 'us'"):
+        got = cluster_events(_in_lab_units(si), eta0=1e-2)
+    for column in ("parent_id", "family_id", "eta", "T", "R"):
+        np.testing.assert_allclose(got[column].to_numpy(float), ref[column].to_numpy(float),
+                                   rtol=1e-12, err_msg=column)  # fmt: skip
+    assert list(got["role"]) == list(ref["role"]) and ref["role"].nunique() > 1
+    assert got.attrs["units"]["t_hypo"] == "s" and got["t_hypo"].max() < 1e-2
+    both = pd.concat([si, si], ignore_index=True)
+    both.attrs = si.attrs
+    with pytest.raises(SchemaError, match=r"^cluster_events: column 'event_id': event_id 0 "
+                                          r"appears 2 times"):  # fmt: skip
+        cluster_events(both, eta0=1e-2)
+
+
+@pytest.mark.parametrize("status, why", [
+    ("running", r"a run still being written, or one whose writer was killed"),
+    ("stopped", r"a run stopped to be resumed: `labquake simulate --resume RUN` continues it"),
+    ("failed: non-finite grain velocity at step 1234", r"a run that failed; the events near"),
+])  # fmt: skip
+def test_a_catalogue_of_an_unfinished_run_says_so(tmp_path, status, why):
+    """A run file's status other than complete (a killed writer leaves "running"): the
+    catalogue is of the record so far, which detect_events warns of and records in
+    attrs["run_status"], so that the files written from it carry it."""
+    v = np.zeros((60, 8))
+    v[20:26, 2:6] = 1.0
+    path = tmp_path / "run.nc"
+    write_run(fault_dataset(v, status=status), path)
+    match = (rf"^the run file's status is {re.escape(repr(status))} \({why}.*\): the "
+             r"catalogue covers its record up to t = 5\.9e-06 s only")  # fmt: skip
+    with pytest.warns(UserWarning, match=match) as rec:
+        ev = detect_events(path, threshold=0.1)
+    assert len(rec) == 1 and rec[0].filename == __file__
+    assert len(ev) == 1 and ev.attrs["run_status"] == status
+    back = read_catalog(write_catalog(ev, tmp_path / "events.csv"))
+    assert back.attrs["run_status"] == status
+    with warnings.catch_warnings():  # a complete run, or one with no status: no warning
+        warnings.simplefilter("error")
+        write_run(fault_dataset(v, status="complete"), tmp_path / "c.nc")
+        write_run(fault_dataset(v), tmp_path / "p.nc")
+        done = detect_events(tmp_path / "c.nc", threshold=0.1)
+        plain = detect_events(tmp_path / "p.nc", threshold=0.1)
+    assert done.attrs["run_status"] == "complete" and "run_status" not in plain.attrs
+
+
 # ------------------------------------------------------------------- 2. duplicated rows
 def _concatenated(renumber: bool) -> pd.DataFrame:
     ev = _events(3)
