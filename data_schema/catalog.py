@@ -203,9 +203,34 @@ def validate_catalog(events: pd.DataFrame, families: bool | None = None) -> None
             raise SchemaError(
                 f"column 'role' has value(s) {sorted(roles)}; expected one of {ROLES}"
             )
+    if {"parent_id", "family_id"} <= set(events.columns) and families is not False:
+        _check_family_tree(events)
     message = duplicate_events(events)
     if message is not None:
         warnings.warn(f"validate_catalog: {message}", UserWarning, stacklevel=2)
+
+
+def _check_family_tree(events: pd.DataFrame) -> None:
+    """``parent_id`` is -1 or another event of the table, of the same family."""
+    ids = events["event_id"].to_numpy(np.int64)
+    parent = events["parent_id"].to_numpy(np.int64)
+    family = events["family_id"].to_numpy(np.int64)
+    row_of = {int(e): i for i, e in enumerate(ids)}
+    for i in np.flatnonzero(parent != -1):
+        p = int(parent[i])
+        if p == ids[i]:
+            what = "the event itself"
+        elif p not in row_of:
+            what = "no event of the catalogue"
+        elif family[row_of[p]] != family[i]:
+            what = (f"an event of family {int(family[row_of[p]])}, not of its own family "
+                    f"{int(family[i])}")  # fmt: skip
+        else:
+            continue
+        raise SchemaError(
+            f"{_event_name(events, int(i))}: 'parent_id' = {p} names {what}; expected -1 or "
+            "the event_id of its parent in its family"
+        )
 
 
 # what makes two rows the same event: its times, its position and extent, its size
@@ -296,18 +321,31 @@ def check_consistency(events: pd.DataFrame) -> None:
         rows = np.flatnonzero(bad)
         if rows.size:
             fail(int(rows[0]), text(int(rows[0])), rows.size)
-    duration = col("duration")
-    scale = np.maximum(np.abs(t0), np.abs(t1))
-    rows = np.flatnonzero(~(np.abs(duration - (t1 - t0)) <= 1e-9 * scale + 1e-300))
+    for name, a, b, unit in (("duration", t0, t1, "s"), ("extent", x0, x1, "m")):
+        # (a duration or extent in another unit than its ends' is off by a factor of 1000)
+        span = col(name)
+        scale = np.maximum(np.abs(a), np.abs(b))
+        rows = np.flatnonzero(~(np.abs(span - (b - a)) <= 1e-9 * scale + 1e-300))
+        if rows.size:
+            i = int(rows[0])
+            ends = "t_end - t_start" if name == "duration" else "x_max - x_min"
+            fail(i, f"{name!r} = {float(span[i])!r} {unit} but {ends} = "
+                 f"{float(b[i] - a[i])!r} {unit}; expected them equal", rows.size)  # fmt: skip
+    for name, unit in (("slip_mean", "m"), ("slip_max", "m"), ("peak_slip_rate", "m/s"),
+                       ("moment", "N m")):  # fmt: skip
+        v = col(name)
+        rows = np.flatnonzero((v < 0) | np.isinf(v))
+        if rows.size:
+            fail(int(rows[0]), f"{name!r} = {float(v[rows[0]])!r} {unit}; expected a finite "
+                 "value >= 0 (or NaN where it cannot be measured)", rows.size)  # fmt: skip
+    s_mean, s_max = col("slip_mean"), col("slip_max")
+    rows = np.flatnonzero(s_max < s_mean * (1 - 1e-12))  # (NaN compares False)
     if rows.size:
         i = int(rows[0])
-        fail(i, f"'duration' = {float(duration[i])!r} s but t_end - t_start = "
-             f"{float(t1[i] - t0[i])!r} s; expected them equal", rows.size)  # fmt: skip
+        fail(i, f"'slip_max' = {float(s_max[i])!r} m is below 'slip_mean' = "
+             f"{float(s_mean[i])!r} m; expected the largest station's slip >= their mean",
+             rows.size)  # fmt: skip
     moment, magnitude = col("moment"), col("magnitude")
-    rows = np.flatnonzero(moment < 0)
-    if rows.size:
-        fail(int(rows[0]), f"'moment' = {float(moment[rows[0]])!r} N m; expected a moment "
-             ">= 0", rows.size)  # fmt: skip
     with np.errstate(divide="ignore", invalid="ignore"):
         mw = moment_magnitude(moment)
     both = np.isfinite(mw) & np.isfinite(magnitude)
@@ -317,6 +355,12 @@ def check_consistency(events: pd.DataFrame) -> None:
         fail(i, f"'magnitude' = {float(magnitude[i])!r} but the moment {float(moment[i])!r} "
              f"N m is Mw {mw[i]:.6g}; expected the moment magnitude 2/3 (log10 M0 - 9.1) (a "
              "magnitude column holding moments?)", rows.size)  # fmt: skip
+    rows = np.flatnonzero(np.isfinite(mw) & ~np.isfinite(magnitude))
+    if rows.size:
+        i = int(rows[0])
+        fail(i, f"'magnitude' is {float(magnitude[i])!r} but the moment {float(moment[i])!r} "
+             f"N m is Mw {mw[i]:.6g}; expected its moment magnitude (NaN only for a moment "
+             "of 0 or NaN)", rows.size)  # fmt: skip
 
 
 def duplicate_events(events: pd.DataFrame) -> str | None:

@@ -10,6 +10,7 @@ import xarray as xr
 
 from labquake.data_schema import (
     SchemaError,
+    column_units,
     empty_catalog,
     open_run,
     read_catalog,
@@ -246,6 +247,7 @@ def _catalogue(n=4):
     ev["duration"] = ev["t_end"] - ev["t_start"]
     ev["t_hypo"] = ev["t_start"] + 1e-7
     ev["x_min"], ev["x_hypo"], ev["x_max"] = 1e-4, 2e-4, 5e-4
+    ev["extent"] = ev["x_max"] - ev["x_min"]
     ev["moment"] = np.pi * 10.0 ** np.arange(n)
     ev["magnitude"] = (2.0 / 3.0) * (np.log10(ev["moment"]) - 9.1)
     ev["truncated"] = [True, False] * (n // 2)
@@ -311,7 +313,14 @@ def test_catalogue_validation_errors():
     ({"magnitude": "moment"}, r"event_id 0: 'magnitude' = 3\.14\d* but the moment 3\.14\d* N "
                               r"m is Mw -5\.73523; expected the moment magnitude .* \(4 "
                               r"events in all\)"),
-    ({"moment": -1.0}, r"event_id 0: 'moment' = -1\.0 N m; expected a moment >= 0"),
+    ({"moment": -1.0}, r"event_id 0: 'moment' = -1\.0 N m; expected a finite value >= 0"),
+    ({"moment": np.inf}, r"event_id 0: 'moment' = inf N m; expected a finite value >= 0"),
+    ({"magnitude": np.nan}, r"event_id 0: 'magnitude' is nan but the moment 3\.14\d* N m is "
+                            r"Mw -5\.73523; expected its moment magnitude"),
+    ({"extent": 0.4}, r"event_id 0: 'extent' = 0\.4 m but x_max - x_min = 0\.0004 m"),
+    ({"slip_mean": 1e-6}, r"event_id 0: 'slip_max' = 0\.0 m is below 'slip_mean' = 1e-06 m"),
+    ({"peak_slip_rate": -2.0}, r"event_id 0: 'peak_slip_rate' = -2\.0 m/s; expected a finite "
+                               r"value >= 0"),
     ({"x_min": 1e-3}, r"event_id 0: 'x_max' = 0\.0005 m is below 'x_min' = 0\.001 m"),
     ({"t_start": np.nan}, r"event_id 0: 't_start' is nan; expected a finite value"),
     ({"duration": 1.0}, r"event_id 0: 'duration' = 1\.0 s but t_end - t_start = 3\.3\d*e-07 s"),
@@ -322,11 +331,31 @@ def test_catalogue_validation_errors():
 def test_columns_that_contradict_each_other_are_refused_naming_the_event(change, message):
     ev = _catalogue()
     (name, value), = change.items()
-    ev.loc[0 if name != "magnitude" else slice(None), name] = (
+    ev.loc[0 if value != "moment" else slice(None), name] = (
         ev["moment"] if value == "moment" else value
     )
     with pytest.raises(SchemaError, match=message):
         validate_catalog(ev)
+
+
+@pytest.mark.parametrize("parents, message", [
+    ([-1, 0, 0, -1], None),
+    ([-1, 7, 0, -1], r"event_id 1: 'parent_id' = 7 names no event of the catalogue"),
+    ([-1, 1, 0, -1], r"event_id 1: 'parent_id' = 1 names the event itself"),
+    ([-1, 0, 0, 0], r"event_id 3: 'parent_id' = 0 names an event of family 0, not of its own "
+                    r"family 3"),
+])  # fmt: skip
+def test_a_family_tree_whose_parents_are_not_events_of_the_family_is_refused(parents, message):
+    ev = _catalogue()
+    ev["family_id"] = np.array([0, 0, 0, 3], np.int64)
+    ev["role"] = ["mainshock", "aftershock", "aftershock", "isolated"]
+    ev["parent_id"] = np.array(parents, np.int64)
+    ev.attrs["units"] = column_units(ev.columns)
+    if message is None:
+        validate_catalog(ev, families=True)
+        return
+    with pytest.raises(SchemaError, match=message + r"; expected -1 or the event_id of its"):
+        validate_catalog(ev, families=True)
 
 
 def test_unknown_catalogue_format(tmp_path):
