@@ -216,6 +216,7 @@ def measure_events(
         n_sta = 0
         x_min = np.inf
         x_max = -np.inf
+        tau_missing = False  # a stress sample missing where the slip rate is not
         for jj in range(ncol):
             if first[jj] < 0:
                 continue
@@ -263,7 +264,12 @@ def measure_events(
                 tmean = 0.5 * (tau0 + tau1)
                 for i in range(i0, i1 + 1):
                     ti = tau[i + tau_off, j]
-                    if np.isfinite(v[i, j]) and np.isfinite(ti):
+                    if np.isfinite(v[i, j]):
+                        if not np.isfinite(ti):
+                            # (a sample missing from both, its slip rate filled, adds
+                            # nothing, as to the slip: the event is flagged gap already)
+                            tau_missing = tau_missing or not nan_orig[i, j]
+                            continue
                         p = v[i, j] * wt[i]
                         e_d += ti * p
                         e_r += (tmean - ti) * p
@@ -334,17 +340,20 @@ def measure_events(
         if has_tau:
             out[e, F_DSA] = dsa_num / w_tau if w_tau > 0 else np.nan
             out[e, F_DSE] = dse_num / slip_tau if slip_tau != 0 else np.nan
-            out[e, F_ER] = er
-            out[e, F_EG] = eg
-            out[e, F_ED] = ed
-            out[e, F_EH] = eh
+            # the energies integrate the stress over the slip: a stress sample missing
+            # where the slip rate is not leaves them unknown (NaN, the event flagged gap);
+            # the stress drops take the stress before and after, where it is finite
+            out[e, F_ER] = np.nan if tau_missing else er
+            out[e, F_EG] = np.nan if tau_missing else eg
+            out[e, F_ED] = np.nan if tau_missing else ed
+            out[e, F_EH] = np.nan if tau_missing else eh
         else:
             for f in range(F_DSA, F_EH + 1):
                 out[e, f] = np.nan
         out[e, F_VR] = vr
         out[e, F_NSTA] = n_sta
         out[e, F_NSAMP] = n_samp
-        out[e, F_GAP] = 1.0 if gap else 0.0
+        out[e, F_GAP] = 1.0 if gap or tau_missing else 0.0
         out[e, F_TRUNC] = 1.0 if trunc else 0.0
 
 

@@ -158,6 +158,18 @@ def _prepare(v_raw: np.ndarray, opts: DetectOptions, row0: int = 0):
     return v, nan_orig
 
 
+def _check_stress(tau: np.ndarray, row0: int = 0) -> None:
+    """Refuse an infinite shear stress (a NaN one is a missing sample)."""
+    inf = np.isinf(tau)
+    if inf.any():
+        r, k = np.argwhere(inf)[0]
+        raise ValueError(
+            f"variable 'shear_stress' is {float(tau[r, k])!r} at time index {row0 + int(r)}, "
+            f"station {int(k)} ({int(inf.sum())} infinite values); expected finite stresses or "
+            "NaN for missing samples"
+        )
+
+
 def _masks(v: np.ndarray, opts: DetectOptions):
     """Grow mask and the grown (merge-dilated) mask used for labelling.
 
@@ -239,6 +251,8 @@ def _detect_array(v_raw, tau_raw, t, x, opts):
     objects = ndimage.find_objects(lab)
     labels, _, _ = _first_seed_pixels(lab, v, opts.threshold)
     tau = None if tau_raw is None else np.asarray(tau_raw)
+    if tau is not None:
+        _check_stress(tau)
     return _measure(
         v, tau, nan_orig, lab, labels, _boxes(objects, labels), t, time_weights(t), x,
         time_weights(x), opts, True, True,
@@ -380,6 +394,8 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
             w = opts.stress_window
             ta, tb = max(buf0 + s0 - (w - 1), 0), min(buf0 + s1 + (w - 1), nt)
             tau = None if tau_var is None else _read_rows(tau_var, ta, tb)
+            if tau is not None:  # (only the stress around events is read, and checked)
+                _check_stress(tau, row0=ta)
             out = _measure(
                 buf["v"][rows_], tau, buf["nan"][rows_], lab[rows_], measure,
                 (r0 - s0, r1 - s0, c0, c1), t[buf0 + s0 : buf0 + s1],

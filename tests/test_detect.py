@@ -417,3 +417,57 @@ def test_stress_window_measures_the_static_drop_in_a_ringing_stress_field():
     assert ten.stress_drop[0] == pytest.approx(2e6, rel=1e-6)
     with pytest.raises(ValueError, match="stress_window must be a positive integer"):
         detect_events(ds, 1.0, stress_window=0)
+
+
+_ENERGIES = ["energy_radiated", "energy_fracture", "energy_dissipated", "energy_heat"]
+
+
+@pytest.mark.parametrize("block_rows", [None, 37])
+def test_a_missing_stress_sample_where_the_station_slipped_leaves_the_energies_unknown(
+    tmp_path, block_rows
+):
+    """Six stress samples missing at one station inside a crack, its slip rate present:
+    the energies integrate the stress over the slip, so they are NaN and the event is
+    flagged gap (skipping the samples quadrupled E_R); the stress drops, from the stress
+    before and after, are the record's.  A sample missing from both fields, its slip rate
+    filled, adds nothing to either, as before.  An infinite stress is refused.  The
+    chunked mode gives the same."""
+    from labquake.data_schema import write_run
+
+    ds, _ = synthetic.crack(grid=fault_grid(n_stations=50, n_samples=400))
+    opts = {} if block_rows is None else {"block_rows": block_rows}
+    ref = detect_events(ds, 0.1)
+    assert len(ref) == 1 and np.isfinite(ref[_ENERGIES].to_numpy()).all() and not ref.gap[0]
+    v = ds.slip_rate.values
+    inside = np.argwhere(v > 0.1)
+    r, c = inside[len(inside) // 2]
+
+    def detected(edit):
+        d = ds.copy(deep=True)
+        edit(d)
+        path = tmp_path / f"run{len(list(tmp_path.iterdir()))}.nc"
+        write_run(d, path)
+        return detect_events(path, 0.1, **opts)
+
+    def no_stress(d):
+        d.shear_stress.values[r - 3 : r + 3, c] = np.nan
+
+    ev = detected(no_stress)
+    assert len(ev) == 1 and ev.gap[0] and not ev.truncated[0]
+    assert np.isnan(ev[_ENERGIES].to_numpy()).all()
+    for name in ("stress_drop", "stress_drop_energy", "moment", "slip_mean"):
+        assert ev[name][0] == ref[name][0], name
+
+    def neither(d):
+        d.shear_stress.values[r, c] = np.nan
+        d.slip_rate.values[r, c] = np.nan
+
+    ev = detected(neither)
+    assert ev.gap[0] and np.isfinite(ev[_ENERGIES].to_numpy()).all()
+
+    def infinite(d):
+        d.shear_stress.values[r, c] = np.inf
+
+    with pytest.raises(ValueError, match=r"variable 'shear_stress' is inf at time index "
+                                         rf"{r}, station {c} \(1 infinite values\)"):  # fmt: skip
+        detected(infinite)
