@@ -13,6 +13,7 @@ values.  Parquet keeps the same JSON under the file's key-value metadata ``labqu
 from __future__ import annotations
 
 import copy
+import io
 import json
 import warnings
 from pathlib import Path
@@ -65,6 +66,38 @@ def _attrs_for(events: pd.DataFrame) -> dict:
     return attrs
 
 
+# the CSV header's record of the dtypes of columns the schema does not know (read back so)
+_CSV_DTYPES = "csv_dtypes"
+# pandas' missing-value spellings, which a number column keeps
+_DEFAULT_NA = ["", "#N/A", "#N/A N/A", "#NA", "-1.#IND", "-1.#QNAN", "-NaN", "-nan", "1.#IND",
+               "1.#QNAN", "<NA>", "N/A", "NA", "NULL", "NaN", "None", "n/a", "nan", "null"]
+
+
+def _extra_dtypes(events: pd.DataFrame) -> dict:
+    """The dtypes of the columns the schema does not know, that CSV would not give back:
+    text (``"str"``), and numbers narrower than float64 and int64."""
+    out = {}
+    for name in events.columns:
+        if name in _KINDS:
+            continue
+        dt = events[name].dtype
+        if dt.kind == "O" or pd.api.types.is_string_dtype(dt):
+            if events[name].map(lambda v: isinstance(v, str) or v is None or v != v).all():
+                out[str(name)] = "str"
+        elif dt.kind in "iuf" and dt not in (np.float64, np.int64):
+            out[str(name)] = str(dt)
+    return out
+
+
+def _na_values(header: str | None, texts: list) -> dict:
+    """Per column, what a CSV field reads as missing: pandas' defaults, but only the empty
+    field for text."""
+    if header is None:
+        return {}
+    columns = pd.read_csv(io.StringIO(header), nrows=0).columns  # (named as pandas reads them)
+    return {c: ([""] if c in texts else _DEFAULT_NA) for c in columns}
+
+
 def _format(path: Path, fmt: str | None) -> str:
     fmt = (fmt or path.suffix.lstrip(".")).lower()
     if fmt in ("pq", "parq"):
@@ -97,9 +130,13 @@ def write_catalog(events: pd.DataFrame, path, format: str | None = None) -> Path
     attrs = _attrs_for(events)
     with replacing(path) as partial:  # (a name of its own: two writers never share one)
         if fmt == "csv":
+            header = dict(attrs)
+            dtypes = _extra_dtypes(events)
+            if dtypes:
+                header[_CSV_DTYPES] = dtypes
             with open(partial, "w", newline="", encoding="utf-8") as fh:
                 fh.write(f"{_MAGIC}{attrs.get('schema_version', '1')}\n")
-                fh.write("# attrs: " + json.dumps(attrs, sort_keys=True) + "\n")
+                fh.write("# attrs: " + json.dumps(header, sort_keys=True) + "\n")
                 events.to_csv(fh, index=False, lineterminator="\n")
         else:
             pa, pq = _pyarrow()
@@ -151,7 +188,15 @@ def read_catalog(path, format: str | None = None) -> pd.DataFrame:
                 _refuse_joined(fh.read(), header, skip + 2, path.name)
         # pandas >= 3 parses floats round-trip by default (and deprecates the option)
         exact = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
-        events = pd.read_csv(path, skiprows=skip, dtype=_TEXTS, **exact)
+        extra = attrs.pop(_CSV_DTYPES, None) or {}
+        if not isinstance(extra, dict):
+            raise SchemaError(f"{path.name}: attrs[{_CSV_DTYPES!r}] is {extra!r}; expected a "
+                              "mapping column -> dtype")  # fmt: skip
+        dtype = {**_TEXTS, **{c: ("str" if d == "str" else d) for c, d in extra.items()}}
+        # a text column keeps its "NA", "null" or "nan": only an empty field is missing
+        texts = [c for c, d in dtype.items() if d == "str"]
+        events = pd.read_csv(path, skiprows=skip, dtype=dtype, keep_default_na=False,
+                             na_values=_na_values(header, texts), **exact)  # fmt: skip
     else:
         _, pq = _pyarrow()
         table = pq.read_table(path)

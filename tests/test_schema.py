@@ -268,6 +268,41 @@ def test_catalogue_round_trip_exact(tmp_path, suffix):
     validate_catalog(back)
 
 
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_a_user_s_own_columns_come_back_with_their_dtypes_and_texts(tmp_path, suffix):
+    """Columns the schema does not know: text that looks like a number or a missing value
+    ("007", "1e3", "NA", "null") stays text, float32 and int32 stay so (CSV re-read them as
+    float64 7.0, 1000.0, NaN and a float32's shortest digits as another float64); a missing
+    text is missing.  The CSV header's record of those dtypes is not an attribute."""
+    if suffix == ".parquet":
+        pytest.importorskip("pyarrow")
+    ev = _catalogue()
+    ev["sample_id"] = pd.Series(["007", "1e3", "NA", None], dtype=object)
+    ev["note"] = pd.Series(["null", "nan", "a, b", "None"], dtype=object)
+    ev["x32"] = (ev["x_hypo"] / 7).astype(np.float32)
+    ev["k32"] = np.arange(4, dtype=np.int32)
+    path = write_catalog(ev, tmp_path / f"events{suffix}")
+    back = read_catalog(path)
+    assert list(back["sample_id"].iloc[:3]) == ["007", "1e3", "NA"]
+    assert pd.isna(back["sample_id"].iloc[3])
+    assert list(back["note"]) == ["null", "nan", "a, b", "None"]
+    assert back["x32"].dtype == np.float32 and back["k32"].dtype == np.int32
+    np.testing.assert_array_equal(back["x32"].to_numpy(), ev["x32"].to_numpy())
+    for name in ev.columns[: len(_catalogue().columns)]:
+        pd.testing.assert_series_equal(back[name], ev[name], check_exact=True)
+    assert "csv_dtypes" not in back.attrs
+    # the schema's number columns still read pandas' missing spellings as NaN
+    text = path.read_text() if suffix == ".csv" else None
+    if text is not None:
+        lines = text.splitlines()
+        header = lines[2].split(",")
+        row = lines[3].split(",")
+        row[header.index("stress_drop")] = "NaN"
+        lines[3] = ",".join(row)
+        path.write_text("\n".join(lines) + "\n")
+        assert np.isnan(read_catalog(path)["stress_drop"].iloc[0])
+
+
 def test_two_catalogues_joined_by_cat_are_refused_naming_the_line(tmp_path):
     a = write_catalog(_catalogue(), tmp_path / "a.csv")
     text = a.read_text()
