@@ -158,6 +158,13 @@ def _prepare(v_raw: np.ndarray, opts: DetectOptions, row0: int = 0):
     return v, nan_orig
 
 
+def station_weights(x: np.ndarray) -> np.ndarray:
+    """The stations' tributary lengths along the fault [m] (``time_weights``), and a unit
+    weight for a record of one station, which has no length: its slip and stress drop are
+    then the station's, its moment and energies NaN (:func:`detect_events`)."""
+    return np.ones(1) if np.size(x) == 1 else time_weights(x)
+
+
 def _check_stress(tau: np.ndarray, row0: int = 0) -> None:
     """Refuse an infinite shear stress (a NaN one is a missing sample)."""
     inf = np.isinf(tau)
@@ -255,7 +262,7 @@ def _detect_array(v_raw, tau_raw, t, x, opts):
         _check_stress(tau)
     return _measure(
         v, tau, nan_orig, lab, labels, _boxes(objects, labels), t, time_weights(t), x,
-        time_weights(x), opts, True, True,
+        station_weights(x), opts, True, True,
     ), tally  # fmt: skip
 
 
@@ -341,7 +348,7 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
     tau_var = ds["shear_stress"] if "shear_stress" in ds.variables else None
     t = np.asarray(ds["time"].values, np.float64)
     x = np.asarray(ds["x"].values, np.float64)
-    wt_all, wx = time_weights(t), time_weights(x)
+    wt_all, wx = time_weights(t), station_weights(x)
     nt = t.size
     M = opts.margin
     struct = _structure(opts)
@@ -539,9 +546,20 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
     G = float(ds.attrs["shear_modulus"])
     W = float(ds.attrs["out_of_plane_width"])
     t = np.asarray(ds["time"].values, np.float64)
+    x = np.asarray(ds["x"].values, np.float64)
     status = ds.attrs.get("status")
     _warn_unfinished(status, t)
-    x = np.asarray(ds["x"].values, np.float64)
+    if t.size == 1:
+        raise ValueError(
+            "the run has one time sample: event detection needs at least two (an event's "
+            "slip is its slip rate integrated over time)"
+        )
+    if x.size == 1:
+        warnings.warn(
+            "the run has one station: events have no along-fault extent, so their moment, "
+            "magnitude and energies are NaN; their slip and stress drop are the station's",
+            UserWarning, stacklevel=2,
+        )  # fmt: skip
     for key, limit, what in (("merge_samples", t.size, "samples"), ("merge_stations", x.size,
                                                                      "stations")):  # fmt: skip
         value = getattr(opts, key)
@@ -569,6 +587,8 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
     vr_max = opts.max_rupture_velocity
     if vr_max is None:
         vr_max = p_wave_speed(ds.attrs)
+    if x.size == 1:  # (a unit weight measured the one station: no length, no moment)
+        m[:, [K.F_POTENCY, K.F_ER, K.F_EG, K.F_ED, K.F_EH]] = np.nan
     events = _to_frame(m, G, W, opts, np.inf if vr_max is None else float(vr_max))
     events.attrs.update(
         {

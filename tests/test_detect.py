@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 
 from labquake.catalog import detect_events, synthetic
 from labquake.catalog.synthetic import Rupture, fault_grid, match_events, render
-from labquake.data_schema import EVENT_COLUMNS, validate_catalog
+from labquake.data_schema import EVENT_COLUMNS, time_weights, validate_catalog
 
 from .conftest import fault_dataset
 
@@ -471,3 +471,28 @@ def test_a_missing_stress_sample_where_the_station_slipped_leaves_the_energies_u
     with pytest.raises(ValueError, match=r"variable 'shear_stress' is inf at time index "
                                          rf"{r}, station {c} \(1 infinite values\)"):  # fmt: skip
         detected(infinite)
+
+
+def test_a_record_of_one_station_has_its_slip_and_stress_drop_but_no_moment():
+    """One station has no along-fault length: the event's slip and stress drop are the
+    station's (its slip mean was NaN beside a finite slip_max, its stress drop NaN), its
+    moment, magnitude and energies NaN (the moment was 0.0), with a warning.  One time
+    sample is refused: an event's slip integrates its slip rate over time."""
+    ds, _ = synthetic.crack(grid=fault_grid(n_stations=50, n_samples=400))
+    whole = detect_events(ds, 0.1)
+    one = ds.isel(x=[25])
+    with pytest.warns(UserWarning, match=r"^the run has one station: events have no "
+                                         r"along-fault extent"):  # fmt: skip
+        ev = detect_events(one, 0.1)
+    assert len(ev) == 1 and ev.n_stations[0] == 1
+    v = one.slip_rate.values[:, 0]
+    on = np.flatnonzero(v > 0.1)
+    wt = time_weights(one.time.values)
+    slip = float(np.sum(v[on[0] : on[-1] + 1] * wt[on[0] : on[-1] + 1]))
+    assert ev.slip_mean[0] == ev.slip_max[0] == pytest.approx(slip, rel=1e-12)
+    assert ev.stress_drop[0] == pytest.approx(whole.stress_drop[0], rel=0.05)
+    assert np.isnan(ev[["moment", "magnitude", *_ENERGIES]].to_numpy()).all()
+    validate_catalog(ev)
+    with pytest.raises(ValueError, match=r"^the run has one time sample: event detection "
+                                         r"needs at least two"):  # fmt: skip
+        detect_events(ds.isel(time=[100]), 0.1)
