@@ -41,6 +41,7 @@ from ._quakeml_schema import (
     _row_id,
     _seconds_to_ns,
     _stf_duration,
+    check_standard_fields,
 )
 
 
@@ -791,6 +792,10 @@ def _lq_table(catalog, cat_extra, on_missing_origin, who: str, stacklevel: int):
     table = _assemble(meta, values_of)
     if skipped:
         table.attrs["skipped_without_origin"] = skipped
+    std = [fields[k] if k in fields else _standard_fields(e) for k, e in enumerate(events)]
+    check_standard_fields(table, t0_ns, [f["origin_time_ns"] for f in std],
+                          [f["magnitude"] for f in std], [f["moment"] for f in std], who,
+                          stacklevel + 1)  # fmt: skip
     return table
 
 

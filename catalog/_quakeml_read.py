@@ -24,6 +24,7 @@ from ._quakeml_schema import (
     _assemble,
     _iso_to_ns,
     _metadata,
+    check_standard_fields,
 )
 
 _DOCTYPE_REFUSED = (
@@ -132,6 +133,10 @@ def _read_direct(path: Path) -> pd.DataFrame | None:
     event_tag, params_tag = f"{{{_BED_NS}}}event", f"{{{_BED_NS}}}eventParameters"
     lq = f"{{{NAMESPACE}}}"
     tags, cells = None, None  # lq: tags of the first event; per tag, the value of each event
+    b = f"{{{_BED_NS}}}"
+    standard = []  # per event: its first origin's time, magnitude and scalar moment (text)
+    paths = (f"{b}origin/{b}time/{b}value", f"{b}magnitude/{b}mag/{b}value",
+             f"{b}focalMechanism/{b}momentTensor/{b}scalarMoment/{b}value")  # fmt: skip
     context = etree.iterparse(str(path), events=("end",), tag=event_tag, **_PARSER_OPTIONS)
     try:
         for _, event in context:
@@ -155,6 +160,7 @@ def _read_direct(path: Path) -> pd.DataFrame | None:
                 return None
             for column, value in zip(cells, row, strict=True):
                 column.append(value)
+            standard.append([event.findtext(q) for q in paths])
             event.clear(keep_tail=True)
             while event.getprevious() is not None:
                 del parent[0]
@@ -189,7 +195,31 @@ def _read_direct(path: Path) -> pd.DataFrame | None:
             for v in cells[position[lq + str(c["name"])]]
         ]
 
-    return _assemble(meta, values_of)
+    table = _assemble(meta, values_of)
+    if standard:
+        _check_standard_texts(table, meta[3], standard, path)
+    return table
+
+
+def _check_standard_texts(table, t0_ns: int, standard: list, path: Path) -> None:
+    """:func:`check_standard_fields` of the texts the direct reader found."""
+
+    def number(text):
+        try:
+            return None if text is None else float(text)
+        except ValueError:
+            return None
+
+    def ns(text):
+        try:
+            return None if text is None else _iso_to_ns(text.strip(), "origin time")
+        except ValueError:
+            return None
+
+    check_standard_fields(table, t0_ns, [ns(t) for t, _, _ in standard],
+                          [number(m) for _, m, _ in standard],
+                          [number(m0) for _, _, m0 in standard], "read_quakeml",
+                          stacklevel=5)  # fmt: skip
 
 
 def _event_namespace(root) -> str:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import warnings
 from fractions import Fraction
 from typing import NamedTuple
 
@@ -404,6 +405,61 @@ def _ns_of(t0_ns: int, t_hypo: np.ndarray) -> list:
             q += 1
         out.append(t0_ns + q)
     return out
+
+
+# how far an event's standard fields may be from its lq: values before a reader says so:
+# ObsPy rewrites origin times to the microsecond; magnitudes and moments keep their digits
+STANDARD_TIME_NS = 1000
+STANDARD_MAGNITUDE = 1e-6
+STANDARD_MOMENT_REL = 1e-9
+
+
+def check_standard_fields(table: pd.DataFrame, t0_ns: int, origin_ns: list, magnitude: list,
+                          moment: list, who: str, stacklevel: int) -> None:  # fmt: skip
+    """Warn when the standard QuakeML fields of events (their origin times [ns since 1970],
+    magnitudes and scalar moments, one per row, None where absent) disagree with the
+    ``lq:`` values the table holds: another tool edited the file after labquake wrote it
+    (ObsPy rewrites the standard fields, and keeps the ``lq:`` ones as they were)."""
+    n = len(table)
+    if n == 0 or not (len(origin_ns) == len(magnitude) == len(moment) == n):
+        return
+    if "origin_time_ns" in table.columns:
+        lq_ns = [None if pd.isna(v) else int(v) for v in table["origin_time_ns"]]
+    elif "t_hypo" in table.columns:
+        t = table["t_hypo"].to_numpy(np.float64)
+        ok = np.isfinite(t)
+        ns = _ns_of(t0_ns, np.where(ok, t, 0.0))
+        lq_ns = [v if good else None for v, good in zip(ns, ok.tolist(), strict=True)]
+    else:
+        lq_ns = [None] * n
+    lq_mag = table["magnitude"].to_numpy(np.float64) if "magnitude" in table else np.full(n, np.nan)
+    lq_m0 = table["moment"].to_numpy(np.float64) if "moment" in table else np.full(n, np.nan)
+    found = []
+    for i in range(n):
+        why = []
+        if origin_ns[i] is not None and lq_ns[i] is not None and \
+                abs(origin_ns[i] - lq_ns[i]) > STANDARD_TIME_NS:  # fmt: skip
+            why.append(f"origin time {(origin_ns[i] - lq_ns[i]) / 1e9:+.9g} s from its t_hypo")
+        if magnitude[i] is not None and np.isfinite(lq_mag[i]) and \
+                abs(magnitude[i] - lq_mag[i]) > STANDARD_MAGNITUDE:  # fmt: skip
+            why.append(f"magnitude {magnitude[i]!r}, not {float(lq_mag[i])!r}")
+        if moment[i] is not None and np.isfinite(lq_m0[i]) and \
+                abs(moment[i] - lq_m0[i]) > STANDARD_MOMENT_REL * abs(lq_m0[i]):  # fmt: skip
+            why.append(f"scalar moment {moment[i]!r} N m, not {float(lq_m0[i])!r}")
+        if why:
+            found.append((i, why))
+    if not found:
+        return
+    i, why = found[0]
+    name = f"event_id {table['event_id'].iloc[i].item()!r}" if "event_id" in table else f"row {i}"
+    warnings.warn(
+        f"{who}: {len(found)} event(s) whose standard QuakeML fields disagree with their lq: "
+        f"values, as when another tool edited the file after labquake wrote it; the first, "
+        f"{name}: {'; '.join(why)}.  The table holds the lq: values, labquake's as written "
+        "(a file without labquake's lq:columns element is read from its standard fields)",
+        UserWarning,
+        stacklevel=stacklevel,
+    )
 
 
 def _row_id(prep: _Prepared, kind: str, row: int, key: str) -> str:

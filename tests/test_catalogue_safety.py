@@ -301,6 +301,38 @@ def test_a_catalogue_of_an_unfinished_run_says_so(tmp_path, status, why):
     assert done.attrs["run_status"] == "complete" and "run_status" not in plain.attrs
 
 
+def test_standard_fields_edited_by_another_tool_are_said_to_disagree_with_the_lq_values(
+    tmp_path,
+):
+    """A colleague revises an event in ObsPy (its magnitude, its origin time by 1 ms, its
+    moment) and writes the file again: ObsPy keeps the lq: elements as they were, which
+    the readers take, so both say the two disagree, naming the first event and each field.
+    ObsPy's own rewrite of an unedited file (its origin times to the microsecond) is not a
+    disagreement."""
+    from labquake.catalog import from_obspy, read_quakeml, to_obspy
+
+    ev = _events()
+    cat = to_obspy(ev)
+    cat.write(str(tmp_path / "same.xml"), format="QUAKEML")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        from_obspy(cat)
+        read_quakeml(tmp_path / "same.xml")
+    cat[1].magnitudes[0].mag = -3.0
+    cat[1].origins[0].time = cat[1].origins[0].time + 1e-3
+    cat[1].focal_mechanisms[0].moment_tensor.scalar_moment = 1e5
+    cat.write(str(tmp_path / "edited.xml"), format="QUAKEML")
+    match = (r"1 event\(s\) whose standard QuakeML fields disagree with their lq: values.*"
+             r"the first, event_id 1: origin time \+0\.001 s from its t_hypo; magnitude -3\.0, "
+             r"not -5\.(4|39)\d*; scalar moment 100000\.0 N m, not 10\.0")  # fmt: skip
+    for who, read in (("from_obspy", lambda: from_obspy(cat)),
+                      ("read_quakeml", lambda: read_quakeml(tmp_path / "edited.xml"))):  # fmt: skip
+        with pytest.warns(UserWarning, match=f"^{who}: " + match) as rec:
+            back = read()
+        assert len(rec) == 1 and rec[0].filename == __file__
+        assert back["moment"][1] == 10.0  # (the lq: values, as written)
+
+
 # ------------------------------------------------------------------- 2. duplicated rows
 def _concatenated(renumber: bool) -> pd.DataFrame:
     ev = _events(3)
