@@ -174,6 +174,11 @@ def bin_magnitudes(magnitudes, delta_m: float, origin: float = 0.0):
 
 def _mean_and_spread(m: np.ndarray, w: np.ndarray | None) -> tuple[float, float, float]:
     """Weighted mean, weighted population standard deviation and total weight."""
+    if w is not None and not w.sum() > 0:
+        raise ValueError(
+            f"the weights of the {m.size} magnitudes (or differences) used sum to {float(w.sum())!r}; "
+            "expected a positive total weight"
+        )
     mean = float(np.average(m, weights=w))
     spread = math.sqrt(float(np.average((m - mean) ** 2, weights=w)))
     total = float(m.size if w is None else w.sum())

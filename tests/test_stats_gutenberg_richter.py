@@ -241,3 +241,12 @@ def test_every_event_in_the_lowest_bin_has_no_b_value_whatever_the_method(method
     width's number, not the catalogue's."""
     with pytest.raises(ValueError, match="all 50 magnitudes are in the lowest bin"):
         b_value(np.full(50, 1.0), 1.0, 0.1, method)
+
+
+def test_weights_that_sum_to_zero_are_refused_in_one_line():
+    m = simulate_magnitudes(100, 1.0, 1.0, 0.1, seed=1)
+    for call in (lambda: b_value(m, 1.0, 0.1, weights=np.zeros(100)),
+                 lambda: b_value(m, 1.0, 0.1, "positive", weights=np.zeros(100)),
+                 lambda: shi_bolt_std(m, 1.0, np.zeros(100))):  # fmt: skip
+        with pytest.raises(ValueError, match=r"used sum to 0\.0; expected a positive total"):
+            call()
