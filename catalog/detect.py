@@ -143,14 +143,7 @@ def _prepare(v_raw: np.ndarray, opts: DetectOptions, row0: int = 0):
     v = np.asarray(v_raw)
     if v.dtype.kind != "f":
         v = v.astype(np.float64)
-    inf = np.isinf(v)
-    if inf.any():
-        r, k = np.argwhere(inf)[0]
-        raise ValueError(
-            f"variable 'slip_rate' is {float(v[r, k])!r} at time index {row0 + int(r)}, station "
-            f"{int(k)} ({int(inf.sum())} infinite values); expected finite slip rates or NaN "
-            "for missing samples"
-        )
+    _refuse_infinite(v, "slip_rate", "slip rates", row0)
     nan_orig = np.isnan(v)
     if nan_orig.any():
         v = v.copy()  # the caller's array is never modified
@@ -165,15 +158,16 @@ def station_weights(x: np.ndarray) -> np.ndarray:
     return np.ones(1) if np.size(x) == 1 else time_weights(x)
 
 
-def _check_stress(tau: np.ndarray, row0: int = 0) -> None:
-    """Refuse an infinite shear stress (a NaN one is a missing sample)."""
-    inf = np.isinf(tau)
+def _refuse_infinite(a: np.ndarray, name: str, what: str, row0: int = 0) -> None:
+    """Refuse an infinite sample of the variable ``name`` (a NaN one is a missing sample);
+    ``row0``: the time index of ``a``'s first row."""
+    inf = np.isinf(a)
     if inf.any():
         r, k = np.argwhere(inf)[0]
         raise ValueError(
-            f"variable 'shear_stress' is {float(tau[r, k])!r} at time index {row0 + int(r)}, "
-            f"station {int(k)} ({int(inf.sum())} infinite values); expected finite stresses or "
-            "NaN for missing samples"
+            f"variable {name!r} is {float(a[r, k])!r} at time index {row0 + int(r)}, station "
+            f"{int(k)} ({int(inf.sum())} infinite values); expected finite {what} or NaN for "
+            "missing samples"
         )
 
 
@@ -259,7 +253,7 @@ def _detect_array(v_raw, tau_raw, t, x, opts):
     labels, _, _ = _first_seed_pixels(lab, v, opts.threshold)
     tau = None if tau_raw is None else np.asarray(tau_raw)
     if tau is not None:
-        _check_stress(tau)
+        _refuse_infinite(tau, "shear_stress", "stresses")
     return _measure(
         v, tau, nan_orig, lab, labels, _boxes(objects, labels), t, time_weights(t), x,
         station_weights(x), opts, True, True,
@@ -402,7 +396,7 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
             ta, tb = max(buf0 + s0 - (w - 1), 0), min(buf0 + s1 + (w - 1), nt)
             tau = None if tau_var is None else _read_rows(tau_var, ta, tb)
             if tau is not None:  # (only the stress around events is read, and checked)
-                _check_stress(tau, row0=ta)
+                _refuse_infinite(tau, "shear_stress", "stresses", row0=ta)
             out = _measure(
                 buf["v"][rows_], tau, buf["nan"][rows_], lab[rows_], measure,
                 (r0 - s0, r1 - s0, c0, c1), t[buf0 + s0 : buf0 + s1],
