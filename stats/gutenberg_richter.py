@@ -176,8 +176,8 @@ def _mean_and_spread(m: np.ndarray, w: np.ndarray | None) -> tuple[float, float,
     """Weighted mean, weighted population standard deviation and total weight."""
     if w is not None and not w.sum() > 0:
         raise ValueError(
-            f"the weights of the {m.size} magnitudes (or differences) used sum to {float(w.sum())!r}; "
-            "expected a positive total weight"
+            f"the weights of the {m.size} magnitudes (or differences) used sum to "
+            f"{float(w.sum())!r}; expected a positive total weight"
         )
     mean = float(np.average(m, weights=w))
     spread = math.sqrt(float(np.average((m - mean) ** 2, weights=w)))

@@ -35,6 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize
 
+from labquake.data_schema.catalog_io import in_schema_units
+
 from ._validate import as_float_array, as_scalar, rng_from
 
 _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(96)
@@ -416,6 +418,7 @@ def sequence_times(
     """
     if role not in ("aftershock", "foreshock"):
         raise ValueError(f"role must be 'aftershock' or 'foreshock'; got {role!r}")
+    events = in_schema_units(events, "sequence_times")  # (the times returned are in s)
     if reference not in ("mainshock", "first"):
         raise ValueError(f"reference must be 'mainshock' or 'first'; got {reference!r}")
     if origin not in ("t_hypo", "t_end"):

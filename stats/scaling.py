@@ -36,6 +36,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import special
 
+from labquake.data_schema.catalog_io import in_schema_units
+
 from ._validate import as_float_array, as_paired_arrays
 
 SCALING_RELATIONS: dict[str, tuple[str, str]] = {
@@ -145,6 +147,7 @@ def scaling_relations(
     dict
         ``{relation name: PowerLawFit}`` for every relation with enough data.
     """
+    events = in_schema_units(events, "scaling_relations")  # (the fits' prefactors are SI)
     rows = events
     if exclude_truncated and "truncated" in events.columns:
         rows = events[~events["truncated"].to_numpy(bool)]

@@ -333,6 +333,35 @@ def test_standard_fields_edited_by_another_tool_are_said_to_disagree_with_the_lq
         assert back["moment"][1] == 10.0  # (the lq: values, as written)
 
 
+def test_the_statistics_of_a_table_convert_its_declared_units():
+    """scaling_relations' prefactors and sequence_times' times [s] are those of the SI
+    table when the table is in µs, mm and dyn cm and says so (1e6 too large before)."""
+    from labquake.stats import scaling_relations, sequence_times
+
+    si = _events(6)
+    si["moment"] = 10.0 ** np.array([1.0, 1.5, 2.0, 2.5, 3.0, 3.5])
+    si["magnitude"] = (2.0 / 3.0) * (np.log10(si["moment"]) - 9.1)
+    si["duration"] = 1e-6 * (si["moment"] / 10.0) ** (1 / 3)
+    si["t_end"] = si["t_start"] + si["duration"]
+    si["t_hypo"] = si["t_start"] + 0.5 * si["duration"]
+    lab = _in_lab_units(si)
+    ref = scaling_relations(si)
+    with pytest.warns(UserWarning, match="^scaling_relations: converted"):
+        got = scaling_relations(lab)
+    assert set(got) == set(ref) and len(ref) > 0
+    for name in ref:
+        assert got[name].prefactor == pytest.approx(ref[name].prefactor, rel=1e-9), name
+        assert got[name].exponent == pytest.approx(ref[name].exponent, rel=1e-9), name
+    families = {"family_id": np.zeros(6, np.int64),
+                "role": ["mainshock", *["aftershock"] * 5],
+                "parent_id": np.array([-1, 0, 0, 0, 0, 0], np.int64)}  # fmt: skip
+    si, lab = si.assign(**families), lab.assign(**families)
+    with pytest.warns(UserWarning, match="^sequence_times: converted"):
+        times = sequence_times(lab)
+    np.testing.assert_allclose(times, sequence_times(si), rtol=1e-12)
+    assert times.max() < 1e-2  # seconds
+
+
 # ------------------------------------------------------------------- 2. duplicated rows
 def _concatenated(renumber: bool) -> pd.DataFrame:
     ev = _events(3)
