@@ -151,7 +151,7 @@ def _prepare(v_raw: np.ndarray, opts: DetectOptions, row0: int = 0):
     return v, nan_orig
 
 
-def station_weights(x: np.ndarray) -> np.ndarray:
+def _station_weights(x: np.ndarray) -> np.ndarray:
     """The stations' tributary lengths along the fault [m] (``time_weights``), and a unit
     weight for a record of one station, which has no length: its slip and stress drop are
     then the station's, its moment and energies NaN (:func:`detect_events`)."""
@@ -256,7 +256,7 @@ def _detect_array(v_raw, tau_raw, t, x, opts):
         _refuse_infinite(tau, "shear_stress", "stresses")
     return _measure(
         v, tau, nan_orig, lab, labels, _boxes(objects, labels), t, time_weights(t), x,
-        station_weights(x), opts, True, True,
+        _station_weights(x), opts, True, True,
     ), tally  # fmt: skip
 
 
@@ -342,7 +342,7 @@ def _detect_chunked(ds, opts, block_rows, progress=False):
     tau_var = ds["shear_stress"] if "shear_stress" in ds.variables else None
     t = np.asarray(ds["time"].values, np.float64)
     x = np.asarray(ds["x"].values, np.float64)
-    wt_all, wx = time_weights(t), station_weights(x)
+    wt_all, wx = time_weights(t), _station_weights(x)
     nt = t.size
     M = opts.margin
     struct = _structure(opts)
