@@ -60,13 +60,14 @@ def _fault_angle(theta_deg, stacklevel: int) -> float:
     return theta
 
 
-def _check_stress_units(sigma1, sigma3) -> None:
+def _check_stress_units(sigma1, sigma3, names=("sigma1", "sigma3")) -> None:
     """DataArrays (or anything with ``attrs``) whose ``units`` differ are refused."""
     u1 = getattr(sigma1, "attrs", {}).get("units")
     u3 = getattr(sigma3, "attrs", {}).get("units")
     if u1 is not None and u3 is not None and str(u1) != str(u3):
         raise ValueError(
-            f"sigma1 is in {u1!r} and sigma3 in {u3!r}; expected both in the same unit (Pa)"
+            f"{names[0]} is in {u1!r} and {names[1]} in {u3!r}; expected both in the same "
+            "unit (Pa)"
         )
 
 
@@ -190,6 +191,7 @@ def friction_fault(shear_stress, normal_stress, x=None):
     float or ndarray of shape (n_time,)
         Friction [1]; NaN stations are left out of both integrals.
     """
+    _check_stress_units(shear_stress, normal_stress, ("shear_stress", "normal_stress"))
     tau = _along_fault("shear_stress", shear_stress, x)
     sig = _along_fault("normal_stress", normal_stress, x)
     if tau.shape != sig.shape:
@@ -209,6 +211,7 @@ def friction_fault(shear_stress, normal_stress, x=None):
 
 
 def _anomaly(shear_stress, normal_stress, x, detrend):
+    _check_stress_units(shear_stress, normal_stress, ("shear_stress", "normal_stress"))
     tau = np.atleast_2d(_along_fault("shear_stress", shear_stress, x))
     sig = np.atleast_2d(_along_fault("normal_stress", normal_stress, x))
     if tau.shape != sig.shape:
@@ -335,15 +338,18 @@ def friction_summary(history, smooth: int = 3):
     Returns
     -------
     peak, strain, (low, high) : float, float, (float, float)
-        NaN without a loading stage.
+        NaN without a loading stage.  Rows whose friction or strain is NaN (missing) are
+        left out before the running mean.
     """
     t_stage = np.asarray(history["stage"].values) >= 1
     mu = np.asarray(history["friction_fault"].values, float)[t_stage]
+    eps = np.asarray(history["axial_strain"].values, float)[t_stage]
+    known = np.isfinite(mu) & np.isfinite(eps)  # (a missing row: left out, not spread)
+    mu, eps = mu[known], eps[known]
     if smooth > 1 and mu.size >= smooth:
         half = smooth // 2
         padded = np.pad(mu, (half, smooth - 1 - half), mode="edge")
         mu = np.convolve(padded, np.ones(smooth) / smooth, mode="valid")
-    eps = np.asarray(history["axial_strain"].values, float)[t_stage]
     if mu.size == 0:
         return np.nan, np.nan, (np.nan, np.nan)
     top = np.maximum.accumulate(mu)

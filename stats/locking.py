@@ -1,10 +1,13 @@
 r"""Does the fault lock and slip?  Measures of stick-slip from a run file and its catalogue.
 
-All are computed over the loading stage (from the first ``history`` sample of stage 1)
-and over the station-time of the fault record (the span its stations cover):
+All are computed over the loading stage (from the first ``history`` sample of stage 1;
+a run whose history never reaches it, stopped or failed during the confinement, has no
+loading stage: its fractions are NaN) and over the station-time of the fault record (the
+span its stations cover):
 
-* **locked fraction**: the share of station-time *outside events* during which the fault
-  slips slower than ``locked_factor`` × the loading velocity (default 0.1);
+* **locked fraction**: the share of station-time *outside events* (tributary weights)
+  during which the fault slips slower than ``locked_factor`` × the loading velocity
+  (default 0.1) in either sense (a station slipping backwards is not locked);
 * **creep share**: the share of the loading stage's slip (:math:`\int V dt` summed over
   stations, tributary weights) that happens outside events;
 * **resolved share**: the share of catalogued events that span at least 3 samples in time
@@ -66,6 +69,10 @@ def _event_mask(events, t, x) -> np.ndarray:
     return mask
 
 
+def _weights(a: np.ndarray) -> np.ndarray:
+    return np.ones(1) if a.size == 1 else time_weights(a)
+
+
 def _wave_speeds(attrs) -> tuple[float, float]:
     if "p_wave_speed" in attrs and "s_wave_speed" in attrs:
         return float(attrs["s_wave_speed"]), float(attrs["p_wave_speed"])
@@ -105,7 +112,12 @@ def stick_slip(run, history, events, *, locked_factor=0.1, large_extent=0.9,
     x = np.asarray(run["x"].values, float)
     stage = np.asarray(history["stage"].values) if "stage" in history else None
     th = np.asarray(history["time"].values, float)
-    t0 = float(th[np.argmax(stage >= 1)]) if stage is not None and (stage >= 1).any() else t[0]
+    if stage is None:  # (a history without stages: all of it is the loading)
+        t0 = float(t[0]) if t.size else math.nan
+    elif (stage >= 1).any():
+        t0 = float(th[np.argmax(stage >= 1)])
+    else:  # confinement only: no loading stage, no row of the record is measured
+        t0 = math.inf
     rows = t >= t0
     v = np.asarray(run["slip_rate"].values, float)[rows]
     tt = t[rows]
@@ -113,10 +125,14 @@ def stick_slip(run, history, events, *, locked_factor=0.1, large_extent=0.9,
     inside = _event_mask(events, tt, x) if len(events) else np.zeros(v.shape, bool)
     finite = np.isfinite(v)
     quiet = finite & ~inside
-    locked = float(np.sum(quiet & (v < locked_factor * v_load)) / max(quiet.sum(), 1))
-    if not quiet.any() or not math.isfinite(v_load):
+    # (one sample or one station has no tributary length: a unit weight)
+    wt = _weights(tt)[:, None] * _weights(x)[None, :]
+    # station-time weighted, as the creep share; backward slip is not locked either
+    slow = quiet & (np.abs(np.where(finite, v, 0.0)) < locked_factor * v_load)
+    quiet_time = float(np.sum(wt * quiet))
+    locked = float(np.sum(wt * slow) / quiet_time) if quiet_time > 0 else math.nan
+    if not math.isfinite(v_load):
         locked = math.nan
-    wt = time_weights(tt)[:, None] * time_weights(x)[None, :]
     slip = np.where(finite, v, 0.0) * wt
     total = float(slip.sum())
     creep = float(slip[~inside].sum() / total) if total > 0 else math.nan

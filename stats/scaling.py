@@ -93,7 +93,8 @@ def fit_power_law(x, y, *, exponent: float | None = None, min_points: int = 3) -
     Parameters
     ----------
     x, y : array_like of shape (n,)
-        Positive values; pairs with a non-positive or non-finite member are dropped.
+        Positive values; pairs with a non-positive or NaN member are dropped (an infinite
+        one is refused: it is no measurement, and would pull the fit anywhere).
     exponent : float, optional
         Fix the exponent and fit only the prefactor.
     min_points : int, optional
@@ -140,7 +141,9 @@ def scaling_relations(
         Leave out events that touch the ends of the record or of the fault (their size is
         cut), when a ``truncated`` column exists.
     min_points : int, optional
-        Relations with fewer usable events are left out of the result.
+        Relations with fewer usable events (positive and finite; NaN is dropped) are left
+        out of the result, as are those whose events share one x.  An infinite value is
+        refused (``ValueError`` naming the column and the row).
 
     Returns
     -------
@@ -155,12 +158,18 @@ def scaling_relations(
     for name, (xc, yc) in SCALING_RELATIONS.items():
         if xc not in rows.columns or yc not in rows.columns:
             continue
+        x, y = rows[xc].to_numpy(float), rows[yc].to_numpy(float)
+        for column, values in ((xc, x), (yc, y)):
+            bad = np.flatnonzero(np.isinf(values))
+            if bad.size:
+                raise ValueError(
+                    f"scaling_relations: column {column!r} is {float(values[bad[0]])!r} at row "
+                    f"{int(bad[0])} ({bad.size} infinite values); expected finite values or NaN"
+                )
         try:
-            out[name] = fit_power_law(
-                rows[xc].to_numpy(float), rows[yc].to_numpy(float), min_points=min_points
-            )
+            out[name] = fit_power_law(x, y, min_points=min_points)
         except ValueError:
-            continue  # too few usable events for this relation
+            continue  # too few usable events for this relation, or one x for them all
     return out
 
 

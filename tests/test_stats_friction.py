@@ -11,6 +11,7 @@ from labquake.stats import (
     fault_stresses,
     friction_apparent,
     friction_fault,
+    friction_summary,
     stress_ratio_autocorrelation,
 )
 
@@ -159,3 +160,39 @@ def test_an_angle_in_radians_or_stresses_in_two_units_are_questioned():
     s3 = xr.DataArray([40e6], attrs={"units": "Pa"})
     with pytest.raises(ValueError, match="sigma1 is in 'MPa' and sigma3 in 'Pa'"):
         friction_apparent(s1, s3)
+
+
+def test_fault_friction_refuses_stresses_in_two_units():
+    """30 MPa of shear over 50e6 Pa of normal stress was a friction of 6e-7."""
+    tau = xr.DataArray(np.full(5, 30.0), dims="x", coords={"x": np.arange(5) * 1e-4},
+                       attrs={"units": "MPa"})  # fmt: skip
+    sig = xr.DataArray(np.full(5, 50e6), dims="x", coords={"x": np.arange(5) * 1e-4},
+                       attrs={"units": "Pa"})  # fmt: skip
+    with pytest.raises(ValueError, match=r"shear_stress is in 'MPa' and normal_stress in 'Pa'"):
+        friction_fault(tau, sig)
+    tau = tau.copy(data=tau.values * 1e6)
+    tau.attrs["units"] = "Pa"
+    assert friction_fault(tau, sig) == pytest.approx(0.6, rel=1e-12)
+
+
+@pytest.mark.parametrize("row", [20, 300])
+def test_a_missing_friction_row_changes_neither_the_peak_nor_the_range(row):
+    """A NaN row during the elastic rise carried into every later maximum, so no drop was
+    found and the strain of the NaN row came back as the peak's; after the peak it made
+    the stick-slip range NaN.  The row is left out instead."""
+    n = 400
+    eps = np.linspace(0, 4e-3, n)
+    mu = np.minimum(eps / 1e-3 * 0.6, 0.6)
+    mu[150:] = 0.45 + 0.1 * (np.arange(n - 150) % 50) / 50
+
+    def history(m):
+        return xr.Dataset({"stage": ("time", np.ones(n)), "friction_fault": ("time", m),
+                           "axial_strain": ("time", eps)},
+                          coords={"time": np.arange(n) * 1e-6})  # fmt: skip
+
+    peak, strain, (lo, hi) = friction_summary(history(mu))
+    holed = mu.copy()
+    holed[row] = np.nan
+    got = friction_summary(history(holed))
+    assert got[0] == peak and got[1] == strain and np.isfinite(got[2]).all()
+    assert got[2] == pytest.approx((lo, hi), abs=1e-3)

@@ -131,3 +131,21 @@ def test_a_steep_fit_on_a_short_range_predicts_without_overflow():
     np.testing.assert_allclose(np.log10(pred), [np.log10(y[:3]).mean(), np.log10(y[3:]).mean()],
                                rtol=1e-9)  # fmt: skip
     assert fit.prefactor == np.inf
+
+
+def test_an_infinite_value_is_refused_not_a_relation_silently_lost():
+    """One infinite moment among 200 events: the fit refused it and scaling_relations then
+    dropped every relation with a moment, saying nothing; it is now named.  NaN is a
+    missing value, dropped."""
+    rng = np.random.default_rng(3)
+    d = 10 ** rng.uniform(-6, -4, 200)
+    ev = pd.DataFrame({"duration": d, "extent": 3e3 * d,
+                       "moment": 1e12 * d**3 * 10 ** rng.normal(0, 0.1, 200),
+                       "stress_drop": np.full(200, 1e6)})  # fmt: skip
+    ref = scaling_relations(ev)
+    assert "moment_duration" in ref and abs(ref["moment_duration"].exponent - 3) < 0.05
+    ev.loc[5, "moment"] = np.nan
+    assert scaling_relations(ev)["moment_duration"].n == 199
+    ev.loc[5, "moment"] = np.inf
+    with pytest.raises(ValueError, match=r"^scaling_relations: column 'moment' is inf at row 5"):
+        scaling_relations(ev)

@@ -42,12 +42,13 @@ def test_locked_fraction_and_creep_share_of_a_known_record():
     events = _event(t[60], t[69], x[0], x[-1])
     m = stick_slip(ds, history, events)
     assert m.loading_start == t[10]
-    # outside the event, 15 of 20 stations are locked (0 < 0.1 V_load), 5 creep
-    assert m.locked_fraction == pytest.approx(15 / 20)
-    # slip: creep 0.5 m/s on 5 stations over the loading stage outside the event, against
-    # the event's 10 m/s over the fault (tributary weights: the end stations count half)
+    # outside the event, 15 of 20 stations are locked (0 < 0.1 V_load), 5 creep; both
+    # measures weigh station-time (tributary weights: the end stations count half)
     w_x = np.full(NX, 1.0)
     w_x[[0, -1]] = 0.5
+    assert m.locked_fraction == pytest.approx(w_x[5:].sum() / w_x.sum(), rel=1e-12)
+    # slip: creep 0.5 m/s on 5 stations over the loading stage outside the event, against
+    # the event's 10 m/s over the fault
     w_t = np.full(100, 1.0)  # the window's samples, its ends counting half
     w_t[[0, -1]] = 0.5
     creep = 0.5 * w_x[:5].sum() * (w_t.sum() - 10)
@@ -101,3 +102,43 @@ def test_the_weighting_is_a_checked_scene_key_recorded_in_the_config():
     assert load_scene("triaxial-small", czm_weighting="shared").czm_weighting == "shared"
     with pytest.raises(ValueError, match="scene key 'czm_weighting' is 'half'"):
         load_scene("shear", czm_weighting="half")
+
+
+def test_backward_slip_is_not_locked_and_the_fraction_weighs_station_time():
+    """(a) Half the fault slipping backwards at the loading velocity, ten times the locked
+    limit: half the station-time is locked, not all of it.  (b) Irregular sampling: locked
+    during 100 samples 1 % of the time, creeping during 100 sparse samples the rest: the
+    locked station-time is 1 %, not the half of the samples."""
+    nt = 110
+    v = np.zeros((nt, NX))
+    v[:, : NX // 2] = -1.0
+    ds, history = _record(v)
+    w_x = np.full(NX, 1.0)
+    w_x[[0, -1]] = 0.5
+    m = stick_slip(ds, history, _event(0.0, 0.0, 0.0, 0.0).iloc[:0])
+    assert m.locked_fraction == pytest.approx(w_x[NX // 2 :].sum() / w_x.sum(), rel=1e-12)
+    t = np.concatenate([np.linspace(0.0, 1e-6, 100, endpoint=False),
+                        np.linspace(1e-6, 1e-4, 100)])  # fmt: skip
+    v = np.zeros((t.size, NX))
+    v[100:] = 0.5  # creeping at half the loading velocity after the dense stretch
+    ds = fault_dataset(v, t=t, loading_velocity=1.0, density=2700.0)
+    history = xr.Dataset({"stage": ("time", np.ones(t.size)),
+                          "sigma1": ("time", np.full(t.size, 1e8))}, coords={"time": t})
+    m = stick_slip(ds, history, _event(0.0, 0.0, 0.0, 0.0).iloc[:0])
+    wt = np.zeros(t.size)
+    d = np.diff(t)
+    wt[:-1] += 0.5 * d
+    wt[1:] += 0.5 * d
+    assert m.locked_fraction == pytest.approx(wt[:100].sum() / wt.sum(), rel=1e-12)
+    assert m.locked_fraction < 0.011
+
+
+def test_a_run_that_never_loaded_has_no_stick_slip_measures():
+    """A run stopped or failed during the confinement (no history sample of stage 1): the
+    fractions are NaN, not the confinement's record measured as a loading stage."""
+    v = np.zeros((50, NX))
+    ds, history = _record(v)
+    history["stage"][:] = 0.0
+    m = stick_slip(ds, history, _event(0.0, 0.0, 0.0, 0.0).iloc[:0])
+    assert np.isnan(m.locked_fraction) and np.isnan(m.creep_share)
+    assert m.loading_start == np.inf
