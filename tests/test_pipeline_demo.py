@@ -122,7 +122,7 @@ def test_full_demo_catalogues_fault_wide_ruptures(tmp_path):
     not __import__("os").environ.get("LABQUAKE_FULL_DEMO"),
     reason="the full demo takes about three minutes: LABQUAKE_FULL_DEMO=1 runs it",
 )
-@pytest.mark.xfail(strict=True, reason="the demo creeps between events: locked 15.5 % (README)")
+@pytest.mark.xfail(strict=True, reason="the demo creeps between events: locked 4.4 % (README)")
 def test_full_demo_fault_is_locked_between_events(tmp_path):
     s = run_demo(tmp_path, progress=False)
     assert s.stick_slip["locked_fraction"] >= 0.8
