@@ -111,14 +111,15 @@ def loading_start(history) -> float | None:
 
 def _open(run, history):
     from labquake.data_schema import open_run
+    from labquake.data_schema.errors import MissingGroupError
 
     if isinstance(run, str | Path):
         path = Path(run)
         ds = open_run(path)
         if history is None:
-            try:
+            try:  # (no history: no loading stage known; a broken one is an error)
                 history = open_run(path, group="history")
-            except (OSError, ValueError, KeyError):
+            except MissingGroupError:
                 history = None
         return ds, history
     return run, history

@@ -21,7 +21,7 @@ import xarray as xr
 
 from labquake._paths import replacing
 
-from .errors import SchemaError
+from .errors import MissingGroupError, SchemaError
 
 SCHEMA_VERSION = "1"
 DEFAULT_TIME_ORIGIN = "1970-01-01T00:00:00Z"
@@ -103,12 +103,27 @@ GROUP_VARIABLES: dict[str, dict[str, Var]] = {
 }
 
 ROOT_ATTRS_REQUIRED = ("schema_version", "source", "shear_modulus", "out_of_plane_width")
-_POSITIVE_ATTRS = ("shear_modulus", "out_of_plane_width", "density")
+_POSITIVE_ATTRS = ("shear_modulus", "out_of_plane_width", "density", "fault_length",
+                   "p_wave_speed", "s_wave_speed")  # fmt: skip
+_NON_NEGATIVE_ATTRS = ("sigma3", "loading_velocity")
 # what a laboratory sample's are, from soft analogue gels to the stiffest rocks: outside, a
 # value in another unit (GPa or MPa given as Pa, g/cm3 as kg/m3) is warned about
 _PLAUSIBLE_ATTRS = {
     "shear_modulus": (1e3, 1e12, "Pa", "any solid sample's shear modulus"),
     "density": (100.0, 3e4, "kg/m3", "any solid sample's density"),
+    "p_wave_speed": (10.0, 2e4, "m/s", "any solid sample's P-wave speed"),
+    "s_wave_speed": (5.0, 2e4, "m/s", "any solid sample's S-wave speed"),
+    "out_of_plane_width": (1e-5, 2.0, "m", "a laboratory sample's thickness"),
+}
+
+
+# what a value in another unit changes, in the warning of _PLAUSIBLE_ATTRS
+_SCALES_WITH = {
+    "shear_modulus": "The moments, magnitudes and energies scale with it",
+    "out_of_plane_width": "The moments, magnitudes and energies scale with it",
+    "density": "The wave speeds derived from it, and the rupture speeds' limit, change",
+    "p_wave_speed": "The rupture speeds above it are reported unresolved",
+    "s_wave_speed": "The rupture speeds are compared with it",
 }
 
 
@@ -213,12 +228,22 @@ def _validate_root(ds: xr.Dataset) -> None:
                 ok = False
             if not ok:
                 _fail(f"attribute {key!r} is {value!r}; expected a positive finite number [SI]")
+    for key in _NON_NEGATIVE_ATTRS:
+        if key in ds.attrs:
+            value = ds.attrs[key]
+            try:
+                ok = float(value) >= 0 and np.isfinite(float(value))
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                _fail(f"attribute {key!r} is {value!r}; expected a finite number >= 0 [SI]")
     for key, (low, high, unit, what) in _PLAUSIBLE_ATTRS.items():
         if key in ds.attrs and not low <= float(ds.attrs[key]) <= high:
             warnings.warn(
                 f"validate_run: attribute {key!r} is {float(ds.attrs[key])!r} {unit}, outside "
-                f"{what} ({low:g} to {high:g} {unit}): is it in another unit? The moments, "
-                "magnitudes and energies scale with it", UserWarning, stacklevel=3,
+                f"{what} ({low:g} to {high:g} {unit}): is it in another unit? "
+                f"{_SCALES_WITH.get(key, _SCALES_WITH['shear_modulus'])}", UserWarning,
+                stacklevel=3,
             )  # fmt: skip
     if "time_origin" in ds.attrs:
         parse_time_origin(ds.attrs["time_origin"])
@@ -377,7 +402,7 @@ def open_run(path, group: str | None = None, *, chunks=None, validate: bool = Tr
         ds = xr.open_dataset(path, engine="h5netcdf", group=group, chunks=chunks)
     except OSError as exc:
         if group is not None and "not found" in str(exc).lower():
-            raise SchemaError(f"run file {str(path)!r} has no group {group!r}") from exc
+            raise MissingGroupError(f"run file {str(path)!r} has no group {group!r}") from exc
         raise SchemaError(f"{str(path)!r} is not a readable netCDF-4/HDF5 run file: {exc}") from exc
     if validate:
         try:

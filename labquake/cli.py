@@ -174,10 +174,11 @@ def _loading_start(run: Path) -> float | None:
     """When the run's loading stage starts [s] (None: it has no staged history)."""
     from labquake.catalog import loading_start
     from labquake.data_schema import open_run
+    from labquake.data_schema.errors import MissingGroupError
 
-    try:
+    try:  # (no history: no loading stage known; a broken one is an error)
         history = open_run(run, group="history")
-    except (OSError, ValueError, KeyError):
+    except MissingGroupError:
         return None
     try:
         return loading_start(history)

@@ -131,7 +131,7 @@ def stick_slip(run, history, events, *, locked_factor=0.1, large_extent=0.9,
     slow = quiet & (np.abs(np.where(finite, v, 0.0)) < locked_factor * v_load)
     quiet_time = float(np.sum(wt * quiet))
     locked = float(np.sum(wt * slow) / quiet_time) if quiet_time > 0 else math.nan
-    if not math.isfinite(v_load):
+    if not (math.isfinite(v_load) and v_load > 0):  # (no loading rate: nothing to compare)
         locked = math.nan
     slip = np.where(finite, v, 0.0) * wt
     total = float(slip.sum())

@@ -138,7 +138,7 @@ def test_catalogue_starts_at_the_loading_stage(tmp_path):
 
 def test_a_rupture_velocity_above_the_p_wave_speed_is_reported_unresolved():
     x, t = fault_grid(n_stations=60, length=3e-3, n_samples=300, dt=DT)
-    fast = Rupture(t0=5e-6, x0=1.5e-3, x_left=0.0, x_right=3e-3, v_r=20000.0, slip_rate=2.0,
+    fast = Rupture(t0=5e-6, x0=1.5e-3, x_left=0.0, x_right=3e-3, v_r=12000.0, slip_rate=2.0,
                    rise_time=2e-6)  # fmt: skip
     ds, _ = render([fast], x, t)
     free = detect_events(ds, 0.5)
@@ -149,7 +149,7 @@ def test_a_rupture_velocity_above_the_p_wave_speed_is_reported_unresolved():
     capped = detect_events(ds, 0.5)
     assert np.isnan(capped["rupture_velocity"][0]) and capped["rupture_velocity_unresolved"][0]
     assert capped.attrs["max_rupture_velocity"] == c_p
-    ds.attrs["p_wave_speed"] = 30000.0  # the run's own statement wins
+    ds.attrs["p_wave_speed"] = 18000.0  # the run's own statement wins (a diamond's)
     assert not detect_events(ds, 0.5)["rupture_velocity_unresolved"][0]
     with pytest.raises(ValueError, match="max_rupture_velocity must be a positive speed"):
         detect_events(ds, 0.5, max_rupture_velocity=-1.0)

@@ -362,6 +362,33 @@ def test_the_statistics_of_a_table_convert_its_declared_units():
     assert times.max() < 1e-2  # seconds
 
 
+def test_a_history_group_that_breaks_the_schema_is_an_error_not_a_missing_history(
+    tmp_path, capsys
+):
+    """A history whose sigma1 is in MPa was taken for no history at all: the loading
+    stage's start was lost, and a slip of the confinement was catalogued as an earthquake.
+    The error reaches the caller and `labquake detect`; a file without a history group is
+    catalogued as before."""
+    v = np.zeros((60, 12))
+    v[20:26, 3:9] = 2.0
+    root = fault_dataset(v)
+    t = root["time"].values
+    history = xr.Dataset(
+        {"stage": ("time", (t >= 4e-6).astype(float), {"units": "1", "long_name": "stage"}),
+         "sigma1": ("time", np.full(t.size, 100.0), {"units": "MPa", "long_name": "s1"})},
+        coords={"time": ("time", t, {"units": "s", "long_name": "time"})},
+    )  # fmt: skip
+    path = tmp_path / "run.nc"
+    write_run(root, path, groups={"history": history}, validate=False)
+    with pytest.raises(SchemaError, match=r"variable 'sigma1' has units 'MPa'"):
+        catalogue_run(path)
+    assert main(["detect", str(path), "-o", str(tmp_path / "events.csv")]) == 2
+    assert "variable 'sigma1' has units 'MPa'" in _one_line_error(capsys, "detect")
+    plain = tmp_path / "plain.nc"
+    write_run(root, plain)
+    assert len(catalogue_run(plain, threshold=0.5)) == 1
+
+
 # ------------------------------------------------------------------- 2. duplicated rows
 def _concatenated(renumber: bool) -> pd.DataFrame:
     ev = _events(3)

@@ -416,3 +416,29 @@ def test_parquet_without_pyarrow_names_the_extra(tmp_path, monkeypatch):
     events = pd.DataFrame({"event_id": [0], "t_hypo": [0.1]})
     with pytest.raises(ModuleNotFoundError, match=r"labquake\[parquet\]"):
         write_catalog(events, tmp_path / "c.parquet")
+
+
+@pytest.mark.parametrize("key, value, expected", [
+    ("loading_velocity", -1e-6, "a finite number >= 0"),
+    ("loading_velocity", float("nan"), "a finite number >= 0"),
+    ("loading_velocity", "fast", "a finite number >= 0"),
+    ("sigma3", -45e6, "a finite number >= 0"),
+    ("fault_length", 0.0, "a positive finite number"),
+    ("p_wave_speed", -5000.0, "a positive finite number"),
+    ("s_wave_speed", 0.0, "a positive finite number"),
+])  # fmt: skip
+def test_the_run_attributes_that_statistics_read_are_checked(key, value, expected):
+    """A negative loading velocity made every station "unlocked", a zero or negative P-wave
+    speed every rupture speed "unresolved": refused, naming the attribute."""
+    ds = fault_dataset(np.zeros((5, 3)), **{key: value})
+    with pytest.raises(SchemaError, match=rf"attribute '{key}' is .*; expected {expected}"):
+        validate_run(ds)
+
+
+@pytest.mark.parametrize("key, value", [("p_wave_speed", 6.0), ("out_of_plane_width", 5.0)])
+def test_a_wave_speed_or_width_in_another_unit_is_warned_about(key, value):
+    """6 km/s given as 6 made every rupture speed unresolved; a 5 mm width given as 5 made
+    the moments 1000 times too large."""
+    with pytest.warns(UserWarning, match=rf"attribute '{key}' is {value!r} .* is it in "
+                                         r"another unit\?"):  # fmt: skip
+        validate_run(fault_dataset(np.zeros((5, 3)), **{key: value}))
