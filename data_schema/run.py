@@ -307,6 +307,25 @@ def _encoding(ds: xr.Dataset, compression, compression_level: int, chunk_bytes: 
     return enc
 
 
+def _read_from(ds: xr.Dataset, path: Path) -> str | None:
+    """What of ``ds`` was read from the file at ``path``: "the dataset" or "variable NAME",
+    else None.  The Dataset's ``encoding["source"]`` is lost by ``xr.merge``, ``xr.concat``
+    and ``Dataset(...)``; each variable read from a file keeps its own."""
+    if not path.exists():
+        return None
+    seen = {}
+    candidates = [("the dataset", getattr(ds, "encoding", {}).get("source"))]
+    candidates += [(f"variable {k!r}", v.encoding.get("source")) for k, v in ds.variables.items()]
+    for what, source in candidates:
+        if not source:
+            continue
+        if source not in seen:
+            seen[source] = Path(source).exists() and os.path.samefile(source, path)
+        if seen[source]:
+            return what
+    return None
+
+
 def write_run(
     ds: xr.Dataset,
     path,
@@ -327,7 +346,8 @@ def write_run(
         Destination; the file is written under a name of its own beside it
         (``NAME.<pid>-<hex>.partial``) and renamed when complete, so a crash never leaves a
         half-written file under the final name and two writers never share one.  Not the
-        file ``ds`` was opened from (its groups would be lost): refused.
+        file ``ds`` or any of its variables (or a group's) was read from (the file's other
+        groups would be lost): refused.
     groups : dict of str to xarray.Dataset, optional
         ``{"history": ..., "interface": ..., "grains": ...}``.
     compression : {"gzip", "lzf", None}
@@ -342,9 +362,9 @@ def write_run(
     path = Path(path)
     groups = dict(groups or {})
     for given in (ds, *groups.values()):
-        source = getattr(given, "encoding", {}).get("source")
-        if source and path.exists() and Path(source).exists() and os.path.samefile(source, path):
-            _fail(f"path {str(path)!r} is the file the dataset was opened from: writing it "
+        source = _read_from(given, path)
+        if source is not None:
+            _fail(f"path {str(path)!r} is the file {source} was read from: writing it "
                   "there would replace that file with what is passed (its other groups "
                   "lost); write it elsewhere")  # fmt: skip
     if compression not in ("gzip", "lzf", None):

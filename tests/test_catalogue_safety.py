@@ -782,9 +782,22 @@ def test_a_run_file_is_not_written_over_the_file_it_was_opened_from(tmp_path):
     history = xr.Dataset({"sigma1": sigma1}, coords={"time": ("time", np.arange(5.0), t)})
     write_run(_one_rupture(), tmp_path / "run.nc", groups={"history": history})
     before = (tmp_path / "run.nc").read_bytes()
-    with open_run(tmp_path / "run.nc") as ds, pytest.raises(SchemaError, match="opened from"):
+    with open_run(tmp_path / "run.nc") as ds, pytest.raises(SchemaError, match="read from"):
         write_run(ds, tmp_path / "run.nc")
     assert (tmp_path / "run.nc").read_bytes() == before
+    # a Dataset rebuilt from the file's variables has lost the Dataset's encoding, not theirs
+    with open_run(tmp_path / "run.nc") as ds:
+        note = ("x", np.zeros(ds.sizes["x"]), {"units": "1", "long_name": "a user's column"})
+        extra = xr.Dataset({"note": note}, coords={"x": ds["x"]})
+        rebuilt = xr.merge([ds, extra], combine_attrs="override")
+        assert "source" not in rebuilt.encoding
+        with pytest.raises(SchemaError, match=r"variable .* read from"):
+            write_run(rebuilt, tmp_path / "run.nc")
+        with pytest.raises(SchemaError, match="read from"):  # a group read from it, too
+            write_run(_one_rupture(), tmp_path / "run.nc", groups={"history": open_run(
+                tmp_path / "run.nc", group="history").load()})  # fmt: skip
+    assert (tmp_path / "run.nc").read_bytes() == before
+    write_run(_one_rupture(), tmp_path / "other.nc", groups={"history": history})  # elsewhere: fine
 
 
 def test_plot_replaces_figures_of_the_same_names_only_when_asked(tmp_path, capsys):
