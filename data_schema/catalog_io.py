@@ -203,19 +203,20 @@ def read_catalog(path, format: str | None = None) -> pd.DataFrame:
         raw = (table.schema.metadata or {}).get(b"labquake")
         attrs = json.loads(raw) if raw else {}
         events = table.to_pandas()
+    first_line = skip + 2 if fmt == "csv" else None
     for name in events.columns:
         kind = _KINDS.get(name)
         if kind == "i" and events[name].dtype.kind != "i":
-            if events[name].isna().any():
-                raise SchemaError(f"{path.name}: integer column {name!r} has missing values")
-            events[name] = events[name].astype(np.int64)
+            events[name] = _integers(events[name], path.name, first_line)
         elif kind == "b" and events[name].dtype.kind != "b":
             values = events[name].astype(str).str.lower()
-            if not values.isin(["true", "false"]).all():
-                raise SchemaError(f"{path.name}: column {name!r} is not boolean")
+            ok = values.isin(["true", "false"]).to_numpy()
+            if not ok.all():
+                raise SchemaError(_where(path.name, name, events[name], ok, first_line)
+                                  + "; expected True or False")  # fmt: skip
             events[name] = values == "true"
         elif kind == "f":
-            events[name] = events[name].astype(np.float64)
+            events[name] = _numbers(events[name], path.name, first_line)
     events.attrs.update(attrs)
     declared = attrs.get("units", {}) or {}
     if not isinstance(declared, dict):
@@ -228,6 +229,53 @@ def read_catalog(path, format: str | None = None) -> pd.DataFrame:
     if message is not None:
         warnings.warn(f"read_catalog: {path.name}: {message}", UserWarning, stacklevel=2)
     return events
+
+
+def _where(file: str, name: str, column: pd.Series, ok: np.ndarray, first_line) -> str:
+    """``FILE: column NAME, row I (line L): VALUE`` of the first row that is not ``ok``."""
+    i = int(np.flatnonzero(~ok)[0])
+    line = "" if first_line is None else f" (line {first_line + i})"
+    value = column.iloc[i]
+    value = "a missing value" if pd.isna(value) else repr(getattr(value, "item", lambda: value)())
+    return f"{file}: column {name!r}, row {i}{line}: {value}"
+
+
+def _numbers(column: pd.Series, file: str, first_line) -> pd.Series:
+    """A float column as float64; a field that is not a number is an error naming it."""
+    if column.dtype.kind in "fiub":
+        return column.astype(np.float64)
+    values = pd.to_numeric(column, errors="coerce")
+    ok = (values.notna() | column.isna()).to_numpy()
+    if not ok.all():
+        raise SchemaError(_where(file, str(column.name), column, ok, first_line)
+                          + "; expected a number")  # fmt: skip
+    return values.astype(np.float64)
+
+
+def _integers(column: pd.Series, file: str, first_line) -> pd.Series:
+    """An integer column as int64.  A missing field, a fraction (a count of 3.7 stations)
+    or a float at or above 2**53 (an ``origin_time_ns`` written in float notation has lost
+    its last digits) is an error naming the row and the value: none is rounded away."""
+    name = str(column.name)
+    if column.dtype.kind == "O":  # (text that parses as integers stays exact)
+        parsed = pd.to_numeric(column, errors="coerce")
+        if parsed.dtype.kind in "iu":
+            return parsed.astype(np.int64)
+    values = _numbers(column, file, first_line).to_numpy()
+    finite = np.isfinite(values)
+    if not finite.all():
+        raise SchemaError(_where(file, name, column, finite, first_line)
+                          + "; expected an integer")
+    whole = values == np.round(values)
+    if not whole.all():
+        raise SchemaError(_where(file, name, column, whole, first_line)
+                          + "; expected an integer")  # fmt: skip
+    exact = np.abs(values) < 2.0**53
+    if not exact.all():
+        raise SchemaError(_where(file, name, column, exact, first_line)
+                          + "; expected an integer written as one: a float this large "
+                          "(2**53 or more) has lost its last digits")  # fmt: skip
+    return pd.Series(values.astype(np.int64), index=column.index, name=column.name)
 
 
 def _refuse_joined(body: str, header: str, first: int, name: str) -> None:

@@ -85,6 +85,14 @@ GROUP_VARIABLES: dict[str, dict[str, Var]] = {
         ),
         "friction_fault": Var(("time",), "1", "fault friction from fault stresses (Eq. 6)"),
         **{name: Var(("time",), "J/m", long) for name, long in _ENERGY.items()},
+        # read by the catalogue and the statistics (the loading stage's start, the
+        # direct-shear scene's applied stresses, wear)
+        "stage": Var(("time",), "1", "loading stage (0 confinement, 1 loading)"),
+        "broken_fraction": Var(("time",), "1", "fraction of the initial bonds broken"),
+        "fault_angle": Var(("time",), "deg", "monitored fault angle"),
+        "shear_stress_applied": Var(("time",), "Pa", "applied shear stress"),
+        "normal_stress_applied": Var(("time",), "Pa", "applied normal stress"),
+        "load_point_displacement": Var(("time",), "m", "travel of the load point"),
     },
     "interface": {
         "snapshot_time": Var(("snapshot",), "s", "time of the snapshot", True),

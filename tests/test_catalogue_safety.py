@@ -841,3 +841,37 @@ def test_a_modulus_or_density_in_another_unit_is_warned_about(key, value):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         validate_run(_one_rupture())  # 30 GPa (and no density): nothing to say
+
+
+@pytest.mark.parametrize(
+    "column, field, message",
+    [("n_stations", "3.7", r"column 'n_stations', row 1 \(line \d+\): 3.7; expected an integer"),
+     ("n_stations", "", r"row 1 \(line \d+\): a missing value; expected an integer"),
+     ("event_id", "1.600000000123456789e18", r"2\*\*53 or more\) has lost its last digits"),
+     ("duration", "fast", r"column 'duration', row 1 \(line \d+\): 'fast'; expected a number"),
+     ("truncated", "maybe", r"column 'truncated', row 1 \(line \d+\): 'maybe'; expected True")],
+)  # fmt: skip
+def test_a_catalogue_field_that_is_not_its_column_s_type_is_refused_by_row(
+    tmp_path, column, field, message
+):
+    """An integer column's 3.7 was truncated to 3 and a large count in float notation
+    rounded to other digits, silently; a word in a number column gave pandas' message
+    without the file, column or row.  Each is now an error naming file, column, row, line
+    and value; an integer written as 4.0 is still read as 4."""
+    path = tmp_path / "ev.csv"
+    write_catalog(_events(3), path)
+    lines = path.read_text().splitlines()
+    head = next(i for i, line in enumerate(lines) if not line.startswith("#"))
+    at = lines[head].split(",").index(column)
+
+    def edit(value):
+        fields = lines[head + 2].split(",")
+        fields[at] = value
+        path.write_text("\n".join([*lines[: head + 2], ",".join(fields), *lines[head + 3 :]]))
+
+    edit(field)
+    with pytest.raises(SchemaError, match=rf"ev.csv: .*{message}"):
+        read_catalog(path)
+    if column == "n_stations":
+        edit("4.0")
+        assert read_catalog(path)["n_stations"].tolist()[1] == 4

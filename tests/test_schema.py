@@ -442,3 +442,23 @@ def test_a_wave_speed_or_width_in_another_unit_is_warned_about(key, value):
     with pytest.warns(UserWarning, match=rf"attribute '{key}' is {value!r} .* is it in "
                                          r"another unit\?"):  # fmt: skip
         validate_run(fault_dataset(np.zeros((5, 3)), **{key: value}))
+
+
+@pytest.mark.parametrize(
+    "name, unit, expected",
+    [("shear_stress_applied", "MPa", "Pa"), ("normal_stress_applied", "MPa", "Pa"),
+     ("stage", "s", "1"), ("broken_fraction", "%", "1"), ("fault_angle", "rad", "deg"),
+     ("load_point_displacement", "mm", "m")],
+)  # fmt: skip
+def test_history_variables_the_library_reads_are_checked_for_units(name, unit, expected):
+    """The statistics read these as SI (the direct-shear scene's applied stresses over its
+    normal stress, the loading stage's start): a file holding them in another unit is
+    refused, naming the variable and the unit expected, not read 1e6 off."""
+    t = ("time", np.arange(4.0), {"units": "s", "long_name": "time"})
+    good = xr.Dataset({name: ("time", np.ones(4), {"units": expected, "long_name": name})},
+                      coords={"time": t})  # fmt: skip
+    validate_run(good, group="history")
+    bad = good.copy()
+    bad[name].attrs["units"] = unit
+    with pytest.raises(SchemaError, match=rf"'{name}' has units '{unit}'; expected '{expected}'"):
+        validate_run(bad, group="history")
