@@ -7,6 +7,7 @@ import subprocess
 import sys
 import textwrap
 
+import h5py
 import numpy as np
 import pytest
 import xarray as xr
@@ -427,3 +428,46 @@ def test_progress_lines_off_a_terminal(tmp_path, caplog, monkeypatch):
     with caplog.at_level(logging.INFO, logger="labquake.solver"):
         quiet.run_to(progress=False)
     assert not [r for r in caplog.records if "steps/s" in r.getMessage()]
+
+
+@pytest.mark.slow
+def test_a_checkpoint_another_run_file_owns_is_neither_deleted_nor_resumed_from(tmp_path):
+    """``RUN.nc`` and ``RUN.h5`` share the checkpoint name ``RUN.checkpoint.h5``.  A new run
+    at ``RUN.h5`` deleted the stopped ``RUN.nc``'s checkpoint (its only way to resume) and,
+    stopped in turn, left its own there, from which ``resume("RUN.nc")`` continued the
+    other run's state in ``RUN.nc`` and called it complete.  Now the new run is refused
+    before it starts, and a resume from a checkpoint of another run (its run_id) is
+    refused, with both files left as they were."""
+    from labquake.solver import resume
+    from labquake.solver.drivers.fault import checkpoint_path
+
+    scene = load_scene("demo", **{**RESTART_SCENE, "t_end": 8e-6})
+    first = simulate(scene, tmp_path / "c.nc", progress=False, stop_at=0.5e-6)
+    ckpt = checkpoint_path(first)
+    held = ckpt.read_bytes()
+    with pytest.raises(FileExistsError, match=r"checkpoint of .*c\.nc.*another stem"):
+        simulate(scene, tmp_path / "c.h5", progress=False, stop_at=0.5e-6)
+    assert ckpt.read_bytes() == held and not (tmp_path / "c.h5").exists()
+    # another run's checkpoint under this run's name: refused, nothing changed
+    (tmp_path / "other").mkdir()
+    other = simulate(scene, tmp_path / "other" / "c.nc", progress=False, stop_at=0.5e-6)
+    ckpt.write_bytes(checkpoint_path(other).read_bytes())
+    before = first.read_bytes()
+    with pytest.raises(ValueError, match="belongs to another run"):
+        resume(first, progress=False)
+    assert first.read_bytes() == before
+    # its own checkpoint back, written by another labquake version: it resumes, warned of,
+    # and the run file says so
+    ckpt.write_bytes(held)
+    with h5py.File(ckpt, "a") as f:
+        f.attrs["labquake_version"] = "0.0.1"
+    with pytest.warns(UserWarning, match=r"checkpointed by labquake 0\.0\.1"):
+        resume(first, progress=False, stop_at=1e-6)
+    with xr.open_dataset(first, engine="h5netcdf") as ds:
+        assert ds.attrs["status"] == "stopped" and "resumed_with_version" in ds.attrs
+    # while a writer holds RUN.nc's checkpoint, a run at RUN.h5 (which would share it) waits
+    # for no one: refused
+    from labquake._paths import run_file_lock
+
+    with run_file_lock(ckpt), pytest.raises(ValueError, match="being written by another"):
+        simulate(scene, tmp_path / "c.h5", progress=False)

@@ -19,10 +19,13 @@ row counts, and produces the same bits as an uninterrupted run.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
 import sys
 import time as wallclock
+import uuid
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -78,6 +81,34 @@ def wave_speeds(youngs_modulus, poisson_ratio, density) -> dict:
         "p_wave_speed": math.sqrt(e * (1 - nu) / ((1 + nu) * (1 - 2 * nu) * rho)),
         "s_wave_speed": math.sqrt(e / (2 * (1 + nu) * rho)),
     }
+
+
+def _sha256(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _refuse_foreign_checkpoint(out_path: Path) -> None:
+    """A new run at ``out_path`` deletes the checkpoint beside it, the run it replaces'
+    (checkpoint names drop the suffix: ``RUN.nc`` and ``RUN.h5`` share one).  Where that
+    checkpoint names another run file that is still there, it is that run's only way to
+    resume: refused, naming it."""
+    path = checkpoint_path(out_path)
+    if not path.exists():
+        return
+    try:
+        import h5py
+
+        with h5py.File(path, "r") as f:
+            owner = f.attrs.get("run_file")
+    except OSError:
+        return  # (not a readable checkpoint: nothing to resume from)
+    owner = owner.decode() if isinstance(owner, bytes) else owner
+    if owner and owner != out_path.name and (out_path.parent / owner).exists():
+        raise FileExistsError(
+            f"{str(path)!r} is the checkpoint of {str(out_path.parent / owner)!r}, which it "
+            f"resumes; a run at {str(out_path)!r} would share it and delete it: choose a run "
+            "file name with another stem"
+        )
 
 
 def checkpoint_path(out_path) -> Path:
@@ -157,7 +188,10 @@ class FaultRunner:
         else:
             # (uncompressed, the writer's default: kill-safe up to the last flush, RunWriter)
             # (a checkpoint left beside the file belongs to the run it replaces: resuming
-            # from it would cut this one back to that one's rows, so it goes first)
+            # from it would cut this one back to that one's rows, so it goes first; one
+            # that another run file beside it owns, RUN.h5's for RUN.nc, is that run's)
+            self.run_id = uuid.uuid4().hex
+            _refuse_foreign_checkpoint(self.out_path)
             checkpoint_path(self.out_path).unlink(missing_ok=True)
             self.writer = RunWriter(
                 self.out_path, self.stations.x, self._attrs(), self.history_vars,
@@ -196,6 +230,8 @@ class FaultRunner:
             "block_poisson_ratio": float(self.run.block_material.poisson_ratio),
             "n_grains": int(m.n_grains),
             "labquake_version": __version__,
+            # the checkpoints carry it too: a resume from another run's is refused
+            "run_id": self.run_id,
         }
 
     # -- sampling ---------------------------------------------------------------------------
@@ -304,7 +340,9 @@ class FaultRunner:
         start = getattr(self.run, "plate_start", None)
         state["runner/plate_start"] = np.nan if start is None else start
         attrs = {"model_hash": self.hash, "stage": self.run.stage, "status": status,
-                 "labquake_version": __version__}  # fmt: skip
+                 "labquake_version": __version__, "run_id": self.run_id,
+                 "run_file": self.out_path.name,
+                 "config_sha256": _sha256(scene_to_toml(self.scene))}  # fmt: skip
         write_checkpoint(checkpoint_path(self.out_path), state, attrs)
 
     def _restore(self):
@@ -315,12 +353,36 @@ class FaultRunner:
                 "before its first checkpoint (the first grain snapshot); run it again"
             )
         state, attrs = read_checkpoint(path)
+        import h5py
+
+        with h5py.File(self.out_path, "r") as f:
+            run_id = f.attrs.get("run_id")
+        run_id = run_id.decode() if isinstance(run_id, bytes) else run_id
+        theirs = attrs.get("run_id")
+        own = _sha256(scene_to_toml(self.scene))
+        if run_id != theirs or attrs.get("config_sha256", own) != own:
+            owner = attrs.get("run_file", "an earlier labquake's run")
+            raise ValueError(
+                f"checkpoint {str(path)!r} belongs to another run ({owner!r}, run_id "
+                f"{theirs or 'none'}; {self.out_path.name!r} has {run_id or 'none'}, or "
+                "another scene): resuming from it would continue that run's state in this "
+                f"file. This run's checkpoint is gone: simulate {self.out_path.name!r} again"
+            )
+        self.run_id = run_id
         if attrs["model_hash"] != self.hash:
             raise ValueError(
                 f"checkpoint {str(path)!r} belongs to another model (hash "
                 f"{attrs['model_hash'][:12]}, rebuilt {self.hash[:12]}): the scene, seed or "
                 "labquake version differ from the stopped run's"
             )
+        resumed_with = None
+        if str(attrs.get("labquake_version", __version__)) != __version__:
+            resumed_with = __version__
+            warnings.warn(
+                f"resuming {self.out_path.name!r}, checkpointed by labquake "
+                f"{attrs['labquake_version']}, with labquake {__version__}: its data after "
+                "the checkpoint may differ from an uninterrupted run's (the run file records "
+                "'resumed_with_version')", UserWarning, stacklevel=3)  # fmt: skip
         restore_simulation(self.sim, state)
         self.run.stage = attrs["stage"]
         if "runner/plate_start" in state and hasattr(self.run, "plate_start"):
@@ -342,6 +404,8 @@ class FaultRunner:
         rows = {k: int(state[f"writer/{k}"]) for k in ("fault", "history", "grains",
                                                       "interface")}  # fmt: skip
         self.writer = RunWriter.reopen(self.out_path, self.history_vars, rows)
+        if resumed_with is not None:
+            self.writer._file.attrs["resumed_with_version"] = resumed_with
 
     # -- the loop ---------------------------------------------------------------------------
     def _on_chunk(self, run_, stage, done, total, stop_at):

@@ -259,7 +259,8 @@ def simulate(scene, out_path, progress: bool = True, stop_at=None, overwrite: bo
     from .fault import check_stop_before_end
 
     check_stop_before_end(stop_at, scene.t_end)
-    with run_file_lock(out_path, "labquake simulate"):  # one writer per run file
+    # one writer per run file, and per checkpoint (RUN.nc's and RUN.h5's share a name)
+    with run_file_lock(out_path, "labquake simulate"), _checkpoint_lock(out_path, fault):
         _refuse_replace(out_path, overwrite)
         if fault:
             from .fault import run_fault
@@ -307,9 +308,20 @@ def resume(out_path, stop_at=None, progress: bool = True) -> Path:
     out_path = Path(out_path)
     if not out_path.is_file():  # (no lock file beside a run file that is not there)
         raise FileNotFoundError(f"run file {str(out_path)!r} does not exist: nothing to resume")
-    with run_file_lock(out_path, "labquake simulate --resume"):  # one writer per run file
+    with run_file_lock(out_path, "labquake simulate --resume"), _checkpoint_lock(out_path):
         with _progress_lines(progress), compilation_notice(out_path.stem, progress):
             return resume_fault(out_path, stop_at=stop_at, progress=progress)
+
+
+def _checkpoint_lock(out_path: Path, fault: bool = True):
+    """The lock of a fault run's checkpoint (:func:`~labquake.solver.drivers.fault.
+    checkpoint_path`), taken with its run file's: two run files whose names share a stem
+    share a checkpoint, and only one of them is written at a time."""
+    if not fault:
+        return contextlib.nullcontext()
+    from .fault import checkpoint_path
+
+    return run_file_lock(checkpoint_path(out_path), "labquake simulate (its checkpoint)")
 
 
 def _check_stop_at(stop_at) -> None:
