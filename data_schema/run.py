@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from labquake._paths import replacing
+from labquake._paths import replacing, run_file_lock
 
 from .errors import MissingGroupError, SchemaError
 
@@ -334,6 +334,26 @@ def _read_from(ds: xr.Dataset, path: Path) -> str | None:
     return None
 
 
+def _refuse_simulation(path: Path) -> None:
+    """``FileExistsError`` where ``path`` holds a simulation's run file."""
+    if not path.is_file():
+        return
+    try:
+        import h5py
+
+        with h5py.File(path, "r") as f:
+            source, status = f.attrs.get("source", ""), f.attrs.get("status", "")
+    except OSError:
+        return  # (not HDF5: not a run file)
+    source = source.decode() if isinstance(source, bytes) else str(source)
+    status = status.decode() if isinstance(status, bytes) else str(status)
+    if source == "labquake.solver":
+        raise FileExistsError(
+            f"{str(path)!r} holds a simulation's run file (status {status or 'none'!r}); "
+            "write_run replaces one only with overwrite=True: write elsewhere, or pass it"
+        )
+
+
 def write_run(
     ds: xr.Dataset,
     path,
@@ -343,6 +363,7 @@ def write_run(
     compression_level: int = 4,
     chunk_bytes: int = 1 << 20,
     validate: bool = True,
+    overwrite: bool = False,
 ) -> None:
     """Write a run file (root Dataset plus optional groups).
 
@@ -366,7 +387,35 @@ def write_run(
         gzip level (0-9); chunks are about ``chunk_bytes`` and span whole rows.
     validate : bool
         Validate every group before writing (default True).
+    overwrite : bool
+        An existing file at ``path`` is replaced (as ``Dataset.to_netcdf`` does) unless it
+        is a simulation's run file (root attribute ``source = "labquake.solver"``: hours of
+        computing, perhaps resumable): that one only with ``overwrite=True``.  A file that
+        another process is writing (``labquake simulate``, another ``write_run``: its lock
+        ``PATH.lock`` held) is never replaced.
+
+    Raises
+    ------
+    SchemaError
+        A Dataset that breaks the schema; ``path`` a file the data were read from.
+    FileExistsError
+        ``path`` a simulation's run file and not ``overwrite``.
+    ValueError
+        ``path`` being written by another process.
     """
+    folder = Path(path).parent
+    if not folder.is_dir():
+        raise FileNotFoundError(f"write_run: the folder {str(folder)!r} of {str(path)!r} does "
+                                "not exist")  # fmt: skip
+    with run_file_lock(path, "write_run"):
+        _write_run(ds, path, groups, compression=compression,
+                   compression_level=compression_level, chunk_bytes=chunk_bytes,
+                   validate=validate, overwrite=overwrite)  # fmt: skip
+
+
+def _write_run(ds, path, groups=None, *, compression="gzip", compression_level=4,
+               chunk_bytes=1 << 20, validate=True, overwrite=False) -> None:  # fmt: skip
+    """:func:`write_run` for a writer that holds the file's lock already."""
     path = Path(path)
     groups = dict(groups or {})
     for given in (ds, *groups.values()):
@@ -377,6 +426,8 @@ def write_run(
                   "lost); write it elsewhere")  # fmt: skip
     if compression not in ("gzip", "lzf", None):
         _fail(f"compression is {compression!r}; expected 'gzip', 'lzf' or None")
+    if not overwrite:
+        _refuse_simulation(path)
     unknown = set(groups) - set(GROUPS)
     if unknown:
         _fail(f"unknown group(s) {sorted(unknown)}; expected some of {GROUPS}")

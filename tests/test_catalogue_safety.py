@@ -800,6 +800,34 @@ def test_a_run_file_is_not_written_over_the_file_it_was_opened_from(tmp_path):
     write_run(_one_rupture(), tmp_path / "other.nc", groups={"history": history})  # elsewhere: fine
 
 
+def test_write_run_replaces_a_simulation_s_run_file_only_when_asked(tmp_path):
+    """``write_run`` replaces a file as ``to_netcdf`` does, but it replaced a simulation's
+    run file (hours of computing, resumable) with whatever it was given, and a file that
+    ``labquake simulate`` was still streaming (its rows then went to an unlinked file).  A
+    simulation's run file now needs ``overwrite=True``; a file whose lock another writer
+    holds is refused; both are left as they were."""
+    from labquake._paths import run_file_lock
+
+    simulated = _one_rupture()
+    simulated.attrs.update(source="labquake.solver", status="stopped")
+    path = tmp_path / "run.nc"
+    write_run(simulated, path)
+    before = path.read_bytes()
+    with pytest.raises(FileExistsError, match=r"simulation's run file \(status 'stopped'\)"):
+        write_run(_one_rupture(), path)
+    assert path.read_bytes() == before
+    with run_file_lock(path), pytest.raises(ValueError, match="being written by another"):
+        write_run(_one_rupture(), path, overwrite=True)
+    assert path.read_bytes() == before
+    write_run(_one_rupture(), path, overwrite=True)
+    assert xr.open_dataset(path, engine="h5netcdf").attrs["source"] != "labquake.solver"
+    write_run(_one_rupture(2.0), path)  # not a simulation's: replaced, as to_netcdf does
+    assert float(xr.open_dataset(path, engine="h5netcdf").slip_rate.max()) == 4.0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.nc"]  # (no lock left)
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        write_run(_one_rupture(), tmp_path / "missing" / "run.nc")
+
+
 def test_plot_replaces_figures_of_the_same_names_only_when_asked(tmp_path, capsys):
     """Two catalogues with one stem (a/ev.csv, b/ev.csv) would write the same figures into
     one folder: the second is refused, naming them, and --overwrite replaces them."""

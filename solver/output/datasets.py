@@ -125,11 +125,12 @@ def write_triaxial_run(path, scene, n_grains, history, grains, status="complete"
     checkpoint written during the run, or ``"failed: <reason>"``; ``grains`` may be None
     (no snapshot yet).
     """
-    from labquake.data_schema.run import write_run
+    from labquake.data_schema.run import _write_run
 
     root = root_dataset(scene, n_grains)
     root.attrs["status"] = status
     groups = {"history": history}
     if grains is not None:
         groups["grains"] = grains
-    write_run(root, path, groups=groups)
+    # (simulate holds the run file's lock; each checkpoint replaces the last)
+    _write_run(root, path, groups=groups, overwrite=True)
