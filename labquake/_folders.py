@@ -18,6 +18,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ._paths import partial_in_use
+
 __all__ = ["LOCK_NAME", "folder_lock", "refuse_outputs"]
 
 LOCK_NAME = ".labquake.lock"
@@ -70,7 +72,9 @@ def refuse_outputs(out, names, overwrite: bool) -> list[Path]:
     out = Path(out)
     if not out.is_dir():
         return []
-    found = sorted({p for name in names for p in out.glob(name) if p.is_file()})
+    # (a temporary file another live writer is writing is not an earlier job's: kept)
+    found = sorted({p for name in names for p in out.glob(name)
+                    if p.is_file() and not (p.suffix == ".partial" and partial_in_use(p))})
     if not found:
         return []
     if not overwrite:

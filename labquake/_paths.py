@@ -28,11 +28,12 @@ import contextlib
 import errno
 import logging
 import os
+import re
 import secrets
 from pathlib import Path
 
-__all__ = ["add_out_option", "check_output_file", "mkdir_error", "partial_path", "replacing",
-           "run_file_lock"]  # fmt: skip
+__all__ = ["add_out_option", "check_output_file", "mkdir_error", "partial_in_use",
+           "partial_path", "replacing", "run_file_lock"]  # fmt: skip
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
@@ -111,6 +112,27 @@ def partial_path(path) -> Path:
     another), with the suffix ``.partial`` that the outputs' cleanups look for."""
     path = Path(path)
     return path.with_name(f"{path.name}.{os.getpid()}-{secrets.token_hex(4)}.partial")
+
+
+_PARTIAL = re.compile(r"\.(\d+)-[0-9a-f]{8}\.partial$")
+
+
+def partial_in_use(path) -> bool:
+    """Whether the temporary file ``path`` (``NAME.<pid>-<hex>.partial``,
+    :func:`partial_path`) may still be written: its writer's process is alive on this
+    machine (or may be: another user's).  A cleanup removes only the others, a killed
+    writer's; a name without a pid (``NAME.partial``) is an old killed writer's."""
+    m = _PARTIAL.search(Path(path).name)
+    if m is None:
+        return False
+    pid = int(m.group(1))
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, OSError):
+        return True
+    return True
 
 
 @contextlib.contextmanager

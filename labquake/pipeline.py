@@ -64,10 +64,12 @@ class RunSummary:
 
 # what the pipelines write into their folder (refused there without overwrite, removed
 # first with it, so that no figure or catalogue of an earlier run stays beside a new one)
-# (and the temporary files a killed writer left: NAME.<pid>-<hex>.partial)
-OUTPUTS = ("run.nc", "run.nc.partial", "*.partial", "run.checkpoint.h5", "events.csv",
-           "events.xml", "truth.csv", "friction.png", "slip_rate_spacetime.png", "damage_map.png",
-           "damage_profile.png", "frequency_magnitude.png")  # fmt: skip
+# (and the temporary files a killed writer of them left, NAME.<pid>-<hex>.partial: not those
+# of a writer still running, nor another command's)
+_NAMES = ("run.nc", "run.checkpoint.h5", "events.csv", "events.xml", "truth.csv", "friction.png",
+          "slip_rate_spacetime.png", "damage_map.png", "damage_profile.png",
+          "frequency_magnitude.png")  # fmt: skip
+OUTPUTS = (*_NAMES, "run.nc.partial", *(f"{name}.*.partial" for name in _NAMES))
 
 
 def _guarded(out_dir, overwrite, body):

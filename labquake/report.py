@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from labquake._paths import add_out_option, partial_path
+from labquake._paths import add_out_option, partial_in_use, partial_path
 
 
 @dataclass(frozen=True)
@@ -1142,7 +1142,9 @@ def earlier_report(out) -> list:
         return []
     figures = {f"{name}.png" for name, _ in FIGURES}
     found = [out / n for n in (*REPORT_FILES, *sorted(figures)) if (out / n).is_file()]
-    found += sorted(p for p in out.glob("*.partial") if p.is_file())
+    # a killed report's temporary files (not another live writer's, nor another command's)
+    found += sorted(p for n in (*REPORT_FILES, *sorted(figures)) for p in out.glob(f"{n}.*.partial")
+                    if p.is_file() and not partial_in_use(p))  # fmt: skip
     if not found:
         return []  # not a report's folder: its subfolders are someone else's
     for sub in sorted(p for p in out.iterdir() if p.is_dir()):

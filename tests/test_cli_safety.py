@@ -65,6 +65,41 @@ def test_overwrite_removes_only_the_pipeline_s_own_outputs(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["my_notes.png"]
 
 
+def test_overwrite_removes_only_a_killed_writer_s_temporary_files_of_its_outputs(tmp_path):
+    """``--overwrite`` removed every ``*.partial`` in the folder, among them the temporary
+    file of another command still writing there (its rename then failed and its output
+    was lost).  Only the pipeline's own outputs' temporary files whose writer is dead go."""
+    import subprocess
+    import sys
+
+    from labquake.pipeline import OUTPUTS
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+    live = os.getpid()
+    names = {
+        f"events.csv.{dead}-0123abcd.partial": False,  # a killed writer's: removed
+        f"run.nc.{dead}-89abcdef.partial": False,
+        f"events.csv.{live}-00000000.partial": True,  # a live writer's: kept
+        f"mine.csv.{dead}-11111111.partial": True,  # another command's: kept
+    }
+    for name in names:
+        (tmp_path / name).write_text("x")
+    removed = refuse_outputs(tmp_path, OUTPUTS, overwrite=True)
+    assert sorted(p.name for p in removed) == sorted(n for n, kept in names.items() if not kept)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(n for n, k in names.items() if k)
+    # a report's folder: the same rule
+    from labquake.report import earlier_report
+
+    report = tmp_path / "report"
+    report.mkdir()
+    for name in ("report.csv", f"report.csv.{dead}-22222222.partial",
+                 f"report.md.{live}-33333333.partial", f"mine.csv.{dead}-44444444.partial"):
+        (report / name).write_text("x")
+    assert sorted(p.name for p in earlier_report(report)) == [
+        "report.csv", f"report.csv.{dead}-22222222.partial"]  # fmt: skip
+
+
 def test_a_second_writer_into_the_same_folder_is_refused(tmp_path):
     out = tmp_path / "busy"
     out.mkdir()
