@@ -98,17 +98,20 @@ def read_events_file(path, command: str | None = None):
     return events
 
 
-def write_events_file(events, path, format: str | None = None, attrs=None) -> Path:
-    """Write a catalogue as CSV, Parquet (units kept) or validated QuakeML."""
+def write_events_file(events, path, format: str | None = None, attrs=None,
+                      overwrite: bool = True) -> Path:  # fmt: skip
+    """Write a catalogue as CSV, Parquet (units kept) or validated QuakeML; without
+    ``overwrite`` (a command's ``--overwrite`` not given) a file another writer put at
+    ``path`` since the command checked it is not replaced."""
     path = Path(path)
     fmt = _format_of(path, format)
     if fmt == "quakeml":
         from .quakeml import write_quakeml
 
-        return write_quakeml(events, path, attrs=attrs)
+        return write_quakeml(events, path, attrs=attrs, overwrite=overwrite)
     from labquake.data_schema import write_catalog
 
-    return write_catalog(events, path, format=fmt)
+    return write_catalog(events, path, format=fmt, overwrite=overwrite)
 
 
 def _cluster_output(args) -> Path:
@@ -224,11 +227,11 @@ def _cmd_cluster(args) -> int:
         from .quakeml import QuakeMLValidityError
 
         try:
-            write_events_file(out, path)
+            write_events_file(out, path, overwrite=args.overwrite)
         except QuakeMLValidityError as exc:  # (the kept objects' identifiers, found here)
             raise _quakeml_refusal(exc, "cluster") from None
     else:
-        write_events_file(out, path)
+        write_events_file(out, path, overwrite=args.overwrite)
     if said is not None:
         print(said)
     roles = out["role"].value_counts().to_dict()
@@ -297,7 +300,8 @@ def _cmd_export(args) -> int:
     if attrs is not None:  # (the table's own attrs too: none keeps an older origin)
         events.attrs["time_origin"] = args.time_origin
     if args.format != "quakeml":
-        path = write_events_file(events, args.output, format=args.format, attrs=attrs)
+        path = write_events_file(events, args.output, format=args.format, attrs=attrs,
+                                 overwrite=args.overwrite)  # fmt: skip
     else:
         from .quakeml import QuakeMLValidityError, write_quakeml
 
@@ -305,7 +309,8 @@ def _cmd_export(args) -> int:
             warnings.simplefilter("always")
             try:
                 path = write_quakeml(events, Path(args.output), attrs=attrs,
-                                     validate=not args.no_validate)  # fmt: skip
+                                     validate=not args.no_validate,
+                                     overwrite=args.overwrite)  # fmt: skip
             except QuakeMLValidityError as exc:
                 raise _quakeml_refusal(exc, "export") from None
         for w in caught:

@@ -137,7 +137,10 @@ def _read_direct(path: Path) -> pd.DataFrame | None:
     standard = []  # per event: its first origin's time, magnitude and scalar moment (text)
     paths = (f"{b}origin/{b}time/{b}value", f"{b}magnitude/{b}mag/{b}value",
              f"{b}focalMechanism/{b}momentTensor/{b}scalarMoment/{b}value")  # fmt: skip
-    context = etree.iterparse(str(path), events=("end",), tag=event_tag, **_PARSER_OPTIONS)
+    # (the file opened here is closed when a refusal leaves the loop early, not whenever
+    # the garbage collector finds the parser)
+    fh = open(path, "rb")
+    context = etree.iterparse(fh, events=("end",), tag=event_tag, **_PARSER_OPTIONS)
     try:
         for _, event in context:
             parent = event.getparent()
@@ -167,6 +170,8 @@ def _read_direct(path: Path) -> pd.DataFrame | None:
         root = context.root
     except etree.XMLSyntaxError as exc:
         raise _not_well_formed(path, exc) from None
+    finally:
+        fh.close()
     _refuse_doctype_or_foreign_root(root.getroottree(), path)
     if root.tag != _QUAKEML_ROOT:
         return None  # another QuakeML version: ObsPy's

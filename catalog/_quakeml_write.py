@@ -11,7 +11,6 @@ chunk at a time, so memory stays bounded.
 
 from __future__ import annotations
 
-import os
 import re
 import warnings
 from pathlib import Path
@@ -19,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from labquake._paths import partial_path
+from labquake._paths import partial_path, put_in_place
 from labquake.data_schema.catalog_io import in_schema_units
 
 from ._quakeml_schema import (
@@ -621,7 +620,8 @@ def _check(writer: _Writer, events: list, first_row: int, kind: str) -> None:
     raise ValueError(f"write_quakeml: {where} fails the QuakeML 1.2 {name}: {error}")
 
 
-def write_quakeml(events: pd.DataFrame, path, attrs=None, validate=True) -> Path:
+def write_quakeml(events: pd.DataFrame, path, attrs=None, validate=True, *,
+                  overwrite: bool = True) -> Path:  # fmt: skip
     """Write a catalogue as QuakeML 1.2, validated against ObsPy's QuakeML schema.
 
     The file is the document ObsPy would write for ``to_obspy(events, attrs)`` (byte for
@@ -660,6 +660,10 @@ def write_quakeml(events: pd.DataFrame, path, attrs=None, validate=True) -> Path
         with one ``UserWarning`` that counts them and names the first, as ObsPy's writer
         warns (once per identifier there).  :func:`rewrite_invalid_ids` makes a table's
         identifiers valid instead, keeping the originals.
+    overwrite : bool
+        Replace a file at ``path`` (default).  False: never (``FileExistsError``), not even
+        one that another writer put there while this one wrote; the new file is then kept
+        beside it, named in the error.
 
     Returns
     -------
@@ -678,11 +682,13 @@ def write_quakeml(events: pd.DataFrame, path, attrs=None, validate=True) -> Path
     if validate not in (True, False, "relaxng"):
         raise ValueError(f"write_quakeml: validate={validate!r}; expected True, False or 'relaxng'")
     path = Path(path)
+    if not overwrite and path.exists():
+        raise FileExistsError(f"{str(path)!r} exists; pass overwrite=True to replace it")
     events = in_schema_units(events, "write_quakeml")
     kept = _kept(events, attrs)
     if kept is not None:  # refused after the merge, which finds the kept objects' ids
         return _write_kept(events, attrs, kept, _Writer(events, attrs, strict=False), path,
-                           validate)  # fmt: skip
+                           validate, overwrite)  # fmt: skip
     writer = _Writer(events, attrs, strict=bool(validate))
     partial = partial_path(path)
     samples: dict = {}  # layout -> first event with it
@@ -707,7 +713,7 @@ def write_quakeml(events: pd.DataFrame, path, attrs=None, validate=True) -> Path
     except BaseException:
         partial.unlink(missing_ok=True)
         raise
-    os.replace(partial, path)
+    put_in_place(partial, path, exclusive=not overwrite)
     message = None if validate else _unvalidated_warning(writer)
     if message is not None:
         warnings.warn(message, UserWarning, stacklevel=2)
@@ -739,7 +745,8 @@ def _obspy_keeps_valid(value) -> bool:
     return True
 
 
-def _write_kept(events, attrs, kept, writer: _Writer, path: Path, validate) -> Path:
+def _write_kept(events, attrs, kept, writer: _Writer, path: Path, validate,
+                overwrite: bool = True) -> Path:  # fmt: skip
     """:func:`write_quakeml` of a table with a kept catalogue: ObsPy's serializer of the
     kept catalogue with the table written in, checked whole against the RelaxNG schema."""
     from obspy.io.quakeml.core import Pickler
@@ -769,7 +776,7 @@ def _write_kept(events, attrs, kept, writer: _Writer, path: Path, validate) -> P
     except BaseException:
         partial.unlink(missing_ok=True)
         raise
-    os.replace(partial, path)
+    put_in_place(partial, path, exclusive=not overwrite)
     message = None if validate else _unvalidated_warning(writer, kept_bad)
     if message is not None:
         warnings.warn(message, UserWarning, stacklevel=3)

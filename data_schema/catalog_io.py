@@ -110,7 +110,8 @@ def _format(path: Path, fmt: str | None) -> str:
     return fmt
 
 
-def write_catalog(events: pd.DataFrame, path, format: str | None = None) -> Path:
+def write_catalog(events: pd.DataFrame, path, format: str | None = None, *,
+                  overwrite: bool = True) -> Path:  # fmt: skip
     """Write a catalogue table to CSV or Parquet, keeping units and attributes.
 
     Parameters
@@ -120,6 +121,10 @@ def write_catalog(events: pd.DataFrame, path, format: str | None = None) -> Path
     path : str or os.PathLike
         Destination; the format follows the suffix (``.csv``, ``.parquet``) unless given.
     format : {"csv", "parquet"}, optional
+    overwrite : bool
+        Replace a file at ``path`` (default).  False: never (``FileExistsError``), not even
+        one that another writer put there while this one wrote; the new file is then kept
+        beside it, named in the error.
 
     Returns
     -------
@@ -128,7 +133,10 @@ def write_catalog(events: pd.DataFrame, path, format: str | None = None) -> Path
     path = Path(path)
     fmt = _format(path, format)
     attrs = _attrs_for(events)
-    with replacing(path) as partial:  # (a name of its own: two writers never share one)
+    if not overwrite and path.exists():
+        raise FileExistsError(f"{str(path)!r} exists; pass overwrite=True to replace it")
+    # (a name of its own: two writers never share one)
+    with replacing(path, exclusive=not overwrite) as partial:
         if fmt == "csv":
             header = dict(attrs)
             dtypes = _extra_dtypes(events)

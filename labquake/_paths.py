@@ -33,7 +33,7 @@ import secrets
 from pathlib import Path
 
 __all__ = ["add_out_option", "check_output_file", "mkdir_error", "partial_in_use",
-           "partial_path", "replacing", "run_file_lock"]  # fmt: skip
+           "partial_path", "put_in_place", "replacing", "run_file_lock"]  # fmt: skip
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
@@ -136,9 +136,10 @@ def partial_in_use(path) -> bool:
 
 
 @contextlib.contextmanager
-def replacing(path):
+def replacing(path, exclusive: bool = False):
     """``with replacing(path) as tmp:`` write ``tmp`` whole; it is renamed onto ``path``
-    when the block ends, removed if the block raises (the old ``path`` kept either way)."""
+    when the block ends, removed if the block raises (the old ``path`` kept either way).
+    ``exclusive``: see :func:`put_in_place`."""
     tmp = partial_path(path)
     try:
         yield tmp
@@ -146,7 +147,39 @@ def replacing(path):
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
-    os.replace(tmp, path)
+    put_in_place(tmp, path, exclusive)
+
+
+def put_in_place(tmp, path, exclusive: bool = False) -> None:
+    """Rename the finished temporary file ``tmp`` onto ``path``.
+
+    ``exclusive`` (a command without ``--overwrite``, which checked that ``path`` was free
+    when it started): ``path`` is never replaced, even by a file another writer put there
+    since (a hard link is made, which fails where a file exists); the new file is then
+    kept beside it as ``STEM.<pid>SUFFIX`` and a ``FileExistsError`` says where."""
+    tmp, path = Path(tmp), Path(path)
+    if not exclusive:
+        os.replace(tmp, path)
+        return
+    try:
+        os.link(tmp, path)
+    except FileExistsError:
+        taken = True
+    except OSError:  # (a file system without hard links: a check, with its window)
+        taken = path.exists()
+        if not taken:
+            os.replace(tmp, path)
+            return
+    else:
+        tmp.unlink()
+        return
+    if taken:
+        kept = path.with_name(f"{path.stem}.{os.getpid()}-{secrets.token_hex(2)}{path.suffix}")
+        os.replace(tmp, kept)
+        raise FileExistsError(
+            f"{str(path)!r} appeared while this was being written (another writer?) and is "
+            f"left as it is; this output is kept as {str(kept)!r}"
+        )
 
 
 class run_file_lock:

@@ -153,7 +153,7 @@ def _cmd_detect(args) -> int:
     # (with --threshold every sample is searched: events of the isotropic stage are counted)
     flags = describe_flags(events, _loading_start(Path(args.run)))
     out = _detect_output(args)
-    write_catalog(events, out)
+    write_catalog(events, out, overwrite=args.overwrite)  # (not one written there since)
     missing = int(events.attrs.get("missing_samples", 0))
     if missing:
         flags += ("; " if flags else "") + (

@@ -102,7 +102,7 @@ def test_declared_units_are_converted_to_si_exactly_and_said(tmp_path):
     with pytest.warns(UserWarning, match=r"converted 'moment' from 'dyn·cm' to 'N m' \(x 1e-07"
                       r"\), 't_hypo' from 'ms' to 's' \(x 0\.001\)") as rec:  # fmt: skip
         back = read_catalog(path)
-    assert len(rec) == 1 and rec[0].filename == __file__
+    assert len(rec) == 1 and rec[0].filename == __file__, [str(w.message) for w in rec]
     assert back["moment"][0] == 1e-7  # 1 dyn cm = 1e-7 N m, exactly
     assert back["moment"][3] == 2.5
     assert back["t_hypo"][0] == pytest.approx(1e-3 + 1e-6, rel=1e-15)

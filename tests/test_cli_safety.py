@@ -151,3 +151,30 @@ def test_ctrl_c_is_one_line_not_a_traceback(tmp_path):
     last = err.strip().splitlines()[-1]
     assert last.startswith("labquake run: interrupted"), err
     assert "File " not in last
+
+
+def test_an_output_that_appears_while_a_command_writes_is_not_replaced(tmp_path):
+    """A command without --overwrite checks its output path when it starts and writes at
+    the end; a file another writer put there meanwhile was replaced.  The exclusive
+    finish keeps that file and the new one beside it, and says where."""
+    from labquake._paths import replacing
+    from labquake.data_schema import read_catalog, write_catalog
+
+    path = tmp_path / "cat.csv"
+    kept_as = r"appeared while .* kept as .*cat\.\d+-[0-9a-f]{4}\.csv"
+    with pytest.raises(FileExistsError, match=kept_as):
+        with replacing(path, exclusive=True) as tmp:
+            tmp.write_text("this command's")
+            path.write_text("the other writer's")  # (it got there first)
+    assert path.read_text() == "the other writer's"
+    (kept,) = [p for p in tmp_path.iterdir() if p != path]
+    assert kept.read_text() == "this command's"
+    with replacing(tmp_path / "new.csv", exclusive=True) as tmp:  # a free path: written
+        tmp.write_text("x")
+    assert (tmp_path / "new.csv").read_text() == "x" and len(list(tmp_path.iterdir())) == 3
+    from .test_catalogue_safety import _events
+
+    events = read_catalog(write_catalog(_events(4), tmp_path / "a.csv"))
+    with pytest.raises(FileExistsError, match="overwrite=True"):
+        write_catalog(events, tmp_path / "a.csv", overwrite=False)
+    write_catalog(events, tmp_path / "a.csv")  # (the default replaces, as before)

@@ -1,6 +1,8 @@
 """ObsPy / QuakeML export and import: exact round trips, validation, hostile XML."""
 
+import gc
 import io
+import warnings
 from fractions import Fraction
 
 import numpy as np
@@ -338,9 +340,17 @@ def test_parser_layer_refuses_doctype_on_its_own(tmp_path, monkeypatch):
         quakeml_with(f'<!DOCTYPE q:quakeml [<!ENTITY xxe SYSTEM "file://{secret}">]>', "&xxe;")
     )
     monkeypatch.setattr(qr, "_declares_doctype", lambda path: False)
-    with pytest.raises(ValueError, match="document type declaration") as info:
-        q.read_quakeml(path)
-    assert SECRET not in str(info.value)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises(ValueError, match="document type declaration") as info:
+            q.read_quakeml(path)
+        message = str(info.value)
+        del info  # (the refusal's frames held the parser)
+        gc.collect()
+    assert SECRET not in message
+    # the file is closed by the refusal, not left for the collector to find (its warning
+    # would surface in whichever test runs next)
+    assert not [w for w in caught if issubclass(w.category, ResourceWarning)]
 
 
 def test_duplicated_event_ids_are_refused_before_writing(tmp_path):
