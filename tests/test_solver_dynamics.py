@@ -556,3 +556,42 @@ def test_a_run_cut_into_single_steps_has_the_bits_of_one_call():
     np.testing.assert_array_equal(q1, q2)
     np.testing.assert_array_equal(v1, v2)
     np.testing.assert_array_equal(w1, w2)
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_the_broad_phase_of_a_blown_up_state_finds_nothing_instead_of_failing(periodic):
+    """A vertex at infinity made the grid's box infinite: ``int()`` of it sized the cell
+    lists (INT64_MIN on a CPU: an allocation error; saturated on a GPU); a node at infinity
+    indexed a cell far outside them.  In such a state (a blown-up run, which the next
+    history row names) a vertex at NaN or infinity now drops its own segments only, a
+    node there its own pairs only, and a box too large for a grid pairs nothing."""
+    from labquake.solver.contact._kernels import broad_phase
+
+    m = assembly(4, 4, seed=3)
+    sim = Simulation(m, CZM, dt=1e-10)
+    sim._update_points()
+    period = 4 * D if periodic else 0.0
+    cap = 20 * sim.node_pos.shape[0]
+
+    def pairs(vert_pos, node_pos):
+        out = [np.zeros(cap, np.int64) for _ in range(3)] + [np.zeros(cap), np.zeros(cap)]
+        n = broad_phase(node_pos, m.node_body, vert_pos, m.seg_a, m.seg_b, m.seg_body,
+                        0.1 * D, 0.8 * D, *out, period)  # fmt: skip
+        return set(zip(out[0][:n].tolist(), out[2][:n].tolist(), strict=True))
+
+    whole = pairs(sim.vert_pos, sim.node_pos)
+    assert len(whole) > 2 * m.n_bodies
+    v = int(m.seg_a[sorted(whole)[len(whole) // 2][1]])  # a vertex of a paired segment
+    lost = {(n, s) for n, s in whole if v in (m.seg_a[s], m.seg_b[s])}
+    assert lost
+    for value in (np.inf, -np.inf, np.nan):
+        for axis in (0, 1):
+            vert = sim.vert_pos.copy()
+            vert[v, axis] = value
+            assert pairs(vert, sim.node_pos) == whole - lost, (value, axis)
+    vert = sim.vert_pos.copy()
+    vert[v, 1] = 1e300  # finite, but no grid spans it
+    assert pairs(vert, sim.node_pos) == set()
+    node = sim.node_pos.copy()
+    node[5] = (np.inf, 0.0)
+    assert pairs(sim.vert_pos, node) == {(n, s) for n, s in whole if n != 5}

@@ -30,11 +30,16 @@ give every thread its own output, with no float added atomically:
 The host reads a few integers per rebuild (the grid's size, the counts that size the
 arrays); the arrays grow, never silently truncate, when a count exceeds them.  Under
 numba's CUDA simulator the list is the CPU's bit for bit; on a device the scan's distances
-may differ from the CPU's by the compiler's fused multiply-adds (a pair at exactly the
-margin, a tie between two segments), the same on every run.
+and the vertices' positions may differ from the CPU's by the compiler's fused
+multiply-adds and by libdevice's ``cos``, ``sin`` and ``hypot`` (an ulp from the C
+library's), so that a decision at exactly its threshold (a pair at the margin, a tie
+between two segments, a bond's gap at its tolerance) can go the other way; the same on
+every run.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numba import cuda
@@ -178,10 +183,14 @@ def _box_blocks(vert_pos, n_vert, box):
         xmax = -np.inf
         ymax = -np.inf
         for v in range(k * BOX_ROWS, min((k + 1) * BOX_ROWS, n_vert)):
-            xmin = min(xmin, vert_pos[v, 0])
-            xmax = max(xmax, vert_pos[v, 0])
-            ymin = min(ymin, vert_pos[v, 1])
-            ymax = max(ymax, vert_pos[v, 1])
+            x = vert_pos[v, 0]
+            y = vert_pos[v, 1]
+            if not (math.isfinite(x) and math.isfinite(y)):
+                continue  # (as the CPU's _bin_segments: a blown-up run's vertex)
+            xmin = min(xmin, x)
+            xmax = max(xmax, x)
+            ymin = min(ymin, y)
+            ymax = max(ymax, y)
         box[k, 0] = xmin
         box[k, 1] = xmax
         box[k, 2] = ymin

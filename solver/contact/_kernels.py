@@ -52,6 +52,9 @@ SUM_GROUP = 64
 # elements (or strip segments) per block of the strain energies' sums on a CUDA device
 # (summed on the steps whose energies are wanted only)
 STRAIN_BLOCK = 4096
+# cells along a side of the broad phase's grid above which its box is taken for a blown-up
+# run's (a 1 m sample in 50 um cells has 2e4)
+MAX_CELLS_SIDE = 2.0**30
 
 
 @njit(cache=True)
@@ -83,14 +86,21 @@ def cell_grid(xmin, xmax, ymin, ymax, margin, cell_size, period):
     period exactly, with cells at least ``cell_size`` wide, from x = 0)."""
     xmin -= margin
     ymin -= margin
+    span_x = 0.0 if period > 0.0 else (xmax + margin - xmin) / cell_size
+    span_y = (ymax + margin - ymin) / cell_size
+    if not (span_x < MAX_CELLS_SIDE and span_y < MAX_CELLS_SIDE):
+        # a box at infinity or NaN (a blown-up run, which the next history row names):
+        # no cells, so no pair, rather than int() of it (INT64_MIN on a CPU, saturated on
+        # a GPU) sizing the lists
+        return 0.0, 0.0, 0, 0, cell_size
     if period > 0.0:
         xmin = 0.0
         nx = max(int(period / cell_size), 1)
         cell_x = period / nx
     else:
-        nx = int((xmax + margin - xmin) / cell_size) + 1
+        nx = int(span_x) + 1
         cell_x = cell_size
-    ny = int((ymax + margin - ymin) / cell_size) + 1
+    ny = int(span_y) + 1
     return xmin, ymin, nx, ny, cell_x
 
 
@@ -99,12 +109,13 @@ def segment_cells(s, vert_pos, seg_a, seg_b, margin, cell_size, period, xmin, ym
                   cell_x):  # fmt: skip
     """The cells segment ``s`` is binned in: its box grown by ``margin``, as the ranges
     ``i0..i1`` along x (wrapped modulo ``nx`` when periodic) and ``j0..j1`` along y,
-    inclusive (empty when ``j1 < j0``; empty too for a vertex at NaN, which a blown-up run
-    can hold: ``int(nan)`` is a huge negative number on a CPU but 0 on a GPU)."""
+    inclusive (empty when ``j1 < j0``; empty too for a vertex at NaN or infinity, which a
+    blown-up run can hold: ``int()`` of either is INT64_MIN on a CPU but 0 or saturated on
+    a GPU, and for an empty grid, ``nx = 0``)."""
     a = seg_a[s]
     b = seg_b[s]
     total = vert_pos[a, 0] + vert_pos[a, 1] + vert_pos[b, 0] + vert_pos[b, 1]
-    if total != total:
+    if not math.isfinite(total) or nx == 0:
         return 0, -1, 0, -1
     # (int: numba's CUDA target floors to a float)
     i0 = int(math.floor((min(vert_pos[a, 0], vert_pos[b, 0]) - margin - xmin) / cell_x))  # noqa: RUF046
@@ -130,10 +141,14 @@ def _bin_segments(vert_pos, seg_a, seg_b, margin, cell_size, period):
     xmax = -np.inf
     ymax = -np.inf
     for v in range(vert_pos.shape[0]):
-        xmin = min(xmin, vert_pos[v, 0])
-        xmax = max(xmax, vert_pos[v, 0])
-        ymin = min(ymin, vert_pos[v, 1])
-        ymax = max(ymax, vert_pos[v, 1])
+        x = vert_pos[v, 0]
+        y = vert_pos[v, 1]
+        if not (math.isfinite(x) and math.isfinite(y)):
+            continue  # (a blown-up run's vertex: its segments are binned nowhere)
+        xmin = min(xmin, x)
+        xmax = max(xmax, x)
+        ymin = min(ymin, y)
+        ymax = max(ymax, y)
     xmin, ymin, nx, ny, cell_x = cell_grid(xmin, xmax, ymin, ymax, margin, cell_size, period)
     periodic = period > 0.0
     count = np.zeros(nx * ny + 1, dtype=np.int64)
@@ -178,8 +193,8 @@ def scan_node(
     reach = margin * (1.0 + 1e-6)
     px = node_pos[n, 0]
     py = node_pos[n, 1]
-    if not (px == px and py == py):  # a node at NaN (a blown-up run) meets nothing
-        return 0
+    if not (math.isfinite(px) and math.isfinite(py)) or nx == 0:
+        return 0  # a node at NaN or infinity, or an empty grid (a blown-up run): nothing
     if periodic:
         i = int(math.floor(px / cell_x)) % nx  # noqa: RUF046 (a float on CUDA)
     else:
@@ -215,7 +230,7 @@ def scan_node(
         if px + shift - max(ax, bx) > reach or min(ax, bx) - (px + shift) > reach:
             continue
         dist, t = segment_distance(px + shift, py, ax, ay, bx, by)
-        if dist >= margin:
+        if not (dist < margin):  # (a NaN distance too: a GPU divides a zero length to NaN)
             continue
         slot = -1
         for m in range(n_loc):
