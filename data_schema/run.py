@@ -143,7 +143,8 @@ def _check_var(ds: xr.Dataset, name: str, spec: Var, where: str) -> None:
     v = ds[name]
     if tuple(v.dims) != spec.dims:
         _fail(f"{where}variable {name!r} has dims {tuple(v.dims)}; expected {spec.dims}")
-    if v.dtype.kind != "f":
+    if v.dtype.kind != "f" or v.dtype.itemsize < 4:
+        # (float16 holds 3 significant digits: a slip rate of 1.0005 m/s is 1.0)
         _fail(f"{where}variable {name!r} has dtype {v.dtype}; expected float32 or float64")
     units = v.attrs.get("units")
     if units is None:

@@ -122,6 +122,11 @@ def test_wrong_dims_and_dtype():
     bad = ds.assign(slip_rate=ds["slip_rate"].astype(np.int32))
     with pytest.raises(SchemaError, match=r"dtype int32; expected float32 or float64"):
         validate_run(bad)
+    # float16 holds 3 significant digits (a slip rate of 1.0005 m/s is 1.0): refused
+    bad = ds.assign(slip_rate=ds["slip_rate"].astype(np.float16))
+    with pytest.raises(SchemaError, match=r"'slip_rate' has dtype float16; expected float32"):
+        validate_run(bad)
+    validate_run(ds.assign(slip_rate=ds["slip_rate"].astype(np.float32)))
 
 
 def test_missing_slip_rate_when_fault_present():
