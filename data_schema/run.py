@@ -246,6 +246,19 @@ def _validate_root(ds: xr.Dataset) -> None:
                 ok = False
             if not ok:
                 _fail(f"attribute {key!r} is {value!r}; expected a finite number >= 0 [SI]")
+    if "fault_angle_deg" in ds.attrs:  # (Eqs. 1-3 of the friction; 0: a direct-shear fault)
+        value = ds.attrs["fault_angle_deg"]
+        try:
+            angle = float(value)
+        except (TypeError, ValueError):
+            angle = np.nan
+        if not 0.0 <= angle < 90.0:
+            _fail(f"attribute 'fault_angle_deg' is {value!r}; expected an angle 0 <= θ < 90 "
+                  "[deg] between the fault and the axis of σ1")  # fmt: skip
+        if 0.0 < angle < 1.6:
+            warnings.warn(f"validate_run: attribute 'fault_angle_deg' is {angle!r} deg: is it "
+                          f"in radians ({np.degrees(angle):.4g} deg)?", UserWarning,
+                          stacklevel=3)  # fmt: skip
     for key, (low, high, unit, what) in _PLAUSIBLE_ATTRS.items():
         if key in ds.attrs and not low <= float(ds.attrs[key]) <= high:
             warnings.warn(
@@ -262,6 +275,9 @@ def _validate_root(ds: xr.Dataset) -> None:
         for name in ("slip", "shear_stress", "normal_stress"):
             if name in ds.variables:
                 _fail(f"variable {name!r} is present but the fault ('x', 'slip_rate') is not")
+        if "time" in ds.variables:  # (a root group's time is the fault record's time)
+            _check_var(ds, "time", ROOT_VARIABLES["time"], where)
+            _check_coordinate(ds, "time", where, strictly_increasing=True)
         return
     for name, spec in ROOT_VARIABLES.items():
         if name not in ds.variables:

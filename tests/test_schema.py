@@ -467,3 +467,24 @@ def test_history_variables_the_library_reads_are_checked_for_units(name, unit, e
     bad[name].attrs["units"] = unit
     with pytest.raises(SchemaError, match=rf"'{name}' has units '{unit}'; expected '{expected}'"):
         validate_run(bad, group="history")
+
+
+def test_the_fault_angle_and_a_faultless_root_s_time_are_checked():
+    """``fault_angle_deg`` enters the friction of Eqs. 1-3: one outside 0..90 deg is
+    refused, one that looks like radians (1.047) warned of.  A root group without a fault
+    returned before its ``time`` was checked: a decreasing time passed."""
+    ds = fault_dataset(np.zeros((3, 2)))
+    for bad in (90.0, -5.0, np.nan, "sixty"):
+        with pytest.raises(SchemaError, match=rf"'fault_angle_deg' is {bad!r}; expected an"):
+            validate_run(ds.assign_attrs(fault_angle_deg=bad))
+    with pytest.warns(UserWarning, match=r"is it in radians \(60 deg\)"):
+        validate_run(ds.assign_attrs(fault_angle_deg=np.pi / 3))
+    validate_run(ds.assign_attrs(fault_angle_deg=60.0))
+    validate_run(ds.assign_attrs(fault_angle_deg=0.0))  # a direct-shear run's
+    root = xr.Dataset(coords={"time": ("time", [0.0, 2.0, 1.0], {"units": "s", "long_name": "t"})},
+                      attrs=dict(ds.attrs))  # fmt: skip
+    with pytest.raises(SchemaError, match="coordinate 'time' is not strictly increasing"):
+        validate_run(root)
+    with pytest.raises(SchemaError, match=r"'time' has units 'ms'; expected 's'"):
+        validate_run(root.assign_coords(time=("time", [0.0, 1.0, 2.0], {"units": "ms",
+                                                                      "long_name": "t"})))

@@ -7,9 +7,9 @@ terms its three corners subtract into a record row; each point then subtracts th
 its elements in element order (a static incidence, :func:`point_incidence`).  The forces are
 so the CPU kernel's bits under numba's CUDA simulator (on a device, up to the compiler's
 fused multiply-adds and, in the co-rotational elements, libdevice's ``atan2``, ``cos`` and
-``sin``, which may differ from the C library's by an ulp).  The strain energy is summed by blocks of ``STRAIN_BLOCK`` elements,
-then the blocks in order: the same on every run, within rounding (≈ 1e-15 relative) of the
-CPU's element-by-element sum.
+``sin``, which may differ from the C library's by an ulp).  The strain energy is summed by
+blocks of ``STRAIN_BLOCK`` elements, then the blocks in order: the same on every run,
+within rounding (≈ 1e-15 relative) of the CPU's element-by-element sum.
 """
 
 from __future__ import annotations
