@@ -186,3 +186,19 @@ def test_a_fault_scenes_spec_carries_every_key_it_shares_with_the_experiment(nam
     for f in fields(spec):
         if f.name not in shared and f.name != "czm":
             assert getattr(spec, f.name) == getattr(defaults, f.name), f.name
+
+
+@pytest.mark.parametrize(
+    "name", ['my "best" run', "C:\\runs\\new", "lab\tests", "two\nlines", "é ☃ 😀", "x\x7fy"]
+)
+def test_a_scene_s_text_gives_back_its_strings_exactly(name):
+    """``scene_to_toml`` wrote strings between quotes unescaped: a name with a quote was
+    not TOML (every run of a campaign then failed), and ``C:\\runs\\new`` came back with a
+    carriage return and a newline in it, so an unchanged campaign was refused on its
+    second run ("its scene text differs")."""
+    from labquake.solver.scenes import scene_from_toml
+
+    scene = load_scene("demo", name=name)
+    text = scene_to_toml(scene)
+    back = scene_from_toml(text, where="test")
+    assert back.name == name and back == scene and scene_to_toml(back) == text

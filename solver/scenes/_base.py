@@ -123,6 +123,22 @@ def check_keys(cls, keys, where) -> None:
             raise ValueError(f"unknown scene key {key!r} in {where}{hint}")
 
 
+def toml_string(value: str) -> str:
+    """``value`` as a TOML basic string: quotes and backslashes escaped, and every control
+    character (TOML allows none, DEL included, literally) as ``\\uXXXX``; the rest as is
+    (a TOML file is UTF-8)."""
+    out = []
+    for ch in value:
+        code = ord(ch)
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif code < 0x20 or code == 0x7F:
+            out.append(f"\\u{code:04x}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
 def scene_to_toml(scene) -> str:
     """The resolved scene as flat TOML (what the run file stores in ``config``); keys left
     at None (their default is derived from others) are omitted."""
@@ -133,7 +149,7 @@ def scene_to_toml(scene) -> str:
         if isinstance(value, bool):
             lines.append(f"{key} = {'true' if value else 'false'}")
         elif isinstance(value, str):
-            lines.append(f'{key} = "{value}"')
+            lines.append(f"{key} = {toml_string(value)}")
         elif isinstance(value, float):
             lines.append(f"{key} = {value!r}")
         else:
