@@ -928,6 +928,10 @@ def _folder_of(label: str) -> str:
     return label.replace("/", "_").replace("\\", "_")
 
 
+# the report table's own columns: no run's label may be one of them
+TABLE_COLUMNS = ("key", "section", "quantity", "unit", "paper", "source")
+
+
 def _labels(paths, labels):
     if labels is not None:
         labels = [str(lab) for lab in labels]
@@ -935,6 +939,11 @@ def _labels(paths, labels):
             raise ValueError(f"{len(labels)} labels for {len(paths)} run files")
         if len(set(labels)) != len(labels):
             raise ValueError(f"labels must differ; got {list(labels)}")
+        for lab in labels:
+            if lab in TABLE_COLUMNS:
+                raise ValueError(f"label {lab!r} is a column of the report's table "
+                                 f"({', '.join(TABLE_COLUMNS)}): its run's values would "
+                                 "replace that column; choose another label")  # fmt: skip
         folders: dict = {}
         for lab in labels:
             folder = _folder_of(lab)
@@ -948,7 +957,8 @@ def _labels(paths, labels):
                                  "differ in more than '/'")  # fmt: skip
             folders[folder] = lab
         return labels
-    out = [p.stem for p in paths]
+    # (a stem that is a column of the table, paper.nc's: the file's name instead)
+    out = [p.name if p.stem in TABLE_COLUMNS else p.stem for p in paths]
     if len(set(out)) < len(out):  # runs/<id>/run.nc: the folder names them
         out = [f"{p.parent.name}/{p.stem}" if p.parent.name else p.stem for p in paths]
     seen: dict = {}

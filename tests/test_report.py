@@ -365,6 +365,8 @@ def test_an_earlier_report_is_replaced_only_when_asked_and_wholly(tmp_path, caps
 @pytest.mark.parametrize("labels, message", [
     (["..", "x"], "label '..' cannot name the folder"),
     (["p/q", "p_q"], "labels 'p/q' and 'p_q' would share the folder 'p_q'"),
+    (["unit", "x"], "label 'unit' is a column of the report's table"),
+    (["x", "paper"], "label 'paper' is a column of the report's table"),
 ])  # fmt: skip
 def test_labels_that_would_write_outside_or_share_a_folder_are_refused(tmp_path, labels,
                                                                        message):  # fmt: skip
@@ -373,3 +375,17 @@ def test_labels_that_would_write_outside_or_share_a_folder_are_refused(tmp_path,
     with pytest.raises(ValueError, match=re.escape(message)):
         rp.report([a, b], tmp_path / "o", labels=labels)
     assert not (tmp_path / "o").exists()
+
+
+def test_a_run_file_named_as_a_column_of_the_table_keeps_its_own_column(tmp_path):
+    """``paper.nc``'s default label, its stem, was the table's ``paper`` column: the run's
+    values replaced the paper's (or, as ``unit``, the units), with no column of its own
+    and no word.  Such a run is labelled by its file name."""
+    import pandas as pd
+
+    path = _tiny_run(tmp_path / "paper.nc", groups=())
+    rp.report(path, tmp_path / "o", dpi=40)
+    table = pd.read_csv(tmp_path / "o" / "report.csv")
+    assert list(table.columns) == ["key", "section", "quantity", "unit", "paper.nc", "paper",
+                                   "source"]  # fmt: skip
+    assert table["paper"].notna().sum() > 5
