@@ -720,6 +720,8 @@ def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
             catalogue, statistics = _combine(campaign, out, summary)
             if report:
                 _report(out, summary)
+            else:
+                _clear_report(out)
     finally:
         _close(client, cluster, owned)
     return SweepResult(out, summary, catalogue, statistics, time.perf_counter() - t_start, n)
@@ -868,6 +870,20 @@ def _summary(campaign: Campaign, out: Path, results: dict):
     return summary
 
 
+def _clear_report(out: Path) -> None:
+    """Remove the report an earlier sweep left in ``DIR/report`` (its tables, figures and
+    error note), so that the folder never shows a report of other runs than its summary's
+    (a campaign replaced with ``--overwrite``, or one run again with ``--no-report``)."""
+    from labquake.report import earlier_report
+
+    target = out / "report"
+    for p in [*earlier_report(target), target / "error.txt"]:
+        p.unlink(missing_ok=True)
+    for sub in sorted((p for p in target.glob("*") if p.is_dir()), reverse=True):
+        with contextlib.suppress(OSError):
+            sub.rmdir()  # (a run's figure folder, emptied above)
+
+
 def _report(out: Path, summary) -> None:
     """``labquake report`` across the complete runs, into ``DIR/report`` (the paper-vs-run
     table with one column per run, its figures, the trends against σ3).  A report that
@@ -878,14 +894,19 @@ def _report(out: Path, summary) -> None:
     from labquake.report import report
 
     done = list(summary.loc[summary["status"] == "complete", "run_id"])
+    target = out / "report"
     if not done:
+        _clear_report(out)
+        target.mkdir(parents=True, exist_ok=True)
+        (target / "error.txt").write_text("no run of the campaign is complete: no report "
+                                          "(summary.csv gives each run's status)\n")  # fmt: skip
         return
     runs = [out / "runs" / r / "run.nc" for r in done]
     events = [out / "runs" / r / "events.csv" for r in done]
-    target = out / "report"
     try:
         report(runs if len(runs) > 1 else runs[0], target,
                events=events if len(runs) > 1 else events[0], labels=done)  # fmt: skip
+        (target / "error.txt").unlink(missing_ok=True)  # (an earlier sweep's failure)
     except Exception as exc:
         target.mkdir(parents=True, exist_ok=True)
         (target / "error.txt").write_text(f"{type(exc).__name__}: {exc}\n")

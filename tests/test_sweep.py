@@ -430,3 +430,23 @@ def test_a_run_its_kill_left_shorter_than_its_checkpoint_is_simulated_again(tmp_
         assert ds.sizes["time"] > held and ds["slip"].shape[0] == ds.sizes["time"]
         step = float(ds.time.diff("time").max())
         assert float(ds.time[-1]) == pytest.approx(scene.t_end, abs=step)
+
+
+def test_a_sweep_without_a_report_leaves_no_earlier_one_behind(tmp_path):
+    """After ``--overwrite`` with another campaign whose runs all failed (or with
+    ``--no-report``), ``DIR/report`` still held the earlier campaign's report beside a
+    summary of other runs.  It is removed; with no complete run, ``error.txt`` says why."""
+    import pandas as pd
+
+    from labquake.sweep import _clear_report, _report
+
+    report = tmp_path / "report"
+    (report / "r0").mkdir(parents=True)
+    for name in ("report.csv", "report.md", "trends.png", "r0/friction.png"):
+        (report / name).write_text("the earlier campaign's")
+    (report / "notes.txt").write_text("the user's")  # not a report's: kept
+    _report(tmp_path, pd.DataFrame({"run_id": ["seed=1"], "status": ["failed: boom"]}))
+    assert sorted(p.name for p in report.iterdir()) == ["error.txt", "notes.txt"]
+    assert "no run of the campaign is complete" in (report / "error.txt").read_text()
+    _clear_report(tmp_path)  # --no-report
+    assert sorted(p.name for p in report.iterdir()) == ["notes.txt"]
