@@ -194,9 +194,18 @@ def load_campaign(path_or_text, *, text: bool = False) -> Campaign:
         for i, v in enumerate(values):
             _check_scalar(v, f"{where}: [grid] key {key!r}, item {i}")
         ids = [_format_value(v) for v in values]
-        dup = next((v for v, n in zip(values, ids, strict=True) if ids.count(n) > 1), None)
-        if dup is not None:
-            raise ValueError(f"{where}: [grid] key {key!r} lists {dup!r} more than once")
+        for i, j in itertools.combinations(range(len(values)), 2):
+            a, b = values[i], values[j]
+            # (equal values, 45000000 and 45e6 too; true is not 1)
+            if isinstance(a, bool) == isinstance(b, bool) and a == b:
+                raise ValueError(f"{where}: [grid] key {key!r} lists {a!r} more than once"
+                                 + ("" if a is b or repr(a) == repr(b) else
+                                    f" (items {i} and {j}, {a!r} and {b!r})"))  # fmt: skip
+            if ids[i] == ids[j]:
+                raise ValueError(f"{where}: [grid] key {key!r}: items {i} and {j} ({a!r} and "
+                                 f"{b!r}) would both name their run {key}={ids[i]}; give "
+                                 "values that differ in what names them (a scene file's "
+                                 "stem)")  # fmt: skip
         if key in common:
             raise ValueError(f"{where}: key {key!r} is both in [overrides] and in [grid]; "
                              "give it in one of them")  # fmt: skip
@@ -279,9 +288,10 @@ def resolve_scenes(campaign: Campaign) -> dict:
     the same fault runner: they checkpoint and have slip events)."""
     from labquake.solver import load_scene
     from labquake.solver.experiments import FAULT_KINDS
+    from labquake.solver.scenes import scene_to_toml
 
     where = _where(campaign.path)
-    scenes = {}
+    scenes, texts = {}, {}
     for run in campaign.runs:
         try:
             scene = load_scene(run.scene, **run.overrides)
@@ -293,6 +303,13 @@ def resolve_scenes(campaign: Campaign) -> dict:
             raise ValueError(f"{where}: run {run.run_id!r}: scene {run.scene!r} is a {kind} "
                              f"scene; a sweep runs fault scenes (kind {kinds}), which "
                              "checkpoint and have slip events")  # fmt: skip
+        text = scene_to_toml(scene)
+        if text in texts:
+            raise ValueError(f"{where}: runs {texts[text]!r} and {run.run_id!r} resolve to the "
+                             "same scene: one would simulate the other's run again, and the "
+                             "statistics would count its events twice; give each run other "
+                             "values (repeats of a scene differ in their seed)")  # fmt: skip
+        texts[text] = run.run_id
         scenes[run.run_id] = scene
     return scenes
 

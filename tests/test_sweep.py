@@ -105,6 +105,11 @@ def test_explicit_runs_and_a_scene_path_beside_the_campaign(tmp_path):
         ('scene = "demo"\n[overrides]\nseed = 1\n[grid]\nseed = [0, 2]',
          "key 'seed' is both in [overrides] and in [grid]"),
         ('scene = "demo"\n[grid]\nt_end = [4e-5, 4.0e-5]', "lists 4e-05 more than once"),
+        # one value in two types (ids 'sigma3=45000000', 'sigma3=4.5e+07': one scene)
+        ('scene = "demo"\n[grid]\nsigma3 = [45000000, 45e6, 90e6]',
+         "lists 45000000 more than once (items 0 and 1, 45000000 and 45000000.0)"),
+        ('scene = "demo"\n[grid]\nscene = ["a/x.toml", "b/x.toml"]',
+         "items 0 and 1 ('a/x.toml' and 'b/x.toml') would both name their run scene=x"),
         ('scene = "demo"\n[detect]\nthreshold_factr = 2', "unknown [detect] key 'threshold_factr'"),
         ('scene = "demo"\n[detect]\nthreshold = -1', "[detect] key 'threshold' is -1"),
         ('scene = "demo"\noverrides = 3', "'overrides' is 3; expected a table"),
@@ -128,6 +133,9 @@ def test_bad_campaigns_are_refused_naming_the_key(tmp_path, text, message):
             "is a triaxial scene; a sweep runs fault scenes (kind 'sawcut' or 'shear')",
         ),
         ('scene = "demoo"', "did you mean 'demo'"),
+        # two runs of one scene: the same bits twice, its events counted twice
+        ('scene = "demo"\n[[runs]]\nseed = 1\n[[runs]]\nseed = 1\nt_end = 1.45e-4',
+         "resolve to the same scene"),
     ],
 )
 def test_every_run_s_scene_is_checked_before_any_work(tmp_path, text, message):
