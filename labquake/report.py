@@ -510,8 +510,10 @@ def measure(path, events=None, *, threshold=None, label=None) -> Measurement:
 
     def loading_history():
         h = _need(history, "no history group")
-        stage = np.asarray(h["stage"].values) >= 1
-        return h, stage if stage.any() else np.ones(stage.size, bool)
+        stage = np.asarray(h["stage"].values) >= 1  # (1 everywhere in a file without stages)
+        if not stage.any():
+            raise NotAvailableError("the run ends before its loading stage")
+        return h, stage
 
     def strain_rate():
         h, stage = loading_history()

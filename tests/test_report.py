@@ -389,3 +389,19 @@ def test_a_run_file_named_as_a_column_of_the_table_keeps_its_own_column(tmp_path
     assert list(table.columns) == ["key", "section", "quantity", "unit", "paper.nc", "paper",
                                    "source"]  # fmt: skip
     assert table["paper"].notna().sum() > 5
+
+
+def test_a_run_that_ends_before_its_loading_stage_gives_no_loading_stage_values(tmp_path):
+    """A run stopped in its confinement (every history row of stage 0) was measured over
+    all its rows as if they were the loading stage: a strain rate and a final strain of 0
+    were reported as the loading stage's.  They are "not available", saying why."""
+    path = _tiny_run(tmp_path / "a.nc", groups=("history",))
+    root = xr.open_dataset(path, engine="h5netcdf").load()
+    history = xr.open_dataset(path, engine="h5netcdf", group="history").load()
+    history["stage"][:] = 0.0
+    write_run(root, tmp_path / "iso.nc", groups={"history": history})
+    m = rp.measure(tmp_path / "iso.nc", threshold=2.5)
+    for key in ("strain_rate", "final_axial_strain"):
+        value = m.display(key)
+        assert isinstance(value, rp.NotAvailable), (key, value)
+        assert "before its loading stage" in str(value)
