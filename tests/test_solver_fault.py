@@ -471,3 +471,13 @@ def test_a_checkpoint_another_run_file_owns_is_neither_deleted_nor_resumed_from(
 
     with run_file_lock(ckpt), pytest.raises(ValueError, match="being written by another"):
         simulate(scene, tmp_path / "c.h5", progress=False)
+
+
+def test_a_station_spacing_longer_than_the_fault_is_refused_naming_the_key(tmp_path):
+    """The scene accepted it and the run failed with "the two frontiers do not overlap",
+    naming neither the key nor the value nor the limit."""
+    scene = load_scene("demo", **{**RESTART_SCENE, "station_spacing": 1.0})
+    with pytest.raises(ValueError, match=r"scene key 'station_spacing' is 1.0 m; the frontiers "
+                                         r"face each other over [0-9.e-]+ m of the fault"):
+        simulate(scene, tmp_path / "run.nc", progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []

@@ -110,8 +110,12 @@ def build_stations(model, lower, upper, origin, angle_deg: float, spacing: float
     lo, s_lo = _ordered(np.asarray(lower.frontier_points), q, origin, tangent)
     up, s_up = _ordered(np.asarray(upper.frontier_points), q, origin, tangent)
     start, stop = max(s_lo[0], s_up[0]), min(s_lo[-1], s_up[-1])
-    if stop - start < spacing:
+    if stop <= start:
         raise ValueError("the two frontiers do not overlap along the fault")
+    if stop - start < spacing:
+        raise ValueError(f"scene key 'station_spacing' is {spacing!r} m; the frontiers face "
+                         f"each other over {stop - start:.4g} m of the fault: expected a "
+                         "spacing below that (the default is the grain size)")  # fmt: skip
     n = int(np.floor((stop - start) / spacing))
     x = start + spacing * (np.arange(n) + 0.5) + 0.5 * ((stop - start) - n * spacing)
     k = np.clip(np.searchsorted(s_lo, x) - 1, 0, lo.size - 2)
