@@ -137,6 +137,10 @@ def test_scene_values_are_type_checked():
             load_scene("demo", **{key: value})
     with pytest.raises(ValueError, match="kind"):
         load_scene("demo", kind="sawcat")
+    # another kind over a scene's own: named as such, not as the file's keys being unknown
+    with pytest.raises(ValueError, match=r"kind='triaxial': bundled scene 'demo' is a 'sawcut'"):
+        load_scene("demo", kind="triaxial")
+    assert load_scene("demo", kind="sawcut") == load_scene("demo")
     with pytest.raises(ValueError, match=r"unknown scene key 'membrane_modulus'"):
         load_scene("demo", membrane_modulus=1e6)  # a triaxial key on a sawcut scene
     with pytest.raises(ValueError, match="sigma3"):
