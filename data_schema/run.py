@@ -36,6 +36,7 @@ class Var:
     units: str
     long_name: str
     required: bool = False
+    kinds: str = "f"  # numpy dtype kinds accepted (float32/float64 for "f")
 
 
 # Unit spellings accepted on input; the writer always writes the canonical (first) form.
@@ -87,7 +88,7 @@ GROUP_VARIABLES: dict[str, dict[str, Var]] = {
         **{name: Var(("time",), "J/m", long) for name, long in _ENERGY.items()},
         # read by the catalogue and the statistics (the loading stage's start, the
         # direct-shear scene's applied stresses, wear)
-        "stage": Var(("time",), "1", "loading stage (0 confinement, 1 loading)"),
+        "stage": Var(("time",), "1", "loading stage (0 confinement, 1 loading)", kinds="fiub"),
         "broken_fraction": Var(("time",), "1", "fraction of the initial bonds broken"),
         "fault_angle": Var(("time",), "deg", "monitored fault angle"),
         "shear_stress_applied": Var(("time",), "Pa", "applied shear stress"),
@@ -143,9 +144,10 @@ def _check_var(ds: xr.Dataset, name: str, spec: Var, where: str) -> None:
     v = ds[name]
     if tuple(v.dims) != spec.dims:
         _fail(f"{where}variable {name!r} has dims {tuple(v.dims)}; expected {spec.dims}")
-    if v.dtype.kind != "f" or v.dtype.itemsize < 4:
+    if v.dtype.kind not in spec.kinds or (v.dtype.kind == "f" and v.dtype.itemsize < 4):
         # (float16 holds 3 significant digits: a slip rate of 1.0005 m/s is 1.0)
-        _fail(f"{where}variable {name!r} has dtype {v.dtype}; expected float32 or float64")
+        expected = "float32 or float64" + ("" if spec.kinds == "f" else ", an integer or bool")
+        _fail(f"{where}variable {name!r} has dtype {v.dtype}; expected {expected}")
     units = v.attrs.get("units")
     if units is None:
         _fail(f"{where}variable {name!r} has no 'units' attribute; expected {spec.units!r}")
@@ -253,8 +255,8 @@ def _validate_root(ds: xr.Dataset) -> None:
         except (TypeError, ValueError):
             angle = np.nan
         if not 0.0 <= angle < 90.0:
-            _fail(f"attribute 'fault_angle_deg' is {value!r}; expected an angle 0 <= θ < 90 "
-                  "[deg] between the fault and the axis of σ1")  # fmt: skip
+            _fail(f"attribute 'fault_angle_deg' is {value!r}; expected the fault's angle to "
+                  "the horizontal (the σ3 axis), 0 <= θ < 90 [deg]")  # fmt: skip
         if 0.0 < angle < 1.6:
             warnings.warn(f"validate_run: attribute 'fault_angle_deg' is {angle!r} deg: is it "
                           f"in radians ({np.degrees(angle):.4g} deg)?", UserWarning,

@@ -1161,10 +1161,17 @@ def earlier_report(out) -> list:
         return []  # not a report's folder: its subfolders are someone else's
     for sub in sorted(p for p in out.iterdir() if p.is_dir()):
         files = [p for p in sub.iterdir()]
-        if files and all(p.is_file() and (p.name in figures or p.suffix == ".partial")
+        if files and all(p.is_file() and (p.name in figures or _own_partial(p, figures))
                          for p in files):  # fmt: skip
             found += sorted(files)
     return found
+
+
+def _own_partial(path: Path, names) -> bool:
+    """A temporary file of one of ``names`` whose writer is no longer running."""
+    stem = path.name.split(".partial")[0]
+    return (path.suffix == ".partial" and any(stem.startswith(f"{n}.") for n in names)
+            and not partial_in_use(path))  # fmt: skip
 
 
 def _scale_line(m) -> str:

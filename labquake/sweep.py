@@ -925,6 +925,7 @@ def _report(out: Path, summary) -> None:
                events=events if len(runs) > 1 else events[0], labels=done)  # fmt: skip
         (target / "error.txt").unlink(missing_ok=True)  # (an earlier sweep's failure)
     except Exception as exc:
+        _clear_report(out)  # (an earlier sweep's would describe other runs)
         target.mkdir(parents=True, exist_ok=True)
         (target / "error.txt").write_text(f"{type(exc).__name__}: {exc}\n")
         print(f"labquake sweep: the report across runs failed: {exc}", file=sys.stderr)

@@ -69,13 +69,11 @@ def test_overwrite_removes_only_a_killed_writer_s_temporary_files_of_its_outputs
     """``--overwrite`` removed every ``*.partial`` in the folder, among them the temporary
     file of another command still writing there (its rename then failed and its output
     was lost).  Only the pipeline's own outputs' temporary files whose writer is dead go."""
-    import subprocess
-    import sys
 
     from labquake.pipeline import OUTPUTS
 
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                          capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+    # (a pid above the kernel's largest: no process has it)
+    dead = int(Path("/proc/sys/kernel/pid_max").read_text()) + 1
     live = os.getpid()
     names = {
         f"events.csv.{dead}-0123abcd.partial": False,  # a killed writer's: removed
@@ -98,6 +96,13 @@ def test_overwrite_removes_only_a_killed_writer_s_temporary_files_of_its_outputs
         (report / name).write_text("x")
     assert sorted(p.name for p in earlier_report(report)) == [
         "report.csv", f"report.csv.{dead}-22222222.partial"]  # fmt: skip
+    # a run's figure folder: its figures and a killed writer's of them, not a live one's
+    (report / "r0").mkdir()
+    for name in ("friction.png", f"friction.png.{dead}-55555555.partial"):
+        (report / "r0" / name).write_text("x")
+    assert len(earlier_report(report)) == 4
+    (report / "r0" / f"damage_map.png.{live}-66666666.partial").write_text("x")
+    assert len(earlier_report(report)) == 2  # (a folder with a live writer's file: not ours)
 
 
 def test_a_second_writer_into_the_same_folder_is_refused(tmp_path):

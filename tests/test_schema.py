@@ -463,6 +463,9 @@ def test_history_variables_the_library_reads_are_checked_for_units(name, unit, e
     good = xr.Dataset({name: ("time", np.ones(4), {"units": expected, "long_name": name})},
                       coords={"time": t})  # fmt: skip
     validate_run(good, group="history")
+    if name == "stage":  # (a stage may be stored as an integer or a flag, as readers take it)
+        for dtype in (np.int8, np.int64, bool):
+            validate_run(good.assign(stage=good["stage"].astype(dtype)), group="history")
     bad = good.copy()
     bad[name].attrs["units"] = unit
     with pytest.raises(SchemaError, match=rf"'{name}' has units '{unit}'; expected '{expected}'"):
@@ -475,7 +478,7 @@ def test_the_fault_angle_and_a_faultless_root_s_time_are_checked():
     returned before its ``time`` was checked: a decreasing time passed."""
     ds = fault_dataset(np.zeros((3, 2)))
     for bad in (90.0, -5.0, np.nan, "sixty"):
-        with pytest.raises(SchemaError, match=rf"'fault_angle_deg' is {bad!r}; expected an"):
+        with pytest.raises(SchemaError, match=rf"'fault_angle_deg' is {bad!r}; expected the fault's angle"):
             validate_run(ds.assign_attrs(fault_angle_deg=bad))
     with pytest.warns(UserWarning, match=r"is it in radians \(60 deg\)"):
         validate_run(ds.assign_attrs(fault_angle_deg=np.pi / 3))

@@ -592,6 +592,10 @@ def test_the_broad_phase_of_a_blown_up_state_finds_nothing_instead_of_failing(pe
     vert = sim.vert_pos.copy()
     vert[v, 1] = 1e300  # finite, but no grid spans it
     assert pairs(vert, sim.node_pos) == set()
+    assert pairs(np.full_like(sim.vert_pos, np.nan), sim.node_pos) == set()  # no box at all
+    from labquake.solver.contact._kernels import cell_grid
+
+    assert cell_grid(np.inf, -np.inf, np.inf, -np.inf, 0.1, 1.0, period)[2:4] == (0, 0)
     node = sim.node_pos.copy()
     node[5] = (np.inf, 0.0)
     assert pairs(sim.vert_pos, node) == {(n, s) for n, s in whole if n != 5}

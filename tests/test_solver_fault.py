@@ -477,7 +477,30 @@ def test_a_station_spacing_longer_than_the_fault_is_refused_naming_the_key(tmp_p
     """The scene accepted it and the run failed with "the two frontiers do not overlap",
     naming neither the key nor the value nor the limit."""
     scene = load_scene("demo", **{**RESTART_SCENE, "station_spacing": 1.0})
-    with pytest.raises(ValueError, match=r"scene key 'station_spacing' is 1.0 m; the frontiers "
-                                         r"face each other over [0-9.e-]+ m of the fault"):
+    with pytest.raises(ValueError, match=r"scene key 'station_spacing', by default the grain "
+                                         r"size\) is 1.0 m; the frontiers face each other over "
+                                         r"[0-9.e-]+ m of the fault"):
         simulate(scene, tmp_path / "run.nc", progress=False)
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow
+def test_a_run_begun_before_run_ids_resumes_and_gets_one(tmp_path):
+    """A run file and checkpoint written by a labquake without run_ids (neither has one):
+    the resume wrote ``run_id = None`` into its next checkpoint, which HDF5 refuses, so
+    every such resume failed at its first checkpoint.  It resumes, and the run file gets a
+    run_id that its checkpoints then carry."""
+    from labquake.solver import resume
+    from labquake.solver.drivers.fault import checkpoint_path
+
+    scene = load_scene("demo", **{**RESTART_SCENE, "t_end": 8e-6})
+    path = simulate(scene, tmp_path / "old.nc", progress=False, stop_at=0.5e-6)
+    for f in (path, checkpoint_path(path)):
+        with h5py.File(f, "a") as h5:
+            for key in ("run_id", "run_file", "config_sha256"):
+                if key in h5.attrs:
+                    del h5.attrs[key]
+    resume(path, progress=False, stop_at=1.5e-6)
+    with h5py.File(path, "r") as h5, h5py.File(checkpoint_path(path), "r") as ck:
+        assert h5.attrs["status"] == "stopped"
+        assert len(h5.attrs["run_id"]) == 32 and ck.attrs["run_id"] == h5.attrs["run_id"]

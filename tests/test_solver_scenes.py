@@ -141,6 +141,8 @@ def test_scene_values_are_type_checked():
     with pytest.raises(ValueError, match=r"kind='triaxial': bundled scene 'demo' is a 'sawcut'"):
         load_scene("demo", kind="triaxial")
     assert load_scene("demo", kind="sawcut") == load_scene("demo")
+    with pytest.raises(ValueError, match=r"'kind' is 'sawcat' .*did you mean 'sawcut'"):
+        load_scene("demo", kind="sawcat")
     with pytest.raises(ValueError, match=r"unknown scene key 'membrane_modulus'"):
         load_scene("demo", membrane_modulus=1e6)  # a triaxial key on a sawcut scene
     with pytest.raises(ValueError, match="sigma3"):
@@ -206,3 +208,13 @@ def test_a_scene_s_text_gives_back_its_strings_exactly(name):
     text = scene_to_toml(scene)
     back = scene_from_toml(text, where="test")
     assert back.name == name and back == scene and scene_to_toml(back) == text
+
+
+def test_a_scene_file_without_a_kind_takes_the_kind_of_an_override(tmp_path):
+    """A file of sawcut keys without ``kind`` (it defaults to triaxial) loads with
+    ``kind="sawcut"`` given as an override."""
+    lines = [line for line in scene_to_toml(load_scene("demo")).splitlines()
+             if not line.startswith("kind")]  # fmt: skip
+    path = tmp_path / "nokind.toml"
+    path.write_text("\n".join(lines) + "\n")
+    assert load_scene(str(path), kind="sawcut") == load_scene("demo")

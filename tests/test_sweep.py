@@ -440,7 +440,7 @@ def test_a_run_its_kill_left_shorter_than_its_checkpoint_is_simulated_again(tmp_
         assert float(ds.time[-1]) == pytest.approx(scene.t_end, abs=step)
 
 
-def test_a_sweep_without_a_report_leaves_no_earlier_one_behind(tmp_path):
+def test_a_sweep_without_a_report_leaves_no_earlier_one_behind(tmp_path, monkeypatch):
     """After ``--overwrite`` with another campaign whose runs all failed (or with
     ``--no-report``), ``DIR/report`` still held the earlier campaign's report beside a
     summary of other runs.  It is removed; with no complete run, ``error.txt`` says why."""
@@ -458,3 +458,15 @@ def test_a_sweep_without_a_report_leaves_no_earlier_one_behind(tmp_path):
     assert "no run of the campaign is complete" in (report / "error.txt").read_text()
     _clear_report(tmp_path)  # --no-report
     assert sorted(p.name for p in report.iterdir()) == ["notes.txt"]
+    # a report that fails: the earlier one goes too, error.txt says why
+    import labquake.report
+
+    (report / "report.csv").write_text("the earlier campaign's")
+
+    def fail(*args, **kwargs):
+        raise RuntimeError("no figure today")
+
+    monkeypatch.setattr(labquake.report, "report", fail)
+    _report(tmp_path, pd.DataFrame({"run_id": ["seed=2"], "status": ["complete"]}))
+    assert sorted(p.name for p in report.iterdir()) == ["error.txt", "notes.txt"]
+    assert "no figure today" in (report / "error.txt").read_text()

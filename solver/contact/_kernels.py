@@ -88,8 +88,9 @@ def cell_grid(xmin, xmax, ymin, ymax, margin, cell_size, period):
     ymin -= margin
     span_x = 0.0 if period > 0.0 else (xmax + margin - xmin) / cell_size
     span_y = (ymax + margin - ymin) / cell_size
-    if not (span_x < MAX_CELLS_SIDE and span_y < MAX_CELLS_SIDE):
-        # a box at infinity or NaN (a blown-up run, which the next history row names):
+    if not (0.0 <= span_x < MAX_CELLS_SIDE and 0.0 <= span_y < MAX_CELLS_SIDE):
+        # a box at infinity or NaN, or none (every vertex skipped: a blown-up run, which
+        # the next history row names):
         # no cells, so no pair, rather than int() of it (INT64_MIN on a CPU, saturated on
         # a GPU) sizing the lists
         return 0.0, 0.0, 0, 0, cell_size

@@ -368,7 +368,8 @@ class FaultRunner:
                 "another scene): resuming from it would continue that run's state in this "
                 f"file. This run's checkpoint is gone: simulate {self.out_path.name!r} again"
             )
-        self.run_id = run_id
+        # (a run begun before run_ids: one now, written into its file below)
+        self.run_id = run_id or uuid.uuid4().hex
         if attrs["model_hash"] != self.hash:
             raise ValueError(
                 f"checkpoint {str(path)!r} belongs to another model (hash "
@@ -404,6 +405,8 @@ class FaultRunner:
         rows = {k: int(state[f"writer/{k}"]) for k in ("fault", "history", "grains",
                                                       "interface")}  # fmt: skip
         self.writer = RunWriter.reopen(self.out_path, self.history_vars, rows)
+        if run_id is None:
+            self.writer._file.attrs["run_id"] = self.run_id
         if resumed_with is not None:
             self.writer._file.attrs["resumed_with_version"] = resumed_with
 

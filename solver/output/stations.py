@@ -113,9 +113,9 @@ def build_stations(model, lower, upper, origin, angle_deg: float, spacing: float
     if stop <= start:
         raise ValueError("the two frontiers do not overlap along the fault")
     if stop - start < spacing:
-        raise ValueError(f"scene key 'station_spacing' is {spacing!r} m; the frontiers face "
-                         f"each other over {stop - start:.4g} m of the fault: expected a "
-                         "spacing below that (the default is the grain size)")  # fmt: skip
+        raise ValueError(f"the station spacing (scene key 'station_spacing', by default the "
+                         f"grain size) is {spacing!r} m; the frontiers face each other over "
+                         f"{stop - start:.4g} m of the fault: expected a spacing below that")
     n = int(np.floor((stop - start) / spacing))
     x = start + spacing * (np.arange(n) + 0.5) + 0.5 * ((stop - start) - n * spacing)
     k = np.clip(np.searchsorted(s_lo, x) - 1, 0, lo.size - 2)

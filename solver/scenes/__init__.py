@@ -93,12 +93,12 @@ def load_scene(name_or_path, **overrides):
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{where} is not valid TOML: {exc}") from None
-    kind = data.get("kind", "triaxial")
-    if "kind" in overrides and overrides["kind"] != kind:
-        raise ValueError(f"override kind={overrides['kind']!r}: {where} is a {kind!r} scene, "
+    kind = overrides.get("kind", data.get("kind", "triaxial"))
+    cls = _kind_class(kind, where)
+    if "kind" in data and kind != data["kind"]:
+        raise ValueError(f"override kind={kind!r}: {where} is a {data['kind']!r} scene, "
                          "whose keys are another kind's; choose a scene of that kind "
                          f"instead (bundled: {bundled_scenes()})")  # fmt: skip
-    cls = _kind_class(kind, where)
     check_keys(cls, data, where)
     check_keys(cls, overrides, "overrides")
     if cls in (SawcutScene, ShearScene) and _positive(overrides.get("grain_size")):
