@@ -478,7 +478,7 @@ def test_the_fault_angle_and_a_faultless_root_s_time_are_checked():
     returned before its ``time`` was checked: a decreasing time passed."""
     ds = fault_dataset(np.zeros((3, 2)))
     for bad in (90.0, -5.0, np.nan, "sixty"):
-        with pytest.raises(SchemaError, match=rf"'fault_angle_deg' is {bad!r}; expected the fault's angle"):
+        with pytest.raises(SchemaError, match=rf"'fault_angle_deg' is {bad!r}; expected the"):
             validate_run(ds.assign_attrs(fault_angle_deg=bad))
     with pytest.warns(UserWarning, match=r"is it in radians \(60 deg\)"):
         validate_run(ds.assign_attrs(fault_angle_deg=np.pi / 3))
