@@ -331,23 +331,25 @@ def _toml_diff(a: str, b: str) -> list:
     return [k for k in sorted(set(da) | set(db)) if da.get(k) != db.get(k)]
 
 
-def _check_campaign(out: Path, campaign, overwrite: bool) -> None:
+def _check_campaign(out: Path, campaign, overwrite: bool) -> bool:
     """The folder's campaign, where it has one, is this one (what it says, not its
-    spelling), or ``overwrite``."""
+    spelling), or ``overwrite``; returns whether the folder holds another campaign (which
+    ``overwrite`` replaces)."""
     saved = out / "campaign.toml"
-    if overwrite or not saved.is_file():
-        return
+    if not saved.is_file():
+        return False
     text = saved.read_text(encoding="utf-8")
     try:
         differs = _toml_diff(text, campaign.text)
     except tomllib.TOMLDecodeError:
         differs = ["(its campaign.toml is not TOML)"]
-    if differs:
+    if differs and not overwrite:
         raise ValueError(
             f"{str(out)!r} holds another campaign (its campaign.toml differs in {differs}): "
             "its summary, catalogue and report would be replaced by this one's; sweep into "
             "another folder, or pass --overwrite to make the folder this campaign's"
         )
+    return bool(differs)
 
 
 def _check_existing(run_dir: Path, config: str, run_id: str) -> None:
@@ -708,7 +710,7 @@ def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
         raise ValueError(f"output folder {str(out)!r} is a file; expected a folder (or a new name)")
     for run in campaign.runs:  # (first: a run made from another scene is named)
         _check_existing(out / "runs" / run.run_id, configs[run.run_id], run.run_id)
-    _check_campaign(out, campaign, overwrite)
+    replaced = _check_campaign(out, campaign, overwrite)
     todo = [r for r in campaign.runs
             if (_read_attrs(out / "runs" / r.run_id / "run.nc") or {}).get("status")
             != "complete"]  # fmt: skip
@@ -724,6 +726,8 @@ def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
                 workers = max(1, sum(client.nthreads().values()))
                 print(_projection_line(scenes, todo, len(campaign.runs), workers),
                       file=sys.stderr, flush=True)  # fmt: skip
+            if replaced:  # (the other campaign's report describes other runs)
+                _clear_report(out)
             (out / "campaign.toml").write_text(campaign.text, encoding="utf-8")
             results: dict = {}
             try:
@@ -737,8 +741,6 @@ def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
             catalogue, statistics = _combine(campaign, out, summary)
             if report:
                 _report(out, summary)
-            else:
-                _clear_report(out)
     finally:
         _close(client, cluster, owned)
     return SweepResult(out, summary, catalogue, statistics, time.perf_counter() - t_start, n)
@@ -890,7 +892,7 @@ def _summary(campaign: Campaign, out: Path, results: dict):
 def _clear_report(out: Path) -> None:
     """Remove the report an earlier sweep left in ``DIR/report`` (its tables, figures and
     error note), so that the folder never shows a report of other runs than its summary's
-    (a campaign replaced with ``--overwrite``, or one run again with ``--no-report``)."""
+    (a campaign replaced with ``--overwrite``, a report that failed)."""
     from labquake.report import earlier_report
 
     target = out / "report"

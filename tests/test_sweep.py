@@ -256,8 +256,10 @@ def test_a_folder_of_another_campaign_is_refused_unless_asked(tmp_path):
 
     respelled = load_campaign(_campaign(tmp_path, TINY.replace("seed = [0, 1]",
                                                                  "seed = [ 0,1 ]  # again")))
-    _check_campaign(out, respelled, overwrite=False)  # the same campaign: no error
-    _check_campaign(out, load_campaign(other), overwrite=True)
+    # the same campaign: no error, and nothing it replaces; another, with overwrite: it
+    # says so (the sweep then removes the other's report before its runs)
+    assert _check_campaign(out, respelled, overwrite=False) is False
+    assert _check_campaign(out, load_campaign(other), overwrite=True) is True
 
 
 # -- a sweep with a killed worker ---------------------------------------------------------------
@@ -441,9 +443,10 @@ def test_a_run_its_kill_left_shorter_than_its_checkpoint_is_simulated_again(tmp_
 
 
 def test_a_sweep_without_a_report_leaves_no_earlier_one_behind(tmp_path, monkeypatch):
-    """After ``--overwrite`` with another campaign whose runs all failed (or with
-    ``--no-report``), ``DIR/report`` still held the earlier campaign's report beside a
-    summary of other runs.  It is removed; with no complete run, ``error.txt`` says why."""
+    """After ``--overwrite`` with another campaign whose runs all failed (or whose report
+    failed, or was not asked for), ``DIR/report`` still held the earlier campaign's report
+    beside a summary of other runs.  It is removed; with no complete run, or a report that
+    failed, ``error.txt`` says why."""
     import pandas as pd
 
     from labquake.sweep import _clear_report, _report
@@ -456,7 +459,7 @@ def test_a_sweep_without_a_report_leaves_no_earlier_one_behind(tmp_path, monkeyp
     _report(tmp_path, pd.DataFrame({"run_id": ["seed=1"], "status": ["failed: boom"]}))
     assert sorted(p.name for p in report.iterdir()) == ["error.txt", "notes.txt"]
     assert "no run of the campaign is complete" in (report / "error.txt").read_text()
-    _clear_report(tmp_path)  # --no-report
+    _clear_report(tmp_path)  # (--overwrite of another campaign, before its runs)
     assert sorted(p.name for p in report.iterdir()) == ["notes.txt"]
     # a report that fails: the earlier one goes too, error.txt says why
     import labquake.report
