@@ -130,7 +130,7 @@ def partial_in_use(path) -> bool:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    except (PermissionError, OverflowError, OSError):
+    except (OSError, OverflowError):  # (another user's process, or no signals here)
         return True
     return True
 
@@ -163,23 +163,20 @@ def put_in_place(tmp, path, exclusive: bool = False) -> None:
         return
     try:
         os.link(tmp, path)
-    except FileExistsError:
-        taken = True
-    except OSError:  # (a file system without hard links: a check, with its window)
-        taken = path.exists()
-        if not taken:
-            os.replace(tmp, path)
-            return
-    else:
         tmp.unlink()
         return
-    if taken:
-        kept = path.with_name(f"{path.stem}.{os.getpid()}-{secrets.token_hex(2)}{path.suffix}")
-        os.replace(tmp, kept)
-        raise FileExistsError(
-            f"{str(path)!r} appeared while this was being written (another writer?) and is "
-            f"left as it is; this output is kept as {str(kept)!r}"
-        )
+    except FileExistsError:
+        pass
+    except OSError:  # (a file system without hard links: a check, with its window)
+        if not path.exists():
+            os.replace(tmp, path)
+            return
+    kept = path.with_name(f"{path.stem}.{os.getpid()}-{secrets.token_hex(2)}{path.suffix}")
+    os.replace(tmp, kept)
+    raise FileExistsError(
+        f"{str(path)!r} appeared while this was being written (another writer?) and is "
+        f"left as it is; this output is kept as {str(kept)!r}"
+    )
 
 
 class run_file_lock:

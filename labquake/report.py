@@ -1155,8 +1155,8 @@ def earlier_report(out) -> list:
     figures = {f"{name}.png" for name, _ in FIGURES}
     found = [out / n for n in (*REPORT_FILES, *sorted(figures)) if (out / n).is_file()]
     # a killed report's temporary files (not another live writer's, nor another command's)
-    found += sorted(p for n in (*REPORT_FILES, *sorted(figures)) for p in out.glob(f"{n}.*.partial")
-                    if p.is_file() and not partial_in_use(p))  # fmt: skip
+    found += sorted(p for p in out.glob("*.partial")
+                    if p.is_file() and _own_partial(p, (*REPORT_FILES, *figures)))  # fmt: skip
     if not found:
         return []  # not a report's folder: its subfolders are someone else's
     for sub in sorted(p for p in out.iterdir() if p.is_dir()):

@@ -153,6 +153,7 @@ class FaultRunner:
                                        scene.station_spacing or spec.grain_size)  # fmt: skip
         self.period = float(m.period)
         self.hash = model_hash(m)
+        self.config_sha256 = _sha256(scene_to_toml(scene))  # (the checkpoints carry it)
         d, tk = spec.grain_size, spec.layer_thickness
         self.profiles = FaultProfiles(tk, 0.5 * d)
         gv = m.vert_body[m.vert_body < m.n_grains]
@@ -342,7 +343,7 @@ class FaultRunner:
         attrs = {"model_hash": self.hash, "stage": self.run.stage, "status": status,
                  "labquake_version": __version__, "run_id": self.run_id,
                  "run_file": self.out_path.name,
-                 "config_sha256": _sha256(scene_to_toml(self.scene))}  # fmt: skip
+                 "config_sha256": self.config_sha256}  # fmt: skip
         write_checkpoint(checkpoint_path(self.out_path), state, attrs)
 
     def _restore(self):
@@ -359,7 +360,7 @@ class FaultRunner:
             run_id = f.attrs.get("run_id")
         run_id = run_id.decode() if isinstance(run_id, bytes) else run_id
         theirs = attrs.get("run_id")
-        own = _sha256(scene_to_toml(self.scene))
+        own = self.config_sha256
         if run_id != theirs or attrs.get("config_sha256", own) != own:
             owner = attrs.get("run_file", "an earlier labquake's run")
             raise ValueError(
