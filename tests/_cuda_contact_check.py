@@ -64,6 +64,22 @@ def _max_rel(a, b):
     return float(np.nanmax(np.abs(a - b), initial=0.0)) / scale
 
 
+def _failing_once(name):
+    """Device scratch whose first request for ``name`` fails as out of memory would."""
+    from labquake.solver.contact._cuda_kernels import Scratch
+
+    class FailingOnce(Scratch):
+        def get(self, what, *args, **kw):
+            if what == self.fail:
+                self.fail = None
+                raise MemoryError(f"(injected) no device memory for {what}")
+            return super().get(what, *args, **kw)
+
+    sc = FailingOnce()
+    sc.fail = name
+    return sc
+
+
 def simulate() -> dict:
     from labquake.solver.contact._cuda_kernels import SIMULATOR, contact_forces_device
 
@@ -80,14 +96,27 @@ def simulate() -> dict:
         case = {"contacts": int(c.n), "laws": sorted({int(x) for x in c.law[: c.n]}),
                 "steps": []}  # fmt: skip
         rng = np.random.default_rng(3)
-        for _ in range(steps):
+        # the device's scratch is kept from step to step; in the first case, the second
+        # step's first try fails at an allocation before the segment counts, and the
+        # step is tried again on the same scratch
+        scratch = _failing_once(None)
+        for k in range(steps):
+            retried = not plates and k == 1
             damp_cpu = np.zeros((c.law.shape[0], 4)) if split else np.zeros((0, 4))
             damp_dev = damp_cpu.copy()
             seg_before = cpu_state[2][: c.n].copy()
             ref = _cpu(sim, cpu_state, damp_cpu, energy)
-            got = _call(contact_forces_device, sim, dev_state, damp_dev, energy,
-                        (sim.node_va, sim.node_vb, m.node_xi))  # fmt: skip
+            extra = (sim.node_va, sim.node_vb, m.node_xi, None, None, None, scratch)
+            if retried:
+                scratch.fail = "seg_ptr"
+                try:
+                    _call(contact_forces_device, sim, dev_state, damp_dev, energy, extra)
+                    raise AssertionError("the injected allocation failure did not raise")
+                except MemoryError:
+                    pass
+            got = _call(contact_forces_device, sim, dev_state, damp_dev, energy, extra)
             step = {
+                "retried": retried,
                 "stuck": [int(ref[0]), int(got[0])],
                 "bitwise": {
                     "node_f": bool(np.array_equal(ref[1], got[1])),
@@ -642,7 +671,8 @@ def time_loop() -> dict:
             "walks_moved": 0 if a.sampler is None
             else int(np.count_nonzero(a.sampler.stations.upper_j)),
             "device_reads": {"reads": stepper.reads, "queued": stepper.queued,
-                             "idle": stepper.idle},
+                             "idle": stepper.idle, "issue_seconds": stepper.issue_seconds,
+                             "wait_seconds": stepper.wait_seconds},
             "bitwise": {
                 "body": _same(ma.body_q, mb.body_q) and _same(ma.body_v, mb.body_v),
                 "points": _same(ma.point_q, mb.point_q) and _same(ma.point_v, mb.point_v),
@@ -662,9 +692,24 @@ def time_loop() -> dict:
                 "energies": all(energies[name]),
             },
         }  # fmt: skip
+    out["launch_probe"] = _launch_probe()
     out["raises"] = _time_loop_raising()
     out["grains"] = _time_loop_grains()
     return out
+
+
+def _launch_probe() -> dict:
+    """The device bench's launch probe (two steps of the small shear assembly): its
+    figures, and the stepper's batch and counts after it."""
+    from labquake.solver.tools.bench import launch_probe
+
+    sim = _small_shear("cuda").sim
+    sim.run(1)
+    stepper = sim._device_stepper()
+    queued = stepper.queued
+    probe = launch_probe(sim, 2)
+    return {**probe, "batch_after": stepper.batch, "queued": stepper.queued - queued,
+            "steps": sim.steps}  # fmt: skip
 
 
 def _time_loop_grains() -> dict:

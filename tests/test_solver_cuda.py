@@ -49,6 +49,9 @@ def test_cuda_contacts_give_the_serial_bits_step_after_step(simulated):
             assert step["stuck"][0] == step["stuck"][1]
             assert step["nonzero_vert_f"] > 0
     assert {0, 1} <= laws
+    # a step whose first try failed before its segment counts (out of device memory) gives
+    # the same bits when tried again on the same scratch
+    assert any(step["retried"] for case in simulated["cases"] for step in case["steps"])
 
 
 def test_the_comparison_covers_walks_and_broken_bonds(simulated):
@@ -160,6 +163,47 @@ def test_the_device_loop_reads_the_device_once_a_batch_of_steps(simulated):
     # nine steps in three calls, one rebuild, the station buffer full once: five reads
     assert shear["queued"] == steps["shear"]["steps"][1] == 9 and shear["idle"] == 0
     assert shear["reads"] <= 5
+    # the host's time issuing the batches and waiting at their reads is counted
+    for case in ("batched", "shear"):
+        r = steps[case]["device_reads"]
+        assert r["issue_seconds"] > 0.0 and r["wait_seconds"] > 0.0
+
+
+def test_the_launch_probe_queues_its_batches_and_gives_the_loop_back_its_own(simulated):
+    """The device bench's launch probe: two steps queued in its batches, the host's
+    seconds per step issuing them and waiting for the device (under the simulator the
+    launches run as they are issued, so the issuing is nearly all of it), and the
+    stepper's own batch rule back after it."""
+    p = simulated["steps"]["launch_probe"]
+    assert p["queued"] == 2 and p["steps"] == 3 and p["batch_after"] is None
+    assert p["issue_seconds_per_step"] > 0.0 and p["wait_seconds_per_step"] >= 0.0
+    assert p["launch_bound"] is True
+
+
+def test_the_device_bench_table_names_the_launch_probes():
+    """``format_bench_device`` on a result of the device bench's keys (the table is
+    printed on a device only): the launch probes' lines, with and without the S45."""
+    from labquake.solver.tools.bench import DEVICE_GOALS, format_bench_device
+
+    probe = {"issue_seconds_per_step": 1.2e-4, "wait_seconds_per_step": 3e-6,
+             "launch_bound": True}  # fmt: skip
+    r = {"device_name": "H100", "machine": "host", "quick": True, "goals": dict(DEVICE_GOALS),
+         "device_step_seconds": {1000: 1.3e-4, 10_000: 1.4e-4},
+         "device_call_seconds": {1000: 2e-3, 10_000: 9e-3},
+         "cpu_step_seconds": {1000: 2e-3, 10_000: 2e-2}, "speedup": {1000: 15.4, 10_000: 143},
+         "contact_updates_per_s": 5e8, "step_per_grain_spread": 0.083,
+         "device_bytes_per_grain": 5000.0,
+         "agreement": {1000: {"position_max_rel": 1e-15, "velocity_max_rel": 2e-13}},
+         "launch_probe": probe, "s45_projected_hours": None}  # fmt: skip
+    text = format_bench_device(r)
+    assert "host s/step issuing, waiting    0.00012, 3e-06  (bound by the launches)" in text
+    assert "S45 host" not in text and "S45 projected" not in text
+    r.update(s45_projected_hours=2.5, s45_device_gigabytes=3.1, s45_reads_per_step=0.05,
+             s45_idle_fraction=0.01,
+             s45_launch_probe={**probe, "wait_seconds_per_step": 1e-3, "launch_bound": False})
+    text = format_bench_device(r)
+    assert "S45 host s/step issuing, waiting    0.00012, 0.001  (the device the bound)" in text
+    assert "S45 projected wall time [h]       2.50  (goal <= 2.0)" in text
 
 
 @pytest.mark.parametrize("case", ["initial", "fresh", "drop", "retain"])

@@ -293,6 +293,15 @@ def _tile_pointers(count, n, offsets, ptr, fill, clear):
         ptr[n] = end
 
 
+def scan_scratch(n: int, scratch) -> tuple:
+    """The arrays :func:`device_scan` of ``n`` entries uses beyond its arguments, tiled:
+    allocated before a count that the scan clears, so that no allocation fails between."""
+    n_tiles = (n + TILE - 1) // TILE
+    return (scratch.get("scan_totals", n_tiles, (), np.int64),
+            scratch.get("scan_offsets", n_tiles + 1, (), np.int64),
+            scratch.get("scan_fill", n_tiles, (), np.int64))  # fmt: skip
+
+
 def device_scan(count, n: int, ptr, fill, clear: bool, scratch,
                 one_block: int = ONE_BLOCK_SCAN) -> None:  # fmt: skip
     """``ptr[:n + 1]``: the exclusive prefix sum of ``count[:n]`` (``fill[:n]`` zeroed,
@@ -304,9 +313,7 @@ def device_scan(count, n: int, ptr, fill, clear: bool, scratch,
         _block_scan[1, SCAN_THREADS](count, n, ptr, fill, clear)
         return
     n_tiles = (n + TILE - 1) // TILE
-    totals = scratch.get("scan_totals", n_tiles, (), np.int64)
-    offsets = scratch.get("scan_offsets", n_tiles + 1, (), np.int64)
-    spare = scratch.get("scan_fill", n_tiles, (), np.int64)
+    totals, offsets, spare = scan_scratch(n, scratch)
     _tile_totals[n_tiles, TILE_THREADS](count, n, totals)
     _block_scan[1, SCAN_THREADS](totals, n_tiles, offsets, spare, False)
     _tile_pointers[n_tiles, TILE_THREADS](count, n, offsets, ptr, fill, clear)
@@ -650,15 +657,19 @@ def contact_forces_device(
         halt = running(sc)
     _update_contacts[g, THREADS](halt, *args, n_contacts, d_law, d_damp, split, energy, rec,
                                  rec_i)  # fmt: skip
-    # the counts are zero on entry: zeroed when made, and by each scan after its use
+    # the counts are zero on entry: zeroed when made, and by each scan after its use; every
+    # array the count and its scan use is allocated first, so that an allocation that fails
+    # (out of device memory) cannot leave counts behind for the next call to start from
     seg_count = sc.get("seg_count", max(n_seg, 1), (), np.int64, zero=True)
-    _count_segments[g, THREADS](c_seg_d, rec, n_contacts, seg_count)
     seg_ptr = sc.get("seg_ptr", n_seg + 1, (), np.int64)
     seg_fill = sc.get("seg_fill", max(n_seg, 1), (), np.int64)
     seg_list = sc.get("seg_list", cap, (), np.int64)
+    ranked = sc.get("seg_ranked", cap, (), np.int64)
+    if n_seg > ONE_BLOCK_SCAN:
+        scan_scratch(n_seg, sc)
+    _count_segments[g, THREADS](c_seg_d, rec, n_contacts, seg_count)
     device_scan(seg_count, n_seg, seg_ptr, seg_fill, True, sc)
     _fill_segments[g, THREADS](c_seg_d, rec, n_contacts, seg_ptr, seg_fill, seg_list)
-    ranked = sc.get("seg_ranked", cap, (), np.int64)
     _rank_segments[g, THREADS](c_seg_d, rec, n_contacts, seg_ptr, seg_list, ranked)
     if node_forces:
         _gather_nodes[_blocks(n_nodes), THREADS](d_node_ptr, n_nodes, rec, d_node_f)

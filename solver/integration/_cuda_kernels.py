@@ -20,6 +20,8 @@ per batch of steps.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from numba import cuda
 
@@ -980,10 +982,12 @@ class DeviceStepper:
     integration._cuda_time_step.DeviceStepBound`).  The host queues the steps in batches
     and reads the device once a batch (:meth:`_steps`, :meth:`_batch`; :attr:`reads`,
     :attr:`queued` and :attr:`idle` count the reads, the steps queued and those queued past
-    a halt), and a few counts per rebuild.  Full station buffers come back to the host
-    and are emptied by the sampler's ``on_full``; everything else comes back at the end of
-    the call.  Each update is the CPU's function on the same
-    data in the same order: under numba's CUDA simulator the run is the CPU run bit for bit.
+    a halt; :attr:`issue_seconds` and :attr:`wait_seconds` the host's time spent issuing
+    the batches' launches and waiting for their reads), and a few counts per rebuild.
+    Full station buffers come back to the host and are emptied by the sampler's
+    ``on_full``; everything else comes back at the end of the call.  Each update is the
+    CPU's function on the same data in the same order: under numba's CUDA simulator the
+    run is the CPU run bit for bit.
     """
 
     def __init__(self, sim):
@@ -1001,6 +1005,8 @@ class DeviceStepper:
         self._since, self._moved = 0, 0.0  # steps and displacement since the last rebuild
         # host reads of the device in the steps, steps queued, steps queued after a halt
         self.reads = self.queued = self.idle = 0
+        # the host's seconds issuing the batches' launches and waiting for their reads
+        self.issue_seconds = self.wait_seconds = 0.0
 
     # -- the call ---------------------------------------------------------------------
     def run(self, n_steps: int, record_energy: bool, sampler):
@@ -1166,6 +1172,7 @@ class DeviceStepper:
         step = 0
         since = self._since  # steps since the last rebuild, at the stretch's start
         batch_end = self._batch(since, self._moved, n_steps)
+        issued = time.perf_counter()  # (the batch's first launch)
         while step < n_steps:
             if step == 0:  # each stretch starts, as the CPU's run_steps, with a first kick
                 _first_kick[_blocks(n_b), THREADS](halt, d.body_fcat, state["body_invm"],
@@ -1229,8 +1236,12 @@ class DeviceStepper:
             self.queued += 1
             if not (full or step == batch_end or step == n_steps):
                 continue
+            read = time.perf_counter()
             h = halt.copy_to_host()  # (waits for the batch: the host's one read of it)
             self.reads += 1
+            self.issue_seconds += read - issued
+            issued = time.perf_counter()
+            self.wait_seconds += issued - read
             moved = float(h[2])
             if h[0] != 0.0:  # the step that moved past the rebuild distance
                 done_steps = int(h[1])

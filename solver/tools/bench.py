@@ -412,6 +412,38 @@ def format_bench(r: dict) -> str:
 # measured apart, is then a small share of it)
 DEVICE_CALL_STEPS = 5
 
+# the steps a batch of the launch probe queues before it reads the device: few enough that
+# their launches (about 25 a step) stay within the driver's queue of pending launches
+# (about a thousand), so that issuing them never waits for the device
+LAUNCH_PROBE_BATCH = 8
+
+
+def launch_probe(sim, steps: int) -> dict:
+    """Whether the device's step is bound by the host's launches: ``steps`` steps of
+    ``sim`` (``device="cuda"``) queued :data:`LAUNCH_PROBE_BATCH` at a time, and the
+    host's seconds per step queued issuing their launches (``issue_seconds_per_step``)
+    and waiting at each read for the device to finish them (``wait_seconds_per_step``).
+
+    Where the host issues a step more slowly than the device runs it, the device idles
+    between kernels and the host waits next to nothing: ``launch_bound`` says so (the
+    issuing at least 80 % of the two), and then faster kernels gain nothing, fewer launches
+    do.  A device slower than the host makes the host wait about the difference."""
+    stepper = sim._device_stepper()
+    batch = stepper.batch
+    stepper.batch = LAUNCH_PROBE_BATCH
+    stepper.issue_seconds = stepper.wait_seconds = 0.0
+    queued = stepper.queued
+    try:
+        sim.run(steps)
+    finally:
+        stepper.batch = batch
+    queued = max(stepper.queued - queued, 1)
+    issue = stepper.issue_seconds / queued
+    wait = stepper.wait_seconds / queued
+    return {"issue_seconds_per_step": issue, "wait_seconds_per_step": wait,
+            "launch_bound": bool(issue >= 0.8 * (issue + wait))}  # fmt: skip
+
+
 DEVICE_GOALS = {
     "s45_projected_hours": 2.0,
     "contact_updates_per_s": 1e9,
@@ -437,6 +469,9 @@ def run_bench_device(quick: bool = False, progress=None) -> dict:
       test suite's);
     * ``device_bytes_per_grain``: device memory the stepper of the largest assembly holds,
       per grain (from the driver's free memory before and after);
+    * ``launch_probe``: the largest assembly's host seconds per step issuing the launches
+      and waiting for the device, and whether the step is bound by the launches
+      (:func:`launch_probe`; ``s45_launch_probe`` the same on the S45);
     * ``s45_projected_hours``: the full ``sawcut-S45`` stepped for a stretch on the device
       and projected to its ``t_end`` at the scene's step (not with ``quick``), its steps
       (``s45_step_seconds``, rebuilds included) plus a call's fixed cost
@@ -519,6 +554,7 @@ def run_bench_device(quick: bool = False, progress=None) -> dict:
             if same_steps else None,
         }  # fmt: skip
     out["agreement"] = agreement
+    out["launch_probe"] = launch_probe(sim_d, DEVICE_CALL_STEPS * steps)
     out["s45_projected_hours"] = None
     if not quick:
         say("sawcut-S45 at full scale on the device (building takes a minute)")
@@ -553,6 +589,7 @@ def _s45_device(steps, repeats):
     # one call of the loop per history interval (the fault driver's chunk)
     every = max(1, round((scene.output_interval or 100 * dt) / dt))
     n_calls = n_steps / max(round((scene.history_interval or 10 * every * dt) / dt), 1)
+    reads, queued, idle = stepper.reads, stepper.queued, stepper.idle
     return {
         "s45_projected_hours": (t * n_steps + call * n_calls) / 3600.0,
         "s45_step_seconds": t,
@@ -562,8 +599,9 @@ def _s45_device(steps, repeats):
         "s45_contacts": sim.contacts.n,
         "s45_device_gigabytes": held / 1e9,
         # the host's reads of the device per step done, and the steps queued past a halt
-        "s45_reads_per_step": stepper.reads / max(stepper.queued - stepper.idle, 1),
-        "s45_idle_fraction": stepper.idle / max(stepper.queued, 1),
+        "s45_reads_per_step": reads / max(queued - idle, 1),
+        "s45_idle_fraction": idle / max(queued, 1),
+        "s45_launch_probe": launch_probe(sim, steps),
     }
 
 
@@ -589,6 +627,13 @@ def format_bench_device(r: dict) -> str:
         f"(goal <= {100 * g['step_per_grain_spread']:.0f} %)",
         f"device bytes per grain            {r['device_bytes_per_grain']:.0f}",
     ]
+    probes = [("", r.get("launch_probe")), ("S45 ", r.get("s45_launch_probe"))]
+    for name, p in probes:
+        if p:
+            bound = "bound by the launches" if p["launch_bound"] else "the device the bound"
+            lines.append(f"{name}host s/step issuing, waiting    "
+                         f"{p['issue_seconds_per_step']:.3g}, "
+                         f"{p['wait_seconds_per_step']:.3g}  ({bound})")  # fmt: skip
     for n, a in r["agreement"].items():
         lines.append(f"device vs CPU at {n} grains: positions {a['position_max_rel']}, "
                      f"velocities {a['velocity_max_rel']} (max relative)")  # fmt: skip
