@@ -140,7 +140,9 @@ def _resolve_options(threshold, threshold_off, options) -> DetectOptions:
 def _prepare(v_raw: np.ndarray, opts: DetectOptions, row0: int = 0):
     """Fill short NaN gaps; return (filled slip rate, original-NaN mask).  An infinite slip
     rate is refused (it would become an event of infinite peak rate and no moment)."""
-    v = np.asarray(v_raw)
+    # (C order: the kernels are compiled for it, and a reversed or strided view, such as
+    # ``ds.isel(x=slice(None, None, -1))``, would compile each of them again)
+    v = np.ascontiguousarray(v_raw)
     if v.dtype.kind != "f":
         v = v.astype(np.float64)
     _refuse_infinite(v, "slip_rate", "slip rates", row0)
@@ -251,7 +253,7 @@ def _detect_array(v_raw, tau_raw, t, x, opts):
     lab *= off  # only samples above threshold_off belong to events
     objects = ndimage.find_objects(lab)
     labels, _, _ = _first_seed_pixels(lab, v, opts.threshold)
-    tau = None if tau_raw is None else np.asarray(tau_raw)
+    tau = None if tau_raw is None else np.ascontiguousarray(tau_raw)
     if tau is not None:
         _refuse_infinite(tau, "shear_stress", "stresses")
     return _measure(
@@ -288,7 +290,7 @@ def _warn_many_blocks(block_rows: int, nt: int, nx: int) -> None:
 
 
 def _read_rows(var: xr.DataArray, a: int, b: int) -> np.ndarray:
-    return np.asarray(var[a:b].values)
+    return np.ascontiguousarray(var[a:b].values)
 
 
 def _progress_bar(iterable, enabled: bool, **options):

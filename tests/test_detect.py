@@ -295,6 +295,12 @@ def test_x_reversal_invariance(rng):
     a = detect_events(fault_dataset(v, t=t, x=x, tau=tau), 1.0, 0.5)
     b = detect_events(fault_dataset(v[:, ::-1], t=t, x=L - x[::-1], tau=tau[:, ::-1]), 1.0, 0.5)
     assert len(a) == len(b)
+    # the reversed views are measured in C order: no kernel compiled again for their layout
+    from labquake.catalog import _detect_kernels as K
+
+    for kernel in (K.measure_events, K.first_seed_pixels):
+        layouts = {a.layout for sig in kernel.signatures for a in sig if hasattr(a, "layout")}
+        assert layouts == {"C"}, (kernel, kernel.signatures)
     # the same events, ordered by start time then position along the (un)reversed fault
     a = a.iloc[np.lexsort((a.x_min.to_numpy(), a.t_start.to_numpy()))].reset_index(drop=True)
     b = b.iloc[np.lexsort((L - b.x_max.to_numpy(), b.t_start.to_numpy()))].reset_index(drop=True)

@@ -25,7 +25,7 @@ def _sample(model, st):
         model.point_q, model.point_v, st.ref_q, st.origin, st.lower_a, st.lower_b,
         st.lower_xi, st.lower_chain, st.upper_chain, st.upper_j, st.adj_ptr, st.adj_tri,
         st.adj_w, st.weights, model.tri, model.tri_dndx, model.tri_lam, model.tri_mu,
-        model.corotational, *out,
+        model.corotational, *out, 0.0,  # (the period passed as the solver's calls pass it)
     )  # fmt: skip
     return np.degrees(theta), mu, out
 
