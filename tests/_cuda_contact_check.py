@@ -670,6 +670,9 @@ def time_loop() -> dict:
             "samples_flushed": [len(kept_a), len(kept_b)],
             "walks_moved": 0 if a.sampler is None
             else int(np.count_nonzero(a.sampler.stations.upper_j)),
+            "launches": {"hits": stepper.forces.scratch.launch.hits,
+                         "misses": stepper.forces.scratch.launch.misses,
+                         "prepared": stepper.forces.scratch.launch.prepared},
             "device_reads": {"reads": stepper.reads, "queued": stepper.queued,
                              "idle": stepper.idle, "issue_seconds": stepper.issue_seconds,
                              "wait_seconds": stepper.wait_seconds},

@@ -169,6 +169,17 @@ def test_the_device_loop_reads_the_device_once_a_batch_of_steps(simulated):
         assert r["issue_seconds"] > 0.0 and r["wait_seconds"] > 0.0
 
 
+def test_the_step_s_launches_are_kept_and_launched_again_with_their_arrays(simulated):
+    """Most of a step's launches find their kernel, grid, block and arrays kept
+    (``Launcher``) and are launched again with the kept arrays and the new scalars: the
+    bitwise runs above are what those launches give (a key by the arrays' shapes instead
+    of the arrays makes them fail)."""
+    for case in ("shear", "batched_shear"):
+        launches = simulated["steps"][case]["launches"]
+        assert launches["hits"] > launches["misses"] > 0, launches
+        assert launches["prepared"] is False  # (the simulator: the kernels' normal path)
+
+
 def test_the_launch_probe_queues_its_batches_and_gives_the_loop_back_its_own(simulated):
     """The device bench's launch probe: two steps queued in its batches, the host's
     seconds per step issuing them and waiting for the device (under the simulator the
@@ -422,6 +433,31 @@ def test_on_a_device_a_run_through_rebuilds_follows_the_cpu_and_repeats_bitwise(
     assert b.contacts.n == a.contacts.n
     assert np.array_equal(mb.body_q, mc.body_q) and np.array_equal(mb.point_q, mc.point_q)
     assert np.array_equal(b.work, c.work)
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not _gpu_present(), reason="needs a CUDA device")
+def test_on_a_device_the_prepared_launches_give_the_normal_launches_bits():
+    """The step's launches with their arguments prepared once (``Launcher``) give the bits
+    of the same run launched through numba-cuda's normal path: twenty steps of the small
+    shear assembly, its grains thrown; and the prepared path is the one taken."""
+    sys.path.insert(0, str(CHECK.parent))
+    import _cuda_contact_check as check
+
+    def build(prepared):
+        sim, m = check._loaded(check._small_shear("cuda"))
+        m.body_v[:, :2] += np.random.default_rng(2).normal(scale=30.0, size=(m.n_bodies, 2))
+        launch = sim._device_stepper().forces.scratch.launch
+        launch.prepared = prepared
+        sim.run(20)
+        return sim, m, launch
+
+    (a, ma, la), (b, mb, lb) = build(True), build(False)
+    assert la.prepared and la.prepared_entries > 10 and la.hits > 0
+    assert not lb.prepared and lb.prepared_entries == 0
+    assert a.steps == b.steps == 20 and a.rebuilds == b.rebuilds
+    assert np.array_equal(ma.body_q, mb.body_q) and np.array_equal(ma.point_q, mb.point_q)
+    assert np.array_equal(ma.body_v, mb.body_v) and np.array_equal(a.work, b.work)
 
 
 # -- the incidences, against slow references -------------------------------------------

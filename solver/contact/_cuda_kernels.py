@@ -38,6 +38,7 @@ import sys
 import numpy as np
 from numba import config, cuda
 
+from ._cuda_launch import Launcher
 from ._kernels import (
     ACC_ELASTIC,
     ACC_STRIP,
@@ -309,14 +310,15 @@ def device_scan(count, n: int, ptr, fill, clear: bool, scratch,
     by :func:`_block_scan`, longer ones by tiles (:func:`_tile_totals`, the tiles' totals
     by :func:`_block_scan`, :func:`_tile_pointers`).  Integer sums: the same in any
     order."""
+    L = scratch.launch
     if n <= one_block:
-        _block_scan[1, SCAN_THREADS](count, n, ptr, fill, clear)
+        L(_block_scan, 1, SCAN_THREADS, count, n, ptr, fill, clear)
         return
     n_tiles = (n + TILE - 1) // TILE
     totals, offsets, spare = scan_scratch(n, scratch)
-    _tile_totals[n_tiles, TILE_THREADS](count, n, totals)
-    _block_scan[1, SCAN_THREADS](totals, n_tiles, offsets, spare, False)
-    _tile_pointers[n_tiles, TILE_THREADS](count, n, offsets, ptr, fill, clear)
+    L(_tile_totals, n_tiles, TILE_THREADS, count, n, totals)
+    L(_block_scan, 1, SCAN_THREADS, totals, n_tiles, offsets, spare, False)
+    L(_tile_pointers, n_tiles, TILE_THREADS, count, n, offsets, ptr, fill, clear)
 
 
 # the simulator's atomics come in about the threads' order, which leaves each list nearly
@@ -655,7 +657,8 @@ def contact_forces_device(
     g = _blocks(n_contacts)
     if halt is None:
         halt = running(sc)
-    _update_contacts[g, THREADS](halt, *args, n_contacts, d_law, d_damp, split, energy, rec,
+    L = sc.launch
+    L(_update_contacts, g, THREADS, halt, *args, n_contacts, d_law, d_damp, split, energy, rec,
                                  rec_i)  # fmt: skip
     # the counts are zero on entry: zeroed when made, and by each scan after its use; every
     # array the count and its scan use is allocated first, so that an allocation that fails
@@ -667,13 +670,13 @@ def contact_forces_device(
     ranked = sc.get("seg_ranked", cap, (), np.int64)
     if n_seg > ONE_BLOCK_SCAN:
         scan_scratch(n_seg, sc)
-    _count_segments[g, THREADS](c_seg_d, rec, n_contacts, seg_count)
+    L(_count_segments, g, THREADS, c_seg_d, rec, n_contacts, seg_count)
     device_scan(seg_count, n_seg, seg_ptr, seg_fill, True, sc)
-    _fill_segments[g, THREADS](c_seg_d, rec, n_contacts, seg_ptr, seg_fill, seg_list)
-    _rank_segments[g, THREADS](c_seg_d, rec, n_contacts, seg_ptr, seg_list, ranked)
+    L(_fill_segments, g, THREADS, c_seg_d, rec, n_contacts, seg_ptr, seg_fill, seg_list)
+    L(_rank_segments, g, THREADS, c_seg_d, rec, n_contacts, seg_ptr, seg_list, ranked)
     if node_forces:
-        _gather_nodes[_blocks(n_nodes), THREADS](d_node_ptr, n_nodes, rec, d_node_f)
-    _gather_vertices[_blocks(n_vert), THREADS](
+        L(_gather_nodes, _blocks(n_nodes), THREADS, d_node_ptr, n_nodes, rec, d_node_f)
+    L(_gather_vertices, _blocks(n_vert), THREADS,
         inc["vseg_ptr"], inc["vseg_seg"], inc["vseg_end"], inc["vnode_ptr"],
         inc["vnode_node"], inc["vnode_end"], d_xi, seg_ptr, ranked, rec, d_node_ptr, n_vert,
         d_vert_f,
@@ -686,9 +689,9 @@ def contact_forces_device(
     group = sc.get("energy_group", n_groups, (ACC_STRIP,))
     group_hits = sc.get("energy_group_hits", n_groups, (), np.int64)
     stuck = cuda.to_device(np.zeros(1, np.int64)) if stuck_out is None else stuck_out
-    _energy_blocks[n_groups, SUM_GROUP](rec, rec_i, n_contacts, blk, blk_hits, group,
+    L(_energy_blocks, n_groups, SUM_GROUP, rec, rec_i, n_contacts, blk, blk_hits, group,
                                         group_hits)  # fmt: skip
-    _sum_blocks[1, ACC_STRIP + 1](halt, group, group_hits, n_groups if n_contacts else 0,
+    L(_sum_blocks, 1, ACC_STRIP + 1, halt, group, group_hits, n_groups if n_contacts else 0,
                                   energy, d_acc, stuck)  # fmt: skip
     for name in _WRITTEN:
         if name in host:
@@ -704,6 +707,8 @@ class Scratch:
 
     def __init__(self):
         self._arrays = {}
+        # the launches of the kernels that take these arrays, their arguments prepared once
+        self.launch = Launcher()
 
     def get(self, name: str, rows: int, shape=(), dtype=np.float64, zero=False):
         """A device array of at least ``rows`` rows of ``shape`` (contents undefined; zeros

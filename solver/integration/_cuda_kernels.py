@@ -341,6 +341,7 @@ class DeviceForces:
         self.node_f = cuda.device_array((self.n_nodes, 4))
         self.vert_f = cuda.device_array((n_vert, 4))
         self.scratch = Scratch()  # the per-step arrays, kept between steps
+        self._columns = {}  # the force buffers' element columns (_fem_columns)
 
     # the model's parameters a caller may change between two calls (materials, damping,
     # absorbing layers, strips), copied again at each call
@@ -396,12 +397,13 @@ class DeviceForces:
         """The vertices from their owners and the nodes from their segments (device)."""
         f = self.fixed
         s = state
-        _update_vertices[_blocks(self.n_vert), THREADS](
+        L = self.scratch.launch
+        L(_update_vertices, _blocks(self.n_vert), THREADS,
             s["body_q"], s["body_v"], s["body_invm"], f["vert_body"], f["vert_local"],
             f["vert_point"], s["point_q"], s["point_v"], s["point_invm"], self.n_vert,
             self.vert_pos, self.vert_vel, self.vert_invm,
         )  # fmt: skip
-        _update_nodes[_blocks(self.n_nodes), THREADS](
+        L(_update_nodes, _blocks(self.n_nodes), THREADS,
             f["node_va"], f["node_vb"], f["node_xi"], self.vert_pos, self.vert_vel,
             self.vert_invm, self.n_nodes, self.node_pos, self.node_vel, self.node_invm,
         )  # fmt: skip
@@ -419,6 +421,7 @@ class DeviceForces:
         s = state
         if halt is None:
             halt = running(self.scratch)
+        L = self.scratch.launch
         self.update_points(s)
         contact_forces_device(
             self.node_pos, self.node_vel, self.node_invm, f["node_w"], self.vert_pos,
@@ -429,7 +432,7 @@ class DeviceForces:
             scratch=self.scratch, halt=halt, node_forces=False,
         )  # fmt: skip
         n_tri = m.tri.shape[0]
-        _start_forces[_blocks(self.n_owners), THREADS](
+        L(_start_forces, _blocks(self.n_owners), THREADS,
             halt, body_fcat, point_fcat, self.n_bodies, self.n_points, n_tri > 0,
             f["point_alpha"], f["point_dashpot"], f["point_vref"], f["point_vref_src"],
             self.global_damping, s["body_v"], s["body_invm"], s["point_v"], s["point_invm"],
@@ -440,7 +443,7 @@ class DeviceForces:
         n_press = f["press_seg"].shape[0]
         if n_press:
             rec = self.scratch.get("pressure_rec", 2 * n_press, (2,))
-            _pressure_records[_blocks(n_press), THREADS](
+            L(_pressure_records, _blocks(n_press), THREADS,
                 f["press_seg"], f["press_p"], f["seg_a"], f["seg_b"], f["seg_next"],
                 f["seg_prev"], f["vert_point"], self.vert_pos, n_press, rec,
             )  # fmt: skip
@@ -449,7 +452,7 @@ class DeviceForces:
         if n_springs:
             rec = self.scratch.get("strip_rec", 2 * n_springs, (2,))
             energy_k = self.scratch.get("strip_energy", n_springs)
-            _strip_records[_blocks(n_springs), THREADS](
+            L(_strip_records, _blocks(n_springs), THREADS,
                 f["spring_a"], f["spring_b"], f["spring_l0"], f["spring_ea"], self.vert_pos,
                 n_springs, rec, energy_k,
             )  # fmt: skip
@@ -457,22 +460,21 @@ class DeviceForces:
             if energy:  # (the strain energies only where wanted: the call's last step)
                 self._block_sum(halt, energy_k, n_springs, acc, ACC_STRIP)
         elif energy:
-            _store_sum[1, 1](halt, acc, 0, acc, ACC_STRIP)  # an empty sum: 0
+            L(_store_sum, 1, 1, halt, acc, 0, acc, ACC_STRIP)  # an empty sum: 0
         if n_tri:
             rec = self.scratch.get("fem_rec", n_tri, (REC_FEM,))
-            _update_elements[_blocks(n_tri), THREADS](
+            L(_update_elements, _blocks(n_tri), THREADS,
                 f["tri"], f["tri_dndx"], f["tri_area"], f["tri_lam"], f["tri_mu"],
                 f["tri_beta"], bool(m.corotational), s["point_q"], s["point_v"], n_tri, rec,
             )  # fmt: skip
-            _gather_points[_blocks(self.n_points), THREADS](
-                halt, *self.fem_inc, rec, self.n_points, point_fcat[:, CAT_FEM, :],
-                point_fcat[:, CAT_VISCOUS, :],
+            L(_gather_points, _blocks(self.n_points), THREADS,
+                halt, *self.fem_inc, rec, self.n_points, *self._fem_columns(point_fcat),
             )  # fmt: skip
             if energy:
                 n_blocks = (n_tri + STRAIN_BLOCK - 1) // STRAIN_BLOCK
                 blk = self.scratch.get("fem_energy_blk", n_blocks)
-                _fem_energy_blocks[_blocks(n_blocks), THREADS](rec, n_tri, blk)
-                _store_sum[1, 1](halt, blk, n_blocks, acc, ACC_FEM)
+                L(_fem_energy_blocks, _blocks(n_blocks), THREADS, rec, n_tri, blk)
+                L(_store_sum, 1, 1, halt, blk, n_blocks, acc, ACC_FEM)
 
     def compute(self) -> int:
         """Every force category at the simulation's current host state (see the class)."""
@@ -495,16 +497,29 @@ class DeviceForces:
         ptr, order, rec_vert, n_rec = gather
         if n_rec == 0:
             return
-        _gather_owners[_blocks(self.n_owners), THREADS](
+        L = self.scratch.launch
+        L(_gather_owners, _blocks(self.n_owners), THREADS,
             halt, ptr, order, rec_vert, rec, col, cat, col2, cat2, self.n_bodies, self.n_owners,
             s["body_q"], self.vert_pos, body_fcat, point_fcat,
         )  # fmt: skip
 
+    def _fem_columns(self, point_fcat) -> tuple:
+        """The elastic and viscous columns of ``point_fcat``, the same two views each step
+        of the two buffers (a launch with new views would prepare its arguments again)."""
+        views = self._columns.get(id(point_fcat))
+        if views is None or views[0] is not point_fcat:
+            views = (point_fcat, point_fcat[:, CAT_FEM, :], point_fcat[:, CAT_VISCOUS, :])
+            if len(self._columns) > 4:  # (the two buffers of a call, a few calls' worth)
+                self._columns.clear()
+            self._columns[id(point_fcat)] = views
+        return views[1:]
+
     def _block_sum(self, halt, values, n, acc, where):
         n_blocks = (n + STRAIN_BLOCK - 1) // STRAIN_BLOCK
         blk = self.scratch.get(f"blocks_{where}", n_blocks)
-        _sum_in_blocks[_blocks(n_blocks), THREADS](values, n, blk)
-        _store_sum[1, 1](halt, blk, n_blocks, acc, where)
+        L = self.scratch.launch
+        L(_sum_in_blocks, _blocks(n_blocks), THREADS, values, n, blk)
+        L(_store_sum, 1, 1, halt, blk, n_blocks, acc, where)
 
 
 # -- the time loop ------------------------------------------------------------------------
@@ -1164,7 +1179,8 @@ class DeviceStepper:
         k_sample = int(sampler.kernel_arrays()[_BUF_COUNT][0])
         n_energy = d.energy_out.shape[0] if d.energy_out is not None else 0
         halt = d.halt
-        _reset_halt[1, 1](halt)  # (a launch, not a copy: the host does not wait for it)
+        L = f.scratch.launch
+        L(_reset_halt, 1, 1, halt)  # (a launch, not a copy: the host does not wait for it)
         n_moved = d.moved.shape[0]
         k_after = []  # the sample count after each queued step
         done_steps = n_steps
@@ -1175,21 +1191,21 @@ class DeviceStepper:
         issued = time.perf_counter()  # (the batch's first launch)
         while step < n_steps:
             if step == 0:  # each stretch starts, as the CPU's run_steps, with a first kick
-                _first_kick[_blocks(n_b), THREADS](halt, d.body_fcat, state["body_invm"],
+                L(_first_kick, _blocks(n_b), THREADS, halt, d.body_fcat, state["body_invm"],
                                                    state["body_v"], half, n_b)  # fmt: skip
-                _first_kick[_blocks(n_p), THREADS](halt, d.point_fcat, d.invm2,
+                L(_first_kick, _blocks(n_p), THREADS, halt, d.point_fcat, d.invm2,
                                                    state["point_v"], half, n_p)  # fmt: skip
             else:
-                _kick_total[_blocks(_ranges(n_b) + _ranges(n_p)), THREADS](
+                L(_kick_total, _blocks(_ranges(n_b) + _ranges(n_p)), THREADS,
                     halt, d.body_ftot, state["body_invm"], state["body_v"], half, n_b,
                     d.point_ftot, d.invm2, state["point_v"], n_p,
                 )  # fmt: skip
             if d.n_group_rows:
-                _rigid_groups[d.n_group_rows, RIGID_THREADS](
+                L(_rigid_groups, d.n_group_rows, RIGID_THREADS,
                     halt, *d.groups, state["point_v"], state["point_invm"])  # fmt: skip
             d.body_fcat, d.body_fcat_old = d.body_fcat_old, d.body_fcat
             d.point_fcat, d.point_fcat_old = d.point_fcat_old, d.point_fcat
-            _drift[_blocks(_ranges(n_b) + _ranges(n_p)), THREADS](
+            L(_drift, _blocks(_ranges(n_b) + _ranges(n_p)), THREADS,
                 halt, state["body_q"], state["body_v"], dt, n_b, state["point_q"],
                 state["point_v"], n_p,
             )  # fmt: skip
@@ -1198,39 +1214,39 @@ class DeviceStepper:
             f.forces(state, contacts, n_contacts, d.node_ptr, d.body_fcat, d.point_fcat, d.acc,
                      want_energy, d.stuck, halt)  # fmt: skip
             if d.n_parts[1]:  # (SUM_GROUP threads a block: a group of blocks each)
-                _absorb_blocks[d.n_groups[1], SUM_GROUP](
+                L(_absorb_blocks, d.n_groups[1], SUM_GROUP,
                     halt, d.point_fcat, d.point_fcat_old, f.fixed["point_vref"],
                     f.fixed["point_vref_src"], state["point_v"], dt, n_p, d.absorb_part,
                     d.absorb_group,
                 )  # fmt: skip
-            _work_and_kick_blocks[max(d.n_groups[0] + d.n_groups[1], 1), SUM_GROUP](
+            L(_work_and_kick_blocks, max(d.n_groups[0] + d.n_groups[1], 1), SUM_GROUP,
                 halt, d.body_fcat, d.body_fcat_old, state["body_invm"], state["body_v"],
                 d.parts[0], d.group_parts[0], d.body_ftot, n_b, d.point_fcat,
                 d.point_fcat_old, d.invm2, state["point_v"], d.parts[1], d.group_parts[1],
                 d.point_ftot, n_p, dt, half,
             )  # fmt: skip
-            _close_step[1 + d.n_group_rows, RIGID_THREADS](
+            L(_close_step, 1 + d.n_group_rows, RIGID_THREADS,
                 halt, d.absorb_group, d.n_groups[1], d.acc, d.group_parts[0], d.n_groups[0],
                 d.group_parts[1], d.n_groups[1], d.work, *d.groups, state["point_v"],
                 state["point_invm"],
             )  # fmt: skip
             if row < n_energy:
-                _energy_row[1, 1](halt, state["body_v"], state["body_invm"], state["point_v"],
+                L(_energy_row, 1, 1, halt, state["body_v"], state["body_invm"], state["point_v"],
                                   state["point_invm"], d.acc, d.energy_out[row])  # fmt: skip
             done = step0 + step + 1
             if d.servo_every > 0 and done % d.servo_every == 0:
-                _servo[1, RIGID_THREADS](halt, d.point_fcat, state["point_v"],
+                L(_servo, 1, RIGID_THREADS, halt, d.point_fcat, state["point_v"],
                                          state["point_invm"], *d.servo, d.work)  # fmt: skip
             full = False
             if d.sample_every > 0 and done % d.sample_every == 0:
                 self._sample(d, k_sample, time0 + (step + 1) * dt)
                 k_sample += 1
                 full = k_sample == capacity
-            _displacement[_blocks(n_moved), THREADS](
+            L(_displacement, _blocks(n_moved), THREADS,
                 state["body_q"], d.q_ref[0], d.q_ref[1], state["point_q"], d.q_ref[2],
                 d.q_ref[3], n_b, n_p, d.moved,
             )  # fmt: skip
-            _check_moved[1, THREADS](halt, d.moved, n_moved, rebuild_distance, step + 1)
+            L(_check_moved, 1, THREADS, halt, d.moved, n_moved, rebuild_distance, step + 1)
             k_after.append(k_sample)
             step += 1
             self.queued += 1
@@ -1290,18 +1306,19 @@ class DeviceStepper:
         (ref_q, origin, lower_a, lower_b, lower_xi, lower_chain, upper_chain, upper_j,
          adj_ptr, adj_tri, adj_w, weights) = x[1:13]  # fmt: skip
         n = lower_a.shape[0]
+        L = f.scratch.launch
         frame = f.scratch.get("sample_frame", 6)
         terms = f.scratch.get("sample_terms", max(n, 1), (2,))
-        _sample_frame[1, RIGID_THREADS](d.state["point_q"], origin, lower_chain, upper_chain,
+        L(_sample_frame, 1, RIGID_THREADS, d.state["point_q"], origin, lower_chain, upper_chain,
                                         frame)  # fmt: skip
-        _sample_each[_blocks(n), THREADS](
+        L(_sample_each, _blocks(n), THREADS,
             d.halt, d.state["point_q"], d.state["point_v"], ref_q, origin, lower_a, lower_b,
             lower_xi, upper_chain, upper_j, adj_ptr, adj_tri, adj_w, f.fixed["tri"],
             f.fixed["tri_dndx"], f.fixed["tri_lam"], f.fixed["tri_mu"],
             bool(self.sim.model.corotational), x[14][k], x[15][k], x[16][k], x[17][k], x[13],
             frame, n, terms,
         )  # fmt: skip
-        _sample_close[1, RIGID_THREADS](d.halt, weights, terms, n, frame, k, time, *x[18:22])
+        L(_sample_close, 1, RIGID_THREADS, d.halt, weights, terms, n, frame, k, time, *x[18:22])
 
     # -- the rebuild ------------------------------------------------------------------
     def _rebuild(self, d):
