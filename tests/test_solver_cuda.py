@@ -438,26 +438,95 @@ def test_on_a_device_a_run_through_rebuilds_follows_the_cpu_and_repeats_bitwise(
 @pytest.mark.gpu
 @pytest.mark.skipif(not _gpu_present(), reason="needs a CUDA device")
 def test_on_a_device_the_prepared_launches_give_the_normal_launches_bits():
-    """The step's launches with their arguments prepared once (``Launcher``) give the bits
-    of the same run launched through numba-cuda's normal path: twenty steps of the small
-    shear assembly, its grains thrown; and the prepared path is the one taken."""
+    """The loop's launches with their arguments prepared once (its ``Launcher``s: the
+    step's, the rebuild's, the step bound's) give the bits of the same run launched
+    through numba-cuda's normal path: twenty steps of the small shear assembly, its grains
+    thrown, its stations sampled and its energies recorded at every step; and the prepared
+    path is the one taken."""
     sys.path.insert(0, str(CHECK.parent))
     import _cuda_contact_check as check
 
-    def build(prepared):
-        sim, m = check._loaded(check._small_shear("cuda"))
-        m.body_v[:, :2] += np.random.default_rng(2).normal(scale=30.0, size=(m.n_bodies, 2))
-        launch = sim._device_stepper().forces.scratch.launch
-        launch.prepared = prepared
-        sim.run(20)
-        return sim, m, launch
+    from labquake.solver.output.stations import StationSampler, build_stations
 
-    (a, ma, la), (b, mb, lb) = build(True), build(False)
+    def build(prepared):
+        run = check._small_shear("cuda")
+        sim, m = check._loaded(run)
+        stations = build_stations(m, run.lower, run.upper, run.geometry["origin"], 0.0,
+                                  run.spec.grain_size)  # fmt: skip
+        sim.sampler = StationSampler(stations, 1, float(m.period), 64, on_full=lambda: None)
+        m.body_v[:, :2] += np.random.default_rng(2).normal(scale=30.0, size=(m.n_bodies, 2))
+        stepper = sim._device_stepper()
+        for launcher in stepper.launchers:
+            launcher.prepared = prepared
+        energy = sim.run(20, record_energy=True)
+        samples = [a.copy() for a in sim.sampler.kernel_arrays()[14:22]]
+        return sim, m, stepper.launchers[0], energy, samples
+
+    (a, ma, la, ea, sa), (b, mb, lb, eb, sb) = build(True), build(False)
     assert la.prepared and la.prepared_entries > 10 and la.hits > 0
     assert not lb.prepared and lb.prepared_entries == 0
     assert a.steps == b.steps == 20 and a.rebuilds == b.rebuilds
     assert np.array_equal(ma.body_q, mb.body_q) and np.array_equal(ma.point_q, mb.point_q)
     assert np.array_equal(ma.body_v, mb.body_v) and np.array_equal(a.work, b.work)
+    assert np.array_equal(ea, eb)
+    assert all(np.array_equal(x, y, equal_nan=True) for x, y in zip(sa, sb, strict=True))
+
+
+class _Recorder:
+    """A kernel that records each launch's configuration and arguments."""
+
+    def __init__(self):
+        self.calls = []
+
+    def __getitem__(self, config):
+        return lambda *args: self.calls.append((config, args))
+
+
+class _Array:
+    __cuda_memory__ = True
+
+
+def test_a_launcher_keeps_a_launch_by_its_kernel_grid_block_and_arrays():
+    """``Launcher`` (no device needed: its kept launches go through the kernel's own
+    launch here): the same kernel, grid, block and arrays is a kept launch, given the new
+    scalars; another array, grid or scalar type is not; a kept array freed makes its
+    launch new even where another array takes its address; the oldest launch goes first
+    past the capacity."""
+    import gc
+
+    from labquake.solver.contact._cuda_launch import Launcher
+
+    k = _Recorder()
+    launch = Launcher(capacity=3)
+    assert launch.prepared is False  # (no device here: numba's launch every time)
+    a, b = _Array(), _Array()
+    launch(k, 4, 32, a, b, 1, 0.5)
+    launch(k, 4, 32, a, b, 2, 0.25)
+    assert (launch.misses, launch.hits) == (1, 1)
+    assert k.calls[-1] == ((4, 32), (a, b, 2, 0.25))  # the kept arrays, the new scalars
+    launch(k, 4, 32, b, a, 1, 0.5)  # other arrays in those places
+    launch(k, 8, 32, a, b, 1, 0.5)  # another grid
+    launch(k, 4, 32, a, b, True, 0.5)  # a flag where an integer was
+    assert (launch.misses, launch.hits) == (4, 1)
+    # past the capacity of 3 the first launch has gone: new again
+    launch(k, 4, 32, a, b, 1, 0.5)
+    assert (launch.misses, launch.hits) == (5, 1)
+    # a kept array freed: a launch with another array at its address is a new one (the
+    # address taken over made certain: the freed array's entry filed under d's address)
+    c = _Array()
+    launch(k, 1, 32, c)
+    entry = launch._entries.pop((id(k), 1, 32, id(c)))
+    k.calls.clear()  # (the recorder's reference to c)
+    del c
+    gc.collect()
+    d = _Array()
+    launch._entries[(id(k), 1, 32, id(d))] = entry
+    launch(k, 1, 32, d)
+    assert (launch.misses, launch.hits) == (7, 1) and k.calls[-1] == ((1, 32), (d,))
+    # an argument without weak references is launched, never kept
+    launch(k, 1, 32, d, (1, 2))
+    launch(k, 1, 32, d, (1, 2))
+    assert launch.misses == 9 and k.calls[-1] == ((1, 32), (d, (1, 2)))
 
 
 # -- the incidences, against slow references -------------------------------------------

@@ -14,11 +14,17 @@ too) before it calls the driver, as numba-cuda's own launch does.
 
 The first launch of each kernel, grid, block and arrays goes through numba-cuda's normal
 path (which compiles, types and checks it); only the later ones take the prepared
-arguments.  An entry holds weak references to its arrays: an array freed and another one
-made at its address is not the same launch.  Under numba's CUDA simulator, and with a
-numba-cuda whose launch it does not know, the later launches call the kernel through the
-normal path with the entry's arrays and the new scalars: the entries' choice of arrays is
-what a prepared launch would launch, and the simulator tests check it bit for bit.
+arguments, and only where every argument is a scalar or one of numba's device arrays and
+the kernel is neither a debug kernel nor one compiled for its launch configuration.  An
+entry holds its kernel and weak references to its arrays: an array freed and another one
+made at its address is not the same launch.
+
+Under numba's CUDA simulator, and with a numba-cuda other than the releases of
+:data:`KNOWN_RELEASES`, the later launches call the kernel through the normal path with
+the entry's arrays and the new scalars: a key that took two arrays for one would fail the
+simulator's bitwise tests (one by the arrays' shapes does), but the prepared arguments
+themselves are launched only on a device, where a test marked ``gpu`` compares them with
+the normal path bit for bit.
 """
 
 from __future__ import annotations
@@ -37,13 +43,22 @@ _SCALARS = frozenset({int, float, bool, np.int64, np.int32, np.float64, np.float
                       np.bool_})  # fmt: skip
 
 
+# the numba-cuda releases whose launch (``_Kernel.launch``) the prepared launches repeat
+KNOWN_RELEASES = ("0.30.",)
+
+
 def _driver_launch():
-    """numba-cuda's launch through ``cuda.core`` (its 0.30 line): the driver's launch
-    call, its launch configuration, the default stream's object; None where this numba
-    launches otherwise (or under the simulator)."""
+    """numba-cuda's launch through ``cuda.core`` in the releases of
+    :data:`KNOWN_RELEASES`: the driver's launch call, its launch configuration, the
+    default stream's object; None under the simulator and where numba launches otherwise
+    (the built-in ``numba.cuda``, another numba-cuda: their normal path every time)."""
     if SIMULATOR:
         return None
     try:
+        import numba_cuda
+
+        if not str(numba_cuda.__version__).startswith(KNOWN_RELEASES):
+            return None
         from numba.cuda import dispatcher
         from numba.cuda._compat import CUDA_CORE_GE_1_0
         from numba.cuda.cudadrv import driver
@@ -56,7 +71,8 @@ def _driver_launch():
 
 
 class _Entry:
-    __slots__ = ("args", "arrays", "config", "fast", "kernel", "scalars", "values")
+    __slots__ = ("args", "arrays", "config", "dispatcher", "fast", "kernel", "scalars",
+                 "values")  # fmt: skip
 
 
 class Launcher:
@@ -108,20 +124,28 @@ class Launcher:
             self._entries[key] = self._entry(kernel, grid, block, args)
         except TypeError:  # (an argument without weak references: not kept)
             return
+        self._entries.move_to_end(key)  # (a dead entry's key made again: the newest)
         if len(self._entries) > self._capacity:
             self._entries.popitem(last=False)
 
     def _entry(self, kernel, grid, block, args) -> _Entry:
         e = _Entry()
+        e.dispatcher = kernel  # (held: its id in the key is then no other kernel's)
         e.args = [None if type(a) in _SCALARS else weakref.ref(a) for a in args]
         # (the scalars' places in the arguments: None; the arrays are the entry's)
         e.arrays = tuple(r for r in e.args if r is not None)
         e.fast = False
-        if self._driver is None or any(isinstance(a, np.ndarray) for a in args):
-            return e  # (a host array is copied at each launch: numba-cuda's path)
+        if self._driver is None or not all(
+            type(a) in _SCALARS or getattr(a, "__cuda_memory__", False) for a in args
+        ):
+            # (anything but numba's device arrays, such as a host array or another
+            # library's, is copied, synchronised or kept alive by numba at each launch)
+            return e
         try:
             compiled = kernel.overloads.get(tuple(kernel.typeof_pyval(a) for a in args))
-            if compiled is None or getattr(compiled, "launch_config_sensitive", False):
+            if (compiled is None or getattr(compiled, "launch_config_sensitive", False)
+                    or getattr(compiled, "debug", False)):  # fmt: skip
+                # (a debug kernel's launch also reads back its device exceptions)
                 return e
             _, launch_config, stream, new_config = self._driver
             values, scalars = [], []

@@ -507,11 +507,11 @@ class DeviceForces:
         """The elastic and viscous columns of ``point_fcat``, the same two views each step
         of the two buffers (a launch with new views would prepare its arguments again)."""
         views = self._columns.get(id(point_fcat))
-        if views is None or views[0] is not point_fcat:
-            views = (point_fcat, point_fcat[:, CAT_FEM, :], point_fcat[:, CAT_VISCOUS, :])
-            if len(self._columns) > 4:  # (the two buffers of a call, a few calls' worth)
+        if views is None:
+            if len(self._columns) == 2:  # (a call's new buffers: the last call's let go)
                 self._columns.clear()
-            self._columns[id(point_fcat)] = views
+            views = (point_fcat, point_fcat[:, CAT_FEM, :], point_fcat[:, CAT_VISCOUS, :])
+            self._columns[id(point_fcat)] = views  # (held: the id is no other array's)
         return views[1:]
 
     def _block_sum(self, halt, values, n, acc, where):
@@ -1011,6 +1011,9 @@ class DeviceStepper:
         m = sim.model
         self.rebuilder = DeviceRebuild(m, sim._convex)
         self.bound = DeviceStepBound(self.forces)
+        # every Launcher of the loop's launches: the step's, the rebuild's, the bound's
+        self.launchers = (self.forces.scratch.launch, self.rebuilder._tiles.launch,
+                          self.bound._tiles.launch)  # fmt: skip
         soft = getattr(sim, "_soft_corners", None)
         self.soft = cuda.to_device(np.asarray(soft if soft is not None else np.zeros(0),
                                               np.int64))  # fmt: skip
@@ -1231,7 +1234,8 @@ class DeviceStepper:
                 state["point_invm"],
             )  # fmt: skip
             if row < n_energy:
-                L(_energy_row, 1, 1, halt, state["body_v"], state["body_invm"], state["point_v"],
+                # (a row of its own each step: numba's launch, not a kept one)
+                _energy_row[1, 1](halt, state["body_v"], state["body_invm"], state["point_v"],
                                   state["point_invm"], d.acc, d.energy_out[row])  # fmt: skip
             done = step0 + step + 1
             if d.servo_every > 0 and done % d.servo_every == 0:
@@ -1311,7 +1315,8 @@ class DeviceStepper:
         terms = f.scratch.get("sample_terms", max(n, 1), (2,))
         L(_sample_frame, 1, RIGID_THREADS, d.state["point_q"], origin, lower_chain, upper_chain,
                                         frame)  # fmt: skip
-        L(_sample_each, _blocks(n), THREADS,
+        # (the buffers' rows of this sample: numba's launch, not a kept one)
+        _sample_each[_blocks(n), THREADS](
             d.halt, d.state["point_q"], d.state["point_v"], ref_q, origin, lower_a, lower_b,
             lower_xi, upper_chain, upper_j, adj_ptr, adj_tri, adj_w, f.fixed["tri"],
             f.fixed["tri_dndx"], f.fixed["tri_lam"], f.fixed["tri_mu"],
