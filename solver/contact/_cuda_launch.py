@@ -65,7 +65,7 @@ def _driver_launch():
 
         launch, launch_config = dispatcher.launch, dispatcher.LaunchConfig
         stream = driver._to_core_stream(0)
-    except (ImportError, AttributeError):
+    except Exception:  # (no numba-cuda, another layout of it, no driver: numba's launch)
         return None
     return launch, launch_config, stream, bool(CUDA_CORE_GE_1_0)
 
