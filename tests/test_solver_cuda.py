@@ -498,7 +498,7 @@ def test_a_launcher_keeps_a_launch_by_its_kernel_grid_block_and_arrays():
 
     k = _Recorder()
     launch = Launcher(capacity=3)
-    assert launch.prepared is False  # (no device here: numba's launch every time)
+    launch.prepared = False  # (the kept launches through the kernel's own launch)
     a, b = _Array(), _Array()
     launch(k, 4, 32, a, b, 1, 0.5)
     launch(k, 4, 32, a, b, 2, 0.25)
@@ -527,6 +527,87 @@ def test_a_launcher_keeps_a_launch_by_its_kernel_grid_block_and_arrays():
     launch(k, 1, 32, d, (1, 2))
     launch(k, 1, 32, d, (1, 2))
     assert launch.misses == 9 and k.calls[-1] == ((1, 32), (d, (1, 2)))
+
+
+@pytest.mark.skipif(importlib.util.find_spec("numba_cuda") is None
+                    or os.environ.get("NUMBA_ENABLE_CUDASIM") == "1",
+                    reason="numba-cuda (no device needed)")  # fmt: skip
+def test_a_prepared_launch_gives_the_driver_what_numba_cuda_s_launch_gives(monkeypatch):
+    """Where numba-cuda is installed (no device needed): a kept launch hands
+    ``cuda.core``'s launch the stream, grid, block, shared memory, cooperative flag, kernel
+    and argument values that numba-cuda's own ``_Kernel.launch`` hands it for the same
+    arguments, for grids and blocks given as integers and tuples and new scalars of every
+    kind at each launch (the driver's launch replaced by a recorder; the compiled kernel
+    a ``_Kernel`` with its compiled code left out)."""
+    import ctypes
+
+    from numba.cuda import dispatcher, types
+    from numba.cuda.cudadrv import driver
+    from numba.cuda.errors import normalize_kernel_dimensions
+
+    seen = []
+
+    def recorded(stream, config, kernel, *values):
+        seen.append((int(stream.handle), tuple(config.grid), tuple(config.block),
+                     config.shmem_size, config.is_cooperative, kernel,
+                     [(type(v).__name__, v.value if isinstance(v, ctypes._SimpleCData) else v)
+                      for v in values]))  # fmt: skip
+
+    monkeypatch.setattr(dispatcher, "launch", recorded)
+    from labquake.solver.contact._cuda_launch import Launcher
+
+    class Layout:
+        def __init__(self, strides):
+            self.strides_in_bytes = strides
+
+    class Device:  # what numba-cuda reads of one of its device arrays
+        __cuda_memory__ = True
+
+        def __init__(self, n, ptr):
+            self.shape, self.ndim, self.size, self.ptr = (n,), 1, n, ptr
+            self.dtype, self._layout = np.dtype(np.float64), Layout((8,))
+            self._strided_memory_view_shim = self
+
+    array = types.Array(types.float64, 1, "C")
+    argtypes = (array, types.int64, types.float64, array, types.boolean, types.float32,
+                types.int32)  # fmt: skip
+    compiled = dispatcher._Kernel.__new__(dispatcher._Kernel)
+    compiled.extensions, compiled.debug, compiled.cooperative = [], False, False
+
+    class Code:
+        def get_cufunc(self):
+            return type("CuFunction", (), {"kernel": "the kernel"})()
+
+    compiled._codelibrary = Code()
+    type(compiled).argument_types = property(lambda self: argtypes)
+
+    class Kernel:  # what the Launcher uses of a dispatcher; numba's own launch behind it
+        def __init__(self):
+            self.overloads = {argtypes: compiled}
+
+        def typeof_pyval(self, v):
+            return array if isinstance(v, Device) else {
+                int: types.int64, float: types.float64, bool: types.boolean,
+                np.float32: types.float32, np.int32: types.int32}[type(v)]  # fmt: skip
+
+        def __getitem__(self, config):
+            grid, block = normalize_kernel_dimensions(*config)
+            return lambda *args: compiled.launch(args, grid, block,
+                                                 driver._to_core_stream(0), 0)  # fmt: skip
+
+    kernel, launch = Kernel(), Launcher()
+    assert launch.prepared
+    a, b = Device(10, 4096), Device(20, 8192)
+    calls = [(a, 1, 0.5, b, True, np.float32(1.5), np.int32(3)),
+             (a, 7, -2.25, b, False, np.float32(2.5), np.int32(-4)),
+             (a, 2**40, 1e300, b, True, np.float32(-0.0), np.int32(9))]  # fmt: skip
+    for grid, block in ((3, 128), ((3,), (128,)), ((2, 2), (8, 8))):
+        for args in calls:
+            seen.clear()
+            kernel[grid, block](*args)
+            launch(kernel, grid, block, *args)
+            assert len(seen) == 2 and seen[0] == seen[1], seen
+    assert launch.hits == 6 and launch.prepared_entries == 3
 
 
 # -- the incidences, against slow references -------------------------------------------
