@@ -238,8 +238,9 @@ def main(argv=None) -> dict:
           f"{s45['s45_floor_hours']:.1f} h of the host's argument preparation alone "
           "(goal: the whole run <= 2 h)")  # fmt: skip
     print(f"kept arguments (labquake's Launcher): {1e6 * t_kept:.0f} us a step of its own "
-          f"bookkeeping ({t_kept * s45_steps / 3600.0:.2f} h over the S45), the scalars' "
-          "conversion and the driver's launch calls not included")  # fmt: skip
+          f"bookkeeping ({t_kept * s45_steps / 3600.0:.2f} h over the S45; the scalars' "
+          "conversion and the driver's launch calls not included)")  # fmt: skip
+    print(f"kept / prepared at every launch, same run: {t_kept / t_step:.3f}")
     return {"rows": rows}
 
 
