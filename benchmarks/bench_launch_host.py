@@ -21,7 +21,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -174,16 +173,6 @@ def _launcher_bookkeeping(launches: list):
     return run
 
 
-def _median_seconds(f, repeats: int, loops: int) -> float:
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(loops):
-            f()
-        out.append((time.perf_counter() - t0) / loops)
-    return float(np.median(out))
-
-
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -203,16 +192,20 @@ def main(argv=None) -> dict:
     sample = [x for x in launches if x["name"] in SAMPLE_KERNELS]
 
     from labquake.solver.scenes import load_scene
+    from labquake.solver.tools.bench import _median_time
+
+    def per_call(f, loops=200):  # (seconds per call of f, a median over the repeats)
+        return _median_time(lambda: [f() for _ in range(loops)], args.repeats) / loops
 
     scene = load_scene("sawcut-S45")
     every = max(1, round((scene.output_interval or 100 * scene.time_step) / scene.time_step))
     s45_steps = scene.t_end / scene.time_step
-    t_step = _median_seconds(_prepared(step), args.repeats, 200) / n_steps
-    t_tiles = _median_seconds(_prepared(TILE_LAUNCHES), args.repeats, 200)
-    t_sample = _median_seconds(_prepared(sample), args.repeats, 200) / n_steps
+    t_step = per_call(_prepared(step)) / n_steps
+    t_tiles = per_call(_prepared(TILE_LAUNCHES))
+    t_sample = per_call(_prepared(sample)) / n_steps
     arrays = [sum(k[0] == "array" for x in launches for k in x["args"]) / n_steps
               for launches in (step, TILE_LAUNCHES, sample)]  # fmt: skip
-    t_kept = _median_seconds(_launcher_bookkeeping(step), args.repeats, 200) / n_steps
+    t_kept = per_call(_launcher_bookkeeping(step)) / n_steps
     rows = []
     for name, tiles, k in (("small shear, a sample every step", 0, 1),
                            (f"S45 (tiled sums, a sample every {every} steps)", 1, every)):
