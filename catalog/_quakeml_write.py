@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from labquake._paths import partial_path, put_in_place
+from labquake._paths import partial_path, put_in_place, refuse_hdf5
 from labquake.data_schema.catalog_io import in_schema_units
 
 from ._quakeml_schema import (
@@ -684,6 +684,7 @@ def write_quakeml(events: pd.DataFrame, path, attrs=None, validate=True, *,
     path = Path(path)
     if not overwrite and path.exists():
         raise FileExistsError(f"{str(path)!r} exists; pass overwrite=True to replace it")
+    refuse_hdf5(path, "write_quakeml", "a QuakeML catalogue")
     events = in_schema_units(events, "write_quakeml")
     kept = _kept(events, attrs)
     if kept is not None:  # refused after the merge, which finds the kept objects' ids

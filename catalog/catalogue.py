@@ -25,6 +25,7 @@ synthetic ruptures in the demo's own noise, on held-out seeds (docs/detection.md
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -234,6 +235,16 @@ def catalogue_run(run, history=None, *, threshold=None, threshold_off=None, clus
     events = detect_events(window, plan.threshold, plan.threshold_off,
                            **{**plan.options, **options})  # fmt: skip
     attrs = dict(events.attrs)
+    magnitudes = events["magnitude"].to_numpy(float)
+    if cluster and not np.isfinite(magnitudes).all():
+        # (a one-station record has no moment: detect_events warned; families need sizes)
+        cluster = False
+        attrs["families"] = ("not formed: "
+                             f"{int(np.sum(~np.isfinite(magnitudes)))} of {len(events)} "
+                             "events have no magnitude")  # fmt: skip
+        warnings.warn(f"catalogue_run: {attrs['families']} (no moment: a record of one "
+                      "station?), and the families' distances and sizes need every event's; "
+                      "the catalogue has no family columns", UserWarning, stacklevel=2)  # fmt: skip
     if cluster:
         if len(events) > 1:
             events = cluster_events(events)

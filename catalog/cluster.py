@@ -745,8 +745,8 @@ def cluster_events(
     if unknown:
         raise TypeError(f"cluster_events: unknown option(s) {sorted(unknown)}")
     # the ids name parents: one row each; the times and positions in seconds and metres
-    check_rows(events, where="cluster_events: ")
     events = in_schema_units(events, "cluster_events")
+    check_rows(events, where="cluster_events: ")
     n = len(events)
     used = resolve_distance(events.columns, distance)
     on_map = used in MAP_DISTANCES

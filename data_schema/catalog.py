@@ -239,14 +239,16 @@ _SAME_EVENT = ("t_start", "t_end", "t_hypo", "origin_time_ns", "x_hypo", "x_min"
 
 
 def check_rows(events: pd.DataFrame, where: str = "") -> None:
-    """The row checks of every catalogue, read or built: ``event_id`` unique, and no
-    event that ends before it starts (the columns that are there).
+    """The row checks of every catalogue, read, written or built: ``event_id`` unique, no
+    event that ends before it starts, and :func:`check_values` (the columns that are
+    there).
 
     Raises
     ------
     SchemaError
-        Naming the first duplicated ``event_id`` and how many ids are duplicated, or the
-        first event whose ``t_end`` precedes its ``t_start``, with both values.
+        Naming the first duplicated ``event_id`` and how many ids are duplicated, the
+        first event whose ``t_end`` precedes its ``t_start``, with both values, or the
+        first event that breaks :func:`check_values`.
     """
     if "event_id" in events.columns:
         ids = events["event_id"]
@@ -274,6 +276,7 @@ def check_rows(events: pd.DataFrame, where: str = "") -> None:
                 f"{where}{name}: 't_end' = {float(t1[i])!r} s precedes 't_start' = "
                 f"{float(t0[i])!r} s{more}; expected t_end >= t_start"
             )
+    check_values(events, where)
 
 
 # Mw from the seismic moment (Hanks & Kanamori): what a catalogue's magnitude is
@@ -281,7 +284,45 @@ def moment_magnitude(moment):
     return (2.0 / 3.0) * (np.log10(moment) - 9.1)
 
 
-def check_consistency(events: pd.DataFrame) -> None:
+def _fail(events: pd.DataFrame, where: str, i: int, text: str, count: int):
+    more = f" ({count} events in all)" if count > 1 else ""
+    raise SchemaError(f"{where}{_event_name(events, i)}: {text}{more}")
+
+
+# the columns that are finite in every event, and those >= 0 where measured (NaN: not)
+_FINITE = ("t_start", "t_end", "t_hypo", "x_hypo", "x_min", "x_max")
+_NOT_NEGATIVE = (("slip_mean", "m"), ("slip_max", "m"), ("peak_slip_rate", "m/s"),
+                 ("moment", "N m"))  # fmt: skip
+
+
+def check_values(events: pd.DataFrame, where: str = "") -> None:
+    """The values every statistic relies on, in the columns that are there: an event's
+    times and positions finite, its slips, peak slip rate and moment >= 0 (or NaN where
+    they could not be measured).
+
+    Raises
+    ------
+    SchemaError
+        Naming the first event that breaks one, the value and what was expected.
+    """
+    for name in _FINITE:
+        if name in events.columns:
+            v = events[name].to_numpy(float)
+            bad = np.flatnonzero(~np.isfinite(v))
+            if bad.size:
+                _fail(events, where, int(bad[0]), f"{name!r} is {float(v[bad[0]])!r}; "
+                      "expected a finite value", bad.size)  # fmt: skip
+    for name, unit in _NOT_NEGATIVE:
+        if name in events.columns:
+            v = events[name].to_numpy(float)
+            bad = np.flatnonzero((v < 0) | np.isinf(v))
+            if bad.size:
+                _fail(events, where, int(bad[0]), f"{name!r} = {float(v[bad[0]])!r} {unit}; "
+                      "expected a finite value >= 0 (or NaN where it cannot be measured)",
+                      bad.size)  # fmt: skip
+
+
+def check_consistency(events: pd.DataFrame, where: str = "") -> None:
     """What the contract's columns say of each other: the times and positions of an event
     finite and ordered (``x_min <= x_hypo <= x_max``, ``t_start <= t_hypo <= t_end``),
     ``duration = t_end - t_start``, a moment >= 0 and ``magnitude`` its Mw.
@@ -297,14 +338,9 @@ def check_consistency(events: pd.DataFrame) -> None:
         return events[name].to_numpy(float)
 
     def fail(i, text, count):
-        more = f" ({count} events in all)" if count > 1 else ""
-        raise SchemaError(f"{_event_name(events, i)}: {text}{more}")
+        _fail(events, where, i, text, count)
 
-    for name in ("t_start", "t_end", "t_hypo", "x_hypo", "x_min", "x_max"):
-        bad = np.flatnonzero(~np.isfinite(col(name)))
-        if bad.size:
-            fail(int(bad[0]), f"{name!r} is {float(col(name)[bad[0]])!r}; expected a finite value",
-                 bad.size)  # fmt: skip
+    check_values(events, where)
     t0, t1, th = col("t_start"), col("t_end"), col("t_hypo")
     x0, x1, xh = col("x_min"), col("x_max"), col("x_hypo")
 
@@ -331,13 +367,6 @@ def check_consistency(events: pd.DataFrame) -> None:
             ends = "t_end - t_start" if name == "duration" else "x_max - x_min"
             fail(i, f"{name!r} = {float(span[i])!r} {unit} but {ends} = "
                  f"{float(b[i] - a[i])!r} {unit}; expected them equal", rows.size)  # fmt: skip
-    for name, unit in (("slip_mean", "m"), ("slip_max", "m"), ("peak_slip_rate", "m/s"),
-                       ("moment", "N m")):  # fmt: skip
-        v = col(name)
-        rows = np.flatnonzero((v < 0) | np.isinf(v))
-        if rows.size:
-            fail(int(rows[0]), f"{name!r} = {float(v[rows[0]])!r} {unit}; expected a finite "
-                 "value >= 0 (or NaN where it cannot be measured)", rows.size)  # fmt: skip
     s_mean, s_max = col("slip_mean"), col("slip_max")
     rows = np.flatnonzero(s_max < s_mean * (1 - 1e-12))  # (NaN compares False)
     if rows.size:

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from labquake._paths import replacing
+from labquake._paths import refuse_hdf5, replacing
 
 from .catalog import (
     EVENT_COLUMNS,
@@ -36,6 +36,8 @@ from .errors import SchemaError
 from .units import convert, to_schema_unit
 
 _MAGIC = "# labquake catalogue, schema_version "
+# the catalogue schema this labquake reads and writes
+SCHEMA_VERSION = "1"
 _KINDS = {
     c.name: c.kind for c in EVENT_COLUMNS + EXTRA_EVENT_COLUMNS + FAMILY_COLUMNS + QUAKEML_COLUMNS
 }
@@ -63,6 +65,8 @@ def _attrs_for(events: pd.DataFrame) -> dict:
     units = dict(column_units(events.columns))
     units.update(attrs.get("units", {}) or {})
     attrs["units"] = {k: v for k, v in units.items() if k in events.columns}
+    if "schema_version" in attrs:  # (the catalogue's, whatever the table had: a run's)
+        attrs["schema_version"] = SCHEMA_VERSION
     return attrs
 
 
@@ -132,9 +136,13 @@ def write_catalog(events: pd.DataFrame, path, format: str | None = None, *,
     """
     path = Path(path)
     fmt = _format(path, format)
+    with warnings.catch_warnings():  # (checked in the schema's units, converted quietly)
+        warnings.simplefilter("ignore", UserWarning)
+        check_rows(in_schema_units(events, "write_catalog"), where="write_catalog: ")
     attrs = _attrs_for(events)
     if not overwrite and path.exists():
         raise FileExistsError(f"{str(path)!r} exists; pass overwrite=True to replace it")
+    refuse_hdf5(path, "write_catalog")
     # (a name of its own: two writers never share one)
     with replacing(path, exclusive=not overwrite) as partial:
         if fmt == "csv":
@@ -143,7 +151,7 @@ def write_catalog(events: pd.DataFrame, path, format: str | None = None, *,
             if dtypes:
                 header[_CSV_DTYPES] = dtypes
             with open(partial, "w", newline="", encoding="utf-8") as fh:
-                fh.write(f"{_MAGIC}{attrs.get('schema_version', '1')}\n")
+                fh.write(f"{_MAGIC}{SCHEMA_VERSION}\n")
                 fh.write("# attrs: " + json.dumps(header, sort_keys=True) + "\n")
                 events.to_csv(fh, index=False, lineterminator="\n")
         else:
@@ -185,6 +193,8 @@ def read_catalog(path, format: str | None = None) -> pd.DataFrame:
                     header = line
                     break
                 skip += 1
+                if line.startswith(_MAGIC):
+                    _check_version(line[len(_MAGIC) :].strip(), path.name, "its first line")
                 if line.startswith("# attrs: "):
                     try:
                         attrs = json.loads(line[len("# attrs: ") :])
@@ -225,6 +235,8 @@ def read_catalog(path, format: str | None = None) -> pd.DataFrame:
             events[name] = values == "true"
         elif kind == "f":
             events[name] = _numbers(events[name], path.name, first_line)
+    if "schema_version" in attrs:
+        _check_version(str(attrs["schema_version"]), path.name, "attrs['schema_version']")
     events.attrs.update(attrs)
     declared = attrs.get("units", {}) or {}
     if not isinstance(declared, dict):
@@ -237,6 +249,13 @@ def read_catalog(path, format: str | None = None) -> pd.DataFrame:
     if message is not None:
         warnings.warn(f"read_catalog: {path.name}: {message}", UserWarning, stacklevel=2)
     return events
+
+
+def _check_version(found: str, file: str, where: str) -> None:
+    if found != SCHEMA_VERSION:
+        raise SchemaError(f"{file}: {where} gives catalogue schema_version {found!r}; this "
+                          f"labquake reads schema_version {SCHEMA_VERSION!r} (a newer "
+                          "labquake's catalogue? upgrade labquake)")  # fmt: skip
 
 
 def _where(file: str, name: str, column: pd.Series, ok: np.ndarray, first_line) -> str:

@@ -98,6 +98,17 @@ def check_output_file(path: Path, option: str = "-o", overwrite: bool | None = N
                               "pass --overwrite to replace it, or choose another name")  # fmt: skip
 
 
+def refuse_hdf5(path, who: str, what: str = "a catalogue") -> None:
+    """``FileExistsError`` where ``path`` is an HDF5 file (a run file, a checkpoint) that
+    ``who``, writing ``what``, would replace: overwrite=True is consent to replace a file
+    of the kind written, not a simulation's."""
+    path = Path(path)
+    if path.is_file() and _is_hdf5(path):
+        raise FileExistsError(f"{who}: {str(path)!r} is an HDF5 file (a run file or a "
+                              f"checkpoint): {what} never replaces one; choose another "
+                              "name")  # fmt: skip
+
+
 def _is_hdf5(path: Path) -> bool:
     try:
         with open(path, "rb") as fh:

@@ -255,7 +255,7 @@ def b_more_positive(
         std = _bootstrap_std(mags, wk, delta_m, dmc, n_bootstrap, seed, binning_tolerance)
     warn_few_events("b_more_positive", b, std, n, "more-positive magnitude differences",
                     warn_below)  # fmt: skip
-    return BValue(b, std, n, METHOD, mc, delta_m, std)
+    return BValue(b, std, n, METHOD, mc, delta_m, std, std_method="bootstrap")
 
 
 def _bootstrap_std(mags, w, delta_m, dmc, n_boot, seed, tol) -> float:

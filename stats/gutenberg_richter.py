@@ -445,10 +445,16 @@ def fmd(magnitudes, delta_m: float, weights=None, *, origin=None) -> FMD:
     """
     m = as_float_array("magnitudes", magnitudes, allow_nan=True, decimal=True)
     delta_m = as_scalar("delta_m", delta_m, minimum=0.0, strict=True)
-    m = m[np.isfinite(m)]
+    w = None if weights is None else as_float_array("weights", weights)
+    if w is not None and w.shape != m.shape:
+        raise ValueError(f"fmd: weights has {w.size} values for {m.size} magnitudes; expected "
+                         "one weight per magnitude")  # fmt: skip
+    keep = np.isfinite(m)
+    m = m[keep]
+    if w is not None:
+        w = w[keep]
     if m.size == 0:
         raise ValueError("fmd needs at least one finite magnitude")
-    w = None if weights is None else as_float_array("weights", weights)
     origin = float(m.min()) if origin is None else as_scalar("origin", origin)
     k = np.floor((m - origin) / delta_m + 0.5 + 1e-9).astype(np.int64)
     first = int(k.min())

@@ -64,7 +64,10 @@ def plot_frequency_magnitude(magnitudes, delta_m: float, *, mc=None, method="cla
         ax.set_title(f"no b-value: {exc}"[:80], fontsize=8)
     else:
         m = dist.bins[dist.bins >= mc - delta_m / 2]
-        ax.semilogy(m, est.n * 10 ** (-est.b * (m - mc)), "k-", lw=1.2,
+        # (anchored at the observed N(>= mc): est.n counts differences for b-positive)
+        above = dist.cumulative[dist.bins >= mc - delta_m / 2]
+        n_mc = float(above[0]) if above.size else float(est.n)
+        ax.semilogy(m, n_mc * 10 ** (-est.b * (m - mc)), "k-", lw=1.2,
                     label=f"b = {est.b:.2f} ± {est.std:.2f} ({method}, n = {est.n})")  # fmt: skip
         if est.n < MIN_EVENTS_B:
             ax.set_title(f"b from n = {est.n} < {MIN_EVENTS_B} events: not a reliable estimate",

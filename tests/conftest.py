@@ -74,6 +74,17 @@ def fault_dataset(v, t=None, x=None, tau=None, **attrs):
     )
 
 
+def write_catalog_unchecked(events, path):
+    """A CSV catalogue written as ``write_catalog`` writes one but without its row checks:
+    a file another tool (or an older labquake) could have left, for the readers' tests."""
+    from unittest import mock
+
+    from labquake.data_schema import write_catalog
+
+    with mock.patch("labquake.data_schema.catalog_io.check_rows"):
+        return write_catalog(events, path)
+
+
 @pytest.fixture
 def make_fault():
     return fault_dataset

@@ -136,6 +136,31 @@ def test_catalogue_starts_at_the_loading_stage(tmp_path):
     assert len(catalogue_run(ds)) == 2  # without a history: the whole record
 
 
+def test_a_record_of_one_station_is_catalogued_without_families():
+    """One station gives events without a moment (NaN magnitudes, warned of by
+    detect_events); the clustering then refused the whole catalogue."""
+    x, t = fault_grid(n_stations=30, length=1.5e-3, n_samples=1000, dt=DT)
+    first = Rupture(t0=20e-6, x0=7e-4, x_left=1e-4, x_right=1.4e-3, v_r=2000.0, slip_rate=5.0,
+                    rise_time=0.5e-6)  # fmt: skip
+    second = Rupture(t0=60e-6, x0=7e-4, x_left=1e-4, x_right=1.4e-3, v_r=2000.0,
+                     slip_rate=5.0, rise_time=0.5e-6)  # fmt: skip
+    ds, _ = render([first, second], x, t, noise=0.05, seed=1)
+    ds.attrs["loading_velocity"] = 0.5
+    one = ds.isel(x=[15])
+    with pytest.warns(UserWarning) as said:
+        events = catalogue_run(one, min_stations=1)
+    messages = [str(w.message) for w in said]
+    assert any(m.startswith("the run has one station") for m in messages), messages
+    assert any(m.startswith("catalogue_run: not formed: 2 of 2 events have no magnitude")
+               for m in messages), messages  # fmt: skip
+    assert len(events) == 2 and events["magnitude"].isna().all()
+    assert "family_id" not in events and events.attrs["families"].startswith("not formed")
+    validate_catalog(events, families=False)
+    with pytest.warns(UserWarning, match="the run has one station") as said:
+        assert len(catalogue_run(one, cluster=False, min_stations=1)) == 2
+    assert not [w for w in said if str(w.message).startswith("catalogue_run")]  # none asked
+
+
 def test_a_rupture_velocity_above_the_p_wave_speed_is_reported_unresolved():
     x, t = fault_grid(n_stations=60, length=3e-3, n_samples=300, dt=DT)
     fast = Rupture(t0=5e-6, x0=1.5e-3, x_left=0.0, x_right=3e-3, v_r=12000.0, slip_rate=2.0,

@@ -34,7 +34,7 @@ from labquake.data_schema import (
 )
 from labquake.data_schema.units import normalise_unit, to_schema_unit
 
-from .conftest import fault_dataset
+from .conftest import fault_dataset, write_catalog_unchecked
 
 
 def _events(n: int = 4) -> pd.DataFrame:
@@ -98,7 +98,7 @@ def test_declared_units_are_converted_to_si_exactly_and_said(tmp_path):
     ev["moment"] = [1.0, 3.0, 10.0, 2.5e7]  # in dyn cm, as the file will declare
     ev["magnitude"] = (2.0 / 3.0) * (np.log10(1e-7 * ev["moment"]) - 9.1)  # (of N m)
     ev["t_hypo"] = ev["t_start"] * 1e3 + [1e-3, 5e-4, 2.5e-4, 1.25e-4]  # ms
-    path = _declare(write_catalog(ev, tmp_path / "cgs.csv"), moment="dyn·cm", t_hypo="ms")
+    path = _declare(write_catalog_unchecked(ev, tmp_path / "cgs.csv"), moment="dyn·cm", t_hypo="ms")
     with pytest.warns(UserWarning, match=r"converted 'moment' from 'dyn·cm' to 'N m' \(x 1e-07"
                       r"\), 't_hypo' from 'ms' to 's' \(x 0\.001\)") as rec:  # fmt: skip
         back = read_catalog(path)
@@ -106,7 +106,8 @@ def test_declared_units_are_converted_to_si_exactly_and_said(tmp_path):
     assert back["moment"][0] == 1e-7  # 1 dyn cm = 1e-7 N m, exactly
     assert back["moment"][3] == 2.5
     assert back["t_hypo"][0] == pytest.approx(1e-3 + 1e-6, rel=1e-15)
-    one_ms = _declare(write_catalog(ev.assign(t_hypo=1.0), tmp_path / "ms.csv"), t_hypo="ms")
+    one_ms = _declare(write_catalog_unchecked(ev.assign(t_hypo=1.0), tmp_path / "ms.csv"),
+                      t_hypo="ms")  # fmt: skip
     with pytest.warns(UserWarning, match="'t_hypo' from 'ms'"):
         assert (read_catalog(one_ms)["t_hypo"] == 1e-3).all()  # 1 ms = 1e-3 s, exactly
     assert back.attrs["units"]["moment"] == "N m" and back.attrs["units"]["t_hypo"] == "s"
@@ -177,7 +178,7 @@ def test_export_writes_si_quakeml_from_declared_units_and_refuses_a_wrong_one(tm
     from labquake.catalog import read_quakeml
 
     ev = _events().assign(moment=[1e7, 2e7, 3e7, 4e7])
-    cgs = _declare(write_catalog(ev, tmp_path / "cgs.csv"), moment="dyne-cm")
+    cgs = _declare(write_catalog_unchecked(ev, tmp_path / "cgs.csv"), moment="dyne-cm")
     assert main(["export", str(cgs), "--format", "quakeml", "-o", str(tmp_path / "a.xml")]) == 0
     out = capsys.readouterr()
     assert "labquake export: warning: read_catalog: cgs.csv: converted 'moment' from " in out.err
@@ -406,7 +407,7 @@ def test_duplicated_event_ids_are_refused_naming_the_first_and_the_count(tmp_pat
              r"duplicated; expected one row per event_id")  # fmt: skip
     with pytest.raises(SchemaError, match=match):
         validate_catalog(both)
-    path = write_catalog(both, tmp_path / "twice.csv")
+    path = write_catalog_unchecked(both, tmp_path / "twice.csv")
     with pytest.raises(SchemaError, match="^twice.csv: " + match):
         read_catalog(path)
 
@@ -429,7 +430,7 @@ def test_repeated_events_under_other_ids_are_warned_about(tmp_path):
 
 
 def test_cluster_refuses_duplicated_ids_and_warns_of_repeated_events(tmp_path, capsys):
-    ids = write_catalog(_concatenated(renumber=False), tmp_path / "ids.csv")
+    ids = write_catalog_unchecked(_concatenated(renumber=False), tmp_path / "ids.csv")
     out = tmp_path / "families.csv"
     assert main(["cluster", str(ids), "-o", str(out), "--eta0", "1"]) == 2
     assert "event_id 0 appears 2 times (rows [0, 1])" in _one_line_error(capsys, "cluster")
@@ -450,7 +451,7 @@ def test_an_event_that_ends_before_it_starts_is_refused(tmp_path, capsys):
              r"t_end >= t_start")  # fmt: skip
     with pytest.raises(SchemaError, match=match):
         validate_catalog(ev)
-    path = write_catalog(ev, tmp_path / "backwards.csv")
+    path = write_catalog_unchecked(ev, tmp_path / "backwards.csv")
     with pytest.raises(SchemaError, match="^backwards.csv: " + match):
         read_catalog(path)
     for argv in (
@@ -903,3 +904,87 @@ def test_a_catalogue_field_that_is_not_its_column_s_type_is_refused_by_row(
     if column == "n_stations":
         edit("4.0")
         assert read_catalog(path)["n_stations"].tolist()[1] == 4
+
+
+# ------------------------------------------------ 4. what a catalogue writer never does
+def test_a_catalogue_writer_never_replaces_a_run_file(tmp_path):
+    """``overwrite=True`` (the default) replaced a simulation's run file with text when
+    the format was given and the name was the run file's."""
+    import h5py
+
+    from labquake.catalog import write_quakeml
+
+    run = tmp_path / "run.nc"
+    with h5py.File(run, "w") as f:
+        f.attrs["source"] = "labquake.solver"
+        f["slip_rate"] = np.zeros((3, 2))
+    held = run.read_bytes()
+    with pytest.raises(FileExistsError, match=r"write_catalog: '.*run\.nc' is an HDF5 file "
+                                              r"\(a run file or a checkpoint\)"):
+        write_catalog(_events(), run, format="csv")
+    with pytest.raises(FileExistsError, match=r"write_quakeml: '.*run\.nc' is an HDF5 file"):
+        write_quakeml(_events(), run)
+    assert run.read_bytes() == held
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.nc"]
+    # a catalogue it replaces, as asked
+    old = write_catalog(_events(2), tmp_path / "old.csv")
+    assert len(read_catalog(write_catalog(_events(3), old))) == 3
+
+
+@pytest.mark.parametrize("column, value, match", [
+    ("t_start", np.nan, r"event_id 1: 't_start' is nan; expected a finite value"),
+    ("moment", -5.0, r"event_id 1: 'moment' = -5\.0 N m; expected a finite value >= 0"),
+    ("x_hypo", np.inf, r"event_id 1: 'x_hypo' is inf; expected a finite value"),
+])  # fmt: skip
+def test_a_table_the_schema_refuses_is_neither_written_nor_read_nor_clustered(
+    tmp_path, column, value, match
+):
+    """The readers and the clustering checked only ids and the end before the start: a
+    NaN start, a negative moment, an infinite hypocentre went through every one."""
+    from labquake.catalog import cluster_events
+
+    ev = _events()
+    ev.loc[1, column] = value
+    if column == "moment":
+        ev.loc[1, "magnitude"] = np.nan
+    with pytest.raises(SchemaError, match=match):
+        validate_catalog(ev)
+    with pytest.raises(SchemaError, match="^write_catalog: " + match):
+        write_catalog(ev, tmp_path / "bad.csv")
+    assert list(tmp_path.iterdir()) == []
+    path = write_catalog_unchecked(ev, tmp_path / "bad.csv")
+    with pytest.raises(SchemaError, match="^bad.csv: " + match):
+        read_catalog(path)
+    with pytest.raises(SchemaError, match="^cluster_events: " + match):
+        cluster_events(ev)
+    # a subset of a catalogue (ids not 0..N-1) is no error for a writer
+    subset = _events()[lambda e: e.event_id != 1]
+    assert read_catalog(write_catalog(subset, tmp_path / "subset.csv")).event_id.tolist() == [
+        0, 2, 3]  # fmt: skip
+
+
+def test_a_catalogue_of_another_schema_version_is_refused(tmp_path):
+    """The version on a catalogue's first line was written and never read back."""
+    ev = _events()
+    ev.attrs["schema_version"] = "1"
+    path = write_catalog(ev, tmp_path / "cat.csv")
+    assert path.read_text().startswith("# labquake catalogue, schema_version 1\n")
+    text = path.read_text().replace("schema_version 1", "schema_version 7", 1)
+    (tmp_path / "v7.csv").write_text(text)
+    with pytest.raises(SchemaError, match=r"^v7.csv: its first line gives catalogue "
+                                          r"schema_version '7'; this labquake reads "
+                                          r"schema_version '1'"):  # fmt: skip
+        read_catalog(tmp_path / "v7.csv")
+    attrs = json.loads(text.splitlines()[1][len("# attrs: ") :])
+    assert attrs["schema_version"] == "1"
+    lines = path.read_text().splitlines(keepends=True)
+    lines[1] = "# attrs: " + json.dumps({**attrs, "schema_version": "2"}) + "\n"
+    (tmp_path / "a2.csv").write_text("".join(lines))
+    with pytest.raises(SchemaError, match=r"^a2.csv: attrs\['schema_version'\] gives "
+                                          r"catalogue schema_version '2'"):  # fmt: skip
+        read_catalog(tmp_path / "a2.csv")
+    # a table whose attrs carry another version (a run file's, say) is written as this one
+    ev = _events()
+    ev.attrs["schema_version"] = "9"
+    back = read_catalog(write_catalog(ev, tmp_path / "nine.csv"))
+    assert back.attrs["schema_version"] == "1"

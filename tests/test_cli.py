@@ -9,7 +9,7 @@ import pytest
 from labquake.cli import main
 from labquake.data_schema import open_run, read_catalog, validate_catalog, write_run
 
-from .conftest import fault_dataset
+from .conftest import fault_dataset, write_catalog_unchecked
 
 
 def test_run_synthetic_pipeline(tmp_path, capsys, monkeypatch):
@@ -219,8 +219,6 @@ BAD_INPUTS = [
 def bad_input_folder(tmp_path_factory):
     import pandas as pd
 
-    from labquake.data_schema import write_catalog
-
     where = tmp_path_factory.mktemp("new-user")
     v = np.zeros((30, 10))
     v[5:9, 2:6] = 1.0
@@ -232,7 +230,7 @@ def bad_input_folder(tmp_path_factory):
     rows = pd.DataFrame({"event_id": np.array([0, 1, 1], dtype=np.int64),
                          "t_hypo": [0.0, 1e-3, 1e-3], "magnitude": [1.0, 2.0, 2.0]})  # fmt: skip
     rows.attrs["units"] = {"event_id": "1", "t_hypo": "s", "magnitude": "1"}
-    write_catalog(rows, where / "dup.csv")  # a duplicated row
+    write_catalog_unchecked(rows, where / "dup.csv")  # a duplicated row
     # a pyarrow that is not installed, for the Parquet case
     (where / "no-pyarrow" / "pyarrow").mkdir(parents=True)
     (where / "no-pyarrow" / "pyarrow" / "__init__.py").write_text(

@@ -361,7 +361,8 @@ def test_bad_input_is_named():
         cluster_events(ev.drop(columns="magnitude"))
     bad = ev.copy()
     bad.loc[3, "x_hypo"] = np.nan
-    with pytest.raises(ValueError, match=r"'x_hypo' has the non-finite value nan at row 3"):
+    with pytest.raises(ValueError, match=r"^cluster_events: event_id 3: 'x_hypo' is nan; "
+                                         r"expected a finite value"):  # fmt: skip
         cluster_events(bad)
     with pytest.raises(ValueError, match="no column 'x_min'"):
         cluster_events(ev, distance="rupture")

@@ -81,6 +81,53 @@ def test_force_kernel_matches_the_reference():
     assert (c.damage[: c.n][c.bonded[: c.n] == 1] > 0).any()
 
 
+def test_force_kernel_matches_the_reference_at_rupture_retouch_and_zero_gap():
+    """The states the perturbed comparison above never reaches, where the dashpot's
+    stiffness is not the last step's: a bond that breaks in this step, a lost contact
+    that touches again (elastic in shear from its new slip), and the conformal start's
+    gaps of exactly zero (no stress, but the stiffness of an intact bond).  The reference
+    took the stiffness from the slip before the update and gave no dashpot where the
+    stress was zero: 790 N against the kernel's damped 1010 N on a breaking bond."""
+    m = assembly(5, 5, plates=True)
+    sim = Simulation(m, CZM, dt=1e-10)
+    rng = np.random.default_rng(4)
+    g = m.n_grains
+    m.body_v[:g] = rng.normal(0, 0.05, (g, 3)) * [1, 1, 1 / D]  # gaps of zero: dashpots
+    c = sim.contacts
+    cohesive = np.flatnonzero((c.law[: c.n] == 0) & (c.bonded[: c.n] == 1))
+    breaking, retouching = cohesive[0::3], cohesive[1::3]
+    # beyond delta_res in shear at this step, from a damage of 0.9: broken now, capped
+    c.dt[breaking] = rng.choice([-1.0, 1.0], breaking.size) * 1.3 * CZM.delta_res
+    c.damage[breaking] = 0.9
+    c.dmax[breaking] = 0.9 * CZM.delta_res + 0.1 * CZM.delta_lim
+    c.lost[retouching] = True
+    c.damage[retouching] = 1.0
+    c.slip[retouching] = rng.normal(0, 2e-6, retouching.size)  # (reset at the touch)
+    c.dt[retouching] += rng.normal(0, 1e-6, retouching.size)
+    snapshot = {
+        f: getattr(c, f)[: c.n].copy() for f in ("dt", "t", "damage", "dmax", "slip", "lost")
+    }
+    from types import SimpleNamespace
+
+    hist = SimpleNamespace(n=c.n, node=c.node, seg=c.seg, w=c.w, law=c.law, **snapshot)
+    expected, _ = contact_forces_reference(m, hist, CZM, sim.law[1, 0], sim.law[1, 1])
+    sim._forces()
+    got = sim.body_fcat[:, 0] + sim.body_fcat[:, 1]
+    scale = np.abs(expected).max()
+    assert scale > 1e3
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12 * scale)
+    # the states were reached: broken now, touching again (those whose conformal gap
+    # rounded to <= 0; the others stay lost), and the rest at zero stress
+    assert (c.damage[breaking] == 1.0).all()
+    touched = retouching[c.lost[retouching] == 0]
+    assert touched.size > 10 and np.array_equal(c.slip[touched], c.dt[touched])
+    undamped = Simulation(assembly(5, 5, plates=True), ELASTIC, dt=1e-10)
+    undamped.model.body_v[:] = m.body_v
+    undamped._forces()
+    assert np.abs(undamped.body_fcat[:g, 0]).max() < 1e-9 * scale  # the zero gaps: no stress
+    assert np.abs(sim.body_fcat[:g, 0] - undamped.body_fcat[:g, 0]).max() > 1e-3 * scale
+
+
 def test_momentum_is_conserved_by_the_contact_forces():
     m = assembly(5, 5)
     sim = Simulation(m, CZM, dt=1e-9)

@@ -504,3 +504,43 @@ def test_a_run_begun_before_run_ids_resumes_and_gets_one(tmp_path):
     with h5py.File(path, "r") as h5, h5py.File(checkpoint_path(path), "r") as ck:
         assert h5.attrs["status"] == "stopped"
         assert len(h5.attrs["run_id"]) == 32 and ck.attrs["run_id"] == h5.attrs["run_id"]
+
+
+@pytest.mark.slow
+def test_a_resume_refuses_a_past_stop_and_names_a_damaged_file(tmp_path, capsys):
+    """A resume with ``stop_at`` before its checkpoint ran on to the end, called the run
+    stopped again and said nothing; a run file or checkpoint cut short gave h5py's
+    traceback; ``--resume`` with ``-o`` or ``--overwrite`` ignored them."""
+    from labquake.cli import main
+    from labquake.solver import resume
+    from labquake.solver.drivers.fault import checkpoint_path
+    from labquake.solver.output.checkpoint import checkpoint_time
+
+    scene = load_scene("demo", **{**RESTART_SCENE, "t_end": 8e-6})
+    path = simulate(scene, tmp_path / "r.nc", progress=False, stop_at=0.5e-6)
+    ckpt = checkpoint_path(path)
+    t = checkpoint_time(ckpt)
+    assert t >= 0.5e-6
+    held = {p: p.read_bytes() for p in (path, ckpt)}
+    for stop in (0.1e-6, t):
+        with pytest.raises(ValueError, match=r"stop_at is [0-9.e-]+ s, at or before the time "
+                                             r"of the checkpoint the run resumes from"):
+            resume(path, progress=False, stop_at=stop)
+    assert {p: p.read_bytes() for p in (path, ckpt)} == held
+    for argv in (["-o", str(tmp_path / "elsewhere.nc")], ["--overwrite"]):
+        assert main(["simulate", "--resume", str(path), *argv, "-q"]) == 2
+        assert "give no -o and no --overwrite" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.checkpoint.h5", "r.nc"]
+    # cut short (a full disk, a copy interrupted): named, nothing else touched
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    (cut / "r.nc").write_bytes(held[path][:3000])
+    with pytest.raises(ValueError, match=r"run file '.*r\.nc' cannot be read as HDF5 .*: it is "
+                                         r"damaged"):  # fmt: skip
+        resume(cut / "r.nc", progress=False)
+    (cut / "r.nc").write_bytes(held[path])
+    checkpoint_path(cut / "r.nc").write_bytes(held[ckpt][:5000])
+    with pytest.raises(ValueError, match=r"checkpoint '.*r\.checkpoint\.h5' cannot be read as "
+                                         r"HDF5 .*the run cannot resume from it"):  # fmt: skip
+        resume(cut / "r.nc", progress=False)
+    assert (cut / "r.nc").read_bytes() == held[path]

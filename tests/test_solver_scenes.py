@@ -218,3 +218,44 @@ def test_a_scene_file_without_a_kind_takes_the_kind_of_an_override(tmp_path):
     path = tmp_path / "nokind.toml"
     path.write_text("\n".join(lines) + "\n")
     assert load_scene(str(path), kind="sawcut") == load_scene("demo")
+
+
+def test_values_the_run_file_cannot_hold_are_refused_before_anything_is_written(tmp_path):
+    """A seed past int64 or a name with a NUL passed the scene's checks, then failed in the
+    run file's attributes after the file it replaced was truncated and its checkpoint
+    deleted."""
+    with pytest.raises(ValueError, match=r"'seed' is 18446744073709551616; expected an "
+                                         r"integer within int64"):  # fmt: skip
+        load_scene("demo", seed=2**64)
+    assert load_scene("demo", seed=2**63 - 1).seed == 2**63 - 1
+    with pytest.raises(ValueError, match=r"'name' is 'a\\x00b'; expected text without NUL "
+                                         r"characters \(one at position 1\)"):  # fmt: skip
+        load_scene("demo", name="a\x00b")
+    with pytest.raises(ValueError, match=r"'name' is '\\ud800'; expected UTF-8 text"):
+        load_scene("demo", name="\ud800")
+    # and the writer itself: an attribute it cannot store leaves the old file as it was
+    from labquake.solver.output.writer import RunWriter
+
+    old = tmp_path / "run.nc"
+    old.write_bytes(b"an earlier run")
+    with pytest.raises(ValueError, match=r"run file attribute 'seed' is 18446744073709551616"):
+        RunWriter(old, np.zeros(3), {"seed": 2**64}, {})
+    assert old.read_bytes() == b"an earlier run"
+
+
+def test_a_scene_file_s_own_faults_are_named(tmp_path):
+    """Not UTF-8: the codec's message without the file; a sawcut file without ``kind``:
+    "unknown key" and nothing on why its keys were taken for a triaxial scene's."""
+    bad = tmp_path / "latin1.toml"
+    bad.write_bytes('name = "d\xe9mo"\n'.encode("latin-1"))
+    with pytest.raises(ValueError, match=r"scene file '.*latin1\.toml' is not UTF-8 text "
+                                         r"\(byte 0xe9 at offset 9\)"):  # fmt: skip
+        load_scene(str(bad))
+    lines = [line for line in scene_to_toml(load_scene("demo")).splitlines()
+             if not line.startswith("kind")]  # fmt: skip
+    path = tmp_path / "nokind.toml"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match=r"unknown scene key '\w+' in scene file "
+                                         r"'.*nokind\.toml' \(read as a 'triaxial' scene: it "
+                                         r"has no 'kind' key\)"):  # fmt: skip
+        load_scene(str(path))

@@ -112,7 +112,7 @@ def test_more_positive_seismostats_documented_values():
     )
     fit = b_more_positive(BOOT_MAGNITUDES, 1.0, 0.1, n_bootstrap=100, seed=213)
     assert fit.std == pytest.approx(0.21440113919807524, rel=1e-12)
-    assert fit.std_bootstrap == fit.std
+    assert fit.std_bootstrap == fit.std and fit.std_method == "bootstrap"
 
 
 def test_more_positive_ignores_order_given_times_and_events_below_mc():

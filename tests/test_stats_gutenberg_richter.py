@@ -165,6 +165,15 @@ def test_fmd_and_binning_slow():
     assert np.allclose(fmd([0.93, 1.04, 1.05, 1.17, 1.26], 0.2).bins, [0.93, 1.13, 1.33])
 
 
+def test_fmd_weights_follow_their_magnitudes_past_a_nan():
+    """The NaN magnitudes were dropped and their weights not: numpy's length error."""
+    dist = fmd([1.0, np.nan, 1.1, 1.1], 0.1, weights=[1.0, 2.0, 3.0, 0.5])
+    assert np.allclose(dist.bins, [1.0, 1.1]) and np.allclose(dist.counts, [1.0, 3.5])
+    assert np.allclose(dist.cumulative, [4.5, 3.5])
+    with pytest.raises(ValueError, match=r"^fmd: weights has 2 values for 3 magnitudes"):
+        fmd([1.0, 1.1, 1.2], 0.1, weights=[1.0, 2.0])
+
+
 def test_errors_are_clear():
     m = simulate_magnitudes(100, 1.0, 1.0, 0.1, seed=1)
     with pytest.raises(ValueError, match="not binned"):

@@ -103,6 +103,14 @@ def test_frequency_magnitude_figure_draws_the_fit():
     xs, ys = fit_line.get_data()
     assert np.allclose(ys, est.n * 10 ** (-est.b * (xs - 1.0)))
     assert f"{est.b:.2f}" in fit_line.get_label()
+    # b-positive counts differences, not events: its line still starts at N(>= mc), the
+    # count it is drawn over (at est.n it sat 2.3 times below it)
+    fig = plots.plot_frequency_magnitude(m, 0.1, mc=1.0, method="positive")
+    pos = b_value(m, 1.0, 0.1, "positive")
+    line = next(ln for ln in fig.axes[0].lines if ln.get_label().startswith("b = "))
+    xs, ys = line.get_data()
+    assert pos.n < 0.6 * m.size and np.sum(m >= 0.95) == m.size
+    assert np.allclose(ys, m.size * 10 ** (-pos.b * (xs - 1.0)))
 
 
 def test_omori_and_spacetime_figures():

@@ -187,8 +187,10 @@ def czm_work(delta_n, delta_t, params):
 def czm_step_reference(dn, dt, state, params):
     """Slow, line-by-line transcription of the docs/physics.md pseudo-code: one evaluation.
 
-    ``state`` is a dict with keys ``D``, ``d_max``, ``s``, ``lost``; it is updated in place.
-    Returns ``(P_n, P_t)``.
+    ``state`` is a dict with keys ``D``, ``d_max``, ``s``, ``lost``; it is updated in place,
+    and ``state["sliding"]`` says whether the shear of a broken contact went past
+    ``P_res`` in this evaluation (its slip moved: no tangential stiffness, for the
+    dashpot's current stiffness).  Returns ``(P_n, P_t)``.
     """
     p = as_czm_params(params)
     k, p_lim, p_res = p.k, p.p_lim, p.p_res
@@ -197,6 +199,7 @@ def czm_step_reference(dn, dt, state, params):
     def clip(x, lo, hi):
         return min(max(x, lo), hi)
 
+    state["sliding"] = False
     if state["lost"]:
         if dn > 0:
             return 0.0, 0.0
@@ -220,6 +223,7 @@ def czm_step_reference(dn, dt, state, params):
     trial = k * (dt - state["s"])
     if abs(trial) > p_res:
         state["s"] = dt - math.copysign(1.0, trial) * p_res / k
+        state["sliding"] = True
     return P_n, -k * (dt - state["s"])
 
 

@@ -114,7 +114,10 @@ def contact_forces_reference(
                 "lost": bool(hist.lost[i]),
             }
             pn, pt = czm_step_reference(dn, dt, state, czm)
-            if state["lost"] or (pn == 0.0 and pt == 0.0):
+            # the dashpot's current stiffness: the state's after this update (a bond at a
+            # gap of zero has its stiffness, no stress; one broken or touching again now
+            # is elastic in shear unless this update slid it)
+            if state["lost"]:
                 kn = kt = 0.0
             elif state["D"] < 1:
                 kd = ((1 - state["D"]) * czm.p_lim + state["D"] * czm.p_res) / state["d_max"]
@@ -122,7 +125,7 @@ def contact_forces_reference(
                 kt = kd
             else:
                 kn = czm.k if (dn <= 0 or czm.k * dn < czm.p_res) else 0.0
-                kt = 0.0 if abs(czm.k * (dt - hist.slip[i])) > czm.p_res else czm.k
+                kt = 0.0 if state["sliding"] else czm.k
         elif hist.law[i] == 3:
             pn, pt, kn, kt = -tie * dn, -tie * dt, tie, tie
         else:

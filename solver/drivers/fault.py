@@ -36,6 +36,7 @@ from ..experiments import FAULT_KINDS, RUNS
 from ..experiments._common import grain_damage
 from ..integration.stages import Confinement, Loading, run_stages
 from ..output.checkpoint import (
+    checkpoint_time,
     model_hash,
     read_checkpoint,
     restore_simulation,
@@ -45,7 +46,7 @@ from ..output.checkpoint import (
 from ..output.datasets import SHEAR_MODULUS_MARBLE
 from ..output.profiles import FaultProfiles
 from ..output.stations import StationSampler, build_stations
-from ..output.writer import RunWriter
+from ..output.writer import RunFileDamaged, RunWriter, check_attrs
 from ..scenes import scene_from_toml, scene_to_toml
 from ._progress import log_interval, projection, say
 
@@ -192,10 +193,12 @@ class FaultRunner:
             # from it would cut this one back to that one's rows, so it goes first; one
             # that another run file beside it owns, RUN.h5's for RUN.nc, is that run's)
             self.run_id = uuid.uuid4().hex
+            attrs = self._attrs()
+            check_attrs(attrs)  # (before anything on disk is touched)
             _refuse_foreign_checkpoint(self.out_path)
             checkpoint_path(self.out_path).unlink(missing_ok=True)
             self.writer = RunWriter(
-                self.out_path, self.stations.x, self._attrs(), self.history_vars,
+                self.out_path, self.stations.x, attrs, self.history_vars,
                 n_grains=m.n_grains, grain_area=self.grain_area, z=self.profiles.z,
                 grain_vertex_ptr=self.vertex_ptr,
             )  # fmt: skip
@@ -523,9 +526,15 @@ def resume_fault(out_path, stop_at=None, progress: bool = True) -> Path:
     out_path = Path(out_path)
     if not out_path.is_file():
         raise FileNotFoundError(f"run file {str(out_path)!r} does not exist: nothing to resume")
-    with h5py.File(out_path, "r") as f:
-        config = f.attrs.get("config")
-        status = f.attrs.get("status", "")
+    try:
+        with h5py.File(out_path, "r") as f:
+            config = f.attrs.get("config")
+            status = f.attrs.get("status", "")
+    except OSError as exc:
+        raise RunFileDamaged(
+            f"run file {str(out_path)!r} cannot be read as HDF5 ({exc}): it is damaged "
+            "(cut short by a full disk or an interrupted copy?) or not a run file"
+        ) from None
     if config is None:
         raise ValueError(f"{str(out_path)!r} has no 'config' attribute: not a fault run file")
     config = config.decode() if isinstance(config, bytes) else str(config)
@@ -534,6 +543,16 @@ def resume_fault(out_path, stop_at=None, progress: bool = True) -> Path:
         raise ValueError(f"{str(out_path)!r} is a complete run: nothing to resume")
     scene = scene_from_toml(config, where=f"config of {str(out_path)!r}")
     check_stop_before_end(stop_at, scene.t_end)
+    if stop_at is not None:
+        path = checkpoint_path(out_path)
+        if path.is_file():  # (none: FaultRunner says so)
+            t = checkpoint_time(path)
+            if float(stop_at) <= t:
+                raise ValueError(
+                    f"stop_at is {float(stop_at)!r} s, at or before the time of the "
+                    f"checkpoint the run resumes from ({t!r} s, {str(path)!r}); expected a "
+                    "stop after it (or none)"
+                )
     runner = FaultRunner(scene, out_path, resume=True)
     runner.run_to(stop_at=stop_at, progress=progress)
     return out_path

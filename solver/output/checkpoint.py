@@ -24,8 +24,8 @@ from labquake._paths import replacing
 
 from ..contact.history import ContactHistory
 
-__all__ = ["model_hash", "read_checkpoint", "restore_simulation", "simulation_state",
-           "write_checkpoint"]  # fmt: skip
+__all__ = ["checkpoint_time", "model_hash", "read_checkpoint", "restore_simulation",
+           "simulation_state", "write_checkpoint"]  # fmt: skip
 
 _MODEL_MUTABLE = ("body_q", "body_v", "body_invm", "point_q", "point_v", "point_invm")
 _MODEL_STATIC = ("vert_body", "vert_local", "vert_point", "seg_a", "seg_b", "node_seg",
@@ -123,10 +123,28 @@ def write_checkpoint(path, state: dict, attrs: dict) -> Path:
     return path
 
 
+def _open(path):
+    """A checkpoint open for reading; one that is not HDF5 (cut short, or another file)
+    is a ``ValueError`` naming it."""
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        raise ValueError(
+            f"checkpoint {str(path)!r} cannot be read as HDF5 ({exc}): it is damaged (cut "
+            "short by a full disk or an interrupted copy?); the run cannot resume from it"
+        ) from None
+
+
+def checkpoint_time(path) -> float:
+    """The simulated time [s] a checkpoint file resumes from."""
+    with _open(path) as f:
+        return float(f["sim/time"][()])
+
+
 def read_checkpoint(path):
     """``(state, attrs)`` of a checkpoint file."""
     state = {}
-    with h5py.File(path, "r") as f:
+    with _open(path) as f:
 
         def visit(name, obj):
             if isinstance(obj, h5py.Dataset):

@@ -26,6 +26,29 @@ FAULT_VARIABLES = {
 }
 
 
+def check_attrs(attrs: dict) -> None:
+    """Refuse, before a file is opened, a root attribute the run file cannot hold: a
+    string with a NUL or not UTF-8, or a value that is not a bool, an integer within
+    int64, a float or a string (an array of them).  Found after the file was opened, it
+    would leave a truncated file in place of the one it replaces."""
+    for key, value in attrs.items():
+        if isinstance(value, str):
+            ok = "\x00" not in value
+            try:
+                value.encode("utf-8")
+            except UnicodeEncodeError:
+                ok = False
+        else:
+            try:
+                ok = np.asarray(value).dtype.kind in "biuf"
+            except (OverflowError, ValueError, TypeError):
+                ok = False
+        if not ok:
+            raise ValueError(f"run file attribute {key!r} is {value!r}; expected a bool, an "
+                             "integer within int64, a float or UTF-8 text without NUL "
+                             "characters")  # fmt: skip
+
+
 class RunFileDamaged(ValueError):
     """A stopped run file lacks rows its checkpoint relies on: it cannot be resumed."""
 
@@ -147,6 +170,7 @@ class RunWriter:
         elif compression is not None:
             raise ValueError(f"compression is {compression!r}; expected 'gzip', 'lzf' or None")
         rows_opts = opts if compress_rows else {}
+        check_attrs(attrs)
         self._file = h5netcdf.File(self.path, "w")
         f = self._file
         n = int(np.asarray(x).size)

@@ -87,8 +87,13 @@ def load_scene(name_or_path, **overrides):
                 f"scene {name!r} is neither a bundled scene {bundled_scenes()} nor a file"
                 + (f"; did you mean {near[0]!r}?" if near else "")
             )
-        text = path.read_text()
         where = f"scene file {str(path)!r}"
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{where} is not UTF-8 text (byte {exc.object[exc.start]:#04x} "
+                             f"at offset {exc.start}); expected a TOML file, which is UTF-8"
+                             ) from None  # fmt: skip
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -99,6 +104,9 @@ def load_scene(name_or_path, **overrides):
         raise ValueError(f"override kind={kind!r}: {where} is a {data['kind']!r} scene, "
                          "whose keys are another kind's; choose a scene of that kind "
                          f"instead (bundled: {bundled_scenes()})")  # fmt: skip
+    if "kind" not in data and "kind" not in overrides:
+        # (an unknown key is then most likely another kind's)
+        where = f"{where} (read as a 'triaxial' scene: it has no 'kind' key)"
     check_keys(cls, data, where)
     check_keys(cls, overrides, "overrides")
     if cls in (SawcutScene, ShearScene) and _positive(overrides.get("grain_size")):

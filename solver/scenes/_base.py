@@ -58,13 +58,32 @@ def coerce_fields(obj) -> None:
                     or not float(value).is_integer()):  # fmt: skip
                 raise ValueError(f"scene key {f.name!r} is {value!r}; expected an integer")
             value = int(value)
+            if not -(2**63) <= value < 2**63:
+                # (every integer key is a count, a size or a seed, kept as int64 in the
+                # arrays and the run file's attributes)
+                raise ValueError(f"scene key {f.name!r} is {value!r}; expected an integer "
+                                 "within int64 (|value| < 2**63)")  # fmt: skip
         elif base is bool:
             if not isinstance(value, bool):
                 raise ValueError(f"scene key {f.name!r} is {value!r}; expected true or false")
         elif base is str:
             if not isinstance(value, str):
                 raise ValueError(f"scene key {f.name!r} is {value!r}; expected a string")
+            _check_text(f.name, value)
         object.__setattr__(obj, f.name, value)
+
+
+def _check_text(name: str, value: str) -> None:
+    """A string key as the run file's attributes can hold it: UTF-8 text without NUL
+    characters (HDF5's strings end at one)."""
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError as exc:
+        raise ValueError(f"scene key {name!r} is {value!r}; expected UTF-8 text (character "
+                         f"{exc.start} cannot be encoded)") from None  # fmt: skip
+    if "\x00" in value:
+        raise ValueError(f"scene key {name!r} is {value!r}; expected text without NUL "
+                         f"characters (one at position {value.index(chr(0))})")  # fmt: skip
 
 
 def check_ranges(obj, positive=(), nonnegative=(), optional_positive=(), unit_interval=()):

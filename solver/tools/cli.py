@@ -80,6 +80,9 @@ def _check_simulate(args) -> None:
         if args.scene is not None or args.set or args.device is not None:
             raise ValueError("--resume continues a run file's own scene: give no SCENE, "
                              "no --set and no --device")  # fmt: skip
+        if args.output is not None or args.overwrite:
+            raise ValueError("--resume continues the run file it names, in place: give no "
+                             "-o and no --overwrite")  # fmt: skip
         if not Path(args.resume).is_file():
             raise FileNotFoundError(f"run file {str(args.resume)!r} does not exist: nothing "
                                     "to resume")  # fmt: skip
