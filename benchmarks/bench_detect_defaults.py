@@ -37,7 +37,7 @@ import time
 import numpy as np
 
 from labquake.catalog import detect_events
-from labquake.catalog.catalogue import loading_start
+from labquake.catalog.catalogue import DETECTION_DEFAULTS, loading_start
 from labquake.catalog.noise import noise_floor
 from labquake.catalog.synthetic import Rupture, match_events, render
 from labquake.data_schema import open_run
@@ -162,14 +162,20 @@ def main(argv=None):
             cells.append(f"{value:g}: {f:.3f}")
         print(f"  {k:>20}  " + "   ".join(cells))
     # among the ties (equal train F1), the one the module's defaults name
-    chosen = {"noise_sigmas": 6.0, "min_duration_samples": 3, "min_stations": 3,
-              "off_fraction": 1.0}  # fmt: skip
+    chosen = {k: float(getattr(DETECTION_DEFAULTS, k)) for k in keys}
     best = next((r[1] for r in rows if r[1] == chosen and r[0] >= rows[0][0] - 1e-12),
                 rows[0][1])
+    train = next((r[0] for r in rows if r[1] == chosen), math.nan)
+    print(f"the defaults {chosen}: train F1 {train:.3f}"
+          + (" (the best)" if best == chosen else f"; the best: {best}"))  # fmt: skip
     today = {"noise_sigmas": 0.0, "min_duration_samples": 1, "min_stations": 1,
              "off_fraction": 1.0}  # fmt: skip
-    out = {"noise": {"median": nf.median, "sigma": nf.sigma}, "best": best, "test": {}}
-    for name, params in (("best", best), ("5 V_load alone (before)", today)):
+    out = {"noise": {"median": nf.median, "sigma": nf.sigma}, "best": best,
+           "defaults": chosen, "test": {}}  # fmt: skip
+    scored = [("best", best), ("5 V_load alone (before)", today)]
+    if best != chosen:
+        scored.insert(1, ("defaults", chosen))
+    for name, params in scored:
         f = [score(detect(sets[s][0], params, rec, nf), sets[s][1], rec) for s in TEST]
         med = np.median(np.array(f), axis=0)
         lo, hi = np.min([r[0] for r in f]), np.max([r[0] for r in f])
