@@ -54,6 +54,21 @@ def test_conformal_assembly_starts_bonded_and_force_free():
         Simulation(assembly(2, 2), CZM, dt=1e-10, czm_weighting="half")
 
 
+def _reference_and_kernel(sim):
+    """The body forces of the slow reference on the contacts' state as it is, then the
+    kernel's (contact and plate categories), which update the state."""
+    from types import SimpleNamespace
+
+    m, c = sim.model, sim.contacts
+    snapshot = {
+        f: getattr(c, f)[: c.n].copy() for f in ("dt", "t", "damage", "dmax", "slip", "lost")
+    }
+    hist = SimpleNamespace(n=c.n, node=c.node, seg=c.seg, w=c.w, law=c.law, **snapshot)
+    expected, _ = contact_forces_reference(m, hist, CZM, sim.law[1, 0], sim.law[1, 1])
+    sim._forces()
+    return expected, sim.body_fcat[:, 0] + sim.body_fcat[:, 1]
+
+
 def test_force_kernel_matches_the_reference():
     m = assembly(5, 5, plates=True)
     sim = Simulation(m, CZM, dt=1e-10)
@@ -66,15 +81,7 @@ def test_force_kernel_matches_the_reference():
     m.body_v[:g] = rng.normal(0, 0.05, (g, 3)) * [1, 1, 1 / D]
     c = sim.contacts
     c.dt[: c.n] += rng.normal(0, 0.5e-6, c.n)
-    snapshot = {
-        f: getattr(c, f)[: c.n].copy() for f in ("dt", "t", "damage", "dmax", "slip", "lost")
-    }
-    from types import SimpleNamespace
-
-    hist = SimpleNamespace(n=c.n, node=c.node, seg=c.seg, w=c.w, law=c.law, **snapshot)
-    expected, _ = contact_forces_reference(m, hist, CZM, sim.law[1, 0], sim.law[1, 1])
-    sim._forces()
-    got = sim.body_fcat[:, 0] + sim.body_fcat[:, 1]
+    expected, got = _reference_and_kernel(sim)
     scale = np.abs(expected).max()
     assert scale > 1e3  # the state carries real forces
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12 * scale)
@@ -104,15 +111,7 @@ def test_force_kernel_matches_the_reference_at_rupture_retouch_and_zero_gap():
     c.damage[retouching] = 1.0
     c.slip[retouching] = rng.normal(0, 2e-6, retouching.size)  # (reset at the touch)
     c.dt[retouching] += rng.normal(0, 1e-6, retouching.size)
-    snapshot = {
-        f: getattr(c, f)[: c.n].copy() for f in ("dt", "t", "damage", "dmax", "slip", "lost")
-    }
-    from types import SimpleNamespace
-
-    hist = SimpleNamespace(n=c.n, node=c.node, seg=c.seg, w=c.w, law=c.law, **snapshot)
-    expected, _ = contact_forces_reference(m, hist, CZM, sim.law[1, 0], sim.law[1, 1])
-    sim._forces()
-    got = sim.body_fcat[:, 0] + sim.body_fcat[:, 1]
+    expected, got = _reference_and_kernel(sim)
     scale = np.abs(expected).max()
     assert scale > 1e3
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12 * scale)
