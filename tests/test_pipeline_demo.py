@@ -1,10 +1,10 @@
 """`labquake run` on the simulated demo, shortened: files, catalogue, figures, summary.
 
-The full demo's numbers (145 us: 6 events, 4 over the whole fault, first friction peak 0.36
-then stick-slip at 0.28-0.41, 18 % of the bonds broken) take about three minutes and are
-quoted in README; the opt-in tests below check them, and this test runs the same pipeline
-on the first 40 us (settling and the first third of the elastic loading) and checks what
-that stretch must show.
+The full demo's numbers (145 us: 11 events, 3 over the whole fault, first friction peak 0.39
+then 0.32-0.47, 19 % of the bonds broken) take about two minutes and are quoted in README;
+the opt-in tests below check them, and this test runs the same pipeline on the first 40 us
+(settling and the first third of the elastic loading) and checks what that stretch must
+show.
 """
 
 import numpy as np
