@@ -331,13 +331,24 @@ def _toml_diff(a: str, b: str) -> list:
     return [k for k in sorted(set(da) | set(db)) if da.get(k) != db.get(k)]
 
 
+# what a sweep writes beside its runs (and campaign.toml)
+SWEEP_OUTPUTS = ("summary.csv", "catalog.csv", "catalog.xml", "statistics.csv", "report")
+
+
 def _check_campaign(out: Path, campaign, overwrite: bool) -> bool:
     """The folder's campaign, where it has one, is this one (what it says, not its
     spelling), or ``overwrite``; returns whether the folder holds another campaign (which
     ``overwrite`` replaces)."""
     saved = out / "campaign.toml"
     if not saved.is_file():
-        return False
+        found = [name for name in SWEEP_OUTPUTS if (out / name).exists()]
+        if found and not overwrite:
+            raise FileExistsError(
+                f"{str(out)!r} holds {found} but no campaign.toml: files a sweep would "
+                "replace, made by something else; sweep into another folder, or pass "
+                "--overwrite to replace them"
+            )
+        return bool(found)
     text = saved.read_text(encoding="utf-8")
     try:
         differs = _toml_diff(text, campaign.text)
@@ -726,8 +737,10 @@ def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
                 workers = max(1, sum(client.nthreads().values()))
                 print(_projection_line(scenes, todo, len(campaign.runs), workers),
                       file=sys.stderr, flush=True)  # fmt: skip
-            if replaced:  # (the other campaign's report describes other runs)
+            if replaced:  # (the other campaign's files describe other runs)
                 _clear_report(out)
+                for name in ("catalog.csv", "catalog.xml", "statistics.csv"):
+                    (out / name).unlink(missing_ok=True)
             (out / "campaign.toml").write_text(campaign.text, encoding="utf-8")
             results: dict = {}
             try:
@@ -741,6 +754,8 @@ def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
             catalogue, statistics = _combine(campaign, out, summary)
             if report:
                 _report(out, summary)
+            elif any(r.get("action") != "skipped" for r in results.values()):
+                _clear_report(out)  # (runs done now: an earlier report describes others)
     finally:
         _close(client, cluster, owned)
     return SweepResult(out, summary, catalogue, statistics, time.perf_counter() - t_start, n)
@@ -885,6 +900,17 @@ def _summary(campaign: Campaign, out: Path, results: dict):
         row["run_file"] = str(Path("runs") / run.run_id / "run.nc")
         rows.append(row)
     summary = pd.DataFrame(rows)
+    for k in keys:  # (a key some runs do not give: integers stay integers, not floats)
+        given = [v for run in campaign.runs if (v := run.overrides.get(k)) is not None]
+        if len(given) == len(campaign.runs) or not given:
+            continue
+        column = k if k not in SUMMARY_COLUMNS else f"scene.{k}"
+        if all(isinstance(v, bool) for v in given):
+            summary[column] = pd.array([run.overrides.get(k) for run in campaign.runs],
+                                       dtype="boolean")  # fmt: skip
+        elif all(isinstance(v, int) and not isinstance(v, bool) for v in given):
+            summary[column] = pd.array([run.overrides.get(k) for run in campaign.runs],
+                                       dtype="Int64")  # fmt: skip
     summary.to_csv(out / "summary.csv", index=False, lineterminator="\n")
     return summary
 
@@ -966,10 +992,12 @@ def _combine(campaign: Campaign, out: Path, summary):
     new_id = {(r, e): i for i, (r, e) in enumerate(zip(cat["_run"], cat["run_event_id"],
                                                       strict=True))}  # fmt: skip
     cat["event_id"] = np.arange(len(cat), dtype=np.int64)
-    if "parent_id" in cat:
-        pairs = zip(cat["_run"], cat["parent_id"], strict=True)
-        parents = [new_id.get((r, p), -1) if p >= 0 else -1 for r, p in pairs]
-        cat["parent_id"] = np.array(parents, dtype=np.int64)
+    for name in ("parent_id", "nearest_id"):  # (both name an event of the same run)
+        if name in cat:
+            ids = cat[name].fillna(-1).astype(np.int64)  # (a run of one event has none)
+            pairs = zip(cat["_run"], ids, strict=True)
+            cat[name] = np.array([new_id.get((r, p), -1) if p >= 0 else -1 for r, p in pairs],
+                                 dtype=np.int64)  # fmt: skip
     if "family_id" in cat:
         fam = pd.Series(list(zip(cat["_run"], cat["family_id"], strict=True)), dtype=object)
         order = {f: i for i, f in enumerate(sorted(set(fam)))}

@@ -645,3 +645,71 @@ def test_the_broad_phase_of_a_blown_up_state_finds_nothing_instead_of_failing(pe
     node = sim.node_pos.copy()
     node[5] = (np.inf, 0.0)
     assert pairs(sim.vert_pos, node) == {(n, s) for n, s in whole if n != 5}
+
+
+def _small_shear():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    import _cuda_contact_check as check
+
+    return check._small_shear()
+
+
+def test_station_buffers_left_full_are_refused_not_written_past():
+    """A sampler whose ``on_full`` does not empty it (the default does nothing) had the
+    next samples written past the buffers' end: memory overwritten, then an IndexError
+    with a garbage size.  Now the run stops there, saying what ``on_full`` must do."""
+    from labquake.solver.output.stations import StationSampler, build_stations
+
+    run = _small_shear()
+    sim, m = run.sim, run.model
+    stations = build_stations(m, run.lower, run.upper, run.geometry["origin"], 0.0,
+                              run.spec.grain_size)  # fmt: skip
+    sim.sampler = StationSampler(stations, 1, float(m.period), 4)
+    with pytest.raises(ValueError, match=r"the station buffers are full \(4 rows\) and their "
+                                         r"on_full left them so"):  # fmt: skip
+        sim.run(6)
+    assert sim.sampler.count[0] == 4 and sim.steps == 4
+    with pytest.raises(ValueError, match="station buffers are full"):
+        sim.run(1)  # full already: refused before any step
+    assert sim.steps == 4
+    sim.sampler.on_full = lambda: sim.sampler.count.__setitem__(0, 0)
+    sim.run(6)
+    assert sim.steps == 10 and sim.sampler.count[0] == 2
+
+
+def test_a_position_that_is_not_finite_stops_the_run_at_once_naming_it():
+    """``max(m, d)`` dropped a NaN displacement, so no rebuild and no check came: the NaN
+    spread to every body before the history row a thousand steps later said "non-finite"
+    without naming one."""
+    from labquake.solver.integration.dynamics import NonFiniteState
+
+    m = assembly(4, 4, seed=2)
+    sim = Simulation(m, CZM, dt=1e-10)
+    perturb(m, 0.05, seed=5)
+    sim.run(5)
+    m.body_q[7, 0] = np.nan
+    with pytest.raises(NonFiniteState, match=r"non-finite positions at t = .* \(step 6\): "
+                                             r"\d+ bodies \(first \[.*7.*\]\).*lower the "
+                                             r"scene's time_step"):  # fmt: skip
+        sim.run(500)
+    assert sim.steps == 6  # the step that met it, not 500
+    from labquake.solver.integration._dynamics_kernels import larger_displacement
+
+    assert np.isnan(larger_displacement(1.0, np.nan)) and np.isnan(larger_displacement(np.nan, 1.0))
+    assert larger_displacement(1.0, 2.0) == 2.0
+
+
+def test_a_body_thrown_far_out_is_named_before_the_search_grid_takes_the_memory():
+    """One grain at 100 m made the broad phase's cell grid ~1e13 cells: a MemoryError
+    naming nothing (at 1 m, 2.7 GB)."""
+    m = assembly(4, 4, seed=2)
+    sim = Simulation(m, CZM, dt=1e-10)
+    m.body_q[3, :2] += 100.0
+    sim._update_points()
+    with pytest.raises(RuntimeError, match=r"the contact search's grid would have [0-9.e+]+ "
+                                           r"cells .*vertex \d+ \(body 3\) is at \(100, 100\) "
+                                           r"m"):  # fmt: skip
+        sim._rebuild()

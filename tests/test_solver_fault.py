@@ -260,6 +260,8 @@ def test_fault_run_file_follows_the_contract(short_run):
                 "seed"):  # fmt: skip
         assert key in ds.attrs
     assert ds.attrs["loading_velocity"] == scene.plate_velocity
+    # every contact followed: no walk cut short, no live contact left out by a rebuild
+    assert ds.attrs["stuck_walks"] == 0 and ds.attrs["dropped_live"] == 0
     for name in ("slip_rate", "slip", "shear_stress", "normal_stress"):
         assert ds[name].dims == ("time", "x") and np.isfinite(ds[name].values).all()
     h = open_run(path, group="history")
@@ -325,6 +327,28 @@ def test_stopped_and_resumed_run_is_bitwise_the_uninterrupted_one(
     assert xr.open_dataset(path, engine="h5netcdf").attrs["status"] == "stopped"
     resume(path, progress=False)
     assert xr.open_dataset(path, engine="h5netcdf").attrs["status"] == "complete"
+    same_run_files(uninterrupted, path)
+
+
+@pytest.mark.slow
+def test_rows_written_in_small_blocks_are_the_same_file(uninterrupted, tmp_path, monkeypatch,
+                                                        same_run_files):  # fmt: skip
+    """The history rows waited in Python lists for the next snapshot (memory growing with
+    the snapshot interval); they are now written a block at a time, as the fault rows.
+    Blocks of 3 rows instead of 256 give the same file."""
+    from labquake.solver.drivers.fault import FaultRunner
+
+    monkeypatch.setattr(FaultRunner, "HISTORY_BLOCK", 3)
+    rows = []
+    append = FaultRunner._record
+
+    def record(self, *args, **kwargs):
+        append(self, *args, **kwargs)
+        rows.append(len(self.hist_rows["time"]))
+
+    monkeypatch.setattr(FaultRunner, "_record", record)
+    path = simulate(load_scene("demo", **RESTART_SCENE), tmp_path / "blocks.nc", progress=False)
+    assert len(rows) >= 10 and max(rows) < 3
     same_run_files(uninterrupted, path)
 
 

@@ -473,3 +473,67 @@ def test_a_sweep_without_a_report_leaves_no_earlier_one_behind(tmp_path, monkeyp
     _report(tmp_path, pd.DataFrame({"run_id": ["seed=2"], "status": ["complete"]}))
     assert sorted(p.name for p in report.iterdir()) == ["error.txt", "notes.txt"]
     assert "no figure today" in (report / "error.txt").read_text()
+
+
+def test_the_combined_catalogue_points_each_event_at_its_own_run_s_events(tmp_path):
+    """``nearest_id`` (the event's nearest earlier neighbour, an ``event_id`` of its run)
+    was copied unchanged into ``catalog.csv``, where it named another run's event: 140 of
+    148 events on two synthetic catalogues."""
+    from labquake.catalog import cluster_events
+    from labquake.catalog.synthetic import gr_sequence
+    from labquake.data_schema import write_catalog
+    from labquake.sweep import _combine
+
+    campaign = load_campaign('scene = "demo"\n[grid]\nseed = [0, 1]\n', text=True)
+    per_run = {}
+    for k, run in enumerate(campaign.runs):
+        _, truth = gr_sequence(n_mainshocks=6, seed=k)
+        events = cluster_events(truth)
+        per_run[run.run_id] = events
+        (tmp_path / "runs" / run.run_id).mkdir(parents=True)
+        write_catalog(events, tmp_path / "runs" / run.run_id / "events.csv")
+    summary = pd.DataFrame({"run_id": list(per_run), "status": ["complete"] * 2})
+    cat, _ = _combine(campaign, tmp_path, summary)
+    assert len(cat) == sum(len(e) for e in per_run.values()) > 20
+    key = {(r, e): i for i, r, e in zip(cat.event_id, cat.run_id, cat.run_event_id,
+                                        strict=True)}  # fmt: skip
+    checked = 0
+    for row in cat.itertuples():
+        own = per_run[row.run_id].set_index("event_id").loc[row.run_event_id]
+        for name in ("nearest_id", "parent_id"):
+            want = int(own[name])
+            got = int(getattr(row, name))
+            assert got == (key[(row.run_id, want)] if want >= 0 else -1), (name, row)
+            checked += want >= 0
+    assert checked > 20
+
+
+def test_files_a_sweep_would_replace_in_a_folder_without_its_campaign_are_refused(tmp_path):
+    """A folder holding a summary.csv or catalog.csv but no campaign.toml had them
+    replaced without --overwrite (and an earlier report deleted)."""
+    from labquake.sweep import _check_campaign
+
+    campaign = load_campaign(_campaign(tmp_path, TINY))
+    out = tmp_path / "out"
+    out.mkdir()
+    assert _check_campaign(out, campaign, overwrite=False) is False  # empty: nothing to lose
+    (out / "summary.csv").write_text("my notes\n")
+    with pytest.raises(FileExistsError, match=r"holds \['summary.csv'\] but no campaign.toml"):
+        sweep(campaign, out, n_workers=1, progress=False)
+    assert sorted(p.name for p in out.iterdir()) == ["summary.csv"]
+    assert (out / "summary.csv").read_text() == "my notes\n"
+    assert _check_campaign(out, campaign, overwrite=True) is True
+
+
+def test_a_key_some_runs_leave_out_keeps_its_integers_in_the_summary(tmp_path):
+    """pandas filled the missing values with NaN and made the column float: a seed of
+    123456789012345678 was written 1.2345678901234568e+17."""
+    from labquake.sweep import _summary
+
+    campaign = load_campaign('scene = "demo"\n[[runs]]\nseed = 123456789012345678\n'
+                             '[[runs]]\nsigma3 = 9e7\n[[runs]]\nseed = 2\nsigma3 = 45e6\n',
+                             text=True)  # fmt: skip
+    _summary(campaign, tmp_path, {})
+    back = pd.read_csv(tmp_path / "summary.csv", dtype={"seed": "Int64"})
+    assert back["seed"].tolist()[::2] == [123456789012345678, 2] and back["seed"].isna()[1]
+    assert "123456789012345678," in (tmp_path / "summary.csv").read_text()

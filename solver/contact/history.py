@@ -36,7 +36,46 @@ from ._kernels import (  # (the law codes also for callers that import them from
 # fill many small cells)
 BROAD_CELL = 0.8
 
-__all__ = ["ContactHistory", "count_missing", "live_contacts", "rebuild_contacts"]
+# cells of the broad phase's grid above which a rebuild is refused: its two counts of 8
+# bytes a cell would take 4 GiB (a 20 x 40 mm sample in 8 um cells has 1.25e7)
+MAX_SEARCH_CELLS = 2**28
+
+__all__ = ["ContactHistory", "check_search_box", "count_missing", "live_contacts",
+           "rebuild_contacts"]  # fmt: skip
+
+
+def check_search_box(vert_pos, model, margin: float, cell: float) -> None:
+    """Refuse a broad-phase grid of more than :data:`MAX_SEARCH_CELLS` cells over the
+    finite vertices' box: a body thrown far out of the sample (a run blowing up) makes it
+    grow with the square of its distance, into a ``MemoryError`` that names nothing.
+
+    Raises
+    ------
+    RuntimeError
+        Naming the box, the vertex farthest from the vertices' median and its body.
+    """
+    finite = np.isfinite(vert_pos).all(axis=1)
+    if not finite.any():
+        return
+    period = float(model.period)
+    p = vert_pos[finite]
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    nx = max(int(period / cell), 1) if period > 0.0 else (hi[0] - lo[0] + 2 * margin) / cell + 1
+    ny = (hi[1] - lo[1] + 2 * margin) / cell + 1
+    if nx * ny <= MAX_SEARCH_CELLS:
+        return
+    far = np.hypot(*(p - np.median(p, axis=0)).T)
+    k = int(np.argmax(far))
+    v = int(np.flatnonzero(finite)[k])
+    body = int(model.vert_body[v])
+    owner = f"body {body}" if body >= 0 else f"point {int(model.vert_point[v])}"
+    raise RuntimeError(
+        f"the contact search's grid would have {nx * ny:.3g} cells over "
+        f"{hi[0] - lo[0]:.3g} x {hi[1] - lo[1]:.3g} m (cells of {cell:.3g} m): vertex {v} "
+        f"({owner}) is at ({p[k, 0]:.3g}, {p[k, 1]:.3g}) m, {far[k]:.3g} m "
+        "from the vertices' median; a body thrown out of the sample, the run blowing up: "
+        "lower the scene's time_step"
+    )
 
 
 @dataclass
@@ -237,6 +276,8 @@ def rebuild_contacts(
     else:
         cap = candidate_capacity or max(hist.capacity, 4 * model.node_body.size)
     reallocations = 0
+    cell = max(margin, BROAD_CELL * model.grain_size)
+    check_search_box(vert_pos, model, margin, cell)
     while True:
         if reuse and scratch and scratch[0].shape[0] >= cap:
             out_node, out_body, out_seg, out_t, out_shift = scratch
@@ -250,7 +291,7 @@ def rebuild_contacts(
                 scratch[:] = [out_node, out_body, out_seg, out_t, out_shift]
         args = (
             node_pos, model.node_body, vert_pos, model.seg_a, model.seg_b, model.seg_body,
-            margin, max(margin, BROAD_CELL * model.grain_size), out_node, out_body, out_seg, out_t,
+            margin, cell, out_node, out_body, out_seg, out_t,
             out_shift, float(model.period),
         )  # fmt: skip
         found = broad_phase_parallel(*args, n_jobs) if n_jobs > 1 else broad_phase(*args)

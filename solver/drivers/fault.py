@@ -123,6 +123,7 @@ class FaultRunner:
     it (to the end or to ``stop_at``)."""
 
     BLOCK = 256  # fault rows buffered between appends
+    HISTORY_BLOCK = 256  # history rows buffered between appends
     LOG_INTERVAL = 30.0  # [s] of wall time between progress lines off a terminal
 
     def __init__(self, scene, out_path, resume: bool = False):
@@ -293,13 +294,22 @@ class FaultRunner:
             )
         for key, v in values.items():
             self.hist_rows[key].append(v)
+        if len(self.hist_rows["time"]) >= self.HISTORY_BLOCK:  # (memory flat)
+            self._flush_history()
 
-    def _flush_all(self, status):
-        self._flush_fault()
+    def _flush_history(self):
         if self.hist_rows["time"]:
             self.writer.append_history(self.hist_rows["time"], self.hist_rows)
             for v in self.hist_rows.values():
                 v.clear()
+
+    def _flush_all(self, status):
+        self._flush_fault()
+        self._flush_history()
+        # the contacts the steps could not follow, for the record (counted since t = 0:
+        # a checkpoint carries them)
+        for key in ("stuck_walks", "dropped_live"):
+            self.writer._file.attrs[key] = int(getattr(self.sim, key))
         self.writer.flush(status)
 
     def _snapshot(self):
@@ -498,10 +508,26 @@ class FaultRunner:
             return "stopped"
         self._flush_all("complete")
         self.writer.close("complete")
+        self._warn_lost_contacts()
         if self.show_progress:
             log.info("%s: %d steps in %.1f s", self.scene.name, self.sim.steps,
                      wallclock.perf_counter() - t_wall)  # fmt: skip
         return "complete"
+
+
+    def _warn_lost_contacts(self):
+        """Say what the run's contacts could not follow (the run file's ``stuck_walks``
+        and ``dropped_live``): their forces were wrong for a step or more."""
+        stuck, dropped = int(self.sim.stuck_walks), int(self.sim.dropped_live)
+        if stuck or dropped:
+            warnings.warn(
+                f"{self.scene.name}: {stuck} contact updates stopped their segment walk "
+                f"after 64 segments (a node faster than the walk: its force that step was "
+                f"its old segment's) and {dropped} live contacts were left out by a "
+                "rebuild (their forces lost); the run file records both (attributes "
+                "'stuck_walks' and 'dropped_live'); a smaller time_step lowers both",
+                UserWarning, stacklevel=3,
+            )  # fmt: skip
 
 
 def run_fault(scene, out_path, progress: bool = True, stop_at=None) -> Path:

@@ -82,7 +82,7 @@ from ._dynamics_kernels import (
     strip_force,
     update_corner_bounds,
 )
-from ._station_kernels import frame_of_moments, sample_station
+from ._station_kernels import check_emptied, frame_of_moments, sample_station
 
 __all__ = ["DeviceForces", "DeviceStepper", "owner_incidence"]
 
@@ -952,7 +952,7 @@ def _check_moved(halt, moved, n, limit, step):
         width //= 2
     if t == 0:
         halt[2] = best[0]
-        if best[0] > limit:
+        if not best[0] <= limit:  # (or NaN: the host names it)
             halt[1] = step
             halt[0] = 1.0
 
@@ -1041,6 +1041,7 @@ class DeviceStepper:
         rebuild_distance = sim.rebuild_distance
         d = self._upload(invm2, out, sampler)
         done = 0
+        blown = False
         try:
             while done < n_steps:
                 steps, moved = self._steps(d, n_steps - done, done, sim.steps, sim.time,
@@ -1050,6 +1051,9 @@ class DeviceStepper:
                 sim.time += steps * sim.dt
                 if sampler.full():
                     self._empty_stations(d, sampler)
+                if moved != moved:  # (named below, from the state the host gets back)
+                    blown = True
+                    break
                 if d.dropped_gap is not None and 2.0 * moved >= d.dropped_gap:
                     late = self.rebuilder.touching_dropped(self.forces.node_pos,
                                                            self.forces.vert_pos)  # fmt: skip
@@ -1060,6 +1064,8 @@ class DeviceStepper:
             # (also when a check raises: the host then holds the state it raised at, as
             # on the CPU)
             self._download(d, sampler, record_energy, out)
+        if blown:
+            raise sim.non_finite_error()
         return out if record_energy else None
 
     def _upload(self, invm2, out, sampler):
@@ -1156,6 +1162,7 @@ class DeviceStepper:
         for i in range(14, 22):
             arrays[i][...] = d.sampler[i].copy_to_host()
         sampler.on_full()
+        check_emptied(sampler)
         d.sampler[_BUF_COUNT].copy_to_device(arrays[_BUF_COUNT])
 
     # -- the steps between two rebuilds ---------------------------------------------------

@@ -576,7 +576,9 @@ def max_displacement(body_q, body_q_ref, body_radius, point_q, point_q_ref):
     a body's translation plus |rotation| times its radius, a point's translation."""
     m = _displacement_range(_ZERO, body_q.shape[0], body_q, body_q_ref, body_radius)
     no_radius = np.zeros(0)
-    return max(m, _displacement_range(_ZERO, point_q.shape[0], point_q, point_q_ref, no_radius))
+    return larger_displacement(
+        m, _displacement_range(_ZERO, point_q.shape[0], point_q, point_q_ref, no_radius)
+    )
 
 
 @njit(cache=True)
@@ -684,8 +686,18 @@ def _displacement_range(r0, r1, q, q_ref, radius):
         d = math.hypot(q[i, 0] - q_ref[i, 0], q[i, 1] - q_ref[i, 1])
         if radius.shape[0] > 0:
             d += abs(q[i, 2] - q_ref[i, 2]) * radius[i]
-        m = max(m, d)
+        if not d <= m:  # (max(m, d) would keep m against a NaN)
+            if d != d:
+                return d  # a position that is not finite: the caller stops on it
+            m = d
     return m
+
+
+@njit(cache=True, inline="always")
+def larger_displacement(a, b):
+    """The larger of two displacements, NaN if either is (numpy's ``max``; the builtin
+    keeps its first argument against a NaN)."""
+    return a if (a != a or a >= b) else b
 
 
 @njit(cache=True, parallel=True)
@@ -704,7 +716,10 @@ def _max_displacement_threaded(body_q, body_q_ref, body_radius, point_q, point_q
             k = job - n_jobs
             out[job] = _displacement_range(k * npt // n_jobs, (k + 1) * npt // n_jobs,
                                            point_q, point_q_ref, no_radius)  # fmt: skip
-    return out.max()
+    m = 0.0
+    for job in range(2 * n_jobs):
+        m = larger_displacement(m, out[job])
+    return m
 
 
 # work accumulator of each force category (-1: the external one, booked apart)
@@ -1010,7 +1025,7 @@ def run_steps(
                                                point_q_ref, parallel)  # fmt: skip
         else:
             moved = max_displacement(body_q, body_q_ref, body_radius, point_q, point_q_ref)
-        if moved > rebuild_distance:
+        if not moved <= rebuild_distance:  # (or NaN: the caller names it)
             done_steps = step + 1
             break
     if swapped:

@@ -7,7 +7,7 @@ from numba import njit
 
 from ..continuum._kernels import triangle_stress
 
-__all__ = ["fault_frame", "frame_of_moments", "sample_station", "sample_stations"]
+__all__ = ["check_emptied", "fault_frame", "frame_of_moments", "sample_station", "sample_stations"]
 
 
 # _nrt=False: no reference counting of the arrays handed to the inlined station sample for
@@ -143,3 +143,15 @@ def sample_station(
     out_normal[k] = sn
     out_shear[k] = st
     return st, sn
+
+
+def check_emptied(sampler) -> None:
+    """Refuse to step on with station buffers that their ``on_full`` left full: the next
+    sample would be written past their last row."""
+    if sampler.full():
+        raise ValueError(
+            f"the station buffers are full ({sampler.capacity} rows) and their on_full "
+            "left them so: the next sample would be written past their end; give the "
+            "StationSampler an on_full that takes the rows out and sets count[0] = 0 (as "
+            "the fault runner's does)"
+        )

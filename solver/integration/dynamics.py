@@ -46,12 +46,17 @@ from ..contact.czm import CZMParams
 from ..contact.history import ContactHistory, count_missing, live_contacts, rebuild_contacts
 from ..continuum._kernels import fem_row_sums
 from . import _dynamics_kernels as K
+from ._station_kernels import check_emptied
 
 __all__ = ["Simulation", "TimeStepError"]
 
 
 class TimeStepError(ValueError):
     """A time step above the critical step of the current contacts was requested."""
+
+
+class NonFiniteState(RuntimeError):
+    """A body's or a point's position is no longer finite: the run blew up."""
 
 
 # contacts from which the contact kernel runs on numba's threads by default (about 3000
@@ -874,8 +879,11 @@ class Simulation:
             With ``record_energy``: kinetic, elastic CZM, elastic frictional-contact and
             strip strain energy after each step [J/m].
         """
+        sampler = self.sampler if self.sampler is not None else _NO_SAMPLER
+        if sampler.full():  # (full already: emptied first, or the kernel writes past them)
+            sampler.on_full()
+            check_emptied(sampler)
         if self._device == "cuda":
-            sampler = self.sampler if self.sampler is not None else _NO_SAMPLER
             return self._device_stepper().run(n_steps, record_energy, sampler)
         m = self.model
         out = np.zeros((n_steps if record_energy else 0, 4))
@@ -883,7 +891,6 @@ class Simulation:
         invm2[self.point_hold] = 0.0
         rebuild_distance = self.rebuild_distance
         done = 0
-        sampler = self.sampler if self.sampler is not None else _NO_SAMPLER
         group_damping = self._group_damping()
         while done < n_steps:
             rec = out[done:] if record_energy else out
@@ -907,9 +914,12 @@ class Simulation:
             self.stuck_walks += stuck
             if sampler.full():
                 sampler.on_full()  # the caller empties the buffers; no rebuild for it
+                check_emptied(sampler)
             moved = K.max_displacement(
                 m.body_q, self.body_q_ref, m.body_radius, m.point_q, self.point_q_ref
             )
+            if moved != moved:  # (run_steps stopped at the step that made it)
+                raise self.non_finite_error()
             if self._dropped and 2.0 * moved >= self._drop_gap:
                 self._check_dropped(moved)
             if moved > rebuild_distance:
@@ -919,6 +929,20 @@ class Simulation:
                 self._rebuild()
                 self.check_time_step(self.dt, _points_current=True)
         return out if record_energy else None
+
+    def non_finite_error(self) -> NonFiniteState:
+        """The error of a state whose positions are no longer finite, naming the first
+        bodies and points that are not and what to change."""
+        m = self.model
+        bodies = np.flatnonzero(~np.isfinite(m.body_q).all(axis=1))
+        points = np.flatnonzero(~np.isfinite(m.point_q).all(axis=1))
+        return NonFiniteState(
+            f"non-finite positions at t = {self.time:.6g} s (step {self.steps}): "
+            f"{bodies.size} bodies (first {bodies[:5].tolist()}) and {points.size} "
+            f"continuum points (first {points[:5].tolist()}); the run blew up: the time "
+            f"step ({self.dt:.3g} s) is too large for the contacts' stiffness, or a body "
+            "was thrown out of the sample; lower the scene's time_step"
+        )
 
     def _device_stepper(self):
         """The device's time loop (made once, on the first call)."""
