@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import difflib
+import functools
 import hashlib
 import itertools
 import json
@@ -250,21 +251,43 @@ def load_campaign(path_or_text, *, text: bool = False) -> Campaign:
             if not isinstance(scene_value, str) or not scene_value:
                 raise ValueError(f"{where}: a run's 'scene' is {scene_value!r}; expected a "
                                  "scene name or path")  # fmt: skip
-            # the id: this run's own [[runs]] keys, then the grid's, in file order
-            varying = {**own, **dict(zip(grid, combo, strict=True))}
+            # the id: this run's own [[runs]] keys, then the grid's, in file order; an
+            # integer given for a float key is that float (45000000 names the run as 45e6)
+            ref = _scene_ref(scene_value, path)
+            floats = _float_keys(ref)
+            given = {**own, **dict(zip(grid, combo, strict=True))}
+            varying = {k: float(v) if k in floats and type(v) is int else v
+                       for k, v in given.items()}  # fmt: skip
+            overrides = {**overrides, **{k: v for k, v in varying.items() if k in overrides}}
             run_id = make_run_id(varying)
             if run_id in seen:
                 raise ValueError(f"{where}: two runs get the id {run_id!r} (overrides "
                                  f"{seen[run_id]} and {varying}); make their values differ "
                                  "in the id")  # fmt: skip
             seen[run_id] = varying
-            runs.append(CampaignRun(run_id, _scene_ref(scene_value, path), overrides, varying))
+            runs.append(CampaignRun(run_id, ref, overrides, varying))
     if "threshold" in detect:
         factor, threshold = DEFAULT_THRESHOLD_FACTOR, float(detect["threshold"])
     else:
         factor, threshold = float(detect.get("threshold_factor", DEFAULT_THRESHOLD_FACTOR)), None
     return Campaign(name=name, runs=runs, threshold_factor=factor, threshold=threshold,
                     text=source, path=path, common=common)  # fmt: skip
+
+
+@functools.lru_cache(maxsize=64)
+def _float_keys(scene_ref: str) -> frozenset:
+    """The float-typed keys of a run's scene (none where the scene does not load: the
+    scene check that follows names why)."""
+    from dataclasses import fields
+
+    from labquake.solver.scenes import load_scene
+    from labquake.solver.scenes._base import field_type
+
+    try:
+        cls = type(load_scene(scene_ref))
+    except (ValueError, OSError):
+        return frozenset()
+    return frozenset(f.name for f in fields(cls) if field_type(f) is float)
 
 
 def _scene_ref(scene: str, campaign_path) -> str:

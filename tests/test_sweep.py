@@ -537,3 +537,16 @@ def test_a_key_some_runs_leave_out_keeps_its_integers_in_the_summary(tmp_path):
     back = pd.read_csv(tmp_path / "summary.csv", dtype={"seed": "Int64"})
     assert back["seed"].tolist()[::2] == [123456789012345678, 2] and back["seed"].isna()[1]
     assert "123456789012345678," in (tmp_path / "summary.csv").read_text()
+
+
+def test_an_integer_for_a_float_key_names_the_run_as_that_float():
+    """``sigma3 = [45000000]`` and ``[45e6]`` are one campaign to the folder check but
+    named their runs ``sigma3=45000000`` and ``sigma3=4.5e+07``: a second sweep into the
+    folder simulated every run again beside the first's."""
+    a = load_campaign('scene = "demo"\n[grid]\nsigma3 = [45e6, 90e6]\nseed = [0, 1]\n',
+                      text=True)  # fmt: skip
+    b = load_campaign('scene = "demo"\n[grid]\nsigma3 = [45000000, 90000000]\n'
+                      'seed = [0, 1]\n', text=True)  # fmt: skip
+    assert [r.run_id for r in b.runs] == [r.run_id for r in a.runs]
+    assert b.runs[0].run_id == "sigma3=4.5e+07_seed=0"  # (a seed stays an integer)
+    assert b.runs[0].overrides == {"sigma3": 45e6, "seed": 0}

@@ -19,6 +19,7 @@ __all__ = [
     "check_poisson",
     "check_ranges",
     "coerce_fields",
+    "field_type",
     "scene_to_toml",
     "spec_of",
 ]
@@ -36,6 +37,11 @@ def _allowed(f):
         base = next(a for a in args if a is not type(None))
         return base, type(None) in args
     return tp, False
+
+
+def field_type(f) -> type:
+    """The base type of a scene dataclass field: float, int, bool or str."""
+    return _allowed(f)[0]
 
 
 def coerce_fields(obj) -> None:
