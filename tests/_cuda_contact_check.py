@@ -698,7 +698,27 @@ def time_loop() -> dict:
     out["launch_probe"] = _launch_probe()
     out["raises"] = _time_loop_raising()
     out["grains"] = _time_loop_grains()
+    out["nan"] = _time_loop_nan()
     return out
+
+
+def _time_loop_nan() -> dict:
+    """A grain's position made NaN after two steps: both targets stop at the step that
+    meets it, with the same error, the host holding the state it stopped at."""
+    from labquake.solver.integration.dynamics import NonFiniteState
+
+    errors, steps = [], []
+    for device in ("cpu", "cuda"):
+        sim = _small_shear(device).sim
+        sim.run(2)
+        sim.model.body_q[3, 0] = np.nan  # (a call uploads the host's state: both targets)
+        try:
+            sim.run(20)
+            errors.append(None)
+        except NonFiniteState as exc:
+            errors.append(str(exc))
+        steps.append(sim.steps)
+    return {"errors": errors, "steps": steps}
 
 
 def _launch_probe() -> dict:

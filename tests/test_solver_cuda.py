@@ -260,6 +260,15 @@ def test_a_device_run_refused_by_its_step_check_leaves_the_host_where_the_cpu_s_
     assert all(r["bitwise"].values()), r
 
 
+def test_a_position_that_is_not_finite_stops_the_device_run_as_the_cpu_run(simulated):
+    """A NaN position: the device's displacement check halts the stretch at the step that
+    meets it (a NaN maximum compares false to the rebuild distance, so it halted nothing),
+    and the host raises the CPU's error from the state it gets back."""
+    r = simulated["steps"]["nan"]
+    assert r["errors"][0] is not None and r["errors"] == [r["errors"][0]] * 2, r["errors"]
+    assert "non-finite positions" in r["errors"][0] and r["steps"] == [3, 3], r
+
+
 def test_a_device_run_of_rigid_bodies_alone_is_the_cpu_run(simulated):
     """Grains and plates with no deformable point (the displacement test's points part
     empty), through rebuilds: the CPU's steps, rebuilds, motion, contacts and work."""
