@@ -699,7 +699,25 @@ def time_loop() -> dict:
     out["raises"] = _time_loop_raising()
     out["grains"] = _time_loop_grains()
     out["nan"] = _time_loop_nan()
+    out["thrown"] = _time_loop_thrown()
     return out
+
+
+def _time_loop_thrown() -> dict:
+    """A grain thrown 10 km out after a step (the grid is one period wide: 2.5e9 cells):
+    both targets' rebuilds refuse the search grid it would need, naming it, before
+    allocating it."""
+    errors = []
+    for device in ("cpu", "cuda"):
+        sim = _small_shear(device).sim
+        sim.run(1)
+        sim.model.body_q[3, :2] += 1e4
+        try:
+            sim.run(3)
+            errors.append(None)
+        except (RuntimeError, ValueError) as exc:
+            errors.append(f"{type(exc).__name__}: {exc}")
+    return {"errors": errors}
 
 
 def _time_loop_nan() -> dict:

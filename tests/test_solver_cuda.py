@@ -269,6 +269,16 @@ def test_a_position_that_is_not_finite_stops_the_device_run_as_the_cpu_run(simul
     assert "non-finite positions" in r["errors"][0] and r["steps"] == [3, 3], r
 
 
+def test_a_body_thrown_far_out_is_named_by_the_device_rebuild_as_by_the_cpu_s(simulated):
+    """The device rebuild sized its cell grid from the vertices' box whatever its size:
+    one grain 10 km out of the small periodic assembly asked for 2.5e9 cells.  It refuses
+    as the CPU does, naming the vertex and its body."""
+    r = simulated["steps"]["thrown"]
+    assert r["errors"][0] is not None and r["errors"] == [r["errors"][0]] * 2, r["errors"]
+    assert r["errors"][0].startswith("RuntimeError: the contact search's grid would have")
+    assert "(body 3) is at" in r["errors"][0], r["errors"][0]
+
+
 def test_a_device_run_of_rigid_bodies_alone_is_the_cpu_run(simulated):
     """Grains and plates with no deformable point (the displacement test's points part
     empty), through rebuilds: the CPU's steps, rebuilds, motion, contacts and work."""

@@ -479,6 +479,7 @@ class DeviceRebuild:
         self.n_seg = int(m.seg_a.shape[0])
         self.period = float(m.period)
         self.grain_size = float(m.grain_size)
+        self._model = m  # (for the message of a search grid refused)
         self.fixed = {
             "seg_a": up(m.seg_a), "seg_b": up(m.seg_b), "seg_body": up(m.seg_body),
             "seg_next": up(m.seg_next if seg_next is None else seg_next),
@@ -521,6 +522,13 @@ class DeviceRebuild:
         _grid[1, 1](box, n_box, margin, cell_size, period, grid_f, grid_i)
         nx, ny = (int(x) for x in grid_i[:2].copy_to_host())
         n_cells = nx * ny
+        if n_cells > _max_search_cells():  # (a body thrown out: named from the host's copy)
+            from .history import check_search_box
+
+            check_search_box(vert_pos.copy_to_host(), self._model, margin, cell_size)
+            raise RuntimeError(f"the contact search's grid would have {n_cells:.3g} cells: "
+                               "a body thrown out of the sample; lower the scene's "
+                               "time_step")  # fmt: skip
         cell_ptr = self._scratch("cell_ptr", n_cells + 1, np.int64)
         cell_fill = self._scratch("cell_fill", n_cells, np.int64)
         cell_fill[:n_cells].copy_to_device(np.zeros(n_cells, np.int64))
@@ -668,3 +676,9 @@ def _broad_cell() -> float:
     from .history import BROAD_CELL
 
     return BROAD_CELL
+
+
+def _max_search_cells() -> int:
+    from .history import MAX_SEARCH_CELLS
+
+    return MAX_SEARCH_CELLS
