@@ -514,7 +514,6 @@ class FaultRunner:
                      wallclock.perf_counter() - t_wall)  # fmt: skip
         return "complete"
 
-
     def _warn_lost_contacts(self):
         """Say what the run's contacts could not follow (the run file's ``stuck_walks``
         and ``dropped_live``): their forces were wrong for a step or more."""
