@@ -43,8 +43,8 @@ SOLVER_RANK = {
     "integration": 2,  # the step, its kernels, the stable-step bound, the stage driver
     "experiments": 3,  # triaxial, sawcut, shear, reflection: assemblies and measurements
     "scenes": 4,  # TOML + frozen dataclasses, mapped to the experiments
-    "output": 5,  # run-file datasets, stations, writer, checkpoints
-    "drivers": 6,  # simulate / resume, the fault runner
+    "output": 5,  # history variables, stations, writer, checkpoints
+    "drivers": 6,  # simulate / resume, the fault and triaxial runners
     "tools": 7,  # labquake simulate, labquake bench
     "": 8,  # labquake.solver itself: the public API
 }

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from labquake.cli import main
+from labquake.solver.drivers.triaxial import TriaxialRunner
 
 # the module, not the function of the same name that labquake.solver exports
 simulate_module = importlib.import_module("labquake.solver.drivers.simulate")
@@ -32,7 +33,7 @@ def _progress_lines(err):
 
 def test_triaxial_run_prints_progress_lines_off_a_terminal(tmp_path, capsys, monkeypatch,
                                                            plain_process):  # fmt: skip
-    monkeypatch.setattr(simulate_module, "LOG_INTERVAL", 0.0)
+    monkeypatch.setattr(TriaxialRunner, "LOG_INTERVAL", 0.0)
     out = tmp_path / "tri.nc"
     assert main(["simulate", "triaxial-small", "-o", str(out), *SHORT]) == 0
     err = capsys.readouterr().err
@@ -58,7 +59,7 @@ def test_progress_lines_are_rate_limited_and_quiet_means_quiet(tmp_path, capsys,
 
 def test_configured_logging_gets_the_lines_once(tmp_path, capsys, caplog, monkeypatch):
     # logging set up by the caller: the lines go there, nothing extra is written to stderr
-    monkeypatch.setattr(simulate_module, "LOG_INTERVAL", 0.0)
+    monkeypatch.setattr(TriaxialRunner, "LOG_INTERVAL", 0.0)
     with caplog.at_level(logging.INFO, logger="labquake.solver"):
         simulate_module.simulate(
             simulate_module.load_scene("triaxial-small", isotropic_duration=1e-6, t_end=2e-6),
@@ -93,11 +94,12 @@ def test_sawcut_run_prints_progress_lines_off_a_terminal(tmp_path):
     assert proc.stdout.strip() == str(out) and out.is_file()
     lines = _progress_lines(proc.stderr)
     assert len(lines) >= 10, proc.stderr
-    assert all(line.startswith("demo: t = ") and " of 3e-06 s, " in line and " events, about "
+    assert all(line.startswith("demo: t = ") and " of 3e-06 s (" in line and " events, about "
                in line and line.endswith(" s left") for line in lines), lines  # fmt: skip
+    assert "(isotropic), " in lines[0] and "(loading), " in lines[-1]
     # simulated time and step count grow line by line, up to the end; a closing line
     times = [float(line.split("t = ")[1].split(" ")[0]) for line in lines]
-    steps = [int(line.split("s, ")[1].split(" steps")[0]) for line in lines]
+    steps = [int(line.split("), ")[1].split(" steps")[0]) for line in lines]
     # (up to the last whole step: 1.55 ns ones do not land on 3 us exactly)
     assert times == sorted(times) and times[0] > 0 and times[-1] == pytest.approx(3e-6, abs=2e-9)
     assert steps == sorted(steps) and steps[0] > 0

@@ -1,7 +1,13 @@
 """The triaxial scene on tiny samples: stages, measurements, energy, hard cases, run file."""
 
+import subprocess
+import sys
+import textwrap
+
+import h5py
 import numpy as np
 import pytest
+import xarray as xr
 
 from labquake.solver import load_scene, simulate
 from labquake.solver.contact.history import LAW_CZM
@@ -197,7 +203,20 @@ def test_a_crashed_run_leaves_a_readable_file(tmp_path, monkeypatch):
     # the failed run is not replaced unless asked
     with pytest.raises(FileExistsError, match=r"status 'failed: KeyboardInterrupt: '"):
         simulate(scene, tmp_path / "tri.nc", progress=False)
+    # nor while this process holds it open: said so, the file and its checkpoint kept
+    checkpoint = tmp_path / "tri.checkpoint.h5"
+    assert checkpoint.is_file()
+    with pytest.raises(OSError, match="this process holds it open"):
+        simulate(scene, tmp_path / "tri.nc", progress=False, overwrite=True)
+    assert checkpoint.is_file()
+    for ds in (root, h, g):
+        ds.close()
+    assert run_schema.open_run(tmp_path / "tri.nc").attrs["status"].startswith("failed")
+    failed_id = run_schema.open_run(tmp_path / "tri.nc").attrs["run_id"]
     simulate(scene, tmp_path / "tri.nc", progress=False, overwrite=True)
+    with h5py.File(checkpoint) as f:  # the new run's, not the replaced run's
+        assert f.attrs["run_id"] == run_schema.open_run(tmp_path / "tri.nc").attrs["run_id"]
+        assert f.attrs["run_id"] != failed_id
     assert run_schema.open_run(tmp_path / "tri.nc").attrs["status"] == "complete"
 
 
@@ -206,3 +225,128 @@ def test_t_end_stops_the_run_before_the_strain_limit():
     _, records, _ = run_triaxial(scene, progress=False)
     assert records["time"][-1] == pytest.approx(30e-6, abs=scene.time_step)
     assert records["axial_strain"][-1] < 0.01
+
+
+# a triaxial run with checkpoints in both stages: the isotropic stage (20 us at most, 5 us
+# at least) checkpointed at its thirds, the axial one at its three snapshots
+RESTART = dict(sigma3=5e6, isotropic_duration=20e-6, axial_strain_max=0.003, n_snapshots=3)
+
+
+@pytest.fixture(scope="module")
+def uninterrupted_triaxial(tmp_path_factory):
+    return simulate(tiny(**RESTART), tmp_path_factory.mktemp("tri") / "whole.nc",
+                    progress=False)  # fmt: skip
+
+
+def test_triaxial_run_file_streams_without_a_fault(uninterrupted_triaxial):
+    """The run file the triaxial runner streams: no root rows (no fault), the history and
+    the grain snapshots with their polygons, every variable with units."""
+    with h5py.File(uninterrupted_triaxial) as f:
+        assert "time" not in f and "x" not in f and "slip_rate" not in f
+        assert f.attrs["status"] == "complete" and f.attrs["stuck_walks"] == 0
+        g = f["grains"]
+        ptr = g["vertex_offset"][()]
+        assert g["vertex_x"].shape == (3, ptr[-1]) and ptr.size == g["x"].shape[1] + 1
+        # each grain's centroid lies within its polygon's bounding box, snapshot by snapshot
+        vx, x = g["vertex_x"][()], g["x"][()]
+        lo = np.minimum.reduceat(vx, ptr[:-1], axis=1)
+        hi = np.maximum.reduceat(vx, ptr[:-1], axis=1)
+        assert ((lo < x) & (x < hi)).all()
+    h = xr.open_dataset(uninterrupted_triaxial, engine="h5netcdf", group="history")
+    assert all("units" in h[v].attrs for v in h.variables)
+    stage = h.stage.values
+    assert stage[0] == 0 and stage[-1] == 1 and np.all(np.diff(stage) >= 0)
+    # the first snapshot is the axial stage's reference state, the last its end
+    snap = xr.open_dataset(uninterrupted_triaxial, engine="h5netcdf", group="grains")
+    assert snap.snapshot_time[0] == pytest.approx(h.time.values[stage == 0][-1])
+    assert snap.snapshot_time[-1] == h.time[-1]
+    assert h.axial_strain.values[-1] == pytest.approx(0.003, rel=1e-3)
+
+
+def test_stopped_and_resumed_triaxial_run_is_bitwise_the_uninterrupted_one(
+    uninterrupted_triaxial, tmp_path, monkeypatch, same_run_files
+):
+    """Stopped in the isotropic stage, then in the axial one, resumed to the end, its
+    history written 3 rows at a time (256 uninterrupted): the same file, bit for bit."""
+    from labquake.solver import resume
+    from labquake.solver.drivers.triaxial import TriaxialRunner
+
+    monkeypatch.setattr(TriaxialRunner, "HISTORY_BLOCK", 3)
+    path = simulate(tiny(**RESTART), tmp_path / "stopped.nc", progress=False, stop_at=4.2e-6)
+    with h5py.File(path) as f:
+        assert f.attrs["status"] == "stopped"
+        # (at the end of the history row's chunk that reaches it)
+        t_stop = f["history"]["time"][-1]
+        assert f["history"]["stage"][-1] == 0 and 4.2e-6 <= t_stop < 4.2e-6 + 1.01e-6
+    with pytest.raises(ValueError, match="at or before the time of the checkpoint"):
+        resume(path, stop_at=t_stop, progress=False)
+    with h5py.File(tmp_path / "stopped.checkpoint.h5") as f:
+        assert f.attrs["stage"] == "isotropic"
+    t_axial = float(xr.open_dataset(uninterrupted_triaxial, engine="h5netcdf",
+                                    group="grains").snapshot_time[1])  # fmt: skip
+    resume(path, stop_at=t_axial + 0.5e-6, progress=False)
+    with h5py.File(tmp_path / "stopped.checkpoint.h5") as f:
+        assert f.attrs["stage"] == "axial" and f.attrs["status"] == "stopped"
+    resume(path, progress=False)
+    with h5py.File(path) as f:
+        assert f.attrs["status"] == "complete"
+    same_run_files(uninterrupted_triaxial, path)
+
+
+KILL_TRIAXIAL = textwrap.dedent(
+    """
+    import sys
+    from labquake.solver import load_scene, simulate
+    scene = load_scene("triaxial-small", **eval(sys.argv[2]))
+    simulate(scene, sys.argv[1], progress=False)
+    """
+)
+
+
+@pytest.mark.slow
+def test_killed_triaxial_run_resumes_to_the_same_bits(uninterrupted_triaxial, tmp_path,
+                                                      same_run_files):  # fmt: skip
+    """SIGKILL after the first checkpoint (rows past it in the file, or a write cut
+    short); resume cuts the file back and finishes it as the uninterrupted run did."""
+    import time
+
+    from labquake.solver import resume
+
+    path = tmp_path / "killed.nc"
+    keys = dict(width=6 * D, height=12 * D, history_interval=1e-6, **RESTART)
+    proc = subprocess.Popen([sys.executable, "-c", KILL_TRIAXIAL, str(path), repr(keys)])
+    ckpt = tmp_path / "killed.checkpoint.h5"
+    deadline = time.monotonic() + 120
+    while not ckpt.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    time.sleep(0.3)
+    proc.kill()
+    proc.wait()
+    if proc.returncode == 0:
+        pytest.skip("the run finished before it could be killed")
+    assert ckpt.exists()
+    with h5py.File(path) as f:
+        assert f.attrs["status"] == "running"
+    resume(path, progress=False)
+    same_run_files(uninterrupted_triaxial, path)
+
+
+def test_a_triaxial_run_stopped_before_its_first_checkpoint_says_so(tmp_path, monkeypatch):
+    from labquake.solver import resume
+
+    calls = {"n": 0}
+    advance = TriaxialRun.advance
+
+    def failing_advance(self, n):
+        calls["n"] += 1
+        if calls["n"] > 2:  # 2 us into a 20 us isotropic stage: before its first third
+            raise KeyboardInterrupt
+        return advance(self, n)
+
+    monkeypatch.setattr(TriaxialRun, "advance", failing_advance)
+    with pytest.raises(KeyboardInterrupt):
+        simulate(tiny(**RESTART), tmp_path / "early.nc", progress=False)
+    monkeypatch.setattr(TriaxialRun, "advance", advance)
+    with pytest.raises(FileNotFoundError, match=r"before its first checkpoint \(6.67e-06 s "
+                       r"into the isotropic stage, isotropic_duration / n_snapshots\)"):
+        resume(tmp_path / "early.nc", progress=False)

@@ -1,5 +1,5 @@
-"""Output: run-file datasets, fault stations sampled inside the time loop, the streaming
-run-file writer."""
+"""Output: the triaxial history's variables, fault stations sampled inside the time loop,
+the streaming run-file writer, checkpoints."""
 
 from .datasets import (
     DERIVED_VARIABLES,
@@ -7,10 +7,6 @@ from .datasets import (
     HISTORY_VARIABLES,
     SHEAR_MODULUS_MARBLE,
     friction_apparent,
-    grains_dataset,
-    history_dataset,
-    root_dataset,
-    write_triaxial_run,
 )
 
 __all__ = [
@@ -19,8 +15,4 @@ __all__ = [
     "HISTORY_VARIABLES",
     "SHEAR_MODULUS_MARBLE",
     "friction_apparent",
-    "grains_dataset",
-    "history_dataset",
-    "root_dataset",
-    "write_triaxial_run",
 ]

@@ -60,8 +60,9 @@ class RunWriter:
     ----------
     path : str or os.PathLike
         The run file; created (an existing file is replaced: the caller decides).
-    x : ndarray of shape (n_stations,)
-        Station positions along the fault [m].
+    x : ndarray of shape (n_stations,) or None
+        Station positions along the fault [m]; None: a run without a fault (the triaxial
+        test's), whose root group holds its attributes only.
     attrs : dict
         Root attributes (CONTRACT.md), written at once.
     history : dict
@@ -138,8 +139,9 @@ class RunWriter:
         """``self._appended``: rows key -> (group, unlimited dimension, its variables other
         than the dimension's own), the variables each ``append_*`` grows (``h5``: the file,
         open in h5py)."""
-        self._appended = {"fault": ("", "time", list(FAULT_VARIABLES)),
-                          "history": ("history", "time", list(self._history))}  # fmt: skip
+        self._appended = {"history": ("history", "time", list(self._history))}
+        if "x" in h5:  # (a run without a fault, the triaxial test's, has no root rows)
+            self._appended["fault"] = ("", "time", list(FAULT_VARIABLES))
         if "grains" in h5:
             names = ["snapshot_time", "x", "y", "damage"]
             names += [n for n in ("vertex_x", "vertex_y") if n in h5["grains"]]
@@ -171,18 +173,28 @@ class RunWriter:
             raise ValueError(f"compression is {compression!r}; expected 'gzip', 'lzf' or None")
         rows_opts = opts if compress_rows else {}
         check_attrs(attrs)
-        self._file = h5netcdf.File(self.path, "w")
+        try:
+            self._file = h5netcdf.File(self.path, "w")
+        except OSError as exc:
+            if "already open" not in str(exc):
+                raise
+            raise OSError(
+                f"cannot replace {str(self.path)!r}: this process holds it open (an xarray "
+                "Dataset or h5py File of it not closed: close it, or write the run elsewhere)"
+            ) from None
         f = self._file
-        n = int(np.asarray(x).size)
-        f.dimensions = {"time": None, "x": n}
-        self._coord(f, "time", ("time",), "s", "time since the start of the run", chunk_rows)
-        xv = f.create_variable("x", ("x",), float)
-        xv[:] = np.asarray(x, float)
-        xv.attrs.update(units="m", long_name="along-fault position of the station")
-        for name, (units, long_name) in FAULT_VARIABLES.items():
-            v = f.create_variable(name, ("time", "x"), float,
-                                  chunks=(chunk_rows, max(n, 1)), **rows_opts)  # fmt: skip
-            v.attrs.update(units=units, long_name=long_name)
+        if x is not None:
+            n = int(np.asarray(x).size)
+            f.dimensions = {"time": None, "x": n}
+            self._coord(f, "time", ("time",), "s", "time since the start of the run",
+                        chunk_rows)  # fmt: skip
+            xv = f.create_variable("x", ("x",), float)
+            xv[:] = np.asarray(x, float)
+            xv.attrs.update(units="m", long_name="along-fault position of the station")
+            for name, (units, long_name) in FAULT_VARIABLES.items():
+                v = f.create_variable(name, ("time", "x"), float,
+                                      chunks=(chunk_rows, max(n, 1)), **rows_opts)  # fmt: skip
+                v.attrs.update(units=units, long_name=long_name)
         for key, value in attrs.items():
             f.attrs[key] = value
         h = f.create_group("history")
@@ -263,6 +275,9 @@ class RunWriter:
 
     def append_fault(self, time, blocks) -> None:
         """Rows of the root group: ``time`` (k,) and each fault variable (k, n)."""
+        if "fault" not in self._appended:
+            raise ValueError(f"run file {str(self.path)!r} has no fault (no stations): no "
+                             "fault rows to append")  # fmt: skip
         values = {"time": np.asarray(time, float), **{k: np.asarray(blocks[k], float)
                                                       for k in FAULT_VARIABLES}}  # fmt: skip
         self._grow(self._file, "time", ["time", *FAULT_VARIABLES], values, "fault")

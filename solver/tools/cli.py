@@ -141,9 +141,10 @@ def add_simulate_parser(subparsers) -> argparse.ArgumentParser:
         "projected wall time (from the demo's recorded cost per grain and step; said plainly "
         "over an hour), and on a cold numba cache one saying that the kernels compile. "
         "Progress: a bar on a terminal; otherwise (a batch job, output piped) a line on "
-        "stderr every 30 s of wall time (simulated time, steps/s, time left; events so far in "
-        "a fault run) and a closing line; the environment variable LABQUAKE_LOG_INTERVAL=SECONDS "
-        "changes the 30 s. With logging configured to show INFO, the lines go to the "
+        "stderr every 30 s of wall time (simulated time and stage, steps/s, time left; events "
+        "so far in a fault run) and a closing line; the environment variable "
+        "LABQUAKE_LOG_INTERVAL=SECONDS changes the 30 s. With logging configured to show "
+        "INFO, the lines go to the "
         "'labquake.solver' logger instead. Ctrl-C, at any moment, ends the run with exit "
         "status 130 and a line saying how to resume it. One writer per run file: while one "
         "holds RUN.nc.lock, a second (-o or --resume) is refused, told the holder's pid.",
@@ -153,10 +154,10 @@ def add_simulate_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--resume",
         metavar="RUN.nc",
-        help="continue a stopped or killed fault run from its checkpoint",
+        help="continue a stopped, failed or killed run from its checkpoint",
     )
     p.add_argument("--stop-at", type=float, metavar="T",
-                   help="checkpoint and stop at simulated time T [s] (fault runs)")  # fmt: skip
+                   help="checkpoint and stop at simulated time T [s]")  # fmt: skip
     p.add_argument(
         "--set",
         action="append",

@@ -1,0 +1,395 @@
+"""What every streamed run shares: a run file that grows as the run goes, checkpoints, resume.
+
+A :class:`StreamedRunner` (the fault runs' :class:`~labquake.solver.drivers.fault.FaultRunner`,
+the triaxial test's :class:`~labquake.solver.drivers.triaxial.TriaxialRunner`) owns a built
+run, its stages and a :class:`~labquake.solver.output.writer.RunWriter`.  It buffers the
+``history`` rows a block at a time (:attr:`StreamedRunner.HISTORY_BLOCK`), so memory does not
+grow with the run; at each checkpoint it flushes the run file, then writes beside it the
+simulation's state (:mod:`labquake.solver.output.checkpoint`), its own and the writer's row
+counts.  A resumed run (stopped, failed or killed at any moment after its first checkpoint)
+refuses a checkpoint of another run, scene or model, cuts the run file back to the
+checkpoint's rows and continues with the same bits as an uninterrupted run.
+
+A subclass builds its run and says what its rows are (``_history_row``), what it checkpoints
+beyond the simulation (``_runner_state``, ``_restore_runner``), what it does after each
+chunk of the stage driver (``_on_chunk``) and what its progress line adds (``_progress_note``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import sys
+import time as wallclock
+import uuid
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from labquake import __version__
+
+from ..integration.stages import run_stages
+from ..output.checkpoint import (
+    checkpoint_time,
+    read_checkpoint,
+    restore_simulation,
+    simulation_state,
+    write_checkpoint,
+)
+from ..output.writer import RunFileDamaged, RunWriter, check_attrs
+from ..scenes import scene_from_toml
+from ._progress import log_interval, projection, say
+
+__all__ = ["StreamedRunner", "checkpoint_path", "refuse_foreign_checkpoint", "resume_run"]
+
+log = logging.getLogger("labquake.solver")
+
+
+def checkpoint_path(out_path) -> Path:
+    """Where the checkpoint of a run file lives: ``RUN.nc`` -> ``RUN.checkpoint.h5``."""
+    out_path = Path(out_path)
+    return out_path.with_name(out_path.stem + ".checkpoint.h5")
+
+
+def sha256(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def refuse_foreign_checkpoint(out_path: Path) -> None:
+    """A new run at ``out_path`` deletes the checkpoint beside it, the run it replaces'
+    (checkpoint names drop the suffix: ``RUN.nc`` and ``RUN.h5`` share one).  Where that
+    checkpoint names another run file that is still there, it is that run's only way to
+    resume: refused, naming it."""
+    path = checkpoint_path(out_path)
+    if not path.exists():
+        return
+    try:
+        import h5py
+
+        with h5py.File(path, "r") as f:
+            owner = f.attrs.get("run_file")
+    except OSError:
+        return  # (not a readable checkpoint: nothing to resume from)
+    owner = owner.decode() if isinstance(owner, bytes) else owner
+    if owner and owner != out_path.name and (out_path.parent / owner).exists():
+        raise FileExistsError(
+            f"{str(path)!r} is the checkpoint of {str(out_path.parent / owner)!r}, which it "
+            f"resumes; a run at {str(out_path)!r} would share it and delete it: choose a run "
+            "file name with another stem"
+        )
+
+
+class StreamedRunner:
+    """A built run, its stages and its run file (see the module).
+
+    A subclass sets, before :meth:`_open`: ``scene``, ``out_path``, ``run``, ``sim``,
+    ``model``, ``stages``, ``history_vars`` (name -> (units, long name)), ``hash`` (the
+    model's, :func:`~labquake.solver.output.checkpoint.model_hash`), ``config_sha256``
+    and ``interval`` (the steps between two calls of ``_on_chunk``)."""
+
+    HISTORY_BLOCK = 256  # history rows buffered between appends
+    LOG_INTERVAL = 30.0  # [s] of wall time between progress lines off a terminal
+    # history variables that may be NaN in a row that is otherwise sound
+    MAY_BE_NAN: tuple = ()
+
+    # -- set up ---------------------------------------------------------------------------
+    def _open(self, resume: bool) -> None:
+        """The run file: a new one (a checkpoint left beside it by the run it replaces is
+        deleted first), or the stopped one reopened from its checkpoint."""
+        self.hist_rows = {k: [] for k in ("time", *self.history_vars)}
+        self.position = None  # (stage, done, total) to resume from
+        self.bar = None
+        if resume:
+            self._restore()
+            return
+        # (a checkpoint left beside the file belongs to the run it replaces, and goes once
+        # the new file is there (a file that cannot be replaced keeps its run's); one that
+        # another run file beside it owns, RUN.h5's for RUN.nc, is that run's)
+        self.run_id = uuid.uuid4().hex
+        attrs = self._attrs()
+        check_attrs(attrs)  # (before anything on disk is touched)
+        refuse_foreign_checkpoint(self.out_path)
+        self.writer = self._new_writer(attrs)
+        checkpoint_path(self.out_path).unlink(missing_ok=True)
+
+    def _attrs(self) -> dict:  # the root attributes of the run file
+        raise NotImplementedError
+
+    def _new_writer(self, attrs: dict) -> RunWriter:
+        raise NotImplementedError
+
+    # -- rows -----------------------------------------------------------------------------
+    def _history_row(self, stage) -> dict:
+        """The ``history`` row of the state now: ``time`` and every history variable."""
+        raise NotImplementedError
+
+    def _record(self, stage) -> None:
+        """A ``history`` row, buffered; a non-finite value (but those of
+        :attr:`MAY_BE_NAN`) stops the run, naming it."""
+        sim = self.sim
+        values = self._history_row(stage)
+        bad = [k for k, v in values.items() if k not in self.MAY_BE_NAN and not np.isfinite(v)]
+        if bad:
+            raise RuntimeError(
+                f"non-finite {bad} at t = {sim.time:.6g} s (step {sim.steps}): the run "
+                "blew up (time step too large for the contacts, or a lost body)"
+            )
+        for key, v in values.items():
+            self.hist_rows[key].append(v)
+        if len(self.hist_rows["time"]) >= self.HISTORY_BLOCK:  # (memory flat)
+            self._flush_history()
+
+    def _flush_history(self) -> None:
+        if self.hist_rows["time"]:
+            self.writer.append_history(self.hist_rows["time"], self.hist_rows)
+            for v in self.hist_rows.values():
+                v.clear()
+
+    def _flush_rows(self) -> None:
+        """Whatever else the runner buffers, to the writer (the fault runs' station rows)."""
+
+    def _flush_all(self, status: str) -> None:
+        self._flush_rows()
+        self._flush_history()
+        # the contacts the steps could not follow, for the record (counted since t = 0:
+        # a checkpoint carries them)
+        for key in ("stuck_walks", "dropped_live"):
+            self.writer._file.attrs[key] = int(getattr(self.sim, key))
+        self.writer.flush(status)
+
+    # -- checkpoints ----------------------------------------------------------------------
+    def _runner_state(self) -> dict:
+        """What the runner and its run checkpoint beyond the simulation (keys under
+        ``runner/``)."""
+        return {}
+
+    def _restore_runner(self, state: dict) -> None:
+        """Take back what :meth:`_runner_state` wrote (``state``: the whole checkpoint)."""
+
+    def _checkpoint(self, position, status: str) -> None:
+        """Flush the run file, then write the state that goes with it."""
+        self._flush_all(status)
+        state = simulation_state(self.sim)
+        state["runner/position"] = np.asarray(position, np.int64)
+        for k, v in self._runner_state().items():
+            state[f"runner/{k}"] = v
+        for k, v in self.writer.rows.items():
+            state[f"writer/{k}"] = v
+        attrs = {"model_hash": self.hash, "stage": self.run.stage, "status": status,
+                 "labquake_version": __version__, "run_id": self.run_id,
+                 "run_file": self.out_path.name,
+                 "config_sha256": self.config_sha256}  # fmt: skip
+        write_checkpoint(checkpoint_path(self.out_path), state, attrs)
+
+    def _restore(self) -> None:
+        path = checkpoint_path(self.out_path)
+        if not path.exists():
+            raise FileNotFoundError(
+                f"no checkpoint {str(path)!r} beside {str(self.out_path)!r}: the run stopped "
+                f"before its first checkpoint ({self._first_checkpoint()}); run it again"
+            )
+        state, attrs = read_checkpoint(path)
+        import h5py
+
+        with h5py.File(self.out_path, "r") as f:
+            run_id = f.attrs.get("run_id")
+        run_id = run_id.decode() if isinstance(run_id, bytes) else run_id
+        theirs = attrs.get("run_id")
+        own = self.config_sha256
+        if run_id != theirs or attrs.get("config_sha256", own) != own:
+            owner = attrs.get("run_file", "an earlier labquake's run")
+            raise ValueError(
+                f"checkpoint {str(path)!r} belongs to another run ({owner!r}, run_id "
+                f"{theirs or 'none'}; {self.out_path.name!r} has {run_id or 'none'}, or "
+                "another scene): resuming from it would continue that run's state in this "
+                f"file. This run's checkpoint is gone: simulate {self.out_path.name!r} again"
+            )
+        # (a run begun before run_ids: one now, written into its file below)
+        self.run_id = run_id or uuid.uuid4().hex
+        if attrs["model_hash"] != self.hash:
+            raise ValueError(
+                f"checkpoint {str(path)!r} belongs to another model (hash "
+                f"{attrs['model_hash'][:12]}, rebuilt {self.hash[:12]}): the scene, seed or "
+                "labquake version differ from the stopped run's"
+            )
+        resumed_with = None
+        if str(attrs.get("labquake_version", __version__)) != __version__:
+            resumed_with = __version__
+            warnings.warn(
+                f"resuming {self.out_path.name!r}, checkpointed by labquake "
+                f"{attrs['labquake_version']}, with labquake {__version__}: its data after "
+                "the checkpoint may differ from an uninterrupted run's (the run file records "
+                "'resumed_with_version')", UserWarning, stacklevel=4)  # fmt: skip
+        restore_simulation(self.sim, state)
+        self.run.stage = attrs["stage"]
+        self._restore_runner(state)
+        self.position = tuple(int(v) for v in state["runner/position"])
+        rows = {k: int(state[f"writer/{k}"]) for k in ("fault", "history", "grains",
+                                                      "interface")}  # fmt: skip
+        self.writer = RunWriter.reopen(self.out_path, self.history_vars, rows)
+        if run_id is None:
+            self.writer._file.attrs["run_id"] = self.run_id
+        if resumed_with is not None:
+            self.writer._file.attrs["resumed_with_version"] = resumed_with
+
+    def _first_checkpoint(self) -> str:
+        """Where the first checkpoint comes (what a failed resume says the run missed)."""
+        return "the first grain snapshot"
+
+    # -- the loop -------------------------------------------------------------------------
+    def _on_chunk(self, run_, stage, done, total, stop_at) -> bool:
+        """After every chunk of the stage driver: rows, snapshots and checkpoints when due,
+        progress; True stops the run (at ``stop_at``)."""
+        raise NotImplementedError
+
+    def _stops(self, run_, stage, total):
+        """The steps of ``stage`` at which a chunk must end (its snapshots)."""
+        return []
+
+    def _planned_end(self) -> float:
+        """The simulated time [s] at which the run is planned to end."""
+        return float(self.scene.t_end)
+
+    def _progress_note(self) -> str:
+        """What the progress line and the bar say beside the time and steps."""
+        return ""
+
+    def _stop_here(self, position, stop_at) -> bool:
+        """At ``stop_at``: a checkpoint with status ``stopped``; True then."""
+        sim = self.sim
+        if stop_at is not None and sim.time >= stop_at - 0.5 * sim.dt:
+            self._checkpoint(position, "stopped")
+            return True
+        return False
+
+    def _progress(self, stage) -> None:
+        """A tqdm bar on a terminal; elsewhere (a batch job, a notebook log) a line through
+        ``logging`` every LOG_INTERVAL (30 s; ``$LABQUAKE_LOG_INTERVAL`` where set): simulated
+        time and the stage, steps/s, what :meth:`_progress_note` adds, the projected end."""
+        if not self.show_progress:
+            return
+        sim, now = self.sim, wallclock.perf_counter()
+        end = self._planned_end()
+        note = self._progress_note()
+        if self.bar is not None:
+            self.bar.n = round(min(sim.time / end, 1.0) * 1e6) / 1e6 * self.bar.total
+            self.bar.set_postfix_str(f"t={sim.time * 1e6:.2f} us ({stage.name})"
+                                     + (f", {note}" if note else ""), refresh=False)
+            self.bar.refresh()
+            return
+        if now - self._last_log < self._log_every or sim.steps == self._steps0:
+            return  # (nothing to say before the first step: no rate yet)
+        rate = (sim.time - self._t0_sim) / max(now - self._t0_wall, 1e-9)
+        left = (end - sim.time) / rate if rate > 0 else float("inf")
+        log.info("%s: t = %.4g of %.4g s (%s), %d steps (%.0f steps/s), %sabout %.0f s left",
+                 self.scene.name, sim.time, end, stage.name, sim.steps,
+                 (sim.steps - self._steps0) / max(now - self._t0_wall, 1e-9),
+                 f"{note}, " if note else "", max(left, 0.0))  # fmt: skip
+        self._last_log = now
+
+    def run_to(self, stop_at=None, progress=True) -> str:
+        """Advance to the end (status ``complete``) or to ``stop_at`` [s] (``stopped``)."""
+        t_wall = wallclock.perf_counter()
+        self.show_progress = bool(progress)
+        if self.show_progress:
+            self._log_every = log_interval(self.LOG_INTERVAL)
+        self._t0_wall = self._last_log = t_wall
+        self._t0_sim, self._steps0 = self.sim.time, self.sim.steps
+        if self.show_progress:  # the steps to go and their projected wall time, first
+            sim, end = self.sim, self._planned_end()
+            say(projection(self.scene.name, max(end - sim.time, 0.0) / sim.dt,
+                           self.model.n_grains, sim.dt, end, sim.time))  # fmt: skip
+        if progress and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(desc=self.scene.name, total=1.0,
+                            bar_format="{l_bar}{bar}| {elapsed}<{remaining} {postfix}")  # fmt: skip
+        try:
+            stopped = run_stages(
+                self.run, self.stages, self.interval,
+                on_sample=lambda *a: self._on_chunk(*a, stop_at), stops=self._stops,
+                start=self.position,
+            )  # fmt: skip
+        except BaseException as exc:
+            status = f"failed: {type(exc).__name__}: {exc}"
+            self._flush_all(status)
+            self.writer.close(status)
+            raise
+        finally:
+            if self.bar is not None:
+                self.bar.close()
+        if stopped is not None:
+            self.writer.close("stopped")
+            return "stopped"
+        self._flush_all("complete")
+        self.writer.close("complete")
+        self._warn_lost_contacts()
+        if self.show_progress:
+            log.info("%s: %d steps in %.1f s", self.scene.name, self.sim.steps,
+                     wallclock.perf_counter() - t_wall)  # fmt: skip
+        return "complete"
+
+    def _warn_lost_contacts(self) -> None:
+        """Say what the run's contacts could not follow (the run file's ``stuck_walks``
+        and ``dropped_live``): their forces were wrong for a step or more."""
+        stuck, dropped = int(self.sim.stuck_walks), int(self.sim.dropped_live)
+        if stuck or dropped:
+            warnings.warn(
+                f"{self.scene.name}: {stuck} contact updates stopped their segment walk "
+                f"after 64 segments (a node faster than the walk: its force that step was "
+                f"its old segment's) and {dropped} live contacts were left out by a "
+                "rebuild (their forces lost); the run file records both (attributes "
+                "'stuck_walks' and 'dropped_live'); a smaller time_step lowers both",
+                UserWarning, stacklevel=3,
+            )  # fmt: skip
+
+
+def check_stop_before_end(stop_at, t_end) -> None:
+    """A stop at or after the scene's end would never happen: refused, not ignored."""
+    if stop_at is not None and t_end is not None and float(stop_at) >= float(t_end):
+        raise ValueError(f"stop_at is {float(stop_at)!r} s, at or after the scene's t_end = "
+                         f"{float(t_end)!r} s, where the run ends anyway; expected a stop "
+                         "before t_end (or none)")  # fmt: skip
+
+
+def resume_run(out_path, runner_for, stop_at=None, progress: bool = True) -> Path:
+    """Continue a stopped, failed or killed run from its last checkpoint: its scene read
+    back from the run file's ``config``, its runner ``runner_for(scene)`` (a
+    :class:`StreamedRunner` subclass) built on it with ``resume=True``."""
+    import h5py
+
+    out_path = Path(out_path)
+    if not out_path.is_file():
+        raise FileNotFoundError(f"run file {str(out_path)!r} does not exist: nothing to resume")
+    try:
+        with h5py.File(out_path, "r") as f:
+            config = f.attrs.get("config")
+            status = f.attrs.get("status", "")
+    except OSError as exc:
+        raise RunFileDamaged(
+            f"run file {str(out_path)!r} cannot be read as HDF5 ({exc}): it is damaged "
+            "(cut short by a full disk or an interrupted copy?) or not a run file"
+        ) from None
+    if config is None:
+        raise ValueError(f"{str(out_path)!r} has no 'config' attribute: not a run file that "
+                         "labquake simulate wrote")  # fmt: skip
+    config = config.decode() if isinstance(config, bytes) else str(config)
+    status = status.decode() if isinstance(status, bytes) else str(status)
+    if status == "complete":
+        raise ValueError(f"{str(out_path)!r} is a complete run: nothing to resume")
+    scene = scene_from_toml(config, where=f"config of {str(out_path)!r}")
+    check_stop_before_end(stop_at, scene.t_end)
+    if stop_at is not None:
+        path = checkpoint_path(out_path)
+        if path.is_file():  # (none: the runner says so)
+            t = checkpoint_time(path)
+            if float(stop_at) <= t:
+                raise ValueError(
+                    f"stop_at is {float(stop_at)!r} s, at or before the time of the "
+                    f"checkpoint the run resumes from ({t!r} s, {str(path)!r}); expected a "
+                    "stop after it (or none)"
+                )
+    runner = runner_for(scene)(scene, out_path, resume=True)
+    runner.run_to(stop_at=stop_at, progress=progress)
+    return out_path
