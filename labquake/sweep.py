@@ -531,6 +531,7 @@ def _run_task(folder: Path, run_id: str, config: str, threshold_factor, threshol
     try:
         from labquake.solver import resume, simulate
         from labquake.solver.drivers.fault import checkpoint_path
+        from labquake.solver.output.checkpoint import CheckpointMismatch
         from labquake.solver.output.writer import RunFileDamaged
         from labquake.solver.scenes import scene_from_toml
 
@@ -543,7 +544,9 @@ def _run_task(folder: Path, run_id: str, config: str, threshold_factor, threshol
             result["action"] = "resumed"
             try:
                 resume(run_file, progress=False)
-            except RunFileDamaged as exc:  # killed mid-write: rows before the checkpoint lost
+            # killed mid-write (rows before the checkpoint lost), or between a new run's
+            # first flush and its deleting the replaced run's checkpoint
+            except (RunFileDamaged, CheckpointMismatch) as exc:
                 logger.warning("run %s cannot be resumed (%s): simulated again from t = 0",
                                run_id, exc)  # fmt: skip
                 result["action"] = "restarted"

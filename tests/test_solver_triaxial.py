@@ -348,5 +348,24 @@ def test_a_triaxial_run_stopped_before_its_first_checkpoint_says_so(tmp_path, mo
         simulate(tiny(**RESTART), tmp_path / "early.nc", progress=False)
     monkeypatch.setattr(TriaxialRun, "advance", advance)
     with pytest.raises(FileNotFoundError, match=r"before its first checkpoint \(6.67e-06 s "
-                       r"into the isotropic stage, isotropic_duration / n_snapshots\)"):
+                       r"into the isotropic stage, isotropic_duration / n_snapshots, or the axial "
+                       r"stage's start if sooner\)"):
         resume(tmp_path / "early.nc", progress=False)
+
+
+def test_a_stop_the_triaxial_run_never_reaches_is_refused_or_said(tmp_path):
+    """A stop at or after the run's latest end (its whole isotropic stage, then the axial
+    strain at the plate's velocity) is refused before anything is written; one after the
+    end of a run whose isotropic stage came to rest sooner is said when the run ends."""
+    scene = tiny(**{**RESTART, "isotropic_duration": 60e-6})  # (at rest after ~36 us)
+    latest = 60e-6 + 0.003 * scene.height / scene.plate_velocity
+    with pytest.raises(ValueError, match=r"at or after the latest end of the run, "
+                       r"8\.5\d*e-05 s \(isotropic_duration \+ axial_strain_max"):
+        simulate(scene, tmp_path / "late.nc", progress=False, stop_at=latest)
+    assert not (tmp_path / "late.nc").exists()
+    with pytest.warns(UserWarning, match=r"came after the run's end at t = .*: the run is "
+                      "complete"):
+        simulate(scene, tmp_path / "late.nc", progress=False, stop_at=latest - 10e-6)
+    with h5py.File(tmp_path / "late.nc") as f:
+        assert f.attrs["status"] == "complete"
+        assert f["history"]["time"][-1] < latest - 10e-6  # (it came to rest sooner)

@@ -414,12 +414,16 @@ def test_a_shear_campaign_runs_on_a_client_of_the_caller_s_and_is_reported(tmp_p
 
 
 @pytest.mark.slow
-def test_a_run_its_kill_left_shorter_than_its_checkpoint_is_simulated_again(tmp_path, caplog):
-    """A stopped run file that lost rows its checkpoint relies on cannot be resumed (the
-    resume refuses it, naming the variable): the sweep's worker simulates it again."""
+@pytest.mark.parametrize("damage", ["rows lost", "another run's checkpoint"])
+def test_a_run_its_kill_left_unresumable_is_simulated_again(tmp_path, caplog, damage):
+    """A stopped run file that lost rows its checkpoint relies on, or one beside the
+    checkpoint of the run it replaced (a kill between the new file's first flush and the
+    old checkpoint's deletion), cannot be resumed (the resume refuses it, saying why): the
+    sweep's worker simulates it again."""
     import h5py
 
     from labquake.solver import simulate
+    from labquake.solver.drivers.fault import checkpoint_path
     from labquake.solver.scenes import scene_to_toml
     from labquake.sweep import run_task
 
@@ -429,12 +433,18 @@ def test_a_run_its_kill_left_shorter_than_its_checkpoint_is_simulated_again(tmp_
     stopped = simulate(scene, folder / "run.nc", progress=False, stop_at=3e-6)
     with h5py.File(stopped, "a") as f:
         held = f["time"].shape[0]
-        f["slip"].resize(held // 2, axis=0)
+        if damage == "rows lost":
+            f["slip"].resize(held // 2, axis=0)
+            said = f"'slip' holds {held // 2} rows, its checkpoint"
+    if damage != "rows lost":
+        with h5py.File(checkpoint_path(stopped), "a") as f:
+            f.attrs["run_id"] = "0" * 32
+        said = "belongs to another run"
     with caplog.at_level("WARNING", logger="labquake.sweep"):
         result = run_task(str(folder), "seed=0", scene_to_toml(scene), threshold=0.05)
     assert result["status"] == "complete", result["error"]
     assert result["action"] == "restarted"
-    assert f"'slip' holds {held // 2} rows, its checkpoint" in caplog.text
+    assert said in caplog.text
     with xr.open_dataset(stopped, engine="h5netcdf") as ds:
         assert ds.attrs["status"] == "complete"
         assert ds.sizes["time"] > held and ds["slip"].shape[0] == ds.sizes["time"]

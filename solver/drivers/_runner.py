@@ -31,6 +31,7 @@ from labquake import __version__
 
 from ..integration.stages import run_stages
 from ..output.checkpoint import (
+    CheckpointMismatch,
     checkpoint_time,
     read_checkpoint,
     restore_simulation,
@@ -111,7 +112,11 @@ class StreamedRunner:
         check_attrs(attrs)  # (before anything on disk is touched)
         refuse_foreign_checkpoint(self.out_path)
         self.writer = self._new_writer(attrs)
-        checkpoint_path(self.out_path).unlink(missing_ok=True)
+        try:
+            checkpoint_path(self.out_path).unlink(missing_ok=True)
+        except OSError as exc:
+            self.writer.close(f"failed: {type(exc).__name__}: {exc}")
+            raise
 
     def _attrs(self) -> dict:  # the root attributes of the run file
         raise NotImplementedError
@@ -199,7 +204,7 @@ class StreamedRunner:
         own = self.config_sha256
         if run_id != theirs or attrs.get("config_sha256", own) != own:
             owner = attrs.get("run_file", "an earlier labquake's run")
-            raise ValueError(
+            raise CheckpointMismatch(
                 f"checkpoint {str(path)!r} belongs to another run ({owner!r}, run_id "
                 f"{theirs or 'none'}; {self.out_path.name!r} has {run_id or 'none'}, or "
                 "another scene): resuming from it would continue that run's state in this "
@@ -208,7 +213,7 @@ class StreamedRunner:
         # (a run begun before run_ids: one now, written into its file below)
         self.run_id = run_id or uuid.uuid4().hex
         if attrs["model_hash"] != self.hash:
-            raise ValueError(
+            raise CheckpointMismatch(
                 f"checkpoint {str(path)!r} belongs to another model (hash "
                 f"{attrs['model_hash'][:12]}, rebuilt {self.hash[:12]}): the scene, seed or "
                 "labquake version differ from the stopped run's"
@@ -248,8 +253,8 @@ class StreamedRunner:
         return []
 
     def _planned_end(self) -> float:
-        """The simulated time [s] at which the run is planned to end."""
-        return float(self.scene.t_end)
+        """The simulated time [s] at which the run is planned to end (at the latest)."""
+        return latest_end(self.scene)[0]
 
     def _progress_note(self) -> str:
         """What the progress line and the bar say beside the time and steps."""
@@ -325,6 +330,12 @@ class StreamedRunner:
         self._flush_all("complete")
         self.writer.close("complete")
         self._warn_lost_contacts()
+        if stop_at is not None:  # (a run whose end is known only once it is there)
+            warnings.warn(
+                f"{self.scene.name}: stop_at = {float(stop_at)!r} s came after the run's "
+                f"end at t = {self.sim.time:.6g} s: the run is complete", UserWarning,
+                stacklevel=2,
+            )  # fmt: skip
         if self.show_progress:
             log.info("%s: %d steps in %.1f s", self.scene.name, self.sim.steps,
                      wallclock.perf_counter() - t_wall)  # fmt: skip
@@ -345,12 +356,27 @@ class StreamedRunner:
             )  # fmt: skip
 
 
-def check_stop_before_end(stop_at, t_end) -> None:
-    """A stop at or after the scene's end would never happen: refused, not ignored."""
-    if stop_at is not None and t_end is not None and float(stop_at) >= float(t_end):
-        raise ValueError(f"stop_at is {float(stop_at)!r} s, at or after the scene's t_end = "
-                         f"{float(t_end)!r} s, where the run ends anyway; expected a stop "
-                         "before t_end (or none)")  # fmt: skip
+def latest_end(scene) -> tuple[float, str]:
+    """The latest simulated time [s] at which a scene's run ends, and what sets it: its
+    ``t_end``; a triaxial scene without one, its whole isotropic stage and the axial strain
+    ``axial_strain_max`` at the plate's velocity (an isotropic stage that comes to rest
+    sooner ends it sooner)."""
+    if scene.t_end is not None:
+        return float(scene.t_end), f"the scene's t_end = {float(scene.t_end)!r} s"
+    end = scene.isotropic_duration + scene.axial_strain_max * scene.height / scene.plate_velocity
+    return end, (f"the latest end of the run, {end!r} s (isotropic_duration + "
+                 "axial_strain_max x height / plate_velocity)")  # fmt: skip
+
+
+def check_stop_before_end(stop_at, scene) -> None:
+    """A stop at or after the scene's (latest) end would never happen: refused, not
+    ignored."""
+    if stop_at is None:
+        return
+    end, what = latest_end(scene)
+    if float(stop_at) >= end:
+        raise ValueError(f"stop_at is {float(stop_at)!r} s, at or after {what}, where the run "
+                         "ends anyway; expected a stop before it (or none)")  # fmt: skip
 
 
 def resume_run(out_path, runner_for, stop_at=None, progress: bool = True) -> Path:
@@ -379,7 +405,7 @@ def resume_run(out_path, runner_for, stop_at=None, progress: bool = True) -> Pat
     if status == "complete":
         raise ValueError(f"{str(out_path)!r} is a complete run: nothing to resume")
     scene = scene_from_toml(config, where=f"config of {str(out_path)!r}")
-    check_stop_before_end(stop_at, scene.t_end)
+    check_stop_before_end(stop_at, scene)
     if stop_at is not None:
         path = checkpoint_path(out_path)
         if path.is_file():  # (none: the runner says so)

@@ -80,8 +80,8 @@ def simulate(scene, out_path, progress: bool = True, stop_at=None, overwrite: bo
     ----------
     scene : Scene, SawcutScene or str
         A scene or a name/path for :func:`load_scene`.  Sawcut and shear scenes run their
-        fault (:class:`~labquake.solver.drivers.fault.FaultRunner`), triaxial scenes the
-        calibration test (:class:`~labquake.solver.drivers.triaxial.TriaxialRunner`); both
+        fault (``FaultRunner`` of ``labquake.solver.drivers.fault``), triaxial scenes the
+        calibration test (``TriaxialRunner`` of ``labquake.solver.drivers.triaxial``); both
         stream their run file and checkpoint beside it.
     out_path : str or os.PathLike
         Run file to write (netCDF-4: the fault's rows at the root and the groups
@@ -128,7 +128,7 @@ def simulate(scene, out_path, progress: bool = True, stop_at=None, overwrite: bo
     if out_path.is_dir():
         raise ValueError(f"output {str(out_path)!r} is a folder; expected a run file path")
     fault = getattr(scene, "kind", "triaxial") in FAULT_KINDS
-    check_stop_before_end(stop_at, scene.t_end)
+    check_stop_before_end(stop_at, scene)
     # one writer per run file, and per checkpoint (RUN.nc's and RUN.h5's share a name)
     with run_file_lock(out_path, "labquake simulate"), _checkpoint_lock(out_path):
         _refuse_replace(out_path, overwrite)

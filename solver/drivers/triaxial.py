@@ -8,10 +8,11 @@ energy budget), written a block of rows at a time, and ``n_snapshots`` grain sna
 (centroids, relative damage, polygon vertices) over the axial stage, the first at its
 start.  The run file holds no fault (no root ``time`` or ``x``).
 
-A checkpoint follows every snapshot but the last (the run ends there), ``n_snapshots - 1``
-more are spread over the isotropic stage, and one is written at ``stop_at``; a run
-stopped, failed or killed after its first checkpoint resumes from its last with the bits
-of an uninterrupted run.
+A checkpoint follows every snapshot but the last (the run ends there); through the
+isotropic stage one comes every ``isotropic_duration / max(n_snapshots, 2)`` (fewer where
+the stage comes to rest sooner); one is written at ``stop_at``.  A run stopped, failed or
+killed after its first checkpoint resumes from its last with the bits of an uninterrupted
+run.
 """
 
 from __future__ import annotations
@@ -100,7 +101,7 @@ class TriaxialRunner(StreamedRunner):
     def _first_checkpoint(self):
         n = max(self.scene.n_snapshots, 2)
         return (f"{self.scene.isotropic_duration / n:.3g} s into the isotropic stage, "
-                "isotropic_duration / n_snapshots")  # fmt: skip
+                "isotropic_duration / n_snapshots, or the axial stage's start if sooner")
 
     def _new_writer(self, attrs):
         return RunWriter(self.out_path, None, attrs, self.history_vars,
@@ -143,8 +144,9 @@ class TriaxialRunner(StreamedRunner):
     # -- the loop -------------------------------------------------------------------------
     def _marks(self, stage, total):
         """(checkpoints, snapshots): the steps of ``stage`` after which a checkpoint is due
-        (the isotropic stage's tenths, at the first chunk that reaches each) and those at
-        which the axial stage's chunks end for a snapshot."""
+        (multiples of the isotropic stage's longest length over ``max(n_snapshots, 2)``,
+        each at the first chunk that reaches it) and those at which the axial stage's
+        chunks end for a snapshot (``max(n_snapshots, 2)``, the first at its start)."""
         key = (self.stages.index(stage), total)
         if key not in self._cache:
             n = max(self.scene.n_snapshots, 2)
@@ -184,12 +186,6 @@ class TriaxialRunner(StreamedRunner):
                 self._checkpoint(position, "running")
         self._progress(stage)
         return self._stop_here(position, stop_at)
-
-    def _planned_end(self):
-        s = self.scene
-        if s.t_end is not None:
-            return float(s.t_end)
-        return s.isotropic_duration + s.axial_strain_max * s.height / s.plate_velocity
 
 
 def run_triaxial(scene, progress: bool = True):

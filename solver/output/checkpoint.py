@@ -24,8 +24,8 @@ from labquake._paths import replacing
 
 from ..contact.history import ContactHistory
 
-__all__ = ["checkpoint_time", "model_hash", "read_checkpoint", "restore_simulation",
-           "simulation_state", "write_checkpoint"]  # fmt: skip
+__all__ = ["CheckpointMismatch", "checkpoint_time", "model_hash", "read_checkpoint",
+           "restore_simulation", "simulation_state", "write_checkpoint"]  # fmt: skip
 
 _MODEL_MUTABLE = ("body_q", "body_v", "body_invm", "point_q", "point_v", "point_invm")
 _MODEL_STATIC = ("vert_body", "vert_local", "vert_point", "seg_a", "seg_b", "node_seg",
@@ -40,6 +40,11 @@ _SIM_SCALARS = ("time", "steps", "rebuilds", "retained_live", "dropped_live", "s
 _DROPPED = ("dropped_node", "dropped_seg", "dropped_shift")
 # scalars added later, with the value a checkpoint written before them restores
 _SIM_SCALAR_DEFAULTS = {"dropped_lost": 0, "drop_overshoots": 0}
+
+
+class CheckpointMismatch(ValueError):
+    """The checkpoint beside a run file is not its run's (another run, scene or model): the
+    run cannot resume from it."""
 
 
 def model_hash(model) -> str:
