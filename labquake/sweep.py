@@ -1,4 +1,4 @@
-"""``labquake sweep campaign.toml -o DIR``: a campaign of fault runs on Dask distributed.
+"""``labquake sweep campaign.toml -o DIR``: a campaign of runs on Dask distributed.
 
 A campaign file names a scene, overrides applied to every run and a grid whose product gives
 the runs (and, optionally, a list of explicit runs and detection settings)::
@@ -17,7 +17,12 @@ one is not simulated again.  Each run's slip events are detected at 5 x its load
 clustered, written to ``DIR/runs/<run_id>/events.csv`` and measured; the client then writes
 the combined catalogue (``DIR/catalog.csv``, ``DIR/catalog.xml``, a ``run_id`` column), the
 table of runs (``DIR/summary.csv``) and the combined statistics (``DIR/statistics.csv``).
-Everything is described in ``docs/sweep.md``.
+
+A campaign of triaxial runs (a calibration: the scene ``triaxial-small`` over σ3, say) has
+no events: each run's peak strength goes to the summary, and the statistics give the
+Mohr–Coulomb envelope of the peaks (:func:`labquake.stats.mohr_coulomb_fit`), all runs
+pooled and for each value of each varying key.  Everything is described in
+``docs/sweep.md``.
 
 This module imports neither Dask nor the solver at import time (the command line builds
 every subcommand's parser on each call); :func:`sweep` and the worker task import them.
@@ -68,6 +73,12 @@ SUMMARY_COLUMNS = (
     "status", "error", "action", "wall_time", "wall_time_total", "simulated_time",
     "n_events", "n_families", "b_value", "b_std", "mc", "magnitude_min", "magnitude_max",
     "threshold", "first_peak_friction", "broken_fraction", "run_file",
+)  # fmt: skip
+# the same for a campaign of triaxial runs: each run's peak strength (stats.peak_strength)
+TRIAXIAL_COLUMNS = (
+    "status", "error", "action", "wall_time", "wall_time_total", "simulated_time",
+    "peak_differential_stress", "peak_sigma1", "axial_strain_at_peak",
+    "volumetric_strain_at_peak", "broken_fraction", "run_file",
 )  # fmt: skip
 
 
@@ -306,9 +317,9 @@ def _scene_ref(scene: str, campaign_path) -> str:
 
 def resolve_scenes(campaign: Campaign) -> dict:
     """``{run_id: scene}`` from :func:`labquake.solver.load_scene` for every run, before any
-    run starts: an unknown key or a bad value is refused, naming the run, and so is a scene
-    that is not a fault scene (the sawcut scenes and the periodic ``shear`` ones, all run by
-    the same fault runner: they checkpoint and have slip events)."""
+    run starts: an unknown key or a bad value is refused, naming the run, and so is a
+    campaign that mixes fault scenes (the sawcut scenes and the periodic ``shear`` ones,
+    which have slip events) with triaxial ones (which have a peak strength)."""
     from labquake.solver import load_scene
     from labquake.solver.experiments import FAULT_KINDS
     from labquake.solver.scenes import scene_to_toml
@@ -321,11 +332,13 @@ def resolve_scenes(campaign: Campaign) -> dict:
         except (ValueError, TypeError) as exc:
             raise ValueError(f"{where}: run {run.run_id!r}: {exc}") from None
         kind = getattr(scene, "kind", "triaxial")
-        if kind not in FAULT_KINDS:
+        if scenes and _is_triaxial(scene) != _is_triaxial(first := next(iter(scenes.values()))):
             kinds = " or ".join(map(repr, FAULT_KINDS))
-            raise ValueError(f"{where}: run {run.run_id!r}: scene {run.scene!r} is a {kind} "
-                             f"scene; a sweep runs fault scenes (kind {kinds}), which "
-                             "checkpoint and have slip events")  # fmt: skip
+            raise ValueError(
+                f"{where}: run {run.run_id!r}: scene {run.scene!r} is a {kind} scene, run "
+                f"{next(iter(scenes))!r}'s a {first.kind} one; a campaign runs fault scenes "
+                f"(kind {kinds}: slip events) or triaxial ones (a peak strength), not both"
+            )
         text = scene_to_toml(scene)
         if text in texts:
             raise ValueError(f"{where}: runs {texts[text]!r} and {run.run_id!r} resolve to the "
@@ -334,10 +347,19 @@ def resolve_scenes(campaign: Campaign) -> dict:
                              "values (repeats of a scene differ in their seed)")  # fmt: skip
         texts[text] = run.run_id
         scenes[run.run_id] = scene
+    if scenes and all(_is_triaxial(s) for s in scenes.values()) and campaign.text:
+        if "detect" in tomllib.loads(campaign.text):  # (its settings would do nothing)
+            raise ValueError(f"{where}: [detect] sets the detection of slip events; a "
+                             "campaign of triaxial runs has none (their peak strength is "
+                             "measured): remove it")  # fmt: skip
     return scenes
 
 
 # -- one run (a Dask task) ---------------------------------------------------------------------
+def _is_triaxial(scene) -> bool:
+    return getattr(scene, "kind", "triaxial") == "triaxial"
+
+
 def _read_attrs(path: Path) -> dict | None:
     """Root attributes of a run file (text decoded); None when it cannot be read."""
     try:
@@ -413,6 +435,25 @@ def _run_statistics(run_file: Path, events) -> dict:
         out["first_peak_friction"] = friction_summary(history)[0]
         out["broken_fraction"] = float(np.asarray(history["broken_fraction"].values)[-1])
     return out
+
+
+def _triaxial_statistics(run_file: Path) -> dict:
+    """A triaxial run's peak strength (:func:`labquake.stats.peak_strength`), its last
+    time and broken fraction."""
+    import numpy as np
+
+    from labquake.data_schema import open_run
+    from labquake.stats import peak_strength
+
+    with open_run(run_file, group="history") as history:
+        peak = peak_strength(history)
+        return {
+            "simulated_time": float(history["time"].values[-1]),
+            "peak_differential_stress": peak.differential_stress, "peak_sigma1": peak.sigma1,
+            "axial_strain_at_peak": peak.axial_strain,
+            "volumetric_strain_at_peak": peak.volumetric_strain,
+            "broken_fraction": float(np.asarray(history["broken_fraction"].values)[-1]),
+        }  # fmt: skip
 
 
 def _event_statistics(events) -> dict:
@@ -557,8 +598,12 @@ def _run_task(folder: Path, run_id: str, config: str, threshold_factor, threshol
             result["action"] = "simulated" if not run_file.exists() else "restarted"
             scene = scene_from_toml(config, where=f"run {run_id!r}")
             simulate(scene, run_file, progress=False, overwrite=True)  # its own file
-        events, thr = _catalogue(run_file, folder / "events.csv", threshold_factor, threshold)
-        result.update(_run_statistics(run_file, events), threshold=thr)
+        if _is_triaxial(scene_from_toml(config, where=f"run {run_id!r}")):
+            result.update(_triaxial_statistics(run_file))
+        else:
+            events, thr = _catalogue(run_file, folder / "events.csv", threshold_factor,
+                                     threshold)  # fmt: skip
+            result.update(_run_statistics(run_file, events), threshold=thr)
         result["status"] = "complete"
     except Exception as exc:  # reported in summary.csv; the next sweep resumes the run
         result["error"] = f"{type(exc).__name__}: {exc}"
@@ -597,7 +642,7 @@ class SweepResult:
 
     out_dir: Path
     summary: object  # pandas.DataFrame, one row per run (summary.csv)
-    catalogue: object  # pandas.DataFrame, all runs (catalog.csv)
+    catalogue: object  # pandas.DataFrame, all runs (catalog.csv); None: triaxial runs
     statistics: object  # pandas.DataFrame (statistics.csv)
     seconds: float
     n_workers: int
@@ -742,6 +787,7 @@ def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
 
     scenes = resolve_scenes(campaign)  # every run checked before any work
     configs = {rid: scene_to_toml(s) for rid, s in scenes.items()}
+    triaxial = all(_is_triaxial(s) for s in scenes.values())
     out = Path(out_dir).resolve()
     if out.exists() and not out.is_dir():
         raise ValueError(f"output folder {str(out)!r} is a file; expected a folder (or a new name)")
@@ -772,16 +818,20 @@ def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
             try:
                 n = _run_all(client, campaign, out, configs, results, progress)
             except BaseException:
-                _summary(campaign, out, results)  # what finished, the rest "pending"
+                _summary(campaign, out, results, triaxial)  # what finished, the rest "pending"
                 raise
             finally:
                 _close(client, cluster, owned)
-            summary = _summary(campaign, out, results)
-            catalogue, statistics = _combine(campaign, out, summary)
-            if report:
-                _report(out, summary)
-            elif any(r.get("action") != "skipped" for r in results.values()):
-                _clear_report(out)  # (runs done now: an earlier report describes others)
+            summary = _summary(campaign, out, results, triaxial)
+            if triaxial:  # (no events: the statistics are the peaks' envelope; no report)
+                catalogue, statistics = None, _strength_statistics(campaign, out, summary)
+                _clear_report(out)
+            else:
+                catalogue, statistics = _combine(campaign, out, summary)
+                if report:
+                    _report(out, summary)
+                elif any(r.get("action") != "skipped" for r in results.values()):
+                    _clear_report(out)  # (runs done now: an earlier report describes others)
     finally:
         _close(client, cluster, owned)
     return SweepResult(out, summary, catalogue, statistics, time.perf_counter() - t_start, n)
@@ -904,13 +954,17 @@ def _progress_line(k: int, n: int, res: dict) -> str:
     head = f"[{k}/{n}] {res['run_id']}: "
     if res["status"] != "complete":
         return head + f"failed ({res.get('action') or 'run'}): {res.get('error', '')}"
+    if "peak_differential_stress" in res:  # (a triaxial run)
+        return head + (f"complete ({res['action']}, {res.get('wall_time', math.nan):.1f} s), "
+                       f"peak sigma1 - sigma3 {res['peak_differential_stress'] / 1e6:.1f} MPa")
     return head + (f"complete ({res['action']}, {res.get('wall_time', math.nan):.1f} s), "
                    f"{res['n_events']} events")  # fmt: skip
 
 
-def _summary(campaign: Campaign, out: Path, results: dict):
+def _summary(campaign: Campaign, out: Path, results: dict, triaxial: bool = False):
     import pandas as pd
 
+    columns = TRIAXIAL_COLUMNS if triaxial else SUMMARY_COLUMNS
     keys = []
     for run in campaign.runs:
         keys += [k for k in run.overrides if k not in keys]
@@ -920,8 +974,8 @@ def _summary(campaign: Campaign, out: Path, results: dict):
                                        "was interrupted)", "action": ""})  # fmt: skip
         row = {"run_id": run.run_id, "scene": run.scene}
         for k in keys:
-            row[k if k not in SUMMARY_COLUMNS else f"scene.{k}"] = run.overrides.get(k)
-        for k in SUMMARY_COLUMNS:
+            row[k if k not in columns else f"scene.{k}"] = run.overrides.get(k)
+        for k in columns:
             row[k] = res.get(k, math.nan)
         row["run_file"] = str(Path("runs") / run.run_id / "run.nc")
         rows.append(row)
@@ -930,7 +984,7 @@ def _summary(campaign: Campaign, out: Path, results: dict):
         given = [v for run in campaign.runs if (v := run.overrides.get(k)) is not None]
         if len(given) == len(campaign.runs) or not given:
             continue
-        column = k if k not in SUMMARY_COLUMNS else f"scene.{k}"
+        column = k if k not in columns else f"scene.{k}"
         if all(isinstance(v, bool) for v in given):
             summary[column] = pd.array([run.overrides.get(k) for run in campaign.runs],
                                        dtype="boolean")  # fmt: skip
@@ -1045,10 +1099,9 @@ def _combine(campaign: Campaign, out: Path, summary):
     return cat, statistics
 
 
-def _statistics(campaign: Campaign, cat, summary):
-    """Rows: all runs pooled, then each value of each varying key (its runs pooled)."""
-    import pandas as pd
-
+def _groups(campaign: Campaign, summary) -> list:
+    """``(key, value, run_ids)``: the complete runs pooled (``"all"``), then those of each
+    value of each varying key."""
     done = summary[summary["status"] == "complete"]
     groups = [("all", "", list(done["run_id"]))]
     keys = []
@@ -1064,11 +1117,51 @@ def _statistics(campaign: Campaign, cat, summary):
             ids = [r.run_id for r in campaign.runs
                    if r.varying.get(key) == v and r.run_id in set(done["run_id"])]  # fmt: skip
             groups.append((key, _format_value(v), ids))
+    return groups
+
+
+def _statistics(campaign: Campaign, cat, summary):
+    """Rows: all runs pooled, then each value of each varying key (its runs pooled)."""
+    import pandas as pd
+
     rows = []
-    for key, value, ids in groups:
+    for key, value, ids in _groups(campaign, summary):
         sel = cat[cat["run_id"].isin(ids)]
         rows.append({"key": key, "value": value, "n_runs": len(ids), **_event_statistics(sel)})
     return pd.DataFrame(rows)
+
+
+def _strength_statistics(campaign: Campaign, out: Path, summary):
+    """A triaxial campaign's ``statistics.csv``: for all complete runs pooled, then for
+    each value of each varying key, the runs' peak differential stress (mean, standard
+    deviation) and the Mohr–Coulomb envelope of their peaks
+    (:func:`labquake.stats.mohr_coulomb_fit`; NaN where the runs have fewer than two
+    confinements, or their strength does not grow with it)."""
+    import numpy as np
+    import pandas as pd
+
+    from labquake.stats import mohr_coulomb_fit
+
+    peaks = summary.set_index("run_id")
+    rows = []
+    for key, value, ids in _groups(campaign, summary):
+        q = peaks.loc[ids, "peak_differential_stress"].to_numpy(float)
+        s1 = peaks.loc[ids, "peak_sigma1"].to_numpy(float)
+        row = {"key": key, "value": value, "n_runs": len(ids),
+               "peak_differential_stress_mean": float(np.mean(q)) if q.size else math.nan,
+               "peak_differential_stress_std": float(np.std(q, ddof=1)) if q.size > 1
+               else math.nan}  # fmt: skip
+        envelope = dict.fromkeys(("friction_angle_deg", "cohesion", "ucs"), math.nan)
+        try:
+            fit = mohr_coulomb_fit(s1 - q, s1)  # (sigma3 at each peak: sigma1 - q)
+            envelope = {"friction_angle_deg": fit.friction_angle_deg,
+                        "cohesion": fit.cohesion, "ucs": fit.ucs}  # fmt: skip
+        except ValueError:  # (one confinement, or none complete)
+            pass
+        rows.append({**row, **envelope})
+    statistics = pd.DataFrame(rows)
+    statistics.to_csv(out / "statistics.csv", index=False, lineterminator="\n")
+    return statistics
 
 
 # -- command line ------------------------------------------------------------------------------
@@ -1080,23 +1173,35 @@ def format_summary(result: SweepResult) -> str:
         return "" if pd.isna(value) else format(value, form)
 
     s = result.summary
+    triaxial = result.catalogue is None  # (a campaign of triaxial runs: their peaks)
     width = max([40, *(len(r) for r in s["run_id"])])
+    heads = ("q_peak[MPa]", "eps1[%]") if triaxial else ("events", "b")
     lines = [f"{'run_id':<{width}s} {'status':<9s} {'action':<10s} {'wall[s]':>8s} "
-             f"{'events':>7s} {'b':>6s}"]  # fmt: skip
+             f"{heads[0]:>11s} {heads[1]:>7s}"]  # fmt: skip
     for r in s.itertuples():
-        n = "" if pd.isna(r.n_events) else str(int(r.n_events))
         action = r.action if isinstance(r.action, str) else ""
-        wall, b = text(r.wall_time, ".1f"), text(r.b_value, ".2f")
-        lines.append(f"{r.run_id:<{width}s} {r.status:<9s} {action:<10s} {wall:>8s} {n:>7s} "
-                     f"{b:>6s}")  # fmt: skip
+        wall = text(r.wall_time, ".1f")
+        if triaxial:
+            a = text(r.peak_differential_stress / 1e6, ".1f")
+            b = text(100 * r.axial_strain_at_peak, ".3f")
+        else:
+            a = "" if pd.isna(r.n_events) else str(int(r.n_events))
+            b = text(r.b_value, ".2f")
+        lines.append(f"{r.run_id:<{width}s} {r.status:<9s} {action:<10s} {wall:>8s} {a:>11s} "
+                     f"{b:>7s}")  # fmt: skip
         if r.status != "complete" and isinstance(r.error, str) and r.error:
             lines.append(f"    {r.error}")
     out = result.out_dir
-    lines += ["", f"{len(s) - len(result.failed)} of {len(s)} runs complete, "
-              f"{len(result.catalogue)} events, {result.seconds:.1f} s on "
-              f"{result.n_workers} worker{'s' if result.n_workers != 1 else ''}",
-              f"summary {out / 'summary.csv'}, catalogue {out / 'catalog.csv'} "
-              f"(QuakeML {out / 'catalog.xml'}), statistics {out / 'statistics.csv'}"]  # fmt: skip
+    found = "" if triaxial else f"{len(result.catalogue)} events, "
+    lines += ["", f"{len(s) - len(result.failed)} of {len(s)} runs complete, {found}"
+              f"{result.seconds:.1f} s on {result.n_workers} worker"
+              f"{'s' if result.n_workers != 1 else ''}"]  # fmt: skip
+    if triaxial:
+        lines.append(f"summary {out / 'summary.csv'}, statistics (peaks, Mohr-Coulomb "
+                     f"envelope) {out / 'statistics.csv'}")  # fmt: skip
+    else:
+        lines.append(f"summary {out / 'summary.csv'}, catalogue {out / 'catalog.csv'} "
+                     f"(QuakeML {out / 'catalog.xml'}), statistics {out / 'statistics.csv'}")
     if result.failed:
         lines.append("run the same command again to resume the runs that did not complete")
     return "\n".join(lines)
@@ -1123,12 +1228,14 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``sweep`` subcommand to an argparse subparsers object."""
     p = subparsers.add_parser(
         "sweep",
-        help="run a campaign of fault runs on Dask and catalogue them",
+        help="run a campaign of runs on Dask and catalogue them",
         description="Simulate every run of a campaign file (a scene, overrides and a grid "
         "whose product gives the runs) on Dask distributed, each in DIR/runs/<run_id>/, then "
         "detect, cluster and measure their events and write DIR/catalog.csv, "
-        "DIR/catalog.xml, DIR/summary.csv and DIR/statistics.csv. Complete runs are skipped; "
-        "runs that failed or were killed are resumed from their checkpoints by the next call.",
+        "DIR/catalog.xml, DIR/summary.csv and DIR/statistics.csv (a campaign of triaxial "
+        "runs: each run's peak strength in DIR/summary.csv, their Mohr-Coulomb envelope in "
+        "DIR/statistics.csv). Complete runs are skipped; runs that failed or were killed are "
+        "resumed from their checkpoints by the next call.",
         epilog="Exit status 0 when every run is complete, 1 when some failed (run the command "
         "again to resume them), 2 on a bad campaign. docs/sweep.md has the file format.",
     )

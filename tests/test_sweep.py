@@ -129,10 +129,14 @@ def test_bad_campaigns_are_refused_naming_the_key(tmp_path, text, message):
         ('scene = "demo"\n[grid]\nsigma = [1e6, 2e6]', "run 'sigma=1e+06': "),
         ('scene = "demo"\n[grid]\nseed = [0, "x"]', "run 'seed=x': "),
         (
-            'scene = "triaxial-small"',
-            "is a triaxial scene; a sweep runs fault scenes (kind 'sawcut' or 'shear')",
+            'scene = "triaxial-small"\n[[runs]]\nsigma3 = 5e6\n[[runs]]\nscene = "demo"',
+            "run 'scene=demo': scene 'demo' is a sawcut scene, run 'sigma3=5e+06''s a "
+            "triaxial one; a campaign runs fault scenes (kind 'sawcut' or 'shear': slip "
+            "events) or triaxial ones (a peak strength), not both",
         ),
         ('scene = "demoo"', "did you mean 'demo'"),
+        ('scene = "triaxial-small"\n[detect]\nthreshold = 0.1',
+         "[detect] sets the detection of slip events; a campaign of triaxial runs has none"),
         # two runs of one scene: the same bits twice, its events counted twice
         ('scene = "demo"\n[[runs]]\nseed = 1\n[[runs]]\nseed = 1\nt_end = 1.45e-4',
          "resolve to the same scene"),
@@ -411,6 +415,62 @@ def test_a_shear_campaign_runs_on_a_client_of_the_caller_s_and_is_reported(tmp_p
     assert not (out / "report" / "error.txt").exists()
     table = pd.read_csv(out / "report" / "report.csv").set_index("key")
     assert table.loc["scene", "run"] == "shear"
+
+
+# a calibration campaign on the tiny triaxial sample of tests/test_solver_triaxial.py (a few
+# seconds a run): its peak strength at two confinements
+TINY_TRIAXIAL = """
+scene = "triaxial-small"
+[overrides]
+width = 4.32e-3
+height = 8.64e-3
+isotropic_duration = 20e-6
+history_interval = 1e-6
+axial_strain_max = 0.006
+n_snapshots = 2
+[grid]
+sigma3 = [5e6, 40e6]
+"""
+
+
+def test_a_triaxial_campaign_gives_each_run_s_peak_and_their_envelope(tmp_path):
+    from distributed import Client, LocalCluster
+
+    from labquake.data_schema import open_run
+    from labquake.stats import mohr_coulomb_fit, peak_strength
+    from labquake.sweep import format_summary
+
+    out = tmp_path / "calibration"
+    campaign = _campaign(tmp_path, TINY_TRIAXIAL)
+    with (LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                       dashboard_address=None) as cluster, Client(cluster) as client):  # fmt: skip
+        result = sweep(campaign, out, scheduler=client, progress=False)
+        again = sweep(campaign, out, scheduler=client, progress=False)
+    s = result.summary.set_index("run_id")
+    assert list(s["status"]) == ["complete", "complete"], list(s["error"])
+    for run_id in s.index:  # each run's peak, as its run file's history gives it
+        with open_run(out / "runs" / run_id / "run.nc", group="history") as h:
+            peak = peak_strength(h)
+        assert s.loc[run_id, "peak_differential_stress"] == peak.differential_stress
+        assert s.loc[run_id, "axial_strain_at_peak"] == peak.axial_strain
+    q = s["peak_differential_stress"]
+    assert q["sigma3=4e+07"] > q["sigma3=5e+06"] > 0  # stronger under confinement
+    assert "n_events" not in s and result.catalogue is None
+    assert not (out / "catalog.csv").exists() and not (out / "report" / "report.csv").exists()
+    # the envelope of all the peaks; each confinement alone has none
+    st = pd.read_csv(out / "statistics.csv").set_index(["key", "value"], drop=False)
+    fit = mohr_coulomb_fit(s["peak_sigma1"] - q, s["peak_sigma1"])
+    row = st[st["key"] == "all"].iloc[0]
+    assert row["n_runs"] == 2 and row["friction_angle_deg"] == pytest.approx(
+        fit.friction_angle_deg, rel=1e-12)
+    assert row["cohesion"] == pytest.approx(fit.cohesion, rel=1e-12)
+    assert st[st["key"] == "sigma3"]["friction_angle_deg"].isna().all()
+    assert 0 < fit.friction_angle_deg < 90
+    table = format_summary(result)
+    assert "q_peak[MPa]" in table and f"{q['sigma3=4e+07'] / 1e6:.1f}" in table
+    assert "events" not in table.splitlines()[-2]
+    assert list(again.summary["action"]) == ["skipped", "skipped"]
+    pd.testing.assert_frame_equal(again.statistics, result.statistics)
 
 
 @pytest.mark.slow
