@@ -77,8 +77,8 @@ SUMMARY_COLUMNS = (
 # the same for a campaign of triaxial runs: each run's peak strength (stats.peak_strength)
 TRIAXIAL_COLUMNS = (
     "status", "error", "action", "wall_time", "wall_time_total", "simulated_time",
-    "peak_differential_stress", "peak_sigma1", "axial_strain_at_peak",
-    "volumetric_strain_at_peak", "broken_fraction", "run_file",
+    "peak_differential_stress", "peak_sigma1", "peak_sigma3", "peak_reached",
+    "axial_strain_at_peak", "volumetric_strain_at_peak", "broken_fraction", "run_file",
 )  # fmt: skip
 
 
@@ -347,8 +347,11 @@ def resolve_scenes(campaign: Campaign) -> dict:
                              "values (repeats of a scene differ in their seed)")  # fmt: skip
         texts[text] = run.run_id
         scenes[run.run_id] = scene
-    if scenes and all(_is_triaxial(s) for s in scenes.values()) and campaign.text:
-        if "detect" in tomllib.loads(campaign.text):  # (its settings would do nothing)
+    if scenes and all(_is_triaxial(s) for s in scenes.values()):
+        given = (campaign.threshold is not None
+                 or campaign.threshold_factor != DEFAULT_THRESHOLD_FACTOR
+                 or (campaign.text and "detect" in tomllib.loads(campaign.text)))  # fmt: skip
+        if given:  # (its settings would do nothing)
             raise ValueError(f"{where}: [detect] sets the detection of slip events; a "
                              "campaign of triaxial runs has none (their peak strength is "
                              "measured): remove it")  # fmt: skip
@@ -438,22 +441,27 @@ def _run_statistics(run_file: Path, events) -> dict:
 
 
 def _triaxial_statistics(run_file: Path) -> dict:
-    """A triaxial run's peak strength (:func:`labquake.stats.peak_strength`), its last
-    time and broken fraction."""
+    """A triaxial run's peak strength (:func:`labquake.stats.peak_strength`; NaN, and the
+    reason in ``error``, for a run that ended before its axial stage), its last time and
+    broken fraction."""
     import numpy as np
 
     from labquake.data_schema import open_run
     from labquake.stats import peak_strength
 
     with open_run(run_file, group="history") as history:
-        peak = peak_strength(history)
-        return {
-            "simulated_time": float(history["time"].values[-1]),
-            "peak_differential_stress": peak.differential_stress, "peak_sigma1": peak.sigma1,
-            "axial_strain_at_peak": peak.axial_strain,
-            "volumetric_strain_at_peak": peak.volumetric_strain,
-            "broken_fraction": float(np.asarray(history["broken_fraction"].values)[-1]),
-        }  # fmt: skip
+        out = {"simulated_time": float(history["time"].values[-1]),
+               "broken_fraction": float(np.asarray(history["broken_fraction"].values)[-1])}
+        try:
+            peak = peak_strength(history)
+        except ValueError as exc:  # (a complete run without a peak: said, not failed)
+            return {**out, "peak_reached": False, "error": f"no peak strength: {exc}"}
+    return {
+        **out, "peak_differential_stress": peak.differential_stress,
+        "peak_sigma1": peak.sigma1, "peak_sigma3": peak.sigma3, "peak_reached": peak.reached,
+        "axial_strain_at_peak": peak.axial_strain,
+        "volumetric_strain_at_peak": peak.volumetric_strain,
+    }  # fmt: skip
 
 
 def _event_statistics(events) -> dict:
@@ -745,7 +753,8 @@ def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
         several runs each run's in ``report/<run_id>/`` and the trends against σ3 in
         ``trends.png``), again at every call.  True (default); False skips it
         (``labquake sweep --no-report``).  A report that fails does not fail the sweep:
-        its error goes to ``report/error.txt`` and to stderr, and the results stand.
+        its error goes to ``report/error.txt`` and to stderr, and the results stand.  A
+        campaign of triaxial runs has no report (nor catalogue): this does nothing.
     overwrite : bool
         A folder that holds another campaign (its ``campaign.toml`` says something else:
         another grid, other overrides) is refused, naming what differs, unless True
@@ -826,6 +835,8 @@ def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
             if triaxial:  # (no events: the statistics are the peaks' envelope; no report)
                 catalogue, statistics = None, _strength_statistics(campaign, out, summary)
                 _clear_report(out)
+                with contextlib.suppress(OSError):
+                    (out / "report").rmdir()  # (an earlier campaign's, emptied)
             else:
                 catalogue, statistics = _combine(campaign, out, summary)
                 if report:
@@ -1134,9 +1145,9 @@ def _statistics(campaign: Campaign, cat, summary):
 def _strength_statistics(campaign: Campaign, out: Path, summary):
     """A triaxial campaign's ``statistics.csv``: for all complete runs pooled, then for
     each value of each varying key, the runs' peak differential stress (mean, standard
-    deviation) and the Mohr–Coulomb envelope of their peaks
-    (:func:`labquake.stats.mohr_coulomb_fit`; NaN where the runs have fewer than two
-    confinements, or their strength does not grow with it)."""
+    deviation) and the Mohr–Coulomb envelope of the peaks they reached
+    (:func:`labquake.stats.mohr_coulomb_fit`, ``n_peaks`` of them; NaN where they are at
+    fewer than two confinements, or their strength does not grow with it)."""
     import numpy as np
     import pandas as pd
 
@@ -1146,14 +1157,17 @@ def _strength_statistics(campaign: Campaign, out: Path, summary):
     rows = []
     for key, value, ids in _groups(campaign, summary):
         q = peaks.loc[ids, "peak_differential_stress"].to_numpy(float)
-        s1 = peaks.loc[ids, "peak_sigma1"].to_numpy(float)
-        row = {"key": key, "value": value, "n_runs": len(ids),
+        reached = peaks.loc[ids, "peak_reached"].astype("boolean").fillna(False).to_numpy(bool)
+        s1 = peaks.loc[ids, "peak_sigma1"].to_numpy(float)[reached]
+        s3 = peaks.loc[ids, "peak_sigma3"].to_numpy(float)[reached]
+        q = q[np.isfinite(q)]
+        row = {"key": key, "value": value, "n_runs": len(ids), "n_peaks": int(reached.sum()),
                "peak_differential_stress_mean": float(np.mean(q)) if q.size else math.nan,
                "peak_differential_stress_std": float(np.std(q, ddof=1)) if q.size > 1
                else math.nan}  # fmt: skip
         envelope = dict.fromkeys(("friction_angle_deg", "cohesion", "ucs"), math.nan)
         try:
-            fit = mohr_coulomb_fit(s1 - q, s1)  # (sigma3 at each peak: sigma1 - q)
+            fit = mohr_coulomb_fit(s3, s1)
             envelope = {"friction_angle_deg": fit.friction_angle_deg,
                         "cohesion": fit.cohesion, "ucs": fit.ucs}  # fmt: skip
         except ValueError:  # (one confinement, or none complete)
@@ -1181,8 +1195,9 @@ def format_summary(result: SweepResult) -> str:
     for r in s.itertuples():
         action = r.action if isinstance(r.action, str) else ""
         wall = text(r.wall_time, ".1f")
-        if triaxial:
+        if triaxial:  # (">": a peak not reached, a lower bound of the strength)
             a = text(r.peak_differential_stress / 1e6, ".1f")
+            a = f">{a}" if a and r.peak_reached is False else a
             b = text(100 * r.axial_strain_at_peak, ".3f")
         else:
             a = "" if pd.isna(r.n_events) else str(int(r.n_events))
@@ -1252,7 +1267,8 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
                    "(resuming from its checkpoint) before it is reported failed [0]")  # fmt: skip
     p.add_argument("-q", "--quiet", action="store_true", help="no line per finished run")
     p.add_argument("--no-report", action="store_true",
-                   help="skip the report across runs (DIR/report: labquake report)")  # fmt: skip
+                   help="skip the report across runs (DIR/report: labquake report; a "
+                   "triaxial campaign has none)")  # fmt: skip
     p.add_argument("--overwrite", action="store_true",
                    help="make a folder that holds another campaign this one's (refused "
                    "without)")  # fmt: skip

@@ -3,7 +3,10 @@ r"""Strength of a triaxial sample: its peak, and the Mohr–Coulomb envelope of 
 A triaxial test's **peak strength** is the largest differential stress
 :math:`q = \sigma_1 - \sigma_3` of its axial stage; :func:`peak_strength` reads it from a run
 file's ``history`` with the axial and volumetric strains at the peak (the paper's Figure 2
-compares them with Fredrich et al. 1989).
+compares them with Fredrich et al. 1989).  A peak is *reached* when q falls after it by a
+share ``drop`` of itself (5 %) before the run ends; otherwise the sample was still
+hardening (or flowing, ductile, at high confinement) and the largest q is only a lower
+bound of its strength.
 
 Peaks at several confinements define the **Mohr–Coulomb envelope**
 :math:`\tau = c + \sigma_n \tan\varphi`.  In principal stresses (compression positive) it is
@@ -47,6 +50,9 @@ class PeakStrength:
         The strains at the peak [1] (shortening and dilatancy > 0).
     time : float
         When it came [s].
+    reached : bool
+        Whether σ1 − σ3 fell after it by ``drop`` of itself before the run's end (False:
+        the largest value is a lower bound of the strength).
     """
 
     differential_stress: float
@@ -55,14 +61,19 @@ class PeakStrength:
     axial_strain: float
     volumetric_strain: float
     time: float
+    reached: bool
 
 
-def peak_strength(history) -> PeakStrength:
+def peak_strength(history, drop: float = 0.05) -> PeakStrength:
     """The peak strength of a triaxial run from its ``history`` group (a Dataset with
     ``sigma1``, ``sigma3``, ``axial_strain``, ``stage``; ``volumetric_strain`` where it
-    has one): the largest σ1 − σ3 over the rows of the axial stage (``stage == 1``).
+    has one): the largest σ1 − σ3 over the rows of the axial stage (``stage == 1``),
+    ``reached`` where σ1 − σ3 then falls below ``(1 - drop)`` times it.
 
-    Raises ``ValueError`` for a history without an axial stage, naming what it has."""
+    Raises ``ValueError`` for a history without an axial stage, naming what it has, or a
+    ``drop`` outside (0, 1)."""
+    if not 0.0 < drop < 1.0:
+        raise ValueError(f"drop is {drop!r}; expected a share of the peak in (0, 1)")
     for name in ("sigma1", "sigma3", "axial_strain", "stage"):
         if name not in history:
             raise ValueError(f"history has no {name!r}; expected a triaxial run's history "
@@ -79,12 +90,13 @@ def peak_strength(history) -> PeakStrength:
         raise ValueError("history's sigma1 - sigma3 is NaN in every row of the axial stage")
     i = int(np.nanargmax(q))
     row = axial[i]
+    reached = bool(np.any(q[i + 1:] < (1.0 - drop) * q[i]))
     vol = (float(history["volumetric_strain"].values[row]) if "volumetric_strain" in history
            else math.nan)  # fmt: skip
     return PeakStrength(
         differential_stress=float(q[i]), sigma1=float(s1[i]), sigma3=float(s3[i]),
         axial_strain=float(history["axial_strain"].values[row]), volumetric_strain=vol,
-        time=float(history["time"].values[row]),
+        time=float(history["time"].values[row]), reached=reached,
     )  # fmt: skip
 
 
@@ -133,6 +145,12 @@ def mohr_coulomb_fit(sigma3, sigma1) -> MohrCoulomb:
     ValueError
         Fewer than two distinct confinements, or a slope k ≤ 1 (σ1 − σ3 falling with σ3:
         no friction angle), naming the values.
+
+    Notes
+    -----
+    Fit peaks that were reached (:attr:`PeakStrength.reached`): a lower bound of a
+    strength pulls the line.  σc and c are returned as fitted, negative too (peaks whose
+    line meets σ3 = 0 below zero).
     """
     s3 = as_float_array("sigma3", sigma3, allow_nan=True)
     s1 = as_float_array("sigma1", sigma1, allow_nan=True)

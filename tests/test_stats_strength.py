@@ -64,9 +64,17 @@ def test_the_peak_is_the_axial_stage_s_largest_differential_stress():
     # a larger sigma1 in the isotropic stage (a plate bouncing) is not the sample's peak
     h = _history([0, 0, 1, 1, 1, 1], [400e6, 40e6, 90e6, 210e6, 180e6, 150e6])
     p = peak_strength(h)
+    assert p.reached  # (130 MPa after a 170 MPa peak: more than 5 % below it)
     assert p.differential_stress == 170e6 and p.sigma1 == 210e6 and p.sigma3 == 40e6
     assert p.time == 3e-6 and p.axial_strain == h.axial_strain.values[3]
     assert p.volumetric_strain == h.volumetric_strain.values[3]
+    # still hardening at the end, or 4 % below the peak only: not reached
+    assert not peak_strength(_history([0, 1, 1, 1], [40e6, 90e6, 150e6, 210e6])).reached
+    assert not peak_strength(_history([0, 1, 1, 1], [40e6, 90e6, 140e6, 136e6])).reached
+    assert peak_strength(_history([0, 1, 1, 1], [40e6, 90e6, 140e6, 136e6]),
+                         drop=0.03).reached
+    with pytest.raises(ValueError, match="drop is 0; expected a share"):
+        peak_strength(h, drop=0)
     with pytest.raises(ValueError, match=r"no row of the axial stage .* among its 2 rows"):
         peak_strength(_history([0, 0], [40e6, 40e6]))
     with pytest.raises(ValueError, match="history has no 'stage'"):

@@ -418,7 +418,7 @@ def test_a_shear_campaign_runs_on_a_client_of_the_caller_s_and_is_reported(tmp_p
 
 
 # a calibration campaign on the tiny triaxial sample of tests/test_solver_triaxial.py (a few
-# seconds a run): its peak strength at two confinements
+# seconds a run): its peak strength at two confinements, each past its peak at 1.5 %
 TINY_TRIAXIAL = """
 scene = "triaxial-small"
 [overrides]
@@ -426,7 +426,7 @@ width = 4.32e-3
 height = 8.64e-3
 isotropic_duration = 20e-6
 history_interval = 1e-6
-axial_strain_max = 0.006
+axial_strain_max = 0.015
 n_snapshots = 2
 [grid]
 sigma3 = [5e6, 40e6]
@@ -434,10 +434,11 @@ sigma3 = [5e6, 40e6]
 
 
 def test_a_triaxial_campaign_gives_each_run_s_peak_and_their_envelope(tmp_path):
+    import math
+
     from distributed import Client, LocalCluster
 
     from labquake.data_schema import open_run
-    from labquake.stats import mohr_coulomb_fit, peak_strength
     from labquake.sweep import format_summary
 
     out = tmp_path / "calibration"
@@ -448,24 +449,40 @@ def test_a_triaxial_campaign_gives_each_run_s_peak_and_their_envelope(tmp_path):
         again = sweep(campaign, out, scheduler=client, progress=False)
     s = result.summary.set_index("run_id")
     assert list(s["status"]) == ["complete", "complete"], list(s["error"])
-    for run_id in s.index:  # each run's peak, as its run file's history gives it
+    for run_id, sigma3 in (("sigma3=5e+06", 5e6), ("sigma3=4e+07", 40e6)):
+        # each run's peak, found here in its run file's history by hand
         with open_run(out / "runs" / run_id / "run.nc", group="history") as h:
-            peak = peak_strength(h)
-        assert s.loc[run_id, "peak_differential_stress"] == peak.differential_stress
-        assert s.loc[run_id, "axial_strain_at_peak"] == peak.axial_strain
+            axial = h.where(h.stage == 1, drop=True)
+            q = (axial.sigma1 - axial.sigma3).values
+            i = int(np.argmax(q))
+            row = s.loc[run_id]
+            assert row["peak_differential_stress"] == q[i]
+            assert row["peak_sigma1"] == axial.sigma1.values[i]
+            assert row["peak_sigma3"] == sigma3
+            assert row["axial_strain_at_peak"] == axial.axial_strain.values[i]
+            assert row["volumetric_strain_at_peak"] == axial.volumetric_strain.values[i]
+            assert row["simulated_time"] == h.time.values[-1]
+            assert row["peak_reached"] and q[i + 1:].min() < 0.95 * q[i]  # failed, then on
     q = s["peak_differential_stress"]
     assert q["sigma3=4e+07"] > q["sigma3=5e+06"] > 0  # stronger under confinement
     assert "n_events" not in s and result.catalogue is None
-    assert not (out / "catalog.csv").exists() and not (out / "report" / "report.csv").exists()
-    # the envelope of all the peaks; each confinement alone has none
-    st = pd.read_csv(out / "statistics.csv").set_index(["key", "value"], drop=False)
-    fit = mohr_coulomb_fit(s["peak_sigma1"] - q, s["peak_sigma1"])
+    assert not (out / "catalog.csv").exists() and not (out / "report").exists()
+    # the envelope through the two peaks, by hand: the line sigma1 = ucs + k sigma3
+    s1 = s["peak_sigma1"]
+    k = (s1["sigma3=4e+07"] - s1["sigma3=5e+06"]) / 35e6
+    ucs = s1["sigma3=5e+06"] - 5e6 * k
+    phi = math.asin((k - 1) / (k + 1))
+    st = pd.read_csv(out / "statistics.csv")
     row = st[st["key"] == "all"].iloc[0]
-    assert row["n_runs"] == 2 and row["friction_angle_deg"] == pytest.approx(
-        fit.friction_angle_deg, rel=1e-12)
-    assert row["cohesion"] == pytest.approx(fit.cohesion, rel=1e-12)
-    assert st[st["key"] == "sigma3"]["friction_angle_deg"].isna().all()
-    assert 0 < fit.friction_angle_deg < 90
+    assert row["n_runs"] == row["n_peaks"] == 2
+    assert row["friction_angle_deg"] == pytest.approx(math.degrees(phi), rel=1e-9)
+    assert row["ucs"] == pytest.approx(ucs, rel=1e-9)
+    assert row["cohesion"] == pytest.approx(ucs * (1 - math.sin(phi)) / (2 * math.cos(phi)),
+                                            rel=1e-9)  # fmt: skip
+    assert row["peak_differential_stress_mean"] == pytest.approx(q.mean(), rel=1e-12)
+    assert row["peak_differential_stress_std"] == pytest.approx(q.std(ddof=1), rel=1e-12)
+    each = st[st["key"] == "sigma3"]  # one confinement each: no envelope
+    assert list(each["n_runs"]) == [1, 1] and each["friction_angle_deg"].isna().all()
     table = format_summary(result)
     assert "q_peak[MPa]" in table and f"{q['sigma3=4e+07'] / 1e6:.1f}" in table
     assert "events" not in table.splitlines()[-2]

@@ -38,8 +38,9 @@ from ..output.checkpoint import (
     simulation_state,
     write_checkpoint,
 )
+from ..output.datasets import SHEAR_MODULUS_MARBLE
 from ..output.writer import RunFileDamaged, RunWriter, check_attrs
-from ..scenes import scene_from_toml
+from ..scenes import scene_from_toml, scene_to_toml
 from ._progress import log_interval, projection, say
 
 __all__ = ["StreamedRunner", "checkpoint_path", "refuse_foreign_checkpoint", "resume_run"]
@@ -118,8 +119,32 @@ class StreamedRunner:
             self.writer.close(f"failed: {type(exc).__name__}: {exc}")
             raise
 
-    def _attrs(self) -> dict:  # the root attributes of the run file
+    def _attrs(self) -> dict:
+        """The root attributes of the run file: :meth:`_common_attrs` and the runner's."""
         raise NotImplementedError
+
+    def _common_attrs(self) -> dict:
+        """The root attributes every run file of the solver has (CONTRACT.md's required
+        ones, the scene, the step, the law's weighting, the run's identity)."""
+        s = self.scene
+        return {
+            "schema_version": "1",
+            "source": "labquake.solver",
+            "shear_modulus": SHEAR_MODULUS_MARBLE,
+            "out_of_plane_width": 1.0,
+            "density": s.density,
+            "scene": s.name,
+            "config": scene_to_toml(s),
+            "seed": int(s.seed),
+            "loading_velocity": s.plate_velocity,
+            "time_step": self.sim.dt,
+            "damping": self.sim.damping,
+            "czm_weighting": s.czm_weighting,
+            "n_grains": int(self.model.n_grains),
+            "labquake_version": __version__,
+            # the checkpoints carry it too: a resume from another run's is refused
+            "run_id": self.run_id,
+        }
 
     def _new_writer(self, attrs: dict) -> RunWriter:
         raise NotImplementedError

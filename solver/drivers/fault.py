@@ -25,13 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from labquake import __version__
-
 from ..experiments import FAULT_KINDS, RUNS
 from ..experiments._common import grain_damage
 from ..integration.stages import Confinement, Loading
 from ..output.checkpoint import model_hash
-from ..output.datasets import SHEAR_MODULUS_MARBLE
 from ..output.profiles import FaultProfiles
 from ..output.stations import StationSampler, build_stations
 from ..output.writer import RunWriter
@@ -150,20 +147,13 @@ class FaultRunner(StreamedRunner):
             grain_vertex_ptr=self.vertex_ptr,
         )  # fmt: skip
 
-    def _attrs(self):  # the root attributes of the run file
-        s, g, m = self.scene, self.run.geometry, self.model
+    def _attrs(self):
+        s, g = self.scene, self.run.geometry
         return {
-            "schema_version": "1",
-            "source": "labquake.solver",
-            "shear_modulus": SHEAR_MODULUS_MARBLE,
-            "out_of_plane_width": 1.0,
-            "density": s.density,
+            **self._common_attrs(),
             "youngs_modulus": s.youngs_modulus,
             "poisson_ratio": s.poisson_ratio,
             **wave_speeds(s.youngs_modulus, s.poisson_ratio, s.density),
-            "scene": s.name,
-            "config": scene_to_toml(s),
-            "seed": int(s.seed),
             **(
                 {"normal_stress_applied": s.normal_stress}
                 if s.kind == "shear"
@@ -171,18 +161,10 @@ class FaultRunner(StreamedRunner):
             ),
             "fault_angle_deg": s.fault_angle_deg,
             "fault_length": float(g["fault_length"]),
-            "loading_velocity": s.plate_velocity,
-            "time_step": self.sim.dt,
             "time_step_requested": s.time_step,
-            "damping": self.sim.damping,
-            "czm_weighting": s.czm_weighting,
             # the loading blocks' material (the shear scene's blocks share the sample's ν)
             "block_youngs_modulus": float(self.run.block_material.youngs_modulus),
             "block_poisson_ratio": float(self.run.block_material.poisson_ratio),
-            "n_grains": int(m.n_grains),
-            "labquake_version": __version__,
-            # the checkpoints carry it too: a resume from another run's is refused
-            "run_id": self.run_id,
         }
 
     # -- sampling ---------------------------------------------------------------------------

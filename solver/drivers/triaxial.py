@@ -22,13 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from labquake import __version__
-
 from ..experiments._common import FAULT_ANGLE_DEG, friction_apparent
 from ..experiments.triaxial import TriaxialRun, grain_damage
 from ..integration.stages import Loading
 from ..output.checkpoint import model_hash
-from ..output.datasets import DERIVED_VARIABLES, HISTORY_VARIABLES, SHEAR_MODULUS_MARBLE
+from ..output.datasets import DERIVED_VARIABLES, HISTORY_VARIABLES
 from ..output.writer import RunWriter
 from ..scenes import scene_to_toml
 from ._runner import StreamedRunner, sha256
@@ -75,27 +73,12 @@ class TriaxialRunner(StreamedRunner):
             self._done = self.position[1]
 
     def _attrs(self):
-        s, m = self.scene, self.model
+        s = self.scene
         return {
-            "schema_version": "1",
-            "source": "labquake.solver",
-            "shear_modulus": SHEAR_MODULUS_MARBLE,
-            "out_of_plane_width": 1.0,
-            "density": s.density,
-            "scene": s.name,
-            "config": scene_to_toml(s),
-            "seed": int(s.seed),
+            **self._common_attrs(),
             "sigma3": s.sigma3,
             "fault_angle_deg": FAULT_ANGLE_DEG,  # of the history's friction_apparent
-            "loading_velocity": s.plate_velocity,
-            "time_step": self.sim.dt,
-            "damping": self.sim.damping,
-            "czm_weighting": s.czm_weighting,
             "confinement": s.confinement,
-            "n_grains": int(m.n_grains),
-            "labquake_version": __version__,
-            # the checkpoints carry it too: a resume from another run's is refused
-            "run_id": self.run_id,
         }
 
     def _first_checkpoint(self):
