@@ -148,7 +148,7 @@ def mohr_coulomb_fit(sigma3, sigma1) -> MohrCoulomb:
 
     Notes
     -----
-    Fit peaks that were reached (:attr:`PeakStrength.reached`): a lower bound of a
+    Fit peaks that were reached (``PeakStrength.reached``): a lower bound of a
     strength pulls the line.  σc and c are returned as fitted, negative too (peaks whose
     line meets σ3 = 0 below zero).
     """
