@@ -860,13 +860,12 @@ def _projection_line(scenes: dict, todo: list, n_runs: int, workers: int) -> str
         format_duration,
         long_run,
     )
+    from labquake.solver.drivers._runner import latest_end
 
     steps, grains, costs = 0.0, 0.0, []
     for run in todo:
         s = scenes[run.run_id]
-        end = s.t_end
-        if end is None:  # (a triaxial scene: to its axial strain)
-            end = s.isotropic_duration + s.axial_strain_max * s.height / s.plate_velocity
+        end = latest_end(s)[0]  # (a triaxial scene without t_end: to its axial strain)
         n, g = end / s.time_step, estimated_grains(s)
         steps, grains = steps + n, grains + g
         costs.append(n * g * COST_PER_GRAIN_STEP)

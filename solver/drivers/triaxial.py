@@ -135,7 +135,7 @@ class TriaxialRunner(StreamedRunner):
             n = max(self.scene.n_snapshots, 2)
             if isinstance(stage, Loading):
                 snaps = np.linspace(0, total, n).round().astype(int)[1:]
-                self._cache[key] = (frozenset(), sorted(set(snaps.tolist())))
+                self._cache[key] = ([], sorted(set(snaps.tolist())))
             else:
                 ticks = np.linspace(0, total, n + 1).round().astype(int)[1:-1]
                 self._cache[key] = (sorted(set(ticks.tolist())), [])
