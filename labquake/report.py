@@ -20,48 +20,30 @@ import os
 import shutil
 import sys
 import time
-import tomllib
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from labquake import report_triaxial
 from labquake._paths import add_out_option, partial_in_use, partial_path
-
-
-@dataclass(frozen=True)
-class PaperValue:
-    """One row of the report: a quantity the paper reports (or that states a run's scale).
-
-    Attributes
-    ----------
-    key : str
-        Name of the row (the ``key`` column of ``report.csv``).
-    section : str
-        Group of rows: scale, friction, events, largest event, interface, stress.
-    quantity : str
-        What the row is, in words.
-    unit : str
-        Display unit of the row (the run's value is converted to it from SI).
-    paper : str
-        The paper's value as it states it, or why it gives none.
-    low, high : float or None
-        The paper's value (or range over its six runs) in ``unit``; ``None`` where the
-        paper gives no number.
-    source : str
-        Figure, table or section of the paper.
-    """
-
-    key: str
-    section: str
-    quantity: str
-    unit: str
-    paper: str
-    low: float | None
-    high: float | None
-    source: str
-
+from labquake._report_table import (
+    Measurement,
+    NotAvailable,
+    NotAvailableError,
+    PaperValue,
+    Report,
+    _close,
+    _config,
+    _loading,
+    _markdown_table,
+    _need,
+    _open_group,
+    _table,
+    _try,
+    format_table,
+    format_value,
+)
 
 _NO = None  # the paper gives no number
 PAPER_VALUES: tuple[PaperValue, ...] = (
@@ -192,121 +174,7 @@ row's unit (a range over its runs where they differ), ``None`` where it gives no
 
 PAPER = {row.key: row for row in PAPER_VALUES}
 
-# SI -> display unit of a row (units not listed: factor 1; the wear rate is in µm/m as
-# labquake.stats.wear_rate returns it, and m per unit strain is numerically µm/µstrain)
-_FACTOR = {"mm": 1e3, "µm": 1e6, "MPa": 1e-6, "%": 100.0, "ms": 1e3, "µs": 1e6, "mm/s": 1e3,
-           "µm/µstrain/GPa": 1e9}  # fmt: skip
-_INTEGER_KEYS = {"n_grains", "n_events", "n_families", "n_above_cs", "n_above_cp",
-                 "n_large_events"}
 LATE_FRACTION = 0.2  # the last fraction of the record for the late correlation length
-
-
-@dataclass(frozen=True)
-class NotAvailable:
-    """A value the run files cannot give, with the reason."""
-
-    reason: str
-
-    def __str__(self) -> str:
-        return f"not available: {self.reason}"
-
-
-@dataclass
-class Measurement:
-    """One run measured: ``values`` (key -> SI float, text, or :class:`NotAvailable`) and
-    the data its figures are drawn from."""
-
-    path: Path
-    label: str
-    values: dict
-    events: object = None
-    catalogue: str = ""
-    data: dict = field(default_factory=dict)
-
-    def display(self, key):
-        """The value of row ``key`` in the row's display unit (or the text / NotAvailable)."""
-        v = self.values.get(key, NotAvailable("not measured"))
-        if isinstance(v, (NotAvailable, str)):
-            return v
-        return float(v) * _FACTOR.get(PAPER[key].unit, 1.0)
-
-
-@dataclass
-class Report:
-    """What :func:`report` wrote."""
-
-    out_dir: Path
-    measurements: list
-    table: object  # pandas.DataFrame, one row per quantity
-    csv: Path
-    markdown: Path
-    figures: dict  # label -> {name: path or NotAvailable}
-    figure_objects: dict  # label -> {name: Figure} (with keep_figures)
-    seconds: dict
-
-
-def _close(datasets) -> None:
-    for ds in datasets:
-        try:
-            ds.close()
-        except Exception:  # closing is best effort
-            pass
-
-
-def _config(attrs) -> dict:
-    text = attrs.get("config")
-    if not isinstance(text, str):
-        return {}
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError:
-        return {}
-
-
-def _try(values, keys, compute):
-    """Fill ``values[keys]`` from ``compute()`` (a tuple for several keys), or mark them
-    not available with the reason ``compute`` raised."""
-    keys = (keys,) if isinstance(keys, str) else tuple(keys)
-    try:
-        out = compute()
-    except NotAvailableError as exc:
-        out = (NotAvailable(str(exc)),) * len(keys)
-    except (ValueError, KeyError, IndexError) as exc:
-        out = (NotAvailable(f"{type(exc).__name__}: {exc}"),) * len(keys)
-    if len(keys) == 1 and not isinstance(out, tuple):
-        out = (out,)
-    for key, value in zip(keys, out, strict=True):
-        values[key] = value
-
-
-class NotAvailableError(Exception):
-    """Raised inside a measurement when the files lack what it needs (the message says what)."""
-
-
-def _need(obj, reason):
-    if obj is None or isinstance(obj, NotAvailable):
-        raise NotAvailableError(reason if obj is None else obj.reason)
-    return obj
-
-
-def _open_group(path, group, data):
-    from labquake.data_schema import SchemaError, open_run
-
-    try:
-        ds = open_run(path, group=group)
-    except SchemaError as exc:
-        if group is not None and "has no group" in str(exc):
-            return NotAvailable(f"no {group} group")
-        return NotAvailable(str(exc))
-    data.setdefault("_open", []).append(ds)
-    return ds
-
-
-def _loading(history):
-    """The history with a ``stage`` variable (1 everywhere when the file has none)."""
-    if "stage" in history:
-        return history
-    return history.assign(stage=("time", np.ones(history.sizes["time"])))
 
 
 def _first_peak_time(history, peak, strain):
@@ -728,7 +596,7 @@ def measure(path, events=None, *, threshold=None, label=None) -> Measurement:
         return tuple(out)
 
     _try(values, ("correlation_length_early", "correlation_length_late"), correlation)
-    m = Measurement(path, label or path.stem, values, ev, "; ".join(notes), data)
+    m = Measurement(path, label or path.stem, values, ev, "; ".join(notes), data, PAPER)
     return m
 
 
@@ -738,71 +606,6 @@ def close(measurement: Measurement) -> None:
 
 
 # -- formatting --------------------------------------------------------------------------
-
-
-def format_value(value, key=None) -> str:
-    """A display value: 3 significant digits without exponent for moderate magnitudes."""
-    if isinstance(value, (NotAvailable, str)):
-        return str(value)
-    v = float(value)
-    if not math.isfinite(v):
-        return "nan"
-    if key in _INTEGER_KEYS:
-        return f"{round(v):d}"
-    if v == 0:
-        return "0"
-    mag = math.floor(math.log10(abs(v)))
-    if -3 <= mag < 5:
-        return f"{v:.{max(0, 2 - mag)}f}"
-    return f"{v:.3g}"
-
-
-def _table(measurements):
-    import pandas as pd
-
-    rows = []
-    for spec in PAPER_VALUES:
-        row = {"key": spec.key, "section": spec.section, "quantity": spec.quantity,
-               "unit": spec.unit}  # fmt: skip
-        for m in measurements:
-            v = m.display(spec.key)
-            row[m.label] = str(v) if isinstance(v, (NotAvailable, str)) else v
-        row["paper"] = spec.paper
-        row["source"] = spec.source
-        rows.append(row)
-    return pd.DataFrame(rows)
-
-
-def format_table(table, labels) -> str:
-    """The table as aligned plain text (what ``labquake report`` prints)."""
-    head = ["quantity", "unit", *labels, "paper", "source"]
-    body = [[r["quantity"], r["unit"], *(format_value(r[lab], r["key"]) for lab in labels),
-             r["paper"], r["source"]] for _, r in table.iterrows()]  # fmt: skip
-    widths = [max(len(str(c)) for c in col) for col in zip(head, *body, strict=True)]
-    lines = ["  ".join(str(c).ljust(w) for c, w in zip(head, widths, strict=True))]
-    lines.append("  ".join("-" * w for w in widths))
-    section = None
-    for (_, r), cells in zip(table.iterrows(), body, strict=True):
-        if r["section"] != section:
-            section = r["section"]
-            lines.append(f"[{section}]")
-        lines.append("  ".join(str(c).ljust(w) for c, w in zip(cells, widths, strict=True)))
-    return "\n".join(line.rstrip() for line in lines)
-
-
-def _markdown_table(table, labels) -> list:
-    esc = str.maketrans({"|": "\\|"})
-    lines = ["| quantity | unit | " + " | ".join(labels) + " | paper | source |",
-             "|---|---|" + "---:|" * len(labels) + "---|---|"]  # fmt: skip
-    section = None
-    for _, r in table.iterrows():
-        if r["section"] != section:
-            section = r["section"]
-            lines.append(f"| **{section}** |" + " |" * (len(labels) + 3))
-        cells = [r["quantity"], r["unit"], *(format_value(r[lab], r["key"]) for lab in labels),
-                 r["paper"], r["source"]]  # fmt: skip
-        lines.append("| " + " | ".join(str(c).translate(esc) for c in cells) + " |")
-    return lines
 
 
 # -- figures -------------------------------------------------------------------------------
@@ -1032,6 +835,17 @@ def report(runs, out_dir, *, events=None, threshold=None, labels=None, dpi: int 
     for e in events:
         if isinstance(e, (str, Path)) and not Path(e).exists():
             raise FileNotFoundError(f"catalogue {str(e)!r} does not exist")
+    triaxial = _triaxial_runs(paths)
+    if triaxial:
+        given = [str(e) if isinstance(e, (str, Path)) else "a DataFrame" for e in events
+                 if e is not None]  # fmt: skip
+        if given:
+            raise ValueError(f"catalogue {given[0]} given for a triaxial run: a triaxial run "
+                             "has no fault and no slip events (its report measures its "
+                             "strength); give no catalogue")  # fmt: skip
+        if threshold is not None:
+            raise ValueError(f"threshold is {threshold!r} for triaxial runs: a triaxial run "
+                             "has no slip events to detect; leave it out")  # fmt: skip
     names = _labels(paths, labels)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
@@ -1046,11 +860,29 @@ def report(runs, out_dir, *, events=None, threshold=None, labels=None, dpi: int 
     out.mkdir(parents=True, exist_ok=True)
     with folder_lock(out, "labquake report"):
         return _write_report(paths, events, names, out, threshold, dpi, keep_figures,
-                             progress, overwrite)  # fmt: skip
+                             progress, overwrite, triaxial)  # fmt: skip
+
+
+def _triaxial_runs(paths) -> bool:
+    """Whether the run files are triaxial runs (True) or fault runs (False); a mix of the
+    two is refused (their reports measure different things), naming one of each."""
+    kinds = {}
+    for p in paths:
+        try:
+            kinds[p] = report_triaxial.is_triaxial(p)
+        except OSError as exc:
+            raise ValueError(f"{p.name}: not a run file (netCDF-4/HDF5): {exc}") from None
+    if len(set(kinds.values())) > 1:
+        tri = next(p for p, k in kinds.items() if k)
+        fault = next(p for p, k in kinds.items() if not k)
+        raise ValueError(f"{tri.name} is a triaxial run and {fault.name} a fault run: their "
+                         "reports measure different things (a strength, slip events); "
+                         "report them separately")  # fmt: skip
+    return bool(kinds) and next(iter(kinds.values()))
 
 
 def _write_report(paths, events, names, out, threshold, dpi, keep_figures, progress,
-                  overwrite) -> Report:  # fmt: skip
+                  overwrite, triaxial=False) -> Report:  # fmt: skip
     """:func:`report`'s work, in its folder (locked): the new report is written whole into
     a staging folder beside the old one, which is replaced only once the new one is done
     (a report that fails, or is killed, leaves the earlier one as it was)."""
@@ -1075,31 +907,28 @@ def _write_report(paths, events, names, out, threshold, dpi, keep_figures, progr
     try:
         for path, ev, name in zip(paths, events, names, strict=True):
             t0 = time.perf_counter()
-            m = measure(path, ev, threshold=threshold, label=name)
+            if triaxial:
+                m = report_triaxial.measure(path, label=name)
+            else:
+                m = measure(path, ev, threshold=threshold, label=name)
             measurements.append(m)
             seconds[f"{name}: measure"] = time.perf_counter() - t0
             folder = out if len(paths) == 1 else out / _folder_of(name)
             figures[name], objects[name] = {}, {}
             t0 = time.perf_counter()
-            for fig_name, build in _figure_builders(m).items():
-                try:
-                    fig = build()
-                except NotAvailableError as exc:
-                    figures[name][fig_name] = NotAvailable(str(exc))
-                    continue
-                except (ValueError, KeyError, ArithmeticError) as exc:
-                    # (one figure that cannot be drawn does not cost the report the others)
-                    figures[name][fig_name] = NotAvailable(f"{type(exc).__name__}: {exc}")
-                    continue
-                target = folder / f"{fig_name}.png"
-                fig.savefig(place(target), dpi=dpi, format="png")
-                figures[name][fig_name] = target
-                if keep_figures:
-                    objects[name][fig_name] = fig
-                say(str(target))
+            builders = (report_triaxial.figure_builders(m) if triaxial
+                        else _figure_builders(m))  # fmt: skip
+            _draw(builders, folder, figures[name], objects[name], place, dpi, keep_figures,
+                  say)  # fmt: skip
             seconds[f"{name}: figures"] = time.perf_counter() - t0
-        table = _table(measurements)
-        if len(measurements) > 1:
+        table = _table(measurements, report_triaxial.CALIBRATION_VALUES if triaxial
+                       else PAPER_VALUES)  # fmt: skip
+        fit = report_triaxial.envelope(measurements) if triaxial else None
+        if triaxial and len(measurements) > 1:
+            figures["campaign"], objects["campaign"] = {}, {}
+            _draw(report_triaxial.combined_builders(measurements, fit), out,
+                  figures["campaign"], objects["campaign"], place, dpi, keep_figures, say)
+        elif len(measurements) > 1:
             from labquake.stats import plots
 
             fig = plots.plot_sigma3_trends(_trend_frame(measurements), paper=_paper_bands())
@@ -1113,8 +942,10 @@ def _write_report(paths, events, names, out, threshold, dpi, keep_figures, progr
         table.to_csv(place(csv), index=False)
         seconds["total"] = time.perf_counter() - clock
         md = out / "report.md"
-        place(md).write_text(_markdown(measurements, table, figures, out, seconds),
-                             encoding="utf-8")  # fmt: skip
+        text = (report_triaxial.markdown(measurements, table, figures, out, seconds, fit,
+                                         _markdown_table) if triaxial
+                else _markdown(measurements, table, figures, out, seconds))  # fmt: skip
+        place(md).write_text(text, encoding="utf-8")
         # the new report is whole: the earlier one's files go, the new ones take their place
         for p in earlier:
             p.unlink(missing_ok=True)
@@ -1128,7 +959,28 @@ def _write_report(paths, events, names, out, threshold, dpi, keep_figures, progr
         shutil.rmtree(stage, ignore_errors=True)
         for m in measurements:
             close(m)
-    return Report(out, measurements, table, csv, md, figures, objects, seconds)
+    return Report(out, measurements, table, csv, md, figures, objects, seconds, fit)
+
+
+def _draw(builders, folder, drawn, kept, place, dpi, keep_figures, say) -> None:
+    """Draw each figure of ``builders`` into ``folder`` (staged by ``place``); ``drawn``
+    gets its path or the :class:`NotAvailable` reason it could not be drawn."""
+    for fig_name, build in builders.items():
+        try:
+            fig = build()
+        except NotAvailableError as exc:
+            drawn[fig_name] = NotAvailable(str(exc))
+            continue
+        except (ValueError, KeyError, ArithmeticError) as exc:
+            # (one figure that cannot be drawn does not cost the report the others)
+            drawn[fig_name] = NotAvailable(f"{type(exc).__name__}: {exc}")
+            continue
+        target = folder / f"{fig_name}.png"
+        fig.savefig(place(target), dpi=dpi, format="png")
+        drawn[fig_name] = target
+        if keep_figures:
+            kept[fig_name] = fig
+        say(str(target))
 
 
 def _refuse_earlier(out: Path) -> None:
@@ -1142,7 +994,8 @@ def _refuse_earlier(out: Path) -> None:
         )
 
 
-REPORT_FILES = ("report.csv", "report.md", "trends.png")
+REPORT_FILES = ("report.csv", "report.md", "trends.png",
+                *(f"{name}.png" for name, _ in report_triaxial.COMBINED_FIGURES))
 
 
 def earlier_report(out) -> list:
@@ -1152,7 +1005,7 @@ def earlier_report(out) -> list:
     out = Path(out)
     if not out.is_dir():
         return []
-    figures = {f"{name}.png" for name, _ in FIGURES}
+    figures = {f"{name}.png" for name, _ in (*FIGURES, *report_triaxial.TRIAXIAL_FIGURES)}
     found = [out / n for n in (*REPORT_FILES, *sorted(figures)) if (out / n).is_file()]
     # a killed report's temporary files (not another live writer's, nor another command's)
     found += sorted(p for p in out.glob("*.partial")
@@ -1248,7 +1101,11 @@ def add_report_parser(subparsers) -> None:
         "thickness and their rates, wear rate, stress correlation length), beside the paper's "
         "values; write DIR/report.csv, DIR/report.md and the figures, and print the table. "
         "Without --events a run's events are detected at 5 x its loading velocity and "
-        "clustered. Several runs: one column each and DIR/trends.png against sigma3.",
+        "clustered. Several runs: one column each and DIR/trends.png against sigma3. "
+        "Triaxial runs are measured against the paper's calibration (Section II: peak "
+        "strength and strain, initial modulus, compaction and dilatancy, damage and its "
+        "localization); several: their curves side by side and the Mohr-Coulomb envelope "
+        "of their peaks (DIR/calibration.png, DIR/envelope.png).",
     )
     p.add_argument("runs", nargs="+", help="run files (netCDF-4)")
     p.add_argument(

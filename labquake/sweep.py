@@ -754,7 +754,11 @@ def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
         ``trends.png``), again at every call.  True (default); False skips it
         (``labquake sweep --no-report``).  A report that fails does not fail the sweep:
         its error goes to ``report/error.txt`` and to stderr, and the results stand.  A
-        campaign of triaxial runs has no report (nor catalogue): this does nothing.
+        campaign of triaxial runs gets the triaxial report (``labquake.report_triaxial``:
+        each run's strength, modulus, dilatancy and damage beside the paper's Section II,
+        its curves and damage maps, the runs' curves side by side in
+        ``calibration.png`` and the Mohr–Coulomb envelope of their peaks in
+        ``envelope.png``); it has no catalogue.
     overwrite : bool
         A folder that holds another campaign (its ``campaign.toml`` says something else:
         another grid, other overrides) is refused, naming what differs, unless True
@@ -832,17 +836,14 @@ def sweep(campaign, out_dir, scheduler=None, n_workers: int | None = None,
             finally:
                 _close(client, cluster, owned)
             summary = _summary(campaign, out, results, triaxial)
-            if triaxial:  # (no events: the statistics are the peaks' envelope; no report)
+            if triaxial:  # (no events: the statistics are the peaks' envelope)
                 catalogue, statistics = None, _strength_statistics(campaign, out, summary)
-                _clear_report(out)
-                with contextlib.suppress(OSError):
-                    (out / "report").rmdir()  # (an earlier campaign's, emptied)
             else:
                 catalogue, statistics = _combine(campaign, out, summary)
-                if report:
-                    _report(out, summary)
-                elif any(r.get("action") != "skipped" for r in results.values()):
-                    _clear_report(out)  # (runs done now: an earlier report describes others)
+            if report:
+                _report(out, summary, triaxial)
+            elif any(r.get("action") != "skipped" for r in results.values()):
+                _clear_report(out)  # (runs done now: an earlier report describes others)
     finally:
         _close(client, cluster, owned)
     return SweepResult(out, summary, catalogue, statistics, time.perf_counter() - t_start, n)
@@ -1019,11 +1020,12 @@ def _clear_report(out: Path) -> None:
             sub.rmdir()  # (a run's figure folder, emptied above)
 
 
-def _report(out: Path, summary) -> None:
+def _report(out: Path, summary, triaxial: bool = False) -> None:
     """``labquake report`` across the complete runs, into ``DIR/report`` (the paper-vs-run
-    table with one column per run, its figures, the trends against σ3).  A report that
-    fails does not cost the sweep its results: the error goes to ``DIR/report/error.txt``
-    and to stderr."""
+    table with one column per run, its figures; the trends against σ3, or for triaxial
+    runs their curves side by side and the envelope of their peaks).  A report that fails
+    does not cost the sweep its results: the error goes to ``DIR/report/error.txt`` and to
+    stderr."""
     import sys
 
     from labquake.report import report
@@ -1037,7 +1039,7 @@ def _report(out: Path, summary) -> None:
                                           "(summary.csv gives each run's status)\n")  # fmt: skip
         return
     runs = [out / "runs" / r / "run.nc" for r in done]
-    events = [out / "runs" / r / "events.csv" for r in done]
+    events = [None if triaxial else out / "runs" / r / "events.csv" for r in done]
     try:
         report(runs if len(runs) > 1 else runs[0], target,
                events=events if len(runs) > 1 else events[0], labels=done)  # fmt: skip

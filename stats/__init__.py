@@ -5,7 +5,8 @@ Seismology: Gutenberg–Richter b-values (:func:`b_value`), completeness magnitu
 (:func:`omori_fit`, :func:`inverse_omori_fit`), inter-event times and scaling relations.
 Lab fault: apparent and fault friction, the correlation length of the stress ratio, damage
 and shear thickness of the interface, their growth rates and the wear rate.  Triaxial
-calibration: peak strength and the Mohr–Coulomb envelope (:func:`mohr_coulomb_fit`).  Figures are in
+calibration: peak strength, initial modulus, dilatancy, damage localization and the
+Mohr–Coulomb envelope (:func:`mohr_coulomb_fit`).  Figures are in
 :mod:`labquake.stats.plots` (imported on use, so that the estimators do not load
 matplotlib).  Each module states its formulas and references; ``docs/stats.md`` gathers them
 with what the tests check and the bias/spread benchmark.
@@ -80,7 +81,16 @@ if TYPE_CHECKING:  # the exports, imported on first use (labquake/_lazy.py)
         interevent_times,
         scaling_relations,
     )
-    from .strength import MohrCoulomb, PeakStrength, mohr_coulomb_fit, peak_strength
+    from .strength import (
+        Dilatancy,
+        MohrCoulomb,
+        PeakStrength,
+        damage_localization,
+        dilatancy,
+        initial_modulus,
+        mohr_coulomb_fit,
+        peak_strength,
+    )
     from .summary import DELTA_M, MIN_EVENTS_B, CatalogueBValue, catalogue_b_value
     from .weichert import WeichertFit, b_weichert
 

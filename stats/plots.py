@@ -645,3 +645,121 @@ def plot_sigma3_trends(runs, *, paper=None) -> Figure:
                             ecolor=line.get_color(), capsize=3)  # fmt: skip
         ax.legend(fontsize=7)
     return fig
+
+
+def _axial(history):
+    """The axial stage of a triaxial ``history`` (every row where it has no ``stage``)."""
+    for name in ("sigma1", "sigma3", "axial_strain"):
+        if name not in history:
+            raise ValueError(f"history lacks {name!r} (not a triaxial run's history)")
+    if "stage" not in history:
+        return history
+    rows = np.flatnonzero(np.asarray(history["stage"].values) == 1)
+    if rows.size == 0:
+        raise ValueError("history has no row of the axial stage (stage == 1)")
+    return history.isel(time=rows)
+
+
+def plot_triaxial_curves(histories, labels=None, *, peaks=None, paper_strains=None) -> Figure:
+    """Triaxial curves against axial strain (paper Fig. 2): σ1 − σ3, the volumetric strain
+    and the share of bonds broken, one line per run, the peaks marked.
+
+    Parameters
+    ----------
+    histories : xarray.Dataset or sequence of them
+        The runs' ``history`` groups (``sigma1``, ``sigma3``, ``axial_strain``;
+        ``volumetric_strain``, ``broken_fraction`` and ``stage`` where they have them); the
+        axial stage's rows are drawn.
+    labels : sequence of str, optional
+        A legend entry per run (default σ3).
+    peaks : sequence of PeakStrength or None, optional
+        Each run's :func:`~labquake.stats.peak_strength`: a filled dot where reached, an
+        open one where only a lower bound.
+    paper_strains : sequence of (float or None), optional
+        The paper's axial strain at failure for each run [1], a dotted line in its colour.
+    """
+    if hasattr(histories, "data_vars"):
+        histories = [histories]
+    histories = list(histories)
+    n = len(histories)
+    peaks = list(peaks) if peaks is not None else [None] * n
+    paper_strains = list(paper_strains) if paper_strains is not None else [None] * n
+    if len(peaks) != n or len(paper_strains) != n or (labels is not None and len(labels) != n):
+        raise ValueError(f"{n} histories: expected as many labels, peaks and paper strains")
+    fig = Figure(figsize=(13, 4.2), layout="constrained")
+    ax_q, ax_v, ax_b = fig.subplots(1, 3)
+    for i, h in enumerate(histories):
+        ax = _axial(h)
+        e1 = 100 * np.asarray(ax["axial_strain"].values, float)
+        q = 1e-6 * (np.asarray(ax["sigma1"].values, float) - np.asarray(ax["sigma3"].values, float))
+        s3 = 1e-6 * float(np.nanmedian(np.asarray(ax["sigma3"].values, float)))
+        label = labels[i] if labels is not None else f"σ3 = {s3:g} MPa"
+        colour = f"C{i % 10}"
+        ax_q.plot(e1, q, lw=1.0, color=colour, label=label)
+        peak = peaks[i]
+        if peak is not None:
+            ax_q.plot(100 * peak.axial_strain, 1e-6 * peak.differential_stress, "o",
+                      color=colour, mfc=colour if peak.reached else "none", ms=6)  # fmt: skip
+        strain = paper_strains[i]
+        if strain is not None and math.isfinite(strain):
+            ax_q.axvline(100 * strain, color=colour, ls=":", lw=1.0)
+        if "volumetric_strain" in ax:
+            ax_v.plot(e1, 100 * np.asarray(ax["volumetric_strain"].values, float), lw=1.0,
+                      color=colour)  # fmt: skip
+        if "broken_fraction" in ax:
+            ax_b.plot(e1, 100 * np.asarray(ax["broken_fraction"].values, float), lw=1.0,
+                      color=colour)  # fmt: skip
+    ax_q.set(xlabel="axial strain ε1 [%]", ylabel="σ1 − σ3 [MPa]")
+    ax_q.set_title("peak: filled reached, open lower bound; dotted: paper's failure",
+                   fontsize=8)  # fmt: skip
+    ax_q.legend(fontsize=8)
+    ax_v.axhline(0.0, color="0.6", lw=0.6)
+    ax_v.set(xlabel="axial strain ε1 [%]", ylabel="volumetric strain ε_V [%] (dilatancy > 0)")
+    ax_b.set(xlabel="axial strain ε1 [%]", ylabel="bonds broken [%]")
+    return fig
+
+
+def plot_strength_envelope(sigma3, sigma1, reached=None, fit=None) -> Figure:
+    """Peak strengths and their Mohr–Coulomb envelope: σ1 against σ3 at the peaks with the
+    fitted line (left), and the peaks' Mohr circles under τ = c + σ_n tan φ (right).
+
+    Parameters
+    ----------
+    sigma3, sigma1 : array_like
+        Confining and axial stress at each peak [Pa].
+    reached : array_like of bool, optional
+        Which peaks were reached (filled); the others are lower bounds (open), left out of
+        the fit by :func:`~labquake.stats.mohr_coulomb_fit` callers.
+    fit : MohrCoulomb, optional
+        The envelope (:func:`~labquake.stats.mohr_coulomb_fit`) to draw.
+    """
+    s3 = 1e-6 * np.asarray(sigma3, float)
+    s1 = 1e-6 * np.asarray(sigma1, float)
+    if s3.shape != s1.shape or s3.ndim != 1 or s3.size == 0:
+        raise ValueError(f"sigma3 and sigma1 must be 1-D pairs; got {s3.shape} and {s1.shape}")
+    ok = np.ones(s3.size, bool) if reached is None else np.asarray(reached, bool)
+    fig = Figure(figsize=(11, 4.5), layout="constrained")
+    ax_p, ax_m = fig.subplots(1, 2)
+    ax_p.plot(s3[ok], s1[ok], "o", color="C0", label="peak")
+    if (~ok).any():
+        ax_p.plot(s3[~ok], s1[~ok], "o", mfc="none", color="C0", label="lower bound (no peak)")
+    top = max(float(s3.max()), 1.0) * 1.1
+    if fit is not None:
+        x = np.linspace(0.0, top, 50)
+        ax_p.plot(x, 1e-6 * fit.ucs + fit.slope * x, "-", color="C3", lw=1.0,
+                  label=f"σ1 = {1e-6 * fit.ucs:.0f} MPa + {fit.slope:.2f} σ3")  # fmt: skip
+    ax_p.set(xlabel="σ3 [MPa]", ylabel="σ1 at the peak [MPa]", xlim=(0, top))
+    ax_p.legend(fontsize=8)
+    angle = np.linspace(0.0, np.pi, 120)
+    for a, b, filled in zip(s3, s1, ok, strict=True):
+        centre, radius = 0.5 * (a + b), 0.5 * (b - a)
+        ax_m.plot(centre + radius * np.cos(angle), radius * np.sin(angle), lw=1.0,
+                  color="C0", ls="-" if filled else "--")  # fmt: skip
+    if fit is not None:
+        x = np.linspace(0.0, float(s1.max()), 50)
+        ax_m.plot(x, 1e-6 * fit.cohesion + fit.friction_coefficient * x, color="C3", lw=1.0,
+                  label=f"φ = {fit.friction_angle_deg:.1f}°, c = {1e-6 * fit.cohesion:.0f} MPa")
+        ax_m.legend(fontsize=8)
+    ax_m.set(xlabel="normal stress σ_n [MPa]", ylabel="shear stress τ [MPa]", aspect="equal")
+    ax_m.set_ylim(bottom=0.0)
+    return fig

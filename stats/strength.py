@@ -22,6 +22,18 @@ squares and returns :math:`\varphi = \arcsin\frac{k - 1}{k + 1}` and
 :math:`c = \sigma_c \frac{1 - \sin\varphi}{2\cos\varphi}` (Jaeger, Cook & Zimmerman,
 *Fundamentals of Rock Mechanics*, 4th ed., §4.5).  Marble's envelope curves at high
 confinement (the brittle–ductile transition), so a fit over a wide range of σ3 is a secant.
+
+The rest of a triaxial curve, as the paper's Section II reads it (Figures 2 and 3):
+
+* :func:`initial_modulus`: the slope of σ1 − σ3 against ε1 at small strain (0.02–0.1 %:
+  past the seating of the plates, below any damage), the sample's elastic stiffness in
+  plane strain, E/(1 − ν²) for an isotropic continuum;
+* :func:`dilatancy`: the volumetric strain's turn from compaction (ε_V < 0 while the
+  sample is elastic) to dilatancy (ε_V growing as cracks open), and how much the sample
+  dilates after it, which falls as σ3 rises;
+* :func:`damage_localization`: the share of the sample's damage carried by its most
+  damaged tenth (by area): near 1 for failure on a few fractures with the rest intact,
+  towards 0.1 for damage spread over the whole sample.
 """
 
 from __future__ import annotations
@@ -33,7 +45,16 @@ import numpy as np
 
 from ._validate import as_float_array
 
-__all__ = ["MohrCoulomb", "PeakStrength", "mohr_coulomb_fit", "peak_strength"]
+__all__ = [
+    "Dilatancy",
+    "MohrCoulomb",
+    "PeakStrength",
+    "damage_localization",
+    "dilatancy",
+    "initial_modulus",
+    "mohr_coulomb_fit",
+    "peak_strength",
+]
 
 
 @dataclass(frozen=True)
@@ -174,3 +195,126 @@ def mohr_coulomb_fit(sigma3, sigma1) -> MohrCoulomb:
         friction_angle_deg=math.degrees(phi), cohesion=float(cohesion), ucs=float(ucs),
         slope=float(k), friction_coefficient=math.tan(phi), n=int(s3.size), rms=rms,
     )  # fmt: skip
+
+
+def _axial_rows(history, names):
+    """The rows of the axial stage (``stage == 1``; every row where ``history`` has no
+    ``stage``) of the variables ``names``, as float arrays."""
+    for name in names:
+        if name not in history:
+            raise ValueError(f"history has no {name!r}; expected a triaxial run's history "
+                             f"({', '.join(names)})")  # fmt: skip
+    if "stage" in history:
+        rows = np.flatnonzero(np.asarray(history["stage"].values, float) == 1.0)
+    else:
+        rows = np.arange(np.asarray(history[names[0]].values).shape[0])
+    if rows.size == 0:
+        raise ValueError("history has no row of the axial stage (stage == 1): the run ended "
+                         "in its isotropic stage")  # fmt: skip
+    return [np.asarray(history[name].values, float)[rows] for name in names]
+
+
+def initial_modulus(history, strain_range=(2e-4, 1e-3)) -> float:
+    """The initial (tangent) modulus of a triaxial curve [Pa]: the least-squares slope of
+    σ1 − σ3 against ε1 over the axial stage's rows with ε1 inside ``strain_range`` (0.02 to
+    0.1 % by default).
+
+    Raises ``ValueError`` for fewer than 3 rows in the range (the history too coarse, or the
+    run too short), naming the range and how many rows it holds."""
+    lo, hi = (float(v) for v in strain_range)
+    if not 0.0 <= lo < hi:
+        raise ValueError(f"strain_range is {strain_range!r}; expected (low, high) with "
+                         "0 <= low < high")  # fmt: skip
+    s1, s3, e1 = _axial_rows(history, ("sigma1", "sigma3", "axial_strain"))
+    sel = (e1 >= lo) & (e1 <= hi) & np.isfinite(s1 - s3)
+    if sel.sum() < 3:
+        raise ValueError(f"{int(sel.sum())} history rows of the axial stage have axial_strain "
+                         f"in [{lo:g}, {hi:g}]; the initial modulus needs 3 at least (a "
+                         "shorter history_interval, or a longer run)")  # fmt: skip
+    x, y = e1[sel], (s1 - s3)[sel]
+    slope, _ = np.polyfit(x, y, 1)
+    return float(slope)
+
+
+@dataclass(frozen=True)
+class Dilatancy:
+    """The volumetric response of a triaxial curve (compaction < 0, dilatancy > 0).
+
+    Attributes
+    ----------
+    compaction : float
+        The smallest volumetric strain of the axial stage [1] (its most compacted state;
+        0 where the sample never compacts).
+    onset_strain : float
+        The axial strain where it came [1]: the onset of dilatancy where the sample then
+        dilates.
+    final : float
+        The volumetric strain at the axial stage's last row [1].
+    dilation : float
+        ``final - compaction`` [1]: how much the sample dilated after its turn.
+    """
+
+    compaction: float
+    onset_strain: float
+    final: float
+    dilation: float
+
+
+def dilatancy(history) -> Dilatancy:
+    """The compaction and dilatancy of a triaxial run's axial stage (its ``history``, with
+    ``volumetric_strain`` and ``axial_strain``), relative to the axial stage's start."""
+    ev, e1 = _axial_rows(history, ("volumetric_strain", "axial_strain"))
+    ok = np.isfinite(ev)
+    if not ok.any():
+        raise ValueError("history's volumetric_strain is NaN in every row of the axial stage")
+    ev0 = ev[ok][0]
+    rel = ev - ev0
+    i = int(np.nanargmin(rel))  # (the first row, rel = 0, where the sample never compacts)
+    low = float(rel[i])
+    final = float(rel[ok][-1])
+    return Dilatancy(compaction=low, onset_strain=float(e1[i]), final=final,
+                     dilation=final - low)  # fmt: skip
+
+
+def damage_localization(damage, area, share: float = 0.1) -> float:
+    """The share of a sample's damage carried by its most damaged grains covering ``share``
+    of its area.
+
+    The grains are ranked by relative damage (largest first) and taken until their area is
+    ``share`` of the total (the last one in part); the result is their damage x area over
+    the whole sample's.  Uniform damage gives ``share``; damage confined to less than
+    ``share`` of the area gives 1.
+
+    Parameters
+    ----------
+    damage, area : array_like
+        Relative damage [1] and area [m²] of each grain (a snapshot of the ``grains``
+        group and its ``area``).
+    share : float
+        The area share in (0, 1) (a tenth by default).
+
+    Returns
+    -------
+    float
+        In [share, 1]; NaN for an undamaged sample.
+    """
+    d = as_float_array("damage", damage)
+    a = as_float_array("area", area)
+    if d.shape != a.shape:
+        raise ValueError(f"damage has {d.size} grains and area {a.size}; expected one each")
+    if not 0.0 < share < 1.0:
+        raise ValueError(f"share is {share!r}; expected an area share in (0, 1)")
+    if (a <= 0).any():
+        raise ValueError(f"area must be positive; grain {int(np.argmax(a <= 0))} has "
+                         f"{float(a[a <= 0][0])!r}")  # fmt: skip
+    total = float(np.sum(d * a))
+    if not total > 0.0:
+        return math.nan
+    order = np.argsort(-d, kind="stable")
+    d, a = d[order], a[order]
+    cum = np.cumsum(a)
+    budget = share * cum[-1]
+    k = int(np.searchsorted(cum, budget))  # the grain that crosses the budget
+    before = float(cum[k - 1]) if k else 0.0
+    carried = float(np.sum(d[:k] * a[:k])) + d[k] * (budget - before)
+    return carried / total

@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from labquake.stats import mohr_coulomb_fit, peak_strength
+from labquake.stats import (
+    damage_localization,
+    dilatancy,
+    initial_modulus,
+    mohr_coulomb_fit,
+    peak_strength,
+)
 
 
 def test_the_envelope_of_exact_peaks_gives_back_its_angle_and_cohesion():
@@ -79,3 +85,80 @@ def test_the_peak_is_the_axial_stage_s_largest_differential_stress():
         peak_strength(_history([0, 0], [40e6, 40e6]))
     with pytest.raises(ValueError, match="history has no 'stage'"):
         peak_strength(h.drop_vars("stage"))
+
+
+def _curve(e1, q, ev=None, stage=None, s3=40e6):
+    e1 = np.asarray(e1, float)
+    stage = np.ones(e1.size) if stage is None else np.asarray(stage, float)
+    data = {"stage": ("time", stage), "sigma3": ("time", np.full(e1.size, s3)),
+            "sigma1": ("time", s3 + np.asarray(q, float)), "axial_strain": ("time", e1)}
+    if ev is not None:
+        data["volumetric_strain"] = ("time", np.asarray(ev, float))
+    return xr.Dataset(data, coords={"time": np.arange(e1.size) * 1e-6})  # fmt: skip
+
+
+def test_the_initial_modulus_is_the_slope_inside_its_strain_range_only():
+    # 70 GPa up to 0.1 %, then 20 GPa: the range 0.02-0.1 % sees the first slope alone;
+    # the isotropic rows (stage 0, at larger strain) are left out
+    e1 = np.linspace(0.0, 3e-3, 31)
+    q = np.where(e1 <= 1e-3, 70e9 * e1, 70e6 + 20e9 * (e1 - 1e-3))
+    stage = np.r_[np.zeros(3), np.ones(28)]
+    h = _curve(np.r_[[5e-4, 6e-4, 7e-4], e1[3:]], np.r_[[0.0, 0.0, 0.0], q[3:]], stage=stage)
+    assert initial_modulus(h) == pytest.approx(70e9, rel=1e-9)
+    assert initial_modulus(h, strain_range=(1.5e-3, 3e-3)) == pytest.approx(20e9, rel=1e-9)
+    # noisy: the least-squares slope of the rows in the range (NumPy's fit of them)
+    rng = np.random.default_rng(1)
+    noisy = 70e9 * e1 + rng.normal(0.0, 1e6, e1.size)
+    sel = (e1 >= 2e-4) & (e1 <= 1e-3)
+    x, y = e1[sel], noisy[sel]
+    by_hand = np.sum((x - x.mean()) * (y - y.mean())) / np.sum((x - x.mean()) ** 2)
+    assert initial_modulus(_curve(e1, noisy)) == pytest.approx(by_hand, rel=1e-9)
+    # (the isotropic row at 0.05 % would make it 3)
+    with pytest.raises(ValueError, match=r"2 history rows .* in \[0.00035, 0.00055\]"):
+        initial_modulus(h, strain_range=(3.5e-4, 5.5e-4))
+    with pytest.raises(ValueError, match="expected \\(low, high\\)"):
+        initial_modulus(h, strain_range=(1e-3, 1e-4))
+
+
+def test_dilatancy_is_the_turn_of_the_volumetric_strain_and_the_rise_after_it():
+    e1 = np.linspace(0.0, 1e-2, 101)
+    ev = np.where(e1 < 4e-3, -0.5 * e1, -2e-3 + 0.8 * (e1 - 4e-3))  # turns at 0.4 %
+    d = dilatancy(_curve(e1, 1e9 * e1, ev))
+    assert d.compaction == pytest.approx(-2e-3, rel=1e-12)
+    assert d.onset_strain == pytest.approx(4e-3, rel=1e-12)
+    assert d.final == pytest.approx(-2e-3 + 0.8 * 6e-3, rel=1e-12)
+    assert d.dilation == pytest.approx(0.8 * 6e-3, rel=1e-12)
+    # measured from the axial stage's first row; a sample that never compacts turns at once
+    rising = dilatancy(_curve(e1, 1e9 * e1, 1e-3 + 0.2 * e1))
+    assert rising.compaction == 0.0 and rising.onset_strain == 0.0
+    assert rising.dilation == pytest.approx(0.2 * 1e-2, rel=1e-12)
+    with pytest.raises(ValueError, match="history has no 'volumetric_strain'"):
+        dilatancy(_curve(e1, 1e9 * e1))
+
+
+def test_damage_localization_by_hand():
+    area = np.array([1.0, 1.0, 2.0])
+    damage = np.array([0.5, 1.0, 0.0])
+    total = 1.0 * 1.0 + 0.5 * 1.0
+    # the most damaged quarter of the area is grain 1 alone; 3/8 takes half of grain 0 too
+    assert damage_localization(damage, area, share=0.25) == pytest.approx(1.0 / total)
+    assert damage_localization(damage, area, share=0.375) == pytest.approx(1.25 / total)
+    # uniform damage: the share itself; damage confined to less area than the share: 1
+    rng = np.random.default_rng(4)
+    a = rng.uniform(1.0, 2.0, 200)
+    assert damage_localization(np.full(200, 0.3), a) == pytest.approx(0.1, rel=1e-12)
+    d = np.zeros(200)
+    d[7] = 0.9
+    assert damage_localization(d, a) == pytest.approx(1.0, rel=1e-12)
+    # the grains' order does not matter
+    d = rng.random(200)
+    order = rng.permutation(200)
+    assert damage_localization(d[order], a[order]) == pytest.approx(damage_localization(d, a),
+                                                                   rel=1e-12)  # fmt: skip
+    assert math.isnan(damage_localization(np.zeros(3), area))
+    with pytest.raises(ValueError, match=r"share is 1\.5; expected an area share"):
+        damage_localization(damage, area, share=1.5)
+    with pytest.raises(ValueError, match="damage has 3 grains and area 2"):
+        damage_localization(damage, area[:2])
+    with pytest.raises(ValueError, match=r"area must be positive; grain 1 has 0\.0"):
+        damage_localization(damage, [1.0, 0.0, 1.0])

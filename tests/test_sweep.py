@@ -466,7 +466,14 @@ def test_a_triaxial_campaign_gives_each_run_s_peak_and_their_envelope(tmp_path):
     q = s["peak_differential_stress"]
     assert q["sigma3=4e+07"] > q["sigma3=5e+06"] > 0  # stronger under confinement
     assert "n_events" not in s and result.catalogue is None
-    assert not (out / "catalog.csv").exists() and not (out / "report").exists()
+    assert not (out / "catalog.csv").exists()
+    # the triaxial report: a column per run, named by its run id, and the runs together
+    table = pd.read_csv(out / "report" / "report.csv").set_index("key")
+    for run_id in ("sigma3=5e+06", "sigma3=4e+07"):
+        assert float(table.loc["peak_stress", run_id]) == pytest.approx(
+            1e-6 * s.loc[run_id, "peak_differential_stress"], rel=1e-12)  # fmt: skip
+    assert (out / "report" / "envelope.png").stat().st_size > 0
+    assert not (out / "report" / "error.txt").exists()
     # the envelope through the two peaks, by hand: the line sigma1 = ucs + k sigma3
     s1 = s["peak_sigma1"]
     k = (s1["sigma3=4e+07"] - s1["sigma3=5e+06"]) / 35e6
@@ -481,6 +488,8 @@ def test_a_triaxial_campaign_gives_each_run_s_peak_and_their_envelope(tmp_path):
                                             rel=1e-9)  # fmt: skip
     assert row["peak_differential_stress_mean"] == pytest.approx(q.mean(), rel=1e-12)
     assert row["peak_differential_stress_std"] == pytest.approx(q.std(ddof=1), rel=1e-12)
+    md = (out / "report" / "report.md").read_text(encoding="utf-8")
+    assert f"friction angle φ = {row['friction_angle_deg']:.2f}°" in md
     each = st[st["key"] == "sigma3"]  # one confinement each: no envelope
     assert list(each["n_runs"]) == [1, 1] and each["friction_angle_deg"].isna().all()
     table = format_summary(result)
