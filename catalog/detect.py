@@ -604,6 +604,8 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
             f"of slip dx, with out_of_plane_width = {W:g} m",
             "time_origin": str(ds.attrs.get("time_origin", DEFAULT_TIME_ORIGIN)),
             "source": str(ds.attrs.get("source", "")),
+            # the run it was detected from (data_schema.check_catalogue_of_run compares it)
+            **({"run_id": str(ds.attrs["run_id"])} if "run_id" in ds.attrs else {}),
             **({} if status is None else {"run_status": str(status)}),
             "schema_version": "1",
         }

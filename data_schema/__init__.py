@@ -4,7 +4,8 @@ Run files: :func:`open_run`, :func:`validate_run`, :func:`write_run`; :func:`ope
 opens a whole run file as one ``xarray.DataTree`` (which ``xarray.open_datatree`` refuses:
 the groups' ``time`` dimensions differ).
 Catalogues: :data:`EVENT_COLUMNS` (and extensions), :func:`validate_catalog`,
-:func:`read_catalog`, :func:`write_catalog`.  Every failure raises :class:`SchemaError`
+:func:`read_catalog`, :func:`write_catalog`; :func:`check_catalogue_of_run` refuses the
+catalogue of another run.  Every failure raises :class:`SchemaError`
 naming the variable, attribute or column, the value found and what was expected.
 """
 
@@ -21,6 +22,7 @@ from .catalog import (
 )
 from .catalog_io import in_schema_units, read_catalog, write_catalog
 from .errors import SchemaError
+from .match import check_catalogue_of_run
 from .run import (
     DEFAULT_TIME_ORIGIN,
     GROUP_VARIABLES,
@@ -50,6 +52,7 @@ __all__ = [
     "Column",
     "SchemaError",
     "Var",
+    "check_catalogue_of_run",
     "column_units",
     "empty_catalog",
     "in_schema_units",

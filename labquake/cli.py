@@ -37,6 +37,8 @@ def _check_run(args) -> None:
         raise ValueError("--t-end applies to the simulated demo, not to --synthetic")
     if args.synthetic and args.device is not None:
         raise ValueError("--device applies to the simulated demo, not to --synthetic")
+    if args.synthetic and args.set:
+        raise ValueError("--set applies to the simulated demo's scene, not to --synthetic")
     threshold = args.threshold
     if threshold is not None and not (math.isfinite(threshold) and threshold > 0):
         raise ValueError(f"threshold is {threshold!r} m/s; expected a positive slip rate")
@@ -58,9 +60,11 @@ def _cmd_run(args) -> int:
                                        overwrite=args.overwrite)  # fmt: skip
         print(pipeline.format_summary(summary))
         return 0
-    overrides = None
+    from labquake.solver.tools.cli import _parse_set
+
+    overrides = _parse_set(args.set)
     if args.device is not None:
-        overrides = {"device": args.device}
+        overrides["device"] = args.device
         if args.device == "cuda":
             from labquake.solver.tools.cli import check_cuda
 
@@ -215,12 +219,15 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         p, "out", default="labquake-run", metavar="DIR", help="output folder [labquake-run]"
     )
     p.add_argument("--threshold", type=float, default=None,
-                   help="slip-rate threshold [m/s] (default: 5 x the loading velocity; "
-                   "0.05 with --synthetic)")  # fmt: skip
+                   help="slip-rate threshold [m/s] (default: the larger of 5 x the loading "
+                   "velocity and the noise floor + 6 sigma; 0.05 with --synthetic)")  # fmt: skip
     p.add_argument("--seed", type=int, default=None, help="override the scene seed")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the outputs of an earlier run in the folder (refused without)")
     p.add_argument("--t-end", type=float, default=None, help="end of the demo run [s]")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a key of the demo scene (repeatable), e.g. --set "
+                   "grain_size=25e-6; labquake simulate --help lists the keys")  # fmt: skip
     p.add_argument("--device", choices=("cpu", "cuda"), default=None,
                    help="where the demo's time loop runs (cuda: labquake[gpu])")  # fmt: skip
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or lines")

@@ -202,36 +202,16 @@ def _uniform_stresses(run, rows):
 
 
 def _check_events_span(run, events, name: str, run_name: str) -> None:
-    """A catalogue given for a run must lie in its record: every event's times within the
-    run's ``time`` and its positions along the fault within its stations (one sample or
-    station spacing of slack), else ``ValueError`` naming the first event outside, its
-    value and the run's span (the catalogue of another run, or of a file that was
-    replaced, would be measured against this one's record without a word)."""
-    if isinstance(run, NotAvailable) or not len(events):
+    """A catalogue given for a run must be its own
+    (:func:`labquake.data_schema.check_catalogue_of_run`: the same ``run_id``, every event
+    inside the run's record), else ``ValueError`` naming what differs (the catalogue of
+    another run, or of a file that was replaced, would be measured against this one's
+    record without a word)."""
+    from labquake.data_schema import check_catalogue_of_run
+
+    if isinstance(run, NotAvailable):
         return
-    for coord, columns, unit in (("time", ("t_start", "t_hypo", "t_end"), "s"),
-                                 ("x", ("x_min", "x_hypo", "x_max"), "m")):  # fmt: skip
-        if coord not in run.variables or run[coord].size == 0:
-            continue
-        c = np.asarray(run[coord].values, np.float64)
-        slack = float(np.max(np.diff(c))) if c.size > 1 else 0.0
-        lo, hi = float(c[0]) - slack, float(c[-1]) + slack
-        for column in columns:
-            if column not in events.columns:
-                continue
-            value = np.asarray(events[column], np.float64)
-            outside = np.flatnonzero(np.isfinite(value) & ((value < lo) | (value > hi)))
-            if not outside.size:
-                continue
-            i = int(outside[0])
-            ids = events["event_id"] if "event_id" in events.columns else range(len(events))
-            more = f" (and {outside.size - 1} more events)" if outside.size > 1 else ""
-            raise ValueError(
-                f"catalogue {name}: event {int(list(ids)[i])} has {column} = {value[i]:.6g} "
-                f"{unit}{more}, outside the record of the run file {run_name!r} ({coord} = "
-                f"{c[0]:.6g} to {c[-1]:.6g} {unit}); expected the catalogue of this run "
-                f"(labquake detect {run_name}), or none to detect its events"
-            )
+    check_catalogue_of_run(run, events, name, run_name)
 
 
 def _catalogue_name(events) -> str:
@@ -283,12 +263,13 @@ def measure(path, events=None, *, threshold=None, label=None) -> Measurement:
         Run file (contract v1).  Groups it lacks make their rows
         :class:`NotAvailable` (with the reason), not an error.
     events : path or pandas.DataFrame, optional
-        Its catalogue (a ``ValueError`` when an event's times or positions lie outside
-        the run's record: the catalogue of another run); by default events are detected
+        Its catalogue (a ``ValueError`` when it was detected from another run, or an
+        event's times or positions lie outside the run's record); by default events are detected
         where the slip rate exceeds ``threshold`` and clustered.
     threshold : float, optional
-        Detection threshold [m/s] without a catalogue; default 5 x the run's
-        ``loading_velocity``.
+        Detection threshold [m/s] without a catalogue; default the larger of 5 x the
+        run's ``loading_velocity`` and its noise floor + 6 σ
+        (:func:`labquake.catalog.catalogue_run`).
     label : str, optional
         Column name of the run in the table; default the file's stem.
 
@@ -560,10 +541,23 @@ def measure(path, events=None, *, threshold=None, label=None) -> Measurement:
         def s_rate():
             fit = shear_thickness_rate(series)
             data["shear_fit"] = fit
+            if not fit.rate > 0:
+                # (thinning as the fault slips is no wear: a number beside the paper's
+                # growth rate would read as one)
+                raise NotAvailableError(
+                    f"the shear thickness falls as the fault slips on the mature stage "
+                    f"(dT_S/dU = {fit.rate:.3g} ± {fit.rate_err:.2g} over U = "
+                    f"{1e6 * fit.x_start:.3g} to {1e6 * fit.x_end:.3g} µm): no growth, no wear"
+                )
             return fit.rate
 
         _try(values, "shear_rate", s_rate)
-        _try(values, "wear_rate", lambda: float(wear_rate(series)))
+
+        def w_rate():
+            _need(values["shear_rate"], "no shear-thickness growth rate")
+            return float(wear_rate(series))
+
+        _try(values, "wear_rate", w_rate)
 
     # -- stress correlation length along the fault --
     def correlation():
@@ -787,8 +781,8 @@ def report(runs, out_dir, *, events=None, threshold=None, labels=None, dpi: int 
         Output folder (created).  One run: figures ``DIR/<name>.png``; several: in
         ``DIR/<label>/`` each, and ``DIR/trends.png`` (the measures against σ3).
     events : path or DataFrame, or a sequence of them (one per run, None to detect)
-        Catalogues; without one a run's events are detected at ``threshold`` (default 5 x
-        its loading velocity) and clustered.
+        Catalogues; without one a run's events are detected at ``threshold`` (default the
+        larger of 5 x its loading velocity and its noise floor + 6 σ) and clustered.
     threshold : float, optional
         Detection threshold [m/s] where no catalogue is given.
     labels : sequence of str, optional
@@ -1100,7 +1094,8 @@ def add_report_parser(subparsers) -> None:
         "(friction peak and stick-slip range, events and the largest one, damage and shear "
         "thickness and their rates, wear rate, stress correlation length), beside the paper's "
         "values; write DIR/report.csv, DIR/report.md and the figures, and print the table. "
-        "Without --events a run's events are detected at 5 x its loading velocity and "
+        "Without --events a run's events are detected as labquake run detects them (the "
+        "larger of 5 x its loading velocity and the noise floor + 6 sigma) and "
         "clustered. Several runs: one column each and DIR/trends.png against sigma3. "
         "Triaxial runs are measured against the paper's calibration (Section II: peak "
         "strength and strain, initial modulus, compaction and dilatancy, damage and its "
@@ -1120,7 +1115,8 @@ def add_report_parser(subparsers) -> None:
         "--threshold",
         type=float,
         default=None,
-        help="detection threshold [m/s] without a catalogue [5 x loading velocity]",
+        help="detection threshold [m/s] without a catalogue [the larger of 5 x the loading "
+        "velocity and the noise floor + 6 sigma, as labquake run]",
     )
     p.add_argument("--labels", nargs="+", default=None, help="column names of the runs")
     p.add_argument("--dpi", type=int, default=110, help="resolution of the PNG files [110]")

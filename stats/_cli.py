@@ -131,13 +131,20 @@ def _try(figures, name, build):
 
 
 def _run_figures(path, args):
-    from labquake.data_schema import SchemaError, open_run, read_catalog
+    from labquake.data_schema import (
+        SchemaError,
+        check_catalogue_of_run,
+        open_run,
+        read_catalog,
+    )
 
     from . import plots
 
     figures = []
     ds = open_run(path)
     events = read_catalog(args.events) if args.events else None
+    if events is not None:  # (another run's events would be drawn over this one's record)
+        check_catalogue_of_run(ds, events, repr(str(args.events)), Path(path).name)
     _try(figures, "slip_rate", lambda: plots.plot_slip_rate_spacetime(ds, events))
     for group, name, build in (
         ("history", "friction", plots.plot_friction_strain),

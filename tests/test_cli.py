@@ -165,6 +165,16 @@ def test_bad_inputs_fail_early_and_clearly(tmp_path, capsys):
     assert main(["run", "--synthetic", "--threshold", "-1", "-o", str(tmp_path / "r")]) == 2
     assert main(["run", "--synthetic", "--t-end", "1e-5", "-o", str(tmp_path / "r")]) == 2
     assert "not to --synthetic" in capsys.readouterr().err
+    # labquake run --set: the demo's keys, checked (name, value) before the folder is made
+    assert main(["run", "--set", "grain_sise=25e-6", "-o", str(tmp_path / "r")]) == 2
+    assert "grain_sise" in capsys.readouterr().err
+    assert main(["run", "--set", "grain_size=-1", "-o", str(tmp_path / "r")]) == 2
+    assert "scene key 'grain_size' is -1" in capsys.readouterr().err
+    assert main(["run", "--set", "t_end=20e-6", "-o", str(tmp_path / "r")]) == 2
+    assert "raise t_end or lower isotropic_duration" in capsys.readouterr().err
+    assert main(["run", "--synthetic", "--set", "t_end=1e-5", "-o", str(tmp_path / "r")]) == 2
+    assert "--set applies to the simulated demo's scene" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
     assert main(["simulate", "triaxial", "-o", str(tmp_path / "x.nc"),
                  "--set", "grain_size=1e-7"]) == 2  # fmt: skip
     assert "6.05e+10 grains" in capsys.readouterr().err
@@ -307,3 +317,22 @@ def test_bench_json_has_the_issue_keys_and_consistent_figures(capsys, monkeypatc
         assert r["speedup_2_threads"] is None and r["thread_pairs_seconds"] is None
     assert r["s45_projected_hours"] is None
     assert 4 < r["contacts_per_grain"] < 30 and r["bytes_per_grain"] > 1000
+
+
+def test_run_passes_its_scene_keys_to_the_demo(tmp_path, monkeypatch):
+    """``labquake run --set KEY=VALUE`` (the README's finer demo) reaches the demo's scene,
+    values read as TOML, beside --device."""
+    from labquake import pipeline
+
+    seen = {}
+
+    def fake(out, **kw):
+        seen.update(kw)
+        raise KeyboardInterrupt  # (stops here: the pipeline is not what this checks)
+
+    monkeypatch.setattr(pipeline, "run_demo", fake)
+    argv = ["run", "-q", "--set", "grain_size=25e-6", "--set", "time_step=0.45e-9",
+            "--set", 'fault_surface="flat"', "--device", "cpu", "-o", str(tmp_path / "r")]
+    assert main(argv) == 130
+    assert seen["overrides"] == {"grain_size": 25e-6, "time_step": 0.45e-9,
+                                 "fault_surface": "flat", "device": "cpu"}  # fmt: skip

@@ -479,3 +479,39 @@ def test_simulate_replaces_nothing_it_was_not_asked_to(tmp_path, kind):
         simulate(load_scene("demo"), path, progress=False)
     assert "--overwrite" in str(exc.value)
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+
+
+def test_a_python_started_in_the_checkout_finds_the_four_parts(tmp_path):
+    """README's first command installs with ``pip install .`` in the checkout; a Python
+    started there then imports the checkout's ``labquake/`` folder, before the installed
+    package, and the parts that pyproject.toml maps into it at install (``solver/``,
+    ``catalog/``, ``stats/``, ``data_schema/``, its siblings) were not found.  A checkout
+    of the same layout, with stand-in parts, in an interpreter without site-packages (no
+    install to fall back on)."""
+    import shutil
+
+    import labquake
+
+    root = tmp_path / "checkout"
+    (root / "labquake").mkdir(parents=True)
+    shutil.copy(labquake.__file__, root / "labquake" / "__init__.py")
+    (root / "pyproject.toml").write_text("[project]\nname = 'labquake'\n")
+    for part in ("catalog", "data_schema", "solver", "stats"):
+        (root / part).mkdir()
+        (root / part / "__init__.py").write_text(f"PART = {part!r}\n")
+    code = ("import labquake.data_schema, labquake.stats; "
+            "print(labquake.data_schema.PART, labquake.stats.PART)")  # fmt: skip
+    done = subprocess.run([sys.executable, "-S", "-c", code], cwd=root, capture_output=True,
+                          text=True, timeout=60)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["data_schema", "stats"]
+    # an installed package (its parts inside it) looks nowhere else
+    installed = tmp_path / "site" / "labquake"
+    installed.mkdir(parents=True)
+    shutil.copy(labquake.__file__, installed / "__init__.py")
+    (installed / "stats").mkdir()
+    (installed / "stats" / "__init__.py").write_text("PART = 'installed'\n")
+    code = "import labquake; print(labquake.__path__)"
+    done = subprocess.run([sys.executable, "-S", "-c", code], cwd=installed.parent,
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert done.stdout.strip() == repr([str(installed)])

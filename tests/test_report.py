@@ -405,3 +405,31 @@ def test_a_run_that_ends_before_its_loading_stage_gives_no_loading_stage_values(
         value = m.display(key)
         assert isinstance(value, rp.NotAvailable), (key, value)
         assert "before its loading stage" in str(value)
+
+
+def test_a_shear_band_that_thins_as_the_fault_slips_gives_no_wear_rate(tmp_path):
+    """A negative dT_S/dU (the band thinning, or a mean slip that barely moves on the
+    mature stage) printed as a wear rate of -1.4e6 µm/m beside the paper's ≈ 4000: it is no
+    wear; the rows say so, with the fitted slope."""
+    import h5py
+
+    from labquake.stats import shear_thickness_rate, thickness_series
+
+    path = _tiny_run(tmp_path / "thin.nc")
+    with h5py.File(path, "a") as f:  # the band's profiles in reverse order: it thins
+        profile = f["interface/shear_rate_profile"]
+        profile[...] = profile[...][::-1]
+    with open_run(path, group="interface") as interface:
+        series = thickness_series(interface)
+    fit = shear_thickness_rate(series[series["axial_strain"] > 0])
+    assert fit.rate < 0
+    m = rp.measure(path)
+    try:
+        for key in ("shear_rate", "wear_rate"):
+            v = m.values[key]
+            assert isinstance(v, rp.NotAvailable), (key, v)
+            assert "the shear thickness falls as the fault slips" in v.reason
+            assert f"dT_S/dU = {fit.rate:.3g}" in v.reason
+        assert isinstance(m.values["shear_thickness"], float)  # (the thickness itself stands)
+    finally:
+        rp.close(m)

@@ -444,14 +444,56 @@ def test_progress_lines_off_a_terminal(tmp_path, caplog, monkeypatch):
     with caplog.at_level(logging.INFO, logger="labquake.solver"):
         runner.run_to(progress=True)
     lines = [r.getMessage() for r in caplog.records if "steps/s" in r.getMessage()]
-    # with no interval, a line after every chunk of the loop (a history row)
+    # with no interval, a line after every chunk of the loop (a history row) but the first,
+    # from which the rate is measured
     chunks = runner.sim.steps // (runner.every * runner.hist_every)
-    assert len(lines) >= chunks >= 4 and "events" in lines[-1] and "left" in lines[-1]
+    assert len(lines) >= chunks - 1 >= 4 and "events" in lines[-1] and "left" in lines[-1]
     caplog.clear()
     quiet = FaultRunner(scene, tmp_path / "q.nc")
     with caplog.at_level(logging.INFO, logger="labquake.solver"):
         quiet.run_to(progress=False)
     assert not [r for r in caplog.records if "steps/s" in r.getMessage()]
+
+
+def test_the_rate_and_time_left_leave_out_the_first_chunk_s_compilation(tmp_path, caplog,
+                                                                        monkeypatch):  # fmt: skip
+    """The first chunk of a run holds numba's compilation (minutes on a cold cache): a rate
+    averaged from the start projected a two-minute run to hours.  On a clock where the
+    first chunk takes 1000 s and every later one 1 s, the lines say the later chunks'
+    rate and the time left at it."""
+    import logging
+
+    from labquake.solver.drivers import _runner
+    from labquake.solver.drivers.fault import FaultRunner
+
+    scene = load_scene("demo", grain_size=100e-6, t_end=6.5e-6, isotropic_duration=6e-6,
+                       fault_surface="flat")  # fmt: skip
+    runner = FaultRunner(scene, tmp_path / "p.nc")
+    monkeypatch.setattr(FaultRunner, "LOG_INTERVAL", 0.0)
+    clock = {"now": 0.0, "calls": 0}
+    progress = FaultRunner._progress
+
+    def timed(self, stage):  # each chunk ends here: 1000 s for the first, 1 s after
+        clock["calls"] += 1
+        clock["now"] += 1000.0 if clock["calls"] == 1 else 1.0
+        progress(self, stage)
+
+    monkeypatch.setattr(FaultRunner, "_progress", timed)
+    monkeypatch.setattr(_runner.wallclock, "perf_counter", lambda: clock["now"])
+    with caplog.at_level(logging.INFO, logger="labquake.solver"):
+        runner.run_to(progress=True)
+    lines = [r.getMessage() for r in caplog.records if "steps/s" in r.getMessage()]
+    chunk = runner.every * runner.hist_every
+    assert len(lines) >= 4
+    for line in lines:
+        # a chunk a second (a stage's last chunk is shorter), not the ~7 steps/s of the
+        # steps over the 1000 s of compilation
+        rate = float(line.split("steps (")[1].split(" steps/s")[0])
+        assert 0.85 * chunk <= rate <= chunk, line
+        t = float(line.split("t = ")[1].split(" ")[0])
+        left = float(line.split("about ")[1].split(" s left")[0])
+        # the time to the end at about one chunk of simulated time per second
+        assert left == pytest.approx((scene.t_end - t) / (rate * runner.sim.dt), abs=1.0)
 
 
 @pytest.mark.slow

@@ -291,3 +291,54 @@ def test_a_model_that_breaks_the_threads_order_runs_serially():
     unsorted = copy.deepcopy(model)
     unsorted.node_body = unsorted.node_body[::-1].copy()
     assert not thread_safe_model(unsorted)
+
+
+def test_the_threaded_kernels_run_their_prange_loops_on_threads_and_nothing_else():
+    """numba's ``parallel=True`` also runs a kernel's array expressions, ``np.zeros`` and
+    slice assignments on its threads, in the serial branch (``n_jobs = 0``) too: every step
+    of a small run then woke and joined the thread pool, which tripled the demo's time on
+    two threads with another process on one of the cores (137 s against 40 s, the same
+    bits).  Every solver kernel compiled for threads allows its prange loops only, and a
+    kernel written so compiles no parallel region but them."""
+    import importlib
+    import pkgutil
+
+    import labquake.solver as solver
+
+    threaded = []
+    for info in pkgutil.walk_packages(solver.__path__, "labquake.solver."):
+        if "cuda" in info.name:
+            continue
+        module = importlib.import_module(info.name)
+        for name, obj in vars(module).items():
+            options = getattr(obj, "targetoptions", {}).get("parallel") if isinstance(
+                obj, numba.core.registry.CPUDispatcher) else None  # fmt: skip
+            if options is None or options is False:
+                continue
+            if isinstance(options, bool) or isinstance(options, dict):
+                pytest.fail(f"{info.name}.{name}: parallel={options!r}; expected "
+                            "parallel=PRANGE_ONLY (labquake.solver.contact._kernels)")
+            enabled = {k for k, v in options._get_values().items() if v}
+            assert enabled == {"enabled", "prange"}, (info.name, name, enabled)
+            threaded.append(name)
+    assert {"contact_forces_planned", "_work_and_kick", "_zero", "update_vertices",
+            "broad_phase_parallel"} <= set(threaded)  # (what the walk must see)
+
+    from labquake.solver.contact._kernels import PRANGE_ONLY
+
+    def body(a, n_jobs):  # a kernel's pattern: a serial branch of array expressions
+        part = np.zeros(4)
+        if n_jobs == 0:
+            a[:] = 0.0
+            return part.sum()
+        for job in numba.prange(n_jobs):
+            a[job] = 1.0
+        return part.sum()
+
+    def parfors(options):
+        f = numba.njit(parallel=options)(body)
+        f(np.ones(8), 0)
+        return len(f.get_metadata(f.signatures[0])["parfor_diagnostics"].initial_parfors)
+
+    assert parfors(PRANGE_ONLY) == 1  # the prange alone
+    assert parfors(True) > 1  # (np.zeros, the slice, the sum: on the threads as well)

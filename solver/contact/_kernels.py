@@ -18,8 +18,19 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from numba.core.cpu import ParallelOptions
 
 from ._czm_kernels import czm_elastic_energy, czm_law
+
+# numba's parallel options of the threaded kernels: the explicit prange loops only.  With
+# ``parallel=True`` numba also runs array expressions, np.zeros and slice assignments on its
+# threads, outside any prange and in the serial branch too (n_jobs = 0): every step then
+# wakes and joins the thread pool, which costs little on idle cores and, with another
+# process on one of them, waits for it to be scheduled, three times the run's time
+# (an options object, not a dict: numba pops the keys of a dict it is given)
+PRANGE_ONLY = ParallelOptions({"prange": True, "comprehension": False, "reduction": False,
+                               "inplace_binop": False, "setitem": False, "numpy": False,
+                               "stencil": False, "fusion": False})  # fmt: skip
 
 LAW_CZM = 0
 LAW_WALL = 1  # frictional plate contact (row 1 of the law table)
@@ -353,7 +364,7 @@ def broad_phase(
     )  # fmt: skip
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PRANGE_ONLY)
 def broad_phase_parallel(
     node_pos, node_body, vert_pos, seg_a, seg_b, seg_body, margin, cell_size, out_node,
     out_body, out_seg, out_t, out_shift, period, n_jobs,

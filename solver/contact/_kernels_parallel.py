@@ -39,6 +39,7 @@ from ._kernels import (
     ACC_STRIP,
     ENERGY_BLOCK,
     N_LAWS,
+    PRANGE_ONLY,
     add_energy,
     contact_update,
     group_sums,
@@ -221,7 +222,7 @@ def contact_forces_parallel(
     )
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PRANGE_ONLY)
 def contact_forces_planned(
     node_pos, node_vel, node_invm, node_w, vert_pos, vert_vel, vert_invm, seg_a, seg_b,
     seg_next, seg_prev, seg_corner, c_node, c_body, c_seg, c_t, c_dn, c_dt, c_pn, c_pt,

@@ -296,7 +296,10 @@ class StreamedRunner:
     def _progress(self, stage) -> None:
         """A tqdm bar on a terminal; elsewhere (a batch job, a notebook log) a line through
         ``logging`` every LOG_INTERVAL (30 s; ``$LABQUAKE_LOG_INTERVAL`` where set): simulated
-        time and the stage, steps/s, what :meth:`_progress_note` adds, the projected end."""
+        time and the stage, steps/s, what :meth:`_progress_note` adds, the projected end.
+        The rate, and the end projected from it, are measured from the end of the first
+        chunk of this call (its numba compilation left out), so the first line comes after
+        the second chunk."""
         if not self.show_progress:
             return
         sim, now = self.sim, wallclock.perf_counter()
@@ -308,14 +311,24 @@ class StreamedRunner:
                                      + (f", {note}" if note else ""), refresh=False)
             self.bar.refresh()
             return
-        if now - self._last_log < self._log_every or sim.steps == self._steps0:
+        if sim.steps == self._steps0:
             return  # (nothing to say before the first step: no rate yet)
-        rate = (sim.time - self._t0_sim) / max(now - self._t0_wall, 1e-9)
+        if self._rate_from is None:
+            # the rate is measured from the end of the first chunk on: that chunk holds
+            # numba's compilation of the kernels (minutes on a cold cache), which the steps
+            # to come do not pay
+            self._rate_from = (now, sim.time, sim.steps)
+            return
+        if now - self._last_log < self._log_every:
+            return
+        wall0, time0, steps0 = self._rate_from
+        elapsed = max(now - wall0, 1e-9)
+        rate = (sim.time - time0) / elapsed
         left = (end - sim.time) / rate if rate > 0 else float("inf")
         log.info("%s: t = %.4g of %.4g s (%s), %d steps (%.0f steps/s), %sabout %.0f s left",
                  self.scene.name, sim.time, end, stage.name, sim.steps,
-                 (sim.steps - self._steps0) / max(now - self._t0_wall, 1e-9),
-                 f"{note}, " if note else "", max(left, 0.0))  # fmt: skip
+                 (sim.steps - steps0) / elapsed, f"{note}, " if note else "",
+                 max(left, 0.0))  # fmt: skip
         self._last_log = now
 
     def run_to(self, stop_at=None, progress=True) -> str:
@@ -324,8 +337,9 @@ class StreamedRunner:
         self.show_progress = bool(progress)
         if self.show_progress:
             self._log_every = log_interval(self.LOG_INTERVAL)
-        self._t0_wall = self._last_log = t_wall
-        self._t0_sim, self._steps0 = self.sim.time, self.sim.steps
+        self._last_log = t_wall
+        self._steps0 = self.sim.steps
+        self._rate_from = None  # (wall time, simulated time, steps) after the first chunk
         if self.show_progress:  # the steps to go and their projected wall time, first
             sim, end = self.sim, self._planned_end()
             say(projection(self.scene.name, max(end - sim.time, 0.0) / sim.dt,

@@ -40,7 +40,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..contact._kernels import N_LAWS
+from ..contact._kernels import N_LAWS, PRANGE_ONLY
 
 W_DAMPING = N_LAWS  # (= _dynamics_kernels.W_DAMPING, W_BOUNDARY: the run's work entries)
 W_BOUNDARY = N_LAWS + 2
@@ -387,7 +387,7 @@ def _damp_contacts(
     work[W_BOUNDARY] += boundary
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PRANGE_ONLY)
 def damp_contacts(
     h, c_damp, c_node, c_body, c_seg, c_t, c_shift, n_contacts, node_body, body_rigid, node_va,
     node_vb, node_xi, node_pos, seg_a, seg_b, vert_body, vert_point, vert_pos, body_q, body_v,

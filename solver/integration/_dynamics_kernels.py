@@ -21,6 +21,7 @@ from ..contact._kernels import (
     ACC_FEM,
     ACC_STRIP,
     N_LAWS,
+    PRANGE_ONLY,
     SUM_GROUP,
     contact_forces,
     damping_coefficient,
@@ -136,7 +137,7 @@ def _update_vertices_range(
         vert_invm[i] = body_invm[b, 0]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PRANGE_ONLY)
 def update_vertices(
     body_q, body_v, body_invm, vert_body, vert_local, vert_point, point_q, point_v, point_invm,
     vert_pos, vert_vel, vert_invm, n_jobs,
@@ -180,7 +181,7 @@ def _update_nodes_range(
         node_invm[n] = (1.0 - xi) * vert_invm[a] + xi * vert_invm[b]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PRANGE_ONLY)
 def update_nodes(
     node_va, node_vb, node_xi, vert_pos, vert_vel, vert_invm, node_pos, node_vel, node_invm,
     n_jobs,
@@ -253,7 +254,7 @@ def owner_cuts(owner, n_jobs):
     return cuts
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PRANGE_ONLY)
 def scatter_and_gather(
     node_va, node_vb, node_xi, node_f, vert_f, body_q, vert_body, vert_point, vert_pos,
     body_fcat, point_fcat, node_cuts, vert_cuts,
@@ -386,7 +387,7 @@ def strip_force(k, spring_a, spring_b, spring_l0, spring_ea, vert_pos):
     return a, b, tension * ex / length, tension * ey / length, 0.5 * tension * stretch
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PRANGE_ONLY)
 def _zero(a, n_jobs):
     """a[...] = 0 for an array of shape (n, N_CAT, d), in ``n_jobs`` ranges of rows on
     numba's threads (0: serial)."""
@@ -605,7 +606,7 @@ def _kick_total_range(r0, r1, f_total, invm_dof, vel, half):
                 vel[i, d] += half * f_total[i, d] * invm_dof[i, d]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PRANGE_ONLY)
 def _kick_total(f_total, invm_dof, vel, half, n_jobs):
     """:func:`_kick_total_range` over all rows, in ``n_jobs`` ranges on numba's threads (0:
     serial; a pure map, the same bits either way)."""
@@ -662,7 +663,7 @@ def _drift_range(r0, r1, q, v, dt):
             q[i, d] += dt * v[i, d]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PRANGE_ONLY)
 def _drift(q, v, dt, n_jobs):
     """q += dt v, in ``n_jobs`` ranges on numba's threads as :func:`_kick_total`."""
     n = q.shape[0]
@@ -700,7 +701,7 @@ def larger_displacement(a, b):
     return a if (a != a or a >= b) else b
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PRANGE_ONLY)
 def _max_displacement_threaded(body_q, body_q_ref, body_radius, point_q, point_q_ref, n_jobs):
     """:func:`max_displacement` in ``n_jobs`` ranges of bodies and of points on numba's
     threads (a maximum: the same value in any order)."""
@@ -764,7 +765,7 @@ def _work_and_kick_range(r0, r1, fcat, fcat_old, invm_dof, vel, dt, work, half, 
                 vel[i, d] += half * f * invm_dof[i, d]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=PRANGE_ONLY)
 def _work_and_kick(fcat, fcat_old, invm_dof, vel, dt, work, half, f_total, n_jobs):
     """Work of each force category over the step (trapezoid on forces, exact drift), then
     the second half kick of each free direction in the same pass over the forces, keeping
