@@ -54,8 +54,10 @@ def check_catalogue_of_run(run, events, catalogue_name=None, run_name=None) -> N
     if mine is not None and theirs is not None and str(mine) != str(theirs):
         raise ValueError(
             f"catalogue {cat} was detected from the run {theirs}, and {where} is the run "
-            f"{mine}: the catalogue of another run; expected its own (labquake detect "
-            f"{Path(str(run_name)).name if run_name else 'RUN'}), or none to detect its events"
+            f"{mine}: the catalogue of another run (a scene simulated again is a new run, "
+            "with its own run_id, even where its bits are the same); expected its own "
+            f"(labquake detect {Path(str(run_name)).name if run_name else 'RUN'}), or none to "
+            "detect its events"
         )
     if not len(events):
         return

@@ -27,14 +27,37 @@ _SUBPACKAGES = ("catalog", "data_schema", "solver", "stats")
 
 # Python started in a source checkout (its root the working folder) finds this folder before
 # the installed package; the four parts are then its siblings, which pyproject.toml's
-# package-dir maps into labquake only at install.  They are looked for there too, so that
-# `pip install .` followed by `python -c "import labquake.stats"` works in the checkout.
+# package-dir maps into labquake only at install.  A finder of those four names (and only
+# them: the rest of the checkout stays out of the package) finds them there, after every
+# other finder (an editable install's maps them itself), so that `pip install .` followed
+# by `python -c "import labquake.stats"` works in the checkout.
 _HERE = os.path.dirname(os.path.abspath(__file__))
 _ROOT = os.path.dirname(_HERE)
+
+
+class _CheckoutParts:
+    """``labquake.<part>`` from ``<checkout>/<part>/`` (a meta-path finder)."""
+
+    @staticmethod
+    def find_spec(fullname, path=None, target=None):
+        part = fullname[len("labquake."):] if fullname.startswith("labquake.") else None
+        if part not in _SUBPACKAGES:
+            return None
+        import importlib.util
+
+        folder = os.path.join(_ROOT, part)
+        return importlib.util.spec_from_file_location(
+            fullname, os.path.join(folder, "__init__.py"), submodule_search_locations=[folder]
+        )
+
+
 if not os.path.isdir(os.path.join(_HERE, "solver")) and os.path.isfile(
     os.path.join(_ROOT, "pyproject.toml")
 ) and all(os.path.isfile(os.path.join(_ROOT, part, "__init__.py")) for part in _SUBPACKAGES):
-    __path__.append(_ROOT)
+    import sys as _sys
+
+    if not any(isinstance(f, _CheckoutParts) for f in _sys.meta_path):
+        _sys.meta_path.append(_CheckoutParts())
 
 
 def __getattr__(name):

@@ -236,3 +236,17 @@ def _markdown_table(table, labels) -> list:
     return lines
 
 
+def _figure_lines(drawn, captions, out) -> list:
+    """report.md's lines of one run's figures: each drawn one linked and shown under its
+    caption (``captions``: name, caption), then those not drawn with the reason."""
+    lines, missing = [], []
+    for name, caption in captions:
+        target = drawn.get(name)
+        if isinstance(target, Path):
+            rel = target.relative_to(out).as_posix()
+            lines += ["", f"{caption}: [{rel}]({rel})", "", f"![{caption}]({rel})"]
+        else:
+            missing.append(f"* {name}: {target}")
+    if missing:
+        lines += ["", "Not drawn:", "", *missing]
+    return lines

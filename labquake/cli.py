@@ -65,10 +65,10 @@ def _cmd_run(args) -> int:
     overrides = _parse_set(args.set)
     if args.device is not None:
         overrides["device"] = args.device
-        if args.device == "cuda":
-            from labquake.solver.tools.cli import check_cuda
+    if overrides.get("device") == "cuda":
+        from labquake.solver.tools.cli import check_cuda
 
-            check_cuda()
+        check_cuda()
     summary = pipeline.run_demo(args.out, threshold=args.threshold, seed=args.seed,
                                 t_end=args.t_end, progress=not args.quiet,
                                 overwrite=args.overwrite, overrides=overrides)  # fmt: skip

@@ -35,6 +35,7 @@ from labquake._report_table import (
     Report,
     _close,
     _config,
+    _figure_lines,
     _loading,
     _markdown_table,
     _need,
@@ -541,6 +542,9 @@ def measure(path, events=None, *, threshold=None, label=None) -> Measurement:
         def s_rate():
             fit = shear_thickness_rate(series)
             data["shear_fit"] = fit
+            if not math.isfinite(fit.rate):
+                raise NotAvailableError(f"dT_S/dU is {fit.rate!r}: no fit of the shear "
+                                        "thickness against the mean slip")  # fmt: skip
             if not fit.rate > 0:
                 # (thinning as the fault slips is no wear: a number beside the paper's
                 # growth rate would read as one)
@@ -729,6 +733,8 @@ def _folder_of(label: str) -> str:
 
 # the report table's own columns: no run's label may be one of them
 TABLE_COLUMNS = ("key", "section", "quantity", "unit", "paper", "source")
+# Report.figures' keys of the figures of several runs together: not a run's label either
+COMBINED_KEYS = ("trends", "campaign")
 
 
 def _labels(paths, labels):
@@ -743,6 +749,9 @@ def _labels(paths, labels):
                 raise ValueError(f"label {lab!r} is a column of the report's table "
                                  f"({', '.join(TABLE_COLUMNS)}): its run's values would "
                                  "replace that column; choose another label")  # fmt: skip
+            if lab in COMBINED_KEYS:
+                raise ValueError(f"label {lab!r} names the figures of the runs together "
+                                 f"({', '.join(COMBINED_KEYS)}); choose another label")
         folders: dict = {}
         for lab in labels:
             folder = _folder_of(lab)
@@ -757,7 +766,7 @@ def _labels(paths, labels):
             folders[folder] = lab
         return labels
     # (a stem that is a column of the table, paper.nc's: the file's name instead)
-    out = [p.name if p.stem in TABLE_COLUMNS else p.stem for p in paths]
+    out = [p.name if p.stem in (*TABLE_COLUMNS, *COMBINED_KEYS) else p.stem for p in paths]
     if len(set(out)) < len(out):  # runs/<id>/run.nc: the folder names them
         out = [f"{p.parent.name}/{p.stem}" if p.parent.name else p.stem for p in paths]
     seen: dict = {}
@@ -1062,16 +1071,7 @@ def _markdown(measurements, table, figures, out, seconds) -> str:
     for m in measurements:
         if len(measurements) > 1:
             lines += ["", f"### {m.label}"]
-        missing = []
-        for name, caption in FIGURES:
-            target = figures[m.label].get(name)
-            if isinstance(target, Path):
-                rel = target.relative_to(out).as_posix()
-                lines += ["", f"{caption}: [{rel}]({rel})", "", f"![{caption}]({rel})"]
-            else:
-                missing.append(f"* {name}: {target}")
-        if missing:
-            lines += ["", "Not drawn:", "", *missing]
+        lines += _figure_lines(figures[m.label], FIGURES, out)
     if "trends" in figures:
         lines += ["", "### Trends against σ3", "",
                   "First friction peak, stick-slip friction, T_D, dT_D/dε1, T_S and dT_S/dU "

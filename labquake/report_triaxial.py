@@ -29,6 +29,8 @@ from labquake._report_table import (
     NotAvailableError,
     PaperValue,
     _config,
+    _figure_lines,
+    _loading,
     _need,
     _open_group,
     _try,
@@ -243,7 +245,7 @@ def measure(path, *, label=None) -> Measurement:
     _try(values, "initial_modulus", lambda: initial_modulus(h()))
 
     def peak():
-        p = peak_strength(h())
+        p = peak_strength(_loading(h()))  # (a history without stages: all axial)
         data["peak"] = p
         reached = "yes" if p.reached else "no: still rising (a lower bound of the strength)"
         return p.differential_stress, p.sigma1, p.axial_strain, reached
@@ -265,7 +267,9 @@ def measure(path, *, label=None) -> Measurement:
     def volume():
         d = dilatancy(h())
         data["dilatancy"] = d
-        return d.compaction, d.onset_strain, d.dilation, d.final
+        onset = d.onset_strain if math.isfinite(d.onset_strain) else NotAvailable(
+            "the sample compacts to the end of the run: no turn to dilatancy yet")  # fmt: skip
+        return d.compaction, onset, d.dilation, d.final
 
     _try(values, ("compaction", "dilatancy_onset", "dilation", "final_volumetric_strain"),
          volume)  # fmt: skip
@@ -425,8 +429,9 @@ def _against_paper(measurements) -> list:
         ref = paper_failure(s3)
         p = m.data.get("peak")
         if ref is None:
-            lines.append(f"* **{m.label}** (σ3 = {1e-6 * s3:g} MPa): the paper's text gives "
-                         "failure strains at σ3 = 5, 40, 120 and 190 MPa only.")  # fmt: skip
+            at = f"σ3 = {1e-6 * s3:g} MPa" if math.isfinite(s3) else "σ3 not available"
+            lines.append(f"* **{m.label}** ({at}): the paper's text gives failure strains "
+                         "at σ3 = 5, 40, 120 and 190 MPa only.")  # fmt: skip
             continue
         if p is None:
             lines.append(f"* **{m.label}**: no peak measured ({m.values['peak_stress']}); "
@@ -437,7 +442,12 @@ def _against_paper(measurements) -> list:
                      f"ε1 = {100 * p.axial_strain:.3f} %; the paper: failure at {ref[1]} "
                      "(Sect. II).")  # fmt: skip
     q = _by_sigma3((p.sigma3, p.differential_stress) for m in measurements
-                   if (p := m.data.get("peak")) is not None)  # fmt: skip
+                   if (p := m.data.get("peak")) is not None and p.reached)  # fmt: skip
+    bounds = [m.label for m in measurements
+              if (p := m.data.get("peak")) is not None and not p.reached]  # fmt: skip
+    if bounds:
+        lines.append("* Peaks not reached (lower bounds of the strength, left out of the "
+                     "trends and the envelope): " + ", ".join(bounds) + ".")  # fmt: skip
     if len(q) >= 2:
         rising = all(b > a for a, b in itertools.pairwise(q.values()))
         lines.append("* Strength rising with σ3 (the paper's trend i): "
@@ -447,6 +457,13 @@ def _against_paper(measurements) -> list:
                      + " MPa).")  # fmt: skip
     dil = _by_sigma3((_number(m.values.get("sigma3")), m.values.get("dilation"))
                      for m in measurements if isinstance(m.values.get("dilation"), float))
+    ends = [v for m in measurements
+            if isinstance(v := m.values.get("final_axial_strain"), float)]  # fmt: skip
+    if len(dil) >= 2 and ends and max(ends) > 1.01 * min(ends):
+        # (the dilation grows with how far a run goes: runs ending elsewhere do not compare)
+        lines.append("* Dilation against σ3 (the paper's trend iv): not compared, the runs "
+                     f"end at ε1 = {100 * min(ends):.3g} to {100 * max(ends):.3g} %.")
+        dil = {}
     if len(dil) >= 2:
         falling = all(b < a for a, b in itertools.pairwise(dil.values()))
         lines.append("* Dilation falling as σ3 rises (the paper's trend iv): "
@@ -521,17 +538,3 @@ def markdown(measurements, table, figures, out, seconds, fit, markdown_table) ->
         lines += _figure_lines(figures["campaign"], COMBINED_FIGURES, out)
     lines += ["", f"Written in {seconds['total']:.1f} s."]
     return "\n".join(lines) + "\n"
-
-
-def _figure_lines(drawn, captions, out) -> list:
-    lines, missing = [], []
-    for name, caption in captions:
-        target = drawn.get(name)
-        if isinstance(target, Path):
-            rel = target.relative_to(out).as_posix()
-            lines += ["", f"{caption}: [{rel}]({rel})", "", f"![{caption}]({rel})"]
-        else:
-            missing.append(f"* {name}: {target}")
-    if missing:
-        lines += ["", "Not drawn:", "", *missing]
-    return lines

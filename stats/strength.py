@@ -246,8 +246,8 @@ class Dilatancy:
         The smallest volumetric strain of the axial stage [1] (its most compacted state;
         0 where the sample never compacts).
     onset_strain : float
-        The axial strain where it came [1]: the onset of dilatancy where the sample then
-        dilates.
+        The axial strain where it came [1]: the onset of dilatancy (NaN where the sample
+        is still compacting at the stage's last row).
     final : float
         The volumetric strain at the axial stage's last row [1].
     dilation : float
@@ -262,18 +262,24 @@ class Dilatancy:
 
 def dilatancy(history) -> Dilatancy:
     """The compaction and dilatancy of a triaxial run's axial stage (its ``history``, with
-    ``volumetric_strain`` and ``axial_strain``), relative to the axial stage's start."""
+    ``volumetric_strain`` and ``axial_strain``; the solver's volumetric strain is zero at
+    the axial stage's start).
+
+    A sample that never compacts (ε_V ≥ 0 throughout) has ``compaction`` 0 and turns at the
+    stage's first row; one still compacting at its last row has not turned: its
+    ``onset_strain`` is NaN and its ``dilation`` 0."""
     ev, e1 = _axial_rows(history, ("volumetric_strain", "axial_strain"))
-    ok = np.isfinite(ev)
-    if not ok.any():
+    ok = np.flatnonzero(np.isfinite(ev))
+    if ok.size == 0:
         raise ValueError("history's volumetric_strain is NaN in every row of the axial stage")
-    ev0 = ev[ok][0]
-    rel = ev - ev0
-    i = int(np.nanargmin(rel))  # (the first row, rel = 0, where the sample never compacts)
-    low = float(rel[i])
-    final = float(rel[ok][-1])
-    return Dilatancy(compaction=low, onset_strain=float(e1[i]), final=final,
-                     dilation=final - low)  # fmt: skip
+    i = int(np.nanargmin(ev))
+    final = float(ev[ok[-1]])
+    if not ev[i] < 0.0:  # never compacted: dilating (or at rest) from the start
+        return Dilatancy(compaction=0.0, onset_strain=float(e1[ok[0]]), final=final,
+                         dilation=final)  # fmt: skip
+    low = float(ev[i])
+    onset = float(e1[i]) if i != ok[-1] else math.nan  # (still compacting at the end)
+    return Dilatancy(compaction=low, onset_strain=onset, final=final, dilation=final - low)
 
 
 def damage_localization(damage, area, share: float = 0.1) -> float:

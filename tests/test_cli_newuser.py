@@ -487,7 +487,8 @@ def test_a_python_started_in_the_checkout_finds_the_four_parts(tmp_path):
     package, and the parts that pyproject.toml maps into it at install (``solver/``,
     ``catalog/``, ``stats/``, ``data_schema/``, its siblings) were not found.  A checkout
     of the same layout, with stand-in parts, in an interpreter without site-packages (no
-    install to fall back on)."""
+    install to fall back on): the four parts are found, and nothing else of the checkout
+    becomes part of the package."""
     import shutil
 
     import labquake
@@ -496,22 +497,37 @@ def test_a_python_started_in_the_checkout_finds_the_four_parts(tmp_path):
     (root / "labquake").mkdir(parents=True)
     shutil.copy(labquake.__file__, root / "labquake" / "__init__.py")
     (root / "pyproject.toml").write_text("[project]\nname = 'labquake'\n")
-    for part in ("catalog", "data_schema", "solver", "stats"):
+    for part in ("catalog", "data_schema", "solver", "stats", "tests"):
         (root / part).mkdir()
         (root / part / "__init__.py").write_text(f"PART = {part!r}\n")
-    code = ("import labquake.data_schema, labquake.stats; "
-            "print(labquake.data_schema.PART, labquake.stats.PART)")  # fmt: skip
+    (root / "solver" / "contact.py").write_text("ROOM = 'contact'\n")
+    code = ("import importlib, labquake.data_schema, labquake.stats, labquake.solver.contact\n"
+            "print(labquake.data_schema.PART, labquake.stats.PART, labquake.solver.contact.ROOM)\n"
+            "for name in ('labquake.tests', 'labquake.labquake'):\n"
+            "    try:\n"
+            "        importlib.import_module(name)\n"
+            "        print('imported', name)\n"
+            "    except ModuleNotFoundError:\n"
+            "        pass\n")  # fmt: skip
     done = subprocess.run([sys.executable, "-S", "-c", code], cwd=root, capture_output=True,
                           text=True, timeout=60)  # fmt: skip
     assert done.returncode == 0, done.stderr
-    assert done.stdout.split() == ["data_schema", "stats"]
-    # an installed package (its parts inside it) looks nowhere else
-    installed = tmp_path / "site" / "labquake"
+    assert done.stdout.split() == ["data_schema", "stats", "contact"]
+    # an installed package (its parts inside it), a pyproject.toml beside it or not, adds
+    # no finder: its own parts are the ones imported
+    site = tmp_path / "site"
+    installed = site / "labquake"
     installed.mkdir(parents=True)
     shutil.copy(labquake.__file__, installed / "__init__.py")
-    (installed / "stats").mkdir()
-    (installed / "stats" / "__init__.py").write_text("PART = 'installed'\n")
-    code = "import labquake; print(labquake.__path__)"
-    done = subprocess.run([sys.executable, "-S", "-c", code], cwd=installed.parent,
-                          capture_output=True, text=True, timeout=60)  # fmt: skip
-    assert done.stdout.strip() == repr([str(installed)])
+    (site / "pyproject.toml").write_text("[project]\nname = 'other'\n")
+    for part in ("catalog", "data_schema", "solver", "stats"):
+        for where in (installed, site):
+            (where / part).mkdir()
+            (where / part / "__init__.py").write_text(f"PART = {str(where)!r}\n")
+    code = ("import sys, labquake, labquake.stats\n"
+            "print(labquake.stats.PART, any(type(f).__name__ == '_CheckoutParts' "
+            "for f in sys.meta_path))")  # fmt: skip
+    done = subprocess.run([sys.executable, "-S", "-c", code], cwd=site, capture_output=True,
+                          text=True, timeout=60)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == [str(installed), "False"]

@@ -367,6 +367,9 @@ def test_an_earlier_report_is_replaced_only_when_asked_and_wholly(tmp_path, caps
     (["p/q", "p_q"], "labels 'p/q' and 'p_q' would share the folder 'p_q'"),
     (["unit", "x"], "label 'unit' is a column of the report's table"),
     (["x", "paper"], "label 'paper' is a column of the report's table"),
+    # (Report.figures' key of the runs together: the run's own figures would be lost)
+    (["campaign", "x"], "label 'campaign' names the figures of the runs together"),
+    (["x", "trends"], "label 'trends' names the figures of the runs together"),
 ])  # fmt: skip
 def test_labels_that_would_write_outside_or_share_a_folder_are_refused(tmp_path, labels,
                                                                        message):  # fmt: skip

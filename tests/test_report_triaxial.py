@@ -66,7 +66,7 @@ def test_each_value_is_what_the_run_file_holds(calibration):
         assert float(col["initial_modulus"]) == pytest.approx(1e-9 * slope, rel=1e-9)
         # the strain rate of the axial stage: the plate's velocity over the sample's height
         assert float(col["strain_rate"]) == pytest.approx(1.0 / TINY["height"], rel=0.02)
-        ev = h["volumetric_strain"][ax] - h["volumetric_strain"][ax][0]
+        ev = h["volumetric_strain"][ax]  # (zero at the axial stage's start)
         j = int(np.argmin(ev))
         assert float(col["compaction"]) == pytest.approx(100 * ev[j], rel=1e-12)
         assert ev[j] < 0 < ev[-1]  # compaction, then dilatancy (the paper's trend iii)
@@ -102,7 +102,8 @@ def test_each_value_is_what_the_run_file_holds(calibration):
     md = rep.markdown.read_text(encoding="utf-8")
     assert q40 > q5 and "Strength rising with σ3 (the paper's trend i): yes" in md
     assert ("Dilation falling as σ3 rises (the paper's trend iv): "
-            + ("yes" if d40 < d5 else "no")) in md  # fmt: skip
+            + ("yes" if d40 < d5 else "no") + f" ({d5:.3f}, {d40:.3f} % at σ3 = 5, 40 MPa)"
+            ) in md  # fmt: skip
     e5 = float(table.loc["peak_strain", rep.measurements[0].label])
     assert (f"peak at ε1 = {e5:.3f} %; the paper: failure at ≈ 0.35 %, sudden, on two "
             "conjugate sharp fractures") in md  # fmt: skip
@@ -192,3 +193,25 @@ def test_a_run_stopped_in_its_isotropic_stage_gives_not_available_rows(tmp_path,
     # an earlier triaxial report is one labquake report knows as its own: replaced on ask
     assert main(["report", str(path), "-o", str(tmp_path / "o")]) == 2
     assert "holds an earlier report" in capsys.readouterr().err
+
+
+def test_lower_bounds_and_runs_of_other_lengths_are_not_compared(calibration, tmp_path):
+    """A run stopped before its peak (at ε1 ≈ 0.4 %, still compacting) beside a complete
+    one: its largest σ1 − σ3 is a lower bound, left out of the strength trend and the
+    envelope; its turn to dilatancy has not come; the dilations, over other lengths of
+    run, are not compared."""
+    paths, _ = calibration
+    short = _run(tmp_path, 40e6, stop_at=55e-6)
+    rep = rp.report([paths[0], short], tmp_path / "out", dpi=50)
+    table = rep.table.set_index("key")
+    assert table.loc["peak_reached", "T40"].startswith("no: still rising")
+    assert table.loc["dilatancy_onset", "T40"] == (
+        "not available: the sample compacts to the end of the run: no turn to dilatancy yet")
+    assert float(table.loc["dilation", "T40"]) == 0.0
+    md = rep.markdown.read_text(encoding="utf-8")
+    assert ("Peaks not reached (lower bounds of the strength, left out of the trends and the "
+            "envelope): T40.") in md
+    assert "Strength rising with σ3" not in md  # (one peak reached)
+    assert "Dilation against σ3 (the paper's trend iv): not compared, the runs end at" in md
+    assert "Not available: 1 peaks reached, at 1 confinements" in md
+    assert isinstance(rep.envelope, rp.NotAvailable)

@@ -128,10 +128,17 @@ def test_dilatancy_is_the_turn_of_the_volumetric_strain_and_the_rise_after_it():
     assert d.onset_strain == pytest.approx(4e-3, rel=1e-12)
     assert d.final == pytest.approx(-2e-3 + 0.8 * 6e-3, rel=1e-12)
     assert d.dilation == pytest.approx(0.8 * 6e-3, rel=1e-12)
-    # measured from the axial stage's first row; a sample that never compacts turns at once
-    rising = dilatancy(_curve(e1, 1e9 * e1, 1e-3 + 0.2 * e1))
+    # a sample that never compacts turns at once; one that compacts to the end has not
+    # turned (the onset is not its last row)
+    rising = dilatancy(_curve(e1, 1e9 * e1, 0.2 * e1))
     assert rising.compaction == 0.0 and rising.onset_strain == 0.0
     assert rising.dilation == pytest.approx(0.2 * 1e-2, rel=1e-12)
+    falling = dilatancy(_curve(e1, 1e9 * e1, -0.3 * e1))
+    assert falling.compaction == pytest.approx(-3e-3, rel=1e-12)
+    assert math.isnan(falling.onset_strain) and falling.dilation == 0.0
+    # the history's own zero (the solver's, at the axial stage's start), not its first row
+    shifted = dilatancy(_curve(e1[10:], 1e9 * e1[10:], ev[10:]))
+    assert shifted.compaction == pytest.approx(-2e-3, rel=1e-12)
     with pytest.raises(ValueError, match="history has no 'volumetric_strain'"):
         dilatancy(_curve(e1, 1e9 * e1))
 

@@ -27,7 +27,8 @@ from ._czm_kernels import czm_elastic_energy, czm_law
 # threads, outside any prange and in the serial branch too (n_jobs = 0): every step then
 # wakes and joins the thread pool, which costs little on idle cores and, with another
 # process on one of them, waits for it to be scheduled, three times the run's time
-# (an options object, not a dict: numba pops the keys of a dict it is given)
+# (an options object, not a dict: numba pops the keys of a dict it is given.  numba's cache
+# does not see a change here in the modules that import it: delete their caches after one)
 PRANGE_ONLY = ParallelOptions({"prange": True, "comprehension": False, "reduction": False,
                                "inplace_binop": False, "setitem": False, "numpy": False,
                                "stencil": False, "fusion": False})  # fmt: skip
