@@ -267,9 +267,10 @@ def test_subpackages_import_their_exports_on_first_use(tmp_path):
     assert proc.returncode == 0, proc.stderr
     first, second, third = proc.stdout.splitlines()
     assert eval(first) == [
-        "labquake._lazy", "labquake._paths", "labquake.catalog",
+        "labquake._lazy", "labquake._paths", "labquake._report_table", "labquake.catalog",
         "labquake.catalog._cli_families", "labquake.cli",
-        "labquake.report", "labquake.solver", "labquake.solver.tools",
+        "labquake.report", "labquake.report_triaxial", "labquake.solver",
+        "labquake.solver.tools",
         "labquake.solver.tools.cli", "labquake.stats", "labquake.stats._cli", "labquake.sweep",
     ]  # fmt: skip
     assert second == "True True True True"
