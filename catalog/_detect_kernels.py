@@ -29,7 +29,9 @@ F_NSTA = 17
 F_NSAMP = 18
 F_GAP = 19
 F_TRUNC = 20
-N_FIELDS = 21
+F_SLOW = 21  # fitted slowness of the front [s/m] (NaN with fewer than 3 stations)
+F_SLOW_SE = 22  # its standard error [s/m]
+N_FIELDS = 23
 
 
 @njit(cache=True)
@@ -295,22 +297,37 @@ def measure_events(
                 st += arrival[jj]
                 n_fit += 1
         vr = np.nan
+        slow = np.nan
+        slow_se = np.nan
         if n_fit >= 3:
             mr = sr / n_fit
             mt = st / n_fit
             srr = 0.0
             srt = 0.0
             stt = 0.0
+            dt_sum = 0.0
             for jj in range(ncol):
                 if first[jj] >= 0:
-                    dr = abs(x[c0 + jj] - x_hypo) - mr
+                    j = c0 + jj
+                    dr = abs(x[j] - x_hypo) - mr
                     dta = arrival[jj] - mt
                     srr += dr * dr
                     srt += dr * dta
                     stt += dta * dta
+                    i0 = first[jj]
+                    dt_sum += t[i0] - t[i0 - 1] if i0 > 0 else wt[i0]
             # a slope lost in rounding (all arrivals equal) is no slope: NaN, not 1e33 m/s
             if srr > 0.0 and srt > 1e-9 * np.sqrt(srr * stt):
                 vr = srr / srt
+            if srr > 0.0:
+                # slowness and its standard error: the arrivals' scatter about the line,
+                # and never less than the sampling's (an arrival interpolated within a
+                # sample interval dt is known to about dt / sqrt(12))
+                slow = srt / srr
+                var = max(stt - slow * srt, 0.0) / (n_fit - 2)
+                dt_mean = dt_sum / n_fit
+                var = max(var, dt_mean * dt_mean / 12.0)
+                slow_se = np.sqrt(var / srr)
         # Event rows actually used (bbox rows may include rows outside the event)
         i_first = nt
         i_last = -1
@@ -351,6 +368,8 @@ def measure_events(
             for f in range(F_DSA, F_EH + 1):
                 out[e, f] = np.nan
         out[e, F_VR] = vr
+        out[e, F_SLOW] = slow
+        out[e, F_SLOW_SE] = slow_se
         out[e, F_NSTA] = n_sta
         out[e, F_NSAMP] = n_samp
         out[e, F_GAP] = 1.0 if gap or tau_missing else 0.0

@@ -498,7 +498,9 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
         A fitted rupture velocity above this [m/s] is not resolved by the stations and
         sampling (a front cannot outrun the P wave): it is reported as NaN with
         ``rupture_velocity_unresolved`` True.  Default: the run's P-wave speed
-        (:func:`p_wave_speed`), no limit when the run does not say it.
+        (:func:`p_wave_speed`), no limit when the run does not say it.  A fit whose
+        slowness is not above zero by two standard errors (the front crossed the stations
+        within a few samples) is unresolved too, whatever this limit.
     block_rows : int, optional
         Chunked mode: process the file in time blocks of this many rows (for runs larger
         than memory; the result equals the in-memory one).  Each block has a fixed cost
@@ -513,7 +515,8 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
     pandas.DataFrame
         One row per event ordered by ``t_start`` (ties by ``x_min``), with the contract
         columns plus ``energy_heat``, ``n_stations``, ``n_samples``, ``gap``,
-        ``rupture_velocity_unresolved``;
+        ``rupture_velocity_unresolved``, ``rupture_velocity_error`` (standard error) and
+        ``rupture_velocity_min`` (two-standard-error lower bound, unresolved fronts too);
         ``attrs["units"]`` maps columns to units and ``attrs`` also records the thresholds,
         ``shear_modulus``, ``out_of_plane_width`` (the width the moment and Mw are for,
         stated in ``magnitude_basis``) and ``time_origin`` of the run.
@@ -673,7 +676,15 @@ def _to_frame(m: np.ndarray, G: float, W: float, opts: DetectOptions,
     potency = m[:, K.F_POTENCY]
     moment = G * W * potency
     vr = m[:, K.F_VR]
-    unresolved = vr > vr_max
+    slow, se = m[:, K.F_SLOW], m[:, K.F_SLOW_SE]
+    fitted = np.isfinite(slow)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # resolved: a slowness above zero by two standard errors (a finite upper bound on
+        # the speed) and a speed the P wave allows
+        resolved = fitted & (slow - 2.0 * se > 0.0) & np.isfinite(vr) & (vr <= vr_max)
+        vr_low = np.where(fitted & (slow + 2.0 * se > 0.0), 1.0 / (slow + 2.0 * se), np.nan)
+        vr_err = np.where(resolved, se / slow**2, np.nan)
+    unresolved = fitted & ~resolved
     df = pd.DataFrame(
         {
             "t_start": m[:, K.F_T_START],
@@ -694,13 +705,15 @@ def _to_frame(m: np.ndarray, G: float, W: float, opts: DetectOptions,
             "energy_radiated": W * m[:, K.F_ER],
             "energy_fracture": W * m[:, K.F_EG],
             "energy_dissipated": W * m[:, K.F_ED],
-            "rupture_velocity": np.where(unresolved, np.nan, vr),
+            "rupture_velocity": np.where(resolved, vr, np.nan),
             "truncated": m[:, K.F_TRUNC] > 0.5,
             "energy_heat": W * m[:, K.F_EH],
             "n_stations": m[:, K.F_NSTA].astype(np.int64),
             "n_samples": m[:, K.F_NSAMP].astype(np.int64),
             "gap": m[:, K.F_GAP] > 0.5,
             "rupture_velocity_unresolved": unresolved,
+            "rupture_velocity_error": vr_err,
+            "rupture_velocity_min": vr_low,
         }
     )
     keep = (

@@ -20,7 +20,11 @@ The final slip is :math:`D(x) = V_0 T(x)`.  The shear stress weakens linearly wi
 so the exact event values are :math:`\\Delta\\sigma_A = \\Delta\\sigma_E = \\Delta\\tau`,
 :math:`E_D = W \\int D(\\tau_0 - \\Delta\\tau/2)\\,dx`, :math:`E_G = W \\int \\Delta\\tau D/2\\,dx`,
 :math:`E_H = W \\int (\\tau_0 - \\Delta\\tau) D\\,dx` and :math:`E_R = 0` (linear weakening
-radiates nothing in this energy budget).
+radiates nothing in this energy budget).  With a loading rate :math:`\\dot\\tau`
+(``stress_rate``, the interseismic reloading) the stress also rises by
+:math:`\\dot\\tau` per second everywhere from the record's first sample, so a station's drop is
+:math:`\\Delta\\tau - \\dot\\tau T(x)` and the energies are those of the stress, still
+linear in time over the slip (:math:`E_R = 0` still).
 
 Samples hold the *cell average* of the slip rate over the sample's tributary interval, so the
 tributary-weighted sums of :func:`~labquake.catalog.detect_events` recover slip exactly except
@@ -132,6 +136,7 @@ def render(
     t,
     *,
     tau_initial=30e6,
+    stress_rate=0.0,
     normal_stress=50e6,
     creep_rate=0.0,
     noise=0.0,
@@ -150,7 +155,12 @@ def render(
     x, t : ndarray
         Station positions [m] and sample times [s], strictly increasing.
     tau_initial : float or ndarray of shape (n_x,)
-        Shear stress before any event [Pa].
+        Shear stress before any event [Pa], at ``t[0]``.
+    stress_rate : float or ndarray of shape (n_x,)
+        Loading rate of the shear stress [Pa/s], between events and during them (the
+        interseismic reloading: without it a long sequence drains the stress, below zero
+        once enough events overlap).  The truth's stress drops and energies are those of
+        the loaded stress (see the module notes).
     normal_stress : float or None
         Uniform normal stress written as ``normal_stress`` [Pa]; None leaves it out.
     creep_rate : float
@@ -186,6 +196,11 @@ def render(
     tau = np.broadcast_to(np.asarray(tau_initial, np.float64), (nx,)).copy()
     # stress increments between samples; integrated once at the end (in float64)
     weakening = np.zeros((nt, nx), dtype=dtype)
+    rate_x = np.asarray(stress_rate, np.float64)
+    if rate_x.ndim > 1 or (rate_x.ndim == 1 and rate_x.size != nx) or not np.isfinite(rate_x).all():
+        raise ValueError(f"stress_rate is {stress_rate!r}; expected a finite rate [Pa/s], or "
+                         f"one per station ({nx})")  # fmt: skip
+    rate_x = np.broadcast_to(rate_x, (nx,))
     rows = []
     W, G = float(out_of_plane_width), float(shear_modulus)
     for k, rup in enumerate(sorted(ruptures, key=lambda r: r.t0)):
@@ -217,9 +232,19 @@ def render(
         ta_v = np.maximum(ta, t[0])
         tb_v = np.minimum(tb, t[-1])
         D = rup.slip_rate * np.clip(tb_v - ta_v, 0.0, None)
-        tau0 = tau[cols]
         w = wx[cols]
         dtau = rup.stress_drop
+        # the stress at a station is linear in time over its slip (loading minus linear
+        # weakening): from tau0 at the front's arrival to tau1 at healing, through tau_a
+        # and tau_b at the ends of the visible part, the slip rate constant between
+        rate = rate_x[cols]
+        slope = rate - dtau / T
+        tau0 = tau[cols] + rate * (ta - t[0])
+        tau1 = tau0 + slope * T
+        tau_a = tau0 + slope * (ta_v - ta)
+        tau_b = tau0 + slope * (np.maximum(tb_v, ta_v) - ta)
+        tau_min = np.minimum(tau_a, tau_b)
+        drop = tau0 - tau1
         potency = np.sum(D * w)
         truncated = bool(ta.min() < t[0] or tb.max() > t[-1]) or cols[0] == 0 or cols[-1] == nx - 1
         rows.append(
@@ -234,21 +259,26 @@ def render(
                 "slip_max": D.max(),
                 "peak_slip_rate": rup.slip_rate,
                 "moment": G * W * potency,
-                "stress_drop": dtau,
-                "stress_drop_energy": dtau,
-                "energy_radiated": 0.0,
-                "energy_fracture": W * np.sum(0.5 * dtau * D * w),
-                "energy_dissipated": W * np.sum((tau0 - 0.5 * dtau) * D * w),
+                "stress_drop": np.sum(drop * w) / w.sum(),
+                "stress_drop_energy": np.sum(drop * D * w) / potency if potency > 0 else np.nan,
+                # (zero where the whole slip is seen: the stress is linear over it)
+                "energy_radiated": W * np.sum(0.5 * (tau0 + tau1 - tau_a - tau_b) * D * w),
+                "energy_fracture": W * np.sum((0.5 * (tau_a + tau_b) - tau_min) * D * w),
+                "energy_dissipated": W * np.sum(0.5 * (tau_a + tau_b) * D * w),
                 "rupture_velocity": rup.v_r,
                 "truncated": truncated,
-                "energy_heat": W * np.sum((tau0 - dtau) * D * w),
+                "energy_heat": W * np.sum(tau_min * D * w),
                 "n_stations": int(cols.size),
                 "n_samples": int(np.count_nonzero(frac > 0)),
                 "gap": False,
                 "rupture_velocity_unresolved": False,
+                "rupture_velocity_error": 0.0,  # (the truth: exact)
+                "rupture_velocity_min": rup.v_r,
             }
         )
         tau[cols] -= dtau
+    if rate_x.any():
+        weakening[1:] -= np.diff(t)[:, None] * rate_x  # (loading: a negative weakening)
     tau0_all = np.broadcast_to(np.asarray(tau_initial, np.float64), (nx,))
     wt = time_weights(t)[:, None]
     slip = np.empty((nt, nx), dtype=dtype)
@@ -310,6 +340,7 @@ def _truth_frame(rows) -> pd.DataFrame:
         "peak_slip_rate", "moment", "stress_drop", "stress_drop_energy", "energy_radiated",
         "energy_fracture", "energy_dissipated", "rupture_velocity", "truncated", "energy_heat",
         "n_stations", "n_samples", "gap", "rupture_velocity_unresolved",
+        "rupture_velocity_error", "rupture_velocity_min",
     ]  # fmt: skip
     df = pd.DataFrame(rows, columns=cols)
     df = df.astype({"truncated": bool, "gap": bool, "n_stations": np.int64, "n_samples": np.int64,
@@ -407,6 +438,9 @@ def gr_sequence(
     v_r=3000.0,
     out_of_plane_width=4e-3,
     shear_modulus=SHEAR_MODULUS,
+    stress_rate=None,
+    tau_initial=None,
+    min_stress=10e6,
     seed=None,
     **render_options,
 ):
@@ -426,6 +460,13 @@ def gr_sequence(
     equals :math:`M_0` exactly.  Candidates that would touch an earlier rupture in
     space–time (within 3 samples and 2 stations) are redrawn, so every
     rupture is one detectable event.
+
+    The stress is reloaded at ``stress_rate`` [Pa/s] (:func:`render`); by default each
+    station at the rate that gives back, over the record, what the sequence's stress drops
+    take there, so it ends where it began however long the sequence.  The initial stress
+    ``tau_initial`` is by default, station by station, the lowest that keeps the shear
+    stress at or above ``min_stress`` [Pa] throughout (a fault slipping forward under a
+    negative shear stress would dissipate negative energy).
 
     Returns
     -------
@@ -524,7 +565,9 @@ def gr_sequence(
         rup = replace(rup, rise_time=max(t_rise, 2 * dt))
         rate = potency / np.sum(rup.rise(x[cols]) * wx[cols])
         ruptures.append(replace(rup, slip_rate=rate))
+    stress_rate, tau_initial = _reloading(ruptures, x, t, stress_rate, tau_initial, min_stress)
     ds, truth = render(ruptures, x, t, shear_modulus=G, out_of_plane_width=W, seed=rng,
+                       stress_rate=stress_rate, tau_initial=tau_initial,
                        **render_options)  # fmt: skip
     order = np.argsort([r.t0 for r in ruptures], kind="stable")
     # render sorts by t0 then by x_min: recover the spec of each truth row
@@ -546,6 +589,38 @@ def gr_sequence(
     truth.attrs["units"] = column_units(truth.columns)
     ds.attrs["scene"] = "synthetic-gr-sequence"
     return ds, truth
+
+
+def _reloading(ruptures, x, t, stress_rate, tau_initial, min_stress):
+    """Loading rate and initial stress per station of :func:`gr_sequence` (its notes).
+
+    A station's stress is lowest where one of its drops ends (it falls only while it
+    slips): the deficit there is the drops completed so far less the loading since the
+    record's start.
+    """
+    nx = x.size
+    cols, ends, drops = [], [], []
+    for r in ruptures:
+        c = np.flatnonzero((x >= r.x_left) & (x <= r.x_right))
+        cols.append(c)
+        ends.append(r.arrival(x[c]) + r.rise(x[c]))
+        drops.append(np.full(c.size, r.stress_drop))
+    cols, ends, drops = (np.concatenate(a) if a else np.zeros(0) for a in (cols, ends, drops))
+    cols = cols.astype(np.int64)
+    if stress_rate is None:
+        stress_rate = np.bincount(cols, drops, nx) / (t[-1] - t[0])
+    rate = np.broadcast_to(np.asarray(stress_rate, np.float64), (nx,))
+    if tau_initial is None:
+        order = np.lexsort((ends, cols))
+        cols, ends, drops = cols[order], ends[order], drops[order]
+        taken = np.cumsum(drops)  # by station, then in time: restart each station's sum
+        first = np.searchsorted(cols, np.arange(nx))
+        before = np.concatenate([[0.0], taken])[first]
+        deficit = taken - before[cols] - rate[cols] * (ends - t[0])
+        worst = np.zeros(nx)
+        np.maximum.at(worst, cols, deficit)
+        tau_initial = min_stress + worst
+    return stress_rate, tau_initial
 
 
 def _roles_by_size(family, moment):

@@ -2,7 +2,8 @@
 
 The columns are those of the public contract (docs/formats.md); labquake adds a few
 (``n_stations``, ``n_samples``, ``energy_heat``, ``gap``,
-``rupture_velocity_unresolved``), clustering adds the family
+``rupture_velocity_unresolved``, ``rupture_velocity_error``, ``rupture_velocity_min``),
+clustering adds the family
 columns, and a catalogue read from other tools' QuakeML has the standard QuakeML fields
 (:data:`QUAKEML_COLUMNS`: geographic position, exact origin time, magnitude type, event
 type, resource identifiers), which are optional and checked when present.
@@ -67,7 +68,12 @@ EXTRA_EVENT_COLUMNS: tuple[Column, ...] = (
     Column("n_samples", "i", "1", "number of (time, station) samples in the event"),
     Column("gap", "b", "1", "the event touches missing (NaN) samples"),
     Column("rupture_velocity_unresolved", "b", "1",
-           "the fitted rupture velocity exceeded the P-wave speed: reported as NaN"),
+           "a front was fitted but the stations and sampling do not resolve its speed, or "
+           "it exceeded the P-wave speed: rupture_velocity is NaN"),
+    Column("rupture_velocity_error", "f", "m/s",
+           "standard error of rupture_velocity (NaN where that is)"),
+    Column("rupture_velocity_min", "f", "m/s",
+           "two-standard-error lower bound of the front's speed, unresolved ones too"),
 )
 """labquake extensions written by :func:`labquake.catalog.detect_events`."""
 

@@ -7,7 +7,7 @@ not aligned with its parents``.  The file format keeps these names (contract v1)
 :func:`open_run_tree` renames, in the tree only, what a group shares with the root group:
 a dimension of the root (``time``, ``x``) and a variable named as a root coordinate (the
 ``grains`` group's centroid ``x``, which the root's ``x`` coordinate would otherwise hide
-in the tree).
+in the tree), and the other of a pair so renamed (the centroid ``y``, beside it).
 """
 
 from __future__ import annotations
@@ -30,9 +30,13 @@ def _renames(group: str, ds: xr.Dataset, root: xr.Dataset) -> dict:
     the root shares: ``<group>_<name>`` (with ``_`` added until it is free)."""
     shared = set(root.dims) | set(root.coords)
     taken = set(ds.dims) | set(ds.variables)
+    # a pair of coordinates renamed together: grains_x beside grains_y, not beside y
+    pairs = {"x": "y", "y": "x", "vertex_x": "vertex_y", "vertex_y": "vertex_x"}
+    rename = {n for n in [*ds.dims, *ds.variables] if n in shared}
+    rename |= {pairs[n] for n in rename if n in pairs and pairs[n] in ds.variables}
     out = {}
     for name in [*ds.dims, *ds.variables]:
-        if name in shared and name not in out:
+        if name in rename and name not in out:
             new = f"{group}_{name}"
             while new in taken or new in shared:
                 new += "_"
@@ -48,8 +52,9 @@ def open_run_tree(path, *, chunks=None, validate: bool = True) -> xr.DataTree:
     '/history' is not aligned with its parents": the ``history`` group's ``time`` is not
     the root's).  Here every group other than the root has the dimensions it shares with
     the root group, and the variables named as the root's coordinates, renamed
-    ``<group>_<name>``: ``history_time`` (dimension and coordinate), ``grains_x`` (the
-    grain centroids, which the root's station coordinate ``x`` would hide).  Each renamed
+    ``<group>_<name>``: ``history_time`` (dimension and coordinate), ``grains_x`` and
+    ``grains_y`` (the grain centroids, whose ``x`` the root's station coordinate ``x``
+    would hide; ``y`` goes with it).  Each renamed
     group records what it renamed in its attribute ``renamed``, JSON text
     ``{"time": "history_time"}`` (name in the file -> name in the tree).  Nothing else
     changes: values, ``units`` and ``long_name`` are the file's, and the file is not

@@ -4,7 +4,8 @@
 whole job: a second ``labquake run`` into the same folder is refused with one line instead
 of two writers corrupting one HDF5 file.  (``labquake sweep`` holds the same kind of lock
 on its own file, ``.sweep.lock``.)  The lock is the kernel's: it goes away with the
-process, so a killed job leaves no stale lock behind.
+process, so a killed job leaves no stale lock behind (only the empty file, which the next
+job takes); a job that ends removes the file.
 
 One run file has a lock of its own, whoever writes it: ``labquake._paths.run_file_lock``,
 which :func:`labquake.solver.simulate` and :func:`~labquake.solver.resume` take.
@@ -34,23 +35,41 @@ class folder_lock:
         self.what = what
 
     def __enter__(self):
-        self.fh = open(self.path, "a+")  # held for the whole job
         try:
             import fcntl
         except ImportError:  # not POSIX: no lock
+            self.fh = None
             return self
-        try:
-            fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            self.fh.close()
-            raise ValueError(
-                f"another {self.what} is writing into {str(self.out)!r}; wait for it to end "
-                "or choose another folder (-o): one writer per folder"
-            ) from None
-        return self
+        import os
+
+        while True:
+            fh = open(self.path, "a+")  # held for the whole job
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                fh.close()
+                raise ValueError(
+                    f"another {self.what} is writing into {str(self.out)!r}; wait for it to "
+                    "end or choose another folder (-o): one writer per folder"
+                ) from None
+            # the holder before removes the file as it lets go: a lock taken on the file it
+            # removed is no lock (a third writer would make a new one); take the new one
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fh.fileno()).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self.fh = fh
+                return self
+            fh.close()
 
     def __exit__(self, *exc):
-        self.fh.close()  # (closing releases the lock)
+        if self.fh is not None:
+            try:  # removed while still held, so that no empty lock file stays behind
+                self.path.unlink()
+            except FileNotFoundError:
+                pass
+            self.fh.close()  # (closing releases the lock)
         return False
 
 
@@ -84,8 +103,9 @@ def refuse_outputs(out, names, overwrite: bool) -> list[Path]:
         if run in found:
             status = _run_status(run)
             hint = f" (run.nc: status {status!r})"
-            if status in ("running", "stopped") and (out / "run.checkpoint.h5").exists():
-                hint += f"; `labquake simulate --resume {run}` continues it"
+            resumable = status in ("running", "stopped") or status.startswith("failed")
+            if resumable and (out / "run.checkpoint.h5").exists():
+                hint += f"; `labquake run -o {out} --resume` continues it"
         raise FileExistsError(
             f"{str(out)!r} holds the outputs of an earlier run: {listed}{hint}; pass "
             "--overwrite to replace them, or choose another folder (-o)"

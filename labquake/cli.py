@@ -39,6 +39,16 @@ def _check_run(args) -> None:
         raise ValueError("--device applies to the simulated demo, not to --synthetic")
     if args.synthetic and args.set:
         raise ValueError("--set applies to the simulated demo's scene, not to --synthetic")
+    if args.resume:
+        given = [flag for flag, value in (("--synthetic", args.synthetic),
+                                          ("--overwrite", args.overwrite),
+                                          ("--seed", args.seed is not None),
+                                          ("--t-end", args.t_end is not None),
+                                          ("--set", bool(args.set)),
+                                          ("--device", args.device is not None)) if value]
+        if given:
+            raise ValueError(f"--resume continues the run file in the folder with its own "
+                             f"scene; {given[0]} does not apply to it")  # fmt: skip
     threshold = args.threshold
     if threshold is not None and not (math.isfinite(threshold) and threshold > 0):
         raise ValueError(f"threshold is {threshold!r} m/s; expected a positive slip rate")
@@ -59,6 +69,11 @@ def _cmd_run(args) -> int:
         summary = pipeline.run_default(args.out, threshold=threshold, seed=args.seed,
                                        overwrite=args.overwrite)  # fmt: skip
         print(pipeline.format_summary(summary))
+        return 0
+    if args.resume:
+        summary = pipeline.resume_demo(args.out, threshold=args.threshold,
+                                       progress=not args.quiet)  # fmt: skip
+        print(pipeline.format_demo_summary(summary))
         return 0
     from labquake.solver.tools.cli import _parse_set
 
@@ -190,6 +205,18 @@ def _loading_start(run: Path) -> float | None:
         history.close()
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, which reads ``-1e-6`` as a number, not an option: it knows
+    ``-1`` and ``-0.5`` but not a negative number in exponent notation, and refused
+    ``--t-end -1e-6`` with "expected one argument" instead of the value's own error."""
+
+    _NUMBER = __import__("re").compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = self._NUMBER
+
+
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The console script's parser: every subcommand, or with a known ``command`` only
     the subpackage module that defines it (none for ``run`` and ``detect``).  Those
@@ -197,7 +224,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     their exports on first use (``labquake/_lazy.py``), so that neither ``labquake
     simulate`` nor ``labquake --help`` imports ObsPy, SciPy's statistics, numba or xarray
     first."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="labquake",
         description="Laboratory-earthquake simulation and cataloguing of simulated faults.",
     )
@@ -230,6 +257,10 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                    "grain_size=25e-6; labquake simulate --help lists the keys")  # fmt: skip
     p.add_argument("--device", choices=("cpu", "cuda"), default=None,
                    help="where the demo's time loop runs (cuda: labquake[gpu])")  # fmt: skip
+    p.add_argument("--resume", action="store_true",
+                   help="go on with an interrupted run in the folder: continue its run "
+                   "file from its checkpoint (or take it where complete), then catalogue "
+                   "it")  # fmt: skip
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or lines")
     p.add_argument(
         "--synthetic",
@@ -377,6 +408,8 @@ def _resume_hint(args, read_status: bool = True) -> str:
 
         if _run_status(run) == "complete":
             return f"; the run file {str(run)!r} is complete"
+    if args.command == "run":
+        return f"; `labquake run -o {Path(args.out)} --resume` continues it"
     return f"; `labquake simulate --resume {run}` continues it"
 
 

@@ -205,6 +205,9 @@ def format_summary(summary: RunSummary, events=None) -> str:
 
         lines += [
             f"flagged              {describe_flags(ev).removeprefix('flagged: ')}",
+            *(["                     (the truth's E_R is 0: linear weakening radiates "
+               "nothing, and the estimates scatter about it)"]
+              if (ev["energy_radiated"] < 0).any() else []),
             f"Mw range             {ev['magnitude'].min():8.2f} .. {ev['magnitude'].max():.2f}",
             f"total moment         {ev['moment'].sum():12.4g} N m",
             f"median duration      {1e6 * ev['duration'].median():10.3f} us",
@@ -252,6 +255,17 @@ class DemoSummary:
     b_reason: str = ""  # why there is no b-value (NaN), e.g. too few events
 
 
+def _families_clause(n_families: int, events) -> str:
+    """"3 families with a mainshock, 4 isolated events": a family of one is an isolated
+    event (its own ``family_id``, no mainshock), so both are counted."""
+    isolated = int((events["role"] == "isolated").sum()) if "role" in events else 0
+    if "role" not in events:
+        return "no families formed"
+    word = "family" if n_families == 1 else "families"
+    return (f"{n_families} {word} with a mainshock, {isolated} isolated "
+            f"event{'' if isolated == 1 else 's'}")
+
+
 def run_demo(out_dir="labquake-run", threshold=None, seed=None, t_end=None, figures=True,
              progress=True, overrides=None, overwrite=False) -> DemoSummary:  # fmt: skip
     """Simulate the ``demo`` scene and catalogue its fault (:func:`_run_demo`), in a locked
@@ -271,8 +285,70 @@ def run_demo(out_dir="labquake-run", threshold=None, seed=None, t_end=None, figu
         out_dir, threshold, seed, t_end, figures, progress, overrides))  # fmt: skip
 
 
+def resume_demo(out_dir="labquake-run", threshold=None, figures=True,
+                progress=True) -> DemoSummary:  # fmt: skip
+    """Go on with an interrupted ``labquake run`` in ``out_dir``: continue its run file
+    from the checkpoint beside it (a run stopped, failed or killed), or take it as it is
+    where it is complete, then catalogue it and draw its figures as :func:`run_demo` does,
+    replacing any catalogue or figure of the interrupted job.  Its scene is the run
+    file's own (``config``): a run of another scene than the demo is refused, naming
+    ``labquake simulate --resume``, which continues any."""
+    from ._folders import _run_status, folder_lock
+
+    if threshold is not None and not (np.isfinite(threshold) and threshold > 0):
+        raise ValueError(f"threshold is {threshold!r} m/s; expected a positive slip rate")
+    out = Path(out_dir)
+    run_file = out / "run.nc"
+    if not run_file.is_file():
+        raise FileNotFoundError(f"{str(out)!r} holds no run file run.nc: nothing to resume "
+                                "(`labquake run -o DIR` starts one)")  # fmt: skip
+    with folder_lock(out, "labquake run"):
+        status = _run_status(run_file)
+        if status == "unreadable":
+            raise ValueError(f"{str(run_file)!r} cannot be read as HDF5: it is damaged or "
+                             "not a run file; nothing to resume (--overwrite starts "
+                             "again)")  # fmt: skip
+        scene = _demo_scene_of(run_file)
+        checkpoint = run_file.with_name(run_file.stem + ".checkpoint.h5")
+        if status != "complete" and not checkpoint.is_file():
+            raise FileNotFoundError(
+                f"{str(run_file)!r} (status {status!r}) has no checkpoint beside it "
+                f"({checkpoint.name}): nothing to resume from; --overwrite starts again")
+        from ._paths import partial_in_use
+
+        # the interrupted job's catalogue and figures, if any, and their killed writers'
+        # temporary files (not the run file's: its resume handles them)
+        for name in _NAMES[2:]:
+            for p in (out / name, *out.glob(f"{name}.*.partial")):
+                if p.is_file() and not (p.suffix == ".partial" and partial_in_use(p)):
+                    p.unlink()
+        return _run_demo(out_dir, threshold, figures=figures, progress=progress,
+                         resume_scene=scene)  # fmt: skip
+
+
+def _demo_scene_of(run_file: Path):
+    """The demo scene a run file was simulated from (its ``config``), or ValueError."""
+    import h5py
+
+    from labquake.solver.scenes import scene_from_toml
+
+    with h5py.File(run_file, "r") as f:
+        config = f.attrs.get("config")
+    if config is None:
+        raise ValueError(f"{str(run_file)!r} has no 'config' attribute: not a run file that "
+                         "labquake wrote; nothing to resume")  # fmt: skip
+    config = config.decode() if isinstance(config, bytes) else str(config)
+    scene = scene_from_toml(config, where=f"config of {str(run_file)!r}")
+    if getattr(scene, "name", None) != "demo":
+        raise ValueError(
+            f"{str(run_file)!r} is a run of scene {getattr(scene, 'name', '?')!r}, not the "
+            f"demo that `labquake run` catalogues; `labquake simulate --resume {run_file}` "
+            "continues it")
+    return scene
+
+
 def _run_demo(out_dir="labquake-run", threshold=None, seed=None, t_end=None, figures=True,
-              progress=True, overrides=None) -> DemoSummary:  # fmt: skip
+              progress=True, overrides=None, resume_scene=None) -> DemoSummary:  # fmt: skip
     """Simulate the ``demo`` scene and catalogue its fault.
 
     Parameters
@@ -289,10 +365,13 @@ def _run_demo(out_dir="labquake-run", threshold=None, seed=None, t_end=None, fig
         Scene overrides (``t_end`` [s] shortens the run).
     overrides : dict, optional
         Further scene overrides.
+    resume_scene : scene, optional
+        The scene of the run file already in ``out_dir``: it is resumed from its
+        checkpoint (or taken as it is where complete), not simulated anew.
     """
     from labquake.catalog import catalogue_run, write_quakeml
     from labquake.data_schema import open_run, write_catalog
-    from labquake.solver import load_scene, simulate
+    from labquake.solver import load_scene, resume, simulate
     from labquake.stats import (
         DELTA_M,
         bin_magnitudes,
@@ -312,13 +391,21 @@ def _run_demo(out_dir="labquake-run", threshold=None, seed=None, t_end=None, fig
         opts["seed"] = int(seed)
     if t_end is not None:
         opts["t_end"] = float(t_end)
-    scene = load_scene("demo", **opts)  # checks every override before any work
-    out.mkdir(parents=True, exist_ok=True)
     seconds = {}
     lap = _stopwatch(seconds)
+    if resume_scene is not None:
+        scene = resume_scene
+        run_file = out / "run.nc"
+        from ._folders import _run_status
 
-    run_file = simulate(scene, out / "run.nc", progress=progress, overwrite=True)
-    lap("simulate")
+        if _run_status(run_file) != "complete":
+            resume(run_file, progress=progress)
+        lap("resume")
+    else:
+        scene = load_scene("demo", **opts)  # checks every override before any work
+        out.mkdir(parents=True, exist_ok=True)
+        run_file = simulate(scene, out / "run.nc", progress=progress, overwrite=True)
+        lap("simulate")
     run = open_run(run_file)
     history = open_run(run_file, group="history")
     # the one catalogue step (labquake.catalog.catalogue): the loading stage, thresholds
@@ -407,7 +494,7 @@ def format_demo_summary(summary: DemoSummary) -> str:
         f"axial strain {100 * summary.final_strain:.2f} %",
         f"events     {summary.n_events} above {summary.threshold:.3g} m/s "
         f"({summary.detection_rule}; loading stage, >= 3 samples and 3 stations), "
-        f"{summary.n_families} families",
+        f"{_families_clause(summary.n_families, ev)}",
     ]
     if len(ev):
         from labquake.catalog import describe_flags
@@ -420,7 +507,7 @@ def format_demo_summary(summary: DemoSummary) -> str:
             f"stick-slip locked {100 * ss['locked_fraction']:.1f} % of the station-time "
             f"between events (< 0.1 V_load), {100 * ss['creep_share']:.1f} % of the slip "
             f"as creep, {ss['n_large_events']} events over >= 90 % of the fault, "
-            f"{ss['n_above_cp']} rupture speeds above c_P"
+            f"{ss['n_above_cp']} rupture fronts above c_P (two standard errors)"
         )
         for e in ss["large_events"]:
             lines.append(

@@ -12,9 +12,10 @@ span its stations cover):
   stations, tributary weights) that happens outside events;
 * **resolved share**: the share of catalogued events that span at least 3 samples in time
   and 3 stations;
-* **rupture speeds** against the plane-strain S- and P-wave speeds: how many exceed each
-  (a fit the catalogue reports unresolved, above its limit, counts above both), and how
-  many are unresolved;
+* **rupture speeds** against the plane-strain S- and P-wave speeds: how many fronts are
+  faster than each at two standard errors (the catalogue's ``rupture_velocity_min``, which
+  unresolved fronts have too; a catalogue without that column counts its point estimates,
+  and its unresolved fits above both), and how many are unresolved;
 * **large events** (extent ≥ ``large_extent`` of the span): the static drop of σ1 in the
   history across the event (the means of ``window`` [s] of history before its start and
   after its end), the shear-stress drop it implies on the fault plane (Eqs. 1–3,
@@ -141,8 +142,12 @@ def stick_slip(run, history, events, *, locked_factor=0.1, large_extent=0.9,
     if n:
         samples = np.rint(events["duration"].to_numpy(float) / dt) + 1
         resolved = float(np.mean((samples >= 3) & (events["n_stations"].to_numpy() >= 3)))
-        vr = events["rupture_velocity"].to_numpy(float)
+        # a front's speed above a wave speed at two standard errors; a catalogue without
+        # the bound has point estimates, and its unresolved fits were above c_P
+        bound = "rupture_velocity_min" in events
+        vr = events["rupture_velocity_min" if bound else "rupture_velocity"].to_numpy(float)
     else:
+        bound = True
         resolved, vr = math.nan, np.zeros(0)
     c_s, c_p = _wave_speeds(run.attrs)
     unresolved = (int(events["rupture_velocity_unresolved"].sum())
@@ -171,7 +176,7 @@ def stick_slip(run, history, events, *, locked_factor=0.1, large_extent=0.9,
         })  # fmt: skip
     return StickSlip(
         locked_fraction=locked, creep_share=creep, resolved_share=resolved, n_events=n,
-        n_above_cs=int(np.sum(vr > c_s)) + unresolved,
-        n_above_cp=int(np.sum(vr > c_p)) + unresolved,
+        n_above_cs=int(np.sum(vr > c_s)) + (0 if bound else unresolved),
+        n_above_cp=int(np.sum(vr > c_p)) + (0 if bound else unresolved),
         n_unresolved_velocity=unresolved, loading_start=t0, large_events=large,
     )  # fmt: skip

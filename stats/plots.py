@@ -49,6 +49,9 @@ def plot_frequency_magnitude(magnitudes, delta_m: float, *, mc=None, method="cla
         Completeness magnitude; default :func:`labquake.stats.mc_maxc`.
     method : str, optional
         b-value estimator (see :func:`labquake.stats.b_value`).
+
+    With fewer than 10 events at or above ``mc`` (the rule of
+    :func:`labquake.stats.catalogue_b_value`) no line is drawn and the title says why.
     """
     dist = fmd(magnitudes, delta_m)
     mc = mc_maxc(magnitudes, delta_m) if mc is None else float(mc)
@@ -58,20 +61,26 @@ def plot_frequency_magnitude(magnitudes, delta_m: float, *, mc=None, method="cla
     shown = dist.counts > 0
     ax.semilogy(dist.bins[shown], dist.counts[shown], "s", ms=3, mfc="none", label="per bin")
     ax.axvline(mc, color="0.4", ls="--", lw=1, label=f"Mc = {mc:.2f}")
-    try:  # (few events are said in the figure, not warned about)
-        est = b_value(magnitudes, mc, delta_m, method, warn_below=0)
-    except ValueError as exc:
-        ax.set_title(f"no b-value: {exc}"[:80], fontsize=8)
+    n_above = int(np.sum(np.asarray(magnitudes, float) >= mc - delta_m / 2 - 1e-9))
+    est = None
+    if n_above < MIN_EVENTS_B:  # (the rule of the catalogue's b-value: no line, the reason)
+        ax.set_title(f"no b-value: {n_above} events at or above Mc {mc:.2f}; a b-value needs "
+                     f"at least {MIN_EVENTS_B}", fontsize=8)  # fmt: skip
     else:
+        try:  # (few events are said in the figure, not warned about)
+            est = b_value(magnitudes, mc, delta_m, method, warn_below=0)
+        except ValueError as exc:
+            ax.set_title(f"no b-value: {exc}"[:80], fontsize=8)
+    if est is not None:
         m = dist.bins[dist.bins >= mc - delta_m / 2]
         # (anchored at the observed N(>= mc): est.n counts differences for b-positive)
         above = dist.cumulative[dist.bins >= mc - delta_m / 2]
         n_mc = float(above[0]) if above.size else float(est.n)
         ax.semilogy(m, n_mc * 10 ** (-est.b * (m - mc)), "k-", lw=1.2,
                     label=f"b = {est.b:.2f} ± {est.std:.2f} ({method}, n = {est.n})")  # fmt: skip
-        if est.n < MIN_EVENTS_B:
-            ax.set_title(f"b from n = {est.n} < {MIN_EVENTS_B} events: not a reliable estimate",
-                         fontsize=8)  # fmt: skip
+        if est.n < MIN_EVENTS_B:  # (b-positive: fewer positive differences than events)
+            ax.set_title(f"b from n = {est.n} < {MIN_EVENTS_B} differences: not a reliable "
+                         "estimate", fontsize=8)  # fmt: skip
     ax.set_xlabel("magnitude Mw")
     ax.set_ylabel("number of events")
     ax.legend(fontsize=8)

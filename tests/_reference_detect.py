@@ -125,6 +125,16 @@ def measure(comp, v, tau, nan_orig, t, x, thr, thr_off, G, W):
         spread = np.sum((ta - ta.mean()) ** 2)
         if slope_den > 0 and slope_num > 1e-9 * np.sqrt(slope_den * spread):
             vr = slope_den / slope_num
+        if slope_den > 0:
+            # resolved: slowness above zero by two standard errors, the arrivals' scatter
+            # floored at the sampling's, dt^2 / 12 (dt: the interval each arrival is in)
+            s = slope_num / slope_den
+            scatter = max(spread - s * slope_num, 0.0) / (len(stations) - 2)
+            firsts = [min(i for i in range(nt) if (i, j) in pix) for j in stations]
+            dt = np.mean([t[i] - t[i - 1] if i > 0 else wt[i] for i in firsts])
+            se = np.sqrt(max(scatter, dt**2 / 12) / slope_den)
+            if not s - 2 * se > 0:
+                vr = np.nan
     nan = np.nan
     touches_nan = any(
         nan_orig[ii, jj]

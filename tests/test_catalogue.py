@@ -180,6 +180,41 @@ def test_a_rupture_velocity_above_the_p_wave_speed_is_reported_unresolved():
         detect_events(ds, 0.5, max_rupture_velocity=-1.0)
 
 
+def test_a_front_that_crosses_its_stations_within_a_sample_is_unresolved_and_bounded():
+    """At 0.1 µs a 3 km/s front crosses a 0.3 mm patch (6 stations) in one sample: its fit is
+    the sampling's, reported unresolved, with a lower bound below the truth; the same front
+    over 3 mm (ten samples) is resolved, and its standard error covers the truth."""
+    x, t = fault_grid(n_stations=60, length=3e-3, n_samples=300, dt=DT)
+    short = Rupture(t0=5e-6, x0=1.5e-3, x_left=1.35e-3, x_right=1.65e-3, v_r=3000.0,
+                    rise_time=2e-6)  # fmt: skip
+    ev = detect_events(render([short], x, t)[0], 0.5)
+    assert len(ev) == 1 and ev["n_stations"][0] >= 6
+    assert ev["rupture_velocity_unresolved"][0] and np.isnan(ev["rupture_velocity"][0])
+    assert np.isnan(ev["rupture_velocity_error"][0])
+    assert 0.0 < ev["rupture_velocity_min"][0] <= 3000.0
+    wide = Rupture(t0=5e-6, x0=1.5e-3, x_left=0.0, x_right=3e-3, v_r=3000.0, rise_time=2e-6)
+    ev = detect_events(render([wide], x, t)[0], 0.5)
+    vr, err = ev["rupture_velocity"][0], ev["rupture_velocity_error"][0]
+    assert not ev["rupture_velocity_unresolved"][0]
+    assert 0.0 < err < 0.1 * vr and abs(vr - 3000.0) <= 2.0 * err
+    assert ev["rupture_velocity_min"][0] <= 3000.0 <= vr + 2.0 * err
+
+
+def test_arrivals_converging_on_the_hypocentre_are_an_unresolved_front():
+    """Two fronts nucleate together near the ends and run inwards: the hypocentre of tied
+    first crossings is their mean position, the middle, and the arrival times fall with
+    distance from it (a negative slowness).  The fit is reported unresolved, not as a NaN
+    no one flagged."""
+    x, t = fault_grid(n_stations=60, length=3e-3, n_samples=300, dt=DT)
+    x0 = x[4], x[-5]
+    left = Rupture(t0=5e-6, x0=x0[0], x_left=x0[0], x_right=1.5e-3, v_r=2000.0)
+    right = Rupture(t0=5e-6, x0=x0[1], x_left=1.5e-3, x_right=x0[1], v_r=2000.0)
+    ev = detect_events(render([left, right], x, t)[0], 0.5)
+    assert len(ev) == 1 and ev["x_hypo"][0] == pytest.approx(1.5e-3)
+    assert ev["rupture_velocity_unresolved"][0] and np.isnan(ev["rupture_velocity"][0])
+    assert np.isnan(ev["rupture_velocity_min"][0])  # (no bound: the arrivals run backwards)
+
+
 def test_catalogue_b_value_needs_ten_events_at_or_above_mc():
     few = catalogue_b_value(np.linspace(-6, -5, 7))
     assert np.isnan(few.b) and few.n == 7 and "at least 10" in few.reason

@@ -325,6 +325,11 @@ def test_the_interrupted_line_says_how_to_go_on(tmp_path):
     assert _resume_hint(build_parser("run").parse_args(["run", "-o", str(folder)])) == (
         f"; nothing resumable was written (no checkpoint beside {str(folder / 'run.nc')!r})"
     )
+    _fake_run(folder / "run.nc", "failed: KeyboardInterrupt: ")
+    (folder / "run.checkpoint.h5").write_bytes(b"")
+    assert _resume_hint(build_parser("run").parse_args(["run", "-o", str(folder)])) == (
+        f"; `labquake run -o {folder} --resume` continues it"
+    )
 
 
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT to a child process")

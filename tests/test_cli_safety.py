@@ -49,9 +49,17 @@ def test_a_stopped_run_is_pointed_to_resume(tmp_path):
     out.mkdir()
     _fake_run(out / "run.nc", "stopped")
     (out / "run.checkpoint.h5").write_bytes(b"")
-    with pytest.raises(FileExistsError, match=r"status 'stopped'.*simulate --resume"):
+    with pytest.raises(FileExistsError, match=r"status 'stopped'.*labquake run -o .* --resume"):
         refuse_outputs(out, ("run.nc", "run.checkpoint.h5"), overwrite=False)
     assert (out / "run.nc").exists() and (out / "run.checkpoint.h5").exists()
+    # interrupted by Ctrl-C: the run failed, and its checkpoint still resumes it
+    _fake_run(out / "run.nc", "failed: KeyboardInterrupt: ")
+    with pytest.raises(FileExistsError, match=r"KeyboardInterrupt.*labquake run -o .* --resume"):
+        refuse_outputs(out, ("run.nc", "run.checkpoint.h5"), overwrite=False)
+    (out / "run.checkpoint.h5").unlink()
+    with pytest.raises(FileExistsError) as no_checkpoint:
+        refuse_outputs(out, ("run.nc",), overwrite=False)
+    assert "--resume" not in str(no_checkpoint.value)
 
 
 def test_overwrite_removes_only_the_pipeline_s_own_outputs(tmp_path):
@@ -118,9 +126,37 @@ def test_a_second_writer_into_the_same_folder_is_refused(tmp_path):
         f"labquake run: error: another labquake run is writing into {str(out)!r}; wait for "
         "it to end or choose another folder (-o): one writer per folder"
     ]
-    assert sorted(p.name for p in out.iterdir()) == [LOCK_NAME]
+    assert sorted(p.name for p in out.iterdir()) == []  # (its holder removed the lock file)
     with folder_lock(out):  # released with its holder
-        pass
+        assert (out / LOCK_NAME).is_file()
+    assert not (out / LOCK_NAME).exists()
+
+
+@pytest.mark.skipif(os.name != "posix", reason="flock")
+def test_a_lock_taken_on_a_removed_lock_file_is_retaken_on_the_new_one(tmp_path, monkeypatch):
+    """The writer before removes the lock file as it lets go.  A second one that opened
+    the old file just before, and locks it just after, holds a lock on a removed file;
+    were a third to have made and locked a new file meanwhile, both would write.  The
+    second sees that its file is no longer the folder's, and takes the new one: refused."""
+    import fcntl
+
+    out = tmp_path / "o"
+    out.mkdir()
+    third = []
+    real = fcntl.flock
+
+    def racing_flock(fh, op):
+        if not third:  # between the second's open and its flock: the third's turn
+            (out / LOCK_NAME).unlink()
+            third.append(open(out / LOCK_NAME, "a+"))
+            real(third[0], fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return real(fh, op)
+
+    monkeypatch.setattr(fcntl, "flock", racing_flock)  # (folder_lock's, imported in it)
+    with pytest.raises(ValueError, match="another labquake run is writing"):
+        with folder_lock(out, "labquake run"):
+            pass
+    third[0].close()
 
 
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT to a child process")
@@ -183,3 +219,20 @@ def test_an_output_that_appears_while_a_command_writes_is_not_replaced(tmp_path)
     with pytest.raises(FileExistsError, match="overwrite=True"):
         write_catalog(events, tmp_path / "a.csv", overwrite=False)
     write_catalog(events, tmp_path / "a.csv")  # (the default replaces, as before)
+
+
+@pytest.mark.parametrize(("argv", "said"), [
+    (["run", "--t-end", "-1e-6"], "scene key 't_end' is -1e-06; expected > 0"),
+    (["run", "--threshold", "-2.5E+1"], "threshold is -25.0 m/s; expected a positive"),
+    (["simulate", "demo", "--stop-at", "-2e-6"], "--stop-at is -2e-06; expected a simulated"),
+])  # fmt: skip
+def test_a_negative_number_in_exponent_notation_is_a_value_not_an_option(tmp_path, capsys,
+                                                                         argv, said):  # fmt: skip
+    """argparse knew -1 and -0.5 but read -1e-6 as an option ("expected one argument"):
+    the value now reaches its own check, which names it."""
+    from labquake.cli import main
+
+    assert main([*argv, "-o", str(tmp_path / "out.nc")]) == 2
+    err = capsys.readouterr().err
+    assert said in err and "expected one argument" not in err
+    assert not (tmp_path / "out.nc").exists()

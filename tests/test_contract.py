@@ -99,7 +99,8 @@ def test_pipeline_through_the_contract(tmp_path):
     assert len(cat) == len(fam)
     back = catalog.from_obspy(cat)
     for c in [*CATALOG_COLUMNS, "family_id", "role", "parent_id"]:
-        assert back[c].tolist() == fam[c].tolist(), c
+        # (exactly, NaN where NaN: an unresolved rupture velocity stays one)
+        np.testing.assert_array_equal(back[c].to_numpy(), fam[c].to_numpy(), err_msg=c)
     xml = tmp_path / "events.xml"
     catalog.write_quakeml(fam, xml)
     assert len(read_events(str(xml), format="QUAKEML")) == len(fam)

@@ -52,6 +52,22 @@ def test_crack(bilateral):
     assert ev.rupture_velocity[0] == pytest.approx(3000.0, rel=0.05)
 
 
+@pytest.mark.parametrize("stress_rate", [1e11, -1e12])
+def test_a_loaded_crack_has_the_truth_of_its_loaded_stress(stress_rate):
+    """Loading at a rate comparable with the weakening (0.1 and -1 MPa/µs against 5 MPa over
+    a rise time of microseconds): the drops and energies of the truth are those of the
+    stress rendered, which is still linear in time over the slip."""
+    x, t = fault_grid(**GRID)
+    rup = Rupture(t0=12e-6, x0=3e-3, x_left=1.2e-3, x_right=4.8e-3)
+    ds, truth = render([rup], x, t, stress_rate=stress_rate)
+    ev = detect_events(ds, THRESHOLD)
+    assert len(ev) == 1
+    assert_recovered(ev, truth)
+    unloaded = render([rup], x, t)[1]
+    assert (truth.stress_drop[0] < unloaded.stress_drop[0]) == (stress_rate > 0)
+    assert abs(truth.stress_drop[0] - unloaded.stress_drop[0]) > 0.01 * 5e6
+
+
 def test_slip_pulse():
     ds, truth = synthetic.slip_pulse(grid=fault_grid(**GRID), rise_time=1.5e-6, v_r=2500.0)
     ev = detect_events(ds, THRESHOLD)
@@ -138,6 +154,29 @@ def test_clean_sequence_is_recovered_exactly():
     # magnitudes: the GR sizes survive detection (partial onset cells cost < 0.1 unit)
     d = ev.magnitude.to_numpy()[pairs[:, 1]] - truth.magnitude.to_numpy()[pairs[:, 0]]
     assert np.max(np.abs(d)) < 0.1
+
+
+def test_a_long_sequence_is_reloaded_and_never_under_its_minimum_stress():
+    """Unloaded, a long sequence drains the stress wherever events overlap, below zero
+    (negative dissipated energies, in the truth too).  Reloaded station by station, the
+    stress stays at or above ``min_stress``, ends where it began, and the catalogue's
+    energies and stress drops are those of the truth."""
+    ds, truth = synthetic.gr_sequence(12, seed=11, min_stress=8e6)
+    tau = ds["shear_stress"].values
+    assert tau.min() >= 8e6 * (1 - 1e-9) and tau.min() < 8.5e6
+    np.testing.assert_allclose(tau[-1], tau[0], rtol=0, atol=1e-3)  # [Pa]
+    assert (truth.energy_dissipated > 0).all() and (truth.energy_heat > 0).all()
+    # the drop is the weakening's less the loading over the slip (a few kPa in a few µs)
+    assert ((truth.stress_drop < 5e6) & (truth.stress_drop > 0.99 * 5e6)).all()
+    ev = detect_events(ds, THRESHOLD)
+    pairs, recall, _ = match_events(ev, truth, time_tolerance=2 * DT, distance_tolerance=2 * DX)
+    assert recall == 1.0 and (ev.energy_dissipated > 0).all()
+    d, tr = ev.iloc[pairs[:, 1]], truth.iloc[pairs[:, 0]]
+    big = tr.n_stations.to_numpy() >= 20  # (a few stations: the onset cells dominate)
+    np.testing.assert_allclose(d.energy_dissipated[big], tr.energy_dissipated[big], rtol=0.05)
+    np.testing.assert_allclose(d.stress_drop[big], tr.stress_drop[big], rtol=0.05)
+    drained, _ = synthetic.gr_sequence(12, seed=11, stress_rate=0.0, tau_initial=30e6)
+    assert drained["shear_stress"].values.min() < 0.0  # (what the reloading is for)
 
 
 def test_nan_gaps_never_create_or_split_events():

@@ -126,3 +126,57 @@ def test_full_demo_catalogues_fault_wide_ruptures(tmp_path):
 def test_full_demo_fault_is_locked_between_events(tmp_path):
     s = run_demo(tmp_path, progress=False)
     assert s.stick_slip["locked_fraction"] >= 0.8
+
+
+# a demo of a few thousand steps (coarse grains on a flat cut), as in test_cli_newuser
+_TINY = dict(grain_size=100e-6, fault_surface="flat", isotropic_duration=2e-6, t_end=6e-6)
+
+
+def test_an_interrupted_run_goes_on_with_resume(tmp_path, monkeypatch):
+    """A `labquake run` stopped half-way (its run file stopped, its checkpoint beside it)
+    is refused a plain rerun, naming --resume; `labquake run --resume` continues the run
+    file to the bits of an uninterrupted one and catalogues it; once complete, a second
+    --resume catalogues it again without simulating, replacing the catalogue."""
+    from labquake import cli
+    from labquake.pipeline import resume_demo
+    from labquake.solver import load_scene, simulate
+
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
+    scene = load_scene("demo", **_TINY)
+    out = tmp_path / "run"
+    out.mkdir()
+    simulate(scene, out / "run.nc", progress=False, stop_at=3e-6)
+    assert open_run(out / "run.nc").attrs["status"] == "stopped"
+    with pytest.raises(FileExistsError, match=r"status 'stopped'.*labquake run -o .* --resume"):
+        run_demo(out, progress=False, overrides=_TINY)
+    s = resume_demo(out, progress=False, figures=False)
+    assert "resume" in s.seconds and "simulate" not in s.seconds
+    whole = simulate(scene, tmp_path / "whole.nc", progress=False)
+    a, b = open_run(s.run_file), open_run(whole)
+    assert a.attrs["status"] == "complete"
+    for name in ("slip_rate", "shear_stress"):
+        np.testing.assert_array_equal(a[name].values, b[name].values)
+    validate_catalog(read_catalog(s.catalogue))
+    (out / "events.csv").write_text("stale")
+    again = resume_demo(out, progress=False, figures=False)
+    assert again.seconds["resume"] < 5.0 and (out / "events.csv").read_text() != "stale"
+    # the flags that would change the scene are refused with --resume
+    args = cli.build_parser("run").parse_args(["run", "-o", str(out), "--resume", "--seed", "2"])
+    with pytest.raises(ValueError, match="--seed does not apply"):
+        cli._check_run(args)
+
+
+def test_resume_refuses_a_folder_without_a_run_and_a_run_of_another_scene(tmp_path):
+    from labquake.pipeline import resume_demo
+
+    with pytest.raises(FileNotFoundError, match=r"holds no run file run\.nc"):
+        resume_demo(tmp_path, progress=False)
+    from importlib import resources
+
+    import h5py
+
+    text = resources.files("labquake.solver.scenes").joinpath("shear.toml").read_text()
+    with h5py.File(tmp_path / "run.nc", "w") as f:  # a stopped shear run's attributes
+        f.attrs.update(status="stopped", config=text)
+    with pytest.raises(ValueError, match=r"scene 'shear', not the demo.*simulate --resume"):
+        resume_demo(tmp_path, progress=False)

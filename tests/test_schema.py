@@ -209,11 +209,13 @@ def test_open_run_tree_aligns_the_groups_that_open_datatree_refuses(tmp_path):
             np.testing.assert_array_equal(history["history_time"].values, h["time"].values)
             np.testing.assert_array_equal(history["sigma1"].values, h["sigma1"].values)
             assert history["history_time"].attrs == h["time"].attrs  # units, long_name
-        # the grain centroids' x, which the root's station coordinate x would hide
-        assert grains.attrs["renamed"] == '{"x": "grains_x"}'
+        # the grain centroids' x, which the root's station coordinate x would hide, and y
+        # with it
+        assert grains.attrs["renamed"] == '{"x": "grains_x", "y": "grains_y"}'
+        assert "y" not in grains.variables and grains["grains_y"].attrs["units"] == "m"
         assert grains["grains_x"].dims == ("snapshot", "grain")
         assert grains["grains_x"].attrs["units"] == "m"
-        assert grains["y"].dims == ("snapshot", "grain")
+        assert grains["grains_y"].dims == ("snapshot", "grain")
         assert "renamed" not in root.attrs
     # the file is the file: open_run reads it as before, unchanged
     assert open_run(path, group="grains")["x"].dims == ("snapshot", "grain")

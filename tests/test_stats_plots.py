@@ -12,6 +12,7 @@ from matplotlib.patches import Rectangle
 from labquake.data_schema import column_units, write_catalog, write_run
 from labquake.stats import (
     b_value,
+    catalogue_b_value,
     omori_fit,
     plots,
     sequence_times,
@@ -111,6 +112,22 @@ def test_frequency_magnitude_figure_draws_the_fit():
     xs, ys = line.get_data()
     assert pos.n < 0.6 * m.size and np.sum(m >= 0.95) == m.size
     assert np.allclose(ys, m.size * 10 ** (-pos.b * (xs - 1.0)))
+
+
+def test_frequency_magnitude_figure_draws_no_line_where_the_catalogue_has_no_b_value():
+    """Six events at or above Mc: the catalogue's b-value is none, and the figure's too (a
+    line through a handful of events said b = 1.65 beside a summary that said none)."""
+    m = np.round(np.array([-6.3, -6.0, -6.0, -6.0, -5.9, -5.8, -5.6, -5.5, -5.3, -5.1,
+                           -4.9]), 1)  # fmt: skip
+    head = catalogue_b_value(m, 0.1)
+    assert np.isnan(head.b) and head.n == 6
+    fig = plots.plot_frequency_magnitude(m, 0.1, mc=head.mc)
+    assert not [ln for ln in fig.axes[0].lines if ln.get_label().startswith("b = ")]
+    assert fig.axes[0].get_title().startswith(f"no b-value: 6 events at or above Mc "
+                                              f"{head.mc:.2f}")  # fmt: skip
+    ten = np.append(m, [-5.7, -5.4, -5.0, -4.7])  # ten at or above the same Mc
+    fig = plots.plot_frequency_magnitude(ten, 0.1, mc=head.mc)
+    assert [ln for ln in fig.axes[0].lines if ln.get_label().startswith("b = ")]
 
 
 def test_omori_and_spacetime_figures():

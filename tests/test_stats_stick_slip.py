@@ -81,6 +81,27 @@ def test_rupture_speeds_against_the_wave_speeds_and_the_large_event_drops():
     assert big["stress_drop_catalogue"] == 5e6
 
 
+def test_rupture_speeds_above_the_wave_speeds_are_counted_by_their_lower_bound():
+    """With the catalogue's two-standard-error bound, a front counts above a wave speed
+    only when its bound is: a point estimate above c_S whose bound is not does not count,
+    an unresolved fit counts where its bound says, not above both."""
+    ds, history = _record(np.zeros((110, NX)), p_wave_speed=5800.0, s_wave_speed=3200.0)
+    t, x = ds["time"].values, ds["x"].values
+    events = pd.concat([
+        _event(t[20], t[24], x[0], x[5], rupture_velocity=4000.0,
+               rupture_velocity_min=3500.0),  # above c_S at two standard errors
+        _event(t[30], t[34], x[0], x[5], rupture_velocity=3400.0,
+               rupture_velocity_min=2900.0),  # above c_S, but not by two errors
+        _event(t[40], t[44], x[0], x[5], rupture_velocity=np.nan,
+               rupture_velocity_unresolved=True, rupture_velocity_min=6500.0),  # above c_P
+        _event(t[50], t[54], x[0], x[5], rupture_velocity=np.nan,
+               rupture_velocity_unresolved=True, rupture_velocity_min=1500.0),  # no bound up
+    ], ignore_index=True)  # fmt: skip
+    events["event_id"] = range(4)
+    m = stick_slip(ds, history, events)
+    assert (m.n_above_cs, m.n_above_cp, m.n_unresolved_velocity) == (2, 1, 2)
+
+
 def test_a_shear_runs_large_event_drop_is_the_plates_shear_stress_drop():
     """On a shear run σ1 is the servo's normal stress and the plate's τ is recorded: the
     shear-stress drop is τ's, not Eqs. 1-3 of a fault at 0°, which would give 0."""

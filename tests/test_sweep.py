@@ -240,7 +240,7 @@ def test_one_sweep_per_folder_at_a_time(tmp_path):
     out.mkdir()
     with _folder_lock(out), pytest.raises(ValueError, match="another labquake sweep"):
         sweep(_campaign(tmp_path, TINY), out, n_workers=1, progress=False)
-    assert sorted(p.name for p in out.iterdir()) == [".sweep.lock", "runs"]
+    assert sorted(p.name for p in out.iterdir()) == ["runs"]  # (the lock file went with it)
 
 
 def test_a_folder_of_another_campaign_is_refused_unless_asked(tmp_path):
