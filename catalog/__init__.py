@@ -31,7 +31,13 @@ if TYPE_CHECKING:  # the exports, imported on first use (labquake/_lazy.py)
         plan_detection,
     )
     from .cluster import cluster_events, nearest_neighbours, nearest_neighbours_map, window_clusters
-    from .detect import DetectOptions, detect_events, moment_magnitude, p_wave_speed
+    from .detect import (
+        DetectOptions,
+        detect_events,
+        moment_magnitude,
+        p_wave_speed,
+        rupture_velocity_interval,
+    )
     from .noise import NoiseFloor, noise_floor
     from .quakeml import (
         QuakeMLValidityError,

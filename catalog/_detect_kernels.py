@@ -314,8 +314,15 @@ def measure_events(
                     srr += dr * dr
                     srt += dr * dta
                     stt += dta * dta
+                    # the interval the arrival was interpolated in (at the first row,
+                    # the one after it: the arrival is known only to precede it)
                     i0 = first[jj]
-                    dt_sum += t[i0] - t[i0 - 1] if i0 > 0 else wt[i0]
+                    if i0 > 0:
+                        dt_sum += t[i0] - t[i0 - 1]
+                    elif nt > 1:
+                        dt_sum += t[1] - t[0]
+                    else:
+                        dt_sum += wt[0]
             # a slope lost in rounding (all arrivals equal) is no slope: NaN, not 1e33 m/s
             if srr > 0.0 and srt > 1e-9 * np.sqrt(srr * stt):
                 vr = srr / srt

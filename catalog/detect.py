@@ -515,8 +515,9 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
     pandas.DataFrame
         One row per event ordered by ``t_start`` (ties by ``x_min``), with the contract
         columns plus ``energy_heat``, ``n_stations``, ``n_samples``, ``gap``,
-        ``rupture_velocity_unresolved``, ``rupture_velocity_error`` (standard error) and
-        ``rupture_velocity_min`` (two-standard-error lower bound, unresolved fronts too);
+        ``rupture_velocity_unresolved``, ``rupture_velocity_min`` and
+        ``rupture_velocity_max`` (its 95 % confidence interval, unresolved fronts too:
+        :func:`labquake.catalog.rupture_velocity_interval`);
         ``attrs["units"]`` maps columns to units and ``attrs`` also records the thresholds,
         ``shear_modulus``, ``out_of_plane_width`` (the width the moment and Mw are for,
         stated in ``magnitude_basis``) and ``time_origin`` of the run.
@@ -671,20 +672,55 @@ def moment_magnitude(moment):
         return (2.0 / 3.0) * (np.log10(np.asarray(moment, dtype=np.float64)) - 9.1)
 
 
+VELOCITY_CONFIDENCE = 0.95
+"""Confidence of the interval ``[rupture_velocity_min, rupture_velocity_max]``."""
+
+MAX_VELOCITY_SPREAD = 2.0
+"""A rupture velocity is resolved when its interval's bounds are within this factor."""
+
+
+def rupture_velocity_interval(vr, slowness, slowness_se, n_stations, vr_max=math.inf):
+    """The rupture velocity a catalogue reports, its confidence interval and whether the
+    stations and sampling resolve it.
+
+    The front's arrival times are fitted against hypocentral distance: slowness s with
+    standard error σ (the arrivals' scatter about the line, never less than the
+    sampling's, dt/√12), over n stations.  With k the Student-t quantile of
+    ``VELOCITY_CONFIDENCE`` (0.95) on n − 2 degrees of freedom, the speed lies in
+    ``[1/(s + kσ), 1/(s − kσ)]``: no lower bound where s ≤ 0 (the arrivals do not run
+    away from the hypocentre), no upper bound where s − kσ ≤ 0 (the front crossed the
+    stations within the sampling's resolution).  The speed is *resolved* where both
+    bounds exist within a factor ``MAX_VELOCITY_SPREAD`` (2) of each other and it does not
+    exceed ``vr_max`` (the P-wave speed: no front outruns it).
+
+    Returns
+    -------
+    rupture_velocity, rupture_velocity_min, rupture_velocity_max, resolved : ndarray
+        The speed (NaN unless resolved), the bounds (NaN where there is none) [m/s], and
+        the flag.
+    """
+    from scipy.stats import t as student_t
+
+    s = np.asarray(slowness, float)
+    se = np.asarray(slowness_se, float)
+    n = np.asarray(n_stations, float)
+    fitted = np.isfinite(s) & (n >= 3)
+    k = student_t.ppf(0.5 + VELOCITY_CONFIDENCE / 2, np.maximum(n - 2, 1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lo = np.where(fitted & (s > 0), 1.0 / (s + k * se), np.nan)
+        hi = np.where(fitted & (s - k * se > 0), 1.0 / (s - k * se), np.nan)
+        resolved = (np.isfinite(lo) & np.isfinite(hi) & (hi <= MAX_VELOCITY_SPREAD * lo)
+                    & np.isfinite(vr) & (np.asarray(vr, float) <= vr_max))  # fmt: skip
+    return np.where(resolved, vr, np.nan), lo, hi, resolved
+
+
 def _to_frame(m: np.ndarray, G: float, W: float, opts: DetectOptions,
               vr_max: float = math.inf) -> pd.DataFrame:  # fmt: skip
     potency = m[:, K.F_POTENCY]
     moment = G * W * potency
-    vr = m[:, K.F_VR]
-    slow, se = m[:, K.F_SLOW], m[:, K.F_SLOW_SE]
-    fitted = np.isfinite(slow)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # resolved: a slowness above zero by two standard errors (a finite upper bound on
-        # the speed) and a speed the P wave allows
-        resolved = fitted & (slow - 2.0 * se > 0.0) & np.isfinite(vr) & (vr <= vr_max)
-        vr_low = np.where(fitted & (slow + 2.0 * se > 0.0), 1.0 / (slow + 2.0 * se), np.nan)
-        vr_err = np.where(resolved, se / slow**2, np.nan)
-    unresolved = fitted & ~resolved
+    vr, lo, hi, resolved = rupture_velocity_interval(
+        m[:, K.F_VR], m[:, K.F_SLOW], m[:, K.F_SLOW_SE], m[:, K.F_NSTA], vr_max)
+    unresolved = np.isfinite(m[:, K.F_SLOW]) & ~resolved
     df = pd.DataFrame(
         {
             "t_start": m[:, K.F_T_START],
@@ -712,8 +748,8 @@ def _to_frame(m: np.ndarray, G: float, W: float, opts: DetectOptions,
             "n_samples": m[:, K.F_NSAMP].astype(np.int64),
             "gap": m[:, K.F_GAP] > 0.5,
             "rupture_velocity_unresolved": unresolved,
-            "rupture_velocity_error": vr_err,
-            "rupture_velocity_min": vr_low,
+            "rupture_velocity_min": lo,
+            "rupture_velocity_max": hi,
         }
     )
     keep = (

@@ -159,8 +159,8 @@ def _catalogue(
         "n_samples": n_stations * 8,
         "gap": np.zeros(n, bool),
         "rupture_velocity_unresolved": np.zeros(n, bool),
-        "rupture_velocity_error": np.full(n, 0.05 * float(rupture_velocity)),
         "rupture_velocity_min": np.full(n, 0.9 * float(rupture_velocity)),
+        "rupture_velocity_max": np.full(n, 1.1 * float(rupture_velocity)),
     }
     events = pd.DataFrame(cols)
     assert list(events.columns) == [c.name for c in EVENT_COLUMNS + EXTRA_EVENT_COLUMNS]

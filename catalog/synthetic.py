@@ -261,8 +261,9 @@ def render(
                 "moment": G * W * potency,
                 "stress_drop": np.sum(drop * w) / w.sum(),
                 "stress_drop_energy": np.sum(drop * D * w) / potency if potency > 0 else np.nan,
-                # (zero where the whole slip is seen: the stress is linear over it)
-                "energy_radiated": W * np.sum(0.5 * (tau0 + tau1 - tau_a - tau_b) * D * w),
+                # (the stress is linear in time over the slip: nothing radiated, and the
+                # detector's stress before and after a cut span is the cut's, tau_a, tau_b)
+                "energy_radiated": 0.0,
                 "energy_fracture": W * np.sum((0.5 * (tau_a + tau_b) - tau_min) * D * w),
                 "energy_dissipated": W * np.sum(0.5 * (tau_a + tau_b) * D * w),
                 "rupture_velocity": rup.v_r,
@@ -272,8 +273,8 @@ def render(
                 "n_samples": int(np.count_nonzero(frac > 0)),
                 "gap": False,
                 "rupture_velocity_unresolved": False,
-                "rupture_velocity_error": 0.0,  # (the truth: exact)
-                "rupture_velocity_min": rup.v_r,
+                "rupture_velocity_min": rup.v_r,  # (the truth: exact)
+                "rupture_velocity_max": rup.v_r,
             }
         )
         tau[cols] -= dtau
@@ -340,7 +341,7 @@ def _truth_frame(rows) -> pd.DataFrame:
         "peak_slip_rate", "moment", "stress_drop", "stress_drop_energy", "energy_radiated",
         "energy_fracture", "energy_dissipated", "rupture_velocity", "truncated", "energy_heat",
         "n_stations", "n_samples", "gap", "rupture_velocity_unresolved",
-        "rupture_velocity_error", "rupture_velocity_min",
+        "rupture_velocity_min", "rupture_velocity_max",
     ]  # fmt: skip
     df = pd.DataFrame(rows, columns=cols)
     df = df.astype({"truncated": bool, "gap": bool, "n_stations": np.int64, "n_samples": np.int64,
@@ -595,8 +596,9 @@ def _reloading(ruptures, x, t, stress_rate, tau_initial, min_stress):
     """Loading rate and initial stress per station of :func:`gr_sequence` (its notes).
 
     A station's stress is lowest where one of its drops ends (it falls only while it
-    slips): the deficit there is the drops completed so far less the loading since the
-    record's start.
+    slips, where the weakening outpaces the loading), or at the record's start or end:
+    the deficit at an end of a drop is the drops completed so far less the loading since
+    the record's start.
     """
     nx = x.size
     cols, ends, drops = [], [], []
@@ -617,7 +619,9 @@ def _reloading(ruptures, x, t, stress_rate, tau_initial, min_stress):
         first = np.searchsorted(cols, np.arange(nx))
         before = np.concatenate([[0.0], taken])[first]
         deficit = taken - before[cols] - rate[cols] * (ends - t[0])
-        worst = np.zeros(nx)
+        # at the record's end: all the drops less all the loading (a negative rate's
+        # lowest stress); at its start, none
+        worst = np.maximum(np.bincount(cols, drops, nx) - rate * (t[-1] - t[0]), 0.0)
         np.maximum.at(worst, cols, deficit)
         tau_initial = min_stress + worst
     return stress_rate, tau_initial

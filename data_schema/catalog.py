@@ -2,7 +2,7 @@
 
 The columns are those of the public contract (docs/formats.md); labquake adds a few
 (``n_stations``, ``n_samples``, ``energy_heat``, ``gap``,
-``rupture_velocity_unresolved``, ``rupture_velocity_error``, ``rupture_velocity_min``),
+``rupture_velocity_unresolved``, ``rupture_velocity_min``, ``rupture_velocity_max``),
 clustering adds the family
 columns, and a catalogue read from other tools' QuakeML has the standard QuakeML fields
 (:data:`QUAKEML_COLUMNS`: geographic position, exact origin time, magnitude type, event
@@ -69,11 +69,11 @@ EXTRA_EVENT_COLUMNS: tuple[Column, ...] = (
     Column("gap", "b", "1", "the event touches missing (NaN) samples"),
     Column("rupture_velocity_unresolved", "b", "1",
            "a front was fitted but the stations and sampling do not resolve its speed, or "
-           "it exceeded the P-wave speed: rupture_velocity is NaN"),
-    Column("rupture_velocity_error", "f", "m/s",
-           "standard error of rupture_velocity (NaN where that is)"),
+           "it exceeded max_rupture_velocity: rupture_velocity is NaN"),
     Column("rupture_velocity_min", "f", "m/s",
-           "two-standard-error lower bound of the front's speed, unresolved ones too"),
+           "lower bound of the front's speed, 95 % confidence (NaN: none)"),
+    Column("rupture_velocity_max", "f", "m/s",
+           "upper bound of the front's speed, 95 % confidence (NaN: none)"),
 )
 """labquake extensions written by :func:`labquake.catalog.detect_events`."""
 

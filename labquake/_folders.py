@@ -65,8 +65,13 @@ class folder_lock:
 
     def __exit__(self, *exc):
         if self.fh is not None:
-            try:  # removed while still held, so that no empty lock file stays behind
-                self.path.unlink()
+            import os
+
+            # removed while still held, so that no empty lock file stays behind: the
+            # folder's file only if it is still the one held (not another job's new one)
+            try:
+                if os.stat(self.path).st_ino == os.fstat(self.fh.fileno()).st_ino:
+                    self.path.unlink()
             except FileNotFoundError:
                 pass
             self.fh.close()  # (closing releases the lock)
@@ -106,6 +111,9 @@ def refuse_outputs(out, names, overwrite: bool) -> list[Path]:
             resumable = status in ("running", "stopped") or status.startswith("failed")
             if resumable and (out / "run.checkpoint.h5").exists():
                 hint += f"; `labquake run -o {out} --resume` continues it"
+            elif status == "complete" and not (out / "events.csv").exists():
+                # (the job was interrupted after its simulation: the catalogue is to make)
+                hint += f"; `labquake run -o {out} --resume` catalogues it"
         raise FileExistsError(
             f"{str(out)!r} holds the outputs of an earlier run: {listed}{hint}; pass "
             "--overwrite to replace them, or choose another folder (-o)"

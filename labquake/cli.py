@@ -407,6 +407,9 @@ def _resume_hint(args, read_status: bool = True) -> str:
         from labquake._folders import _run_status
 
         if _run_status(run) == "complete":
+            if args.command == "run":  # (interrupted while cataloguing or drawing)
+                return (f"; the run file {str(run)!r} is complete: `labquake run -o "
+                        f"{Path(args.out)} --resume` catalogues it")  # fmt: skip
             return f"; the run file {str(run)!r} is complete"
     if args.command == "run":
         return f"; `labquake run -o {Path(args.out)} --resume` continues it"

@@ -3,7 +3,8 @@
 :func:`run_demo` (the default) simulates the embedded ``demo`` scene (a reduced sawcut on
 the solver's full code path, docs/fault.md), then detects, measures and clusters its slip
 events, writes the catalogue (CSV and QuakeML), its statistics and figures, and returns a
-summary.  :func:`run_default` (``labquake run --synthetic``) renders a bundled synthetic
+summary; :func:`resume_demo` (``labquake run --resume``) goes on with an interrupted one.
+:func:`run_default` (``labquake run --synthetic``) renders a bundled synthetic
 rupture sequence (:func:`labquake.catalog.synthetic.gr_sequence` with fixed parameters
 and seed) instead, catalogues it and compares the catalogue with its ground truth.
 """
@@ -314,16 +315,19 @@ def resume_demo(out_dir="labquake-run", threshold=None, figures=True,
             raise FileNotFoundError(
                 f"{str(run_file)!r} (status {status!r}) has no checkpoint beside it "
                 f"({checkpoint.name}): nothing to resume from; --overwrite starts again")
-        from ._paths import partial_in_use
-
-        # the interrupted job's catalogue and figures, if any, and their killed writers'
-        # temporary files (not the run file's: its resume handles them)
-        for name in _NAMES[2:]:
-            for p in (out / name, *out.glob(f"{name}.*.partial")):
-                if p.is_file() and not (p.suffix == ".partial" and partial_in_use(p)):
-                    p.unlink()
         return _run_demo(out_dir, threshold, figures=figures, progress=progress,
                          resume_scene=scene)  # fmt: skip
+
+
+def _remove_catalogue_outputs(out: Path) -> None:
+    """The catalogue and figures an interrupted job left in ``out``, and their killed
+    writers' temporary files (not the run file's, nor a live writer's)."""
+    from ._paths import partial_in_use
+
+    for name in _NAMES[2:]:
+        for p in (out / name, *out.glob(f"{name}.*.partial")):
+            if p.is_file() and not (p.suffix == ".partial" and partial_in_use(p)):
+                p.unlink()
 
 
 def _demo_scene_of(run_file: Path):
@@ -334,6 +338,12 @@ def _demo_scene_of(run_file: Path):
 
     with h5py.File(run_file, "r") as f:
         config = f.attrs.get("config")
+        source = f.attrs.get("source", "")
+    source = source.decode() if isinstance(source, bytes) else str(source)
+    if source == "labquake.catalog.synthetic":
+        raise ValueError(f"{str(run_file)!r} is a synthetic sequence (`labquake run "
+                         "--synthetic`), written whole: nothing to resume; `labquake run "
+                         "--synthetic --overwrite` makes it again")  # fmt: skip
     if config is None:
         raise ValueError(f"{str(run_file)!r} has no 'config' attribute: not a run file that "
                          "labquake wrote; nothing to resume")  # fmt: skip
@@ -401,6 +411,7 @@ def _run_demo(out_dir="labquake-run", threshold=None, seed=None, t_end=None, fig
         if _run_status(run_file) != "complete":
             resume(run_file, progress=progress)
         lap("resume")
+        _remove_catalogue_outputs(out)  # (only once the run file is whole)
     else:
         scene = load_scene("demo", **opts)  # checks every override before any work
         out.mkdir(parents=True, exist_ok=True)
@@ -507,7 +518,7 @@ def format_demo_summary(summary: DemoSummary) -> str:
             f"stick-slip locked {100 * ss['locked_fraction']:.1f} % of the station-time "
             f"between events (< 0.1 V_load), {100 * ss['creep_share']:.1f} % of the slip "
             f"as creep, {ss['n_large_events']} events over >= 90 % of the fault, "
-            f"{ss['n_above_cp']} rupture fronts above c_P (two standard errors)"
+            f"{ss['n_above_cp']} rupture fronts above c_P (95 % confidence)"
         )
         for e in ss["large_events"]:
             lines.append(
@@ -542,5 +553,5 @@ def format_demo_summary(summary: DemoSummary) -> str:
 
 __all__ = [
     "DEFAULT_SCENE", "DemoSummary", "RunSummary", "format_demo_summary", "format_summary",
-    "run_default", "run_demo",
+    "resume_demo", "run_default", "run_demo",
 ]  # fmt: skip

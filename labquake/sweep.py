@@ -568,9 +568,31 @@ def run_task(run_dir: str, run_id: str, config: str, threshold_factor=DEFAULT_TH
     ``compile_topic``, the first kernel numba compiles is reported to the client as an
     event of that topic, which the client says once for all its workers.
     """
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # (only effective before numba loads)
-    with _report_compiling(compile_topic, run_id):
+    with _one_numba_thread(), _report_compiling(compile_topic, run_id):
         return _run_task(Path(run_dir), run_id, config, threshold_factor, threshold)
+
+
+@contextlib.contextmanager
+def _one_numba_thread():
+    """A worker's run on one numba thread (the workers share the cores).  In a fresh
+    worker process, before numba loads, through ``NUMBA_NUM_THREADS``; in a process where
+    numba runs already (a client of threads in a notebook that simulated before), for the
+    calling thread and the run only, its count given back after: numba reads the variable
+    again at its next compilation and raises once its threads run with another count."""
+    import sys
+
+    if "numba" not in sys.modules:
+        os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+        yield
+        return
+    import numba
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
 
 
 def _run_task(folder: Path, run_id: str, config: str, threshold_factor, threshold) -> dict:

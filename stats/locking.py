@@ -13,7 +13,7 @@ span its stations cover):
 * **resolved share**: the share of catalogued events that span at least 3 samples in time
   and 3 stations;
 * **rupture speeds** against the plane-strain S- and P-wave speeds: how many fronts are
-  faster than each at two standard errors (the catalogue's ``rupture_velocity_min``, which
+  faster than each at 95 % confidence (the catalogue's ``rupture_velocity_min``, which
   unresolved fronts have too; a catalogue without that column counts its point estimates,
   and its unresolved fits above both), and how many are unresolved;
 * **large events** (extent ≥ ``large_extent`` of the span): the static drop of σ1 in the
@@ -142,7 +142,7 @@ def stick_slip(run, history, events, *, locked_factor=0.1, large_extent=0.9,
     if n:
         samples = np.rint(events["duration"].to_numpy(float) / dt) + 1
         resolved = float(np.mean((samples >= 3) & (events["n_stations"].to_numpy() >= 3)))
-        # a front's speed above a wave speed at two standard errors; a catalogue without
+        # a front's speed above a wave speed at 95 % confidence; a catalogue without
         # the bound has point estimates, and its unresolved fits were above c_P
         bound = "rupture_velocity_min" in events
         vr = events["rupture_velocity_min" if bound else "rupture_velocity"].to_numpy(float)

@@ -118,7 +118,8 @@ def measure(comp, v, tau, nan_orig, t, x, thr, thr_off, G, W):
     potency = sum(slips[j] * wx[j] for j in stations)
     r = np.array([abs(x[j] - x_hypo) for j in stations])
     ta = np.array([arrivals[j] for j in stations])
-    vr = np.nan
+    vr = lo = hi = np.nan
+    fitted = False
     if len(stations) >= 3:
         slope_num = np.sum((r - r.mean()) * (ta - ta.mean()))
         slope_den = np.sum((r - r.mean()) ** 2)
@@ -126,14 +127,22 @@ def measure(comp, v, tau, nan_orig, t, x, thr, thr_off, G, W):
         if slope_den > 0 and slope_num > 1e-9 * np.sqrt(slope_den * spread):
             vr = slope_den / slope_num
         if slope_den > 0:
-            # resolved: slowness above zero by two standard errors, the arrivals' scatter
-            # floored at the sampling's, dt^2 / 12 (dt: the interval each arrival is in)
+            # the 95 % interval of the speed: slowness s +- k se, the arrivals' scatter
+            # floored at the sampling's, dt^2 / 12 (dt: the interval each arrival is in),
+            # k Student's on n - 2 degrees of freedom; resolved within a factor 2
+            from scipy.stats import t as student_t
+
+            fitted = True
             s = slope_num / slope_den
             scatter = max(spread - s * slope_num, 0.0) / (len(stations) - 2)
             firsts = [min(i for i in range(nt) if (i, j) in pix) for j in stations]
-            dt = np.mean([t[i] - t[i - 1] if i > 0 else wt[i] for i in firsts])
+            dt = np.mean([t[i] - t[i - 1] if i > 0 else (t[1] - t[0] if nt > 1 else wt[0])
+                          for i in firsts])
             se = np.sqrt(max(scatter, dt**2 / 12) / slope_den)
-            if not s - 2 * se > 0:
+            k = student_t.ppf(0.975, len(stations) - 2)
+            lo = 1 / (s + k * se) if s > 0 else np.nan
+            hi = 1 / (s - k * se) if s - k * se > 0 else np.nan
+            if not hi <= 2 * lo:  # (NaN: unbounded, unresolved)
                 vr = np.nan
     nan = np.nan
     touches_nan = any(
@@ -175,6 +184,9 @@ def measure(comp, v, tau, nan_orig, t, x, thr, thr_off, G, W):
         "energy_fracture": W * eg if tau is not None else nan,
         "energy_heat": W * eh if tau is not None else nan,
         "rupture_velocity": vr,
+        "rupture_velocity_min": lo,
+        "rupture_velocity_max": hi,
+        "rupture_velocity_unresolved": fitted and bool(np.isnan(vr)),
         "n_stations": len(stations),
         "n_samples": len(comp),
         "gap": touches_nan,

@@ -182,22 +182,53 @@ def test_a_rupture_velocity_above_the_p_wave_speed_is_reported_unresolved():
 
 def test_a_front_that_crosses_its_stations_within_a_sample_is_unresolved_and_bounded():
     """At 0.1 µs a 3 km/s front crosses a 0.3 mm patch (6 stations) in one sample: its fit is
-    the sampling's, reported unresolved, with a lower bound below the truth; the same front
-    over 3 mm (ten samples) is resolved, and its standard error covers the truth."""
+    the sampling's, reported unresolved, with a lower bound below the truth and no upper
+    one; the same front over 3 mm (ten samples) is resolved, its interval about the
+    truth; over 0.6 mm (two samples) its interval is bounded but more than a factor 2
+    wide: unresolved."""
     x, t = fault_grid(n_stations=60, length=3e-3, n_samples=300, dt=DT)
     short = Rupture(t0=5e-6, x0=1.5e-3, x_left=1.35e-3, x_right=1.65e-3, v_r=3000.0,
                     rise_time=2e-6)  # fmt: skip
     ev = detect_events(render([short], x, t)[0], 0.5)
     assert len(ev) == 1 and ev["n_stations"][0] >= 6
     assert ev["rupture_velocity_unresolved"][0] and np.isnan(ev["rupture_velocity"][0])
-    assert np.isnan(ev["rupture_velocity_error"][0])
+    assert np.isnan(ev["rupture_velocity_max"][0])
     assert 0.0 < ev["rupture_velocity_min"][0] <= 3000.0
     wide = Rupture(t0=5e-6, x0=1.5e-3, x_left=0.0, x_right=3e-3, v_r=3000.0, rise_time=2e-6)
     ev = detect_events(render([wide], x, t)[0], 0.5)
-    vr, err = ev["rupture_velocity"][0], ev["rupture_velocity_error"][0]
+    lo, vr, hi = (ev[f"rupture_velocity{k}"][0] for k in ("_min", "", "_max"))
     assert not ev["rupture_velocity_unresolved"][0]
-    assert 0.0 < err < 0.1 * vr and abs(vr - 3000.0) <= 2.0 * err
-    assert ev["rupture_velocity_min"][0] <= 3000.0 <= vr + 2.0 * err
+    assert lo <= 3000.0 <= hi and lo < vr < hi and hi < 1.2 * lo
+    patch = Rupture(t0=5e-6, x0=1.5e-3, x_left=1.2e-3, x_right=1.8e-3, v_r=3000.0,
+                    rise_time=2e-6)  # fmt: skip
+    ev = detect_events(render([patch], x, t)[0], 0.5)
+    lo, hi = ev["rupture_velocity_min"][0], ev["rupture_velocity_max"][0]
+    assert lo <= 3000.0 <= hi and hi > 2.0 * lo and ev["rupture_velocity_unresolved"][0]
+
+
+def test_the_rupture_velocity_interval_covers_the_truth_and_is_narrow_where_resolved():
+    """80 ruptures of random speed (1.5-5.5 km/s), extent (1-3.5 mm) and hypocentre, on
+    jittered stations and sample times with noise: the 95 % interval holds the true speed
+    for at least 95 % of them (it is never overconfident), yet resolves nearly all, to a
+    median width of under ±15 %, the point estimate within 3 % in the median."""
+    rng = np.random.default_rng(0)
+    rows = []
+    for k in range(80):
+        x, t = fault_grid(n_stations=80, length=4e-3, n_samples=200, dt=DT, jitter_x=0.5,
+                          jitter_t=0.5, seed=k)  # fmt: skip
+        v_r, length = rng.uniform(1500.0, 5500.0), rng.uniform(1e-3, 3.5e-3)
+        left = rng.uniform(0.0, 4e-3 - length)
+        rup = Rupture(t0=3e-6, x0=left + rng.uniform(0.2, 0.8) * length, x_left=left,
+                      x_right=left + length, v_r=v_r, rise_time=2e-6)  # fmt: skip
+        ev = detect_events(render([rup], x, t, noise=0.05, seed=k)[0], 0.5)
+        assert len(ev) == 1
+        rows.append((v_r, *ev.loc[0, ["rupture_velocity", "rupture_velocity_min",
+                                      "rupture_velocity_max"]]))  # fmt: skip
+    truth, vr, lo, hi = np.array(rows, float).T
+    covered = (lo <= truth) & ((truth <= hi) | np.isnan(hi))
+    assert covered.mean() >= 0.95
+    assert np.isfinite(vr).mean() >= 0.95
+    assert np.nanmedian(hi / lo) < 1.3 and np.nanmedian(np.abs(vr / truth - 1)) < 0.03
 
 
 def test_arrivals_converging_on_the_hypocentre_are_an_unresolved_front():
@@ -212,7 +243,16 @@ def test_arrivals_converging_on_the_hypocentre_are_an_unresolved_front():
     ev = detect_events(render([left, right], x, t)[0], 0.5)
     assert len(ev) == 1 and ev["x_hypo"][0] == pytest.approx(1.5e-3)
     assert ev["rupture_velocity_unresolved"][0] and np.isnan(ev["rupture_velocity"][0])
-    assert np.isnan(ev["rupture_velocity_min"][0])  # (no bound: the arrivals run backwards)
+    # no bound either way: the arrivals run backwards (a speed bound from a negative
+    # slowness would be meaningless, and counted "above c_P")
+    assert np.isnan(ev["rupture_velocity_min"][0]) and np.isnan(ev["rupture_velocity_max"][0])
+    # the same on a short pair, whose fit's upper slowness bound is above zero
+    x0 = x[27], x[32]
+    left = Rupture(t0=5e-6, x0=x0[0], x_left=x0[0], x_right=x[29], v_r=2000.0)
+    right = Rupture(t0=5e-6, x0=x0[1], x_left=x[30], x_right=x0[1], v_r=2000.0)
+    ev = detect_events(render([left, right], x, t)[0], 0.5)
+    assert len(ev) == 1 and ev["rupture_velocity_unresolved"][0]
+    assert np.isnan(ev["rupture_velocity_min"][0])
 
 
 def test_catalogue_b_value_needs_ten_events_at_or_above_mc():

@@ -69,8 +69,8 @@ def _events(n: int = 4) -> pd.DataFrame:
         "n_samples": np.full(n, 20, np.int64),
         "gap": np.zeros(n, bool),
         "rupture_velocity_unresolved": np.zeros(n, bool),
-        "rupture_velocity_error": np.full(n, 100.0),
         "rupture_velocity_min": 1800.0 + k,
+        "rupture_velocity_max": 2200.0 + k,
     }
     ev = pd.DataFrame(data)
     assert list(ev.columns) == [c.name for c in EVENT_COLUMNS + EXTRA_EVENT_COLUMNS]

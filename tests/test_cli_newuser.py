@@ -330,6 +330,11 @@ def test_the_interrupted_line_says_how_to_go_on(tmp_path):
     assert _resume_hint(build_parser("run").parse_args(["run", "-o", str(folder)])) == (
         f"; `labquake run -o {folder} --resume` continues it"
     )
+    _fake_run(folder / "run.nc", "complete")  # interrupted while cataloguing
+    assert _resume_hint(build_parser("run").parse_args(["run", "-o", str(folder)])) == (
+        f"; the run file {str(folder / 'run.nc')!r} is complete: `labquake run -o {folder} "
+        "--resume` catalogues it"
+    )
 
 
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT to a child process")

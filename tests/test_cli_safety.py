@@ -56,6 +56,16 @@ def test_a_stopped_run_is_pointed_to_resume(tmp_path):
     _fake_run(out / "run.nc", "failed: KeyboardInterrupt: ")
     with pytest.raises(FileExistsError, match=r"KeyboardInterrupt.*labquake run -o .* --resume"):
         refuse_outputs(out, ("run.nc", "run.checkpoint.h5"), overwrite=False)
+    # complete, its job interrupted before the catalogue: --resume makes it
+    _fake_run(out / "run.nc", "complete")
+    with pytest.raises(FileExistsError, match=r"--resume` catalogues it"):
+        refuse_outputs(out, ("run.nc", "run.checkpoint.h5"), overwrite=False)
+    (out / "events.csv").write_text("a catalogue")  # a finished job: nothing to go on with
+    with pytest.raises(FileExistsError) as finished:
+        refuse_outputs(out, ("run.nc", "run.checkpoint.h5", "events.csv"), overwrite=False)
+    assert "--resume" not in str(finished.value)
+    (out / "events.csv").unlink()
+    _fake_run(out / "run.nc", "failed: KeyboardInterrupt: ")
     (out / "run.checkpoint.h5").unlink()
     with pytest.raises(FileExistsError) as no_checkpoint:
         refuse_outputs(out, ("run.nc",), overwrite=False)
@@ -157,6 +167,23 @@ def test_a_lock_taken_on_a_removed_lock_file_is_retaken_on_the_new_one(tmp_path,
         with folder_lock(out, "labquake run"):
             pass
     third[0].close()
+
+
+@pytest.mark.skipif(os.name != "posix", reason="flock")
+def test_a_job_lets_go_without_removing_another_job_s_lock_file(tmp_path):
+    """Its lock file removed under it (by hand) and made anew by a second job: the first,
+    ending, leaves the second's file, which a third is still refused by."""
+    out = tmp_path / "o"
+    out.mkdir()
+    with folder_lock(out, "labquake run"):
+        (out / LOCK_NAME).unlink()
+        second = folder_lock(out, "labquake run").__enter__()
+    assert (out / LOCK_NAME).is_file()
+    with pytest.raises(ValueError, match="another labquake run is writing"):
+        with folder_lock(out, "labquake run"):
+            pass
+    second.__exit__(None, None, None)
+    assert not (out / LOCK_NAME).exists()
 
 
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT to a child process")

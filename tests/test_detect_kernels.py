@@ -52,7 +52,8 @@ def test_forward_origin_spreads_forward(m):
 COLUMNS = [
     "t_start", "t_end", "t_hypo", "x_hypo", "x_min", "x_max", "slip_mean", "slip_max",
     "peak_slip_rate", "moment", "stress_drop", "stress_drop_energy", "energy_dissipated",
-    "energy_radiated", "energy_fracture", "energy_heat", "rupture_velocity", "n_stations",
+    "energy_radiated", "energy_fracture", "energy_heat", "rupture_velocity",
+    "rupture_velocity_min", "rupture_velocity_max", "rupture_velocity_unresolved", "n_stations",
     "n_samples", "gap", "truncated",
 ]  # fmt: skip
 

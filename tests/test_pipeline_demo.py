@@ -132,7 +132,7 @@ def test_full_demo_fault_is_locked_between_events(tmp_path):
 _TINY = dict(grain_size=100e-6, fault_surface="flat", isotropic_duration=2e-6, t_end=6e-6)
 
 
-def test_an_interrupted_run_goes_on_with_resume(tmp_path, monkeypatch):
+def test_an_interrupted_run_goes_on_with_resume(tmp_path):
     """A `labquake run` stopped half-way (its run file stopped, its checkpoint beside it)
     is refused a plain rerun, naming --resume; `labquake run --resume` continues the run
     file to the bits of an uninterrupted one and catalogues it; once complete, a second
@@ -141,7 +141,6 @@ def test_an_interrupted_run_goes_on_with_resume(tmp_path, monkeypatch):
     from labquake.pipeline import resume_demo
     from labquake.solver import load_scene, simulate
 
-    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
     scene = load_scene("demo", **_TINY)
     out = tmp_path / "run"
     out.mkdir()
@@ -179,4 +178,9 @@ def test_resume_refuses_a_folder_without_a_run_and_a_run_of_another_scene(tmp_pa
     with h5py.File(tmp_path / "run.nc", "w") as f:  # a stopped shear run's attributes
         f.attrs.update(status="stopped", config=text)
     with pytest.raises(ValueError, match=r"scene 'shear', not the demo.*simulate --resume"):
+        resume_demo(tmp_path, progress=False)
+    with h5py.File(tmp_path / "run.nc", "w") as f:  # labquake run --synthetic's
+        f.attrs.update(status="complete", source="labquake.catalog.synthetic",
+                       config="n_mainshocks = 40")  # fmt: skip
+    with pytest.raises(ValueError, match=r"synthetic sequence.*nothing to resume"):
         resume_demo(tmp_path, progress=False)

@@ -501,7 +501,8 @@ def test_a_triaxial_campaign_gives_each_run_s_peak_and_their_envelope(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("damage", ["rows lost", "another run's checkpoint"])
-def test_a_run_its_kill_left_unresumable_is_simulated_again(tmp_path, caplog, damage):
+def test_a_run_its_kill_left_unresumable_is_simulated_again(tmp_path, caplog, monkeypatch,
+                                                            damage):  # fmt: skip
     """A stopped run file that lost rows its checkpoint relies on, or one beside the
     checkpoint of the run it replaced (a kill between the new file's first flush and the
     old checkpoint's deletion), cannot be resumed (the resume refuses it, saying why): the
@@ -526,10 +527,18 @@ def test_a_run_its_kill_left_unresumable_is_simulated_again(tmp_path, caplog, da
         with h5py.File(checkpoint_path(stopped), "a") as f:
             f.attrs["run_id"] = "0" * 32
         said = "belongs to another run"
+    import numba
+
+    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    threads = numba.get_num_threads()
     with caplog.at_level("WARNING", logger="labquake.sweep"):
         result = run_task(str(folder), "seed=0", scene_to_toml(scene), threshold=0.05)
     assert result["status"] == "complete", result["error"]
     assert result["action"] == "restarted"
+    # in a process where numba runs, the task's one thread is this thread's, for the task
+    # only: NUMBA_NUM_THREADS set here made numba's next compilation raise ("Cannot set
+    # NUMBA_NUM_THREADS to a different value once the threads have been launched")
+    assert "NUMBA_NUM_THREADS" not in os.environ and numba.get_num_threads() == threads
     assert said in caplog.text
     with xr.open_dataset(stopped, engine="h5netcdf") as ds:
         assert ds.attrs["status"] == "complete"
