@@ -28,10 +28,17 @@ F_VR = 16
 F_NSTA = 17
 F_NSAMP = 18
 F_GAP = 19
-F_TRUNC = 20
+F_TRUNC = 20  # what cuts the event: a sum of the TRUNC_* flags (0: nothing)
 F_SLOW = 21  # fitted slowness of the front [s/m] (NaN with fewer than 3 stations)
 F_SLOW_SE = 22  # its standard error [s/m]
 N_FIELDS = 23
+
+# what truncates an event (F_TRUNC is their sum)
+TRUNC_RECORD_START = 1
+TRUNC_RECORD_END = 2
+TRUNC_FIRST_STATION = 4
+TRUNC_LAST_STATION = 8
+TRUNC_GAP = 16
 
 
 @njit(cache=True)
@@ -344,13 +351,17 @@ def measure_events(
                     i_first = first[jj]
                 if last[jj] > i_last:
                     i_last = last[jj]
-        trunc = (
-            (i_first == 0 and row_is_record_start)
-            or (i_last == nt - 1 and row_is_record_end)
-            or x_min == x[0]
-            or x_max == x[nx - 1]
-            or trunc_gap
-        )
+        trunc = 0
+        if i_first == 0 and row_is_record_start:
+            trunc += TRUNC_RECORD_START
+        if i_last == nt - 1 and row_is_record_end:
+            trunc += TRUNC_RECORD_END
+        if x_min == x[0]:
+            trunc += TRUNC_FIRST_STATION
+        if x_max == x[nx - 1]:
+            trunc += TRUNC_LAST_STATION
+        if trunc_gap:
+            trunc += TRUNC_GAP
         out[e, F_T_START] = t[i_first]
         out[e, F_T_END] = t[i_last]
         out[e, F_T_HYPO] = t_hypo
@@ -380,7 +391,7 @@ def measure_events(
         out[e, F_NSTA] = n_sta
         out[e, F_NSAMP] = n_samp
         out[e, F_GAP] = 1.0 if gap or tau_missing else 0.0
-        out[e, F_TRUNC] = 1.0 if trunc else 0.0
+        out[e, F_TRUNC] = trunc
 
 
 @njit(cache=True)

@@ -280,6 +280,7 @@ def catalogue_flags(events, loading_start: float | None = None) -> dict:
         ``n_events``, ``negative_energy`` (events with any negative energy estimate),
         ``negative`` ({symbol: count} per energy column), ``stress_increase``,
         ``truncated``, ``largest_truncated`` (the event of largest moment is truncated),
+        ``truncated_by`` ({cause: count} from the column of that name, where there is one),
         ``before_loading`` and ``out_of_plane_width`` (from ``attrs``, NaN when absent).
     """
     n = len(events)
@@ -293,6 +294,12 @@ def catalogue_flags(events, loading_start: float | None = None) -> dict:
     if "stress_drop" in events.columns:
         stress_increase = int((np.asarray(events["stress_drop"], float) < 0).sum())
     truncated = largest = 0
+    causes: dict[str, int] = {}
+    if "truncated_by" in events.columns and n:
+        for text in events["truncated_by"].astype(str):
+            for cause in text.split(", "):
+                if cause not in ("none", "nan", ""):
+                    causes[cause] = causes.get(cause, 0) + 1
     if "truncated" in events.columns and n:
         flags = np.asarray(events["truncated"], bool)
         truncated = int(flags.sum())
@@ -304,14 +311,15 @@ def catalogue_flags(events, loading_start: float | None = None) -> dict:
     width = events.attrs.get("out_of_plane_width", math.nan)
     return {"n_events": n, "negative_energy": int(any_negative.sum()), "negative": negative,
             "stress_increase": stress_increase, "truncated": truncated,
-            "largest_truncated": bool(largest), "before_loading": before,
+            "largest_truncated": bool(largest), "truncated_by": causes,
+            "before_loading": before,
             "out_of_plane_width": float(width)}  # fmt: skip
 
 
 def describe_flags(events, loading_start: float | None = None) -> str:
     """:func:`catalogue_flags` as a clause of a one-line summary ("" for no events), e.g.
     ``flagged: 2 with a negative energy estimate (E_R < 0: 2), 6 truncated (the largest
-    too); Mw for out_of_plane_width = 1 m``."""
+    too; by last station 4, record end 2); Mw for out_of_plane_width = 1 m``."""
     f = catalogue_flags(events, loading_start)
     if not f["n_events"]:
         return ""
@@ -322,8 +330,12 @@ def describe_flags(events, loading_start: float | None = None) -> str:
     if f["stress_increase"]:
         parts.append(f"{f['stress_increase']} with a stress increase (stress_drop < 0)")
     if f["truncated"]:
-        largest = " (the largest too)" if f["largest_truncated"] else ""
-        parts.append(f"{f['truncated']} truncated{largest}")
+        said = ["the largest too"] if f["largest_truncated"] else []
+        if f["truncated_by"]:
+            said.append("by " + ", ".join(f"{cause} {k}" for cause, k in
+                                          sorted(f["truncated_by"].items(),
+                                                 key=lambda item: -item[1])))  # fmt: skip
+        parts.append(f"{f['truncated']} truncated" + (f" ({'; '.join(said)})" if said else ""))
     if f["before_loading"]:
         parts.append(f"{f['before_loading']} before the loading stage (t < "
                      f"{loading_start:.4g} s)")  # fmt: skip

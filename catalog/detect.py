@@ -672,6 +672,22 @@ def moment_magnitude(moment):
         return (2.0 / 3.0) * (np.log10(np.asarray(moment, dtype=np.float64)) - 9.1)
 
 
+_CUTS = ((K.TRUNC_RECORD_START, "record start"), (K.TRUNC_RECORD_END, "record end"),
+         (K.TRUNC_FIRST_STATION, "first station"), (K.TRUNC_LAST_STATION, "last station"),
+         (K.TRUNC_GAP, "gap"))  # fmt: skip
+
+
+def truncated_by(flags) -> np.ndarray:
+    """What cuts each event, as the catalogue's ``truncated_by`` says it: the record's
+    start or end, the first or last station, a long gap (missing samples), joined by
+    ", "; "none" for an event that nothing cuts."""
+    flags = np.asarray(flags).astype(np.int64)
+    out = np.empty(flags.size, dtype=object)
+    for k, f in enumerate(flags.tolist()):
+        out[k] = ", ".join(name for bit, name in _CUTS if f & bit) or "none"
+    return out
+
+
 VELOCITY_CONFIDENCE = 0.95
 """Confidence of the interval ``[rupture_velocity_min, rupture_velocity_max]``."""
 
@@ -750,6 +766,7 @@ def _to_frame(m: np.ndarray, G: float, W: float, opts: DetectOptions,
             "rupture_velocity_unresolved": unresolved,
             "rupture_velocity_min": lo,
             "rupture_velocity_max": hi,
+            "truncated_by": truncated_by(m[:, K.F_TRUNC]),
         }
     )
     keep = (

@@ -105,7 +105,8 @@ def _catalogue(
     ell = _rupture_length(m, width, stress_drop)
     x_min = x - u * ell
     x_max = x_min + ell
-    truncated = (x_min < 0.0) | (x_max > fault_length)
+    cut_first, cut_last = x_min < 0.0, x_max > fault_length
+    truncated = cut_first | cut_last
     x_min = np.clip(x_min, 0.0, fault_length)
     x_max = np.clip(x_max, 0.0, fault_length)
     if station_spacing is not None:
@@ -121,6 +122,7 @@ def _catalogue(
     order = np.lexsort((np.arange(t.size), t))
     t, x, m = t[order], x[order], m[order]
     x_min, x_max, truncated, ell = x_min[order], x_max[order], truncated[order], ell[order]
+    cut_first, cut_last = cut_first[order], cut_last[order]
     n = t.size
 
     moment = 10.0 ** (1.5 * m + 9.1)
@@ -161,6 +163,10 @@ def _catalogue(
         "rupture_velocity_unresolved": np.zeros(n, bool),
         "rupture_velocity_min": np.full(n, 0.9 * float(rupture_velocity)),
         "rupture_velocity_max": np.full(n, 1.1 * float(rupture_velocity)),
+        "truncated_by": np.array([", ".join(name for cut, name in ((a, "first station"),
+                                                                  (b, "last station")) if cut)
+                                  or "none" for a, b in zip(cut_first, cut_last, strict=True)],
+                                 dtype=object),
     }
     events = pd.DataFrame(cols)
     assert list(events.columns) == [c.name for c in EVENT_COLUMNS + EXTRA_EVENT_COLUMNS]

@@ -275,6 +275,12 @@ def render(
                 "rupture_velocity_unresolved": False,
                 "rupture_velocity_min": rup.v_r,  # (the truth: exact)
                 "rupture_velocity_max": rup.v_r,
+                "truncated_by": ", ".join(
+                    name for cut, name in ((ta.min() < t[0], "record start"),
+                                           (tb.max() > t[-1], "record end"),
+                                           (cols[0] == 0, "first station"),
+                                           (cols[-1] == nx - 1, "last station")) if cut
+                ) or "none",
             }
         )
         tau[cols] -= dtau
@@ -341,7 +347,7 @@ def _truth_frame(rows) -> pd.DataFrame:
         "peak_slip_rate", "moment", "stress_drop", "stress_drop_energy", "energy_radiated",
         "energy_fracture", "energy_dissipated", "rupture_velocity", "truncated", "energy_heat",
         "n_stations", "n_samples", "gap", "rupture_velocity_unresolved",
-        "rupture_velocity_min", "rupture_velocity_max",
+        "rupture_velocity_min", "rupture_velocity_max", "truncated_by",
     ]  # fmt: skip
     df = pd.DataFrame(rows, columns=cols)
     df = df.astype({"truncated": bool, "gap": bool, "n_stations": np.int64, "n_samples": np.int64,

@@ -2,7 +2,8 @@
 
 The columns are those of the public contract (docs/formats.md); labquake adds a few
 (``n_stations``, ``n_samples``, ``energy_heat``, ``gap``,
-``rupture_velocity_unresolved``, ``rupture_velocity_min``, ``rupture_velocity_max``),
+``rupture_velocity_unresolved``, ``rupture_velocity_min``, ``rupture_velocity_max``,
+``truncated_by``),
 clustering adds the family
 columns, and a catalogue read from other tools' QuakeML has the standard QuakeML fields
 (:data:`QUAKEML_COLUMNS`: geographic position, exact origin time, magnitude type, event
@@ -74,6 +75,9 @@ EXTRA_EVENT_COLUMNS: tuple[Column, ...] = (
            "lower bound of the front's speed, 95 % confidence (NaN: none)"),
     Column("rupture_velocity_max", "f", "m/s",
            "upper bound of the front's speed, 95 % confidence (NaN: none)"),
+    Column("truncated_by", "O", "",
+           "what cuts a truncated event: record start, record end, first station, last "
+           "station, gap (joined by ', '); none"),
 )
 """labquake extensions written by :func:`labquake.catalog.detect_events`."""
 

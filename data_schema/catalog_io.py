@@ -41,8 +41,9 @@ SCHEMA_VERSION = "1"
 _KINDS = {
     c.name: c.kind for c in EVENT_COLUMNS + EXTRA_EVENT_COLUMNS + FAMILY_COLUMNS + QUAKEML_COLUMNS
 }
-# text columns of the QuakeML fields are read as text even when they look like numbers
-_TEXTS = {c.name: "str" for c in QUAKEML_COLUMNS if c.kind == "O"}
+# text columns (the QuakeML fields, truncated_by) are read as text even when they look
+# like numbers
+_TEXTS = {c.name: "str" for c in EXTRA_EVENT_COLUMNS + QUAKEML_COLUMNS if c.kind == "O"}
 
 
 def jsonable(value):

@@ -215,13 +215,14 @@ def format_summary(summary: RunSummary, events=None) -> str:
             f"median stress drop   {1e-6 * ev['stress_drop'].median():10.3f} MPa",
             "",
             "largest events:",
-            "  id    t_hypo[us]  x_hypo[mm]  extent[mm]     Mw   slip_max[um]  v_r[m/s]",
+            "  id    t_hypo[us]  x_hypo[mm]  extent[mm]     Mw   slip_max[um]  "
+            "v_r[m/s] (95 %)",
         ]
         for r in ev.nlargest(5, "moment").itertuples():
             lines.append(
                 f"  {r.event_id:<4d} {1e6 * r.t_hypo:11.3f} {1e3 * r.x_hypo:11.3f} "
-                f"{1e3 * r.extent:11.3f} {r.magnitude:7.2f} {1e6 * r.slip_max:13.4f} "
-                f"{r.rupture_velocity:9.0f}"
+                f"{1e3 * r.extent:11.3f} {r.magnitude:7.2f} {1e6 * r.slip_max:13.4f}  "
+                f"{_velocity_text(r)}"
             )
     lines += ["", "timings [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in summary.seconds.items())]
     return "\n".join(lines)
@@ -254,6 +255,21 @@ class DemoSummary:
     simulated: float
     seconds: dict
     b_reason: str = ""  # why there is no b-value (NaN), e.g. too few events
+
+
+def _velocity_text(row) -> str:
+    """An event's rupture velocity with its 95 % interval for a summary table: "3658
+    (3460-3879)", "unresolved, > 3950" (a lower bound only), "unresolved" (none), "-" (no
+    fit: fewer than 3 stations), from a row of a catalogue (which may lack the bounds)."""
+    vr = getattr(row, "rupture_velocity", np.nan)
+    lo = getattr(row, "rupture_velocity_min", np.nan)
+    hi = getattr(row, "rupture_velocity_max", np.nan)
+    if np.isfinite(vr):
+        bounded = np.isfinite(lo) and np.isfinite(hi)
+        return f"{vr:.0f} ({lo:.0f}-{hi:.0f})" if bounded else f"{vr:.0f}"
+    if getattr(row, "rupture_velocity_unresolved", False):
+        return f"unresolved, > {lo:.0f}" if np.isfinite(lo) else "unresolved"
+    return "-"
 
 
 def _families_clause(n_families: int, events) -> str:
@@ -539,13 +555,13 @@ def format_demo_summary(summary: DemoSummary) -> str:
             "",
             "largest events:",
             "  id    t_hypo[us]  x_hypo[mm]  extent[mm]     Mw   slip_max[um]  "
-            "peak rate[m/s]  stress drop[MPa]",
+            "peak rate[m/s]  stress drop[MPa]  v_r[m/s] (95 %)",
         ]
         for r in ev.nlargest(5, "moment").itertuples():
             lines.append(
                 f"  {r.event_id:<4d} {1e6 * r.t_hypo:11.3f} {1e3 * r.x_hypo:11.3f} "
                 f"{1e3 * r.extent:11.3f} {r.magnitude:7.2f} {1e6 * r.slip_max:13.4f} "
-                f"{r.peak_slip_rate:15.2f} {1e-6 * r.stress_drop:17.2f}"
+                f"{r.peak_slip_rate:15.2f} {1e-6 * r.stress_drop:17.2f}  {_velocity_text(r)}"
             )
     lines += ["", "timings [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in summary.seconds.items())]
     return "\n".join(lines)

@@ -195,6 +195,13 @@ def measure(comp, v, tau, nan_orig, t, x, thr, thr_off, G, W):
         or stations[0] == 0
         or stations[-1] == nx - 1
         or long_gap,
+        "truncated_by": ", ".join(
+            name for cut, name in ((rows[0] == 0, "record start"),
+                                   (rows[-1] == nt - 1, "record end"),
+                                   (stations[0] == 0, "first station"),
+                                   (stations[-1] == nx - 1, "last station"),
+                                   (long_gap, "gap")) if cut
+        ) or "none",
     }
 
 

@@ -22,11 +22,24 @@ def pytest_configure(config):
     )
 
 
+# the files of the longest tests, run first (their order otherwise kept): with two workers
+# (pytest-xdist, the README's ``-n 2 --dist loadfile``) the one that takes a file of minutes
+# near the end would finish alone, the other idle
+SLOW_FIRST = ("test_solver_cuda.py", "test_solver_compile.py", "test_docs_build.py",
+              "test_cli.py", "test_solver_faithful.py", "test_cli_newuser.py",
+              "test_pipeline_demo.py", "test_sweep.py")  # fmt: skip
+
+
 @pytest.hookimpl(trylast=True)  # after -k and -m have deselected: only if it will run
 def pytest_collection_modifyitems(session, config, items):
+    rank = {name: k for k, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # (a stable sort)
     # the compile check (tests/test_solver_compile.py) compiles the step kernels on an
     # empty numba cache in an interpreter of its own, about two minutes of one core: started
-    # here, once the suite is known to hold it, it runs beside the other tests
+    # here, once the suite is known to hold it, it runs beside the other tests; a worker of
+    # pytest-xdist collects every file but runs only some, so there the test starts it
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        return
     for item in items:
         if item.path.name == "test_solver_compile.py":
             started = item.module.start_check()

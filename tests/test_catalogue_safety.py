@@ -71,6 +71,7 @@ def _events(n: int = 4) -> pd.DataFrame:
         "rupture_velocity_unresolved": np.zeros(n, bool),
         "rupture_velocity_min": 1800.0 + k,
         "rupture_velocity_max": 2200.0 + k,
+        "truncated_by": np.full(n, "none", dtype=object),
     }
     ev = pd.DataFrame(data)
     assert list(ev.columns) == [c.name for c in EVENT_COLUMNS + EXTRA_EVENT_COLUMNS]
@@ -567,11 +568,13 @@ def test_flags_count_negative_estimates_stress_increases_and_truncation():
     flags = catalogue_flags(events)
     assert flags == {"n_events": 1, "negative_energy": 1,
                      "negative": {"E_R": 0, "E_G": 0, "E_D": 1}, "stress_increase": 1,
-                     "truncated": 1, "largest_truncated": True, "before_loading": 0,
+                     "truncated": 1, "largest_truncated": True,
+                     "truncated_by": {"first station": 1}, "before_loading": 0,
                      "out_of_plane_width": 0.01}  # fmt: skip
     assert describe_flags(events) == (
         "flagged: 1 with a negative energy estimate (E_D < 0: 1), 1 with a stress increase "
-        "(stress_drop < 0), 1 truncated (the largest too); Mw for out_of_plane_width = 0.01 m"
+        "(stress_drop < 0), 1 truncated (the largest too; by first station 1); Mw for "
+        "out_of_plane_width = 0.01 m"
     )
     assert describe_flags(_events()) == "flagged: none; Mw for out_of_plane_width = 1 m"
     assert describe_flags(_events().iloc[:0]) == ""
@@ -584,8 +587,8 @@ def test_detect_summary_line_names_the_flags_and_the_width(tmp_path, capsys):
     assert main(["detect", str(tmp_path / "run.nc"), "--threshold", "0.5", "-o", str(out)]) == 0
     assert capsys.readouterr().out == (
         f"1 events -> {out}; flagged: 1 with a negative energy estimate (E_D < 0: 1), 1 with "
-        "a stress increase (stress_drop < 0), 1 truncated (the largest too); Mw for "
-        "out_of_plane_width = 0.01 m\n"
+        "a stress increase (stress_drop < 0), 1 truncated (the largest too; by first station "
+        "1); Mw for out_of_plane_width = 0.01 m\n"
     )
 
 
@@ -655,8 +658,8 @@ def test_demo_summary_says_the_flags_and_why_there_is_no_b_value(tmp_path):
     )  # fmt: skip
     lines = format_demo_summary(summary).splitlines()
     assert ("flagged    1 with a negative energy estimate (E_D < 0: 1), 1 with a stress "
-            "increase (stress_drop < 0), 1 truncated (the largest too); Mw for "
-            "out_of_plane_width = 0.01 m") in lines  # fmt: skip
+            "increase (stress_drop < 0), 1 truncated (the largest too; by first station 1); "
+            "Mw for out_of_plane_width = 0.01 m") in lines  # fmt: skip
     assert "b-value    none: 1 events; a b-value needs at least 10" in lines
 
 

@@ -54,7 +54,7 @@ COLUMNS = [
     "peak_slip_rate", "moment", "stress_drop", "stress_drop_energy", "energy_dissipated",
     "energy_radiated", "energy_fracture", "energy_heat", "rupture_velocity",
     "rupture_velocity_min", "rupture_velocity_max", "rupture_velocity_unresolved", "n_stations",
-    "n_samples", "gap", "truncated",
+    "n_samples", "gap", "truncated", "truncated_by",
 ]  # fmt: skip
 
 
@@ -86,8 +86,8 @@ def test_detect_events_matches_reference(seed, merge, nan_fraction):
     for k, w in enumerate(want):
         row = got.iloc[k]
         for c in COLUMNS:
-            if isinstance(w[c], bool | np.bool_):
-                assert bool(row[c]) == w[c], (k, c)
+            if isinstance(w[c], bool | np.bool_ | str):
+                assert row[c] == w[c], (k, c)
             elif np.isnan(w[c]):
                 assert np.isnan(row[c]), (k, c)
             else:

@@ -184,3 +184,21 @@ def test_resume_refuses_a_folder_without_a_run_and_a_run_of_another_scene(tmp_pa
                        config="n_mainshocks = 40")  # fmt: skip
     with pytest.raises(ValueError, match=r"synthetic sequence.*nothing to resume"):
         resume_demo(tmp_path, progress=False)
+
+
+def test_the_summary_gives_a_rupture_velocity_with_its_interval_or_says_it_is_unresolved():
+    import pandas as pd
+
+    from labquake.pipeline import _velocity_text
+
+    nan = np.nan
+    rows = pd.DataFrame({
+        "rupture_velocity": [3658.0, nan, nan, nan],
+        "rupture_velocity_min": [3460.0, 3950.0, nan, nan],
+        "rupture_velocity_max": [3879.0, nan, nan, nan],
+        "rupture_velocity_unresolved": [False, True, True, False],
+    })  # fmt: skip
+    assert [_velocity_text(r) for r in rows.itertuples()] == [
+        "3658 (3460-3879)", "unresolved, > 3950", "unresolved", "-"]
+    old = rows[["rupture_velocity"]].head(1)  # a catalogue written before the bounds
+    assert [_velocity_text(r) for r in old.itertuples()] == ["3658"]

@@ -258,6 +258,7 @@ def _catalogue(n=4):
     ev["moment"] = np.pi * 10.0 ** np.arange(n)
     ev["magnitude"] = (2.0 / 3.0) * (np.log10(ev["moment"]) - 9.1)
     ev["truncated"] = [True, False] * (n // 2)
+    ev["truncated_by"] = ["record end", "none"] * (n // 2)
     ev.attrs["units"] = empty_catalog().attrs["units"]
     ev.attrs["threshold"] = 0.1
     return ev

@@ -138,3 +138,23 @@ def test_bad_log_interval_is_refused_before_any_work(tmp_path, value):
         ">= 0 (wall time between progress lines off a terminal)"
     )
     assert not (tmp_path / "new").exists()  # refused before the output folder was made
+
+
+def test_the_terminal_bar_says_the_time_left_from_the_rate_after_compilation(
+        tmp_path, monkeypatch):  # fmt: skip
+    """On a terminal, tqdm's own time left (its rate from the start, numba's compilation
+    included) projected a 2.5-minute demo to hours; the bar shows the runner's, measured
+    after the first chunk, and none before it."""
+    import io
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    screen = Terminal()
+    monkeypatch.setattr(sys, "stderr", screen)
+    assert main(["simulate", "triaxial-small", "-o", str(tmp_path / "t.nc"), *SHORT]) == 0
+    frames = [f for f in screen.getvalue().replace("\r", "\n").splitlines() if "t=" in f]
+    assert frames and "<" not in frames[-1].split("|")[-1]  # (no tqdm remaining)
+    assert "left" in frames[-1] and "left" not in frames[0]
+    assert frames[-1].rstrip().endswith((" s left", " min left", " h left"))

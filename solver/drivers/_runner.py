@@ -299,32 +299,35 @@ class StreamedRunner:
         time and the stage, steps/s, what :meth:`_progress_note` adds, the projected end.
         The rate, and the end projected from it, are measured from the end of the first
         chunk of this call (its numba compilation left out), so the first line comes after
-        the second chunk."""
+        the second chunk; the bar's time left too (tqdm's own counts the compilation)."""
         if not self.show_progress:
             return
         sim, now = self.sim, wallclock.perf_counter()
         end = self._planned_end()
         note = self._progress_note()
-        if self.bar is not None:
-            self.bar.n = round(min(sim.time / end, 1.0) * 1e6) / 1e6 * self.bar.total
-            self.bar.set_postfix_str(f"t={sim.time * 1e6:.2f} us ({stage.name})"
-                                     + (f", {note}" if note else ""), refresh=False)
-            self.bar.refresh()
-            return
-        if sim.steps == self._steps0:
-            return  # (nothing to say before the first step: no rate yet)
-        if self._rate_from is None:
+        left = None
+        if sim.steps > self._steps0 and self._rate_from is None:
             # the rate is measured from the end of the first chunk on: that chunk holds
             # numba's compilation of the kernels (minutes on a cold cache), which the steps
             # to come do not pay
             self._rate_from = (now, sim.time, sim.steps)
+        elif self._rate_from is not None:
+            wall0, time0, steps0 = self._rate_from
+            elapsed = max(now - wall0, 1e-9)
+            rate = (sim.time - time0) / elapsed
+            left = (end - sim.time) / rate if rate > 0 else float("inf")
+        if self.bar is not None:
+            self.bar.n = round(min(sim.time / end, 1.0) * 1e6) / 1e6 * self.bar.total
+            self.bar.set_postfix_str(f"t={sim.time * 1e6:.2f} us ({stage.name})"
+                                     + (f", {note}" if note else "")
+                                     + ("" if left is None else f", {_left(left)} left"),
+                                     refresh=False)  # fmt: skip
+            self.bar.refresh()
             return
+        if left is None:
+            return  # (no rate yet: nothing to project)
         if now - self._last_log < self._log_every:
             return
-        wall0, time0, steps0 = self._rate_from
-        elapsed = max(now - wall0, 1e-9)
-        rate = (sim.time - time0) / elapsed
-        left = (end - sim.time) / rate if rate > 0 else float("inf")
         log.info("%s: t = %.4g of %.4g s (%s), %d steps (%.0f steps/s), %sabout %.0f s left",
                  self.scene.name, sim.time, end, stage.name, sim.steps,
                  (sim.steps - steps0) / elapsed, f"{note}, " if note else "",
@@ -348,7 +351,7 @@ class StreamedRunner:
             from tqdm import tqdm
 
             self.bar = tqdm(desc=self.scene.name, total=1.0,
-                            bar_format="{l_bar}{bar}| {elapsed}<{remaining} {postfix}")  # fmt: skip
+                            bar_format="{l_bar}{bar}| {elapsed} {postfix}")  # fmt: skip
         try:
             stopped = run_stages(
                 self.run, self.stages, self.interval,
@@ -393,6 +396,18 @@ class StreamedRunner:
                 "'stuck_walks' and 'dropped_live'); a smaller time_step lowers both",
                 UserWarning, stacklevel=3,
             )  # fmt: skip
+
+
+def _left(seconds: float) -> str:
+    """A time left for the bar: "42 s", "12 min", "3.5 h", "?" (no rate)."""
+    if not seconds < float("inf"):
+        return "?"
+    seconds = max(seconds, 0.0)
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
 
 
 def latest_end(scene) -> tuple[float, str]:
