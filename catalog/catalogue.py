@@ -296,9 +296,11 @@ def catalogue_flags(events, loading_start: float | None = None) -> dict:
     truncated = largest = 0
     causes: dict[str, int] = {}
     if "truncated_by" in events.columns and n:
-        for text in events["truncated_by"].astype(str):
+        for text in events["truncated_by"]:
+            if not isinstance(text, str):  # (missing: a catalogue joined with an older one)
+                continue
             for cause in text.split(", "):
-                if cause not in ("none", "nan", ""):
+                if cause not in ("none", ""):
                     causes[cause] = causes.get(cause, 0) + 1
     if "truncated" in events.columns and n:
         flags = np.asarray(events["truncated"], bool)

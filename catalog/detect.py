@@ -498,8 +498,8 @@ def detect_events(ds, threshold, threshold_off=None, **options) -> pd.DataFrame:
         A fitted rupture velocity above this [m/s] is not resolved by the stations and
         sampling (a front cannot outrun the P wave): it is reported as NaN with
         ``rupture_velocity_unresolved`` True.  Default: the run's P-wave speed
-        (:func:`p_wave_speed`), no limit when the run does not say it.  A fit whose
-        slowness is not above zero by two standard errors (the front crossed the stations
+        (:func:`p_wave_speed`), no limit when the run does not say it.  A fit whose 95 %
+        interval is unbounded or wider than a factor 2 (the front crossed the stations
         within a few samples) is unresolved too, whatever this limit.
     block_rows : int, optional
         Chunked mode: process the file in time blocks of this many rows (for runs larger

@@ -77,7 +77,7 @@ EXTRA_EVENT_COLUMNS: tuple[Column, ...] = (
            "upper bound of the front's speed, 95 % confidence (NaN: none)"),
     Column("truncated_by", "O", "",
            "what cuts a truncated event: record start, record end, first station, last "
-           "station, gap (joined by ', '); none"),
+           "station, gap (joined by ', '); 'none' when not truncated"),
 )
 """labquake extensions written by :func:`labquake.catalog.detect_events`."""
 
@@ -186,7 +186,7 @@ def validate_catalog(events: pd.DataFrame, families: bool | None = None) -> None
             raise SchemaError(f"column {col.name!r} has dtype {values.dtype}; expected integer")
         if col.kind == "b" and kind != "b":
             raise SchemaError(f"column {col.name!r} has dtype {values.dtype}; expected bool")
-        if col.kind == "O" and col in QUAKEML_COLUMNS and not _is_text(values):
+        if col.kind == "O" and col.name != "role" and not _is_text(values):
             raise SchemaError(
                 f"column {col.name!r} has dtype {values.dtype}; expected strings (missing: NaN)"
             )
@@ -377,6 +377,16 @@ def check_consistency(events: pd.DataFrame, where: str = "") -> None:
             ends = "t_end - t_start" if name == "duration" else "x_max - x_min"
             fail(i, f"{name!r} = {float(span[i])!r} {unit} but {ends} = "
                  f"{float(b[i] - a[i])!r} {unit}; expected them equal", rows.size)  # fmt: skip
+    if "truncated_by" in events.columns:  # (written with 'truncated': the two agree)
+        said = events["truncated_by"].to_numpy(object)
+        known = np.array([isinstance(v, str) for v in said], bool)
+        cut = np.array([v != "none" for v in said], bool)
+        rows = np.flatnonzero(known & (cut != events["truncated"].to_numpy(bool)))
+        if rows.size:
+            i = int(rows[0])
+            fail(i, f"'truncated_by' = {said[i]!r} but 'truncated' = "
+                 f"{bool(events['truncated'].iloc[i])}; expected 'none' exactly where the "
+                 "event is not truncated", rows.size)  # fmt: skip
     s_mean, s_max = col("slip_mean"), col("slip_max")
     rows = np.flatnonzero(s_max < s_mean * (1 - 1e-12))  # (NaN compares False)
     if rows.size:

@@ -111,8 +111,10 @@ def refuse_outputs(out, names, overwrite: bool) -> list[Path]:
             resumable = status in ("running", "stopped") or status.startswith("failed")
             if resumable and (out / "run.checkpoint.h5").exists():
                 hint += f"; `labquake run -o {out} --resume` continues it"
-            elif status == "complete" and not (out / "events.csv").exists():
-                # (the job was interrupted after its simulation: the catalogue is to make)
+            elif status == "complete" and not all((out / name).exists()
+                                                  for name in ("events.csv", "friction.png")):
+                # (the job was interrupted after its simulation: the catalogue or the
+                # figures, of which friction.png is always drawn, are to make)
                 hint += f"; `labquake run -o {out} --resume` catalogues it"
         raise FileExistsError(
             f"{str(out)!r} holds the outputs of an earlier run: {listed}{hint}; pass "

@@ -267,7 +267,8 @@ def _velocity_text(row) -> str:
     if np.isfinite(vr):
         bounded = np.isfinite(lo) and np.isfinite(hi)
         return f"{vr:.0f} ({lo:.0f}-{hi:.0f})" if bounded else f"{vr:.0f}"
-    if getattr(row, "rupture_velocity_unresolved", False):
+    unresolved = getattr(row, "rupture_velocity_unresolved", False)
+    if isinstance(unresolved, bool | np.bool_) and unresolved:  # (NaN: a joined catalogue)
         return f"unresolved, > {lo:.0f}" if np.isfinite(lo) else "unresolved"
     return "-"
 

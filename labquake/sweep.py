@@ -483,19 +483,21 @@ def _event_statistics(events) -> dict:
 
 
 def _catalogue(run_file: Path, events_file: Path, threshold_factor, threshold):
-    """The run's catalogue: read back when it is newer than the run file and was made by
-    the same rule, else made by the one catalogue step of ``labquake run``
+    """The run's catalogue: read back when it is newer than the run file, was made by the
+    same rule and has every column the catalogue step writes now (one of an earlier
+    labquake lacks some: made again), else made by the one catalogue step of ``labquake run``
     (:func:`labquake.catalog.catalogue_run`, with ``threshold_factor`` x the loading
     velocity as its floor, or ``threshold``) and written."""
     from dataclasses import asdict, replace
 
     from labquake.catalog import DETECTION_DEFAULTS, catalogue_run
-    from labquake.data_schema import read_catalog, write_catalog
+    from labquake.data_schema import EXTRA_EVENT_COLUMNS, read_catalog, write_catalog
 
     defaults = replace(DETECTION_DEFAULTS, loading_factor=float(threshold_factor))
     if events_file.exists() and events_file.stat().st_mtime >= run_file.stat().st_mtime:
         events = read_catalog(events_file)
-        same_rule = events.attrs.get("detection_defaults") == str(asdict(defaults))
+        same_rule = (events.attrs.get("detection_defaults") == str(asdict(defaults))
+                     and all(c.name in events.columns for c in EXTRA_EVENT_COLUMNS))  # fmt: skip
         given = events.attrs.get("detection_rule") == "given"
         if same_rule and (
             (threshold is None and not given)
@@ -574,17 +576,12 @@ def run_task(run_dir: str, run_id: str, config: str, threshold_factor=DEFAULT_TH
 
 @contextlib.contextmanager
 def _one_numba_thread():
-    """A worker's run on one numba thread (the workers share the cores).  In a fresh
-    worker process, before numba loads, through ``NUMBA_NUM_THREADS``; in a process where
-    numba runs already (a client of threads in a notebook that simulated before), for the
-    calling thread and the run only, its count given back after: numba reads the variable
-    again at its next compilation and raises once its threads run with another count."""
-    import sys
-
-    if "numba" not in sys.modules:
-        os.environ.setdefault("NUMBA_NUM_THREADS", "1")
-        yield
-        return
+    """A worker's run on one numba thread (the workers share the cores), for the calling
+    thread and the run only, its count given back after.  Not through
+    ``NUMBA_NUM_THREADS``: set in a process where numba runs (a client of threads in a
+    notebook), numba's next compilation raises once its threads run with another count,
+    and set before numba loads it binds the whole process for good.  (The workers of
+    :func:`sweep`'s own cluster start with it set to 1.)"""
     import numba
 
     before = numba.get_num_threads()

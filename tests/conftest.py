@@ -22,9 +22,10 @@ def pytest_configure(config):
     )
 
 
-# the files of the longest tests, run first (their order otherwise kept): with two workers
-# (pytest-xdist, the README's ``-n 2 --dist loadfile``) the one that takes a file of minutes
-# near the end would finish alone, the other idle
+# the files of the longest tests, run first by the workers of pytest-xdist (the README's
+# ``-n 2 --dist loadfile --no-loadscope-reorder``; the order otherwise kept): the worker that
+# took a file of minutes near the end would finish alone, the other idle.  (One process
+# keeps the files' order: the compile check started below then runs beside them all.)
 SLOW_FIRST = ("test_solver_cuda.py", "test_solver_compile.py", "test_docs_build.py",
               "test_cli.py", "test_solver_faithful.py", "test_cli_newuser.py",
               "test_pipeline_demo.py", "test_sweep.py")  # fmt: skip
@@ -32,8 +33,9 @@ SLOW_FIRST = ("test_solver_cuda.py", "test_solver_compile.py", "test_docs_build.
 
 @pytest.hookimpl(trylast=True)  # after -k and -m have deselected: only if it will run
 def pytest_collection_modifyitems(session, config, items):
-    rank = {name: k for k, name in enumerate(SLOW_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # (a stable sort)
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        rank = {name: k for k, name in enumerate(SLOW_FIRST)}
+        items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # (a stable sort)
     # the compile check (tests/test_solver_compile.py) compiles the step kernels on an
     # empty numba cache in an interpreter of its own, about two minutes of one core: started
     # here, once the suite is known to hold it, it runs beside the other tests; a worker of

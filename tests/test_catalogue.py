@@ -209,8 +209,9 @@ def test_a_front_that_crosses_its_stations_within_a_sample_is_unresolved_and_bou
 def test_the_rupture_velocity_interval_covers_the_truth_and_is_narrow_where_resolved():
     """80 ruptures of random speed (1.5-5.5 km/s), extent (1-3.5 mm) and hypocentre, on
     jittered stations and sample times with noise: the 95 % interval holds the true speed
-    for at least 95 % of them (it is never overconfident), yet resolves nearly all, to a
-    median width of under ±15 %, the point estimate within 3 % in the median."""
+    for at least 90 % of them (72 of 80: a nominal 95 % falls below that by chance once in
+    about 55 such draws), yet resolves nearly all, to a median width of under ±15 %, the
+    point estimate within 3 % in the median."""
     rng = np.random.default_rng(0)
     rows = []
     for k in range(80):
@@ -226,7 +227,7 @@ def test_the_rupture_velocity_interval_covers_the_truth_and_is_narrow_where_reso
                                       "rupture_velocity_max"]]))  # fmt: skip
     truth, vr, lo, hi = np.array(rows, float).T
     covered = (lo <= truth) & ((truth <= hi) | np.isnan(hi))
-    assert covered.mean() >= 0.95
+    assert covered.mean() >= 0.9
     assert np.isfinite(vr).mean() >= 0.95
     assert np.nanmedian(hi / lo) < 1.3 and np.nanmedian(np.abs(vr / truth - 1)) < 0.03
 

@@ -60,11 +60,15 @@ def test_a_stopped_run_is_pointed_to_resume(tmp_path):
     _fake_run(out / "run.nc", "complete")
     with pytest.raises(FileExistsError, match=r"--resume` catalogues it"):
         refuse_outputs(out, ("run.nc", "run.checkpoint.h5"), overwrite=False)
-    (out / "events.csv").write_text("a catalogue")  # a finished job: nothing to go on with
+    (out / "events.csv").write_text("a catalogue")  # interrupted while drawing: the same
+    with pytest.raises(FileExistsError, match=r"--resume` catalogues it"):
+        refuse_outputs(out, ("run.nc", "run.checkpoint.h5", "events.csv"), overwrite=False)
+    (out / "friction.png").write_bytes(b"")  # a finished job: nothing to go on with
     with pytest.raises(FileExistsError) as finished:
         refuse_outputs(out, ("run.nc", "run.checkpoint.h5", "events.csv"), overwrite=False)
     assert "--resume" not in str(finished.value)
     (out / "events.csv").unlink()
+    (out / "friction.png").unlink()
     _fake_run(out / "run.nc", "failed: KeyboardInterrupt: ")
     (out / "run.checkpoint.h5").unlink()
     with pytest.raises(FileExistsError) as no_checkpoint:

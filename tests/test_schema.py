@@ -494,3 +494,26 @@ def test_the_fault_angle_and_a_faultless_root_s_time_are_checked():
     with pytest.raises(SchemaError, match=r"'time' has units 'ms'; expected 's'"):
         validate_run(root.assign_coords(time=("time", [0.0, 1.0, 2.0], {"units": "ms",
                                                                       "long_name": "t"})))
+
+
+def test_truncated_by_is_text_and_agrees_with_truncated():
+    ev = _catalogue()
+    validate_catalog(ev)
+    bad = ev.copy()
+    bad.loc[1, "truncated_by"] = "last station"  # (event 1 is not truncated)
+    with pytest.raises(SchemaError, match=r"'truncated_by' = 'last station' but 'truncated' "
+                                          r"= False"):  # fmt: skip
+        validate_catalog(bad)
+    numeric = ev.copy()
+    numeric["truncated_by"] = np.zeros(len(ev))
+    with pytest.raises(SchemaError, match="column 'truncated_by' has dtype float64; expected "
+                                          "strings"):  # fmt: skip
+        validate_catalog(numeric)
+
+
+def test_the_flags_line_counts_causes_and_skips_a_missing_one():
+    from labquake.catalog import catalogue_flags
+
+    ev = _catalogue()
+    ev["truncated_by"] = ["record end, last station", "none", np.nan, "none"]
+    assert catalogue_flags(ev)["truncated_by"] == {"record end": 1, "last station": 1}

@@ -82,16 +82,16 @@ def test_rupture_speeds_against_the_wave_speeds_and_the_large_event_drops():
 
 
 def test_rupture_speeds_above_the_wave_speeds_are_counted_by_their_lower_bound():
-    """With the catalogue's two-standard-error bound, a front counts above a wave speed
+    """With the catalogue's 95 % interval's lower bound, a front counts above a wave speed
     only when its bound is: a point estimate above c_S whose bound is not does not count,
     an unresolved fit counts where its bound says, not above both."""
     ds, history = _record(np.zeros((110, NX)), p_wave_speed=5800.0, s_wave_speed=3200.0)
     t, x = ds["time"].values, ds["x"].values
     events = pd.concat([
         _event(t[20], t[24], x[0], x[5], rupture_velocity=4000.0,
-               rupture_velocity_min=3500.0),  # above c_S at two standard errors
+               rupture_velocity_min=3500.0),  # above c_S by its lower bound
         _event(t[30], t[34], x[0], x[5], rupture_velocity=3400.0,
-               rupture_velocity_min=2900.0),  # above c_S, but not by two errors
+               rupture_velocity_min=2900.0),  # above c_S, but not its lower bound
         _event(t[40], t[44], x[0], x[5], rupture_velocity=np.nan,
                rupture_velocity_unresolved=True, rupture_velocity_min=6500.0),  # above c_P
         _event(t[50], t[54], x[0], x[5], rupture_velocity=np.nan,

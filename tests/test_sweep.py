@@ -501,8 +501,7 @@ def test_a_triaxial_campaign_gives_each_run_s_peak_and_their_envelope(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("damage", ["rows lost", "another run's checkpoint"])
-def test_a_run_its_kill_left_unresumable_is_simulated_again(tmp_path, caplog, monkeypatch,
-                                                            damage):  # fmt: skip
+def test_a_run_its_kill_left_unresumable_is_simulated_again(tmp_path, caplog, damage):
     """A stopped run file that lost rows its checkpoint relies on, or one beside the
     checkpoint of the run it replaced (a kill between the new file's first flush and the
     old checkpoint's deletion), cannot be resumed (the resume refuses it, saying why): the
@@ -529,7 +528,7 @@ def test_a_run_its_kill_left_unresumable_is_simulated_again(tmp_path, caplog, mo
         said = "belongs to another run"
     import numba
 
-    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    before = os.environ.get("NUMBA_NUM_THREADS")
     threads = numba.get_num_threads()
     with caplog.at_level("WARNING", logger="labquake.sweep"):
         result = run_task(str(folder), "seed=0", scene_to_toml(scene), threshold=0.05)
@@ -538,7 +537,7 @@ def test_a_run_its_kill_left_unresumable_is_simulated_again(tmp_path, caplog, mo
     # in a process where numba runs, the task's one thread is this thread's, for the task
     # only: NUMBA_NUM_THREADS set here made numba's next compilation raise ("Cannot set
     # NUMBA_NUM_THREADS to a different value once the threads have been launched")
-    assert "NUMBA_NUM_THREADS" not in os.environ and numba.get_num_threads() == threads
+    assert os.environ.get("NUMBA_NUM_THREADS") == before and numba.get_num_threads() == threads
     assert said in caplog.text
     with xr.open_dataset(stopped, engine="h5netcdf") as ds:
         assert ds.attrs["status"] == "complete"
@@ -655,3 +654,23 @@ def test_an_integer_for_a_float_key_names_the_run_as_that_float():
     assert [r.run_id for r in b.runs] == [r.run_id for r in a.runs]
     assert b.runs[0].run_id == "sigma3=4.5e+07_seed=0"  # (a seed stays an integer)
     assert b.runs[0].overrides == {"sigma3": 45e6, "seed": 0}
+
+
+def test_a_catalogue_an_earlier_labquake_wrote_is_made_again(tmp_path):
+    """A run's events.csv newer than its run file, by the same rule, is read back; one that
+    lacks a column the catalogue step writes now (an earlier labquake's: no truncated_by)
+    is made again, not mixed into the campaign's catalogue beside the new ones."""
+    from labquake.data_schema import read_catalog, write_catalog
+    from labquake.sweep import _catalogue
+
+    from .test_report import _tiny_run
+
+    run = _tiny_run(tmp_path / "run.nc")
+    events_file = tmp_path / "events.csv"
+    first, _ = _catalogue(run, events_file, 5.0, None)
+    assert len(first) and "truncated_by" in first
+    old = read_catalog(events_file).drop(columns=["truncated_by", "rupture_velocity_max"])
+    write_catalog(old, events_file, overwrite=True)
+    again, _ = _catalogue(run, events_file, 5.0, None)
+    assert "truncated_by" in again and "truncated_by" in read_catalog(events_file)
+    pd.testing.assert_frame_equal(again, first)
