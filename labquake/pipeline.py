@@ -276,9 +276,9 @@ def _velocity_text(row) -> str:
 def _families_clause(n_families: int, events) -> str:
     """"3 families with a mainshock, 4 isolated events": a family of one is an isolated
     event (its own ``family_id``, no mainshock), so both are counted."""
-    isolated = int((events["role"] == "isolated").sum()) if "role" in events else 0
     if "role" not in events:
         return "no families formed"
+    isolated = int((events["role"] == "isolated").sum())
     word = "family" if n_families == 1 else "families"
     return (f"{n_families} {word} with a mainshock, {isolated} isolated "
             f"event{'' if isolated == 1 else 's'}")
